@@ -1,0 +1,26 @@
+# Two commands on a fresh machine:  `make run`  and  `make test`.
+# Each creates the project venv (.venv) with the pinned torch on first use.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN     = $(VENV)/bin
+STAMP   = $(VENV)/.installed
+
+.PHONY: run test bench clean
+
+$(STAMP): pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test]'
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/flowdet render stop_and_go --out runs/stop_and_go --overwrite
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_simulator.py --out benchmarks/results
+
+clean:
+	rm -rf $(VENV) runs
