@@ -1,0 +1,120 @@
+"""Simulated camera clips: scenario simulation + renderer + ground truth -> Frames."""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterator
+
+import numpy as np
+
+from flowdet_plugin.regimes import CHANGE_MARGIN, regime_at
+from flowdet_plugin.types import Frame, SimSnapshot
+from renderers import CameraRig, Lighting, make_renderer
+from renderers.flow import rigid_flow, vehicle_poses
+from renderers.ground_truth import IgnoreFloors, extract_ground_truth
+from renderers.sensor_effects import SensorEffects
+from scenarios.simulation import ScenarioSimulation
+from scenarios.spec import ScenarioSpec
+
+
+def camera_rig(spec: ScenarioSpec) -> CameraRig:
+    c = spec.camera
+    return CameraRig(c.width, c.height, c.hfov_deg, tuple(c.mount), c.pitch_deg, c.near, c.far)
+
+
+def lighting(spec: ScenarioSpec) -> Lighting:
+    return Lighting(**spec.sensor.lighting.model_dump())
+
+
+def sensor_effects(spec: ScenarioSpec) -> SensorEffects:
+    s = spec.sensor
+    return SensorEffects(
+        noise_sigma=s.noise_sigma,
+        blur_shutter=s.motion_blur_shutter,
+        blur_samples=s.motion_blur_samples,
+        exposure_base=s.exposure.base,
+        exposure_amplitude=s.exposure.amplitude,
+        exposure_period=s.exposure.period,
+    )
+
+
+class SimulatedClip:
+    """Frames of ``spec`` run with ``seed``: ``frames`` of them (default: the scenario's duration).
+
+    Frames come out in order, each with its regime label (which looks 1 s ahead) and, with
+    ``with_flow``, the ground-truth forward flow to the next frame.
+    """
+
+    def __init__(self, spec: ScenarioSpec, seed: int | None = None, frames: int | None = None, renderer: str = "tiny", with_flow: bool = False) -> None:
+        if frames is not None and frames <= 0:
+            raise ValueError(f"frames must be positive, got {frames}")
+        self.spec = spec
+        self.seed = spec.seed if seed is None else int(seed)
+        self.frames = spec.frame_count if frames is None else int(frames)
+        self.renderer_name = renderer
+        self.with_flow = with_flow
+        self.rig = camera_rig(spec)
+        self.effects = sensor_effects(spec)
+        self.floors = IgnoreFloors(spec.ground_truth.min_box_height_px, spec.ground_truth.min_visible_fraction)
+        self.body_count = 0
+
+    def _flow_between(self, out, snap: SimSnapshot, other: SimSnapshot) -> np.ndarray:
+        return rigid_flow(
+            out.depth, out.instance_ids, out.camera, self.rig.camera_model(other.ego), vehicle_poses(snap.vehicles), vehicle_poses(other.vehicles)
+        )
+
+    def __iter__(self) -> Iterator[Frame]:
+        sim = ScenarioSimulation(self.spec, self.seed)
+        renderer = make_renderer(self.renderer_name, sim.road_geometry, self.rig, lighting(self.spec))
+        try:
+            yield from self._frames(sim, renderer)
+        finally:
+            self.body_count = renderer.body_count
+            renderer.close()
+            sim.close()
+
+    def _frames(self, sim: ScenarioSimulation, renderer) -> Iterator[Frame]:
+        fps = self.spec.camera.fps
+        horizon = int(round(CHANGE_MARGIN * fps))
+        rng = np.random.default_rng([self.seed, 31])
+        speeds: list[float] = []
+        pending: deque[Frame] = deque()
+        snap, previous = sim.snapshot(), None
+        for index in range(self.frames + horizon):
+            frame = None
+            if index < self.frames:
+                out = renderer.render(snap)
+                objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, self.floors)
+                backward = self._flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
+                frame = Frame(
+                    index=index,
+                    t=snap.t,
+                    scenario=self.spec.name,
+                    seed=self.seed,
+                    rgb=self.effects.apply(out.rgb, snap.t, rng, backward),
+                    depth=out.depth,
+                    instance_ids=out.instance_ids,
+                    camera=out.camera,
+                    ego=snap.ego,
+                    objects=objects,
+                    extras={
+                        "ego_target_speed": round(sim.ego_command.profile_target(snap.t), 4),
+                        "ego_limited_by_leader": bool(sim.limited_by_leader),
+                    },
+                )
+            sim.step()
+            previous, following = snap, sim.snapshot()
+            if frame is not None:
+                if self.with_flow:
+                    frame.flow = self._flow_between(out, snap, following)
+                pending.append(frame)
+            speeds.append(snap.ego.speed)
+            snap = following
+            while pending and len(speeds) - 1 - pending[0].index >= horizon:
+                ready = pending.popleft()
+                ready.regime = regime_at(speeds, ready.index, fps)
+                yield ready
+        while pending:  # clips shorter than the look-ahead
+            ready = pending.popleft()
+            ready.regime = regime_at(speeds, ready.index, fps)
+            yield ready

@@ -1,0 +1,254 @@
+"""Shared record types: the data contract between scenarios, renderers and perception.
+
+Everything here is plain data (dataclasses + numpy arrays) so that the three packages can
+exchange it without importing each other's machinery.
+
+Conventions
+-----------
+* World frame: pybullet's right-handed, z-up frame. highway-env's (x, y) maps to (x, -y) and its
+  heading to ``yaw = -heading`` (DESIGN §3).
+* Camera frame: OpenCV convention, x right, y down, z forward; ``camera_to_world`` maps camera
+  coordinates [m] to world coordinates [m].
+* Pixels: continuous coordinates, pixel (col i, row j) covers [i, i+1) x [j, j+1). Boxes are
+  ``[x0, y0, x1, y1]`` in that frame (COCO's mask-to-box convention: x1 = last column + 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from enum import Enum
+
+import numpy as np
+
+BoxXYXY = tuple[float, float, float, float]
+
+
+class Regime(str, Enum):
+    """Ego motion regime of a frame (DESIGN §4.3)."""
+
+    STOPPED = "stopped"
+    MOVING = "moving"
+    TRANSITION = "transition"
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Pinhole camera: intrinsics [px] and pose.
+
+    ``camera_to_world`` is a 4x4 homogeneous matrix (OpenCV camera axes), ``near``/``far`` are the
+    clip distances [m] along the optical axis.
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    near: float
+    far: float
+    camera_to_world: np.ndarray
+
+    @property
+    def K(self) -> np.ndarray:
+        """3x3 intrinsic matrix [px]."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def world_to_camera(self) -> np.ndarray:
+        return np.linalg.inv(self.camera_to_world)
+
+    def to_record(self) -> dict:
+        return {
+            "width": self.width,
+            "height": self.height,
+            "fx": self.fx,
+            "fy": self.fy,
+            "cx": self.cx,
+            "cy": self.cy,
+            "near": self.near,
+            "far": self.far,
+            "camera_to_world": np.asarray(self.camera_to_world).round(6).tolist(),
+        }
+
+
+@dataclass(frozen=True)
+class EgoState:
+    """Ego vehicle state in world coordinates: position [m], speed [m/s], yaw [rad]."""
+
+    x: float
+    y: float
+    speed: float
+    yaw: float
+
+    def to_record(self) -> dict:
+        return {k: round(float(v), 6) for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class Box3D:
+    """Oriented 3-D box in world coordinates.
+
+    ``center`` (x, y, z) [m] is the box centre (z = height / 2 for a vehicle on flat ground),
+    ``size`` (length, width, height) [m], ``yaw`` [rad] about +z.
+    """
+
+    center: tuple[float, float, float]
+    size: tuple[float, float, float]
+    yaw: float
+
+    def to_record(self) -> dict:
+        return {
+            "center": [round(float(c), 4) for c in self.center],
+            "size": [round(float(s), 4) for s in self.size],
+            "yaw": round(float(self.yaw), 6),
+        }
+
+
+@dataclass(frozen=True)
+class GroundTruthObject:
+    """One vehicle inside the camera frustum.
+
+    ``visible_box`` comes from the segmentation mask (``None`` when fully occluded);
+    ``amodal_box`` is the projection of the vehicle's full geometry, clipped to the image.
+    ``truncation`` is the fraction of the unclipped amodal box area outside the image;
+    ``visible_fraction`` is visible mask pixels over the pixels the unoccluded vehicle would cover
+    inside the image. ``distance`` [m] from the camera centre to the box centre, ``range_rate``
+    [m/s] its time derivative (negative = closing), ``relative_velocity`` [m/s] the object's
+    velocity minus the ego's, in the ego frame (x forward, y left).
+    """
+
+    track_id: int
+    category: str
+    visible_box: BoxXYXY | None
+    amodal_box: BoxXYXY
+    visible_pixels: int
+    truncation: float
+    visible_fraction: float
+    distance: float
+    range_rate: float
+    relative_velocity: tuple[float, float]
+    ignore: bool
+    box3d: Box3D
+
+    def to_record(self) -> dict:
+        rnd = lambda box: None if box is None else [round(float(v), 3) for v in box]  # noqa: E731
+        return {
+            "track_id": self.track_id,
+            "category": self.category,
+            "visible_box": rnd(self.visible_box),
+            "amodal_box": rnd(self.amodal_box),
+            "visible_pixels": int(self.visible_pixels),
+            "truncation": round(float(self.truncation), 4),
+            "visible_fraction": round(float(self.visible_fraction), 4),
+            "distance": round(float(self.distance), 3),
+            "range_rate": round(float(self.range_rate), 3),
+            "relative_velocity": [round(float(v), 3) for v in self.relative_velocity],
+            "ignore": bool(self.ignore),
+            "box3d": self.box3d.to_record(),
+        }
+
+
+@dataclass
+class Frame:
+    """One rendered ego-camera frame with its ground truth.
+
+    ``rgb`` HxWx3 uint8 (after sensor effects), ``depth`` HxW float32 z-depth [m] along the optical
+    axis (``inf`` for sky), ``instance_ids`` HxW int32 stable vehicle id per pixel (-1 background),
+    ``flow`` optional HxWx2 float32 forward flow t -> t+1 [px] (NaN where undefined).
+    """
+
+    index: int
+    t: float
+    scenario: str
+    seed: int
+    rgb: np.ndarray
+    depth: np.ndarray
+    instance_ids: np.ndarray
+    camera: CameraModel
+    ego: EgoState
+    objects: list[GroundTruthObject]
+    regime: Regime = Regime.TRANSITION
+    flow: np.ndarray | None = None
+    extras: dict = field(default_factory=dict)
+
+    def to_record(self) -> dict:
+        """JSON-ready ground-truth record (no pixel arrays)."""
+        return {
+            "index": self.index,
+            "t": round(self.t, 6),
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "regime": self.regime.value,
+            "ego": self.ego.to_record(),
+            "camera": self.camera.to_record(),
+            "objects": [o.to_record() for o in self.objects],
+            **self.extras,
+        }
+
+
+# --- simulator state handed from scenarios/ to renderers/ (read-only snapshots) -------------
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """A traffic vehicle at one tick, in world coordinates.
+
+    ``x, y`` centre on the ground [m], ``yaw`` [rad], ``speed`` [m/s] along the heading,
+    ``velocity`` (vx, vy) [m/s]; ``length, width, height`` [m] of its model.
+    """
+
+    track_id: int
+    category: str
+    model: str
+    colour: tuple[float, float, float]
+    x: float
+    y: float
+    yaw: float
+    speed: float
+    velocity: tuple[float, float]
+    length: float
+    width: float
+    height: float
+
+    def box3d(self) -> Box3D:
+        return Box3D((self.x, self.y, self.height / 2), (self.length, self.width, self.height), self.yaw)
+
+    def pose_matrix(self) -> np.ndarray:
+        """4x4 vehicle-to-world transform (vehicle frame: x forward, y left, z up, origin on ground)."""
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        m = np.eye(4)
+        m[:2, :2] = [[c, -s], [s, c]]
+        m[0, 3], m[1, 3] = self.x, self.y
+        return m
+
+
+@dataclass(frozen=True)
+class LaneLine:
+    """A painted line: ``points`` Nx2 world polyline [m], ``dashed`` or solid."""
+
+    points: np.ndarray
+    dashed: bool
+
+
+@dataclass(frozen=True)
+class RoadGeometry:
+    """Static road surface from the simulator's lane network.
+
+    ``lane_strips``: per lane, (left_edge Nx2, right_edge Nx2) world polylines [m] sampled at the
+    same arc lengths; ``lines``: lane markings; ``extent``: (xmin, ymin, xmax, ymax) [m].
+    """
+
+    lane_strips: tuple[tuple[np.ndarray, np.ndarray], ...]
+    lines: tuple[LaneLine, ...]
+    extent: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class SimSnapshot:
+    """Everything a renderer needs from one simulator tick: time [s], ego and traffic."""
+
+    tick: int
+    t: float
+    ego: EgoState
+    vehicles: tuple[VehicleState, ...]

@@ -1,0 +1,143 @@
+"""Per-frame ground truth from the render: boxes, visibility, truncation, distance, motion.
+
+The amodal box and the unoccluded silhouette come from projecting the very parts the renderer
+draws (renderers.vehicle_geometry), clipped at the near plane; the visible box and pixel count come
+from the rendered segmentation. The two are independent measurements of the same vehicle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import product
+
+import cv2
+import numpy as np
+
+from flowdet_plugin.types import CameraModel, EgoState, GroundTruthObject, VehicleState
+from renderers.vehicle_geometry import vehicle_parts
+
+SUBPIXEL_BITS = 4
+
+
+@dataclass(frozen=True)
+class IgnoreFloors:
+    """Objects with a visible box lower than ``min_box_height_px`` [px] or a visible fraction below
+    ``min_visible_fraction`` are flagged ``ignore`` (COCO iscrowd)."""
+
+    min_box_height_px: float = 6.0
+    min_visible_fraction: float = 0.1
+
+
+def _clip_near(points_cam: np.ndarray, near: float) -> np.ndarray:
+    """Camera-frame vertices of a convex part clipped to z >= near (adds edge crossings)."""
+    front = points_cam[:, 2] >= near
+    if front.all() or not front.any():
+        return points_cam[front]
+    a, b = points_cam[front], points_cam[~front]
+    ia, ib = np.array(list(product(range(len(a)), range(len(b))))).T
+    pa, pb = a[ia], b[ib]
+    s = (near - pa[:, 2]) / (pb[:, 2] - pa[:, 2])
+    return np.concatenate([a, pa + s[:, None] * (pb - pa)])
+
+
+def project_parts(camera: CameraModel, vehicle: VehicleState) -> list[np.ndarray]:
+    """Pixel polygons (Nx2, continuous coordinates) of each part of ``vehicle`` in front of the camera."""
+    to_cam = camera.world_to_camera @ vehicle.pose_matrix()
+    polygons = []
+    for part in vehicle_parts(vehicle.category, vehicle.length, vehicle.width, vehicle.height):
+        pts = part.vertices() @ to_cam[:3, :3].T + to_cam[:3, 3]
+        pts = _clip_near(pts, camera.near)
+        if len(pts):
+            uv = np.column_stack([camera.fx * pts[:, 0] / pts[:, 2] + camera.cx, camera.fy * pts[:, 1] / pts[:, 2] + camera.cy])
+            polygons.append(uv)
+    return polygons
+
+
+def _silhouette_pixels(polygons: list[np.ndarray], box: tuple[int, int, int, int]) -> int:
+    """Pixels (centres) inside the union of the parts' convex hulls, within integer ``box``."""
+    x0, y0, x1, y1 = box
+    mask = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
+    scale = 1 << SUBPIXEL_BITS
+    for uv in polygons:
+        # Pixel (i, j) has its centre at (i + 0.5, j + 0.5); OpenCV samples integer coordinates.
+        pts = np.round((uv - (x0 + 0.5, y0 + 0.5)) * scale).astype(np.int32)
+        pts = np.clip(pts, -(1 << 20), 1 << 20)
+        cv2.fillConvexPoly(mask, cv2.convexHull(pts), 1, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+    return int(mask.sum())
+
+
+def _relative_motion(camera: CameraModel, ego: EgoState, vehicle: VehicleState) -> tuple[float, float, tuple[float, float]]:
+    centre = np.array([vehicle.x, vehicle.y, vehicle.height / 2])
+    offset = centre - camera.camera_to_world[:3, 3]
+    distance = float(np.linalg.norm(offset))
+    ego_velocity = ego.speed * np.array([np.cos(ego.yaw), np.sin(ego.yaw)])
+    rel = np.array(vehicle.velocity) - ego_velocity
+    range_rate = float(offset[:2] @ rel / max(distance, 1e-9))
+    c, s = np.cos(ego.yaw), np.sin(ego.yaw)
+    rel_ego = (float(c * rel[0] + s * rel[1]), float(-s * rel[0] + c * rel[1]))
+    return distance, range_rate, rel_ego
+
+
+def extract_ground_truth(
+    camera: CameraModel,
+    ego: EgoState,
+    vehicles: tuple[VehicleState, ...],
+    instance_ids: np.ndarray,
+    floors: IgnoreFloors = IgnoreFloors(),
+) -> list[GroundTruthObject]:
+    """Ground-truth objects for every vehicle inside the camera frustum, nearest first."""
+    w, h = camera.width, camera.height
+    ids = instance_ids.ravel()
+    counts = np.bincount(ids[ids >= 0]) if np.any(ids >= 0) else np.zeros(0, dtype=np.int64)
+    objects = []
+    for vehicle in vehicles:
+        distance, range_rate, rel_velocity = _relative_motion(camera, ego, vehicle)
+        if distance > camera.far:
+            continue
+        polygons = project_parts(camera, vehicle)
+        if not polygons:
+            continue
+        allpts = np.concatenate(polygons)
+        ux0, uy0 = allpts.min(axis=0)
+        ux1, uy1 = allpts.max(axis=0)
+        ax0, ay0, ax1, ay1 = max(ux0, 0.0), max(uy0, 0.0), min(ux1, float(w)), min(uy1, float(h))
+        if ax1 <= ax0 or ay1 <= ay0:
+            continue  # outside the frustum
+        unclipped_area = (ux1 - ux0) * (uy1 - uy0)
+        truncation = 1.0 - (ax1 - ax0) * (ay1 - ay0) / max(unclipped_area, 1e-9)
+        ibox = (int(np.floor(ax0)), int(np.floor(ay0)), int(np.ceil(ax1)), int(np.ceil(ay1)))
+        silhouette = _silhouette_pixels(polygons, ibox)
+        visible = int(counts[vehicle.track_id]) if vehicle.track_id < len(counts) else 0
+        visible_box = None
+        if visible:
+            x0, y0, x1, y1 = max(ibox[0] - 2, 0), max(ibox[1] - 2, 0), min(ibox[2] + 2, w), min(ibox[3] + 2, h)
+            rows, cols = np.nonzero(instance_ids[y0:y1, x0:x1] == vehicle.track_id)
+            if len(rows) == visible:
+                visible_box = (float(x0 + cols.min()), float(y0 + rows.min()), float(x0 + cols.max() + 1), float(y0 + rows.max() + 1))
+            else:  # mask pixels outside the projected box: trust the mask
+                rows, cols = np.nonzero(instance_ids == vehicle.track_id)
+                visible_box = (float(cols.min()), float(rows.min()), float(cols.max() + 1), float(rows.max() + 1))
+        visible_fraction = min(1.0, visible / silhouette) if silhouette else 0.0
+        ignore = (
+            visible_box is None
+            or (visible_box[3] - visible_box[1]) < floors.min_box_height_px
+            or visible_fraction < floors.min_visible_fraction
+        )
+        objects.append(
+            GroundTruthObject(
+                track_id=vehicle.track_id,
+                category=vehicle.category,
+                visible_box=visible_box,
+                amodal_box=(float(ax0), float(ay0), float(ax1), float(ay1)),
+                visible_pixels=visible,
+                truncation=float(max(0.0, truncation)),
+                visible_fraction=float(visible_fraction),
+                distance=distance,
+                range_rate=range_rate,
+                relative_velocity=rel_velocity,
+                ignore=bool(ignore),
+                box3d=vehicle.box3d(),
+            )
+        )
+    objects.sort(key=lambda o: o.distance)
+    return objects

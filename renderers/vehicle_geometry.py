@@ -1,0 +1,83 @@
+"""Car-like vehicle geometry, shared by the pybullet bodies and the ground-truth projection.
+
+A vehicle is a set of convex parts (boxes and wheel cylinders) in the vehicle frame (x forward,
+y left, z up, origin at the centre of the footprint on the ground). Because the renderer draws
+exactly these parts, the union of their projections *is* the vehicle's silhouette.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+WHEEL_SEGMENTS = 16  # polygon approximation of a wheel rim for projection
+GLASS = (0.10, 0.12, 0.16)
+TYRE = (0.05, 0.05, 0.05)
+CARGO = (0.86, 0.86, 0.84)
+
+
+@dataclass(frozen=True)
+class Part:
+    """A convex part: ``kind`` 'box' (half extents) or 'wheel' (radius, half width along y).
+
+    ``role`` picks its colour: 'paint' (the vehicle's colour), 'glass', 'tyre' or 'cargo'.
+    """
+
+    kind: str
+    center: tuple[float, float, float]
+    half: tuple[float, float, float]
+    role: str
+
+    def vertices(self) -> np.ndarray:
+        """Vertices of the part (vehicle frame) [m], Nx3."""
+        cx, cy, cz = self.center
+        if self.kind == "box":
+            hx, hy, hz = self.half
+            corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+            return corners * (hx, hy, hz) + (cx, cy, cz)
+        radius, half_width = self.half[0], self.half[1]
+        a = np.linspace(0, 2 * np.pi, WHEEL_SEGMENTS, endpoint=False)
+        ring = np.column_stack([radius * np.cos(a), np.zeros_like(a), radius * np.sin(a)])
+        return np.concatenate([ring + (cx, cy - half_width, cz), ring + (cx, cy + half_width, cz)])
+
+
+def _wheels(xs, width: float, radius: float) -> list[Part]:
+    half_w = 0.13
+    y = width / 2 - half_w - 0.02
+    return [Part("wheel", (x, side * y, radius), (radius, half_w, radius), "tyre") for x in xs for side in (-1, 1)]
+
+
+@lru_cache(maxsize=None)
+def vehicle_parts(category: str, length: float, width: float, height: float) -> tuple[Part, ...]:
+    """Parts for a vehicle of ``category`` with outer size ``length x width x height`` [m]."""
+    L, W, H = length, width, height
+    if category == "car":
+        r = 0.33
+        body_top = 0.55 * H
+        body = Part("box", (0.0, 0.0, (r * 0.6 + body_top) / 2), (L / 2, W / 2, (body_top - r * 0.6) / 2), "paint")
+        cabin_len = 0.52 * L
+        cabin = Part("box", (-0.06 * L, 0.0, (body_top + H) / 2), (cabin_len / 2, 0.42 * W, (H - body_top) / 2), "glass")
+        return (body, cabin, *_wheels((0.32 * L, -0.32 * L), W, r))
+    if category == "truck":
+        r = 0.5
+        cab_len = 2.3
+        cab_x = L / 2 - cab_len / 2
+        cab_top = 0.8 * H
+        cab = Part("box", (cab_x, 0.0, (r + cab_top) / 2), (cab_len / 2, W / 2 - 0.05, (cab_top - r) / 2), "paint")
+        screen = Part("box", (L / 2 - 0.35, 0.0, 0.75 * cab_top), (0.35, W / 2 - 0.1, 0.2 * cab_top), "glass")
+        cargo_len = L - cab_len - 0.2
+        cargo = Part("box", (-L / 2 + cargo_len / 2, 0.0, (1.2 * r + H) / 2), (cargo_len / 2, W / 2, (H - 1.2 * r) / 2), "cargo")
+        axles = (L / 2 - 1.3, -L / 2 + 1.5, -L / 2 + 2.8) if L > 10 else (L / 2 - 1.3, -L / 2 + 1.6)
+        return (cab, screen, cargo, *_wheels(axles, W, r))
+    if category == "bus":
+        r = 0.5
+        body = Part("box", (0.0, 0.0, (0.8 * r + H) / 2), (L / 2, W / 2 - 0.03, (H - 0.8 * r) / 2), "paint")
+        band = Part("box", (0.0, 0.0, 0.7 * H), (L / 2 - 0.3, W / 2, 0.14 * H), "glass")
+        return (body, band, *_wheels((L / 2 - 2.6, -L / 2 + 3.0), W, r))
+    raise ValueError(f"unknown vehicle category {category!r} (expected car, truck or bus)")
+
+
+def part_colour(role: str, paint: tuple[float, float, float]) -> tuple[float, float, float]:
+    return {"paint": paint, "glass": GLASS, "tyre": TYRE, "cargo": CARGO}[role]

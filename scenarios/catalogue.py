@@ -1,0 +1,59 @@
+"""The scenario catalogue: YAML files shipped as package data, validated into ScenarioSpec."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import yaml
+from pydantic import ValidationError
+
+from scenarios.spec import ScenarioSpec
+
+
+class ScenarioError(ValueError):
+    """A scenario could not be found or is invalid; the message names the file and field."""
+
+
+def catalogue_names() -> list[str]:
+    """Names of the scenarios shipped with the package, sorted."""
+    folder = resources.files("scenarios") / "catalogue"
+    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def _format_validation_error(source: str, err: ValidationError) -> str:
+    lines = [f"invalid scenario {source}:"]
+    for e in err.errors():
+        where = ".".join(str(part) for part in e["loc"]) or "(top level)"
+        msg = "unknown field (check its spelling)" if e["type"] == "extra_forbidden" else e["msg"]
+        lines.append(f"  {where}: {msg}")
+    return "\n".join(lines)
+
+
+def parse_scenario(text: str, source: str) -> ScenarioSpec:
+    """Validate YAML ``text``; ``source`` names it in error messages."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"invalid YAML in scenario {source}: {exc}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario {source} must be a YAML mapping, got {type(data).__name__}")
+    try:
+        return ScenarioSpec.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(_format_validation_error(source, exc)) from None
+
+
+def load_scenario(name_or_path: str | Path) -> ScenarioSpec:
+    """Load a catalogue scenario by name, or a user's YAML file by path."""
+    text_name = str(name_or_path)
+    path = Path(text_name)
+    if text_name.endswith((".yaml", ".yml")) or path.is_file():
+        if not path.is_file():
+            raise ScenarioError(f"scenario file not found: {path}")
+        return parse_scenario(path.read_text(encoding="utf-8"), str(path))
+    names = catalogue_names()
+    if text_name not in names:
+        raise ScenarioError(f"unknown scenario {text_name!r}; the catalogue has: {', '.join(names)} (or pass a .yaml path)")
+    resource = resources.files("scenarios") / "catalogue" / f"{text_name}.yaml"
+    return parse_scenario(resource.read_text(encoding="utf-8"), f"{text_name} (catalogue)")

@@ -1,0 +1,290 @@
+"""A seeded highway-env simulation driven by a scenario spec, one tick per camera frame.
+
+The ego follows its speed profile (piecewise targets ramped at comfortable limits) through
+highway-env's own speed controller, with a leader guard so it never drives into a slower vehicle
+in its lane. Traffic is highway-env's IDM/MOBIL traffic; it can follow a speed-scale profile
+(jams) and is recycled around the ego so the camera keeps seeing traffic on a long run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import highway_env  # noqa: F401  (registers the env ids)
+import numpy as np
+from highway_env.road.lane import StraightLane
+from highway_env.utils import wrap_to_pi
+
+from flowdet_plugin.types import EgoState, SimSnapshot, VehicleState
+from scenarios.road_geometry import extract_road_geometry
+from scenarios.spec import EgoSpec, ScenarioSpec
+from scenarios.traffic import ProfiledIDMVehicle
+from scenarios.vehicle_models import VehicleModel, sample_colour, sample_model
+
+_TRAFFIC_CLASS = f"{ProfiledIDMVehicle.__module__}.{ProfiledIDMVehicle.__qualname__}"
+
+
+def piecewise_value(segments, t: float, loop: bool, attr: str) -> float:
+    """Value of ``attr`` of the segment active at time ``t`` [s] (profile repeats if ``loop``)."""
+    total = sum(s.duration for s in segments)
+    if loop:
+        t = t % total
+    for seg in segments:
+        if t < seg.duration:
+            return float(getattr(seg, attr))
+        t -= seg.duration
+    return float(getattr(segments[-1], attr))
+
+
+class EgoSpeedCommand:
+    """Ramps the commanded target speed towards the profile at the spec's acceleration limits."""
+
+    def __init__(self, spec: EgoSpec) -> None:
+        self._spec = spec
+        self.commanded = spec.initial_speed  # [m/s]
+
+    def profile_target(self, t: float) -> float:
+        """Profile target speed [m/s] at time ``t`` [s]."""
+        return piecewise_value(self._spec.profile, t, self._spec.loop, "speed")
+
+    def update(self, t: float, dt: float) -> float:
+        step = self.profile_target(t) - self.commanded
+        step = float(np.clip(step, -self._spec.max_deceleration * dt, self._spec.max_acceleration * dt))
+        self.commanded += step
+        return self.commanded
+
+
+@dataclass
+class _Identity:
+    track_id: int
+    model: VehicleModel
+    colour: tuple[float, float, float]
+    nominal_speed: float  # [m/s]
+
+
+def _env_config(spec: ScenarioSpec) -> dict:
+    fps = spec.camera.fps
+    config = {
+        "simulation_frequency": fps,
+        "policy_frequency": fps,
+        "duration": 10 * spec.duration + 1000,
+        "other_vehicles_type": _TRAFFIC_CLASS,
+        "offroad_terminal": False,
+        "observation": {"type": "Kinematics"},
+        "action": {"type": "DiscreteMetaAction"},
+    }
+    if spec.env_id.startswith("roundabout") and spec.env_id != "roundabout-v0":
+        config["vehicles_count"] = spec.road.vehicles_count
+    if spec.env_id == "highway-v0":
+        config.update(
+            lanes_count=spec.road.lanes_count,
+            vehicles_count=spec.road.vehicles_count,
+            vehicles_density=spec.road.vehicles_density,
+            initial_lane_id=spec.ego.lane_id,
+        )
+    return config
+
+
+class ScenarioSimulation:
+    """highway-env run for one scenario and seed. ``step()`` advances one tick of 1/fps seconds."""
+
+    LEADER_HEADWAY = 1.5  # [s] time gap the ego's leader guard keeps
+    LEADER_STANDSTILL_GAP = 6.0  # [m] bumper gap kept at standstill
+
+    def __init__(self, spec: ScenarioSpec, seed: int | None = None) -> None:
+        self.spec = spec
+        self.seed = spec.seed if seed is None else int(seed)
+        self.dt = 1.0 / spec.camera.fps  # [s]
+        self.tick = 0
+        self._rng = np.random.default_rng([self.seed, 20261213])
+        self._next_id = 0
+        self._identities: dict[object, _Identity] = {}
+        self.env = gym.make(spec.env_id, config=_env_config(spec), render_mode=None)
+        self.env.reset(seed=self.seed)
+        self.core = self.env.unwrapped
+        self._idle_action = self.core.action_type.actions_indexes["IDLE"]
+        self.ego = self.core.vehicle
+        self.ego.speed = spec.ego.initial_speed
+        self.ego.target_speed = spec.ego.initial_speed
+        self.ego_command = EgoSpeedCommand(spec.ego)
+        self.limited_by_leader = False
+        self._init_traffic()
+        self.road_geometry = extract_road_geometry(self.core.road.network, self._region_of_interest())
+
+    # --- setup --------------------------------------------------------------------------
+    def _region_of_interest(self) -> tuple[float, float, float, float]:
+        """World (x, y) region the ego can reach in this clip, padded by the render range [m]."""
+        reach = 40.0 * self.spec.duration + self.spec.camera.far + 50.0
+        x, y = self.ego.position
+        return (x - reach, y - reach, x + reach, y + reach)
+
+    def _traffic_vehicles(self) -> list:
+        return [v for v in self.core.road.vehicles if v is not self.ego]
+
+    def _speed_scale(self, t: float) -> float:
+        profile = self.spec.traffic.speed_profile
+        return piecewise_value(profile, t, True, "scale") if profile else 1.0
+
+    def _adopt(self, vehicle, speed: float | None = None) -> None:
+        """Give a traffic vehicle a stable id, a model (its LENGTH/WIDTH) and a nominal speed."""
+        model = sample_model(self._rng, self.spec.traffic.class_mix)
+        lo, hi = self.spec.traffic.speed_range
+        nominal = float(self._rng.uniform(lo, hi))
+        self._identities[vehicle] = _Identity(self._next_id, model, sample_colour(self._rng), nominal)
+        self._next_id += 1
+        vehicle.LENGTH, vehicle.WIDTH = model.length, model.width
+        vehicle.diagonal = float(np.hypot(model.length, model.width))
+        target = nominal * self._speed_scale(self.tick * self.dt)
+        vehicle.target_speed = target
+        vehicle.speed = target if speed is None else speed
+
+    def _init_traffic(self) -> None:
+        if self.spec.traffic.recycle:
+            self._populate_window()
+            return
+        for vehicle in self._traffic_vehicles():
+            self._adopt(vehicle)
+        self._remove_overlaps()
+
+    def _populate_window(self) -> None:
+        """Replace the env's traffic by ``vehicles_count`` vehicles spread over the recycling window."""
+        for vehicle in self._traffic_vehicles():
+            self.core.road.vehicles.remove(vehicle)
+        traffic = self.spec.traffic
+        ego_s = self.ego.lane.local_coordinates(self.ego.position)[0]
+        for _ in range(self.spec.road.vehicles_count):
+            self._spawn(lambda: ego_s + float(self._rng.uniform(-traffic.window_behind, traffic.window_ahead)), tries=20)
+
+    def _longitudinal_gap_ok(self, a, b, margin: float) -> bool:
+        if a.lane_index != b.lane_index:
+            return True
+        sa = a.lane.local_coordinates(a.position)[0]
+        sb = a.lane.local_coordinates(b.position)[0]
+        return abs(sa - sb) >= (a.LENGTH + b.LENGTH) / 2 + margin
+
+    def _remove_overlaps(self) -> None:
+        """Drop vehicles whose new (larger) model overlaps a kept vehicle in the same lane."""
+        kept = [self.ego]
+        for vehicle in self._traffic_vehicles():
+            if all(self._longitudinal_gap_ok(vehicle, other, 3.0) for other in kept):
+                kept.append(vehicle)
+            else:
+                self.core.road.vehicles.remove(vehicle)
+
+    def _blocks_ego_lane(self, vehicle) -> bool:
+        clear = self.spec.traffic.ego_lane_clear_ahead
+        if clear <= 0 or vehicle.lane_index != self.ego.lane_index:
+            return False
+        ds = self.ego.lane.local_coordinates(vehicle.position)[0] - self.ego.lane.local_coordinates(self.ego.position)[0]
+        return 0.0 < ds < clear
+
+    # --- per tick -----------------------------------------------------------------------
+    def step(self) -> None:
+        """Advance the simulation by one tick (1/fps seconds)."""
+        t = self.tick * self.dt
+        scale = self._speed_scale(t)
+        for vehicle in self._traffic_vehicles():
+            identity = self._identities.get(vehicle)
+            if identity is None:  # spawned by the env itself (e.g. merge / roundabout)
+                self._adopt(vehicle, speed=vehicle.speed)
+                identity = self._identities[vehicle]
+            vehicle.target_speed = identity.nominal_speed * scale
+        commanded = self.ego_command.update(t, self.dt)
+        guard = self._leader_safe_speed()
+        self.limited_by_leader = guard < commanded
+        self.ego.target_speed = min(commanded, guard)
+        self.core.step(self._idle_action)
+        self.tick += 1
+        if self.spec.traffic.recycle:
+            self._recycle()
+        self._forget_removed()
+
+    def _leader_safe_speed(self) -> float:
+        """Highest target speed [m/s] that keeps the time gap to the ego's leader (inf if none)."""
+        front, _ = self.core.road.neighbour_vehicles(self.ego, self.ego.lane_index)
+        if front is None:
+            return float("inf")
+        gap = self.ego.lane_distance_to(front) - (self.ego.LENGTH + front.LENGTH) / 2
+        return max(0.0, front.speed + (gap - self.LEADER_STANDSTILL_GAP) / self.LEADER_HEADWAY)
+
+    def _recycle(self) -> None:
+        """Vehicles leaving the window around the ego respawn at its opposite edge (new ids)."""
+        if not isinstance(self.ego.lane, StraightLane):
+            return
+        traffic = self.spec.traffic
+        ego_s = self.ego.lane.local_coordinates(self.ego.position)[0]
+        for vehicle in self._traffic_vehicles():
+            ds = self.ego.lane.local_coordinates(vehicle.position)[0] - ego_s
+            if -traffic.window_behind <= ds <= traffic.window_ahead:
+                continue
+            self.core.road.vehicles.remove(vehicle)
+            if ds < 0:  # it fell behind (traffic slower than the ego): enter far ahead
+                self._spawn(lambda: ego_s + traffic.window_ahead - float(self._rng.uniform(0.0, 30.0)))
+            else:
+                self._spawn(lambda: ego_s - traffic.window_behind + float(self._rng.uniform(0.0, 30.0)))
+
+    def _spawn(self, draw_station, tries: int = 8) -> None:
+        """Add one vehicle at a station from ``draw_station()`` [m] in a random lane of the ego's
+        road, if some try keeps clear gaps (and the ego's lane clear ahead)."""
+        edge = self.ego.lane_index[:2]
+        lanes = self.core.road.network.graph[edge[0]][edge[1]]
+        for _ in range(tries):
+            lane_id = int(self._rng.integers(len(lanes)))
+            s = draw_station()
+            lane = lanes[lane_id]
+            candidate = ProfiledIDMVehicle(self.core.road, lane.position(s, 0.0), lane.heading_at(s), 0.0)
+            candidate.lane_index, candidate.lane = (*edge, lane_id), lane
+            self._adopt(candidate)
+            others = self._traffic_vehicles() + [self.ego]
+            if not self._blocks_ego_lane(candidate) and all(self._longitudinal_gap_ok(candidate, o, 10.0) for o in others):
+                candidate.randomize_behavior()
+                self.core.road.vehicles.append(candidate)
+                return
+            del self._identities[candidate]
+            self._next_id -= 1
+
+    def _forget_removed(self) -> None:
+        alive = set(map(id, self.core.road.vehicles))
+        for vehicle in [v for v in self._identities if id(v) not in alive]:
+            del self._identities[vehicle]
+
+    # --- read-only state ----------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulation time [s] = tick / fps (DESIGN §3)."""
+        return self.tick * self.dt
+
+    def snapshot(self) -> SimSnapshot:
+        """World-frame state of the ego and all identified traffic (pybullet axes, DESIGN §3)."""
+        ego = self.ego
+        ego_state = EgoState(
+            x=float(ego.position[0]),
+            y=float(-ego.position[1]),
+            speed=float(ego.speed),
+            yaw=float(-wrap_to_pi(ego.heading)),
+        )
+        vehicles = []
+        for vehicle in self._traffic_vehicles():
+            ident = self._identities[vehicle]
+            vx, vy = vehicle.velocity
+            vehicles.append(
+                VehicleState(
+                    track_id=ident.track_id,
+                    category=ident.model.category,
+                    model=ident.model.name,
+                    colour=ident.colour,
+                    x=float(vehicle.position[0]),
+                    y=float(-vehicle.position[1]),
+                    yaw=float(-wrap_to_pi(vehicle.heading)),
+                    speed=float(vehicle.speed),
+                    velocity=(float(vx), float(-vy)),
+                    length=ident.model.length,
+                    width=ident.model.width,
+                    height=ident.model.height,
+                )
+            )
+        return SimSnapshot(tick=self.tick, t=self.t, ego=ego_state, vehicles=tuple(vehicles))
+
+    def close(self) -> None:
+        self.env.close()
