@@ -154,7 +154,7 @@ class ScenarioSimulation:
         traffic = self.spec.traffic
         ego_s = self.ego.lane.local_coordinates(self.ego.position)[0]
         for _ in range(self.spec.road.vehicles_count):
-            self._spawn(lambda: ego_s + float(self._rng.uniform(-traffic.window_behind, traffic.window_ahead)), tries=20)
+            self._spawn(lambda: ego_s + float(self._rng.uniform(-traffic.window_behind, traffic.window_ahead)), tries=30, gap=8.0)
 
     def _longitudinal_gap_ok(self, a, b, margin: float) -> bool:
         if a.lane_index != b.lane_index:
@@ -224,9 +224,9 @@ class ScenarioSimulation:
             else:
                 self._spawn(lambda: ego_s - traffic.window_behind + float(self._rng.uniform(0.0, 30.0)))
 
-    def _spawn(self, draw_station, tries: int = 8) -> None:
+    def _spawn(self, draw_station, tries: int = 8, gap: float = 10.0) -> None:
         """Add one vehicle at a station from ``draw_station()`` [m] in a random lane of the ego's
-        road, if some try keeps clear gaps (and the ego's lane clear ahead)."""
+        road, if some try keeps ``gap`` [m] to other vehicles (and the ego's lane clear ahead)."""
         edge = self.ego.lane_index[:2]
         lanes = self.core.road.network.graph[edge[0]][edge[1]]
         for _ in range(tries):
@@ -237,7 +237,7 @@ class ScenarioSimulation:
             candidate.lane_index, candidate.lane = (*edge, lane_id), lane
             self._adopt(candidate)
             others = self._traffic_vehicles() + [self.ego]
-            if not self._blocks_ego_lane(candidate) and all(self._longitudinal_gap_ok(candidate, o, 10.0) for o in others):
+            if not self._blocks_ego_lane(candidate) and all(self._longitudinal_gap_ok(candidate, o, gap) for o in others):
                 candidate.randomize_behavior()
                 self.core.road.vehicles.append(candidate)
                 return

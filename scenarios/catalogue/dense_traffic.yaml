@@ -2,7 +2,7 @@ name: dense_traffic
 description: >
   Five busy lanes: at least 60 vehicles within 150 m of the ego, ego moving at 15 m/s.
 env_id: highway-v0
-road: {lanes_count: 5, vehicles_count: 120}
+road: {lanes_count: 5, vehicles_count: 130}
 traffic:
   speed_range: [12.0, 19.0]
   window_behind: 170.0

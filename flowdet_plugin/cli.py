@@ -1,0 +1,137 @@
+"""`flowdet` command line: list scenarios, render labelled clips, export training datasets."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from tqdm import tqdm
+
+from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.export.clip_writer import ClipWriter
+from flowdet_plugin.export.staging import OutputDirError, staged_output_dir
+from renderers import RENDERERS, RendererUnavailable
+from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
+
+TRAIN_SEED_MIN = 10000  # DESIGN §3: training data from seeds >= 10000, evaluation below
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    for name in catalogue_names():
+        spec = load_scenario(name)
+        c = spec.camera
+        print(f"{name:16s} {spec.env_id:14s} {spec.duration:5.0f} s  {c.width}x{c.height}@{c.fps:g}fps  {spec.description.strip()}")
+    return 0
+
+
+def _write_clip(clip: SimulatedClip, writer: ClipWriter, label: str) -> int:
+    n = 0
+    for frame in tqdm(clip, total=clip.frames, desc=label, unit="frame", file=sys.stderr):
+        writer.add(frame)
+        n += 1
+    writer.close()
+    return n
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    spec = load_scenario(args.scenario)
+    out = Path(args.out or f"runs/{spec.name}")
+    clip = SimulatedClip(spec, seed=args.seed, frames=args.frames, renderer=args.renderer, with_flow=args.flow)
+    with staged_output_dir(out, overwrite=args.overwrite) as stage:
+        writer = ClipWriter(stage, spec.camera.fps, f"flowdet {spec.name} seed {clip.seed}", flow=args.flow, depth=args.depth)
+        n = _write_clip(clip, writer, f"render {spec.name}")
+        (stage / "scenario.json").write_text(json.dumps({"seed": clip.seed, "renderer": args.renderer, "spec": spec.model_dump(mode="json")}, indent=2))
+    print(f"wrote {n} frames to {out}/ (frames/, frames.jsonl, annotations.coco.json, preview.mp4)")
+    return 0
+
+
+def _parse_seeds(text: str) -> list[int]:
+    """'10000:10003' -> [10000, 10001, 10002]; '10000,10007' -> [10000, 10007]."""
+    try:
+        if ":" in text:
+            lo, hi = (int(p) for p in text.split(":"))
+            return list(range(lo, hi))
+        return [int(p) for p in text.split(",") if p]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--seeds: expected 'A:B' or 'A,B,...' integers, got {text!r}") from None
+
+
+def _cmd_dataset(args: argparse.Namespace) -> int:
+    seeds = args.seeds
+    if not seeds:
+        raise ValueError("--seeds selects no seed")
+    if args.split == "train" and min(seeds) < TRAIN_SEED_MIN:
+        raise ValueError(f"--seeds: training data uses seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {min(seeds)}")
+    if args.split == "eval" and max(seeds) >= TRAIN_SEED_MIN:
+        raise ValueError(f"--seeds: evaluation data uses seeds < {TRAIN_SEED_MIN}, got {max(seeds)}")
+    specs = [load_scenario(name) for name in (args.scenarios or catalogue_names())]
+    merged = {"images": [], "annotations": [], "categories": None}
+    with staged_output_dir(Path(args.out), overwrite=args.overwrite) as stage:
+        for spec in specs:
+            for seed in seeds:
+                name = f"{spec.name}_s{seed}"
+                clip = SimulatedClip(spec, seed=seed, frames=args.frames, renderer=args.renderer)
+                writer = ClipWriter(stage / name, spec.camera.fps, f"flowdet {name}", preview=False, yolo=True)
+                _write_clip(clip, writer, name)
+                coco = writer.coco.to_dict()
+                id_offset = len(merged["images"])
+                for image in coco["images"]:
+                    merged["images"].append({**image, "id": image["id"] + id_offset, "file_name": f"{name}/{image['file_name']}", "clip": name})
+                for ann in coco["annotations"]:
+                    merged["annotations"].append({**ann, "id": len(merged["annotations"]) + 1, "image_id": ann["image_id"] + id_offset})
+                merged["categories"] = coco["categories"]
+        merged["info"] = {"description": f"flowdet {args.split} dataset", "seeds": seeds, "scenarios": [s.name for s in specs]}
+        (stage / "annotations.coco.json").write_text(json.dumps(merged))
+        names = [c["name"] for c in merged["categories"]]
+        (stage / "dataset.yaml").write_text(f"# YOLO layout: <clip>/frames/*.png with <clip>/labels/*.txt\npath: .\nnames: {names}\n")
+    print(f"wrote {len(merged['images'])} images, {len(merged['annotations'])} boxes to {args.out}/")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="flowdet", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("scenarios", help="list the scenario catalogue").set_defaults(func=_cmd_scenarios)
+
+    render = sub.add_parser("render", help="render a labelled clip of a scenario")
+    render.add_argument("scenario", help="catalogue name or path of a scenario YAML file")
+    render.add_argument("--frames", type=int, help="number of frames (default: the scenario's duration)")
+    render.add_argument("--seed", type=int, help="seed (default: the scenario's)")
+    render.add_argument("--out", help="output directory (default: runs/SCENARIO)")
+    render.add_argument("--flow", action="store_true", help="also write ground-truth forward flow (flow/NNNNNN.npy)")
+    render.add_argument("--depth", action="store_true", help="also write depth in metres (depth/NNNNNN.npy)")
+    render.add_argument("--renderer", default="tiny", choices=sorted(RENDERERS), help="tiny (CPU, default) or egl (GPU)")
+    render.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
+    render.set_defaults(func=_cmd_render)
+
+    dataset = sub.add_parser("dataset", help="export COCO + YOLO training/evaluation data across the catalogue")
+    dataset.add_argument("--out", required=True)
+    dataset.add_argument("--scenarios", nargs="*", help="scenario names or YAML paths (default: whole catalogue)")
+    dataset.add_argument("--seeds", type=_parse_seeds, default=_parse_seeds("10000:10002"), help="'A:B' range or 'A,B' list")
+    dataset.add_argument("--split", choices=["train", "eval"], default="train")
+    dataset.add_argument("--frames", type=int, default=150, help="frames per clip")
+    dataset.add_argument("--renderer", default="tiny", choices=sorted(RENDERERS))
+    dataset.add_argument("--overwrite", action="store_true")
+    dataset.set_defaults(func=_cmd_dataset)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "frames", None) is not None and args.frames <= 0:
+        print(f"flowdet: error: --frames must be positive, got {args.frames}", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except (ScenarioError, OutputDirError, RendererUnavailable, ValueError) as exc:
+        print(f"flowdet: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("flowdet: interrupted; nothing was left half-written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

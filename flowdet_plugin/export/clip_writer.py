@@ -1,0 +1,55 @@
+"""Writes a rendered clip to a directory: frames/, frames.jsonl, annotations.coco.json, preview.mp4,
+and optionally flow/ and depth/ (float32 .npy) and YOLO labels."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from flowdet_plugin.export.coco import CocoBuilder, yolo_lines
+from flowdet_plugin.export.preview import PreviewWriter
+from flowdet_plugin.types import Frame
+
+
+class ClipWriter:
+    """Incremental writer into ``folder`` (normally a staging folder, see staging.py)."""
+
+    def __init__(self, folder: Path, fps: float, description: str, flow: bool = False, depth: bool = False,
+                 preview: bool = True, yolo: bool = False, prefix: str = "") -> None:
+        self.folder = Path(folder)
+        self.prefix = prefix
+        self.flow, self.depth, self.yolo = flow, depth, yolo
+        for sub, wanted in (("frames", True), ("flow", flow), ("depth", depth), ("labels", yolo)):
+            if wanted:
+                (self.folder / sub).mkdir(parents=True, exist_ok=True)
+        self._jsonl = open(self.folder / "frames.jsonl", "a", encoding="utf-8")
+        self.coco = CocoBuilder(description)
+        self._preview = PreviewWriter(self.folder / "preview.mp4", fps) if preview else None
+
+    def add(self, frame: Frame) -> None:
+        stem = f"{self.prefix}{frame.index:06d}"
+        file_name = f"frames/{stem}.png"
+        cv2.imwrite(str(self.folder / file_name), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+        record = frame.to_record()
+        record["file_name"] = file_name
+        if self.flow and frame.flow is not None:
+            np.save(self.folder / "flow" / f"{stem}.npy", frame.flow)
+            record["flow_file"] = f"flow/{stem}.npy"
+        if self.depth:
+            np.save(self.folder / "depth" / f"{stem}.npy", frame.depth)
+            record["depth_file"] = f"depth/{stem}.npy"
+        if self.yolo:
+            (self.folder / "labels" / f"{stem}.txt").write_text("\n".join(yolo_lines(frame)) + "\n", encoding="utf-8")
+        self._jsonl.write(json.dumps(record) + "\n")
+        self.coco.add(frame, file_name)
+        if self._preview is not None:
+            self._preview.add(frame)
+
+    def close(self) -> None:
+        self._jsonl.close()
+        if self._preview is not None:
+            self._preview.close()
+        (self.folder / "annotations.coco.json").write_text(json.dumps(self.coco.to_dict()), encoding="utf-8")
