@@ -1,0 +1,43 @@
+"""Shared helpers: small, fast scenes and scenario copies for tests (seeds < 10000 only)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flowdet_plugin.types import EgoState, RoadGeometry, SimSnapshot, VehicleState
+from renderers import CameraRig, make_renderer
+from scenarios.catalogue import load_scenario
+
+
+def straight_road(length: float = 400.0, half_width: float = 8.0) -> RoadGeometry:
+    xs = np.linspace(-50.0, length, 100)
+    left = np.column_stack([xs, np.full_like(xs, half_width)])
+    right = np.column_stack([xs, np.full_like(xs, -half_width)])
+    return RoadGeometry(lane_strips=((left, right),), lines=(), extent=(-50.0, -half_width, length, half_width))
+
+
+def car(track_id: int, x: float, y: float = 0.0, yaw: float = 0.0, speed: float = 0.0, model=("car", "sedan", 4.8, 1.85, 1.45)) -> VehicleState:
+    category, name, length, width, height = model
+    return VehicleState(track_id, category, name, (0.8, 0.1, 0.1), x, y, yaw, speed,
+                        (speed * np.cos(yaw), speed * np.sin(yaw)), length, width, height)
+
+
+def snapshot(vehicles, ego_x: float = 0.0, ego_speed: float = 0.0, tick: int = 0) -> SimSnapshot:
+    return SimSnapshot(tick=tick, t=tick / 15.0, ego=EgoState(ego_x, 0.0, ego_speed, 0.0), vehicles=tuple(vehicles))
+
+
+RIG = CameraRig(width=320, height=192, hfov_deg=70.0, mount=(1.0, 0.0, 1.4), pitch_deg=2.0, near=0.3, far=250.0)
+
+
+@pytest.fixture
+def renderer():
+    r = make_renderer("tiny", straight_road(), RIG)
+    yield r
+    r.close()
+
+
+@pytest.fixture
+def small_spec():
+    """stop_and_go at 160x96 (fast), same dynamics."""
+    return lambda name="stop_and_go", **over: load_scenario(name).with_overrides(camera={"width": 160, "height": 96}, **over)
