@@ -72,11 +72,14 @@ def test_ego_tracks_profile_once_settled():
     fps = spec.camera.fps
     # settled: the target has not changed for (ramp time + 2 s) and no leader limited the ego
     # in the last 2 s
-    changes = np.flatnonzero(np.diff(targets)) + 1
-    since = np.array([i - max([c for c in changes if c <= i], default=0) for i in range(len(targets))]) / fps
-    settle = 22.0 / min(spec.ego.max_acceleration, spec.ego.max_deceleration) + 2.0  # ramp + controller lag
+    settled_from = np.zeros(len(targets))
+    for c in np.flatnonzero(np.diff(targets)) + 1:
+        delta = targets[c] - targets[c - 1]
+        rate = spec.ego.max_acceleration if delta > 0 else spec.ego.max_deceleration
+        settled_from[c:] = c / fps + abs(delta) / rate + 2.0  # ramp + controller lag
+    since_ok = np.arange(len(targets)) / fps >= settled_from
     recently_limited = np.convolve(limited.astype(float), np.ones(int(2 * fps)), mode="full")[: len(limited)] > 0
-    settled = (since > settle) & ~recently_limited
+    settled = since_ok & ~recently_limited
     assert settled.sum() > 3 * fps
     assert np.abs(speeds[settled] - targets[settled]).max() <= 1.0
 
