@@ -112,8 +112,9 @@ class GroundTruthObject:
     ``visible_box`` comes from the segmentation mask (``None`` when fully occluded);
     ``amodal_box`` is the projection of the vehicle's full geometry, clipped to the image.
     ``truncation`` is the fraction of the unclipped amodal box area outside the image;
-    ``visible_fraction`` is visible mask pixels over the pixels the unoccluded vehicle would cover
-    inside the image. ``distance`` [m] from the camera centre to the box centre, ``range_rate``
+    ``visible_fraction`` is visible mask pixels over (visible + occluded), occluded being pixels of
+    the vehicle's projected silhouette where another vehicle is drawn (occlusion only; truncation
+    is separate). ``distance`` [m] from the camera centre to the box centre, ``range_rate``
     [m/s] its time derivative (negative = closing), ``relative_velocity`` [m/s] the object's
     velocity minus the ego's, in the ego frame (x forward, y left).
     """

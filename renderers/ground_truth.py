@@ -53,8 +53,8 @@ def project_parts(camera: CameraModel, vehicle: VehicleState) -> list[np.ndarray
     return polygons
 
 
-def _silhouette_pixels(polygons: list[np.ndarray], box: tuple[int, int, int, int]) -> int:
-    """Pixels (centres) inside the union of the parts' convex hulls, within integer ``box``."""
+def _silhouette_mask(polygons: list[np.ndarray], box: tuple[int, int, int, int]) -> np.ndarray:
+    """Mask of pixels (centres) inside the union of the parts' convex hulls, within integer ``box``."""
     x0, y0, x1, y1 = box
     mask = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
     scale = 1 << SUBPIXEL_BITS
@@ -63,7 +63,7 @@ def _silhouette_pixels(polygons: list[np.ndarray], box: tuple[int, int, int, int
         pts = np.round((uv - (x0 + 0.5, y0 + 0.5)) * scale).astype(np.int32)
         pts = np.clip(pts, -(1 << 20), 1 << 20)
         cv2.fillConvexPoly(mask, cv2.convexHull(pts), 1, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
-    return int(mask.sum())
+    return mask.astype(bool)
 
 
 def _relative_motion(camera: CameraModel, ego: EgoState, vehicle: VehicleState) -> tuple[float, float, tuple[float, float]]:
@@ -106,7 +106,9 @@ def extract_ground_truth(
         unclipped_area = (ux1 - ux0) * (uy1 - uy0)
         truncation = 1.0 - (ax1 - ax0) * (ay1 - ay0) / max(unclipped_area, 1e-9)
         ibox = (int(np.floor(ax0)), int(np.floor(ay0)), int(np.ceil(ax1)), int(np.ceil(ay1)))
-        silhouette = _silhouette_pixels(polygons, ibox)
+        silhouette = _silhouette_mask(polygons, ibox)
+        ids_in_box = instance_ids[ibox[1] : ibox[3], ibox[0] : ibox[2]]
+        occluded = int(np.count_nonzero(silhouette & (ids_in_box >= 0) & (ids_in_box != vehicle.track_id)))
         visible = int(counts[vehicle.track_id]) if vehicle.track_id < len(counts) else 0
         visible_box = None
         if visible:
@@ -117,7 +119,9 @@ def extract_ground_truth(
             else:  # mask pixels outside the projected box: trust the mask
                 rows, cols = np.nonzero(instance_ids == vehicle.track_id)
                 visible_box = (float(cols.min()), float(rows.min()), float(cols.max() + 1), float(rows.max() + 1))
-        visible_fraction = min(1.0, visible / silhouette) if silhouette else 0.0
+        # Silhouette pixels covered by another vehicle are occluded; comparing against the
+        # silhouette's own area would mistake TinyRenderer's ~0.5 px edge imprecision for occlusion.
+        visible_fraction = visible / (visible + occluded) if visible + occluded else 0.0
         ignore = (
             visible_box is None
             or (visible_box[3] - visible_box[1]) < floors.min_box_height_px

@@ -1,0 +1,53 @@
+import numpy as np
+
+from conftest import RIG, car, snapshot
+from renderers.ground_truth import extract_ground_truth, project_parts
+
+
+def _gt(renderer, snap):
+    out = renderer.render(snap)
+    return out, extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids)
+
+
+def test_unoccluded_mask_box_matches_projected_geometry(renderer):
+    snap = snapshot([car(1, 20.0, 2.0, yaw=0.3), car(2, 35.0, -5.0, model=("truck", "box_truck", 8.5, 2.45, 3.3))])
+    out, objects = _gt(renderer, snap)
+    assert len(objects) == 2
+    for obj, vehicle in zip(sorted(objects, key=lambda o: o.track_id), snap.vehicles):
+        # independent projection of the vehicle's parts, not the renderer's mask
+        pts = np.concatenate(project_parts(out.camera, vehicle))
+        projected = (*pts.min(axis=0), *pts.max(axis=0))
+        assert obj.truncation == 0.0 and obj.visible_fraction > 0.97
+        assert np.abs(np.array(obj.visible_box) - np.array(projected)).max() <= 2.0
+
+
+def test_hidden_vehicle_has_partial_visibility_and_box_inside_amodal(renderer):
+    snap = snapshot([car(1, 15.0, 0.0), car(2, 28.0, 0.6, model=("car", "van", 5.2, 2.0, 2.0))])
+    _, objects = _gt(renderer, snap)
+    by_id = {o.track_id: o for o in objects}
+    assert by_id[1].visible_fraction > 0.97
+    assert 0.0 < by_id[2].visible_fraction < 0.9
+    for o in objects:
+        x0, y0, x1, y1 = o.visible_box
+        a0, b0, a1, b1 = o.amodal_box
+        assert x0 >= a0 - 1 and y0 >= b0 - 1 and x1 <= a1 + 1 and y1 <= b1 + 1
+
+
+def test_truncated_vehicle_and_out_of_frustum(renderer):
+    snap = snapshot([car(1, 6.0, 4.0), car(2, -20.0, 0.0), car(3, 400.0, 0.0)])
+    _, objects = _gt(renderer, snap)
+    assert [o.track_id for o in objects] == [1]
+    assert objects[0].truncation > 0.1 and objects[0].amodal_box[0] == 0.0
+
+
+def test_ignore_flag_for_tiny_objects(renderer):
+    _, objects = _gt(renderer, snapshot([car(1, 200.0, 0.0)]))
+    assert len(objects) == 1 and objects[0].ignore
+
+
+def test_distance_and_relative_motion(renderer):
+    snap = snapshot([car(1, 30.0, 0.0, speed=5.0)], ego_speed=10.0)
+    _, (obj,) = _gt(renderer, snap)
+    cam_pos = RIG.camera_model(snap.ego).camera_to_world[:3, 3]
+    assert abs(obj.distance - np.linalg.norm(np.array([30.0, 0.0, 1.45 / 2]) - cam_pos)) < 1e-6
+    assert abs(obj.relative_velocity[0] + 5.0) < 1e-6 and obj.range_rate < -4.9
