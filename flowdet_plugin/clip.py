@@ -56,7 +56,7 @@ class SimulatedClip:
         self.rig = camera_rig(spec)
         self.effects = sensor_effects(spec)
         self.floors = IgnoreFloors(spec.ground_truth.min_box_height_px, spec.ground_truth.min_visible_fraction)
-        self.body_count = 0
+        self.body_count = 0  # pybullet bodies after the latest rendered frame
 
     def _flow_between(self, out, snap: SimSnapshot, other: SimSnapshot) -> np.ndarray:
         return rigid_flow(
@@ -69,7 +69,6 @@ class SimulatedClip:
         try:
             yield from self._frames(sim, renderer)
         finally:
-            self.body_count = renderer.body_count
             renderer.close()
             sim.close()
 
@@ -84,6 +83,7 @@ class SimulatedClip:
             frame = None
             if index < self.frames:
                 out = renderer.render(snap)
+                self.body_count = renderer.body_count
                 objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, self.floors)
                 backward = self._flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
                 frame = Frame(

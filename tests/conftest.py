@@ -40,4 +40,8 @@ def renderer():
 @pytest.fixture
 def small_spec():
     """stop_and_go at 160x96 (fast), same dynamics."""
-    return lambda name="stop_and_go", **over: load_scenario(name).with_overrides(camera={"width": 160, "height": 96}, **over)
+
+    def make(name="stop_and_go", camera=None, **over):
+        return load_scenario(name).with_overrides(camera={"width": 160, "height": 96, **(camera or {})}, **over)
+
+    return make

@@ -51,3 +51,14 @@ def test_distance_and_relative_motion(renderer):
     cam_pos = RIG.camera_model(snap.ego).camera_to_world[:3, 3]
     assert abs(obj.distance - np.linalg.norm(np.array([30.0, 0.0, 1.45 / 2]) - cam_pos)) < 1e-6
     assert abs(obj.relative_velocity[0] + 5.0) < 1e-6 and obj.range_rate < -4.9
+
+
+def test_bodies_are_pooled_and_reused_as_vehicles_come_and_go(renderer):
+    counts = []
+    for step in range(40):
+        first_id = 5 * step  # every frame: five new vehicles (new ids), the old ones gone
+        snap = snapshot([car(first_id + k, 12.0 + 8 * k, 3.0 * (k % 2)) for k in range(5)], tick=step)
+        out = renderer.render(snap)
+        counts.append(renderer.body_count)
+        assert set(np.unique(out.instance_ids)) - {-1} <= {first_id + k for k in range(5)}
+    assert len(set(counts)) == 1
