@@ -8,6 +8,7 @@ from the rendered segmentation. The two are independent measurements of the same
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from itertools import product
 
 import cv2
@@ -40,17 +41,23 @@ def _clip_near(points_cam: np.ndarray, near: float) -> np.ndarray:
     return np.concatenate([a, pa + s[:, None] * (pb - pa)])
 
 
-def project_parts(camera: CameraModel, vehicle: VehicleState) -> list[np.ndarray]:
+@lru_cache(maxsize=None)
+def _stacked_vertices(category: str, length: float, width: float, height: float) -> tuple[np.ndarray, np.ndarray]:
+    """All part vertices of a model stacked (Nx3, vehicle frame) and the split indices per part."""
+    verts = [part.vertices() for part in vehicle_parts(category, length, width, height)]
+    return np.concatenate(verts), np.cumsum([len(v) for v in verts])[:-1]
+
+
+def project_parts(camera: CameraModel, vehicle: VehicleState, world_to_camera: np.ndarray | None = None) -> list[np.ndarray]:
     """Pixel polygons (Nx2, continuous coordinates) of each part of ``vehicle`` in front of the camera."""
-    to_cam = camera.world_to_camera @ vehicle.pose_matrix()
-    polygons = []
-    for part in vehicle_parts(vehicle.category, vehicle.length, vehicle.width, vehicle.height):
-        pts = part.vertices() @ to_cam[:3, :3].T + to_cam[:3, 3]
-        pts = _clip_near(pts, camera.near)
-        if len(pts):
-            uv = np.column_stack([camera.fx * pts[:, 0] / pts[:, 2] + camera.cx, camera.fy * pts[:, 1] / pts[:, 2] + camera.cy])
-            polygons.append(uv)
-    return polygons
+    w2c = camera.world_to_camera if world_to_camera is None else world_to_camera
+    to_cam = w2c @ vehicle.pose_matrix()
+    verts, splits = _stacked_vertices(vehicle.category, vehicle.length, vehicle.width, vehicle.height)
+    pts = verts @ to_cam[:3, :3].T + to_cam[:3, 3]
+    parts = np.split(pts, splits)
+    if pts[:, 2].min() < camera.near:
+        parts = [p for p in (_clip_near(p, camera.near) for p in parts) if len(p)]
+    return [np.column_stack([camera.fx * p[:, 0] / p[:, 2] + camera.cx, camera.fy * p[:, 1] / p[:, 2] + camera.cy]) for p in parts]
 
 
 def _silhouette_mask(polygons: list[np.ndarray], box: tuple[int, int, int, int]) -> np.ndarray:
@@ -90,11 +97,12 @@ def extract_ground_truth(
     ids = instance_ids.ravel()
     counts = np.bincount(ids[ids >= 0]) if np.any(ids >= 0) else np.zeros(0, dtype=np.int64)
     objects = []
+    world_to_camera = camera.world_to_camera
     for vehicle in vehicles:
         distance, range_rate, rel_velocity = _relative_motion(camera, ego, vehicle)
         if distance > camera.far:
             continue
-        polygons = project_parts(camera, vehicle)
+        polygons = project_parts(camera, vehicle, world_to_camera)
         if not polygons:
             continue
         allpts = np.concatenate(polygons)
