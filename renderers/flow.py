@@ -31,13 +31,16 @@ def rigid_flow(
     world = pts.reshape(-1, 4) @ camera_a.camera_to_world.T
     ids = instance_ids.reshape(-1)
     valid = np.ones(len(ids), dtype=bool)
-    for track_id in np.unique(ids[ids >= 0]):
-        sel = ids == track_id
-        if track_id not in poses_b or track_id not in poses_a:
-            valid[sel] = False
-            continue
-        motion = poses_b[track_id] @ np.linalg.inv(poses_a[track_id])
-        world[sel] = world[sel] @ motion.T
+    on_vehicle = np.flatnonzero(ids >= 0)
+    if len(on_vehicle):
+        present = np.unique(ids[on_vehicle])
+        motions = np.full((len(present), 4, 4), np.nan)
+        for k, track_id in enumerate(present):
+            if track_id in poses_a and track_id in poses_b:
+                motions[k] = poses_b[track_id] @ np.linalg.inv(poses_a[track_id])
+        slot = np.searchsorted(present, ids[on_vehicle])
+        world[on_vehicle] = np.einsum("nij,nj->ni", motions[slot], world[on_vehicle])
+        valid[on_vehicle] = np.isfinite(motions[slot, 0, 0])
     cam_b = world @ camera_b.world_to_camera.T
     zb = cam_b[:, 2]
     valid &= zb > 0.0
