@@ -147,7 +147,6 @@ class ScenarioSpec(_Strict):
     duration: float = Field(30.0, gt=0.0, description="Clip length [s]")
     seed: int = Field(0, ge=0, description="Default seed; evaluation seeds are < 10000")
 
-    @property
     @model_validator(mode="after")
     def _check_recycling(self) -> ScenarioSpec:
         if self.traffic.recycle and self.env_id != "highway-v0":

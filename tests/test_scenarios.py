@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+import yaml
 
 from flowdet_plugin.regimes import label_regimes
 from flowdet_plugin.types import Regime
@@ -46,14 +47,19 @@ def test_missing_yaml_file_is_named(tmp_path):
     ],
 )
 def test_bad_fields_are_named(patch, where):
-    import yaml
-
     data = load_scenario("cruise").model_dump(mode="json")
     for key, value in patch.items():
         data[key] = {**data.get(key, {}), **value} if isinstance(data.get(key), dict) else value
     with pytest.raises(ScenarioError) as err:
         parse_scenario(yaml.safe_dump(data), "my.yaml")
     assert "my.yaml" in str(err.value) and where in str(err.value)
+
+
+def test_recycling_off_highway_is_rejected():
+    data = load_scenario("roundabout").model_dump(mode="json")
+    data["traffic"]["recycle"] = True
+    with pytest.raises(ScenarioError, match="traffic.recycle is only supported on highway-v0"):
+        parse_scenario(yaml.safe_dump(data), "r.yaml")
 
 
 def test_stop_and_go_really_stops_and_moves():
