@@ -85,12 +85,3 @@ def depth_from_buffer(buffer: np.ndarray, near: float, far: float) -> np.ndarray
     depth[buffer >= 1.0 - 1e-7] = np.inf
     return depth.astype(np.float32)
 
-
-def world_to_pixels(camera: CameraModel, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Project Nx3 world points: returns (Nx2 pixels, N camera z-depths [m])."""
-    pts = np.asarray(points_world, dtype=float)
-    cam = (camera.world_to_camera[:3, :3] @ pts.T).T + camera.world_to_camera[:3, 3]
-    z = cam[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        uv = np.column_stack([camera.fx * cam[:, 0] / z + camera.cx, camera.fy * cam[:, 1] / z + camera.cy])
-    return uv, z

@@ -67,12 +67,10 @@ def _resample(points: np.ndarray, stations: np.ndarray) -> np.ndarray:
 
 
 def _line_pieces(line: LaneLine) -> list[np.ndarray]:
-    """Polyline pieces to paint: the whole line, or one piece per dash."""
-    seg = np.linalg.norm(np.diff(line.points, axis=0), axis=1)
-    total = float(seg.sum())
+    """Polyline pieces to paint: the whole line (already sampled at lane stations), or one piece per dash."""
     if not line.dashed:
-        stations = np.linspace(0.0, total, max(2, int(total / 2.0) + 1)) if total < 500 else np.concatenate([[0.0], np.cumsum(seg)])
-        return [_resample(line.points, stations)]
+        return [line.points]
+    total = float(np.linalg.norm(np.diff(line.points, axis=0), axis=1).sum())
     pieces = []
     for start in np.arange(0.0, total - DASH_ON, DASH_ON + DASH_OFF):
         pieces.append(_resample(line.points, np.linspace(start, start + DASH_ON, 3)))

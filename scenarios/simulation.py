@@ -234,7 +234,6 @@ class ScenarioSimulation:
             s = draw_station()
             lane = lanes[lane_id]
             candidate = ProfiledIDMVehicle(self.core.road, lane.position(s, 0.0), lane.heading_at(s), 0.0)
-            candidate.lane_index, candidate.lane = (*edge, lane_id), lane
             self._adopt(candidate)
             others = self._traffic_vehicles() + [self.ego]
             if not self._blocks_ego_lane(candidate) and all(self._longitudinal_gap_ok(candidate, o, gap) for o in others):
