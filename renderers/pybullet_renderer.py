@@ -19,9 +19,10 @@ import pybullet
 from flowdet_plugin.types import CameraModel, EgoState, RoadGeometry, SimSnapshot, VehicleState
 from renderers.camera import CameraRig, depth_from_buffer, gl_projection_matrix, gl_view_matrix
 from renderers.ground_plane import GroundAndSky
+from renderers.obj_files import write_obj
 from renderers.road_scene import marking_meshes, road_meshes
 from renderers.textures import scene_textures, sky_image, write_texture
-from renderers.vehicle_geometry import part_colour, vehicle_parts
+from renderers.vehicle_geometry import part_colour, role_meshes
 
 PARKED_Z = -1000.0  # [m] where unused pooled bodies wait
 MARKING_RGBA = (0.93, 0.93, 0.90, 1.0)
@@ -67,7 +68,7 @@ class PybulletRenderer:
         self.lighting = lighting
         self.backend = backend
         self._client = pybullet.connect(pybullet.DIRECT)
-        self._texture_dir = Path(tempfile.mkdtemp(prefix="flowdet-textures-"))
+        self._asset_dir = Path(tempfile.mkdtemp(prefix="flowdet-scene-"))
         try:
             self._renderer_flag = self._select_backend(backend)
             self._build_static_scene(road)
@@ -76,8 +77,9 @@ class PybulletRenderer:
             raise
         self._shape_cache: dict[tuple, int] = {}
         self._free: dict[tuple, list[int]] = {}
-        self._active: dict[int, tuple[int, tuple]] = {}  # track id -> (body, pool key)
-        self._body_colour: dict[int, tuple] = {}
+        self._active: dict[int, tuple[list[int], tuple]] = {}  # track id -> (bodies, pool key)
+        self._body_colour: dict[int, tuple] = {}  # paint colour last set on a body
+        self._body_role: dict[int, str] = {}
         self._body_to_track = np.full(1, -1, dtype=np.int32)
 
     # --- setup --------------------------------------------------------------------------
@@ -98,15 +100,9 @@ class PybulletRenderer:
 
     def _mesh_body(self, mesh, rgba, texture: int | None) -> int:
         vertices, indices, uvs = mesh
-        normals = np.tile([0.0, 0.0, 1.0], (len(vertices), 1))
+        path = write_obj(self._asset_dir / f"road{len(self._static_bodies):04d}.obj", vertices, indices, uvs)
         shape = pybullet.createVisualShape(
-            pybullet.GEOM_MESH,
-            vertices=vertices.tolist(),
-            indices=indices.tolist(),
-            uvs=uvs.tolist(),
-            normals=normals.tolist(),
-            rgbaColor=list(rgba),
-            physicsClientId=self._client,
+            pybullet.GEOM_MESH, fileName=str(path), rgbaColor=list(rgba), physicsClientId=self._client
         )
         body = pybullet.createMultiBody(baseVisualShapeIndex=shape, physicsClientId=self._client)
         if texture is not None:
@@ -115,7 +111,7 @@ class PybulletRenderer:
 
     def _build_static_scene(self, road: RoadGeometry) -> None:
         textures = scene_textures()
-        asphalt_path = write_texture(self._texture_dir, "asphalt", textures["asphalt"])
+        asphalt_path = write_texture(self._asset_dir, "asphalt", textures["asphalt"])
         asphalt = pybullet.loadTexture(str(asphalt_path), physicsClientId=self._client)
         camera = self.rig.camera_model(EgoState(0.0, 0.0, 0.0, 0.0))
         sky = sky_image(camera.width, camera.height, camera.fy, camera.cy, self.rig.pitch_deg)
@@ -133,57 +129,41 @@ class PybulletRenderer:
     def _pool_key(v: VehicleState) -> tuple:
         return (v.category, v.length, v.width, v.height)
 
-    def _visual_shape(self, key: tuple) -> int:
+    def _role_shapes(self, key: tuple) -> list[tuple[str, int]]:
+        """(colour role, visual shape) per body of a vehicle model: one OBJ mesh per role."""
         if key not in self._shape_cache:
-            parts = vehicle_parts(*key)
-            types, half_extents, radii, lengths, positions, orientations = [], [], [], [], [], []
-            wheel_q = pybullet.getQuaternionFromEuler([np.pi / 2, 0, 0])
-            for part in parts:
-                positions.append(list(part.center))
-                if part.kind == "box":
-                    types.append(pybullet.GEOM_BOX)
-                    half_extents.append(list(part.half))
-                    radii.append(0.0)
-                    lengths.append(0.0)
-                    orientations.append([0, 0, 0, 1])
-                else:
-                    types.append(pybullet.GEOM_CYLINDER)
-                    half_extents.append([0.0, 0.0, 0.0])
-                    radii.append(part.half[0])
-                    lengths.append(2 * part.half[1])
-                    orientations.append(list(wheel_q))
-            self._shape_cache[key] = pybullet.createVisualShapeArray(
-                shapeTypes=types,
-                halfExtents=half_extents,
-                radii=radii,
-                lengths=lengths,
-                visualFramePositions=positions,
-                visualFrameOrientations=orientations,
-                physicsClientId=self._client,
-            )
+            shapes = []
+            for role, (vertices, triangles) in role_meshes(*key).items():
+                path = write_obj(self._asset_dir / f"vehicle{len(self._shape_cache):02d}_{role}.obj", vertices, triangles)
+                shapes.append((role, pybullet.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), physicsClientId=self._client)))
+            self._shape_cache[key] = shapes
         return self._shape_cache[key]
 
-    def _acquire(self, vehicle: VehicleState) -> int:
+    def _acquire(self, vehicle: VehicleState) -> list[int]:
         key = self._pool_key(vehicle)
         free = self._free.setdefault(key, [])
         if free:
-            body = free.pop()
+            bodies = free.pop()
         else:
-            body = pybullet.createMultiBody(
-                baseVisualShapeIndex=self._visual_shape(key), basePosition=[0, 0, PARKED_Z], physicsClientId=self._client
-            )
-        if self._body_colour.get(body) != vehicle.colour:
-            for index, part in enumerate(vehicle_parts(*key)):
-                rgba = [*part_colour(part.role, vehicle.colour), 1.0]
-                pybullet.changeVisualShape(body, -1, shapeIndex=index, rgbaColor=rgba, physicsClientId=self._client)
-            self._body_colour[body] = vehicle.colour
-        self._active[vehicle.track_id] = (body, key)
-        return body
+            bodies = []
+            for role, shape in self._role_shapes(key):
+                body = pybullet.createMultiBody(baseVisualShapeIndex=shape, basePosition=[0, 0, PARKED_Z], physicsClientId=self._client)
+                rgba = [*part_colour(role, vehicle.colour), 1.0]
+                pybullet.changeVisualShape(body, -1, rgbaColor=rgba, physicsClientId=self._client)
+                self._body_role[body] = role
+                bodies.append(body)
+        for body in bodies:
+            if self._body_role[body] == "paint" and self._body_colour.get(body) != vehicle.colour:
+                pybullet.changeVisualShape(body, -1, rgbaColor=[*vehicle.colour, 1.0], physicsClientId=self._client)
+                self._body_colour[body] = vehicle.colour
+        self._active[vehicle.track_id] = (bodies, key)
+        return bodies
 
     def _release(self, track_id: int) -> None:
-        body, key = self._active.pop(track_id)
-        pybullet.resetBasePositionAndOrientation(body, [0, 0, PARKED_Z], [0, 0, 0, 1], physicsClientId=self._client)
-        self._free[key].append(body)
+        bodies, key = self._active.pop(track_id)
+        for body in bodies:
+            pybullet.resetBasePositionAndOrientation(body, [0, 0, PARKED_Z], [0, 0, 0, 1], physicsClientId=self._client)
+        self._free[key].append(bodies)
 
     def vehicles_in_range(self, camera: CameraModel, vehicles) -> tuple[VehicleState, ...]:
         """Vehicles near enough to the camera (within the far plane, not far behind) to draw."""
@@ -201,13 +181,14 @@ class PybulletRenderer:
         for track_id in [t for t in self._active if t not in present]:
             self._release(track_id)
         for v in vehicles:
-            body = self._active[v.track_id][0] if v.track_id in self._active else self._acquire(v)
+            bodies = self._active[v.track_id][0] if v.track_id in self._active else self._acquire(v)
             quat = pybullet.getQuaternionFromEuler([0.0, 0.0, v.yaw])
-            pybullet.resetBasePositionAndOrientation(body, [v.x, v.y, 0.0], quat, physicsClientId=self._client)
+            for body in bodies:
+                pybullet.resetBasePositionAndOrientation(body, [v.x, v.y, 0.0], quat, physicsClientId=self._client)
         lut_size = pybullet.getNumBodies(physicsClientId=self._client) + 1
         self._body_to_track = np.full(lut_size + 1, -1, dtype=np.int32)
-        for track_id, (body, _) in self._active.items():
-            self._body_to_track[body + 1] = track_id
+        for track_id, (bodies, _) in self._active.items():
+            self._body_to_track[np.asarray(bodies) + 1] = track_id
 
     # --- rendering ----------------------------------------------------------------------
     def render(self, snapshot: SimSnapshot) -> RenderOutput:
@@ -248,7 +229,7 @@ class PybulletRenderer:
         if self._client is not None and pybullet.isConnected(self._client):
             pybullet.disconnect(self._client)
         self._client = None
-        shutil.rmtree(self._texture_dir, ignore_errors=True)
+        shutil.rmtree(self._asset_dir, ignore_errors=True)
 
     def __enter__(self) -> PybulletRenderer:
         return self

@@ -43,6 +43,37 @@ class Part:
         return np.concatenate([ring + (cx, cy - half_width, cz), ring + (cx, cy + half_width, cz)])
 
 
+    def triangles(self) -> np.ndarray:
+        """Triangles (Mx3 vertex indices into ``vertices()``), wound counter-clockwise outwards."""
+        if self.kind == "box":
+            # corner index = 4 * ix + 2 * iy + iz; each face's corners in cyclic order
+            quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+        else:
+            n = WHEEL_SEGMENTS
+            quads = [(i, (i + 1) % n, n + (i + 1) % n, n + i) for i in range(n)]
+        tris = [(q[0], q[k], q[k + 1]) for q in quads for k in range(1, len(q) - 1)]
+        if self.kind == "wheel":
+            n = WHEEL_SEGMENTS
+            tris += [(0, k + 1, k) for k in range(1, n - 1)] + [(n, n + k, n + k + 1) for k in range(1, n - 1)]
+        tris = np.array(tris)
+        verts = self.vertices()
+        a, b, c = verts[tris[:, 0]], verts[tris[:, 1]], verts[tris[:, 2]]
+        inward = np.einsum("ij,ij->i", np.cross(b - a, c - a), (a + b + c) / 3 - np.array(self.center)) < 0
+        tris[inward] = tris[inward][:, ::-1]
+        return tris
+
+
+def role_meshes(category: str, length: float, width: float, height: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per colour role: (vertices Nx3, triangles Mx3) of all parts with that role, vehicle frame [m]."""
+    meshes: dict[str, tuple[list, list]] = {}
+    for part in vehicle_parts(category, length, width, height):
+        verts, tris = meshes.setdefault(part.role, ([], []))
+        offset = sum(len(v) for v in verts)
+        verts.append(part.vertices())
+        tris.append(part.triangles() + offset)
+    return {role: (np.concatenate(v), np.concatenate(t)) for role, (v, t) in meshes.items()}
+
+
 def _wheels(xs, width: float, radius: float) -> list[Part]:
     half_w = 0.13
     y = width / 2 - half_w - 0.02

@@ -62,3 +62,30 @@ def test_bodies_are_pooled_and_reused_as_vehicles_come_and_go(renderer):
         counts.append(renderer.body_count)
         assert set(np.unique(out.instance_ids)) - {-1} <= {first_id + k for k in range(5)}
     assert len(set(counts)) == 1
+
+
+def test_egl_backend_draws_the_same_geometry():
+    """The GPU path (here Mesa's software EGL when present) gives the same masks as TinyRenderer."""
+    import pytest
+
+    from conftest import straight_road
+    from renderers import RendererUnavailable, make_renderer
+
+    try:
+        egl = make_renderer("egl", straight_road(), RIG)
+    except RendererUnavailable as exc:
+        pytest.skip(str(exc))
+    tiny = make_renderer("tiny", straight_road(), RIG)
+    snap = snapshot([car(1, 20.0, 2.0, yaw=0.3), car(2, 35.0, -5.0, model=("truck", "box_truck", 8.5, 2.45, 3.3))])
+    try:
+        boxes = {}
+        for name, r in (("egl", egl), ("tiny", tiny)):
+            out = r.render(snap)
+            objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids)
+            boxes[name] = np.array([o.visible_box for o in sorted(objects, key=lambda o: o.track_id)])
+            r_mean, g_mean, _ = out.rgb[out.instance_ids == 1].mean(axis=0)
+            assert r_mean > 1.5 * g_mean  # the red paint is drawn red, not black
+        assert boxes["egl"].shape == (2, 4) and np.abs(boxes["egl"] - boxes["tiny"]).max() <= 2.0
+    finally:
+        egl.close()
+        tiny.close()
