@@ -54,10 +54,14 @@ def project_parts(camera: CameraModel, vehicle: VehicleState, world_to_camera: n
     to_cam = w2c @ vehicle.pose_matrix()
     verts, splits = _stacked_vertices(vehicle.category, vehicle.length, vehicle.width, vehicle.height)
     pts = verts @ to_cam[:3, :3].T + to_cam[:3, 3]
-    parts = np.split(pts, splits)
     if pts[:, 2].min() < camera.near:
-        parts = [p for p in (_clip_near(p, camera.near) for p in parts) if len(p)]
-    return [np.column_stack([camera.fx * p[:, 0] / p[:, 2] + camera.cx, camera.fy * p[:, 1] / p[:, 2] + camera.cy]) for p in parts]
+        parts = [p for p in (_clip_near(p, camera.near) for p in np.split(pts, splits)) if len(p)]
+        if not parts:
+            return []
+        splits = np.cumsum([len(p) for p in parts])[:-1]
+        pts = np.concatenate(parts)
+    uv = pts[:, :2] / pts[:, 2:3] * (camera.fx, camera.fy) + (camera.cx, camera.cy)
+    return np.split(uv, splits)
 
 
 def _silhouette_mask(polygons: list[np.ndarray], box: tuple[int, int, int, int]) -> np.ndarray:
@@ -65,11 +69,11 @@ def _silhouette_mask(polygons: list[np.ndarray], box: tuple[int, int, int, int])
     x0, y0, x1, y1 = box
     mask = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
     scale = 1 << SUBPIXEL_BITS
-    for uv in polygons:
-        # Pixel (i, j) has its centre at (i + 0.5, j + 0.5); OpenCV samples integer coordinates.
-        pts = np.round((uv - (x0 + 0.5, y0 + 0.5)) * scale).astype(np.int32)
-        pts = np.clip(pts, -(1 << 20), 1 << 20)
-        cv2.fillConvexPoly(mask, cv2.convexHull(pts), 1, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+    # Pixel (i, j) has its centre at (i + 0.5, j + 0.5); OpenCV samples integer coordinates.
+    pts = np.concatenate(polygons) - (x0 + 0.5, y0 + 0.5)
+    pts = np.clip(np.round(pts * scale), -(1 << 20), 1 << 20).astype(np.int32)
+    for part in np.split(pts, np.cumsum([len(p) for p in polygons])[:-1]):
+        cv2.fillConvexPoly(mask, cv2.convexHull(part), 1, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
     return mask.astype(bool)
 
 
@@ -114,9 +118,9 @@ def extract_ground_truth(
         unclipped_area = (ux1 - ux0) * (uy1 - uy0)
         truncation = 1.0 - (ax1 - ax0) * (ay1 - ay0) / max(unclipped_area, 1e-9)
         ibox = (int(np.floor(ax0)), int(np.floor(ay0)), int(np.ceil(ax1)), int(np.ceil(ay1)))
-        silhouette = _silhouette_mask(polygons, ibox)
         ids_in_box = instance_ids[ibox[1] : ibox[3], ibox[0] : ibox[2]]
-        occluded = int(np.count_nonzero(silhouette & (ids_in_box >= 0) & (ids_in_box != vehicle.track_id)))
+        others = (ids_in_box >= 0) & (ids_in_box != vehicle.track_id)
+        occluded = int(np.count_nonzero(_silhouette_mask(polygons, ibox) & others)) if others.any() else 0
         visible = int(counts[vehicle.track_id]) if vehicle.track_id < len(counts) else 0
         visible_box = None
         if visible:
