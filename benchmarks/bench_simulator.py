@@ -91,18 +91,19 @@ def _rss_mb() -> float:
 
 
 def bench_soak(frames: int) -> dict:
+    """RSS and pybullet body count along a long stop_and_go run (vehicles keep entering and leaving)."""
     spec = load_scenario("stop_and_go").with_overrides(camera={"width": 320, "height": 192}, duration=frames / 15.0 + 1)
     clip = SimulatedClip(spec, seed=11, frames=frames)
+    checkpoints = sorted({min(500, frames - 1), frames // 4, frames // 2, frames - 1})
     marks = {}
     t0 = time.perf_counter()
     for frame in clip:
-        if frame.index in (500, frames - 1):
-            marks[frame.index] = (_rss_mb(), clip.body_count)
+        if frame.index in checkpoints:
+            marks[frame.index] = {"rss_mb": round(_rss_mb(), 1), "bodies": clip.body_count}
     wall = time.perf_counter() - t0
-    (rss_a, bodies_a), (rss_b, bodies_b) = marks[500], marks[frames - 1]
-    return {"frames": frames, "resolution": "320x192", "rss_mb_at_500": round(rss_a, 1), "rss_mb_at_end": round(rss_b, 1),
-            "rss_growth_mb": round(rss_b - rss_a, 1), "bodies_at_500": bodies_a, "bodies_at_end": bodies_b,
-            "clip_ms_per_frame": round(1000 * wall / frames, 2)}
+    first, last = marks[checkpoints[0]], marks[checkpoints[-1]]
+    return {"frames": frames, "resolution": "320x192", "checkpoints": marks,
+            "rss_growth_mb": round(last["rss_mb"] - first["rss_mb"], 1), "clip_ms_per_frame": round(1000 * wall / frames, 2)}
 
 
 def main() -> None:
@@ -124,8 +125,10 @@ def main() -> None:
         lines.append(f"| {r['resolution']} | {r['vehicles_in_sim']} / {r['drawn']} | {r['render_ms']} | {r['ground_truth_ms']} | {r['render_plus_gt_ms']} | {r['gt_flow_ms']} |")
     s = results["soak"]
     lines += ["", f"highway-env step (ms, median): {results['highway_env_step_ms']}",
-              f"soak: {s['frames']} frames at {s['resolution']}: RSS {s['rss_mb_at_500']} -> {s['rss_mb_at_end']} MB "
-              f"(growth {s['rss_growth_mb']} MB), pybullet bodies {s['bodies_at_500']} -> {s['bodies_at_end']}, {s['clip_ms_per_frame']} ms/frame end to end"]
+              f"soak: {s['frames']} frames at {s['resolution']}, RSS growth from the first checkpoint to the end: {s['rss_growth_mb']} MB, "
+              f"{s['clip_ms_per_frame']} ms/frame end to end", "",
+              "| frame | RSS MB | pybullet bodies |", "|---|---|---|"]
+    lines += [f"| {i} | {m['rss_mb']} | {m['bodies']} |" for i, m in s["checkpoints"].items()]
     (out / "simulator.md").write_text("\n".join(lines) + "\n")
     print((out / "simulator.md").read_text())
 
