@@ -11,15 +11,16 @@ traffic:
 ego:
   lane_id: 0
   initial_speed: 22.0
+  max_deceleration: 5.0
   profile:
-    - {speed: 22.0, duration: 6.0}
-    - {speed: 0.0, duration: 10.0}
-    - {speed: 22.0, duration: 10.0}
-    - {speed: 0.0, duration: 9.0}
+    - {speed: 22.0, duration: 5.0}
+    - {speed: 0.0, duration: 12.0}
+    - {speed: 22.0, duration: 9.0}
+    - {speed: 0.0, duration: 12.0}
 camera: {fps: 15, width: 640, height: 384, hfov_deg: 70.0, mount: [1.0, 0.0, 1.4], pitch_deg: 2.0}
 sensor:
   noise_sigma: 2.0
   motion_blur_shutter: 0.3
   exposure: {base: 1.0, amplitude: 0.08, period: 12.0}
-duration: 35.0
+duration: 38.0
 seed: 1
