@@ -103,7 +103,7 @@ def test_jam_stops_traffic_and_ego_together():
     last = snaps[-1]
     assert last.ego.speed < 0.1
     near = [v.speed for v in last.vehicles if abs(v.x - last.ego.x) < 80]
-    assert near and max(near) < 0.5
+    assert near and 0.0 <= min(near) and max(near) < 0.05  # really stopped: no creeping, no reversing
 
 
 def test_same_seed_same_traffic_other_seed_differs():
