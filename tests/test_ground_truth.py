@@ -54,13 +54,18 @@ def test_distance_and_relative_motion(renderer):
 
 
 def test_bodies_are_pooled_and_reused_as_vehicles_come_and_go(renderer):
+    from dataclasses import replace
+
     counts = []
     for step in range(40):
         first_id = 5 * step  # every frame: five new vehicles (new ids), the old ones gone
-        snap = snapshot([car(first_id + k, 12.0 + 8 * k, 3.0 * (k % 2)) for k in range(5)], tick=step)
-        out = renderer.render(snap)
+        paint = (0.8, 0.1, 0.1) if step % 2 else (0.1, 0.25, 0.7)  # red and blue frames alternate
+        vehicles = [replace(car(first_id + k, 12.0 + 8 * k, 3.0 * (k % 2)), colour=paint) for k in range(5)]
+        out = renderer.render(snapshot(vehicles, tick=step))
         counts.append(renderer.body_count)
         assert set(np.unique(out.instance_ids)) - {-1} <= {first_id + k for k in range(5)}
+        r, _, b = out.rgb[out.instance_ids == first_id].mean(axis=0)
+        assert (r > b) == (step % 2 == 1)  # a reused body takes its new vehicle's colour
     assert len(set(counts)) == 1
 
 

@@ -113,3 +113,13 @@ def test_same_seed_same_traffic_other_seed_differs():
     c, _, _ = _drive(spec, seed=8, ticks=30)
     assert a == b
     assert a != c
+
+
+def test_regimes_mark_a_second_around_each_change_as_transition():
+    fps = 10.0
+    speeds = [0.0] * 30 + [10.0] * 30  # a step from stopped to moving at frame 30
+    labels = label_regimes(speeds, fps)
+    assert labels[:20] == [Regime.STOPPED] * 20
+    assert labels[20:41] == [Regime.TRANSITION] * 21  # within 1 s (10 frames) of the change
+    assert labels[41:] == [Regime.MOVING] * 19
+    assert label_regimes([1.0], fps) == [Regime.TRANSITION]  # between 0.5 and 2 m/s
