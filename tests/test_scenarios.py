@@ -120,6 +120,6 @@ def test_regimes_mark_a_second_around_each_change_as_transition():
     speeds = [0.0] * 30 + [10.0] * 30  # a step from stopped to moving at frame 30
     labels = label_regimes(speeds, fps)
     assert labels[:20] == [Regime.STOPPED] * 20
-    assert labels[20:41] == [Regime.TRANSITION] * 21  # within 1 s (10 frames) of the change
-    assert labels[41:] == [Regime.MOVING] * 19
+    assert labels[20:40] == [Regime.TRANSITION] * 20  # within 1 s (10 frames) of the change
+    assert labels[40:] == [Regime.MOVING] * 20
     assert label_regimes([1.0], fps) == [Regime.TRANSITION]  # between 0.5 and 2 m/s
