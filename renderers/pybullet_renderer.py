@@ -27,6 +27,7 @@ from renderers.vehicle_geometry import part_colour, role_meshes
 PARKED_Z = -1000.0  # [m] where unused pooled bodies wait
 MARKING_RGBA = (0.93, 0.93, 0.90, 1.0)
 BEHIND_MARGIN = 15.0  # [m] vehicles this far behind the camera plane still get a body
+MAX_IDLE_VEHICLES = 12  # parked vehicles kept for reuse; bodies = static + drawn + at most this
 
 
 class RendererUnavailable(RuntimeError):
@@ -69,6 +70,7 @@ class PybulletRenderer:
         self.backend = backend
         self._client = pybullet.connect(pybullet.DIRECT)
         self._asset_dir = Path(tempfile.mkdtemp(prefix="flowdet-scene-"))
+        self._max_body_id = -1  # highest pybullet body id in use (sizes the segmentation lookup)
         try:
             self._renderer_flag = self._select_backend(backend)
             self._build_static_scene(road)
@@ -80,6 +82,7 @@ class PybulletRenderer:
         self._active: dict[int, tuple[list[int], tuple]] = {}  # track id -> (bodies, pool key)
         self._body_colour: dict[int, tuple] = {}  # paint colour last set on a body
         self._body_role: dict[int, str] = {}
+        self._idle: list[list[int]] = []  # parked vehicles' body groups, oldest first
         self._body_to_track = np.full(1, -1, dtype=np.int32)
 
     # --- setup --------------------------------------------------------------------------
@@ -105,6 +108,7 @@ class PybulletRenderer:
             pybullet.GEOM_MESH, fileName=str(path), rgbaColor=list(rgba), physicsClientId=self._client
         )
         body = pybullet.createMultiBody(baseVisualShapeIndex=shape, physicsClientId=self._client)
+        self._max_body_id = max(self._max_body_id, body)
         if texture is not None:
             pybullet.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1], physicsClientId=self._client)
         return body
@@ -144,6 +148,7 @@ class PybulletRenderer:
         free = self._free.setdefault(key, [])
         if free:
             bodies = free.pop()
+            self._idle.remove(bodies)
         else:
             bodies = []
             for role, shape in self._role_shapes(key):
@@ -151,6 +156,7 @@ class PybulletRenderer:
                 rgba = [*part_colour(role, vehicle.colour), 1.0]
                 pybullet.changeVisualShape(body, -1, rgbaColor=rgba, physicsClientId=self._client)
                 self._body_role[body] = role
+                self._max_body_id = max(self._max_body_id, body)
                 bodies.append(body)
         for body in bodies:
             if self._body_role[body] == "paint" and self._body_colour.get(body) != vehicle.colour:
@@ -160,10 +166,21 @@ class PybulletRenderer:
         return bodies
 
     def _release(self, track_id: int) -> None:
+        """Park a vehicle's bodies for reuse; beyond MAX_IDLE_VEHICLES parked, remove the oldest."""
         bodies, key = self._active.pop(track_id)
         for body in bodies:
             pybullet.resetBasePositionAndOrientation(body, [0, 0, PARKED_Z], [0, 0, 0, 1], physicsClientId=self._client)
         self._free[key].append(bodies)
+        self._idle.append(bodies)
+        if len(self._idle) > MAX_IDLE_VEHICLES:
+            oldest = self._idle.pop(0)
+            for pool in self._free.values():
+                if oldest in pool:
+                    pool.remove(oldest)
+            for body in oldest:  # pybullet reuses the ids of removed bodies
+                pybullet.removeBody(body, physicsClientId=self._client)
+                self._body_role.pop(body, None)
+                self._body_colour.pop(body, None)
 
     def vehicles_in_range(self, camera: CameraModel, vehicles) -> tuple[VehicleState, ...]:
         """Vehicles near enough to the camera (within the far plane, not far behind) to draw."""
@@ -185,8 +202,7 @@ class PybulletRenderer:
             quat = pybullet.getQuaternionFromEuler([0.0, 0.0, v.yaw])
             for body in bodies:
                 pybullet.resetBasePositionAndOrientation(body, [v.x, v.y, 0.0], quat, physicsClientId=self._client)
-        lut_size = pybullet.getNumBodies(physicsClientId=self._client) + 1
-        self._body_to_track = np.full(lut_size + 1, -1, dtype=np.int32)
+        self._body_to_track = np.full(self._max_body_id + 2, -1, dtype=np.int32)
         for track_id, (bodies, _) in self._active.items():
             self._body_to_track[np.asarray(bodies) + 1] = track_id
 

@@ -94,3 +94,21 @@ def test_egl_backend_draws_the_same_geometry():
     finally:
         egl.close()
         tiny.close()
+
+
+def test_parked_bodies_are_capped_and_removed_ids_never_mislabel(renderer):
+    from renderers.pybullet_renderer import MAX_IDLE_VEHICLES
+
+    from scenarios.vehicle_models import VEHICLE_MODELS
+
+    models = [(m.category, m.name, m.length, m.width, m.height) for m in VEHICLE_MODELS]
+    static = renderer.body_count
+    counts = []
+    for step in range(4 * len(models)):  # five vehicles of one model per frame, the model changing every frame
+        ids = [5 * step + k for k in range(5)]
+        out = renderer.render(snapshot([car(i, 20.0 + 6 * k, 3.5 * (k - 2), model=models[step % len(models)]) for k, i in enumerate(ids)], tick=step))
+        assert set(np.unique(out.instance_ids)) - {-1} == set(ids)
+        counts.append(renderer.body_count - static)
+    # at most 4 bodies per vehicle (paint, glass, tyres, cargo): drawn + parked vehicles
+    assert max(counts) <= 4 * (5 + MAX_IDLE_VEHICLES)
+    assert counts[-1] == counts[-1 - len(models)]  # steady state: no growth once every model has been seen
