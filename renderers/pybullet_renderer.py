@@ -82,7 +82,7 @@ class PybulletRenderer:
         self._active: dict[int, tuple[list[int], tuple]] = {}  # track id -> (bodies, pool key)
         self._body_colour: dict[int, tuple] = {}  # paint colour last set on a body
         self._body_role: dict[int, str] = {}
-        self._idle: list[list[int]] = []  # parked vehicles' body groups, oldest first
+        self._idle: list[tuple[tuple, list[int]]] = []  # parked (pool key, bodies), oldest first
         self._body_to_track = np.full(1, -1, dtype=np.int32)
 
     # --- setup --------------------------------------------------------------------------
@@ -148,7 +148,7 @@ class PybulletRenderer:
         free = self._free.setdefault(key, [])
         if free:
             bodies = free.pop()
-            self._idle.remove(bodies)
+            self._idle.remove((key, bodies))
         else:
             bodies = []
             for role, shape in self._role_shapes(key):
@@ -171,12 +171,10 @@ class PybulletRenderer:
         for body in bodies:
             pybullet.resetBasePositionAndOrientation(body, [0, 0, PARKED_Z], [0, 0, 0, 1], physicsClientId=self._client)
         self._free[key].append(bodies)
-        self._idle.append(bodies)
+        self._idle.append((key, bodies))
         if len(self._idle) > MAX_IDLE_VEHICLES:
-            oldest = self._idle.pop(0)
-            for pool in self._free.values():
-                if oldest in pool:
-                    pool.remove(oldest)
+            oldest_key, oldest = self._idle.pop(0)
+            self._free[oldest_key].remove(oldest)
             for body in oldest:  # pybullet reuses the ids of removed bodies
                 pybullet.removeBody(body, physicsClientId=self._client)
                 self._body_role.pop(body, None)
