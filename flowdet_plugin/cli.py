@@ -1,4 +1,4 @@
-"""`flowdet` command line: list scenarios, render labelled clips, export training datasets."""
+"""`flowdet` command line: scenarios, labelled clips, datasets, and the detectors (train, evaluate, export)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from pydantic import ValidationError
 from tqdm import tqdm
 
 from flowdet_plugin.clip import SimulatedClip
@@ -90,6 +91,50 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_detector(args: argparse.Namespace) -> int:
+    from flowdet_plugin.detectors.train import TrainConfig, train_detector
+
+    fields = {"model": args.model, "seed": args.train_seed}
+    for name in ("epochs", "batch_size", "max_images", "clip_frames", "frame_step"):
+        if getattr(args, name) is not None:
+            fields[name] = getattr(args, name)
+    if args.seeds is not None:
+        fields["seeds"] = tuple(args.seeds)
+    if args.scenarios:
+        fields["scenarios"] = tuple(args.scenarios)
+    cfg = TrainConfig(**fields)
+    weights = train_detector(cfg, Path(args.out), Path(args.cache), command="flowdet " + " ".join(sys.argv[1:]), device=args.device, workers=args.workers)
+    print(f"wrote {weights} and {Path(args.out) / 'training.json'}")
+    return 0
+
+
+def _cmd_eval_detector(args: argparse.Namespace) -> int:
+    from flowdet_plugin.detectors.evaluate import metrics_table, run_detector, score, write_evaluation
+    from flowdet_plugin.detectors.registry import open_detector
+
+    detector = open_detector(args.model, args.device)
+    specs = [load_scenario(name) for name in args.scenario]
+    clips = [(spec, seed) for spec in specs for seed in (args.seed or [spec.seed])]
+    record = run_detector(detector, clips, args.frames)
+    metrics = score(record, args.c_th)
+    metrics["model"] = args.model
+    metrics["clips"] = [{"scenario": spec.name, "seed": seed} for spec, seed in clips]
+    out = Path(args.out)
+    write_evaluation(record, metrics, out)
+    print(metrics_table(metrics))
+    print(f"wrote {out}/metrics.json, detections.coco.json, annotations.coco.json")
+    return 0
+
+
+def _cmd_export_onnx(args: argparse.Namespace) -> int:
+    from flowdet_plugin.detectors.model import load_detector
+    from flowdet_plugin.detectors.onnx_adapter import declaration_path, export_onnx
+
+    path = export_onnx(load_detector(args.model, "cpu"), Path(args.out))
+    print(f"wrote {path} and {declaration_path(path)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flowdet", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -115,6 +160,37 @@ def build_parser() -> argparse.ArgumentParser:
     dataset.add_argument("--renderer", default="tiny", choices=sorted(RENDERERS))
     dataset.add_argument("--overwrite", action="store_true")
     dataset.set_defaults(func=_cmd_dataset)
+
+    train = sub.add_parser("train-detector", help="train a detector on simulator renders (seeds >= 10000)")
+    train.add_argument("--model", choices=["tiny", "complex"], required=True)
+    train.add_argument("--out", required=True, help="run directory (checkpoint.pt, <model>.safetensors, training.json); rerun to resume")
+    train.add_argument("--epochs", type=int)
+    train.add_argument("--batch-size", type=int)
+    train.add_argument("--seeds", type=_parse_seeds, help="training seeds, 'A:B' or 'A,B' (default 10000:10010)")
+    train.add_argument("--scenarios", nargs="*", help="catalogue names (default: the whole catalogue)")
+    train.add_argument("--clip-frames", type=int, help="simulation ticks per clip (default 240)")
+    train.add_argument("--frame-step", type=int, help="keep one rendered frame in this many (default 4)")
+    train.add_argument("--max-images", type=int, help="train on the first N images only (smoke runs)")
+    train.add_argument("--train-seed", type=int, default=0, help="seed of initialisation, order and augmentation")
+    train.add_argument("--cache", default="runs/cache/detector_data", help="rendered-data cache directory")
+    train.add_argument("--workers", type=int, default=0, help="render processes (default: one per core)")
+    train.add_argument("--device", help="cpu or cuda (default: cuda when present)")
+    train.set_defaults(func=_cmd_train_detector)
+
+    evaluate = sub.add_parser("eval-detector", help="score a detector on held-out seeds (< 10000)")
+    evaluate.add_argument("--model", default="tiny", help="tiny, complex, a .safetensors file or a .onnx model (with .layout.json)")
+    evaluate.add_argument("--scenario", nargs="+", default=["stop_and_go", "cruise"], help="scenario names or YAML paths")
+    evaluate.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: each scenario's own)")
+    evaluate.add_argument("--frames", type=int, help="frames per clip (default: the scenario's duration)")
+    evaluate.add_argument("--c-th", type=float, default=0.5, help="confidence threshold for precision / recall")
+    evaluate.add_argument("--device", help="cpu or cuda (default: cuda when present)")
+    evaluate.add_argument("--out", required=True)
+    evaluate.set_defaults(func=_cmd_eval_detector)
+
+    export = sub.add_parser("export-onnx", help="export a detector to ONNX with its layout declaration")
+    export.add_argument("--model", default="tiny", help="tiny, complex or a .safetensors file")
+    export.add_argument("--out", required=True, help="path of the .onnx file")
+    export.set_defaults(func=_cmd_export_onnx)
     return parser
 
 
@@ -125,6 +201,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.func(args)
+    except ValidationError as exc:
+        for err in exc.errors():
+            where = ".".join(str(p) for p in err["loc"])
+            print(f"flowdet: error: {where}: {err['msg'].removeprefix('Value error, ')}", file=sys.stderr)
+        return 2
     except (ScenarioError, OutputDirError, RendererUnavailable, ValueError) as exc:
         print(f"flowdet: error: {exc}", file=sys.stderr)
         return 2

@@ -42,12 +42,19 @@ class SimulatedClip:
     """Frames of ``spec`` run with ``seed``: ``frames`` of them (default: the scenario's duration).
 
     Frames come out in order, each with its regime label (which looks 1 s ahead) and, with
-    ``with_flow``, the ground-truth forward flow to the next frame.
+    ``with_flow``, the ground-truth forward flow to the next frame. ``frame_step`` > 1 renders only
+    every ``frame_step``-th simulation tick (training data: consecutive frames are near-duplicates);
+    the simulation still runs every tick, so frame indices and times stay those of the full clip.
     """
 
-    def __init__(self, spec: ScenarioSpec, seed: int | None = None, frames: int | None = None, renderer: str = "tiny", with_flow: bool = False) -> None:
+    def __init__(
+        self, spec: ScenarioSpec, seed: int | None = None, frames: int | None = None, renderer: str = "tiny", with_flow: bool = False, frame_step: int = 1
+    ) -> None:
         if frames is not None and frames <= 0:
             raise ValueError(f"frames must be positive, got {frames}")
+        if frame_step < 1:
+            raise ValueError(f"frame_step must be >= 1, got {frame_step}")
+        self.frame_step = int(frame_step)
         self.spec = spec
         self.seed = spec.seed if seed is None else int(seed)
         self.frames = spec.frame_count if frames is None else int(frames)
@@ -57,6 +64,11 @@ class SimulatedClip:
         self.effects = sensor_effects(spec)
         self.floors = IgnoreFloors(spec.ground_truth.min_box_height_px, spec.ground_truth.min_visible_fraction)
         self.body_count = 0  # pybullet bodies after the latest rendered frame
+
+    @property
+    def rendered_count(self) -> int:
+        """Frames this clip yields."""
+        return -(-self.frames // self.frame_step)
 
     def _flow_between(self, out, snap: SimSnapshot, other: SimSnapshot) -> np.ndarray:
         return rigid_flow(
@@ -81,7 +93,7 @@ class SimulatedClip:
         snap, previous = sim.snapshot(), None
         for index in range(self.frames + horizon):
             frame = None
-            if index < self.frames:
+            if index < self.frames and index % self.frame_step == 0:
                 out = renderer.render(snap)
                 self.body_count = renderer.body_count
                 objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, self.floors)

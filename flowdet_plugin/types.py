@@ -253,3 +253,62 @@ class SimSnapshot:
     t: float
     ego: EgoState
     vehicles: tuple[VehicleState, ...]
+
+
+# --- perception outputs ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Detections:
+    """Detector output for one image, after thresholding and NMS.
+
+    ``boxes`` Nx4 float32 ``[x0, y0, x1, y1]`` [px] in the image the detector was given;
+    ``scores`` N float32 confidences in [0, 1]; ``class_ids`` N int64 indices into ``class_names``;
+    ``grid`` N int64 index of the output grid each came from, ``cells`` Nx2 int64 its (row, col)
+    in that grid and ``anchors`` N int64 its anchor slot (0 for anchor-free layouts).
+    """
+
+    boxes: np.ndarray
+    scores: np.ndarray
+    class_ids: np.ndarray
+    grid: np.ndarray
+    cells: np.ndarray
+    anchors: np.ndarray
+    class_names: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        n = len(self.scores)
+        shapes = {"boxes": (n, 4), "scores": (n,), "class_ids": (n,), "grid": (n,), "cells": (n, 2), "anchors": (n,)}
+        for name, shape in shapes.items():
+            value = getattr(self, name)
+            if not isinstance(value, np.ndarray) or value.shape != shape:
+                got = getattr(value, "shape", type(value).__name__)
+                raise ValueError(f"Detections.{name}: expected an array of shape {shape}, got {got}")
+        if n and not np.isfinite(self.boxes).all():
+            raise ValueError("Detections.boxes: non-finite coordinates")
+        if n and ((self.scores < 0) | (self.scores > 1)).any():
+            raise ValueError("Detections.scores: confidences must lie in [0, 1]")
+        if n and ((self.class_ids < 0) | (self.class_ids >= len(self.class_names))).any():
+            raise ValueError(f"Detections.class_ids: must index class_names {self.class_names}")
+
+    @classmethod
+    def empty(cls, class_names: tuple[str, ...]) -> Detections:
+        z = np.zeros(0, np.int64)
+        return cls(np.zeros((0, 4), np.float32), np.zeros(0, np.float32), z, z.copy(), np.zeros((0, 2), np.int64), z.copy(), tuple(class_names))
+
+    def __len__(self) -> int:
+        return len(self.scores)
+
+    def to_records(self) -> list[dict]:
+        """JSON-ready list, one dict per detection."""
+        return [
+            {
+                "box": [round(float(v), 2) for v in box],
+                "score": round(float(score), 5),
+                "category": self.class_names[int(cid)],
+                "grid": int(g),
+                "cell": [int(c) for c in cell],
+                "anchor": int(a),
+            }
+            for box, score, cid, g, cell, a in zip(self.boxes, self.scores, self.class_ids, self.grid, self.cells, self.anchors)
+        ]

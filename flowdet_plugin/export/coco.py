@@ -16,11 +16,13 @@ class CocoBuilder:
         self.annotations: list[dict] = []
         self.description = description
 
-    def add(self, frame: Frame, file_name: str) -> None:
-        image_id = frame.index + 1
+    def add(self, frame: Frame, file_name: str, image_id: int | None = None) -> int:
+        """Add a frame's image and visible boxes; ``image_id`` defaults to frame index + 1. Returns the id."""
+        image_id = frame.index + 1 if image_id is None else int(image_id)
         self.images.append(
             {"id": image_id, "file_name": file_name, "width": frame.camera.width, "height": frame.camera.height,
-             "t": round(frame.t, 6), "regime": frame.regime.value, "ego_speed": round(frame.ego.speed, 4)}
+             "t": round(frame.t, 6), "regime": frame.regime.value, "ego_speed": round(frame.ego.speed, 4),
+             "scenario": frame.scenario, "seed": frame.seed, "frame": frame.index}
         )
         for obj in frame.objects:
             if obj.visible_box is None:
@@ -44,6 +46,7 @@ class CocoBuilder:
                     "box3d": obj.box3d.to_record(),
                 }
             )
+        return image_id
 
     def to_dict(self) -> dict:
         return {

@@ -1,0 +1,124 @@
+"""Detector benchmark: per-frame latency of the shipped detectors at 2 threads, stage by stage.
+
+Stages (medians over real held-out frames, stop_and_go seed 5): resize to the network input,
+network forward (torch, and onnxruntime for the exported ``tiny``), dense decoding, threshold + NMS
+at c_th = 0.5 and at c_th/(1+e^2) (the lowest threshold Hybrid's ``paper`` variant can set).
+Also the CPU time stolen by the hypervisor during the run, since it inflates every figure.
+    python benchmarks/bench_detectors.py --out benchmarks/results
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.detectors.dense import decode, decode_raw
+from flowdet_plugin.detectors.model import load_detector
+from flowdet_plugin.detectors.network import count_macs
+from flowdet_plugin.detectors.onnx_adapter import OnnxDetector, export_onnx
+from scenarios.catalogue import load_scenario
+
+THREADS = 2
+LOW_THRESHOLD = 0.5 / (1 + math.e**2)
+
+
+def _median_ms(fn, inputs, repeats: int) -> float:
+    times = []
+    for r in range(repeats):
+        x = inputs[r % len(inputs)]
+        t0 = time.perf_counter()
+        fn(x)
+        times.append(time.perf_counter() - t0)
+    return round(1000.0 * float(np.median(times)), 3)
+
+
+def _cpu_ticks() -> tuple[int, int]:
+    """(steal, total) jiffies from /proc/stat."""
+    with open("/proc/stat") as fh:
+        values = [int(v) for v in fh.readline().split()[1:]]
+    return values[7], sum(values)
+
+
+def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
+    det = load_detector(name, "cpu")
+    batches = [det.prepare(f)[None] for f in frames]
+    raws = [det.raw_outputs(b) for b in batches]
+    size = (frames[0].shape[1], frames[0].shape[0])
+    grids = [decode_raw([r[0] for r in raw], det.layout, size) for raw in raws]
+    for b in batches[:5]:
+        det.raw_outputs(b)  # warm-up
+    row = {
+        "model": name,
+        "input": f"{det.layout.input_width}x{det.layout.input_height}",
+        "parameters": int(sum(p.numel() for p in det.net.parameters())),
+        "gmacs": round(count_macs(load_detector(name, "cpu").net) / 1e9, 3),
+        "resize_ms": _median_ms(det.prepare, frames, repeats),
+        "forward_ms": _median_ms(det.raw_outputs, batches, repeats),
+        "dense_decode_ms": _median_ms(lambda raw: decode_raw([r[0] for r in raw], det.layout, size), raws, repeats),
+        "nms_ms_at_0.5": _median_ms(lambda g: decode(g, 0.5, det.layout.class_names), grids, repeats),
+        f"nms_ms_at_{LOW_THRESHOLD:.3f}": _median_ms(lambda g: decode(g, LOW_THRESHOLD, det.layout.class_names), grids, repeats),
+        "detect_end_to_end_ms": _median_ms(det.detect, frames, repeats),
+    }
+    row["decode_plus_nms_ms"] = round(row["dense_decode_ms"] + row["nms_ms_at_0.5"], 3)
+    if name == "tiny":
+        with tempfile.TemporaryDirectory() as tmp:
+            onnx = OnnxDetector(export_onnx(det, Path(tmp) / "tiny.onnx"), threads=THREADS)
+            onnx_batches = [onnx.prepare(f)[None] for f in frames]
+            for b in onnx_batches[:5]:
+                onnx.raw_outputs(b)
+            row["onnxruntime_forward_ms"] = _median_ms(onnx.raw_outputs, onnx_batches, repeats)
+    print(row, flush=True)
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--out", default="benchmarks/results")
+    parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--frames", type=int, default=40)
+    args = parser.parse_args()
+    torch.set_num_threads(THREADS)
+    frames = [f.rgb for f in SimulatedClip(load_scenario("stop_and_go"), seed=5, frames=args.frames * 3, frame_step=3)]
+    steal0, total0 = _cpu_ticks()
+    rows = [bench_model(name, frames, args.repeats) for name in ("tiny", "complex")]
+    steal1, total1 = _cpu_ticks()
+    results = {
+        "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__, "threads": THREADS,
+                    "cpu_stolen_fraction": round((steal1 - steal0) / max(1, total1 - total0), 3)},
+        "frames": f"stop_and_go seed 5, {len(frames)} frames at 640x384",
+        "detectors": rows,
+        "complex_over_tiny_forward": round(rows[1]["forward_ms"] / rows[0]["forward_ms"], 2),
+    }
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "detectors.json").write_text(json.dumps(results, indent=2))
+    low = f"nms_ms_at_{LOW_THRESHOLD:.3f}"
+    lines = [
+        f"Detector latency, medians over {args.repeats} calls, {THREADS} torch threads, {results['frames']}; "
+        f"CPU stolen by the hypervisor during the run: {100 * results['machine']['cpu_stolen_fraction']:.0f}%.",
+        "",
+        f"| model | input | params | GMACs | resize ms | forward ms (torch) | forward ms (onnxruntime) | dense decode ms | NMS ms @0.5 | NMS ms @{LOW_THRESHOLD:.3f} | detect() ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['model']} | {r['input']} | {r['parameters'] / 1e6:.2f} M | {r['gmacs']} | {r['resize_ms']} | {r['forward_ms']} | {r.get('onnxruntime_forward_ms', '–')} | "
+            f"{r['dense_decode_ms']} | {r['nms_ms_at_0.5']} | {r[low]} | {r['detect_end_to_end_ms']} |"
+        )
+    lines += ["", f"complex / tiny forward time: {results['complex_over_tiny_forward']}x"]
+    (out / "detectors.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

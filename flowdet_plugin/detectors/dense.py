@@ -1,0 +1,158 @@
+"""Dense per-cell outputs and their decoding: threshold (scalar or per-cell map), then class-aware NMS.
+
+``DenseGrid`` holds, for one image and one output grid, every cell's every anchor candidate
+(confidence, class, box in image pixels) before any threshold. ``decode`` keeps the candidates
+whose confidence reaches the threshold of their cell and runs NMS. A per-cell threshold map
+(one ``rows x cols`` array per grid, as Hybrid passes in) applies to all anchors of its cell.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from flowdet_plugin.detectors.layout import BOX_FIELDS, DenseLayout
+from flowdet_plugin.types import Detections
+
+NMS_IOU = 0.2  # paper default
+MAX_CANDIDATES = 2000  # highest-confidence candidates that enter NMS
+MAX_DETECTIONS = 300
+
+Thresholds = float | Sequence[np.ndarray]
+
+
+@dataclass(frozen=True)
+class DenseGrid:
+    """All candidates of one output grid for one image.
+
+    ``confidence`` (rows, cols, K) in [0, 1]; ``class_ids`` (rows, cols, K) best class;
+    ``boxes`` (rows, cols, K, 4) xyxy [px] in the *image* (not network-input) frame.
+    """
+
+    confidence: np.ndarray
+    class_ids: np.ndarray
+    boxes: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.confidence.shape[:2]
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * x))  # overflow-free logistic
+
+
+def decode_raw(raw: Sequence[np.ndarray], layout: DenseLayout, image_size: tuple[int, int]) -> list[DenseGrid]:
+    """Raw network grids of one image -> DenseGrids with boxes in an image of ``image_size`` (w, h) [px].
+
+    ``raw[g]`` is ``(K * (5 + C), rows, cols)`` (one batch element), in the channel order of
+    ``layout`` (see ``flowdet_plugin.detectors.layout``).
+    """
+    if len(raw) != len(layout.grids):
+        raise ValueError(f"expected {len(layout.grids)} output grids, got {len(raw)}")
+    sx, sy = image_size[0] / layout.input_width, image_size[1] / layout.input_height
+    grids = []
+    for g, (values, spec) in enumerate(zip(raw, layout.grids)):
+        rows, cols = layout.grid_shape(g)
+        expected = (layout.channels(g), rows, cols)
+        if values.shape != expected:
+            raise ValueError(f"output grid {g}: expected shape {expected}, got {tuple(values.shape)}")
+        k = spec.num_anchors
+        v = _sigmoid(np.asarray(values, np.float32).reshape(k, BOX_FIELDS + layout.num_classes, rows, cols))
+        anchors = np.asarray(spec.anchors, np.float32)[:, :, None, None]  # (K, 2, 1, 1)
+        col, row = np.meshgrid(np.arange(cols, dtype=np.float32), np.arange(rows, dtype=np.float32))
+        cx = (2.0 * v[:, 0] - 0.5 + col) * spec.stride
+        cy = (2.0 * v[:, 1] - 0.5 + row) * spec.stride
+        w = (2.0 * v[:, 2]) ** 2 * anchors[:, 0]
+        h = (2.0 * v[:, 3]) ** 2 * anchors[:, 1]
+        boxes = np.stack([(cx - w / 2) * sx, (cy - h / 2) * sy, (cx + w / 2) * sx, (cy + h / 2) * sy], axis=-1)
+        cls = v[:, BOX_FIELDS:]
+        grids.append(
+            DenseGrid(
+                confidence=(v[:, 4] * cls.max(axis=1)).transpose(1, 2, 0),
+                class_ids=cls.argmax(axis=1).transpose(1, 2, 0),
+                boxes=boxes.transpose(1, 2, 0, 3),
+            )
+        )
+    return grids
+
+
+def _threshold_maps(grids: Sequence[DenseGrid], thresholds: Thresholds) -> list[np.ndarray]:
+    if np.isscalar(thresholds):
+        return [np.full(g.shape, float(thresholds), np.float32) for g in grids]
+    maps = list(thresholds)
+    if len(maps) != len(grids):
+        raise ValueError(f"thresholds: expected one map per output grid ({len(grids)}), got {len(maps)}")
+    for i, (m, g) in enumerate(zip(maps, grids)):
+        if np.shape(m) != g.shape:
+            raise ValueError(f"thresholds[{i}]: expected shape {g.shape} (rows, cols), got {np.shape(m)}")
+    return [np.asarray(m, np.float32) for m in maps]
+
+
+def box_iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """IoU of one xyxy box with each row of ``boxes`` (N x 4)."""
+    ix = np.clip(np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0]), 0, None)
+    iy = np.clip(np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1]), 0, None)
+    inter = ix * iy
+    area = (box[2] - box[0]) * (box[3] - box[1])
+    areas = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    return inter / np.maximum(area + areas - inter, 1e-9)
+
+
+def nms(boxes: np.ndarray, scores: np.ndarray, class_ids: np.ndarray, iou_threshold: float = NMS_IOU) -> np.ndarray:
+    """Greedy class-aware NMS: indices kept, highest score first.
+
+    A box is suppressed by a higher-scoring box *of the same class* with IoU > ``iou_threshold``.
+    Classes are separated by shifting each class's boxes to its own region of the plane, so one
+    pass handles all classes; each kept box costs one vectorised IoU row.
+    """
+    if len(scores) == 0:
+        return np.zeros(0, np.int64)
+    span = float(np.abs(boxes).max()) + 1.0
+    shifted = boxes + (class_ids.astype(np.float64) * 2.0 * span)[:, None]
+    order = np.argsort(-scores, kind="stable")
+    keep = []
+    while order.size:
+        best = order[0]
+        keep.append(best)
+        rest = order[1:]
+        order = rest[box_iou(shifted[best], shifted[rest]) <= iou_threshold]
+    return np.asarray(keep, np.int64)
+
+
+def decode(
+    grids: Sequence[DenseGrid],
+    thresholds: Thresholds,
+    class_names: Sequence[str],
+    nms_iou: float = NMS_IOU,
+    max_detections: int = MAX_DETECTIONS,
+) -> Detections:
+    """Keep candidates with ``confidence >= threshold`` of their cell, then class-aware NMS.
+
+    ``thresholds`` is a scalar c_th or one (rows, cols) map per grid, replicated over the
+    cell's anchors.
+    """
+    maps = _threshold_maps(grids, thresholds)
+    parts = []
+    for g, (grid, thr) in enumerate(zip(grids, maps)):
+        rows, cols, anchors = np.nonzero(grid.confidence >= thr[:, :, None])
+        if rows.size:
+            parts.append((np.full(rows.size, g), rows, cols, anchors, grid.confidence[rows, cols, anchors], grid.class_ids[rows, cols, anchors], grid.boxes[rows, cols, anchors]))
+    if not parts:
+        return Detections.empty(tuple(class_names))
+    gi, ri, ci, ai, scores, cls, boxes = (np.concatenate(p) for p in zip(*parts))
+    if scores.size > MAX_CANDIDATES:
+        top = np.argpartition(-scores, MAX_CANDIDATES)[:MAX_CANDIDATES]
+        gi, ri, ci, ai, scores, cls, boxes = (x[top] for x in (gi, ri, ci, ai, scores, cls, boxes))
+    keep = nms(boxes, scores, cls, nms_iou)[:max_detections]
+    return Detections(
+        boxes=boxes[keep].astype(np.float32),
+        scores=scores[keep].astype(np.float32),
+        class_ids=cls[keep].astype(np.int64),
+        grid=gi[keep].astype(np.int64),
+        cells=np.stack([ri[keep], ci[keep]], axis=1).astype(np.int64),
+        anchors=ai[keep].astype(np.int64),
+        class_names=tuple(class_names),
+    )

@@ -1,0 +1,132 @@
+"""Held-out evaluation of a detector against simulator ground truth (seeds < 10000).
+
+Runs the detector on every frame of the requested clips (model time measured apart from
+evaluation), writes COCO ground truth and results, and scores: mAP50 and mAP50:95 (faster-coco-eval)
+plus precision / recall at c_th, each overall, per ego regime, per distance band and per
+visibility band. Detections are decoded once at ``MAP_THRESHOLD`` (COCO wants the low-confidence
+tail); precision / recall keep those >= c_th, which NMS makes identical to decoding at c_th.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.detectors.model import GridModel
+from flowdet_plugin.export.coco import CATEGORY_IDS, CocoBuilder
+from flowdet_plugin.scoring.coco_map import coco_map
+from flowdet_plugin.scoring.matching import match_frame, precision_recall
+from flowdet_plugin.types import Detections, Frame, Regime
+from scenarios.spec import ScenarioSpec
+
+EVAL_SEED_MAX = 9999  # DESIGN §3: evaluation seeds are < 10000
+MAP_THRESHOLD = 0.01
+DISTANCE_BANDS = {"near <25 m": (0.0, 25.0), "mid 25-50 m": (25.0, 50.0), "far >=50 m": (50.0, float("inf"))}
+VISIBILITY_BANDS = {"occluded <0.5": (0.0, 0.5), "partial 0.5-0.9": (0.5, 0.9), "clear >=0.9": (0.9, 1.01)}
+
+
+@dataclass
+class EvalRecord:
+    """Everything needed to score: COCO ground truth, results, and per-frame boxes for matching."""
+
+    coco: CocoBuilder = field(default_factory=lambda: CocoBuilder("flowdet detector evaluation"))
+    results: list[dict] = field(default_factory=list)
+    frames: list[dict] = field(default_factory=list)
+    latency_ms: list[float] = field(default_factory=list)
+
+    def add(self, frame: Frame, dets: Detections, latency_ms: float) -> None:
+        image_id = self.coco.add(frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(self.coco.images) + 1)
+        for box, score, cid in zip(dets.boxes, dets.scores, dets.class_ids):
+            x0, y0, x1, y1 = (float(v) for v in box)
+            self.results.append({"image_id": image_id, "category_id": CATEGORY_IDS[dets.class_names[int(cid)]], "bbox": [round(x0, 2), round(y0, 2), round(x1 - x0, 2), round(y1 - y0, 2)], "score": round(float(score), 5)})
+        self.frames.append({"image_id": image_id, "regime": frame.regime.value, "boxes": dets.boxes.copy(), "scores": dets.scores.copy()})
+        self.latency_ms.append(latency_ms)
+
+
+def _band(key: str, lo: float, hi: float) -> Callable[[dict], bool]:
+    return lambda ann: lo <= ann[key] < hi
+
+
+def _pr_at(record: EvalRecord, c_th: float, image_ids: set[int], keep: Callable[[dict], bool] | None) -> dict:
+    by_image: dict[int, list[dict]] = {}
+    for ann in record.coco.annotations:
+        by_image.setdefault(ann["image_id"], []).append(ann)
+    totals = {"detections": 0, "correct": 0, "overlapped": 0, "false": 0, "ignored": 0, "objects": 0, "found": 0}
+    for fr in record.frames:
+        if fr["image_id"] not in image_ids:
+            continue
+        anns = by_image.get(fr["image_id"], [])
+        xyxy = lambda a: [a["bbox"][0], a["bbox"][1], a["bbox"][0] + a["bbox"][2], a["bbox"][1] + a["bbox"][3]]  # noqa: E731
+        required = [xyxy(a) for a in anns if not a["iscrowd"] and (keep is None or keep(a))]
+        ignore = [xyxy(a) for a in anns if a["iscrowd"] or (keep is not None and not keep(a))]
+        sel = fr["scores"] >= c_th
+        counts = match_frame(fr["boxes"][sel], fr["scores"][sel], np.array(required).reshape(-1, 4), np.array(ignore).reshape(-1, 4)).counts()
+        for k in totals:
+            totals[k] += counts[k]
+    return {**precision_recall(totals), "counts": totals}
+
+
+def score(record: EvalRecord, c_th: float = 0.5) -> dict:
+    """Metrics overall, per regime, per distance band and per visibility band."""
+    gt = record.coco.to_dict()
+    all_ids = {im["id"] for im in gt["images"]}
+
+    def entry(image_ids: set[int], keep=None) -> dict:
+        m = coco_map(gt, record.results, image_ids, keep)
+        m["mAP50_class_agnostic"] = coco_map(gt, record.results, image_ids, keep, class_agnostic=True)["mAP50"]
+        return {**m, **{f"{k}@{c_th}": v for k, v in _pr_at(record, c_th, image_ids, keep).items()}}
+
+    regimes = {r.value: {im["id"] for im in gt["images"] if im["regime"] == r.value} for r in Regime}
+    lat = np.array(record.latency_ms)
+    return {
+        "c_th": c_th,
+        "overall": entry(all_ids),
+        "per_regime": {name: entry(ids) for name, ids in regimes.items() if ids},
+        "per_distance": {name: entry(all_ids, _band("distance", lo, hi)) for name, (lo, hi) in DISTANCE_BANDS.items()},
+        "per_visibility": {name: entry(all_ids, _band("visible_fraction", lo, hi)) for name, (lo, hi) in VISIBILITY_BANDS.items()},
+        "latency_ms": {"median": round(float(np.median(lat)), 2), "p95": round(float(np.percentile(lat, 95)), 2), "frames": int(lat.size)} if lat.size else None,
+    }
+
+
+def run_detector(detector: GridModel, clips: list[tuple[ScenarioSpec, int]], frames: int | None) -> EvalRecord:
+    """Detections of ``detector`` on every frame of each (spec, seed) clip (held-out seeds only)."""
+    record = EvalRecord()
+    for spec, seed in clips:
+        if seed > EVAL_SEED_MAX:
+            raise ValueError(f"--seed: evaluation uses held-out seeds < {EVAL_SEED_MAX + 1} (DESIGN §3), got {seed}")
+        clip = SimulatedClip(spec, seed=seed, frames=frames)
+        for frame in tqdm(clip, total=clip.frames, desc=f"eval {detector.name} on {spec.name} s{seed}", unit="frame", file=sys.stderr):
+            t0 = time.perf_counter()
+            grids = detector.dense(frame.rgb)
+            dets = detector.decode(grids, MAP_THRESHOLD)
+            record.add(frame, dets, (time.perf_counter() - t0) * 1e3)
+    return record
+
+
+def write_evaluation(record: EvalRecord, metrics: dict, out: Path) -> None:
+    """DIR/annotations.coco.json, DIR/detections.coco.json, DIR/metrics.json."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "annotations.coco.json").write_text(json.dumps(record.coco.to_dict()))
+    (out / "detections.coco.json").write_text(json.dumps(record.results))
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+
+
+def metrics_table(metrics: dict) -> str:
+    """Markdown table of a metrics.json (rows: overall, regimes, bands)."""
+    c = metrics["c_th"]
+    lines = [f"| subset | images | objects | mAP50 | mAP50:95 | precision@{c} | recall@{c} |", "|---|---|---|---|---|---|---|"]
+    rows = [("overall", metrics["overall"])]
+    for group in ("per_regime", "per_distance", "per_visibility"):
+        rows += list(metrics[group].items())
+    fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+    for name, m in rows:
+        lines.append(f"| {name} | {m['images']} | {m['objects']} | {fmt(m['mAP50'])} | {fmt(m['mAP50_95'])} | {fmt(m[f'precision@{c}'])} | {fmt(m[f'recall@{c}'])} |")
+    return "\n".join(lines)

@@ -1,0 +1,100 @@
+"""Bring your own detector: any ONNX model with a dense-grid output of a declared layout.
+
+The model takes ``(B, 3, h, w)`` float32 RGB scaled by ``pixel_scale`` and returns one output per
+grid, ``(B, K * (5 + C), rows, cols)``, in the channel order of ``layout.py``. The declaration is a
+JSON file beside the model (``model.onnx`` -> ``model.layout.json``) holding the ``DenseLayout``
+fields plus ``pixel_scale`` and, optionally, ``output_names`` (grid order; default: model order).
+Our own networks export to exactly this with ``export_onnx``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from flowdet_plugin.detectors.layout import DenseLayout
+from flowdet_plugin.detectors.model import GridModel, TorchDetector
+
+
+class OnnxDeclaration(BaseModel):
+    """What an ONNX detector must declare beside its graph."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    layout: DenseLayout
+    pixel_scale: float = Field(1.0 / 255.0, gt=0)
+    output_names: tuple[str, ...] | None = None
+
+
+def declaration_path(model_path: Path) -> Path:
+    return Path(model_path).with_suffix(".layout.json")
+
+
+def read_declaration(path: Path) -> OnnxDeclaration:
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: layout declaration not found (expected beside the .onnx model)")
+    try:
+        return OnnxDeclaration.model_validate(json.loads(path.read_text()))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise ValueError(f"{path}: {'.'.join(str(p) for p in err['loc'])}: {err['msg']}") from None
+
+
+class OnnxDetector(GridModel):
+    """An ONNX dense-grid detector run by onnxruntime, decoded exactly like our own."""
+
+    def __init__(self, model_path: Path, declaration: OnnxDeclaration | None = None, providers: list[str] | None = None, threads: int | None = None) -> None:
+        import onnxruntime as ort
+
+        model_path = Path(model_path)
+        if not model_path.is_file():
+            raise ValueError(f"{model_path}: ONNX model not found")
+        self.declaration = declaration or read_declaration(declaration_path(model_path))
+        self.layout = self.declaration.layout
+        self.name = model_path.stem
+        options = ort.SessionOptions()
+        if threads:
+            options.intra_op_num_threads = threads
+        try:
+            self.session = ort.InferenceSession(str(model_path), options, providers=providers or ort.get_available_providers())
+        except Exception as exc:  # onnxruntime raises its own exception types for unreadable graphs
+            raise ValueError(f"{model_path}: onnxruntime cannot load it ({exc})") from None
+        self.input_name = self.session.get_inputs()[0].name
+        names = [o.name for o in self.session.get_outputs()]
+        self.output_names = list(self.declaration.output_names or names)
+        if len(self.output_names) != len(self.layout.grids) or not set(self.output_names) <= set(names):
+            raise ValueError(f"{model_path}: outputs {names} do not match the {len(self.layout.grids)} declared grids {self.output_names}")
+
+    def raw_outputs(self, batch: np.ndarray) -> list[np.ndarray]:
+        x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32) * np.float32(self.declaration.pixel_scale)
+        outputs = self.session.run(self.output_names, {self.input_name: x})
+        for g, out in enumerate(outputs):
+            expected = (len(batch), self.layout.channels(g), *self.layout.grid_shape(g))
+            if out.shape != expected:
+                raise ValueError(f"{self.name}: output {self.output_names[g]} has shape {out.shape}, the declared layout needs {expected}")
+        return outputs
+
+
+def export_onnx(detector: TorchDetector, path: Path, opset: int = 18) -> Path:
+    """Export one of our detectors to ``path`` (+ its ``.layout.json``); returns the model path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    layout = detector.layout
+    net = detector.net.cpu().eval()
+    dummy = torch.zeros(1, 3, layout.input_height, layout.input_width)
+    names = [f"grid_s{g.stride}" for g in layout.grids]
+    torch.onnx.export(
+        net, (dummy,), str(path), input_names=["images"], output_names=names, opset_version=opset,
+        dynamic_shapes={"x": {0: torch.export.Dim("batch", min=1, max=64)}}, dynamo=True, external_data=False,
+    )
+    net.to(detector.device)
+    declaration = OnnxDeclaration(layout=layout, pixel_scale=1.0 / 255.0, output_names=tuple(names))
+    declaration_path(path).write_text(declaration.model_dump_json(indent=2))
+    return path

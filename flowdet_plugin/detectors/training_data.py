@@ -1,0 +1,123 @@
+"""Detector training data rendered from the scenario catalogue on training seeds (>= 10000).
+
+Each (scenario, seed) clip gets its own seeded lighting, exposure and sensor-noise variation, is
+rendered with every ``frame_step``-th frame kept, and is resized to the network input. Clips are
+rendered in parallel worker processes and cached in ``DIR/data/`` (images as one ``.npy``, labels
+as JSON) keyed by the build parameters, so a resumed training run does not render again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.export.coco import CATEGORIES
+from flowdet_plugin.types import Frame
+from scenarios.catalogue import load_scenario
+
+TRAIN_SEED_MIN = 10000  # DESIGN §3
+
+
+@dataclass(frozen=True)
+class DataPlan:
+    """Which clips to render: scenarios x seeds, ``frames`` ticks each, one kept per ``frame_step``."""
+
+    scenarios: tuple[str, ...]
+    seeds: tuple[int, ...]
+    frames: int
+    frame_step: int
+    input_size: tuple[int, int]  # (w, h) [px]
+
+    def __post_init__(self) -> None:
+        if not self.seeds or min(self.seeds) < TRAIN_SEED_MIN:
+            raise ValueError(f"seeds: detector training uses seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {sorted(self.seeds)[:3]}")
+
+    @property
+    def key(self) -> str:
+        return hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:12]
+
+    def clips(self) -> list[tuple[str, int]]:
+        return [(name, seed) for name in self.scenarios for seed in self.seeds]
+
+
+def varied_spec(name: str, seed: int):
+    """The scenario with seeded lighting / exposure / noise variation (the appearance domain to cover)."""
+    spec = load_scenario(name)
+    rng = np.random.default_rng([seed, 77])
+    return spec.with_overrides(
+        sensor={
+            "noise_sigma": float(rng.uniform(0.0, 4.0)),
+            "motion_blur_shutter": float(rng.uniform(0.0, 0.5)),
+            "exposure": {"base": float(rng.uniform(0.75, 1.25)), "amplitude": float(rng.uniform(0.0, 0.12)), "period": float(rng.uniform(6.0, 20.0))},
+            "lighting": {
+                "sun_azimuth_deg": float(rng.uniform(0.0, 360.0)),
+                "sun_elevation_deg": float(rng.uniform(15.0, 80.0)),
+                "ambient": float(rng.uniform(0.4, 0.8)),
+                "diffuse": float(rng.uniform(0.3, 0.7)),
+                "specular": float(rng.uniform(0.0, 0.15)),
+            },
+        }
+    )
+
+
+def frame_labels(frame: Frame, scale: tuple[float, float]) -> dict:
+    """Visible boxes of a frame scaled to the network input: ``boxes`` [[class, x0, y0, x1, y1]], ``ignore`` [[x0, y0, x1, y1]]."""
+    sx, sy = scale
+    boxes, ignore = [], []
+    for obj in frame.objects:
+        if obj.visible_box is None:
+            continue
+        x0, y0, x1, y1 = obj.visible_box
+        box = [round(x0 * sx, 2), round(y0 * sy, 2), round(x1 * sx, 2), round(y1 * sy, 2)]
+        (ignore if obj.ignore else boxes).append(box if obj.ignore else [CATEGORIES.index(obj.category), *box])
+    return {"scenario": frame.scenario, "seed": frame.seed, "index": frame.index, "regime": frame.regime.value, "boxes": boxes, "ignore": ignore}
+
+
+def resize_to_input(rgb: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
+    """Resize an HxWx3 uint8 image to the network input (w, h) with area averaging (as at inference)."""
+    if (rgb.shape[1], rgb.shape[0]) == tuple(input_size):
+        return rgb
+    return cv2.resize(rgb, tuple(input_size), interpolation=cv2.INTER_AREA)
+
+
+def _render_clip(job: tuple[str, int, int, int, tuple[int, int]]) -> tuple[np.ndarray, list[dict]]:
+    name, seed, frames, frame_step, input_size = job
+    clip = SimulatedClip(varied_spec(name, seed), seed=seed, frames=frames, frame_step=frame_step)
+    images, labels = [], []
+    for frame in clip:
+        scale = (input_size[0] / frame.camera.width, input_size[1] / frame.camera.height)
+        images.append(resize_to_input(frame.rgb, input_size))
+        labels.append(frame_labels(frame, scale))
+    return np.stack(images), labels
+
+
+def build_training_data(plan: DataPlan, cache_dir: Path, workers: int = 0) -> tuple[np.ndarray, list[dict]]:
+    """Images (N, h, w, 3) uint8 and per-image labels for ``plan``, from the cache when present."""
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    images_path, labels_path = cache_dir / f"images_{plan.key}.npy", cache_dir / f"labels_{plan.key}.json"
+    if images_path.exists() and labels_path.exists():
+        return np.load(images_path, mmap_mode="r"), json.loads(labels_path.read_text())["labels"]
+    jobs = [(name, seed, plan.frames, plan.frame_step, plan.input_size) for name, seed in plan.clips()]
+    workers = workers or min(len(jobs), os.cpu_count() or 1)
+    chunks: list[np.ndarray] = []
+    labels: list[dict] = []
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        for images, clip_labels in tqdm(pool.imap(_render_clip, jobs), total=len(jobs), desc="render training clips", unit="clip"):
+            chunks.append(images)
+            labels.extend(clip_labels)
+    stacked = np.concatenate(chunks)
+    tmp_images, tmp_labels = images_path.with_suffix(".tmp.npy"), labels_path.with_suffix(".tmp")
+    np.save(tmp_images, stacked)
+    tmp_labels.write_text(json.dumps({"plan": asdict(plan), "labels": labels}))
+    os.replace(tmp_images, images_path)
+    os.replace(tmp_labels, labels_path)
+    return stacked, labels

@@ -1,0 +1,106 @@
+"""Dense-grid decoding, per-cell thresholds and NMS on hand-made grids."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flowdet_plugin.detectors.dense import DenseGrid, decode, decode_raw, nms
+from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
+from flowdet_plugin.types import Detections
+
+CLASSES = ("car", "truck", "bus")
+
+
+def grid(rows=4, cols=6, k=2) -> DenseGrid:
+    """All confidences 0; boxes 10x10 at each cell's own position (no overlaps between cells)."""
+    boxes = np.zeros((rows, cols, k, 4), np.float32)
+    for i in range(rows):
+        for j in range(cols):
+            boxes[i, j, :] = [j * 20, i * 20, j * 20 + 10, i * 20 + 10]
+    return DenseGrid(np.zeros((rows, cols, k), np.float32), np.zeros((rows, cols, k), np.int64), boxes)
+
+
+def test_scalar_threshold_keeps_candidates_at_or_above_it():
+    g = grid()
+    g.confidence[1, 2, 0] = 0.5
+    g.confidence[3, 4, 1] = 0.49
+    dets = decode([g], 0.5, CLASSES)
+    assert len(dets) == 1
+    assert dets.cells.tolist() == [[1, 2]] and dets.anchors.tolist() == [0] and dets.grid.tolist() == [0]
+    np.testing.assert_allclose(dets.boxes[0], [40, 20, 50, 30])
+
+
+def test_lowered_threshold_in_one_cell_keeps_exactly_that_cells_candidate():
+    g = grid(k=1)
+    g.confidence[:] = 0.3  # every candidate below c_th = 0.5
+    thresholds = np.full(g.shape, 0.5, np.float32)
+    thresholds[2, 5] = 0.25
+    dets = decode([g], [thresholds], CLASSES)
+    assert dets.cells.tolist() == [[2, 5]]
+    np.testing.assert_allclose(dets.boxes[0], g.boxes[2, 5, 0])
+
+
+def test_per_cell_threshold_applies_to_every_anchor_of_the_cell_and_nms_merges_duplicates():
+    g = grid(k=2)
+    g.confidence[0, 0] = [0.9, 0.8]
+    g.boxes[0, 0, 1] = g.boxes[0, 0, 0] + 1.0  # near-identical box from the second anchor
+    dets = decode([g], 0.5, CLASSES)
+    assert len(dets) == 1 and dets.anchors.tolist() == [0] and dets.scores[0] == pytest.approx(0.9)
+
+
+def test_threshold_maps_must_match_each_grid():
+    g = grid()
+    with pytest.raises(ValueError, match=r"thresholds\[0\]: expected shape \(4, 6\)"):
+        decode([g], [np.full((3, 3), 0.5)], CLASSES)
+    with pytest.raises(ValueError, match="one map per output grid"):
+        decode([g], [np.full((4, 6), 0.5)] * 2, CLASSES)
+
+
+def _pair(offset: float) -> np.ndarray:
+    return np.array([[0, 0, 10, 10], [offset, 0, 10 + offset, 10]], np.float64)
+
+
+@pytest.mark.parametrize("offset,iou_threshold,kept", [(6.0, 0.2, 1), (7.0, 0.2, 2), (5.0, 0.3, 1), (5.0, 0.34, 2)])
+def test_nms_suppresses_when_iou_exceeds_the_threshold(offset, iou_threshold, kept):
+    # IoU of two 10x10 boxes shifted by d is (10 - d) / (10 + d): 0.25 at 6, 0.176 at 7, 0.333 at 5.
+    assert len(nms(_pair(offset), np.array([0.9, 0.8]), np.zeros(2, np.int64), iou_threshold)) == kept
+
+
+def test_nms_default_is_the_papers_0_2():
+    assert len(nms(_pair(6.0), np.array([0.9, 0.8]), np.zeros(2, np.int64))) == 1
+
+
+def test_nms_is_class_aware_and_keeps_the_higher_score():
+    boxes = _pair(1.0)
+    assert sorted(nms(boxes, np.array([0.6, 0.9]), np.array([0, 1]))) == [0, 1]
+    assert nms(boxes, np.array([0.6, 0.9]), np.array([0, 0])).tolist() == [1]
+
+
+def test_nms_greedy_order_a_suppressed_box_does_not_suppress():
+    # A > B > C in score; A suppresses B; B would suppress C, but B is gone, and A-C do not overlap.
+    boxes = np.array([[0, 0, 10, 10], [5, 0, 15, 10], [10, 0, 20, 10]], np.float64)
+    assert nms(boxes, np.array([0.9, 0.8, 0.7]), np.zeros(3, np.int64), 0.2).tolist() == [0, 2]
+
+
+def test_decode_raw_follows_the_declared_box_encoding():
+    layout = DenseLayout(input_width=64, input_height=32, class_names=CLASSES, grids=[GridSpec(stride=16, anchors=((8.0, 4.0),))])
+    raw = np.full((1 * 8, 2, 4), -20.0, np.float32)  # (K*(5+C), rows, cols): sigmoid ~ 0 everywhere
+    raw[0:4, 1, 2] = 0.0  # sigmoid 0.5 -> offset 0.5, size (2*0.5)^2 = 1 anchor
+    raw[4, 1, 2] = 20.0  # objectness ~ 1
+    raw[5 + 1, 1, 2] = 20.0  # class 1
+    (g,) = decode_raw([raw], layout, (128, 64))  # image twice the input size
+    # centre = (0.5 + col) * 16 = 40, (0.5 + row) * 16 = 24 in input px; box 8x4 -> x2 in the image
+    np.testing.assert_allclose(g.boxes[1, 2, 0], [72, 44, 88, 52], atol=1e-3)
+    assert g.confidence[1, 2, 0] == pytest.approx(1.0, abs=1e-6) and g.class_ids[1, 2, 0] == 1
+    assert g.confidence[0, 0, 0] < 1e-6
+    with pytest.raises(ValueError, match=r"output grid 0: expected shape \(8, 2, 4\)"):
+        decode_raw([raw[:, :1]], layout, (64, 32))
+
+
+def test_detections_validate_their_fields():
+    with pytest.raises(ValueError, match=r"Detections.boxes: expected an array of shape \(1, 4\)"):
+        Detections(np.zeros((1, 3)), np.ones(1, np.float32), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros((1, 2), np.int64), np.zeros(1, np.int64), CLASSES)
+    with pytest.raises(ValueError, match="scores"):
+        Detections(np.zeros((1, 4)), np.full(1, 1.5, np.float32), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros((1, 2), np.int64), np.zeros(1, np.int64), CLASSES)
+    assert len(Detections.empty(CLASSES)) == 0

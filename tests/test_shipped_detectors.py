@@ -1,0 +1,99 @@
+"""The shipped weights: accuracy on a short held-out clip, ONNX round trip, the CLI around them."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from flowdet_plugin.cli import main
+from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.detectors.evaluate import run_detector, score
+from flowdet_plugin.detectors.model import WEIGHTS_DIR, load_detector
+from flowdet_plugin.detectors.onnx_adapter import OnnxDetector, declaration_path, export_onnx
+from scenarios.catalogue import load_scenario
+
+# Measured on this clip (cruise seed 7, first 45 frames) when the weights were trained; see MODEL_CARD.md.
+TINY_MAP50_FLOOR = 0.5
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return load_detector("tiny", "cpu")
+
+
+@pytest.fixture(scope="module")
+def held_out_frames():
+    return list(SimulatedClip(load_scenario("stop_and_go"), seed=8, frames=30, frame_step=10))
+
+
+def test_shipped_weights_fit_the_size_budget():
+    files = list(WEIGHTS_DIR.glob("*.safetensors"))
+    assert {f.stem for f in files} == {"tiny", "complex"}
+    assert sum(f.stat().st_size for f in files) <= 10 * 1024 * 1024
+    assert (WEIGHTS_DIR / "MODEL_CARD.md").is_file()
+
+
+def test_shipped_tiny_reaches_its_stated_map50_on_a_short_held_out_clip(tiny):
+    m = score(run_detector(tiny, [(load_scenario("cruise"), 7)], frames=45))
+    assert m["overall"]["objects"] > 50
+    assert m["overall"]["mAP50"] >= TINY_MAP50_FLOOR
+
+
+def test_onnx_round_trip_gives_the_same_detections(tiny, held_out_frames, tmp_path):
+    path = export_onnx(tiny, tmp_path / "tiny.onnx")
+    onnx = OnnxDetector(path)
+    total = 0
+    for frame in held_out_frames:
+        ours, theirs = tiny.detect(frame.rgb, 0.3), onnx.detect(frame.rgb, 0.3)
+        assert len(ours) == len(theirs)
+        np.testing.assert_allclose(ours.boxes, theirs.boxes, atol=1e-2)
+        np.testing.assert_allclose(ours.scores, theirs.scores, atol=1e-4)
+        assert ours.class_ids.tolist() == theirs.class_ids.tolist() and ours.cells.tolist() == theirs.cells.tolist()
+        total += len(ours)
+    assert total > 5
+
+
+def test_onnx_adapter_rejects_a_declaration_that_does_not_fit(tiny, tmp_path):
+    path = export_onnx(tiny, tmp_path / "tiny.onnx")
+    decl = json.loads(declaration_path(path).read_text())
+    decl["layout"]["grids"] = decl["layout"]["grids"][:2]
+    decl["output_names"] = decl["output_names"][:2]
+    declaration_path(path).write_text(json.dumps(decl))
+    frame = np.zeros((384, 640, 3), np.uint8)
+    with pytest.raises(ValueError, match="the declared layout needs|do not match"):
+        OnnxDetector(path).detect(frame)
+    decl["layout"]["input_widht"] = 480
+    declaration_path(path).write_text(json.dumps(decl))
+    with pytest.raises(ValueError, match=r"tiny.layout.json: layout.input_widht"):
+        OnnxDetector(path)
+
+
+def test_eval_detector_cli_writes_coco_files_and_metrics(tmp_path, capsys):
+    out = tmp_path / "eval"
+    assert main(["eval-detector", "--model", "tiny", "--scenario", "cruise", "--seed", "3", "--frames", "6", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert {"overall", "per_regime", "per_distance", "per_visibility"} <= set(metrics)
+    assert {"mAP50", "mAP50_95", "precision@0.5", "recall@0.5"} <= set(metrics["overall"])
+    results = json.loads((out / "detections.coco.json").read_text())
+    gt = json.loads((out / "annotations.coco.json").read_text())
+    assert len(gt["images"]) == 6 and all({"image_id", "category_id", "bbox", "score"} == set(r) for r in results)
+    assert main(["eval-detector", "--model", "tiny", "--seed", "10001", "--frames", "2", "--out", str(tmp_path / "x")]) == 2
+    assert "held-out seeds" in capsys.readouterr().err
+
+
+def test_train_detector_cli_trains_checkpoints_and_resumes(tmp_path, capsys):
+    args = ["train-detector", "--model", "tiny", "--scenarios", "cruise", "--seeds", "10000", "--clip-frames", "8", "--frame-step", "2",
+            "--epochs", "1", "--batch-size", "2", "--out", str(tmp_path / "run"), "--cache", str(tmp_path / "cache"), "--workers", "1"]
+    assert main(args) == 0
+    first = (tmp_path / "run" / "tiny.safetensors").read_bytes()
+    assert (tmp_path / "run" / "checkpoint.pt").is_file()
+    record = json.loads((tmp_path / "run" / "training.json").read_text())
+    assert record["images"] == 4 and record["config"]["seeds"] == [10000]
+    assert main(args) == 0  # resume: nothing left to train, same weights
+    assert "resuming tiny from epoch 1" in capsys.readouterr().out
+    assert (tmp_path / "run" / "tiny.safetensors").read_bytes() == first
+    bad = [a if a != "10000" else "42" for a in args]
+    assert main(bad) == 2
+    assert "seeds: detector training uses seeds >= 10000" in capsys.readouterr().err
