@@ -30,6 +30,10 @@ def small_net(seed: int = 0) -> GridDetector:
 
 def test_weights_round_trip_gives_identical_outputs(tmp_path):
     net = small_net()
+    with torch.no_grad():  # files hold float16: start from weights that float16 represents exactly
+        for v in net.state_dict().values():
+            if v.is_floating_point():
+                v.copy_(v.half().float())
     path = tmp_path / "w.safetensors"
     save_weights(path, net, {"note": "test"})
     loaded = load_detector(path, "cpu")

@@ -69,4 +69,4 @@ def test_missing_the_far_vehicles_shows_in_the_far_band_only(frames):
     assert bands["far >=50 m"]["recall@0.5"] == 0.0 and bands["far >=50 m"]["mAP50"] == 0.0
     assert bands["near <25 m"]["recall@0.5"] == 1.0 and bands["near <25 m"]["mAP50"] == pytest.approx(1.0)
     assert m["overall"]["recall@0.5"] < 1.0
-    assert bands["near <25 m"]["precision@0.5"] == 1.0  # in-band detections are all right; the rest are neutral
+    assert bands["near <25 m"]["precision@0.5"] is None  # a false detection belongs to no band

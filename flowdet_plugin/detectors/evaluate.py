@@ -3,7 +3,9 @@
 Runs the detector on every frame of the requested clips (model time measured apart from
 evaluation), writes COCO ground truth and results, and scores: mAP50 and mAP50:95 (faster-coco-eval)
 plus precision / recall at c_th, each overall, per ego regime, per distance band and per
-visibility band. Detections are decoded once at ``MAP_THRESHOLD`` (COCO wants the low-confidence
+visibility band (recall only for bands: a false detection has no distance or visibility, so
+band precision is undefined; mAP per band treats out-of-band objects as crowd regions). Detections
+are decoded once at ``MAP_THRESHOLD`` (COCO wants the low-confidence
 tail); precision / recall keep those >= c_th, which NMS makes identical to decoding at c_th.
 """
 
@@ -82,7 +84,10 @@ def score(record: EvalRecord, c_th: float = 0.5) -> dict:
     def entry(image_ids: set[int], keep=None) -> dict:
         m = coco_map(gt, record.results, image_ids, keep)
         m["mAP50_class_agnostic"] = coco_map(gt, record.results, image_ids, keep, class_agnostic=True)["mAP50"]
-        return {**m, **{f"{k}@{c_th}": v for k, v in _pr_at(record, c_th, image_ids, keep).items()}}
+        pr = {f"{k}@{c_th}": v for k, v in _pr_at(record, c_th, image_ids, keep).items()}
+        if keep is not None:  # a false detection belongs to no band: band precision is undefined
+            pr[f"precision@{c_th}"] = None
+        return {**m, **pr}
 
     regimes = {r.value: {im["id"] for im in gt["images"] if im["regime"] == r.value} for r in Regime}
     lat = np.array(record.latency_ms)
@@ -122,11 +127,11 @@ def write_evaluation(record: EvalRecord, metrics: dict, out: Path) -> None:
 def metrics_table(metrics: dict) -> str:
     """Markdown table of a metrics.json (rows: overall, regimes, bands)."""
     c = metrics["c_th"]
-    lines = [f"| subset | images | objects | mAP50 | mAP50:95 | precision@{c} | recall@{c} |", "|---|---|---|---|---|---|---|"]
+    lines = [f"| subset | images | objects | mAP50 | mAP50:95 | mAP50 class-agnostic | precision@{c} | recall@{c} |", "|---|---|---|---|---|---|---|---|"]
     rows = [("overall", metrics["overall"])]
     for group in ("per_regime", "per_distance", "per_visibility"):
         rows += list(metrics[group].items())
     fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
     for name, m in rows:
-        lines.append(f"| {name} | {m['images']} | {m['objects']} | {fmt(m['mAP50'])} | {fmt(m['mAP50_95'])} | {fmt(m[f'precision@{c}'])} | {fmt(m[f'recall@{c}'])} |")
+        lines.append(f"| {name} | {m['images']} | {m['objects']} | {fmt(m['mAP50'])} | {fmt(m['mAP50_95'])} | {fmt(m['mAP50_class_agnostic'])} | {fmt(m[f'precision@{c}'])} | {fmt(m[f'recall@{c}'])} |")
     return "\n".join(lines)

@@ -35,7 +35,7 @@ class TrainConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     model: str = Field("tiny", description="registered design: tiny | complex")
-    scenarios: tuple[str, ...] = Field(("stop_and_go", "cruise", "jam", "dense_traffic", "roundabout"))
+    scenarios: tuple[str, ...] = Field(("cruise", "dense_traffic", "jam", "roundabout", "stop_and_go"), description="the whole catalogue")
     seeds: tuple[int, ...] = Field(tuple(range(10000, 10010)), description="training seeds, all >= 10000")
     clip_frames: int = Field(240, gt=0, description="simulation ticks per clip")
     frame_step: int = Field(4, ge=1, description="keep one frame in this many")

@@ -1,5 +1,8 @@
 """Detector weights on disk: safetensors with the architecture, layout and training record as metadata.
 
+Floating-point tensors are stored as float16 (half the size; the shipped pair must stay under
+10 MB) and computed in float32 after loading.
+
 Loading never unpickles: a missing, truncated or foreign file, or one whose tensors do not fit the
 declared architecture, raises ``WeightsError`` naming the file and what is wrong.
 """
@@ -27,7 +30,7 @@ class WeightsError(ValueError):
 def save_weights(path: Path, net: GridDetector, training: dict) -> None:
     """Write ``net``'s tensors and its arch/layout/training record to ``path`` (atomically)."""
     record = {"format": FORMAT_VERSION, "arch": net.arch.model_dump(mode="json"), "layout": net.layout.model_dump(mode="json"), "training": training}
-    state = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
+    state = {k: (v.half() if v.is_floating_point() else v).detach().cpu().contiguous() for k, v in net.state_dict().items()}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -81,5 +84,5 @@ def load_network(path: Path, device: str | torch.device = "cpu") -> tuple[GridDe
             if keys
         )
         raise WeightsError(f"{path}: tensors do not match the declared architecture ({detail})")
-    net.load_state_dict(state)
+    net.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
     return net.to(device).eval(), record
