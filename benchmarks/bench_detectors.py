@@ -81,6 +81,30 @@ def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
     return row
 
 
+def bench_resolutions(repeats: int) -> list[dict]:
+    """Forward time of each design at other input sizes (the input-resolution choice of the model card).
+
+    Architecture only: random weights, BN folded, as the shipped detectors run."""
+    from flowdet_plugin.detectors.architectures import DESIGNS
+    from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
+    from flowdet_plugin.detectors.model import fuse_batchnorm
+    from flowdet_plugin.detectors.network import GridDetector
+
+    rows = []
+    for name, design in DESIGNS.items():
+        for w, h in ((416, 256), (480, 288), (640, 384)):
+            layout = DenseLayout(input_width=w, input_height=h, class_names=("car", "truck", "bus"),
+                                 grids=[GridSpec(stride=s, anchors=((8, 6), (16, 12), (32, 24))) for s in design.strides])
+            net = fuse_batchnorm(GridDetector(design.arch, layout)).to(memory_format=torch.channels_last)
+            x = [torch.rand(1, 3, h, w).contiguous(memory_format=torch.channels_last) for _ in range(4)]
+            with torch.inference_mode():
+                for xi in x:
+                    net(xi)
+                rows.append({"model": name, "input": f"{w}x{h}", "forward_ms": _median_ms(net, x, repeats // 2)})
+            print(rows[-1], flush=True)
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--out", default="benchmarks/results")
@@ -91,6 +115,7 @@ def main() -> None:
     frames = [f.rgb for f in SimulatedClip(load_scenario("stop_and_go"), seed=5, frames=args.frames * 3, frame_step=3)]
     steal0, total0 = _cpu_ticks()
     rows = [bench_model(name, frames, args.repeats) for name in ("tiny", "complex")]
+    resolutions = bench_resolutions(args.repeats)
     steal1, total1 = _cpu_ticks()
     results = {
         "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__, "threads": THREADS,
@@ -98,6 +123,7 @@ def main() -> None:
         "frames": f"stop_and_go seed 5, {len(frames)} frames at 640x384",
         "detectors": rows,
         "complex_over_tiny_forward": round(rows[1]["forward_ms"] / rows[0]["forward_ms"], 2),
+        "forward_ms_by_input_size": resolutions,
     }
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -115,7 +141,9 @@ def main() -> None:
             f"| {r['model']} | {r['input']} | {r['parameters'] / 1e6:.2f} M | {r['gmacs']} | {r['resize_ms']} | {r['forward_ms']} | {r.get('onnxruntime_forward_ms', '–')} | "
             f"{r['dense_decode_ms']} | {r['nms_ms_at_0.5']} | {r[low]} | {r['detect_end_to_end_ms']} |"
         )
-    lines += ["", f"complex / tiny forward time: {results['complex_over_tiny_forward']}x"]
+    lines += ["", f"complex / tiny forward time: {results['complex_over_tiny_forward']}x", "",
+              "Forward time by input size (same architectures, random weights):", "", "| model | input | forward ms |", "|---|---|---|"]
+    lines += [f"| {r['model']} | {r['input']} | {r['forward_ms']} |" for r in resolutions]
     (out / "detectors.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -105,7 +105,7 @@ def test_a_few_training_steps_on_a_rendered_batch_lower_the_loss(small_spec):
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
     assert np.mean(losses[-5:]) < 0.75 * np.mean(losses[:3])  # measured: 3.3 -> 2.2
 
 

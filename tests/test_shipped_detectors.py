@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from flowdet_plugin.cli import main
 from flowdet_plugin.clip import SimulatedClip
@@ -14,8 +15,8 @@ from flowdet_plugin.detectors.model import WEIGHTS_DIR, load_detector
 from flowdet_plugin.detectors.onnx_adapter import OnnxDetector, declaration_path, export_onnx
 from scenarios.catalogue import load_scenario
 
-# Measured on this clip (cruise seed 7, first 45 frames) when the weights were trained; see MODEL_CARD.md.
-TINY_MAP50_FLOOR = 0.5
+# cruise seed 7, first 45 frames: mAP50 0.704 measured with the shipped weights (full clips: MODEL_CARD.md).
+TINY_MAP50_FLOOR = 0.60
 
 
 @pytest.fixture(scope="module")
@@ -55,18 +56,33 @@ def test_onnx_round_trip_gives_the_same_detections(tiny, held_out_frames, tmp_pa
     assert total > 5
 
 
+def test_detection_is_deterministic(tiny, held_out_frames):
+    a, b = tiny.detect(held_out_frames[0].rgb, 0.2), tiny.detect(held_out_frames[0].rgb, 0.2)
+    assert len(a) > 0 and a.to_records() == b.to_records()
+
+
 def test_onnx_adapter_rejects_a_declaration_that_does_not_fit(tiny, tmp_path):
     path = export_onnx(tiny, tmp_path / "tiny.onnx")
-    decl = json.loads(declaration_path(path).read_text())
-    decl["layout"]["grids"] = decl["layout"]["grids"][:2]
-    decl["output_names"] = decl["output_names"][:2]
-    declaration_path(path).write_text(json.dumps(decl))
+    good = json.loads(declaration_path(path).read_text())
     frame = np.zeros((384, 640, 3), np.uint8)
-    with pytest.raises(ValueError, match="the declared layout needs|do not match"):
+
+    def declare(**change) -> None:
+        decl = json.loads(json.dumps(good))
+        for key, value in change.items():
+            target = decl["layout"] if key in decl["layout"] else decl
+            target[key] = value
+        declaration_path(path).write_text(json.dumps(decl))
+
+    declare(grids=good["layout"]["grids"][:2], output_names=good["output_names"][:2])
+    with pytest.raises(ValueError, match="do not match the 2 declared grids"):
+        OnnxDetector(path)
+    grids = json.loads(json.dumps(good["layout"]["grids"]))
+    grids[0]["anchors"] = grids[0]["anchors"][:2]
+    declare(grids=grids)
+    with pytest.raises(ValueError, match=r"grid_s8 has shape \(1, 24, 36, 60\), the declared layout needs \(1, 16, 36, 60\)"):
         OnnxDetector(path).detect(frame)
-    decl["layout"]["input_widht"] = 480
-    declaration_path(path).write_text(json.dumps(decl))
-    with pytest.raises(ValueError, match=r"tiny.layout.json: layout.input_widht"):
+    declare(input_widht=480)
+    with pytest.raises(ValueError, match=r"tiny.layout.json: input_widht: Extra inputs are not permitted"):
         OnnxDetector(path)
 
 
@@ -94,6 +110,12 @@ def test_train_detector_cli_trains_checkpoints_and_resumes(tmp_path, capsys):
     assert main(args) == 0  # resume: nothing left to train, same weights
     assert "resuming tiny from epoch 1" in capsys.readouterr().out
     assert (tmp_path / "run" / "tiny.safetensors").read_bytes() == first
+    again = [a if a != str(tmp_path / "run") else str(tmp_path / "run2") for a in args]
+    assert main(again) == 0  # same seed and settings, same data cache: the same weights
+    from safetensors.torch import load_file
+
+    first_state, second_state = load_file(str(tmp_path / "run" / "tiny.safetensors")), load_file(str(tmp_path / "run2" / "tiny.safetensors"))
+    assert all(torch.equal(first_state[k], second_state[k]) for k in first_state)
     bad = [a if a != "10000" else "42" for a in args]
     assert main(bad) == 2
     assert "seeds: detector training uses seeds >= 10000" in capsys.readouterr().err

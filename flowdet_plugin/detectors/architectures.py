@@ -23,5 +23,5 @@ class Design:
 
 DESIGNS = {
     "tiny": Design(ArchSpec(widths=(8, 16, 32, 96, 192), depths=(0, 0, 1, 1, 1), neck=48)),
-    "complex": Design(ArchSpec(widths=(16, 48, 96, 192, 384), depths=(0, 1, 2, 2, 1), neck=128)),
+    "complex": Design(ArchSpec(widths=(16, 32, 80, 160, 320), depths=(0, 1, 2, 2, 1), neck=96)),
 }

@@ -20,12 +20,14 @@ from flowdet_plugin.detectors.weights import read_metadata
 RESOLUTION_NOTE = """\
 **Input resolution: 480x288** (0.75 of the 640x384 camera, aspect kept, both sides divisible by 32).
 Small, distant vehicles are where the paper expects flow to help, so the input keeps as many of
-their pixels as the latency budget allows: a vehicle of the 6 px ground-truth floor at 640x384 is
-4.5 px here, still covered by a stride-8 cell and its smallest anchor. Before training we timed
-both designs at 640x384: 1.3x (tiny) and 3x (complex) the forward time of 480x288, which would
-have put ``complex`` far past its 40 ms budget; 416x256 would shrink every vehicle by another 13%.
-Both detectors read the same input, so their accuracy difference is the
-network's, not the resolution's."""
+their pixels as the budgets allow: a vehicle at the 6 px ground-truth floor at 640x384 is 4.5 px
+here, still covered by a stride-8 cell and its smallest anchor. The binding budget was training
+time, not inference: ``tiny``'s 22 epochs used the whole 30 minutes this 2-core CPU allows, and
+640x384 has 1.78x the pixels. Inference would have fitted (forward 8.1 ms tiny / 24.7 ms complex at
+640x384 against 5.9 / 16.1 ms at 480x288, ``benchmarks/results/detectors.md``), at the cost of the
+head-room Hybrid's optical flow needs within a frame. We did not train at other resolutions, so
+how much accuracy on far vehicles 640x384 would buy is not measured. Both detectors read the same
+input, so their accuracy difference is the network's, not the resolution's."""
 
 
 def _design_row(name: str, record: dict) -> str:
@@ -36,6 +38,27 @@ def _design_row(name: str, record: dict) -> str:
         f"| {name} | {t['parameters'] / 1e6:.2f} M | {t['macs'] / 1e9:.2f} | widths {tuple(arch['widths'])}, blocks {tuple(arch['depths'])}, "
         f"neck {arch['neck']} | {grids} |"
     )
+
+
+def comparison_table(metrics: dict[str, dict]) -> str:
+    """Side-by-side mAP50 / mAP50:95 / recall of several models on the same held-out frames."""
+    names = list(metrics)
+    first = metrics[names[0]]
+    c = first["c_th"]
+    rows = [("overall", "overall", None)]
+    for group in ("per_regime", "per_distance", "per_visibility"):
+        rows += [(sub, group, sub) for sub in first[group]]
+    head = " | ".join(f"{n} mAP50 | {n} mAP50:95 | {n} recall@{c}" for n in names)
+    lines = [f"| subset | objects | {head} |", "|---|---|" + "---|" * (3 * len(names))]
+    fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+    for label, group, sub in rows:
+        cells = []
+        for n in names:
+            m = metrics[n][group] if sub is None else metrics[n][group][sub]
+            cells += [fmt(m["mAP50"]), fmt(m["mAP50_95"]), fmt(m[f"recall@{c}"])]
+        objects = (first[group] if sub is None else first[group][sub])["objects"]
+        lines.append(f"| {label} | {objects} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
@@ -75,24 +98,25 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
             f"- Augmentation: random scale 0.7-1.5 with translation, horizontal flip, brightness / contrast / saturation jitter.",
             f"- Optimiser: AdamW lr {c['lr']}, weight decay {c['weight_decay']}, batch {c['batch_size']}, {c['epochs']} epochs, cosine schedule, "
             f"EMA {c['ema_decay']} (the EMA weights are shipped). Seed {c['seed']}.",
-            f"- Trained in {t['train_seconds'] / 60:.1f} min on {t['device']} ({t['threads']} threads, torch {t['torch']}); "
-            f"loss per epoch: {', '.join(f'{e['loss']:.3f}' for e in epochs)}.",
+            f"- Trained in {t['train_seconds'] / 60:.1f} min (the epoch loop; rendering the data is separate and cached) on {t['device']} ({t['threads']} threads, torch {t['torch']}); "
+            "loss per epoch: " + ", ".join(f"{e['loss']:.3f}" for e in epochs) + ".",
             "",
         ]
     lines += ["## Evaluation on held-out seeds", ""]
+    if len(metrics) > 1:
+        lines += ["Side by side on the same frames:", "", comparison_table(metrics), ""]
     for name, m in metrics.items():
         clips = ", ".join(f"{c['scenario']} seed {c['seed']}" for c in m["clips"])
         lines += [f"### {name}", "", f"Clips: {clips} (every frame). Command: `flowdet eval-detector --model {m['model']} ...` (see README).", ""]
         lines += [metrics_table(m), ""]
-        if m.get("latency_ms"):
-            lines += [f"Per-frame detector time during evaluation (dense + decode, not a benchmark): median {m['latency_ms']['median']} ms.", ""]
     lines += [
         "## Limits",
         "",
         "- The world is flowdet's renderer: flat-shaded boxes with wheels, one road texture, no weather. These",
         "  weights know nothing of real images, and a new vehicle model or a new scenario family needs retraining.",
         "- mAP bands: annotations outside a band are treated as COCO crowd regions, so a detection on them is",
-        "  neither a hit nor a false positive; precision per band follows the same rule.",
+        "  neither a hit nor a false positive. Precision is not reported per band (a false detection has no band).",
+        "- Latency is measured in ``benchmarks/bench_detectors.py``, not here.",
     ]
     return "\n".join(lines) + "\n"
 

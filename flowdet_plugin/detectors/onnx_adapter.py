@@ -69,7 +69,7 @@ class OnnxDetector(GridModel):
         self.input_name = self.session.get_inputs()[0].name
         names = [o.name for o in self.session.get_outputs()]
         self.output_names = list(self.declaration.output_names or names)
-        if len(self.output_names) != len(self.layout.grids) or not set(self.output_names) <= set(names):
+        if len(names) != len(self.layout.grids) or len(self.output_names) != len(names) or not set(self.output_names) <= set(names):
             raise ValueError(f"{model_path}: outputs {names} do not match the {len(self.layout.grids)} declared grids {self.output_names}")
 
     def raw_outputs(self, batch: np.ndarray) -> list[np.ndarray]:

@@ -12,6 +12,7 @@ import hashlib
 import json
 import multiprocessing
 import os
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -110,6 +111,7 @@ def build_training_data(plan: DataPlan, cache_dir: Path, workers: int = 0) -> tu
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     chunks: list[np.ndarray] = []
     labels: list[dict] = []
+    started = time.perf_counter()
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
         for images, clip_labels in tqdm(pool.imap(_render_clip, jobs), total=len(jobs), desc="render training clips", unit="clip"):
             chunks.append(images)
@@ -117,7 +119,8 @@ def build_training_data(plan: DataPlan, cache_dir: Path, workers: int = 0) -> tu
     stacked = np.concatenate(chunks)
     tmp_images, tmp_labels = images_path.with_suffix(".tmp.npy"), labels_path.with_suffix(".tmp")
     np.save(tmp_images, stacked)
-    tmp_labels.write_text(json.dumps({"plan": asdict(plan), "labels": labels}))
+    render_s = round(time.perf_counter() - started, 1)
+    tmp_labels.write_text(json.dumps({"plan": asdict(plan), "workers": workers, "render_seconds": render_s, "labels": labels}))
     os.replace(tmp_images, images_path)
     os.replace(tmp_labels, labels_path)
     return stacked, labels
