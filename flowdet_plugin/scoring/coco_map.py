@@ -29,13 +29,14 @@ def coco_map(gt: dict, results: list[dict], image_ids: Iterable[int] | None = No
         for ann in gt["annotations"]:
             if not keep(ann):
                 ann["iscrowd"] = ann["ignore"] = 1
-    results = [r for r in results if r["image_id"] in set(ids)]
+    wanted = set(ids)
+    results = copy.deepcopy([r for r in results if r["image_id"] in wanted])  # the evaluator writes into what it is given
     if class_agnostic:
         gt["categories"] = [{"id": 1, "name": "vehicle", "supercategory": "vehicle"}]
         for ann in gt["annotations"]:
             ann["category_id"] = 1
         results = [{**r, "category_id": 1} for r in results]
-    required = sum(1 for a in gt["annotations"] if a["image_id"] in set(ids) and not a.get("iscrowd", 0))
+    required = sum(1 for a in gt["annotations"] if a["image_id"] in wanted and not a.get("iscrowd", 0))
     summary = {"images": len(ids), "objects": required, "detections": len(results)}
     if not required:
         return {**summary, "mAP50": None, "mAP50_95": None}
