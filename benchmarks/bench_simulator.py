@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 from flowdet_plugin.clip import SimulatedClip, camera_rig
-from flowdet_plugin.types import EgoState, SimSnapshot
 from renderers import make_renderer
 from renderers.flow import rigid_flow, vehicle_poses
 from renderers.ground_truth import extract_ground_truth

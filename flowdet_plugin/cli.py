@@ -11,12 +11,12 @@ from pydantic import ValidationError
 from tqdm import tqdm
 
 from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.detectors.training_data import TRAIN_SEED_MIN
 from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, staged_output_dir
 from renderers import RENDERERS, RendererUnavailable
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
 
-TRAIN_SEED_MIN = 10000  # DESIGN §3: training data from seeds >= 10000, evaluation below
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:

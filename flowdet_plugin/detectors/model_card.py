@@ -14,9 +14,11 @@ import argparse
 import json
 from pathlib import Path
 
+from flowdet_plugin.detectors.augment import AugmentConfig
 from flowdet_plugin.detectors.evaluate import metrics_table
 from flowdet_plugin.detectors.weights import read_metadata
 
+AUG = AugmentConfig()  # what train.py uses
 RESOLUTION_NOTE = """\
 **Input resolution: 480x288** (0.75 of the 640x384 camera, aspect kept, both sides divisible by 32).
 Small, distant vehicles are where the paper expects flow to help, so the input keeps as many of
@@ -95,7 +97,8 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
             f"- Data: scenarios {', '.join(c['scenarios'])}; seeds {min(c['seeds'])}-{max(c['seeds'])} (all >= 10000, never evaluated on); "
             f"{c['clip_frames']} ticks per clip, one frame in {c['frame_step']} kept: {t['images']} images, {t['boxes']} required boxes. "
             "Each clip has its own seeded sun direction, shading, exposure drift, sensor noise and motion blur.",
-            f"- Augmentation: random scale 0.7-1.5 with translation, horizontal flip, brightness / contrast / saturation jitter.",
+            f"- Augmentation: random scale {AUG.scale[0]}-{AUG.scale[1]} with translation, horizontal flip (p {AUG.flip}), "
+            f"brightness / contrast / saturation jitter (+-{AUG.brightness} / {AUG.contrast} / {AUG.saturation}).",
             f"- Optimiser: AdamW lr {c['lr']}, weight decay {c['weight_decay']}, batch {c['batch_size']}, {c['epochs']} epochs, cosine schedule, "
             f"EMA {c['ema_decay']} (the EMA weights are shipped). Seed {c['seed']}.",
             f"- Trained in {t['train_seconds'] / 60:.1f} min (the epoch loop; rendering the data is separate and cached) on {t['device']} ({t['threads']} threads, torch {t['torch']}); "

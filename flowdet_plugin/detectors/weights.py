@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 
 import torch
-from safetensors import SafetensorError
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
 from flowdet_plugin.detectors.layout import DenseLayout
@@ -44,8 +44,6 @@ def read_metadata(path: Path) -> dict:
     if not path.is_file():
         raise WeightsError(f"{path}: weights file not found")
     try:
-        from safetensors import safe_open
-
         with safe_open(str(path), framework="pt") as f:
             meta = f.metadata() or {}
     except (SafetensorError, OSError, ValueError) as exc:
