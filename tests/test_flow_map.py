@@ -1,0 +1,99 @@
+"""Flow-map processing (Algorithm 1) on small hand-made maps, and the flow estimators' interface."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flowdet_plugin.flow import make_estimator
+from flowdet_plugin.hybrid.flow_map import deviation, flow_magnitude, normalise, resize_clamped, threshold_maps
+
+C_TH = 0.5
+GRIDS = [(36, 60), (18, 30), (9, 15)]
+
+
+def field(h=48, w=80, background=(1.0, 0.0)) -> np.ndarray:
+    flow = np.zeros((h, w, 2), np.float32)
+    flow[...] = background
+    return flow
+
+
+def test_equations_2_and_3_on_a_hand_made_map():
+    mag = np.array([[1.0, 2.0], [3.0, 6.0]], np.float32)
+    np.testing.assert_allclose(normalise(mag, "paper"), [[0, 1], [2, 5]])
+    np.testing.assert_allclose(normalise(mag, "minmax"), [[0, 0.2], [0.4, 1.0]])
+    np.testing.assert_allclose(deviation(mag), [[1.5, 0.5], [0.5, 3.5]])  # median 2.5
+
+
+def test_paper_thresholds_lie_in_the_designs_interval():
+    rng = np.random.default_rng(0)
+    flow = rng.normal(0, 5, (48, 80, 2)).astype(np.float32)
+    flow[10:20, 30:40] += 40.0
+    for variant in ("paper", "minmax"):
+        for m in threshold_maps(flow, GRIDS, C_TH, variant):
+            assert (m > C_TH / (1 + math.e**2)).all() and (m <= C_TH / (1 + math.e) + 1e-7).all()
+
+
+def test_flat_field_gives_the_static_threshold_and_calibrated_keeps_c_th():
+    flat = field()
+    for m in threshold_maps(flat, GRIDS, C_TH, "paper"):
+        np.testing.assert_allclose(m, C_TH / (1 + math.e), rtol=1e-6)  # sigmoid(0) = 0.5 -> c_th / (1 + e)
+    for m in threshold_maps(flat, GRIDS, C_TH, "calibrated"):
+        np.testing.assert_allclose(m, C_TH)
+
+
+def test_calibrated_lowers_the_threshold_exactly_on_a_moving_blob():
+    flow = field(h=72, w=120)
+    flow[24:48, 40:80] = (12.0, 0.0)  # a blob moving 12 px against a 1 px background
+    (m,) = threshold_maps(flow, [(9, 15)], C_TH, "calibrated")  # 8 px cells: blob = rows 3-5, cols 5-9
+    inside = np.zeros_like(m, bool)
+    inside[3:6, 5:10] = True
+    assert (m[inside] < 0.5 * C_TH).all()
+    far = np.ones_like(m, bool)
+    far[2:7, 4:11] = False  # cells next to the blob may see bicubic spill-over
+    np.testing.assert_allclose(m[far], C_TH)
+
+
+def test_bicubic_resize_hits_every_grid_shape_and_stays_in_range():
+    values = np.zeros((48, 80), np.float32)
+    values[20:28, 30:50] = 1.0  # a step: bicubic overshoots it
+    for shape in [(36, 60), (18, 30), (9, 15), (1, 1), (96, 160)]:
+        out = resize_clamped(values, shape)
+        assert out.shape == shape and out.min() >= 0.0 and out.max() <= 1.0
+
+
+def test_non_finite_flow_is_handled_not_propagated():
+    flow = field()
+    flow[5:9, 5:9] = np.nan
+    flow[0, 0] = np.inf
+    assert np.isfinite(flow_magnitude(flow)).all()
+    for variant in ("paper", "minmax", "calibrated"):
+        maps = threshold_maps(flow, GRIDS, C_TH, variant)
+        assert all(np.isfinite(m).all() for m in maps)
+    assert np.isfinite(flow_magnitude(np.full((4, 4, 2), np.nan, np.float32))).all()
+
+
+def test_bad_inputs_are_clear_errors():
+    with pytest.raises(ValueError, match="HxWx2"):
+        threshold_maps(np.zeros((4, 4)), GRIDS)
+    with pytest.raises(ValueError, match="variant"):
+        threshold_maps(field(), GRIDS, C_TH, "nope")
+    with pytest.raises(ValueError, match="unknown 'nope'"):
+        make_estimator("nope")
+
+
+def test_estimators_recover_a_known_image_shift(small_spec):
+    from flowdet_plugin.clip import SimulatedClip
+
+    frames = list(SimulatedClip(small_spec("cruise", camera={"width": 320, "height": 192}), seed=3, frames=2, with_flow=True))
+    shifted = frames[0].rgb.copy()
+    shifted[:, 2:] = frames[0].rgb[:, :-2]  # everything moves 2 px right
+    moved = type(frames[0])(**{**frames[0].__dict__, "rgb": shifted, "index": 1})
+    for name in ("dis_ultrafast", "dis_medium", "farneback"):
+        flow = make_estimator(name)(frames[0], moved)
+        assert flow.shape == (192, 320, 2)
+        assert np.median(flow[40:150, 40:280, 0]) == pytest.approx(2.0, abs=0.3), name
+    gt = make_estimator("ground_truth")(frames[0], frames[1])
+    assert gt is frames[0].flow
