@@ -97,3 +97,10 @@ def test_estimators_recover_a_known_image_shift(small_spec):
         assert np.median(flow[40:150, 40:280, 0]) == pytest.approx(2.0, abs=0.3), name
     gt = make_estimator("ground_truth")(frames[0], frames[1])
     assert gt is frames[0].flow
+
+
+@pytest.mark.parametrize("values", [[3.0], [2.0, 1.0], [1.0, 1.0, 2.0, 2.0], [5.0, 1.0, 4.0, 2.0, 3.0], list(range(10, 0, -1))])
+def test_selection_median_equals_numpys(values):
+    from flowdet_plugin.hybrid.flow_map import median
+
+    assert median(np.array(values)) == pytest.approx(float(np.median(values)))
