@@ -104,3 +104,27 @@ def test_selection_median_equals_numpys(values):
     from flowdet_plugin.hybrid.flow_map import median
 
     assert median(np.array(values)) == pytest.approx(float(np.median(values)))
+
+
+def test_hybrid_falls_back_on_the_first_frame_and_gt_flow_finds_at_least_as_many_objects():
+    from flowdet_plugin.clip import SimulatedClip
+    from flowdet_plugin.detectors.model import load_detector
+    from flowdet_plugin.hybrid.detector import HybridDetector
+    from flowdet_plugin.scoring.matching import match_frame
+    from scenarios.catalogue import load_scenario
+
+    odn = load_detector("tiny", "cpu")
+    hybrid = HybridDetector(odn, make_estimator("ground_truth"), C_TH, "paper")
+    found = {"odn": 0, "hybrid": 0}
+    for frame in SimulatedClip(load_scenario("cruise"), seed=6, frames=6, with_flow=True):
+        result = hybrid(frame)
+        assert result.used_flow == (frame.index > 0)
+        required = np.array([o.visible_box for o in frame.objects if o.visible_box and not o.ignore]).reshape(-1, 4)
+        ignore = np.array([o.visible_box for o in frame.objects if o.visible_box and o.ignore]).reshape(-1, 4)
+        plain = odn.detect(frame.rgb, C_TH)
+        if frame.index == 0:
+            assert result.detections.to_records() == plain.to_records()
+            continue
+        found["odn"] += int(match_frame(plain.boxes, plain.scores, required, ignore).gt_matched.sum())
+        found["hybrid"] += int(match_frame(result.detections.boxes, result.detections.scores, required, ignore).gt_matched.sum())
+    assert found["odn"] > 0 and found["hybrid"] >= found["odn"]

@@ -1,0 +1,60 @@
+"""Hybrid = ODN + optical flow (OFEN) + flow-map processing: per-cell thresholds from motion.
+
+On each frame it estimates the forward flow previous -> current, turns it into one threshold map
+per detector grid (``flow_map.threshold_maps``) and decodes the ODN's dense output with them.
+The first frame of a clip, or a frame that does not follow the previous one, has no usable
+flow: it falls back to ODN at the scalar c_th and says so (``used_flow = False``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from flowdet_plugin.detectors.model import GridModel
+from flowdet_plugin.flow.estimators import FlowEstimator
+from flowdet_plugin.hybrid.flow_map import Variant, threshold_maps
+from flowdet_plugin.types import Detections, Frame
+
+
+@dataclass(frozen=True)
+class HybridResult:
+    """Detections of one frame, whether flow was used, the threshold maps, and stage times [ms]."""
+
+    detections: Detections
+    used_flow: bool
+    thresholds: list[np.ndarray] | None
+    timings_ms: dict[str, float]
+
+
+class HybridDetector:
+    """ODN whose per-cell confidence threshold is lowered where the flow says something moves."""
+
+    def __init__(self, odn: GridModel, flow: FlowEstimator, c_th: float = 0.5, variant: Variant = "paper") -> None:
+        self.odn, self.flow, self.c_th, self.variant = odn, flow, c_th, variant
+        self.name = f"{odn.name}+{flow.name}:{variant}"
+        self._previous: Frame | None = None
+
+    def reset(self) -> None:
+        """Forget the previous frame (start of a new clip)."""
+        self._previous = None
+
+    def __call__(self, frame: Frame) -> HybridResult:
+        t0 = time.perf_counter()
+        grids = self.odn.dense(frame.rgb)
+        t1 = time.perf_counter()
+        previous, self._previous = self._previous, frame
+        timings = {"odn_ms": (t1 - t0) * 1e3}
+        if previous is None or previous.index + 1 != frame.index or previous.rgb.shape != frame.rgb.shape:
+            dets = self.odn.decode(grids, self.c_th)
+            timings["decode_ms"] = (time.perf_counter() - t1) * 1e3
+            return HybridResult(dets, False, None, timings)
+        flow = self.flow(previous, frame)
+        t2 = time.perf_counter()
+        maps = threshold_maps(flow, [g.shape for g in grids], self.c_th, self.variant)
+        t3 = time.perf_counter()
+        dets = self.odn.decode(grids, maps)
+        timings.update(flow_ms=(t2 - t1) * 1e3, flow_map_ms=(t3 - t2) * 1e3, decode_ms=(time.perf_counter() - t3) * 1e3)
+        return HybridResult(dets, True, maps, timings)
