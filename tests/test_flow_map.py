@@ -128,3 +128,24 @@ def test_hybrid_falls_back_on_the_first_frame_and_gt_flow_finds_at_least_as_many
         found["odn"] += int(match_frame(plain.boxes, plain.scores, required, ignore).gt_matched.sum())
         found["hybrid"] += int(match_frame(result.detections.boxes, result.detections.scores, required, ignore).gt_matched.sum())
     assert found["odn"] > 0 and found["hybrid"] >= found["odn"]
+
+
+def test_end_point_error_splits_by_band_regime_and_vehicle_pixels():
+    from flowdet_plugin.flow.errors import EndPointError
+
+    truth = np.zeros((4, 4, 2), np.float32)
+    truth[:2, :, 0] = 20.0  # top half moves 20 px (band 10-30), bottom half still (band 0-1)
+    truth[3, 3] = np.nan  # undefined ground truth is skipped
+    ids = -np.ones((4, 4), np.int32)
+    ids[:2, :2] = 7  # a vehicle in the moving half
+    epe = EndPointError()
+    epe.update(truth.copy(), truth, ids, "moving")
+    assert epe.compute()["overall"] == {"epe_px": 0.0, "pixels": 15}
+    epe.reset()
+    epe.update(np.zeros_like(truth), truth, ids, "stopped")  # a zero estimate errs by the true motion
+    m = epe.compute()
+    assert m["overall"]["epe_px"] == pytest.approx(20.0 * 8 / 15, abs=1e-4)  # reported to 4 decimals
+    assert m["per_magnitude"]["10-30 px"] == {"epe_px": 20.0, "pixels": 8}
+    assert m["per_magnitude"]["0-1 px"] == {"epe_px": 0.0, "pixels": 7}
+    assert m["vehicle"] == {"epe_px": 20.0, "pixels": 4} and m["background"]["pixels"] == 11
+    assert m["per_regime"] == {"stopped": m["overall"]}
