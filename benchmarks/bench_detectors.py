@@ -61,7 +61,7 @@ def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
         "model": name,
         "input": f"{det.layout.input_width}x{det.layout.input_height}",
         "parameters": int(sum(p.numel() for p in det.net.parameters())),
-        "gmacs": round(count_macs(load_detector(name, "cpu").net) / 1e9, 3),
+        "gmacs": round(count_macs(det.net) / 1e9, 3),
         "resize_ms": _median_ms(det.prepare, frames, repeats),
         "forward_ms": _median_ms(det.raw_outputs, batches, repeats),
         "dense_decode_ms": _median_ms(lambda raw: decode_raw([r[0] for r in raw], det.layout, size), raws, repeats),

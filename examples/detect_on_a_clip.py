@@ -13,11 +13,10 @@ from collections import defaultdict
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.detectors import open_detector
-from flowdet_plugin.scoring.matching import match_frame
+from flowdet_plugin.scoring.matching import frame_boxes, match_frame
 from scenarios.catalogue import load_scenario
 
 
@@ -32,8 +31,7 @@ def main() -> None:
     found, required = defaultdict(int), defaultdict(int)
     for frame in SimulatedClip(load_scenario(args.scenario), seed=args.seed, frames=args.frames):
         dets = detector.detect(frame.rgb, 0.5)
-        gt = np.array([o.visible_box for o in frame.objects if o.visible_box and not o.ignore]).reshape(-1, 4)
-        ignore = np.array([o.visible_box for o in frame.objects if o.visible_box and o.ignore]).reshape(-1, 4)
+        gt, ignore = frame_boxes(frame)
         match = match_frame(dets.boxes, dets.scores, gt, ignore)
         found[frame.regime.value] += int(match.gt_matched.sum())
         required[frame.regime.value] += len(gt)

@@ -29,7 +29,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 def _write_clip(clip: SimulatedClip, writer: ClipWriter, label: str) -> int:
     n = 0
-    for frame in tqdm(clip, total=clip.frames, desc=label, unit="frame", file=sys.stderr):
+    for frame in tqdm(clip, total=clip.rendered_count, desc=label, unit="frame", file=sys.stderr):
         writer.add(frame)
         n += 1
     writer.close()

@@ -110,7 +110,7 @@ def test_hybrid_falls_back_on_the_first_frame_and_gt_flow_finds_at_least_as_many
     from flowdet_plugin.clip import SimulatedClip
     from flowdet_plugin.detectors.model import load_detector
     from flowdet_plugin.hybrid.detector import HybridDetector
-    from flowdet_plugin.scoring.matching import match_frame
+    from flowdet_plugin.scoring.matching import frame_boxes, match_frame
     from scenarios.catalogue import load_scenario
 
     odn = load_detector("tiny", "cpu")
@@ -119,8 +119,7 @@ def test_hybrid_falls_back_on_the_first_frame_and_gt_flow_finds_at_least_as_many
     for frame in SimulatedClip(load_scenario("cruise"), seed=6, frames=6, with_flow=True):
         result = hybrid(frame)
         assert result.used_flow == (frame.index > 0)
-        required = np.array([o.visible_box for o in frame.objects if o.visible_box and not o.ignore]).reshape(-1, 4)
-        ignore = np.array([o.visible_box for o in frame.objects if o.visible_box and o.ignore]).reshape(-1, 4)
+        required, ignore = frame_boxes(frame)
         plain = odn.detect(frame.rgb, C_TH)
         if frame.index == 0:
             assert result.detections.to_records() == plain.to_records()

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowdet_plugin.detectors.layout import BOX_FIELDS, DenseLayout
+from flowdet_plugin.scoring.matching import iou_matrix
 from flowdet_plugin.types import Detections
 
 NMS_IOU = 0.2  # paper default
@@ -91,16 +92,6 @@ def _threshold_maps(grids: Sequence[DenseGrid], thresholds: Thresholds) -> list[
     return [np.asarray(m, np.float32) for m in maps]
 
 
-def box_iou(box: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """IoU of one xyxy box with each row of ``boxes`` (N x 4)."""
-    ix = np.clip(np.minimum(box[2], boxes[:, 2]) - np.maximum(box[0], boxes[:, 0]), 0, None)
-    iy = np.clip(np.minimum(box[3], boxes[:, 3]) - np.maximum(box[1], boxes[:, 1]), 0, None)
-    inter = ix * iy
-    area = (box[2] - box[0]) * (box[3] - box[1])
-    areas = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
-    return inter / np.maximum(area + areas - inter, 1e-9)
-
-
 def nms(boxes: np.ndarray, scores: np.ndarray, class_ids: np.ndarray, iou_threshold: float = NMS_IOU) -> np.ndarray:
     """Greedy class-aware NMS: indices kept, highest score first.
 
@@ -118,7 +109,7 @@ def nms(boxes: np.ndarray, scores: np.ndarray, class_ids: np.ndarray, iou_thresh
         best = order[0]
         keep.append(best)
         rest = order[1:]
-        order = rest[box_iou(shifted[best], shifted[rest]) <= iou_threshold]
+        order = rest[iou_matrix(shifted[best : best + 1], shifted[rest])[0] <= iou_threshold]
     return np.asarray(keep, np.int64)
 
 

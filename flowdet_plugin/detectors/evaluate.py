@@ -109,7 +109,7 @@ def run_detector(detector: GridModel, clips: list[tuple[ScenarioSpec, int]], fra
         if seed > EVAL_SEED_MAX:
             raise ValueError(f"--seed: evaluation uses held-out seeds < {EVAL_SEED_MAX + 1} (DESIGN §3), got {seed}")
         clip = SimulatedClip(spec, seed=seed, frames=frames)
-        for frame in tqdm(clip, total=clip.frames, desc=f"eval {detector.name} on {spec.name} s{seed}", unit="frame", file=sys.stderr):
+        for frame in tqdm(clip, total=clip.rendered_count, desc=f"eval {detector.name} on {spec.name} s{seed}", unit="frame", file=sys.stderr):
             t0 = time.perf_counter()
             grids = detector.dense(frame.rgb)
             dets = detector.decode(grids, MAP_THRESHOLD)

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flowdet_plugin.types import Frame
+
 IOU_MATCH = 0.5
 
 
@@ -57,6 +59,13 @@ def match_frame(boxes: np.ndarray, scores: np.ndarray, required: np.ndarray, ign
         else:
             status[d] = "false"
     return FrameMatch(status, matched)
+
+
+def frame_boxes(frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+    """A frame's required (visible, not ignored) and ignore-region visible boxes, each Nx4 [px]."""
+    required = [o.visible_box for o in frame.objects if o.visible_box is not None and not o.ignore]
+    ignore = [o.visible_box for o in frame.objects if o.visible_box is not None and o.ignore]
+    return np.array(required, np.float64).reshape(-1, 4), np.array(ignore, np.float64).reshape(-1, 4)
 
 
 def precision_recall(counts: dict[str, int]) -> dict[str, float | None]:
