@@ -33,46 +33,56 @@ MAD_TO_SIGMA = 1.4826
 
 
 def median(values: np.ndarray) -> float:
-    """Exact median by selection (np.partition), about 10x faster than ``np.median`` on a frame."""
-    flat = values.ravel()
+    """Exact median of a finite, non-negative array (magnitudes, deviations) by selection.
+
+    Non-negative IEEE floats order like their bit patterns read as integers, and numpy's integer
+    selection is about 3x faster than its float one (no NaN handling): 0.16 ms at 640x384.
+    """
+    flat = np.ascontiguousarray(values, np.float32).ravel()
     n = flat.size
-    if n % 2:
-        return float(np.partition(flat, n // 2)[n // 2])
-    part = np.partition(flat, n // 2)  # one selection; a tuple of kth values is several times slower
-    return 0.5 * (float(part[: n // 2].max()) + float(part[n // 2]))
+    part = np.partition(flat.view(np.int32), n // 2).view(np.float32)
+    upper = float(part[n // 2])
+    return upper if n % 2 else 0.5 * (float(part[: n // 2].max()) + upper)
 
 
 def flow_magnitude(flow: np.ndarray) -> np.ndarray:
     """|flow| [px] with non-finite entries replaced by the median finite magnitude (0 if none)."""
     if flow.ndim != 3 or flow.shape[2] != 2:
         raise ValueError(f"flow: expected an HxWx2 array, got shape {flow.shape}")
-    flow = flow.astype(np.float32, copy=False)
-    mag = cv2.magnitude(np.ascontiguousarray(flow[..., 0]), np.ascontiguousarray(flow[..., 1]))
-    finite = np.isfinite(mag)
-    if not finite.all():
+    mag = np.abs(np.ascontiguousarray(flow, np.float32).view(np.complex64)[..., 0])  # hypot, 5x cv2.split + magnitude
+    if not (np.isfinite(mag.min()) and np.isfinite(mag.max())):  # NaN propagates through min / max
+        finite = np.isfinite(mag)
         mag = np.where(finite, mag, median(mag[finite]) if finite.any() else 0.0).astype(np.float32)
     return mag
 
 
 def normalise(mag: np.ndarray, variant: Variant) -> np.ndarray:
     """Eq. 2: subtract the minimum (``paper``) or scale to [0, 1] (``minmax``)."""
+    lo, span = _normalisation(mag, variant)
+    return (mag - lo) / span
+
+
+def _normalisation(mag: np.ndarray, variant: Variant) -> tuple[float, float]:
+    """Eq. 2 as an affine map F -> (F - lo) / span."""
     lo = float(mag.min())
-    if variant == "paper":
-        return mag - lo
-    span = float(mag.max()) - lo
-    return (mag - lo) / span if span > 0 else np.zeros_like(mag)
+    span = float(mag.max()) - lo if variant == "minmax" else 1.0
+    return lo, span if span > 0 else 1.0  # a flat field maps to zeros either way
 
 
 def deviation(mag: np.ndarray) -> np.ndarray:
     """Eq. 3: |F - median(F)|."""
-    return np.abs(mag - median(mag))
+    return cv2.absdiff(mag, median(mag))
 
 
-def resize_clamped(values: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """Bicubic resize to (rows, cols), clamped to the input's range (bicubic overshoots)."""
+def resize_clamped(values: np.ndarray, shape: tuple[int, int], value_range: tuple[float, float] | None = None) -> np.ndarray:
+    """Bicubic resize to (rows, cols), clamped to the input's range (bicubic overshoots).
+
+    ``value_range`` (min, max) of ``values`` may be passed in when several grids share one map.
+    """
     rows, cols = shape
-    out = cv2.resize(values.astype(np.float32), (cols, rows), interpolation=cv2.INTER_CUBIC)
-    return np.clip(out, float(values.min()), float(values.max()))
+    lo, hi = value_range if value_range is not None else (float(values.min()), float(values.max()))
+    out = cv2.resize(values.astype(np.float32, copy=False), (cols, rows), interpolation=cv2.INTER_CUBIC)
+    return np.clip(out, lo, hi)
 
 
 def motion_map(flow: np.ndarray, variant: Variant) -> np.ndarray:
@@ -80,12 +90,20 @@ def motion_map(flow: np.ndarray, variant: Variant) -> np.ndarray:
     if variant not in VARIANTS:
         raise ValueError(f"flow-map variant: expected one of {VARIANTS}, got {variant!r}")
     mag = flow_magnitude(flow)
+    med = median(mag)
     if variant == "calibrated":
-        d = deviation(mag)
+        d = cv2.absdiff(mag, med)
         tau = max(MAD_TO_SIGMA * 3.0 * median(d), TAU_MIN_PX)
-        return np.maximum(d - tau, 0.0) / tau
-    f = deviation(normalise(mag, variant))
-    return 1.0 / (1.0 + np.exp(-f))  # Eq. 4
+        cv2.subtract(d, tau, dst=d)
+        cv2.max(d, 0.0, dst=d)
+        return cv2.multiply(d, 1.0 / tau, dst=d)  # g = max(d - tau, 0) / tau
+    # Eq. 2 is affine and increasing, so median(Eq. 2(F)) = Eq. 2(median(F)): Eq. 3 needs one median.
+    lo, span = _normalisation(mag, variant)
+    f = cv2.absdiff(mag, med) if variant == "paper" else cv2.absdiff(mag, med) * np.float32(1.0 / span)  # |F - med| is shift-invariant
+    cv2.multiply(f, -1.0, dst=f)
+    cv2.exp(f, dst=f)
+    cv2.add(f, 1.0, dst=f)
+    return cv2.divide(1.0, f, dst=f)  # Eq. 4: 1 / (1 + exp(-f))
 
 
 def threshold_maps(flow: np.ndarray, grid_shapes: Sequence[tuple[int, int]], c_th: float = 0.5, variant: Variant = "paper") -> list[np.ndarray]:
@@ -93,9 +111,10 @@ def threshold_maps(flow: np.ndarray, grid_shapes: Sequence[tuple[int, int]], c_t
     if not 0.0 < c_th <= 1.0:
         raise ValueError(f"c_th: expected a confidence in (0, 1], got {c_th}")
     m = motion_map(flow, variant)
+    value_range = (float(m.min()), float(m.max()))
     maps = []
     for shape in grid_shapes:
-        f = resize_clamped(m, shape)
+        f = resize_clamped(m, shape, value_range)
         if variant == "calibrated":
             c = np.maximum(2.0 * c_th / (1.0 + np.exp(2.0 * f)), c_th / (1.0 + np.e**2))
         else:
