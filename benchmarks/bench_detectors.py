@@ -26,6 +26,7 @@ from flowdet_plugin.detectors.dense import decode, decode_raw
 from flowdet_plugin.detectors.model import load_detector
 from flowdet_plugin.detectors.network import count_macs
 from flowdet_plugin.detectors.onnx_adapter import OnnxDetector, export_onnx
+from flowdet_plugin.machine import StealMeter
 from scenarios.catalogue import load_scenario
 
 THREADS = 2
@@ -40,13 +41,6 @@ def _median_ms(fn, inputs, repeats: int) -> float:
         fn(x)
         times.append(time.perf_counter() - t0)
     return round(1000.0 * float(np.median(times)), 3)
-
-
-def _cpu_ticks() -> tuple[int, int]:
-    """(steal, total) jiffies from /proc/stat."""
-    with open("/proc/stat") as fh:
-        values = [int(v) for v in fh.readline().split()[1:]]
-    return values[7], sum(values)
 
 
 def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
@@ -113,13 +107,13 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(THREADS)
     frames = [f.rgb for f in SimulatedClip(load_scenario("stop_and_go"), seed=5, frames=args.frames * 3, frame_step=3)]
-    steal0, total0 = _cpu_ticks()
+    steal = StealMeter()
     rows = [bench_model(name, frames, args.repeats) for name in ("tiny", "complex")]
     resolutions = bench_resolutions(args.repeats)
-    steal1, total1 = _cpu_ticks()
+    stolen = steal.fraction()
     results = {
         "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__, "threads": THREADS,
-                    "cpu_stolen_fraction": round((steal1 - steal0) / max(1, total1 - total0), 3)},
+                    "cpu_stolen_fraction": stolen},
         "frames": f"stop_and_go seed 5, {len(frames)} frames at 640x384",
         "detectors": rows,
         "complex_over_tiny_forward": round(rows[1]["forward_ms"] / rows[0]["forward_ms"], 2),

@@ -1,4 +1,4 @@
-"""`flowdet` command line: scenarios, labelled clips, datasets, and the detectors (train, evaluate, export)."""
+"""`flowdet` command line: scenarios, labelled clips, datasets, the detectors (train, evaluate, export) and the paper's experiments."""
 
 from __future__ import annotations
 
@@ -135,6 +135,27 @@ def _cmd_export_onnx(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_experiment(args: argparse.Namespace) -> int:
+    from flowdet_plugin.experiments.config import ClipRef, HybridExperimentConfig
+    from flowdet_plugin.experiments.latency import LatencyConfig
+    from flowdet_plugin.experiments.runner import run_experiments
+
+    shadow = {"frames": args.frames, "c_th": args.c_th}
+    if args.seed:
+        shadow["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
+    for key in ("models", "estimators", "variants"):
+        if getattr(args, key):
+            shadow[key] = getattr(args, key)
+    shadow_cfg = HybridExperimentConfig(**shadow)
+    timing = {"clip": shadow_cfg.clips[0], "c_th": args.c_th}
+    if args.timing_frames:
+        timing["frames"] = args.timing_frames
+    paths = run_experiments(args.name, Path(args.out), shadow_cfg, LatencyConfig(**timing))
+    for path in paths:
+        print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flowdet", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -191,6 +212,19 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--model", default="tiny", help="tiny, complex or a .safetensors file")
     export.add_argument("--out", required=True, help="path of the .onnx file")
     export.set_defaults(func=_cmd_export_onnx)
+
+    experiment = sub.add_parser("experiment", help="the paper's tables and figure from ground truth (held-out seeds)")
+    experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), or all")
+    experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
+    experiment.add_argument("--scenario", default="stop_and_go", help="scenario of the --seed clips")
+    experiment.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: stop_and_go seeds 1 and 2)")
+    experiment.add_argument("--frames", type=int, help="frames per clip for table3 / table5 (default: the whole scenario)")
+    experiment.add_argument("--timing-frames", type=int, help="frames timed for table4 / fig3 (default 200)")
+    experiment.add_argument("--models", nargs="+", help="detectors (default: tiny complex)")
+    experiment.add_argument("--estimators", nargs="+", help="flow estimators (default: dis_ultrafast dis_ultrafast_x0.5 dis_medium farneback ground_truth)")
+    experiment.add_argument("--variants", nargs="+", help="flow-map variants (default: paper minmax calibrated)")
+    experiment.add_argument("--c-th", type=float, default=0.5, help="ODN confidence threshold c_th")
+    experiment.set_defaults(func=_cmd_experiment)
     return parser
 
 

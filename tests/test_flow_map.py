@@ -91,7 +91,7 @@ def test_estimators_recover_a_known_image_shift(small_spec):
     shifted = frames[0].rgb.copy()
     shifted[:, 2:] = frames[0].rgb[:, :-2]  # everything moves 2 px right
     moved = type(frames[0])(**{**frames[0].__dict__, "rgb": shifted, "index": 1})
-    for name in ("dis_ultrafast", "dis_medium", "farneback"):
+    for name in ("dis_ultrafast", "dis_ultrafast_x0.5", "dis_medium", "farneback"):
         flow = make_estimator(name)(frames[0], moved)
         assert flow.shape == (192, 320, 2)
         assert np.median(flow[40:150, 40:280, 0]) == pytest.approx(2.0, abs=0.3), name

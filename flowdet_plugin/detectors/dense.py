@@ -113,6 +113,65 @@ def nms(boxes: np.ndarray, scores: np.ndarray, class_ids: np.ndarray, iou_thresh
     return np.asarray(keep, np.int64)
 
 
+@dataclass(frozen=True)
+class Candidates:
+    """Candidates of one image that passed a threshold, flattened over grids, cells and anchors.
+
+    Gathering once at a floor and then selecting with ``passing`` gives exactly what decoding at
+    any threshold >= the floor gives (order included), so experiments can score many threshold
+    maps from one network pass.
+    """
+
+    grid: np.ndarray
+    rows: np.ndarray
+    cols: np.ndarray
+    anchors: np.ndarray
+    scores: np.ndarray
+    class_ids: np.ndarray
+    boxes: np.ndarray
+
+    @classmethod
+    def gather(cls, grids: Sequence[DenseGrid], thresholds: Thresholds) -> Candidates:
+        """Every candidate whose confidence reaches the threshold of its cell."""
+        parts = []
+        for g, (grid, thr) in enumerate(zip(grids, _threshold_maps(grids, thresholds))):
+            rows, cols, anchors = np.nonzero(grid.confidence >= thr[:, :, None])
+            parts.append((np.full(rows.size, g), rows, cols, anchors, grid.confidence[rows, cols, anchors], grid.class_ids[rows, cols, anchors], grid.boxes[rows, cols, anchors].reshape(-1, 4)))
+        return cls(*(np.concatenate(p) for p in zip(*parts)))
+
+    def passing(self, thresholds: float | Sequence[np.ndarray]) -> Candidates:
+        """The subset that reaches a scalar threshold or its cell's value in one map per grid."""
+        if np.isscalar(thresholds):
+            keep = self.scores >= float(thresholds)
+        else:
+            cell_threshold = np.empty(self.scores.size, np.float32)
+            for g, m in enumerate(thresholds):
+                sel = self.grid == g
+                cell_threshold[sel] = np.asarray(m)[self.rows[sel], self.cols[sel]]
+            keep = self.scores >= cell_threshold
+        return Candidates(*(x[keep] for x in (self.grid, self.rows, self.cols, self.anchors, self.scores, self.class_ids, self.boxes)))
+
+    def suppress(self, class_names: Sequence[str], nms_iou: float = NMS_IOU, max_detections: int = MAX_DETECTIONS) -> Detections:
+        """The highest ``MAX_CANDIDATES`` through class-aware NMS, as Detections."""
+        if not self.scores.size:
+            return Detections.empty(tuple(class_names))
+        fields = (self.grid, self.rows, self.cols, self.anchors, self.scores, self.class_ids, self.boxes)
+        if self.scores.size > MAX_CANDIDATES:
+            top = np.argpartition(-self.scores, MAX_CANDIDATES)[:MAX_CANDIDATES]
+            fields = tuple(x[top] for x in fields)
+        gi, ri, ci, ai, scores, cls, boxes = fields
+        keep = nms(boxes, scores, cls, nms_iou)[:max_detections]
+        return Detections(
+            boxes=boxes[keep].astype(np.float32),
+            scores=scores[keep].astype(np.float32),
+            class_ids=cls[keep].astype(np.int64),
+            grid=gi[keep].astype(np.int64),
+            cells=np.stack([ri[keep], ci[keep]], axis=1).astype(np.int64),
+            anchors=ai[keep].astype(np.int64),
+            class_names=tuple(class_names),
+        )
+
+
 def decode(
     grids: Sequence[DenseGrid],
     thresholds: Thresholds,
@@ -125,25 +184,4 @@ def decode(
     ``thresholds`` is a scalar c_th or one (rows, cols) map per grid, replicated over the
     cell's anchors.
     """
-    maps = _threshold_maps(grids, thresholds)
-    parts = []
-    for g, (grid, thr) in enumerate(zip(grids, maps)):
-        rows, cols, anchors = np.nonzero(grid.confidence >= thr[:, :, None])
-        if rows.size:
-            parts.append((np.full(rows.size, g), rows, cols, anchors, grid.confidence[rows, cols, anchors], grid.class_ids[rows, cols, anchors], grid.boxes[rows, cols, anchors]))
-    if not parts:
-        return Detections.empty(tuple(class_names))
-    gi, ri, ci, ai, scores, cls, boxes = (np.concatenate(p) for p in zip(*parts))
-    if scores.size > MAX_CANDIDATES:
-        top = np.argpartition(-scores, MAX_CANDIDATES)[:MAX_CANDIDATES]
-        gi, ri, ci, ai, scores, cls, boxes = (x[top] for x in (gi, ri, ci, ai, scores, cls, boxes))
-    keep = nms(boxes, scores, cls, nms_iou)[:max_detections]
-    return Detections(
-        boxes=boxes[keep].astype(np.float32),
-        scores=scores[keep].astype(np.float32),
-        class_ids=cls[keep].astype(np.int64),
-        grid=gi[keep].astype(np.int64),
-        cells=np.stack([ri[keep], ci[keep]], axis=1).astype(np.int64),
-        anchors=ai[keep].astype(np.int64),
-        class_names=tuple(class_names),
-    )
+    return Candidates.gather(grids, thresholds).suppress(class_names, nms_iou, max_detections)

@@ -24,7 +24,7 @@ from tqdm import tqdm
 from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.detectors.model import GridModel
 from flowdet_plugin.detectors.training_data import TRAIN_SEED_MIN
-from flowdet_plugin.export.coco import CATEGORY_IDS, CocoBuilder
+from flowdet_plugin.export.coco import CocoBuilder, coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.matching import match_frame, precision_recall
 from flowdet_plugin.types import Detections, Frame, Regime
@@ -47,9 +47,7 @@ class EvalRecord:
 
     def add(self, frame: Frame, dets: Detections, latency_ms: float) -> None:
         image_id = self.coco.add(frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(self.coco.images) + 1)
-        for box, score, cid in zip(dets.boxes, dets.scores, dets.class_ids):
-            x0, y0, x1, y1 = (float(v) for v in box)
-            self.results.append({"image_id": image_id, "category_id": CATEGORY_IDS[dets.class_names[int(cid)]], "bbox": [round(x0, 2), round(y0, 2), round(x1 - x0, 2), round(y1 - y0, 2)], "score": round(float(score), 5)})
+        self.results.extend(coco_results(image_id, dets))
         self.frames.append({"image_id": image_id, "regime": frame.regime.value, "boxes": dets.boxes.copy(), "scores": dets.scores.copy()})
         self.latency_ms.append(latency_ms)
 

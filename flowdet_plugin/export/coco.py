@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from flowdet_plugin.types import Frame
+from flowdet_plugin.types import Detections, Frame
 
 CATEGORIES = ("car", "truck", "bus")
 CATEGORY_IDS = {name: i + 1 for i, name in enumerate(CATEGORIES)}
@@ -55,6 +55,15 @@ class CocoBuilder:
             "annotations": self.annotations,
             "categories": [{"id": i, "name": n, "supercategory": "vehicle"} for n, i in CATEGORY_IDS.items()],
         }
+
+
+def coco_results(image_id: int, dets: Detections) -> list[dict]:
+    """COCO results entries (xywh [px], category, score) of one image's detections."""
+    out = []
+    for box, score, cid in zip(dets.boxes, dets.scores, dets.class_ids):
+        x0, y0, x1, y1 = (float(v) for v in box)
+        out.append({"image_id": int(image_id), "category_id": CATEGORY_IDS[dets.class_names[int(cid)]], "bbox": [round(x0, 2), round(y0, 2), round(x1 - x0, 2), round(y1 - y0, 2)], "score": round(float(score), 5)})
+    return out
 
 
 def yolo_lines(frame: Frame) -> list[str]:

@@ -51,7 +51,7 @@ class HybridDetector:
             dets = self.odn.decode(grids, self.c_th)
             timings["decode_ms"] = (time.perf_counter() - t1) * 1e3
             return HybridResult(dets, False, None, timings)
-        flow = self.flow(previous, frame)
+        flow = self.flow.working_flow(previous, frame)  # grids need no frame-size flow
         t2 = time.perf_counter()
         maps = threshold_maps(flow, [g.shape for g in grids], self.c_th, self.variant)
         t3 = time.perf_counter()

@@ -116,7 +116,7 @@ def threshold_maps(flow: np.ndarray, grid_shapes: Sequence[tuple[int, int]], c_t
     for shape in grid_shapes:
         f = resize_clamped(m, shape, value_range)
         if variant == "calibrated":
-            c = np.maximum(2.0 * c_th / (1.0 + np.exp(2.0 * f)), c_th / (1.0 + np.e**2))
+            c = np.maximum(2.0 * c_th / (1.0 + np.exp(np.minimum(2.0 * f, 80.0))), c_th / (1.0 + np.e**2))  # exp(80) ~ 1e35: no overflow
         else:
             c = c_th / (1.0 + np.exp(2.0 * f))  # Eq. 5
         maps.append(c.astype(np.float32))

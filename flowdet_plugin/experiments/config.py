@@ -1,0 +1,45 @@
+"""Validated settings of the Hybrid experiments (held-out seeds only, DESIGN §3)."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX
+from flowdet_plugin.flow.estimators import ESTIMATORS
+from flowdet_plugin.hybrid.flow_map import VARIANTS
+
+
+class ClipRef(BaseModel):
+    """One held-out clip: a catalogue scenario (or YAML path) run with ``seed``."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    scenario: str
+    seed: int = Field(ge=0, le=EVAL_SEED_MAX, description="held-out seed (< 10000; training uses >= 10000)")
+
+
+class HybridExperimentConfig(BaseModel):
+    """What the shadow run renders and which systems it scores."""
+
+    model_config = ConfigDict(extra="forbid")
+    clips: list[ClipRef] = Field(default_factory=lambda: [ClipRef(scenario="stop_and_go", seed=1), ClipRef(scenario="stop_and_go", seed=2)], min_length=1)
+    frames: int | None = Field(default=None, gt=1, description="frames per clip (default: the whole scenario)")
+    models: list[str] = Field(default_factory=lambda: ["tiny", "complex"], min_length=1)
+    estimators: list[str] = Field(default_factory=lambda: ["dis_ultrafast", "dis_ultrafast_x0.5", "dis_medium", "farneback", "ground_truth"])
+    variants: list[str] = Field(default_factory=lambda: list(VARIANTS))
+    c_th: float = Field(default=0.5, gt=0.0, le=1.0, description="ODN confidence threshold")
+
+    @field_validator("estimators")
+    @classmethod
+    def _known_estimators(cls, names: list[str]) -> list[str]:
+        unknown = [n for n in names if n not in ESTIMATORS]
+        if unknown:
+            raise ValueError(f"unknown flow estimator(s) {unknown}; choose from {', '.join(ESTIMATORS)}")
+        return names
+
+    @field_validator("variants")
+    @classmethod
+    def _known_variants(cls, names: list[str]) -> list[str]:
+        unknown = [n for n in names if n not in VARIANTS]
+        if unknown:
+            raise ValueError(f"unknown flow-map variant(s) {unknown}; choose from {', '.join(VARIANTS)}")
+        return names

@@ -1,0 +1,49 @@
+"""Writing an experiment's outputs: JSON, Markdown and PNGs, each written atomically."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def write_outputs(out: Path, name: str, data: dict, markdown: str, figures: dict[str, Figure]) -> list[Path]:
+    """DIR/NAME.json, DIR/NAME.md and DIR/NAME_<fig>.png; returns the paths written."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / f"{name}.json", out / f"{name}.md"]
+    _atomic_write(paths[0], lambda p: p.write_text(json.dumps(data, indent=2)))
+    _atomic_write(paths[1], lambda p: p.write_text(markdown.rstrip() + "\n"))
+    for key, fig in figures.items():
+        path = out / f"{name}_{key}.png"
+        _atomic_write(path, lambda p: fig.savefig(p, dpi=110, bbox_inches="tight", format="png"))
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def fmt(value, digits: int = 3) -> str:
+    """A table cell: '–' for undefined, fixed digits for floats."""
+    if value is None:
+        return "–"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines)

@@ -1,0 +1,42 @@
+"""``flowdet experiment NAME...``: run the named experiments, sharing the expensive passes.
+
+table3 and table5 share one shadow run (``shadow.collect``); table4 and fig3 share one timing run
+(``latency.measure``, on the CPU and, where torch sees one, on the GPU).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from flowdet_plugin.experiments import hybrid_tables, latency
+from flowdet_plugin.experiments.config import HybridExperimentConfig
+from flowdet_plugin.experiments.report import write_outputs
+
+SHADOW_EXPERIMENTS = {"table3": hybrid_tables.table3, "table5": hybrid_tables.table5}
+TIMING_EXPERIMENTS = {"table4": latency.table4, "fig3": latency.fig3}
+EXPERIMENTS = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS)
+
+
+def run_experiments(names: list[str], out: Path, shadow_cfg: HybridExperimentConfig, timing_cfg: latency.LatencyConfig) -> list[Path]:
+    """Run ``names`` (or 'all'), write each one's JSON / Markdown / PNGs into ``out``; the paths written."""
+    wanted = list(EXPERIMENTS) if "all" in names else list(dict.fromkeys(names))
+    unknown = [n for n in wanted if n not in EXPERIMENTS]
+    if unknown:
+        raise ValueError(f"experiment: unknown {unknown}; choose from {', '.join(EXPERIMENTS)} or all")
+    written: list[Path] = []
+    if any(n in SHADOW_EXPERIMENTS for n in wanted):
+        from flowdet_plugin.experiments.scores import score_run
+        from flowdet_plugin.experiments.shadow import collect
+
+        run = collect(shadow_cfg)
+        scores = score_run(run)
+        for name in (n for n in wanted if n in SHADOW_EXPERIMENTS):
+            written += write_outputs(out, name, *SHADOW_EXPERIMENTS[name](run, scores))
+    if any(n in TIMING_EXPERIMENTS for n in wanted):
+        devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+        measurements = [latency.measure(timing_cfg, d) for d in devices]
+        for name in (n for n in wanted if n in TIMING_EXPERIMENTS):
+            written += write_outputs(out, name, *TIMING_EXPERIMENTS[name](timing_cfg, measurements))
+    return written

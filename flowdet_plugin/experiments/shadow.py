@@ -1,0 +1,228 @@
+"""Shadow run: every system of the Hybrid experiments on the same held-out frames.
+
+Per frame it runs each ODN once, gathers its candidates at the lowest threshold any system uses
+(c_th / (1 + e^2)), and decodes them for each system (``Candidates.passing`` gives exactly what
+decoding at that threshold gives). Systems, DESIGN §4.1:
+
+- ``odn``: the detector at c_th;  ``hybrid``: per-cell thresholds from an OFEN and a variant
+  (ODN at c_th on a clip's first frame, as ``HybridDetector`` does);
+- controls: ``odn_uniform`` at c_th / (1 + e) (what ``paper`` gives a static cell) and
+  ``odn_same_mean`` at the mean cell threshold of each Hybrid run;
+- ceilings: ``oracle_cells`` (floor threshold only in cells holding a ground-truth object centre)
+  and ``odn_ranking`` (c = 0.01, the detector's whole ranking, for mAP).
+
+It also accumulates each OFEN's end-point error against the renderer's flow and how well each
+variant's thresholds separate object cells from the rest (``SeparationStats``).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import defaultdict
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.detectors.dense import Candidates
+from flowdet_plugin.detectors.evaluate import MAP_THRESHOLD
+from flowdet_plugin.detectors.registry import open_detector
+from flowdet_plugin.experiments.config import HybridExperimentConfig
+from flowdet_plugin.export.coco import CocoBuilder
+from flowdet_plugin.flow.errors import EndPointError
+from flowdet_plugin.flow.estimators import make_estimator, to_frame_size
+from flowdet_plugin.hybrid.flow_map import threshold_maps
+from flowdet_plugin.scoring.matching import frame_boxes
+from flowdet_plugin.types import Detections, Frame
+from scenarios.catalogue import load_scenario
+
+SEPARATION_BINS = 500
+
+
+@dataclass(frozen=True)
+class System:
+    """One way of turning dense outputs into detections; ``label`` names it in every table."""
+
+    model: str
+    kind: str  # odn | hybrid | odn_uniform | odn_same_mean | oracle_cells | odn_ranking
+    ofen: str | None = None
+    variant: str | None = None
+
+    @property
+    def hybrid_label(self) -> str:
+        return f"{self.model}+{self.ofen}:{self.variant}"
+
+    @property
+    def label(self) -> str:
+        return {
+            "odn": self.model,
+            "hybrid": self.hybrid_label,
+            "odn_uniform": f"{self.model} @ c/(1+e)",
+            "odn_same_mean": f"{self.model} @ mean of {self.hybrid_label}",
+            "oracle_cells": f"{self.model} oracle-cells",
+            "odn_ranking": f"{self.model} @ {MAP_THRESHOLD} (ranking)",
+        }[self.kind]
+
+
+@dataclass(frozen=True)
+class FrameInfo:
+    """What scoring needs of one frame: its COCO image id, regime and boxes [px]."""
+
+    image_id: int
+    regime: str
+    required: np.ndarray
+    ignore: np.ndarray
+
+
+class SeparationStats:
+    """Histograms of cell thresholds in cells with / without a ground-truth object centre, per regime.
+
+    ``compute()`` gives, per regime, the median threshold of each kind of cell and the AUC
+    P(threshold of an object cell < that of another cell) (ties count half): 0.5 means the flow
+    map does not tell object cells apart, 1.0 means it always lowers them more.
+    """
+
+    def __init__(self, c_th: float) -> None:
+        self.edges = np.linspace(0.0, c_th * (1 + 1e-6), SEPARATION_BINS + 1)
+        self.hist: dict[tuple[str, bool], np.ndarray] = defaultdict(lambda: np.zeros(SEPARATION_BINS, np.int64))
+
+    def update(self, maps: list[np.ndarray], object_cells: list[np.ndarray], regime: str) -> None:
+        for m, obj in zip(maps, object_cells):
+            for is_object in (True, False):
+                values = m[obj] if is_object else m[~obj]
+                self.hist[(regime, is_object)] += np.histogram(values, self.edges)[0]
+
+    def _median(self, h: np.ndarray) -> float | None:
+        if not h.sum():
+            return None
+        i = int(np.searchsorted(np.cumsum(h), h.sum() / 2.0))
+        return round(float(0.5 * (self.edges[i] + self.edges[i + 1])), 4)
+
+    @staticmethod
+    def _auc(objects: np.ndarray, others: np.ndarray) -> float | None:
+        if not objects.sum() or not others.sum():
+            return None
+        higher = others[::-1].cumsum()[::-1] - others  # others strictly above each bin
+        return round(float((objects * (higher + 0.5 * others)).sum() / (objects.sum() * others.sum())), 4)
+
+    def compute(self) -> dict:
+        out = {}
+        for regime in sorted({r for r, _ in self.hist} | {"overall"}):
+            if regime == "overall":
+                obj = sum((h for (r, o), h in self.hist.items() if o), np.zeros(SEPARATION_BINS, np.int64))
+                oth = sum((h for (r, o), h in self.hist.items() if not o), np.zeros(SEPARATION_BINS, np.int64))
+            else:
+                obj, oth = self.hist[(regime, True)], self.hist[(regime, False)]
+            out[regime] = {
+                "object_cells": int(obj.sum()),
+                "other_cells": int(oth.sum()),
+                "median_threshold_object": self._median(obj),
+                "median_threshold_other": self._median(oth),
+                "auc_object_lower": self._auc(obj, oth),
+            }
+        return out
+
+
+@dataclass
+class ShadowRun:
+    """Detections of every system on every frame, plus flow error and separation per OFEN."""
+
+    config: HybridExperimentConfig
+    coco: CocoBuilder = field(default_factory=lambda: CocoBuilder("flowdet Hybrid shadow run"))
+    frames: list[FrameInfo] = field(default_factory=list)
+    systems: dict[str, System] = field(default_factory=dict)
+    outputs: dict[str, list[Detections]] = field(default_factory=lambda: defaultdict(list))
+    mean_thresholds: dict[str, float] = field(default_factory=dict)
+    separation: dict[str, dict] = field(default_factory=dict)
+    flow_epe: dict[str, dict] = field(default_factory=dict)
+    flow_frames: int = 0
+
+    def record(self, system: System, dets: Detections) -> None:
+        self.systems.setdefault(system.label, system)
+        self.outputs[system.label].append(dets)
+
+
+def object_centre_cells(frame: Frame, required: np.ndarray, grid_shapes: list[tuple[int, int]]) -> list[np.ndarray]:
+    """Per grid, a (rows, cols) bool map of the cells that hold a required object's box centre."""
+    h, w = frame.rgb.shape[:2]
+    cx = 0.5 * (required[:, 0] + required[:, 2])
+    cy = 0.5 * (required[:, 1] + required[:, 3])
+    cells = []
+    for rows, cols in grid_shapes:
+        m = np.zeros((rows, cols), bool)
+        m[np.clip((cy * rows / h).astype(int), 0, rows - 1), np.clip((cx * cols / w).astype(int), 0, cols - 1)] = True
+        cells.append(m)
+    return cells
+
+
+def collect(config: HybridExperimentConfig) -> ShadowRun:
+    """Render the configured clips with ground-truth flow and run every system on every frame."""
+    c_th = config.c_th
+    floor = c_th / (1.0 + np.e**2)  # the lowest threshold any system uses
+    models = {name: open_detector(name) for name in config.models}
+    estimators = {name: make_estimator(name) for name in config.estimators}
+    shapes = {name: [tuple(m.layout.grid_shape(g)) for g in range(len(m.layout.grids))] for name, m in models.items()}
+    run = ShadowRun(config)
+    epe = {name: EndPointError() for name in estimators}
+    separation = {(e, v): SeparationStats(c_th) for e in estimators for v in config.variants}
+    threshold_sums: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])
+    stash: dict[str, list[Candidates]] = defaultdict(list)
+    for clip_ref in config.clips:
+        clip = SimulatedClip(load_scenario(clip_ref.scenario), seed=clip_ref.seed, frames=config.frames, with_flow=True)
+        previous: Frame | None = None
+        for frame in tqdm(clip, total=clip.rendered_count, desc=f"shadow run {clip_ref.scenario} s{clip_ref.seed}", unit="frame", file=sys.stderr):
+            image_id = run.coco.add(frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(run.coco.images) + 1)
+            required, ignore = frame_boxes(frame)
+            regime = frame.regime.value
+            run.frames.append(FrameInfo(image_id, regime, required, ignore))
+            consecutive = previous is not None and previous.index + 1 == frame.index
+            flows = {name: est.working_flow(previous, frame) for name, est in estimators.items()} if consecutive else {}
+            if flows:
+                run.flow_frames += 1
+            for name, flow in flows.items():
+                epe[name].update(to_frame_size(flow, frame), previous.flow, previous.instance_ids, regime)
+            frame_maps: dict[tuple, list[np.ndarray]] = {}
+            for model_name, model in models.items():
+                grids = model.dense(frame.rgb)
+                cands = Candidates.gather(grids, floor)
+                stash[model_name].append(cands)
+                names = model.layout.class_names
+                run.record(System(model_name, "odn"), cands.passing(c_th).suppress(names))
+                run.record(System(model_name, "odn_uniform"), cands.passing(c_th / (1.0 + np.e)).suppress(names))
+                cells = object_centre_cells(frame, required, shapes[model_name])
+                oracle = [np.where(c, floor, c_th).astype(np.float32) for c in cells]
+                run.record(System(model_name, "oracle_cells"), cands.passing(oracle).suppress(names))
+                run.record(System(model_name, "odn_ranking"), model.decode(grids, MAP_THRESHOLD))
+                for est_name in estimators:
+                    for variant in config.variants:
+                        system = System(model_name, "hybrid", est_name, variant)
+                        if est_name not in flows:
+                            run.record(system, cands.passing(c_th).suppress(names))  # first frame: ODN fallback
+                            continue
+                        key = (est_name, variant, tuple(shapes[model_name]))
+                        if key not in frame_maps:  # models with the same grids share the maps
+                            frame_maps[key] = threshold_maps(flows[est_name], shapes[model_name], c_th, variant)
+                        maps = frame_maps[key]
+                        run.record(system, cands.passing(maps).suppress(names))
+                        acc = threshold_sums[system.label]
+                        acc[0] += float(sum(m.sum(dtype=np.float64) for m in maps))
+                        acc[1] += sum(m.size for m in maps)
+                        if model_name == config.models[0]:
+                            separation[(est_name, variant)].update(maps, cells, regime)
+            previous = frame
+    for label, (total, count) in threshold_sums.items():
+        run.mean_thresholds[label] = total / count
+    for model_name, model in models.items():
+        for est_name in estimators:
+            for variant in config.variants:
+                hybrid = System(model_name, "hybrid", est_name, variant)
+                mean = run.mean_thresholds.get(hybrid.label)
+                if mean is None:
+                    continue
+                control = System(model_name, "odn_same_mean", est_name, variant)
+                for cands in stash[model_name]:
+                    run.record(control, cands.passing(mean).suppress(model.layout.class_names))
+    run.separation = {f"{e}:{v}": s.compute() for (e, v), s in separation.items()}
+    run.flow_epe = {name: acc.compute() for name, acc in epe.items()}
+    return run
