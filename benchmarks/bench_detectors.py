@@ -15,7 +15,6 @@ import math
 import os
 import platform
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,19 +27,10 @@ from flowdet_plugin.detectors.network import count_macs
 from flowdet_plugin.detectors.onnx_adapter import OnnxDetector, export_onnx
 from flowdet_plugin.machine import StealMeter
 from scenarios.catalogue import load_scenario
+from timing import median_ms
 
 THREADS = 2
 LOW_THRESHOLD = 0.5 / (1 + math.e**2)
-
-
-def _median_ms(fn, inputs, repeats: int) -> float:
-    times = []
-    for r in range(repeats):
-        x = inputs[r % len(inputs)]
-        t0 = time.perf_counter()
-        fn(x)
-        times.append(time.perf_counter() - t0)
-    return round(1000.0 * float(np.median(times)), 3)
 
 
 def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
@@ -56,12 +46,12 @@ def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
         "input": f"{det.layout.input_width}x{det.layout.input_height}",
         "parameters": int(sum(p.numel() for p in det.net.parameters())),
         "gmacs": round(count_macs(det.net) / 1e9, 3),
-        "resize_ms": _median_ms(det.prepare, frames, repeats),
-        "forward_ms": _median_ms(det.raw_outputs, batches, repeats),
-        "dense_decode_ms": _median_ms(lambda raw: decode_raw([r[0] for r in raw], det.layout, size), raws, repeats),
-        "nms_ms_at_0.5": _median_ms(lambda g: decode(g, 0.5, det.layout.class_names), grids, repeats),
-        f"nms_ms_at_{LOW_THRESHOLD:.3f}": _median_ms(lambda g: decode(g, LOW_THRESHOLD, det.layout.class_names), grids, repeats),
-        "detect_end_to_end_ms": _median_ms(det.detect, frames, repeats),
+        "resize_ms": median_ms(det.prepare, frames, repeats),
+        "forward_ms": median_ms(det.raw_outputs, batches, repeats),
+        "dense_decode_ms": median_ms(lambda raw: decode_raw([r[0] for r in raw], det.layout, size), raws, repeats),
+        "nms_ms_at_0.5": median_ms(lambda g: decode(g, 0.5, det.layout.class_names), grids, repeats),
+        f"nms_ms_at_{LOW_THRESHOLD:.3f}": median_ms(lambda g: decode(g, LOW_THRESHOLD, det.layout.class_names), grids, repeats),
+        "detect_end_to_end_ms": median_ms(det.detect, frames, repeats),
     }
     row["decode_plus_nms_ms"] = round(row["dense_decode_ms"] + row["nms_ms_at_0.5"], 3)
     if name == "tiny":
@@ -70,7 +60,7 @@ def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
             onnx_batches = [onnx.prepare(f)[None] for f in frames]
             for b in onnx_batches[:5]:
                 onnx.raw_outputs(b)
-            row["onnxruntime_forward_ms"] = _median_ms(onnx.raw_outputs, onnx_batches, repeats)
+            row["onnxruntime_forward_ms"] = median_ms(onnx.raw_outputs, onnx_batches, repeats)
     print(row, flush=True)
     return row
 
@@ -94,7 +84,7 @@ def bench_resolutions(repeats: int) -> list[dict]:
             with torch.inference_mode():
                 for xi in x:
                     net(xi)
-                rows.append({"model": name, "input": f"{w}x{h}", "forward_ms": _median_ms(net, x, repeats // 2)})
+                rows.append({"model": name, "input": f"{w}x{h}", "forward_ms": median_ms(net, x, repeats // 2)})
             print(rows[-1], flush=True)
     return rows
 

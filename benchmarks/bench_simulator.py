@@ -13,23 +13,14 @@ import resource
 import time
 from pathlib import Path
 
-import numpy as np
 
 from flowdet_plugin.clip import SimulatedClip, camera_rig
 from renderers import make_renderer
 from renderers.flow import rigid_flow, vehicle_poses
 from renderers.ground_truth import extract_ground_truth
 from scenarios.catalogue import load_scenario
+from timing import median_ms
 from scenarios.simulation import ScenarioSimulation
-
-
-def _median_ms(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1000.0 * float(np.median(times))
 
 
 def _snapshots_with(spec, n_vehicles: int, seed: int = 7, ticks: int = 30):
@@ -52,15 +43,15 @@ def bench_render(repeats: int) -> list[dict]:
             sim, snaps = _snapshots_with(spec, n)
             renderer = make_renderer("tiny", sim.road_geometry, camera_rig(spec))
             outs = [renderer.render(s) for s in snaps[:3]]  # warm the pool
-            render_ms = _median_ms(lambda: renderer.render(snaps[-1]), repeats)
+            render_ms = median_ms(lambda: renderer.render(snaps[-1]), repeats=repeats, digits=6)
             out = renderer.render(snaps[-1])
-            gt_ms = _median_ms(lambda: extract_ground_truth(out.camera, snaps[-1].ego, out.vehicles, out.instance_ids), repeats)
+            gt_ms = median_ms(lambda: extract_ground_truth(out.camera, snaps[-1].ego, out.vehicles, out.instance_ids), repeats=repeats, digits=6)
             nxt = snaps[-1]
             prev_out, prev = renderer.render(snaps[-2]), snaps[-2]
-            flow_ms = _median_ms(
+            flow_ms = median_ms(
                 lambda: rigid_flow(prev_out.depth, prev_out.instance_ids, prev_out.camera, renderer.rig.camera_model(nxt.ego),
                                    vehicle_poses(prev.vehicles), vehicle_poses(nxt.vehicles)),
-                repeats,
+                repeats=repeats, digits=6,
             )
             rows.append({"resolution": f"{width}x{height}", "vehicles_in_sim": len(snaps[-1].vehicles), "drawn": len(out.vehicles),
                          "render_ms": round(render_ms, 2), "ground_truth_ms": round(gt_ms, 2),
@@ -76,7 +67,7 @@ def bench_step(repeats: int) -> dict:
     result = {}
     for name in ("stop_and_go", "dense_traffic"):
         sim = ScenarioSimulation(load_scenario(name), 7)
-        result[name] = round(_median_ms(sim.step, repeats), 2)
+        result[name] = round(median_ms(sim.step, repeats=repeats, digits=6), 2)
         sim.close()
     return result
 

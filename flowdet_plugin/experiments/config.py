@@ -14,7 +14,14 @@ class ClipRef(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     scenario: str
-    seed: int = Field(ge=0, le=EVAL_SEED_MAX, description="held-out seed (< 10000; training uses >= 10000)")
+    seed: int = Field(ge=0, description="held-out seed (< 10000; training uses >= 10000)")
+
+    @field_validator("seed")
+    @classmethod
+    def _held_out(cls, seed: int) -> int:
+        if seed > EVAL_SEED_MAX:
+            raise ValueError(f"experiments use held-out seeds < {EVAL_SEED_MAX + 1} (detector training uses >= {EVAL_SEED_MAX + 1}), got {seed}")
+        return seed
 
 
 class HybridExperimentConfig(BaseModel):

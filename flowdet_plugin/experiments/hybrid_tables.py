@@ -18,6 +18,11 @@ REGIMES = ("overall", "stopped", "moving", "transition")
 REALTIME_OFEN = "dis_ultrafast"  # the paper's OFEN is the real-time one
 
 
+def realtime_ofen(run: ShadowRun) -> str:
+    """The OFEN the paper's comparisons use: DIS ultrafast if it ran, else the first one configured."""
+    return REALTIME_OFEN if REALTIME_OFEN in run.config.estimators else run.config.estimators[0]
+
+
 def _subsets(scores: dict) -> list[str]:
     any_entry = next(iter(scores.values()))
     return [r for r in REGIMES if r in any_entry]
@@ -46,7 +51,7 @@ def _header_note(run: ShadowRun) -> str:
 def table3(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
     """Table 3 (mAP50) as JSON, Markdown and a bar chart of the first model's systems."""
     subsets = _subsets(scores)
-    kinds = ("odn", "hybrid", "odn_uniform", "odn_same_mean", "oracle_cells", "odn_ranking")
+    kinds = ("odn", "hybrid", "odn_uniform", "odn_same_mean", "oracle_cells", "oracle_centre_cells", "odn_ranking")
     rows, rows_agnostic = [], []
     for model in run.config.models:
         for label in _ordered(run, model, kinds):
@@ -61,7 +66,8 @@ def table3(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
         _header_note(run),
         "mAP50 of each system's output (faster-coco-eval, category-averaged). Kinds: `odn` at c_th; `hybrid` = ODN + OFEN:variant;",
         "controls `odn_uniform` (ODN at c_th/(1+e)) and `odn_same_mean` (ODN at the Hybrid run's mean cell threshold);",
-        "ceilings `oracle_cells` (thresholds lowered only in cells holding a ground-truth object centre) and `odn_ranking` (c = 0.01).",
+        "ceilings (from ground truth) `oracle_cells` (floor threshold c_th/(1+e^2) exactly in the cells with a candidate that localises a required object),",
+        "`oracle_centre_cells` (floor only in cells holding an object's box centre: no ceiling for a head that also predicts from neighbouring cells) and `odn_ranking` (c = 0.01).",
         "",
         markdown_table(header, rows),
         "",
@@ -115,7 +121,7 @@ def separation_table(separation: dict) -> str:
 def _map_bars(run: ShadowRun, scores: dict, subsets: list[str]):
     model = run.config.models[0]
     wanted = [System(model, "odn"), System(model, "odn_uniform")]
-    wanted += [System(model, "hybrid", e, v) for e in (REALTIME_OFEN, "ground_truth") for v in run.config.variants]
+    wanted += [System(model, "hybrid", e, v) for e in (realtime_ofen(run), "ground_truth") for v in run.config.variants]
     wanted += [System(model, "oracle_cells"), System(model, "odn_ranking")]
     labels = [s.label for s in wanted if s.label in scores]
     fig, ax = plt.subplots(figsize=(10, 4))
@@ -134,7 +140,7 @@ def _map_bars(run: ShadowRun, scores: dict, subsets: list[str]):
 def table5(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
     """Table 5 (counts, TPR, recall) per regime, the paper's claims recomputed, and a P-R scatter."""
     subsets = _subsets(scores)
-    kinds = ("odn", "hybrid", "odn_uniform", "odn_same_mean", "oracle_cells")
+    kinds = ("odn", "hybrid", "odn_uniform", "odn_same_mean", "oracle_cells", "oracle_centre_cells")
     header = ["system", "frames", "total", "correct", "false", "overlapped", "ignored", "TPR", "precision", "recall", "detections / frame"]
     md = ["# Table 5: detection counts of ODN and Hybrid, from ground truth", "", _header_note(run),
           "total = all detections; correct = first match of a ground-truth box (IoU >= 0.5); overlapped = a further detection on a matched box;",
@@ -145,13 +151,13 @@ def table5(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
         rows = []
         for model in run.config.models:
             for label in _ordered(run, model, kinds):
-                if scores[label]["kind"] in ("hybrid", "odn_same_mean") and scores[label]["ofen"] not in (REALTIME_OFEN, "ground_truth"):
+                if scores[label]["kind"] in ("hybrid", "odn_same_mean") and scores[label]["ofen"] not in (realtime_ofen(run), "ground_truth"):
                     continue  # the Markdown keeps the real-time and the oracle OFEN; the JSON has all
                 e = scores[label][regime]
                 rows.append([label, e["frames"], e["detections"], e["correct"], e["false"], e["overlapped"], e["ignored"], e["tpr"], e["precision"], e["recall"], e["detections_per_frame"]])
         md += [markdown_table(header, rows), ""]
     claims = paper_claims(run, scores, subsets)
-    md += ["## The paper's claims, recomputed (Hybrid with the real-time OFEN vs ODN at the same c_th)", "", claims_table(claims)]
+    md += [f"## The paper's claims, recomputed (Hybrid with {realtime_ofen(run)} vs ODN at the same c_th)", "", claims_table(claims)]
     data = {"config": run.config.model_dump(), "frames": len(run.frames), "counts": {k: {r: {key: v[r][key] for key in header_keys()} for r in subsets} for k, v in scores.items()}, "claims": claims}
     return data, "\n".join(md), {"precision_recall": _pr_scatter(run, scores, subsets)}
 
@@ -174,7 +180,7 @@ def paper_claims(run: ShadowRun, scores: dict, subsets: list[str]) -> list[dict]
     for model in run.config.models:
         odn = scores[System(model, "odn").label]
         for variant in run.config.variants:
-            label = System(model, "hybrid", REALTIME_OFEN, variant).label
+            label = System(model, "hybrid", realtime_ofen(run), variant).label
             if label not in scores:
                 continue
             h = scores[label]
@@ -202,8 +208,8 @@ def claims_table(claims: list[dict]) -> str:
 def _pr_scatter(run: ShadowRun, scores: dict, subsets: list[str]):
     model = run.config.models[0]
     shown = [System(model, "odn"), System(model, "odn_uniform"), System(model, "oracle_cells")]
-    shown += [System(model, "hybrid", e, v) for e in (REALTIME_OFEN, "ground_truth") for v in run.config.variants]
-    shown += [System(model, "odn_same_mean", REALTIME_OFEN, v) for v in run.config.variants]
+    shown += [System(model, "hybrid", e, v) for e in (realtime_ofen(run), "ground_truth") for v in run.config.variants]
+    shown += [System(model, "odn_same_mean", realtime_ofen(run), v) for v in run.config.variants]
     regimes = [r for r in subsets if r != "overall"] or subsets
     fig, axes = plt.subplots(1, len(regimes), figsize=(5 * len(regimes), 4.2), squeeze=False)
     markers = {"odn": "s", "odn_uniform": "D", "oracle_cells": "*", "hybrid": "o", "odn_same_mean": "x"}

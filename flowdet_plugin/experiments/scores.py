@@ -8,6 +8,10 @@ ignored (on a vehicle below the ground-truth floor: neither right nor wrong), TP
 
 from __future__ import annotations
 
+import sys
+
+from tqdm import tqdm
+
 from flowdet_plugin.experiments.shadow import ShadowRun
 from flowdet_plugin.export.coco import coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
@@ -15,6 +19,16 @@ from flowdet_plugin.scoring.matching import match_frame, precision_recall
 from flowdet_plugin.types import Regime
 
 COUNT_KEYS = ("detections", "correct", "overlapped", "false", "ignored", "objects", "found")
+SCORING_FIELDS = ("id", "image_id", "category_id", "bbox", "area", "iscrowd", "ignore")
+
+
+def lean_ground_truth(gt: dict) -> dict:
+    """The COCO dict with only what the evaluator reads: every mAP call copies it (no 3-D boxes)."""
+    return {
+        "images": [{"id": im["id"], "width": im["width"], "height": im["height"]} for im in gt["images"]],
+        "annotations": [{k: a[k] for k in SCORING_FIELDS} for a in gt["annotations"]],
+        "categories": gt["categories"],
+    }
 
 
 def counts_summary(counts: dict[str, int], frames: int) -> dict:
@@ -58,10 +72,10 @@ def score_system(run: ShadowRun, label: str, gt: dict, subsets: dict[str, list[i
 
 def score_run(run: ShadowRun) -> dict:
     """Every system's scores, keyed by label, with the system's description and mean threshold."""
-    gt = run.coco.to_dict()
+    gt = lean_ground_truth(run.coco.to_dict())
     subsets = regime_subsets(run)
     out = {}
-    for label, system in run.systems.items():
+    for label, system in tqdm(run.systems.items(), desc="score systems", unit="system", file=sys.stderr):
         hybrid = system.hybrid_label if system.ofen else None
         out[label] = {
             "model": system.model,

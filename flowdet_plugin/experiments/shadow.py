@@ -8,8 +8,11 @@ decoding at that threshold gives). Systems, DESIGN §4.1:
   (ODN at c_th on a clip's first frame, as ``HybridDetector`` does);
 - controls: ``odn_uniform`` at c_th / (1 + e) (what ``paper`` gives a static cell) and
   ``odn_same_mean`` at the mean cell threshold of each Hybrid run;
-- ceilings: ``oracle_cells`` (floor threshold only in cells holding a ground-truth object centre)
-  and ``odn_ranking`` (c = 0.01, the detector's whole ranking, for mAP).
+- ceilings (they use ground truth): ``oracle_cells``, the floor threshold exactly in the cells
+  with a candidate that localises a required object (no per-cell threshold finds more at that
+  floor); ``oracle_centre_cells``, the floor only in cells holding an object's box centre (DESIGN
+  §4.1's wording, which is no ceiling for a YOLO-style head that also predicts an object from
+  the neighbouring cells); and ``odn_ranking`` (c = 0.01, the detector's whole ranking, for mAP).
 
 It also accumulates each OFEN's end-point error against the renderer's flow and how well each
 variant's thresholds separate object cells from the rest (``SeparationStats``).
@@ -33,7 +36,7 @@ from flowdet_plugin.export.coco import CocoBuilder
 from flowdet_plugin.flow.errors import EndPointError
 from flowdet_plugin.flow.estimators import make_estimator, to_frame_size
 from flowdet_plugin.hybrid.flow_map import threshold_maps
-from flowdet_plugin.scoring.matching import frame_boxes
+from flowdet_plugin.scoring.matching import IOU_MATCH, frame_boxes, iou_matrix
 from flowdet_plugin.types import Detections, Frame
 from scenarios.catalogue import load_scenario
 
@@ -45,7 +48,7 @@ class System:
     """One way of turning dense outputs into detections; ``label`` names it in every table."""
 
     model: str
-    kind: str  # odn | hybrid | odn_uniform | odn_same_mean | oracle_cells | odn_ranking
+    kind: str  # odn | hybrid | odn_uniform | odn_same_mean | oracle_centre_cells | oracle_cells | odn_ranking
     ofen: str | None = None
     variant: str | None = None
 
@@ -60,6 +63,7 @@ class System:
             "hybrid": self.hybrid_label,
             "odn_uniform": f"{self.model} @ c/(1+e)",
             "odn_same_mean": f"{self.model} @ mean of {self.hybrid_label}",
+            "oracle_centre_cells": f"{self.model} oracle centre cells",
             "oracle_cells": f"{self.model} oracle-cells",
             "odn_ranking": f"{self.model} @ {MAP_THRESHOLD} (ranking)",
         }[self.kind]
@@ -156,6 +160,17 @@ def object_centre_cells(frame: Frame, required: np.ndarray, grid_shapes: list[tu
     return cells
 
 
+def matching_cell_thresholds(cands: Candidates, required: np.ndarray, grid_shapes: list[tuple[int, int]], floor: float, c_th: float) -> list[np.ndarray]:
+    """Ceiling of any per-cell threshold: ``floor`` exactly in the cells with a candidate that
+    localises a required object (IoU >= 0.5), c_th elsewhere (uses ground truth; diagnostic only)."""
+    maps = [np.full(shape, c_th, np.float32) for shape in grid_shapes]
+    if len(required) and cands.scores.size:
+        hit = iou_matrix(cands.boxes.astype(np.float64), required).max(axis=1) >= IOU_MATCH
+        for g, r, c in zip(cands.grid[hit], cands.rows[hit], cands.cols[hit]):
+            maps[g][r, c] = floor
+    return maps
+
+
 def collect(config: HybridExperimentConfig) -> ShadowRun:
     """Render the configured clips with ground-truth flow and run every system on every frame."""
     c_th = config.c_th
@@ -191,8 +206,9 @@ def collect(config: HybridExperimentConfig) -> ShadowRun:
                 run.record(System(model_name, "odn"), cands.passing(c_th).suppress(names))
                 run.record(System(model_name, "odn_uniform"), cands.passing(c_th / (1.0 + np.e)).suppress(names))
                 cells = object_centre_cells(frame, required, shapes[model_name])
-                oracle = [np.where(c, floor, c_th).astype(np.float32) for c in cells]
-                run.record(System(model_name, "oracle_cells"), cands.passing(oracle).suppress(names))
+                centre_oracle = [np.where(c, floor, c_th).astype(np.float32) for c in cells]
+                run.record(System(model_name, "oracle_centre_cells"), cands.passing(centre_oracle).suppress(names))
+                run.record(System(model_name, "oracle_cells"), cands.passing(matching_cell_thresholds(cands, required, shapes[model_name], floor, c_th)).suppress(names))
                 run.record(System(model_name, "odn_ranking"), model.decode(grids, MAP_THRESHOLD))
                 for est_name in estimators:
                     for variant in config.variants:

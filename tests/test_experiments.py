@@ -1,0 +1,135 @@
+"""The paper's experiments: the shadow run scores exactly what the real Hybrid outputs, the controls
+and counts are computed as DESIGN §4.1 / §4.3 define them, and `flowdet experiment` writes its files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from flowdet_plugin.detectors.dense import Candidates, DenseGrid, decode
+
+CLASSES = ("car", "truck", "bus")
+
+
+def random_grids(rng: np.random.Generator) -> list[DenseGrid]:
+    grids = []
+    for rows, cols in ((6, 10), (3, 5)):
+        xy = rng.uniform(0, 200, (rows, cols, 2, 2))  # (rows, cols, K=2 anchors, x / y)
+        wh = rng.uniform(5, 60, (rows, cols, 2, 2))
+        boxes = np.concatenate([xy, xy + wh], axis=-1).astype(np.float32)
+        grids.append(DenseGrid(rng.uniform(0, 1, (rows, cols, 2)).astype(np.float32), rng.integers(0, 3, (rows, cols, 2)), boxes))
+    return grids
+
+
+def test_gathering_at_a_floor_then_selecting_equals_decoding_at_the_threshold():
+    rng = np.random.default_rng(4)
+    grids = random_grids(rng)
+    pool = Candidates.gather(grids, 0.05)
+    maps = [rng.uniform(0.05, 0.9, g.shape).astype(np.float32) for g in grids]
+    for thresholds in (0.5, 0.2, maps):
+        direct = decode(grids, thresholds, CLASSES)
+        via_pool = pool.passing(thresholds).suppress(CLASSES)
+        assert via_pool.to_records() == direct.to_records()
+        assert len(direct) > 0
+
+
+def test_table5_counts_and_tpr_follow_the_definitions():
+    from flowdet_plugin.experiments.scores import counts_summary
+
+    s = counts_summary({"detections": 10, "correct": 6, "overlapped": 1, "false": 2, "ignored": 1, "objects": 8, "found": 6}, frames=5)
+    assert s["tpr"] == pytest.approx(6 / (10 - 1 - 1), abs=1e-4)
+    assert s["precision"] == pytest.approx(6 / 9, abs=1e-4) and s["recall"] == pytest.approx(6 / 8, abs=1e-4)
+    assert s["detections_per_frame"] == 2.0
+    empty = counts_summary({"detections": 0, "correct": 0, "overlapped": 0, "false": 0, "ignored": 0, "objects": 0, "found": 0}, frames=1)
+    assert empty["tpr"] is None and empty["recall"] is None
+
+
+def test_separation_auc_is_one_when_object_cells_are_lowered_and_half_when_not():
+    from flowdet_plugin.experiments.shadow import SeparationStats
+
+    objects = np.zeros((4, 4), bool)
+    objects[1, 1] = objects[2, 3] = True
+    lowered = np.where(objects, 0.1, 0.5).astype(np.float32)
+    flat = np.full((4, 4), 0.3, np.float32)
+    sep = SeparationStats(c_th=0.5)
+    sep.update([lowered], [objects], "moving")
+    sep.update([flat], [objects], "stopped")
+    out = sep.compute()
+    assert out["moving"]["auc_object_lower"] == pytest.approx(1.0)
+    assert out["stopped"]["auc_object_lower"] == pytest.approx(0.5)
+    assert out["moving"]["median_threshold_object"] == pytest.approx(0.1, abs=0.002)
+    assert out["overall"]["object_cells"] == 4 and out["overall"]["other_cells"] == 28
+
+
+@pytest.fixture(scope="module")
+def shadow_run():
+    from flowdet_plugin.experiments.config import HybridExperimentConfig
+    from flowdet_plugin.experiments.shadow import collect
+
+    cfg = HybridExperimentConfig(clips=[{"scenario": "cruise", "seed": 6}], frames=5, models=["tiny"], estimators=["dis_ultrafast_x0.5", "ground_truth"], variants=["paper", "calibrated"])
+    return collect(cfg)
+
+
+def test_shadow_run_outputs_are_exactly_what_the_hybrid_detector_and_odn_output(shadow_run):
+    from flowdet_plugin.clip import SimulatedClip
+    from flowdet_plugin.detectors.model import load_detector
+    from flowdet_plugin.flow.estimators import make_estimator
+    from flowdet_plugin.hybrid.detector import HybridDetector
+    from scenarios.catalogue import load_scenario
+
+    odn = load_detector("tiny", "cpu")
+    hybrids = {(e, v): HybridDetector(odn, make_estimator(e), 0.5, v) for e in ("dis_ultrafast_x0.5", "ground_truth") for v in ("paper", "calibrated")}
+    frames = list(SimulatedClip(load_scenario("cruise"), seed=6, frames=5, with_flow=True))
+    for i, frame in enumerate(frames):
+        assert shadow_run.outputs["tiny"][i].to_records() == odn.detect(frame.rgb, 0.5).to_records()
+        assert shadow_run.outputs["tiny @ c/(1+e)"][i].to_records() == odn.detect(frame.rgb, 0.5 / (1 + np.e)).to_records()
+        for (e, v), hybrid in hybrids.items():
+            assert shadow_run.outputs[f"tiny+{e}:{v}"][i].to_records() == hybrid(frame).detections.to_records(), (i, e, v)
+    mean = shadow_run.mean_thresholds["tiny+ground_truth:paper"]
+    assert 0.5 / (1 + np.e**2) < mean <= 0.5 / (1 + np.e)  # DESIGN §4.1: every paper threshold lies in this range
+    last = frames[-1]
+    assert shadow_run.outputs["tiny @ mean of tiny+ground_truth:paper"][-1].to_records() == odn.detect(last.rgb, mean).to_records()
+
+
+def test_oracle_cells_only_add_detections_in_object_cells(shadow_run):
+    plain, oracle = shadow_run.outputs["tiny"], shadow_run.outputs["tiny oracle-cells"]
+    assert sum(len(d) for d in oracle) >= sum(len(d) for d in plain)
+    ground_truth_flow = shadow_run.flow_epe["ground_truth"]["overall"]
+    assert ground_truth_flow["epe_px"] == 0.0 and ground_truth_flow["pixels"] > 0
+
+
+def test_tables_from_a_shadow_run_carry_the_controls_and_the_claims(shadow_run, tmp_path):
+    from flowdet_plugin.experiments.hybrid_tables import table3, table5
+    from flowdet_plugin.experiments.report import write_outputs
+    from flowdet_plugin.experiments.scores import score_run
+
+    scores = score_run(shadow_run)
+    assert {"tiny", "tiny @ c/(1+e)", "tiny oracle-cells", "tiny @ 0.01 (ranking)", "tiny+ground_truth:calibrated", "tiny @ mean of tiny+ground_truth:paper"} <= set(scores)
+    paths = write_outputs(tmp_path, "table3", *table3(shadow_run, scores)) + write_outputs(tmp_path, "table5", *table5(shadow_run, scores))
+    assert sorted(p.name for p in paths) == ["table3.json", "table3.md", "table3_map50.png", "table5.json", "table5.md", "table5_precision_recall.png"]
+    data = json.loads((tmp_path / "table5.json").read_text())
+    claim = next(c for c in data["claims"] if c["variant"] == "paper" and c["regime"] == "overall")
+    odn, hybrid = data["counts"]["tiny"]["overall"], data["counts"]["tiny+dis_ultrafast_x0.5:paper"]["overall"]
+    assert claim["model"] == "tiny" and hybrid["detections"] >= odn["detections"]
+    assert "| tiny @ c/(1+e) | odn_uniform |" in (tmp_path / "table3.md").read_text()
+    assert (tmp_path / "table3_map50.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_experiment_cli_times_the_three_pipelines_and_rejects_bad_input(tmp_path, capsys):
+    from flowdet_plugin.cli import main
+
+    assert main(["experiment", "table4", "fig3", "--out", str(tmp_path), "--timing-frames", "8"]) == 0
+    data = json.loads((tmp_path / "table4.json").read_text())
+    names = set(data["results"][0]["pipelines"])
+    assert names == {"Hybrid dis_ultrafast", "Hybrid dis_ultrafast_x0.5", "ODN (real-time)", "ODN (complex)"}
+    assert all(len(v) == 3 for v in data["per_frame"][0]["totals_ms"].values())  # 8 frames - 5 warm-up
+    assert (tmp_path / "fig3_cdf_cpu.png").exists()
+    assert "wrote" in capsys.readouterr().out
+    assert main(["experiment", "table9", "--out", str(tmp_path)]) == 2
+    assert "unknown ['table9']" in capsys.readouterr().err
+    assert main(["experiment", "table3", "--out", str(tmp_path), "--seed", "10003"]) == 2
+    assert "seed: experiments use held-out seeds < 10000" in capsys.readouterr().err
+    assert main(["experiment", "table3", "--out", str(tmp_path), "--estimators", "raft"]) == 2
+    assert "unknown flow estimator" in capsys.readouterr().err
