@@ -82,11 +82,18 @@ def test_shadow_run_outputs_are_exactly_what_the_hybrid_detector_and_odn_output(
     odn = load_detector("tiny", "cpu")
     hybrids = {(e, v): HybridDetector(odn, make_estimator(e), 0.5, v) for e in ("dis_ultrafast_x0.5", "ground_truth") for v in ("paper", "calibrated")}
     frames = list(SimulatedClip(load_scenario("cruise"), seed=6, frames=5, with_flow=True))
+    threshold_sums = {key: [0.0, 0] for key in hybrids}
     for i, frame in enumerate(frames):
         assert shadow_run.outputs["tiny"][i].to_records() == odn.detect(frame.rgb, 0.5).to_records()
         assert shadow_run.outputs["tiny @ c/(1+e)"][i].to_records() == odn.detect(frame.rgb, 0.5 / (1 + np.e)).to_records()
         for (e, v), hybrid in hybrids.items():
-            assert shadow_run.outputs[f"tiny+{e}:{v}"][i].to_records() == hybrid(frame).detections.to_records(), (i, e, v)
+            result = hybrid(frame)
+            assert shadow_run.outputs[f"tiny+{e}:{v}"][i].to_records() == result.detections.to_records(), (i, e, v)
+            if result.used_flow:
+                threshold_sums[(e, v)][0] += sum(float(m.sum(dtype=np.float64)) for m in result.thresholds)
+                threshold_sums[(e, v)][1] += sum(m.size for m in result.thresholds)
+    for (e, v), (total, count) in threshold_sums.items():  # the same threshold maps, not just the same detections
+        assert shadow_run.mean_thresholds[f"tiny+{e}:{v}"] == pytest.approx(total / count, rel=1e-9)
     mean = shadow_run.mean_thresholds["tiny+ground_truth:paper"]
     assert 0.5 / (1 + np.e**2) < mean <= 0.5 / (1 + np.e)  # DESIGN §4.1: every paper threshold lies in this range
     last = frames[-1]
