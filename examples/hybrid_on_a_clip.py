@@ -1,7 +1,7 @@
 """Hybrid next to ODN on a held-out clip: what the flow map lowers, and what that finds.
 
     python examples/hybrid_on_a_clip.py [--scenario stop_and_go] [--seed 3] [--frames 45]
-                                        [--ofen dis_ultrafast_x0.5] [--variant calibrated]
+                                        [--ofen dis_ultrafast_x0.5] [--variant paper]
 
 Runs the real-time ODN and Hybrid (same detector + OFEN + flow-map variant) on every frame,
 prints found / required vehicles and false detections per regime for both, and writes
@@ -37,7 +37,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=3, help="held-out seed (< 10000)")
     parser.add_argument("--frames", type=int, default=45)
     parser.add_argument("--ofen", default="dis_ultrafast_x0.5")
-    parser.add_argument("--variant", default="calibrated", choices=["paper", "minmax", "calibrated"])
+    parser.add_argument("--variant", default="paper", choices=["paper", "minmax", "calibrated"])
     args = parser.parse_args()
 
     odn = open_detector("tiny")

@@ -8,7 +8,6 @@ in-band objects must be found (COCO's own way of scoring an area range).
 
 from __future__ import annotations
 
-import copy
 import logging
 from collections.abc import Callable, Iterable
 
@@ -21,16 +20,30 @@ def _quiet(*_args, **_kwargs) -> None:
     return None
 
 
+def _writable_copy(gt: dict) -> dict:
+    """A copy the evaluator may write into: new image / annotation / category dicts and boxes.
+
+    Nested records (3-D boxes and the like) are shared, not copied: the evaluator never reads
+    them, and a deep copy of a large ground truth costs more than the evaluation itself.
+    """
+    return {
+        **gt,
+        "images": [dict(im) for im in gt["images"]],
+        "annotations": [{**a, "bbox": list(a["bbox"])} for a in gt["annotations"]],
+        "categories": [dict(c) for c in gt["categories"]],
+    }
+
+
 def coco_map(gt: dict, results: list[dict], image_ids: Iterable[int] | None = None, keep: Callable[[dict], bool] | None = None, class_agnostic: bool = False) -> dict:
     """mAP50 and mAP50:95 of ``results`` on ``gt``; optional image subset and in-band predicate ``keep``."""
-    gt = copy.deepcopy(gt)
+    gt = _writable_copy(gt)
     ids = sorted(set(image_ids)) if image_ids is not None else [im["id"] for im in gt["images"]]
     if keep is not None:
         for ann in gt["annotations"]:
             if not keep(ann):
                 ann["iscrowd"] = ann["ignore"] = 1
     wanted = set(ids)
-    results = copy.deepcopy([r for r in results if r["image_id"] in wanted])  # the evaluator writes into what it is given
+    results = [{**r, "bbox": list(r["bbox"])} for r in results if r["image_id"] in wanted]  # the evaluator writes into what it is given
     if class_agnostic:
         gt["categories"] = [{"id": 1, "name": "vehicle", "supercategory": "vehicle"}]
         for ann in gt["annotations"]:
