@@ -1,0 +1,52 @@
+"""Validated settings of the selection: the actions to choose from and the drift-plus-penalty weights."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class Action(BaseModel):
+    """One choice per frame: a detector, optionally with flow (Hybrid).
+
+    ``service`` is b(a) of Eq. 7 [frames per cycle]; ``performance_weight`` scales the detected
+    count in P(a) (Eq. 9: w_p for Hybrid, 1 for ODN).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    name: str = Field(min_length=1)
+    detector: str = "tiny"
+    ofen: str | None = Field(default=None, description="flow estimator; None = plain ODN")
+    variant: str = "paper"
+    service: float = Field(gt=0.0, description="b(a), Eq. 7 [frames per cycle]")
+    performance_weight: float = Field(default=1.0, gt=0.0, description="w_p for Hybrid, 1 for ODN (Eq. 9)")
+
+
+class DppWeights(BaseModel):
+    """V and w_fps of Eq. 6-9 (paper defaults: V = 90, w_fps = 30)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    V: float = Field(default=90.0, ge=0.0, description="Lyapunov trade-off coefficient")
+    w_fps: float = Field(default=30.0, gt=0.0, description="arrivals per second of cycle time (camera fps)")
+
+
+def paper_actions(w1: float = 3.64, w2: float = 2.41, w_p: float = 1.005, ofen: str = "dis_ultrafast") -> list[Action]:
+    """The paper's pair: Hybrid (H: b = w1, P = w_p * num) and the real-time ODN (T: b = w2, P = num)."""
+    return [
+        Action(name="odn", detector="tiny", service=w2),
+        Action(name="hybrid", detector="tiny", ofen=ofen, service=w1, performance_weight=w_p),
+    ]
+
+
+class SelectionConfig(BaseModel):
+    """Actions (any number >= 1, names unique) and weights."""
+
+    model_config = ConfigDict(extra="forbid")
+    actions: list[Action] = Field(default_factory=paper_actions, min_length=1)
+    weights: DppWeights = Field(default_factory=DppWeights)
+
+    @model_validator(mode="after")
+    def _unique_names(self) -> SelectionConfig:
+        names = [a.name for a in self.actions]
+        if len(set(names)) != len(names):
+            raise ValueError(f"actions: names must be unique, got {names}")
+        return self

@@ -1,0 +1,36 @@
+"""Latency sources: ``measured`` (wall clock) or ``model`` (a per-action profile, reproducible).
+
+The model profile is base + per-candidate cost per action [ms] (decoding and NMS grow with the
+candidates that pass the thresholds), times ``platform_scale`` to emulate slower hardware. With
+it, the same seed and config give the same decision trace on any machine.
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class LatencyProfile(BaseModel):
+    """Per-action cost model: cycle [ms] = platform_scale * (base_ms + per_candidate_ms * candidates)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    base_ms: dict[str, float] = Field(description="per action name, cost of a frame with no candidates [ms]")
+    per_candidate_ms: dict[str, float] = Field(default_factory=dict, description="per action name [ms per candidate]")
+    platform_scale: float = Field(default=1.0, gt=0.0, description="> 1 emulates slower hardware")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> LatencyProfile:
+        bad = {k: v for k, v in self.base_ms.items() if v <= 0} | {k: v for k, v in self.per_candidate_ms.items() if v < 0}
+        if bad:
+            raise ValueError(f"latency profile: costs must be positive, got {bad}")
+        extra = set(self.per_candidate_ms) - set(self.base_ms)
+        if extra:
+            raise ValueError(f"latency profile: per_candidate_ms names {sorted(extra)} have no base_ms")
+        return self
+
+    def cycle_s(self, action: str, candidates: int = 0) -> float:
+        """Modelled cycle time [s] of ``action`` on a frame with ``candidates`` decoded candidates."""
+        if action not in self.base_ms:
+            raise ValueError(f"latency profile: no cost for action {action!r}; it has {sorted(self.base_ms)}")
+        ms = self.base_ms[action] + self.per_candidate_ms.get(action, 0.0) * candidates
+        return self.platform_scale * ms / 1000.0

@@ -1,0 +1,118 @@
+"""Selectors behind one interface, chosen by name (DESIGN §4.2).
+
+- ``lyapunov`` (default): argmax_a V * P_hat(a) - Q * (a_hat(a) - b(a)), a_hat(a) = w_fps * p_hat(a).
+  Keeps the arrivals that the chosen model causes: Q -> inf picks the action that drains the
+  queue fastest (Case 1), Q = 0 the most accurate one (Case 2).
+- ``literal``: the paper's boxed rule as printed, argmax_a V * P(a) + Q * b(a).
+- ``fixed:NAME`` (``odn`` = Comp1, ``hybrid`` = Comp2): always the same action.
+
+Each reports its decision cost in FLOPs: the arithmetic of one decision over |A| actions.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from flowdet_plugin.selection.config import Action, DppWeights
+from flowdet_plugin.selection.estimates import ActionEstimate
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The chosen action's index and the per-action quantities the rule compared."""
+
+    index: int
+    performance: tuple[float, ...]  # P_hat(a)
+    arrivals: tuple[float, ...]  # a_hat(a) [frames]
+    scores: tuple[float, ...]  # the maximised objective per action
+
+
+def performance_estimates(actions: Sequence[Action], estimates: Sequence[ActionEstimate]) -> list[float]:
+    """P_hat(a) = weight * mean detections; an action not yet run takes the mean of those that ran."""
+    seen = [e.detections for e in estimates if e.observed]
+    pooled = sum(seen) / len(seen) if seen else 0.0
+    return [a.performance_weight * (e.detections if e.observed else pooled) for a, e in zip(actions, estimates)]
+
+
+class Selector(ABC):
+    """Chooses the action of the next frame: argmax of ``objective`` over the actions."""
+
+    name: str
+
+    def __init__(self, actions: Sequence[Action], weights: DppWeights) -> None:
+        if not actions:
+            raise ValueError("actions: expected at least one action")
+        self.actions, self.weights = list(actions), weights
+
+    def choose(self, backlog: float, estimates: Sequence[ActionEstimate]) -> Choice:
+        """The action for the next frame given Q[t] [frames] and the run-time estimates."""
+        perf = performance_estimates(self.actions, estimates)
+        arrivals = [self.weights.w_fps * e.cycle_s for e in estimates]
+        scores = self.objective(backlog, perf, arrivals)
+        return Choice(max(range(len(scores)), key=scores.__getitem__), tuple(perf), tuple(arrivals), tuple(scores))
+
+    @abstractmethod
+    def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
+        """The maximised quantity per action."""
+
+    @property
+    @abstractmethod
+    def decision_flops(self) -> int:
+        """Floating-point operations of one decision (estimates and objective, not the argmax)."""
+
+
+class LyapunovSelector(Selector):
+    name = "lyapunov"
+
+    def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
+        return [self.weights.V * p - backlog * (a_hat - act.service) for p, a_hat, act in zip(perf, arrivals, self.actions)]
+
+    @property
+    def decision_flops(self) -> int:
+        return 6 * len(self.actions)  # per action: w_p * num, w_fps * p, a_hat - b, Q * (.), V * P, subtraction
+
+
+class LiteralSelector(Selector):
+    name = "literal"
+
+    def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
+        return [self.weights.V * p + backlog * act.service for p, act in zip(perf, self.actions)]
+
+    @property
+    def decision_flops(self) -> int:
+        return 4 * len(self.actions)  # per action: w_p * num, V * P, Q * b, addition
+
+
+class FixedSelector(Selector):
+    """Always the same action (Comp1 = ``odn``, Comp2 = ``hybrid``)."""
+
+    def __init__(self, actions: Sequence[Action], weights: DppWeights, action_name: str) -> None:
+        super().__init__(actions, weights)
+        names = [a.name for a in self.actions]
+        if action_name not in names:
+            raise ValueError(f"policy: no action named {action_name!r}; actions are {names}")
+        self.index = names.index(action_name)
+        self.name = action_name
+
+    def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
+        return [1.0 if i == self.index else 0.0 for i in range(len(self.actions))]
+
+    @property
+    def decision_flops(self) -> int:
+        return 0
+
+
+POLICIES = ("lyapunov", "literal")
+
+
+def make_selector(policy: str, actions: Sequence[Action], weights: DppWeights) -> Selector:
+    """``lyapunov``, ``literal``, or the name of one action (``odn`` = Comp1, ``hybrid`` = Comp2)."""
+    if policy == "lyapunov":
+        return LyapunovSelector(actions, weights)
+    if policy == "literal":
+        return LiteralSelector(actions, weights)
+    if policy in {a.name for a in actions}:
+        return FixedSelector(actions, weights, policy)
+    raise ValueError(f"policy: unknown {policy!r}; choose from {', '.join(POLICIES)} or an action name ({', '.join(a.name for a in actions)})")
