@@ -8,12 +8,13 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 
-def median_ms(fn: Callable, inputs: Sequence = (None,), repeats: int = 100, digits: int = 3) -> float:
+def median_ms(fn: Callable, inputs: Sequence | None = None, repeats: int = 100, digits: int = 3) -> float:
     """Median wall time [ms] of ``fn(x)`` over ``repeats`` calls cycling through ``inputs``.
 
-    With the default ``inputs`` it times ``fn()`` with no argument.
+    Without ``inputs`` it times ``fn()`` with no argument.
     """
-    call = (lambda _x: fn()) if tuple(inputs) == (None,) else fn
+    call = (lambda _x: fn()) if inputs is None else fn
+    inputs = [None] if inputs is None else inputs
     times = []
     for r in range(repeats):
         x = inputs[r % len(inputs)]

@@ -91,3 +91,49 @@ def test_bad_selection_input_gets_a_clear_error():
         SelectionConfig(actions=[Action(name="odn", service=1.0), Action(name="odn", service=2.0)])
     with pytest.raises(ValueError, match="at least one action"):
         make_selector("lyapunov", [], DppWeights())
+
+
+@pytest.fixture(scope="module")
+def short_clip():
+    from flowdet_plugin.clip import SimulatedClip
+    from scenarios.catalogue import load_scenario
+
+    return list(SimulatedClip(load_scenario("stop_and_go"), seed=4, frames=6))
+
+
+def test_same_seed_and_model_latency_give_identical_decision_traces(short_clip):
+    from flowdet_plugin.selection.perception import PerceptionStep
+
+    profile = LatencyProfile(base_ms={"odn": 10.0, "hybrid": 40.0}, per_candidate_ms={"hybrid": 0.05}, platform_scale=3.0)
+    traces = []
+    for _ in range(2):
+        step = PerceptionStep(policy="lyapunov", latency="model", profile=profile)
+        traces.append([(d.to_records(), dec.to_record()) for d, dec in (step(f) for f in short_clip)])
+    assert traces[0] == traces[1]
+    decisions = [rec for _, rec in traces[0]]
+    assert decisions[0]["backlog_before"] == 0.0 and decisions[0]["action"] == "odn"  # no P_hat yet: ties go to the first action
+    for rec in decisions:
+        cost = 3.0 * (10.0 if rec["action"] == "odn" else 40.0 + 0.05 * rec["candidates"])
+        assert rec["latency_ms"] == pytest.approx(cost)
+        assert rec["backlog_after"] == pytest.approx(max(rec["backlog_before"] + rec["arrivals"] - rec["service"], 0.0))
+    assert set(decisions[1]["performance_estimates"]) == {"odn", "hybrid"}
+
+
+def test_hybrid_that_did_not_run_on_the_previous_frame_still_has_it(short_clip):
+    from flowdet_plugin.detectors.model import load_detector
+    from flowdet_plugin.flow.estimators import make_estimator
+    from flowdet_plugin.hybrid.detector import HybridDetector
+
+    hybrid = HybridDetector(load_detector("tiny", "cpu"), make_estimator("dis_ultrafast"))
+    hybrid.observe(short_clip[0])  # another model processed frame 0
+    result = hybrid(short_clip[1])
+    assert result.used_flow and result.candidates >= len(result.detections)
+
+
+def test_model_latency_needs_a_cost_for_every_action():
+    from flowdet_plugin.selection.perception import PerceptionStep
+
+    with pytest.raises(ValueError, match="no cost for action 'hybrid'"):
+        PerceptionStep(latency="model", profile=LatencyProfile(base_ms={"odn": 10.0}))
+    with pytest.raises(ValueError, match="latency: expected"):
+        PerceptionStep(latency="wallclock")

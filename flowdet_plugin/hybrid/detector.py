@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flowdet_plugin.detectors.dense import Candidates
 from flowdet_plugin.detectors.model import GridModel
 from flowdet_plugin.flow.estimators import FlowEstimator
 from flowdet_plugin.hybrid.flow_map import Variant, threshold_maps
@@ -27,6 +28,7 @@ class HybridResult:
     used_flow: bool
     thresholds: list[np.ndarray] | None
     timings_ms: dict[str, float]
+    candidates: int = 0  # candidates that passed their cell's threshold (before NMS)
 
 
 class HybridDetector:
@@ -41,6 +43,10 @@ class HybridDetector:
         """Forget the previous frame (start of a new clip)."""
         self._previous = None
 
+    def observe(self, frame: Frame) -> None:
+        """Remember a frame that another model processed, so the next call has its previous frame."""
+        self._previous = frame
+
     def __call__(self, frame: Frame) -> HybridResult:
         t0 = time.perf_counter()
         grids = self.odn.dense(frame.rgb)
@@ -48,13 +54,15 @@ class HybridDetector:
         previous, self._previous = self._previous, frame
         timings = {"odn_ms": (t1 - t0) * 1e3}
         if previous is None or previous.index + 1 != frame.index or previous.rgb.shape != frame.rgb.shape:
-            dets = self.odn.decode(grids, self.c_th)
+            cands = Candidates.gather(grids, self.c_th)
+            dets = cands.suppress(self.odn.layout.class_names)
             timings["decode_ms"] = (time.perf_counter() - t1) * 1e3
-            return HybridResult(dets, False, None, timings)
+            return HybridResult(dets, False, None, timings, int(cands.scores.size))
         flow = self.flow.working_flow(previous, frame)  # grids need no frame-size flow
         t2 = time.perf_counter()
         maps = threshold_maps(flow, [g.shape for g in grids], self.c_th, self.variant)
         t3 = time.perf_counter()
-        dets = self.odn.decode(grids, maps)
+        cands = Candidates.gather(grids, maps)
+        dets = cands.suppress(self.odn.layout.class_names)
         timings.update(flow_ms=(t2 - t1) * 1e3, flow_map_ms=(t3 - t2) * 1e3, decode_ms=(time.perf_counter() - t3) * 1e3)
-        return HybridResult(dets, True, maps, timings)
+        return HybridResult(dets, True, maps, timings, int(cands.scores.size))
