@@ -171,74 +171,95 @@ def matching_cell_thresholds(cands: Candidates, required: np.ndarray, grid_shape
     return maps
 
 
+class _Collector:
+    """Accumulates a ShadowRun frame by frame (``collect`` drives it)."""
+
+    def __init__(self, config: HybridExperimentConfig) -> None:
+        self.config, self.c_th = config, config.c_th
+        self.floor = config.c_th / (1.0 + np.e**2)  # the lowest threshold any system uses
+        self.models = {name: open_detector(name) for name in config.models}
+        self.estimators = {name: make_estimator(name) for name in config.estimators}
+        self.shapes = {name: [tuple(m.layout.grid_shape(g)) for g in range(len(m.layout.grids))] for name, m in self.models.items()}
+        self.run = ShadowRun(config)
+        self.epe = {name: EndPointError() for name in self.estimators}
+        self.separation = {(e, v): SeparationStats(self.c_th) for e in self.estimators for v in config.variants}
+        self.threshold_sums: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])
+        self.stash: dict[str, list[Candidates]] = defaultdict(list)  # per model, per frame: for the same-mean controls
+
+    def frame(self, frame: Frame, previous: Frame | None) -> None:
+        """Every system on one frame; ``previous`` is the clip's frame before it (None at the start)."""
+        image_id = self.run.coco.add(frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(self.run.coco.images) + 1)
+        required, ignore = frame_boxes(frame)
+        self.run.frames.append(FrameInfo(image_id, frame.regime.value, required, ignore))
+        consecutive = previous is not None and previous.index + 1 == frame.index
+        flows = {name: est.working_flow(previous, frame) for name, est in self.estimators.items()} if consecutive else {}
+        if flows:
+            self.run.flow_frames += 1
+        for name, flow in flows.items():
+            self.epe[name].update(to_frame_size(flow, frame), previous.flow, previous.instance_ids, frame.regime.value)
+        shared_maps: dict[tuple, list[np.ndarray]] = {}  # models with the same grids share the maps
+        for model_name, model in self.models.items():
+            grids = model.dense(frame.rgb)
+            cands = Candidates.gather(grids, self.floor)
+            self.stash[model_name].append(cands)
+            cells = object_centre_cells(frame, required, self.shapes[model_name])
+            self._odn_systems(model_name, model, grids, cands, cells, required)
+            self._hybrid_systems(model_name, model, cands, cells, flows, shared_maps, frame.regime.value)
+
+    def _odn_systems(self, model_name: str, model, grids, cands: Candidates, cells: list[np.ndarray], required: np.ndarray) -> None:
+        names, c_th, floor = model.layout.class_names, self.c_th, self.floor
+        self.run.record(System(model_name, "odn"), cands.passing(c_th).suppress(names))
+        self.run.record(System(model_name, "odn_uniform"), cands.passing(c_th / (1.0 + np.e)).suppress(names))
+        centre_oracle = [np.where(c, floor, c_th).astype(np.float32) for c in cells]
+        self.run.record(System(model_name, "oracle_centre_cells"), cands.passing(centre_oracle).suppress(names))
+        oracle = matching_cell_thresholds(cands, required, self.shapes[model_name], floor, c_th)
+        self.run.record(System(model_name, "oracle_cells"), cands.passing(oracle).suppress(names))
+        self.run.record(System(model_name, "odn_ranking"), model.decode(grids, MAP_THRESHOLD))
+
+    def _hybrid_systems(self, model_name: str, model, cands: Candidates, cells: list[np.ndarray], flows: dict, shared_maps: dict, regime: str) -> None:
+        names = model.layout.class_names
+        for est_name in self.estimators:
+            for variant in self.config.variants:
+                system = System(model_name, "hybrid", est_name, variant)
+                if est_name not in flows:
+                    self.run.record(system, cands.passing(self.c_th).suppress(names))  # first frame: ODN fallback
+                    continue
+                key = (est_name, variant, tuple(self.shapes[model_name]))
+                if key not in shared_maps:
+                    shared_maps[key] = threshold_maps(flows[est_name], self.shapes[model_name], self.c_th, variant)
+                maps = shared_maps[key]
+                self.run.record(system, cands.passing(maps).suppress(names))
+                acc = self.threshold_sums[system.label]
+                acc[0] += float(sum(m.sum(dtype=np.float64) for m in maps))
+                acc[1] += sum(m.size for m in maps)
+                if model_name == self.config.models[0]:
+                    self.separation[(est_name, variant)].update(maps, cells, regime)
+
+    def finish(self) -> ShadowRun:
+        """Add the same-mean controls (they need each Hybrid run's mean threshold) and the summaries."""
+        run = self.run
+        run.mean_thresholds = {label: total / count for label, (total, count) in self.threshold_sums.items()}
+        for model_name, model in self.models.items():
+            for est_name in self.estimators:
+                for variant in self.config.variants:
+                    mean = run.mean_thresholds.get(System(model_name, "hybrid", est_name, variant).label)
+                    if mean is None:
+                        continue
+                    control = System(model_name, "odn_same_mean", est_name, variant)
+                    for cands in self.stash[model_name]:
+                        run.record(control, cands.passing(mean).suppress(model.layout.class_names))
+        run.separation = {f"{e}:{v}": s.compute() for (e, v), s in self.separation.items()}
+        run.flow_epe = {name: acc.compute() for name, acc in self.epe.items()}
+        return run
+
+
 def collect(config: HybridExperimentConfig) -> ShadowRun:
     """Render the configured clips with ground-truth flow and run every system on every frame."""
-    c_th = config.c_th
-    floor = c_th / (1.0 + np.e**2)  # the lowest threshold any system uses
-    models = {name: open_detector(name) for name in config.models}
-    estimators = {name: make_estimator(name) for name in config.estimators}
-    shapes = {name: [tuple(m.layout.grid_shape(g)) for g in range(len(m.layout.grids))] for name, m in models.items()}
-    run = ShadowRun(config)
-    epe = {name: EndPointError() for name in estimators}
-    separation = {(e, v): SeparationStats(c_th) for e in estimators for v in config.variants}
-    threshold_sums: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])
-    stash: dict[str, list[Candidates]] = defaultdict(list)
+    collector = _Collector(config)
     for clip_ref in config.clips:
         clip = SimulatedClip(load_scenario(clip_ref.scenario), seed=clip_ref.seed, frames=config.frames, with_flow=True)
         previous: Frame | None = None
         for frame in tqdm(clip, total=clip.rendered_count, desc=f"shadow run {clip_ref.scenario} s{clip_ref.seed}", unit="frame", file=sys.stderr):
-            image_id = run.coco.add(frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(run.coco.images) + 1)
-            required, ignore = frame_boxes(frame)
-            regime = frame.regime.value
-            run.frames.append(FrameInfo(image_id, regime, required, ignore))
-            consecutive = previous is not None and previous.index + 1 == frame.index
-            flows = {name: est.working_flow(previous, frame) for name, est in estimators.items()} if consecutive else {}
-            if flows:
-                run.flow_frames += 1
-            for name, flow in flows.items():
-                epe[name].update(to_frame_size(flow, frame), previous.flow, previous.instance_ids, regime)
-            frame_maps: dict[tuple, list[np.ndarray]] = {}
-            for model_name, model in models.items():
-                grids = model.dense(frame.rgb)
-                cands = Candidates.gather(grids, floor)
-                stash[model_name].append(cands)
-                names = model.layout.class_names
-                run.record(System(model_name, "odn"), cands.passing(c_th).suppress(names))
-                run.record(System(model_name, "odn_uniform"), cands.passing(c_th / (1.0 + np.e)).suppress(names))
-                cells = object_centre_cells(frame, required, shapes[model_name])
-                centre_oracle = [np.where(c, floor, c_th).astype(np.float32) for c in cells]
-                run.record(System(model_name, "oracle_centre_cells"), cands.passing(centre_oracle).suppress(names))
-                run.record(System(model_name, "oracle_cells"), cands.passing(matching_cell_thresholds(cands, required, shapes[model_name], floor, c_th)).suppress(names))
-                run.record(System(model_name, "odn_ranking"), model.decode(grids, MAP_THRESHOLD))
-                for est_name in estimators:
-                    for variant in config.variants:
-                        system = System(model_name, "hybrid", est_name, variant)
-                        if est_name not in flows:
-                            run.record(system, cands.passing(c_th).suppress(names))  # first frame: ODN fallback
-                            continue
-                        key = (est_name, variant, tuple(shapes[model_name]))
-                        if key not in frame_maps:  # models with the same grids share the maps
-                            frame_maps[key] = threshold_maps(flows[est_name], shapes[model_name], c_th, variant)
-                        maps = frame_maps[key]
-                        run.record(system, cands.passing(maps).suppress(names))
-                        acc = threshold_sums[system.label]
-                        acc[0] += float(sum(m.sum(dtype=np.float64) for m in maps))
-                        acc[1] += sum(m.size for m in maps)
-                        if model_name == config.models[0]:
-                            separation[(est_name, variant)].update(maps, cells, regime)
+            collector.frame(frame, previous)
             previous = frame
-    for label, (total, count) in threshold_sums.items():
-        run.mean_thresholds[label] = total / count
-    for model_name, model in models.items():
-        for est_name in estimators:
-            for variant in config.variants:
-                hybrid = System(model_name, "hybrid", est_name, variant)
-                mean = run.mean_thresholds.get(hybrid.label)
-                if mean is None:
-                    continue
-                control = System(model_name, "odn_same_mean", est_name, variant)
-                for cands in stash[model_name]:
-                    run.record(control, cands.passing(mean).suppress(model.layout.class_names))
-    run.separation = {f"{e}:{v}": s.compute() for (e, v), s in separation.items()}
-    run.flow_epe = {name: acc.compute() for name, acc in epe.items()}
-    return run
+    return collector.finish()
