@@ -137,3 +137,29 @@ def test_model_latency_needs_a_cost_for_every_action():
         PerceptionStep(latency="model", profile=LatencyProfile(base_ms={"odn": 10.0}))
     with pytest.raises(ValueError, match="latency: expected"):
         PerceptionStep(latency="wallclock")
+
+
+def test_wrapper_around_a_plain_highway_env_passes_check_env_and_reports_perception():
+    import warnings
+
+    import gymnasium as gym
+    import highway_env  # noqa: F401
+    from gymnasium.utils.env_checker import check_env
+
+    from flowdet_plugin import FlowDetPerception
+    from renderers import CameraRig
+
+    env = gym.make("highway-v0", render_mode=None, config={"policy_frequency": 15, "simulation_frequency": 15, "vehicles_count": 10})
+    wrapped = FlowDetPerception(env, rig=CameraRig(320, 192, 70.0, (1.0, 0.0, 1.4), 2.0, 0.3, 250.0), image_observation=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # highway-env's own observation-bound warnings
+        check_env(wrapped, skip_render_check=True)
+    obs, info = wrapped.reset(seed=5)
+    assert obs["image"].shape == (192, 320, 3) and info["flowdet"]["decision"]["frame"] == 0
+    obs, _, _, _, info = wrapped.step(1)
+    fd = info["flowdet"]
+    assert fd["decision"]["frame"] == 1 and fd["frame"]["index"] == 1
+    assert fd["decision"]["action"] in ("odn", "hybrid") and fd["scores"]["objects"] == sum(1 for o in fd["frame"]["objects"] if o["visible_box"] is not None and not o["ignore"])
+    wrapped.close()
+    with pytest.raises(ValueError, match="expected a highway-env environment"):
+        FlowDetPerception(gym.make("CartPole-v1"))

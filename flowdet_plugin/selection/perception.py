@@ -71,6 +71,10 @@ class _ActionRunner:
         if self.hybrid is not None:
             self.hybrid.observe(frame)
 
+    def reset(self) -> None:
+        if self.hybrid is not None:
+            self.hybrid.reset()
+
 
 class PerceptionStep:
     """Selector + queue + the actions' models; call it on each rendered frame in order."""
@@ -95,9 +99,14 @@ class PerceptionStep:
                 self.profile.cycle_s(a.name)  # every action needs a modelled cost: fail now, not mid-run
         detectors = {name: open_detector(name, device) for name in {a.detector for a in self.actions}}
         self.runners = [_ActionRunner(a, detectors[a.detector], c_th) for a in self.actions]
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new episode: empty queue, no estimates, no previous frame."""
         self.queue = ComputeQueue(self.config.weights.w_fps)
-        prior = {a.name: (self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0) for a in self.actions}
-        self.estimates = [ActionEstimate(prior[a.name]) for a in self.actions]
+        self.estimates = [ActionEstimate(self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0) for a in self.actions]
+        for runner in self.runners:
+            runner.reset()
 
     def __call__(self, frame: Frame) -> tuple[Detections, Decision]:
         before = self.queue.backlog

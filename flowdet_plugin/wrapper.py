@@ -1,0 +1,90 @@
+"""``FlowDetPerception(env)``: flowdet's perception on every step of any highway-env environment.
+
+On ``reset`` and each ``step`` it renders the ego camera (pybullet, offscreen), runs the
+perception step (selector -> ODN or Hybrid -> queue update) and puts into ``info["flowdet"]`` the
+frame's ground truth, the detections, the decision record and the frame's scores against ground
+truth. With ``image_observation=True`` the observation becomes a Dict of the env's own
+observation and the camera image.
+
+One frame per env step: set the env's ``policy_frequency`` equal to its ``simulation_frequency``
+(and to the camera rate you want), or the flow between frames spans several ticks.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+
+from flowdet_plugin.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
+from flowdet_plugin.scoring.matching import frame_boxes, match_frame
+from flowdet_plugin.selection.config import SelectionConfig
+from flowdet_plugin.selection.latency import LatencyProfile
+from flowdet_plugin.selection.perception import LatencySource, PerceptionStep
+from renderers import CameraRig
+
+
+class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Wraps a highway-env env; see the module docstring."""
+
+    def __init__(
+        self,
+        env: gym.Env,
+        policy: str = "lyapunov",
+        latency: LatencySource = "model",
+        selection: SelectionConfig | None = None,
+        profile: LatencyProfile | None = None,
+        rig: CameraRig = DEFAULT_RIG,
+        image_observation: bool = False,
+        renderer: str = "tiny",
+        device: str | None = None,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, policy=policy, latency=latency, selection=selection, profile=profile, rig=rig,
+                                                 image_observation=image_observation, renderer=renderer, device=device)
+        gym.Wrapper.__init__(self, env)
+        core = env.unwrapped
+        if not hasattr(core, "road") or not hasattr(core, "config"):
+            raise ValueError(f"env: expected a highway-env environment, got {type(core).__name__}")
+        self.fps = float(core.config.get("policy_frequency", 1))
+        if core.config.get("simulation_frequency") != core.config.get("policy_frequency"):
+            warnings.warn(f"env: policy_frequency {core.config.get('policy_frequency')} != simulation_frequency {core.config.get('simulation_frequency')}: "
+                          "one camera frame per step spans several simulation ticks (set both equal, DESIGN §3)", stacklevel=2)
+        self.perception = PerceptionStep(selection, policy, latency, profile, device=device)
+        self.rig, self.renderer_name, self.image_observation = rig, renderer, image_observation
+        if image_observation:
+            self.observation_space = gym.spaces.Dict({"observation": env.observation_space, "image": gym.spaces.Box(0, 255, (rig.height, rig.width, 3), np.uint8)})
+        self._camera: EnvCamera | None = None
+        self._episode_seed = 0
+
+    def _perceive(self, obs, info: dict):
+        t = self._index / self.fps
+        frame = self._camera.frame(self._index, t, self._regimes(float(self.env.unwrapped.vehicle.speed)), seed=self._episode_seed)
+        dets, decision = self.perception(frame)
+        required, ignore = frame_boxes(frame)
+        info = {**info, "flowdet": {"frame": frame.to_record(), "detections": dets.to_records(), "decision": decision.to_record(),
+                                    "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()}}
+        self._index += 1
+        return ({"observation": obs, "image": frame.rgb} if self.image_observation else obs), info
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        if self._camera is not None:
+            self._camera.close()
+        self._episode_seed = 0 if seed is None else int(seed)
+        self._camera = EnvCamera(self.env.unwrapped, self.rig, self._episode_seed, self.renderer_name)  # a reset builds a new road
+        self._regimes = CausalRegimes(self.fps)
+        self._index = 0
+        self.perception.reset()
+        return self._perceive(obs, info)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        obs, info = self._perceive(obs, info)
+        return obs, reward, terminated, truncated, info
+
+    def close(self) -> None:
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+        super().close()
