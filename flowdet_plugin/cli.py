@@ -156,6 +156,18 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from flowdet_plugin.run import RunConfig, run_scenario, summary_lines
+
+    fields = {k: v for k, v in vars(args).items() if k in RunConfig.model_fields and v is not None}
+    cfg = RunConfig(**fields)
+    out = Path(args.out or f"runs/run_{cfg.scenario}_{cfg.policy}")
+    summary = run_scenario(cfg, out, overwrite=True)
+    print("\n".join(summary_lines(summary)))
+    print(f"wrote {out}/ (frames.jsonl, summary.json, queue.png, latency_cdf.png{', annotated.mp4' if cfg.video else ''})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flowdet", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -212,6 +224,18 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--model", default="tiny", help="tiny, complex or a .safetensors file")
     export.add_argument("--out", required=True, help="path of the .onnx file")
     export.set_defaults(func=_cmd_export_onnx)
+
+    run = sub.add_parser("run", help="the main job: ODN / Hybrid chosen per frame by drift-plus-penalty on a scenario")
+    run.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
+    run.add_argument("--policy", help="lyapunov (default), literal, odn or hybrid")
+    run.add_argument("--frames", type=int, help="frames (default: the scenario's duration)")
+    run.add_argument("--seed", type=int, help="held-out seed (default: the scenario's)")
+    run.add_argument("--latency", choices=["measured", "model"], help="latency charged to the queue (default model: reproducible)")
+    run.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware)")
+    run.add_argument("--V", type=float, help="Lyapunov trade-off V (default 90)")
+    run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
+    run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY; replaced)")
+    run.set_defaults(func=_cmd_run)
 
     experiment = sub.add_parser("experiment", help="the paper's tables and figure from ground truth (held-out seeds)")
     experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), or all")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 from pydantic import ValidationError
 
@@ -163,3 +165,37 @@ def test_wrapper_around_a_plain_highway_env_passes_check_env_and_reports_percept
     wrapped.close()
     with pytest.raises(ValueError, match="expected a highway-env environment"):
         FlowDetPerception(gym.make("CartPole-v1"))
+
+
+def test_queue_capacity_drops_the_overflow_and_counts_it():
+    q = ComputeQueue(w_fps=10.0, capacity=5.0)
+    for _ in range(3):
+        q.update(1.0, 2.0)  # +8 frames per cycle
+    assert q.backlog == 5.0 and q.dropped == pytest.approx(8 + 8 + 8 - 5)
+
+
+def test_timely_scoring_uses_the_first_frame_at_or_after_availability():
+    from flowdet_plugin.run import timely_frame
+
+    times = [0.0, 0.1, 0.2, 0.3]
+    assert timely_frame(times, 0.0) == 0 and timely_frame(times, 0.15) == 2 and timely_frame(times, 0.2) == 2
+    assert timely_frame(times, 9.0) == 3  # past the clip: its last frame
+
+
+def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, capsys):
+    from flowdet_plugin.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "stop_and_go", "--frames", "8", "--seed", "4", "--out", str(out), "--platform-scale", "15"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["annotated.mp4", "frames.jsonl", "latency_cdf.png", "queue.png", "summary.json"]
+    records = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
+    assert len(records) == 8 and {"decision", "detections", "scores", "timely_scores", "regime", "available_t"} <= set(records[0])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 8 and summary["decision_flops"] == 12 and {"capture", "timely"} <= set(summary["overall"])
+    assert set(summary["wall_ms_per_frame"]) == {"render_and_ground_truth", "perception", "scoring_and_writing"}
+    assert "frames/s" in capsys.readouterr().out
+    assert main(["run", "stop_and_go", "--policy", "greedy", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
+    assert "unknown 'greedy'" in capsys.readouterr().err
+    assert main(["run", "stop_and_go", "--V", "-1", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
+    assert "V: Input should be greater than or equal to 0" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()  # nothing half-written

@@ -40,5 +40,8 @@ class PreviewWriter:
     def add(self, frame: Frame) -> None:
         self._writer.append_data(draw_ground_truth(frame))
 
+    def add_image(self, rgb: np.ndarray) -> None:
+        self._writer.append_data(rgb)
+
     def close(self) -> None:
         self._writer.close()

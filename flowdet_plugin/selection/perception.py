@@ -87,13 +87,14 @@ class PerceptionStep:
         profile: LatencyProfile | None = None,
         c_th: float = 0.5,
         device: str | None = None,
+        queue_capacity: float | None = None,
     ) -> None:
         if latency not in ("measured", "model"):
             raise ValueError(f"latency: expected 'measured' or 'model', got {latency!r}")
         self.config = config or SelectionConfig()
         self.actions = self.config.actions
         self.selector = make_selector(policy, self.actions, self.config.weights)
-        self.latency, self.profile = latency, profile or DEFAULT_PROFILE
+        self.latency, self.profile, self.queue_capacity = latency, profile or DEFAULT_PROFILE, queue_capacity
         if latency == "model":
             for a in self.actions:
                 self.profile.cycle_s(a.name)  # every action needs a modelled cost: fail now, not mid-run
@@ -103,7 +104,7 @@ class PerceptionStep:
 
     def reset(self) -> None:
         """Start a new episode: empty queue, no estimates, no previous frame."""
-        self.queue = ComputeQueue(self.config.weights.w_fps)
+        self.queue = ComputeQueue(self.config.weights.w_fps, self.queue_capacity)
         self.estimates = [ActionEstimate(self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0) for a in self.actions]
         for runner in self.runners:
             runner.reset()

@@ -7,14 +7,18 @@ class ComputeQueue:
     """Q[t+1] = max(Q[t] + a[t] - b(a[t]), 0), Q[0] = 0 (Eq. 6), with a[t] = w_fps * p[t] (Eq. 8).
 
     ``a[t]`` counts the camera frames that arrived while the cycle took ``p[t]`` seconds; ``b`` is
-    the service of the chosen action (Eq. 7).
+    the service of the chosen action (Eq. 7). With a ``capacity`` [frames] the backlog beyond it is
+    dropped (a camera buffer overflowing) and counted in ``dropped``.
     """
 
-    def __init__(self, w_fps: float) -> None:
+    def __init__(self, w_fps: float, capacity: float | None = None) -> None:
         if w_fps <= 0:
             raise ValueError(f"w_fps: expected a positive frame rate, got {w_fps}")
-        self.w_fps = float(w_fps)
+        if capacity is not None and capacity <= 0:
+            raise ValueError(f"queue capacity: expected > 0 frames or none, got {capacity}")
+        self.w_fps, self.capacity = float(w_fps), capacity
         self.backlog = 0.0
+        self.dropped = 0.0
 
     def arrivals(self, cycle_s: float) -> float:
         """a[t] [frames] for a cycle of ``cycle_s`` seconds."""
@@ -26,4 +30,7 @@ class ComputeQueue:
         """Advance one cycle; returns (a[t], Q[t+1])."""
         a = self.arrivals(cycle_s)
         self.backlog = max(self.backlog + a - service, 0.0)
+        if self.capacity is not None and self.backlog > self.capacity:
+            self.dropped += self.backlog - self.capacity
+            self.backlog = self.capacity
         return a, self.backlog

@@ -1,0 +1,215 @@
+"""``flowdet run SCENARIO``: the main job. Perception with stabilised selection on a rendered clip.
+
+Every frame goes through the perception step (selector -> ODN or Hybrid -> queue). The run
+writes into DIR:
+
+- ``frames.jsonl``: per frame: t, regime, ego speed, the decision record, the detections, and the
+  frame's scores at capture time and timely;
+- ``summary.json``: scores overall and per regime (capture time and timely), time-average and max
+  Q, frames dropped on overflow, switches, the Hybrid share per regime, decision FLOPs, and the
+  wall time per stage;
+- ``queue.png`` (backlog and recall over time, ego speed and regimes shaded), ``latency_cdf.png``;
+- ``annotated.mp4``: boxes, the chosen model, Q and the ego speed.
+
+Timely scoring (DESIGN §4.3): a result is available at capture time + queueing (Q[t] / fps) +
+its latency, and is scored against the ground truth of the first frame at or after that time.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import cv2
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from pydantic import BaseModel, ConfigDict, Field  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from flowdet_plugin.clip import SimulatedClip  # noqa: E402
+from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX  # noqa: E402
+from flowdet_plugin.experiments.scores import COUNT_KEYS, counts_summary  # noqa: E402
+from flowdet_plugin.export.preview import PreviewWriter  # noqa: E402
+from flowdet_plugin.export.staging import staged_output_dir  # noqa: E402
+from flowdet_plugin.scoring.matching import frame_boxes, match_frame  # noqa: E402
+from flowdet_plugin.selection.config import DppWeights, SelectionConfig, paper_actions  # noqa: E402
+from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402
+from flowdet_plugin.selection.perception import DEFAULT_PROFILE, LatencySource, PerceptionStep  # noqa: E402
+from flowdet_plugin.types import Detections, Frame, Regime  # noqa: E402
+from scenarios.catalogue import load_scenario  # noqa: E402
+
+REGIME_COLOURS = {"stopped": "#f4cccc", "transition": "#fff2cc", "moving": "#d9ead3"}
+
+
+class RunConfig(BaseModel):
+    """What ``flowdet run`` does; every field has an embedded default."""
+
+    model_config = ConfigDict(extra="forbid")
+    scenario: str = "stop_and_go"
+    seed: int | None = Field(default=None, ge=0, le=EVAL_SEED_MAX, description="held-out seed (default: the scenario's)")
+    frames: int | None = Field(default=None, gt=0, description="default: the scenario's duration")
+    policy: str = "lyapunov"
+    latency: LatencySource = "model"
+    platform_scale: float = Field(default=1.0, gt=0.0, description="model latency x this (> 1 emulates slower hardware)")
+    V: float = Field(default=90.0, ge=0.0)
+    queue_capacity: float | None = Field(default=300.0, gt=0.0, description="frames buffered before the oldest are dropped")
+    c_th: float = Field(default=0.5, gt=0.0, le=1.0)
+    video: bool = True
+
+
+def timely_frame(times: list[float], available_t: float) -> int:
+    """Index of the first frame captured at or after ``available_t`` [s] (the last frame if none)."""
+    i = int(np.searchsorted(np.asarray(times), available_t - 1e-9))
+    return min(i, len(times) - 1)
+
+
+def annotate(frame: Frame, dets: Detections, decision: dict) -> np.ndarray:
+    """RGB image with detections (magenta), ground truth (green) and a status line."""
+    image = frame.rgb.copy()
+    required, _ = frame_boxes(frame)
+    for x0, y0, x1, y1 in required.astype(int):
+        cv2.rectangle(image, (x0, y0), (x1, y1), (60, 220, 60), 1)
+    for x0, y0, x1, y1 in dets.boxes.astype(int):
+        cv2.rectangle(image, (x0, y0), (x1, y1), (255, 0, 255), 1)
+    status = f"t={frame.t:5.1f}s {frame.ego.speed:4.1f} m/s {frame.regime.value:10s} {decision['action']:7s} Q={decision['backlog_after']:6.1f}"
+    cv2.rectangle(image, (0, 0), (image.shape[1], 16), (0, 0, 0), -1)
+    cv2.putText(image, status, (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+    return image
+
+
+def _totals(records: list[dict], key: str, regime: str | None) -> tuple[dict[str, int], int]:
+    """Summed match counts under ``key`` ('scores' or 'timely_scores') and the frame count."""
+    chosen = [x for x in records if regime is None or x["regime"] == regime]
+    return {k: sum(x[key][k] for x in chosen) for k in COUNT_KEYS}, len(chosen)
+
+
+def _summarise(records: list[dict], step: PerceptionStep, stage_s: dict[str, float]) -> dict:
+    frames = len(records)
+    regimes = [r.value for r in Regime if any(x["regime"] == r.value for x in records)]
+
+    def scores(regime: str | None = None) -> dict:
+        return {"capture": counts_summary(*_totals(records, "scores", regime)), "timely": counts_summary(*_totals(records, "timely_scores", regime))}
+
+    q = np.array([x["decision"]["backlog_after"] for x in records])
+    actions = [x["decision"]["action"] for x in records]
+    share = {r: {a.name: round(sum(1 for x in records if x["regime"] == r and x["decision"]["action"] == a.name) / max(1, sum(1 for x in records if x["regime"] == r)), 3) for a in step.actions} for r in regimes}
+    return {
+        "frames": frames,
+        "overall": scores(),
+        "per_regime": {r: scores(r) for r in regimes},
+        "queue": {"time_average": round(float(q.mean()), 3), "max": round(float(q.max()), 3), "final": round(float(q[-1]), 3), "dropped_frames": round(step.queue.dropped, 3), "capacity": step.queue.capacity},
+        "switches": sum(1 for a, b in zip(actions, actions[1:]) if a != b),
+        "action_share_per_regime": share,
+        "decision_flops": step.selector.decision_flops,
+        "wall_ms_per_frame": {k: round(1e3 * v / frames, 2) for k, v in stage_s.items()},
+        "frames_per_second": round(frames / sum(stage_s.values()), 2),
+    }
+
+
+def _plots(records: list[dict], out: Path, fps: float) -> None:
+    t = np.array([x["t"] for x in records])
+    q = np.array([x["decision"]["backlog_after"] for x in records])
+    found = np.array([x["scores"]["found"] for x in records], float)
+    objects = np.array([x["scores"]["objects"] for x in records], float)
+    k = min(15, len(records))  # rolling window [frames]
+    recall = np.convolve(found, np.ones(k), "same") / np.maximum(np.convolve(objects, np.ones(k), "same"), 1)
+    fig, (ax_q, ax_r) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for ax in (ax_q, ax_r):
+        for i, x in enumerate(records):
+            ax.axvspan(t[i] - 0.5 / fps, t[i] + 0.5 / fps, color=REGIME_COLOURS[x["regime"]], lw=0)
+    ax_q.plot(t, q, color="k", label="queue backlog Q [frames]")
+    hybrid = np.array([x["decision"]["action"] != "odn" for x in records])
+    ax_q.scatter(t[hybrid], q[hybrid], s=4, color="tab:orange", label="frames run with flow")
+    speed_ax = ax_q.twinx()
+    speed_ax.plot(t, [x["ego_speed"] for x in records], color="tab:blue", alpha=0.6)
+    speed_ax.set_ylabel("ego speed [m/s]", color="tab:blue")
+    ax_q.set_ylabel("Q [frames]")
+    ax_q.legend(loc="upper left", fontsize=8)
+    ax_r.plot(t, recall, color="tab:green")
+    ax_r.set_ylabel(f"recall ({k}-frame window)")
+    ax_r.set_xlabel("sim time [s]  (shading: red stopped, yellow transition, green moving)")
+    fig.savefig(out / "queue.png", dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    by_action = defaultdict(list)
+    for x in records:
+        by_action[x["decision"]["action"]].append(x["decision"]["latency_ms"])
+    for name, values in by_action.items():
+        v = np.sort(values)
+        ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=f"{name} ({v.size} frames)")
+    ax.set_xlabel("latency charged to the queue [ms]")
+    ax.set_ylabel("CDF")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.savefig(out / "latency_cdf.png", dpi=100, bbox_inches="tight")
+    plt.close(fig)
+
+
+def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = True) -> dict:
+    """Run the perception loop on a rendered clip and write every output into ``out``; the summary."""
+    spec = load_scenario(cfg.scenario)
+    fps = spec.camera.fps
+    selection = SelectionConfig(actions=paper_actions(), weights=DppWeights(V=cfg.V, w_fps=fps))  # arrivals at the camera's rate
+    profile = LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": cfg.platform_scale})
+    step = PerceptionStep(selection, cfg.policy, cfg.latency, profile, cfg.c_th, queue_capacity=cfg.queue_capacity)
+    clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
+    stage_s: dict[str, float] = defaultdict(float)
+    records, boxes = [], []
+    with staged_output_dir(out, overwrite=overwrite) as stage:
+        video = PreviewWriter(stage / "annotated.mp4", fps) if cfg.video else None
+        frames_iter = iter(tqdm(clip, total=clip.rendered_count, desc=f"flowdet run {spec.name} ({cfg.policy})", unit="frame", file=sys.stderr))
+        while True:
+            t0 = time.perf_counter()
+            frame = next(frames_iter, None)
+            if frame is None:
+                break
+            t1 = time.perf_counter()
+            dets, decision = step(frame)
+            t2 = time.perf_counter()
+            required, ignore = frame_boxes(frame)
+            rec = {"t": frame.t, "frame": frame.index, "regime": frame.regime.value, "ego_speed": frame.ego.speed, "decision": decision.to_record(),
+                   "detections": dets.to_records(), "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()}
+            records.append(rec)
+            boxes.append((required, ignore, dets))
+            if video is not None:
+                video.add_image(annotate(frame, dets, rec["decision"]))
+            t3 = time.perf_counter()
+            stage_s["render_and_ground_truth"] += t1 - t0
+            stage_s["perception"] += t2 - t1
+            stage_s["scoring_and_writing"] += t3 - t2
+        if video is not None:
+            video.close()
+        times = [r["t"] for r in records]
+        for rec, (_, _, dets) in zip(records, boxes):
+            d = rec["decision"]
+            available = rec["t"] + d["backlog_before"] / fps + d["latency_ms"] / 1e3
+            j = timely_frame(times, available)
+            required, ignore, _ = boxes[j]
+            rec["available_t"], rec["scored_against_frame"] = round(available, 4), records[j]["frame"]
+            rec["timely_scores"] = match_frame(dets.boxes, dets.scores, required, ignore).counts()
+        with open(stage / "frames.jsonl", "w") as fh:
+            for rec in records:
+                fh.write(json.dumps(rec) + "\n")
+        summary = {"config": cfg.model_dump(), "scenario_fps": fps, "actions": [a.model_dump() for a in step.actions], "profile": profile.model_dump(), **_summarise(records, step, stage_s)}
+        (stage / "summary.json").write_text(json.dumps(summary, indent=2))
+        _plots(records, stage, fps)
+    return summary
+
+
+def summary_lines(summary: dict) -> list[str]:
+    """A few lines for the terminal."""
+    lines = [f"{summary['frames']} frames, {summary['frames_per_second']} frames/s; queue: time-average {summary['queue']['time_average']}, max {summary['queue']['max']}, "
+             f"dropped {summary['queue']['dropped_frames']}; switches {summary['switches']}"]
+    for name, s in [("overall", summary["overall"]), *summary["per_regime"].items()]:
+        c, t = s["capture"], s["timely"]
+        share = summary["action_share_per_regime"].get(name)
+        lines.append(f"  {name:10s} recall {c['recall']}  precision {c['precision']}  timely recall {t['recall']}" + (f"  share {share}" if share else ""))
+    return lines
+
+
