@@ -168,6 +168,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from flowdet_plugin.compare import CompareConfig, write_comparison
+
+    fields = {k: v for k, v in vars(args).items() if k in CompareConfig.model_fields and v is not None}
+    cfg = CompareConfig(**fields)
+    for path in write_comparison(cfg, Path(args.out)):
+        print(f"wrote {path}")
+    print((Path(args.out) / "compare.md").read_text())
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flowdet", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -236,6 +247,16 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY; replaced)")
     run.set_defaults(func=_cmd_run)
+
+    compare = sub.add_parser("compare", help="every policy on the same rendered frames (the paper's Fig. 4)")
+    compare.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
+    compare.add_argument("--policies", nargs="+", help="default: odn hybrid lyapunov literal")
+    compare.add_argument("--frames", type=int)
+    compare.add_argument("--seed", type=int)
+    compare.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware)")
+    compare.add_argument("--V", type=float)
+    compare.add_argument("--out", required=True)
+    compare.set_defaults(func=_cmd_compare)
 
     experiment = sub.add_parser("experiment", help="the paper's tables and figure from ground truth (held-out seeds)")
     experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), or all")

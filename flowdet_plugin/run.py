@@ -40,7 +40,7 @@ from flowdet_plugin.export.staging import staged_output_dir  # noqa: E402
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame  # noqa: E402
 from flowdet_plugin.selection.config import DppWeights, SelectionConfig, paper_actions  # noqa: E402
 from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402
-from flowdet_plugin.selection.perception import DEFAULT_PROFILE, LatencySource, PerceptionStep  # noqa: E402
+from flowdet_plugin.selection.perception import DEFAULT_PROFILE, LatencySource, PerceptionStep, SelectionLoop  # noqa: E402
 from flowdet_plugin.types import Detections, Frame, Regime  # noqa: E402
 from scenarios.catalogue import load_scenario  # noqa: E402
 
@@ -69,6 +69,24 @@ def timely_frame(times: list[float], available_t: float) -> int:
     return min(i, len(times) - 1)
 
 
+def frame_record(t: float, index: int, regime: str, ego_speed: float, decision: dict, dets: Detections, required: np.ndarray, ignore: np.ndarray) -> dict:
+    """One line of frames.jsonl (timely scores are added once every frame is known)."""
+    return {"t": t, "frame": index, "regime": regime, "ego_speed": ego_speed, "decision": decision,
+            "detections": dets.to_records(), "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()}
+
+
+def add_timely_scores(records: list[dict], boxes: list[tuple[np.ndarray, np.ndarray, Detections]], fps: float) -> None:
+    """Score each result against the frame at which it becomes available (DESIGN §4.3)."""
+    times = [r["t"] for r in records]
+    for rec, (_, _, dets) in zip(records, boxes):
+        d = rec["decision"]
+        available = rec["t"] + d["backlog_before"] / fps + d["latency_ms"] / 1e3
+        j = timely_frame(times, available)
+        required, ignore, _ = boxes[j]
+        rec["available_t"], rec["scored_against_frame"] = round(available, 4), records[j]["frame"]
+        rec["timely_scores"] = match_frame(dets.boxes, dets.scores, required, ignore).counts()
+
+
 def annotate(frame: Frame, dets: Detections, decision: dict) -> np.ndarray:
     """RGB image with detections (magenta), ground truth (green) and a status line."""
     image = frame.rgb.copy()
@@ -89,7 +107,8 @@ def _totals(records: list[dict], key: str, regime: str | None) -> tuple[dict[str
     return {k: sum(x[key][k] for x in chosen) for k in COUNT_KEYS}, len(chosen)
 
 
-def _summarise(records: list[dict], step: PerceptionStep, stage_s: dict[str, float]) -> dict:
+def summarise(records: list[dict], loop: SelectionLoop, stage_s: dict[str, float] | None = None) -> dict:
+    """Scores overall and per regime (capture time and timely), queue statistics, switches, shares."""
     frames = len(records)
     regimes = [r.value for r in Regime if any(x["regime"] == r.value for x in records)]
 
@@ -98,21 +117,21 @@ def _summarise(records: list[dict], step: PerceptionStep, stage_s: dict[str, flo
 
     q = np.array([x["decision"]["backlog_after"] for x in records])
     actions = [x["decision"]["action"] for x in records]
-    share = {r: {a.name: round(sum(1 for x in records if x["regime"] == r and x["decision"]["action"] == a.name) / max(1, sum(1 for x in records if x["regime"] == r)), 3) for a in step.actions} for r in regimes}
+    share = {r: {a.name: round(sum(1 for x in records if x["regime"] == r and x["decision"]["action"] == a.name) / max(1, sum(1 for x in records if x["regime"] == r)), 3) for a in loop.actions} for r in regimes}
     return {
         "frames": frames,
         "overall": scores(),
         "per_regime": {r: scores(r) for r in regimes},
-        "queue": {"time_average": round(float(q.mean()), 3), "max": round(float(q.max()), 3), "final": round(float(q[-1]), 3), "dropped_frames": round(step.queue.dropped, 3), "capacity": step.queue.capacity},
+        "queue": {"time_average": round(float(q.mean()), 3), "max": round(float(q.max()), 3), "final": round(float(q[-1]), 3), "dropped_frames": round(loop.queue.dropped, 3), "capacity": loop.queue.capacity},
         "switches": sum(1 for a, b in zip(actions, actions[1:]) if a != b),
+        "action_share": {a.name: round(actions.count(a.name) / frames, 3) for a in loop.actions},
         "action_share_per_regime": share,
-        "decision_flops": step.selector.decision_flops,
-        "wall_ms_per_frame": {k: round(1e3 * v / frames, 2) for k, v in stage_s.items()},
-        "frames_per_second": round(frames / sum(stage_s.values()), 2),
+        "decision_flops": loop.selector.decision_flops,
+        **({"wall_ms_per_frame": {k: round(1e3 * v / frames, 2) for k, v in stage_s.items()}, "frames_per_second": round(frames / sum(stage_s.values()), 2)} if stage_s else {}),
     }
 
 
-def _plots(records: list[dict], out: Path, fps: float) -> None:
+def plot_run(records: list[dict], out: Path, fps: float) -> None:
     t = np.array([x["t"] for x in records])
     q = np.array([x["decision"]["backlog_after"] for x in records])
     found = np.array([x["scores"]["found"] for x in records], float)
@@ -173,8 +192,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = True) -> dict:
             dets, decision = step(frame)
             t2 = time.perf_counter()
             required, ignore = frame_boxes(frame)
-            rec = {"t": frame.t, "frame": frame.index, "regime": frame.regime.value, "ego_speed": frame.ego.speed, "decision": decision.to_record(),
-                   "detections": dets.to_records(), "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()}
+            rec = frame_record(frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore)
             records.append(rec)
             boxes.append((required, ignore, dets))
             if video is not None:
@@ -185,20 +203,13 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = True) -> dict:
             stage_s["scoring_and_writing"] += t3 - t2
         if video is not None:
             video.close()
-        times = [r["t"] for r in records]
-        for rec, (_, _, dets) in zip(records, boxes):
-            d = rec["decision"]
-            available = rec["t"] + d["backlog_before"] / fps + d["latency_ms"] / 1e3
-            j = timely_frame(times, available)
-            required, ignore, _ = boxes[j]
-            rec["available_t"], rec["scored_against_frame"] = round(available, 4), records[j]["frame"]
-            rec["timely_scores"] = match_frame(dets.boxes, dets.scores, required, ignore).counts()
+        add_timely_scores(records, boxes, fps)
         with open(stage / "frames.jsonl", "w") as fh:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")
-        summary = {"config": cfg.model_dump(), "scenario_fps": fps, "actions": [a.model_dump() for a in step.actions], "profile": profile.model_dump(), **_summarise(records, step, stage_s)}
+        summary = {"config": cfg.model_dump(), "scenario_fps": fps, "actions": [a.model_dump() for a in step.actions], "profile": profile.model_dump(), **summarise(records, step.loop, stage_s)}
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
-        _plots(records, stage, fps)
+        plot_run(records, stage, fps)
     return summary
 
 

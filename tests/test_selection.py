@@ -199,3 +199,29 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
     assert main(["run", "stop_and_go", "--V", "-1", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
     assert "V: Input should be greater than or equal to 0" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()  # nothing half-written
+
+
+def test_replay_on_recorded_outcomes_equals_a_live_run(short_clip):
+    from flowdet_plugin.selection.config import SelectionConfig
+    from flowdet_plugin.selection.perception import PerceptionStep
+    from flowdet_plugin.selection.replay import record_outcomes, replay
+
+    profile = LatencyProfile(base_ms={"odn": 10.0, "hybrid": 16.0}, per_candidate_ms={"hybrid": 0.01}, platform_scale=15.0)
+    config = SelectionConfig()
+    recorded = record_outcomes(short_clip, config)
+    for policy in ("lyapunov", "odn", "hybrid"):
+        live = PerceptionStep(config, policy, "model", profile)
+        expected = [(dec.to_record(), dets.to_records()) for dets, dec in (live(f) for f in short_clip)]
+        _, steps = replay(recorded, config, policy, profile)
+        assert [(d.to_record(), dets.to_records()) for d, dets in steps] == expected, policy
+
+
+def test_flowdet_compare_writes_fig4_and_a_row_per_policy(tmp_path, capsys):
+    from flowdet_plugin.cli import main
+
+    assert main(["compare", "stop_and_go", "--frames", "6", "--seed", "4", "--out", str(tmp_path), "--policies", "odn", "hybrid", "lyapunov"]) == 0
+    data = json.loads((tmp_path / "compare.json").read_text())
+    assert list(data["policies"]) == ["odn", "hybrid", "lyapunov"]
+    assert data["policies"]["odn"]["action_share"] == {"odn": 1.0, "hybrid": 0.0}
+    assert (tmp_path / "compare_fig4.png").exists() and "| lyapunov |" in capsys.readouterr().out
+    assert main(["compare", "--frames", "6", "--out", str(tmp_path / "bad"), "--policies", "greedy"]) == 2

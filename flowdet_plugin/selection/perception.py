@@ -21,7 +21,7 @@ from flowdet_plugin.selection.config import Action, SelectionConfig
 from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.queue import ComputeQueue
-from flowdet_plugin.selection.selectors import make_selector
+from flowdet_plugin.selection.selectors import Choice, make_selector
 from flowdet_plugin.types import Detections, Frame
 
 LatencySource = Literal["measured", "model"]
@@ -53,7 +53,7 @@ class Decision:
         return asdict(self)
 
 
-class _ActionRunner:
+class ActionRunner:
     """Runs one action on a frame: plain ODN at c_th, or Hybrid."""
 
     def __init__(self, action: Action, odn: GridModel, c_th: float) -> None:
@@ -76,6 +76,48 @@ class _ActionRunner:
             self.hybrid.reset()
 
 
+class SelectionLoop:
+    """Selector + queue + run-time estimates, without models: ``decide``, then ``charge`` the outcome.
+
+    ``PerceptionStep`` runs the chosen model between the two; a replay (``selection/replay.py``)
+    looks the outcome up in recorded runs of every action instead, with identical decisions.
+    """
+
+    def __init__(self, config: SelectionConfig, policy: str, latency: LatencySource, profile: LatencyProfile, queue_capacity: float | None) -> None:
+        if latency not in ("measured", "model"):
+            raise ValueError(f"latency: expected 'measured' or 'model', got {latency!r}")
+        self.config, self.actions = config, config.actions
+        self.selector = make_selector(policy, self.actions, config.weights)
+        self.latency, self.profile, self.queue_capacity = latency, profile, queue_capacity
+        if latency == "model":
+            for a in self.actions:
+                self.profile.cycle_s(a.name)  # every action needs a modelled cost: fail now, not mid-run
+        self.reset()
+
+    def reset(self) -> None:
+        self.queue = ComputeQueue(self.config.weights.w_fps, self.queue_capacity)
+        self.estimates = [ActionEstimate(self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0) for a in self.actions]
+
+    def decide(self) -> Choice:
+        return self.selector.choose(self.queue.backlog, self.estimates)
+
+    def charge(self, choice: Choice, t: float, frame: int, candidates: int, detections: int, used_flow: bool, wall_s: float | None) -> Decision:
+        """Update queue and estimates with the chosen action's cost; the frame's Decision record."""
+        action = self.actions[choice.index]
+        if self.latency == "measured" and wall_s is None:
+            raise ValueError("latency 'measured' needs the wall time of the run")
+        cycle_s = wall_s if self.latency == "measured" else self.profile.cycle_s(action.name, candidates)
+        before = self.queue.backlog
+        arrivals, after = self.queue.update(cycle_s, action.service)
+        self.estimates[choice.index].observe(cycle_s, detections)
+        names = [a.name for a in self.actions]
+        return Decision(
+            t=t, frame=frame, backlog_before=before, backlog_after=after, arrivals=arrivals, service=action.service,
+            performance_estimates=dict(zip(names, choice.performance)), arrival_estimates=dict(zip(names, choice.arrivals)),
+            action=action.name, latency_ms=cycle_s * 1e3, candidates=candidates, detections=detections, used_flow=used_flow,
+        )
+
+
 class PerceptionStep:
     """Selector + queue + the actions' models; call it on each rendered frame in order."""
 
@@ -89,42 +131,27 @@ class PerceptionStep:
         device: str | None = None,
         queue_capacity: float | None = None,
     ) -> None:
-        if latency not in ("measured", "model"):
-            raise ValueError(f"latency: expected 'measured' or 'model', got {latency!r}")
-        self.config = config or SelectionConfig()
-        self.actions = self.config.actions
-        self.selector = make_selector(policy, self.actions, self.config.weights)
-        self.latency, self.profile, self.queue_capacity = latency, profile or DEFAULT_PROFILE, queue_capacity
-        if latency == "model":
-            for a in self.actions:
-                self.profile.cycle_s(a.name)  # every action needs a modelled cost: fail now, not mid-run
+        self.loop = SelectionLoop(config or SelectionConfig(), policy, latency, profile or DEFAULT_PROFILE, queue_capacity)
+        self.actions, self.selector = self.loop.actions, self.loop.selector
         detectors = {name: open_detector(name, device) for name in {a.detector for a in self.actions}}
-        self.runners = [_ActionRunner(a, detectors[a.detector], c_th) for a in self.actions]
-        self.reset()
+        self.runners = [ActionRunner(a, detectors[a.detector], c_th) for a in self.actions]
+
+    @property
+    def queue(self) -> ComputeQueue:
+        return self.loop.queue
 
     def reset(self) -> None:
         """Start a new episode: empty queue, no estimates, no previous frame."""
-        self.queue = ComputeQueue(self.config.weights.w_fps, self.queue_capacity)
-        self.estimates = [ActionEstimate(self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0) for a in self.actions]
+        self.loop.reset()
         for runner in self.runners:
             runner.reset()
 
     def __call__(self, frame: Frame) -> tuple[Detections, Decision]:
-        before = self.queue.backlog
-        choice = self.selector.choose(before, self.estimates)
-        action = self.actions[choice.index]
+        choice = self.loop.decide()
         t0 = time.perf_counter()
         dets, candidates, used_flow = self.runners[choice.index].run(frame)
         wall_s = time.perf_counter() - t0
         for i, runner in enumerate(self.runners):
             if i != choice.index:
                 runner.observe(frame)
-        cycle_s = wall_s if self.latency == "measured" else self.profile.cycle_s(action.name, candidates)
-        arrivals, after = self.queue.update(cycle_s, action.service)
-        self.estimates[choice.index].observe(cycle_s, len(dets))
-        names = [a.name for a in self.actions]
-        return dets, Decision(
-            t=frame.t, frame=frame.index, backlog_before=before, backlog_after=after, arrivals=arrivals, service=action.service,
-            performance_estimates=dict(zip(names, choice.performance)), arrival_estimates=dict(zip(names, choice.arrivals)),
-            action=action.name, latency_ms=cycle_s * 1e3, candidates=candidates, detections=len(dets), used_flow=used_flow,
-        )
+        return dets, self.loop.charge(choice, frame.t, frame.index, candidates, len(dets), used_flow, wall_s)

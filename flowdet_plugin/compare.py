@@ -1,0 +1,88 @@
+"""``flowdet compare SCENARIO``: every policy on the *same* rendered frames (the paper's Fig. 4).
+
+Each action runs once per frame; each policy is then replayed on those outcomes with the ``model``
+latency source (``selection/replay.py``: the decisions equal a live run's). Writes DIR/compare.json,
+DIR/compare.md (a table per policy) and DIR/fig4.png (queue backlog and time-average recall).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from pydantic import Field  # noqa: E402
+
+from flowdet_plugin.clip import SimulatedClip  # noqa: E402
+from flowdet_plugin.experiments.report import markdown_table, write_outputs  # noqa: E402
+from flowdet_plugin.run import RunConfig, add_timely_scores, frame_record, summarise  # noqa: E402
+from flowdet_plugin.selection.config import DppWeights, SelectionConfig, paper_actions  # noqa: E402
+from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402
+from flowdet_plugin.selection.perception import DEFAULT_PROFILE  # noqa: E402
+from flowdet_plugin.selection.replay import record_outcomes, replay  # noqa: E402
+from scenarios.catalogue import load_scenario  # noqa: E402
+
+
+class CompareConfig(RunConfig):
+    """A run's settings plus the policies to compare (the latency source is always ``model``)."""
+
+    policies: list[str] = Field(default_factory=lambda: ["odn", "hybrid", "lyapunov", "literal"], min_length=1)
+
+
+def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
+    """Replay every policy on one recording of the clip: JSON data, the Markdown table and Fig. 4."""
+    spec = load_scenario(cfg.scenario)
+    fps = spec.camera.fps
+    selection = SelectionConfig(actions=paper_actions(), weights=DppWeights(V=cfg.V, w_fps=fps))
+    profile = LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": cfg.platform_scale})
+    for policy in cfg.policies:  # bad names fail before the expensive pass
+        replay([], selection, policy, profile, cfg.queue_capacity)
+    clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
+    recorded = record_outcomes(clip, selection, cfg.c_th, total=clip.rendered_count)
+    results, traces = {}, {}
+    for policy in cfg.policies:
+        loop, steps = replay(recorded, selection, policy, profile, cfg.queue_capacity)
+        records = [frame_record(f.t, f.index, f.regime, f.ego_speed, d.to_record(), dets, f.required, f.ignore) for f, (d, dets) in zip(recorded, steps)]
+        add_timely_scores(records, [(f.required, f.ignore, dets) for f, (_, dets) in zip(recorded, steps)], fps)
+        results[policy] = summarise(records, loop)
+        traces[policy] = records
+    data = {"config": cfg.model_dump(), "scenario_fps": fps, "profile": profile.model_dump(), "policies": results}
+    return data, _table(results), {"fig4": _fig4(traces, cfg)}
+
+
+def _table(results: dict) -> str:
+    header = ["policy", "recall", "precision", "TPR", "timely recall", "timely precision", "Q time-average", "Q max", "dropped", "switches", "Hybrid share", "decision FLOPs"]
+    rows = []
+    for policy, s in results.items():
+        c, t = s["overall"]["capture"], s["overall"]["timely"]
+        rows.append([policy, c["recall"], c["precision"], c["tpr"], t["recall"], t["precision"], s["queue"]["time_average"], s["queue"]["max"],
+                     s["queue"]["dropped_frames"], s["switches"], s["action_share"].get("hybrid", 0.0), s["decision_flops"]])
+    return "# Policies on the same frames\n\n" + markdown_table(header, rows) + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is available.\n"
+
+
+def _fig4(traces: dict, cfg: CompareConfig):
+    fig, (ax_q, ax_a) = plt.subplots(1, 2, figsize=(12, 4))
+    for policy, records in traces.items():
+        t = np.array([r["t"] for r in records])
+        ax_q.plot(t, [r["decision"]["backlog_after"] for r in records], label=policy)
+        found = np.cumsum([r["scores"]["found"] for r in records])
+        objects = np.maximum(np.cumsum([r["scores"]["objects"] for r in records]), 1)
+        ax_a.plot(t, found / objects, label=policy)
+    ax_q.set_xlabel("sim time [s]")
+    ax_q.set_ylabel("queue backlog Q [frames]")
+    ax_a.set_xlabel("sim time [s]")
+    ax_a.set_ylabel("time-average recall")
+    for ax in (ax_q, ax_a):
+        ax.grid(alpha=0.3)
+        ax.legend()
+    fig.suptitle(f"Fig. 4: {cfg.scenario} seed {cfg.seed}, V = {cfg.V}, platform scale {cfg.platform_scale} (model latency)")
+    return fig
+
+
+def write_comparison(cfg: CompareConfig, out: Path) -> list[Path]:
+    """Run the comparison and write DIR/compare.json, compare.md and compare_fig4.png."""
+    return write_outputs(out, "compare", *compare_policies(cfg))
+

@@ -1,0 +1,59 @@
+"""Replay: every action run once per frame, then any policy simulated on those outcomes.
+
+With the ``model`` latency source a decision depends only on the queue and on the outcomes of
+earlier chosen frames, and each action's output on a frame does not depend on which action ran on
+the frame before (Hybrid always sees the previous frame). So recording every action's outcome per
+frame and replaying the selection loop over them gives exactly the decisions and detections a
+live ``PerceptionStep`` would, for every policy, from one pass over the frames.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from flowdet_plugin.detectors.registry import open_detector
+from flowdet_plugin.scoring.matching import frame_boxes
+from flowdet_plugin.selection.config import SelectionConfig
+from flowdet_plugin.selection.latency import LatencyProfile
+from flowdet_plugin.selection.perception import ActionRunner, Decision, SelectionLoop
+from flowdet_plugin.types import Detections, Frame
+
+
+@dataclass(frozen=True)
+class FrameOutcomes:
+    """One frame's ground truth boxes and each action's (detections, candidates, used_flow)."""
+
+    t: float
+    index: int
+    regime: str
+    ego_speed: float
+    required: np.ndarray
+    ignore: np.ndarray
+    outcomes: tuple[tuple[Detections, int, bool], ...]
+
+
+def record_outcomes(frames: Iterable[Frame], config: SelectionConfig, c_th: float = 0.5, device: str | None = None, total: int | None = None) -> list[FrameOutcomes]:
+    """Run every action of ``config`` on every frame."""
+    detectors = {name: open_detector(name, device) for name in {a.detector for a in config.actions}}
+    runners = [ActionRunner(a, detectors[a.detector], c_th) for a in config.actions]
+    recorded = []
+    for frame in tqdm(frames, total=total, desc="run every action", unit="frame", file=sys.stderr):
+        required, ignore = frame_boxes(frame)
+        recorded.append(FrameOutcomes(frame.t, frame.index, frame.regime.value, frame.ego.speed, required, ignore, tuple(r.run(frame) for r in runners)))
+    return recorded
+
+
+def replay(recorded: list[FrameOutcomes], config: SelectionConfig, policy: str, profile: LatencyProfile, queue_capacity: float | None = None) -> tuple[SelectionLoop, list[tuple[Decision, Detections]]]:
+    """The decisions and detections of ``policy`` on the recorded frames (model latency)."""
+    loop = SelectionLoop(config, policy, "model", profile, queue_capacity)
+    out = []
+    for f in recorded:
+        choice = loop.decide()
+        dets, candidates, used_flow = f.outcomes[choice.index]
+        out.append((loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, None), dets))
+    return loop, out
