@@ -150,7 +150,12 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     timing = {"clip": shadow_cfg.clips[0], "c_th": args.c_th}
     if args.timing_frames:
         timing["frames"] = args.timing_frames
-    paths = run_experiments(args.name, Path(args.out), shadow_cfg, LatencyConfig(**timing))
+    vsweep_cfg = None
+    if "vsweep" in args.name:
+        from flowdet_plugin.experiments.vsweep import VSweepConfig
+
+        vsweep_cfg = VSweepConfig(**({"clip": ClipRef(scenario=args.scenario, seed=args.seed[0])} if args.seed else {}), frames=args.frames)
+    paths = run_experiments(args.name, Path(args.out), shadow_cfg, LatencyConfig(**timing), vsweep_cfg)
     for path in paths:
         print(f"wrote {path}")
     return 0
@@ -259,7 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.set_defaults(func=_cmd_compare)
 
     experiment = sub.add_parser("experiment", help="the paper's tables and figure from ground truth (held-out seeds)")
-    experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), or all")
+    experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), or all")
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
     experiment.add_argument("--scenario", default="stop_and_go", help="scenario of the --seed clips")
     experiment.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: stop_and_go seeds 1 and 2)")

@@ -225,3 +225,14 @@ def test_flowdet_compare_writes_fig4_and_a_row_per_policy(tmp_path, capsys):
     assert data["policies"]["odn"]["action_share"] == {"odn": 1.0, "hybrid": 0.0}
     assert (tmp_path / "compare_fig4.png").exists() and "| lyapunov |" in capsys.readouterr().out
     assert main(["compare", "--frames", "6", "--out", str(tmp_path / "bad"), "--policies", "greedy"]) == 2
+
+
+def test_vsweep_spans_odn_to_hybrid_and_writes_the_tradeoff_plot(tmp_path):
+    from flowdet_plugin.cli import main
+
+    assert main(["experiment", "vsweep", "--frames", "8", "--seed", "4", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "vsweep.json").read_text())
+    by_v = {p["V"]: p for p in data["points"]}
+    assert by_v[0.0]["hybrid_share"] == 0.0 and data["ends"]["hybrid"]["hybrid_share"] == 1.0
+    assert by_v[90.0]["utility"] >= by_v[0.0]["utility"]
+    assert (tmp_path / "vsweep_tradeoff.png").exists()

@@ -1,7 +1,8 @@
 """``flowdet experiment NAME...``: run the named experiments, sharing the expensive passes.
 
 table3 and table5 share one shadow run (``shadow.collect``); table4 and fig3 share one timing run
-(``latency.measure``, on the CPU and, where torch sees one, on the GPU).
+(``latency.measure``, on the CPU and, where torch sees one, on the GPU); vsweep replays the
+selection over a range of V (``vsweep.py``).
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ from flowdet_plugin.experiments.report import write_outputs
 
 SHADOW_EXPERIMENTS = {"table3": hybrid_tables.table3, "table5": hybrid_tables.table5}
 TIMING_EXPERIMENTS = {"table4": latency.table4, "fig3": latency.fig3}
-EXPERIMENTS = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS)
+EXPERIMENTS = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep")
 
 
-def run_experiments(names: list[str], out: Path, shadow_cfg: HybridExperimentConfig, timing_cfg: latency.LatencyConfig) -> list[Path]:
+def run_experiments(names: list[str], out: Path, shadow_cfg: HybridExperimentConfig, timing_cfg: latency.LatencyConfig, vsweep_cfg=None) -> list[Path]:
     """Run ``names`` (or 'all'), write each one's JSON / Markdown / PNGs into ``out``; the paths written."""
     wanted = list(EXPERIMENTS) if "all" in names else list(dict.fromkeys(names))
     unknown = [n for n in wanted if n not in EXPERIMENTS]
@@ -39,4 +40,8 @@ def run_experiments(names: list[str], out: Path, shadow_cfg: HybridExperimentCon
         measurements = [latency.measure(timing_cfg, d) for d in devices]
         for name in (n for n in wanted if n in TIMING_EXPERIMENTS):
             written += write_outputs(out, name, *TIMING_EXPERIMENTS[name](timing_cfg, measurements))
+    if "vsweep" in wanted:
+        from flowdet_plugin.experiments.vsweep import VSweepConfig, vsweep
+
+        written += write_outputs(out, "vsweep", *vsweep(vsweep_cfg or VSweepConfig()))
     return written

@@ -1,0 +1,76 @@
+"""``flowdet experiment vsweep``: time-average utility against time-average backlog over a range of V.
+
+Drift-plus-penalty theory: the utility gap to the optimum shrinks as O(1/V) while the backlog grows
+as O(V). One recording of the clip (every action on every frame), then ``lyapunov`` replayed for
+each V (``selection/replay.py``), with ``odn`` and ``hybrid`` as the two ends.
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.experiments.config import ClipRef
+from flowdet_plugin.experiments.report import markdown_table
+from flowdet_plugin.scoring.matching import match_frame
+from flowdet_plugin.selection.config import DppWeights, SelectionConfig, paper_actions
+from flowdet_plugin.selection.latency import LatencyProfile
+from flowdet_plugin.selection.perception import DEFAULT_PROFILE
+from flowdet_plugin.selection.replay import FrameOutcomes, record_outcomes, replay
+from scenarios.catalogue import load_scenario
+
+
+class VSweepConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    clip: ClipRef = Field(default_factory=lambda: ClipRef(scenario="stop_and_go", seed=3))
+    frames: int | None = Field(default=None, gt=1)
+    platform_scale: float = Field(default=15.0, gt=0.0, description="chosen so that Hybrid alone overflows and ODN alone does not (README)")
+    values: list[float] = Field(default_factory=lambda: [0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 90.0], min_length=1)
+    queue_capacity: float | None = Field(default=None, gt=0.0)
+
+
+def _point(recorded: list[FrameOutcomes], selection: SelectionConfig, policy: str, profile: LatencyProfile, capacity: float | None) -> dict:
+    loop, steps = replay(recorded, selection, policy, profile, capacity)
+    perf = {a.name: a.performance_weight for a in selection.actions}
+    utility = np.mean([perf[d.action] * d.detections for d, _ in steps])  # P(a[t]) of Eq. 9
+    found = objects = 0
+    for f, (_, dets) in zip(recorded, steps):
+        c = match_frame(dets.boxes, dets.scores, f.required, f.ignore).counts()
+        found, objects = found + c["found"], objects + c["objects"]
+    q = np.array([d.backlog_after for d, _ in steps])
+    return {"utility": round(float(utility), 4), "recall": round(found / max(objects, 1), 4), "backlog_mean": round(float(q.mean()), 3),
+            "backlog_max": round(float(q.max()), 3), "hybrid_share": round(float(np.mean([d.action == "hybrid" for d, _ in steps])), 3)}
+
+
+def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
+    spec = load_scenario(cfg.clip.scenario)
+    clip = SimulatedClip(spec, seed=cfg.clip.seed, frames=cfg.frames)
+    selection = SelectionConfig(actions=paper_actions(), weights=DppWeights(w_fps=spec.camera.fps))
+    profile = LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": cfg.platform_scale})
+    recorded = record_outcomes(clip, selection, total=clip.rendered_count)
+    points = []
+    for v in cfg.values:
+        sel_v = SelectionConfig(actions=selection.actions, weights=DppWeights(V=v, w_fps=spec.camera.fps))
+        points.append({"V": v, **_point(recorded, sel_v, "lyapunov", profile, cfg.queue_capacity)})
+    ends = {p: _point(recorded, selection, p, profile, cfg.queue_capacity) for p in ("odn", "hybrid")}
+    fig, (ax_u, ax_v) = plt.subplots(1, 2, figsize=(11, 4))
+    ax_u.plot([p["backlog_mean"] for p in points], [p["utility"] for p in points], "o-", label="lyapunov, V swept")
+    for v, p in zip(cfg.values, points):
+        ax_u.annotate(f"V={v:g}", (p["backlog_mean"], p["utility"]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    for name, p in ends.items():
+        ax_u.scatter(p["backlog_mean"], p["utility"], marker="s", s=60, label=name)
+    ax_u.set_xlabel("time-average backlog Q [frames]")
+    ax_u.set_ylabel("time-average utility P (Eq. 9)")
+    ax_u.legend()
+    ax_u.grid(alpha=0.3)
+    ax_v.semilogx([max(p["V"], 1e-2) for p in points], [p["hybrid_share"] for p in points], "o-")
+    ax_v.set_xlabel("V (0 plotted at 0.01)")
+    ax_v.set_ylabel("share of frames run with flow")
+    ax_v.grid(alpha=0.3)
+    fig.suptitle(f"V sweep: {cfg.clip.scenario} seed {cfg.clip.seed}, platform scale {cfg.platform_scale} (model latency)")
+    rows = [[p["V"], p["utility"], p["recall"], p["backlog_mean"], p["backlog_max"], p["hybrid_share"]] for p in points]
+    rows += [[name, p["utility"], p["recall"], p["backlog_mean"], p["backlog_max"], p["hybrid_share"]] for name, p in ends.items()]
+    md = "# V sweep (drift-plus-penalty trade-off)\n\n" + markdown_table(["V / policy", "utility P", "recall", "Q time-average", "Q max", "Hybrid share"], rows)
+    return {"config": cfg.model_dump(), "points": points, "ends": ends}, md, {"tradeoff": fig}
