@@ -23,6 +23,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_simulator.py --out benchmarks/results
 	$(BIN)/python benchmarks/bench_detectors.py --out benchmarks/results
 	$(BIN)/python benchmarks/bench_flow.py --out benchmarks/results
+	$(BIN)/python benchmarks/bench_selection.py --out benchmarks/results
 
 clean:
 	rm -rf $(VENV) runs
