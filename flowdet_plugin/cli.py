@@ -184,6 +184,32 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_policy(args: argparse.Namespace) -> int:
+    from flowdet_plugin.clip import SimulatedClip
+    from flowdet_plugin.selection.config import DppWeights, SelectionConfig, paper_actions
+    from flowdet_plugin.selection.latency import LatencyProfile
+    from flowdet_plugin.selection.perception import DEFAULT_PROFILE
+    from flowdet_plugin.selection.reinforce import save_policy, train_policy
+    from flowdet_plugin.selection.replay import record_outcomes
+
+    bad = [s for s in args.seed if s < TRAIN_SEED_MIN]
+    if bad:
+        raise ValueError(f"--seed: policies train on training seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {bad}")
+    spec = load_scenario(args.scenario)
+    config = SelectionConfig(actions=paper_actions(), weights=DppWeights(V=args.V, w_fps=spec.camera.fps))
+    profile = LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": args.platform_scale})
+    recorded = []
+    for seed in args.seed:
+        clip = SimulatedClip(spec, seed=seed, frames=args.frames)
+        recorded += record_outcomes(clip, config, total=clip.rendered_count)
+    net, returns = train_policy(recorded, config, profile, args.episodes, args.train_seed)
+    record = {"scenario": spec.name, "seeds": args.seed, "frames": len(recorded), "episodes": args.episodes, "V": args.V, "platform_scale": args.platform_scale,
+              "first_return": returns[0], "last_return": returns[-1]}
+    save_policy(net, Path(args.out), record)
+    print(f"returns: first {returns[0]:.0f}, best {max(returns):.0f}, last {returns[-1]:.0f}; wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flowdet", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -255,13 +281,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = sub.add_parser("compare", help="every policy on the same rendered frames (the paper's Fig. 4)")
     compare.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
-    compare.add_argument("--policies", nargs="+", help="default: odn hybrid lyapunov literal")
+    compare.add_argument("--policies", nargs="+", help="default: odn hybrid lyapunov literal reinforce")
     compare.add_argument("--frames", type=int)
     compare.add_argument("--seed", type=int)
     compare.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware)")
     compare.add_argument("--V", type=float)
     compare.add_argument("--out", required=True)
     compare.set_defaults(func=_cmd_compare)
+
+    policy = sub.add_parser("train-policy", help="train the REINFORCE baseline (Comp3) on recorded traces of training seeds")
+    policy.add_argument("--scenario", default="stop_and_go")
+    policy.add_argument("--seed", type=int, action="append", required=True, help="training seed >= 10000, repeatable")
+    policy.add_argument("--frames", type=int)
+    policy.add_argument("--episodes", type=int, default=150)
+    policy.add_argument("--platform-scale", type=float, default=15.0)
+    policy.add_argument("--V", type=float, default=1.0)
+    policy.add_argument("--train-seed", type=int, default=0)
+    policy.add_argument("--out", default="flowdet_plugin/selection/weights/reinforce.safetensors")
+    policy.set_defaults(func=_cmd_train_policy)
 
     experiment = sub.add_parser("experiment", help="the paper's tables and figure from ground truth (held-out seeds)")
     experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), or all")

@@ -29,7 +29,7 @@ from scenarios.catalogue import load_scenario  # noqa: E402
 class CompareConfig(RunConfig):
     """A run's settings plus the policies to compare (the latency source is always ``model``)."""
 
-    policies: list[str] = Field(default_factory=lambda: ["odn", "hybrid", "lyapunov", "literal"], min_length=1)
+    policies: list[str] = Field(default_factory=lambda: ["odn", "hybrid", "lyapunov", "literal", "reinforce"], min_length=1)
 
 
 def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:

@@ -236,3 +236,32 @@ def test_vsweep_spans_odn_to_hybrid_and_writes_the_tradeoff_plot(tmp_path):
     assert by_v[0.0]["hybrid_share"] == 0.0 and data["ends"]["hybrid"]["hybrid_share"] == 1.0
     assert by_v[90.0]["utility"] >= by_v[0.0]["utility"]
     assert (tmp_path / "vsweep_tradeoff.png").exists()
+
+
+def test_reinforce_network_shapes_flops_and_shipped_weights(tmp_path):
+    import torch
+
+    from flowdet_plugin.selection.reinforce import PolicyNet, load_policy, save_policy, state_vector
+
+    net = PolicyNet(2)
+    shapes = [tuple(p.shape) for name, p in net.named_parameters() if name.endswith("weight")]
+    assert shapes == [(128, 10), (128, 128), (2, 128)]  # Table 6: 10x128, 128x128, 128x2
+    assert net.flops() == 2 * (10 * 128 + 128 * 128 + 128 * 2) + 128 + 128 + 2  # paper: 35,582
+    state = state_vector(12.0, 1, paper_actions(), [5.0, 8.0], DppWeights())
+    assert state.shape == (10,) and net(torch.from_numpy(state)).shape == (2,)
+    sel = make_selector("reinforce", paper_actions(), DppWeights())  # the shipped policy
+    assert sel.choose(0.0, paper_estimates()).index in (0, 1) and sel.decision_flops == net.flops()
+    save_policy(net, tmp_path / "p.safetensors", {"test": True})
+    reloaded = load_policy(tmp_path / "p.safetensors")
+    assert torch.equal(reloaded(torch.from_numpy(state)), net.eval()(torch.from_numpy(state)))
+    with pytest.raises(ValueError, match="does not hold a 3-action policy"):
+        load_policy(tmp_path / "p.safetensors", actions=3)
+    with pytest.raises(ValueError, match="no policy weights"):
+        load_policy(tmp_path / "missing.safetensors")
+
+
+def test_train_policy_refuses_evaluation_seeds(capsys):
+    from flowdet_plugin.cli import main
+
+    assert main(["train-policy", "--seed", "3", "--out", "/tmp/never.safetensors"]) == 2
+    assert "training seeds >= 10000" in capsys.readouterr().err

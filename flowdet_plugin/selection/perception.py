@@ -21,7 +21,7 @@ from flowdet_plugin.selection.config import Action, SelectionConfig
 from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.queue import ComputeQueue
-from flowdet_plugin.selection.selectors import Choice, make_selector
+from flowdet_plugin.selection.selectors import Choice, Selector, make_selector
 from flowdet_plugin.types import Detections, Frame
 
 LatencySource = Literal["measured", "model"]
@@ -83,11 +83,11 @@ class SelectionLoop:
     looks the outcome up in recorded runs of every action instead, with identical decisions.
     """
 
-    def __init__(self, config: SelectionConfig, policy: str, latency: LatencySource, profile: LatencyProfile, queue_capacity: float | None) -> None:
+    def __init__(self, config: SelectionConfig, policy: str | Selector, latency: LatencySource, profile: LatencyProfile, queue_capacity: float | None) -> None:
         if latency not in ("measured", "model"):
             raise ValueError(f"latency: expected 'measured' or 'model', got {latency!r}")
         self.config, self.actions = config, config.actions
-        self.selector = make_selector(policy, self.actions, config.weights)
+        self.selector = policy if isinstance(policy, Selector) else make_selector(policy, self.actions, config.weights)
         self.latency, self.profile, self.queue_capacity = latency, profile, queue_capacity
         if latency == "model":
             for a in self.actions:
@@ -95,6 +95,7 @@ class SelectionLoop:
         self.reset()
 
     def reset(self) -> None:
+        self.selector.reset()
         self.queue = ComputeQueue(self.config.weights.w_fps, self.queue_capacity)
         self.estimates = [ActionEstimate(self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0) for a in self.actions]
 

@@ -4,7 +4,8 @@
   Keeps the arrivals that the chosen model causes: Q -> inf picks the action that drains the
   queue fastest (Case 1), Q = 0 the most accurate one (Case 2).
 - ``literal``: the paper's boxed rule as printed, argmax_a V * P(a) + Q * b(a).
-- ``fixed:NAME`` (``odn`` = Comp1, ``hybrid`` = Comp2): always the same action.
+- an action's name (``odn`` = Comp1, ``hybrid`` = Comp2): always that action;
+- ``reinforce`` (Comp3): the trained policy network of ``reinforce.py``.
 
 Each reports its decision cost in FLOPs: the arithmetic of one decision over |A| actions.
 """
@@ -37,7 +38,7 @@ def performance_estimates(actions: Sequence[Action], estimates: Sequence[ActionE
 
 
 class Selector(ABC):
-    """Chooses the action of the next frame: argmax of ``objective`` over the actions."""
+    """Chooses the action of the next frame from Q[t] and the run-time estimates."""
 
     name: str
 
@@ -46,8 +47,23 @@ class Selector(ABC):
             raise ValueError("actions: expected at least one action")
         self.actions, self.weights = list(actions), weights
 
+    @abstractmethod
     def choose(self, backlog: float, estimates: Sequence[ActionEstimate]) -> Choice:
         """The action for the next frame given Q[t] [frames] and the run-time estimates."""
+
+    def reset(self) -> None:
+        """Forget any per-episode state (a new clip or episode starts)."""
+
+    @property
+    @abstractmethod
+    def decision_flops(self) -> int:
+        """Floating-point operations of one decision (estimates and objective, not the argmax)."""
+
+
+class RuleSelector(Selector):
+    """A closed-form rule: argmax over the actions of ``objective``."""
+
+    def choose(self, backlog: float, estimates: Sequence[ActionEstimate]) -> Choice:
         perf = performance_estimates(self.actions, estimates)
         arrivals = [self.weights.w_fps * e.cycle_s for e in estimates]
         scores = self.objective(backlog, perf, arrivals)
@@ -57,13 +73,8 @@ class Selector(ABC):
     def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
         """The maximised quantity per action."""
 
-    @property
-    @abstractmethod
-    def decision_flops(self) -> int:
-        """Floating-point operations of one decision (estimates and objective, not the argmax)."""
 
-
-class LyapunovSelector(Selector):
+class LyapunovSelector(RuleSelector):
     name = "lyapunov"
 
     def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
@@ -74,7 +85,7 @@ class LyapunovSelector(Selector):
         return 6 * len(self.actions)  # per action: w_p * num, w_fps * p, a_hat - b, Q * (.), V * P, subtraction
 
 
-class LiteralSelector(Selector):
+class LiteralSelector(RuleSelector):
     name = "literal"
 
     def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
@@ -85,7 +96,7 @@ class LiteralSelector(Selector):
         return 4 * len(self.actions)  # per action: w_p * num, V * P, Q * b, addition
 
 
-class FixedSelector(Selector):
+class FixedSelector(RuleSelector):
     """Always the same action (Comp1 = ``odn``, Comp2 = ``hybrid``)."""
 
     def __init__(self, actions: Sequence[Action], weights: DppWeights, action_name: str) -> None:
@@ -104,7 +115,7 @@ class FixedSelector(Selector):
         return 0
 
 
-POLICIES = ("lyapunov", "literal")
+POLICIES = ("lyapunov", "literal", "reinforce")
 
 
 def make_selector(policy: str, actions: Sequence[Action], weights: DppWeights) -> Selector:
@@ -113,6 +124,10 @@ def make_selector(policy: str, actions: Sequence[Action], weights: DppWeights) -
         return LyapunovSelector(actions, weights)
     if policy == "literal":
         return LiteralSelector(actions, weights)
+    if policy == "reinforce":
+        from flowdet_plugin.selection.reinforce import ReinforceSelector, load_policy
+
+        return ReinforceSelector(actions, weights, load_policy(actions=len(actions)))
     if policy in {a.name for a in actions}:
         return FixedSelector(actions, weights, policy)
     raise ValueError(f"policy: unknown {policy!r}; choose from {', '.join(POLICIES)} or an action name ({', '.join(a.name for a in actions)})")

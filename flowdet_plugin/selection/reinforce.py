@@ -1,0 +1,135 @@
+"""Comp3: the paper's REINFORCE policy (Table 6), trained on recorded traces, weights in safetensors.
+
+State (10-d, Table 6): Q[t], a[t-1], b(a[t-1]), b(a_hat[t]), P_hat(a_hat[t]), w1, w2, w_fps, w_p, V,
+where a_hat[t] is the action with the highest run-time P_hat (the paper leaves alpha[t] in a
+state that must be known before alpha[t] is chosen). Q and V enter as log(1 + x) so that the net
+sees them on a unit scale. Network: 10x128 + ReLU, 128x128 + ReLU, 128x2 (+ ReLU, as printed),
+softmax; Adam, lr 2e-4; reward r_t = V * P(a[t]) + Q[t] * b(a[t]). Training replays recorded
+outcomes (``replay.py``), so every episode sees the same frames; evaluation is greedy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+from torch import nn
+
+from flowdet_plugin.selection.config import Action, DppWeights, SelectionConfig
+from flowdet_plugin.selection.estimates import ActionEstimate
+from flowdet_plugin.selection.latency import LatencyProfile
+from flowdet_plugin.selection.replay import FrameOutcomes
+from flowdet_plugin.selection.selectors import Choice, Selector, performance_estimates
+
+STATE_SIZE, HIDDEN = 10, 128
+POLICY_WEIGHTS = Path(__file__).parent / "weights" / "reinforce.safetensors"
+
+
+class PolicyNet(nn.Module):
+    """Table 6's MLP: 10 -> 128 -> 128 -> |A| with ReLU after every layer."""
+
+    def __init__(self, actions: int = 2) -> None:
+        super().__init__()
+        self.layers = nn.Sequential(nn.Linear(STATE_SIZE, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, actions), nn.ReLU())
+
+    def forward(self, state: torch.Tensor) -> torch.Tensor:
+        return self.layers(state)
+
+    def flops(self) -> int:
+        """Multiply-adds x 2 plus bias adds of one forward pass."""
+        return sum(2 * m.in_features * m.out_features + m.out_features for m in self.layers if isinstance(m, nn.Linear))
+
+
+def state_vector(backlog: float, last: int | None, actions: Sequence[Action], perf: Sequence[float], weights: DppWeights) -> np.ndarray:
+    """Table 6's 10-d state (see the module docstring for a_hat[t] and the log scaling)."""
+    best = int(np.argmax(perf))
+    last_service = actions[last].service if last is not None else 0.0
+    service = {a.name: a.service for a in actions}
+    w_p = max(a.performance_weight for a in actions)
+    return np.array([math.log1p(backlog), -1.0 if last is None else float(last), last_service, actions[best].service, perf[best],
+                     service.get("hybrid", actions[-1].service), service.get("odn", actions[0].service), weights.w_fps / 30.0, w_p, math.log1p(weights.V)], np.float32)
+
+
+class ReinforceSelector(Selector):
+    """Greedy action of a trained PolicyNet (``sample=True`` draws from it, for training)."""
+
+    name = "reinforce"
+
+    def __init__(self, actions: Sequence[Action], weights: DppWeights, net: PolicyNet, sample: bool = False, seed: int = 0) -> None:
+        super().__init__(actions, weights)
+        if net.layers[-2].out_features != len(self.actions):
+            raise ValueError(f"reinforce: the policy has {net.layers[-2].out_features} outputs for {len(self.actions)} actions")
+        self.net, self.sample = net, sample
+        self.generator = torch.Generator().manual_seed(seed)
+        self.last: int | None = None
+        self.log_probs: list[torch.Tensor] = []
+
+    def reset(self) -> None:
+        self.last = None
+
+    def choose(self, backlog: float, estimates: Sequence[ActionEstimate]) -> Choice:
+        perf = performance_estimates(self.actions, estimates)
+        arrivals = [self.weights.w_fps * e.cycle_s for e in estimates]
+        state = torch.from_numpy(state_vector(backlog, self.last, self.actions, perf, self.weights))
+        with torch.set_grad_enabled(self.sample):
+            probs = torch.softmax(self.net(state), dim=-1)
+        if self.sample:
+            index = int(torch.multinomial(probs, 1, generator=self.generator))
+            self.log_probs.append(torch.log(probs[index] + 1e-9))
+        else:
+            index = int(torch.argmax(probs))
+        self.last = index
+        return Choice(index, tuple(perf), tuple(arrivals), tuple(float(p) for p in probs.detach()))
+
+    @property
+    def decision_flops(self) -> int:
+        return self.net.flops()
+
+
+def train_policy(recorded: list[FrameOutcomes], config: SelectionConfig, profile: LatencyProfile, episodes: int = 150, seed: int = 0, queue_capacity: float | None = 300.0) -> tuple[PolicyNet, list[float]]:
+    """REINFORCE on replays of ``recorded``; the net and the return of each episode."""
+    from flowdet_plugin.selection.perception import SelectionLoop
+
+    torch.manual_seed(seed)
+    net = PolicyNet(len(config.actions))
+    optimiser = torch.optim.Adam(net.parameters(), lr=2e-4)
+    returns = []
+    for episode in range(episodes):
+        selector = ReinforceSelector(config.actions, config.weights, net, sample=True, seed=seed * 100003 + episode)
+        loop = SelectionLoop(config, selector, "model", profile, queue_capacity)
+        rewards = []
+        for f in recorded:
+            backlog = loop.queue.backlog
+            choice = loop.decide()
+            dets, candidates, used_flow = f.outcomes[choice.index]
+            loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, None)
+            action = config.actions[choice.index]
+            rewards.append(config.weights.V * action.performance_weight * len(dets) + backlog * action.service)  # Table 6's reward
+        g = np.cumsum(np.asarray(rewards, np.float64)[::-1])[::-1].copy()  # return-to-go
+        g = (g - g.mean()) / (g.std() + 1e-8)
+        loss = -(torch.stack(selector.log_probs) * torch.from_numpy(g).float()).sum()
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+        returns.append(float(np.sum(rewards)))
+    return net.eval(), returns
+
+
+def save_policy(net: PolicyNet, path: Path, record: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(path), metadata={"flowdet": "reinforce-policy", "record": str(record)})
+
+
+def load_policy(path: Path = POLICY_WEIGHTS, actions: int = 2) -> PolicyNet:
+    if not Path(path).exists():
+        raise ValueError(f"reinforce: no policy weights at {path} (train one with `flowdet train-policy`)")
+    net = PolicyNet(actions)
+    try:
+        net.load_state_dict(load_file(str(path)))
+    except (RuntimeError, OSError) as exc:
+        raise ValueError(f"reinforce: {path} does not hold a {actions}-action policy: {exc}") from None
+    return net.eval()
