@@ -18,11 +18,11 @@ import numpy as np
 
 from flowdet_plugin.machine import StealMeter, machine_info
 from flowdet_plugin.selection.config import SelectionConfig
-from flowdet_plugin.selection.perception import DEFAULT_PROFILE, SelectionLoop
+from flowdet_plugin.selection.perception import SelectionLoop, scaled_profile
 
 
 def decision_us(policy: str, repeats: int) -> dict:
-    loop = SelectionLoop(SelectionConfig(), policy, "model", DEFAULT_PROFILE.model_copy(update={"platform_scale": 15.0}), 300.0)
+    loop = SelectionLoop(SelectionConfig(), policy, "model", scaled_profile(15.0), 300.0)
     rng = np.random.default_rng(0)
     detections, candidates = rng.integers(2, 12, repeats), rng.integers(20, 200, repeats)
     times = []

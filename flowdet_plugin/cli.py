@@ -161,11 +161,15 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def _given_fields(args: argparse.Namespace, model) -> dict:
+    """The command-line values a user gave for ``model``'s fields (the rest keep their defaults)."""
+    return {k: v for k, v in vars(args).items() if k in model.model_fields and v is not None}
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from flowdet_plugin.run import RunConfig, run_scenario, summary_lines
 
-    fields = {k: v for k, v in vars(args).items() if k in RunConfig.model_fields and v is not None}
-    cfg = RunConfig(**fields)
+    cfg = RunConfig(**_given_fields(args, RunConfig))
     out = Path(args.out or f"runs/run_{cfg.scenario}_{cfg.policy}")
     summary = run_scenario(cfg, out, overwrite=True)
     print("\n".join(summary_lines(summary)))
@@ -176,8 +180,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from flowdet_plugin.compare import CompareConfig, write_comparison
 
-    fields = {k: v for k, v in vars(args).items() if k in CompareConfig.model_fields and v is not None}
-    cfg = CompareConfig(**fields)
+    cfg = CompareConfig(**_given_fields(args, CompareConfig))
     for path in write_comparison(cfg, Path(args.out)):
         print(f"wrote {path}")
     print((Path(args.out) / "compare.md").read_text())
@@ -186,9 +189,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     from flowdet_plugin.clip import SimulatedClip
-    from flowdet_plugin.selection.config import DppWeights, SelectionConfig, paper_actions
-    from flowdet_plugin.selection.latency import LatencyProfile
-    from flowdet_plugin.selection.perception import DEFAULT_PROFILE
+    from flowdet_plugin.selection.config import camera_selection
+    from flowdet_plugin.selection.perception import scaled_profile
     from flowdet_plugin.selection.reinforce import save_policy, train_policy
     from flowdet_plugin.selection.replay import record_outcomes
 
@@ -196,8 +198,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     if bad:
         raise ValueError(f"--seed: policies train on training seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {bad}")
     spec = load_scenario(args.scenario)
-    config = SelectionConfig(actions=paper_actions(), weights=DppWeights(V=args.V, w_fps=spec.camera.fps))
-    profile = LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": args.platform_scale})
+    config, profile = camera_selection(spec.camera.fps, args.V), scaled_profile(args.platform_scale)
     recorded = []
     for seed in args.seed:
         clip = SimulatedClip(spec, seed=seed, frames=args.frames)

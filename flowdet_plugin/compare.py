@@ -19,9 +19,8 @@ from pydantic import Field  # noqa: E402
 from flowdet_plugin.clip import SimulatedClip  # noqa: E402
 from flowdet_plugin.experiments.report import markdown_table, write_outputs  # noqa: E402
 from flowdet_plugin.run import RunConfig, add_timely_scores, frame_record, summarise  # noqa: E402
-from flowdet_plugin.selection.config import DppWeights, SelectionConfig, paper_actions  # noqa: E402
-from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402
-from flowdet_plugin.selection.perception import DEFAULT_PROFILE  # noqa: E402
+from flowdet_plugin.selection.config import camera_selection  # noqa: E402
+from flowdet_plugin.selection.perception import scaled_profile  # noqa: E402
 from flowdet_plugin.selection.replay import record_outcomes, replay  # noqa: E402
 from scenarios.catalogue import load_scenario  # noqa: E402
 
@@ -36,8 +35,7 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     """Replay every policy on one recording of the clip: JSON data, the Markdown table and Fig. 4."""
     spec = load_scenario(cfg.scenario)
     fps = spec.camera.fps
-    selection = SelectionConfig(actions=paper_actions(), weights=DppWeights(V=cfg.V, w_fps=fps))
-    profile = LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": cfg.platform_scale})
+    selection, profile = camera_selection(fps, cfg.V), scaled_profile(cfg.platform_scale)
     for policy in cfg.policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity)
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)

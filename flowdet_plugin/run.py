@@ -38,9 +38,8 @@ from flowdet_plugin.experiments.scores import COUNT_KEYS, counts_summary  # noqa
 from flowdet_plugin.export.preview import PreviewWriter  # noqa: E402
 from flowdet_plugin.export.staging import staged_output_dir  # noqa: E402
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame  # noqa: E402
-from flowdet_plugin.selection.config import DppWeights, SelectionConfig, paper_actions  # noqa: E402
-from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402
-from flowdet_plugin.selection.perception import DEFAULT_PROFILE, LatencySource, PerceptionStep, SelectionLoop  # noqa: E402
+from flowdet_plugin.selection.config import camera_selection  # noqa: E402
+from flowdet_plugin.selection.perception import LatencySource, PerceptionStep, SelectionLoop, scaled_profile  # noqa: E402
 from flowdet_plugin.types import Detections, Frame, Regime  # noqa: E402
 from scenarios.catalogue import load_scenario  # noqa: E402
 
@@ -174,8 +173,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = True) -> dict:
     """Run the perception loop on a rendered clip and write every output into ``out``; the summary."""
     spec = load_scenario(cfg.scenario)
     fps = spec.camera.fps
-    selection = SelectionConfig(actions=paper_actions(), weights=DppWeights(V=cfg.V, w_fps=fps))  # arrivals at the camera's rate
-    profile = LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": cfg.platform_scale})
+    selection, profile = camera_selection(fps, cfg.V), scaled_profile(cfg.platform_scale)
     step = PerceptionStep(selection, cfg.policy, cfg.latency, profile, cfg.c_th, queue_capacity=cfg.queue_capacity)
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
     stage_s: dict[str, float] = defaultdict(float)

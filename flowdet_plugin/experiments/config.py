@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX
 from flowdet_plugin.flow.estimators import ESTIMATORS
@@ -35,18 +35,11 @@ class HybridExperimentConfig(BaseModel):
     variants: list[str] = Field(default_factory=lambda: list(VARIANTS))
     c_th: float = Field(default=0.5, gt=0.0, le=1.0, description="ODN confidence threshold")
 
-    @field_validator("estimators")
+    @field_validator("estimators", "variants")
     @classmethod
-    def _known_estimators(cls, names: list[str]) -> list[str]:
-        unknown = [n for n in names if n not in ESTIMATORS]
+    def _known_names(cls, names: list[str], info: ValidationInfo) -> list[str]:
+        known, what = (ESTIMATORS, "flow estimator") if info.field_name == "estimators" else (VARIANTS, "flow-map variant")
+        unknown = [n for n in names if n not in known]
         if unknown:
-            raise ValueError(f"unknown flow estimator(s) {unknown}; choose from {', '.join(ESTIMATORS)}")
-        return names
-
-    @field_validator("variants")
-    @classmethod
-    def _known_variants(cls, names: list[str]) -> list[str]:
-        unknown = [n for n in names if n not in VARIANTS]
-        if unknown:
-            raise ValueError(f"unknown flow-map variant(s) {unknown}; choose from {', '.join(VARIANTS)}")
+            raise ValueError(f"unknown {what}(s) {unknown}; choose from {', '.join(known)}")
         return names

@@ -15,6 +15,7 @@ from flowdet_plugin.experiments.report import markdown_table
 from flowdet_plugin.experiments.shadow import ShadowRun, System
 
 REGIMES = ("overall", "stopped", "moving", "transition")
+TABLE5_KEYS = ("frames", "detections", "correct", "false", "overlapped", "ignored", "objects", "found", "tpr", "precision", "recall", "detections_per_frame")
 REALTIME_OFEN = "dis_ultrafast"  # the paper's OFEN is the real-time one
 
 
@@ -158,12 +159,8 @@ def table5(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
         md += [markdown_table(header, rows), ""]
     claims = paper_claims(run, scores, subsets)
     md += [f"## The paper's claims, recomputed (Hybrid with {realtime_ofen(run)} vs ODN at the same c_th)", "", claims_table(claims)]
-    data = {"config": run.config.model_dump(), "frames": len(run.frames), "counts": {k: {r: {key: v[r][key] for key in header_keys()} for r in subsets} for k, v in scores.items()}, "claims": claims}
+    data = {"config": run.config.model_dump(), "frames": len(run.frames), "counts": {k: {r: {key: v[r][key] for key in TABLE5_KEYS} for r in subsets} for k, v in scores.items()}, "claims": claims}
     return data, "\n".join(md), {"precision_recall": _pr_scatter(run, scores, subsets)}
-
-
-def header_keys() -> tuple[str, ...]:
-    return ("frames", "detections", "correct", "false", "overlapped", "ignored", "objects", "found", "tpr", "precision", "recall", "detections_per_frame")
 
 
 def _change(new, old, relative: bool):

@@ -15,9 +15,9 @@ from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.experiments.report import markdown_table
 from flowdet_plugin.scoring.matching import match_frame
-from flowdet_plugin.selection.config import DppWeights, SelectionConfig, paper_actions
+from flowdet_plugin.selection.config import SelectionConfig, camera_selection
 from flowdet_plugin.selection.latency import LatencyProfile
-from flowdet_plugin.selection.perception import DEFAULT_PROFILE
+from flowdet_plugin.selection.perception import scaled_profile
 from flowdet_plugin.selection.replay import FrameOutcomes, record_outcomes, replay
 from scenarios.catalogue import load_scenario
 
@@ -47,13 +47,11 @@ def _point(recorded: list[FrameOutcomes], selection: SelectionConfig, policy: st
 def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     spec = load_scenario(cfg.clip.scenario)
     clip = SimulatedClip(spec, seed=cfg.clip.seed, frames=cfg.frames)
-    selection = SelectionConfig(actions=paper_actions(), weights=DppWeights(w_fps=spec.camera.fps))
-    profile = LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": cfg.platform_scale})
+    selection, profile = camera_selection(spec.camera.fps), scaled_profile(cfg.platform_scale)
     recorded = record_outcomes(clip, selection, total=clip.rendered_count)
     points = []
     for v in cfg.values:
-        sel_v = SelectionConfig(actions=selection.actions, weights=DppWeights(V=v, w_fps=spec.camera.fps))
-        points.append({"V": v, **_point(recorded, sel_v, "lyapunov", profile, cfg.queue_capacity)})
+        points.append({"V": v, **_point(recorded, camera_selection(spec.camera.fps, v), "lyapunov", profile, cfg.queue_capacity)})
     ends = {p: _point(recorded, selection, p, profile, cfg.queue_capacity) for p in ("odn", "hybrid")}
     fig, (ax_u, ax_v) = plt.subplots(1, 2, figsize=(11, 4))
     ax_u.plot([p["backlog_mean"] for p in points], [p["utility"] for p in points], "o-", label="lyapunov, V swept")

@@ -90,16 +90,16 @@ def motion_map(flow: np.ndarray, variant: Variant) -> np.ndarray:
     if variant not in VARIANTS:
         raise ValueError(f"flow-map variant: expected one of {VARIANTS}, got {variant!r}")
     mag = flow_magnitude(flow)
-    med = median(mag)
+    d = deviation(mag)
     if variant == "calibrated":
-        d = cv2.absdiff(mag, med)
         tau = max(MAD_TO_SIGMA * 3.0 * median(d), TAU_MIN_PX)
         cv2.subtract(d, tau, dst=d)
         cv2.max(d, 0.0, dst=d)
         return cv2.multiply(d, 1.0 / tau, dst=d)  # g = max(d - tau, 0) / tau
-    # Eq. 2 is affine and increasing, so median(Eq. 2(F)) = Eq. 2(median(F)): Eq. 3 needs one median.
-    lo, span = _normalisation(mag, variant)
-    f = cv2.absdiff(mag, med) if variant == "paper" else cv2.absdiff(mag, med) * np.float32(1.0 / span)  # |F - med| is shift-invariant
+    # Eq. 2 is affine and increasing, so Eq. 3 after it is |F - median(F)| / span: one median.
+    f = d
+    if variant == "minmax":
+        f *= np.float32(1.0 / _normalisation(mag, variant)[1])
     cv2.multiply(f, -1.0, dst=f)
     cv2.exp(f, dst=f)
     cv2.add(f, 1.0, dst=f)

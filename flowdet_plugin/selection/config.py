@@ -37,6 +37,11 @@ def paper_actions(w1: float = 3.64, w2: float = 2.41, w_p: float = 1.005, ofen: 
     ]
 
 
+def camera_selection(fps: float, V: float = 90.0) -> SelectionConfig:
+    """The paper's pair with camera frames arriving at ``fps`` [frames/s] (a[t] = fps * p[t])."""
+    return SelectionConfig(actions=paper_actions(), weights=DppWeights(V=V, w_fps=fps))
+
+
 class SelectionConfig(BaseModel):
     """Actions (any number >= 1, names unique) and weights."""
 

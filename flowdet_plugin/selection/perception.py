@@ -31,6 +31,11 @@ LatencySource = Literal["measured", "model"]
 DEFAULT_PROFILE = LatencyProfile(base_ms={"odn": 10.4, "hybrid": 16.6})
 
 
+def scaled_profile(platform_scale: float) -> LatencyProfile:
+    """``DEFAULT_PROFILE`` on a platform ``platform_scale`` times slower (validated)."""
+    return LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": platform_scale})
+
+
 @dataclass(frozen=True)
 class Decision:
     """One frame's selection: what was known, what was chosen, what it cost."""

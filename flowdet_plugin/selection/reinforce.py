@@ -23,7 +23,7 @@ from flowdet_plugin.selection.config import Action, DppWeights, SelectionConfig
 from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.replay import FrameOutcomes
-from flowdet_plugin.selection.selectors import Choice, Selector, performance_estimates
+from flowdet_plugin.selection.selectors import Choice, Selector
 
 STATE_SIZE, HIDDEN = 10, 128
 POLICY_WEIGHTS = Path(__file__).parent / "weights" / "reinforce.safetensors"
@@ -72,8 +72,7 @@ class ReinforceSelector(Selector):
         self.last = None
 
     def choose(self, backlog: float, estimates: Sequence[ActionEstimate]) -> Choice:
-        perf = performance_estimates(self.actions, estimates)
-        arrivals = [self.weights.w_fps * e.cycle_s for e in estimates]
+        perf, arrivals = self.estimates_of(estimates)
         state = torch.from_numpy(state_vector(backlog, self.last, self.actions, perf, self.weights))
         with torch.set_grad_enabled(self.sample):
             probs = torch.softmax(self.net(state), dim=-1)

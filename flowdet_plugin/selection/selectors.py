@@ -54,6 +54,10 @@ class Selector(ABC):
     def reset(self) -> None:
         """Forget any per-episode state (a new clip or episode starts)."""
 
+    def estimates_of(self, estimates: Sequence[ActionEstimate]) -> tuple[list[float], list[float]]:
+        """P_hat(a) and a_hat(a) = w_fps * p_hat(a) [frames] per action."""
+        return performance_estimates(self.actions, estimates), [self.weights.w_fps * e.cycle_s for e in estimates]
+
     @property
     @abstractmethod
     def decision_flops(self) -> int:
@@ -64,8 +68,7 @@ class RuleSelector(Selector):
     """A closed-form rule: argmax over the actions of ``objective``."""
 
     def choose(self, backlog: float, estimates: Sequence[ActionEstimate]) -> Choice:
-        perf = performance_estimates(self.actions, estimates)
-        arrivals = [self.weights.w_fps * e.cycle_s for e in estimates]
+        perf, arrivals = self.estimates_of(estimates)
         scores = self.objective(backlog, perf, arrivals)
         return Choice(max(range(len(scores)), key=scores.__getitem__), tuple(perf), tuple(arrivals), tuple(scores))
 
