@@ -1,10 +1,15 @@
 """flowdet: flow-assisted real-time detection with Lyapunov switching, as a driving-simulator plugin.
 
-``FlowDetPerception(env)`` wraps any highway-env environment (imported lazily: torch and pybullet
-load only when it is used).
+``FlowDetPerception(env)`` wraps any highway-env environment; ``gym.make("flowdet/<scenario>-v0")``
+runs a catalogue scenario with the perception in the loop (``ScenarioEnv``). Both import lazily:
+torch and pybullet load only when one is used.
 """
 
 from __future__ import annotations
+
+from flowdet_plugin.envs import register_envs
+
+register_envs()
 
 
 def __getattr__(name: str):
@@ -12,7 +17,11 @@ def __getattr__(name: str):
         from flowdet_plugin.wrapper import FlowDetPerception
 
         return FlowDetPerception
+    if name == "ScenarioEnv":
+        from flowdet_plugin.scenario_env import ScenarioEnv
+
+        return ScenarioEnv
     raise AttributeError(f"module 'flowdet_plugin' has no attribute {name!r}")
 
 
-__all__ = ["FlowDetPerception"]
+__all__ = ["FlowDetPerception", "ScenarioEnv", "register_envs"]

@@ -16,6 +16,7 @@ from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, staged_output_dir
 from renderers import RENDERERS, RendererUnavailable
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
 
 
 
@@ -274,8 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--frames", type=int, help="frames (default: the scenario's duration)")
     run.add_argument("--seed", type=int, help="held-out seed (default: the scenario's)")
     run.add_argument("--latency", choices=["measured", "model"], help="latency charged to the queue (default model: reproducible)")
-    run.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware)")
-    run.add_argument("--V", type=float, help="Lyapunov trade-off V (default 90)")
+    run.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware; default 24)")
+    run.add_argument("--V", type=float, help="Lyapunov trade-off V (default 2; the paper's is 90)")
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY; replaced)")
     run.set_defaults(func=_cmd_run)
@@ -285,7 +286,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--policies", nargs="+", help="default: odn hybrid lyapunov literal reinforce")
     compare.add_argument("--frames", type=int)
     compare.add_argument("--seed", type=int)
-    compare.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware)")
+    compare.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware; default 24)")
     compare.add_argument("--V", type=float)
     compare.add_argument("--out", required=True)
     compare.set_defaults(func=_cmd_compare)
@@ -295,8 +296,8 @@ def build_parser() -> argparse.ArgumentParser:
     policy.add_argument("--seed", type=int, action="append", required=True, help="training seed >= 10000, repeatable")
     policy.add_argument("--frames", type=int)
     policy.add_argument("--episodes", type=int, default=150)
-    policy.add_argument("--platform-scale", type=float, default=15.0)
-    policy.add_argument("--V", type=float, default=1.0)
+    policy.add_argument("--platform-scale", type=float, default=DEFAULT_PLATFORM_SCALE)
+    policy.add_argument("--V", type=float, default=DEFAULT_RUN_V)
     policy.add_argument("--train-seed", type=int, default=0)
     policy.add_argument("--out", default="flowdet_plugin/selection/weights/reinforce.safetensors")
     policy.set_defaults(func=_cmd_train_policy)

@@ -38,6 +38,43 @@ def sensor_effects(spec: ScenarioSpec) -> SensorEffects:
     )
 
 
+class FrameMaker:
+    """One rendered Frame of a simulation state: image with sensor effects, depth, ids, ground truth."""
+
+    def __init__(self, spec: ScenarioSpec) -> None:
+        self.spec, self.rig, self.effects = spec, camera_rig(spec), sensor_effects(spec)
+        self.floors = IgnoreFloors(spec.ground_truth.min_box_height_px, spec.ground_truth.min_visible_fraction)
+
+    def flow_between(self, out, snap: SimSnapshot, other: SimSnapshot) -> np.ndarray:
+        """Ground-truth flow [px] of the rendered ``out`` (state ``snap``) towards state ``other``."""
+        return rigid_flow(
+            out.depth, out.instance_ids, out.camera, self.rig.camera_model(other.ego), vehicle_poses(snap.vehicles), vehicle_poses(other.vehicles)
+        )
+
+    def frame(self, renderer, sim: ScenarioSimulation, snap: SimSnapshot, previous: SimSnapshot | None, index: int, seed: int, rng: np.random.Generator):
+        """The Frame of ``snap`` (no regime label, no forward flow) and the renderer's output."""
+        out = renderer.render(snap)
+        objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, self.floors)
+        backward = self.flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
+        frame = Frame(
+            index=index,
+            t=snap.t,
+            scenario=self.spec.name,
+            seed=seed,
+            rgb=self.effects.apply(out.rgb, snap.t, rng, backward),
+            depth=out.depth,
+            instance_ids=out.instance_ids,
+            camera=out.camera,
+            ego=snap.ego,
+            objects=objects,
+            extras={
+                "ego_target_speed": round(sim.ego_command.profile_target(snap.t), 4),
+                "ego_limited_by_leader": bool(sim.limited_by_leader),
+            },
+        )
+        return frame, out
+
+
 class SimulatedClip:
     """Frames of ``spec`` run with ``seed``: ``frames`` of them (default: the scenario's duration).
 
@@ -61,19 +98,13 @@ class SimulatedClip:
         self.renderer_name = renderer
         self.with_flow = with_flow
         self.rig = camera_rig(spec)
-        self.effects = sensor_effects(spec)
-        self.floors = IgnoreFloors(spec.ground_truth.min_box_height_px, spec.ground_truth.min_visible_fraction)
+        self.maker = FrameMaker(spec)
         self.body_count = 0  # pybullet bodies after the latest rendered frame
 
     @property
     def rendered_count(self) -> int:
         """Frames this clip yields."""
         return -(-self.frames // self.frame_step)
-
-    def _flow_between(self, out, snap: SimSnapshot, other: SimSnapshot) -> np.ndarray:
-        return rigid_flow(
-            out.depth, out.instance_ids, out.camera, self.rig.camera_model(other.ego), vehicle_poses(snap.vehicles), vehicle_poses(other.vehicles)
-        )
 
     def __iter__(self) -> Iterator[Frame]:
         sim = ScenarioSimulation(self.spec, self.seed)
@@ -94,31 +125,13 @@ class SimulatedClip:
         for index in range(self.frames + horizon):
             frame = None
             if index < self.frames and index % self.frame_step == 0:
-                out = renderer.render(snap)
+                frame, out = self.maker.frame(renderer, sim, snap, previous, index, self.seed, rng)
                 self.body_count = renderer.body_count
-                objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, self.floors)
-                backward = self._flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
-                frame = Frame(
-                    index=index,
-                    t=snap.t,
-                    scenario=self.spec.name,
-                    seed=self.seed,
-                    rgb=self.effects.apply(out.rgb, snap.t, rng, backward),
-                    depth=out.depth,
-                    instance_ids=out.instance_ids,
-                    camera=out.camera,
-                    ego=snap.ego,
-                    objects=objects,
-                    extras={
-                        "ego_target_speed": round(sim.ego_command.profile_target(snap.t), 4),
-                        "ego_limited_by_leader": bool(sim.limited_by_leader),
-                    },
-                )
             sim.step()
             previous, following = snap, sim.snapshot()
             if frame is not None:
                 if self.with_flow:
-                    frame.flow = self._flow_between(out, snap, following)
+                    frame.flow = self.maker.flow_between(out, snap, following)
                 pending.append(frame)
             speeds.append(snap.ego.speed)
             snap = following

@@ -19,9 +19,12 @@ from pydantic import Field  # noqa: E402
 from flowdet_plugin.clip import SimulatedClip  # noqa: E402
 from flowdet_plugin.experiments.report import markdown_table, write_outputs  # noqa: E402
 from flowdet_plugin.run import RunConfig, add_timely_scores, frame_record, summarise  # noqa: E402
-from flowdet_plugin.selection.config import camera_selection  # noqa: E402
-from flowdet_plugin.selection.perception import scaled_profile  # noqa: E402
-from flowdet_plugin.selection.replay import record_outcomes, replay  # noqa: E402
+from flowdet_plugin.scoring.matching import match_frame  # noqa: E402
+from flowdet_plugin.selection.config import SelectionConfig, camera_selection  # noqa: E402
+from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402
+from flowdet_plugin.selection.offline_optimum import offline_optimum  # noqa: E402
+from flowdet_plugin.selection.perception import SelectionLoop, scaled_profile  # noqa: E402
+from flowdet_plugin.selection.replay import FrameOutcomes, record_outcomes, replay  # noqa: E402
 from scenarios.catalogue import load_scenario  # noqa: E402
 
 
@@ -29,6 +32,22 @@ class CompareConfig(RunConfig):
     """A run's settings plus the policies to compare (the latency source is always ``model``)."""
 
     policies: list[str] = Field(default_factory=lambda: ["odn", "hybrid", "lyapunov", "literal", "reinforce"], min_length=1)
+
+
+def replay_records(recorded: list[FrameOutcomes], selection: SelectionConfig, policy: str, profile: LatencyProfile, capacity: float | None, fps: float) -> tuple[SelectionLoop, list[dict]]:
+    """``policy`` replayed on a recording: its loop and one ``frames.jsonl`` record per frame, timely scores included."""
+    loop, steps = replay(recorded, selection, policy, profile, capacity)
+    records = [frame_record(f.t, f.index, f.regime, f.ego_speed, d.to_record(), dets, f.required, f.ignore) for f, (d, dets) in zip(recorded, steps)]
+    add_timely_scores(records, [(f.required, f.ignore, dets) for f, (_, dets) in zip(recorded, steps)], fps)
+    return loop, records
+
+
+def outcome_tables(recorded: list[FrameOutcomes], profile: LatencyProfile, selection: SelectionConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame and action: the modelled cycle time [s] and the vehicles found (ground-truth matches)."""
+    names = [a.name for a in selection.actions]
+    costs = [[profile.cycle_s(n, cand) for n, (_, cand, _) in zip(names, f.outcomes)] for f in recorded]
+    found = [[match_frame(d.boxes, d.scores, f.required, f.ignore).counts()["found"] for d, _, _ in f.outcomes] for f in recorded]
+    return np.array(costs), np.array(found, float)
 
 
 def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
@@ -40,25 +59,31 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         replay([], selection, policy, profile, cfg.queue_capacity)
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
     recorded = record_outcomes(clip, selection, cfg.c_th, total=clip.rendered_count)
+    costs, found = outcome_tables(recorded, profile, selection)
     results, traces = {}, {}
     for policy in cfg.policies:
-        loop, steps = replay(recorded, selection, policy, profile, cfg.queue_capacity)
-        records = [frame_record(f.t, f.index, f.regime, f.ego_speed, d.to_record(), dets, f.required, f.ignore) for f, (d, dets) in zip(recorded, steps)]
-        add_timely_scores(records, [(f.required, f.ignore, dets) for f, (_, dets) in zip(recorded, steps)], fps)
-        results[policy] = summarise(records, loop)
+        loop, records = replay_records(recorded, selection, policy, profile, cfg.queue_capacity, fps)
+        summary = summarise(records, loop)
+        budget = sum(r["decision"]["latency_ms"] for r in records) / 1e3
+        best = offline_optimum(costs, found, budget)
+        got = summary["overall"]["capture"]["found"]
+        summary["offline_optimum"] = {**best, "found": got, "fraction": round(got / best["score"], 4) if best["score"] else None}
+        results[policy] = summary
         traces[policy] = records
     data = {"config": cfg.model_dump(), "scenario_fps": fps, "profile": profile.model_dump(), "policies": results}
     return data, _table(results), {"fig4": _fig4(traces, cfg)}
 
 
 def _table(results: dict) -> str:
-    header = ["policy", "recall", "precision", "TPR", "timely recall", "timely precision", "Q time-average", "Q max", "dropped", "switches", "Hybrid share", "decision FLOPs"]
+    header = ["policy", "recall", "precision", "TPR", "timely recall", "timely precision", "Q time-average", "Q max", "dropped", "switches", "Hybrid share", "found / offline optimum", "decision FLOPs"]
     rows = []
     for policy, s in results.items():
         c, t = s["overall"]["capture"], s["overall"]["timely"]
         rows.append([policy, c["recall"], c["precision"], c["tpr"], t["recall"], t["precision"], s["queue"]["time_average"], s["queue"]["max"],
-                     s["queue"]["dropped_frames"], s["switches"], s["action_share"].get("hybrid", 0.0), s["decision_flops"]])
-    return "# Policies on the same frames\n\n" + markdown_table(header, rows) + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is available.\n"
+                     s["queue"]["dropped_frames"], s["switches"], s["action_share"].get("hybrid", 0.0),
+                     f"{s['offline_optimum']['found']} / {s['offline_optimum']['score']:.0f} = {s['offline_optimum']['fraction']}", s["decision_flops"]])
+    return ("# Policies on the same frames\n\n" + markdown_table(header, rows) + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is available. "
+            "Offline optimum: the most vehicles found by any choice of action per frame that spends the policy's own total compute, knowing the ground truth (DESIGN §4.2).\n")
 
 
 def _fig4(traces: dict, cfg: CompareConfig):

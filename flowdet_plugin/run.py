@@ -38,7 +38,7 @@ from flowdet_plugin.experiments.scores import COUNT_KEYS, counts_summary  # noqa
 from flowdet_plugin.export.preview import PreviewWriter  # noqa: E402
 from flowdet_plugin.export.staging import staged_output_dir  # noqa: E402
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame  # noqa: E402
-from flowdet_plugin.selection.config import camera_selection  # noqa: E402
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, camera_selection  # noqa: E402
 from flowdet_plugin.selection.perception import LatencySource, PerceptionStep, SelectionLoop, scaled_profile  # noqa: E402
 from flowdet_plugin.types import Detections, Frame, Regime  # noqa: E402
 from scenarios.catalogue import load_scenario  # noqa: E402
@@ -55,8 +55,8 @@ class RunConfig(BaseModel):
     frames: int | None = Field(default=None, gt=0, description="default: the scenario's duration")
     policy: str = "lyapunov"
     latency: LatencySource = "model"
-    platform_scale: float = Field(default=1.0, gt=0.0, description="model latency x this (> 1 emulates slower hardware)")
-    V: float = Field(default=90.0, ge=0.0)
+    platform_scale: float = Field(default=DEFAULT_PLATFORM_SCALE, gt=0.0, description="model latency x this (> 1 emulates slower hardware)")
+    V: float = Field(default=DEFAULT_RUN_V, ge=0.0, description="Lyapunov trade-off (the paper's 90 never switches within a clip here)")
     queue_capacity: float | None = Field(default=300.0, gt=0.0, description="frames buffered before the oldest are dropped")
     c_th: float = Field(default=0.5, gt=0.0, le=1.0)
     video: bool = True

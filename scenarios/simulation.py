@@ -180,8 +180,13 @@ class ScenarioSimulation:
         return 0.0 < ds < clear
 
     # --- per tick -----------------------------------------------------------------------
-    def step(self) -> None:
-        """Advance the simulation by one tick (1/fps seconds)."""
+    def step(self, ego_target_speed: float | None = None) -> None:
+        """Advance the simulation by one tick (1/fps seconds).
+
+        By default the ego follows the scenario's speed profile, guarded by the ground-truth gap to
+        its leader. An ``ego_target_speed`` [m/s] (a closed-loop controller's command) replaces
+        both: nothing then keeps the ego from hitting what it did not see.
+        """
         t = self.tick * self.dt
         scale = self._speed_scale(t)
         for vehicle in self._traffic_vehicles():
@@ -191,9 +196,15 @@ class ScenarioSimulation:
                 identity = self._identities[vehicle]
             vehicle.target_speed = identity.nominal_speed * scale
         commanded = self.ego_command.update(t, self.dt)
-        guard = self._leader_safe_speed()
-        self.limited_by_leader = guard < commanded
-        self.ego.target_speed = min(commanded, guard)
+        if ego_target_speed is None:
+            guard = self._leader_safe_speed()
+            self.limited_by_leader = guard < commanded
+            self.ego.target_speed = min(commanded, guard)
+        else:
+            if not np.isfinite(ego_target_speed) or ego_target_speed < 0:
+                raise ValueError(f"ego_target_speed: expected a finite speed >= 0 m/s, got {ego_target_speed}")
+            self.limited_by_leader = False
+            self.ego.target_speed = float(ego_target_speed)
         self.core.step(self._idle_action)
         self.tick += 1
         if self.spec.traffic.recycle:

@@ -186,7 +186,7 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
     from flowdet_plugin.cli import main
 
     out = tmp_path / "run"
-    assert main(["run", "stop_and_go", "--frames", "8", "--seed", "4", "--out", str(out), "--platform-scale", "15"]) == 0
+    assert main(["run", "stop_and_go", "--frames", "8", "--seed", "4", "--out", str(out)]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["annotated.mp4", "frames.jsonl", "latency_cdf.png", "queue.png", "summary.json"]
     records = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
     assert len(records) == 8 and {"decision", "detections", "scores", "timely_scores", "regime", "available_t"} <= set(records[0])
@@ -265,3 +265,68 @@ def test_train_policy_refuses_evaluation_seeds(capsys):
 
     assert main(["train-policy", "--seed", "3", "--out", "/tmp/never.safetensors"]) == 2
     assert "training seeds >= 10000" in capsys.readouterr().err
+
+
+def test_offline_optimum_matches_brute_force_and_bounds_every_schedule():
+    import itertools
+
+    import numpy as np
+
+    from flowdet_plugin.selection.offline_optimum import offline_optimum
+
+    rng = np.random.default_rng(3)
+    costs = rng.uniform(1.0, 3.0, (7, 3))
+    scores = rng.integers(0, 6, (7, 3)).astype(float)
+    schedules = list(itertools.product(range(3), repeat=7))
+    for budget in (costs.min(1).sum(), 12.0, 15.0, costs.max(1).sum() + 1):
+        feasible = [sum(scores[i, k] for i, k in enumerate(s)) for s in schedules if sum(costs[i, k] for i, k in enumerate(s)) <= budget + 1e-12]
+        best = offline_optimum(costs, scores, budget)
+        gap = float((scores.max(1) - scores.min(1)).max())
+        assert max(feasible) - 1e-9 <= best["score"] <= max(feasible) + gap  # LP bound, within one frame's gap
+        assert best["cost"] <= budget + 1e-9
+    assert offline_optimum(costs, scores, 1e9)["score"] == scores.max(1).sum()
+    with pytest.raises(ValueError, match="below the cheapest"):
+        offline_optimum(costs, scores, 1.0)
+
+
+def test_latency_calibration_recovers_base_and_slope_despite_spikes():
+    import numpy as np
+
+    from flowdet_plugin.selection.calibrate import fit_line
+
+    rng = np.random.default_rng(0)
+    candidates = rng.integers(10, 300, 400)
+    ms = 6.0 + 0.01 * candidates + rng.normal(0, 0.05, 400)
+    ms[::25] += 40.0  # steal spikes
+    fit = fit_line(candidates, ms)
+    assert fit["base_ms"] == pytest.approx(6.0, abs=0.05) and fit["per_candidate_ms"] == pytest.approx(0.01, abs=3e-4)
+    assert 0.03 <= fit["outlier_fraction"] <= 0.06 and fit["r2"] > 0.99
+    flat = fit_line(candidates, 9.0 - 0.001 * candidates)  # cheaper with more candidates: no negative slope
+    assert flat["per_candidate_ms"] == 0.0
+
+
+def test_catalogue_scenarios_are_gymnasium_envs_with_perception_in_the_loop():
+    import warnings
+
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import flowdet_plugin
+
+    ids = flowdet_plugin.register_envs()
+    assert "flowdet/stop_and_go-v0" in ids and all(i in gym.registry for i in ids)
+    env = gym.make("flowdet/stop_and_go-v0", frames=4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the checker's advice on non-normalised Box actions
+        check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=4)
+    assert obs.shape == (384, 640, 3) and info["flowdet"]["frame"]["index"] == 0
+    steps, truncated = 0, False
+    while not truncated:
+        obs, reward, terminated, truncated, info = env.step([info["profile_speed"]])
+        steps += 1
+        assert not terminated and 0.0 <= reward <= 1.0
+    assert steps == 3 and info["flowdet"]["decision"]["frame"] == 3
+    with pytest.raises(ValueError, match="ego_target_speed"):
+        env.unwrapped._sim.step(ego_target_speed=float("nan"))
+    env.close()

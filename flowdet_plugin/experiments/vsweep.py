@@ -14,11 +14,12 @@ from pydantic import BaseModel, ConfigDict, Field
 from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.experiments.report import markdown_table
-from flowdet_plugin.scoring.matching import match_frame
-from flowdet_plugin.selection.config import SelectionConfig, camera_selection
+from flowdet_plugin.compare import replay_records
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, SelectionConfig, camera_selection
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.perception import scaled_profile
-from flowdet_plugin.selection.replay import FrameOutcomes, record_outcomes, replay
+from flowdet_plugin.run import summarise
+from flowdet_plugin.selection.replay import FrameOutcomes, record_outcomes
 from scenarios.catalogue import load_scenario
 
 
@@ -26,22 +27,19 @@ class VSweepConfig(BaseModel):
     model_config = ConfigDict(extra="forbid")
     clip: ClipRef = Field(default_factory=lambda: ClipRef(scenario="stop_and_go", seed=3))
     frames: int | None = Field(default=None, gt=1)
-    platform_scale: float = Field(default=15.0, gt=0.0, description="chosen so that Hybrid alone overflows and ODN alone does not (README)")
+    platform_scale: float = Field(default=DEFAULT_PLATFORM_SCALE, gt=0.0, description="chosen so that Hybrid alone overflows and ODN alone does not (README)")
     values: list[float] = Field(default_factory=lambda: [0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 90.0], min_length=1)
     queue_capacity: float | None = Field(default=None, gt=0.0)
 
 
-def _point(recorded: list[FrameOutcomes], selection: SelectionConfig, policy: str, profile: LatencyProfile, capacity: float | None) -> dict:
-    loop, steps = replay(recorded, selection, policy, profile, capacity)
+def _point(recorded: list[FrameOutcomes], selection: SelectionConfig, policy: str, profile: LatencyProfile, capacity: float | None, fps: float) -> dict:
+    loop, records = replay_records(recorded, selection, policy, profile, capacity, fps)
     perf = {a.name: a.performance_weight for a in selection.actions}
-    utility = np.mean([perf[d.action] * d.detections for d, _ in steps])  # P(a[t]) of Eq. 9
-    found = objects = 0
-    for f, (_, dets) in zip(recorded, steps):
-        c = match_frame(dets.boxes, dets.scores, f.required, f.ignore).counts()
-        found, objects = found + c["found"], objects + c["objects"]
-    q = np.array([d.backlog_after for d, _ in steps])
-    return {"utility": round(float(utility), 4), "recall": round(found / max(objects, 1), 4), "backlog_mean": round(float(q.mean()), 3),
-            "backlog_max": round(float(q.max()), 3), "hybrid_share": round(float(np.mean([d.action == "hybrid" for d, _ in steps])), 3)}
+    utility = np.mean([perf[r["decision"]["action"]] * r["decision"]["detections"] for r in records])  # P(a[t]) of Eq. 9
+    s = summarise(records, loop)
+    capture, timely = s["overall"]["capture"], s["overall"]["timely"]
+    return {"utility": round(float(utility), 4), "recall": capture["recall"], "precision": capture["precision"], "timely_recall": timely["recall"],
+            "timely_precision": timely["precision"], "backlog_mean": s["queue"]["time_average"], "backlog_max": s["queue"]["max"], "hybrid_share": s["action_share"].get("hybrid", 0.0)}
 
 
 def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
@@ -51,8 +49,8 @@ def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     recorded = record_outcomes(clip, selection, total=clip.rendered_count)
     points = []
     for v in cfg.values:
-        points.append({"V": v, **_point(recorded, camera_selection(spec.camera.fps, v), "lyapunov", profile, cfg.queue_capacity)})
-    ends = {p: _point(recorded, selection, p, profile, cfg.queue_capacity) for p in ("odn", "hybrid")}
+        points.append({"V": v, **_point(recorded, camera_selection(spec.camera.fps, v), "lyapunov", profile, cfg.queue_capacity, spec.camera.fps)})
+    ends = {p: _point(recorded, selection, p, profile, cfg.queue_capacity, spec.camera.fps) for p in ("odn", "hybrid")}
     fig, (ax_u, ax_v) = plt.subplots(1, 2, figsize=(11, 4))
     ax_u.plot([p["backlog_mean"] for p in points], [p["utility"] for p in points], "o-", label="lyapunov, V swept")
     for v, p in zip(cfg.values, points):
@@ -68,7 +66,7 @@ def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     ax_v.set_ylabel("share of frames run with flow")
     ax_v.grid(alpha=0.3)
     fig.suptitle(f"V sweep: {cfg.clip.scenario} seed {cfg.clip.seed}, platform scale {cfg.platform_scale} (model latency)")
-    rows = [[p["V"], p["utility"], p["recall"], p["backlog_mean"], p["backlog_max"], p["hybrid_share"]] for p in points]
-    rows += [[name, p["utility"], p["recall"], p["backlog_mean"], p["backlog_max"], p["hybrid_share"]] for name, p in ends.items()]
-    md = "# V sweep (drift-plus-penalty trade-off)\n\n" + markdown_table(["V / policy", "utility P", "recall", "Q time-average", "Q max", "Hybrid share"], rows)
+    keys = ["utility", "recall", "precision", "timely_recall", "timely_precision", "backlog_mean", "backlog_max", "hybrid_share"]
+    rows = [[p["V"], *(p[k] for k in keys)] for p in points] + [[name, *(p[k] for k in keys)] for name, p in ends.items()]
+    md = "# V sweep (drift-plus-penalty trade-off)\n\n" + markdown_table(["V / policy", "utility P", "recall", "precision", "timely recall", "timely precision", "Q time-average", "Q max", "Hybrid share"], rows)
     return {"config": cfg.model_dump(), "points": points, "ends": ends}, md, {"tradeoff": fig}

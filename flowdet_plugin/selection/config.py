@@ -29,7 +29,18 @@ class DppWeights(BaseModel):
     w_fps: float = Field(default=30.0, gt=0.0, description="arrivals per second of cycle time (camera fps)")
 
 
-def paper_actions(w1: float = 3.64, w2: float = 2.41, w_p: float = 1.005, ofen: str = "dis_ultrafast") -> list[Action]:
+# The operating point of `flowdet run`, `compare`, `vsweep` and `train-policy` (README, "Choosing the
+# operating point"). With the paper's b (3.64 / 2.41), Hybrid overflows while ODN keeps up only if
+# Hybrid's cycle costs more than 1.51x ODN's. DIS fast gives 1.79x here (DIS ultrafast 1.59x: a 5%
+# window); x24 puts the queue loads a/b at 0.90 (ODN) and 1.09 (Hybrid), the paper's CPU had
+# 0.83 and 1.10. V = 2 bounds the backlog near V * dP / da = 5 frames; the paper's V = 90 would put
+# it near 250 frames, beyond a 570-frame clip.
+DEFAULT_HYBRID_OFEN = "dis_fast"
+DEFAULT_PLATFORM_SCALE = 24.0
+DEFAULT_RUN_V = 0.1
+
+
+def paper_actions(w1: float = 3.64, w2: float = 2.41, w_p: float = 1.005, ofen: str = DEFAULT_HYBRID_OFEN) -> list[Action]:
     """The paper's pair: Hybrid (H: b = w1, P = w_p * num) and the real-time ODN (T: b = w2, P = num)."""
     return [
         Action(name="odn", detector="tiny", service=w2),
@@ -37,7 +48,7 @@ def paper_actions(w1: float = 3.64, w2: float = 2.41, w_p: float = 1.005, ofen: 
     ]
 
 
-def camera_selection(fps: float, V: float = 90.0) -> SelectionConfig:
+def camera_selection(fps: float, V: float = DEFAULT_RUN_V) -> SelectionConfig:
     """The paper's pair with camera frames arriving at ``fps`` [frames/s] (a[t] = fps * p[t])."""
     return SelectionConfig(actions=paper_actions(), weights=DppWeights(V=V, w_fps=fps))
 

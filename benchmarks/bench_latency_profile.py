@@ -1,0 +1,53 @@
+"""Calibrate the ``model`` latency profile: base + per-candidate cost of each action, on this machine.
+
+Every action runs on every frame of stop_and_go seed 5 (held out; moving, braking and stopped
+ego) in rotating order; ``selection/calibrate.py`` fits the line. Writes DIR/latency_profile.json
+(the profile, loadable as ``LatencyProfile``) and DIR/latency_profile.md, with the CPU share the
+hypervisor stole during the run.
+
+    python benchmarks/bench_latency_profile.py --out benchmarks/results
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.machine import StealMeter, machine_info
+from flowdet_plugin.selection.calibrate import calibrate
+from flowdet_plugin.selection.config import Action
+from scenarios.catalogue import load_scenario
+
+ACTIONS = [
+    Action(name="odn", service=2.41),
+    Action(name="hybrid", ofen="dis_ultrafast", service=3.64, performance_weight=1.005),
+    Action(name="hybrid_dis_fast", ofen="dis_fast", service=3.64, performance_weight=1.005),
+    Action(name="hybrid_x0.5", ofen="dis_ultrafast_x0.5", service=3.64, performance_weight=1.005),
+]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="benchmarks/results")
+    parser.add_argument("--frames", type=int, default=200)
+    args = parser.parse_args()
+    frames = list(SimulatedClip(load_scenario("stop_and_go"), seed=5, frames=args.frames))
+    steal = StealMeter()
+    profile, fits = calibrate(ACTIONS, frames)
+    results = {"machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()}, "frames": f"stop_and_go seed 5, {len(frames)} consecutive frames at 640x384",
+               "profile": profile.model_dump(), "fits": fits}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "latency_profile.json").write_text(json.dumps(results, indent=2))
+    odn = fits["odn"]["median_ms"]
+    lines = [f"Latency profile ({results['frames']}); CPU stolen by the hypervisor during the run: {100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.", "",
+             "| action | base ms | per candidate ms | R^2 | outliers dropped | median ms | median candidates | median vs odn |", "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {n} | {f['base_ms']} | {f['per_candidate_ms']} | {f['r2']} | {100 * f['outlier_fraction']:.0f}% | {f['median_ms']} | {f['median_candidates']:.0f} | {f['median_ms'] / odn:.2f}x |" for n, f in fits.items()]
+    (out / "latency_profile.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,116 @@
+"""Catalogue scenarios as gymnasium environments with flowdet's perception on every step.
+
+``gym.make("flowdet/stop_and_go-v0")`` (after ``import flowdet_plugin``) gives a ``ScenarioEnv``:
+
+- **observation**: the ego camera image (HxWx3 uint8, the scenario's camera, sensor effects on);
+- **action**: the ego's target speed [m/s], ``Box(0, 40, (1,))``. It replaces the scenario's speed
+  profile *and* its ground-truth leader guard, so a controller that misses the leader crashes.
+  ``info["profile_speed"]`` is what the scripted scenario would command now; passing it back
+  drives the scripted profile (without the guard);
+- **reward**: progress, ego speed / 40 m/s per step; -1 and ``terminated`` on a collision;
+- **truncated** after the scenario's duration (``frames`` overrides it);
+- ``info["flowdet"]``: the frame's ground truth, detections, decision record and scores, as in
+  ``FlowDetPerception``. Regimes are labelled causally (``CausalRegimes``): a running env cannot
+  look one second ahead as recorded clips do.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from flowdet_plugin.clip import FrameMaker, lighting
+from flowdet_plugin.env_camera import CausalRegimes
+from flowdet_plugin.scoring.matching import frame_boxes, match_frame
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, camera_selection
+from flowdet_plugin.selection.perception import LatencySource, PerceptionStep, scaled_profile
+from flowdet_plugin.types import Frame
+from renderers import make_renderer
+from scenarios.catalogue import load_scenario
+from scenarios.simulation import ScenarioSimulation
+
+MAX_SPEED = 40.0  # [m/s] top of the action space (highway-env's Vehicle.MAX_SPEED)
+
+
+class ScenarioEnv(gym.Env):
+    """A catalogue scenario (or YAML path) stepped one camera frame at a time; see the module docstring."""
+
+    metadata = {"render_modes": ["rgb_array"]}
+
+    def __init__(
+        self,
+        scenario: str = "stop_and_go",
+        policy: str = "lyapunov",
+        latency: LatencySource = "model",
+        platform_scale: float = DEFAULT_PLATFORM_SCALE,
+        V: float = DEFAULT_RUN_V,
+        frames: int | None = None,
+        render_mode: str | None = None,
+        renderer: str = "tiny",
+        device: str | None = None,
+    ) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
+        if frames is not None and frames <= 0:
+            raise ValueError(f"frames: expected a positive count, got {frames}")
+        self.spec_ = load_scenario(scenario)
+        self.fps = float(self.spec_.camera.fps)
+        self.frames = self.spec_.frame_count if frames is None else int(frames)
+        self.render_mode, self.renderer_name = render_mode, renderer
+        self.perception = PerceptionStep(camera_selection(self.fps, V), policy, latency, scaled_profile(platform_scale), device=device)
+        self.maker = FrameMaker(self.spec_)
+        cam = self.spec_.camera
+        self.observation_space = gym.spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8)
+        self.action_space = gym.spaces.Box(0.0, MAX_SPEED, (1,), np.float32)
+        self._sim: ScenarioSimulation | None = None
+        self._renderer = None
+        self._frame: Frame | None = None
+
+    def _close_world(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+        if self._sim is not None:
+            self._sim.close()
+        self._sim = self._renderer = None
+
+    def _perceive(self) -> tuple[np.ndarray, dict]:
+        snap = self._sim.snapshot()
+        frame, _ = self.maker.frame(self._renderer, self._sim, snap, self._previous, self._index, self._seed, self._rng)
+        frame.regime = self._regimes(snap.ego.speed)
+        self._previous, self._frame = snap, frame
+        dets, decision = self.perception(frame)
+        required, ignore = frame_boxes(frame)
+        info = {"flowdet": {"frame": frame.to_record(), "detections": dets.to_records(), "decision": decision.to_record(),
+                            "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()},
+                "profile_speed": frame.extras["ego_target_speed"], "crashed": bool(self._sim.ego.crashed)}
+        self._index += 1
+        return frame.rgb, info
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._close_world()
+        self._seed = self.spec_.seed if seed is None else int(seed)
+        self._sim = ScenarioSimulation(self.spec_, self._seed)
+        self._renderer = make_renderer(self.renderer_name, self._sim.road_geometry, self.maker.rig, lighting(self.spec_))
+        self._rng = np.random.default_rng([self._seed, 31])
+        self._regimes = CausalRegimes(self.fps)
+        self._previous, self._index = None, 0
+        self.perception.reset()
+        return self._perceive()
+
+    def step(self, action):
+        if self._sim is None:
+            raise RuntimeError("step() before reset()")
+        target = float(np.clip(np.asarray(action, np.float64).reshape(-1)[0], 0.0, MAX_SPEED))
+        self._sim.step(ego_target_speed=target)
+        obs, info = self._perceive()
+        crashed = info["crashed"]
+        reward = -1.0 if crashed else float(self._sim.ego.speed) / MAX_SPEED
+        return obs, reward, crashed, self._index >= self.frames, info
+
+    def render(self):
+        return None if self.render_mode is None or self._frame is None else self._frame.rgb
+
+    def close(self) -> None:
+        self._close_world()
+        super().close()
