@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/flowdet render stop_and_go --out runs/stop_and_go --overwrite
+	$(BIN)/flowdet run stop_and_go --out runs/run_stop_and_go
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
@@ -24,6 +24,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_detectors.py --out benchmarks/results
 	$(BIN)/python benchmarks/bench_flow.py --out benchmarks/results
 	$(BIN)/python benchmarks/bench_selection.py --out benchmarks/results
+	$(BIN)/python benchmarks/bench_latency_profile.py --out benchmarks/results
 
 clean:
 	rm -rf $(VENV) runs

@@ -22,7 +22,7 @@ from flowdet_plugin.selection.perception import SelectionLoop, scaled_profile
 
 
 def decision_us(policy: str, repeats: int) -> dict:
-    loop = SelectionLoop(SelectionConfig(), policy, "model", scaled_profile(15.0), 300.0)
+    loop = SelectionLoop(SelectionConfig(), policy, "model", scaled_profile(), 300.0)
     rng = np.random.default_rng(0)
     detections, candidates = rng.integers(2, 12, repeats), rng.integers(20, 200, repeats)
     times = []

@@ -277,6 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--latency", choices=["measured", "model"], help="latency charged to the queue (default model: reproducible)")
     run.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware; default 24)")
     run.add_argument("--V", type=float, help="Lyapunov trade-off V (default 2; the paper's is 90)")
+    run.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY; replaced)")
     run.set_defaults(func=_cmd_run)
@@ -288,6 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--seed", type=int)
     compare.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware; default 24)")
     compare.add_argument("--V", type=float)
+    compare.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
     compare.add_argument("--out", required=True)
     compare.set_defaults(func=_cmd_compare)
 

@@ -25,7 +25,6 @@ from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402
 from flowdet_plugin.selection.offline_optimum import offline_optimum  # noqa: E402
 from flowdet_plugin.selection.perception import SelectionLoop, scaled_profile  # noqa: E402
 from flowdet_plugin.selection.replay import FrameOutcomes, record_outcomes, replay  # noqa: E402
-from scenarios.catalogue import load_scenario  # noqa: E402
 
 
 class CompareConfig(RunConfig):
@@ -52,7 +51,7 @@ def outcome_tables(recorded: list[FrameOutcomes], profile: LatencyProfile, selec
 
 def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     """Replay every policy on one recording of the clip: JSON data, the Markdown table and Fig. 4."""
-    spec = load_scenario(cfg.scenario)
+    spec = cfg.scenario_spec()
     fps = spec.camera.fps
     selection, profile = camera_selection(fps, cfg.V), scaled_profile(cfg.platform_scale)
     for policy in cfg.policies:  # bad names fail before the expensive pass

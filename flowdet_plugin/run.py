@@ -42,6 +42,7 @@ from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_
 from flowdet_plugin.selection.perception import LatencySource, PerceptionStep, SelectionLoop, scaled_profile  # noqa: E402
 from flowdet_plugin.types import Detections, Frame, Regime  # noqa: E402
 from scenarios.catalogue import load_scenario  # noqa: E402
+from scenarios.spec import ScenarioSpec  # noqa: E402
 
 REGIME_COLOURS = {"stopped": "#f4cccc", "transition": "#fff2cc", "moving": "#d9ead3"}
 
@@ -59,7 +60,16 @@ class RunConfig(BaseModel):
     V: float = Field(default=DEFAULT_RUN_V, ge=0.0, description="Lyapunov trade-off (the paper's 90 never switches within a clip here)")
     queue_capacity: float | None = Field(default=300.0, gt=0.0, description="frames buffered before the oldest are dropped")
     c_th: float = Field(default=0.5, gt=0.0, le=1.0)
+    size: str | None = Field(default=None, pattern=r"^[1-9][0-9]*x[1-9][0-9]*$", description="camera WxH [px] instead of the scenario's, e.g. 320x192")
     video: bool = True
+
+    def scenario_spec(self) -> ScenarioSpec:
+        """The scenario, with the camera size replaced when ``size`` is given."""
+        spec = load_scenario(self.scenario)
+        if self.size is None:
+            return spec
+        width, height = (int(v) for v in self.size.split("x"))
+        return spec.with_overrides(camera={"width": width, "height": height})
 
 
 def timely_frame(times: list[float], available_t: float) -> int:
@@ -171,7 +181,7 @@ def plot_run(records: list[dict], out: Path, fps: float) -> None:
 
 def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = True) -> dict:
     """Run the perception loop on a rendered clip and write every output into ``out``; the summary."""
-    spec = load_scenario(cfg.scenario)
+    spec = cfg.scenario_spec()
     fps = spec.camera.fps
     selection, profile = camera_selection(fps, cfg.V), scaled_profile(cfg.platform_scale)
     step = PerceptionStep(selection, cfg.policy, cfg.latency, profile, cfg.c_th, queue_capacity=cfg.queue_capacity)
