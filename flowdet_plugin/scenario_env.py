@@ -23,23 +23,24 @@ from flowdet_plugin.clip import FrameMaker, lighting
 from flowdet_plugin.env_camera import CausalRegimes
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, camera_selection
-from flowdet_plugin.selection.perception import LatencySource, PerceptionStep, scaled_profile
-from flowdet_plugin.types import Frame
+from flowdet_plugin.selection.perception import Decision, LatencySource, PerceptionStep, scaled_profile
+from flowdet_plugin.types import Detections, Frame
 from renderers import make_renderer
 from scenarios.catalogue import load_scenario
 from scenarios.simulation import ScenarioSimulation
+from scenarios.spec import ScenarioSpec
 
 MAX_SPEED = 40.0  # [m/s] top of the action space (highway-env's Vehicle.MAX_SPEED)
 
 
 class ScenarioEnv(gym.Env):
-    """A catalogue scenario (or YAML path) stepped one camera frame at a time; see the module docstring."""
+    """A catalogue scenario (name, YAML path or spec) stepped one camera frame at a time; see the module docstring."""
 
     metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(
         self,
-        scenario: str = "stop_and_go",
+        scenario: str | ScenarioSpec = "stop_and_go",
         policy: str = "lyapunov",
         latency: LatencySource = "model",
         platform_scale: float = DEFAULT_PLATFORM_SCALE,
@@ -53,11 +54,12 @@ class ScenarioEnv(gym.Env):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
         if frames is not None and frames <= 0:
             raise ValueError(f"frames: expected a positive count, got {frames}")
-        self.spec_ = load_scenario(scenario)
+        self.spec_ = scenario if isinstance(scenario, ScenarioSpec) else load_scenario(scenario)
         self.fps = float(self.spec_.camera.fps)
         self.frames = self.spec_.frame_count if frames is None else int(frames)
         self.render_mode, self.renderer_name = render_mode, renderer
         self.perception = PerceptionStep(camera_selection(self.fps, V), policy, latency, scaled_profile(platform_scale), device=device)
+        self.platform_scale, self.V = platform_scale, V
         self.maker = FrameMaker(self.spec_)
         cam = self.spec_.camera
         self.observation_space = gym.spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8)
@@ -65,6 +67,9 @@ class ScenarioEnv(gym.Env):
         self._sim: ScenarioSimulation | None = None
         self._renderer = None
         self._frame: Frame | None = None
+        self.last_frame: Frame | None = None  # the latest step's Frame, Detections and Decision objects
+        self.last_detections: Detections | None = None
+        self.last_decision: Decision | None = None
 
     def _close_world(self) -> None:
         if self._renderer is not None:
@@ -79,6 +84,7 @@ class ScenarioEnv(gym.Env):
         frame.regime = self._regimes(snap.ego.speed)
         self._previous, self._frame = snap, frame
         dets, decision = self.perception(frame)
+        self.last_frame, self.last_detections, self.last_decision = frame, dets, decision
         required, ignore = frame_boxes(frame)
         info = {"flowdet": {"frame": frame.to_record(), "detections": dets.to_records(), "decision": decision.to_record(),
                             "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()},

@@ -18,8 +18,8 @@ from highway_env.utils import wrap_to_pi
 
 from flowdet_plugin.types import EgoState, SimSnapshot, VehicleState
 from scenarios.road_geometry import extract_road_geometry
-from scenarios.spec import EgoSpec, ScenarioSpec
-from scenarios.traffic import ProfiledIDMVehicle
+from scenarios.spec import EgoSpec, LeadSpec, ScenarioSpec
+from scenarios.traffic import ProfiledIDMVehicle, ScriptedLeadVehicle
 from scenarios.vehicle_models import VehicleModel, sample_colour, sample_model
 
 _TRAFFIC_CLASS = f"{ProfiledIDMVehicle.__module__}.{ProfiledIDMVehicle.__qualname__}"
@@ -110,6 +110,7 @@ class ScenarioSimulation:
         self.ego_command = EgoSpeedCommand(spec.ego)
         self.limited_by_leader = False
         self._init_traffic()
+        self.lead = self._add_lead(spec.lead) if spec.lead is not None else None
         self.road_geometry = extract_road_geometry(self.core.road.network, self._region_of_interest())
 
     # --- setup --------------------------------------------------------------------------
@@ -138,6 +139,24 @@ class ScenarioSimulation:
         target = nominal * self._speed_scale(self.tick * self.dt)
         vehicle.target_speed = target
         vehicle.speed = target if speed is None else speed
+
+    def _add_lead(self, lead: LeadSpec) -> ScriptedLeadVehicle:
+        """The scripted lead, ``lead.gap`` [m] ahead of the ego's front bumper in its lane."""
+        lane = self.ego.lane
+        vehicle = ScriptedLeadVehicle(self.core.road, lane.position(0.0, 0.0), 0.0, lead.initial_speed, lead.max_acceleration, lead.max_deceleration)
+        model = sample_model(self._rng, {lead.category: 1.0})
+        self._identities[vehicle] = _Identity(self._next_id, model, sample_colour(self._rng), lead.initial_speed)
+        self._next_id += 1
+        vehicle.LENGTH, vehicle.WIDTH = model.length, model.width
+        vehicle.diagonal = float(np.hypot(model.length, model.width))
+        s = lane.local_coordinates(self.ego.position)[0] + self.ego.LENGTH / 2 + lead.gap + model.length / 2
+        vehicle.position, vehicle.heading = lane.position(s, 0.0), lane.heading_at(s)
+        vehicle.lane_index, vehicle.lane = self.ego.lane_index, lane
+        vehicle.target_lane_index = self.ego.lane_index
+        self.core.road.vehicles.append(vehicle)
+        self.lead_command = EgoSpeedCommand(EgoSpec(profile=lead.profile, initial_speed=lead.initial_speed, max_acceleration=lead.max_acceleration,
+                                                    max_deceleration=lead.max_deceleration, loop=lead.loop))
+        return vehicle
 
     def _init_traffic(self) -> None:
         if self.spec.traffic.recycle:
@@ -189,7 +208,11 @@ class ScenarioSimulation:
         """
         t = self.tick * self.dt
         scale = self._speed_scale(t)
+        if self.lead is not None:
+            self.lead.scripted_speed = self.lead_command.update(t, self.dt)
         for vehicle in self._traffic_vehicles():
+            if vehicle is self.lead:
+                continue
             identity = self._identities.get(vehicle)
             if identity is None:  # spawned by the env itself (e.g. merge / roundabout)
                 self._adopt(vehicle, speed=vehicle.speed)
@@ -211,13 +234,20 @@ class ScenarioSimulation:
             self._recycle()
         self._forget_removed()
 
-    def _leader_safe_speed(self) -> float:
-        """Highest target speed [m/s] that keeps the time gap to the ego's leader (inf if none)."""
+    def leader(self) -> tuple[float, float] | None:
+        """Ground truth: bumper gap [m] and speed [m/s] of the vehicle ahead in the ego's lane, or None."""
         front, _ = self.core.road.neighbour_vehicles(self.ego, self.ego.lane_index)
         if front is None:
+            return None
+        return self.ego.lane_distance_to(front) - (self.ego.LENGTH + front.LENGTH) / 2, float(front.speed)
+
+    def _leader_safe_speed(self) -> float:
+        """Highest target speed [m/s] that keeps the time gap to the ego's leader (inf if none)."""
+        leader = self.leader()
+        if leader is None:
             return float("inf")
-        gap = self.ego.lane_distance_to(front) - (self.ego.LENGTH + front.LENGTH) / 2
-        return max(0.0, front.speed + (gap - self.LEADER_STANDSTILL_GAP) / self.LEADER_HEADWAY)
+        gap, speed = leader
+        return max(0.0, speed + (gap - self.LEADER_STANDSTILL_GAP) / self.LEADER_HEADWAY)
 
     def _recycle(self) -> None:
         """Vehicles leaving the window around the ego respawn at its opposite edge (new ids)."""
@@ -258,6 +288,8 @@ class ScenarioSimulation:
         alive = set(map(id, self.core.road.vehicles))
         for vehicle in [v for v in self._identities if id(v) not in alive]:
             del self._identities[vehicle]
+        if self.lead is not None and id(self.lead) not in alive:
+            self.lead = None  # recycled out of the window
 
     # --- read-only state ----------------------------------------------------------------
     @property

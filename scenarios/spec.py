@@ -132,6 +132,38 @@ class GroundTruthSpec(_Strict):
     min_visible_fraction: float = Field(0.1, ge=0.0, le=1.0)
 
 
+class LeadSpec(_Strict):
+    """A scripted vehicle ahead of the ego in its lane: ``gap`` [m] bumper to bumper at t = 0,
+    then the piecewise target speeds of ``profile``, reached within the acceleration limits (no
+    IDM, no lane changes: it brakes as hard as scripted whatever follows it)."""
+
+    gap: float = Field(40.0, gt=2.0, le=200.0, description="[m] from the ego's front to its rear")
+    initial_speed: float = Field(20.0, ge=0.0, le=40.0, description="[m/s]")
+    profile: tuple[SpeedSegment, ...] = Field(..., min_length=1)
+    max_acceleration: float = Field(2.0, gt=0.0, le=10.0, description="[m/s^2]")
+    max_deceleration: float = Field(6.0, gt=0.0, le=10.0, description="[m/s^2]")
+    category: VehicleCategory = "car"
+    loop: bool = Field(False, description="Repeat the profile when it ends")
+
+
+class CriteriaSpec(_Strict):
+    """Pass/fail criteria of a closed-loop run (``flowdet test-scenarios``); None = not checked.
+
+    Time-to-collision and headway are taken against the true leader in the ego's lane, headway only
+    while the ego moves faster than 1 m/s; recall is per regime, at the time results are available.
+    """
+
+    no_collision: bool = True
+    min_ttc_s: float | None = Field(1.5, gt=0.0, description="lowest time-to-collision allowed [s]")
+    min_headway_s: float | None = Field(None, gt=0.0, description="lowest time gap to the leader allowed [s]")
+    min_gap_m: float | None = Field(None, gt=0.0, description="lowest bumper gap to the leader allowed [m]")
+    max_queue_mean: float | None = Field(None, gt=0.0, description="highest time-average backlog allowed [frames]")
+    max_queue_max: float | None = Field(None, gt=0.0, description="highest backlog allowed [frames]")
+    min_recall: dict[Literal["overall", "stopped", "moving", "transition"], float] = Field(
+        default_factory=dict, description="lowest timely recall allowed per regime"
+    )
+
+
 class ScenarioSpec(_Strict):
     """One scenario: env, traffic, ego profile, camera, sensor effects, duration and seed."""
 
@@ -146,11 +178,17 @@ class ScenarioSpec(_Strict):
     ground_truth: GroundTruthSpec = Field(default_factory=GroundTruthSpec)
     duration: float = Field(30.0, gt=0.0, description="Clip length [s]")
     seed: int = Field(0, ge=0, description="Default seed; evaluation seeds are < 10000")
+    lead: LeadSpec | None = Field(None, description="A scripted vehicle ahead of the ego (highway-v0)")
+    criteria: CriteriaSpec | None = Field(None, description="Closed-loop pass/fail criteria")
 
     @model_validator(mode="after")
     def _check_recycling(self) -> ScenarioSpec:
         if self.traffic.recycle and self.env_id != "highway-v0":
             raise ValueError(f"traffic.recycle is only supported on highway-v0 (env_id is {self.env_id}); set it to false")
+        if self.lead is not None and self.env_id != "highway-v0":
+            raise ValueError(f"lead is only supported on highway-v0 (env_id is {self.env_id})")
+        if self.lead is not None and self.traffic.ego_lane_clear_ahead < self.lead.gap + 20.0:
+            raise ValueError(f"lead: traffic.ego_lane_clear_ahead ({self.traffic.ego_lane_clear_ahead} m) must exceed lead.gap + 20 m, or spawned traffic sits between")
         return self
 
     @property

@@ -23,3 +23,25 @@ class ProfiledIDMVehicle(IDMVehicle):
                 self.action["acceleration"] = min(self.action["acceleration"], 0.0)
             else:
                 self.action["acceleration"] = -self.HOLD_GAIN * self.speed
+
+
+class ScriptedLeadVehicle(IDMVehicle):
+    """A vehicle that holds its lane and tracks ``scripted_speed`` [m/s] within fixed limits.
+
+    IDM would soften the braking (and MOBIL would change lanes); a scripted lead brakes as hard as
+    its scenario says, whatever follows it. The speed reaches 0 and stays there (never reverses).
+    """
+
+    SPEED_GAIN = 2.0  # [1/s] proportional gain on the speed error
+
+    def __init__(self, road, position, heading: float = 0.0, speed: float = 0.0, max_acceleration: float = 2.0, max_deceleration: float = 6.0) -> None:
+        super().__init__(road, position, heading, speed, enable_lane_change=False)
+        self.max_acceleration, self.max_deceleration = float(max_acceleration), float(max_deceleration)
+        self.scripted_speed = float(speed)
+
+    def act(self, action=None) -> None:
+        super().act(action)  # steering: lane keeping
+        accel = self.SPEED_GAIN * (self.scripted_speed - self.speed)
+        if self.scripted_speed < 0.05 and self.speed < 1.0:
+            accel = -self.SPEED_GAIN * self.speed  # hold the brake: decay to exactly 0
+        self.action["acceleration"] = float(min(max(accel, -self.max_deceleration), self.max_acceleration))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -13,22 +12,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    write(tmp)
-    os.replace(tmp, path)
+from flowdet_plugin.atomic import atomic_write  # noqa: E402
 
 
 def write_outputs(out: Path, name: str, data: dict, markdown: str, figures: dict[str, Figure]) -> list[Path]:
     """DIR/NAME.json, DIR/NAME.md and DIR/NAME_<fig>.png; returns the paths written."""
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{name}.json", out / f"{name}.md"]
-    _atomic_write(paths[0], lambda p: p.write_text(json.dumps(data, indent=2)))
-    _atomic_write(paths[1], lambda p: p.write_text(markdown.rstrip() + "\n"))
+    atomic_write(paths[0], lambda p: p.write_text(json.dumps(data, indent=2)))
+    atomic_write(paths[1], lambda p: p.write_text(markdown.rstrip() + "\n"))
     for key, fig in figures.items():
         path = out / f"{name}_{key}.png"
-        _atomic_write(path, lambda p: fig.savefig(p, dpi=110, bbox_inches="tight", format="png"))
+        atomic_write(path, lambda p: fig.savefig(p, dpi=110, bbox_inches="tight", format="png"))
         plt.close(fig)
         paths.append(path)
     return paths

@@ -1,0 +1,38 @@
+"""Results that become available only after queueing and processing (DESIGN §4.3's timely model).
+
+A frame captured at t with backlog Q[t] [frames] and cycle time p [s] yields its result at
+t + Q[t] / fps + p. ``DelayedResults.ready(now)`` hands out, in order, every result available by
+``now`` [s]; a controller acting at ``now`` knows only those.
+"""
+
+from __future__ import annotations
+
+import heapq
+from itertools import count
+from typing import Any
+
+
+def available_time(t_capture: float, backlog_frames: float, latency_s: float, fps: float) -> float:
+    """When a frame's result is available [s]."""
+    return t_capture + backlog_frames / fps + latency_s
+
+
+class DelayedResults:
+    """A time-ordered buffer of (available_t, result)."""
+
+    def __init__(self) -> None:
+        self._heap: list[tuple[float, int, Any]] = []
+        self._order = count()
+
+    def push(self, available_t: float, result: Any) -> None:
+        heapq.heappush(self._heap, (available_t, next(self._order), result))
+
+    def ready(self, now: float) -> list[Any]:
+        """Every result with available_t <= ``now`` [s], earliest first; they leave the buffer."""
+        out = []
+        while self._heap and self._heap[0][0] <= now + 1e-9:
+            out.append(heapq.heappop(self._heap)[2])
+        return out
+
+    def __len__(self) -> int:
+        return len(self._heap)

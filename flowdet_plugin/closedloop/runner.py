@@ -1,0 +1,82 @@
+"""One closed-loop run: the ego's speed comes from the ACC, which sees only delayed detections.
+
+Per frame k (capture time t_k): the perception step runs on the frame (ODN or Hybrid, chosen by
+the policy); its result joins the ``DelayedResults`` and becomes available at t_k + Q / fps +
+latency. The results available by t_k update the lead tracker (at their capture times), the ACC
+turns the lead estimate into a target speed, and the env steps. The set speed is the scenario's
+ego profile. Ground truth (the true leader, collisions) is recorded beside, never fed back.
+"""
+
+from __future__ import annotations
+
+import math
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from flowdet_plugin.closedloop.acc import AccConfig, AccController
+from flowdet_plugin.closedloop.delayed import DelayedResults, available_time
+from flowdet_plugin.closedloop.lead import LeadTracker, pick_lead
+from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX
+from flowdet_plugin.run import add_timely_scores, frame_record, summarise
+from flowdet_plugin.scenario_env import ScenarioEnv
+from flowdet_plugin.scoring.matching import frame_boxes
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
+from scenarios.catalogue import load_scenario
+
+MOVING_FOR_HEADWAY = 1.0  # [m/s] headway is measured only above this ego speed
+
+
+class ClosedLoopConfig(BaseModel):
+    """One closed-loop run; every field has a default."""
+
+    model_config = ConfigDict(extra="forbid")
+    scenario: str = "lead_brake"
+    seed: int | None = Field(default=None, ge=0, le=EVAL_SEED_MAX)
+    policy: str = "lyapunov"
+    platform_scale: float = Field(default=DEFAULT_PLATFORM_SCALE, gt=0.0)
+    V: float = Field(default=DEFAULT_RUN_V, ge=0.0)
+    frames: int | None = Field(default=None, gt=0)
+    acc: AccConfig = Field(default_factory=AccConfig)
+
+
+def true_lead_metrics(leader: tuple[float, float] | None, ego_speed: float) -> dict:
+    """Gap [m], lead speed [m/s], time-to-collision and headway [s] (inf when not defined)."""
+    if leader is None:
+        return {"gap_m": None, "lead_speed": None, "ttc_s": math.inf, "headway_s": math.inf}
+    gap, lead_speed = leader
+    closing = ego_speed - lead_speed
+    return {"gap_m": round(gap, 3), "lead_speed": round(lead_speed, 3), "ttc_s": gap / closing if closing > 0.1 else math.inf,
+            "headway_s": gap / ego_speed if ego_speed > MOVING_FOR_HEADWAY else math.inf}
+
+
+def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
+    """The per-frame trace (``frames.jsonl`` records plus a ``closed_loop`` entry) and its summary."""
+    spec = load_scenario(cfg.scenario)
+    env = ScenarioEnv(spec, cfg.policy, "model", cfg.platform_scale, cfg.V, cfg.frames)
+    tracker, acc, pending = LeadTracker(), AccController(cfg.acc), DelayedResults()
+    records, boxes = [], []
+    try:
+        _, info = env.reset(seed=cfg.seed)
+        while True:
+            frame, dets, decision = env.last_frame, env.last_detections, env.last_decision
+            pending.push(available_time(frame.t, decision.backlog_before, decision.latency_ms / 1e3, env.fps), (frame.t, pick_lead(frame.camera, frame.ego, dets.boxes)))
+            for t_capture, gap in pending.ready(frame.t):
+                tracker.update(t_capture, gap)
+            lead = tracker.estimate(frame.t)
+            command = acc.target_speed(frame.ego.speed, info["profile_speed"], lead)
+            required, ignore = frame_boxes(frame)
+            rec = frame_record(frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore)
+            rec["closed_loop"] = {"truth": true_lead_metrics(env._sim.leader(), frame.ego.speed), "crashed": info["crashed"], "set_speed": info["profile_speed"],
+                                  "estimate": None if lead is None else {"gap_m": round(lead.gap_m, 3), "rate_mps": round(lead.rate_mps, 3)},
+                                  "command": round(command, 4)}
+            records.append(rec)
+            boxes.append((required, ignore, dets))
+            _, _, terminated, truncated, info = env.step([command])
+            if terminated or truncated:
+                break
+        crashed_at_end = bool(info["crashed"])
+        add_timely_scores(records, boxes, env.fps)
+        summary = {"config": cfg.model_dump(), **summarise(records, env.perception.loop), "collision": crashed_at_end or any(r["closed_loop"]["crashed"] for r in records)}
+    finally:
+        env.close()
+    return records, summary
