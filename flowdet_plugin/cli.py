@@ -212,6 +212,45 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from flowdet_plugin.sweep.runner import run_sweep
+    from flowdet_plugin.sweep.spec import load_sweep_spec
+
+    data = run_sweep(load_sweep_spec(args.spec), Path(args.out), args.backend, args.workers, args.address)
+    c = data["counts"]
+    print(f"{c['runs']} runs: {c['skipped']} already done, {c['ok']} ok, {c['error']} failed ({c['wall_s']} s)")
+    print((Path(args.out) / "aggregate.md").read_text())
+    return 1 if c["error"] else 0
+
+
+def _cmd_test_scenarios(args: argparse.Namespace) -> int:
+    from flowdet_plugin.closedloop.junit import write_junit
+    from flowdet_plugin.sweep.runner import run_sweep
+    from flowdet_plugin.sweep.spec import SweepSpec, task_key
+    from flowdet_plugin.sweep.store import RunStore
+
+    names = args.scenarios or [n for n in catalogue_names() if load_scenario(n).criteria is not None]
+    seeds = args.seed or [load_scenario(n).seed for n in names[:1]]
+    spec = SweepSpec(name="test-scenarios", kind="closed_loop", scenarios=names, seeds=seeds, policies=args.policy or ["lyapunov"], frames=args.frames)
+    out = Path(args.out)
+    run_sweep(spec, out, args.backend, args.workers)
+    store, cases = RunStore(out), []
+    for params in spec.tasks():
+        rec = store.record(task_key(params))
+        name = f"{params['policy']}[seed={params['seed']}]"
+        if rec["status"] == "ok":
+            cases.append({"scenario": params["scenario"], "name": name, "time_s": rec["timing"]["task_s"], "results": rec["result"]["criteria"], "error": None})
+        else:
+            cases.append({"scenario": params["scenario"], "name": name, "time_s": 0.0, "results": [], "error": rec["error"]})
+    write_junit(out / "junit.xml", cases)
+    failed = [c for c in cases if c["error"] or not all(r["passed"] for r in c["results"])]
+    for c in cases:
+        bad = [r["name"] for r in c["results"] if not r["passed"]]
+        print(f"{c['scenario']:12s} {c['name']:28s} {'ERROR' if c['error'] else 'FAIL ' + ', '.join(bad) if bad else 'pass'}")
+    print(f"{len(cases) - len(failed)}/{len(cases)} passed; wrote {out / 'junit.xml'} and {out / 'aggregate.md'}")
+    return 1 if failed else 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flowdet", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -304,6 +343,24 @@ def build_parser() -> argparse.ArgumentParser:
     policy.add_argument("--out", default="flowdet_plugin/selection/weights/reinforce.safetensors")
     policy.set_defaults(func=_cmd_train_policy)
 
+    sweep = sub.add_parser("sweep", help="run a sweep YAML (scenarios x seeds x policies x V ...), resumable, locally or on Ray")
+    sweep.add_argument("spec", help="sweep YAML (see examples/sweep_small.yaml)")
+    sweep.add_argument("--out", required=True, help="results directory; rerun with the same to resume")
+    sweep.add_argument("--backend", choices=["local", "ray"], default="local")
+    sweep.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
+    sweep.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
+    sweep.set_defaults(func=_cmd_sweep)
+
+    tests = sub.add_parser("test-scenarios", help="closed-loop scenario tests against their criteria; JUnit XML")
+    tests.add_argument("scenarios", nargs="*", help="default: every catalogue scenario with criteria")
+    tests.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: the scenario's)")
+    tests.add_argument("--policy", action="append", help="repeatable (default lyapunov)")
+    tests.add_argument("--frames", type=int)
+    tests.add_argument("--backend", choices=["local", "ray"], default="local")
+    tests.add_argument("--workers", type=int, default=2)
+    tests.add_argument("--out", default="runs/scenario_tests", help="junit.xml, aggregate.md and one folder per run")
+    tests.set_defaults(func=_cmd_test_scenarios)
+
     experiment = sub.add_parser("experiment", help="the paper's tables and figure from ground truth (held-out seeds)")
     experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), or all")
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
@@ -331,7 +388,7 @@ def main(argv: list[str] | None = None) -> int:
             where = ".".join(str(p) for p in err["loc"])
             print(f"flowdet: error: {where}: {err['msg'].removeprefix('Value error, ')}", file=sys.stderr)
         return 2
-    except (ScenarioError, OutputDirError, RendererUnavailable, ValueError) as exc:
+    except (ScenarioError, OutputDirError, RendererUnavailable, ValueError, RuntimeError) as exc:
         print(f"flowdet: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

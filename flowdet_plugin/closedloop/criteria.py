@@ -7,7 +7,6 @@ that is set. From pytest: ``assert all(r.passed for r in results), failures(resu
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 
 from scenarios.spec import CriteriaSpec
@@ -28,15 +27,19 @@ class CriterionResult:
 
 
 def measure(trace: list[dict], summary: dict) -> dict:
-    """The quantities the criteria check: collision, min TTC / headway / gap, queue, timely recall per regime."""
+    """The quantities the criteria check: collision, min TTC / headway / gap (None if never
+    defined), queue, timely recall per regime."""
     truths = [r["closed_loop"]["truth"] for r in trace]
-    gaps = [t["gap_m"] for t in truths if t["gap_m"] is not None]
+
+    def lowest(key: str) -> float | None:  # None: never defined in the run (no leader closing in)
+        return min((t[key] for t in truths if t[key] is not None), default=None)
+
     recall = {"overall": summary["overall"]["timely"]["recall"], **{k: v["timely"]["recall"] for k, v in summary["per_regime"].items()}}
     return {
         "collision": bool(summary["collision"]),
-        "min_ttc_s": min((t["ttc_s"] for t in truths), default=math.inf),
-        "min_headway_s": min((t["headway_s"] for t in truths), default=math.inf),
-        "min_gap_m": min(gaps, default=math.inf),
+        "min_ttc_s": lowest("ttc_s"),
+        "min_headway_s": lowest("headway_s"),
+        "min_gap_m": lowest("gap_m"),
         "queue_mean": summary["queue"]["time_average"],
         "queue_max": summary["queue"]["max"],
         "timely_recall": recall,
@@ -51,7 +54,8 @@ def evaluate(criteria: CriteriaSpec, measured: dict) -> list[CriterionResult]:
     for name, key in (("min_ttc_s", "min_ttc_s"), ("min_headway_s", "min_headway_s"), ("min_gap_m", "min_gap_m")):
         limit = getattr(criteria, name)
         if limit is not None:
-            results.append(CriterionResult(name, round(measured[key], 3), limit, measured[key] >= limit))
+            value = measured[key]
+            results.append(CriterionResult(name, value, limit, value is None or value >= limit))
     for name, key in (("max_queue_mean", "queue_mean"), ("max_queue_max", "queue_max")):
         limit = getattr(criteria, name)
         if limit is not None:

@@ -9,8 +9,6 @@ ego profile. Ground truth (the true leader, collisions) is recorded beside, neve
 
 from __future__ import annotations
 
-import math
-
 from pydantic import BaseModel, ConfigDict, Field
 
 from flowdet_plugin.closedloop.acc import AccConfig, AccController
@@ -40,13 +38,14 @@ class ClosedLoopConfig(BaseModel):
 
 
 def true_lead_metrics(leader: tuple[float, float] | None, ego_speed: float) -> dict:
-    """Gap [m], lead speed [m/s], time-to-collision and headway [s] (inf when not defined)."""
+    """Gap [m], lead speed [m/s], time-to-collision and headway [s] (None when not defined: no
+    leader, not closing in, or the ego too slow for a headway)."""
     if leader is None:
-        return {"gap_m": None, "lead_speed": None, "ttc_s": math.inf, "headway_s": math.inf}
+        return {"gap_m": None, "lead_speed": None, "ttc_s": None, "headway_s": None}
     gap, lead_speed = leader
     closing = ego_speed - lead_speed
-    return {"gap_m": round(gap, 3), "lead_speed": round(lead_speed, 3), "ttc_s": gap / closing if closing > 0.1 else math.inf,
-            "headway_s": gap / ego_speed if ego_speed > MOVING_FOR_HEADWAY else math.inf}
+    return {"gap_m": round(gap, 3), "lead_speed": round(lead_speed, 3), "ttc_s": round(gap / closing, 4) if closing > 0.1 else None,
+            "headway_s": round(gap / ego_speed, 4) if ego_speed > MOVING_FOR_HEADWAY else None}
 
 
 def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:

@@ -1,0 +1,99 @@
+"""``flowdet sweep SPEC --backend local|ray --out DIR``: every run of the spec, resumable, then the aggregate.
+
+Runs already done in DIR are skipped; each finished run is written at once (a crash or Ctrl-C loses
+only the runs in flight). The aggregate (DIR/aggregate.json, .md, _timely_recall.png) covers every
+run in DIR that this spec asks for.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from flowdet_plugin.experiments.report import markdown_table, write_outputs  # noqa: E402
+from flowdet_plugin.sweep.aggregate import aggregate  # noqa: E402
+from flowdet_plugin.sweep.backends import run_local, run_ray  # noqa: E402
+from flowdet_plugin.sweep.spec import SweepSpec, task_key  # noqa: E402
+from flowdet_plugin.sweep.store import RunStore  # noqa: E402
+
+BACKENDS = ("local", "ray")
+
+
+def run_sweep(spec: SweepSpec, out: Path, backend: str = "local", workers: int = 2, address: str | None = None) -> dict:
+    """Execute the runs not yet done; returns counts and the aggregate rows."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if workers < 1:
+        raise ValueError(f"workers: expected >= 1, got {workers}")
+    store = RunStore(out)
+    keyed = [(task_key(p), p) for p in spec.tasks()]
+    todo = [(key, p, str(store.artefacts(key))) for key, p in keyed if not store.done(key)]
+    counts = {"runs": len(keyed), "skipped": len(keyed) - len(todo), "ok": 0, "error": 0}
+    bar = tqdm(total=len(todo), desc=f"sweep {spec.name} ({backend}, {workers} workers)", unit="run", file=sys.stderr)
+
+    def on_record(key: str, record: dict) -> None:
+        store.write(key, record)
+        counts[record["status"]] += 1
+        bar.update(1)
+
+    start = time.perf_counter()
+    try:
+        if todo:
+            if backend == "local":
+                run_local(todo, workers, on_record)
+            else:
+                run_ray(todo, workers, on_record, address)
+    finally:
+        bar.close()
+    counts["wall_s"] = round(time.perf_counter() - start, 2)
+    records = [store.record(key) for key, _ in keyed]
+    rows = aggregate([r for r in records if r is not None])
+    errors = {key: r["error"].strip().splitlines()[-1] for (key, _), r in zip(keyed, records) if r is not None and r["status"] == "error"}
+    data = {"spec": spec.model_dump(), "counts": counts, "errors": errors, "rows": rows}
+    write_outputs(Path(out), "aggregate", data, _markdown(spec, counts, errors, rows), {"timely_recall": _figure(rows)})
+    return data
+
+
+def _cell(metric: dict) -> str:
+    if metric["mean"] is None:
+        return "–"
+    return f"{metric['mean']:.3f}" + (f" ± {metric['ci95']:.3f}" if metric["ci95"] is not None else "")
+
+
+def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> str:
+    columns = ["capture_recall[overall]", "timely_recall[overall]", "timely_precision[overall]", "queue_mean", "queue_max", "hybrid_share"]
+    if spec.kind == "closed_loop":
+        columns += ["passed", "collision", "min_ttc_s"]
+    table = [[r["scenario"], r["policy"], r["V"], r["platform_scale"], len(r["seeds"]), *(_cell(r["metrics"][c]) if c in r["metrics"] else "–" for c in columns)] for r in rows]
+    regimes = sorted({k.split("[")[1][:-1] for r in rows for k in r["metrics"] if k.startswith("timely_recall[")} - {"overall"})
+    per_regime = [[r["scenario"], r["policy"], r["V"], *(_cell(r["metrics"].get(f"timely_recall[{g}]", {"mean": None})) for g in regimes)] for r in rows]
+    lines = [f"# Sweep {spec.name}", "", f"{counts['runs']} runs: {counts['skipped']} already done, {counts['ok']} ok, {counts['error']} failed this time "
+             f"({counts['wall_s']} s). Mean ± 95% CI across seeds (Student t).", "",
+             markdown_table(["scenario", "policy", "V", "platform scale", "seeds", *columns], table), "", "## Timely recall per regime", "",
+             markdown_table(["scenario", "policy", "V", *regimes], per_regime)]
+    if errors:
+        lines += ["", "## Failed runs", ""] + [f"- `{k}`: {v}" for k, v in errors.items()]
+    return "\n".join(lines)
+
+
+def _figure(rows: list[dict]):
+    fig, ax = plt.subplots(figsize=(9, 4))
+    regimes = ["overall", "stopped", "moving", "transition"]
+    width = 0.8 / max(1, len(rows))
+    for i, r in enumerate(rows):
+        means = [r["metrics"].get(f"timely_recall[{g}]", {}).get("mean") for g in regimes]
+        cis = [r["metrics"].get(f"timely_recall[{g}]", {}).get("ci95") or 0.0 for g in regimes]
+        xs = [j + i * width for j in range(len(regimes))]
+        ax.bar(xs, [m if m is not None else 0.0 for m in means], width, yerr=cis, capsize=3, label=f"{r['scenario']} {r['policy']} V={r['V']}")
+    ax.set_xticks([j + 0.4 - width / 2 for j in range(len(regimes))], regimes)
+    ax.set_ylabel("timely recall (mean, 95% CI)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, axis="y")
+    return fig

@@ -1,0 +1,103 @@
+"""The sweep YAML: lists of values whose product is the set of runs.
+
+    name: small
+    kind: run            # run (open loop, `flowdet run`) or closed_loop (`flowdet test-scenarios`)
+    scenarios: [stop_and_go]
+    seeds: "3:6"         # or a list; held-out seeds only (< 10000)
+    policies: [odn, hybrid, lyapunov]
+    V: [0.1]
+    platform_scale: [24]
+    frames: 60           # optional, one value for every run
+    size: 320x192        # optional camera size (kind run)
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from pathlib import Path
+from typing import Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
+from scenarios.catalogue import load_scenario
+
+POLICIES = ("lyapunov", "literal", "reinforce", "odn", "hybrid")
+
+
+class SweepSpecError(ValueError):
+    """A sweep spec could not be read or is invalid; the message names the file and field."""
+
+
+class SweepSpec(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(min_length=1)
+    kind: Literal["run", "closed_loop"] = "run"
+    scenarios: list[str] = Field(min_length=1)
+    seeds: list[int] = Field(min_length=1)
+    policies: list[str] = Field(default_factory=lambda: ["lyapunov"], min_length=1)
+    V: list[float] = Field(default_factory=lambda: [DEFAULT_RUN_V], min_length=1)
+    platform_scale: list[float] = Field(default_factory=lambda: [DEFAULT_PLATFORM_SCALE], min_length=1)
+    frames: int | None = Field(default=None, gt=0)
+    size: str | None = Field(default=None, pattern=r"^[1-9][0-9]*x[1-9][0-9]*$")
+
+    @field_validator("seeds", mode="before")
+    @classmethod
+    def _seed_range(cls, value):
+        if isinstance(value, str):
+            try:
+                lo, hi = (int(v) for v in value.split(":"))
+            except ValueError:
+                raise ValueError(f"expected a list or 'START:STOP', got {value!r}") from None
+            return list(range(lo, hi))
+        return value
+
+    @model_validator(mode="after")
+    def _check(self) -> SweepSpec:
+        bad = [s for s in self.seeds if not 0 <= s <= EVAL_SEED_MAX]
+        if bad:
+            raise ValueError(f"seeds: sweeps evaluate on held-out seeds 0..{EVAL_SEED_MAX} (DESIGN §3), got {bad}")
+        unknown = [p for p in self.policies if p not in POLICIES]
+        if unknown:
+            raise ValueError(f"policies: unknown {unknown}; choose from {', '.join(POLICIES)}")
+        if any(v < 0 for v in self.V) or any(s <= 0 for s in self.platform_scale):
+            raise ValueError("V must be >= 0 and platform_scale > 0")
+        for name in self.scenarios:
+            spec = load_scenario(name)  # raises ScenarioError naming the file
+            if self.kind == "closed_loop" and spec.criteria is None:
+                raise ValueError(f"scenarios: {name!r} has no criteria section; kind closed_loop needs one")
+        if self.kind == "closed_loop" and self.size is not None:
+            raise ValueError("size: closed-loop runs use the scenario's own camera")
+        return self
+
+    def tasks(self) -> list[dict]:
+        """The parameters of every run, in a stable order."""
+        grid = itertools.product(self.scenarios, self.policies, self.V, self.platform_scale, self.seeds)
+        return [{"kind": self.kind, "scenario": sc, "policy": p, "V": v, "platform_scale": ps, "seed": seed, "frames": self.frames, "size": self.size}
+                for sc, p, v, ps, seed in grid]
+
+
+def task_key(params: dict) -> str:
+    """A run's key: a hash of its parameters (the same run always gets the same key)."""
+    return hashlib.sha1(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def load_sweep_spec(path: str | Path) -> SweepSpec:
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise SweepSpecError(f"sweep spec {path}: no such file") from None
+    except yaml.YAMLError as err:
+        raise SweepSpecError(f"sweep spec {path}: not valid YAML: {err}") from None
+    if not isinstance(data, dict):
+        raise SweepSpecError(f"sweep spec {path}: expected a mapping at the top level")
+    try:
+        return SweepSpec.model_validate(data)
+    except ValidationError as err:
+        lines = [f"invalid sweep spec {path}:"] + [f"  {'.'.join(map(str, e['loc'])) or '(top level)'}: {e['msg']}" for e in err.errors()]
+        raise SweepSpecError("\n".join(lines)) from None

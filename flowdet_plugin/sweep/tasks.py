@@ -1,0 +1,56 @@
+"""One run of a sweep, executed in a worker: its artefacts into DIR/runs/KEY/, its record returned.
+
+The record holds the parameters and the deterministic result (scores, queue, decisions; with the
+``model`` latency the same on every machine and backend); wall-clock figures sit apart under
+``timing``, so runs from different backends compare equal on ``result``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from flowdet_plugin.atomic import atomic_write_json, atomic_write_text
+
+TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second")
+
+
+def _split_timing(summary: dict) -> tuple[dict, dict]:
+    return {k: v for k, v in summary.items() if k not in TIMING_KEYS}, {k: summary[k] for k in TIMING_KEYS if k in summary}
+
+
+def _open_loop(params: dict, out: Path) -> tuple[dict, dict]:
+    from flowdet_plugin.run import RunConfig, run_scenario
+
+    cfg = RunConfig(scenario=params["scenario"], seed=params["seed"], frames=params["frames"], policy=params["policy"], V=params["V"],
+                    platform_scale=params["platform_scale"], size=params["size"], video=False)
+    return _split_timing(run_scenario(cfg, out, overwrite=True))
+
+
+def _closed_loop(params: dict, out: Path) -> tuple[dict, dict]:
+    from flowdet_plugin.closedloop.criteria import evaluate, measure
+    from flowdet_plugin.closedloop.plot import plot_closed_loop
+    from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
+    from scenarios.catalogue import load_scenario
+
+    t0 = time.perf_counter()
+    cfg = ClosedLoopConfig(scenario=params["scenario"], seed=params["seed"], policy=params["policy"], V=params["V"], platform_scale=params["platform_scale"], frames=params["frames"])
+    trace, summary = run_closed_loop(cfg)
+    measured = measure(trace, summary)
+    criteria = load_scenario(params["scenario"]).criteria
+    results = [r.to_record() for r in evaluate(criteria, measured)] if criteria is not None else []
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "trace.jsonl", "".join(json.dumps(r) + "\n" for r in trace))
+    plot_closed_loop(trace, out / "closed_loop.png")
+    result = {**summary, "measured": measured, "criteria": results, "passed": all(r["passed"] for r in results)}
+    atomic_write_json(out / "summary.json", result)
+    return result, {"wall_s": round(time.perf_counter() - t0, 2)}
+
+
+def execute(params: dict, out: str) -> dict:
+    """Run one task; raises whatever the run raises (the caller records it)."""
+    start = time.perf_counter()
+    runner = {"run": _open_loop, "closed_loop": _closed_loop}[params["kind"]]
+    result, timing = runner(params, Path(out))
+    return {"params": params, "status": "ok", "result": result, "timing": {**timing, "task_s": round(time.perf_counter() - start, 2)}}
