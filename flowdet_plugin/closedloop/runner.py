@@ -56,6 +56,7 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
     records, boxes = [], []
     try:
         _, info = env.reset(seed=cfg.seed)
+        done = False
         while True:
             frame, dets, decision = env.last_frame, env.last_detections, env.last_decision
             pending.push(available_time(frame.t, decision.backlog_before, decision.latency_ms / 1e3, env.fps), (frame.t, pick_lead(frame.camera, frame.ego, dets.boxes)))
@@ -70,12 +71,12 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
                                   "command": round(command, 4)}
             records.append(rec)
             boxes.append((required, ignore, dets))
-            _, _, terminated, truncated, info = env.step([command])
-            if terminated or truncated:
+            if done:
                 break
-        crashed_at_end = bool(info["crashed"])
+            _, _, terminated, truncated, info = env.step([command])
+            done = terminated or truncated
         add_timely_scores(records, boxes, env.fps)
-        summary = {"config": cfg.model_dump(), **summarise(records, env.perception.loop), "collision": crashed_at_end or any(r["closed_loop"]["crashed"] for r in records)}
+        summary = {"config": cfg.model_dump(), **summarise(records, env.perception.loop), "collision": any(r["closed_loop"]["crashed"] for r in records)}
     finally:
         env.close()
     return records, summary

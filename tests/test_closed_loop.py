@@ -1,0 +1,119 @@
+"""Perception in the loop: range from boxes, delayed results, the lead tracker, the ACC, criteria."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flowdet_plugin.closedloop.acc import AccController
+from flowdet_plugin.closedloop.criteria import evaluate, failures, measure
+from flowdet_plugin.closedloop.delayed import DelayedResults, available_time
+from flowdet_plugin.closedloop.geometry import box_ranges
+from flowdet_plugin.closedloop.lead import LeadEstimate, LeadTracker, pick_lead
+from flowdet_plugin.types import EgoState
+from renderers import CameraRig
+from scenarios.spec import CriteriaSpec
+
+
+def test_range_from_a_box_bottom_inverts_the_camera_projection():
+    rig = CameraRig(640, 384, 70.0, (1.0, 0.0, 1.4), 2.0, 0.3, 250.0)
+    ego = EgoState(x=100.0, y=-3.0, speed=20.0, yaw=0.3)
+    camera = rig.camera_model(ego)
+    heading, left = np.array([np.cos(0.3), np.sin(0.3)]), np.array([-np.sin(0.3), np.cos(0.3)])
+    world_to_cam = np.linalg.inv(camera.camera_to_world)
+    for forward, lateral in [(12.0, 0.5), (35.0, -1.2), (80.0, 3.5)]:
+        xy = np.array([ego.x, ego.y]) + forward * heading + lateral * left
+        p = world_to_cam @ np.array([xy[0], xy[1], 0.0, 1.0])
+        u, v = camera.fx * p[0] / p[2] + camera.cx, camera.fy * p[1] / p[2] + camera.cy
+        (r,) = box_ranges(camera, ego, np.array([[u - 10, v - 20, u + 10, v]]))
+        assert r.forward == pytest.approx(forward, rel=1e-6) and r.lateral == pytest.approx(lateral, abs=1e-6)
+    (above,) = box_ranges(camera, ego, np.array([[300, 10, 340, 40]]))  # bottom above the horizon
+    assert above is None
+
+
+def test_lead_gap_from_the_rendered_ground_truth_box_matches_the_simulator():
+    from flowdet_plugin.clip import SimulatedClip
+    from scenarios.catalogue import load_scenario
+
+    spec = load_scenario("lead_brake")
+    frame = next(iter(SimulatedClip(spec, seed=3, frames=1)))
+    boxes = np.array([o.visible_box for o in frame.objects if o.visible_box is not None])
+    assert pick_lead(frame.camera, frame.ego, boxes) == pytest.approx(spec.lead.gap, rel=0.05)  # 40 m scripted, flat road
+    ranges = box_ranges(frame.camera, frame.ego, boxes)
+    beside = np.array([b for b, r in zip(boxes, ranges) if r is not None and abs(r.lateral) > 3.0])
+    assert len(beside) >= 2 and pick_lead(frame.camera, frame.ego, beside) is None  # vehicles in the next lanes are not leads
+
+
+def test_delayed_results_arrive_after_queueing_and_processing():
+    assert available_time(2.0, backlog_frames=3.0, latency_s=0.25, fps=15.0) == pytest.approx(2.45)
+    buf = DelayedResults()
+    buf.push(available_time(0.0, 0.0, 0.145, 15.0), "frame0")  # ODN at 145 ms
+    buf.push(available_time(1 / 15, 1.5, 0.264, 15.0), "frame1")  # Hybrid behind a backlog
+    buf.push(available_time(2 / 15, 0.0, 0.145, 15.0), "frame2")
+    assert buf.ready(0.1) == [] and buf.ready(0.145) == ["frame0"]
+    assert buf.ready(0.3) == ["frame2"]  # frame 2 overtakes frame 1, which waits in the queue
+    assert buf.ready(0.431) == ["frame1"] and len(buf) == 0
+
+
+def test_lead_tracker_follows_a_closing_gap_and_drops_a_lost_track():
+    tracker = LeadTracker()
+    for k in range(40):
+        t = k / 15
+        tracker.update(t, 50.0 - 10.0 * t)  # closing at 10 m/s
+    est = tracker.estimate(40 / 15 + 0.3)  # extrapolated to a later time
+    assert est.rate_mps == pytest.approx(-10.0, abs=0.5) and est.gap_m == pytest.approx(50.0 - 10.0 * (40 / 15 + 0.3), abs=1.0)
+    tracker.update(10.0, None)  # nothing seen for seconds
+    assert tracker.estimate(10.0) is None
+
+
+def test_acc_brakes_for_a_close_closing_lead_and_cruises_on_a_free_road():
+    acc = AccController()
+    assert acc.acceleration(20.0, 25.0, None) > 0 and acc.acceleration(25.0, 25.0, None) == pytest.approx(0.0, abs=1e-9)
+    assert acc.acceleration(25.0, 25.0, LeadEstimate(15.0, -10.0)) == -acc.config.max_deceleration
+    assert acc.target_speed(1.0, 25.0, LeadEstimate(1.0, -1.0)) == 0.0  # never a negative command
+
+
+def _trace(gaps, lead_speeds, ego_speeds, crashed_at=None):
+    from flowdet_plugin.closedloop.runner import true_lead_metrics
+
+    return [{"closed_loop": {"truth": true_lead_metrics((g, lv), ev), "crashed": crashed_at is not None and i >= crashed_at}}
+            for i, (g, lv, ev) in enumerate(zip(gaps, lead_speeds, ego_speeds))]
+
+
+def _summary(trace, q_mean=0.5, q_max=1.0, recall=0.6):
+    scores = {"timely": {"recall": recall}}
+    return {"collision": any(r["closed_loop"]["crashed"] for r in trace), "queue": {"time_average": q_mean, "max": q_max},
+            "overall": scores, "per_regime": {"moving": scores}}
+
+
+def test_criteria_on_hand_made_traces():
+    criteria = CriteriaSpec(min_ttc_s=1.5, min_headway_s=0.8, min_gap_m=2.0, max_queue_mean=5.0, max_queue_max=20.0, min_recall={"overall": 0.5})
+    safe = _trace([40, 30, 20, 15], [25, 20, 15, 15], [25, 25, 20, 15])  # TTC 30/5 = 6, 20/5 = 4 s
+    results = evaluate(criteria, measure(safe, _summary(safe)))
+    assert [r.name for r in results] == ["no_collision", "min_ttc_s", "min_headway_s", "min_gap_m", "max_queue_mean", "max_queue_max", "min_recall[overall]"]
+    assert all(r.passed for r in results) and failures(results) == ""
+    assert {r.name: r.value for r in results}["min_ttc_s"] == pytest.approx(4.0)
+    tight = _trace([40, 12, 6], [25, 10, 5], [25, 20, 15])  # TTC 1.2 s, headway 0.4 s
+    bad = {r.name for r in evaluate(criteria, measure(tight, _summary(tight, q_max=25.0, recall=0.4))) if not r.passed}
+    assert bad == {"min_ttc_s", "min_headway_s", "max_queue_max", "min_recall[overall]"}
+
+
+def test_a_collision_fails_the_scenario():
+    crash = _trace([10, 3, 0.0], [5, 0, 0], [15, 10, 0], crashed_at=2)
+    results = evaluate(CriteriaSpec(), measure(crash, _summary(crash)))
+    assert not next(r for r in results if r.name == "no_collision").passed and "no_collision" in failures(results)
+
+
+def test_closed_loop_run_is_deterministic_and_the_acc_reacts_to_detections():
+    from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
+
+    cfg = ClosedLoopConfig(scenario="lead_brake", seed=4, frames=12)
+    trace, summary = run_closed_loop(cfg)
+    again, _ = run_closed_loop(cfg)
+    assert [r["closed_loop"] for r in trace] == [r["closed_loop"] for r in again]
+    assert [r["decision"] for r in trace] == [r["decision"] for r in again]
+    estimates = [r["closed_loop"]["estimate"] for r in trace]
+    assert estimates[0] is None and any(e is not None for e in estimates)  # the first result is not available at once
+    seen = next(e for e in estimates if e is not None)
+    assert seen["gap_m"] == pytest.approx(40.0, rel=0.15)  # the lead, ranged from its detected box
+    assert not summary["collision"] and len(trace) == 12
