@@ -25,6 +25,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_flow.py --out benchmarks/results
 	$(BIN)/python benchmarks/bench_selection.py --out benchmarks/results
 	$(BIN)/python benchmarks/bench_latency_profile.py --out benchmarks/results
+	$(BIN)/python benchmarks/bench_sweep.py --out benchmarks/results
 
 clean:
 	rm -rf $(VENV) runs

@@ -156,7 +156,16 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         from flowdet_plugin.experiments.vsweep import VSweepConfig
 
         vsweep_cfg = VSweepConfig(**({"clip": ClipRef(scenario=args.scenario, seed=args.seed[0])} if args.seed else {}), frames=args.frames)
-    paths = run_experiments(args.name, Path(args.out), shadow_cfg, LatencyConfig(**timing), vsweep_cfg)
+    stress_cfg = soak_cfg = None
+    if "stress" in args.name:
+        from flowdet_plugin.experiments.stress import StressConfig
+
+        stress_cfg = StressConfig(**{k: v for k, v in {"levels": args.levels, "frames": args.frames}.items() if v is not None})
+    if "soak" in args.name:
+        from flowdet_plugin.experiments.stress import SoakConfig
+
+        soak_cfg = SoakConfig(**{k: v for k, v in {"frames": args.soak_frames}.items() if v is not None})
+    paths = run_experiments(args.name, Path(args.out), shadow_cfg, LatencyConfig(**timing), vsweep_cfg, stress_cfg, soak_cfg)
     for path in paths:
         print(f"wrote {path}")
     return 0
@@ -241,7 +250,7 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         if rec["status"] == "ok":
             cases.append({"scenario": params["scenario"], "name": name, "time_s": rec["timing"]["task_s"], "results": rec["result"]["criteria"], "error": None})
         else:
-            cases.append({"scenario": params["scenario"], "name": name, "time_s": 0.0, "results": [], "error": rec["error"]})
+            cases.append({"scenario": params["scenario"], "name": name, "time_s": 0.0, "results": [], "error": rec["error"] + "\n" + rec.get("traceback", "")})
     write_junit(out / "junit.xml", cases)
     failed = [c for c in cases if c["error"] or not all(r["passed"] for r in c["results"])]
     for c in cases:
@@ -362,7 +371,7 @@ def build_parser() -> argparse.ArgumentParser:
     tests.set_defaults(func=_cmd_test_scenarios)
 
     experiment = sub.add_parser("experiment", help="the paper's tables and figure from ground truth (held-out seeds)")
-    experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), or all")
+    experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), all (those five), stress (traffic density), soak (20,000 frames)")
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
     experiment.add_argument("--scenario", default="stop_and_go", help="scenario of the --seed clips")
     experiment.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: stop_and_go seeds 1 and 2)")
@@ -372,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--estimators", nargs="+", help="flow estimators (default: dis_ultrafast dis_ultrafast_x0.5 dis_medium farneback ground_truth)")
     experiment.add_argument("--variants", nargs="+", help="flow-map variants (default: paper minmax calibrated)")
     experiment.add_argument("--c-th", type=float, default=0.5, help="ODN confidence threshold c_th")
+    experiment.add_argument("--levels", type=int, nargs="+", help="stress: vehicle counts (default 20 50 100 200)")
+    experiment.add_argument("--soak-frames", type=int, help="soak: frames (default 20000)")
     experiment.set_defaults(func=_cmd_experiment)
     return parser
 

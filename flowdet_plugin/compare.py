@@ -33,9 +33,10 @@ class CompareConfig(RunConfig):
     policies: list[str] = Field(default_factory=lambda: ["odn", "hybrid", "lyapunov", "literal", "reinforce"], min_length=1)
 
 
-def replay_records(recorded: list[FrameOutcomes], selection: SelectionConfig, policy: str, profile: LatencyProfile, capacity: float | None, fps: float) -> tuple[SelectionLoop, list[dict]]:
+def replay_records(recorded: list[FrameOutcomes], selection: SelectionConfig, policy: str, profile: LatencyProfile, capacity: float | None, fps: float,
+                   measured_scale: float | None = None) -> tuple[SelectionLoop, list[dict]]:
     """``policy`` replayed on a recording: its loop and one ``frames.jsonl`` record per frame, timely scores included."""
-    loop, steps = replay(recorded, selection, policy, profile, capacity)
+    loop, steps = replay(recorded, selection, policy, profile, capacity, measured_scale)
     records = [frame_record(f.t, f.index, f.regime, f.ego_speed, d.to_record(), dets, f.required, f.ignore) for f, (d, dets) in zip(recorded, steps)]
     add_timely_scores(records, [(f.required, f.ignore, dets) for f, (_, dets) in zip(recorded, steps)], fps)
     return loop, records

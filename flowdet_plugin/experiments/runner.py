@@ -17,12 +17,13 @@ from flowdet_plugin.experiments.report import write_outputs
 
 SHADOW_EXPERIMENTS = {"table3": hybrid_tables.table3, "table5": hybrid_tables.table5}
 TIMING_EXPERIMENTS = {"table4": latency.table4, "fig3": latency.fig3}
-EXPERIMENTS = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep")
+EXPERIMENTS = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep", "stress", "soak")
+ALL = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep")  # `all`: the paper's experiments (stress and soak only by name)
 
 
-def run_experiments(names: list[str], out: Path, shadow_cfg: HybridExperimentConfig, timing_cfg: latency.LatencyConfig, vsweep_cfg=None) -> list[Path]:
+def run_experiments(names: list[str], out: Path, shadow_cfg: HybridExperimentConfig, timing_cfg: latency.LatencyConfig, vsweep_cfg=None, stress_cfg=None, soak_cfg=None) -> list[Path]:
     """Run ``names`` (or 'all'), write each one's JSON / Markdown / PNGs into ``out``; the paths written."""
-    wanted = list(EXPERIMENTS) if "all" in names else list(dict.fromkeys(names))
+    wanted = list(dict.fromkeys([*(ALL if "all" in names else ()), *(n for n in names if n != "all")]))
     unknown = [n for n in wanted if n not in EXPERIMENTS]
     if unknown:
         raise ValueError(f"experiment: unknown {unknown}; choose from {', '.join(EXPERIMENTS)} or all")
@@ -44,4 +45,12 @@ def run_experiments(names: list[str], out: Path, shadow_cfg: HybridExperimentCon
         from flowdet_plugin.experiments.vsweep import VSweepConfig, vsweep
 
         written += write_outputs(out, "vsweep", *vsweep(vsweep_cfg or VSweepConfig()))
+    if "stress" in wanted:
+        from flowdet_plugin.experiments.stress import StressConfig, stress
+
+        written += write_outputs(out, "stress", *stress(stress_cfg or StressConfig()))
+    if "soak" in wanted:
+        from flowdet_plugin.experiments.stress import SoakConfig, soak
+
+        written += write_outputs(out, "soak", *soak(soak_cfg or SoakConfig()))
     return written

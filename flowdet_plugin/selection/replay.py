@@ -10,6 +10,7 @@ live ``PerceptionStep`` would, for every policy, from one pass over the frames.
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -35,6 +36,7 @@ class FrameOutcomes:
     required: np.ndarray
     ignore: np.ndarray
     outcomes: tuple[tuple[Detections, int, bool], ...]
+    wall_s: tuple[float, ...] = ()  # each action's measured run time on this frame [s]
 
 
 def record_outcomes(frames: Iterable[Frame], config: SelectionConfig, c_th: float = 0.5, device: str | None = None, total: int | None = None) -> list[FrameOutcomes]:
@@ -44,16 +46,27 @@ def record_outcomes(frames: Iterable[Frame], config: SelectionConfig, c_th: floa
     recorded = []
     for frame in tqdm(frames, total=total, desc="run every action", unit="frame", file=sys.stderr):
         required, ignore = frame_boxes(frame)
-        recorded.append(FrameOutcomes(frame.t, frame.index, frame.regime.value, frame.ego.speed, required, ignore, tuple(r.run(frame) for r in runners)))
+        outcomes, wall = [], []
+        for runner in runners:
+            t0 = time.perf_counter()
+            outcomes.append(runner.run(frame))
+            wall.append(time.perf_counter() - t0)
+        recorded.append(FrameOutcomes(frame.t, frame.index, frame.regime.value, frame.ego.speed, required, ignore, tuple(outcomes), tuple(wall)))
     return recorded
 
 
-def replay(recorded: list[FrameOutcomes], config: SelectionConfig, policy: str, profile: LatencyProfile, queue_capacity: float | None = None) -> tuple[SelectionLoop, list[tuple[Decision, Detections]]]:
-    """The decisions and detections of ``policy`` on the recorded frames (model latency)."""
-    loop = SelectionLoop(config, policy, "model", profile, queue_capacity)
+def replay(recorded: list[FrameOutcomes], config: SelectionConfig, policy: str, profile: LatencyProfile, queue_capacity: float | None = None,
+           measured_scale: float | None = None) -> tuple[SelectionLoop, list[tuple[Decision, Detections]]]:
+    """The decisions and detections of ``policy`` on the recorded frames.
+
+    Latency: the ``model`` profile, or with ``measured_scale`` each action's recorded wall time on
+    the frame times that scale (the measured costs of this machine, on an emulated slower platform).
+    """
+    loop = SelectionLoop(config, policy, "model" if measured_scale is None else "measured", profile, queue_capacity)
     out = []
     for f in recorded:
         choice = loop.decide()
         dets, candidates, used_flow = f.outcomes[choice.index]
-        out.append((loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, None), dets))
+        wall = None if measured_scale is None else f.wall_s[choice.index] * measured_scale
+        out.append((loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, wall), dets))
     return loop, out

@@ -25,8 +25,9 @@ def torch_threads(workers: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, workers))
 
 
-def error_record(params: dict, message: str, attempts: int) -> dict:
-    return {"params": params, "status": "error", "error": message, "attempts": attempts}
+def error_record(params: dict, message: str, attempts: int, details: str = "") -> dict:
+    """``message``: what went wrong, in a line or a few; ``details``: the traceback."""
+    return {"params": params, "status": "error", "error": message, "traceback": details, "attempts": attempts}
 
 
 def safe_execute(params: dict, out: str, threads: int) -> dict:
@@ -38,8 +39,8 @@ def safe_execute(params: dict, out: str, threads: int) -> dict:
     torch.set_num_threads(threads)
     try:
         return execute(params, out)
-    except Exception:  # noqa: BLE001  (any failure of a run is that run's result)
-        return error_record(params, traceback.format_exc(), 1)
+    except Exception as exc:  # noqa: BLE001  (any failure of a run is that run's result)
+        return error_record(params, f"{type(exc).__name__}: {exc}", 1, traceback.format_exc())
 
 
 def run_local(tasks: list[Task], workers: int, on_record: OnRecord, attempts: int = 3) -> None:

@@ -55,7 +55,8 @@ def run_sweep(spec: SweepSpec, out: Path, backend: str = "local", workers: int =
     counts["wall_s"] = round(time.perf_counter() - start, 2)
     records = [store.record(key) for key, _ in keyed]
     rows = aggregate([r for r in records if r is not None])
-    errors = {key: r["error"].strip().splitlines()[-1] for (key, _), r in zip(keyed, records) if r is not None and r["status"] == "error"}
+    errors = {key: f"{p['scenario']} {p['policy']} seed {p['seed']}: " + " ".join(r["error"].split())[:300]
+              for (key, p), r in zip(keyed, records) if r is not None and r["status"] == "error"}
     data = {"spec": spec.model_dump(), "counts": counts, "errors": errors, "rows": rows}
     write_outputs(Path(out), "aggregate", data, _markdown(spec, counts, errors, rows), {"timely_recall": _figure(rows)})
     return data

@@ -1,0 +1,90 @@
+"""Sweeps: spec validation, resume, failure isolation, Ray == local, aggregates with confidence intervals."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from flowdet_plugin.sweep.aggregate import mean_ci
+from flowdet_plugin.sweep.runner import run_sweep
+from flowdet_plugin.sweep.spec import SweepSpec, SweepSpecError, load_sweep_spec, task_key
+
+TINY = {"name": "tiny", "scenarios": ["stop_and_go"], "seeds": [3, 4], "policies": ["odn", "lyapunov"], "frames": 3, "size": "160x96"}
+
+
+def _results(out):
+    return {p.name: json.loads(p.read_text()) for p in (out / "runs").glob("*.json")}
+
+
+def test_sweep_runs_every_combination_and_resume_skips_what_is_done(tmp_path):
+    spec = SweepSpec.model_validate(TINY)
+    data = run_sweep(spec, tmp_path, "local", workers=2)
+    assert data["counts"] == {**data["counts"], "runs": 4, "skipped": 0, "ok": 4, "error": 0}
+    first = _results(tmp_path)
+    assert {r["params"]["policy"] for r in first.values()} == {"odn", "lyapunov"} and all(r["status"] == "ok" for r in first.values())
+    assert {f"{task_key(p)}.json" for p in spec.tasks()} == set(first)
+    mtimes = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*.json")}
+    again = run_sweep(spec, tmp_path, "local", workers=2)
+    assert again["counts"]["skipped"] == 4 and again["counts"]["ok"] == 0
+    assert {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*.json")} == mtimes  # nothing rerun
+    odn = next(r for r in again["rows"] if r["policy"] == "odn")
+    assert odn["seeds"] == [3, 4] and odn["metrics"]["queue_mean"]["mean"] == 0.0 and odn["metrics"]["hybrid_share"]["mean"] == 0.0
+    assert (tmp_path / "aggregate.md").exists() and (tmp_path / "aggregate_timely_recall.png").exists()
+
+
+def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path):
+    scenario = tmp_path / "mine.yaml"
+    from scenarios.catalogue import load_scenario
+
+    scenario.write_text(json.dumps(load_scenario("stop_and_go").model_dump(mode="json")))
+    spec = SweepSpec.model_validate({**TINY, "scenarios": ["stop_and_go", str(scenario)], "seeds": [3], "policies": ["odn"]})
+    scenario.write_text("camera: {fps: -1")  # broken after the spec was checked
+    data = run_sweep(spec, tmp_path / "out", "local", workers=2)
+    assert data["counts"]["ok"] == 1 and data["counts"]["error"] == 1
+    failed = [r for r in _results(tmp_path / "out").values() if r["status"] == "error"]
+    assert len(failed) == 1 and failed[0]["params"]["scenario"] == str(scenario) and "mine.yaml" in failed[0]["error"]
+    assert "mine.yaml" in (tmp_path / "out" / "aggregate.md").read_text()
+
+
+def test_ray_backend_matches_local_run_for_run(tmp_path):
+    pytest.importorskip("ray")
+    spec = SweepSpec.model_validate({**TINY, "seeds": [3]})
+    run_sweep(spec, tmp_path / "local", "local", workers=2)
+    run_sweep(spec, tmp_path / "ray", "ray", workers=2)
+    local, ray = _results(tmp_path / "local"), _results(tmp_path / "ray")
+    assert set(local) == set(ray) and len(local) == 2
+    assert all(local[k]["result"] == ray[k]["result"] for k in local)
+
+
+def test_bad_sweep_specs_get_clear_errors(tmp_path):
+    cases = {
+        "seeds: [12000]": "held-out seeds",
+        "policies: [greedy]": "unknown ['greedy']",
+        "scenarios: [no_such_scenario]": "no_such_scenario",
+        "kind: closed_loop": "has no criteria",
+        "seeds: 'a:b'": "START:STOP",
+        "V: [-1]": "V must be >= 0",
+        "colour: red": "colour",
+    }
+    base = "name: t\nscenarios: [stop_and_go]\nseeds: [1]\n"
+    for i, (line, message) in enumerate(cases.items()):
+        path = tmp_path / f"bad{i}.yaml"
+        key = line.split(":")[0]
+        path.write_text("\n".join(x for x in base.splitlines() if not x.startswith(key + ":")) + "\n" + line + "\n")
+        with pytest.raises(SweepSpecError, match="bad") as err:
+            load_sweep_spec(path)
+        assert message in str(err.value), (line, str(err.value))
+    (tmp_path / "broken.yaml").write_text("name: [unclosed")
+    with pytest.raises(SweepSpecError, match="not valid YAML"):
+        load_sweep_spec(tmp_path / "broken.yaml")
+    with pytest.raises(SweepSpecError, match="no such file"):
+        load_sweep_spec(tmp_path / "missing.yaml")
+    with pytest.raises(ValueError, match="backend"):
+        run_sweep(SweepSpec.model_validate(TINY), tmp_path / "x", "slurm")
+
+
+def test_mean_and_student_t_interval():
+    m = mean_ci([1.0, 2.0, 3.0])
+    assert m["mean"] == 2.0 and m["ci95"] == pytest.approx(4.303 * 1.0 / 3**0.5, abs=1e-3) and m["n"] == 3
+    assert mean_ci([5.0])["ci95"] is None and mean_ci([None])["n"] == 0
