@@ -33,6 +33,7 @@ from flowdet_plugin.selection.replay import record_outcomes
 from scenarios.catalogue import load_scenario
 
 UNSTABLE_SLOPE = 0.02  # [frames of backlog per frame] over the second half of a run
+WARMUP_FRAMES = 5  # recorded but left out of the replays (first calls allocate and are 10-100x slower)
 
 
 def rss_mb() -> float:
@@ -49,7 +50,7 @@ class StressConfig(BaseModel):
     scenario: str = "dense_traffic"
     seed: int = Field(default=7, ge=0, lt=10000)
     levels: list[int] = Field(default_factory=lambda: [20, 50, 100, 200], min_length=1)
-    frames: int = Field(default=60, gt=10, description="frames per level")
+    frames: int = Field(default=120, gt=10, description="frames per level (the first 5 are warm-up)")
     policies: list[str] = Field(default_factory=lambda: ["odn", "hybrid", "lyapunov", "reinforce"], min_length=1)
     platform_scale: float = Field(default=DEFAULT_PLATFORM_SCALE, gt=0.0)
     V: float = Field(default=DEFAULT_RUN_V, ge=0.0)
@@ -88,11 +89,11 @@ def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
                 break
             sim_ms.append((time.perf_counter() - t0) * 1e3)
             frames.append(frame)
-        recorded = record_outcomes(frames, selection, total=len(frames))
+        recorded = record_outcomes(frames, selection, total=len(frames))[WARMUP_FRAMES:]  # cold first calls would swamp a measured queue
         visible = [sum(1 for o in f.objects if o.visible_box is not None) for f in frames]
         level = {"vehicles": n, "visible_per_frame": round(float(np.mean(visible)), 1),
-                 "stage_ms": {"simulate_render_ground_truth": round(float(np.median(sim_ms[3:])), 2),
-                              **{a: round(1e3 * float(np.median([f.wall_s[i] for f in recorded[3:]])), 2) for i, a in enumerate(names)}},
+                 "stage_ms": {"simulate_render_ground_truth": round(float(np.median(sim_ms[WARMUP_FRAMES:])), 2),
+                              **{a: round(1e3 * float(np.median([f.wall_s[i] for f in recorded])), 2) for i, a in enumerate(names)}},
                  "candidates_per_frame": {a: round(float(np.median([f.outcomes[i][1] for f in recorded])), 1) for i, a in enumerate(names)},
                  "rss_mb": round(rss_mb(), 1), "pybullet_bodies": clip.body_count, "policies": {}}
         for policy in cfg.policies:

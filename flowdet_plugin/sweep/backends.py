@@ -3,8 +3,9 @@
 Both call ``on_record(key, record)`` in the parent as each run finishes. A run that raises comes
 back as an ``error`` record (its traceback kept) and the sweep goes on. A worker that dies (killed,
 out of memory) takes its runs with it: those are retried up to ``attempts`` times in all, then
-recorded as errors. Each worker gives torch cpu_count / workers threads, so runs do not fight over
-cores.
+recorded as errors. Each worker gets cpu_count / workers threads for every native pool (torch,
+OpenMP, OpenBLAS, OpenCV): with the default pools two workers on two cores spin against each other
+and a render loop runs 2-10x slower.
 """
 
 from __future__ import annotations
@@ -16,13 +17,37 @@ from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 
 Task = tuple[str, dict, str]  # key, parameters, artefact directory
 OnRecord = Callable[[str, dict], None]
 
 
-def torch_threads(workers: int) -> int:
+THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def worker_threads(workers: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, workers))
+
+
+def thread_env(threads: int) -> dict[str, str]:
+    """Environment that caps the native thread pools a worker loads at start (before numpy)."""
+    return {name: str(threads) for name in THREAD_ENV}
+
+
+@contextmanager
+def _spawn_env(env: dict[str, str]):
+    """Processes spawned inside inherit ``env``; the parent's environment is restored after."""
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def error_record(params: dict, message: str, attempts: int, details: str = "") -> dict:
@@ -32,11 +57,13 @@ def error_record(params: dict, message: str, attempts: int, details: str = "") -
 
 def safe_execute(params: dict, out: str, threads: int) -> dict:
     """``tasks.execute`` in a worker, with the exception turned into an error record."""
+    import cv2
     import torch
 
     from flowdet_plugin.sweep.tasks import execute
 
     torch.set_num_threads(threads)
+    cv2.setNumThreads(threads)
     try:
         return execute(params, out)
     except Exception as exc:  # noqa: BLE001  (any failure of a run is that run's result)
@@ -47,10 +74,10 @@ def run_local(tasks: list[Task], workers: int, on_record: OnRecord, attempts: in
     """Run ``tasks`` on a pool of ``workers`` processes (spawned: no state shared with the parent)."""
     tried: Counter[str] = Counter()
     pending = list(tasks)
-    threads = torch_threads(workers)
+    threads = worker_threads(workers)
     while pending:
         lost = []
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with _spawn_env(thread_env(threads)), ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             futures = {pool.submit(safe_execute, params, out, threads): (key, params, out) for key, params, out in pending}
             for future in as_completed(futures):
                 key, params, out = futures[future]
@@ -77,11 +104,12 @@ def run_ray(tasks: list[Task], workers: int, on_record: OnRecord, address: str |
     except ImportError:
         raise RuntimeError("backend 'ray' needs Ray: pip install 'flowdet[ray]'") from None
     started = not ray.is_initialized()
+    threads = worker_threads(workers)
     if started:
-        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False, log_to_driver=False, configure_logging=False)
+        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False, log_to_driver=False, configure_logging=False,
+                 runtime_env={"env_vars": thread_env(threads)})
     try:
         remote = ray.remote(num_cpus=1, max_retries=attempts - 1)(safe_execute)
-        threads = torch_threads(workers)
         refs = {remote.remote(params, out, threads): (key, params) for key, params, out in tasks}
         while refs:
             done, _ = ray.wait(list(refs), num_returns=1)
