@@ -11,14 +11,13 @@ hypervisor stole during the run.
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 
 from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.machine import StealMeter, machine_info
 from flowdet_plugin.selection.calibrate import calibrate
 from flowdet_plugin.selection.config import Action
 from scenarios.catalogue import load_scenario
+from timing import write_results
 
 ACTIONS = [
     Action(name="odn", service=2.41),
@@ -38,15 +37,11 @@ def main() -> None:
     profile, fits = calibrate(ACTIONS, frames)
     results = {"machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()}, "frames": f"stop_and_go seed 5, {len(frames)} consecutive frames at 640x384",
                "profile": profile.model_dump(), "fits": fits}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "latency_profile.json").write_text(json.dumps(results, indent=2))
     odn = fits["odn"]["median_ms"]
     lines = [f"Latency profile ({results['frames']}); CPU stolen by the hypervisor during the run: {100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.", "",
              "| action | base ms | per candidate ms | R^2 | outliers dropped | median ms | median candidates | median vs odn |", "|---|---|---|---|---|---|---|---|"]
     lines += [f"| {n} | {f['base_ms']} | {f['per_candidate_ms']} | {f['r2']} | {100 * f['outlier_fraction']:.0f}% | {f['median_ms']} | {f['median_candidates']:.0f} | {f['median_ms'] / odn:.2f}x |" for n, f in fits.items()]
-    (out / "latency_profile.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_results(args.out, "latency_profile", results, lines)
 
 
 if __name__ == "__main__":

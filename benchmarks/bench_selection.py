@@ -10,15 +10,14 @@ estimate update, Decision record), with the model latency source and no models. 
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
 
 import numpy as np
 
 from flowdet_plugin.machine import StealMeter, machine_info
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.perception import SelectionLoop, scaled_profile
+from timing import write_results
 
 
 def decision_us(policy: str, repeats: int) -> dict:
@@ -42,14 +41,10 @@ def main() -> None:
     steal = StealMeter()
     rows = {policy: decision_us(policy, args.repeats) for policy in ("lyapunov", "literal", "odn")}
     results = {"machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()}, "repeats": args.repeats, "decision": rows}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "selection.json").write_text(json.dumps(results, indent=2))
     lines = [f"Decision overhead per frame, {args.repeats} frames; CPU stolen by the hypervisor during the run: {100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.", "",
              "| selector | median [us] | p95 [us] | FLOPs |", "|---|---|---|---|"]
     lines += [f"| {p} | {r['median_us']} | {r['p95_us']} | {r['flops']} |" for p, r in rows.items()]
-    (out / "selection.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_results(args.out, "selection", results, lines)
 
 
 if __name__ == "__main__":

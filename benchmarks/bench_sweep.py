@@ -17,6 +17,7 @@ from pathlib import Path
 from flowdet_plugin.machine import StealMeter, machine_info
 from flowdet_plugin.sweep.runner import run_sweep
 from flowdet_plugin.sweep.spec import SweepSpec
+from timing import write_results
 
 
 def main() -> None:
@@ -36,14 +37,10 @@ def main() -> None:
     identical = results[1].keys() == results[2].keys() and all(results[1][k] == results[2][k] for k in results[1])
     data = {"machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()}, "runs": len(spec.tasks()), "frames": args.frames, "backend": args.backend,
             "wall_s": walls, "ratio_2_over_1": round(walls[2] / walls[1], 3), "identical_results": identical}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps(data, indent=2))
     md = (f"Sweep of {data['runs']} runs ({args.frames} frames each, 320x192, {args.backend} backend); CPU stolen by the hypervisor: "
           f"{100 * (data['machine']['cpu_stolen_fraction'] or 0):.0f}%.\n\n| workers | wall s |\n|---|---|\n| 1 | {walls[1]} |\n| 2 | {walls[2]} |\n\n"
           f"2 workers / 1 worker: **{data['ratio_2_over_1']}** (target <= 0.6); per-run results identical: {identical}.\n")
-    (out / "sweep.md").write_text(md)
-    print(md)
+    write_results(args.out, "sweep", data, md.rstrip("\n").split("\n"))
 
 
 if __name__ == "__main__":

@@ -5,10 +5,8 @@ from __future__ import annotations
 from importlib import resources
 from pathlib import Path
 
-import yaml
-from pydantic import ValidationError
-
 from scenarios.spec import ScenarioSpec
+from scenarios.yaml_model import parse_yaml_model
 
 
 class ScenarioError(ValueError):
@@ -21,27 +19,9 @@ def catalogue_names() -> list[str]:
     return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
-def _format_validation_error(source: str, err: ValidationError) -> str:
-    lines = [f"invalid scenario {source}:"]
-    for e in err.errors():
-        where = ".".join(str(part) for part in e["loc"]) or "(top level)"
-        msg = "unknown field (check its spelling)" if e["type"] == "extra_forbidden" else e["msg"]
-        lines.append(f"  {where}: {msg}")
-    return "\n".join(lines)
-
-
 def parse_scenario(text: str, source: str) -> ScenarioSpec:
     """Validate YAML ``text``; ``source`` names it in error messages."""
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"invalid YAML in scenario {source}: {exc}") from None
-    if not isinstance(data, dict):
-        raise ScenarioError(f"scenario {source} must be a YAML mapping, got {type(data).__name__}")
-    try:
-        return ScenarioSpec.model_validate(data)
-    except ValidationError as exc:
-        raise ScenarioError(_format_validation_error(source, exc)) from None
+    return parse_yaml_model(text, source, ScenarioSpec, "scenario", ScenarioError)
 
 
 def load_scenario(name_or_path: str | Path) -> ScenarioSpec:

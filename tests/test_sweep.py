@@ -76,7 +76,7 @@ def test_bad_sweep_specs_get_clear_errors(tmp_path):
             load_sweep_spec(path)
         assert message in str(err.value), (line, str(err.value))
     (tmp_path / "broken.yaml").write_text("name: [unclosed")
-    with pytest.raises(SweepSpecError, match="not valid YAML"):
+    with pytest.raises(SweepSpecError, match="invalid YAML in sweep spec"):
         load_sweep_spec(tmp_path / "broken.yaml")
     with pytest.raises(SweepSpecError, match="no such file"):
         load_sweep_spec(tmp_path / "missing.yaml")

@@ -19,12 +19,12 @@ import json
 from pathlib import Path
 from typing import Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
 from scenarios.catalogue import load_scenario
+from scenarios.yaml_model import parse_yaml_model
 
 POLICIES = ("lyapunov", "literal", "reinforce", "odn", "hybrid")
 
@@ -88,16 +88,6 @@ def task_key(params: dict) -> str:
 
 def load_sweep_spec(path: str | Path) -> SweepSpec:
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise SweepSpecError(f"sweep spec {path}: no such file") from None
-    except yaml.YAMLError as err:
-        raise SweepSpecError(f"sweep spec {path}: not valid YAML: {err}") from None
-    if not isinstance(data, dict):
-        raise SweepSpecError(f"sweep spec {path}: expected a mapping at the top level")
-    try:
-        return SweepSpec.model_validate(data)
-    except ValidationError as err:
-        lines = [f"invalid sweep spec {path}:"] + [f"  {'.'.join(map(str, e['loc'])) or '(top level)'}: {e['msg']}" for e in err.errors()]
-        raise SweepSpecError("\n".join(lines)) from None
+    if not path.is_file():
+        raise SweepSpecError(f"sweep spec {path}: no such file")
+    return parse_yaml_model(path.read_text(encoding="utf-8"), str(path), SweepSpec, "sweep spec", SweepSpecError)
