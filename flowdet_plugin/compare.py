@@ -88,14 +88,17 @@ def _table(results: dict) -> str:
 
 def _fig4(traces: dict, cfg: CompareConfig):
     fig, (ax_q, ax_a) = plt.subplots(1, 2, figsize=(12, 4))
-    for policy, records in traces.items():
+    styles = ["-", "--", ":", "-."]  # policies that decide alike overlap: keep each one visible
+    for i, (policy, records) in enumerate(traces.items()):
         t = np.array([r["t"] for r in records])
-        ax_q.plot(t, [r["decision"]["backlog_after"] for r in records], label=policy)
+        style = {"ls": styles[i % len(styles)], "lw": max(0.8, 3.0 - 0.5 * i), "label": policy}
+        ax_q.plot(t, [r["decision"]["backlog_after"] for r in records], **style)
         found = np.cumsum([r["scores"]["found"] for r in records])
         objects = np.maximum(np.cumsum([r["scores"]["objects"] for r in records]), 1)
-        ax_a.plot(t, found / objects, label=policy)
+        ax_a.plot(t, found / objects, **style)
     ax_q.set_xlabel("sim time [s]")
-    ax_q.set_ylabel("queue backlog Q [frames]")
+    ax_q.set_yscale("symlog", linthresh=1.0)
+    ax_q.set_ylabel("queue backlog Q [frames] (log above 1)")
     ax_a.set_xlabel("sim time [s]")
     ax_a.set_ylabel("time-average recall")
     for ax in (ax_q, ax_a):
