@@ -88,3 +88,29 @@ def test_mean_and_student_t_interval():
     m = mean_ci([1.0, 2.0, 3.0])
     assert m["mean"] == 2.0 and m["ci95"] == pytest.approx(4.303 * 1.0 / 3**0.5, abs=1e-3) and m["n"] == 3
     assert mean_ci([5.0])["ci95"] is None and mean_ci([None])["n"] == 0
+
+
+def die_on_first_attempt(params: dict, out: str, threads: int) -> dict:
+    """A worker task that kills its process the first time it runs (a marker file remembers)."""
+    import os
+    from pathlib import Path
+
+    marker = Path(out) / "attempted"
+    if not marker.exists():
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        marker.write_text("1")
+        os._exit(1)  # the worker dies, as on an OOM kill
+    return {"params": params, "status": "ok", "result": {"seed": params["seed"]}}
+
+
+def test_runs_lost_with_a_dead_worker_are_retried(tmp_path):
+    from flowdet_plugin.sweep.backends import run_local
+
+    records = {}
+    tasks = [(f"k{i}", {"seed": i}, str(tmp_path / f"k{i}")) for i in range(2)]
+    run_local(tasks, 1, lambda key, rec: records.__setitem__(key, rec), attempts=3, execute=die_on_first_attempt)
+    assert {k: r["status"] for k, r in records.items()} == {"k0": "ok", "k1": "ok"}
+    assert records["k0"]["attempts"] >= 2 and records["k0"]["result"] == {"seed": 0}
+    never = {}
+    run_local([("k9", {"seed": 9}, str(tmp_path / "k9"))], 1, lambda key, rec: never.__setitem__(key, rec), attempts=1, execute=die_on_first_attempt)
+    assert never["k9"]["status"] == "error" and "worker died" in never["k9"]["error"]

@@ -70,15 +70,18 @@ def safe_execute(params: dict, out: str, threads: int) -> dict:
         return error_record(params, f"{type(exc).__name__}: {exc}", 1, traceback.format_exc())
 
 
-def run_local(tasks: list[Task], workers: int, on_record: OnRecord, attempts: int = 3) -> None:
-    """Run ``tasks`` on a pool of ``workers`` processes (spawned: no state shared with the parent)."""
+def run_local(tasks: list[Task], workers: int, on_record: OnRecord, attempts: int = 3, execute: Callable[[dict, str, int], dict] = safe_execute) -> None:
+    """Run ``tasks`` on a pool of ``workers`` processes (spawned: no state shared with the parent).
+
+    ``execute(params, out, threads)`` runs one task in a worker (a module-level function).
+    """
     tried: Counter[str] = Counter()
     pending = list(tasks)
     threads = worker_threads(workers)
     while pending:
         lost = []
         with _spawn_env(thread_env(threads)), ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(safe_execute, params, out, threads): (key, params, out) for key, params, out in pending}
+            futures = {pool.submit(execute, params, out, threads): (key, params, out) for key, params, out in pending}
             for future in as_completed(futures):
                 key, params, out = futures[future]
                 tried[key] += 1
