@@ -97,7 +97,6 @@ class SimulatedClip:
         self.frames = spec.frame_count if frames is None else int(frames)
         self.renderer_name = renderer
         self.with_flow = with_flow
-        self.rig = camera_rig(spec)
         self.maker = FrameMaker(spec)
         self.body_count = 0  # pybullet bodies after the latest rendered frame
 
@@ -108,7 +107,7 @@ class SimulatedClip:
 
     def __iter__(self) -> Iterator[Frame]:
         sim = ScenarioSimulation(self.spec, self.seed)
-        renderer = make_renderer(self.renderer_name, sim.road_geometry, self.rig, lighting(self.spec))
+        renderer = make_renderer(self.renderer_name, sim.road_geometry, self.maker.rig, lighting(self.spec))
         try:
             yield from self._frames(sim, renderer)
         finally:

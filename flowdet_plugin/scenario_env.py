@@ -21,10 +21,10 @@ import numpy as np
 
 from flowdet_plugin.clip import FrameMaker, lighting
 from flowdet_plugin.env_camera import CausalRegimes
-from flowdet_plugin.scoring.matching import frame_boxes, match_frame
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, camera_selection
 from flowdet_plugin.selection.perception import Decision, LatencySource, PerceptionStep, scaled_profile
 from flowdet_plugin.types import Detections, Frame
+from flowdet_plugin.wrapper import perception_info
 from renderers import make_renderer
 from scenarios.catalogue import load_scenario
 from scenarios.simulation import ScenarioSimulation
@@ -59,14 +59,12 @@ class ScenarioEnv(gym.Env):
         self.frames = self.spec_.frame_count if frames is None else int(frames)
         self.render_mode, self.renderer_name = render_mode, renderer
         self.perception = PerceptionStep(camera_selection(self.fps, V), policy, latency, scaled_profile(platform_scale), device=device)
-        self.platform_scale, self.V = platform_scale, V
         self.maker = FrameMaker(self.spec_)
         cam = self.spec_.camera
         self.observation_space = gym.spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8)
         self.action_space = gym.spaces.Box(0.0, MAX_SPEED, (1,), np.float32)
         self._sim: ScenarioSimulation | None = None
         self._renderer = None
-        self._frame: Frame | None = None
         self.last_frame: Frame | None = None  # the latest step's Frame, Detections and Decision objects
         self.last_detections: Detections | None = None
         self.last_decision: Decision | None = None
@@ -82,13 +80,10 @@ class ScenarioEnv(gym.Env):
         snap = self._sim.snapshot()
         frame, _ = self.maker.frame(self._renderer, self._sim, snap, self._previous, self._index, self._seed, self._rng)
         frame.regime = self._regimes(snap.ego.speed)
-        self._previous, self._frame = snap, frame
+        self._previous = snap
         dets, decision = self.perception(frame)
         self.last_frame, self.last_detections, self.last_decision = frame, dets, decision
-        required, ignore = frame_boxes(frame)
-        info = {"flowdet": {"frame": frame.to_record(), "detections": dets.to_records(), "decision": decision.to_record(),
-                            "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()},
-                "profile_speed": frame.extras["ego_target_speed"], "crashed": bool(self._sim.ego.crashed)}
+        info = {"flowdet": perception_info(frame, dets, decision), "profile_speed": frame.extras["ego_target_speed"], "crashed": bool(self._sim.ego.crashed)}
         self._index += 1
         return frame.rgb, info
 
@@ -115,7 +110,7 @@ class ScenarioEnv(gym.Env):
         return obs, reward, crashed, self._index >= self.frames, info
 
     def render(self):
-        return None if self.render_mode is None or self._frame is None else self._frame.rgb
+        return None if self.render_mode is None or self.last_frame is None else self.last_frame.rgb
 
     def close(self) -> None:
         self._close_world()

@@ -21,8 +21,16 @@ from flowdet_plugin.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
 from flowdet_plugin.selection.config import SelectionConfig, camera_selection
 from flowdet_plugin.selection.latency import LatencyProfile
-from flowdet_plugin.selection.perception import LatencySource, PerceptionStep, scaled_profile
+from flowdet_plugin.selection.perception import Decision, LatencySource, PerceptionStep, scaled_profile
+from flowdet_plugin.types import Detections, Frame
 from renderers import CameraRig
+
+
+def perception_info(frame: Frame, dets: Detections, decision: Decision) -> dict:
+    """``info["flowdet"]``: the frame's ground truth, the detections, the decision and the frame's scores."""
+    required, ignore = frame_boxes(frame)
+    return {"frame": frame.to_record(), "detections": dets.to_records(), "decision": decision.to_record(),
+            "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()}
 
 
 class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -62,9 +70,7 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         t = self._index / self.fps
         frame = self._camera.frame(self._index, t, self._regimes(float(self.env.unwrapped.vehicle.speed)), seed=self._episode_seed)
         dets, decision = self.perception(frame)
-        required, ignore = frame_boxes(frame)
-        info = {**info, "flowdet": {"frame": frame.to_record(), "detections": dets.to_records(), "decision": decision.to_record(),
-                                    "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()}}
+        info = {**info, "flowdet": perception_info(frame, dets, decision)}
         self._index += 1
         return ({"observation": obs, "image": frame.rgb} if self.image_observation else obs), info
 

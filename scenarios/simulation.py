@@ -132,23 +132,24 @@ class ScenarioSimulation:
         model = sample_model(self._rng, self.spec.traffic.class_mix)
         lo, hi = self.spec.traffic.speed_range
         nominal = float(self._rng.uniform(lo, hi))
-        self._identities[vehicle] = _Identity(self._next_id, model, sample_colour(self._rng), nominal)
-        self._next_id += 1
-        vehicle.LENGTH, vehicle.WIDTH = model.length, model.width
-        vehicle.diagonal = float(np.hypot(model.length, model.width))
+        self._identify(vehicle, model, nominal)
         target = nominal * self._speed_scale(self.tick * self.dt)
         vehicle.target_speed = target
         vehicle.speed = target if speed is None else speed
+
+    def _identify(self, vehicle, model: VehicleModel, nominal_speed: float) -> None:
+        """A stable id, a colour and ``model``'s size for ``vehicle``."""
+        self._identities[vehicle] = _Identity(self._next_id, model, sample_colour(self._rng), nominal_speed)
+        self._next_id += 1
+        vehicle.LENGTH, vehicle.WIDTH = model.length, model.width
+        vehicle.diagonal = float(np.hypot(model.length, model.width))
 
     def _add_lead(self, lead: LeadSpec) -> ScriptedLeadVehicle:
         """The scripted lead, ``lead.gap`` [m] ahead of the ego's front bumper in its lane."""
         lane = self.ego.lane
         vehicle = ScriptedLeadVehicle(self.core.road, lane.position(0.0, 0.0), 0.0, lead.initial_speed, lead.max_acceleration, lead.max_deceleration)
         model = sample_model(self._rng, {lead.category: 1.0})
-        self._identities[vehicle] = _Identity(self._next_id, model, sample_colour(self._rng), lead.initial_speed)
-        self._next_id += 1
-        vehicle.LENGTH, vehicle.WIDTH = model.length, model.width
-        vehicle.diagonal = float(np.hypot(model.length, model.width))
+        self._identify(vehicle, model, lead.initial_speed)
         s = lane.local_coordinates(self.ego.position)[0] + self.ego.LENGTH / 2 + lead.gap + model.length / 2
         vehicle.position, vehicle.heading = lane.position(s, 0.0), lane.heading_at(s)
         vehicle.lane_index, vehicle.lane = self.ego.lane_index, lane
