@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/flowdet run stop_and_go --out runs/run_stop_and_go
+	$(BIN)/flowdet run stop_and_go --out runs/run_stop_and_go --overwrite
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -16,12 +16,14 @@ import numpy as np
 
 from flowdet_plugin.machine import StealMeter, machine_info
 from flowdet_plugin.selection.config import SelectionConfig
-from flowdet_plugin.selection.perception import SelectionLoop, scaled_profile
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE
+from flowdet_plugin.selection.latency import scaled_profile
+from flowdet_plugin.selection.perception import SelectionLoop
 from timing import write_results
 
 
 def decision_us(policy: str, repeats: int) -> dict:
-    loop = SelectionLoop(SelectionConfig(), policy, "model", scaled_profile(), 300.0)
+    loop = SelectionLoop(SelectionConfig(), policy, "model", scaled_profile(DEFAULT_PLATFORM_SCALE), 300.0)
     rng = np.random.default_rng(0)
     detections, candidates = rng.integers(2, 12, repeats), rng.integers(20, 200, repeats)
     times = []

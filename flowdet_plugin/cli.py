@@ -13,10 +13,13 @@ from tqdm import tqdm
 from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.detectors.training_data import TRAIN_SEED_MIN
 from flowdet_plugin.export.clip_writer import ClipWriter
-from flowdet_plugin.export.staging import OutputDirError, staged_output_dir
+from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
 from renderers import RENDERERS, RendererUnavailable
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
+
+PLATFORM_SCALE_HELP = (f"model latency multiplier (> 1 emulates slower hardware); default {DEFAULT_PLATFORM_SCALE:g} x 15 / camera fps, "
+                       "which keeps ODN's queue load at 0.90 at any frame rate")
 
 
 
@@ -41,7 +44,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     spec = load_scenario(args.scenario)
     out = Path(args.out or f"runs/{spec.name}")
     clip = SimulatedClip(spec, seed=args.seed, frames=args.frames, renderer=args.renderer, with_flow=args.flow)
-    with staged_output_dir(out, overwrite=args.overwrite) as stage:
+    with staged_output_dir(out, overwrite=args.overwrite, command="render") as stage:
         writer = ClipWriter(stage, spec.camera.fps, f"flowdet {spec.name} seed {clip.seed}", flow=args.flow, depth=args.depth)
         n = _write_clip(clip, writer, f"render {spec.name}")
         (stage / "scenario.json").write_text(json.dumps({"seed": clip.seed, "renderer": args.renderer, "spec": spec.model_dump(mode="json")}, indent=2))
@@ -70,7 +73,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
         raise ValueError(f"--seeds: evaluation data uses seeds < {TRAIN_SEED_MIN}, got {max(seeds)}")
     specs = [load_scenario(name) for name in (args.scenarios or catalogue_names())]
     merged = {"images": [], "annotations": [], "categories": None}
-    with staged_output_dir(Path(args.out), overwrite=args.overwrite) as stage:
+    with staged_output_dir(Path(args.out), overwrite=args.overwrite, command="dataset") as stage:
         for spec in specs:
             for seed in seeds:
                 name = f"{spec.name}_s{seed}"
@@ -113,6 +116,8 @@ def _cmd_eval_detector(args: argparse.Namespace) -> int:
     from flowdet_plugin.detectors.evaluate import metrics_table, run_detector, score, write_evaluation
     from flowdet_plugin.detectors.registry import open_detector
 
+    out = Path(args.out)
+    check_output_dir(out, args.overwrite)
     detector = open_detector(args.model, args.device)
     specs = [load_scenario(name) for name in args.scenario]
     clips = [(spec, seed) for spec in specs for seed in (args.seed or [spec.seed])]
@@ -120,8 +125,8 @@ def _cmd_eval_detector(args: argparse.Namespace) -> int:
     metrics = score(record, args.c_th)
     metrics["model"] = args.model
     metrics["clips"] = [{"scenario": spec.name, "seed": seed} for spec, seed in clips]
-    out = Path(args.out)
-    write_evaluation(record, metrics, out)
+    with staged_output_dir(out, args.overwrite, "eval-detector") as stage:
+        write_evaluation(record, metrics, stage)
     print(metrics_table(metrics))
     print(f"wrote {out}/metrics.json, detections.coco.json, annotations.coco.json")
     return 0
@@ -139,8 +144,9 @@ def _cmd_export_onnx(args: argparse.Namespace) -> int:
 def _cmd_experiment(args: argparse.Namespace) -> int:
     from flowdet_plugin.experiments.config import ClipRef, HybridExperimentConfig
     from flowdet_plugin.experiments.latency import LatencyConfig
-    from flowdet_plugin.experiments.runner import run_experiments
+    from flowdet_plugin.experiments.runner import run_experiments, wanted_experiments
 
+    wanted_experiments(args.name)  # bad names fail before the output folder is looked at
     shadow = {"frames": args.frames, "c_th": args.c_th}
     if args.seed:
         shadow["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
@@ -165,9 +171,11 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         from flowdet_plugin.experiments.stress import SoakConfig
 
         soak_cfg = SoakConfig(**{k: v for k, v in {"frames": args.soak_frames}.items() if v is not None})
-    paths = run_experiments(args.name, Path(args.out), shadow_cfg, LatencyConfig(**timing), vsweep_cfg, stress_cfg, soak_cfg)
+    out = Path(args.out)
+    with staged_output_dir(out, args.overwrite, "experiment") as stage:
+        paths = run_experiments(args.name, stage, shadow_cfg, LatencyConfig(**timing), vsweep_cfg, stress_cfg, soak_cfg)
     for path in paths:
-        print(f"wrote {path}")
+        print(f"wrote {out / path.name}")
     return 0
 
 
@@ -180,8 +188,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from flowdet_plugin.run import RunConfig, run_scenario, summary_lines
 
     cfg = RunConfig(**_given_fields(args, RunConfig))
-    out = Path(args.out or f"runs/run_{cfg.scenario}_{cfg.policy}")
-    summary = run_scenario(cfg, out, overwrite=True)
+    out = Path(args.out or f"runs/run_{folder_name(cfg.scenario_spec().name)}_{cfg.policy}")
+    summary = run_scenario(cfg, out, overwrite=args.overwrite)
     print("\n".join(summary_lines(summary)))
     print(f"wrote {out}/ (frames.jsonl, summary.json, queue.png, latency_cdf.png{', annotated.mp4' if cfg.video else ''})")
     return 0
@@ -191,16 +199,19 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     from flowdet_plugin.compare import CompareConfig, write_comparison
 
     cfg = CompareConfig(**_given_fields(args, CompareConfig))
-    for path in write_comparison(cfg, Path(args.out)):
-        print(f"wrote {path}")
-    print((Path(args.out) / "compare.md").read_text())
+    out = Path(args.out)
+    with staged_output_dir(out, args.overwrite, "compare") as stage:
+        paths = write_comparison(cfg, stage)
+        table = (stage / "compare.md").read_text()
+    for path in paths:
+        print(f"wrote {out / path.name}")
+    print(table)
     return 0
 
 
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     from flowdet_plugin.clip import SimulatedClip
-    from flowdet_plugin.selection.config import camera_selection
-    from flowdet_plugin.selection.perception import scaled_profile
+    from flowdet_plugin.selection.operating_point import announce, operating_point
     from flowdet_plugin.selection.reinforce import save_policy, train_policy
     from flowdet_plugin.selection.replay import record_outcomes
 
@@ -208,13 +219,14 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     if bad:
         raise ValueError(f"--seed: policies train on training seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {bad}")
     spec = load_scenario(args.scenario)
-    config, profile = camera_selection(spec.camera.fps, args.V), scaled_profile(args.platform_scale)
+    config, profile, point = operating_point(spec.camera.fps, args.V, args.platform_scale)
+    announce(point)
     recorded = []
     for seed in args.seed:
         clip = SimulatedClip(spec, seed=seed, frames=args.frames)
         recorded += record_outcomes(clip, config, total=clip.rendered_count)
     net, returns = train_policy(recorded, config, profile, args.episodes, args.train_seed)
-    record = {"scenario": spec.name, "seeds": args.seed, "frames": len(recorded), "episodes": args.episodes, "V": args.V, "platform_scale": args.platform_scale,
+    record = {"scenario": spec.name, "seeds": args.seed, "frames": len(recorded), "episodes": args.episodes, "V": args.V, "platform_scale": point.platform_scale,
               "first_return": returns[0], "last_return": returns[-1]}
     save_policy(net, Path(args.out), record)
     print(f"returns: first {returns[0]:.0f}, best {max(returns):.0f}, last {returns[-1]:.0f}; wrote {args.out}")
@@ -225,7 +237,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from flowdet_plugin.sweep.runner import run_sweep
     from flowdet_plugin.sweep.spec import load_sweep_spec
 
-    data = run_sweep(load_sweep_spec(args.spec), Path(args.out), args.backend, args.workers, args.address)
+    data = run_sweep(load_sweep_spec(args.spec), Path(args.out), args.backend, args.workers, args.address, command="sweep")
     c = data["counts"]
     print(f"{c['runs']} runs: {c['skipped']} already done, {c['ok']} ok, {c['error']} failed ({c['wall_s']} s)")
     print((Path(args.out) / "aggregate.md").read_text())
@@ -235,17 +247,17 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_test_scenarios(args: argparse.Namespace) -> int:
     from flowdet_plugin.closedloop.junit import write_junit
     from flowdet_plugin.sweep.runner import run_sweep
-    from flowdet_plugin.sweep.spec import SweepSpec, task_key
+    from flowdet_plugin.sweep.spec import SweepSpec
     from flowdet_plugin.sweep.store import RunStore
 
     names = args.scenarios or [n for n in catalogue_names() if load_scenario(n).criteria is not None]
     seeds = args.seed or [load_scenario(n).seed for n in names[:1]]
     spec = SweepSpec(name="test-scenarios", kind="closed_loop", scenarios=names, seeds=seeds, policies=args.policy or ["lyapunov"], frames=args.frames)
     out = Path(args.out)
-    run_sweep(spec, out, args.backend, args.workers)
+    data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios")
     store, cases = RunStore(out), []
-    for params in spec.tasks():
-        rec = store.record(task_key(params))
+    for key, params in zip(data["keys"], spec.tasks()):
+        rec = store.record(key)
         name = f"{params['policy']}[seed={params['seed']}]"
         if rec["status"] == "ok":
             cases.append({"scenario": params["scenario"], "name": name, "time_s": rec["timing"]["task_s"], "results": rec["result"]["criteria"], "error": None})
@@ -310,6 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--c-th", type=float, default=0.5, help="confidence threshold for precision / recall")
     evaluate.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     evaluate.add_argument("--out", required=True)
+    evaluate.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
     evaluate.set_defaults(func=_cmd_eval_detector)
 
     export = sub.add_parser("export-onnx", help="export a detector to ONNX with its layout declaration")
@@ -323,11 +336,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--frames", type=int, help="frames (default: the scenario's duration)")
     run.add_argument("--seed", type=int, help="held-out seed (default: the scenario's)")
     run.add_argument("--latency", choices=["measured", "model"], help="latency charged to the queue (default model: reproducible)")
-    run.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware; default 24)")
-    run.add_argument("--V", type=float, help="Lyapunov trade-off V (default 2; the paper's is 90)")
+    run.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
+    run.add_argument("--V", type=float, help=f"Lyapunov trade-off V (default {DEFAULT_RUN_V:g}; the paper's is 90)")
     run.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
-    run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY; replaced)")
+    run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY)")
+    run.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
     run.set_defaults(func=_cmd_run)
 
     compare = sub.add_parser("compare", help="every policy on the same rendered frames (the paper's Fig. 4)")
@@ -335,10 +349,11 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--policies", nargs="+", help="default: odn hybrid lyapunov literal reinforce")
     compare.add_argument("--frames", type=int)
     compare.add_argument("--seed", type=int)
-    compare.add_argument("--platform-scale", type=float, help="model latency multiplier (> 1 emulates slower hardware; default 24)")
+    compare.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
     compare.add_argument("--V", type=float)
     compare.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
     compare.add_argument("--out", required=True)
+    compare.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
     compare.set_defaults(func=_cmd_compare)
 
     policy = sub.add_parser("train-policy", help="train the REINFORCE baseline (Comp3) on recorded traces of training seeds")
@@ -346,7 +361,7 @@ def build_parser() -> argparse.ArgumentParser:
     policy.add_argument("--seed", type=int, action="append", required=True, help="training seed >= 10000, repeatable")
     policy.add_argument("--frames", type=int)
     policy.add_argument("--episodes", type=int, default=150)
-    policy.add_argument("--platform-scale", type=float, default=DEFAULT_PLATFORM_SCALE)
+    policy.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
     policy.add_argument("--V", type=float, default=DEFAULT_RUN_V)
     policy.add_argument("--train-seed", type=int, default=0)
     policy.add_argument("--out", default="flowdet_plugin/selection/weights/reinforce.safetensors")
@@ -373,6 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
     experiment = sub.add_parser("experiment", help="the paper's tables and figure from ground truth (held-out seeds)")
     experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), all (those five), stress (traffic density), soak (20,000 frames)")
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
+    experiment.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
     experiment.add_argument("--scenario", default="stop_and_go", help="scenario of the --seed clips")
     experiment.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: stop_and_go seeds 1 and 2)")
     experiment.add_argument("--frames", type=int, help="frames per clip for table3 / table5 (default: the whole scenario)")
@@ -397,10 +413,14 @@ def main(argv: list[str] | None = None) -> int:
     except ValidationError as exc:
         for err in exc.errors():
             where = ".".join(str(p) for p in err["loc"])
-            print(f"flowdet: error: {where}: {err['msg'].removeprefix('Value error, ')}", file=sys.stderr)
+            print(f"flowdet: error: {where + ': ' if where else ''}{err['msg'].removeprefix('Value error, ')}", file=sys.stderr)
         return 2
     except (ScenarioError, OutputDirError, RendererUnavailable, ValueError, RuntimeError) as exc:
         print(f"flowdet: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a path that cannot be read or written: name it, no traceback
+        where = exc.filename or ""
+        print(f"flowdet: error: {where}{': ' if where else ''}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("flowdet: interrupted; nothing was left half-written", file=sys.stderr)

@@ -20,10 +20,11 @@ from flowdet_plugin.clip import SimulatedClip  # noqa: E402
 from flowdet_plugin.experiments.report import markdown_table, write_outputs  # noqa: E402
 from flowdet_plugin.run import RunConfig, add_timely_scores, frame_record, summarise  # noqa: E402
 from flowdet_plugin.scoring.matching import match_frame  # noqa: E402
-from flowdet_plugin.selection.config import SelectionConfig, camera_selection  # noqa: E402
+from flowdet_plugin.selection.config import SelectionConfig  # noqa: E402
 from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402
 from flowdet_plugin.selection.offline_optimum import offline_optimum  # noqa: E402
-from flowdet_plugin.selection.perception import SelectionLoop, scaled_profile  # noqa: E402
+from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, operating_point  # noqa: E402
+from flowdet_plugin.selection.perception import SelectionLoop  # noqa: E402
 from flowdet_plugin.selection.replay import FrameOutcomes, record_outcomes, replay  # noqa: E402
 
 
@@ -54,7 +55,8 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     """Replay every policy on one recording of the clip: JSON data, the Markdown table and Fig. 4."""
     spec = cfg.scenario_spec()
     fps = spec.camera.fps
-    selection, profile = camera_selection(fps, cfg.V), scaled_profile(cfg.platform_scale)
+    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale)
+    announce(point)
     for policy in cfg.policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity)
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
@@ -70,11 +72,11 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         summary["offline_optimum"] = {**best, "found": got, "fraction": round(got / best["score"], 4) if best["score"] else None}
         results[policy] = summary
         traces[policy] = records
-    data = {"config": cfg.model_dump(), "scenario_fps": fps, "profile": profile.model_dump(), "policies": results}
-    return data, _table(results), {"fig4": _fig4(traces, cfg)}
+    data = {"config": cfg.model_dump(), "scenario_fps": fps, "operating_point": point.model_dump(), "profile": profile.model_dump(), "policies": results}
+    return data, _table(results, point), {"fig4": _fig4(traces, cfg, point)}
 
 
-def _table(results: dict) -> str:
+def _table(results: dict, point: OperatingPoint) -> str:
     header = ["policy", "recall", "precision", "TPR", "timely recall", "timely precision", "Q time-average", "Q max", "dropped", "switches", "Hybrid share", "found / offline optimum", "decision FLOPs"]
     rows = []
     for policy, s in results.items():
@@ -82,11 +84,12 @@ def _table(results: dict) -> str:
         rows.append([policy, c["recall"], c["precision"], c["tpr"], t["recall"], t["precision"], s["queue"]["time_average"], s["queue"]["max"],
                      s["queue"]["dropped_frames"], s["switches"], s["action_share"].get("hybrid", 0.0),
                      f"{s['offline_optimum']['found']} / {s['offline_optimum']['score']:.0f} = {s['offline_optimum']['fraction']}", s["decision_flops"]])
-    return ("# Policies on the same frames\n\n" + markdown_table(header, rows) + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is available. "
+    stated = describe(point) + (f"\n\n**Warning**: {point.warning}" if point.warning else "")
+    return ("# Policies on the same frames\n\n" + stated + "\n\n" + markdown_table(header, rows) + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is available. "
             "Offline optimum: the most vehicles found by any choice of action per frame that spends the policy's own total compute, knowing the ground truth (DESIGN §4.2).\n")
 
 
-def _fig4(traces: dict, cfg: CompareConfig):
+def _fig4(traces: dict, cfg: CompareConfig, point: OperatingPoint):
     fig, (ax_q, ax_a) = plt.subplots(1, 2, figsize=(12, 4))
     styles = ["-", "--", ":", "-."]  # policies that decide alike overlap: keep each one visible
     for i, (policy, records) in enumerate(traces.items()):
@@ -104,7 +107,7 @@ def _fig4(traces: dict, cfg: CompareConfig):
     for ax in (ax_q, ax_a):
         ax.grid(alpha=0.3)
         ax.legend()
-    fig.suptitle(f"Fig. 4: {cfg.scenario} seed {cfg.seed}, V = {cfg.V}, platform scale {cfg.platform_scale} (model latency)")
+    fig.suptitle(f"Fig. 4: {cfg.scenario} seed {cfg.seed}, V = {cfg.V}, platform scale {point.platform_scale:g} (model latency)")
     return fig
 
 

@@ -32,14 +32,16 @@ import numpy as np  # noqa: E402
 from pydantic import BaseModel, ConfigDict, Field  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
+from flowdet_plugin.camera_size import CameraSize, parse_camera_size  # noqa: E402
 from flowdet_plugin.clip import SimulatedClip  # noqa: E402
 from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX  # noqa: E402
 from flowdet_plugin.experiments.scores import COUNT_KEYS, counts_summary  # noqa: E402
 from flowdet_plugin.export.preview import PreviewWriter  # noqa: E402
-from flowdet_plugin.export.staging import staged_output_dir  # noqa: E402
+from flowdet_plugin.export.staging import check_output_dir, staged_output_dir  # noqa: E402
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame  # noqa: E402
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, camera_selection  # noqa: E402
-from flowdet_plugin.selection.perception import LatencySource, PerceptionStep, SelectionLoop, scaled_profile  # noqa: E402
+from flowdet_plugin.selection.config import DEFAULT_RUN_V  # noqa: E402
+from flowdet_plugin.selection.operating_point import OperatingPoint, announce, operating_point  # noqa: E402
+from flowdet_plugin.selection.perception import LatencySource, PerceptionStep, SelectionLoop  # noqa: E402
 from flowdet_plugin.types import Detections, Frame, Regime  # noqa: E402
 from scenarios.catalogue import load_scenario  # noqa: E402
 from scenarios.spec import ScenarioSpec  # noqa: E402
@@ -50,17 +52,17 @@ REGIME_COLOURS = {"stopped": "#f4cccc", "transition": "#fff2cc", "moving": "#d9e
 class RunConfig(BaseModel):
     """What ``flowdet run`` does; every field has an embedded default."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     scenario: str = "stop_and_go"
     seed: int | None = Field(default=None, ge=0, le=EVAL_SEED_MAX, description="held-out seed (default: the scenario's)")
     frames: int | None = Field(default=None, gt=0, description="default: the scenario's duration")
     policy: str = "lyapunov"
     latency: LatencySource = "model"
-    platform_scale: float = Field(default=DEFAULT_PLATFORM_SCALE, gt=0.0, description="model latency x this (> 1 emulates slower hardware)")
+    platform_scale: float | None = Field(default=None, gt=0.0, description="model latency x this (> 1 emulates slower hardware); default: follows the camera fps (selection/operating_point.py)")
     V: float = Field(default=DEFAULT_RUN_V, ge=0.0, description="Lyapunov trade-off (the paper's 90 never switches within a clip here)")
     queue_capacity: float | None = Field(default=300.0, gt=0.0, description="frames buffered before the oldest are dropped")
     c_th: float = Field(default=0.5, gt=0.0, le=1.0)
-    size: str | None = Field(default=None, pattern=r"^[1-9][0-9]*x[1-9][0-9]*$", description="camera WxH [px] instead of the scenario's, e.g. 320x192")
+    size: CameraSize | None = Field(default=None, description="camera WxH [px] instead of the scenario's, e.g. 320x192")
     video: bool = True
 
     def scenario_spec(self) -> ScenarioSpec:
@@ -68,7 +70,7 @@ class RunConfig(BaseModel):
         spec = load_scenario(self.scenario)
         if self.size is None:
             return spec
-        width, height = (int(v) for v in self.size.split("x"))
+        width, height = parse_camera_size(self.size)
         return spec.with_overrides(camera={"width": width, "height": height})
 
 
@@ -179,16 +181,18 @@ def plot_run(records: list[dict], out: Path, fps: float) -> None:
     plt.close(fig)
 
 
-def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = True) -> dict:
+def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     """Run the perception loop on a rendered clip and write every output into ``out``; the summary."""
+    check_output_dir(out, overwrite)  # before any work
     spec = cfg.scenario_spec()
     fps = spec.camera.fps
-    selection, profile = camera_selection(fps, cfg.V), scaled_profile(cfg.platform_scale)
+    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale)
+    announce(point)
     step = PerceptionStep(selection, cfg.policy, cfg.latency, profile, cfg.c_th, queue_capacity=cfg.queue_capacity)
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
     stage_s: dict[str, float] = defaultdict(float)
     records, boxes = [], []
-    with staged_output_dir(out, overwrite=overwrite) as stage:
+    with staged_output_dir(out, overwrite=overwrite, command="run") as stage:
         video = PreviewWriter(stage / "annotated.mp4", fps) if cfg.video else None
         frames_iter = iter(tqdm(clip, total=clip.rendered_count, desc=f"flowdet run {spec.name} ({cfg.policy})", unit="frame", file=sys.stderr))
         while True:
@@ -215,7 +219,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = True) -> dict:
         with open(stage / "frames.jsonl", "w") as fh:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")
-        summary = {"config": cfg.model_dump(), "scenario_fps": fps, "actions": [a.model_dump() for a in step.actions], "profile": profile.model_dump(), **summarise(records, step.loop, stage_s)}
+        summary = {"config": cfg.model_dump(), "scenario_fps": fps, "operating_point": point.model_dump(), "actions": [a.model_dump() for a in step.actions], "profile": profile.model_dump(), **summarise(records, step.loop, stage_s)}
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
         plot_run(records, stage, fps)
     return summary
@@ -223,7 +227,11 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = True) -> dict:
 
 def summary_lines(summary: dict) -> list[str]:
     """A few lines for the terminal."""
-    lines = [f"{summary['frames']} frames, {summary['frames_per_second']} frames/s; queue: time-average {summary['queue']['time_average']}, max {summary['queue']['max']}, "
+    lines = []
+    if "operating_point" in summary:
+        point = OperatingPoint(**summary["operating_point"])
+        lines += [f"warning: {point.warning}"] if point.warning else []
+    lines += [f"{summary['frames']} frames, {summary['frames_per_second']} frames/s; queue: time-average {summary['queue']['time_average']}, max {summary['queue']['max']}, "
              f"dropped {summary['queue']['dropped_frames']}; switches {summary['switches']}"]
     for name, s in [("overall", summary["overall"]), *summary["per_regime"].items()]:
         c, t = s["capture"], s["timely"]

@@ -16,13 +16,16 @@
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import numpy as np
 
 from flowdet_plugin.clip import FrameMaker, lighting
 from flowdet_plugin.env_camera import CausalRegimes
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, camera_selection
-from flowdet_plugin.selection.perception import Decision, LatencySource, PerceptionStep, scaled_profile
+from flowdet_plugin.selection.config import DEFAULT_RUN_V
+from flowdet_plugin.selection.operating_point import operating_point
+from flowdet_plugin.selection.perception import Decision, LatencySource, PerceptionStep
 from flowdet_plugin.types import Detections, Frame
 from flowdet_plugin.wrapper import perception_info
 from renderers import make_renderer
@@ -43,7 +46,7 @@ class ScenarioEnv(gym.Env):
         scenario: str | ScenarioSpec = "stop_and_go",
         policy: str = "lyapunov",
         latency: LatencySource = "model",
-        platform_scale: float = DEFAULT_PLATFORM_SCALE,
+        platform_scale: float | None = None,
         V: float = DEFAULT_RUN_V,
         frames: int | None = None,
         render_mode: str | None = None,
@@ -58,7 +61,10 @@ class ScenarioEnv(gym.Env):
         self.fps = float(self.spec_.camera.fps)
         self.frames = self.spec_.frame_count if frames is None else int(frames)
         self.render_mode, self.renderer_name = render_mode, renderer
-        self.perception = PerceptionStep(camera_selection(self.fps, V), policy, latency, scaled_profile(platform_scale), device=device)
+        selection, profile, self.operating_point = operating_point(self.fps, V, platform_scale)  # default scale: follows the camera fps
+        if self.operating_point.warning:
+            warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)
+        self.perception = PerceptionStep(selection, policy, latency, profile, device=device)
         self.maker = FrameMaker(self.spec_)
         cam = self.spec_.camera
         self.observation_space = gym.spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8)

@@ -19,9 +19,10 @@ import numpy as np
 
 from flowdet_plugin.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
-from flowdet_plugin.selection.config import SelectionConfig, camera_selection
+from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.latency import LatencyProfile
-from flowdet_plugin.selection.perception import Decision, LatencySource, PerceptionStep, scaled_profile
+from flowdet_plugin.selection.operating_point import operating_point, point_of
+from flowdet_plugin.selection.perception import Decision, LatencySource, PerceptionStep
 from flowdet_plugin.types import Detections, Frame
 from renderers import CameraRig
 
@@ -58,8 +59,13 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if core.config.get("simulation_frequency") != core.config.get("policy_frequency"):
             warnings.warn(f"env: policy_frequency {core.config.get('policy_frequency')} != simulation_frequency {core.config.get('simulation_frequency')}: "
                           "one camera frame per step spans several simulation ticks (set both equal, DESIGN §3)", stacklevel=2)
-        # default: `flowdet run`'s operating point, arrivals at the env's frame rate
-        self.perception = PerceptionStep(selection or camera_selection(self.fps), policy, latency, profile or scaled_profile(), device=device)
+        # default: `flowdet run`'s operating point at the env's frame rate (the platform scale follows the fps)
+        default_selection, default_profile, _ = operating_point(self.fps)
+        selection, profile = selection or default_selection, profile or default_profile
+        self.operating_point = point_of(selection, profile, "camera" if profile is default_profile else "given")
+        if self.operating_point.warning:
+            warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)
+        self.perception = PerceptionStep(selection, policy, latency, profile, device=device)
         self.rig, self.renderer_name, self.image_observation = rig, renderer, image_observation
         if image_observation:
             self.observation_space = gym.spaces.Dict({"observation": env.observation_space, "image": gym.spaces.Box(0, 255, (rig.height, rig.width, 3), np.uint8)})

@@ -10,7 +10,7 @@ VehicleCategory = Literal["car", "truck", "bus"]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
 
 class RoadSpec(_Strict):

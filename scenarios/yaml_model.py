@@ -10,8 +10,11 @@ from pydantic import BaseModel, ValidationError
 Model = TypeVar("Model", bound=BaseModel)
 
 
-def parse_yaml_model(text: str, source: str, model: type[Model], kind: str, error: type[Exception]) -> Model:
-    """``model`` validated from YAML ``text`` (``yaml.safe_load``); ``error`` names ``kind`` and ``source``."""
+def parse_yaml_model(text: str, source: str, model: type[Model], kind: str, error: type[Exception], context: dict | None = None) -> Model:
+    """``model`` validated from YAML ``text`` (``yaml.safe_load``); ``error`` names ``kind`` and ``source``.
+
+    ``context`` reaches the model's validators (e.g. the folder that relative paths are taken from).
+    """
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -19,7 +22,7 @@ def parse_yaml_model(text: str, source: str, model: type[Model], kind: str, erro
     if not isinstance(data, dict):
         raise error(f"{kind} {source} must be a YAML mapping, got {type(data).__name__}")
     try:
-        return model.model_validate(data)
+        return model.model_validate(data, context=context)
     except ValidationError as err:
         lines = [f"invalid {kind} {source}:"]
         for e in err.errors():

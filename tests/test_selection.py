@@ -187,7 +187,7 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
 
     out = tmp_path / "run"
     assert main(["run", "stop_and_go", "--frames", "8", "--seed", "4", "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["annotated.mp4", "frames.jsonl", "latency_cdf.png", "queue.png", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["annotated.mp4", "flowdet-manifest.json", "frames.jsonl", "latency_cdf.png", "queue.png", "summary.json"]
     records = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
     assert len(records) == 8 and {"decision", "detections", "scores", "timely_scores", "regime", "available_t"} <= set(records[0])
     summary = json.loads((out / "summary.json").read_text())

@@ -8,7 +8,7 @@ import pytest
 
 from flowdet_plugin.sweep.aggregate import mean_ci
 from flowdet_plugin.sweep.runner import run_sweep
-from flowdet_plugin.sweep.spec import SweepSpec, SweepSpecError, load_sweep_spec, task_key
+from flowdet_plugin.sweep.spec import SweepSpec, SweepSpecError, load_sweep_spec
 
 TINY = {"name": "tiny", "scenarios": ["stop_and_go"], "seeds": [3, 4], "policies": ["odn", "lyapunov"], "frames": 3, "size": "160x96"}
 
@@ -23,7 +23,7 @@ def test_sweep_runs_every_combination_and_resume_skips_what_is_done(tmp_path):
     assert data["counts"] == {**data["counts"], "runs": 4, "skipped": 0, "ok": 4, "error": 0}
     first = _results(tmp_path)
     assert {r["params"]["policy"] for r in first.values()} == {"odn", "lyapunov"} and all(r["status"] == "ok" for r in first.values())
-    assert {f"{task_key(p)}.json" for p in spec.tasks()} == set(first)
+    assert {f"{key}.json" for key in data["keys"]} == set(first)
     mtimes = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*.json")}
     again = run_sweep(spec, tmp_path, "local", workers=2)
     assert again["counts"]["skipped"] == 4 and again["counts"]["ok"] == 0

@@ -18,7 +18,7 @@ TAU_S = 0.6  # [s] highway-env ControlledVehicle.TAU_ACC
 
 
 class AccConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     time_headway_s: float = Field(1.5, gt=0.0, description="T [s]")
     standstill_gap_m: float = Field(4.0, ge=0.0, description="s0 [m]")
     max_acceleration: float = Field(1.5, gt=0.0, description="a_max [m/s^2]")

@@ -18,7 +18,7 @@ from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX
 from flowdet_plugin.run import add_timely_scores, frame_record, summarise
 from flowdet_plugin.scenario_env import ScenarioEnv
 from flowdet_plugin.scoring.matching import frame_boxes
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
+from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from scenarios.catalogue import load_scenario
 
 MOVING_FOR_HEADWAY = 1.0  # [m/s] headway is measured only above this ego speed
@@ -27,11 +27,11 @@ MOVING_FOR_HEADWAY = 1.0  # [m/s] headway is measured only above this ego speed
 class ClosedLoopConfig(BaseModel):
     """One closed-loop run; every field has a default."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     scenario: str = "lead_brake"
     seed: int | None = Field(default=None, ge=0, le=EVAL_SEED_MAX)
     policy: str = "lyapunov"
-    platform_scale: float = Field(default=DEFAULT_PLATFORM_SCALE, gt=0.0)
+    platform_scale: float | None = Field(default=None, gt=0.0, description="default: follows the camera fps (selection/operating_point.py)")
     V: float = Field(default=DEFAULT_RUN_V, ge=0.0)
     frames: int | None = Field(default=None, gt=0)
     acc: AccConfig = Field(default_factory=AccConfig)
@@ -76,7 +76,7 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
             _, _, terminated, truncated, info = env.step([command])
             done = terminated or truncated
         add_timely_scores(records, boxes, env.fps)
-        summary = {"config": cfg.model_dump(), **summarise(records, env.perception.loop), "collision": any(r["closed_loop"]["crashed"] for r in records)}
+        summary = {"config": cfg.model_dump(), "operating_point": env.operating_point.model_dump(), **summarise(records, env.perception.loop), "collision": any(r["closed_loop"]["crashed"] for r in records)}
     finally:
         env.close()
     return records, summary

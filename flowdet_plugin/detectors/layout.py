@@ -28,7 +28,7 @@ BOX_FIELDS = 5  # tx, ty, tw, th, objectness
 class GridSpec(BaseModel):
     """One output grid: its ``stride`` [px of network input] and anchor boxes ``(w, h)`` [px]."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     stride: int = Field(..., gt=0)
     anchors: tuple[tuple[float, float], ...] = Field(..., min_length=1)
@@ -47,7 +47,7 @@ class GridSpec(BaseModel):
 class DenseLayout(BaseModel):
     """Network input size [px], class names, box encoding and output grids (finest first)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     input_width: int = Field(..., gt=0)
     input_height: int = Field(..., gt=0)

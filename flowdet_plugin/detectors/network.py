@@ -21,7 +21,7 @@ class ArchSpec(BaseModel):
     """Network shape. ``widths[i]`` channels after the i-th stride-2 step (stride 2**(i+1)),
     ``depths[i]`` residual blocks there, ``neck`` channels of the pyramid."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
     widths: tuple[int, ...] = Field(..., min_length=3)
     depths: tuple[int, ...] = Field(..., min_length=3)

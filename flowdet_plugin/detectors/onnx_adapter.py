@@ -23,7 +23,7 @@ from flowdet_plugin.detectors.model import GridModel, TorchDetector
 class OnnxDeclaration(BaseModel):
     """What an ONNX detector must declare beside its graph."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     layout: DenseLayout
     pixel_scale: float = Field(1.0 / 255.0, gt=0)

@@ -27,12 +27,13 @@ from flowdet_plugin.detectors.network import GridDetector, count_macs
 from flowdet_plugin.detectors.training_data import TRAIN_SEED_MIN, DataPlan, build_training_data
 from flowdet_plugin.detectors.weights import save_weights
 from flowdet_plugin.export.coco import CATEGORIES
+from flowdet_plugin.export.staging import resumable_output_dir
 
 
 class TrainConfig(BaseModel):
     """Training run settings (validated; unknown fields are errors)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     model: str = Field("tiny", description="registered design: tiny | complex")
     scenarios: tuple[str, ...] = Field(("cruise", "dense_traffic", "jam", "roundabout", "stop_and_go"), description="the whole catalogue")
@@ -140,7 +141,7 @@ def train_detector(cfg: TrainConfig, out: Path, cache_dir: Path, command: str = 
     """Train (or resume) into ``out``; returns the exported weights path."""
     if cfg.model not in DESIGNS:
         raise ValueError(f"model: unknown design {cfg.model!r}; choose from {', '.join(DESIGNS)}")
-    out.mkdir(parents=True, exist_ok=True)
+    out = resumable_output_dir(out, "train-detector")
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     torch.set_num_threads(os.cpu_count() or 1)
     images, labels = build_training_data(cfg.data_plan(), cache_dir, workers)

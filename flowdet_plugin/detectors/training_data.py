@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.export.coco import CATEGORIES
+from flowdet_plugin.export.staging import resumable_output_dir
 from flowdet_plugin.types import Frame
 from scenarios.catalogue import load_scenario
 
@@ -44,7 +45,9 @@ class DataPlan:
 
     @property
     def key(self) -> str:
-        return hashlib.sha1(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:12]
+        """A hash of the plan and of each scenario's content: editing a scenario renders its data again."""
+        content = {**asdict(self), "specs": [load_scenario(name).model_dump(mode="json") for name in self.scenarios]}
+        return hashlib.sha1(json.dumps(content, sort_keys=True).encode()).hexdigest()[:12]
 
     def clips(self) -> list[tuple[str, int]]:
         return [(name, seed) for name in self.scenarios for seed in self.seeds]
@@ -103,7 +106,7 @@ def _render_clip(job: tuple[str, int, int, int, tuple[int, int]]) -> tuple[np.nd
 
 def build_training_data(plan: DataPlan, cache_dir: Path, workers: int = 0) -> tuple[np.ndarray, list[dict]]:
     """Images (N, h, w, 3) uint8 and per-image labels for ``plan``, from the cache when present."""
-    cache_dir.mkdir(parents=True, exist_ok=True)
+    cache_dir = resumable_output_dir(cache_dir, "detector-data-cache")
     images_path, labels_path = cache_dir / f"images_{plan.key}.npy", cache_dir / f"labels_{plan.key}.json"
     if images_path.exists() and labels_path.exists():
         return np.load(images_path, mmap_mode="r"), json.loads(labels_path.read_text())["labels"]

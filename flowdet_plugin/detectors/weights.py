@@ -3,8 +3,8 @@
 Floating-point tensors are stored as float16 (half the size; the shipped pair must stay under
 10 MB) and computed in float32 after loading.
 
-Loading never unpickles: a missing, truncated or foreign file, or one whose tensors do not fit the
-declared architecture, raises ``WeightsError`` naming the file and what is wrong.
+Loading never unpickles: a missing, truncated or foreign file, one whose tensor bytes do not match
+the digest stored beside them, or one whose tensors do not fit the declared architecture, raises ``WeightsError`` naming the file and what is wrong.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from safetensors.torch import load_file, save_file
 
 from flowdet_plugin.detectors.layout import DenseLayout
 from flowdet_plugin.detectors.network import ArchSpec, GridDetector
+from flowdet_plugin.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
 
 METADATA_KEY = "flowdet"
 FORMAT_VERSION = 1
@@ -29,8 +30,9 @@ class WeightsError(ValueError):
 
 def save_weights(path: Path, net: GridDetector, training: dict) -> None:
     """Write ``net``'s tensors and its arch/layout/training record to ``path`` (atomically)."""
-    record = {"format": FORMAT_VERSION, "arch": net.arch.model_dump(mode="json"), "layout": net.layout.model_dump(mode="json"), "training": training}
     state = {k: (v.half() if v.is_floating_point() else v).detach().cpu().contiguous() for k, v in net.state_dict().items()}
+    record = {"format": FORMAT_VERSION, "arch": net.arch.model_dump(mode="json"), "layout": net.layout.model_dump(mode="json"), "training": training,
+              DIGEST_KEY: tensor_digest(state)}  # one metadata entry: safetensors writes several in no fixed order
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
@@ -39,7 +41,7 @@ def save_weights(path: Path, net: GridDetector, training: dict) -> None:
 
 
 def read_metadata(path: Path) -> dict:
-    """The flowdet record stored in a weights file (arch, layout, training)."""
+    """The flowdet record stored in a weights file (arch, layout, training, tensor digest)."""
     path = Path(path)
     if not path.is_file():
         raise WeightsError(f"{path}: weights file not found")
@@ -82,5 +84,8 @@ def load_network(path: Path, device: str | torch.device = "cpu") -> tuple[GridDe
             if keys
         )
         raise WeightsError(f"{path}: tensors do not match the declared architecture ({detail})")
+    damaged = check_digest(state, record, path)
+    if damaged:
+        raise WeightsError(damaged)
     net.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
     return net.to(device).eval(), record

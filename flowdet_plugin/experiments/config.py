@@ -12,7 +12,7 @@ from flowdet_plugin.hybrid.flow_map import VARIANTS
 class ClipRef(BaseModel):
     """One held-out clip: a catalogue scenario (or YAML path) run with ``seed``."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     scenario: str
     seed: int = Field(ge=0, description="held-out seed (< 10000; training uses >= 10000)")
 
@@ -27,7 +27,7 @@ class ClipRef(BaseModel):
 class HybridExperimentConfig(BaseModel):
     """What the shadow run renders and which systems it scores."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     clips: list[ClipRef] = Field(default_factory=lambda: [ClipRef(scenario="stop_and_go", seed=1), ClipRef(scenario="stop_and_go", seed=2)], min_length=1)
     frames: int | None = Field(default=None, gt=1, description="frames per clip (default: the whole scenario)")
     models: list[str] = Field(default_factory=lambda: ["tiny", "complex"], min_length=1)

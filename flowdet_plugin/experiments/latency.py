@@ -34,7 +34,7 @@ PAPER_CPU_MS = {"Hybrid": 133.0, "ODN": 67.0}  # the paper's Table 4, CPU
 class LatencyConfig(BaseModel):
     """Frames and models of the latency experiment."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     clip: ClipRef = Field(default_factory=lambda: ClipRef(scenario="stop_and_go", seed=1))
     frames: int = Field(default=200, gt=WARMUP_FRAMES + 1, description="consecutive frames from the clip's start")
     realtime_model: str = "tiny"

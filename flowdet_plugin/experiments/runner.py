@@ -21,12 +21,18 @@ EXPERIMENTS = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep", "stress", "so
 ALL = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep")  # `all`: the paper's experiments (stress and soak only by name)
 
 
-def run_experiments(names: list[str], out: Path, shadow_cfg: HybridExperimentConfig, timing_cfg: latency.LatencyConfig, vsweep_cfg=None, stress_cfg=None, soak_cfg=None) -> list[Path]:
-    """Run ``names`` (or 'all'), write each one's JSON / Markdown / PNGs into ``out``; the paths written."""
+def wanted_experiments(names: list[str]) -> list[str]:
+    """``names`` with 'all' expanded, in order, each once; a ``ValueError`` naming any unknown one."""
     wanted = list(dict.fromkeys([*(ALL if "all" in names else ()), *(n for n in names if n != "all")]))
     unknown = [n for n in wanted if n not in EXPERIMENTS]
     if unknown:
         raise ValueError(f"experiment: unknown {unknown}; choose from {', '.join(EXPERIMENTS)} or all")
+    return wanted
+
+
+def run_experiments(names: list[str], out: Path, shadow_cfg: HybridExperimentConfig, timing_cfg: latency.LatencyConfig, vsweep_cfg=None, stress_cfg=None, soak_cfg=None) -> list[Path]:
+    """Run ``names`` (or 'all'), write each one's JSON / Markdown / PNGs into ``out``; the paths written."""
+    wanted = wanted_experiments(names)
     written: list[Path] = []
     if any(n in SHADOW_EXPERIMENTS for n in wanted):
         from flowdet_plugin.experiments.scores import score_run

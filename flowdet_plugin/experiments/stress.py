@@ -23,12 +23,14 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from tqdm import tqdm
 
+from flowdet_plugin.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.compare import replay_records
 from flowdet_plugin.experiments.report import markdown_table
 from flowdet_plugin.run import summarise
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, camera_selection
-from flowdet_plugin.selection.perception import PerceptionStep, scaled_profile
+from flowdet_plugin.selection.config import DEFAULT_RUN_V
+from flowdet_plugin.selection.operating_point import operating_point
+from flowdet_plugin.selection.perception import PerceptionStep
 from flowdet_plugin.selection.replay import record_outcomes
 from scenarios.catalogue import load_scenario
 
@@ -46,13 +48,13 @@ def rss_mb() -> float:
 
 
 class StressConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     scenario: str = "dense_traffic"
     seed: int = Field(default=7, ge=0, lt=10000)
     levels: list[int] = Field(default_factory=lambda: [20, 50, 100, 200], min_length=1)
     frames: int = Field(default=120, gt=10, description="frames per level (the first 5 are warm-up)")
     policies: list[str] = Field(default_factory=lambda: ["odn", "hybrid", "lyapunov", "reinforce"], min_length=1)
-    platform_scale: float = Field(default=DEFAULT_PLATFORM_SCALE, gt=0.0)
+    platform_scale: float | None = Field(default=None, gt=0.0, description="default: follows the camera fps")
     V: float = Field(default=DEFAULT_RUN_V, ge=0.0)
 
 
@@ -74,7 +76,7 @@ def _policy_row(loop, records: list[dict]) -> dict:
 def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
     base = load_scenario(cfg.scenario)
     fps = base.camera.fps
-    selection, profile = camera_selection(fps, cfg.V), scaled_profile(cfg.platform_scale)
+    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale)
     names = [a.name for a in selection.actions]
     levels = []
     for n in cfg.levels:
@@ -99,14 +101,14 @@ def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
         for policy in cfg.policies:
             level["policies"][policy] = {
                 "model": _policy_row(*replay_records(recorded, selection, policy, profile, None, fps)),
-                "measured": _policy_row(*replay_records(recorded, selection, policy, profile, None, fps, measured_scale=cfg.platform_scale)),
+                "measured": _policy_row(*replay_records(recorded, selection, policy, profile, None, fps, measured_scale=point.platform_scale)),
             }
         levels.append(level)
         del frames, recorded
-    return {"config": cfg.model_dump(), "levels": levels}, _stress_md(cfg, levels, names), {"levels": _stress_fig(cfg, levels)}
+    return {"config": cfg.model_dump(), "operating_point": point.model_dump(), "levels": levels}, _stress_md(cfg, point.platform_scale, levels, names), {"levels": _stress_fig(cfg, levels)}
 
 
-def _stress_md(cfg: StressConfig, levels: list[dict], names: list[str]) -> str:
+def _stress_md(cfg: StressConfig, platform_scale: float, levels: list[dict], names: list[str]) -> str:
     stage = markdown_table(["vehicles", "visible / frame", "sim + render + GT ms", *[f"{a} ms" for a in names], *[f"{a} candidates" for a in names], "RSS MB", "pybullet bodies"],
                            [[lv["vehicles"], lv["visible_per_frame"], lv["stage_ms"]["simulate_render_ground_truth"], *[lv["stage_ms"][a] for a in names],
                              *[lv["candidates_per_frame"][a] for a in names], lv["rss_mb"], lv["pybullet_bodies"]] for lv in levels])
@@ -117,7 +119,7 @@ def _stress_md(cfg: StressConfig, levels: list[dict], names: list[str]) -> str:
                 rows.append([lv["vehicles"], policy, source, r["queue_mean"], r["queue_max"], r["queue_slope"], "yes" if r["stable"] else "**no**", r["switch_rate"], r["hybrid_share"],
                              r["timely_recall"]["overall"]])
     policies = markdown_table(["vehicles", "policy", "latency", "Q mean", "Q max", "Q growth / frame", "stable", "switch rate", "Hybrid share", "timely recall"], rows)
-    return (f"# Stress: {cfg.scenario} seed {cfg.seed}, {cfg.frames} frames per level, platform scale {cfg.platform_scale}, V = {cfg.V}\n\n## Stages (medians)\n\n{stage}\n\n"
+    return (f"# Stress: {cfg.scenario} seed {cfg.seed}, {cfg.frames} frames per level, platform scale {platform_scale:g}, V = {cfg.V}\n\n## Stages (medians)\n\n{stage}\n\n"
             f"## Policies (latency: model = calibrated profile; measured = this run's time per action x the scale)\n\n{policies}\n")
 
 
@@ -141,20 +143,21 @@ def _stress_fig(cfg: StressConfig, levels: list[dict]):
 
 
 class SoakConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     scenario: str = "dense_traffic"
     seed: int = Field(default=8, ge=0, lt=10000)
     frames: int = Field(default=20000, gt=0)
-    size: str = Field(default="320x192", pattern=r"^[1-9][0-9]*x[1-9][0-9]*$")
+    size: CameraSize = "320x192"
     sample_every: int = Field(default=500, gt=0)
     warmup: int = Field(default=1000, ge=0)
 
 
 def soak(cfg: SoakConfig) -> tuple[dict, str, dict]:
-    width, height = (int(v) for v in cfg.size.split("x"))
+    width, height = parse_camera_size(cfg.size)
     spec = load_scenario(cfg.scenario).with_overrides(camera={"width": width, "height": height})
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
-    step = PerceptionStep(camera_selection(spec.camera.fps), "lyapunov", "model", scaled_profile())
+    selection, profile, _ = operating_point(spec.camera.fps)
+    step = PerceptionStep(selection, "lyapunov", "model", profile)
     samples, start = [], time.perf_counter()
     for i, frame in enumerate(tqdm(clip, total=cfg.frames, desc="soak", unit="frame", file=sys.stderr)):
         step(frame)

@@ -15,19 +15,19 @@ from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.experiments.report import markdown_table
 from flowdet_plugin.compare import replay_records
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, SelectionConfig, camera_selection
+from flowdet_plugin.selection.config import SelectionConfig, camera_selection
 from flowdet_plugin.selection.latency import LatencyProfile
-from flowdet_plugin.selection.perception import scaled_profile
+from flowdet_plugin.selection.operating_point import operating_point
 from flowdet_plugin.run import summarise
 from flowdet_plugin.selection.replay import FrameOutcomes, record_outcomes
 from scenarios.catalogue import load_scenario
 
 
 class VSweepConfig(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     clip: ClipRef = Field(default_factory=lambda: ClipRef(scenario="stop_and_go", seed=3))
     frames: int | None = Field(default=None, gt=1)
-    platform_scale: float = Field(default=DEFAULT_PLATFORM_SCALE, gt=0.0, description="chosen so that Hybrid alone overflows and ODN alone does not (README)")
+    platform_scale: float | None = Field(default=None, gt=0.0, description="default: follows the camera fps, so that Hybrid alone overflows and ODN alone does not (README)")
     values: list[float] = Field(default_factory=lambda: [0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 90.0], min_length=1)
     queue_capacity: float | None = Field(default=None, gt=0.0)
 
@@ -45,7 +45,7 @@ def _point(recorded: list[FrameOutcomes], selection: SelectionConfig, policy: st
 def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     spec = load_scenario(cfg.clip.scenario)
     clip = SimulatedClip(spec, seed=cfg.clip.seed, frames=cfg.frames)
-    selection, profile = camera_selection(spec.camera.fps), scaled_profile(cfg.platform_scale)
+    selection, profile, point = operating_point(spec.camera.fps, platform_scale=cfg.platform_scale)
     recorded = record_outcomes(clip, selection, total=clip.rendered_count)
     points = []
     for v in cfg.values:
@@ -65,8 +65,8 @@ def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     ax_v.set_xlabel("V (0 plotted at 0.01)")
     ax_v.set_ylabel("share of frames run with flow")
     ax_v.grid(alpha=0.3)
-    fig.suptitle(f"V sweep: {cfg.clip.scenario} seed {cfg.clip.seed}, platform scale {cfg.platform_scale} (model latency)")
+    fig.suptitle(f"V sweep: {cfg.clip.scenario} seed {cfg.clip.seed}, platform scale {point.platform_scale:g} (model latency)")
     keys = ["utility", "recall", "precision", "timely_recall", "timely_precision", "backlog_mean", "backlog_max", "hybrid_share"]
     rows = [[p["V"], *(p[k] for k in keys)] for p in points] + [[name, *(p[k] for k in keys)] for name, p in ends.items()]
     md = "# V sweep (drift-plus-penalty trade-off)\n\n" + markdown_table(["V / policy", "utility P", "recall", "precision", "timely recall", "timely precision", "Q time-average", "Q max", "Hybrid share"], rows)
-    return {"config": cfg.model_dump(), "points": points, "ends": ends}, md, {"tradeoff": fig}
+    return {"config": cfg.model_dump(), "operating_point": point.model_dump(), "points": points, "ends": ends}, md, {"tradeoff": fig}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import cv2
@@ -31,17 +32,32 @@ def draw_ground_truth(frame: Frame) -> np.ndarray:
     return image
 
 
+def pad_to_even(rgb: np.ndarray) -> np.ndarray:
+    """``rgb`` with one black column / row added at the right / bottom where a side is odd
+    (H.264 in yuv420p needs even sides); pixels are never resampled."""
+    h, w = rgb.shape[:2]
+    if h % 2 == 0 and w % 2 == 0:
+        return rgb
+    return np.pad(rgb, ((0, h % 2), (0, w % 2), (0, 0)))
+
+
 class PreviewWriter:
-    """Writes frames to an MP4 file as they come."""
+    """Writes frames to an MP4 file as they come, pixel for pixel (odd sides padded by one black line, said once on stderr)."""
 
     def __init__(self, path: Path, fps: float) -> None:
-        self._writer = imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7, macro_block_size=16, ffmpeg_log_level="error")
+        self.path = Path(path)
+        self._writer = imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7, macro_block_size=1, ffmpeg_log_level="error")
+        self._told = False
 
     def add(self, frame: Frame) -> None:
-        self._writer.append_data(draw_ground_truth(frame))
+        self.add_image(draw_ground_truth(frame))
 
     def add_image(self, rgb: np.ndarray) -> None:
-        self._writer.append_data(rgb)
+        padded = pad_to_even(rgb)
+        if padded is not rgb and not self._told:
+            print(f"flowdet: {self.path.name}: {rgb.shape[1]}x{rgb.shape[0]} padded to {padded.shape[1]}x{padded.shape[0]} (H.264 needs even sides)", file=sys.stderr)
+            self._told = True
+        self._writer.append_data(padded)
 
     def close(self) -> None:
         self._writer.close()

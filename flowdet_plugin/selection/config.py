@@ -12,7 +12,7 @@ class Action(BaseModel):
     count in P(a) (Eq. 9: w_p for Hybrid, 1 for ODN).
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     name: str = Field(min_length=1)
     detector: str = "tiny"
     ofen: str | None = Field(default=None, description="flow estimator; None = plain ODN")
@@ -24,7 +24,7 @@ class Action(BaseModel):
 class DppWeights(BaseModel):
     """V and w_fps of Eq. 6-9 (paper defaults: V = 90, w_fps = 30)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     V: float = Field(default=90.0, ge=0.0, description="Lyapunov trade-off coefficient")
     w_fps: float = Field(default=30.0, gt=0.0, description="arrivals per second of cycle time (camera fps)")
 
@@ -56,7 +56,7 @@ def camera_selection(fps: float, V: float = DEFAULT_RUN_V) -> SelectionConfig:
 class SelectionConfig(BaseModel):
     """Actions (any number >= 1, names unique) and weights."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     actions: list[Action] = Field(default_factory=paper_actions, min_length=1)
     weights: DppWeights = Field(default_factory=DppWeights)
 

@@ -13,7 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 class LatencyProfile(BaseModel):
     """Per-action cost model: cycle [ms] = platform_scale * (base_ms + per_candidate_ms * candidates)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     base_ms: dict[str, float] = Field(description="per action name, cost of a frame with no candidates [ms]")
     per_candidate_ms: dict[str, float] = Field(default_factory=dict, description="per action name [ms per candidate]")
     platform_scale: float = Field(default=1.0, gt=0.0, description="> 1 emulates slower hardware")
@@ -34,3 +34,13 @@ class LatencyProfile(BaseModel):
             raise ValueError(f"latency profile: no cost for action {action!r}; it has {sorted(self.base_ms)}")
         ms = self.base_ms[action] + self.per_candidate_ms.get(action, 0.0) * candidates
         return self.platform_scale * ms / 1000.0
+
+
+# `python benchmarks/bench_latency_profile.py` on this 2-core CPU (0% steal, 197 frames): tiny ODN
+# 6.0 ms, tiny + DIS fast (`paper`) 11.0 ms; candidates barely matter (R^2 ~ 0 at 20-300 of them).
+DEFAULT_PROFILE = LatencyProfile(base_ms={"odn": 6.0, "hybrid": 11.013}, per_candidate_ms={"odn": 0.00245, "hybrid": 0.00129})
+
+
+def scaled_profile(platform_scale: float) -> LatencyProfile:
+    """``DEFAULT_PROFILE`` on a platform ``platform_scale`` times slower (validated)."""
+    return LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": platform_scale})

@@ -17,23 +17,15 @@ from flowdet_plugin.detectors.model import GridModel
 from flowdet_plugin.detectors.registry import open_detector
 from flowdet_plugin.flow.estimators import make_estimator
 from flowdet_plugin.hybrid.detector import HybridDetector
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, Action, SelectionConfig
+from flowdet_plugin.selection.config import Action, SelectionConfig
 from flowdet_plugin.selection.estimates import ActionEstimate
-from flowdet_plugin.selection.latency import LatencyProfile
+from flowdet_plugin.selection.latency import DEFAULT_PROFILE, LatencyProfile
 from flowdet_plugin.selection.queue import ComputeQueue
 from flowdet_plugin.selection.selectors import Choice, Selector, make_selector
 from flowdet_plugin.types import Detections, Frame
 
 LatencySource = Literal["measured", "model"]
 
-# `python benchmarks/bench_latency_profile.py` on this 2-core CPU (0% steal, 197 frames): tiny ODN
-# 6.0 ms, tiny + DIS fast (`paper`) 11.0 ms; candidates barely matter (R^2 ~ 0 at 20-300 of them).
-DEFAULT_PROFILE = LatencyProfile(base_ms={"odn": 6.0, "hybrid": 11.013}, per_candidate_ms={"odn": 0.00245, "hybrid": 0.00129})
-
-
-def scaled_profile(platform_scale: float = DEFAULT_PLATFORM_SCALE) -> LatencyProfile:
-    """``DEFAULT_PROFILE`` on a platform ``platform_scale`` times slower (validated)."""
-    return LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": platform_scale})
 
 
 @dataclass(frozen=True)

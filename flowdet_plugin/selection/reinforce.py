@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 from torch import nn
 
@@ -24,6 +25,7 @@ from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.replay import FrameOutcomes
 from flowdet_plugin.selection.selectors import Choice, Selector
+from flowdet_plugin.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
 
 STATE_SIZE, HIDDEN = 10, 128
 POLICY_WEIGHTS = Path(__file__).parent / "weights" / "reinforce.safetensors"
@@ -120,7 +122,8 @@ def train_policy(recorded: list[FrameOutcomes], config: SelectionConfig, profile
 
 def save_policy(net: PolicyNet, path: Path, record: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(path), metadata={"flowdet": "reinforce-policy", "record": str(record)})
+    state = {k: v.contiguous() for k, v in net.state_dict().items()}
+    save_file(state, str(path), metadata={"flowdet": "reinforce-policy", "record": str(record), DIGEST_KEY: tensor_digest(state)})
 
 
 def load_policy(path: Path = POLICY_WEIGHTS, actions: int = 2) -> PolicyNet:
@@ -128,7 +131,12 @@ def load_policy(path: Path = POLICY_WEIGHTS, actions: int = 2) -> PolicyNet:
         raise ValueError(f"reinforce: no policy weights at {path} (train one with `flowdet train-policy`)")
     net = PolicyNet(actions)
     try:
-        net.load_state_dict(load_file(str(path)))
-    except (RuntimeError, OSError) as exc:
+        state = load_file(str(path))
+        with safe_open(str(path), framework="pt") as f:
+            damaged = check_digest(state, f.metadata() or {}, path)
+        if damaged:
+            raise ValueError(f"reinforce: {damaged}")
+        net.load_state_dict(state)
+    except (RuntimeError, OSError, SafetensorError) as exc:
         raise ValueError(f"reinforce: {path} does not hold a {actions}-action policy: {exc}") from None
     return net.eval()

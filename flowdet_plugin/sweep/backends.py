@@ -6,12 +6,18 @@ out of memory) takes its runs with it: those are retried up to ``attempts`` time
 recorded as errors. Each worker gets cpu_count / workers threads for every native pool (torch,
 OpenMP, OpenBLAS, OpenCV): with the default pools two workers on two cores spin against each other
 and a render loop runs 2-10x slower.
+
+Workers never outlive their driver: local workers watch their parent and exit when it is gone
+(``exit_with_parent``); Ray ends a job's tasks when its driver exits, and a Ray started here is
+shut down with it.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+import threading
+import time
 import traceback
 from collections import Counter
 from collections.abc import Callable
@@ -55,6 +61,24 @@ def error_record(params: dict, message: str, attempts: int, details: str = "") -
     return {"params": params, "status": "error", "error": message, "traceback": details, "attempts": attempts}
 
 
+WATCHDOG_PERIOD_S = 0.25
+
+
+def exit_with_parent(parent_pid: int) -> None:
+    """Pool initializer: a daemon thread ends this worker as soon as its driver (``parent_pid``) is gone.
+
+    A ``kill -9`` of the driver gives its workers no chance to be told; they are re-parented, which
+    this notices within ``WATCHDOG_PERIOD_S``. Their exit closes the resource tracker's pipe, so it ends too.
+    """
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(WATCHDOG_PERIOD_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="flowdet-parent-watchdog", daemon=True).start()
+
+
 def safe_execute(params: dict, out: str, threads: int) -> dict:
     """``tasks.execute`` in a worker, with the exception turned into an error record."""
     import cv2
@@ -80,7 +104,8 @@ def run_local(tasks: list[Task], workers: int, on_record: OnRecord, attempts: in
     threads = worker_threads(workers)
     while pending:
         lost = []
-        with _spawn_env(thread_env(threads)), ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with _spawn_env(thread_env(threads)), ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                                                initializer=exit_with_parent, initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(execute, params, out, threads): (key, params, out) for key, params, out in pending}
             for future in as_completed(futures):
                 key, params, out = futures[future]

@@ -20,20 +20,22 @@ from tqdm import tqdm  # noqa: E402
 from flowdet_plugin.experiments.report import markdown_table, write_outputs  # noqa: E402
 from flowdet_plugin.sweep.aggregate import aggregate  # noqa: E402
 from flowdet_plugin.sweep.backends import run_local, run_ray  # noqa: E402
-from flowdet_plugin.sweep.spec import SweepSpec, task_key  # noqa: E402
+from flowdet_plugin.export.staging import resumable_output_dir  # noqa: E402
+from flowdet_plugin.sweep.keys import keyed_tasks  # noqa: E402
+from flowdet_plugin.sweep.spec import SweepSpec  # noqa: E402
 from flowdet_plugin.sweep.store import RunStore  # noqa: E402
 
 BACKENDS = ("local", "ray")
 
 
-def run_sweep(spec: SweepSpec, out: Path, backend: str = "local", workers: int = 2, address: str | None = None) -> dict:
-    """Execute the runs not yet done; returns counts and the aggregate rows."""
+def run_sweep(spec: SweepSpec, out: Path, backend: str = "local", workers: int = 2, address: str | None = None, command: str = "sweep") -> dict:
+    """Execute the runs not yet done into ``out`` (a folder of flowdet ``command``'s own); counts, keys and the aggregate rows."""
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     if workers < 1:
         raise ValueError(f"workers: expected >= 1, got {workers}")
-    store = RunStore(out)
-    keyed = [(task_key(p), p) for p in spec.tasks()]
+    store = RunStore(resumable_output_dir(out, command))
+    keyed = keyed_tasks(spec.tasks())
     todo = [(key, p, str(store.artefacts(key))) for key, p in keyed if not store.done(key)]
     counts = {"runs": len(keyed), "skipped": len(keyed) - len(todo), "ok": 0, "error": 0}
     bar = tqdm(total=len(todo), desc=f"sweep {spec.name} ({backend}, {workers} workers)", unit="run", file=sys.stderr)
@@ -57,7 +59,7 @@ def run_sweep(spec: SweepSpec, out: Path, backend: str = "local", workers: int =
     rows = aggregate([r for r in records if r is not None])
     errors = {key: f"{p['scenario']} {p['policy']} seed {p['seed']}: " + " ".join(r["error"].split())[:300]
               for (key, p), r in zip(keyed, records) if r is not None and r["status"] == "error"}
-    data = {"spec": spec.model_dump(), "counts": counts, "errors": errors, "rows": rows}
+    data = {"spec": spec.model_dump(), "counts": counts, "errors": errors, "keys": [key for key, _ in keyed], "rows": rows}
     write_outputs(Path(out), "aggregate", data, _markdown(spec, counts, errors, rows), {"timely_recall": _figure(rows)})
     return data
 
@@ -72,7 +74,7 @@ def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> 
     columns = ["capture_recall[overall]", "timely_recall[overall]", "timely_precision[overall]", "queue_mean", "queue_max", "hybrid_share"]
     if spec.kind == "closed_loop":
         columns += ["passed", "collision", "min_ttc_s"]
-    table = [[r["scenario"], r["policy"], r["V"], r["platform_scale"], len(r["seeds"]), *(_cell(r["metrics"][c]) if c in r["metrics"] else "–" for c in columns)] for r in rows]
+    table = [[r["scenario"], r["policy"], r["V"], "camera" if r["platform_scale"] is None else r["platform_scale"], len(r["seeds"]), *(_cell(r["metrics"][c]) if c in r["metrics"] else "–" for c in columns)] for r in rows]
     regimes = sorted({k.split("[")[1][:-1] for r in rows for k in r["metrics"] if k.startswith("timely_recall[")} - {"overall"})
     per_regime = [[r["scenario"], r["policy"], r["V"], *(_cell(r["metrics"].get(f"timely_recall[{g}]", {"mean": None})) for g in regimes)] for r in rows]
     lines = [f"# Sweep {spec.name}", "", f"{counts['runs']} runs: {counts['skipped']} already done, {counts['ok']} ok, {counts['error']} failed this time "

@@ -6,23 +6,22 @@
     seeds: "3:6"         # or a list; held-out seeds only (< 10000)
     policies: [odn, hybrid, lyapunov]
     V: [0.1]
-    platform_scale: [24]
+    platform_scale: [24]  # optional; default null = follows the camera fps (ODN's load 0.90)
     frames: 60           # optional, one value for every run
     size: 320x192        # optional camera size (kind run)
 """
 
 from __future__ import annotations
 
-import hashlib
 import itertools
-import json
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
+from flowdet_plugin.camera_size import CameraSize
 from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
+from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from scenarios.catalogue import load_scenario
 from scenarios.yaml_model import parse_yaml_model
 
@@ -34,16 +33,25 @@ class SweepSpecError(ValueError):
 
 
 class SweepSpec(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     name: str = Field(min_length=1)
     kind: Literal["run", "closed_loop"] = "run"
     scenarios: list[str] = Field(min_length=1)
     seeds: list[int] = Field(min_length=1)
     policies: list[str] = Field(default_factory=lambda: ["lyapunov"], min_length=1)
     V: list[float] = Field(default_factory=lambda: [DEFAULT_RUN_V], min_length=1)
-    platform_scale: list[float] = Field(default_factory=lambda: [DEFAULT_PLATFORM_SCALE], min_length=1)
+    platform_scale: list[float | None] = Field(default_factory=lambda: [None], min_length=1, description="null: follows the camera fps")
     frames: int | None = Field(default=None, gt=0)
-    size: str | None = Field(default=None, pattern=r"^[1-9][0-9]*x[1-9][0-9]*$")
+    size: CameraSize | None = None
+
+    @field_validator("scenarios", mode="before")
+    @classmethod
+    def _paths_from_spec_folder(cls, value, info: ValidationInfo):
+        """A relative scenario path in a spec file is taken from the spec's folder, not the working directory."""
+        base = (info.context or {}).get("base")
+        if base is None or not isinstance(value, list):
+            return value
+        return [str(Path(base) / v) if isinstance(v, str) and v.endswith((".yaml", ".yml")) and not Path(v).is_absolute() else v for v in value]
 
     @field_validator("seeds", mode="before")
     @classmethod
@@ -64,7 +72,7 @@ class SweepSpec(BaseModel):
         unknown = [p for p in self.policies if p not in POLICIES]
         if unknown:
             raise ValueError(f"policies: unknown {unknown}; choose from {', '.join(POLICIES)}")
-        if any(v < 0 for v in self.V) or any(s <= 0 for s in self.platform_scale):
+        if any(v < 0 for v in self.V) or any(s is not None and s <= 0 for s in self.platform_scale):
             raise ValueError("V must be >= 0 and platform_scale > 0")
         for name in self.scenarios:
             spec = load_scenario(name)  # raises ScenarioError naming the file
@@ -81,13 +89,8 @@ class SweepSpec(BaseModel):
                 for sc, p, v, ps, seed in grid]
 
 
-def task_key(params: dict) -> str:
-    """A run's key: a hash of its parameters (the same run always gets the same key)."""
-    return hashlib.sha1(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
-
-
 def load_sweep_spec(path: str | Path) -> SweepSpec:
     path = Path(path)
     if not path.is_file():
         raise SweepSpecError(f"sweep spec {path}: no such file")
-    return parse_yaml_model(path.read_text(encoding="utf-8"), str(path), SweepSpec, "sweep spec", SweepSpecError)
+    return parse_yaml_model(path.read_text(encoding="utf-8"), str(path), SweepSpec, "sweep spec", SweepSpecError, context={"base": path.parent})

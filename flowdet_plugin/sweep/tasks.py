@@ -11,7 +11,7 @@ import json
 import time
 from pathlib import Path
 
-from flowdet_plugin.atomic import atomic_write_json, atomic_write_text
+from flowdet_plugin.export.staging import staged_output_dir
 
 TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second")
 
@@ -40,11 +40,11 @@ def _closed_loop(params: dict, out: Path) -> tuple[dict, dict]:
     measured = measure(trace, summary)
     criteria = load_scenario(params["scenario"]).criteria
     results = [r.to_record() for r in evaluate(criteria, measured)] if criteria is not None else []
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "trace.jsonl", "".join(json.dumps(r) + "\n" for r in trace))
-    plot_closed_loop(trace, out / "closed_loop.png")
     result = {**summary, "measured": measured, "criteria": results, "passed": all(r["passed"] for r in results)}
-    atomic_write_json(out / "summary.json", result)
+    with staged_output_dir(out, overwrite=True, command="closed-loop") as stage:
+        (stage / "trace.jsonl").write_text("".join(json.dumps(r) + "\n" for r in trace))
+        plot_closed_loop(trace, stage / "closed_loop.png")
+        (stage / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
     return result, {"wall_s": round(time.perf_counter() - t0, 2)}
 
 

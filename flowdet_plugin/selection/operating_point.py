@@ -1,0 +1,80 @@
+"""The operating point: how heavily each action loads the compute queue at the camera's frame rate.
+
+An action's queue load is a / b: the frames that arrive during one of its cycles (a = fps x cycle
+time, Eq. 8) over the frames it serves (b, Eq. 7). Above 1 the backlog grows while it runs, below
+1 it drains. Switching has something to trade only when one action keeps up and another does not.
+
+The emulated platform is a multiple of the calibrated latency profile (``platform_scale``). Its
+default follows the camera: it holds ODN's load at the value the catalogue's 15 fps cameras have
+at scale 24 (0.896), i.e. scale = 24 x 15 / fps, so a 10, 20 or 30 fps scenario shows the same
+trade-off instead of a queue that never fills or never drains. A given ``platform_scale`` wins.
+Loads are taken at zero candidates (the calibrated base cost; candidates add < 1%).
+"""
+
+from __future__ import annotations
+
+import sys
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, SelectionConfig, camera_selection
+from flowdet_plugin.selection.latency import LatencyProfile, scaled_profile
+
+REFERENCE_FPS = 15.0  # [frames/s] the camera rate at which DEFAULT_PLATFORM_SCALE was chosen
+
+
+class OperatingPoint(BaseModel):
+    """The emulated platform and each action's queue load a/b at the camera's rate."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+    fps: float = Field(gt=0.0, description="camera frames per second")
+    platform_scale: float = Field(gt=0.0)
+    source: str = Field(description="'camera' (default, follows fps) or 'given'")
+    loads: dict[str, float] = Field(description="a/b per action name at zero candidates")
+    warning: str | None = None
+
+
+def camera_platform_scale(fps: float) -> float:
+    """The default platform scale at ``fps`` [frames/s]: ODN's load as at 15 fps with scale 24."""
+    return DEFAULT_PLATFORM_SCALE * REFERENCE_FPS / fps
+
+
+def queue_loads(selection: SelectionConfig, profile: LatencyProfile) -> dict[str, float]:
+    """a/b of every action: w_fps x cycle [s] / service."""
+    return {a.name: round(selection.weights.w_fps * profile.cycle_s(a.name) / a.service, 4) for a in selection.actions}
+
+
+def load_warning(loads: dict[str, float]) -> str | None:
+    """A plain sentence when no action keeps up, or every action does; None when there is a trade-off."""
+    shown = ", ".join(f"{k} {v:.2f}" for k, v in loads.items())
+    if min(loads.values()) >= 1.0:
+        return f"no action keeps up (queue load a/b: {shown}): the backlog grows under every policy; lower --platform-scale or the camera fps"
+    if len(loads) > 1 and max(loads.values()) < 1.0:
+        return f"every action keeps up (queue load a/b: {shown}): the queue never fills, so switching has nothing to trade; raise --platform-scale"
+    return None
+
+
+def operating_point(fps: float, V: float = DEFAULT_RUN_V, platform_scale: float | None = None) -> tuple[SelectionConfig, LatencyProfile, OperatingPoint]:
+    """The paper's action pair at camera rate ``fps``, its latency profile, and the loads they give."""
+    scale = camera_platform_scale(fps) if platform_scale is None else platform_scale
+    selection, profile = camera_selection(fps, V), scaled_profile(scale)
+    return selection, profile, point_of(selection, profile, "camera" if platform_scale is None else "given")
+
+
+def point_of(selection: SelectionConfig, profile: LatencyProfile, source: str = "given") -> OperatingPoint:
+    """The operating point of a selection (its w_fps is the camera rate) on ``profile``."""
+    loads = queue_loads(selection, profile)
+    return OperatingPoint(fps=selection.weights.w_fps, platform_scale=round(profile.platform_scale, 6), source=source, loads=loads, warning=load_warning(loads))
+
+
+def describe(point: OperatingPoint) -> str:
+    """One line for the terminal."""
+    loads = ", ".join(f"{k} {v:.2f}" for k, v in point.loads.items())
+    return f"Operating point: {point.fps:g} fps, platform scale {point.platform_scale:g} ({point.source}); queue load a/b: {loads}"
+
+
+def announce(point: OperatingPoint) -> None:
+    """The operating point on stderr, and its warning when there is one (before a long run starts)."""
+    print(f"flowdet: {describe(point)}", file=sys.stderr)
+    if point.warning:
+        print(f"flowdet: warning: {point.warning}", file=sys.stderr)

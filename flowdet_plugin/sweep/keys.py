@@ -1,0 +1,62 @@
+"""Content keys of sweep and scenario-test runs: a stored run is reused only when nothing it depends on changed.
+
+A run's key hashes its parameters, the resolved scenario spec (every field, criteria included), the
+flowdet version and the SHA-256 of each weights file the run loads (the actions' detectors, and the
+REINFORCE policy when that is the policy). Editing any of them gives a new key: the run is done
+again and the earlier record stays beside it in ``runs/``, no longer read.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from flowdet_plugin.export.staging import package_version
+from flowdet_plugin.selection.config import paper_actions
+from scenarios.catalogue import ScenarioError, load_scenario
+
+
+def file_digest(path: Path) -> str:
+    """SHA-256 of a file's bytes (hex)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def weights_used(policy: str) -> dict[str, str]:
+    """Name -> SHA-256 of every weights file a run of ``policy`` loads."""
+    from flowdet_plugin.detectors.model import weights_path
+    from flowdet_plugin.selection.reinforce import POLICY_WEIGHTS
+
+    files = {a.detector: weights_path(a.detector) for a in paper_actions()}
+    if policy == "reinforce":
+        files["reinforce"] = POLICY_WEIGHTS
+    return {name: file_digest(path) for name, path in sorted(files.items())}
+
+
+def scenario_content(name_or_path: str) -> dict:
+    """The resolved spec; for a file that no longer parses, the digest of its bytes (the run then fails on its own)."""
+    try:
+        return load_scenario(name_or_path).model_dump(mode="json")
+    except ScenarioError:
+        path = Path(name_or_path)
+        return {"unreadable": file_digest(path) if path.is_file() else None}
+
+
+def keyed_tasks(tasks: list[dict]) -> list[tuple[str, dict]]:
+    """(content key, parameters) of each task, in order."""
+    scenarios: dict[str, dict] = {}
+    weights: dict[str, dict] = {}
+    version = package_version()
+    keyed = []
+    for params in tasks:
+        if params["scenario"] not in scenarios:
+            scenarios[params["scenario"]] = scenario_content(params["scenario"])
+        if params["policy"] not in weights:
+            weights[params["policy"]] = weights_used(params["policy"])
+        content = {"params": params, "scenario": scenarios[params["scenario"]], "flowdet": version, "weights": weights[params["policy"]]}
+        keyed.append((hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16], params))
+    return keyed
