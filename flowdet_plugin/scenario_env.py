@@ -9,6 +9,8 @@
   drives the scripted profile (without the guard);
 - **reward**: progress, ego speed / 40 m/s per step; -1 and ``terminated`` on a collision;
 - **truncated** after the scenario's duration (``frames`` overrides it);
+- ``reset``'s ``info["operating_point"]``: the platform scale (by default following the camera fps)
+  and each action's queue load a/b;
 - ``info["flowdet"]``: the frame's ground truth, detections, decision record and scores, as in
   ``FlowDetPerception``. Regimes are labelled causally (``CausalRegimes``): a running env cannot
   look one second ahead as recorded clips do.
@@ -103,7 +105,8 @@ class ScenarioEnv(gym.Env):
         self._regimes = CausalRegimes(self.fps)
         self._previous, self._index = None, 0
         self.perception.reset()
-        return self._perceive()
+        obs, info = self._perceive()
+        return obs, {**info, "operating_point": self.operating_point.model_dump()}
 
     def step(self, action):
         if self._sim is None:

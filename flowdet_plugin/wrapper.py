@@ -4,7 +4,9 @@ On ``reset`` and each ``step`` it renders the ego camera (pybullet, offscreen), 
 perception step (selector -> ODN or Hybrid -> queue update) and puts into ``info["flowdet"]`` the
 frame's ground truth, the detections, the decision record and the frame's scores against ground
 truth. With ``image_observation=True`` the observation becomes a Dict of the env's own
-observation and the camera image.
+observation and the camera image. ``reset``'s info also holds ``flowdet_operating_point``: the
+platform scale and each action's queue load a/b at the env's frame rate (a warning is raised when no
+action keeps up, or every action does).
 
 One frame per env step: set the env's ``policy_frequency`` equal to its ``simulation_frequency``
 (and to the camera rate you want), or the flow between frames spans several ticks.
@@ -89,7 +91,8 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._regimes = CausalRegimes(self.fps)
         self._index = 0
         self.perception.reset()
-        return self._perceive(obs, info)
+        obs, info = self._perceive(obs, info)
+        return obs, {**info, "flowdet_operating_point": self.operating_point.model_dump()}
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)

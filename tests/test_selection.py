@@ -199,7 +199,7 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
     assert main(["run", "stop_and_go", "--V", "-1", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
     assert "V: Input should be greater than or equal to 0" in capsys.readouterr().err
     assert main(["run", "stop_and_go", "--size", "320by192", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
-    assert "size: String should match pattern" in capsys.readouterr().err
+    assert "size: expected WIDTHxHEIGHT in pixels" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()  # nothing half-written
 
 
