@@ -19,6 +19,7 @@ import pytest
 import yaml
 
 from flowdet_plugin.cli import main
+from flowdet_plugin.sweep.reaper import descendants
 from flowdet_plugin.sweep.tasks import execute
 from scenarios.catalogue import load_scenario
 
@@ -51,24 +52,6 @@ def wait_for(condition, what: str, proc: subprocess.Popen | None = None, timeout
         time.sleep(0.05)
 
 
-def descendants(pid: int) -> set[int]:
-    """Every living process below ``pid`` (from /proc)."""
-    parents = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        parents.setdefault(int(fields[1]), []).append(int(stat.parent.name))
-    found, todo = set(), [pid]
-    while todo:
-        for child in parents.get(todo.pop(), []):
-            if child not in found:
-                found.add(child)
-                todo.append(child)
-    return found
-
-
 def alive(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -77,9 +60,16 @@ def alive(pid: int) -> bool:
     return state != "Z"
 
 
+def command_line(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 def kill_9(proc: subprocess.Popen) -> set[int]:
     """SIGKILL ``proc`` alone (its children get no signal); the children it had."""
-    children = descendants(proc.pid)
+    children = set(descendants(proc.pid))
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
     return children
@@ -198,3 +188,14 @@ def test_pool_workers_exit_with_their_driver(tmp_path):
     time.sleep(1.0)
     children = kill_9(proc)
     wait_for(lambda: not any(alive(pid) for pid in children), "the workers to exit", timeout=10)
+
+
+def test_kill_9_of_a_ray_sweep_leaves_no_ray_process(tmp_path):
+    pytest.importorskip("ray")
+    spec = tmp_path / "sweep.yaml"
+    spec.write_text(yaml.safe_dump({"name": "ray_faults", "scenarios": [str(small_scenario(tmp_path))], "seeds": [3, 4], "policies": ["odn"], "frames": 200}))
+    proc = start(["sweep", spec, "--out", tmp_path / "sweep", "--backend", "ray", "--workers", "2"], tmp_path)
+    wait_for(lambda: any(b"safe_execute" in command_line(pid) for pid in descendants(proc.pid)), "a Ray task to run", proc)
+    children = kill_9(proc)
+    assert len(children) >= 5  # gcs, raylet, agents, workers, the reaper
+    wait_for(lambda: not any(alive(pid) for pid in children), "every Ray process of the killed sweep to exit", timeout=20.0)

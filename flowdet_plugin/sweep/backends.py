@@ -8,8 +8,8 @@ OpenMP, OpenBLAS, OpenCV): with the default pools two workers on two cores spin 
 and a render loop runs 2-10x slower.
 
 Workers never outlive their driver: local workers watch their parent and exit when it is gone
-(``exit_with_parent``); Ray ends a job's tasks when its driver exits, and a Ray started here is
-shut down with it.
+(``exit_with_parent``); a local Ray started here is guarded by a ``ProcessReaper`` (its agents
+outlive a killed driver otherwise); on a cluster Ray ends a job's tasks when its driver exits.
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
+
+from flowdet_plugin.sweep.reaper import ProcessReaper
 
 Task = tuple[str, dict, str]  # key, parameters, artefact directory
 OnRecord = Callable[[str, dict], None]
@@ -133,6 +135,7 @@ def run_ray(tasks: list[Task], workers: int, on_record: OnRecord, address: str |
         raise RuntimeError("backend 'ray' needs Ray: pip install 'flowdet[ray]'") from None
     started = not ray.is_initialized()
     threads = worker_threads(workers)
+    reaper = ProcessReaper() if started and address is None else None  # a local Ray dies with this driver
     if started:
         ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False, log_to_driver=False, configure_logging=False,
                  runtime_env={"env_vars": thread_env(threads)})
@@ -150,3 +153,5 @@ def run_ray(tasks: list[Task], workers: int, on_record: OnRecord, address: str |
     finally:
         if started:
             ray.shutdown()
+        if reaper is not None:
+            reaper.close()
