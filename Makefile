@@ -5,7 +5,7 @@ VENV   ?= .venv
 BIN     = $(VENV)/bin
 STAMP   = $(VENV)/.installed
 
-.PHONY: run test bench clean
+.PHONY: run test bench mutation clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,9 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_selection.py --out benchmarks/results
 	$(BIN)/python benchmarks/bench_latency_profile.py --out benchmarks/results
 	$(BIN)/python benchmarks/bench_sweep.py --out benchmarks/results
+
+mutation: $(STAMP)
+	$(BIN)/python tests/mutation.py --out runs/mutation
 
 clean:
 	rm -rf $(VENV) runs

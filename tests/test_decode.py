@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -104,3 +106,74 @@ def test_detections_validate_their_fields():
     with pytest.raises(ValueError, match="scores"):
         Detections(np.zeros((1, 4)), np.full(1, 1.5, np.float32), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros((1, 2), np.int64), np.zeros(1, np.int64), CLASSES)
     assert len(Detections.empty(CLASSES)) == 0
+
+
+def _logistic(x: float) -> float:
+    return 1.0 / (1.0 + math.exp(-x))
+
+
+def test_decode_raw_equals_an_independent_decode_of_random_logits():
+    layout = DenseLayout(input_width=64, input_height=48, class_names=CLASSES,
+                         grids=[GridSpec(stride=8, anchors=((6.0, 5.0), (12.0, 9.0))), GridSpec(stride=16, anchors=((20.0, 14.0), (30.0, 40.0)))])
+    rng = np.random.default_rng(7)
+    raw = [rng.normal(0.0, 2.0, (layout.channels(g), *layout.grid_shape(g))).astype(np.float32) for g in range(2)]
+    image = (96, 60)  # (w, h): x1.5 and x1.25 of the input
+    grids = decode_raw(raw, layout, image)
+    sx, sy = image[0] / 64, image[1] / 48
+    for g, (values, spec, dense) in enumerate(zip(raw, layout.grids, grids)):
+        rows, cols = layout.grid_shape(g)
+        for k, (aw, ah) in enumerate(spec.anchors):
+            for i in range(rows):
+                for j in range(cols):
+                    t = [float(v) for v in values[k * 8 : (k + 1) * 8, i, j]]
+                    cx = (2 * _logistic(t[0]) - 0.5 + j) * spec.stride
+                    cy = (2 * _logistic(t[1]) - 0.5 + i) * spec.stride
+                    w, h = (2 * _logistic(t[2])) ** 2 * aw, (2 * _logistic(t[3])) ** 2 * ah
+                    classes = [_logistic(x) for x in t[5:]]
+                    np.testing.assert_allclose(dense.boxes[i, j, k], [(cx - w / 2) * sx, (cy - h / 2) * sy, (cx + w / 2) * sx, (cy + h / 2) * sy], rtol=1e-5, atol=1e-4)
+                    assert dense.confidence[i, j, k] == pytest.approx(_logistic(t[4]) * max(classes), rel=1e-5)
+                    assert dense.class_ids[i, j, k] == int(np.argmax(classes))
+
+
+def _random_grids(seed: int = 3) -> list[DenseGrid]:
+    rng = np.random.default_rng(seed)
+    grids = []
+    for rows, cols in ((6, 8), (3, 4)):
+        g = grid(rows, cols, k=2)
+        g.confidence[:] = rng.uniform(0.0, 1.0, g.confidence.shape).astype(np.float32)
+        g.class_ids[:] = rng.integers(0, 3, g.class_ids.shape)
+        grids.append(g)
+    return grids
+
+
+def test_candidates_passing_equals_decode_at_any_threshold_even_at_equality():
+    from flowdet_plugin.detectors.dense import Candidates
+
+    grids = _random_grids()
+    floor = Candidates.gather(grids, 0.1)
+    exact = float(np.sort(floor.scores)[len(floor.scores) // 2])  # a threshold equal to a candidate's own score
+    for thr in (exact, 0.1, 0.7):
+        selected = floor.passing(thr)
+        assert (selected.scores >= thr).all() and int((floor.scores >= thr).sum()) == selected.scores.size
+        assert selected.suppress(CLASSES).to_records() == decode(grids, thr, CLASSES).to_records()
+    assert exact in floor.passing(exact).scores  # equality passes, as in decode
+    maps = [np.full(g.shape, 0.9, np.float32) for g in grids]
+    i, j, k = np.argwhere(grids[1].confidence > 0.2)[0]
+    maps[1][i, j] = grids[1].confidence[i, j, k]  # this cell's threshold is exactly its candidate's score
+    selected = floor.passing(maps)
+    assert selected.suppress(CLASSES).to_records() == decode(grids, maps, CLASSES).to_records()
+    assert any(g == 1 and (r, c) == (i, j) for g, r, c in zip(selected.grid, selected.rows, selected.cols))
+
+
+def test_candidate_and_detection_caps_are_exact():
+    from flowdet_plugin.detectors.dense import MAX_CANDIDATES, MAX_DETECTIONS, Candidates
+
+    n = MAX_CANDIDATES + 1
+    g = grid(rows=1, cols=n, k=1)  # n separate boxes, distinct confidences
+    g.confidence[0, :, 0] = np.linspace(0.2, 0.9, n, dtype=np.float32)
+    cands = Candidates.gather([g], 0.1)
+    everything = cands.suppress(CLASSES, max_detections=10 * n)
+    assert len(everything) == MAX_CANDIDATES == 2000  # the lowest-scoring one never enters NMS
+    assert float(everything.scores.min()) > float(g.confidence.min())
+    assert len(cands.suppress(CLASSES)) == MAX_DETECTIONS == 300
+    np.testing.assert_allclose(cands.suppress(CLASSES).scores, np.sort(g.confidence.ravel())[::-1][:300])

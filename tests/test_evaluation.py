@@ -70,3 +70,63 @@ def test_missing_the_far_vehicles_shows_in_the_far_band_only(frames):
     assert bands["near <25 m"]["recall@0.5"] == 1.0 and bands["near <25 m"]["mAP50"] == pytest.approx(1.0)
     assert m["overall"]["recall@0.5"] < 1.0
     assert bands["near <25 m"]["precision@0.5"] is None  # a false detection belongs to no band
+
+
+def _object(track_id: int, box, ignore: bool = False, visible: bool = True):
+    from flowdet_plugin.types import Box3D, GroundTruthObject
+
+    return GroundTruthObject(track_id=track_id, category="car", visible_box=tuple(map(float, box)) if visible else None, amodal_box=tuple(map(float, box)),
+                             visible_pixels=100 if visible else 0, truncation=0.0, visible_fraction=1.0 if visible else 0.0, distance=20.0,
+                             range_rate=0.0, relative_velocity=(0.0, 0.0), ignore=ignore,
+                             box3d=Box3D(center=(20.0, 0.0, 0.7), size=(4.5, 1.8, 1.4), yaw=0.0))
+
+
+def _frame_of(objects):
+    from flowdet_plugin.types import CameraModel, EgoState, Frame
+
+    camera = CameraModel(width=64, height=48, fx=50.0, fy=50.0, cx=32.0, cy=24.0, near=0.3, far=250.0, camera_to_world=np.eye(4))
+    return Frame(index=0, t=0.0, scenario="hand-made", seed=0, rgb=np.zeros((48, 64, 3), np.uint8), depth=np.ones((48, 64), np.float32),
+                 instance_ids=np.zeros((48, 64), np.int32), camera=camera, ego=EgoState(0.0, 0.0, 0.0, 0.0), objects=objects)
+
+
+def test_frame_boxes_splits_required_from_ignored_and_drops_the_invisible():
+    from flowdet_plugin.scoring.matching import frame_boxes
+
+    frame = _frame_of([_object(1, (0, 0, 10, 10)), _object(2, (20, 0, 24, 3), ignore=True), _object(3, (30, 0, 40, 10), visible=False),
+                       _object(4, (40, 5, 50, 15)), _object(5, (1, 1, 2, 2), ignore=True, visible=False)])
+    required, ignore = frame_boxes(frame)
+    np.testing.assert_array_equal(required, [[0, 0, 10, 10], [40, 5, 50, 15]])
+    np.testing.assert_array_equal(ignore, [[20, 0, 24, 3]])
+    empty_required, empty_ignore = frame_boxes(_frame_of([]))
+    assert empty_required.shape == (0, 4) and empty_ignore.shape == (0, 4)
+
+
+def test_iou_is_exact_on_hand_computed_pairs_and_the_match_threshold_is_inclusive():
+    from flowdet_plugin.scoring.matching import IOU_MATCH, iou_matrix
+
+    a = np.array([[0, 0, 10, 10], [0, 0, 4, 2]], float)
+    b = np.array([[5, 0, 15, 10], [0, 0, 10, 10], [20, 20, 30, 30], [2, 0, 6, 2]], float)
+    np.testing.assert_allclose(iou_matrix(a, b), [[50 / 150, 1.0, 0.0, 8 / 100], [0.0, 8 / 100, 0.0, 4 / 12]])
+    assert iou_matrix(a, np.zeros((0, 4))).shape == (2, 0) and iou_matrix(np.zeros((0, 4)), b).shape == (0, 4)
+    assert IOU_MATCH == 0.5
+    required = np.array([[0, 0, 10, 10]], float)
+    half = np.array([[0, 0, 10, 5]], float)  # IoU exactly 0.5: a match
+    assert match_frame(half, np.array([0.9]), required, np.zeros((0, 4))).status == ["correct"]
+    under = np.array([[0, 0, 10, 4.9]], float)
+    assert match_frame(under, np.array([0.9]), required, np.zeros((0, 4))).status == ["false"]
+    assert match_frame(half, np.array([0.9]), np.zeros((0, 4)), required).status == ["ignored"]  # an ignore region at exactly 0.5
+    assert match_frame(under, np.array([0.9]), np.zeros((0, 4)), required).status == ["false"]
+    m = match_frame(np.zeros((0, 4)), np.zeros(0), required, np.zeros((0, 4)))
+    assert m.status == [] and m.counts() == {"detections": 0, "correct": 0, "overlapped": 0, "false": 0, "ignored": 0, "objects": 1, "found": 0}
+
+
+def test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up():
+    required = np.array([[0, 0, 10, 10], [4, 0, 14, 10]], float)  # two overlapping cars
+    boxes = np.array([[3, 0, 13, 10], [0, 0, 10, 10], [0, 0, 10, 10], [100, 100, 110, 110]], float)
+    m = match_frame(boxes, np.array([0.9, 0.8, 0.7, 0.6]), required, np.zeros((0, 4)))
+    # the first takes box 1 (IoU 0.82 > 0.54), the second box 0, the third finds both taken
+    assert m.status == ["correct", "correct", "overlapped", "false"] and m.gt_matched.tolist() == [True, True]
+    assert m.counts() == {"detections": 4, "correct": 2, "overlapped": 1, "false": 1, "ignored": 0, "objects": 2, "found": 2}
+    assert precision_recall(m.counts()) == {"precision": 0.5, "recall": 1.0}
+    assert precision_recall({"correct": 0, "overlapped": 0, "false": 0, "found": 0, "objects": 0}) == {"precision": None, "recall": None}
+    assert precision_recall({"correct": 1, "overlapped": 0, "false": 2, "found": 1, "objects": 3}) == {"precision": 0.3333, "recall": 0.3333}

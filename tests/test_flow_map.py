@@ -148,3 +148,72 @@ def test_end_point_error_splits_by_band_regime_and_vehicle_pixels():
     assert m["per_magnitude"]["0-1 px"] == {"epe_px": 0.0, "pixels": 7}
     assert m["vehicle"] == {"epe_px": 20.0, "pixels": 4} and m["background"]["pixels"] == 11
     assert m["per_regime"] == {"stopped": m["overall"]}
+
+
+def _sigmoid(x):
+    return 1.0 / (1.0 + np.exp(-x))
+
+
+def _spread_field(scale: float, seed: int = 5) -> np.ndarray:
+    """A flow field with real spread: magnitudes vary by about ``scale`` px, plus one fast blob."""
+    rng = np.random.default_rng(seed)
+    flow = np.stack([2.0 + scale * rng.standard_normal((36, 60)), scale * rng.standard_normal((36, 60))], -1).astype(np.float32)
+    flow[10:16, 20:30] = (25.0, 0.0)
+    return flow
+
+
+@pytest.mark.parametrize("scale", [0.05, 1.5])  # tau at its floor TAU_MIN_PX, and tau = 3 x 1.4826 x MAD above it
+def test_threshold_maps_value_by_value_against_the_docstring_formulas(scale):
+    from flowdet_plugin.hybrid.flow_map import MAD_TO_SIGMA, TAU_MIN_PX, motion_map
+
+    assert (MAD_TO_SIGMA, TAU_MIN_PX) == (1.4826, 0.5)
+    flow = _spread_field(scale)
+    mag = np.hypot(flow[..., 0].astype(np.float64), flow[..., 1])
+    d = np.abs(mag - np.median(mag))
+    tau = max(3 * 1.4826 * np.median(d), 0.5)
+    assert (tau > 0.5) == (scale > 1.0)
+    g = np.maximum(d - tau, 0.0) / tau
+    expected_motion = {"paper": _sigmoid(d), "minmax": _sigmoid(d / (mag.max() - mag.min())), "calibrated": g}
+    expected_threshold = {"paper": C_TH / (1 + np.exp(2 * _sigmoid(d))), "minmax": C_TH / (1 + np.exp(2 * expected_motion["minmax"])),
+                          "calibrated": np.maximum(2 * C_TH / (1 + np.exp(2 * g)), C_TH / (1 + np.e**2))}
+    for variant in ("paper", "minmax", "calibrated"):
+        np.testing.assert_allclose(motion_map(flow, variant), expected_motion[variant], rtol=1e-4, atol=1e-5)
+        (m,) = threshold_maps(flow, [(36, 60)], C_TH, variant)  # the input's own shape: resize is the identity
+        np.testing.assert_allclose(m, expected_threshold[variant], rtol=1e-4, atol=1e-6)
+    (m,) = threshold_maps(flow, [(36, 60)], C_TH, "calibrated")
+    assert m.min() == pytest.approx(C_TH / (1 + math.e**2), rel=1e-6)  # the blob reaches the floor
+    assert (m > C_TH - 1e-6).mean() > 0.5  # ordinary flow keeps c_th
+
+
+def test_c_th_bounds_and_unknown_variants_are_errors():
+    flow = field()
+    assert threshold_maps(flow, GRIDS, 1.0, "paper")[0].max() == pytest.approx(1.0 / (1 + math.e))
+    for bad in (0.0, -0.1, 1.01):
+        with pytest.raises(ValueError, match=r"c_th: expected a confidence in \(0, 1\]"):
+            threshold_maps(flow, GRIDS, bad)
+    from flowdet_plugin.hybrid.flow_map import motion_map
+
+    with pytest.raises(ValueError, match="flow-map variant: expected one of"):
+        motion_map(flow, "fancy")
+    with pytest.raises(ValueError, match=r"flow: expected an HxWx2 array, got shape \(4, 4, 3\)"):
+        flow_magnitude(np.zeros((4, 4, 3), np.float32))
+
+
+def test_median_and_non_finite_magnitudes_by_hand():
+    from flowdet_plugin.hybrid.flow_map import median
+
+    assert median(np.array([3.0, 1.0, 2.0], np.float32)) == 2.0
+    assert median(np.array([4.0, 1.0, 3.0, 2.0], np.float32)) == 2.5
+    assert median(np.array([[0.0, 7.0]], np.float32)) == 3.5
+    flow = np.array([[[3.0, 4.0], [np.nan, 0.0]], [[0.0, 1.0], [np.inf, 0.0]]], np.float32)
+    np.testing.assert_allclose(flow_magnitude(flow), [[5.0, 3.0], [1.0, 3.0]])  # non-finite -> median of (5, 1) = 3
+    np.testing.assert_allclose(flow_magnitude(np.full((2, 2, 2), np.nan, np.float32)), 0.0)
+
+
+def test_resize_clamped_clamps_to_the_given_range():
+    values = np.zeros((8, 8), np.float32)
+    values[3:5, 3:5] = 1.0
+    out = resize_clamped(values, (16, 16), (0.0, 0.5))
+    assert out.shape == (16, 16) and out.max() == pytest.approx(0.5) and out.min() >= 0.0
+    own = resize_clamped(values, (16, 16))
+    assert own.max() <= 1.0 and own.min() >= 0.0 and own.max() > 0.9

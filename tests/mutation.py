@@ -1,0 +1,311 @@
+"""Mutation check: do the tests notice a wrong line? ``make mutation`` (or ``python tests/mutation.py``).
+
+For each module of ``TARGETS`` every mutant of the kinds below is listed from the module's AST, a
+seeded sample is drawn (``--sample`` per module, ``--seed``), and each mutant runs against the tests
+that cover that module: a test that fails (or a run past the time limit) *kills* it. A mutant no
+test notices *survives* and is printed with its line, so a test can be written for it.
+
+Mutant kinds (one change at a time): a binary / augmented operator swapped (``+ -``, ``* /``,
+``** *``, ``// /``, ``% *``), a comparison turned (``< <=``, ``> >=``, ``== !=``, ``in`` / ``not in``,
+``is`` / ``is not``), ``and`` / ``or`` swapped, ``not`` dropped, a number changed (n -> n + 1, x ->
+2x for floats, 0 -> 1), ``True`` / ``False`` flipped, a ``return`` value replaced by ``None``, a
+``raise`` replaced by ``pass``.
+
+Each mutant runs in a fork of a process that imported the heavy libraries once (torch, OpenCV,
+pybullet, highway-env), with the mutated module put in place of the original before any test
+imports it: about a second plus the covering tests' own time per mutant. ``EQUIVALENT`` names the
+mutants that cannot change behaviour (each with its reason); they are left out of the sample.
+This is not part of ``.ci/run``: it takes minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib.abc
+import importlib.util
+import json
+import os
+import random
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Target:
+    module: str  # dotted name
+    tests: tuple[str, ...]  # pytest arguments: the fast tests that cover it (files, file::test, -k ...)
+    functions: tuple[str, ...] = ()  # only these (qualified) functions; empty = the whole module
+
+
+SELECTION_UNITS = tuple(f"tests/test_selection.py::{name}" for name in (
+    "test_queue_adds_arrivals_subtracts_service_and_clips_at_zero", "test_lyapunov_case1_huge_backlog_picks_the_fastest_and_case2_empty_queue_the_most_accurate",
+    "test_literal_rule_is_the_printed_formula_and_picks_hybrid_under_backlog", "test_any_action_list_works_and_fixed_policies_never_switch",
+    "test_unobserved_action_borrows_the_pooled_detection_count", "test_bad_selection_input_gets_a_clear_error", "test_queue_capacity_drops_the_overflow_and_counts_it"))
+MATCHING_UNITS = tuple(f"tests/test_evaluation.py::{name}" for name in (
+    "test_matching_statuses_follow_design_4_3", "test_matching_gives_each_box_to_the_most_confident_detection",
+    "test_frame_boxes_splits_required_from_ignored_and_drops_the_invisible", "test_iou_is_exact_on_hand_computed_pairs_and_the_match_threshold_is_inclusive",
+    "test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up"))
+
+TARGETS = (
+    Target("flowdet_plugin.hybrid.flow_map", ("tests/test_flow_map.py", "-k", "not estimators and not end_point_error and not hybrid_falls_back")),
+    Target("flowdet_plugin.selection.selectors", ("tests/test_queue_and_selectors.py", *SELECTION_UNITS)),
+    Target("flowdet_plugin.selection.queue", ("tests/test_queue_and_selectors.py", *SELECTION_UNITS)),
+    Target("flowdet_plugin.scoring.matching", (*MATCHING_UNITS, "tests/test_decode.py")),
+    Target("flowdet_plugin.detectors.dense", ("tests/test_decode.py",)),
+    Target("flowdet_plugin.run", ("tests/test_timely_scoring.py", "tests/test_selection.py::test_timely_scoring_uses_the_first_frame_at_or_after_availability"),
+           ("timely_frame", "add_timely_scores")),
+    Target("scenarios.spec", ("tests/test_scenario_validation.py", "tests/test_scenarios.py::test_bad_fields_are_named",
+                              "tests/test_scenarios.py::test_recycling_off_highway_is_rejected")),
+)
+
+# Mutants that cannot change what the code does, by name (see ``Mutant.name``), each with why.
+EQUIVALENT: dict[str, str] = {}
+
+SWAP_BINOP = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.Pow: ast.Mult, ast.FloorDiv: ast.Div, ast.Mod: ast.Mult}
+SWAP_CMP = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq, ast.NotEq: ast.Eq,
+            ast.In: ast.NotIn, ast.NotIn: ast.In, ast.Is: ast.IsNot, ast.IsNot: ast.Is}
+SWAP_BOOL = {ast.And: ast.Or, ast.Or: ast.And}
+
+
+@dataclass(frozen=True)
+class Mutant:
+    module: str
+    index: int  # the n-th mutable site of the module, in AST walk order
+    line: int
+    column: str  # start-end offsets
+    kind: str
+    detail: str
+
+    @property
+    def name(self) -> str:
+        return f"{self.module}:{self.line}:{self.column}:{self.kind}:{self.detail}"
+
+
+def _docstring_nodes(tree: ast.AST) -> set[int]:
+    ids = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+                ids.add(id(first.value))
+    return ids
+
+
+def _in_functions(tree: ast.Module, functions: tuple[str, ...]) -> set[int]:
+    """ids of every node inside the named functions (all nodes when ``functions`` is empty)."""
+    if not functions:
+        return {id(n) for n in ast.walk(tree)}
+    keep = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name in functions:
+            keep |= {id(n) for n in ast.walk(node)}
+    return keep
+
+
+def _sites(tree: ast.Module, functions: tuple[str, ...]):
+    """(node, kind, detail, apply) for every mutable site; ``apply()`` mutates ``node`` in place."""
+    skip, keep = _docstring_nodes(tree), _in_functions(tree, functions)
+    annotations = {id(n) for node in ast.walk(tree) for field in ("annotation", "returns") for n in ast.walk(getattr(node, field, None) or ast.Pass())}
+    for node in ast.walk(tree):
+        if id(node) not in keep or id(node) in skip or id(node) in annotations:
+            continue
+        if isinstance(node, (ast.BinOp, ast.AugAssign)) and type(node.op) in SWAP_BINOP:
+            new = SWAP_BINOP[type(node.op)]
+            yield node, "binop", f"{type(node.op).__name__}->{new.__name__}", lambda n=node, new=new: setattr(n, "op", new())
+        elif isinstance(node, ast.Compare):
+            for i, op in enumerate(node.ops):
+                if type(op) in SWAP_CMP:
+                    new = SWAP_CMP[type(op)]
+                    yield node, "compare", f"{i}:{type(op).__name__}->{new.__name__}", lambda n=node, i=i, new=new: n.ops.__setitem__(i, new())
+        elif isinstance(node, ast.BoolOp):
+            new = SWAP_BOOL[type(node.op)]
+            yield node, "boolop", f"{type(node.op).__name__}->{new.__name__}", lambda n=node, new=new: setattr(n, "op", new())
+        elif isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not):
+            yield node, "not", "dropped", lambda n=node: setattr(n, "op", ast.UAdd())
+        elif isinstance(node, ast.Constant) and type(node.value) in (int, float, bool):
+            v = node.value
+            if isinstance(v, bool):
+                new_value = not v
+            elif isinstance(v, int):
+                new_value = v + 1
+            else:
+                new_value = 1.0 if v == 0 else v * 2
+            yield node, "constant", f"{v!r}->{new_value!r}", lambda n=node, nv=new_value: setattr(n, "value", nv)
+        elif isinstance(node, ast.Return) and node.value is not None and not (isinstance(node.value, ast.Constant) and node.value.value is None):
+            yield node, "return", "None", lambda n=node: setattr(n, "value", ast.Constant(None))
+        elif isinstance(node, ast.Raise):
+            yield node, "raise", "pass", lambda n=node: n.__class__ is ast.Raise and _to_pass(n)
+
+
+def _to_pass(node: ast.Raise) -> None:
+    node.__class__ = ast.Pass
+    for field in ("exc", "cause"):
+        if hasattr(node, field):
+            delattr(node, field)
+
+
+def source_of(module: str) -> Path:
+    return ROOT / (module.replace(".", "/") + ".py")
+
+
+def mutants_of(target: Target) -> list[Mutant]:
+    tree = ast.parse(source_of(target.module).read_text())
+    return [Mutant(target.module, i, node.lineno, f"{node.col_offset}-{node.end_col_offset}", kind, detail) for i, (node, kind, detail, _) in enumerate(_sites(tree, target.functions))]
+
+
+class _Plus(ast.NodeTransformer):
+    def visit_UnaryOp(self, node: ast.UnaryOp):
+        self.generic_visit(node)
+        return node.operand if isinstance(node.op, ast.UAdd) and getattr(node, "_mutated", False) else node
+
+
+def mutated_code(target: Target, mutant: Mutant):
+    tree = ast.parse(source_of(target.module).read_text())
+    for i, (node, kind, detail, apply) in enumerate(_sites(tree, target.functions)):
+        if i == mutant.index:
+            assert (node.lineno, f"{node.col_offset}-{node.end_col_offset}", kind, detail) == (mutant.line, mutant.column, mutant.kind, mutant.detail), "the module changed under the mutation run"
+            apply()
+            node._mutated = True
+            break
+    tree = ast.fix_missing_locations(_Plus().visit(tree))
+    return compile(tree, str(source_of(target.module)), "exec")
+
+
+class _MutantFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Serves the mutated code for one module name; everything else imports as usual."""
+
+    def __init__(self, name: str, code) -> None:
+        self.name, self.code = name, code
+
+    def find_spec(self, fullname, path, target=None):
+        if fullname != self.name:
+            return None
+        return importlib.util.spec_from_loader(fullname, self, origin=str(source_of(fullname)))
+
+    def create_module(self, spec):
+        return None
+
+    def exec_module(self, module) -> None:
+        module.__file__ = str(source_of(self.name))
+        exec(self.code, module.__dict__)
+
+
+def _run_tests_in_fork(tests: tuple[str, ...], code=None, name: str | None = None, timeout_s: float = 600.0) -> tuple[str, float]:
+    """'passed', 'failed' or 'timeout' for ``tests`` (with ``name`` replaced by ``code``) and the seconds taken."""
+    start = time.monotonic()
+    pid = os.fork()
+    if pid == 0:  # the child: install the mutant, run pytest quietly, report by exit status
+        try:
+            if code is not None:
+                sys.meta_path.insert(0, _MutantFinder(name, code))
+            import pytest
+
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 1)
+            os.dup2(devnull, 2)
+            rc = pytest.main(["-q", "-x", "-p", "no:cacheprovider", "-W", "ignore", *tests])
+        except BaseException:  # noqa: BLE001  (a mutant that breaks the import is killed)
+            rc = 99
+        os._exit(int(rc))
+    end = start + timeout_s
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return ("passed" if os.waitstatus_to_exitcode(status) == 0 else "failed"), time.monotonic() - start
+        if time.monotonic() > end:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            return "timeout", time.monotonic() - start
+        time.sleep(0.02)
+
+
+def preload() -> None:
+    """Import the heavy third-party libraries once, before any fork (nothing of ours: it must import mutated)."""
+    import cv2  # noqa: F401
+    import gymnasium  # noqa: F401
+    import highway_env  # noqa: F401
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+    import numpy  # noqa: F401
+    import pybullet  # noqa: F401
+    import pydantic  # noqa: F401
+    import pytest  # noqa: F401
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def run(targets, sample: int, seed: int, only: str | None) -> dict:
+    os.chdir(ROOT)
+    sys.path.insert(0, str(ROOT))
+    preload()
+    report = {"seed": seed, "sample": sample, "modules": {}}
+    for target in targets:
+        if only and only not in target.module:
+            continue
+        baseline, base_s = _run_tests_in_fork(target.tests)
+        if baseline != "passed":
+            raise SystemExit(f"{target.module}: its tests fail without a mutant ({', '.join(target.tests)}); fix them first")
+        population = [m for m in mutants_of(target) if m.name not in EQUIVALENT]
+        chosen = sorted(random.Random(f"{seed}:{target.module}").sample(population, min(sample, len(population))), key=lambda m: m.index)
+        killed, survivors = 0, []
+        for i, mutant in enumerate(chosen):
+            outcome, _ = _run_tests_in_fork(target.tests, mutated_code(target, mutant), target.module, timeout_s=5 * base_s + 30)
+            killed += outcome != "passed"
+            if outcome == "passed":
+                survivors.append(mutant)
+            print(f"\r{target.module}: {i + 1}/{len(chosen)} mutants, {killed} killed", end="", file=sys.stderr, flush=True)
+        print(file=sys.stderr)
+        lines = source_of(target.module).read_text().splitlines()
+        report["modules"][target.module] = {
+            "population": len(population), "tried": len(chosen), "killed": killed, "score": round(killed / max(1, len(chosen)), 3), "tests_s": round(base_s, 1),
+            "survivors": [{"name": m.name, "source": lines[m.line - 1].strip()} for m in survivors],
+        }
+    return report
+
+
+def markdown(report: dict) -> str:
+    rows = [f"Mutation check: `python tests/mutation.py --sample {report['sample']} --seed {report['seed']}`", "",
+            "| module | mutants (all) | tried | killed | score |", "|---|---|---|---|---|"]
+    for name, m in report["modules"].items():
+        rows.append(f"| `{name}` | {m['population']} | {m['tried']} | {m['killed']} | {100 * m['score']:.0f}% |")
+    for name, m in report["modules"].items():
+        if m["survivors"]:
+            rows += ["", f"Survivors in `{name}`:", ""] + [f"- `{s['name']}`: `{s['source']}`" for s in m["survivors"]]
+    if EQUIVALENT:
+        rows += ["", "Excluded as equivalent:", ""] + [f"- `{k}`: {v}" for k, v in EQUIVALENT.items()]
+    return "\n".join(rows) + "\n"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sample", type=int, default=40, help="mutants per module (default 40)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sample (a new seed is a fresh sample)")
+    parser.add_argument("--module", help="only the modules whose name contains this")
+    parser.add_argument("--list", action="store_true", help="list every mutant of the targets and exit")
+    parser.add_argument("--out", default="runs/mutation", help="folder for mutation.json and mutation.md")
+    args = parser.parse_args()
+    if args.list:
+        for target in TARGETS:
+            for m in mutants_of(target):
+                print(m.name)
+        return 0
+    report = run(TARGETS, args.sample, args.seed, args.module)
+    out = ROOT / args.out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "mutation.json").write_text(json.dumps(report, indent=2))
+    (out / "mutation.md").write_text(markdown(report))
+    print(markdown(report))
+    return 0 if all(m["score"] >= 0.9 for m in report["modules"].values()) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
