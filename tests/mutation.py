@@ -50,7 +50,8 @@ SELECTION_UNITS = tuple(f"tests/test_selection.py::{name}" for name in (
 MATCHING_UNITS = tuple(f"tests/test_evaluation.py::{name}" for name in (
     "test_matching_statuses_follow_design_4_3", "test_matching_gives_each_box_to_the_most_confident_detection",
     "test_frame_boxes_splits_required_from_ignored_and_drops_the_invisible", "test_iou_is_exact_on_hand_computed_pairs_and_the_match_threshold_is_inclusive",
-    "test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up"))
+    "test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up",
+    "test_match_records_are_frozen_and_no_ground_truth_means_no_match_at_any_threshold"))
 
 TARGETS = (
     Target("flowdet_plugin.hybrid.flow_map", ("tests/test_flow_map.py", "-k", "not estimators and not end_point_error and not hybrid_falls_back")),
@@ -65,7 +66,18 @@ TARGETS = (
 )
 
 # Mutants that cannot change what the code does, by name (see ``Mutant.name``), each with why.
-EQUIVALENT: dict[str, str] = {}
+_RESHAPE = "numpy reads any negative size in reshape(-1, 4) as 'the rest': reshape(-2, 4) is the same"
+EQUIVALENT: dict[str, str] = {
+    **{f"flowdet_plugin.scoring.matching:{at}:constant:1->2": _RESHAPE for at in ("46:60-61", "46:109-110", "47:67-68", "47:114-115", "68:51-52", "68:96-97")},
+    "flowdet_plugin.detectors.dense:139:186-187:constant:1->2": _RESHAPE,
+    "flowdet_plugin.scoring.matching:28:72-76:constant:1e-09->2e-09": "a guard against a zero union; the union is 0 only when the intersection is, and 0 / eps = 0 for any eps",
+    "flowdet_plugin.scoring.matching:51:34-37:constant:1.0->2.0": "marks a taken box below any IoU; every negative does",
+    "flowdet_plugin.run:79:61-65:constant:1e-09->2e-09": "a float-noise tolerance on frame times; any value far below a frame interval picks the same frames",
+    "flowdet_plugin.hybrid.flow_map:69:37-40:constant:1.0->2.0": "the span of a flat field, whose deviations are all 0: 0 / 1 = 0 / 2",
+    "flowdet_plugin.hybrid.flow_map:84:52-57:constant:False->True": "astype(copy=True) only copies",
+    "flowdet_plugin.hybrid.flow_map:119:74-78:constant:80.0->160.0": "an overflow guard: exp(80) and exp(160) both drive 2 c_th / (1 + exp) below the floor it is clamped to",
+    "flowdet_plugin.selection.queue:33:41-69:compare:0:Gt->GtE": "at backlog == capacity both drop 0 frames and keep the backlog at the capacity",
+}
 
 SWAP_BINOP = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.Pow: ast.Mult, ast.FloorDiv: ast.Div, ast.Mod: ast.Mult}
 SWAP_CMP = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq, ast.NotEq: ast.Eq,
@@ -243,7 +255,16 @@ def preload() -> None:
     torch.set_num_threads(1)
 
 
+def check_equivalents(targets) -> None:
+    """Every name in EQUIVALENT must still be a mutant (a moved line makes it stale: fix its name)."""
+    names = {m.name for t in targets for m in mutants_of(t)}
+    stale = sorted(set(EQUIVALENT) - names)
+    if stale:
+        raise SystemExit("EQUIVALENT names no mutant any more (the code moved): " + ", ".join(stale))
+
+
 def run(targets, sample: int, seed: int, only: str | None) -> dict:
+    check_equivalents(targets)
     os.chdir(ROOT)
     sys.path.insert(0, str(ROOT))
     preload()

@@ -177,3 +177,17 @@ def test_candidate_and_detection_caps_are_exact():
     assert float(everything.scores.min()) > float(g.confidence.min())
     assert len(cands.suppress(CLASSES)) == MAX_DETECTIONS == 300
     np.testing.assert_allclose(cands.suppress(CLASSES).scores, np.sort(g.confidence.ravel())[::-1][:300])
+
+
+def test_nms_of_nothing_is_an_empty_index_array_and_grids_are_frozen():
+    import dataclasses
+
+    kept = nms(np.zeros((0, 4)), np.zeros(0), np.zeros(0, np.int64))
+    assert isinstance(kept, np.ndarray) and kept.dtype == np.int64 and kept.shape == (0,)
+    g = grid()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        g.boxes = None
+    from flowdet_plugin.detectors.dense import Candidates
+
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        Candidates.gather([g], 0.5).scores = None

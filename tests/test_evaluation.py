@@ -130,3 +130,13 @@ def test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up():
     assert precision_recall(m.counts()) == {"precision": 0.5, "recall": 1.0}
     assert precision_recall({"correct": 0, "overlapped": 0, "false": 0, "found": 0, "objects": 0}) == {"precision": None, "recall": None}
     assert precision_recall({"correct": 1, "overlapped": 0, "false": 2, "found": 1, "objects": 3}) == {"precision": 0.3333, "recall": 0.3333}
+
+
+def test_match_records_are_frozen_and_no_ground_truth_means_no_match_at_any_threshold():
+    import dataclasses
+
+    box = np.array([[0, 0, 10, 10]], float)
+    m = match_frame(box, np.array([0.9]), np.zeros((0, 4)), np.zeros((0, 4)), iou_threshold=0.0)
+    assert m.status == ["false"] and m.gt_matched.shape == (0,)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.status = []

@@ -84,3 +84,20 @@ def test_fixed_policies_and_bad_names():
     with pytest.raises(ValueError, match=r"policy: no action named 'x'; actions are \['a', 'b', 'c'\]"):
         FixedSelector(THREE, DppWeights(), "x")
     assert make_selector("odn", paper_actions(), DppWeights()).choose(0.0, _estimates((0.1, 0.2), (1, 9))).index == 0
+
+
+def test_records_are_frozen_and_a_slow_camera_rate_is_allowed():
+    import dataclasses
+
+    choice = make_selector("lyapunov", THREE, DppWeights()).choose(0.0, _estimates((0.1, 0.2, 0.3), (1, 2, 3)))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        choice.index = 0
+    q = ComputeQueue(0.5)  # one frame every two seconds
+    assert q.update(4.0, 1.0) == (2.0, 1.0)
+
+
+def test_reinforce_is_built_from_the_shipped_policy():
+    from flowdet_plugin.selection.reinforce import ReinforceSelector
+
+    sel = make_selector("reinforce", paper_actions(), DppWeights())
+    assert isinstance(sel, ReinforceSelector) and sel.choose(0.0, _estimates((0.1, 0.2), (3, 5))).index in (0, 1)

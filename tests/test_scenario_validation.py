@@ -122,3 +122,12 @@ def test_frame_count_and_overrides():
     assert (moved.camera.width, moved.camera.height, moved.camera.fps, moved.duration, moved.frame_count) == (320, 384, 15.0, 4.0, 60)
     with pytest.raises(ValidationError):
         spec.with_overrides(camera={"width": 0})
+
+
+@pytest.mark.parametrize("model, field, value", [(S.CameraSpec, "far", float("inf")), (S.CameraSpec, "mount", (float("nan"), 0.0, 1.4)),
+                                                 (S.RoadSpec, "vehicles_density", float("nan")), (S.LightingSpec, "sun_azimuth_deg", float("inf"))])
+def test_non_finite_numbers_are_rejected_and_specs_are_frozen(model, field, value):
+    with pytest.raises(ValidationError, match="finite number"):
+        model.model_validate({field: value})
+    with pytest.raises(ValidationError):
+        S.CameraSpec().fps = 10.0
