@@ -1,7 +1,7 @@
 """Calibrate the ``model`` latency profile: base + per-candidate cost of each action, on this machine.
 
 Every action runs on every frame of stop_and_go seed 5 (held out; moving, braking and stopped
-ego) in rotating order; ``selection/calibrate.py`` fits the line. Writes DIR/latency_profile.json
+ego) in rotating order; ``perception/calibrate.py`` fits the line. Writes DIR/latency_profile.json
 (the profile, loadable as ``LatencyProfile``) and DIR/latency_profile.md, with the CPU share the
 hypervisor stole during the run.
 
@@ -14,7 +14,7 @@ import argparse
 
 from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.machine import StealMeter, machine_info
-from flowdet_plugin.selection.calibrate import calibrate
+from flowdet_plugin.perception.calibrate import calibrate
 from flowdet_plugin.selection.config import Action
 from scenarios.catalogue import load_scenario
 from timing import write_results

@@ -18,7 +18,7 @@ from flowdet_plugin.machine import StealMeter, machine_info
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE
 from flowdet_plugin.selection.latency import scaled_profile
-from flowdet_plugin.selection.perception import SelectionLoop
+from flowdet_plugin.selection.loop import SelectionLoop
 from timing import write_results
 
 

@@ -212,8 +212,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     from flowdet_plugin.clip import SimulatedClip
     from flowdet_plugin.selection.operating_point import announce, operating_point
-    from flowdet_plugin.selection.reinforce import save_policy, train_policy
-    from flowdet_plugin.selection.replay import record_outcomes
+    from flowdet_plugin.selection.reinforce import save_policy
+    from flowdet_plugin.selection.reinforce_training import train_policy
+    from flowdet_plugin.perception.recording import record_outcomes
 
     bad = [s for s in args.seed if s < TRAIN_SEED_MIN]
     if bad:

@@ -24,8 +24,9 @@ from flowdet_plugin.selection.config import SelectionConfig  # noqa: E402
 from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402
 from flowdet_plugin.selection.offline_optimum import offline_optimum  # noqa: E402
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, operating_point  # noqa: E402
-from flowdet_plugin.selection.perception import SelectionLoop  # noqa: E402
-from flowdet_plugin.selection.replay import FrameOutcomes, record_outcomes, replay  # noqa: E402
+from flowdet_plugin.selection.loop import SelectionLoop  # noqa: E402
+from flowdet_plugin.selection.replay import FrameOutcomes, replay  # noqa: E402
+from flowdet_plugin.perception.recording import record_outcomes  # noqa: E402
 
 
 class CompareConfig(RunConfig):

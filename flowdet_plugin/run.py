@@ -41,7 +41,9 @@ from flowdet_plugin.export.staging import check_output_dir, staged_output_dir  #
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame  # noqa: E402
 from flowdet_plugin.selection.config import DEFAULT_RUN_V  # noqa: E402
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, operating_point  # noqa: E402
-from flowdet_plugin.selection.perception import LatencySource, PerceptionStep, SelectionLoop  # noqa: E402
+from flowdet_plugin.selection.latency import LatencySource  # noqa: E402
+from flowdet_plugin.perception.step import PerceptionStep  # noqa: E402
+from flowdet_plugin.selection.loop import SelectionLoop  # noqa: E402
 from flowdet_plugin.types import Detections, Frame, Regime  # noqa: E402
 from scenarios.catalogue import load_scenario  # noqa: E402
 from scenarios.spec import ScenarioSpec  # noqa: E402

@@ -27,7 +27,9 @@ from flowdet_plugin.clip import FrameMaker, lighting
 from flowdet_plugin.env_camera import CausalRegimes
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.operating_point import operating_point
-from flowdet_plugin.selection.perception import Decision, LatencySource, PerceptionStep
+from flowdet_plugin.types import Decision
+from flowdet_plugin.selection.latency import LatencySource
+from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.types import Detections, Frame
 from flowdet_plugin.wrapper import perception_info
 from renderers import make_renderer

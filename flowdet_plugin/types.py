@@ -312,3 +312,25 @@ class Detections:
             }
             for box, score, cid, g, cell, a in zip(self.boxes, self.scores, self.class_ids, self.grid, self.cells, self.anchors)
         ]
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One frame's selection: what was known, what was chosen, what it cost."""
+
+    t: float  # capture time of the frame [s]
+    frame: int
+    backlog_before: float  # Q[t] [frames]
+    backlog_after: float  # Q[t+1] [frames]
+    arrivals: float  # a[t] [frames]
+    service: float  # b(a[t]) [frames]
+    performance_estimates: dict[str, float]  # P_hat per action
+    arrival_estimates: dict[str, float]  # a_hat per action [frames]
+    action: str
+    latency_ms: float  # the cycle time the queue was charged [ms]
+    candidates: int  # candidates that passed the thresholds (before NMS)
+    detections: int
+    used_flow: bool
+
+    def to_record(self) -> dict:
+        return asdict(self)

@@ -24,7 +24,9 @@ from flowdet_plugin.scoring.matching import frame_boxes, match_frame
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.operating_point import operating_point, point_of
-from flowdet_plugin.selection.perception import Decision, LatencySource, PerceptionStep
+from flowdet_plugin.types import Decision
+from flowdet_plugin.selection.latency import LatencySource
+from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.types import Detections, Frame
 from renderers import CameraRig
 

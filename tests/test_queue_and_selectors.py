@@ -7,7 +7,8 @@ import pytest
 from flowdet_plugin.selection.config import Action, DppWeights, paper_actions
 from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.queue import ComputeQueue
-from flowdet_plugin.selection.selectors import make_selector, performance_estimates
+from flowdet_plugin.selection.registry import make_selector
+from flowdet_plugin.selection.selectors import performance_estimates
 
 
 def test_queue_guards_name_what_is_wrong():

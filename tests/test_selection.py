@@ -11,7 +11,7 @@ from flowdet_plugin.selection.config import Action, DppWeights, SelectionConfig,
 from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.queue import ComputeQueue
-from flowdet_plugin.selection.selectors import make_selector
+from flowdet_plugin.selection.registry import make_selector
 
 ODN_S, HYBRID_S = 0.067, 0.133  # the paper's CPU cycle times [s]
 
@@ -104,7 +104,7 @@ def short_clip():
 
 
 def test_same_seed_and_model_latency_give_identical_decision_traces(short_clip):
-    from flowdet_plugin.selection.perception import PerceptionStep
+    from flowdet_plugin.perception.step import PerceptionStep
 
     profile = LatencyProfile(base_ms={"odn": 10.0, "hybrid": 40.0}, per_candidate_ms={"hybrid": 0.05}, platform_scale=3.0)
     traces = []
@@ -133,7 +133,7 @@ def test_hybrid_that_did_not_run_on_the_previous_frame_still_has_it(short_clip):
 
 
 def test_model_latency_needs_a_cost_for_every_action():
-    from flowdet_plugin.selection.perception import PerceptionStep
+    from flowdet_plugin.perception.step import PerceptionStep
 
     with pytest.raises(ValueError, match="no cost for action 'hybrid'"):
         PerceptionStep(latency="model", profile=LatencyProfile(base_ms={"odn": 10.0}))
@@ -205,8 +205,9 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
 
 def test_replay_on_recorded_outcomes_equals_a_live_run(short_clip):
     from flowdet_plugin.selection.config import SelectionConfig
-    from flowdet_plugin.selection.perception import PerceptionStep
-    from flowdet_plugin.selection.replay import record_outcomes, replay
+    from flowdet_plugin.perception.step import PerceptionStep
+    from flowdet_plugin.perception.recording import record_outcomes
+    from flowdet_plugin.selection.replay import replay
 
     profile = LatencyProfile(base_ms={"odn": 10.0, "hybrid": 16.0}, per_candidate_ms={"hybrid": 0.01}, platform_scale=15.0)
     config = SelectionConfig()
@@ -294,7 +295,7 @@ def test_offline_optimum_matches_brute_force_and_bounds_every_schedule():
 def test_latency_calibration_recovers_base_and_slope_despite_spikes():
     import numpy as np
 
-    from flowdet_plugin.selection.calibrate import fit_line
+    from flowdet_plugin.perception.calibrate import fit_line
 
     rng = np.random.default_rng(0)
     candidates = rng.integers(10, 300, 400)

@@ -30,8 +30,8 @@ from flowdet_plugin.experiments.report import markdown_table
 from flowdet_plugin.run import summarise
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.operating_point import operating_point
-from flowdet_plugin.selection.perception import PerceptionStep
-from flowdet_plugin.selection.replay import record_outcomes
+from flowdet_plugin.perception.step import PerceptionStep
+from flowdet_plugin.perception.recording import record_outcomes
 from scenarios.catalogue import load_scenario
 
 UNSTABLE_SLOPE = 0.02  # [frames of backlog per frame] over the second half of a run

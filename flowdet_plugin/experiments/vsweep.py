@@ -19,7 +19,8 @@ from flowdet_plugin.selection.config import SelectionConfig, camera_selection
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.operating_point import operating_point
 from flowdet_plugin.run import summarise
-from flowdet_plugin.selection.replay import FrameOutcomes, record_outcomes
+from flowdet_plugin.selection.replay import FrameOutcomes
+from flowdet_plugin.perception.recording import record_outcomes
 from scenarios.catalogue import load_scenario
 
 

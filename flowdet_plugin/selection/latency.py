@@ -7,7 +7,11 @@ it, the same seed and config give the same decision trace on any machine.
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+LatencySource = Literal["measured", "model"]  # wall clock of this machine, or the calibrated profile
 
 
 class LatencyProfile(BaseModel):

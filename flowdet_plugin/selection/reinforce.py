@@ -5,7 +5,7 @@ where a_hat[t] is the action with the highest run-time P_hat (the paper leaves a
 state that must be known before alpha[t] is chosen). Q and V enter as log(1 + x) so that the net
 sees them on a unit scale. Network: 10x128 + ReLU, 128x128 + ReLU, 128x2 (+ ReLU, as printed),
 softmax; Adam, lr 2e-4; reward r_t = V * P(a[t]) + Q[t] * b(a[t]). Training replays recorded
-outcomes (``replay.py``), so every episode sees the same frames; evaluation is greedy.
+outcomes (``reinforce_training.py``), so every episode sees the same frames; evaluation is greedy.
 """
 
 from __future__ import annotations
@@ -20,10 +20,8 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 from torch import nn
 
-from flowdet_plugin.selection.config import Action, DppWeights, SelectionConfig
+from flowdet_plugin.selection.config import Action, DppWeights
 from flowdet_plugin.selection.estimates import ActionEstimate
-from flowdet_plugin.selection.latency import LatencyProfile
-from flowdet_plugin.selection.replay import FrameOutcomes
 from flowdet_plugin.selection.selectors import Choice, Selector
 from flowdet_plugin.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
 
@@ -89,35 +87,6 @@ class ReinforceSelector(Selector):
     @property
     def decision_flops(self) -> int:
         return self.net.flops()
-
-
-def train_policy(recorded: list[FrameOutcomes], config: SelectionConfig, profile: LatencyProfile, episodes: int = 150, seed: int = 0, queue_capacity: float | None = 300.0) -> tuple[PolicyNet, list[float]]:
-    """REINFORCE on replays of ``recorded``; the net and the return of each episode."""
-    from flowdet_plugin.selection.perception import SelectionLoop
-
-    torch.manual_seed(seed)
-    net = PolicyNet(len(config.actions))
-    optimiser = torch.optim.Adam(net.parameters(), lr=2e-4)
-    returns = []
-    for episode in range(episodes):
-        selector = ReinforceSelector(config.actions, config.weights, net, sample=True, seed=seed * 100003 + episode)
-        loop = SelectionLoop(config, selector, "model", profile, queue_capacity)
-        rewards = []
-        for f in recorded:
-            backlog = loop.queue.backlog
-            choice = loop.decide()
-            dets, candidates, used_flow = f.outcomes[choice.index]
-            loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, None)
-            action = config.actions[choice.index]
-            rewards.append(config.weights.V * action.performance_weight * len(dets) + backlog * action.service)  # Table 6's reward
-        g = np.cumsum(np.asarray(rewards, np.float64)[::-1])[::-1].copy()  # return-to-go
-        g = (g - g.mean()) / (g.std() + 1e-8)
-        loss = -(torch.stack(selector.log_probs) * torch.from_numpy(g).float()).sum()
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
-        returns.append(float(np.sum(rewards)))
-    return net.eval(), returns
 
 
 def save_policy(net: PolicyNet, path: Path, record: dict) -> None:

@@ -1,4 +1,4 @@
-"""Replay: every action run once per frame, then any policy simulated on those outcomes.
+"""Replay: any policy simulated on recorded outcomes of every action (``perception/recording.py`` records them).
 
 With the ``model`` latency source a decision depends only on the queue and on the outcomes of
 earlier chosen frames, and each action's output on a frame does not depend on which action ran on
@@ -9,20 +9,14 @@ live ``PerceptionStep`` would, for every policy, from one pass over the frames.
 
 from __future__ import annotations
 
-import sys
-import time
-from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from tqdm import tqdm
 
-from flowdet_plugin.detectors.registry import open_detector
-from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.latency import LatencyProfile
-from flowdet_plugin.selection.perception import ActionRunner, Decision, SelectionLoop
-from flowdet_plugin.types import Detections, Frame
+from flowdet_plugin.selection.loop import SelectionLoop
+from flowdet_plugin.types import Decision, Detections
 
 
 @dataclass(frozen=True)
@@ -37,22 +31,6 @@ class FrameOutcomes:
     ignore: np.ndarray
     outcomes: tuple[tuple[Detections, int, bool], ...]
     wall_s: tuple[float, ...] = ()  # each action's measured run time on this frame [s]
-
-
-def record_outcomes(frames: Iterable[Frame], config: SelectionConfig, c_th: float = 0.5, device: str | None = None, total: int | None = None) -> list[FrameOutcomes]:
-    """Run every action of ``config`` on every frame."""
-    detectors = {name: open_detector(name, device) for name in {a.detector for a in config.actions}}
-    runners = [ActionRunner(a, detectors[a.detector], c_th) for a in config.actions]
-    recorded = []
-    for frame in tqdm(frames, total=total, desc="run every action", unit="frame", file=sys.stderr):
-        required, ignore = frame_boxes(frame)
-        outcomes, wall = [], []
-        for runner in runners:
-            t0 = time.perf_counter()
-            outcomes.append(runner.run(frame))
-            wall.append(time.perf_counter() - t0)
-        recorded.append(FrameOutcomes(frame.t, frame.index, frame.regime.value, frame.ego.speed, required, ignore, tuple(outcomes), tuple(wall)))
-    return recorded
 
 
 def replay(recorded: list[FrameOutcomes], config: SelectionConfig, policy: str, profile: LatencyProfile, queue_capacity: float | None = None,

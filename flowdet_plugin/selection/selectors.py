@@ -7,6 +7,8 @@
 - an action's name (``odn`` = Comp1, ``hybrid`` = Comp2): always that action;
 - ``reinforce`` (Comp3): the trained policy network of ``reinforce.py``.
 
+``registry.make_selector`` finds them by name.
+
 Each reports its decision cost in FLOPs: the arithmetic of one decision over |A| actions.
 """
 
@@ -116,21 +118,3 @@ class FixedSelector(RuleSelector):
     @property
     def decision_flops(self) -> int:
         return 0
-
-
-POLICIES = ("lyapunov", "literal", "reinforce")
-
-
-def make_selector(policy: str, actions: Sequence[Action], weights: DppWeights) -> Selector:
-    """``lyapunov``, ``literal``, or the name of one action (``odn`` = Comp1, ``hybrid`` = Comp2)."""
-    if policy == "lyapunov":
-        return LyapunovSelector(actions, weights)
-    if policy == "literal":
-        return LiteralSelector(actions, weights)
-    if policy == "reinforce":
-        from flowdet_plugin.selection.reinforce import ReinforceSelector, load_policy
-
-        return ReinforceSelector(actions, weights, load_policy(actions=len(actions)))
-    if policy in {a.name for a in actions}:
-        return FixedSelector(actions, weights, policy)
-    raise ValueError(f"policy: unknown {policy!r}; choose from {', '.join(POLICIES)} or an action name ({', '.join(a.name for a in actions)})")

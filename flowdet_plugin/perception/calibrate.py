@@ -17,7 +17,7 @@ import numpy as np
 from flowdet_plugin.detectors.registry import open_detector
 from flowdet_plugin.selection.config import Action
 from flowdet_plugin.selection.latency import LatencyProfile
-from flowdet_plugin.selection.perception import ActionRunner
+from flowdet_plugin.perception.step import ActionRunner
 from flowdet_plugin.types import Frame
 
 

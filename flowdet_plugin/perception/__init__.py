@@ -1,0 +1,1 @@
+"""Runs the chosen action on a frame (ODN or Hybrid) above the numbers-only selection layer."""

@@ -1,0 +1,84 @@
+"""The perception step: per frame, ask the selection loop, run the chosen action, charge its cost.
+
+``PerceptionStep(frame)`` returns the frame's Detections and a ``Decision`` record (t, Q before /
+after, a[t], b, P_hat and a_hat per action, the action chosen, its latency and candidates). Every
+Hybrid action sees every frame (``HybridDetector.observe``), so its flow always has the previous
+frame, whichever model ran on it.
+"""
+
+from __future__ import annotations
+
+import time
+
+from flowdet_plugin.detectors.dense import Candidates
+from flowdet_plugin.detectors.model import GridModel
+from flowdet_plugin.detectors.registry import open_detector
+from flowdet_plugin.flow.estimators import make_estimator
+from flowdet_plugin.hybrid.detector import HybridDetector
+from flowdet_plugin.selection.config import Action, SelectionConfig
+from flowdet_plugin.selection.latency import DEFAULT_PROFILE, LatencyProfile, LatencySource
+from flowdet_plugin.selection.loop import SelectionLoop
+from flowdet_plugin.selection.queue import ComputeQueue
+from flowdet_plugin.types import Decision, Detections, Frame
+
+
+class ActionRunner:
+    """Runs one action on a frame: plain ODN at c_th, or Hybrid."""
+
+    def __init__(self, action: Action, odn: GridModel, c_th: float) -> None:
+        self.odn, self.c_th = odn, c_th
+        self.hybrid = HybridDetector(odn, make_estimator(action.ofen), c_th, action.variant) if action.ofen else None
+
+    def run(self, frame: Frame) -> tuple[Detections, int, bool]:
+        if self.hybrid is not None:
+            result = self.hybrid(frame)
+            return result.detections, result.candidates, result.used_flow
+        cands = Candidates.gather(self.odn.dense(frame.rgb), self.c_th)
+        return cands.suppress(self.odn.layout.class_names), int(cands.scores.size), False
+
+    def observe(self, frame: Frame) -> None:
+        if self.hybrid is not None:
+            self.hybrid.observe(frame)
+
+    def reset(self) -> None:
+        if self.hybrid is not None:
+            self.hybrid.reset()
+
+
+class PerceptionStep:
+    """Selector + queue + the actions' models; call it on each rendered frame in order."""
+
+    def __init__(
+        self,
+        config: SelectionConfig | None = None,
+        policy: str = "lyapunov",
+        latency: LatencySource = "model",
+        profile: LatencyProfile | None = None,
+        c_th: float = 0.5,
+        device: str | None = None,
+        queue_capacity: float | None = None,
+    ) -> None:
+        self.loop = SelectionLoop(config or SelectionConfig(), policy, latency, profile or DEFAULT_PROFILE, queue_capacity)
+        self.actions, self.selector = self.loop.actions, self.loop.selector
+        detectors = {name: open_detector(name, device) for name in {a.detector for a in self.actions}}
+        self.runners = [ActionRunner(a, detectors[a.detector], c_th) for a in self.actions]
+
+    @property
+    def queue(self) -> ComputeQueue:
+        return self.loop.queue
+
+    def reset(self) -> None:
+        """Start a new episode: empty queue, no estimates, no previous frame."""
+        self.loop.reset()
+        for runner in self.runners:
+            runner.reset()
+
+    def __call__(self, frame: Frame) -> tuple[Detections, Decision]:
+        choice = self.loop.decide()
+        t0 = time.perf_counter()
+        dets, candidates, used_flow = self.runners[choice.index].run(frame)
+        wall_s = time.perf_counter() - t0
+        for i, runner in enumerate(self.runners):
+            if i != choice.index:
+                runner.observe(frame)
+        return dets, self.loop.charge(choice, frame.t, frame.index, candidates, len(dets), used_flow, wall_s)

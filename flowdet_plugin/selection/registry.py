@@ -1,0 +1,30 @@
+"""Selectors by name (DESIGN §2: a registry, not an if/elif chain): the rules, the trained policy, or one action."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from flowdet_plugin.selection.config import Action, DppWeights
+from flowdet_plugin.selection.reinforce import ReinforceSelector, load_policy
+from flowdet_plugin.selection.selectors import FixedSelector, LiteralSelector, LyapunovSelector, Selector
+
+
+def _reinforce(actions: Sequence[Action], weights: DppWeights) -> Selector:
+    return ReinforceSelector(actions, weights, load_policy(actions=len(actions)))
+
+
+SELECTORS: dict[str, Callable[[Sequence[Action], DppWeights], Selector]] = {
+    "lyapunov": LyapunovSelector,
+    "literal": LiteralSelector,
+    "reinforce": _reinforce,
+}
+POLICIES = tuple(SELECTORS)
+
+
+def make_selector(policy: str, actions: Sequence[Action], weights: DppWeights) -> Selector:
+    """A registered selector, or the name of one action (``odn`` = Comp1, ``hybrid`` = Comp2): always that action."""
+    if policy in SELECTORS:
+        return SELECTORS[policy](actions, weights)
+    if policy in {a.name for a in actions}:
+        return FixedSelector(actions, weights, policy)
+    raise ValueError(f"policy: unknown {policy!r}; choose from {', '.join(POLICIES)} or an action name ({', '.join(a.name for a in actions)})")
