@@ -18,7 +18,9 @@ from pydantic import Field  # noqa: E402
 
 from flowdet_plugin.clip import SimulatedClip  # noqa: E402
 from flowdet_plugin.experiments.report import markdown_table, write_outputs  # noqa: E402
-from flowdet_plugin.run import RunConfig, add_timely_scores, frame_record, summarise  # noqa: E402
+from flowdet_plugin.run import RunConfig, summarise  # noqa: E402
+from flowdet_plugin.scoring.records import frame_record  # noqa: E402
+from flowdet_plugin.scoring.timely import add_timely_scores  # noqa: E402
 from flowdet_plugin.scoring.matching import match_frame  # noqa: E402
 from flowdet_plugin.selection.config import SelectionConfig  # noqa: E402
 from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402

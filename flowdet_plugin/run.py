@@ -35,10 +35,11 @@ from tqdm import tqdm  # noqa: E402
 from flowdet_plugin.camera_size import CameraSize, parse_camera_size  # noqa: E402
 from flowdet_plugin.clip import SimulatedClip  # noqa: E402
 from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX  # noqa: E402
-from flowdet_plugin.experiments.scores import COUNT_KEYS, counts_summary  # noqa: E402
 from flowdet_plugin.export.preview import PreviewWriter  # noqa: E402
 from flowdet_plugin.export.staging import check_output_dir, staged_output_dir  # noqa: E402
-from flowdet_plugin.scoring.matching import frame_boxes, match_frame  # noqa: E402
+from flowdet_plugin.scoring.matching import frame_boxes  # noqa: E402
+from flowdet_plugin.scoring.records import frame_record, score_summary  # noqa: E402
+from flowdet_plugin.scoring.timely import add_timely_scores  # noqa: E402
 from flowdet_plugin.selection.config import DEFAULT_RUN_V  # noqa: E402
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, operating_point  # noqa: E402
 from flowdet_plugin.selection.latency import LatencySource  # noqa: E402
@@ -76,30 +77,6 @@ class RunConfig(BaseModel):
         return spec.with_overrides(camera={"width": width, "height": height})
 
 
-def timely_frame(times: list[float], available_t: float) -> int:
-    """Index of the first frame captured at or after ``available_t`` [s] (the last frame if none)."""
-    i = int(np.searchsorted(np.asarray(times), available_t - 1e-9))
-    return min(i, len(times) - 1)
-
-
-def frame_record(t: float, index: int, regime: str, ego_speed: float, decision: dict, dets: Detections, required: np.ndarray, ignore: np.ndarray) -> dict:
-    """One line of frames.jsonl (timely scores are added once every frame is known)."""
-    return {"t": t, "frame": index, "regime": regime, "ego_speed": ego_speed, "decision": decision,
-            "detections": dets.to_records(), "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()}
-
-
-def add_timely_scores(records: list[dict], boxes: list[tuple[np.ndarray, np.ndarray, Detections]], fps: float) -> None:
-    """Score each result against the frame at which it becomes available (DESIGN §4.3)."""
-    times = [r["t"] for r in records]
-    for rec, (_, _, dets) in zip(records, boxes):
-        d = rec["decision"]
-        available = rec["t"] + d["backlog_before"] / fps + d["latency_ms"] / 1e3
-        j = timely_frame(times, available)
-        required, ignore, _ = boxes[j]
-        rec["available_t"], rec["scored_against_frame"] = round(available, 4), records[j]["frame"]
-        rec["timely_scores"] = match_frame(dets.boxes, dets.scores, required, ignore).counts()
-
-
 def annotate(frame: Frame, dets: Detections, decision: dict) -> np.ndarray:
     """RGB image with detections (magenta), ground truth (green) and a status line."""
     image = frame.rgb.copy()
@@ -114,27 +91,18 @@ def annotate(frame: Frame, dets: Detections, decision: dict) -> np.ndarray:
     return image
 
 
-def _totals(records: list[dict], key: str, regime: str | None) -> tuple[dict[str, int], int]:
-    """Summed match counts under ``key`` ('scores' or 'timely_scores') and the frame count."""
-    chosen = [x for x in records if regime is None or x["regime"] == regime]
-    return {k: sum(x[key][k] for x in chosen) for k in COUNT_KEYS}, len(chosen)
-
-
 def summarise(records: list[dict], loop: SelectionLoop, stage_s: dict[str, float] | None = None) -> dict:
     """Scores overall and per regime (capture time and timely), queue statistics, switches, shares."""
     frames = len(records)
     regimes = [r.value for r in Regime if any(x["regime"] == r.value for x in records)]
-
-    def scores(regime: str | None = None) -> dict:
-        return {"capture": counts_summary(*_totals(records, "scores", regime)), "timely": counts_summary(*_totals(records, "timely_scores", regime))}
 
     q = np.array([x["decision"]["backlog_after"] for x in records])
     actions = [x["decision"]["action"] for x in records]
     share = {r: {a.name: round(sum(1 for x in records if x["regime"] == r and x["decision"]["action"] == a.name) / max(1, sum(1 for x in records if x["regime"] == r)), 3) for a in loop.actions} for r in regimes}
     return {
         "frames": frames,
-        "overall": scores(),
-        "per_regime": {r: scores(r) for r in regimes},
+        "overall": score_summary(records),
+        "per_regime": {r: score_summary(records, r) for r in regimes},
         "queue": {"time_average": round(float(q.mean()), 3), "max": round(float(q.max()), 3), "final": round(float(q[-1]), 3), "dropped_frames": round(loop.queue.dropped, 3), "capacity": loop.queue.capacity},
         "switches": sum(1 for a, b in zip(actions, actions[1:]) if a != b),
         "action_share": {a.name: round(actions.count(a.name) / frames, 3) for a in loop.actions},

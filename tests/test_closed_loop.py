@@ -7,7 +7,8 @@ import pytest
 
 from flowdet_plugin.closedloop.acc import AccController
 from flowdet_plugin.closedloop.criteria import evaluate, failures, measure
-from flowdet_plugin.closedloop.delayed import DelayedResults, available_time
+from flowdet_plugin.closedloop.delayed import DelayedResults
+from flowdet_plugin.scoring.timely import available_time
 from flowdet_plugin.closedloop.geometry import box_ranges
 from flowdet_plugin.closedloop.lead import LeadEstimate, LeadTracker, pick_lead
 from flowdet_plugin.types import EgoState

@@ -36,7 +36,7 @@ def test_gathering_at_a_floor_then_selecting_equals_decoding_at_the_threshold():
 
 
 def test_table5_counts_and_tpr_follow_the_definitions():
-    from flowdet_plugin.experiments.scores import counts_summary
+    from flowdet_plugin.scoring.counts import counts_summary
 
     s = counts_summary({"detections": 10, "correct": 6, "overlapped": 1, "false": 2, "ignored": 1, "objects": 8, "found": 6}, frames=5)
     assert s["tpr"] == pytest.approx(6 / (10 - 1 - 1), abs=1e-4)

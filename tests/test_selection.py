@@ -175,7 +175,7 @@ def test_queue_capacity_drops_the_overflow_and_counts_it():
 
 
 def test_timely_scoring_uses_the_first_frame_at_or_after_availability():
-    from flowdet_plugin.run import timely_frame
+    from flowdet_plugin.scoring.timely import timely_frame
 
     times = [0.0, 0.1, 0.2, 0.3]
     assert timely_frame(times, 0.0) == 0 and timely_frame(times, 0.15) == 2 and timely_frame(times, 0.2) == 2

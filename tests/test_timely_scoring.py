@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flowdet_plugin.run import add_timely_scores, timely_frame
+from flowdet_plugin.scoring.timely import add_timely_scores, timely_frame
 from flowdet_plugin.types import Detections
 
 FPS = 10.0

@@ -1,7 +1,7 @@
 """Results that become available only after queueing and processing (DESIGN §4.3's timely model).
 
 A frame captured at t with backlog Q[t] [frames] and cycle time p [s] yields its result at
-t + Q[t] / fps + p. ``DelayedResults.ready(now)`` hands out, in order, every result available by
+t + Q[t] / fps + p (``scoring.timely.available_time``). ``DelayedResults.ready(now)`` hands out, in order, every result available by
 ``now`` [s]; a controller acting at ``now`` knows only those.
 """
 
@@ -10,11 +10,6 @@ from __future__ import annotations
 import heapq
 from itertools import count
 from typing import Any
-
-
-def available_time(t_capture: float, backlog_frames: float, latency_s: float, fps: float) -> float:
-    """When a frame's result is available [s]."""
-    return t_capture + backlog_frames / fps + latency_s
 
 
 class DelayedResults:

@@ -12,10 +12,12 @@ from __future__ import annotations
 from pydantic import BaseModel, ConfigDict, Field
 
 from flowdet_plugin.closedloop.acc import AccConfig, AccController
-from flowdet_plugin.closedloop.delayed import DelayedResults, available_time
+from flowdet_plugin.closedloop.delayed import DelayedResults
 from flowdet_plugin.closedloop.lead import LeadTracker, pick_lead
 from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX
-from flowdet_plugin.run import add_timely_scores, frame_record, summarise
+from flowdet_plugin.run import summarise
+from flowdet_plugin.scoring.records import frame_record
+from flowdet_plugin.scoring.timely import add_timely_scores, available_time
 from flowdet_plugin.scenario_env import ScenarioEnv
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.selection.config import DEFAULT_RUN_V

@@ -15,10 +15,10 @@ from tqdm import tqdm
 from flowdet_plugin.experiments.shadow import ShadowRun
 from flowdet_plugin.export.coco import coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
-from flowdet_plugin.scoring.matching import match_frame, precision_recall
+from flowdet_plugin.scoring.counts import COUNT_KEYS, counts_summary  # noqa: F401  (counts_summary: re-used by the tables)
+from flowdet_plugin.scoring.matching import match_frame
 from flowdet_plugin.types import Regime
 
-COUNT_KEYS = ("detections", "correct", "overlapped", "false", "ignored", "objects", "found")
 SCORING_FIELDS = ("id", "image_id", "category_id", "bbox", "area", "iscrowd", "ignore")
 
 
@@ -28,18 +28,6 @@ def lean_ground_truth(gt: dict) -> dict:
         "images": [{"id": im["id"], "width": im["width"], "height": im["height"]} for im in gt["images"]],
         "annotations": [{k: a[k] for k in SCORING_FIELDS} for a in gt["annotations"]],
         "categories": gt["categories"],
-    }
-
-
-def counts_summary(counts: dict[str, int], frames: int) -> dict:
-    """Table 5 entry from summed match counts over ``frames`` frames."""
-    judged = counts["detections"] - counts["overlapped"] - counts["ignored"]
-    return {
-        **counts,
-        "frames": frames,
-        "tpr": round(counts["correct"] / judged, 4) if judged else None,
-        **precision_recall(counts),
-        "detections_per_frame": round(counts["detections"] / frames, 3) if frames else None,
     }
 
 
