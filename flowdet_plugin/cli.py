@@ -11,7 +11,7 @@ from pydantic import ValidationError
 from tqdm import tqdm
 
 from flowdet_plugin.clip import SimulatedClip
-from flowdet_plugin.detectors.training_data import TRAIN_SEED_MIN
+from scenarios.seeds import TRAIN_SEED_MIN
 from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
 from renderers import RENDERERS, RendererUnavailable

@@ -34,7 +34,7 @@ from tqdm import tqdm  # noqa: E402
 
 from flowdet_plugin.camera_size import CameraSize, parse_camera_size  # noqa: E402
 from flowdet_plugin.clip import SimulatedClip  # noqa: E402
-from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX  # noqa: E402
+from scenarios.seeds import EVAL_SEED_MAX  # noqa: E402
 from flowdet_plugin.export.preview import PreviewWriter  # noqa: E402
 from flowdet_plugin.export.staging import check_output_dir, staged_output_dir  # noqa: E402
 from flowdet_plugin.scoring.matching import frame_boxes  # noqa: E402

@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from flowdet_plugin.closedloop.acc import AccConfig, AccController
 from flowdet_plugin.closedloop.delayed import DelayedResults
 from flowdet_plugin.closedloop.lead import LeadTracker, pick_lead
-from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX
+from scenarios.seeds import EVAL_SEED_MAX
 from flowdet_plugin.run import summarise
 from flowdet_plugin.scoring.records import frame_record
 from flowdet_plugin.scoring.timely import add_timely_scores, available_time

@@ -23,14 +23,13 @@ from tqdm import tqdm
 
 from flowdet_plugin.clip import SimulatedClip
 from flowdet_plugin.detectors.model import GridModel
-from flowdet_plugin.detectors.training_data import TRAIN_SEED_MIN
 from flowdet_plugin.export.coco import CocoBuilder, coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.matching import match_frame, precision_recall
 from flowdet_plugin.types import Detections, Frame, Regime
+from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
 
-EVAL_SEED_MAX = TRAIN_SEED_MIN - 1  # DESIGN §3: evaluation seeds are < 10000
 MAP_THRESHOLD = 0.01
 DISTANCE_BANDS = {"near <25 m": (0.0, 25.0), "mid 25-50 m": (25.0, 50.0), "far >=50 m": (50.0, float("inf"))}
 VISIBILITY_BANDS = {"occluded <0.5": (0.0, 0.5), "partial 0.5-0.9": (0.5, 0.9), "clear >=0.9": (0.9, 1.01)}

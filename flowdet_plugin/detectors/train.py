@@ -24,7 +24,8 @@ from flowdet_plugin.detectors.augment import augment
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
 from flowdet_plugin.detectors.loss import detection_loss
 from flowdet_plugin.detectors.network import GridDetector, count_macs
-from flowdet_plugin.detectors.training_data import TRAIN_SEED_MIN, DataPlan, build_training_data
+from flowdet_plugin.detectors.training_data import DataPlan, build_training_data
+from scenarios.seeds import TRAIN_SEED_MIN
 from flowdet_plugin.detectors.weights import save_weights
 from flowdet_plugin.export.coco import CATEGORIES
 from flowdet_plugin.export.staging import resumable_output_dir

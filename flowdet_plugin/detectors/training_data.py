@@ -25,8 +25,8 @@ from flowdet_plugin.export.coco import CATEGORIES
 from flowdet_plugin.export.staging import resumable_output_dir
 from flowdet_plugin.types import Frame
 from scenarios.catalogue import load_scenario
+from scenarios.seeds import TRAIN_SEED_MIN
 
-TRAIN_SEED_MIN = 10000  # DESIGN §3
 
 
 @dataclass(frozen=True)

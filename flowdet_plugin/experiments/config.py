@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
-from flowdet_plugin.detectors.evaluate import EVAL_SEED_MAX
+from scenarios.seeds import EVAL_SEED_MAX
 from flowdet_plugin.flow.estimators import ESTIMATORS
 from flowdet_plugin.hybrid.flow_map import VARIANTS
 

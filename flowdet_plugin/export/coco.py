@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from flowdet_plugin.types import Detections, Frame
+from scenarios.vehicle_models import CATEGORIES  # the class names: one place
 
-CATEGORIES = ("car", "truck", "bus")
 CATEGORY_IDS = {name: i + 1 for i, name in enumerate(CATEGORIES)}
 
 
