@@ -20,12 +20,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors.dense import decode, decode_raw
 from flowdet_plugin.detectors.model import load_detector
 from flowdet_plugin.detectors.network import count_macs
 from flowdet_plugin.detectors.onnx_adapter import OnnxDetector, export_onnx
-from flowdet_plugin.machine import StealMeter
+from flowdet_plugin.common.machine import StealMeter
 from scenarios.catalogue import load_scenario
 from timing import median_ms
 

@@ -14,11 +14,11 @@ import json
 from pathlib import Path
 
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors.model import load_detector
 from flowdet_plugin.flow.estimators import ESTIMATORS, make_estimator
 from flowdet_plugin.hybrid.flow_map import VARIANTS, threshold_maps
-from flowdet_plugin.machine import StealMeter, machine_info
+from flowdet_plugin.common.machine import StealMeter, machine_info
 from scenarios.catalogue import load_scenario
 from timing import median_ms
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import argparse
 
-from flowdet_plugin.clip import SimulatedClip
-from flowdet_plugin.machine import StealMeter, machine_info
+from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.common.machine import StealMeter, machine_info
 from flowdet_plugin.perception.calibrate import calibrate
 from flowdet_plugin.selection.config import Action
 from scenarios.catalogue import load_scenario

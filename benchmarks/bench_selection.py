@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from flowdet_plugin.machine import StealMeter, machine_info
+from flowdet_plugin.common.machine import StealMeter, machine_info
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE
 from flowdet_plugin.selection.latency import scaled_profile

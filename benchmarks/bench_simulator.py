@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 
-from flowdet_plugin.clip import SimulatedClip, camera_rig
+from flowdet_plugin.sources.clip import SimulatedClip, camera_rig
 from renderers import make_renderer
 from renderers.flow import rigid_flow, vehicle_poses
 from renderers.ground_truth import extract_ground_truth

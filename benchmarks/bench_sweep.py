@@ -14,7 +14,7 @@ import json
 import tempfile
 from pathlib import Path
 
-from flowdet_plugin.machine import StealMeter, machine_info
+from flowdet_plugin.common.machine import StealMeter, machine_info
 from flowdet_plugin.sweep.runner import run_sweep
 from flowdet_plugin.sweep.spec import SweepSpec
 from timing import write_results

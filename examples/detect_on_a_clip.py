@@ -14,7 +14,7 @@ from pathlib import Path
 
 import cv2
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors import open_detector
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
 from scenarios.catalogue import load_scenario

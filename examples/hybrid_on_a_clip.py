@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors import open_detector
 from flowdet_plugin.flow import make_estimator
 from flowdet_plugin.hybrid.detector import HybridDetector

@@ -1,15 +1,13 @@
 """flowdet: flow-assisted real-time detection with Lyapunov switching, as a driving-simulator plugin.
 
-``FlowDetPerception(env)`` wraps any highway-env environment; ``gym.make("flowdet/<scenario>-v0")``
-runs a catalogue scenario with the perception in the loop (``ScenarioEnv``). Both import lazily:
-torch and pybullet load only when one is used.
+``FlowDetPerception(env)`` wraps any highway-env environment; ``import flowdet_plugin.envs``
+registers ``flowdet/<scenario>-v0`` for every catalogue scenario (``ScenarioEnv``), and
+``gym.make("flowdet_plugin.envs:flowdet/<scenario>-v0")`` does both at once. Importing this
+package imports nothing else (not gymnasium, torch or pybullet): ``renderers`` and ``scenarios``
+use its shared records (``types.py``) without registering anything.
 """
 
 from __future__ import annotations
-
-from flowdet_plugin.envs import register_envs
-
-register_envs()
 
 
 def __getattr__(name: str):
@@ -21,6 +19,10 @@ def __getattr__(name: str):
         from flowdet_plugin.scenario_env import ScenarioEnv
 
         return ScenarioEnv
+    if name == "register_envs":
+        from flowdet_plugin.envs import register_envs
+
+        return register_envs
     raise AttributeError(f"module 'flowdet_plugin' has no attribute {name!r}")
 
 

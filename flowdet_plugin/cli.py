@@ -10,7 +10,7 @@ from pathlib import Path
 from pydantic import ValidationError
 from tqdm import tqdm
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.seeds import TRAIN_SEED_MIN
 from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
@@ -96,7 +96,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 
 
 def _cmd_train_detector(args: argparse.Namespace) -> int:
-    from flowdet_plugin.detectors.train import TrainConfig, train_detector
+    from flowdet_plugin.training.train import TrainConfig, train_detector
 
     fields = {"model": args.model, "seed": args.train_seed}
     for name in ("epochs", "batch_size", "max_images", "clip_frames", "frame_step"):
@@ -113,7 +113,7 @@ def _cmd_train_detector(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval_detector(args: argparse.Namespace) -> int:
-    from flowdet_plugin.detectors.evaluate import metrics_table, run_detector, score, write_evaluation
+    from flowdet_plugin.training.evaluate import metrics_table, run_detector, score, write_evaluation
     from flowdet_plugin.detectors.registry import open_detector
 
     out = Path(args.out)
@@ -210,7 +210,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_train_policy(args: argparse.Namespace) -> int:
-    from flowdet_plugin.clip import SimulatedClip
+    from flowdet_plugin.sources.clip import SimulatedClip
     from flowdet_plugin.selection.operating_point import announce, operating_point
     from flowdet_plugin.selection.reinforce import save_policy
     from flowdet_plugin.selection.reinforce_training import train_policy

@@ -16,8 +16,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from pydantic import Field  # noqa: E402
 
-from flowdet_plugin.clip import SimulatedClip  # noqa: E402
-from flowdet_plugin.experiments.report import markdown_table, write_outputs  # noqa: E402
+from flowdet_plugin.sources.clip import SimulatedClip  # noqa: E402
+from flowdet_plugin.export.report import markdown_table, write_outputs  # noqa: E402
 from flowdet_plugin.run import RunConfig, summarise  # noqa: E402
 from flowdet_plugin.scoring.records import frame_record  # noqa: E402
 from flowdet_plugin.scoring.timely import add_timely_scores  # noqa: E402

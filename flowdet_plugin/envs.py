@@ -1,7 +1,7 @@
 """Gymnasium ids for the catalogue scenarios: ``flowdet/<name>-v0`` -> ``scenario_env.ScenarioEnv``.
 
-Registered on ``import flowdet_plugin`` (only gymnasium and the catalogue's file names are loaded
-then); ``gym.make("flowdet_plugin:flowdet/stop_and_go-v0")`` imports it on the fly.
+Registered on ``import flowdet_plugin.envs`` (only gymnasium and the catalogue's file names are
+loaded then); ``gym.make("flowdet_plugin.envs:flowdet/stop_and_go-v0")`` imports it on the fly.
 """
 
 from __future__ import annotations
@@ -24,3 +24,6 @@ def register_envs() -> list[str]:
         if ids[-1] not in gym.registry:
             gym.register(id=ids[-1], entry_point="flowdet_plugin.scenario_env:ScenarioEnv", kwargs={"scenario": name})
     return ids
+
+
+register_envs()

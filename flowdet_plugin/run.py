@@ -32,8 +32,8 @@ import numpy as np  # noqa: E402
 from pydantic import BaseModel, ConfigDict, Field  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from flowdet_plugin.camera_size import CameraSize, parse_camera_size  # noqa: E402
-from flowdet_plugin.clip import SimulatedClip  # noqa: E402
+from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size  # noqa: E402
+from flowdet_plugin.sources.clip import SimulatedClip  # noqa: E402
 from scenarios.seeds import EVAL_SEED_MAX  # noqa: E402
 from flowdet_plugin.export.preview import PreviewWriter  # noqa: E402
 from flowdet_plugin.export.staging import check_output_dir, staged_output_dir  # noqa: E402

@@ -1,6 +1,6 @@
 """Catalogue scenarios as gymnasium environments with flowdet's perception on every step.
 
-``gym.make("flowdet/stop_and_go-v0")`` (after ``import flowdet_plugin``) gives a ``ScenarioEnv``:
+``gym.make("flowdet/stop_and_go-v0")`` (after ``import flowdet_plugin.envs``) gives a ``ScenarioEnv``:
 
 - **observation**: the ego camera image (HxWx3 uint8, the scenario's camera, sensor effects on);
 - **action**: the ego's target speed [m/s], ``Box(0, 40, (1,))``. It replaces the scenario's speed
@@ -23,8 +23,8 @@ import warnings
 import gymnasium as gym
 import numpy as np
 
-from flowdet_plugin.clip import FrameMaker, lighting
-from flowdet_plugin.env_camera import CausalRegimes
+from flowdet_plugin.sources.clip import FrameMaker, lighting
+from flowdet_plugin.sources.env_camera import CausalRegimes
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.operating_point import operating_point
 from flowdet_plugin.types import Decision

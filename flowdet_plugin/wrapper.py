@@ -19,7 +19,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 
-from flowdet_plugin.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
+from flowdet_plugin.sources.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.latency import LatencyProfile

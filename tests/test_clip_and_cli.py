@@ -5,7 +5,7 @@ import pytest
 import yaml
 
 from flowdet_plugin import cli
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.export import clip_writer
 
 

@@ -33,7 +33,7 @@ def test_range_from_a_box_bottom_inverts_the_camera_projection():
 
 
 def test_lead_gap_from_the_rendered_ground_truth_box_matches_the_simulator():
-    from flowdet_plugin.clip import SimulatedClip
+    from flowdet_plugin.sources.clip import SimulatedClip
     from scenarios.catalogue import load_scenario
 
     spec = load_scenario("lead_brake")

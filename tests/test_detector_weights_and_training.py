@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors.architectures import DESIGNS
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
-from flowdet_plugin.detectors.loss import detection_loss
+from flowdet_plugin.training.loss import detection_loss
 from flowdet_plugin.detectors.model import TorchDetector, load_detector
 from flowdet_plugin.detectors.network import ArchSpec, GridDetector
-from flowdet_plugin.detectors.train import fit_anchors, make_batch
-from flowdet_plugin.detectors.training_data import frame_labels, resize_to_input
+from flowdet_plugin.training.train import fit_anchors, make_batch
+from flowdet_plugin.training.data import frame_labels, resize_to_input
 from flowdet_plugin.detectors.weights import WeightsError, save_weights
 
 SMALL = DenseLayout(
@@ -111,7 +111,7 @@ def test_a_few_training_steps_on_a_rendered_batch_lower_the_loss(small_spec):
 
 def test_registered_designs_meet_the_compute_ratio():
     from flowdet_plugin.detectors.network import count_macs
-    from flowdet_plugin.detectors.train import build_layout
+    from flowdet_plugin.training.train import build_layout
 
     labels = [{"boxes": [[0, 0, 0, w, w * 0.7] for w in np.linspace(4, 200, 20)]}]
     macs = {name: count_macs(GridDetector(DESIGNS[name].arch, build_layout(name, labels, 0))) for name in DESIGNS}

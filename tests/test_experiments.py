@@ -73,7 +73,7 @@ def shadow_run():
 
 
 def test_shadow_run_outputs_are_exactly_what_the_hybrid_detector_and_odn_output(shadow_run):
-    from flowdet_plugin.clip import SimulatedClip
+    from flowdet_plugin.sources.clip import SimulatedClip
     from flowdet_plugin.detectors.model import load_detector
     from flowdet_plugin.flow.estimators import make_estimator
     from flowdet_plugin.hybrid.detector import HybridDetector
@@ -109,7 +109,7 @@ def test_oracle_cells_only_add_detections_in_object_cells(shadow_run):
 
 def test_tables_from_a_shadow_run_carry_the_controls_and_the_claims(shadow_run, tmp_path):
     from flowdet_plugin.experiments.hybrid_tables import table3, table5
-    from flowdet_plugin.experiments.report import write_outputs
+    from flowdet_plugin.export.report import write_outputs
     from flowdet_plugin.experiments.scores import score_run
 
     scores = score_run(shadow_run)

@@ -85,7 +85,7 @@ def test_bad_inputs_are_clear_errors():
 
 
 def test_estimators_recover_a_known_image_shift(small_spec):
-    from flowdet_plugin.clip import SimulatedClip
+    from flowdet_plugin.sources.clip import SimulatedClip
 
     frames = list(SimulatedClip(small_spec("cruise", camera={"width": 320, "height": 192}), seed=3, frames=2, with_flow=True))
     shifted = frames[0].rgb.copy()
@@ -107,7 +107,7 @@ def test_selection_median_equals_numpys(values):
 
 
 def test_hybrid_falls_back_on_the_first_frame_and_gt_flow_finds_at_least_as_many_objects():
-    from flowdet_plugin.clip import SimulatedClip
+    from flowdet_plugin.sources.clip import SimulatedClip
     from flowdet_plugin.detectors.model import load_detector
     from flowdet_plugin.hybrid.detector import HybridDetector
     from flowdet_plugin.scoring.matching import frame_boxes, match_frame

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import yaml
 
-from flowdet_plugin.regimes import label_regimes
+from flowdet_plugin.sources.regimes import label_regimes
 from flowdet_plugin.types import Regime
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario, parse_scenario
 from scenarios.simulation import ScenarioSimulation

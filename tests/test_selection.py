@@ -97,7 +97,7 @@ def test_bad_selection_input_gets_a_clear_error():
 
 @pytest.fixture(scope="module")
 def short_clip():
-    from flowdet_plugin.clip import SimulatedClip
+    from flowdet_plugin.sources.clip import SimulatedClip
     from scenarios.catalogue import load_scenario
 
     return list(SimulatedClip(load_scenario("stop_and_go"), seed=4, frames=6))

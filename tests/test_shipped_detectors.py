@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from flowdet_plugin.cli import main
-from flowdet_plugin.clip import SimulatedClip
-from flowdet_plugin.detectors.evaluate import run_detector, score
+from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.training.evaluate import run_detector, score
 from flowdet_plugin.detectors.model import WEIGHTS_DIR, load_detector
 from flowdet_plugin.detectors.onnx_adapter import OnnxDetector, declaration_path, export_onnx
 from scenarios.catalogue import load_scenario

@@ -9,7 +9,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from flowdet_plugin.atomic import atomic_write_text
+from flowdet_plugin.common.atomic import atomic_write_text
 
 
 def junit_xml(cases: list[dict]) -> str:

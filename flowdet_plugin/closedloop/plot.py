@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from flowdet_plugin.atomic import atomic_write  # noqa: E402
+from flowdet_plugin.common.atomic import atomic_write  # noqa: E402
 
 
 def plot_closed_loop(trace: list[dict], path: Path) -> None:

@@ -13,6 +13,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from torch import nn
@@ -20,12 +21,19 @@ from torch import nn
 from flowdet_plugin.detectors.dense import NMS_IOU, DenseGrid, Thresholds, decode, decode_raw
 from flowdet_plugin.detectors.layout import DenseLayout
 from flowdet_plugin.detectors.network import GridDetector
-from flowdet_plugin.detectors.training_data import resize_to_input
 from flowdet_plugin.detectors.weights import WeightsError, load_network
 from flowdet_plugin.types import Detections
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 SHIPPED = ("tiny", "complex")
+
+
+def resize_to_input(rgb: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
+    """Resize an HxWx3 uint8 image to the network input (w, h) with area averaging (as at inference)."""
+    if (rgb.shape[1], rgb.shape[0]) == tuple(input_size):
+        return rgb
+    return cv2.resize(rgb, tuple(input_size), interpolation=cv2.INTER_AREA)
+
 
 
 class GridModel(ABC):

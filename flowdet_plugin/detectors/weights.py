@@ -18,7 +18,7 @@ from safetensors.torch import load_file, save_file
 
 from flowdet_plugin.detectors.layout import DenseLayout
 from flowdet_plugin.detectors.network import ArchSpec, GridDetector
-from flowdet_plugin.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
+from flowdet_plugin.common.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
 
 METADATA_KEY = "flowdet"
 FORMAT_VERSION = 1

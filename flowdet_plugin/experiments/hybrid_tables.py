@@ -11,7 +11,7 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from flowdet_plugin.experiments.report import markdown_table
+from flowdet_plugin.export.report import markdown_table
 from flowdet_plugin.experiments.shadow import ShadowRun, System
 
 REGIMES = ("overall", "stopped", "moving", "transition")

@@ -17,13 +17,13 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from tqdm import tqdm
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors.model import load_detector
 from flowdet_plugin.experiments.config import ClipRef
-from flowdet_plugin.experiments.report import markdown_table
+from flowdet_plugin.export.report import markdown_table
 from flowdet_plugin.flow.estimators import make_estimator
 from flowdet_plugin.hybrid.detector import HybridDetector
-from flowdet_plugin.machine import StealMeter, machine_info
+from flowdet_plugin.common.machine import StealMeter, machine_info
 from flowdet_plugin.types import Detections, Frame
 from scenarios.catalogue import load_scenario
 

@@ -13,7 +13,7 @@ import torch
 
 from flowdet_plugin.experiments import hybrid_tables, latency
 from flowdet_plugin.experiments.config import HybridExperimentConfig
-from flowdet_plugin.experiments.report import write_outputs
+from flowdet_plugin.export.report import write_outputs
 
 SHADOW_EXPERIMENTS = {"table3": hybrid_tables.table3, "table5": hybrid_tables.table5}
 TIMING_EXPERIMENTS = {"table4": latency.table4, "fig3": latency.fig3}

@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors.dense import Candidates
-from flowdet_plugin.detectors.evaluate import MAP_THRESHOLD
+from flowdet_plugin.training.evaluate import MAP_THRESHOLD
 from flowdet_plugin.detectors.registry import open_detector
 from flowdet_plugin.experiments.config import HybridExperimentConfig
 from flowdet_plugin.export.coco import CocoBuilder

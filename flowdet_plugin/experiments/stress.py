@@ -23,10 +23,10 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from tqdm import tqdm
 
-from flowdet_plugin.camera_size import CameraSize, parse_camera_size
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.compare import replay_records
-from flowdet_plugin.experiments.report import markdown_table
+from flowdet_plugin.export.report import markdown_table
 from flowdet_plugin.run import summarise
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.operating_point import operating_point

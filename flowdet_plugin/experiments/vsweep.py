@@ -11,9 +11,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.experiments.config import ClipRef
-from flowdet_plugin.experiments.report import markdown_table
+from flowdet_plugin.export.report import markdown_table
 from flowdet_plugin.compare import replay_records
 from flowdet_plugin.selection.config import SelectionConfig, camera_selection
 from flowdet_plugin.selection.latency import LatencyProfile

@@ -23,7 +23,7 @@ from torch import nn
 from flowdet_plugin.selection.config import Action, DppWeights
 from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.selectors import Choice, Selector
-from flowdet_plugin.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
+from flowdet_plugin.common.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
 
 STATE_SIZE, HIDDEN = 10, 128
 POLICY_WEIGHTS = Path(__file__).parent / "weights" / "reinforce.safetensors"

@@ -17,7 +17,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-from flowdet_plugin.experiments.report import markdown_table, write_outputs  # noqa: E402
+from flowdet_plugin.export.report import markdown_table, write_outputs  # noqa: E402
 from flowdet_plugin.sweep.aggregate import aggregate  # noqa: E402
 from flowdet_plugin.sweep.backends import run_local, run_ray  # noqa: E402
 from flowdet_plugin.export.staging import resumable_output_dir  # noqa: E402

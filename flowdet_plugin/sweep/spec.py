@@ -19,7 +19,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
-from flowdet_plugin.camera_size import CameraSize
+from flowdet_plugin.common.camera_size import CameraSize
 from scenarios.seeds import EVAL_SEED_MAX
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from scenarios.catalogue import load_scenario

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from flowdet_plugin.atomic import atomic_write_json
+from flowdet_plugin.common.atomic import atomic_write_json
 
 
 class RunStore:

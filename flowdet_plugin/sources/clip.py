@@ -7,7 +7,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from flowdet_plugin.regimes import CHANGE_MARGIN, regime_at
+from flowdet_plugin.sources.regimes import CHANGE_MARGIN, regime_at
 from flowdet_plugin.types import Frame, SimSnapshot
 from renderers import CameraRig, Lighting, make_renderer
 from renderers.flow import rigid_flow, vehicle_poses

@@ -15,7 +15,7 @@ from collections import deque
 import numpy as np
 from highway_env.utils import wrap_to_pi
 
-from flowdet_plugin.regimes import CHANGE_MARGIN, raw_regime
+from flowdet_plugin.sources.regimes import CHANGE_MARGIN, raw_regime
 from flowdet_plugin.types import EgoState, Frame, Regime, SimSnapshot, VehicleState
 from renderers import CameraRig, make_renderer
 from renderers.ground_truth import extract_ground_truth

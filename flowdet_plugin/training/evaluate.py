@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors.model import GridModel
 from flowdet_plugin.export.coco import CocoBuilder, coco_results
 from flowdet_plugin.scoring.coco_map import coco_map

@@ -16,11 +16,11 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 from tqdm import tqdm
 
-from flowdet_plugin.clip import SimulatedClip
+from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.detectors.model import resize_to_input
 from flowdet_plugin.export.coco import CATEGORIES
 from flowdet_plugin.export.staging import resumable_output_dir
 from flowdet_plugin.types import Frame
@@ -84,13 +84,6 @@ def frame_labels(frame: Frame, scale: tuple[float, float]) -> dict:
         box = [round(x0 * sx, 2), round(y0 * sy, 2), round(x1 * sx, 2), round(y1 * sy, 2)]
         (ignore if obj.ignore else boxes).append(box if obj.ignore else [CATEGORIES.index(obj.category), *box])
     return {"scenario": frame.scenario, "seed": frame.seed, "index": frame.index, "regime": frame.regime.value, "boxes": boxes, "ignore": ignore}
-
-
-def resize_to_input(rgb: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
-    """Resize an HxWx3 uint8 image to the network input (w, h) with area averaging (as at inference)."""
-    if (rgb.shape[1], rgb.shape[0]) == tuple(input_size):
-        return rgb
-    return cv2.resize(rgb, tuple(input_size), interpolation=cv2.INTER_AREA)
 
 
 def _render_clip(job: tuple[str, int, int, int, tuple[int, int]]) -> tuple[np.ndarray, list[dict]]:

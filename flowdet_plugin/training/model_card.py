@@ -2,7 +2,7 @@
 
 Every number in the card is read from files a rerun produces::
 
-    python -m flowdet_plugin.detectors.model_card \\
+    python -m flowdet_plugin.training.model_card \\
         --weights flowdet_plugin/detectors/weights --eval runs/eval_tiny runs/eval_complex
 
 (``--eval`` directories hold ``metrics.json`` written by ``flowdet eval-detector``).
@@ -14,8 +14,8 @@ import argparse
 import json
 from pathlib import Path
 
-from flowdet_plugin.detectors.augment import AugmentConfig
-from flowdet_plugin.detectors.evaluate import metrics_table
+from flowdet_plugin.training.augment import AugmentConfig
+from flowdet_plugin.training.evaluate import metrics_table
 from flowdet_plugin.detectors.weights import read_metadata
 
 AUG = AugmentConfig()  # what train.py uses

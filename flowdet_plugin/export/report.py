@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from flowdet_plugin.atomic import atomic_write  # noqa: E402
+from flowdet_plugin.common.atomic import atomic_write  # noqa: E402
 
 
 def write_outputs(out: Path, name: str, data: dict, markdown: str, figures: dict[str, Figure]) -> list[Path]:

@@ -20,11 +20,11 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from tqdm import tqdm
 
 from flowdet_plugin.detectors.architectures import ANCHORS_PER_CELL, DESIGNS
-from flowdet_plugin.detectors.augment import augment
+from flowdet_plugin.training.augment import augment
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
-from flowdet_plugin.detectors.loss import detection_loss
+from flowdet_plugin.training.loss import detection_loss
 from flowdet_plugin.detectors.network import GridDetector, count_macs
-from flowdet_plugin.detectors.training_data import DataPlan, build_training_data
+from flowdet_plugin.training.data import DataPlan, build_training_data
 from scenarios.seeds import TRAIN_SEED_MIN
 from flowdet_plugin.detectors.weights import save_weights
 from flowdet_plugin.export.coco import CATEGORIES

@@ -1,0 +1,1 @@
+"""Training and held-out evaluation of the detectors, apart from what runs them (``detectors/``), as torchvision keeps ``references/detection``."""

@@ -1,0 +1,131 @@
+"""The import graph (DESIGN §2): no cycles, and no module imports from a layer above its own.
+
+Layers, lowest first: ``scenarios`` and the shared records (``flowdet_plugin.types``, ``common/``);
+``renderers``; scoring; the models (``detectors/``, ``flow/``, ``hybrid/``) and ``selection/``
+(numbers only); frame sources (``sources/``), ``perception/`` and ``export/``; then what assembles
+them (training, runs, closed loop, experiments, sweeps, the CLI). Every import counts, at module
+level or inside a function.
+"""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("flowdet_plugin", "scenarios", "renderers")
+
+# what each group may import besides itself (prefix match on module names)
+ALLOWED = {
+    "scenarios": ("flowdet_plugin.types",),
+    "flowdet_plugin.types": (),
+    "flowdet_plugin.common": (),
+    "renderers": ("flowdet_plugin.types", "scenarios"),
+    "flowdet_plugin.scoring": ("flowdet_plugin.types",),
+    "flowdet_plugin.selection": ("flowdet_plugin.types", "flowdet_plugin.common"),
+    "flowdet_plugin.detectors": ("flowdet_plugin.types", "flowdet_plugin.common", "flowdet_plugin.scoring"),
+    "flowdet_plugin.flow": ("flowdet_plugin.types",),
+    "flowdet_plugin.hybrid": ("flowdet_plugin.types", "flowdet_plugin.detectors", "flowdet_plugin.flow"),
+    "flowdet_plugin.perception": ("flowdet_plugin.types", "flowdet_plugin.detectors", "flowdet_plugin.flow", "flowdet_plugin.hybrid", "flowdet_plugin.selection",
+                                  "flowdet_plugin.scoring"),
+    "flowdet_plugin.sources": ("flowdet_plugin.types", "renderers", "scenarios"),
+    "flowdet_plugin.export": ("flowdet_plugin.types", "flowdet_plugin.common", "scenarios"),
+}
+EXPERIMENTS_USERS = ("flowdet_plugin.experiments", "flowdet_plugin.cli")
+
+
+def modules() -> dict[str, Path]:
+    found = {}
+    for pkg in PACKAGES:
+        for path in (ROOT / pkg).rglob("*.py"):
+            name = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+            found[name.removesuffix(".__init__")] = path
+    return found
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Module -> the modules of ours it imports (``from pkg import mod`` counts as ``pkg.mod``)."""
+    mods = modules()
+
+    def ours(name: str) -> str | None:
+        while name and name not in mods:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    graph = {}
+    for name, path in mods.items():
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                deps |= {ours(f"{node.module}.{a.name}") or ours(node.module) for a in node.names}
+            elif isinstance(node, ast.Import):
+                deps |= {ours(a.name) for a in node.names}
+        graph[name] = {d for d in deps if d and d != name}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan), excluding a package and its own modules."""
+    index, low, stack, on, out, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    sys.setrecursionlimit(10000)
+    for v in graph:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def _group(name: str) -> str | None:
+    for group in sorted(ALLOWED, key=len, reverse=True):
+        if name == group or name.startswith(group + "."):
+            return group
+    return None
+
+
+def test_no_import_cycles():
+    graph = import_graph()
+    no_packages = {m: {d for d in deps if not m.startswith(d + ".")} for m, deps in graph.items()}  # a module importing its package's __init__
+    assert cycles(no_packages) == []
+
+
+def test_no_module_imports_from_a_layer_above_it():
+    wrong = []
+    for module, deps in import_graph().items():
+        group = _group(module)
+        for dep in deps:
+            if group is not None and _group(dep) != group and not any(dep == a or dep.startswith(a + ".") for a in ALLOWED[group]):
+                wrong.append(f"{module} -> {dep}")
+            if dep.startswith("flowdet_plugin.experiments") and not module.startswith(EXPERIMENTS_USERS):
+                wrong.append(f"{module} -> {dep} (experiments/ is the top)")
+    assert wrong == []
+
+
+def test_importing_renderers_or_scenarios_loads_no_gymnasium_and_registers_nothing():
+    code = ("import sys, renderers, scenarios, scenarios.catalogue, scenarios.spec, flowdet_plugin.types\n"
+            "print(sorted(m for m in ('gymnasium', 'torch', 'highway_env', 'flowdet_plugin.envs') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout.strip().splitlines()[-1]
+    assert out == "[]"
