@@ -51,7 +51,8 @@ MATCHING_UNITS = tuple(f"tests/test_evaluation.py::{name}" for name in (
     "test_matching_statuses_follow_design_4_3", "test_matching_gives_each_box_to_the_most_confident_detection",
     "test_frame_boxes_splits_required_from_ignored_and_drops_the_invisible", "test_iou_is_exact_on_hand_computed_pairs_and_the_match_threshold_is_inclusive",
     "test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up",
-    "test_match_records_are_frozen_and_no_ground_truth_means_no_match_at_any_threshold"))
+    "test_match_records_are_frozen_and_no_ground_truth_means_no_match_at_any_threshold",
+    "test_iou_uses_both_extents_and_a_half_overlap_on_a_taken_box_is_overlapped"))
 
 TARGETS = (
     Target("flowdet_plugin.hybrid.flow_map", ("tests/test_flow_map.py", "-k", "not estimators and not end_point_error and not hybrid_falls_back")),
@@ -59,8 +60,7 @@ TARGETS = (
     Target("flowdet_plugin.selection.queue", ("tests/test_queue_and_selectors.py", *SELECTION_UNITS)),
     Target("flowdet_plugin.scoring.matching", (*MATCHING_UNITS, "tests/test_decode.py")),
     Target("flowdet_plugin.detectors.dense", ("tests/test_decode.py",)),
-    Target("flowdet_plugin.run", ("tests/test_timely_scoring.py", "tests/test_selection.py::test_timely_scoring_uses_the_first_frame_at_or_after_availability"),
-           ("timely_frame", "add_timely_scores")),
+    Target("flowdet_plugin.scoring.timely", ("tests/test_timely_scoring.py", "tests/test_selection.py::test_timely_scoring_uses_the_first_frame_at_or_after_availability")),
     Target("scenarios.spec", ("tests/test_scenario_validation.py", "tests/test_scenarios.py::test_bad_fields_are_named",
                               "tests/test_scenarios.py::test_recycling_off_highway_is_rejected")),
 )
@@ -72,7 +72,7 @@ EQUIVALENT: dict[str, str] = {
     "flowdet_plugin.detectors.dense:139:186-187:constant:1->2": _RESHAPE,
     "flowdet_plugin.scoring.matching:28:72-76:constant:1e-09->2e-09": "a guard against a zero union; the union is 0 only when the intersection is, and 0 / eps = 0 for any eps",
     "flowdet_plugin.scoring.matching:51:34-37:constant:1.0->2.0": "marks a taken box below any IoU; every negative does",
-    "flowdet_plugin.run:79:61-65:constant:1e-09->2e-09": "a float-noise tolerance on frame times; any value far below a frame interval picks the same frames",
+    "flowdet_plugin.scoring.timely:23:61-65:constant:1e-09->2e-09": "a float-noise tolerance on frame times; any value far below a frame interval picks the same frames",
     "flowdet_plugin.hybrid.flow_map:69:37-40:constant:1.0->2.0": "the span of a flat field, whose deviations are all 0: 0 / 1 = 0 / 2",
     "flowdet_plugin.hybrid.flow_map:84:52-57:constant:False->True": "astype(copy=True) only copies",
     "flowdet_plugin.hybrid.flow_map:119:74-78:constant:80.0->160.0": "an overflow guard: exp(80) and exp(160) both drive 2 c_th / (1 + exp) below the floor it is clamped to",

@@ -140,3 +140,14 @@ def test_match_records_are_frozen_and_no_ground_truth_means_no_match_at_any_thre
     assert m.status == ["false"] and m.gt_matched.shape == (0,)
     with pytest.raises(dataclasses.FrozenInstanceError):
         m.status = []
+
+
+def test_iou_uses_both_extents_and_a_half_overlap_on_a_taken_box_is_overlapped():
+    from flowdet_plugin.scoring.matching import iou_matrix
+
+    a = np.array([[2, 4, 6, 12]], float)  # 4 x 8, away from the origin on both axes
+    b = np.array([[2, 8, 6, 12], [4, 4, 8, 12]], float)
+    np.testing.assert_allclose(iou_matrix(a, b), [[16 / 32, 16 / 48]])
+    required = np.array([[0, 0, 10, 10]], float)
+    boxes = np.array([[0, 0, 10, 10], [0, 0, 10, 5]], float)  # the second: IoU exactly 0.5 with the taken box
+    assert match_frame(boxes, np.array([0.9, 0.8]), required, np.zeros((0, 4))).status == ["correct", "overlapped"]
