@@ -19,15 +19,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from timing import median_ms
 
-from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.common.machine import StealMeter
 from flowdet_plugin.detectors.dense import decode, decode_raw
 from flowdet_plugin.detectors.model import load_detector
 from flowdet_plugin.detectors.network import count_macs
 from flowdet_plugin.detectors.onnx_adapter import OnnxDetector, export_onnx
-from flowdet_plugin.common.machine import StealMeter
+from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
-from timing import median_ms
 
 THREADS = 2
 LOW_THRESHOLD = 0.5 / (1 + math.e**2)
@@ -50,7 +50,9 @@ def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
         "forward_ms": median_ms(det.raw_outputs, batches, repeats),
         "dense_decode_ms": median_ms(lambda raw: decode_raw([r[0] for r in raw], det.layout, size), raws, repeats),
         "nms_ms_at_0.5": median_ms(lambda g: decode(g, 0.5, det.layout.class_names), grids, repeats),
-        f"nms_ms_at_{LOW_THRESHOLD:.3f}": median_ms(lambda g: decode(g, LOW_THRESHOLD, det.layout.class_names), grids, repeats),
+        f"nms_ms_at_{LOW_THRESHOLD:.3f}": median_ms(
+            lambda g: decode(g, LOW_THRESHOLD, det.layout.class_names), grids, repeats
+        ),
         "detect_end_to_end_ms": median_ms(det.detect, frames, repeats),
     }
     row["decode_plus_nms_ms"] = round(row["dense_decode_ms"] + row["nms_ms_at_0.5"], 3)
@@ -77,8 +79,12 @@ def bench_resolutions(repeats: int) -> list[dict]:
     rows = []
     for name, design in DESIGNS.items():
         for w, h in ((416, 256), (480, 288), (640, 384)):
-            layout = DenseLayout(input_width=w, input_height=h, class_names=("car", "truck", "bus"),
-                                 grids=[GridSpec(stride=s, anchors=((8, 6), (16, 12), (32, 24))) for s in design.strides])
+            layout = DenseLayout(
+                input_width=w,
+                input_height=h,
+                class_names=("car", "truck", "bus"),
+                grids=[GridSpec(stride=s, anchors=((8, 6), (16, 12), (32, 24))) for s in design.strides],
+            )
             net = fuse_batchnorm(GridDetector(design.arch, layout)).to(memory_format=torch.channels_last)
             x = [torch.rand(1, 3, h, w).contiguous(memory_format=torch.channels_last) for _ in range(4)]
             with torch.inference_mode():
@@ -102,8 +108,13 @@ def main() -> None:
     resolutions = bench_resolutions(args.repeats)
     stolen = steal.fraction()
     results = {
-        "machine": {"cpu_count": os.cpu_count(), "python": platform.python_version(), "torch": torch.__version__, "threads": THREADS,
-                    "cpu_stolen_fraction": stolen},
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "python": platform.python_version(),
+            "torch": torch.__version__,
+            "threads": THREADS,
+            "cpu_stolen_fraction": stolen,
+        },
         "frames": f"stop_and_go seed 5, {len(frames)} frames at 640x384",
         "detectors": rows,
         "complex_over_tiny_forward": round(rows[1]["forward_ms"] / rows[0]["forward_ms"], 2),
@@ -125,8 +136,15 @@ def main() -> None:
             f"| {r['model']} | {r['input']} | {r['parameters'] / 1e6:.2f} M | {r['gmacs']} | {r['resize_ms']} | {r['forward_ms']} | {r.get('onnxruntime_forward_ms', '–')} | "
             f"{r['dense_decode_ms']} | {r['nms_ms_at_0.5']} | {r[low]} | {r['detect_end_to_end_ms']} |"
         )
-    lines += ["", f"complex / tiny forward time: {results['complex_over_tiny_forward']}x", "",
-              "Forward time by input size (same architectures, random weights):", "", "| model | input | forward ms |", "|---|---|---|"]
+    lines += [
+        "",
+        f"complex / tiny forward time: {results['complex_over_tiny_forward']}x",
+        "",
+        "Forward time by input size (same architectures, random weights):",
+        "",
+        "| model | input | forward ms |",
+        "|---|---|---|",
+    ]
     lines += [f"| {r['model']} | {r['input']} | {r['forward_ms']} |" for r in resolutions]
     (out / "detectors.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

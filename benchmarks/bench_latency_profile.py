@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import argparse
 
-from flowdet_plugin.sources.clip import SimulatedClip
+from timing import write_results
+
 from flowdet_plugin.common.machine import StealMeter, machine_info
 from flowdet_plugin.perception.calibrate import calibrate
 from flowdet_plugin.selection.config import Action
+from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
-from timing import write_results
 
 ACTIONS = [
     Action(name="odn", service=2.41),
@@ -35,12 +36,23 @@ def main() -> None:
     frames = list(SimulatedClip(load_scenario("stop_and_go"), seed=5, frames=args.frames))
     steal = StealMeter()
     profile, fits = calibrate(ACTIONS, frames)
-    results = {"machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()}, "frames": f"stop_and_go seed 5, {len(frames)} consecutive frames at 640x384",
-               "profile": profile.model_dump(), "fits": fits}
+    results = {
+        "machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()},
+        "frames": f"stop_and_go seed 5, {len(frames)} consecutive frames at 640x384",
+        "profile": profile.model_dump(),
+        "fits": fits,
+    }
     odn = fits["odn"]["median_ms"]
-    lines = [f"Latency profile ({results['frames']}); CPU stolen by the hypervisor during the run: {100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.", "",
-             "| action | base ms | per candidate ms | R^2 | outliers dropped | median ms | median candidates | median vs odn |", "|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {n} | {f['base_ms']} | {f['per_candidate_ms']} | {f['r2']} | {100 * f['outlier_fraction']:.0f}% | {f['median_ms']} | {f['median_candidates']:.0f} | {f['median_ms'] / odn:.2f}x |" for n, f in fits.items()]
+    lines = [
+        f"Latency profile ({results['frames']}); CPU stolen by the hypervisor during the run: {100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.",
+        "",
+        "| action | base ms | per candidate ms | R^2 | outliers dropped | median ms | median candidates | median vs odn |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {n} | {f['base_ms']} | {f['per_candidate_ms']} | {f['r2']} | {100 * f['outlier_fraction']:.0f}% | {f['median_ms']} | {f['median_candidates']:.0f} | {f['median_ms'] / odn:.2f}x |"
+        for n, f in fits.items()
+    ]
     write_results(args.out, "latency_profile", results, lines)
 
 

@@ -13,13 +13,12 @@ import argparse
 import time
 
 import numpy as np
+from timing import write_results
 
 from flowdet_plugin.common.machine import StealMeter, machine_info
-from flowdet_plugin.selection.config import SelectionConfig
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, SelectionConfig
 from flowdet_plugin.selection.latency import scaled_profile
 from flowdet_plugin.selection.loop import SelectionLoop
-from timing import write_results
 
 
 def decision_us(policy: str, repeats: int) -> dict:
@@ -32,7 +31,11 @@ def decision_us(policy: str, repeats: int) -> dict:
         choice = loop.decide()
         loop.charge(choice, i / 15.0, i, int(candidates[i]), int(detections[i]), choice.index == 1, None)
         times.append(time.perf_counter() - t0)
-    return {"median_us": round(1e6 * float(np.median(times)), 2), "p95_us": round(1e6 * float(np.percentile(times, 95)), 2), "flops": loop.selector.decision_flops}
+    return {
+        "median_us": round(1e6 * float(np.median(times)), 2),
+        "p95_us": round(1e6 * float(np.percentile(times, 95)), 2),
+        "flops": loop.selector.decision_flops,
+    }
 
 
 def main() -> None:
@@ -42,9 +45,17 @@ def main() -> None:
     args = parser.parse_args()
     steal = StealMeter()
     rows = {policy: decision_us(policy, args.repeats) for policy in ("lyapunov", "literal", "odn")}
-    results = {"machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()}, "repeats": args.repeats, "decision": rows}
-    lines = [f"Decision overhead per frame, {args.repeats} frames; CPU stolen by the hypervisor during the run: {100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.", "",
-             "| selector | median [us] | p95 [us] | FLOPs |", "|---|---|---|---|"]
+    results = {
+        "machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()},
+        "repeats": args.repeats,
+        "decision": rows,
+    }
+    lines = [
+        f"Decision overhead per frame, {args.repeats} frames; CPU stolen by the hypervisor during the run: {100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.",
+        "",
+        "| selector | median [us] | p95 [us] | FLOPs |",
+        "|---|---|---|---|",
+    ]
     lines += [f"| {p} | {r['median_us']} | {r['p95_us']} | {r['flops']} |" for p, r in rows.items()]
     write_results(args.out, "selection", results, lines)
 

@@ -13,13 +13,13 @@ import resource
 import time
 from pathlib import Path
 
+from timing import median_ms
 
 from flowdet_plugin.sources.clip import SimulatedClip, camera_rig
 from renderers import make_renderer
 from renderers.flow import rigid_flow, vehicle_poses
 from renderers.ground_truth import extract_ground_truth
 from scenarios.catalogue import load_scenario
-from timing import median_ms
 from scenarios.simulation import ScenarioSimulation
 
 
@@ -45,17 +45,36 @@ def bench_render(repeats: int) -> list[dict]:
             outs = [renderer.render(s) for s in snaps[:3]]  # warm the pool
             render_ms = median_ms(lambda: renderer.render(snaps[-1]), repeats=repeats, digits=6)
             out = renderer.render(snaps[-1])
-            gt_ms = median_ms(lambda: extract_ground_truth(out.camera, snaps[-1].ego, out.vehicles, out.instance_ids), repeats=repeats, digits=6)
+            gt_ms = median_ms(
+                lambda: extract_ground_truth(out.camera, snaps[-1].ego, out.vehicles, out.instance_ids),
+                repeats=repeats,
+                digits=6,
+            )
             nxt = snaps[-1]
             prev_out, prev = renderer.render(snaps[-2]), snaps[-2]
             flow_ms = median_ms(
-                lambda: rigid_flow(prev_out.depth, prev_out.instance_ids, prev_out.camera, renderer.rig.camera_model(nxt.ego),
-                                   vehicle_poses(prev.vehicles), vehicle_poses(nxt.vehicles)),
-                repeats=repeats, digits=6,
+                lambda: rigid_flow(
+                    prev_out.depth,
+                    prev_out.instance_ids,
+                    prev_out.camera,
+                    renderer.rig.camera_model(nxt.ego),
+                    vehicle_poses(prev.vehicles),
+                    vehicle_poses(nxt.vehicles),
+                ),
+                repeats=repeats,
+                digits=6,
             )
-            rows.append({"resolution": f"{width}x{height}", "vehicles_in_sim": len(snaps[-1].vehicles), "drawn": len(out.vehicles),
-                         "render_ms": round(render_ms, 2), "ground_truth_ms": round(gt_ms, 2),
-                         "render_plus_gt_ms": round(render_ms + gt_ms, 2), "gt_flow_ms": round(flow_ms, 2)})
+            rows.append(
+                {
+                    "resolution": f"{width}x{height}",
+                    "vehicles_in_sim": len(snaps[-1].vehicles),
+                    "drawn": len(out.vehicles),
+                    "render_ms": round(render_ms, 2),
+                    "ground_truth_ms": round(gt_ms, 2),
+                    "render_plus_gt_ms": round(render_ms + gt_ms, 2),
+                    "gt_flow_ms": round(flow_ms, 2),
+                }
+            )
             renderer.close()
             sim.close()
             del outs
@@ -92,8 +111,13 @@ def bench_soak(frames: int) -> dict:
             marks[frame.index] = {"rss_mb": round(_rss_mb(), 1), "bodies": clip.body_count}
     wall = time.perf_counter() - t0
     first, last = marks[checkpoints[0]], marks[checkpoints[-1]]
-    return {"frames": frames, "resolution": "320x192", "checkpoints": marks,
-            "rss_growth_mb": round(last["rss_mb"] - first["rss_mb"], 1), "clip_ms_per_frame": round(1000 * wall / frames, 2)}
+    return {
+        "frames": frames,
+        "resolution": "320x192",
+        "checkpoints": marks,
+        "rss_growth_mb": round(last["rss_mb"] - first["rss_mb"], 1),
+        "clip_ms_per_frame": round(1000 * wall / frames, 2),
+    }
 
 
 def main() -> None:
@@ -102,22 +126,35 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--soak-frames", type=int, default=5000)
     args = parser.parse_args()
-    results = {"machine": {"cpu_count": __import__("os").cpu_count(), "python": platform.python_version()},
-               "render": bench_render(args.repeats), "highway_env_step_ms": bench_step(args.repeats * 4)}
+    results = {
+        "machine": {"cpu_count": __import__("os").cpu_count(), "python": platform.python_version()},
+        "render": bench_render(args.repeats),
+        "highway_env_step_ms": bench_step(args.repeats * 4),
+    }
     print(results["highway_env_step_ms"], flush=True)
     results["soak"] = bench_soak(args.soak_frames)
     print(results["soak"], flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "simulator.json").write_text(json.dumps(results, indent=2))
-    lines = ["| resolution | vehicles (sim / drawn) | render ms | ground truth ms | render + GT ms | GT flow ms |", "|---|---|---|---|---|---|"]
+    lines = [
+        "| resolution | vehicles (sim / drawn) | render ms | ground truth ms | render + GT ms | GT flow ms |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in results["render"]:
-        lines.append(f"| {r['resolution']} | {r['vehicles_in_sim']} / {r['drawn']} | {r['render_ms']} | {r['ground_truth_ms']} | {r['render_plus_gt_ms']} | {r['gt_flow_ms']} |")
+        lines.append(
+            f"| {r['resolution']} | {r['vehicles_in_sim']} / {r['drawn']} | {r['render_ms']} | {r['ground_truth_ms']} | {r['render_plus_gt_ms']} | {r['gt_flow_ms']} |"
+        )
     s = results["soak"]
-    lines += ["", f"highway-env step (ms, median): {results['highway_env_step_ms']}",
-              f"soak: {s['frames']} frames at {s['resolution']}, RSS growth from the first checkpoint to the end: {s['rss_growth_mb']} MB, "
-              f"{s['clip_ms_per_frame']} ms/frame end to end", "",
-              "| frame | RSS MB | pybullet bodies |", "|---|---|---|"]
+    lines += [
+        "",
+        f"highway-env step (ms, median): {results['highway_env_step_ms']}",
+        f"soak: {s['frames']} frames at {s['resolution']}, RSS growth from the first checkpoint to the end: {s['rss_growth_mb']} MB, "
+        f"{s['clip_ms_per_frame']} ms/frame end to end",
+        "",
+        "| frame | RSS MB | pybullet bodies |",
+        "|---|---|---|",
+    ]
     lines += [f"| {i} | {m['rss_mb']} | {m['bodies']} |" for i, m in s["checkpoints"].items()]
     (out / "simulator.md").write_text("\n".join(lines) + "\n")
     print((out / "simulator.md").read_text())

@@ -14,10 +14,11 @@ import json
 import tempfile
 from pathlib import Path
 
+from timing import write_results
+
 from flowdet_plugin.common.machine import StealMeter, machine_info
 from flowdet_plugin.sweep.runner import run_sweep
 from flowdet_plugin.sweep.spec import SweepSpec
-from timing import write_results
 
 CONFIGURATIONS = [("local", 1), ("local", 2), ("ray", 2)]
 
@@ -27,7 +28,14 @@ def main() -> None:
     parser.add_argument("--out", default="benchmarks/results")
     parser.add_argument("--frames", type=int, default=20)
     args = parser.parse_args()
-    spec = SweepSpec(name="bench", scenarios=["stop_and_go"], seeds=list(range(100, 120)), policies=["odn", "lyapunov"], frames=args.frames, size="320x192")
+    spec = SweepSpec(
+        name="bench",
+        scenarios=["stop_and_go"],
+        seeds=list(range(100, 120)),
+        policies=["odn", "lyapunov"],
+        frames=args.frames,
+        size="320x192",
+    )
     steal = StealMeter()
     walls, results = {}, {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -39,11 +47,23 @@ def main() -> None:
     reference = next(iter(results.values()))
     identical = all(r.keys() == reference.keys() and all(r[k] == reference[k] for k in r) for r in results.values())
     one, two = walls["local, 1 worker"], walls["local, 2 workers"]
-    data = {"machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()}, "runs": len(spec.tasks()), "frames": args.frames,
-            "wall_s": walls, "ratio_2_over_1": round(two / one, 3), "identical_results": identical}
-    lines = [f"Sweep of {data['runs']} runs ({args.frames} frames each, 320x192); CPU stolen by the hypervisor: {100 * (data['machine']['cpu_stolen_fraction'] or 0):.0f}%.", "",
-             "| backend | wall s |", "|---|---|", *[f"| {k} | {v} |" for k, v in walls.items()], "",
-             f"Local, 2 workers / 1 worker: **{data['ratio_2_over_1']}** (target <= 0.6); per-run results identical across all three: {identical}."]
+    data = {
+        "machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()},
+        "runs": len(spec.tasks()),
+        "frames": args.frames,
+        "wall_s": walls,
+        "ratio_2_over_1": round(two / one, 3),
+        "identical_results": identical,
+    }
+    lines = [
+        f"Sweep of {data['runs']} runs ({args.frames} frames each, 320x192); CPU stolen by the hypervisor: {100 * (data['machine']['cpu_stolen_fraction'] or 0):.0f}%.",
+        "",
+        "| backend | wall s |",
+        "|---|---|",
+        *[f"| {k} | {v} |" for k, v in walls.items()],
+        "",
+        f"Local, 2 workers / 1 worker: **{data['ratio_2_over_1']}** (target <= 0.6); per-run results identical across all three: {identical}.",
+    ]
     write_results(args.out, "sweep", data, lines)
 
 

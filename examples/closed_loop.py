@@ -28,14 +28,18 @@ def main() -> None:
     parser.add_argument("--out", default="runs/closed_loop_example")
     args = parser.parse_args()
 
-    trace, summary = run_closed_loop(ClosedLoopConfig(scenario="lead_brake", seed=args.seed, policy=args.policy, frames=args.frames))
+    trace, summary = run_closed_loop(
+        ClosedLoopConfig(scenario="lead_brake", seed=args.seed, policy=args.policy, frames=args.frames)
+    )
     results = evaluate(load_scenario("lead_brake").criteria, measure(trace, summary))
     for r in results:
         print(r.message())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plot_closed_loop(trace, out / "closed_loop.png")
-    print(f"{'PASSED' if all(r.passed for r in results) else 'FAILED'}; queue time-average {summary['queue']['time_average']} frames; wrote {out / 'closed_loop.png'}")
+    print(
+        f"{'PASSED' if all(r.passed for r in results) else 'FAILED'}; queue time-average {summary['queue']['time_average']} frames; wrote {out / 'closed_loop.png'}"
+    )
 
 
 if __name__ == "__main__":

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import cv2
 
-from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors import open_detector
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
+from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
 
 
@@ -35,9 +35,13 @@ def main() -> None:
         match = match_frame(dets.boxes, dets.scores, gt, ignore)
         found[frame.regime.value] += int(match.gt_matched.sum())
         required[frame.regime.value] += len(gt)
-        print(f"t={frame.t:5.2f}s {frame.regime.value:10s} ego {frame.ego.speed:5.1f} m/s  vehicles {len(gt):2d}  detections {len(dets):2d}  found {int(match.gt_matched.sum()):2d}")
+        print(
+            f"t={frame.t:5.2f}s {frame.regime.value:10s} ego {frame.ego.speed:5.1f} m/s  vehicles {len(gt):2d}  detections {len(dets):2d}  found {int(match.gt_matched.sum()):2d}"
+        )
     for regime in required:
-        print(f"recall@0.5 {regime:10s} {found[regime] / max(1, required[regime]):.3f} ({found[regime]}/{required[regime]})")
+        print(
+            f"recall@0.5 {regime:10s} {found[regime] / max(1, required[regime]):.3f} ({found[regime]}/{required[regime]})"
+        )
 
     image = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR)
     for box in gt:

@@ -18,11 +18,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors import open_detector
 from flowdet_plugin.flow import make_estimator
 from flowdet_plugin.hybrid.detector import HybridDetector
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
+from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
 
 
@@ -55,8 +55,13 @@ def main() -> None:
             tally[(regime, name, "false")] += counts["false"]
     for regime in sorted({k[0] for k in tally}):
         n = tally[(regime, "required")]
-        print(f"{regime:10s} required {n:4d} | " + " | ".join(
-            f"{name}: found {tally[(regime, name, 'found')]:4d} ({tally[(regime, name, 'found')] / max(n, 1):.3f}), false {tally[(regime, name, 'false')]:3d}" for name in ("odn", "hybrid")))
+        print(
+            f"{regime:10s} required {n:4d} | "
+            + " | ".join(
+                f"{name}: found {tally[(regime, name, 'found')]:4d} ({tally[(regime, name, 'found')] / max(n, 1):.3f}), false {tally[(regime, name, 'false')]:3d}"
+                for name in ("odn", "hybrid")
+            )
+        )
 
     image = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR)
     draw(image, gt, (0, 200, 0))
@@ -67,8 +72,18 @@ def main() -> None:
     panel = np.full_like(image, 255)
     if result.thresholds is not None:
         finest = result.thresholds[0] / 0.5  # 1 = c_th, lower = lowered
-        panel = cv2.applyColorMap(cv2.resize((255 * finest).astype(np.uint8), image.shape[1::-1], interpolation=cv2.INTER_NEAREST), cv2.COLORMAP_VIRIDIS)
-        cv2.putText(panel, f"{args.variant} thresholds / c_th (stride 8), min {finest.min():.2f}", (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255))
+        panel = cv2.applyColorMap(
+            cv2.resize((255 * finest).astype(np.uint8), image.shape[1::-1], interpolation=cv2.INTER_NEAREST),
+            cv2.COLORMAP_VIRIDIS,
+        )
+        cv2.putText(
+            panel,
+            f"{args.variant} thresholds / c_th (stride 8), min {finest.min():.2f}",
+            (6, 16),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.45,
+            (255, 255, 255),
+        )
     out = Path("runs/example_hybrid.png")
     out.parent.mkdir(exist_ok=True)
     cv2.imwrite(str(out), np.hstack([image, panel]))

@@ -28,7 +28,11 @@ def main() -> None:
     args = parser.parse_args()
 
     # one camera frame per simulation tick (DESIGN §3); highway-env's own viewer stays off
-    env = gym.make("highway-v0", render_mode=None, config={"policy_frequency": 15, "simulation_frequency": 15, "vehicles_count": 30, "duration": 60})
+    env = gym.make(
+        "highway-v0",
+        render_mode=None,
+        config={"policy_frequency": 15, "simulation_frequency": 15, "vehicles_count": 30, "duration": 60},
+    )
     env = FlowDetPerception(env, policy=args.policy, rig=CameraRig(320, 192, 70.0, (1.0, 0.0, 1.4), 2.0, 0.3, 250.0))
     obs, info = env.reset(seed=args.seed)
     tally, chosen, backlog = Counter(), Counter(), []
@@ -46,8 +50,10 @@ def main() -> None:
     for regime in sorted({r for r, _ in tally}):
         judged = tally[(regime, "detections")] - tally[(regime, "overlapped")] - tally[(regime, "ignored")]
         frames = sum(n for (r, _), n in chosen.items() if r == regime)
-        print(f"{regime:10s} frames {frames:4d}  recall {tally[(regime, 'found')] / max(1, tally[(regime, 'objects')]):.3f}  "
-              f"precision {tally[(regime, 'correct')] / max(1, judged):.3f}  Hybrid share {chosen[(regime, 'hybrid')] / max(1, frames):.2f}")
+        print(
+            f"{regime:10s} frames {frames:4d}  recall {tally[(regime, 'found')] / max(1, tally[(regime, 'objects')]):.3f}  "
+            f"precision {tally[(regime, 'correct')] / max(1, judged):.3f}  Hybrid share {chosen[(regime, 'hybrid')] / max(1, frames):.2f}"
+        )
     print(f"queue backlog [frames]: time-average {sum(backlog) / len(backlog):.2f}, max {max(backlog):.2f}")
 
 

@@ -10,24 +10,27 @@ from pathlib import Path
 from pydantic import ValidationError
 from tqdm import tqdm
 
-from flowdet_plugin.sources.clip import SimulatedClip
-from scenarios.seeds import TRAIN_SEED_MIN
 from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
+from flowdet_plugin.sources.clip import SimulatedClip
 from renderers import RENDERERS, RendererUnavailable
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
+from scenarios.seeds import TRAIN_SEED_MIN
 
-PLATFORM_SCALE_HELP = (f"model latency multiplier (> 1 emulates slower hardware); default {DEFAULT_PLATFORM_SCALE:g} x 15 / camera fps, "
-                       "which keeps ODN's queue load at 0.90 at any frame rate")
-
+PLATFORM_SCALE_HELP = (
+    f"model latency multiplier (> 1 emulates slower hardware); default {DEFAULT_PLATFORM_SCALE:g} x 15 / camera fps, "
+    "which keeps ODN's queue load at 0.90 at any frame rate"
+)
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     for name in catalogue_names():
         spec = load_scenario(name)
         c = spec.camera
-        print(f"{name:16s} {spec.env_id:14s} {spec.duration:5.0f} s  {c.width}x{c.height}@{c.fps:g}fps  {spec.description.strip()}")
+        print(
+            f"{name:16s} {spec.env_id:14s} {spec.duration:5.0f} s  {c.width}x{c.height}@{c.fps:g}fps  {spec.description.strip()}"
+        )
     return 0
 
 
@@ -45,9 +48,13 @@ def _cmd_render(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/{spec.name}")
     clip = SimulatedClip(spec, seed=args.seed, frames=args.frames, renderer=args.renderer, with_flow=args.flow)
     with staged_output_dir(out, overwrite=args.overwrite, command="render") as stage:
-        writer = ClipWriter(stage, spec.camera.fps, f"flowdet {spec.name} seed {clip.seed}", flow=args.flow, depth=args.depth)
+        writer = ClipWriter(
+            stage, spec.camera.fps, f"flowdet {spec.name} seed {clip.seed}", flow=args.flow, depth=args.depth
+        )
         n = _write_clip(clip, writer, f"render {spec.name}")
-        (stage / "scenario.json").write_text(json.dumps({"seed": clip.seed, "renderer": args.renderer, "spec": spec.model_dump(mode="json")}, indent=2))
+        (stage / "scenario.json").write_text(
+            json.dumps({"seed": clip.seed, "renderer": args.renderer, "spec": spec.model_dump(mode="json")}, indent=2)
+        )
     print(f"wrote {n} frames to {out}/ (frames/, frames.jsonl, annotations.coco.json, preview.mp4)")
     return 0
 
@@ -83,14 +90,29 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
                 coco = writer.coco.to_dict()
                 id_offset = len(merged["images"])
                 for image in coco["images"]:
-                    merged["images"].append({**image, "id": image["id"] + id_offset, "file_name": f"{name}/{image['file_name']}", "clip": name})
+                    merged["images"].append(
+                        {
+                            **image,
+                            "id": image["id"] + id_offset,
+                            "file_name": f"{name}/{image['file_name']}",
+                            "clip": name,
+                        }
+                    )
                 for ann in coco["annotations"]:
-                    merged["annotations"].append({**ann, "id": len(merged["annotations"]) + 1, "image_id": ann["image_id"] + id_offset})
+                    merged["annotations"].append(
+                        {**ann, "id": len(merged["annotations"]) + 1, "image_id": ann["image_id"] + id_offset}
+                    )
                 merged["categories"] = coco["categories"]
-        merged["info"] = {"description": f"flowdet {args.split} dataset", "seeds": seeds, "scenarios": [s.name for s in specs]}
+        merged["info"] = {
+            "description": f"flowdet {args.split} dataset",
+            "seeds": seeds,
+            "scenarios": [s.name for s in specs],
+        }
         (stage / "annotations.coco.json").write_text(json.dumps(merged))
         names = [c["name"] for c in merged["categories"]]
-        (stage / "dataset.yaml").write_text(f"# YOLO layout: <clip>/frames/*.png with <clip>/labels/*.txt\npath: .\nnames: {names}\n")
+        (stage / "dataset.yaml").write_text(
+            f"# YOLO layout: <clip>/frames/*.png with <clip>/labels/*.txt\npath: .\nnames: {names}\n"
+        )
     print(f"wrote {len(merged['images'])} images, {len(merged['annotations'])} boxes to {args.out}/")
     return 0
 
@@ -107,14 +129,21 @@ def _cmd_train_detector(args: argparse.Namespace) -> int:
     if args.scenarios:
         fields["scenarios"] = tuple(args.scenarios)
     cfg = TrainConfig(**fields)
-    weights = train_detector(cfg, Path(args.out), Path(args.cache), command="flowdet " + " ".join(sys.argv[1:]), device=args.device, workers=args.workers)
+    weights = train_detector(
+        cfg,
+        Path(args.out),
+        Path(args.cache),
+        command="flowdet " + " ".join(sys.argv[1:]),
+        device=args.device,
+        workers=args.workers,
+    )
     print(f"wrote {weights} and {Path(args.out) / 'training.json'}")
     return 0
 
 
 def _cmd_eval_detector(args: argparse.Namespace) -> int:
-    from flowdet_plugin.training.evaluate import metrics_table, run_detector, score, write_evaluation
     from flowdet_plugin.detectors.registry import open_detector
+    from flowdet_plugin.training.evaluate import metrics_table, run_detector, score, write_evaluation
 
     out = Path(args.out)
     check_output_dir(out, args.overwrite)
@@ -161,12 +190,16 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     if "vsweep" in args.name:
         from flowdet_plugin.experiments.vsweep import VSweepConfig
 
-        vsweep_cfg = VSweepConfig(**({"clip": ClipRef(scenario=args.scenario, seed=args.seed[0])} if args.seed else {}), frames=args.frames)
+        vsweep_cfg = VSweepConfig(
+            **({"clip": ClipRef(scenario=args.scenario, seed=args.seed[0])} if args.seed else {}), frames=args.frames
+        )
     stress_cfg = soak_cfg = None
     if "stress" in args.name:
         from flowdet_plugin.experiments.stress import StressConfig
 
-        stress_cfg = StressConfig(**{k: v for k, v in {"levels": args.levels, "frames": args.frames}.items() if v is not None})
+        stress_cfg = StressConfig(
+            **{k: v for k, v in {"levels": args.levels, "frames": args.frames}.items() if v is not None}
+        )
     if "soak" in args.name:
         from flowdet_plugin.experiments.stress import SoakConfig
 
@@ -191,7 +224,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/run_{folder_name(cfg.scenario_spec().name)}_{cfg.policy}")
     summary = run_scenario(cfg, out, overwrite=args.overwrite)
     print("\n".join(summary_lines(summary)))
-    print(f"wrote {out}/ (frames.jsonl, summary.json, queue.png, latency_cdf.png{', annotated.mp4' if cfg.video else ''})")
+    print(
+        f"wrote {out}/ (frames.jsonl, summary.json, queue.png, latency_cdf.png{', annotated.mp4' if cfg.video else ''})"
+    )
     return 0
 
 
@@ -210,11 +245,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_train_policy(args: argparse.Namespace) -> int:
-    from flowdet_plugin.sources.clip import SimulatedClip
+    from flowdet_plugin.perception.recording import record_outcomes
     from flowdet_plugin.selection.operating_point import announce, operating_point
     from flowdet_plugin.selection.reinforce import save_policy
     from flowdet_plugin.selection.reinforce_training import train_policy
-    from flowdet_plugin.perception.recording import record_outcomes
+    from flowdet_plugin.sources.clip import SimulatedClip
 
     bad = [s for s in args.seed if s < TRAIN_SEED_MIN]
     if bad:
@@ -227,8 +262,16 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
         clip = SimulatedClip(spec, seed=seed, frames=args.frames)
         recorded += record_outcomes(clip, config, total=clip.rendered_count)
     net, returns = train_policy(recorded, config, profile, args.episodes, args.train_seed)
-    record = {"scenario": spec.name, "seeds": args.seed, "frames": len(recorded), "episodes": args.episodes, "V": args.V, "platform_scale": point.platform_scale,
-              "first_return": returns[0], "last_return": returns[-1]}
+    record = {
+        "scenario": spec.name,
+        "seeds": args.seed,
+        "frames": len(recorded),
+        "episodes": args.episodes,
+        "V": args.V,
+        "platform_scale": point.platform_scale,
+        "first_return": returns[0],
+        "last_return": returns[-1],
+    }
     save_policy(net, Path(args.out), record)
     print(f"returns: first {returns[0]:.0f}, best {max(returns):.0f}, last {returns[-1]:.0f}; wrote {args.out}")
     return 0
@@ -238,7 +281,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from flowdet_plugin.sweep.runner import run_sweep
     from flowdet_plugin.sweep.spec import load_sweep_spec
 
-    data = run_sweep(load_sweep_spec(args.spec), Path(args.out), args.backend, args.workers, args.address, command="sweep")
+    data = run_sweep(
+        load_sweep_spec(args.spec), Path(args.out), args.backend, args.workers, args.address, command="sweep"
+    )
     c = data["counts"]
     print(f"{c['runs']} runs: {c['skipped']} already done, {c['ok']} ok, {c['error']} failed ({c['wall_s']} s)")
     print((Path(args.out) / "aggregate.md").read_text())
@@ -253,7 +298,14 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
 
     names = args.scenarios or [n for n in catalogue_names() if load_scenario(n).criteria is not None]
     seeds = args.seed or [load_scenario(n).seed for n in names[:1]]
-    spec = SweepSpec(name="test-scenarios", kind="closed_loop", scenarios=names, seeds=seeds, policies=args.policy or ["lyapunov"], frames=args.frames)
+    spec = SweepSpec(
+        name="test-scenarios",
+        kind="closed_loop",
+        scenarios=names,
+        seeds=seeds,
+        policies=args.policy or ["lyapunov"],
+        frames=args.frames,
+    )
     out = Path(args.out)
     data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios")
     store, cases = RunStore(out), []
@@ -261,14 +313,32 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         rec = store.record(key)
         name = f"{params['policy']}[seed={params['seed']}]"
         if rec["status"] == "ok":
-            cases.append({"scenario": params["scenario"], "name": name, "time_s": rec["timing"]["task_s"], "results": rec["result"]["criteria"], "error": None})
+            cases.append(
+                {
+                    "scenario": params["scenario"],
+                    "name": name,
+                    "time_s": rec["timing"]["task_s"],
+                    "results": rec["result"]["criteria"],
+                    "error": None,
+                }
+            )
         else:
-            cases.append({"scenario": params["scenario"], "name": name, "time_s": 0.0, "results": [], "error": rec["error"] + "\n" + rec.get("traceback", "")})
+            cases.append(
+                {
+                    "scenario": params["scenario"],
+                    "name": name,
+                    "time_s": 0.0,
+                    "results": [],
+                    "error": rec["error"] + "\n" + rec.get("traceback", ""),
+                }
+            )
     write_junit(out / "junit.xml", cases)
     failed = [c for c in cases if c["error"] or not all(r["passed"] for r in c["results"])]
     for c in cases:
         bad = [r["name"] for r in c["results"] if not r["passed"]]
-        print(f"{c['scenario']:12s} {c['name']:28s} {'ERROR' if c['error'] else 'FAIL ' + ', '.join(bad) if bad else 'pass'}")
+        print(
+            f"{c['scenario']:12s} {c['name']:28s} {'ERROR' if c['error'] else 'FAIL ' + ', '.join(bad) if bad else 'pass'}"
+        )
     print(f"{len(cases) - len(failed)}/{len(cases)} passed; wrote {out / 'junit.xml'} and {out / 'aggregate.md'}")
     return 1 if failed else 0
 
@@ -285,14 +355,18 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--out", help="output directory (default: runs/SCENARIO)")
     render.add_argument("--flow", action="store_true", help="also write ground-truth forward flow (flow/NNNNNN.npy)")
     render.add_argument("--depth", action="store_true", help="also write depth in metres (depth/NNNNNN.npy)")
-    render.add_argument("--renderer", default="tiny", choices=sorted(RENDERERS), help="tiny (CPU, default) or egl (GPU)")
+    render.add_argument(
+        "--renderer", default="tiny", choices=sorted(RENDERERS), help="tiny (CPU, default) or egl (GPU)"
+    )
     render.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
     render.set_defaults(func=_cmd_render)
 
     dataset = sub.add_parser("dataset", help="export COCO + YOLO training/evaluation data across the catalogue")
     dataset.add_argument("--out", required=True)
     dataset.add_argument("--scenarios", nargs="*", help="scenario names or YAML paths (default: whole catalogue)")
-    dataset.add_argument("--seeds", type=_parse_seeds, default=_parse_seeds("10000:10002"), help="'A:B' range or 'A,B' list")
+    dataset.add_argument(
+        "--seeds", type=_parse_seeds, default=_parse_seeds("10000:10002"), help="'A:B' range or 'A,B' list"
+    )
     dataset.add_argument("--split", choices=["train", "eval"], default="train")
     dataset.add_argument("--frames", type=int, default=150, help="frames per clip")
     dataset.add_argument("--renderer", default="tiny", choices=sorted(RENDERERS))
@@ -301,7 +375,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = sub.add_parser("train-detector", help="train a detector on simulator renders (seeds >= 10000)")
     train.add_argument("--model", choices=["tiny", "complex"], required=True)
-    train.add_argument("--out", required=True, help="run directory (checkpoint.pt, <model>.safetensors, training.json); rerun to resume")
+    train.add_argument(
+        "--out",
+        required=True,
+        help="run directory (checkpoint.pt, <model>.safetensors, training.json); rerun to resume",
+    )
     train.add_argument("--epochs", type=int)
     train.add_argument("--batch-size", type=int)
     train.add_argument("--seeds", type=_parse_seeds, help="training seeds, 'A:B' or 'A,B' (default 10000:10010)")
@@ -316,9 +394,15 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(func=_cmd_train_detector)
 
     evaluate = sub.add_parser("eval-detector", help="score a detector on held-out seeds (< 10000)")
-    evaluate.add_argument("--model", default="tiny", help="tiny, complex, a .safetensors file or a .onnx model (with .layout.json)")
-    evaluate.add_argument("--scenario", nargs="+", default=["stop_and_go", "cruise"], help="scenario names or YAML paths")
-    evaluate.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: each scenario's own)")
+    evaluate.add_argument(
+        "--model", default="tiny", help="tiny, complex, a .safetensors file or a .onnx model (with .layout.json)"
+    )
+    evaluate.add_argument(
+        "--scenario", nargs="+", default=["stop_and_go", "cruise"], help="scenario names or YAML paths"
+    )
+    evaluate.add_argument(
+        "--seed", type=int, action="append", help="held-out seed, repeatable (default: each scenario's own)"
+    )
     evaluate.add_argument("--frames", type=int, help="frames per clip (default: the scenario's duration)")
     evaluate.add_argument("--c-th", type=float, default=0.5, help="confidence threshold for precision / recall")
     evaluate.add_argument("--device", help="cpu or cuda (default: cuda when present)")
@@ -336,7 +420,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--policy", help="lyapunov (default), literal, odn or hybrid")
     run.add_argument("--frames", type=int, help="frames (default: the scenario's duration)")
     run.add_argument("--seed", type=int, help="held-out seed (default: the scenario's)")
-    run.add_argument("--latency", choices=["measured", "model"], help="latency charged to the queue (default model: reproducible)")
+    run.add_argument(
+        "--latency", choices=["measured", "model"], help="latency charged to the queue (default model: reproducible)"
+    )
     run.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
     run.add_argument("--V", type=float, help=f"Lyapunov trade-off V (default {DEFAULT_RUN_V:g}; the paper's is 90)")
     run.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
@@ -357,7 +443,9 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
     compare.set_defaults(func=_cmd_compare)
 
-    policy = sub.add_parser("train-policy", help="train the REINFORCE baseline (Comp3) on recorded traces of training seeds")
+    policy = sub.add_parser(
+        "train-policy", help="train the REINFORCE baseline (Comp3) on recorded traces of training seeds"
+    )
     policy.add_argument("--scenario", default="stop_and_go")
     policy.add_argument("--seed", type=int, action="append", required=True, help="training seed >= 10000, repeatable")
     policy.add_argument("--frames", type=int)
@@ -368,7 +456,9 @@ def build_parser() -> argparse.ArgumentParser:
     policy.add_argument("--out", default="flowdet_plugin/selection/weights/reinforce.safetensors")
     policy.set_defaults(func=_cmd_train_policy)
 
-    sweep = sub.add_parser("sweep", help="run a sweep YAML (scenarios x seeds x policies x V ...), resumable, locally or on Ray")
+    sweep = sub.add_parser(
+        "sweep", help="run a sweep YAML (scenarios x seeds x policies x V ...), resumable, locally or on Ray"
+    )
     sweep.add_argument("spec", help="sweep YAML (see examples/sweep_small.yaml)")
     sweep.add_argument("--out", required=True, help="results directory; rerun with the same to resume")
     sweep.add_argument("--backend", choices=["local", "ray"], default="local")
@@ -387,15 +477,27 @@ def build_parser() -> argparse.ArgumentParser:
     tests.set_defaults(func=_cmd_test_scenarios)
 
     experiment = sub.add_parser("experiment", help="the paper's tables and figure from ground truth (held-out seeds)")
-    experiment.add_argument("name", nargs="+", help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), all (those five), stress (traffic density), soak (20,000 frames)")
+    experiment.add_argument(
+        "name",
+        nargs="+",
+        help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), all (those five), stress (traffic density), soak (20,000 frames)",
+    )
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
     experiment.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
     experiment.add_argument("--scenario", default="stop_and_go", help="scenario of the --seed clips")
-    experiment.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: stop_and_go seeds 1 and 2)")
-    experiment.add_argument("--frames", type=int, help="frames per clip for table3 / table5 (default: the whole scenario)")
+    experiment.add_argument(
+        "--seed", type=int, action="append", help="held-out seed, repeatable (default: stop_and_go seeds 1 and 2)"
+    )
+    experiment.add_argument(
+        "--frames", type=int, help="frames per clip for table3 / table5 (default: the whole scenario)"
+    )
     experiment.add_argument("--timing-frames", type=int, help="frames timed for table4 / fig3 (default 200)")
     experiment.add_argument("--models", nargs="+", help="detectors (default: tiny complex)")
-    experiment.add_argument("--estimators", nargs="+", help="flow estimators (default: dis_ultrafast dis_ultrafast_x0.5 dis_medium farneback ground_truth)")
+    experiment.add_argument(
+        "--estimators",
+        nargs="+",
+        help="flow estimators (default: dis_ultrafast dis_ultrafast_x0.5 dis_medium farneback ground_truth)",
+    )
     experiment.add_argument("--variants", nargs="+", help="flow-map variants (default: paper minmax calibrated)")
     experiment.add_argument("--c-th", type=float, default=0.5, help="ODN confidence threshold c_th")
     experiment.add_argument("--levels", type=int, nargs="+", help="stress: vehicle counts (default 20 50 100 200)")
@@ -414,7 +516,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValidationError as exc:
         for err in exc.errors():
             where = ".".join(str(p) for p in err["loc"])
-            print(f"flowdet: error: {where + ': ' if where else ''}{err['msg'].removeprefix('Value error, ')}", file=sys.stderr)
+            print(
+                f"flowdet: error: {where + ': ' if where else ''}{err['msg'].removeprefix('Value error, ')}",
+                file=sys.stderr,
+            )
         return 2
     except (ScenarioError, OutputDirError, RendererUnavailable, ValueError, RuntimeError) as exc:
         print(f"flowdet: error: {exc}", file=sys.stderr)

@@ -9,48 +9,62 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from pydantic import Field
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from pydantic import Field  # noqa: E402
-
-from flowdet_plugin.sources.clip import SimulatedClip  # noqa: E402
-from flowdet_plugin.export.report import markdown_table, write_outputs  # noqa: E402
-from flowdet_plugin.run import RunConfig, summarise  # noqa: E402
-from flowdet_plugin.scoring.records import frame_record  # noqa: E402
-from flowdet_plugin.scoring.timely import add_timely_scores  # noqa: E402
-from flowdet_plugin.scoring.matching import match_frame  # noqa: E402
-from flowdet_plugin.selection.config import SelectionConfig  # noqa: E402
-from flowdet_plugin.selection.latency import LatencyProfile  # noqa: E402
-from flowdet_plugin.selection.offline_optimum import offline_optimum  # noqa: E402
-from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, operating_point  # noqa: E402
-from flowdet_plugin.selection.loop import SelectionLoop  # noqa: E402
-from flowdet_plugin.selection.replay import FrameOutcomes, replay  # noqa: E402
-from flowdet_plugin.perception.recording import record_outcomes  # noqa: E402
+from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.export.report import markdown_table, write_outputs
+from flowdet_plugin.perception.recording import record_outcomes
+from flowdet_plugin.run import RunConfig, summarise
+from flowdet_plugin.scoring.matching import match_frame
+from flowdet_plugin.scoring.records import frame_record
+from flowdet_plugin.scoring.timely import add_timely_scores
+from flowdet_plugin.selection.config import SelectionConfig
+from flowdet_plugin.selection.latency import LatencyProfile
+from flowdet_plugin.selection.loop import SelectionLoop
+from flowdet_plugin.selection.offline_optimum import offline_optimum
+from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, operating_point
+from flowdet_plugin.selection.replay import FrameOutcomes, replay
+from flowdet_plugin.sources.clip import SimulatedClip
 
 
 class CompareConfig(RunConfig):
     """A run's settings plus the policies to compare (the latency source is always ``model``)."""
 
-    policies: list[str] = Field(default_factory=lambda: ["odn", "hybrid", "lyapunov", "literal", "reinforce"], min_length=1)
+    policies: list[str] = Field(
+        default_factory=lambda: ["odn", "hybrid", "lyapunov", "literal", "reinforce"], min_length=1
+    )
 
 
-def replay_records(recorded: list[FrameOutcomes], selection: SelectionConfig, policy: str, profile: LatencyProfile, capacity: float | None, fps: float,
-                   measured_scale: float | None = None) -> tuple[SelectionLoop, list[dict]]:
+def replay_records(
+    recorded: list[FrameOutcomes],
+    selection: SelectionConfig,
+    policy: str,
+    profile: LatencyProfile,
+    capacity: float | None,
+    fps: float,
+    measured_scale: float | None = None,
+) -> tuple[SelectionLoop, list[dict]]:
     """``policy`` replayed on a recording: its loop and one ``frames.jsonl`` record per frame, timely scores included."""
     loop, steps = replay(recorded, selection, policy, profile, capacity, measured_scale)
-    records = [frame_record(f.t, f.index, f.regime, f.ego_speed, d.to_record(), dets, f.required, f.ignore) for f, (d, dets) in zip(recorded, steps)]
+    records = [
+        frame_record(f.t, f.index, f.regime, f.ego_speed, d.to_record(), dets, f.required, f.ignore)
+        for f, (d, dets) in zip(recorded, steps)
+    ]
     add_timely_scores(records, [(f.required, f.ignore, dets) for f, (_, dets) in zip(recorded, steps)], fps)
     return loop, records
 
 
-def outcome_tables(recorded: list[FrameOutcomes], profile: LatencyProfile, selection: SelectionConfig) -> tuple[np.ndarray, np.ndarray]:
+def outcome_tables(
+    recorded: list[FrameOutcomes], profile: LatencyProfile, selection: SelectionConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """Per frame and action: the modelled cycle time [s] and the vehicles found (ground-truth matches)."""
     names = [a.name for a in selection.actions]
     costs = [[profile.cycle_s(n, cand) for n, (_, cand, _) in zip(names, f.outcomes)] for f in recorded]
-    found = [[match_frame(d.boxes, d.scores, f.required, f.ignore).counts()["found"] for d, _, _ in f.outcomes] for f in recorded]
+    found = [
+        [match_frame(d.boxes, d.scores, f.required, f.ignore).counts()["found"] for d, _, _ in f.outcomes]
+        for f in recorded
+    ]
     return np.array(costs), np.array(found, float)
 
 
@@ -72,24 +86,68 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         budget = sum(r["decision"]["latency_ms"] for r in records) / 1e3
         best = offline_optimum(costs, found, budget)
         got = summary["overall"]["capture"]["found"]
-        summary["offline_optimum"] = {**best, "found": got, "fraction": round(got / best["score"], 4) if best["score"] else None}
+        summary["offline_optimum"] = {
+            **best,
+            "found": got,
+            "fraction": round(got / best["score"], 4) if best["score"] else None,
+        }
         results[policy] = summary
         traces[policy] = records
-    data = {"config": cfg.model_dump(), "scenario_fps": fps, "operating_point": point.model_dump(), "profile": profile.model_dump(), "policies": results}
+    data = {
+        "config": cfg.model_dump(),
+        "scenario_fps": fps,
+        "operating_point": point.model_dump(),
+        "profile": profile.model_dump(),
+        "policies": results,
+    }
     return data, _table(results, point), {"fig4": _fig4(traces, cfg, point)}
 
 
 def _table(results: dict, point: OperatingPoint) -> str:
-    header = ["policy", "recall", "precision", "TPR", "timely recall", "timely precision", "Q time-average", "Q max", "dropped", "switches", "Hybrid share", "found / offline optimum", "decision FLOPs"]
+    header = [
+        "policy",
+        "recall",
+        "precision",
+        "TPR",
+        "timely recall",
+        "timely precision",
+        "Q time-average",
+        "Q max",
+        "dropped",
+        "switches",
+        "Hybrid share",
+        "found / offline optimum",
+        "decision FLOPs",
+    ]
     rows = []
     for policy, s in results.items():
         c, t = s["overall"]["capture"], s["overall"]["timely"]
-        rows.append([policy, c["recall"], c["precision"], c["tpr"], t["recall"], t["precision"], s["queue"]["time_average"], s["queue"]["max"],
-                     s["queue"]["dropped_frames"], s["switches"], s["action_share"].get("hybrid", 0.0),
-                     f"{s['offline_optimum']['found']} / {s['offline_optimum']['score']:.0f} = {s['offline_optimum']['fraction']}", s["decision_flops"]])
+        rows.append(
+            [
+                policy,
+                c["recall"],
+                c["precision"],
+                c["tpr"],
+                t["recall"],
+                t["precision"],
+                s["queue"]["time_average"],
+                s["queue"]["max"],
+                s["queue"]["dropped_frames"],
+                s["switches"],
+                s["action_share"].get("hybrid", 0.0),
+                f"{s['offline_optimum']['found']} / {s['offline_optimum']['score']:.0f} = {s['offline_optimum']['fraction']}",
+                s["decision_flops"],
+            ]
+        )
     stated = describe(point) + (f"\n\n**Warning**: {point.warning}" if point.warning else "")
-    return ("# Policies on the same frames\n\n" + stated + "\n\n" + markdown_table(header, rows) + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is available. "
-            "Offline optimum: the most vehicles found by any choice of action per frame that spends the policy's own total compute, knowing the ground truth (DESIGN §4.2).\n")
+    return (
+        "# Policies on the same frames\n\n"
+        + stated
+        + "\n\n"
+        + markdown_table(header, rows)
+        + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is available. "
+        "Offline optimum: the most vehicles found by any choice of action per frame that spends the policy's own total compute, knowing the ground truth (DESIGN §4.2).\n"
+    )
 
 
 def _fig4(traces: dict, cfg: CompareConfig, point: OperatingPoint):
@@ -110,11 +168,12 @@ def _fig4(traces: dict, cfg: CompareConfig, point: OperatingPoint):
     for ax in (ax_q, ax_a):
         ax.grid(alpha=0.3)
         ax.legend()
-    fig.suptitle(f"Fig. 4: {cfg.scenario} seed {cfg.seed}, V = {cfg.V}, platform scale {point.platform_scale:g} (model latency)")
+    fig.suptitle(
+        f"Fig. 4: {cfg.scenario} seed {cfg.seed}, V = {cfg.V}, platform scale {point.platform_scale:g} (model latency)"
+    )
     return fig
 
 
 def write_comparison(cfg: CompareConfig, out: Path) -> list[Path]:
     """Run the comparison and write DIR/compare.json, compare.md and compare_fig4.png."""
     return write_outputs(out, "compare", *compare_policies(cfg))
-

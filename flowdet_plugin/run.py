@@ -24,30 +24,27 @@ from collections import defaultdict
 from pathlib import Path
 
 import cv2
-import matplotlib
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from tqdm import tqdm
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from pydantic import BaseModel, ConfigDict, Field  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size  # noqa: E402
-from flowdet_plugin.sources.clip import SimulatedClip  # noqa: E402
-from scenarios.seeds import EVAL_SEED_MAX  # noqa: E402
-from flowdet_plugin.export.preview import PreviewWriter  # noqa: E402
-from flowdet_plugin.export.staging import check_output_dir, staged_output_dir  # noqa: E402
-from flowdet_plugin.scoring.matching import frame_boxes  # noqa: E402
-from flowdet_plugin.scoring.records import frame_record, score_summary  # noqa: E402
-from flowdet_plugin.scoring.timely import add_timely_scores  # noqa: E402
-from flowdet_plugin.selection.config import DEFAULT_RUN_V  # noqa: E402
-from flowdet_plugin.selection.operating_point import OperatingPoint, announce, operating_point  # noqa: E402
-from flowdet_plugin.selection.latency import LatencySource  # noqa: E402
-from flowdet_plugin.perception.step import PerceptionStep  # noqa: E402
-from flowdet_plugin.selection.loop import SelectionLoop  # noqa: E402
-from flowdet_plugin.types import Detections, Frame, Regime  # noqa: E402
-from scenarios.catalogue import load_scenario  # noqa: E402
-from scenarios.spec import ScenarioSpec  # noqa: E402
+from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
+from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.export.preview import PreviewWriter
+from flowdet_plugin.export.staging import check_output_dir, staged_output_dir
+from flowdet_plugin.perception.step import PerceptionStep
+from flowdet_plugin.scoring.matching import frame_boxes
+from flowdet_plugin.scoring.records import frame_record, score_summary
+from flowdet_plugin.scoring.timely import add_timely_scores
+from flowdet_plugin.selection.config import DEFAULT_RUN_V
+from flowdet_plugin.selection.latency import LatencySource
+from flowdet_plugin.selection.loop import SelectionLoop
+from flowdet_plugin.selection.operating_point import OperatingPoint, announce, operating_point
+from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.types import Detections, Frame, Regime
+from scenarios.catalogue import load_scenario
+from scenarios.seeds import EVAL_SEED_MAX
+from scenarios.spec import ScenarioSpec
 
 REGIME_COLOURS = {"stopped": "#f4cccc", "transition": "#fff2cc", "moving": "#d9ead3"}
 
@@ -57,13 +54,25 @@ class RunConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     scenario: str = "stop_and_go"
-    seed: int | None = Field(default=None, ge=0, le=EVAL_SEED_MAX, description="held-out seed (default: the scenario's)")
+    seed: int | None = Field(
+        default=None, ge=0, le=EVAL_SEED_MAX, description="held-out seed (default: the scenario's)"
+    )
     frames: int | None = Field(default=None, gt=0, description="default: the scenario's duration")
     policy: str = "lyapunov"
     latency: LatencySource = "model"
-    platform_scale: float | None = Field(default=None, gt=0.0, description="model latency x this (> 1 emulates slower hardware); default: follows the camera fps (selection/operating_point.py)")
-    V: float = Field(default=DEFAULT_RUN_V, ge=0.0, description="Lyapunov trade-off (the paper's 90 never switches within a clip here)")
-    queue_capacity: float | None = Field(default=300.0, gt=0.0, description="frames buffered before the oldest are dropped")
+    platform_scale: float | None = Field(
+        default=None,
+        gt=0.0,
+        description="model latency x this (> 1 emulates slower hardware); default: follows the camera fps (selection/operating_point.py)",
+    )
+    V: float = Field(
+        default=DEFAULT_RUN_V,
+        ge=0.0,
+        description="Lyapunov trade-off (the paper's 90 never switches within a clip here)",
+    )
+    queue_capacity: float | None = Field(
+        default=300.0, gt=0.0, description="frames buffered before the oldest are dropped"
+    )
     c_th: float = Field(default=0.5, gt=0.0, le=1.0)
     size: CameraSize | None = Field(default=None, description="camera WxH [px] instead of the scenario's, e.g. 320x192")
     video: bool = True
@@ -98,17 +107,40 @@ def summarise(records: list[dict], loop: SelectionLoop, stage_s: dict[str, float
 
     q = np.array([x["decision"]["backlog_after"] for x in records])
     actions = [x["decision"]["action"] for x in records]
-    share = {r: {a.name: round(sum(1 for x in records if x["regime"] == r and x["decision"]["action"] == a.name) / max(1, sum(1 for x in records if x["regime"] == r)), 3) for a in loop.actions} for r in regimes}
+    share = {
+        r: {
+            a.name: round(
+                sum(1 for x in records if x["regime"] == r and x["decision"]["action"] == a.name)
+                / max(1, sum(1 for x in records if x["regime"] == r)),
+                3,
+            )
+            for a in loop.actions
+        }
+        for r in regimes
+    }
     return {
         "frames": frames,
         "overall": score_summary(records),
         "per_regime": {r: score_summary(records, r) for r in regimes},
-        "queue": {"time_average": round(float(q.mean()), 3), "max": round(float(q.max()), 3), "final": round(float(q[-1]), 3), "dropped_frames": round(loop.queue.dropped, 3), "capacity": loop.queue.capacity},
+        "queue": {
+            "time_average": round(float(q.mean()), 3),
+            "max": round(float(q.max()), 3),
+            "final": round(float(q[-1]), 3),
+            "dropped_frames": round(loop.queue.dropped, 3),
+            "capacity": loop.queue.capacity,
+        },
         "switches": sum(1 for a, b in zip(actions, actions[1:]) if a != b),
         "action_share": {a.name: round(actions.count(a.name) / frames, 3) for a in loop.actions},
         "action_share_per_regime": share,
         "decision_flops": loop.selector.decision_flops,
-        **({"wall_ms_per_frame": {k: round(1e3 * v / frames, 2) for k, v in stage_s.items()}, "frames_per_second": round(frames / sum(stage_s.values()), 2)} if stage_s else {}),
+        **(
+            {
+                "wall_ms_per_frame": {k: round(1e3 * v / frames, 2) for k, v in stage_s.items()},
+                "frames_per_second": round(frames / sum(stage_s.values()), 2),
+            }
+            if stage_s
+            else {}
+        ),
     }
 
 
@@ -164,7 +196,15 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     records, boxes = [], []
     with staged_output_dir(out, overwrite=overwrite, command="run") as stage:
         video = PreviewWriter(stage / "annotated.mp4", fps) if cfg.video else None
-        frames_iter = iter(tqdm(clip, total=clip.rendered_count, desc=f"flowdet run {spec.name} ({cfg.policy})", unit="frame", file=sys.stderr))
+        frames_iter = iter(
+            tqdm(
+                clip,
+                total=clip.rendered_count,
+                desc=f"flowdet run {spec.name} ({cfg.policy})",
+                unit="frame",
+                file=sys.stderr,
+            )
+        )
         while True:
             t0 = time.perf_counter()
             frame = next(frames_iter, None)
@@ -174,7 +214,9 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             dets, decision = step(frame)
             t2 = time.perf_counter()
             required, ignore = frame_boxes(frame)
-            rec = frame_record(frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore)
+            rec = frame_record(
+                frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore
+            )
             records.append(rec)
             boxes.append((required, ignore, dets))
             if video is not None:
@@ -189,7 +231,14 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
         with open(stage / "frames.jsonl", "w") as fh:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")
-        summary = {"config": cfg.model_dump(), "scenario_fps": fps, "operating_point": point.model_dump(), "actions": [a.model_dump() for a in step.actions], "profile": profile.model_dump(), **summarise(records, step.loop, stage_s)}
+        summary = {
+            "config": cfg.model_dump(),
+            "scenario_fps": fps,
+            "operating_point": point.model_dump(),
+            "actions": [a.model_dump() for a in step.actions],
+            "profile": profile.model_dump(),
+            **summarise(records, step.loop, stage_s),
+        }
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
         plot_run(records, stage, fps)
     return summary
@@ -201,12 +250,15 @@ def summary_lines(summary: dict) -> list[str]:
     if "operating_point" in summary:
         point = OperatingPoint(**summary["operating_point"])
         lines += [f"warning: {point.warning}"] if point.warning else []
-    lines += [f"{summary['frames']} frames, {summary['frames_per_second']} frames/s; queue: time-average {summary['queue']['time_average']}, max {summary['queue']['max']}, "
-             f"dropped {summary['queue']['dropped_frames']}; switches {summary['switches']}"]
+    lines += [
+        f"{summary['frames']} frames, {summary['frames_per_second']} frames/s; queue: time-average {summary['queue']['time_average']}, max {summary['queue']['max']}, "
+        f"dropped {summary['queue']['dropped_frames']}; switches {summary['switches']}"
+    ]
     for name, s in [("overall", summary["overall"]), *summary["per_regime"].items()]:
         c, t = s["capture"], s["timely"]
         share = summary["action_share_per_regime"].get(name)
-        lines.append(f"  {name:10s} recall {c['recall']}  precision {c['precision']}  timely recall {t['recall']}" + (f"  share {share}" if share else ""))
+        lines.append(
+            f"  {name:10s} recall {c['recall']}  precision {c['precision']}  timely recall {t['recall']}"
+            + (f"  share {share}" if share else "")
+        )
     return lines
-
-

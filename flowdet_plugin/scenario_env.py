@@ -23,14 +23,13 @@ import warnings
 import gymnasium as gym
 import numpy as np
 
+from flowdet_plugin.perception.step import PerceptionStep
+from flowdet_plugin.selection.config import DEFAULT_RUN_V
+from flowdet_plugin.selection.latency import LatencySource
+from flowdet_plugin.selection.operating_point import operating_point
 from flowdet_plugin.sources.clip import FrameMaker, lighting
 from flowdet_plugin.sources.env_camera import CausalRegimes
-from flowdet_plugin.selection.config import DEFAULT_RUN_V
-from flowdet_plugin.selection.operating_point import operating_point
-from flowdet_plugin.types import Decision
-from flowdet_plugin.selection.latency import LatencySource
-from flowdet_plugin.perception.step import PerceptionStep
-from flowdet_plugin.types import Detections, Frame
+from flowdet_plugin.types import Decision, Detections, Frame
 from flowdet_plugin.wrapper import perception_info
 from renderers import make_renderer
 from scenarios.catalogue import load_scenario
@@ -65,7 +64,9 @@ class ScenarioEnv(gym.Env):
         self.fps = float(self.spec_.camera.fps)
         self.frames = self.spec_.frame_count if frames is None else int(frames)
         self.render_mode, self.renderer_name = render_mode, renderer
-        selection, profile, self.operating_point = operating_point(self.fps, V, platform_scale)  # default scale: follows the camera fps
+        selection, profile, self.operating_point = operating_point(
+            self.fps, V, platform_scale
+        )  # default scale: follows the camera fps
         if self.operating_point.warning:
             warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)
         self.perception = PerceptionStep(selection, policy, latency, profile, device=device)
@@ -93,7 +94,11 @@ class ScenarioEnv(gym.Env):
         self._previous = snap
         dets, decision = self.perception(frame)
         self.last_frame, self.last_detections, self.last_decision = frame, dets, decision
-        info = {"flowdet": perception_info(frame, dets, decision), "profile_speed": frame.extras["ego_target_speed"], "crashed": bool(self._sim.ego.crashed)}
+        info = {
+            "flowdet": perception_info(frame, dets, decision),
+            "profile_speed": frame.extras["ego_target_speed"],
+            "crashed": bool(self._sim.ego.crashed),
+        }
         self._index += 1
         return frame.rgb, info
 
@@ -102,7 +107,9 @@ class ScenarioEnv(gym.Env):
         self._close_world()
         self._seed = self.spec_.seed if seed is None else int(seed)
         self._sim = ScenarioSimulation(self.spec_, self._seed)
-        self._renderer = make_renderer(self.renderer_name, self._sim.road_geometry, self.maker.rig, lighting(self.spec_))
+        self._renderer = make_renderer(
+            self.renderer_name, self._sim.road_geometry, self.maker.rig, lighting(self.spec_)
+        )
         self._rng = np.random.default_rng([self._seed, 31])
         self._regimes = CausalRegimes(self.fps)
         self._previous, self._index = None, 0

@@ -294,7 +294,15 @@ class Detections:
     @classmethod
     def empty(cls, class_names: tuple[str, ...]) -> Detections:
         z = np.zeros(0, np.int64)
-        return cls(np.zeros((0, 4), np.float32), np.zeros(0, np.float32), z, z.copy(), np.zeros((0, 2), np.int64), z.copy(), tuple(class_names))
+        return cls(
+            np.zeros((0, 4), np.float32),
+            np.zeros(0, np.float32),
+            z,
+            z.copy(),
+            np.zeros((0, 2), np.int64),
+            z.copy(),
+            tuple(class_names),
+        )
 
     def __len__(self) -> int:
         return len(self.scores)
@@ -310,7 +318,9 @@ class Detections:
                 "cell": [int(c) for c in cell],
                 "anchor": int(a),
             }
-            for box, score, cid, g, cell, a in zip(self.boxes, self.scores, self.class_ids, self.grid, self.cells, self.anchors)
+            for box, score, cid, g, cell, a in zip(
+                self.boxes, self.scores, self.class_ids, self.grid, self.cells, self.anchors
+            )
         ]
 
 

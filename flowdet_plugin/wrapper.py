@@ -19,23 +19,25 @@ import warnings
 import gymnasium as gym
 import numpy as np
 
-from flowdet_plugin.sources.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
+from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
 from flowdet_plugin.selection.config import SelectionConfig
-from flowdet_plugin.selection.latency import LatencyProfile
+from flowdet_plugin.selection.latency import LatencyProfile, LatencySource
 from flowdet_plugin.selection.operating_point import operating_point, point_of
-from flowdet_plugin.types import Decision
-from flowdet_plugin.selection.latency import LatencySource
-from flowdet_plugin.perception.step import PerceptionStep
-from flowdet_plugin.types import Detections, Frame
+from flowdet_plugin.sources.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
+from flowdet_plugin.types import Decision, Detections, Frame
 from renderers import CameraRig
 
 
 def perception_info(frame: Frame, dets: Detections, decision: Decision) -> dict:
     """``info["flowdet"]``: the frame's ground truth, the detections, the decision and the frame's scores."""
     required, ignore = frame_boxes(frame)
-    return {"frame": frame.to_record(), "detections": dets.to_records(), "decision": decision.to_record(),
-            "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()}
+    return {
+        "frame": frame.to_record(),
+        "detections": dets.to_records(),
+        "decision": decision.to_record(),
+        "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts(),
+    }
 
 
 class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -53,16 +55,28 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         renderer: str = "tiny",
         device: str | None = None,
     ) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, policy=policy, latency=latency, selection=selection, profile=profile, rig=rig,
-                                                 image_observation=image_observation, renderer=renderer, device=device)
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            policy=policy,
+            latency=latency,
+            selection=selection,
+            profile=profile,
+            rig=rig,
+            image_observation=image_observation,
+            renderer=renderer,
+            device=device,
+        )
         gym.Wrapper.__init__(self, env)
         core = env.unwrapped
         if not hasattr(core, "road") or not hasattr(core, "config"):
             raise ValueError(f"env: expected a highway-env environment, got {type(core).__name__}")
         self.fps = float(core.config.get("policy_frequency", 1))
         if core.config.get("simulation_frequency") != core.config.get("policy_frequency"):
-            warnings.warn(f"env: policy_frequency {core.config.get('policy_frequency')} != simulation_frequency {core.config.get('simulation_frequency')}: "
-                          "one camera frame per step spans several simulation ticks (set both equal, DESIGN §3)", stacklevel=2)
+            warnings.warn(
+                f"env: policy_frequency {core.config.get('policy_frequency')} != simulation_frequency {core.config.get('simulation_frequency')}: "
+                "one camera frame per step spans several simulation ticks (set both equal, DESIGN §3)",
+                stacklevel=2,
+            )
         # default: `flowdet run`'s operating point at the env's frame rate (the platform scale follows the fps)
         default_selection, default_profile, _ = operating_point(self.fps)
         selection, profile = selection or default_selection, profile or default_profile
@@ -72,13 +86,20 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.perception = PerceptionStep(selection, policy, latency, profile, device=device)
         self.rig, self.renderer_name, self.image_observation = rig, renderer, image_observation
         if image_observation:
-            self.observation_space = gym.spaces.Dict({"observation": env.observation_space, "image": gym.spaces.Box(0, 255, (rig.height, rig.width, 3), np.uint8)})
+            self.observation_space = gym.spaces.Dict(
+                {
+                    "observation": env.observation_space,
+                    "image": gym.spaces.Box(0, 255, (rig.height, rig.width, 3), np.uint8),
+                }
+            )
         self._camera: EnvCamera | None = None
         self._episode_seed = 0
 
     def _perceive(self, obs, info: dict):
         t = self._index / self.fps
-        frame = self._camera.frame(self._index, t, self._regimes(float(self.env.unwrapped.vehicle.speed)), seed=self._episode_seed)
+        frame = self._camera.frame(
+            self._index, t, self._regimes(float(self.env.unwrapped.vehicle.speed)), seed=self._episode_seed
+        )
         dets, decision = self.perception(frame)
         info = {**info, "flowdet": perception_info(frame, dets, decision)}
         self._index += 1
@@ -89,7 +110,9 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self._camera is not None:
             self._camera.close()
         self._episode_seed = 0 if seed is None else int(seed)
-        self._camera = EnvCamera(self.env.unwrapped, self.rig, self._episode_seed, self.renderer_name)  # a reset builds a new road
+        self._camera = EnvCamera(
+            self.env.unwrapped, self.rig, self._episode_seed, self.renderer_name
+        )  # a reset builds a new road
         self._regimes = CausalRegimes(self.fps)
         self._index = 0
         self.perception.reset()

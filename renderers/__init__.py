@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 from flowdet_plugin.types import RoadGeometry
 from renderers.camera import CameraRig
-from renderers.pybullet_renderer import Lighting, PybulletRenderer, RenderOutput, RendererUnavailable
+from renderers.pybullet_renderer import Lighting, PybulletRenderer, RendererUnavailable, RenderOutput
 
 RendererFactory = Callable[[RoadGeometry, CameraRig, Lighting], PybulletRenderer]
 
@@ -23,4 +23,12 @@ def make_renderer(name: str, road: RoadGeometry, rig: CameraRig, lighting: Light
     return RENDERERS[name](road, rig, lighting)
 
 
-__all__ = ["CameraRig", "Lighting", "PybulletRenderer", "RENDERERS", "RenderOutput", "RendererUnavailable", "make_renderer"]
+__all__ = [
+    "CameraRig",
+    "Lighting",
+    "PybulletRenderer",
+    "RENDERERS",
+    "RenderOutput",
+    "RendererUnavailable",
+    "make_renderer",
+]

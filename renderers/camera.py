@@ -84,4 +84,3 @@ def depth_from_buffer(buffer: np.ndarray, near: float, far: float) -> np.ndarray
     depth = far * near / (far - (far - near) * buffer)
     depth[buffer >= 1.0 - 1e-7] = np.inf
     return depth.astype(np.float32)
-

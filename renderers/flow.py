@@ -26,7 +26,10 @@ def rigid_flow(
     u, v = np.meshgrid(np.arange(w, dtype=np.float64) + 0.5, np.arange(h, dtype=np.float64) + 0.5)
     finite = np.isfinite(depth)
     z = np.where(finite, depth, 1.0)
-    pts = np.stack([(u - camera_a.cx) / camera_a.fx * z, (v - camera_a.cy) / camera_a.fy * z, z, finite.astype(np.float64)], axis=-1)
+    pts = np.stack(
+        [(u - camera_a.cx) / camera_a.fx * z, (v - camera_a.cy) / camera_a.fy * z, z, finite.astype(np.float64)],
+        axis=-1,
+    )
     # A camera -> world (w = 0 rows are directions: translation does not apply).
     world = pts.reshape(-1, 4) @ camera_a.camera_to_world.T
     ids = instance_ids.reshape(-1)

@@ -48,7 +48,9 @@ def _stacked_vertices(category: str, length: float, width: float, height: float)
     return np.concatenate(verts), np.cumsum([len(v) for v in verts])[:-1]
 
 
-def project_parts(camera: CameraModel, vehicle: VehicleState, world_to_camera: np.ndarray | None = None) -> list[np.ndarray]:
+def project_parts(
+    camera: CameraModel, vehicle: VehicleState, world_to_camera: np.ndarray | None = None
+) -> list[np.ndarray]:
     """Pixel polygons (Nx2, continuous coordinates) of each part of ``vehicle`` in front of the camera."""
     w2c = camera.world_to_camera if world_to_camera is None else world_to_camera
     to_cam = w2c @ vehicle.pose_matrix()
@@ -77,7 +79,9 @@ def _silhouette_mask(polygons: list[np.ndarray], box: tuple[int, int, int, int])
     return mask.astype(bool)
 
 
-def _relative_motion(camera: CameraModel, ego: EgoState, vehicle: VehicleState) -> tuple[float, float, tuple[float, float]]:
+def _relative_motion(
+    camera: CameraModel, ego: EgoState, vehicle: VehicleState
+) -> tuple[float, float, tuple[float, float]]:
     centre = np.array([vehicle.x, vehicle.y, vehicle.height / 2])
     offset = centre - camera.camera_to_world[:3, 3]
     distance = float(np.linalg.norm(offset))
@@ -127,7 +131,12 @@ def extract_ground_truth(
             x0, y0, x1, y1 = max(ibox[0] - 2, 0), max(ibox[1] - 2, 0), min(ibox[2] + 2, w), min(ibox[3] + 2, h)
             rows, cols = np.nonzero(instance_ids[y0:y1, x0:x1] == vehicle.track_id)
             if len(rows) == visible:
-                visible_box = (float(x0 + cols.min()), float(y0 + rows.min()), float(x0 + cols.max() + 1), float(y0 + rows.max() + 1))
+                visible_box = (
+                    float(x0 + cols.min()),
+                    float(y0 + rows.min()),
+                    float(x0 + cols.max() + 1),
+                    float(y0 + rows.max() + 1),
+                )
             else:  # mask pixels outside the projected box: trust the mask
                 rows, cols = np.nonzero(instance_ids == vehicle.track_id)
                 visible_box = (float(cols.min()), float(rows.min()), float(cols.max() + 1), float(rows.max() + 1))

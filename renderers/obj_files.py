@@ -23,8 +23,11 @@ def write_obj(path: Path, vertices: np.ndarray, triangles: np.ndarray, uvs: np.n
     lines += [f"vn {x:.5f} {y:.5f} {z:.5f}" for x, y, z in normals]
     if uvs is not None:
         lines += [f"vt {u:.5f} {v:.5f}" for u, v in uvs]
-        lines += [f"f {i+1}/{i+1}/{n} {j+1}/{j+1}/{n} {k+1}/{k+1}/{n}" for n, (i, j, k) in enumerate(tris, start=1)]
+        lines += [
+            f"f {i + 1}/{i + 1}/{n} {j + 1}/{j + 1}/{n} {k + 1}/{k + 1}/{n}"
+            for n, (i, j, k) in enumerate(tris, start=1)
+        ]
     else:
-        lines += [f"f {i+1}//{n} {j+1}//{n} {k+1}//{n}" for n, (i, j, k) in enumerate(tris, start=1)]
+        lines += [f"f {i + 1}//{n} {j + 1}//{n} {k + 1}//{n}" for n, (i, j, k) in enumerate(tris, start=1)]
     path.write_text("\n".join(lines) + "\n", encoding="ascii")
     return path

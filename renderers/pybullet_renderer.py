@@ -64,7 +64,9 @@ class RenderOutput:
 class PybulletRenderer:
     """Renders a SimSnapshot from the ego camera. ``backend`` is 'tiny' or 'egl'."""
 
-    def __init__(self, road: RoadGeometry, rig: CameraRig, lighting: Lighting = Lighting(), backend: str = "tiny") -> None:
+    def __init__(
+        self, road: RoadGeometry, rig: CameraRig, lighting: Lighting = Lighting(), backend: str = "tiny"
+    ) -> None:
         self.rig = rig
         self.lighting = lighting
         self.backend = backend
@@ -92,7 +94,9 @@ class PybulletRenderer:
         if backend == "egl":
             loader = pkgutil.get_loader("eglRenderer")
             if loader is None:
-                raise RendererUnavailable("renderer 'egl': pybullet's eglRenderer plugin is not installed; use --renderer tiny")
+                raise RendererUnavailable(
+                    "renderer 'egl': pybullet's eglRenderer plugin is not installed; use --renderer tiny"
+                )
             plugin = pybullet.loadPlugin(loader.get_filename(), "_eglRendererPlugin", physicsClientId=self._client)
             if plugin < 0:
                 raise RendererUnavailable(
@@ -110,7 +114,9 @@ class PybulletRenderer:
         body = pybullet.createMultiBody(baseVisualShapeIndex=shape, physicsClientId=self._client)
         self._max_body_id = max(self._max_body_id, body)
         if texture is not None:
-            pybullet.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1], physicsClientId=self._client)
+            pybullet.changeVisualShape(
+                body, -1, textureUniqueId=texture, rgbaColor=[1, 1, 1, 1], physicsClientId=self._client
+            )
         return body
 
     def _build_static_scene(self, road: RoadGeometry) -> None:
@@ -138,8 +144,17 @@ class PybulletRenderer:
         if key not in self._shape_cache:
             shapes = []
             for role, (vertices, triangles) in role_meshes(*key).items():
-                path = write_obj(self._asset_dir / f"vehicle{len(self._shape_cache):02d}_{role}.obj", vertices, triangles)
-                shapes.append((role, pybullet.createVisualShape(pybullet.GEOM_MESH, fileName=str(path), physicsClientId=self._client)))
+                path = write_obj(
+                    self._asset_dir / f"vehicle{len(self._shape_cache):02d}_{role}.obj", vertices, triangles
+                )
+                shapes.append(
+                    (
+                        role,
+                        pybullet.createVisualShape(
+                            pybullet.GEOM_MESH, fileName=str(path), physicsClientId=self._client
+                        ),
+                    )
+                )
             self._shape_cache[key] = shapes
         return self._shape_cache[key]
 
@@ -152,7 +167,9 @@ class PybulletRenderer:
         else:
             bodies = []
             for role, shape in self._role_shapes(key):
-                body = pybullet.createMultiBody(baseVisualShapeIndex=shape, basePosition=[0, 0, PARKED_Z], physicsClientId=self._client)
+                body = pybullet.createMultiBody(
+                    baseVisualShapeIndex=shape, basePosition=[0, 0, PARKED_Z], physicsClientId=self._client
+                )
                 rgba = [*part_colour(role, vehicle.colour), 1.0]
                 pybullet.changeVisualShape(body, -1, rgbaColor=rgba, physicsClientId=self._client)
                 self._body_role[body] = role

@@ -31,7 +31,9 @@ class SensorEffects:
     def exposure_gain(self, t: float) -> float:
         return self.exposure_base * (1.0 + self.exposure_amplitude * np.sin(2 * np.pi * t / self.exposure_period))
 
-    def apply(self, rgb: np.ndarray, t: float, rng: np.random.Generator, backward_flow: np.ndarray | None = None) -> np.ndarray:
+    def apply(
+        self, rgb: np.ndarray, t: float, rng: np.random.Generator, backward_flow: np.ndarray | None = None
+    ) -> np.ndarray:
         """Return the image as the sensor records it at time ``t`` [s].
 
         ``backward_flow`` (HxWx2 [px], this frame -> previous frame) drives motion blur: each pixel
@@ -44,7 +46,13 @@ class SensorEffects:
             gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
             acc = np.zeros_like(image)
             for s in np.linspace(0.0, self.blur_shutter, self.blur_samples, dtype=np.float32):
-                acc += cv2.remap(image, gx + s * flow[..., 0], gy + s * flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+                acc += cv2.remap(
+                    image,
+                    gx + s * flow[..., 0],
+                    gy + s * flow[..., 1],
+                    cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REPLICATE,
+                )
             image = acc / self.blur_samples
         gain = self.exposure_gain(t)
         if gain != 1.0:

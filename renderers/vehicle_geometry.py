@@ -42,7 +42,6 @@ class Part:
         ring = np.column_stack([radius * np.cos(a), np.zeros_like(a), radius * np.sin(a)])
         return np.concatenate([ring + (cx, cy - half_width, cz), ring + (cx, cy + half_width, cz)])
 
-
     def triangles(self) -> np.ndarray:
         """Triangles (Mx3 vertex indices into ``vertices()``), wound counter-clockwise outwards."""
         if self.kind == "box":
@@ -89,7 +88,9 @@ def vehicle_parts(category: str, length: float, width: float, height: float) -> 
         body_top = 0.55 * H
         body = Part("box", (0.0, 0.0, (r * 0.6 + body_top) / 2), (L / 2, W / 2, (body_top - r * 0.6) / 2), "paint")
         cabin_len = 0.52 * L
-        cabin = Part("box", (-0.06 * L, 0.0, (body_top + H) / 2), (cabin_len / 2, 0.42 * W, (H - body_top) / 2), "glass")
+        cabin = Part(
+            "box", (-0.06 * L, 0.0, (body_top + H) / 2), (cabin_len / 2, 0.42 * W, (H - body_top) / 2), "glass"
+        )
         return (body, cabin, *_wheels((0.32 * L, -0.32 * L), W, r))
     if category == "truck":
         r = 0.5
@@ -99,7 +100,9 @@ def vehicle_parts(category: str, length: float, width: float, height: float) -> 
         cab = Part("box", (cab_x, 0.0, (r + cab_top) / 2), (cab_len / 2, W / 2 - 0.05, (cab_top - r) / 2), "paint")
         screen = Part("box", (L / 2 - 0.35, 0.0, 0.75 * cab_top), (0.35, W / 2 - 0.1, 0.2 * cab_top), "glass")
         cargo_len = L - cab_len - 0.2
-        cargo = Part("box", (-L / 2 + cargo_len / 2, 0.0, (1.2 * r + H) / 2), (cargo_len / 2, W / 2, (H - 1.2 * r) / 2), "cargo")
+        cargo = Part(
+            "box", (-L / 2 + cargo_len / 2, 0.0, (1.2 * r + H) / 2), (cargo_len / 2, W / 2, (H - 1.2 * r) / 2), "cargo"
+        )
         axles = (L / 2 - 1.3, -L / 2 + 1.5, -L / 2 + 2.8) if L > 10 else (L / 2 - 1.3, -L / 2 + 1.6)
         return (cab, screen, cargo, *_wheels(axles, W, r))
     if category == "bus":

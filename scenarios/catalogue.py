@@ -34,6 +34,8 @@ def load_scenario(name_or_path: str | Path) -> ScenarioSpec:
         return parse_scenario(path.read_text(encoding="utf-8"), str(path))
     names = catalogue_names()
     if text_name not in names:
-        raise ScenarioError(f"unknown scenario {text_name!r}; the catalogue has: {', '.join(names)} (or pass a .yaml path)")
+        raise ScenarioError(
+            f"unknown scenario {text_name!r}; the catalogue has: {', '.join(names)} (or pass a .yaml path)"
+        )
     resource = resources.files("scenarios") / "catalogue" / f"{text_name}.yaml"
     return parse_scenario(resource.read_text(encoding="utf-8"), f"{text_name} (catalogue)")

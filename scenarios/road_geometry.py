@@ -21,7 +21,9 @@ def _arc_samples(lane, region: tuple[float, float, float, float]) -> np.ndarray:
         s_candidates = []
         for axis, (lo, hi) in enumerate(((xmin, xmax), (ymin, ymax))):
             if abs(direction[axis]) > 1e-9:
-                s_candidates.append(sorted(((lo - start[axis]) / direction[axis], (hi - start[axis]) / direction[axis])))
+                s_candidates.append(
+                    sorted(((lo - start[axis]) / direction[axis], (hi - start[axis]) / direction[axis]))
+                )
         s_lo = max([0.0] + [c[0] for c in s_candidates])
         s_hi = min([lane.length] + [c[1] for c in s_candidates])
         if s_hi <= s_lo:
@@ -57,5 +59,10 @@ def extract_road_geometry(network, region: tuple[float, float, float, float]) ->
     if not strips:
         raise ValueError("the road network has no lane inside the region of interest")
     allpts = np.concatenate([np.concatenate(pair) for pair in strips])
-    extent = (float(allpts[:, 0].min()), float(allpts[:, 1].min()), float(allpts[:, 0].max()), float(allpts[:, 1].max()))
+    extent = (
+        float(allpts[:, 0].min()),
+        float(allpts[:, 1].min()),
+        float(allpts[:, 0].max()),
+        float(allpts[:, 1].max()),
+    )
     return RoadGeometry(lane_strips=tuple(strips), lines=tuple(lines), extent=extent)

@@ -147,7 +147,14 @@ class ScenarioSimulation:
     def _add_lead(self, lead: LeadSpec) -> ScriptedLeadVehicle:
         """The scripted lead, ``lead.gap`` [m] ahead of the ego's front bumper in its lane."""
         lane = self.ego.lane
-        vehicle = ScriptedLeadVehicle(self.core.road, lane.position(0.0, 0.0), 0.0, lead.initial_speed, lead.max_acceleration, lead.max_deceleration)
+        vehicle = ScriptedLeadVehicle(
+            self.core.road,
+            lane.position(0.0, 0.0),
+            0.0,
+            lead.initial_speed,
+            lead.max_acceleration,
+            lead.max_deceleration,
+        )
         model = sample_model(self._rng, {lead.category: 1.0})
         self._identify(vehicle, model, lead.initial_speed)
         s = lane.local_coordinates(self.ego.position)[0] + self.ego.LENGTH / 2 + lead.gap + model.length / 2
@@ -155,8 +162,15 @@ class ScenarioSimulation:
         vehicle.lane_index, vehicle.lane = self.ego.lane_index, lane
         vehicle.target_lane_index = self.ego.lane_index
         self.core.road.vehicles.append(vehicle)
-        self.lead_command = EgoSpeedCommand(EgoSpec(profile=lead.profile, initial_speed=lead.initial_speed, max_acceleration=lead.max_acceleration,
-                                                    max_deceleration=lead.max_deceleration, loop=lead.loop))
+        self.lead_command = EgoSpeedCommand(
+            EgoSpec(
+                profile=lead.profile,
+                initial_speed=lead.initial_speed,
+                max_acceleration=lead.max_acceleration,
+                max_deceleration=lead.max_deceleration,
+                loop=lead.loop,
+            )
+        )
         return vehicle
 
     def _init_traffic(self) -> None:
@@ -174,7 +188,11 @@ class ScenarioSimulation:
         traffic = self.spec.traffic
         ego_s = self.ego.lane.local_coordinates(self.ego.position)[0]
         for _ in range(self.spec.road.vehicles_count):
-            self._spawn(lambda: ego_s + float(self._rng.uniform(-traffic.window_behind, traffic.window_ahead)), tries=30, gap=8.0)
+            self._spawn(
+                lambda: ego_s + float(self._rng.uniform(-traffic.window_behind, traffic.window_ahead)),
+                tries=30,
+                gap=8.0,
+            )
 
     def _longitudinal_gap_ok(self, a, b, margin: float) -> bool:
         if a.lane_index != b.lane_index:
@@ -196,7 +214,9 @@ class ScenarioSimulation:
         clear = self.spec.traffic.ego_lane_clear_ahead
         if clear <= 0 or vehicle.lane_index != self.ego.lane_index:
             return False
-        ds = self.ego.lane.local_coordinates(vehicle.position)[0] - self.ego.lane.local_coordinates(self.ego.position)[0]
+        ds = (
+            self.ego.lane.local_coordinates(vehicle.position)[0] - self.ego.lane.local_coordinates(self.ego.position)[0]
+        )
         return 0.0 < ds < clear
 
     # --- per tick -----------------------------------------------------------------------
@@ -278,7 +298,9 @@ class ScenarioSimulation:
             candidate = ProfiledIDMVehicle(self.core.road, lane.position(s, 0.0), lane.heading_at(s), 0.0)
             self._adopt(candidate)
             others = self._traffic_vehicles() + [self.ego]
-            if not self._blocks_ego_lane(candidate) and all(self._longitudinal_gap_ok(candidate, o, gap) for o in others):
+            if not self._blocks_ego_lane(candidate) and all(
+                self._longitudinal_gap_ok(candidate, o, gap) for o in others
+            ):
                 candidate.randomize_behavior()
                 self.core.road.vehicles.append(candidate)
                 return

@@ -17,7 +17,9 @@ class RoadSpec(_Strict):
     """highway-env road and traffic-count settings, passed into the env's config."""
 
     lanes_count: int = Field(4, ge=1, le=8, description="Lanes (highway-v0 only)")
-    vehicles_count: int = Field(30, ge=0, le=400, description="Other vehicles at reset (with recycling: inside the window)")
+    vehicles_count: int = Field(
+        30, ge=0, le=400, description="Other vehicles at reset (with recycling: inside the window)"
+    )
     vehicles_density: float = Field(1.0, gt=0.0, le=10.0, description="highway-v0 spacing factor")
 
 
@@ -118,7 +120,10 @@ class SensorSpec(_Strict):
 
     noise_sigma: float = Field(0.0, ge=0.0, le=64.0, description="Gaussian noise std [8-bit levels]")
     motion_blur_shutter: float = Field(
-        0.0, ge=0.0, le=1.0, description="Exposure time as a fraction of the frame interval; blur length = this x image motion"
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="Exposure time as a fraction of the frame interval; blur length = this x image motion",
     )
     motion_blur_samples: int = Field(5, ge=2, le=32)
     exposure: ExposureSpec = Field(default_factory=ExposureSpec)
@@ -184,11 +189,15 @@ class ScenarioSpec(_Strict):
     @model_validator(mode="after")
     def _check_recycling(self) -> ScenarioSpec:
         if self.traffic.recycle and self.env_id != "highway-v0":
-            raise ValueError(f"traffic.recycle is only supported on highway-v0 (env_id is {self.env_id}); set it to false")
+            raise ValueError(
+                f"traffic.recycle is only supported on highway-v0 (env_id is {self.env_id}); set it to false"
+            )
         if self.lead is not None and self.env_id != "highway-v0":
             raise ValueError(f"lead is only supported on highway-v0 (env_id is {self.env_id})")
         if self.lead is not None and self.traffic.ego_lane_clear_ahead < self.lead.gap + 20.0:
-            raise ValueError(f"lead: traffic.ego_lane_clear_ahead ({self.traffic.ego_lane_clear_ahead} m) must exceed lead.gap + 20 m, or spawned traffic sits between")
+            raise ValueError(
+                f"lead: traffic.ego_lane_clear_ahead ({self.traffic.ego_lane_clear_ahead} m) must exceed lead.gap + 20 m, or spawned traffic sits between"
+            )
         return self
 
     @property

@@ -34,7 +34,15 @@ class ScriptedLeadVehicle(IDMVehicle):
 
     SPEED_GAIN = 2.0  # [1/s] proportional gain on the speed error
 
-    def __init__(self, road, position, heading: float = 0.0, speed: float = 0.0, max_acceleration: float = 2.0, max_deceleration: float = 6.0) -> None:
+    def __init__(
+        self,
+        road,
+        position,
+        heading: float = 0.0,
+        speed: float = 0.0,
+        max_acceleration: float = 2.0,
+        max_deceleration: float = 6.0,
+    ) -> None:
         super().__init__(road, position, heading, speed, enable_lane_change=False)
         self.max_acceleration, self.max_deceleration = float(max_acceleration), float(max_deceleration)
         self.scripted_speed = float(speed)

@@ -10,7 +10,9 @@ from pydantic import BaseModel, ValidationError
 Model = TypeVar("Model", bound=BaseModel)
 
 
-def parse_yaml_model(text: str, source: str, model: type[Model], kind: str, error: type[Exception], context: dict | None = None) -> Model:
+def parse_yaml_model(
+    text: str, source: str, model: type[Model], kind: str, error: type[Exception], context: dict | None = None
+) -> Model:
     """``model`` validated from YAML ``text`` (``yaml.safe_load``); ``error`` names ``kind`` and ``source``.
 
     ``context`` reaches the model's validators (e.g. the folder that relative paths are taken from).

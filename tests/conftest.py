@@ -17,10 +17,29 @@ def straight_road(length: float = 400.0, half_width: float = 8.0) -> RoadGeometr
     return RoadGeometry(lane_strips=((left, right),), lines=(), extent=(-50.0, -half_width, length, half_width))
 
 
-def car(track_id: int, x: float, y: float = 0.0, yaw: float = 0.0, speed: float = 0.0, model=("car", "sedan", 4.8, 1.85, 1.45)) -> VehicleState:
+def car(
+    track_id: int,
+    x: float,
+    y: float = 0.0,
+    yaw: float = 0.0,
+    speed: float = 0.0,
+    model=("car", "sedan", 4.8, 1.85, 1.45),
+) -> VehicleState:
     category, name, length, width, height = model
-    return VehicleState(track_id, category, name, (0.8, 0.1, 0.1), x, y, yaw, speed,
-                        (speed * np.cos(yaw), speed * np.sin(yaw)), length, width, height)
+    return VehicleState(
+        track_id,
+        category,
+        name,
+        (0.8, 0.1, 0.1),
+        x,
+        y,
+        yaw,
+        speed,
+        (speed * np.cos(yaw), speed * np.sin(yaw)),
+        length,
+        width,
+        height,
+    )
 
 
 def snapshot(vehicles, ego_x: float = 0.0, ego_speed: float = 0.0, tick: int = 0) -> SimSnapshot:

@@ -43,32 +43,64 @@ class Target:
     functions: tuple[str, ...] = ()  # only these (qualified) functions; empty = the whole module
 
 
-SELECTION_UNITS = tuple(f"tests/test_selection.py::{name}" for name in (
-    "test_queue_adds_arrivals_subtracts_service_and_clips_at_zero", "test_lyapunov_case1_huge_backlog_picks_the_fastest_and_case2_empty_queue_the_most_accurate",
-    "test_literal_rule_is_the_printed_formula_and_picks_hybrid_under_backlog", "test_any_action_list_works_and_fixed_policies_never_switch",
-    "test_unobserved_action_borrows_the_pooled_detection_count", "test_bad_selection_input_gets_a_clear_error", "test_queue_capacity_drops_the_overflow_and_counts_it"))
-MATCHING_UNITS = tuple(f"tests/test_evaluation.py::{name}" for name in (
-    "test_matching_statuses_follow_design_4_3", "test_matching_gives_each_box_to_the_most_confident_detection",
-    "test_frame_boxes_splits_required_from_ignored_and_drops_the_invisible", "test_iou_is_exact_on_hand_computed_pairs_and_the_match_threshold_is_inclusive",
-    "test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up",
-    "test_match_records_are_frozen_and_no_ground_truth_means_no_match_at_any_threshold",
-    "test_iou_uses_both_extents_and_a_half_overlap_on_a_taken_box_is_overlapped"))
+SELECTION_UNITS = tuple(
+    f"tests/test_selection.py::{name}"
+    for name in (
+        "test_queue_adds_arrivals_subtracts_service_and_clips_at_zero",
+        "test_lyapunov_case1_huge_backlog_picks_the_fastest_and_case2_empty_queue_the_most_accurate",
+        "test_literal_rule_is_the_printed_formula_and_picks_hybrid_under_backlog",
+        "test_any_action_list_works_and_fixed_policies_never_switch",
+        "test_unobserved_action_borrows_the_pooled_detection_count",
+        "test_bad_selection_input_gets_a_clear_error",
+        "test_queue_capacity_drops_the_overflow_and_counts_it",
+    )
+)
+MATCHING_UNITS = tuple(
+    f"tests/test_evaluation.py::{name}"
+    for name in (
+        "test_matching_statuses_follow_design_4_3",
+        "test_matching_gives_each_box_to_the_most_confident_detection",
+        "test_frame_boxes_splits_required_from_ignored_and_drops_the_invisible",
+        "test_iou_is_exact_on_hand_computed_pairs_and_the_match_threshold_is_inclusive",
+        "test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up",
+        "test_match_records_are_frozen_and_no_ground_truth_means_no_match_at_any_threshold",
+        "test_iou_uses_both_extents_and_a_half_overlap_on_a_taken_box_is_overlapped",
+    )
+)
 
 TARGETS = (
-    Target("flowdet_plugin.hybrid.flow_map", ("tests/test_flow_map.py", "-k", "not estimators and not end_point_error and not hybrid_falls_back")),
+    Target(
+        "flowdet_plugin.hybrid.flow_map",
+        ("tests/test_flow_map.py", "-k", "not estimators and not end_point_error and not hybrid_falls_back"),
+    ),
     Target("flowdet_plugin.selection.selectors", ("tests/test_queue_and_selectors.py", *SELECTION_UNITS)),
     Target("flowdet_plugin.selection.queue", ("tests/test_queue_and_selectors.py", *SELECTION_UNITS)),
     Target("flowdet_plugin.scoring.matching", (*MATCHING_UNITS, "tests/test_decode.py")),
     Target("flowdet_plugin.detectors.dense", ("tests/test_decode.py",)),
-    Target("flowdet_plugin.scoring.timely", ("tests/test_timely_scoring.py", "tests/test_selection.py::test_timely_scoring_uses_the_first_frame_at_or_after_availability")),
-    Target("scenarios.spec", ("tests/test_scenario_validation.py", "tests/test_scenarios.py::test_bad_fields_are_named",
-                              "tests/test_scenarios.py::test_recycling_off_highway_is_rejected")),
+    Target(
+        "flowdet_plugin.scoring.timely",
+        (
+            "tests/test_timely_scoring.py",
+            "tests/test_selection.py::test_timely_scoring_uses_the_first_frame_at_or_after_availability",
+        ),
+    ),
+    Target(
+        "scenarios.spec",
+        (
+            "tests/test_scenario_validation.py",
+            "tests/test_scenarios.py::test_bad_fields_are_named",
+            "tests/test_scenarios.py::test_recycling_off_highway_is_rejected",
+        ),
+    ),
 )
 
 # Mutants that cannot change what the code does, by name (see ``Mutant.name``), each with why.
 _RESHAPE = "numpy reads any negative size in reshape(-1, 4) as 'the rest': reshape(-2, 4) is the same"
 EQUIVALENT: dict[str, str] = {
-    **{f"flowdet_plugin.scoring.matching:{at}:constant:1->2": _RESHAPE for at in ("46:60-61", "46:109-110", "47:67-68", "47:114-115", "68:51-52", "68:96-97")},
+    **{
+        f"flowdet_plugin.scoring.matching:{at}:constant:1->2": _RESHAPE
+        for at in ("46:60-61", "46:109-110", "47:67-68", "47:114-115", "68:51-52", "68:96-97")
+    },
     "flowdet_plugin.detectors.dense:139:186-187:constant:1->2": _RESHAPE,
     "flowdet_plugin.scoring.matching:28:72-76:constant:1e-09->2e-09": "a guard against a zero union; the union is 0 only when the intersection is, and 0 / eps = 0 for any eps",
     "flowdet_plugin.scoring.matching:51:34-37:constant:1.0->2.0": "marks a taken box below any IoU; every negative does",
@@ -79,9 +111,27 @@ EQUIVALENT: dict[str, str] = {
     "flowdet_plugin.selection.queue:33:41-69:compare:0:Gt->GtE": "at backlog == capacity both drop 0 frames and keep the backlog at the capacity",
 }
 
-SWAP_BINOP = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult, ast.Pow: ast.Mult, ast.FloorDiv: ast.Div, ast.Mod: ast.Mult}
-SWAP_CMP = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq, ast.NotEq: ast.Eq,
-            ast.In: ast.NotIn, ast.NotIn: ast.In, ast.Is: ast.IsNot, ast.IsNot: ast.Is}
+SWAP_BINOP = {
+    ast.Add: ast.Sub,
+    ast.Sub: ast.Add,
+    ast.Mult: ast.Div,
+    ast.Div: ast.Mult,
+    ast.Pow: ast.Mult,
+    ast.FloorDiv: ast.Div,
+    ast.Mod: ast.Mult,
+}
+SWAP_CMP = {
+    ast.Lt: ast.LtE,
+    ast.LtE: ast.Lt,
+    ast.Gt: ast.GtE,
+    ast.GtE: ast.Gt,
+    ast.Eq: ast.NotEq,
+    ast.NotEq: ast.Eq,
+    ast.In: ast.NotIn,
+    ast.NotIn: ast.In,
+    ast.Is: ast.IsNot,
+    ast.IsNot: ast.Is,
+}
 SWAP_BOOL = {ast.And: ast.Or, ast.Or: ast.And}
 
 
@@ -104,7 +154,11 @@ def _docstring_nodes(tree: ast.AST) -> set[int]:
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) and node.body:
             first = node.body[0]
-            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+            if (
+                isinstance(first, ast.Expr)
+                and isinstance(first.value, ast.Constant)
+                and isinstance(first.value.value, str)
+            ):
                 ids.add(id(first.value))
     return ids
 
@@ -123,21 +177,41 @@ def _in_functions(tree: ast.Module, functions: tuple[str, ...]) -> set[int]:
 def _sites(tree: ast.Module, functions: tuple[str, ...]):
     """(node, kind, detail, apply) for every mutable site; ``apply()`` mutates ``node`` in place."""
     skip, keep = _docstring_nodes(tree), _in_functions(tree, functions)
-    annotations = {id(n) for node in ast.walk(tree) for field in ("annotation", "returns") for n in ast.walk(getattr(node, field, None) or ast.Pass())}
+    annotations = {
+        id(n)
+        for node in ast.walk(tree)
+        for field in ("annotation", "returns")
+        for n in ast.walk(getattr(node, field, None) or ast.Pass())
+    }
     for node in ast.walk(tree):
         if id(node) not in keep or id(node) in skip or id(node) in annotations:
             continue
         if isinstance(node, (ast.BinOp, ast.AugAssign)) and type(node.op) in SWAP_BINOP:
             new = SWAP_BINOP[type(node.op)]
-            yield node, "binop", f"{type(node.op).__name__}->{new.__name__}", lambda n=node, new=new: setattr(n, "op", new())
+            yield (
+                node,
+                "binop",
+                f"{type(node.op).__name__}->{new.__name__}",
+                lambda n=node, new=new: setattr(n, "op", new()),
+            )
         elif isinstance(node, ast.Compare):
             for i, op in enumerate(node.ops):
                 if type(op) in SWAP_CMP:
                     new = SWAP_CMP[type(op)]
-                    yield node, "compare", f"{i}:{type(op).__name__}->{new.__name__}", lambda n=node, i=i, new=new: n.ops.__setitem__(i, new())
+                    yield (
+                        node,
+                        "compare",
+                        f"{i}:{type(op).__name__}->{new.__name__}",
+                        lambda n=node, i=i, new=new: n.ops.__setitem__(i, new()),
+                    )
         elif isinstance(node, ast.BoolOp):
             new = SWAP_BOOL[type(node.op)]
-            yield node, "boolop", f"{type(node.op).__name__}->{new.__name__}", lambda n=node, new=new: setattr(n, "op", new())
+            yield (
+                node,
+                "boolop",
+                f"{type(node.op).__name__}->{new.__name__}",
+                lambda n=node, new=new: setattr(n, "op", new()),
+            )
         elif isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not):
             yield node, "not", "dropped", lambda n=node: setattr(n, "op", ast.UAdd())
         elif isinstance(node, ast.Constant) and type(node.value) in (int, float, bool):
@@ -149,7 +223,11 @@ def _sites(tree: ast.Module, functions: tuple[str, ...]):
             else:
                 new_value = 1.0 if v == 0 else v * 2
             yield node, "constant", f"{v!r}->{new_value!r}", lambda n=node, nv=new_value: setattr(n, "value", nv)
-        elif isinstance(node, ast.Return) and node.value is not None and not (isinstance(node.value, ast.Constant) and node.value.value is None):
+        elif (
+            isinstance(node, ast.Return)
+            and node.value is not None
+            and not (isinstance(node.value, ast.Constant) and node.value.value is None)
+        ):
             yield node, "return", "None", lambda n=node: setattr(n, "value", ast.Constant(None))
         elif isinstance(node, ast.Raise):
             yield node, "raise", "pass", lambda n=node: n.__class__ is ast.Raise and _to_pass(n)
@@ -168,7 +246,10 @@ def source_of(module: str) -> Path:
 
 def mutants_of(target: Target) -> list[Mutant]:
     tree = ast.parse(source_of(target.module).read_text())
-    return [Mutant(target.module, i, node.lineno, f"{node.col_offset}-{node.end_col_offset}", kind, detail) for i, (node, kind, detail, _) in enumerate(_sites(tree, target.functions))]
+    return [
+        Mutant(target.module, i, node.lineno, f"{node.col_offset}-{node.end_col_offset}", kind, detail)
+        for i, (node, kind, detail, _) in enumerate(_sites(tree, target.functions))
+    ]
 
 
 class _Plus(ast.NodeTransformer):
@@ -181,7 +262,12 @@ def mutated_code(target: Target, mutant: Mutant):
     tree = ast.parse(source_of(target.module).read_text())
     for i, (node, kind, detail, apply) in enumerate(_sites(tree, target.functions)):
         if i == mutant.index:
-            assert (node.lineno, f"{node.col_offset}-{node.end_col_offset}", kind, detail) == (mutant.line, mutant.column, mutant.kind, mutant.detail), "the module changed under the mutation run"
+            assert (node.lineno, f"{node.col_offset}-{node.end_col_offset}", kind, detail) == (
+                mutant.line,
+                mutant.column,
+                mutant.kind,
+                mutant.detail,
+            ), "the module changed under the mutation run"
             apply()
             node._mutated = True
             break
@@ -208,7 +294,9 @@ class _MutantFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
         exec(self.code, module.__dict__)
 
 
-def _run_tests_in_fork(tests: tuple[str, ...], code=None, name: str | None = None, timeout_s: float = 600.0) -> tuple[str, float]:
+def _run_tests_in_fork(
+    tests: tuple[str, ...], code=None, name: str | None = None, timeout_s: float = 600.0
+) -> tuple[str, float]:
     """'passed', 'failed' or 'timeout' for ``tests`` (with ``name`` replaced by ``code``) and the seconds taken."""
     start = time.monotonic()
     pid = os.fork()
@@ -274,28 +362,48 @@ def run(targets, sample: int, seed: int, only: str | None) -> dict:
             continue
         baseline, base_s = _run_tests_in_fork(target.tests)
         if baseline != "passed":
-            raise SystemExit(f"{target.module}: its tests fail without a mutant ({', '.join(target.tests)}); fix them first")
+            raise SystemExit(
+                f"{target.module}: its tests fail without a mutant ({', '.join(target.tests)}); fix them first"
+            )
         population = [m for m in mutants_of(target) if m.name not in EQUIVALENT]
-        chosen = sorted(random.Random(f"{seed}:{target.module}").sample(population, min(sample, len(population))), key=lambda m: m.index)
+        chosen = sorted(
+            random.Random(f"{seed}:{target.module}").sample(population, min(sample, len(population))),
+            key=lambda m: m.index,
+        )
         killed, survivors = 0, []
         for i, mutant in enumerate(chosen):
-            outcome, _ = _run_tests_in_fork(target.tests, mutated_code(target, mutant), target.module, timeout_s=5 * base_s + 30)
+            outcome, _ = _run_tests_in_fork(
+                target.tests, mutated_code(target, mutant), target.module, timeout_s=5 * base_s + 30
+            )
             killed += outcome != "passed"
             if outcome == "passed":
                 survivors.append(mutant)
-            print(f"\r{target.module}: {i + 1}/{len(chosen)} mutants, {killed} killed", end="", file=sys.stderr, flush=True)
+            print(
+                f"\r{target.module}: {i + 1}/{len(chosen)} mutants, {killed} killed",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
         print(file=sys.stderr)
         lines = source_of(target.module).read_text().splitlines()
         report["modules"][target.module] = {
-            "population": len(population), "tried": len(chosen), "killed": killed, "score": round(killed / max(1, len(chosen)), 3), "tests_s": round(base_s, 1),
+            "population": len(population),
+            "tried": len(chosen),
+            "killed": killed,
+            "score": round(killed / max(1, len(chosen)), 3),
+            "tests_s": round(base_s, 1),
             "survivors": [{"name": m.name, "source": lines[m.line - 1].strip()} for m in survivors],
         }
     return report
 
 
 def markdown(report: dict) -> str:
-    rows = [f"Mutation check: `python tests/mutation.py --sample {report['sample']} --seed {report['seed']}`", "",
-            "| module | mutants (all) | tried | killed | score |", "|---|---|---|---|---|"]
+    rows = [
+        f"Mutation check: `python tests/mutation.py --sample {report['sample']} --seed {report['seed']}`",
+        "",
+        "| module | mutants (all) | tried | killed | score |",
+        "|---|---|---|---|---|",
+    ]
     for name, m in report["modules"].items():
         rows.append(f"| `{name}` | {m['population']} | {m['tried']} | {m['killed']} | {100 * m['score']:.0f}% |")
     for name, m in report["modules"].items():

@@ -5,8 +5,8 @@ import pytest
 import yaml
 
 from flowdet_plugin import cli
-from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.export import clip_writer
+from flowdet_plugin.sources.clip import SimulatedClip
 
 
 def _records(clip):
@@ -26,8 +26,14 @@ def test_same_seed_same_frames_and_ground_truth(small_spec):
 
 
 def _user_yaml(tmp_path, **over):
-    data = {"name": "mini", "ego": {"profile": [{"speed": 10.0, "duration": 5.0}]},
-            "camera": {"width": 96, "height": 64}, "duration": 1.0, "seed": 5, **over}
+    data = {
+        "name": "mini",
+        "ego": {"profile": [{"speed": 10.0, "duration": 5.0}]},
+        "camera": {"width": 96, "height": 64},
+        "duration": 1.0,
+        "seed": 5,
+        **over,
+    }
     path = tmp_path / "mini.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -100,7 +106,10 @@ def test_misspelt_field_in_user_yaml_is_named(tmp_path, capsys):
 def test_dataset_exports_coco_and_yolo(tmp_path):
     out = tmp_path / "ds"
     path = _user_yaml(tmp_path)
-    assert cli.main(["dataset", "--out", str(out), "--scenarios", str(path), "--seeds", "10000:10002", "--frames", "3"]) == 0
+    assert (
+        cli.main(["dataset", "--out", str(out), "--scenarios", str(path), "--seeds", "10000:10002", "--frames", "3"])
+        == 0
+    )
     coco = json.loads((out / "annotations.coco.json").read_text())
     assert len(coco["images"]) == 6 and len({i["id"] for i in coco["images"]}) == 6
     assert (out / "mini_s10000" / "labels" / "000000.txt").exists() and (out / "dataset.yaml").exists()

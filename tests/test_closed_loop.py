@@ -8,9 +8,9 @@ import pytest
 from flowdet_plugin.closedloop.acc import AccController
 from flowdet_plugin.closedloop.criteria import evaluate, failures, measure
 from flowdet_plugin.closedloop.delayed import DelayedResults
-from flowdet_plugin.scoring.timely import available_time
 from flowdet_plugin.closedloop.geometry import box_ranges
 from flowdet_plugin.closedloop.lead import LeadEstimate, LeadTracker, pick_lead
+from flowdet_plugin.scoring.timely import available_time
 from flowdet_plugin.types import EgoState
 from renderers import CameraRig
 from scenarios.spec import CriteriaSpec
@@ -39,10 +39,14 @@ def test_lead_gap_from_the_rendered_ground_truth_box_matches_the_simulator():
     spec = load_scenario("lead_brake")
     frame = next(iter(SimulatedClip(spec, seed=3, frames=1)))
     boxes = np.array([o.visible_box for o in frame.objects if o.visible_box is not None])
-    assert pick_lead(frame.camera, frame.ego, boxes) == pytest.approx(spec.lead.gap, rel=0.05)  # 40 m scripted, flat road
+    assert pick_lead(frame.camera, frame.ego, boxes) == pytest.approx(
+        spec.lead.gap, rel=0.05
+    )  # 40 m scripted, flat road
     ranges = box_ranges(frame.camera, frame.ego, boxes)
     beside = np.array([b for b, r in zip(boxes, ranges) if r is not None and abs(r.lateral) > 3.0])
-    assert len(beside) >= 2 and pick_lead(frame.camera, frame.ego, beside) is None  # vehicles in the next lanes are not leads
+    assert (
+        len(beside) >= 2 and pick_lead(frame.camera, frame.ego, beside) is None
+    )  # vehicles in the next lanes are not leads
 
 
 def test_delayed_results_arrive_after_queueing_and_processing():
@@ -62,7 +66,9 @@ def test_lead_tracker_follows_a_closing_gap_and_drops_a_lost_track():
         t = k / 15
         tracker.update(t, 50.0 - 10.0 * t)  # closing at 10 m/s
     est = tracker.estimate(40 / 15 + 0.3)  # extrapolated to a later time
-    assert est.rate_mps == pytest.approx(-10.0, abs=0.5) and est.gap_m == pytest.approx(50.0 - 10.0 * (40 / 15 + 0.3), abs=1.0)
+    assert est.rate_mps == pytest.approx(-10.0, abs=0.5) and est.gap_m == pytest.approx(
+        50.0 - 10.0 * (40 / 15 + 0.3), abs=1.0
+    )
     tracker.update(10.0, None)  # nothing seen for seconds
     assert tracker.estimate(10.0) is None
 
@@ -77,21 +83,47 @@ def test_acc_brakes_for_a_close_closing_lead_and_cruises_on_a_free_road():
 def _trace(gaps, lead_speeds, ego_speeds, crashed_at=None):
     from flowdet_plugin.closedloop.runner import true_lead_metrics
 
-    return [{"closed_loop": {"truth": true_lead_metrics((g, lv), ev), "crashed": crashed_at is not None and i >= crashed_at}}
-            for i, (g, lv, ev) in enumerate(zip(gaps, lead_speeds, ego_speeds))]
+    return [
+        {
+            "closed_loop": {
+                "truth": true_lead_metrics((g, lv), ev),
+                "crashed": crashed_at is not None and i >= crashed_at,
+            }
+        }
+        for i, (g, lv, ev) in enumerate(zip(gaps, lead_speeds, ego_speeds))
+    ]
 
 
 def _summary(trace, q_mean=0.5, q_max=1.0, recall=0.6):
     scores = {"timely": {"recall": recall}}
-    return {"collision": any(r["closed_loop"]["crashed"] for r in trace), "queue": {"time_average": q_mean, "max": q_max},
-            "overall": scores, "per_regime": {"moving": scores}}
+    return {
+        "collision": any(r["closed_loop"]["crashed"] for r in trace),
+        "queue": {"time_average": q_mean, "max": q_max},
+        "overall": scores,
+        "per_regime": {"moving": scores},
+    }
 
 
 def test_criteria_on_hand_made_traces():
-    criteria = CriteriaSpec(min_ttc_s=1.5, min_headway_s=0.8, min_gap_m=2.0, max_queue_mean=5.0, max_queue_max=20.0, min_recall={"overall": 0.5})
+    criteria = CriteriaSpec(
+        min_ttc_s=1.5,
+        min_headway_s=0.8,
+        min_gap_m=2.0,
+        max_queue_mean=5.0,
+        max_queue_max=20.0,
+        min_recall={"overall": 0.5},
+    )
     safe = _trace([40, 30, 20, 15], [25, 20, 15, 15], [25, 25, 20, 15])  # TTC 30/5 = 6, 20/5 = 4 s
     results = evaluate(criteria, measure(safe, _summary(safe)))
-    assert [r.name for r in results] == ["no_collision", "min_ttc_s", "min_headway_s", "min_gap_m", "max_queue_mean", "max_queue_max", "min_recall[overall]"]
+    assert [r.name for r in results] == [
+        "no_collision",
+        "min_ttc_s",
+        "min_headway_s",
+        "min_gap_m",
+        "max_queue_mean",
+        "max_queue_max",
+        "min_recall[overall]",
+    ]
     assert all(r.passed for r in results) and failures(results) == ""
     assert {r.name: r.value for r in results}["min_ttc_s"] == pytest.approx(4.0)
     tight = _trace([40, 12, 6], [25, 10, 5], [25, 20, 15])  # TTC 1.2 s, headway 0.4 s

@@ -86,7 +86,9 @@ def test_nms_greedy_order_a_suppressed_box_does_not_suppress():
 
 
 def test_decode_raw_follows_the_declared_box_encoding():
-    layout = DenseLayout(input_width=64, input_height=32, class_names=CLASSES, grids=[GridSpec(stride=16, anchors=((8.0, 4.0),))])
+    layout = DenseLayout(
+        input_width=64, input_height=32, class_names=CLASSES, grids=[GridSpec(stride=16, anchors=((8.0, 4.0),))]
+    )
     raw = np.full((1 * 8, 2, 4), -20.0, np.float32)  # (K*(5+C), rows, cols): sigmoid ~ 0 everywhere
     raw[0:4, 1, 2] = 0.0  # sigmoid 0.5 -> offset 0.5, size (2*0.5)^2 = 1 anchor
     raw[4, 1, 2] = 20.0  # objectness ~ 1
@@ -102,9 +104,25 @@ def test_decode_raw_follows_the_declared_box_encoding():
 
 def test_detections_validate_their_fields():
     with pytest.raises(ValueError, match=r"Detections.boxes: expected an array of shape \(1, 4\)"):
-        Detections(np.zeros((1, 3)), np.ones(1, np.float32), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros((1, 2), np.int64), np.zeros(1, np.int64), CLASSES)
+        Detections(
+            np.zeros((1, 3)),
+            np.ones(1, np.float32),
+            np.zeros(1, np.int64),
+            np.zeros(1, np.int64),
+            np.zeros((1, 2), np.int64),
+            np.zeros(1, np.int64),
+            CLASSES,
+        )
     with pytest.raises(ValueError, match="scores"):
-        Detections(np.zeros((1, 4)), np.full(1, 1.5, np.float32), np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros((1, 2), np.int64), np.zeros(1, np.int64), CLASSES)
+        Detections(
+            np.zeros((1, 4)),
+            np.full(1, 1.5, np.float32),
+            np.zeros(1, np.int64),
+            np.zeros(1, np.int64),
+            np.zeros((1, 2), np.int64),
+            np.zeros(1, np.int64),
+            CLASSES,
+        )
     assert len(Detections.empty(CLASSES)) == 0
 
 
@@ -113,8 +131,15 @@ def _logistic(x: float) -> float:
 
 
 def test_decode_raw_equals_an_independent_decode_of_random_logits():
-    layout = DenseLayout(input_width=64, input_height=48, class_names=CLASSES,
-                         grids=[GridSpec(stride=8, anchors=((6.0, 5.0), (12.0, 9.0))), GridSpec(stride=16, anchors=((20.0, 14.0), (30.0, 40.0)))])
+    layout = DenseLayout(
+        input_width=64,
+        input_height=48,
+        class_names=CLASSES,
+        grids=[
+            GridSpec(stride=8, anchors=((6.0, 5.0), (12.0, 9.0))),
+            GridSpec(stride=16, anchors=((20.0, 14.0), (30.0, 40.0))),
+        ],
+    )
     rng = np.random.default_rng(7)
     raw = [rng.normal(0.0, 2.0, (layout.channels(g), *layout.grid_shape(g))).astype(np.float32) for g in range(2)]
     image = (96, 60)  # (w, h): x1.5 and x1.25 of the input
@@ -130,7 +155,12 @@ def test_decode_raw_equals_an_independent_decode_of_random_logits():
                     cy = (2 * _logistic(t[1]) - 0.5 + i) * spec.stride
                     w, h = (2 * _logistic(t[2])) ** 2 * aw, (2 * _logistic(t[3])) ** 2 * ah
                     classes = [_logistic(x) for x in t[5:]]
-                    np.testing.assert_allclose(dense.boxes[i, j, k], [(cx - w / 2) * sx, (cy - h / 2) * sy, (cx + w / 2) * sx, (cy + h / 2) * sy], rtol=1e-5, atol=1e-4)
+                    np.testing.assert_allclose(
+                        dense.boxes[i, j, k],
+                        [(cx - w / 2) * sx, (cy - h / 2) * sy, (cx + w / 2) * sx, (cy + h / 2) * sy],
+                        rtol=1e-5,
+                        atol=1e-4,
+                    )
                     assert dense.confidence[i, j, k] == pytest.approx(_logistic(t[4]) * max(classes), rel=1e-5)
                     assert dense.class_ids[i, j, k] == int(np.argmax(classes))
 

@@ -6,19 +6,24 @@ import numpy as np
 import pytest
 import torch
 
-from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors.architectures import DESIGNS
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
-from flowdet_plugin.training.loss import detection_loss
 from flowdet_plugin.detectors.model import TorchDetector, load_detector
 from flowdet_plugin.detectors.network import ArchSpec, GridDetector
-from flowdet_plugin.training.train import fit_anchors, make_batch
-from flowdet_plugin.training.data import frame_labels, resize_to_input
 from flowdet_plugin.detectors.weights import WeightsError, save_weights
+from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.training.data import frame_labels, resize_to_input
+from flowdet_plugin.training.loss import detection_loss
+from flowdet_plugin.training.train import fit_anchors, make_batch
 
 SMALL = DenseLayout(
-    input_width=160, input_height=96, class_names=("car", "truck", "bus"),
-    grids=[GridSpec(stride=8, anchors=((6, 5), (12, 9), (20, 14))), GridSpec(stride=16, anchors=((30, 20), (50, 35), (90, 60)))],
+    input_width=160,
+    input_height=96,
+    class_names=("car", "truck", "bus"),
+    grids=[
+        GridSpec(stride=8, anchors=((6, 5), (12, 9), (20, 14))),
+        GridSpec(stride=16, anchors=((30, 20), (50, 35), (90, 60))),
+    ],
 )
 ARCH = ArchSpec(widths=(8, 16, 32, 64), depths=(0, 0, 1, 1), neck=32)
 
@@ -77,7 +82,9 @@ def test_weights_that_do_not_fit_the_declared_architecture_are_rejected(tmp_path
     state[key] = torch.zeros(5, *state[key].shape[1:])
     del state[next(k for k in state if k.startswith("stages.0"))]
     save_file(state, str(tmp_path / "bad.safetensors"), metadata=meta)
-    with pytest.raises(WeightsError, match=r"do not match the declared architecture \(missing: stages.0.*wrong shape: heads.0"):
+    with pytest.raises(
+        WeightsError, match=r"do not match the declared architecture \(missing: stages.0.*wrong shape: heads.0"
+    ):
         load_detector(tmp_path / "bad.safetensors")
 
 

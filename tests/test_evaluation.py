@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flowdet_plugin.sources.clip import SimulatedClip
-from flowdet_plugin.training.evaluate import EvalRecord, score
 from flowdet_plugin.export.coco import CATEGORIES
 from flowdet_plugin.scoring.matching import match_frame, precision_recall
+from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.training.evaluate import EvalRecord, score
 from flowdet_plugin.types import Detections
 
 
@@ -36,7 +36,10 @@ def _detections_from(objects, drop=lambda o: False) -> Detections:
         boxes=np.array([o.visible_box for o in kept], np.float32).reshape(n, 4),
         scores=np.linspace(0.9, 0.6, n).astype(np.float32),
         class_ids=np.array([CATEGORIES.index(o.category) for o in kept], np.int64),
-        grid=np.zeros(n, np.int64), cells=np.zeros((n, 2), np.int64), anchors=np.zeros(n, np.int64), class_names=CATEGORIES,
+        grid=np.zeros(n, np.int64),
+        cells=np.zeros((n, 2), np.int64),
+        anchors=np.zeros(n, np.int64),
+        class_names=CATEGORIES,
     )
 
 
@@ -75,25 +78,54 @@ def test_missing_the_far_vehicles_shows_in_the_far_band_only(frames):
 def _object(track_id: int, box, ignore: bool = False, visible: bool = True):
     from flowdet_plugin.types import Box3D, GroundTruthObject
 
-    return GroundTruthObject(track_id=track_id, category="car", visible_box=tuple(map(float, box)) if visible else None, amodal_box=tuple(map(float, box)),
-                             visible_pixels=100 if visible else 0, truncation=0.0, visible_fraction=1.0 if visible else 0.0, distance=20.0,
-                             range_rate=0.0, relative_velocity=(0.0, 0.0), ignore=ignore,
-                             box3d=Box3D(center=(20.0, 0.0, 0.7), size=(4.5, 1.8, 1.4), yaw=0.0))
+    return GroundTruthObject(
+        track_id=track_id,
+        category="car",
+        visible_box=tuple(map(float, box)) if visible else None,
+        amodal_box=tuple(map(float, box)),
+        visible_pixels=100 if visible else 0,
+        truncation=0.0,
+        visible_fraction=1.0 if visible else 0.0,
+        distance=20.0,
+        range_rate=0.0,
+        relative_velocity=(0.0, 0.0),
+        ignore=ignore,
+        box3d=Box3D(center=(20.0, 0.0, 0.7), size=(4.5, 1.8, 1.4), yaw=0.0),
+    )
 
 
 def _frame_of(objects):
     from flowdet_plugin.types import CameraModel, EgoState, Frame
 
-    camera = CameraModel(width=64, height=48, fx=50.0, fy=50.0, cx=32.0, cy=24.0, near=0.3, far=250.0, camera_to_world=np.eye(4))
-    return Frame(index=0, t=0.0, scenario="hand-made", seed=0, rgb=np.zeros((48, 64, 3), np.uint8), depth=np.ones((48, 64), np.float32),
-                 instance_ids=np.zeros((48, 64), np.int32), camera=camera, ego=EgoState(0.0, 0.0, 0.0, 0.0), objects=objects)
+    camera = CameraModel(
+        width=64, height=48, fx=50.0, fy=50.0, cx=32.0, cy=24.0, near=0.3, far=250.0, camera_to_world=np.eye(4)
+    )
+    return Frame(
+        index=0,
+        t=0.0,
+        scenario="hand-made",
+        seed=0,
+        rgb=np.zeros((48, 64, 3), np.uint8),
+        depth=np.ones((48, 64), np.float32),
+        instance_ids=np.zeros((48, 64), np.int32),
+        camera=camera,
+        ego=EgoState(0.0, 0.0, 0.0, 0.0),
+        objects=objects,
+    )
 
 
 def test_frame_boxes_splits_required_from_ignored_and_drops_the_invisible():
     from flowdet_plugin.scoring.matching import frame_boxes
 
-    frame = _frame_of([_object(1, (0, 0, 10, 10)), _object(2, (20, 0, 24, 3), ignore=True), _object(3, (30, 0, 40, 10), visible=False),
-                       _object(4, (40, 5, 50, 15)), _object(5, (1, 1, 2, 2), ignore=True, visible=False)])
+    frame = _frame_of(
+        [
+            _object(1, (0, 0, 10, 10)),
+            _object(2, (20, 0, 24, 3), ignore=True),
+            _object(3, (30, 0, 40, 10), visible=False),
+            _object(4, (40, 5, 50, 15)),
+            _object(5, (1, 1, 2, 2), ignore=True, visible=False),
+        ]
+    )
     required, ignore = frame_boxes(frame)
     np.testing.assert_array_equal(required, [[0, 0, 10, 10], [40, 5, 50, 15]])
     np.testing.assert_array_equal(ignore, [[20, 0, 24, 3]])
@@ -114,10 +146,20 @@ def test_iou_is_exact_on_hand_computed_pairs_and_the_match_threshold_is_inclusiv
     assert match_frame(half, np.array([0.9]), required, np.zeros((0, 4))).status == ["correct"]
     under = np.array([[0, 0, 10, 4.9]], float)
     assert match_frame(under, np.array([0.9]), required, np.zeros((0, 4))).status == ["false"]
-    assert match_frame(half, np.array([0.9]), np.zeros((0, 4)), required).status == ["ignored"]  # an ignore region at exactly 0.5
+    assert match_frame(half, np.array([0.9]), np.zeros((0, 4)), required).status == [
+        "ignored"
+    ]  # an ignore region at exactly 0.5
     assert match_frame(under, np.array([0.9]), np.zeros((0, 4)), required).status == ["false"]
     m = match_frame(np.zeros((0, 4)), np.zeros(0), required, np.zeros((0, 4)))
-    assert m.status == [] and m.counts() == {"detections": 0, "correct": 0, "overlapped": 0, "false": 0, "ignored": 0, "objects": 1, "found": 0}
+    assert m.status == [] and m.counts() == {
+        "detections": 0,
+        "correct": 0,
+        "overlapped": 0,
+        "false": 0,
+        "ignored": 0,
+        "objects": 1,
+        "found": 0,
+    }
 
 
 def test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up():
@@ -126,10 +168,24 @@ def test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up():
     m = match_frame(boxes, np.array([0.9, 0.8, 0.7, 0.6]), required, np.zeros((0, 4)))
     # the first takes box 1 (IoU 0.82 > 0.54), the second box 0, the third finds both taken
     assert m.status == ["correct", "correct", "overlapped", "false"] and m.gt_matched.tolist() == [True, True]
-    assert m.counts() == {"detections": 4, "correct": 2, "overlapped": 1, "false": 1, "ignored": 0, "objects": 2, "found": 2}
+    assert m.counts() == {
+        "detections": 4,
+        "correct": 2,
+        "overlapped": 1,
+        "false": 1,
+        "ignored": 0,
+        "objects": 2,
+        "found": 2,
+    }
     assert precision_recall(m.counts()) == {"precision": 0.5, "recall": 1.0}
-    assert precision_recall({"correct": 0, "overlapped": 0, "false": 0, "found": 0, "objects": 0}) == {"precision": None, "recall": None}
-    assert precision_recall({"correct": 1, "overlapped": 0, "false": 2, "found": 1, "objects": 3}) == {"precision": 0.3333, "recall": 0.3333}
+    assert precision_recall({"correct": 0, "overlapped": 0, "false": 0, "found": 0, "objects": 0}) == {
+        "precision": None,
+        "recall": None,
+    }
+    assert precision_recall({"correct": 1, "overlapped": 0, "false": 2, "found": 1, "objects": 3}) == {
+        "precision": 0.3333,
+        "recall": 0.3333,
+    }
 
 
 def test_match_records_are_frozen_and_no_ground_truth_means_no_match_at_any_threshold():

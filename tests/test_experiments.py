@@ -19,7 +19,9 @@ def random_grids(rng: np.random.Generator) -> list[DenseGrid]:
         xy = rng.uniform(0, 200, (rows, cols, 2, 2))  # (rows, cols, K=2 anchors, x / y)
         wh = rng.uniform(5, 60, (rows, cols, 2, 2))
         boxes = np.concatenate([xy, xy + wh], axis=-1).astype(np.float32)
-        grids.append(DenseGrid(rng.uniform(0, 1, (rows, cols, 2)).astype(np.float32), rng.integers(0, 3, (rows, cols, 2)), boxes))
+        grids.append(
+            DenseGrid(rng.uniform(0, 1, (rows, cols, 2)).astype(np.float32), rng.integers(0, 3, (rows, cols, 2)), boxes)
+        )
     return grids
 
 
@@ -38,11 +40,15 @@ def test_gathering_at_a_floor_then_selecting_equals_decoding_at_the_threshold():
 def test_table5_counts_and_tpr_follow_the_definitions():
     from flowdet_plugin.scoring.counts import counts_summary
 
-    s = counts_summary({"detections": 10, "correct": 6, "overlapped": 1, "false": 2, "ignored": 1, "objects": 8, "found": 6}, frames=5)
+    s = counts_summary(
+        {"detections": 10, "correct": 6, "overlapped": 1, "false": 2, "ignored": 1, "objects": 8, "found": 6}, frames=5
+    )
     assert s["tpr"] == pytest.approx(6 / (10 - 1 - 1), abs=1e-4)
     assert s["precision"] == pytest.approx(6 / 9, abs=1e-4) and s["recall"] == pytest.approx(6 / 8, abs=1e-4)
     assert s["detections_per_frame"] == 2.0
-    empty = counts_summary({"detections": 0, "correct": 0, "overlapped": 0, "false": 0, "ignored": 0, "objects": 0, "found": 0}, frames=1)
+    empty = counts_summary(
+        {"detections": 0, "correct": 0, "overlapped": 0, "false": 0, "ignored": 0, "objects": 0, "found": 0}, frames=1
+    )
     assert empty["tpr"] is None and empty["recall"] is None
 
 
@@ -68,24 +74,36 @@ def shadow_run():
     from flowdet_plugin.experiments.config import HybridExperimentConfig
     from flowdet_plugin.experiments.shadow import collect
 
-    cfg = HybridExperimentConfig(clips=[{"scenario": "cruise", "seed": 6}], frames=5, models=["tiny"], estimators=["dis_ultrafast_x0.5", "ground_truth"], variants=["paper", "calibrated"])
+    cfg = HybridExperimentConfig(
+        clips=[{"scenario": "cruise", "seed": 6}],
+        frames=5,
+        models=["tiny"],
+        estimators=["dis_ultrafast_x0.5", "ground_truth"],
+        variants=["paper", "calibrated"],
+    )
     return collect(cfg)
 
 
 def test_shadow_run_outputs_are_exactly_what_the_hybrid_detector_and_odn_output(shadow_run):
-    from flowdet_plugin.sources.clip import SimulatedClip
     from flowdet_plugin.detectors.model import load_detector
     from flowdet_plugin.flow.estimators import make_estimator
     from flowdet_plugin.hybrid.detector import HybridDetector
+    from flowdet_plugin.sources.clip import SimulatedClip
     from scenarios.catalogue import load_scenario
 
     odn = load_detector("tiny", "cpu")
-    hybrids = {(e, v): HybridDetector(odn, make_estimator(e), 0.5, v) for e in ("dis_ultrafast_x0.5", "ground_truth") for v in ("paper", "calibrated")}
+    hybrids = {
+        (e, v): HybridDetector(odn, make_estimator(e), 0.5, v)
+        for e in ("dis_ultrafast_x0.5", "ground_truth")
+        for v in ("paper", "calibrated")
+    }
     frames = list(SimulatedClip(load_scenario("cruise"), seed=6, frames=5, with_flow=True))
     threshold_sums = {key: [0.0, 0] for key in hybrids}
     for i, frame in enumerate(frames):
         assert shadow_run.outputs["tiny"][i].to_records() == odn.detect(frame.rgb, 0.5).to_records()
-        assert shadow_run.outputs["tiny @ c/(1+e)"][i].to_records() == odn.detect(frame.rgb, 0.5 / (1 + np.e)).to_records()
+        assert (
+            shadow_run.outputs["tiny @ c/(1+e)"][i].to_records() == odn.detect(frame.rgb, 0.5 / (1 + np.e)).to_records()
+        )
         for (e, v), hybrid in hybrids.items():
             result = hybrid(frame)
             assert shadow_run.outputs[f"tiny+{e}:{v}"][i].to_records() == result.detections.to_records(), (i, e, v)
@@ -97,7 +115,10 @@ def test_shadow_run_outputs_are_exactly_what_the_hybrid_detector_and_odn_output(
     mean = shadow_run.mean_thresholds["tiny+ground_truth:paper"]
     assert 0.5 / (1 + np.e**2) < mean <= 0.5 / (1 + np.e)  # DESIGN §4.1: every paper threshold lies in this range
     last = frames[-1]
-    assert shadow_run.outputs["tiny @ mean of tiny+ground_truth:paper"][-1].to_records() == odn.detect(last.rgb, mean).to_records()
+    assert (
+        shadow_run.outputs["tiny @ mean of tiny+ground_truth:paper"][-1].to_records()
+        == odn.detect(last.rgb, mean).to_records()
+    )
 
 
 def test_oracle_cells_only_add_detections_in_object_cells(shadow_run):
@@ -109,13 +130,29 @@ def test_oracle_cells_only_add_detections_in_object_cells(shadow_run):
 
 def test_tables_from_a_shadow_run_carry_the_controls_and_the_claims(shadow_run, tmp_path):
     from flowdet_plugin.experiments.hybrid_tables import table3, table5
-    from flowdet_plugin.export.report import write_outputs
     from flowdet_plugin.experiments.scores import score_run
+    from flowdet_plugin.export.report import write_outputs
 
     scores = score_run(shadow_run)
-    assert {"tiny", "tiny @ c/(1+e)", "tiny oracle-cells", "tiny @ 0.01 (ranking)", "tiny+ground_truth:calibrated", "tiny @ mean of tiny+ground_truth:paper"} <= set(scores)
-    paths = write_outputs(tmp_path, "table3", *table3(shadow_run, scores)) + write_outputs(tmp_path, "table5", *table5(shadow_run, scores))
-    assert sorted(p.name for p in paths) == ["table3.json", "table3.md", "table3_map50.png", "table5.json", "table5.md", "table5_precision_recall.png"]
+    assert {
+        "tiny",
+        "tiny @ c/(1+e)",
+        "tiny oracle-cells",
+        "tiny @ 0.01 (ranking)",
+        "tiny+ground_truth:calibrated",
+        "tiny @ mean of tiny+ground_truth:paper",
+    } <= set(scores)
+    paths = write_outputs(tmp_path, "table3", *table3(shadow_run, scores)) + write_outputs(
+        tmp_path, "table5", *table5(shadow_run, scores)
+    )
+    assert sorted(p.name for p in paths) == [
+        "table3.json",
+        "table3.md",
+        "table3_map50.png",
+        "table5.json",
+        "table5.md",
+        "table5_precision_recall.png",
+    ]
     data = json.loads((tmp_path / "table5.json").read_text())
     claim = next(c for c in data["claims"] if c["variant"] == "paper" and c["regime"] == "overall")
     odn, hybrid = data["counts"]["tiny"]["overall"], data["counts"]["tiny+dis_ultrafast_x0.5:paper"]["overall"]

@@ -39,7 +39,9 @@ def small_scenario(folder: Path, name: str = "stop_and_go", **changes) -> Path:
 
 def start(args: list[str], cwd: Path) -> subprocess.Popen:
     log = open(cwd / f"log_{time.monotonic_ns()}.txt", "w")
-    return subprocess.Popen([sys.executable, "-c", LAUNCH, *map(str, args)], cwd=cwd, stdout=log, stderr=subprocess.STDOUT)
+    return subprocess.Popen(
+        [sys.executable, "-c", LAUNCH, *map(str, args)], cwd=cwd, stdout=log, stderr=subprocess.STDOUT
+    )
 
 
 def wait_for(condition, what: str, proc: subprocess.Popen | None = None, timeout: float = TIMEOUT_S) -> None:
@@ -80,7 +82,11 @@ def stages(folder: Path, target: str) -> list[Path]:
 
 
 def clip_content(folder: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file() and p.name != "flowdet-manifest.json"}
+    return {
+        str(p.relative_to(folder)): p.read_bytes()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file() and p.name != "flowdet-manifest.json"
+    }
 
 
 def test_kill_9_during_render_at_several_points(tmp_path):
@@ -90,7 +96,11 @@ def test_kill_9_during_render_at_several_points(tmp_path):
 
     def kill_after(frames: int, *extra: str) -> None:
         proc = start([*args, "--out", out, *extra], tmp_path)
-        wait_for(lambda: any(len(list((s / "frames").glob("*.png"))) >= frames for s in stages(tmp_path, "clip")), f"{frames} frames", proc)
+        wait_for(
+            lambda: any(len(list((s / "frames").glob("*.png"))) >= frames for s in stages(tmp_path, "clip")),
+            f"{frames} frames",
+            proc,
+        )
         kill_9(proc)
         assert len(stages(tmp_path, "clip")) == 1  # the stage the killed process left
 
@@ -127,7 +137,17 @@ def test_kill_9_during_a_run_then_rerun_equals_an_uninterrupted_run(tmp_path):
 
 def test_kill_9_of_a_sweep_leaves_no_worker_and_resumes_to_the_same_results(tmp_path, capsys):
     spec = tmp_path / "sweep.yaml"
-    spec.write_text(yaml.safe_dump({"name": "faults", "scenarios": [str(small_scenario(tmp_path))], "seeds": [3, 4, 5], "policies": ["lyapunov"], "frames": 20}))
+    spec.write_text(
+        yaml.safe_dump(
+            {
+                "name": "faults",
+                "scenarios": [str(small_scenario(tmp_path))],
+                "seeds": [3, 4, 5],
+                "policies": ["lyapunov"],
+                "frames": 20,
+            }
+        )
+    )
     out = tmp_path / "sweep"
     proc = start(["sweep", spec, "--out", out, "--workers", "2"], tmp_path)
     wait_for(lambda: len(list((out / "runs").glob("*.json"))) >= 1, "the first finished run", proc)
@@ -146,8 +166,13 @@ def test_kill_9_of_a_sweep_leaves_no_worker_and_resumes_to_the_same_results(tmp_
 
 def test_ctrl_c_while_starting_or_running_never_prints_a_traceback(tmp_path):
     for delay_s in (0.3, 6.0):  # while the modules import, and while rendering
-        proc = subprocess.Popen([sys.executable, "-c", LAUNCH, "render", str(small_scenario(tmp_path)), "--out", str(tmp_path / "clip")],
-                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-c", LAUNCH, "render", str(small_scenario(tmp_path)), "--out", str(tmp_path / "clip")],
+            cwd=tmp_path,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
         time.sleep(delay_s)
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
@@ -174,12 +199,14 @@ def test_editing_a_scenarios_criteria_reruns_its_test_and_fails_it(tmp_path, cap
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
 def test_pool_workers_exit_with_their_driver(tmp_path):
     """The watchdog alone: a pool driver killed mid-task takes its idle and busy workers with it."""
-    code = ("import time, sys\nfrom concurrent.futures import ProcessPoolExecutor\nimport multiprocessing, os\n"
-            "from flowdet_plugin.sweep.backends import exit_with_parent\n"
-            "if __name__ == '__main__':\n"
-            "    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context('spawn'), initializer=exit_with_parent, initargs=(os.getpid(),))\n"
-            "    futures = [pool.submit(time.sleep, 300) for _ in range(2)]\n"
-            "    print('ready', flush=True)\n    time.sleep(300)\n")
+    code = (
+        "import time, sys\nfrom concurrent.futures import ProcessPoolExecutor\nimport multiprocessing, os\n"
+        "from flowdet_plugin.sweep.backends import exit_with_parent\n"
+        "if __name__ == '__main__':\n"
+        "    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context('spawn'), initializer=exit_with_parent, initargs=(os.getpid(),))\n"
+        "    futures = [pool.submit(time.sleep, 300) for _ in range(2)]\n"
+        "    print('ready', flush=True)\n    time.sleep(300)\n"
+    )
     script = tmp_path / "driver.py"
     script.write_text(code)
     proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
@@ -193,9 +220,23 @@ def test_pool_workers_exit_with_their_driver(tmp_path):
 def test_kill_9_of_a_ray_sweep_leaves_no_ray_process(tmp_path):
     pytest.importorskip("ray")
     spec = tmp_path / "sweep.yaml"
-    spec.write_text(yaml.safe_dump({"name": "ray_faults", "scenarios": [str(small_scenario(tmp_path))], "seeds": [3, 4], "policies": ["odn"], "frames": 200}))
+    spec.write_text(
+        yaml.safe_dump(
+            {
+                "name": "ray_faults",
+                "scenarios": [str(small_scenario(tmp_path))],
+                "seeds": [3, 4],
+                "policies": ["odn"],
+                "frames": 200,
+            }
+        )
+    )
     proc = start(["sweep", spec, "--out", tmp_path / "sweep", "--backend", "ray", "--workers", "2"], tmp_path)
-    wait_for(lambda: any(b"safe_execute" in command_line(pid) for pid in descendants(proc.pid)), "a Ray task to run", proc)
+    wait_for(
+        lambda: any(b"safe_execute" in command_line(pid) for pid in descendants(proc.pid)), "a Ray task to run", proc
+    )
     children = kill_9(proc)
     assert len(children) >= 5  # gcs, raylet, agents, workers, the reaper
-    wait_for(lambda: not any(alive(pid) for pid in children), "every Ray process of the killed sweep to exit", timeout=20.0)
+    wait_for(
+        lambda: not any(alive(pid) for pid in children), "every Ray process of the killed sweep to exit", timeout=20.0
+    )

@@ -1,14 +1,20 @@
 import cv2
 import numpy as np
-
 from conftest import car, snapshot
+
 from renderers.flow import rigid_flow, vehicle_poses
 
 
 def _flow(renderer, a, b):
     out = renderer.render(a)
-    flow = rigid_flow(out.depth, out.instance_ids, out.camera, renderer.rig.camera_model(b.ego),
-                      vehicle_poses(a.vehicles), vehicle_poses(b.vehicles))
+    flow = rigid_flow(
+        out.depth,
+        out.instance_ids,
+        out.camera,
+        renderer.rig.camera_model(b.ego),
+        vehicle_poses(a.vehicles),
+        vehicle_poses(b.vehicles),
+    )
     return out, flow
 
 

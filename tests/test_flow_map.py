@@ -87,7 +87,9 @@ def test_bad_inputs_are_clear_errors():
 def test_estimators_recover_a_known_image_shift(small_spec):
     from flowdet_plugin.sources.clip import SimulatedClip
 
-    frames = list(SimulatedClip(small_spec("cruise", camera={"width": 320, "height": 192}), seed=3, frames=2, with_flow=True))
+    frames = list(
+        SimulatedClip(small_spec("cruise", camera={"width": 320, "height": 192}), seed=3, frames=2, with_flow=True)
+    )
     shifted = frames[0].rgb.copy()
     shifted[:, 2:] = frames[0].rgb[:, :-2]  # everything moves 2 px right
     moved = type(frames[0])(**{**frames[0].__dict__, "rgb": shifted, "index": 1})
@@ -99,7 +101,9 @@ def test_estimators_recover_a_known_image_shift(small_spec):
     assert gt is frames[0].flow
 
 
-@pytest.mark.parametrize("values", [[3.0], [2.0, 1.0], [1.0, 1.0, 2.0, 2.0], [5.0, 1.0, 4.0, 2.0, 3.0], list(range(10, 0, -1))])
+@pytest.mark.parametrize(
+    "values", [[3.0], [2.0, 1.0], [1.0, 1.0, 2.0, 2.0], [5.0, 1.0, 4.0, 2.0, 3.0], list(range(10, 0, -1))]
+)
 def test_selection_median_equals_numpys(values):
     from flowdet_plugin.hybrid.flow_map import median
 
@@ -107,10 +111,10 @@ def test_selection_median_equals_numpys(values):
 
 
 def test_hybrid_falls_back_on_the_first_frame_and_gt_flow_finds_at_least_as_many_objects():
-    from flowdet_plugin.sources.clip import SimulatedClip
     from flowdet_plugin.detectors.model import load_detector
     from flowdet_plugin.hybrid.detector import HybridDetector
     from flowdet_plugin.scoring.matching import frame_boxes, match_frame
+    from flowdet_plugin.sources.clip import SimulatedClip
     from scenarios.catalogue import load_scenario
 
     odn = load_detector("tiny", "cpu")
@@ -125,7 +129,9 @@ def test_hybrid_falls_back_on_the_first_frame_and_gt_flow_finds_at_least_as_many
             assert result.detections.to_records() == plain.to_records()
             continue
         found["odn"] += int(match_frame(plain.boxes, plain.scores, required, ignore).gt_matched.sum())
-        found["hybrid"] += int(match_frame(result.detections.boxes, result.detections.scores, required, ignore).gt_matched.sum())
+        found["hybrid"] += int(
+            match_frame(result.detections.boxes, result.detections.scores, required, ignore).gt_matched.sum()
+        )
     assert found["odn"] > 0 and found["hybrid"] >= found["odn"]
 
 
@@ -157,7 +163,9 @@ def _sigmoid(x):
 def _spread_field(scale: float, seed: int = 5) -> np.ndarray:
     """A flow field with real spread: magnitudes vary by about ``scale`` px, plus one fast blob."""
     rng = np.random.default_rng(seed)
-    flow = np.stack([2.0 + scale * rng.standard_normal((36, 60)), scale * rng.standard_normal((36, 60))], -1).astype(np.float32)
+    flow = np.stack([2.0 + scale * rng.standard_normal((36, 60)), scale * rng.standard_normal((36, 60))], -1).astype(
+        np.float32
+    )
     flow[10:16, 20:30] = (25.0, 0.0)
     return flow
 
@@ -174,8 +182,11 @@ def test_threshold_maps_value_by_value_against_the_docstring_formulas(scale):
     assert (tau > 0.5) == (scale > 1.0)
     g = np.maximum(d - tau, 0.0) / tau
     expected_motion = {"paper": _sigmoid(d), "minmax": _sigmoid(d / (mag.max() - mag.min())), "calibrated": g}
-    expected_threshold = {"paper": C_TH / (1 + np.exp(2 * _sigmoid(d))), "minmax": C_TH / (1 + np.exp(2 * expected_motion["minmax"])),
-                          "calibrated": np.maximum(2 * C_TH / (1 + np.exp(2 * g)), C_TH / (1 + np.e**2))}
+    expected_threshold = {
+        "paper": C_TH / (1 + np.exp(2 * _sigmoid(d))),
+        "minmax": C_TH / (1 + np.exp(2 * expected_motion["minmax"])),
+        "calibrated": np.maximum(2 * C_TH / (1 + np.exp(2 * g)), C_TH / (1 + np.e**2)),
+    }
     for variant in ("paper", "minmax", "calibrated"):
         np.testing.assert_allclose(motion_map(flow, variant), expected_motion[variant], rtol=1e-4, atol=1e-5)
         (m,) = threshold_maps(flow, [(36, 60)], C_TH, variant)  # the input's own shape: resize is the identity

@@ -1,6 +1,6 @@
 import numpy as np
-
 from conftest import RIG, car, snapshot
+
 from renderers.ground_truth import extract_ground_truth, project_parts
 
 
@@ -72,8 +72,8 @@ def test_bodies_are_pooled_and_reused_as_vehicles_come_and_go(renderer):
 def test_egl_backend_draws_the_same_geometry():
     """The GPU path (here Mesa's software EGL when present) gives the same masks as TinyRenderer."""
     import pytest
-
     from conftest import straight_road
+
     from renderers import RendererUnavailable, make_renderer
 
     try:
@@ -98,7 +98,6 @@ def test_egl_backend_draws_the_same_geometry():
 
 def test_parked_bodies_are_capped_and_removed_ids_never_mislabel(renderer):
     from renderers.pybullet_renderer import MAX_IDLE_VEHICLES
-
     from scenarios.vehicle_models import VEHICLE_MODELS
 
     models = [(m.category, m.name, m.length, m.width, m.height) for m in VEHICLE_MODELS]
@@ -106,7 +105,12 @@ def test_parked_bodies_are_capped_and_removed_ids_never_mislabel(renderer):
     counts = []
     for step in range(4 * len(models)):  # five vehicles of one model per frame, the model changing every frame
         ids = [5 * step + k for k in range(5)]
-        out = renderer.render(snapshot([car(i, 20.0 + 6 * k, 3.5 * (k - 2), model=models[step % len(models)]) for k, i in enumerate(ids)], tick=step))
+        out = renderer.render(
+            snapshot(
+                [car(i, 20.0 + 6 * k, 3.5 * (k - 2), model=models[step % len(models)]) for k, i in enumerate(ids)],
+                tick=step,
+            )
+        )
         assert set(np.unique(out.instance_ids)) - {-1} == set(ids)
         counts.append(renderer.body_count - static)
     # at most 4 bodies per vehicle (paint, glass, tyres, cargo): drawn + parked vehicles

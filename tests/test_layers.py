@@ -28,8 +28,14 @@ ALLOWED = {
     "flowdet_plugin.detectors": ("flowdet_plugin.types", "flowdet_plugin.common", "flowdet_plugin.scoring"),
     "flowdet_plugin.flow": ("flowdet_plugin.types",),
     "flowdet_plugin.hybrid": ("flowdet_plugin.types", "flowdet_plugin.detectors", "flowdet_plugin.flow"),
-    "flowdet_plugin.perception": ("flowdet_plugin.types", "flowdet_plugin.detectors", "flowdet_plugin.flow", "flowdet_plugin.hybrid", "flowdet_plugin.selection",
-                                  "flowdet_plugin.scoring"),
+    "flowdet_plugin.perception": (
+        "flowdet_plugin.types",
+        "flowdet_plugin.detectors",
+        "flowdet_plugin.flow",
+        "flowdet_plugin.hybrid",
+        "flowdet_plugin.selection",
+        "flowdet_plugin.scoring",
+    ),
     "flowdet_plugin.sources": ("flowdet_plugin.types", "renderers", "scenarios"),
     "flowdet_plugin.export": ("flowdet_plugin.types", "flowdet_plugin.common", "scenarios"),
 }
@@ -108,7 +114,9 @@ def _group(name: str) -> str | None:
 
 def test_no_import_cycles():
     graph = import_graph()
-    no_packages = {m: {d for d in deps if not m.startswith(d + ".")} for m, deps in graph.items()}  # a module importing its package's __init__
+    no_packages = {
+        m: {d for d in deps if not m.startswith(d + ".")} for m, deps in graph.items()
+    }  # a module importing its package's __init__
     assert cycles(no_packages) == []
 
 
@@ -117,7 +125,11 @@ def test_no_module_imports_from_a_layer_above_it():
     for module, deps in import_graph().items():
         group = _group(module)
         for dep in deps:
-            if group is not None and _group(dep) != group and not any(dep == a or dep.startswith(a + ".") for a in ALLOWED[group]):
+            if (
+                group is not None
+                and _group(dep) != group
+                and not any(dep == a or dep.startswith(a + ".") for a in ALLOWED[group])
+            ):
                 wrong.append(f"{module} -> {dep}")
             if dep.startswith("flowdet_plugin.experiments") and not module.startswith(EXPERIMENTS_USERS):
                 wrong.append(f"{module} -> {dep} (experiments/ is the top)")
@@ -125,7 +137,13 @@ def test_no_module_imports_from_a_layer_above_it():
 
 
 def test_importing_renderers_or_scenarios_loads_no_gymnasium_and_registers_nothing():
-    code = ("import sys, renderers, scenarios, scenarios.catalogue, scenarios.spec, flowdet_plugin.types\n"
-            "print(sorted(m for m in ('gymnasium', 'torch', 'highway_env', 'flowdet_plugin.envs') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout.strip().splitlines()[-1]
+    code = (
+        "import sys, renderers, scenarios, scenarios.catalogue, scenarios.spec, flowdet_plugin.types\n"
+        "print(sorted(m for m in ('gymnasium', 'torch', 'highway_env', 'flowdet_plugin.envs') if m in sys.modules))"
+    )
+    out = (
+        subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+        .stdout.strip()
+        .splitlines()[-1]
+    )
     assert out == "[]"

@@ -17,10 +17,23 @@ import pytest
 import yaml
 
 from flowdet_plugin.cli import main
-from flowdet_plugin.export.staging import MANIFEST, OutputDirError, read_manifest, resumable_output_dir, staged_output_dir
+from flowdet_plugin.export.staging import (
+    MANIFEST,
+    OutputDirError,
+    read_manifest,
+    resumable_output_dir,
+    staged_output_dir,
+)
 from scenarios.catalogue import ScenarioError, load_scenario, parse_scenario
 
-TINY_SWEEP = {"name": "t", "scenarios": ["stop_and_go"], "seeds": [3], "policies": ["odn"], "frames": 3, "size": "160x96"}
+TINY_SWEEP = {
+    "name": "t",
+    "scenarios": ["stop_and_go"],
+    "seeds": [3],
+    "policies": ["odn"],
+    "frames": 3,
+    "size": "160x96",
+}
 
 
 def _user_dir(path: Path) -> Path:
@@ -32,23 +45,30 @@ def _user_dir(path: Path) -> Path:
 
 
 def _untouched(path: Path) -> bool:
-    return sorted(p.name for p in path.iterdir()) == ["data.csv", "thesis.tex"] and (path / "thesis.tex").read_text() == "years of work"
+    return (
+        sorted(p.name for p in path.iterdir()) == ["data.csv", "thesis.tex"]
+        and (path / "thesis.tex").read_text() == "years of work"
+    )
 
 
 # --- 1. one output rule -------------------------------------------------------------------------
 
-@pytest.mark.parametrize("command", [
-    ["run", "stop_and_go", "--frames", "2"],
-    ["run", "stop_and_go", "--frames", "2", "--overwrite"],
-    ["render", "stop_and_go", "--frames", "2", "--overwrite"],
-    ["compare", "stop_and_go", "--frames", "2"],
-    ["eval-detector", "--frames", "2"],
-    ["experiment", "table3", "--frames", "2"],
-    ["dataset", "--frames", "2", "--overwrite"],
-    ["sweep", "SPEC"],
-    ["test-scenarios", "--frames", "2"],
-    ["train-detector", "--model", "tiny", "--max-images", "2"],
-])
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["run", "stop_and_go", "--frames", "2"],
+        ["run", "stop_and_go", "--frames", "2", "--overwrite"],
+        ["render", "stop_and_go", "--frames", "2", "--overwrite"],
+        ["compare", "stop_and_go", "--frames", "2"],
+        ["eval-detector", "--frames", "2"],
+        ["experiment", "table3", "--frames", "2"],
+        ["dataset", "--frames", "2", "--overwrite"],
+        ["sweep", "SPEC"],
+        ["test-scenarios", "--frames", "2"],
+        ["train-detector", "--model", "tiny", "--max-images", "2"],
+    ],
+)
 def test_no_command_writes_into_or_deletes_a_folder_it_did_not_make(tmp_path, capsys, command):
     target = _user_dir(tmp_path / "mine")
     spec = tmp_path / "spec.yaml"
@@ -64,7 +84,10 @@ def test_no_command_writes_into_or_deletes_a_folder_it_did_not_make(tmp_path, ca
 def test_the_working_directory_its_parents_and_root_are_refused(tmp_path, monkeypatch, capsys, out):
     work = _user_dir(tmp_path / "work")
     monkeypatch.chdir(work)
-    for argv in (["run", "stop_and_go", "--frames", "2", "--overwrite", "--out", out], ["render", "stop_and_go", "--frames", "2", "--overwrite", "--out", out]):
+    for argv in (
+        ["run", "stop_and_go", "--frames", "2", "--overwrite", "--out", out],
+        ["render", "stop_and_go", "--frames", "2", "--overwrite", "--out", out],
+    ):
         assert main(argv) == 2
         assert "choose a folder of its own" in capsys.readouterr().err
     assert _untouched(work)
@@ -79,7 +102,9 @@ def test_overwrite_replaces_only_flowdet_folders_and_stale_stages_go(tmp_path):
     with pytest.raises(OutputDirError, match="not empty"):
         with staged_output_dir(out):
             pass
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout.strip()
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()
     stale = tmp_path / f".result.partial-{dead}-0000"
     stale.mkdir()
     (stale / "big.npy").write_bytes(b"0" * 1000)
@@ -105,6 +130,7 @@ def test_resumable_commands_resume_their_own_folder_and_refuse_others(tmp_path):
 
 # --- 2. run keys from content -------------------------------------------------------------------
 
+
 def test_run_keys_follow_the_scenario_content_and_the_weights(tmp_path, monkeypatch):
     from flowdet_plugin.sweep import keys
     from flowdet_plugin.sweep.spec import SweepSpec
@@ -115,7 +141,11 @@ def test_run_keys_follow_the_scenario_content_and_the_weights(tmp_path, monkeypa
     spec = SweepSpec.model_validate({**TINY_SWEEP, "scenarios": [str(path)], "size": None, "kind": "closed_loop"})
     first = keys.keyed_tasks(spec.tasks())
     assert keys.keyed_tasks(spec.tasks()) == first
-    for section, field, value in (("criteria", "min_ttc_s", 99.0), ("camera", "hfov_deg", 60.0), ("sensor", "noise_sigma", 3.0)):
+    for section, field, value in (
+        ("criteria", "min_ttc_s", 99.0),
+        ("camera", "hfov_deg", 60.0),
+        ("sensor", "noise_sigma", 3.0),
+    ):
         edited = json.loads(json.dumps(data))
         edited[section][field] = value
         path.write_text(yaml.safe_dump(edited))
@@ -139,11 +169,15 @@ def test_a_sweep_spec_takes_scenario_paths_from_its_own_folder(tmp_path, monkeyp
 
 # --- 4. the operating point follows the camera --------------------------------------------------
 
+
 def test_the_default_operating_point_holds_odn_load_at_any_fps_and_warns_when_nothing_trades():
     from flowdet_plugin.selection.operating_point import operating_point
 
     at15 = operating_point(15.0)[2]
-    assert at15.platform_scale == 24.0 and at15.loads == {"odn": pytest.approx(0.8963, abs=1e-4), "hybrid": pytest.approx(1.0892, abs=1e-4)}
+    assert at15.platform_scale == 24.0 and at15.loads == {
+        "odn": pytest.approx(0.8963, abs=1e-4),
+        "hybrid": pytest.approx(1.0892, abs=1e-4),
+    }
     for fps in (10.0, 20.0, 30.0):
         point = operating_point(fps)[2]
         assert point.loads == pytest.approx(at15.loads, abs=1e-4) and point.warning is None and point.source == "camera"
@@ -162,17 +196,32 @@ def test_a_20fps_scenario_run_states_its_loads_and_stays_stable(tmp_path, capsys
     path.write_text(yaml.safe_dump(data))
     summary = run_scenario(RunConfig(scenario=str(path), frames=20, policy="odn", video=False), tmp_path / "run")
     point = summary["operating_point"]
-    assert point["platform_scale"] == 18.0 and point["loads"]["odn"] == pytest.approx(0.8963, abs=1e-4) and point["warning"] is None
+    assert (
+        point["platform_scale"] == 18.0
+        and point["loads"]["odn"] == pytest.approx(0.8963, abs=1e-4)
+        and point["warning"] is None
+    )
     assert summary["queue"]["max"] < 1.0  # ODN alone keeps up at 20 fps, as at 15
     assert "queue load a/b" in capsys.readouterr().err
-    slow = run_scenario(RunConfig(scenario=str(path), frames=20, policy="odn", video=False, platform_scale=24.0), tmp_path / "slow")
+    slow = run_scenario(
+        RunConfig(scenario=str(path), frames=20, policy="odn", video=False, platform_scale=24.0), tmp_path / "slow"
+    )
     assert "no action keeps up" in slow["operating_point"]["warning"] and slow["queue"]["final"] > 5.0
 
 
 # --- 5. bad values ------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("section, field, value", [("camera", "mount", [float("nan"), 0.0, 1.4]), ("camera", "far", float("inf")), (None, "duration", float("inf")),
-                                                    ("ego", "initial_speed", float("nan")), ("sensor", "noise_sigma", float("nan"))])
+
+@pytest.mark.parametrize(
+    "section, field, value",
+    [
+        ("camera", "mount", [float("nan"), 0.0, 1.4]),
+        ("camera", "far", float("inf")),
+        (None, "duration", float("inf")),
+        ("ego", "initial_speed", float("nan")),
+        ("sensor", "noise_sigma", float("nan")),
+    ],
+)
 def test_non_finite_numbers_in_a_scenario_are_named(section, field, value):
     data = load_scenario("cruise").model_dump(mode="json")
     (data[section] if section else data)[field] = value
@@ -185,11 +234,20 @@ def test_non_finite_numbers_on_the_command_line_are_named(capsys):
     assert "V: Input should be a finite number" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("command", [
-    ["run", "stop_and_go", "--frames", "2"], ["render", "stop_and_go", "--frames", "2"], ["compare", "stop_and_go", "--frames", "2"],
-    ["eval-detector", "--frames", "2"], ["experiment", "table3"], ["dataset"], ["sweep", "SPEC"], ["test-scenarios"],
-    ["train-detector", "--model", "tiny"],
-])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["run", "stop_and_go", "--frames", "2"],
+        ["render", "stop_and_go", "--frames", "2"],
+        ["compare", "stop_and_go", "--frames", "2"],
+        ["eval-detector", "--frames", "2"],
+        ["experiment", "table3"],
+        ["dataset"],
+        ["sweep", "SPEC"],
+        ["test-scenarios"],
+        ["train-detector", "--model", "tiny"],
+    ],
+)
 def test_an_unwritable_out_is_one_line_and_status_2(tmp_path, capsys, command):
     blocker = tmp_path / "a_file"
     blocker.write_text("")
@@ -229,6 +287,7 @@ def test_damaged_tensor_bytes_are_caught_on_load(tmp_path):
 
 
 # --- 6. the small items -------------------------------------------------------------------------
+
 
 def test_the_small_items(tmp_path, capsys):
     from flowdet_plugin.export.preview import PreviewWriter

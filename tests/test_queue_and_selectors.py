@@ -47,7 +47,11 @@ def _estimates(cycles, counts):
     return est
 
 
-THREE = [Action(name="a", service=2.0, performance_weight=1.0), Action(name="b", service=3.0, performance_weight=1.5), Action(name="c", service=1.0, performance_weight=2.0)]
+THREE = [
+    Action(name="a", service=2.0, performance_weight=1.0),
+    Action(name="b", service=3.0, performance_weight=1.5),
+    Action(name="c", service=1.0, performance_weight=2.0),
+]
 
 
 def test_an_unobserved_action_borrows_the_mean_of_the_observed_ones():
@@ -62,13 +66,19 @@ def test_lyapunov_and_literal_objectives_value_by_value():
     lyapunov = make_selector("lyapunov", THREE, weights)
     for q in (0.0, 1.0, 7.5):
         choice = lyapunov.choose(q, est)
-        assert choice.arrivals == pytest.approx((1.0, 2.0, 3.0)) and choice.performance == pytest.approx((4.0, 12.0, 4.0))
+        assert choice.arrivals == pytest.approx((1.0, 2.0, 3.0)) and choice.performance == pytest.approx(
+            (4.0, 12.0, 4.0)
+        )
         expected = [2.0 * 4 - q * (1 - 2), 2.0 * 12 - q * (2 - 3), 2.0 * 4 - q * (3 - 1)]
-        assert choice.scores == pytest.approx(tuple(expected)) and choice.index == max(range(3), key=expected.__getitem__)
+        assert choice.scores == pytest.approx(tuple(expected)) and choice.index == max(
+            range(3), key=expected.__getitem__
+        )
     assert lyapunov.choose(100.0, est).scores[2] < 0  # under backlog, the action that grows the queue loses
     literal = make_selector("literal", THREE, weights)
     choice = literal.choose(5.0, est)
-    assert choice.scores == pytest.approx((2.0 * 4 + 5 * 2.0, 2.0 * 12 + 5 * 3.0, 2.0 * 4 + 5 * 1.0)) and choice.index == 1
+    assert (
+        choice.scores == pytest.approx((2.0 * 4 + 5 * 2.0, 2.0 * 12 + 5 * 3.0, 2.0 * 4 + 5 * 1.0)) and choice.index == 1
+    )
     assert lyapunov.decision_flops == 18 and literal.decision_flops == 12
 
 
@@ -76,7 +86,10 @@ def test_fixed_policies_and_bad_names():
     fixed = make_selector("b", THREE, DppWeights())
     choice = fixed.choose(50.0, _estimates((0.1, 0.2, 0.3), (1, 1, 1)))
     assert choice.index == 1 and choice.scores == (0.0, 1.0, 0.0) and fixed.decision_flops == 0 and fixed.name == "b"
-    with pytest.raises(ValueError, match=r"policy: unknown 'greedy'; choose from lyapunov, literal, reinforce or an action name \(a, b, c\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"policy: unknown 'greedy'; choose from lyapunov, literal, reinforce or an action name \(a, b, c\)",
+    ):
         make_selector("greedy", THREE, DppWeights())
     with pytest.raises(ValueError, match="actions: expected at least one action"):
         make_selector("lyapunov", [], DppWeights())

@@ -8,7 +8,12 @@ from pydantic import ValidationError
 from scenarios import spec as S
 
 SEG = {"speed": 10.0, "duration": 1.0}
-REQUIRED = {S.SpeedSegment: SEG, S.ScaleSegment: {"scale": 1.0, "duration": 1.0}, S.EgoSpec: {"profile": [SEG]}, S.LeadSpec: {"profile": [SEG]}}
+REQUIRED = {
+    S.SpeedSegment: SEG,
+    S.ScaleSegment: {"scale": 1.0, "duration": 1.0},
+    S.EgoSpec: {"profile": [SEG]},
+    S.LeadSpec: {"profile": [SEG]},
+}
 
 # (model, field, accepted values, rejected values): each bound exactly at its limit and just past it
 BOUNDS = [
@@ -23,7 +28,12 @@ BOUNDS = [
     (S.TrafficSpec, "window_behind", [1e-6], [0.0]),
     (S.TrafficSpec, "window_ahead", [1e-6], [0.0]),
     (S.TrafficSpec, "speed_range", [(0.0, 0.0), (0.0, 40.0), (40.0, 40.0)], [(-0.1, 5.0), (6.0, 5.0), (5.0, 40.1)]),
-    (S.TrafficSpec, "class_mix", [{"car": 0.0, "bus": 1.0}, {"truck": 0.2}], [{}, {"car": -0.5, "truck": 2.0}, {"car": 0.0}]),
+    (
+        S.TrafficSpec,
+        "class_mix",
+        [{"car": 0.0, "bus": 1.0}, {"truck": 0.2}],
+        [{}, {"car": -0.5, "truck": 2.0}, {"car": 0.0}],
+    ),
     (S.EgoSpec, "initial_speed", [0.0, 40.0], [-0.01, 40.01]),
     (S.EgoSpec, "max_acceleration", [1e-6, 10.0], [0.0, 10.01]),
     (S.EgoSpec, "max_deceleration", [1e-6, 10.0], [0.0, 10.01]),
@@ -74,24 +84,68 @@ def test_every_bound_accepts_its_limit_and_rejects_past_it(model, field, good, b
 def test_documented_defaults():
     assert (S.RoadSpec().lanes_count, S.RoadSpec().vehicles_count, S.RoadSpec().vehicles_density) == (4, 30, 1.0)
     t = S.TrafficSpec()
-    assert (t.speed_range, t.class_mix, t.speed_profile, t.recycle, t.ego_lane_clear_ahead, t.window_behind, t.window_ahead) == (
-        (20.0, 26.0), {"car": 0.8, "truck": 0.15, "bus": 0.05}, (), True, 0.0, 100.0, 300.0)
+    assert (
+        t.speed_range,
+        t.class_mix,
+        t.speed_profile,
+        t.recycle,
+        t.ego_lane_clear_ahead,
+        t.window_behind,
+        t.window_ahead,
+    ) == ((20.0, 26.0), {"car": 0.8, "truck": 0.15, "bus": 0.05}, (), True, 0.0, 100.0, 300.0)
     e = S.EgoSpec(profile=[SEG])
     assert (e.initial_speed, e.max_acceleration, e.max_deceleration, e.lane_id, e.loop) == (20.0, 3.0, 4.0, None, True)
     c = S.CameraSpec()
-    assert (c.fps, c.width, c.height, c.hfov_deg, c.mount, c.pitch_deg, c.near, c.far) == (15.0, 640, 384, 70.0, (1.0, 0.0, 1.4), 2.0, 0.3, 250.0)
+    assert (c.fps, c.width, c.height, c.hfov_deg, c.mount, c.pitch_deg, c.near, c.far) == (
+        15.0,
+        640,
+        384,
+        70.0,
+        (1.0, 0.0, 1.4),
+        2.0,
+        0.3,
+        250.0,
+    )
     assert (S.ExposureSpec().base, S.ExposureSpec().amplitude, S.ExposureSpec().period) == (1.0, 0.0, 10.0)
     lt = S.LightingSpec()
-    assert (lt.sun_azimuth_deg, lt.sun_elevation_deg, lt.ambient, lt.diffuse, lt.specular) == (40.0, 50.0, 0.6, 0.5, 0.05)
+    assert (lt.sun_azimuth_deg, lt.sun_elevation_deg, lt.ambient, lt.diffuse, lt.specular) == (
+        40.0,
+        50.0,
+        0.6,
+        0.5,
+        0.05,
+    )
     s = S.SensorSpec()
     assert (s.noise_sigma, s.motion_blur_shutter, s.motion_blur_samples) == (0.0, 0.0, 5)
     assert (S.GroundTruthSpec().min_box_height_px, S.GroundTruthSpec().min_visible_fraction) == (6.0, 0.1)
     lead = S.LeadSpec(profile=[SEG])
-    assert (lead.gap, lead.initial_speed, lead.max_acceleration, lead.max_deceleration, lead.category, lead.loop) == (40.0, 20.0, 2.0, 6.0, "car", False)
+    assert (lead.gap, lead.initial_speed, lead.max_acceleration, lead.max_deceleration, lead.category, lead.loop) == (
+        40.0,
+        20.0,
+        2.0,
+        6.0,
+        "car",
+        False,
+    )
     k = S.CriteriaSpec()
-    assert (k.no_collision, k.min_ttc_s, k.min_headway_s, k.min_gap_m, k.max_queue_mean, k.max_queue_max, k.min_recall) == (True, 1.5, None, None, None, None, {})
+    assert (
+        k.no_collision,
+        k.min_ttc_s,
+        k.min_headway_s,
+        k.min_gap_m,
+        k.max_queue_mean,
+        k.max_queue_max,
+        k.min_recall,
+    ) == (True, 1.5, None, None, None, None, {})
     sc = S.ScenarioSpec(name="x", ego={"profile": [SEG]})
-    assert (sc.env_id, sc.duration, sc.seed, sc.lead, sc.criteria, sc.description) == ("highway-v0", 30.0, 0, None, None, "")
+    assert (sc.env_id, sc.duration, sc.seed, sc.lead, sc.criteria, sc.description) == (
+        "highway-v0",
+        30.0,
+        0,
+        None,
+        None,
+        "",
+    )
 
 
 def _scenario(**fields) -> dict:
@@ -104,10 +158,14 @@ def test_scenario_level_rules_on_both_sides():
     assert S.ScenarioSpec.model_validate(_scenario(env_id="merge-v0", traffic={"recycle": False})).env_id == "merge-v0"
     lead = {"gap": 40.0, "profile": [SEG]}
     with pytest.raises(ValidationError, match=r"lead is only supported on highway-v0 \(env_id is roundabout-v1\)"):
-        S.ScenarioSpec.model_validate(_scenario(env_id="roundabout-v1", traffic={"recycle": False, "ego_lane_clear_ahead": 100.0}, lead=lead))
+        S.ScenarioSpec.model_validate(
+            _scenario(env_id="roundabout-v1", traffic={"recycle": False, "ego_lane_clear_ahead": 100.0}, lead=lead)
+        )
     with pytest.raises(ValidationError, match=r"must exceed lead.gap \+ 20 m"):
         S.ScenarioSpec.model_validate(_scenario(traffic={"ego_lane_clear_ahead": 59.9}, lead=lead))
-    assert S.ScenarioSpec.model_validate(_scenario(traffic={"ego_lane_clear_ahead": 60.0}, lead=lead)).lead.gap == 40.0  # exactly gap + 20
+    assert (
+        S.ScenarioSpec.model_validate(_scenario(traffic={"ego_lane_clear_ahead": 60.0}, lead=lead)).lead.gap == 40.0
+    )  # exactly gap + 20
     for bad in ({"duration": 0.0}, {"seed": -1}, {"name": ""}):
         with pytest.raises(ValidationError):
             S.ScenarioSpec.model_validate(_scenario(**bad))
@@ -117,15 +175,30 @@ def test_frame_count_and_overrides():
     spec = S.ScenarioSpec.model_validate(_scenario(duration=2.0, camera={"fps": 15.0}))
     assert spec.frame_count == 30
     assert S.ScenarioSpec.model_validate(_scenario(duration=0.01)).frame_count == 1  # never zero frames
-    assert S.ScenarioSpec.model_validate(_scenario(duration=0.1, camera={"fps": 25.0})).frame_count == 2  # round(2.5) = 2
+    assert (
+        S.ScenarioSpec.model_validate(_scenario(duration=0.1, camera={"fps": 25.0})).frame_count == 2
+    )  # round(2.5) = 2
     moved = spec.with_overrides(camera={"width": 320}, duration=4.0)
-    assert (moved.camera.width, moved.camera.height, moved.camera.fps, moved.duration, moved.frame_count) == (320, 384, 15.0, 4.0, 60)
+    assert (moved.camera.width, moved.camera.height, moved.camera.fps, moved.duration, moved.frame_count) == (
+        320,
+        384,
+        15.0,
+        4.0,
+        60,
+    )
     with pytest.raises(ValidationError):
         spec.with_overrides(camera={"width": 0})
 
 
-@pytest.mark.parametrize("model, field, value", [(S.CameraSpec, "far", float("inf")), (S.CameraSpec, "mount", (float("nan"), 0.0, 1.4)),
-                                                 (S.RoadSpec, "vehicles_density", float("nan")), (S.LightingSpec, "sun_azimuth_deg", float("inf"))])
+@pytest.mark.parametrize(
+    "model, field, value",
+    [
+        (S.CameraSpec, "far", float("inf")),
+        (S.CameraSpec, "mount", (float("nan"), 0.0, 1.4)),
+        (S.RoadSpec, "vehicles_density", float("nan")),
+        (S.LightingSpec, "sun_azimuth_deg", float("inf")),
+    ],
+)
 def test_non_finite_numbers_are_rejected_and_specs_are_frozen(model, field, value):
     with pytest.raises(ValidationError, match="finite number"):
         model.model_validate({field: value})

@@ -53,7 +53,15 @@ def test_literal_rule_is_the_printed_formula_and_picks_hybrid_under_backlog():
 
 
 def test_any_action_list_works_and_fixed_policies_never_switch():
-    actions = [Action(name=n, service=s, performance_weight=w) for n, s, w in (("tiny", 2.4, 1.0), ("tiny+flow", 3.6, 1.005), ("complex", 1.2, 1.1), ("complex+flow", 0.9, 1.12))]
+    actions = [
+        Action(name=n, service=s, performance_weight=w)
+        for n, s, w in (
+            ("tiny", 2.4, 1.0),
+            ("tiny+flow", 3.6, 1.005),
+            ("complex", 1.2, 1.1),
+            ("complex+flow", 0.9, 1.12),
+        )
+    ]
     est = [ActionEstimate(c) for c in (0.067, 0.133, 0.2, 0.25)]
     for e, n in zip(est, (5, 8, 6, 9)):
         e.observe(e.prior_cycle_s, n)
@@ -73,7 +81,9 @@ def test_unobserved_action_borrows_the_pooled_detection_count():
 
 
 def test_model_latency_profile_is_base_plus_per_candidate_times_platform_scale():
-    profile = LatencyProfile(base_ms={"odn": 10.0, "hybrid": 14.0}, per_candidate_ms={"hybrid": 0.01}, platform_scale=5.0)
+    profile = LatencyProfile(
+        base_ms={"odn": 10.0, "hybrid": 14.0}, per_candidate_ms={"hybrid": 0.01}, platform_scale=5.0
+    )
     assert profile.cycle_s("odn", 100) == pytest.approx(0.05)
     assert profile.cycle_s("hybrid", 100) == pytest.approx(5.0 * 15.0 / 1000)
     with pytest.raises(ValueError, match="no cost for action 'complex'"):
@@ -106,14 +116,18 @@ def short_clip():
 def test_same_seed_and_model_latency_give_identical_decision_traces(short_clip):
     from flowdet_plugin.perception.step import PerceptionStep
 
-    profile = LatencyProfile(base_ms={"odn": 10.0, "hybrid": 40.0}, per_candidate_ms={"hybrid": 0.05}, platform_scale=3.0)
+    profile = LatencyProfile(
+        base_ms={"odn": 10.0, "hybrid": 40.0}, per_candidate_ms={"hybrid": 0.05}, platform_scale=3.0
+    )
     traces = []
     for _ in range(2):
         step = PerceptionStep(policy="lyapunov", latency="model", profile=profile)
         traces.append([(d.to_records(), dec.to_record()) for d, dec in (step(f) for f in short_clip)])
     assert traces[0] == traces[1]
     decisions = [rec for _, rec in traces[0]]
-    assert decisions[0]["backlog_before"] == 0.0 and decisions[0]["action"] == "odn"  # no P_hat yet: ties go to the first action
+    assert (
+        decisions[0]["backlog_before"] == 0.0 and decisions[0]["action"] == "odn"
+    )  # no P_hat yet: ties go to the first action
     for rec in decisions:
         cost = 3.0 * (10.0 if rec["action"] == "odn" else 40.0 + 0.05 * rec["candidates"])
         assert rec["latency_ms"] == pytest.approx(cost)
@@ -151,8 +165,14 @@ def test_wrapper_around_a_plain_highway_env_passes_check_env_and_reports_percept
     from flowdet_plugin import FlowDetPerception
     from renderers import CameraRig
 
-    env = gym.make("highway-v0", render_mode=None, config={"policy_frequency": 15, "simulation_frequency": 15, "vehicles_count": 10})
-    wrapped = FlowDetPerception(env, rig=CameraRig(320, 192, 70.0, (1.0, 0.0, 1.4), 2.0, 0.3, 250.0), image_observation=True)
+    env = gym.make(
+        "highway-v0",
+        render_mode=None,
+        config={"policy_frequency": 15, "simulation_frequency": 15, "vehicles_count": 10},
+    )
+    wrapped = FlowDetPerception(
+        env, rig=CameraRig(320, 192, 70.0, (1.0, 0.0, 1.4), 2.0, 0.3, 250.0), image_observation=True
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # highway-env's own observation-bound warnings
         check_env(wrapped, skip_render_check=True)
@@ -161,7 +181,9 @@ def test_wrapper_around_a_plain_highway_env_passes_check_env_and_reports_percept
     obs, _, _, _, info = wrapped.step(1)
     fd = info["flowdet"]
     assert fd["decision"]["frame"] == 1 and fd["frame"]["index"] == 1
-    assert fd["decision"]["action"] in ("odn", "hybrid") and fd["scores"]["objects"] == sum(1 for o in fd["frame"]["objects"] if o["visible_box"] is not None and not o["ignore"])
+    assert fd["decision"]["action"] in ("odn", "hybrid") and fd["scores"]["objects"] == sum(
+        1 for o in fd["frame"]["objects"] if o["visible_box"] is not None and not o["ignore"]
+    )
     wrapped.close()
     with pytest.raises(ValueError, match="expected a highway-env environment"):
         FlowDetPerception(gym.make("CartPole-v1"))
@@ -187,11 +209,22 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
 
     out = tmp_path / "run"
     assert main(["run", "stop_and_go", "--frames", "8", "--seed", "4", "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["annotated.mp4", "flowdet-manifest.json", "frames.jsonl", "latency_cdf.png", "queue.png", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "annotated.mp4",
+        "flowdet-manifest.json",
+        "frames.jsonl",
+        "latency_cdf.png",
+        "queue.png",
+        "summary.json",
+    ]
     records = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
-    assert len(records) == 8 and {"decision", "detections", "scores", "timely_scores", "regime", "available_t"} <= set(records[0])
+    assert len(records) == 8 and {"decision", "detections", "scores", "timely_scores", "regime", "available_t"} <= set(
+        records[0]
+    )
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["frames"] == 8 and summary["decision_flops"] == 12 and {"capture", "timely"} <= set(summary["overall"])
+    assert (
+        summary["frames"] == 8 and summary["decision_flops"] == 12 and {"capture", "timely"} <= set(summary["overall"])
+    )
     assert set(summary["wall_ms_per_frame"]) == {"render_and_ground_truth", "perception", "scoring_and_writing"}
     assert "frames/s" in capsys.readouterr().out
     assert main(["run", "stop_and_go", "--policy", "greedy", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
@@ -204,12 +237,14 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
 
 
 def test_replay_on_recorded_outcomes_equals_a_live_run(short_clip):
-    from flowdet_plugin.selection.config import SelectionConfig
-    from flowdet_plugin.perception.step import PerceptionStep
     from flowdet_plugin.perception.recording import record_outcomes
+    from flowdet_plugin.perception.step import PerceptionStep
+    from flowdet_plugin.selection.config import SelectionConfig
     from flowdet_plugin.selection.replay import replay
 
-    profile = LatencyProfile(base_ms={"odn": 10.0, "hybrid": 16.0}, per_candidate_ms={"hybrid": 0.01}, platform_scale=15.0)
+    profile = LatencyProfile(
+        base_ms={"odn": 10.0, "hybrid": 16.0}, per_candidate_ms={"hybrid": 0.01}, platform_scale=15.0
+    )
     config = SelectionConfig()
     recorded = record_outcomes(short_clip, config)
     for policy in ("lyapunov", "odn", "hybrid"):
@@ -222,7 +257,25 @@ def test_replay_on_recorded_outcomes_equals_a_live_run(short_clip):
 def test_flowdet_compare_writes_fig4_and_a_row_per_policy(tmp_path, capsys):
     from flowdet_plugin.cli import main
 
-    assert main(["compare", "stop_and_go", "--frames", "6", "--seed", "4", "--out", str(tmp_path), "--policies", "odn", "hybrid", "lyapunov"]) == 0
+    assert (
+        main(
+            [
+                "compare",
+                "stop_and_go",
+                "--frames",
+                "6",
+                "--seed",
+                "4",
+                "--out",
+                str(tmp_path),
+                "--policies",
+                "odn",
+                "hybrid",
+                "lyapunov",
+            ]
+        )
+        == 0
+    )
     data = json.loads((tmp_path / "compare.json").read_text())
     assert list(data["policies"]) == ["odn", "hybrid", "lyapunov"]
     assert data["policies"]["odn"]["action_share"] == {"odn": 1.0, "hybrid": 0.0}
@@ -282,7 +335,11 @@ def test_offline_optimum_matches_brute_force_and_bounds_every_schedule():
     scores = rng.integers(0, 6, (7, 3)).astype(float)
     schedules = list(itertools.product(range(3), repeat=7))
     for budget in (costs.min(1).sum(), 12.0, 15.0, costs.max(1).sum() + 1):
-        feasible = [sum(scores[i, k] for i, k in enumerate(s)) for s in schedules if sum(costs[i, k] for i, k in enumerate(s)) <= budget + 1e-12]
+        feasible = [
+            sum(scores[i, k] for i, k in enumerate(s))
+            for s in schedules
+            if sum(costs[i, k] for i, k in enumerate(s)) <= budget + 1e-12
+        ]
         best = offline_optimum(costs, scores, budget)
         gap = float((scores.max(1) - scores.min(1)).max())
         assert max(feasible) - 1e-9 <= best["score"] <= max(feasible) + gap  # LP bound, within one frame's gap

@@ -9,10 +9,10 @@ import pytest
 import torch
 
 from flowdet_plugin.cli import main
-from flowdet_plugin.sources.clip import SimulatedClip
-from flowdet_plugin.training.evaluate import run_detector, score
 from flowdet_plugin.detectors.model import WEIGHTS_DIR, load_detector
 from flowdet_plugin.detectors.onnx_adapter import OnnxDetector, declaration_path, export_onnx
+from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.training.evaluate import run_detector, score
 from scenarios.catalogue import load_scenario
 
 # cruise seed 7, first 45 frames: mAP50 0.704 measured with the shipped weights (full clips: MODEL_CARD.md).
@@ -79,7 +79,9 @@ def test_onnx_adapter_rejects_a_declaration_that_does_not_fit(tiny, tmp_path):
     grids = json.loads(json.dumps(good["layout"]["grids"]))
     grids[0]["anchors"] = grids[0]["anchors"][:2]
     declare(grids=grids)
-    with pytest.raises(ValueError, match=r"grid_s8 has shape \(1, 24, 36, 60\), the declared layout needs \(1, 16, 36, 60\)"):
+    with pytest.raises(
+        ValueError, match=r"grid_s8 has shape \(1, 24, 36, 60\), the declared layout needs \(1, 16, 36, 60\)"
+    ):
         OnnxDetector(path).detect(frame)
     declare(input_widht=480)
     with pytest.raises(ValueError, match=r"tiny.layout.json: input_widht: Extra inputs are not permitted"):
@@ -88,20 +90,61 @@ def test_onnx_adapter_rejects_a_declaration_that_does_not_fit(tiny, tmp_path):
 
 def test_eval_detector_cli_writes_coco_files_and_metrics(tmp_path, capsys):
     out = tmp_path / "eval"
-    assert main(["eval-detector", "--model", "tiny", "--scenario", "cruise", "--seed", "3", "--frames", "6", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "eval-detector",
+                "--model",
+                "tiny",
+                "--scenario",
+                "cruise",
+                "--seed",
+                "3",
+                "--frames",
+                "6",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     metrics = json.loads((out / "metrics.json").read_text())
     assert {"overall", "per_regime", "per_distance", "per_visibility"} <= set(metrics)
     assert {"mAP50", "mAP50_95", "precision@0.5", "recall@0.5"} <= set(metrics["overall"])
     results = json.loads((out / "detections.coco.json").read_text())
     gt = json.loads((out / "annotations.coco.json").read_text())
     assert len(gt["images"]) == 6 and all({"image_id", "category_id", "bbox", "score"} == set(r) for r in results)
-    assert main(["eval-detector", "--model", "tiny", "--seed", "10001", "--frames", "2", "--out", str(tmp_path / "x")]) == 2
+    assert (
+        main(["eval-detector", "--model", "tiny", "--seed", "10001", "--frames", "2", "--out", str(tmp_path / "x")])
+        == 2
+    )
     assert "held-out seeds" in capsys.readouterr().err
 
 
 def test_train_detector_cli_trains_checkpoints_and_resumes(tmp_path, capsys):
-    args = ["train-detector", "--model", "tiny", "--scenarios", "cruise", "--seeds", "10000", "--clip-frames", "8", "--frame-step", "2",
-            "--epochs", "1", "--batch-size", "2", "--out", str(tmp_path / "run"), "--cache", str(tmp_path / "cache"), "--workers", "1"]
+    args = [
+        "train-detector",
+        "--model",
+        "tiny",
+        "--scenarios",
+        "cruise",
+        "--seeds",
+        "10000",
+        "--clip-frames",
+        "8",
+        "--frame-step",
+        "2",
+        "--epochs",
+        "1",
+        "--batch-size",
+        "2",
+        "--out",
+        str(tmp_path / "run"),
+        "--cache",
+        str(tmp_path / "cache"),
+        "--workers",
+        "1",
+    ]
     assert main(args) == 0
     first = (tmp_path / "run" / "tiny.safetensors").read_bytes()
     assert (tmp_path / "run" / "checkpoint.pt").is_file()
@@ -114,7 +157,10 @@ def test_train_detector_cli_trains_checkpoints_and_resumes(tmp_path, capsys):
     assert main(again) == 0  # same seed and settings, same data cache: the same weights
     from safetensors.torch import load_file
 
-    first_state, second_state = load_file(str(tmp_path / "run" / "tiny.safetensors")), load_file(str(tmp_path / "run2" / "tiny.safetensors"))
+    first_state, second_state = (
+        load_file(str(tmp_path / "run" / "tiny.safetensors")),
+        load_file(str(tmp_path / "run2" / "tiny.safetensors")),
+    )
     assert all(torch.equal(first_state[k], second_state[k]) for k in first_state)
     bad = [a if a != "10000" else "42" for a in args]
     assert main(bad) == 2

@@ -20,7 +20,9 @@ def test_stress_reports_every_level_and_policy_with_both_latency_sources():
     for level in data["levels"]:
         assert set(level["stage_ms"]) == {"simulate_render_ground_truth", "odn", "hybrid"}
         odn, hybrid = level["policies"]["odn"]["model"], level["policies"]["hybrid"]["model"]
-        assert odn["queue_max"] == 0.0 and odn["stable"] and hybrid["queue_slope"] > 0.2 and not hybrid["stable"]  # x24: Hybrid overflows
+        assert (
+            odn["queue_max"] == 0.0 and odn["stable"] and hybrid["queue_slope"] > 0.2 and not hybrid["stable"]
+        )  # x24: Hybrid overflows
         assert hybrid["hybrid_share"] == 1.0 and set(level["policies"]["odn"]) == {"model", "measured"}
     assert "| 30 | odn | model |" in md and "levels" in figures
 

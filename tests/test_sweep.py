@@ -10,7 +10,14 @@ from flowdet_plugin.sweep.aggregate import mean_ci
 from flowdet_plugin.sweep.runner import run_sweep
 from flowdet_plugin.sweep.spec import SweepSpec, SweepSpecError, load_sweep_spec
 
-TINY = {"name": "tiny", "scenarios": ["stop_and_go"], "seeds": [3, 4], "policies": ["odn", "lyapunov"], "frames": 3, "size": "160x96"}
+TINY = {
+    "name": "tiny",
+    "scenarios": ["stop_and_go"],
+    "seeds": [3, 4],
+    "policies": ["odn", "lyapunov"],
+    "frames": 3,
+    "size": "160x96",
+}
 
 
 def _results(out):
@@ -22,14 +29,20 @@ def test_sweep_runs_every_combination_and_resume_skips_what_is_done(tmp_path):
     data = run_sweep(spec, tmp_path, "local", workers=2)
     assert data["counts"] == {**data["counts"], "runs": 4, "skipped": 0, "ok": 4, "error": 0}
     first = _results(tmp_path)
-    assert {r["params"]["policy"] for r in first.values()} == {"odn", "lyapunov"} and all(r["status"] == "ok" for r in first.values())
+    assert {r["params"]["policy"] for r in first.values()} == {"odn", "lyapunov"} and all(
+        r["status"] == "ok" for r in first.values()
+    )
     assert {f"{key}.json" for key in data["keys"]} == set(first)
     mtimes = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*.json")}
     again = run_sweep(spec, tmp_path, "local", workers=2)
     assert again["counts"]["skipped"] == 4 and again["counts"]["ok"] == 0
     assert {p.name: p.stat().st_mtime_ns for p in (tmp_path / "runs").glob("*.json")} == mtimes  # nothing rerun
     odn = next(r for r in again["rows"] if r["policy"] == "odn")
-    assert odn["seeds"] == [3, 4] and odn["metrics"]["queue_mean"]["mean"] == 0.0 and odn["metrics"]["hybrid_share"]["mean"] == 0.0
+    assert (
+        odn["seeds"] == [3, 4]
+        and odn["metrics"]["queue_mean"]["mean"] == 0.0
+        and odn["metrics"]["hybrid_share"]["mean"] == 0.0
+    )
     assert (tmp_path / "aggregate.md").exists() and (tmp_path / "aggregate_timely_recall.png").exists()
 
 
@@ -38,7 +51,9 @@ def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path):
     from scenarios.catalogue import load_scenario
 
     scenario.write_text(json.dumps(load_scenario("stop_and_go").model_dump(mode="json")))
-    spec = SweepSpec.model_validate({**TINY, "scenarios": ["stop_and_go", str(scenario)], "seeds": [3], "policies": ["odn"]})
+    spec = SweepSpec.model_validate(
+        {**TINY, "scenarios": ["stop_and_go", str(scenario)], "seeds": [3], "policies": ["odn"]}
+    )
     scenario.write_text("camera: {fps: -1")  # broken after the spec was checked
     data = run_sweep(spec, tmp_path / "out", "local", workers=2)
     assert data["counts"]["ok"] == 1 and data["counts"]["error"] == 1
@@ -112,5 +127,11 @@ def test_runs_lost_with_a_dead_worker_are_retried(tmp_path):
     assert {k: r["status"] for k, r in records.items()} == {"k0": "ok", "k1": "ok"}
     assert records["k0"]["attempts"] >= 2 and records["k0"]["result"] == {"seed": 0}
     never = {}
-    run_local([("k9", {"seed": 9}, str(tmp_path / "k9"))], 1, lambda key, rec: never.__setitem__(key, rec), attempts=1, execute=die_on_first_attempt)
+    run_local(
+        [("k9", {"seed": 9}, str(tmp_path / "k9"))],
+        1,
+        lambda key, rec: never.__setitem__(key, rec),
+        attempts=1,
+        execute=die_on_first_attempt,
+    )
     assert never["k9"]["status"] == "error" and "worker died" in never["k9"]["error"]

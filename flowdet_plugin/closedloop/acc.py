@@ -38,7 +38,10 @@ class AccController:
         accel = c.max_acceleration * (1.0 - (v / v0) ** 4)
         if lead is not None:
             closing = -lead.rate_mps
-            desired = c.standstill_gap_m + max(0.0, v * c.time_headway_s + v * closing / (2.0 * math.sqrt(c.max_acceleration * c.comfortable_deceleration)))
+            desired = c.standstill_gap_m + max(
+                0.0,
+                v * c.time_headway_s + v * closing / (2.0 * math.sqrt(c.max_acceleration * c.comfortable_deceleration)),
+            )
             accel -= c.max_acceleration * (desired / max(lead.gap_m, 0.1)) ** 2
         return min(max(accel, -c.max_deceleration), c.max_acceleration)
 

@@ -34,7 +34,10 @@ def measure(trace: list[dict], summary: dict) -> dict:
     def lowest(key: str) -> float | None:  # None: never defined in the run (no leader closing in)
         return min((t[key] for t in truths if t[key] is not None), default=None)
 
-    recall = {"overall": summary["overall"]["timely"]["recall"], **{k: v["timely"]["recall"] for k, v in summary["per_regime"].items()}}
+    recall = {
+        "overall": summary["overall"]["timely"]["recall"],
+        **{k: v["timely"]["recall"] for k, v in summary["per_regime"].items()},
+    }
     return {
         "collision": bool(summary["collision"]),
         "min_ttc_s": lowest("ttc_s"),

@@ -26,7 +26,9 @@ class BoxRange:
 def ground_points(camera: CameraModel, pixels: np.ndarray) -> np.ndarray:
     """World (x, y) [m] where the rays through ``pixels`` (N x 2, u v [px]) meet z = 0; NaN above the horizon."""
     uv = np.asarray(pixels, float).reshape(-1, 2)
-    rays_cam = np.column_stack([(uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy, np.ones(len(uv))])
+    rays_cam = np.column_stack(
+        [(uv[:, 0] - camera.cx) / camera.fx, (uv[:, 1] - camera.cy) / camera.fy, np.ones(len(uv))]
+    )
     rotation, origin = camera.camera_to_world[:3, :3], camera.camera_to_world[:3, 3]
     rays = rays_cam @ rotation.T
     with np.errstate(divide="ignore", invalid="ignore"):

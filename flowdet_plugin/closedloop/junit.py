@@ -19,10 +19,19 @@ def junit_xml(cases: list[dict]) -> str:
         mine = [c for c in cases if c["scenario"] == scenario]
         failed = sum(1 for c in mine if c["error"] is None and not all(r["passed"] for r in c["results"]))
         errors = sum(1 for c in mine if c["error"] is not None)
-        suite = ET.SubElement(root, "testsuite", name=scenario, tests=str(len(mine)), failures=str(failed), errors=str(errors),
-                              time=f"{sum(c['time_s'] for c in mine):.2f}")
+        suite = ET.SubElement(
+            root,
+            "testsuite",
+            name=scenario,
+            tests=str(len(mine)),
+            failures=str(failed),
+            errors=str(errors),
+            time=f"{sum(c['time_s'] for c in mine):.2f}",
+        )
         for c in mine:
-            case = ET.SubElement(suite, "testcase", classname=f"flowdet.{scenario}", name=c["name"], time=f"{c['time_s']:.2f}")
+            case = ET.SubElement(
+                suite, "testcase", classname=f"flowdet.{scenario}", name=c["name"], time=f"{c['time_s']:.2f}"
+            )
             props = ET.SubElement(case, "properties")
             for r in c["results"]:
                 ET.SubElement(props, "property", name=r["name"], value=str(r["value"]))

@@ -19,9 +19,15 @@ from flowdet_plugin.types import CameraModel, EgoState
 EGO_LENGTH = 5.0  # [m] highway-env's vehicle length: the ego's centre is 2.5 m behind its front bumper
 
 
-def pick_lead(camera: CameraModel, ego: EgoState, boxes: np.ndarray, half_lane_m: float = 1.6, ego_length: float = EGO_LENGTH) -> float | None:
+def pick_lead(
+    camera: CameraModel, ego: EgoState, boxes: np.ndarray, half_lane_m: float = 1.6, ego_length: float = EGO_LENGTH
+) -> float | None:
     """Bumper gap [m] to the nearest detected vehicle in the ego's lane, or None."""
-    gaps = [r.forward - ego_length / 2 for r in box_ranges(camera, ego, boxes) if r is not None and r.forward > ego_length / 2 and abs(r.lateral) < half_lane_m]
+    gaps = [
+        r.forward - ego_length / 2
+        for r in box_ranges(camera, ego, boxes)
+        if r is not None and r.forward > ego_length / 2 and abs(r.lateral) < half_lane_m
+    ]
     return min(gaps) if gaps else None
 
 

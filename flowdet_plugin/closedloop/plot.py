@@ -4,13 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from flowdet_plugin.common.atomic import atomic_write  # noqa: E402
+from flowdet_plugin.common.atomic import atomic_write
+from flowdet_plugin.common.plotting import plt
 
 
 def plot_closed_loop(trace: list[dict], path: Path) -> None:
@@ -19,11 +16,19 @@ def plot_closed_loop(trace: list[dict], path: Path) -> None:
     nan = float("nan")
     fig, (ax_v, ax_g, ax_q) = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
     ax_v.plot(t, [r["ego_speed"] for r in trace], label="ego speed")
-    ax_v.plot(t, [c["truth"]["lead_speed"] if c["truth"]["lead_speed"] is not None else nan for c in cl], label="true lead speed")
+    ax_v.plot(
+        t,
+        [c["truth"]["lead_speed"] if c["truth"]["lead_speed"] is not None else nan for c in cl],
+        label="true lead speed",
+    )
     ax_v.plot(t, [c["command"] for c in cl], lw=0.8, alpha=0.7, label="ACC command")
     ax_v.set_ylabel("[m/s]")
     ax_g.plot(t, [c["truth"]["gap_m"] if c["truth"]["gap_m"] is not None else nan for c in cl], label="true gap")
-    ax_g.plot(t, [c["estimate"]["gap_m"] if c["estimate"] else nan for c in cl], label="estimated gap (from delayed detections)")
+    ax_g.plot(
+        t,
+        [c["estimate"]["gap_m"] if c["estimate"] else nan for c in cl],
+        label="estimated gap (from delayed detections)",
+    )
     ax_g.set_ylabel("gap to lead [m]")
     ax_g.set_ylim(0, 80)
     q = np.array([r["decision"]["backlog_after"] for r in trace])

@@ -14,14 +14,14 @@ from pydantic import BaseModel, ConfigDict, Field
 from flowdet_plugin.closedloop.acc import AccConfig, AccController
 from flowdet_plugin.closedloop.delayed import DelayedResults
 from flowdet_plugin.closedloop.lead import LeadTracker, pick_lead
-from scenarios.seeds import EVAL_SEED_MAX
 from flowdet_plugin.run import summarise
-from flowdet_plugin.scoring.records import frame_record
-from flowdet_plugin.scoring.timely import add_timely_scores, available_time
 from flowdet_plugin.scenario_env import ScenarioEnv
 from flowdet_plugin.scoring.matching import frame_boxes
+from flowdet_plugin.scoring.records import frame_record
+from flowdet_plugin.scoring.timely import add_timely_scores, available_time
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from scenarios.catalogue import load_scenario
+from scenarios.seeds import EVAL_SEED_MAX
 
 MOVING_FOR_HEADWAY = 1.0  # [m/s] headway is measured only above this ego speed
 
@@ -33,7 +33,9 @@ class ClosedLoopConfig(BaseModel):
     scenario: str = "lead_brake"
     seed: int | None = Field(default=None, ge=0, le=EVAL_SEED_MAX)
     policy: str = "lyapunov"
-    platform_scale: float | None = Field(default=None, gt=0.0, description="default: follows the camera fps (selection/operating_point.py)")
+    platform_scale: float | None = Field(
+        default=None, gt=0.0, description="default: follows the camera fps (selection/operating_point.py)"
+    )
     V: float = Field(default=DEFAULT_RUN_V, ge=0.0)
     frames: int | None = Field(default=None, gt=0)
     acc: AccConfig = Field(default_factory=AccConfig)
@@ -46,8 +48,12 @@ def true_lead_metrics(leader: tuple[float, float] | None, ego_speed: float) -> d
         return {"gap_m": None, "lead_speed": None, "ttc_s": None, "headway_s": None}
     gap, lead_speed = leader
     closing = ego_speed - lead_speed
-    return {"gap_m": round(gap, 3), "lead_speed": round(lead_speed, 3), "ttc_s": round(gap / closing, 4) if closing > 0.1 else None,
-            "headway_s": round(gap / ego_speed, 4) if ego_speed > MOVING_FOR_HEADWAY else None}
+    return {
+        "gap_m": round(gap, 3),
+        "lead_speed": round(lead_speed, 3),
+        "ttc_s": round(gap / closing, 4) if closing > 0.1 else None,
+        "headway_s": round(gap / ego_speed, 4) if ego_speed > MOVING_FOR_HEADWAY else None,
+    }
 
 
 def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
@@ -61,16 +67,27 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
         done = False
         while True:
             frame, dets, decision = env.last_frame, env.last_detections, env.last_decision
-            pending.push(available_time(frame.t, decision.backlog_before, decision.latency_ms / 1e3, env.fps), (frame.t, pick_lead(frame.camera, frame.ego, dets.boxes)))
+            pending.push(
+                available_time(frame.t, decision.backlog_before, decision.latency_ms / 1e3, env.fps),
+                (frame.t, pick_lead(frame.camera, frame.ego, dets.boxes)),
+            )
             for t_capture, gap in pending.ready(frame.t):
                 tracker.update(t_capture, gap)
             lead = tracker.estimate(frame.t)
             command = acc.target_speed(frame.ego.speed, info["profile_speed"], lead)
             required, ignore = frame_boxes(frame)
-            rec = frame_record(frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore)
-            rec["closed_loop"] = {"truth": true_lead_metrics(env._sim.leader(), frame.ego.speed), "crashed": info["crashed"], "set_speed": info["profile_speed"],
-                                  "estimate": None if lead is None else {"gap_m": round(lead.gap_m, 3), "rate_mps": round(lead.rate_mps, 3)},
-                                  "command": round(command, 4)}
+            rec = frame_record(
+                frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore
+            )
+            rec["closed_loop"] = {
+                "truth": true_lead_metrics(env._sim.leader(), frame.ego.speed),
+                "crashed": info["crashed"],
+                "set_speed": info["profile_speed"],
+                "estimate": None
+                if lead is None
+                else {"gap_m": round(lead.gap_m, 3), "rate_mps": round(lead.rate_mps, 3)},
+                "command": round(command, 4),
+            }
             records.append(rec)
             boxes.append((required, ignore, dets))
             if done:
@@ -78,7 +95,12 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
             _, _, terminated, truncated, info = env.step([command])
             done = terminated or truncated
         add_timely_scores(records, boxes, env.fps)
-        summary = {"config": cfg.model_dump(), "operating_point": env.operating_point.model_dump(), **summarise(records, env.perception.loop), "collision": any(r["closed_loop"]["crashed"] for r in records)}
+        summary = {
+            "config": cfg.model_dump(),
+            "operating_point": env.operating_point.model_dump(),
+            **summarise(records, env.perception.loop),
+            "collision": any(r["closed_loop"]["crashed"] for r in records),
+        }
     finally:
         env.close()
     return records, summary

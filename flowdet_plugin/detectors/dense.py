@@ -136,7 +136,17 @@ class Candidates:
         parts = []
         for g, (grid, thr) in enumerate(zip(grids, _threshold_maps(grids, thresholds))):
             rows, cols, anchors = np.nonzero(grid.confidence >= thr[:, :, None])
-            parts.append((np.full(rows.size, g), rows, cols, anchors, grid.confidence[rows, cols, anchors], grid.class_ids[rows, cols, anchors], grid.boxes[rows, cols, anchors].reshape(-1, 4)))
+            parts.append(
+                (
+                    np.full(rows.size, g),
+                    rows,
+                    cols,
+                    anchors,
+                    grid.confidence[rows, cols, anchors],
+                    grid.class_ids[rows, cols, anchors],
+                    grid.boxes[rows, cols, anchors].reshape(-1, 4),
+                )
+            )
         return cls(*(np.concatenate(p) for p in zip(*parts)))
 
     def passing(self, thresholds: float | Sequence[np.ndarray]) -> Candidates:
@@ -149,9 +159,13 @@ class Candidates:
                 sel = self.grid == g
                 cell_threshold[sel] = np.asarray(m)[self.rows[sel], self.cols[sel]]
             keep = self.scores >= cell_threshold
-        return Candidates(*(x[keep] for x in (self.grid, self.rows, self.cols, self.anchors, self.scores, self.class_ids, self.boxes)))
+        return Candidates(
+            *(x[keep] for x in (self.grid, self.rows, self.cols, self.anchors, self.scores, self.class_ids, self.boxes))
+        )
 
-    def suppress(self, class_names: Sequence[str], nms_iou: float = NMS_IOU, max_detections: int = MAX_DETECTIONS) -> Detections:
+    def suppress(
+        self, class_names: Sequence[str], nms_iou: float = NMS_IOU, max_detections: int = MAX_DETECTIONS
+    ) -> Detections:
         """The highest ``MAX_CANDIDATES`` through class-aware NMS, as Detections."""
         if not self.scores.size:
             return Detections.empty(tuple(class_names))

@@ -59,7 +59,9 @@ class DenseLayout(BaseModel):
     def _check(self) -> DenseLayout:
         for g in self.grids:
             if self.input_width % g.stride or self.input_height % g.stride:
-                raise ValueError(f"grids: stride {g.stride} does not divide the input {self.input_width}x{self.input_height}")
+                raise ValueError(
+                    f"grids: stride {g.stride} does not divide the input {self.input_width}x{self.input_height}"
+                )
         return self
 
     @property

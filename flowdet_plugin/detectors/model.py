@@ -35,7 +35,6 @@ def resize_to_input(rgb: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(rgb, tuple(input_size), interpolation=cv2.INTER_AREA)
 
 
-
 class GridModel(ABC):
     """A detector with a dense-grid output of a declared ``layout``."""
 
@@ -75,7 +74,12 @@ def fuse_batchnorm(net: nn.Module) -> nn.Module:
     """A copy of ``net`` (eval mode) with every Conv2d + BatchNorm2d pair folded into the convolution."""
     fused = copy.deepcopy(net).eval()
     for module in fused.modules():
-        if isinstance(module, nn.Sequential) and len(module) >= 2 and isinstance(module[0], nn.Conv2d) and isinstance(module[1], nn.BatchNorm2d):
+        if (
+            isinstance(module, nn.Sequential)
+            and len(module) >= 2
+            and isinstance(module[0], nn.Conv2d)
+            and isinstance(module[1], nn.BatchNorm2d)
+        ):
             module[0] = torch.nn.utils.fusion.fuse_conv_bn_eval(module[0], module[1])
             module[1] = nn.Identity()
     return fused
@@ -84,7 +88,9 @@ def fuse_batchnorm(net: nn.Module) -> nn.Module:
 class TorchDetector(GridModel):
     """One of our trained networks (``GridDetector``), on CPU or CUDA."""
 
-    def __init__(self, net: GridDetector, name: str, record: dict | None = None, device: str | torch.device = "cpu") -> None:
+    def __init__(
+        self, net: GridDetector, name: str, record: dict | None = None, device: str | torch.device = "cpu"
+    ) -> None:
         self.name = name
         self.layout = net.layout
         self.record = record or {}

@@ -50,7 +50,13 @@ def read_declaration(path: Path) -> OnnxDeclaration:
 class OnnxDetector(GridModel):
     """An ONNX dense-grid detector run by onnxruntime, decoded exactly like our own."""
 
-    def __init__(self, model_path: Path, declaration: OnnxDeclaration | None = None, providers: list[str] | None = None, threads: int | None = None) -> None:
+    def __init__(
+        self,
+        model_path: Path,
+        declaration: OnnxDeclaration | None = None,
+        providers: list[str] | None = None,
+        threads: int | None = None,
+    ) -> None:
         import onnxruntime as ort
 
         model_path = Path(model_path)
@@ -63,22 +69,34 @@ class OnnxDetector(GridModel):
         if threads:
             options.intra_op_num_threads = threads
         try:
-            self.session = ort.InferenceSession(str(model_path), options, providers=providers or ort.get_available_providers())
+            self.session = ort.InferenceSession(
+                str(model_path), options, providers=providers or ort.get_available_providers()
+            )
         except Exception as exc:  # onnxruntime raises its own exception types for unreadable graphs
             raise ValueError(f"{model_path}: onnxruntime cannot load it ({exc})") from None
         self.input_name = self.session.get_inputs()[0].name
         names = [o.name for o in self.session.get_outputs()]
         self.output_names = list(self.declaration.output_names or names)
-        if len(names) != len(self.layout.grids) or len(self.output_names) != len(names) or not set(self.output_names) <= set(names):
-            raise ValueError(f"{model_path}: outputs {names} do not match the {len(self.layout.grids)} declared grids {self.output_names}")
+        if (
+            len(names) != len(self.layout.grids)
+            or len(self.output_names) != len(names)
+            or not set(self.output_names) <= set(names)
+        ):
+            raise ValueError(
+                f"{model_path}: outputs {names} do not match the {len(self.layout.grids)} declared grids {self.output_names}"
+            )
 
     def raw_outputs(self, batch: np.ndarray) -> list[np.ndarray]:
-        x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32) * np.float32(self.declaration.pixel_scale)
+        x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32) * np.float32(
+            self.declaration.pixel_scale
+        )
         outputs = self.session.run(self.output_names, {self.input_name: x})
         for g, out in enumerate(outputs):
             expected = (len(batch), self.layout.channels(g), *self.layout.grid_shape(g))
             if out.shape != expected:
-                raise ValueError(f"{self.name}: output {self.output_names[g]} has shape {out.shape}, the declared layout needs {expected}")
+                raise ValueError(
+                    f"{self.name}: output {self.output_names[g]} has shape {out.shape}, the declared layout needs {expected}"
+                )
         return outputs
 
 
@@ -91,8 +109,15 @@ def export_onnx(detector: TorchDetector, path: Path, opset: int = 18) -> Path:
     dummy = torch.zeros(1, 3, layout.input_height, layout.input_width)
     names = [f"grid_s{g.stride}" for g in layout.grids]
     torch.onnx.export(
-        net, (dummy,), str(path), input_names=["images"], output_names=names, opset_version=opset,
-        dynamic_shapes={"x": {0: torch.export.Dim("batch", min=1, max=64)}}, dynamo=True, external_data=False,
+        net,
+        (dummy,),
+        str(path),
+        input_names=["images"],
+        output_names=names,
+        opset_version=opset,
+        dynamic_shapes={"x": {0: torch.export.Dim("batch", min=1, max=64)}},
+        dynamo=True,
+        external_data=False,
     )
     net.to(detector.device)
     declaration = OnnxDeclaration(layout=layout, pixel_scale=1.0 / 255.0, output_names=tuple(names))

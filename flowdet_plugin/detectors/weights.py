@@ -16,9 +16,9 @@ import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
+from flowdet_plugin.common.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
 from flowdet_plugin.detectors.layout import DenseLayout
 from flowdet_plugin.detectors.network import ArchSpec, GridDetector
-from flowdet_plugin.common.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
 
 METADATA_KEY = "flowdet"
 FORMAT_VERSION = 1
@@ -30,9 +30,16 @@ class WeightsError(ValueError):
 
 def save_weights(path: Path, net: GridDetector, training: dict) -> None:
     """Write ``net``'s tensors and its arch/layout/training record to ``path`` (atomically)."""
-    state = {k: (v.half() if v.is_floating_point() else v).detach().cpu().contiguous() for k, v in net.state_dict().items()}
-    record = {"format": FORMAT_VERSION, "arch": net.arch.model_dump(mode="json"), "layout": net.layout.model_dump(mode="json"), "training": training,
-              DIGEST_KEY: tensor_digest(state)}  # one metadata entry: safetensors writes several in no fixed order
+    state = {
+        k: (v.half() if v.is_floating_point() else v).detach().cpu().contiguous() for k, v in net.state_dict().items()
+    }
+    record = {
+        "format": FORMAT_VERSION,
+        "arch": net.arch.model_dump(mode="json"),
+        "layout": net.layout.model_dump(mode="json"),
+        "training": training,
+        DIGEST_KEY: tensor_digest(state),
+    }  # one metadata entry: safetensors writes several in no fixed order
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")

@@ -8,14 +8,27 @@ detected objects, +3.02 % accuracy) recomputed on our frames.
 
 from __future__ import annotations
 
-import matplotlib.pyplot as plt
 import numpy as np
 
-from flowdet_plugin.export.report import markdown_table
+from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.experiments.shadow import ShadowRun, System
+from flowdet_plugin.export.report import markdown_table
 
 REGIMES = ("overall", "stopped", "moving", "transition")
-TABLE5_KEYS = ("frames", "detections", "correct", "false", "overlapped", "ignored", "objects", "found", "tpr", "precision", "recall", "detections_per_frame")
+TABLE5_KEYS = (
+    "frames",
+    "detections",
+    "correct",
+    "false",
+    "overlapped",
+    "ignored",
+    "objects",
+    "found",
+    "tpr",
+    "precision",
+    "recall",
+    "detections_per_frame",
+)
 REALTIME_OFEN = "dis_ultrafast"  # the paper's OFEN is the real-time one
 
 
@@ -87,7 +100,13 @@ def table3(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
         "",
         separation_table(run.separation),
     ]
-    data = {"config": run.config.model_dump(), "frames": len(run.frames), "systems": {k: scores[k] for k in scores}, "flow_epe": run.flow_epe, "separation": run.separation}
+    data = {
+        "config": run.config.model_dump(),
+        "frames": len(run.frames),
+        "systems": {k: scores[k] for k in scores},
+        "flow_epe": run.flow_epe,
+        "separation": run.separation,
+    }
     return data, "\n".join(md), {"map50": _map_bars(run, scores, subsets)}
 
 
@@ -97,12 +116,22 @@ def flow_epe_table(epe: dict) -> str:
     any_entry = next(iter(epe.values()))
     regimes = sorted(any_entry["per_regime"])
     bands = list(any_entry["per_magnitude"])
-    header = ["OFEN", "overall", "vehicle px", "background px"] + [f"{r}" for r in regimes] + [f"truth {b}" for b in bands]
+    header = (
+        ["OFEN", "overall", "vehicle px", "background px"] + [f"{r}" for r in regimes] + [f"truth {b}" for b in bands]
+    )
     rows = []
     for name, e in epe.items():
-        rows.append([name, e["overall"]["epe_px"], e["vehicle"]["epe_px"], e["background"]["epe_px"]] + [e["per_regime"].get(r, {}).get("epe_px") for r in regimes] + [e["per_magnitude"][b]["epe_px"] for b in bands])
+        rows.append(
+            [name, e["overall"]["epe_px"], e["vehicle"]["epe_px"], e["background"]["epe_px"]]
+            + [e["per_regime"].get(r, {}).get("epe_px") for r in regimes]
+            + [e["per_magnitude"][b]["epe_px"] for b in bands]
+        )
     share = {b: any_entry["per_magnitude"][b]["pixels"] / max(any_entry["overall"]["pixels"], 1) for b in bands}
-    note = "Pixel share per ground-truth magnitude band: " + ", ".join(f"{b} {100 * v:.0f}%" for b, v in share.items()) + "."
+    note = (
+        "Pixel share per ground-truth magnitude band: "
+        + ", ".join(f"{b} {100 * v:.0f}%" for b, v in share.items())
+        + "."
+    )
     return markdown_table(header, rows) + "\n\n" + note
 
 
@@ -114,7 +143,10 @@ def separation_table(separation: dict) -> str:
         row = [key]
         for r in regimes:
             e = per.get(r, {})
-            row += [f"{e.get('median_threshold_object')} / {e.get('median_threshold_other')}", e.get("auc_object_lower")]
+            row += [
+                f"{e.get('median_threshold_object')} / {e.get('median_threshold_other')}",
+                e.get("auc_object_lower"),
+            ]
         rows.append(row)
     return markdown_table(header, rows)
 
@@ -142,24 +174,67 @@ def table5(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
     """Table 5 (counts, TPR, recall) per regime, the paper's claims recomputed, and a P-R scatter."""
     subsets = _subsets(scores)
     kinds = ("odn", "hybrid", "odn_uniform", "odn_same_mean", "oracle_cells", "oracle_centre_cells")
-    header = ["system", "frames", "total", "correct", "false", "overlapped", "ignored", "TPR", "precision", "recall", "detections / frame"]
-    md = ["# Table 5: detection counts of ODN and Hybrid, from ground truth", "", _header_note(run),
-          "total = all detections; correct = first match of a ground-truth box (IoU >= 0.5); overlapped = a further detection on a matched box;",
-          "ignored = on a vehicle below the ground-truth size / visibility floor (neither right nor wrong); false = the rest;",
-          "TPR = correct / (total - overlapped - ignored) (the paper's, with ignored ones set aside); recall = matched boxes / required boxes.", ""]
+    header = [
+        "system",
+        "frames",
+        "total",
+        "correct",
+        "false",
+        "overlapped",
+        "ignored",
+        "TPR",
+        "precision",
+        "recall",
+        "detections / frame",
+    ]
+    md = [
+        "# Table 5: detection counts of ODN and Hybrid, from ground truth",
+        "",
+        _header_note(run),
+        "total = all detections; correct = first match of a ground-truth box (IoU >= 0.5); overlapped = a further detection on a matched box;",
+        "ignored = on a vehicle below the ground-truth size / visibility floor (neither right nor wrong); false = the rest;",
+        "TPR = correct / (total - overlapped - ignored) (the paper's, with ignored ones set aside); recall = matched boxes / required boxes.",
+        "",
+    ]
     for regime in subsets:
         md += [f"## {regime}", ""]
         rows = []
         for model in run.config.models:
             for label in _ordered(run, model, kinds):
-                if scores[label]["kind"] in ("hybrid", "odn_same_mean") and scores[label]["ofen"] not in (realtime_ofen(run), "ground_truth"):
+                if scores[label]["kind"] in ("hybrid", "odn_same_mean") and scores[label]["ofen"] not in (
+                    realtime_ofen(run),
+                    "ground_truth",
+                ):
                     continue  # the Markdown keeps the real-time and the oracle OFEN; the JSON has all
                 e = scores[label][regime]
-                rows.append([label, e["frames"], e["detections"], e["correct"], e["false"], e["overlapped"], e["ignored"], e["tpr"], e["precision"], e["recall"], e["detections_per_frame"]])
+                rows.append(
+                    [
+                        label,
+                        e["frames"],
+                        e["detections"],
+                        e["correct"],
+                        e["false"],
+                        e["overlapped"],
+                        e["ignored"],
+                        e["tpr"],
+                        e["precision"],
+                        e["recall"],
+                        e["detections_per_frame"],
+                    ]
+                )
         md += [markdown_table(header, rows), ""]
     claims = paper_claims(run, scores, subsets)
-    md += [f"## The paper's claims, recomputed (Hybrid with {realtime_ofen(run)} vs ODN at the same c_th)", "", claims_table(claims)]
-    data = {"config": run.config.model_dump(), "frames": len(run.frames), "counts": {k: {r: {key: v[r][key] for key in TABLE5_KEYS} for r in subsets} for k, v in scores.items()}, "claims": claims}
+    md += [
+        f"## The paper's claims, recomputed (Hybrid with {realtime_ofen(run)} vs ODN at the same c_th)",
+        "",
+        claims_table(claims),
+    ]
+    data = {
+        "config": run.config.model_dump(),
+        "frames": len(run.frames),
+        "counts": {k: {r: {key: v[r][key] for key in TABLE5_KEYS} for r in subsets} for k, v in scores.items()},
+        "claims": claims,
+    }
     return data, "\n".join(md), {"precision_recall": _pr_scatter(run, scores, subsets)}
 
 
@@ -182,23 +257,54 @@ def paper_claims(run: ShadowRun, scores: dict, subsets: list[str]) -> list[dict]
                 continue
             h = scores[label]
             for r in subsets:
-                claims.append({
-                    "model": model, "variant": variant, "regime": r,
-                    "detections_change_pct": _change(h[r]["detections"], odn[r]["detections"], True),  # paper: +59.6 %
-                    "correct_change_pct": _change(h[r]["correct"], odn[r]["correct"], True),
-                    "tpr_change_points": _change(h[r]["tpr"], odn[r]["tpr"], False),  # paper: +3.02 % accuracy
-                    "recall_change_points": _change(h[r]["recall"], odn[r]["recall"], False),
-                    "precision_change_points": _change(h[r]["precision"], odn[r]["precision"], False),
-                    "map50_change": None if h[r]["mAP50"] is None or odn[r]["mAP50"] is None else round(h[r]["mAP50"] - odn[r]["mAP50"], 4),
-                })
+                claims.append(
+                    {
+                        "model": model,
+                        "variant": variant,
+                        "regime": r,
+                        "detections_change_pct": _change(
+                            h[r]["detections"], odn[r]["detections"], True
+                        ),  # paper: +59.6 %
+                        "correct_change_pct": _change(h[r]["correct"], odn[r]["correct"], True),
+                        "tpr_change_points": _change(h[r]["tpr"], odn[r]["tpr"], False),  # paper: +3.02 % accuracy
+                        "recall_change_points": _change(h[r]["recall"], odn[r]["recall"], False),
+                        "precision_change_points": _change(h[r]["precision"], odn[r]["precision"], False),
+                        "map50_change": None
+                        if h[r]["mAP50"] is None or odn[r]["mAP50"] is None
+                        else round(h[r]["mAP50"] - odn[r]["mAP50"], 4),
+                    }
+                )
     return claims
 
 
 def claims_table(claims: list[dict]) -> str:
-    header = ["model", "variant", "regime", "detections (paper +59.6%)", "correct", "TPR, points (paper +3.02%)", "recall, points", "precision, points", "mAP50 change"]
+    header = [
+        "model",
+        "variant",
+        "regime",
+        "detections (paper +59.6%)",
+        "correct",
+        "TPR, points (paper +3.02%)",
+        "recall, points",
+        "precision, points",
+        "mAP50 change",
+    ]
     pct = lambda v: None if v is None else f"{v:+.1f}%"  # noqa: E731
     pts = lambda v: None if v is None else f"{v:+.1f}"  # noqa: E731
-    rows = [[c["model"], c["variant"], c["regime"], pct(c["detections_change_pct"]), pct(c["correct_change_pct"]), pts(c["tpr_change_points"]), pts(c["recall_change_points"]), pts(c["precision_change_points"]), None if c["map50_change"] is None else f"{c['map50_change']:+.3f}"] for c in claims]
+    rows = [
+        [
+            c["model"],
+            c["variant"],
+            c["regime"],
+            pct(c["detections_change_pct"]),
+            pct(c["correct_change_pct"]),
+            pts(c["tpr_change_points"]),
+            pts(c["recall_change_points"]),
+            pts(c["precision_change_points"]),
+            None if c["map50_change"] is None else f"{c['map50_change']:+.3f}",
+        ]
+        for c in claims
+    ]
     return markdown_table(header, rows)
 
 
@@ -217,7 +323,13 @@ def _pr_scatter(run: ShadowRun, scores: dict, subsets: list[str]):
             e = scores[s.label][regime]
             if e["recall"] is None or e["precision"] is None:
                 continue
-            ax.scatter(e["recall"], e["precision"], marker=markers[s.kind], s=60 if s.kind != "oracle_cells" else 140, label=s.label)
+            ax.scatter(
+                e["recall"],
+                e["precision"],
+                marker=markers[s.kind],
+                s=60 if s.kind != "oracle_cells" else 140,
+                label=s.label,
+            )
         ax.set_xlabel("recall")
         ax.set_ylabel("precision")
         ax.set_title(f"{regime} ({model})")

@@ -18,7 +18,11 @@ from flowdet_plugin.export.report import write_outputs
 SHADOW_EXPERIMENTS = {"table3": hybrid_tables.table3, "table5": hybrid_tables.table5}
 TIMING_EXPERIMENTS = {"table4": latency.table4, "fig3": latency.fig3}
 EXPERIMENTS = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep", "stress", "soak")
-ALL = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep")  # `all`: the paper's experiments (stress and soak only by name)
+ALL = (
+    *SHADOW_EXPERIMENTS,
+    *TIMING_EXPERIMENTS,
+    "vsweep",
+)  # `all`: the paper's experiments (stress and soak only by name)
 
 
 def wanted_experiments(names: list[str]) -> list[str]:
@@ -30,7 +34,15 @@ def wanted_experiments(names: list[str]) -> list[str]:
     return wanted
 
 
-def run_experiments(names: list[str], out: Path, shadow_cfg: HybridExperimentConfig, timing_cfg: latency.LatencyConfig, vsweep_cfg=None, stress_cfg=None, soak_cfg=None) -> list[Path]:
+def run_experiments(
+    names: list[str],
+    out: Path,
+    shadow_cfg: HybridExperimentConfig,
+    timing_cfg: latency.LatencyConfig,
+    vsweep_cfg=None,
+    stress_cfg=None,
+    soak_cfg=None,
+) -> list[Path]:
     """Run ``names`` (or 'all'), write each one's JSON / Markdown / PNGs into ``out``; the paths written."""
     wanted = wanted_experiments(names)
     written: list[Path] = []

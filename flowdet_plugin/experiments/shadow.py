@@ -27,9 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
-from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors.dense import Candidates
-from flowdet_plugin.training.evaluate import MAP_THRESHOLD
 from flowdet_plugin.detectors.registry import open_detector
 from flowdet_plugin.experiments.config import HybridExperimentConfig
 from flowdet_plugin.export.coco import CocoBuilder
@@ -37,6 +35,8 @@ from flowdet_plugin.flow.errors import EndPointError
 from flowdet_plugin.flow.estimators import make_estimator, to_frame_size
 from flowdet_plugin.hybrid.flow_map import threshold_maps
 from flowdet_plugin.scoring.matching import IOU_MATCH, frame_boxes, iou_matrix
+from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.training.evaluate import MAP_THRESHOLD
 from flowdet_plugin.types import Detections, Frame
 from scenarios.catalogue import load_scenario
 
@@ -160,7 +160,9 @@ def object_centre_cells(frame: Frame, required: np.ndarray, grid_shapes: list[tu
     return cells
 
 
-def matching_cell_thresholds(cands: Candidates, required: np.ndarray, grid_shapes: list[tuple[int, int]], floor: float, c_th: float) -> list[np.ndarray]:
+def matching_cell_thresholds(
+    cands: Candidates, required: np.ndarray, grid_shapes: list[tuple[int, int]], floor: float, c_th: float
+) -> list[np.ndarray]:
     """Ceiling of any per-cell threshold: ``floor`` exactly in the cells with a candidate that
     localises a required object (IoU >= 0.5), c_th elsewhere (uses ground truth; diagnostic only)."""
     maps = [np.full(shape, c_th, np.float32) for shape in grid_shapes]
@@ -179,7 +181,9 @@ class _Collector:
         self.floor = config.c_th / (1.0 + np.e**2)  # the lowest threshold any system uses
         self.models = {name: open_detector(name) for name in config.models}
         self.estimators = {name: make_estimator(name) for name in config.estimators}
-        self.shapes = {name: [tuple(m.layout.grid_shape(g)) for g in range(len(m.layout.grids))] for name, m in self.models.items()}
+        self.shapes = {
+            name: [tuple(m.layout.grid_shape(g)) for g in range(len(m.layout.grids))] for name, m in self.models.items()
+        }
         self.run = ShadowRun(config)
         self.epe = {name: EndPointError() for name in self.estimators}
         self.separation = {(e, v): SeparationStats(self.c_th) for e in self.estimators for v in config.variants}
@@ -188,11 +192,15 @@ class _Collector:
 
     def frame(self, frame: Frame, previous: Frame | None) -> None:
         """Every system on one frame; ``previous`` is the clip's frame before it (None at the start)."""
-        image_id = self.run.coco.add(frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(self.run.coco.images) + 1)
+        image_id = self.run.coco.add(
+            frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(self.run.coco.images) + 1
+        )
         required, ignore = frame_boxes(frame)
         self.run.frames.append(FrameInfo(image_id, frame.regime.value, required, ignore))
         consecutive = previous is not None and previous.index + 1 == frame.index
-        flows = {name: est.working_flow(previous, frame) for name, est in self.estimators.items()} if consecutive else {}
+        flows = (
+            {name: est.working_flow(previous, frame) for name, est in self.estimators.items()} if consecutive else {}
+        )
         if flows:
             self.run.flow_frames += 1
         for name, flow in flows.items():
@@ -206,7 +214,9 @@ class _Collector:
             self._odn_systems(model_name, model, grids, cands, cells, required)
             self._hybrid_systems(model_name, model, cands, cells, flows, shared_maps, frame.regime.value)
 
-    def _odn_systems(self, model_name: str, model, grids, cands: Candidates, cells: list[np.ndarray], required: np.ndarray) -> None:
+    def _odn_systems(
+        self, model_name: str, model, grids, cands: Candidates, cells: list[np.ndarray], required: np.ndarray
+    ) -> None:
         names, c_th, floor = model.layout.class_names, self.c_th, self.floor
         self.run.record(System(model_name, "odn"), cands.passing(c_th).suppress(names))
         self.run.record(System(model_name, "odn_uniform"), cands.passing(c_th / (1.0 + np.e)).suppress(names))
@@ -216,7 +226,16 @@ class _Collector:
         self.run.record(System(model_name, "oracle_cells"), cands.passing(oracle).suppress(names))
         self.run.record(System(model_name, "odn_ranking"), model.decode(grids, MAP_THRESHOLD))
 
-    def _hybrid_systems(self, model_name: str, model, cands: Candidates, cells: list[np.ndarray], flows: dict, shared_maps: dict, regime: str) -> None:
+    def _hybrid_systems(
+        self,
+        model_name: str,
+        model,
+        cands: Candidates,
+        cells: list[np.ndarray],
+        flows: dict,
+        shared_maps: dict,
+        regime: str,
+    ) -> None:
         names = model.layout.class_names
         for est_name in self.estimators:
             for variant in self.config.variants:
@@ -259,7 +278,13 @@ def collect(config: HybridExperimentConfig) -> ShadowRun:
     for clip_ref in config.clips:
         clip = SimulatedClip(load_scenario(clip_ref.scenario), seed=clip_ref.seed, frames=config.frames, with_flow=True)
         previous: Frame | None = None
-        for frame in tqdm(clip, total=clip.rendered_count, desc=f"shadow run {clip_ref.scenario} s{clip_ref.seed}", unit="frame", file=sys.stderr):
+        for frame in tqdm(
+            clip,
+            total=clip.rendered_count,
+            desc=f"shadow run {clip_ref.scenario} s{clip_ref.seed}",
+            unit="frame",
+            file=sys.stderr,
+        ):
             collector.frame(frame, previous)
             previous = frame
     return collector.finish()

@@ -18,20 +18,20 @@ from __future__ import annotations
 import sys
 import time
 
-import matplotlib.pyplot as plt
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from tqdm import tqdm
 
 from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
-from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.compare import replay_records
 from flowdet_plugin.export.report import markdown_table
+from flowdet_plugin.perception.recording import record_outcomes
+from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.run import summarise
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.operating_point import operating_point
-from flowdet_plugin.perception.step import PerceptionStep
-from flowdet_plugin.perception.recording import record_outcomes
+from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
 
 UNSTABLE_SLOPE = 0.02  # [frames of backlog per frame] over the second half of a run
@@ -60,7 +60,7 @@ class StressConfig(BaseModel):
 
 def queue_slope(backlog: list[float]) -> float:
     """Least-squares growth of Q [frames per frame] over the second half."""
-    half = np.asarray(backlog[len(backlog) // 2:], float)
+    half = np.asarray(backlog[len(backlog) // 2 :], float)
     return float(np.polyfit(np.arange(half.size), half, 1)[0]) if half.size > 2 else 0.0
 
 
@@ -68,9 +68,18 @@ def _policy_row(loop, records: list[dict]) -> dict:
     s = summarise(records, loop)
     q = [r["decision"]["backlog_after"] for r in records]
     slope = queue_slope(q)
-    return {"queue_mean": s["queue"]["time_average"], "queue_max": s["queue"]["max"], "queue_slope": round(slope, 4), "stable": slope <= UNSTABLE_SLOPE,
-            "switch_rate": round(s["switches"] / max(1, s["frames"] - 1), 4), "hybrid_share": s["action_share"].get("hybrid", 0.0),
-            "timely_recall": {"overall": s["overall"]["timely"]["recall"], **{k: v["timely"]["recall"] for k, v in s["per_regime"].items()}}}
+    return {
+        "queue_mean": s["queue"]["time_average"],
+        "queue_max": s["queue"]["max"],
+        "queue_slope": round(slope, 4),
+        "stable": slope <= UNSTABLE_SLOPE,
+        "switch_rate": round(s["switches"] / max(1, s["frames"] - 1), 4),
+        "hybrid_share": s["action_share"].get("hybrid", 0.0),
+        "timely_recall": {
+            "overall": s["overall"]["timely"]["recall"],
+            **{k: v["timely"]["recall"] for k, v in s["per_regime"].items()},
+        },
+    }
 
 
 def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
@@ -91,36 +100,103 @@ def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
                 break
             sim_ms.append((time.perf_counter() - t0) * 1e3)
             frames.append(frame)
-        recorded = record_outcomes(frames, selection, total=len(frames))[WARMUP_FRAMES:]  # cold first calls would swamp a measured queue
+        recorded = record_outcomes(frames, selection, total=len(frames))[
+            WARMUP_FRAMES:
+        ]  # cold first calls would swamp a measured queue
         visible = [sum(1 for o in f.objects if o.visible_box is not None) for f in frames]
-        level = {"vehicles": n, "visible_per_frame": round(float(np.mean(visible)), 1),
-                 "stage_ms": {"simulate_render_ground_truth": round(float(np.median(sim_ms[WARMUP_FRAMES:])), 2),
-                              **{a: round(1e3 * float(np.median([f.wall_s[i] for f in recorded])), 2) for i, a in enumerate(names)}},
-                 "candidates_per_frame": {a: round(float(np.median([f.outcomes[i][1] for f in recorded])), 1) for i, a in enumerate(names)},
-                 "rss_mb": round(rss_mb(), 1), "pybullet_bodies": clip.body_count, "policies": {}}
+        level = {
+            "vehicles": n,
+            "visible_per_frame": round(float(np.mean(visible)), 1),
+            "stage_ms": {
+                "simulate_render_ground_truth": round(float(np.median(sim_ms[WARMUP_FRAMES:])), 2),
+                **{a: round(1e3 * float(np.median([f.wall_s[i] for f in recorded])), 2) for i, a in enumerate(names)},
+            },
+            "candidates_per_frame": {
+                a: round(float(np.median([f.outcomes[i][1] for f in recorded])), 1) for i, a in enumerate(names)
+            },
+            "rss_mb": round(rss_mb(), 1),
+            "pybullet_bodies": clip.body_count,
+            "policies": {},
+        }
         for policy in cfg.policies:
             level["policies"][policy] = {
                 "model": _policy_row(*replay_records(recorded, selection, policy, profile, None, fps)),
-                "measured": _policy_row(*replay_records(recorded, selection, policy, profile, None, fps, measured_scale=point.platform_scale)),
+                "measured": _policy_row(
+                    *replay_records(
+                        recorded, selection, policy, profile, None, fps, measured_scale=point.platform_scale
+                    )
+                ),
             }
         levels.append(level)
         del frames, recorded
-    return {"config": cfg.model_dump(), "operating_point": point.model_dump(), "levels": levels}, _stress_md(cfg, point.platform_scale, levels, names), {"levels": _stress_fig(cfg, levels)}
+    return (
+        {"config": cfg.model_dump(), "operating_point": point.model_dump(), "levels": levels},
+        _stress_md(cfg, point.platform_scale, levels, names),
+        {"levels": _stress_fig(cfg, levels)},
+    )
 
 
 def _stress_md(cfg: StressConfig, platform_scale: float, levels: list[dict], names: list[str]) -> str:
-    stage = markdown_table(["vehicles", "visible / frame", "sim + render + GT ms", *[f"{a} ms" for a in names], *[f"{a} candidates" for a in names], "RSS MB", "pybullet bodies"],
-                           [[lv["vehicles"], lv["visible_per_frame"], lv["stage_ms"]["simulate_render_ground_truth"], *[lv["stage_ms"][a] for a in names],
-                             *[lv["candidates_per_frame"][a] for a in names], lv["rss_mb"], lv["pybullet_bodies"]] for lv in levels])
+    stage = markdown_table(
+        [
+            "vehicles",
+            "visible / frame",
+            "sim + render + GT ms",
+            *[f"{a} ms" for a in names],
+            *[f"{a} candidates" for a in names],
+            "RSS MB",
+            "pybullet bodies",
+        ],
+        [
+            [
+                lv["vehicles"],
+                lv["visible_per_frame"],
+                lv["stage_ms"]["simulate_render_ground_truth"],
+                *[lv["stage_ms"][a] for a in names],
+                *[lv["candidates_per_frame"][a] for a in names],
+                lv["rss_mb"],
+                lv["pybullet_bodies"],
+            ]
+            for lv in levels
+        ],
+    )
     rows = []
     for lv in levels:
         for policy, by in lv["policies"].items():
             for source, r in by.items():
-                rows.append([lv["vehicles"], policy, source, r["queue_mean"], r["queue_max"], r["queue_slope"], "yes" if r["stable"] else "**no**", r["switch_rate"], r["hybrid_share"],
-                             r["timely_recall"]["overall"]])
-    policies = markdown_table(["vehicles", "policy", "latency", "Q mean", "Q max", "Q growth / frame", "stable", "switch rate", "Hybrid share", "timely recall"], rows)
-    return (f"# Stress: {cfg.scenario} seed {cfg.seed}, {cfg.frames} frames per level, platform scale {platform_scale:g}, V = {cfg.V}\n\n## Stages (medians)\n\n{stage}\n\n"
-            f"## Policies (latency: model = calibrated profile; measured = this run's time per action x the scale)\n\n{policies}\n")
+                rows.append(
+                    [
+                        lv["vehicles"],
+                        policy,
+                        source,
+                        r["queue_mean"],
+                        r["queue_max"],
+                        r["queue_slope"],
+                        "yes" if r["stable"] else "**no**",
+                        r["switch_rate"],
+                        r["hybrid_share"],
+                        r["timely_recall"]["overall"],
+                    ]
+                )
+    policies = markdown_table(
+        [
+            "vehicles",
+            "policy",
+            "latency",
+            "Q mean",
+            "Q max",
+            "Q growth / frame",
+            "stable",
+            "switch rate",
+            "Hybrid share",
+            "timely recall",
+        ],
+        rows,
+    )
+    return (
+        f"# Stress: {cfg.scenario} seed {cfg.seed}, {cfg.frames} frames per level, platform scale {platform_scale:g}, V = {cfg.V}\n\n## Stages (medians)\n\n{stage}\n\n"
+        f"## Policies (latency: model = calibrated profile; measured = this run's time per action x the scale)\n\n{policies}\n"
+    )
 
 
 def _stress_fig(cfg: StressConfig, levels: list[dict]):
@@ -162,13 +238,32 @@ def soak(cfg: SoakConfig) -> tuple[dict, str, dict]:
     for i, frame in enumerate(tqdm(clip, total=cfg.frames, desc="soak", unit="frame", file=sys.stderr)):
         step(frame)
         if i % cfg.sample_every == 0 or i == cfg.frames - 1:
-            samples.append({"frame": i, "rss_mb": round(rss_mb(), 1), "pybullet_bodies": clip.body_count, "backlog": round(step.queue.backlog, 3)})
+            samples.append(
+                {
+                    "frame": i,
+                    "rss_mb": round(rss_mb(), 1),
+                    "pybullet_bodies": clip.body_count,
+                    "backlog": round(step.queue.backlog, 3),
+                }
+            )
     after = [s for s in samples if s["frame"] >= cfg.warmup] or samples
     growth = round(after[-1]["rss_mb"] - after[0]["rss_mb"], 1)
-    data = {"config": cfg.model_dump(), "samples": samples, "rss_growth_mb": growth, "rss_growth_from_frame": after[0]["frame"],
-            "bodies_max": max(s["pybullet_bodies"] for s in samples), "wall_s": round(time.perf_counter() - start, 1)}
-    md = (f"# Soak: {cfg.frames} frames of {cfg.scenario} at {cfg.size} ({data['wall_s']} s)\n\nRSS growth from frame {after[0]['frame']} to the end: **{growth} MB** "
-          f"(target < 50); pybullet bodies at most {data['bodies_max']}.\n\n" + markdown_table(["frame", "RSS MB", "pybullet bodies", "Q"], [[s["frame"], s["rss_mb"], s["pybullet_bodies"], s["backlog"]] for s in samples]))
+    data = {
+        "config": cfg.model_dump(),
+        "samples": samples,
+        "rss_growth_mb": growth,
+        "rss_growth_from_frame": after[0]["frame"],
+        "bodies_max": max(s["pybullet_bodies"] for s in samples),
+        "wall_s": round(time.perf_counter() - start, 1),
+    }
+    md = (
+        f"# Soak: {cfg.frames} frames of {cfg.scenario} at {cfg.size} ({data['wall_s']} s)\n\nRSS growth from frame {after[0]['frame']} to the end: **{growth} MB** "
+        f"(target < 50); pybullet bodies at most {data['bodies_max']}.\n\n"
+        + markdown_table(
+            ["frame", "RSS MB", "pybullet bodies", "Q"],
+            [[s["frame"], s["rss_mb"], s["pybullet_bodies"], s["backlog"]] for s in samples],
+        )
+    )
     fig, ax = plt.subplots(figsize=(8, 3.5))
     ax.plot([s["frame"] for s in samples], [s["rss_mb"] for s in samples], "o-")
     ax.set_xlabel("frame")

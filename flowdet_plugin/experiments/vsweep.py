@@ -7,20 +7,20 @@ each V (``selection/replay.py``), with ``odn`` and ``hybrid`` as the two ends.
 
 from __future__ import annotations
 
-import matplotlib.pyplot as plt
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.compare import replay_records
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.export.report import markdown_table
-from flowdet_plugin.compare import replay_records
+from flowdet_plugin.perception.recording import record_outcomes
+from flowdet_plugin.run import summarise
 from flowdet_plugin.selection.config import SelectionConfig, camera_selection
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.operating_point import operating_point
-from flowdet_plugin.run import summarise
 from flowdet_plugin.selection.replay import FrameOutcomes
-from flowdet_plugin.perception.recording import record_outcomes
+from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
 
 
@@ -28,19 +28,40 @@ class VSweepConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     clip: ClipRef = Field(default_factory=lambda: ClipRef(scenario="stop_and_go", seed=3))
     frames: int | None = Field(default=None, gt=1)
-    platform_scale: float | None = Field(default=None, gt=0.0, description="default: follows the camera fps, so that Hybrid alone overflows and ODN alone does not (README)")
+    platform_scale: float | None = Field(
+        default=None,
+        gt=0.0,
+        description="default: follows the camera fps, so that Hybrid alone overflows and ODN alone does not (README)",
+    )
     values: list[float] = Field(default_factory=lambda: [0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 90.0], min_length=1)
     queue_capacity: float | None = Field(default=None, gt=0.0)
 
 
-def _point(recorded: list[FrameOutcomes], selection: SelectionConfig, policy: str, profile: LatencyProfile, capacity: float | None, fps: float) -> dict:
+def _point(
+    recorded: list[FrameOutcomes],
+    selection: SelectionConfig,
+    policy: str,
+    profile: LatencyProfile,
+    capacity: float | None,
+    fps: float,
+) -> dict:
     loop, records = replay_records(recorded, selection, policy, profile, capacity, fps)
     perf = {a.name: a.performance_weight for a in selection.actions}
-    utility = np.mean([perf[r["decision"]["action"]] * r["decision"]["detections"] for r in records])  # P(a[t]) of Eq. 9
+    utility = np.mean(
+        [perf[r["decision"]["action"]] * r["decision"]["detections"] for r in records]
+    )  # P(a[t]) of Eq. 9
     s = summarise(records, loop)
     capture, timely = s["overall"]["capture"], s["overall"]["timely"]
-    return {"utility": round(float(utility), 4), "recall": capture["recall"], "precision": capture["precision"], "timely_recall": timely["recall"],
-            "timely_precision": timely["precision"], "backlog_mean": s["queue"]["time_average"], "backlog_max": s["queue"]["max"], "hybrid_share": s["action_share"].get("hybrid", 0.0)}
+    return {
+        "utility": round(float(utility), 4),
+        "recall": capture["recall"],
+        "precision": capture["precision"],
+        "timely_recall": timely["recall"],
+        "timely_precision": timely["precision"],
+        "backlog_mean": s["queue"]["time_average"],
+        "backlog_max": s["queue"]["max"],
+        "hybrid_share": s["action_share"].get("hybrid", 0.0),
+    }
 
 
 def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
@@ -50,12 +71,26 @@ def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     recorded = record_outcomes(clip, selection, total=clip.rendered_count)
     points = []
     for v in cfg.values:
-        points.append({"V": v, **_point(recorded, camera_selection(spec.camera.fps, v), "lyapunov", profile, cfg.queue_capacity, spec.camera.fps)})
+        points.append(
+            {
+                "V": v,
+                **_point(
+                    recorded,
+                    camera_selection(spec.camera.fps, v),
+                    "lyapunov",
+                    profile,
+                    cfg.queue_capacity,
+                    spec.camera.fps,
+                ),
+            }
+        )
     ends = {p: _point(recorded, selection, p, profile, cfg.queue_capacity, spec.camera.fps) for p in ("odn", "hybrid")}
     fig, (ax_u, ax_v) = plt.subplots(1, 2, figsize=(11, 4))
     ax_u.plot([p["backlog_mean"] for p in points], [p["utility"] for p in points], "o-", label="lyapunov, V swept")
     for v, p in zip(cfg.values, points):
-        ax_u.annotate(f"V={v:g}", (p["backlog_mean"], p["utility"]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        ax_u.annotate(
+            f"V={v:g}", (p["backlog_mean"], p["utility"]), fontsize=7, xytext=(3, 3), textcoords="offset points"
+        )
     for name, p in ends.items():
         ax_u.scatter(p["backlog_mean"], p["utility"], marker="s", s=60, label=name)
     ax_u.set_xlabel("time-average backlog Q [frames]")
@@ -66,8 +101,38 @@ def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     ax_v.set_xlabel("V (0 plotted at 0.01)")
     ax_v.set_ylabel("share of frames run with flow")
     ax_v.grid(alpha=0.3)
-    fig.suptitle(f"V sweep: {cfg.clip.scenario} seed {cfg.clip.seed}, platform scale {point.platform_scale:g} (model latency)")
-    keys = ["utility", "recall", "precision", "timely_recall", "timely_precision", "backlog_mean", "backlog_max", "hybrid_share"]
-    rows = [[p["V"], *(p[k] for k in keys)] for p in points] + [[name, *(p[k] for k in keys)] for name, p in ends.items()]
-    md = "# V sweep (drift-plus-penalty trade-off)\n\n" + markdown_table(["V / policy", "utility P", "recall", "precision", "timely recall", "timely precision", "Q time-average", "Q max", "Hybrid share"], rows)
-    return {"config": cfg.model_dump(), "operating_point": point.model_dump(), "points": points, "ends": ends}, md, {"tradeoff": fig}
+    fig.suptitle(
+        f"V sweep: {cfg.clip.scenario} seed {cfg.clip.seed}, platform scale {point.platform_scale:g} (model latency)"
+    )
+    keys = [
+        "utility",
+        "recall",
+        "precision",
+        "timely_recall",
+        "timely_precision",
+        "backlog_mean",
+        "backlog_max",
+        "hybrid_share",
+    ]
+    rows = [[p["V"], *(p[k] for k in keys)] for p in points] + [
+        [name, *(p[k] for k in keys)] for name, p in ends.items()
+    ]
+    md = "# V sweep (drift-plus-penalty trade-off)\n\n" + markdown_table(
+        [
+            "V / policy",
+            "utility P",
+            "recall",
+            "precision",
+            "timely recall",
+            "timely precision",
+            "Q time-average",
+            "Q max",
+            "Hybrid share",
+        ],
+        rows,
+    )
+    return (
+        {"config": cfg.model_dump(), "operating_point": point.model_dump(), "points": points, "ends": ends},
+        md,
+        {"tradeoff": fig},
+    )

@@ -17,8 +17,17 @@ from flowdet_plugin.types import Frame
 class ClipWriter:
     """Incremental writer into ``folder`` (normally a staging folder, see staging.py)."""
 
-    def __init__(self, folder: Path, fps: float, description: str, flow: bool = False, depth: bool = False,
-                 preview: bool = True, yolo: bool = False, prefix: str = "") -> None:
+    def __init__(
+        self,
+        folder: Path,
+        fps: float,
+        description: str,
+        flow: bool = False,
+        depth: bool = False,
+        preview: bool = True,
+        yolo: bool = False,
+        prefix: str = "",
+    ) -> None:
         self.folder = Path(folder)
         self.prefix = prefix
         self.flow, self.depth, self.yolo = flow, depth, yolo

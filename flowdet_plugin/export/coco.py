@@ -20,9 +20,18 @@ class CocoBuilder:
         """Add a frame's image and visible boxes; ``image_id`` defaults to frame index + 1. Returns the id."""
         image_id = frame.index + 1 if image_id is None else int(image_id)
         self.images.append(
-            {"id": image_id, "file_name": file_name, "width": frame.camera.width, "height": frame.camera.height,
-             "t": round(frame.t, 6), "regime": frame.regime.value, "ego_speed": round(frame.ego.speed, 4),
-             "scenario": frame.scenario, "seed": frame.seed, "frame": frame.index}
+            {
+                "id": image_id,
+                "file_name": file_name,
+                "width": frame.camera.width,
+                "height": frame.camera.height,
+                "t": round(frame.t, 6),
+                "regime": frame.regime.value,
+                "ego_speed": round(frame.ego.speed, 4),
+                "scenario": frame.scenario,
+                "seed": frame.seed,
+                "frame": frame.index,
+            }
         )
         for obj in frame.objects:
             if obj.visible_box is None:
@@ -62,7 +71,14 @@ def coco_results(image_id: int, dets: Detections) -> list[dict]:
     out = []
     for box, score, cid in zip(dets.boxes, dets.scores, dets.class_ids):
         x0, y0, x1, y1 = (float(v) for v in box)
-        out.append({"image_id": int(image_id), "category_id": CATEGORY_IDS[dets.class_names[int(cid)]], "bbox": [round(x0, 2), round(y0, 2), round(x1 - x0, 2), round(y1 - y0, 2)], "score": round(float(score), 5)})
+        out.append(
+            {
+                "image_id": int(image_id),
+                "category_id": CATEGORY_IDS[dets.class_names[int(cid)]],
+                "bbox": [round(x0, 2), round(y0, 2), round(x1 - x0, 2), round(y1 - y0, 2)],
+                "score": round(float(score), 5),
+            }
+        )
     return out
 
 
@@ -74,5 +90,7 @@ def yolo_lines(frame: Frame) -> list[str]:
         if obj.ignore or obj.visible_box is None:
             continue
         x0, y0, x1, y1 = obj.visible_box
-        rows.append(f"{CATEGORY_IDS[obj.category] - 1} {(x0 + x1) / 2 / w:.6f} {(y0 + y1) / 2 / h:.6f} {(x1 - x0) / w:.6f} {(y1 - y0) / h:.6f}")
+        rows.append(
+            f"{CATEGORY_IDS[obj.category] - 1} {(x0 + x1) / 2 / w:.6f} {(y0 + y1) / 2 / h:.6f} {(x1 - x0) / w:.6f} {(y1 - y0) / h:.6f}"
+        )
     return rows

@@ -25,7 +25,9 @@ def draw_ground_truth(frame: Frame) -> np.ndarray:
         colour = IGNORED if obj.ignore else COLOURS[obj.category]
         cv2.rectangle(image, (x0, y0), (x1 - 1, y1 - 1), colour, 1)
         if not obj.ignore:
-            cv2.putText(image, str(obj.track_id), (x0, max(10, y0 - 2)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, colour, 1, cv2.LINE_AA)
+            cv2.putText(
+                image, str(obj.track_id), (x0, max(10, y0 - 2)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, colour, 1, cv2.LINE_AA
+            )
     status = f"t={frame.t:5.1f}s  ego {frame.ego.speed:5.1f} m/s  {frame.regime.value}  objects {sum(not o.ignore for o in frame.objects)}"
     cv2.rectangle(image, (0, 0), (image.shape[1], 16), (0, 0, 0), -1)
     cv2.putText(image, status, (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
@@ -46,7 +48,9 @@ class PreviewWriter:
 
     def __init__(self, path: Path, fps: float) -> None:
         self.path = Path(path)
-        self._writer = imageio.get_writer(str(path), fps=fps, codec="libx264", quality=7, macro_block_size=1, ffmpeg_log_level="error")
+        self._writer = imageio.get_writer(
+            str(path), fps=fps, codec="libx264", quality=7, macro_block_size=1, ffmpeg_log_level="error"
+        )
         self._told = False
 
     def add(self, frame: Frame) -> None:
@@ -55,7 +59,10 @@ class PreviewWriter:
     def add_image(self, rgb: np.ndarray) -> None:
         padded = pad_to_even(rgb)
         if padded is not rgb and not self._told:
-            print(f"flowdet: {self.path.name}: {rgb.shape[1]}x{rgb.shape[0]} padded to {padded.shape[1]}x{padded.shape[0]} (H.264 needs even sides)", file=sys.stderr)
+            print(
+                f"flowdet: {self.path.name}: {rgb.shape[1]}x{rgb.shape[0]} padded to {padded.shape[1]}x{padded.shape[0]} (H.264 needs even sides)",
+                file=sys.stderr,
+            )
             self._told = True
         self._writer.append_data(padded)
 

@@ -6,13 +6,10 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from flowdet_plugin.common.atomic import atomic_write  # noqa: E402
+from flowdet_plugin.common.atomic import atomic_write
+from flowdet_plugin.common.plotting import plt
 
 
 def write_outputs(out: Path, name: str, data: dict, markdown: str, figures: dict[str, Figure]) -> list[Path]:

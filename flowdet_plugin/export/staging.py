@@ -14,8 +14,8 @@
 from __future__ import annotations
 
 import json
-import re
 import os
+import re
 import secrets
 import shutil
 import time
@@ -48,7 +48,12 @@ def read_manifest(folder: Path) -> dict | None:
 
 
 def write_manifest(folder: Path, command: str) -> None:
-    record = {"written_by": "flowdet", "command": command, "version": package_version(), "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    record = {
+        "written_by": "flowdet",
+        "command": command,
+        "version": package_version(),
+        "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
     (Path(folder) / MANIFEST).write_text(json.dumps(record, indent=2) + "\n")
 
 
@@ -57,7 +62,9 @@ def _refuse_protected(out: Path) -> None:
     if target == Path(target.anchor):
         raise OutputDirError(f"output directory {out} is the filesystem root; choose a folder of its own")
     if target == cwd or target in cwd.parents:
-        raise OutputDirError(f"output directory {out} is the working directory or a parent of it; choose a folder of its own")
+        raise OutputDirError(
+            f"output directory {out} is the working directory or a parent of it; choose a folder of its own"
+        )
     if target == Path.home().resolve():
         raise OutputDirError(f"output directory {out} is the home folder; choose a folder of its own")
 
@@ -76,7 +83,9 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
         if not overwrite:
             raise OutputDirError(f"output directory {out} is not empty; pass --overwrite to replace it")
         if read_manifest(out) is None:
-            raise OutputDirError(f"output directory {out} was not written by flowdet (no {MANIFEST}); --overwrite replaces only flowdet's own folders")
+            raise OutputDirError(
+                f"output directory {out} was not written by flowdet (no {MANIFEST}); --overwrite replaces only flowdet's own folders"
+            )
     _make_parent(out)
 
 
@@ -106,7 +115,7 @@ def remove_stale_stages(target: Path) -> list[Path]:
     removed = []
     for kind in _STAGE_KINDS:
         for stage in target.parent.glob(f".{target.name}.{kind}-*"):
-            pid = stage.name[len(f".{target.name}.{kind}-"):].split("-")[0]
+            pid = stage.name[len(f".{target.name}.{kind}-") :].split("-")[0]
             if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
                 shutil.rmtree(stage, ignore_errors=True)
                 removed.append(stage)
@@ -161,9 +170,13 @@ def resumable_output_dir(out: Path, command: str) -> Path:
     if _is_nonempty_dir(out):
         manifest = read_manifest(out)
         if manifest is None:
-            raise OutputDirError(f"output directory {out} is not empty and was not written by flowdet {command} (no {MANIFEST}); choose another folder")
+            raise OutputDirError(
+                f"output directory {out} is not empty and was not written by flowdet {command} (no {MANIFEST}); choose another folder"
+            )
         if manifest.get("command") != command:
-            raise OutputDirError(f"output directory {out} was written by flowdet {manifest.get('command')}, not {command}; choose another folder")
+            raise OutputDirError(
+                f"output directory {out} was written by flowdet {manifest.get('command')}, not {command}; choose another folder"
+            )
         return out
     _make_parent(out)
     try:

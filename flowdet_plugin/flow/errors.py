@@ -34,7 +34,9 @@ class EndPointError:
 
     def update(self, estimate: np.ndarray, truth: np.ndarray, instance_ids: np.ndarray, regime: str) -> None:
         if estimate.shape != truth.shape or truth.shape[:2] != instance_ids.shape:
-            raise ValueError(f"flow shapes differ: estimate {estimate.shape}, truth {truth.shape}, instance ids {instance_ids.shape}")
+            raise ValueError(
+                f"flow shapes differ: estimate {estimate.shape}, truth {truth.shape}, instance ids {instance_ids.shape}"
+            )
         valid = np.isfinite(truth).all(axis=2) & np.isfinite(estimate).all(axis=2)
         epe = np.where(valid, np.linalg.norm(np.nan_to_num(estimate - truth), axis=2), 0.0)
         magnitude = np.linalg.norm(np.nan_to_num(truth), axis=2)

@@ -54,7 +54,9 @@ class GrayFrames:
         gray = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2GRAY)
         if self.scale != 1.0:
             h, w = gray.shape
-            gray = cv2.resize(gray, (max(1, round(w * self.scale)), max(1, round(h * self.scale))), interpolation=cv2.INTER_AREA)
+            gray = cv2.resize(
+                gray, (max(1, round(w * self.scale)), max(1, round(h * self.scale))), interpolation=cv2.INTER_AREA
+            )
         self._last = (frame.rgb, gray)
         return gray
 
@@ -66,7 +68,11 @@ class DisFlow(FlowEstimator):
     divided by ``scale``, so they stay in frame pixels.
     """
 
-    PRESETS = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST, "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST, "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM}
+    PRESETS = {
+        "ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
+        "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+        "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+    }
 
     def __init__(self, preset: str, scale: float = 1.0) -> None:
         if preset not in self.PRESETS:
@@ -104,7 +110,9 @@ class GroundTruthFlow(FlowEstimator):
 
     def working_flow(self, previous: Frame, current: Frame) -> np.ndarray:
         if previous.flow is None:
-            raise ValueError("ground_truth flow: the previous frame carries no flow (render the clip with with_flow=True)")
+            raise ValueError(
+                "ground_truth flow: the previous frame carries no flow (render the clip with with_flow=True)"
+            )
         if current.index != previous.index + 1:
             raise ValueError(f"ground_truth flow: frames {previous.index} and {current.index} are not consecutive")
         return previous.flow

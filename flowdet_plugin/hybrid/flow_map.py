@@ -74,7 +74,9 @@ def deviation(mag: np.ndarray) -> np.ndarray:
     return cv2.absdiff(mag, median(mag))
 
 
-def resize_clamped(values: np.ndarray, shape: tuple[int, int], value_range: tuple[float, float] | None = None) -> np.ndarray:
+def resize_clamped(
+    values: np.ndarray, shape: tuple[int, int], value_range: tuple[float, float] | None = None
+) -> np.ndarray:
     """Bicubic resize to (rows, cols), clamped to the input's range (bicubic overshoots).
 
     ``value_range`` (min, max) of ``values`` may be passed in when several grids share one map.
@@ -106,7 +108,9 @@ def motion_map(flow: np.ndarray, variant: Variant) -> np.ndarray:
     return cv2.divide(1.0, f, dst=f)  # Eq. 4: 1 / (1 + exp(-f))
 
 
-def threshold_maps(flow: np.ndarray, grid_shapes: Sequence[tuple[int, int]], c_th: float = 0.5, variant: Variant = "paper") -> list[np.ndarray]:
+def threshold_maps(
+    flow: np.ndarray, grid_shapes: Sequence[tuple[int, int]], c_th: float = 0.5, variant: Variant = "paper"
+) -> list[np.ndarray]:
     """One (rows, cols) confidence-threshold map per detector grid from a dense forward flow."""
     if not 0.0 < c_th <= 1.0:
         raise ValueError(f"c_th: expected a confidence in (0, 1], got {c_th}")
@@ -116,7 +120,9 @@ def threshold_maps(flow: np.ndarray, grid_shapes: Sequence[tuple[int, int]], c_t
     for shape in grid_shapes:
         f = resize_clamped(m, shape, value_range)
         if variant == "calibrated":
-            c = np.maximum(2.0 * c_th / (1.0 + np.exp(np.minimum(2.0 * f, 80.0))), c_th / (1.0 + np.e**2))  # exp(80) ~ 1e35: no overflow
+            c = np.maximum(
+                2.0 * c_th / (1.0 + np.exp(np.minimum(2.0 * f, 80.0))), c_th / (1.0 + np.e**2)
+            )  # exp(80) ~ 1e35: no overflow
         else:
             c = c_th / (1.0 + np.exp(2.0 * f))  # Eq. 5
         maps.append(c.astype(np.float32))

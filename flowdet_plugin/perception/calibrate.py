@@ -15,9 +15,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from flowdet_plugin.detectors.registry import open_detector
+from flowdet_plugin.perception.step import ActionRunner
 from flowdet_plugin.selection.config import Action
 from flowdet_plugin.selection.latency import LatencyProfile
-from flowdet_plugin.perception.step import ActionRunner
 from flowdet_plugin.types import Frame
 
 
@@ -40,11 +40,20 @@ def fit_line(candidates: np.ndarray, ms: np.ndarray) -> dict:
     fitted = base + slope * x[keep]
     total = float(np.sum((y[keep] - y[keep].mean()) ** 2))
     r2 = 1.0 - float(np.sum((y[keep] - fitted) ** 2)) / total if total > 0 else 1.0
-    return {"base_ms": round(base, 3), "per_candidate_ms": round(slope, 5), "r2": round(r2, 3), "outlier_fraction": round(1.0 - float(keep.mean()), 3),
-            "median_ms": round(float(np.median(y)), 3), "median_candidates": float(np.median(x)), "calls": int(x.size)}
+    return {
+        "base_ms": round(base, 3),
+        "per_candidate_ms": round(slope, 5),
+        "r2": round(r2, 3),
+        "outlier_fraction": round(1.0 - float(keep.mean()), 3),
+        "median_ms": round(float(np.median(y)), 3),
+        "median_candidates": float(np.median(x)),
+        "calls": int(x.size),
+    }
 
 
-def time_actions(actions: Sequence[Action], frames: Sequence[Frame], c_th: float = 0.5, warmup: int = 3, device: str | None = None) -> dict[str, dict[str, list]]:
+def time_actions(
+    actions: Sequence[Action], frames: Sequence[Frame], c_th: float = 0.5, warmup: int = 3, device: str | None = None
+) -> dict[str, dict[str, list]]:
     """Wall time [ms] and candidates of every action on every frame (the first ``warmup`` frames untimed)."""
     detectors = {name: open_detector(name, device) for name in {a.detector for a in actions}}
     runners = [ActionRunner(a, detectors[a.detector], c_th) for a in actions]
@@ -61,9 +70,14 @@ def time_actions(actions: Sequence[Action], frames: Sequence[Frame], c_th: float
     return timed
 
 
-def calibrate(actions: Sequence[Action], frames: Sequence[Frame], c_th: float = 0.5, device: str | None = None) -> tuple[LatencyProfile, dict[str, dict]]:
+def calibrate(
+    actions: Sequence[Action], frames: Sequence[Frame], c_th: float = 0.5, device: str | None = None
+) -> tuple[LatencyProfile, dict[str, dict]]:
     """The fitted profile (platform_scale 1) and each action's fit statistics."""
     timed = time_actions(actions, frames, c_th, device=device)
     fits = {name: fit_line(np.array(t["candidates"]), np.array(t["ms"])) for name, t in timed.items()}
-    profile = LatencyProfile(base_ms={n: f["base_ms"] for n, f in fits.items()}, per_candidate_ms={n: f["per_candidate_ms"] for n, f in fits.items()})
+    profile = LatencyProfile(
+        base_ms={n: f["base_ms"] for n, f in fits.items()},
+        per_candidate_ms={n: f["per_candidate_ms"] for n, f in fits.items()},
+    )
     return profile, fits

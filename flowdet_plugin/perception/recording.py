@@ -16,7 +16,13 @@ from flowdet_plugin.selection.replay import FrameOutcomes
 from flowdet_plugin.types import Frame
 
 
-def record_outcomes(frames: Iterable[Frame], config: SelectionConfig, c_th: float = 0.5, device: str | None = None, total: int | None = None) -> list[FrameOutcomes]:
+def record_outcomes(
+    frames: Iterable[Frame],
+    config: SelectionConfig,
+    c_th: float = 0.5,
+    device: str | None = None,
+    total: int | None = None,
+) -> list[FrameOutcomes]:
     """Run every action of ``config`` on every frame."""
     detectors = {name: open_detector(name, device) for name in {a.detector for a in config.actions}}
     runners = [ActionRunner(a, detectors[a.detector], c_th) for a in config.actions]
@@ -28,5 +34,16 @@ def record_outcomes(frames: Iterable[Frame], config: SelectionConfig, c_th: floa
             t0 = time.perf_counter()
             outcomes.append(runner.run(frame))
             wall.append(time.perf_counter() - t0)
-        recorded.append(FrameOutcomes(frame.t, frame.index, frame.regime.value, frame.ego.speed, required, ignore, tuple(outcomes), tuple(wall)))
+        recorded.append(
+            FrameOutcomes(
+                frame.t,
+                frame.index,
+                frame.regime.value,
+                frame.ego.speed,
+                required,
+                ignore,
+                tuple(outcomes),
+                tuple(wall),
+            )
+        )
     return recorded

@@ -58,7 +58,9 @@ class PerceptionStep:
         device: str | None = None,
         queue_capacity: float | None = None,
     ) -> None:
-        self.loop = SelectionLoop(config or SelectionConfig(), policy, latency, profile or DEFAULT_PROFILE, queue_capacity)
+        self.loop = SelectionLoop(
+            config or SelectionConfig(), policy, latency, profile or DEFAULT_PROFILE, queue_capacity
+        )
         self.actions, self.selector = self.loop.actions, self.loop.selector
         detectors = {name: open_detector(name, device) for name in {a.detector for a in self.actions}}
         self.runners = [ActionRunner(a, detectors[a.detector], c_th) for a in self.actions]

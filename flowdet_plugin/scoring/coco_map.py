@@ -34,7 +34,13 @@ def _writable_copy(gt: dict) -> dict:
     }
 
 
-def coco_map(gt: dict, results: list[dict], image_ids: Iterable[int] | None = None, keep: Callable[[dict], bool] | None = None, class_agnostic: bool = False) -> dict:
+def coco_map(
+    gt: dict,
+    results: list[dict],
+    image_ids: Iterable[int] | None = None,
+    keep: Callable[[dict], bool] | None = None,
+    class_agnostic: bool = False,
+) -> dict:
     """mAP50 and mAP50:95 of ``results`` on ``gt``; optional image subset and in-band predicate ``keep``."""
     gt = _writable_copy(gt)
     ids = sorted(set(image_ids)) if image_ids is not None else [im["id"] for im in gt["images"]]
@@ -43,7 +49,9 @@ def coco_map(gt: dict, results: list[dict], image_ids: Iterable[int] | None = No
             if not keep(ann):
                 ann["iscrowd"] = ann["ignore"] = 1
     wanted = set(ids)
-    results = [{**r, "bbox": list(r["bbox"])} for r in results if r["image_id"] in wanted]  # the evaluator writes into what it is given
+    results = [
+        {**r, "bbox": list(r["bbox"])} for r in results if r["image_id"] in wanted
+    ]  # the evaluator writes into what it is given
     if class_agnostic:
         gt["categories"] = [{"id": 1, "name": "vehicle", "supercategory": "vehicle"}]
         for ann in gt["annotations"]:

@@ -37,10 +37,17 @@ class FrameMatch:
 
     def counts(self) -> dict[str, int]:
         c = {k: self.status.count(k) for k in ("correct", "overlapped", "false", "ignored")}
-        return {"detections": len(self.status), **c, "objects": int(len(self.gt_matched)), "found": int(self.gt_matched.sum())}
+        return {
+            "detections": len(self.status),
+            **c,
+            "objects": int(len(self.gt_matched)),
+            "found": int(self.gt_matched.sum()),
+        }
 
 
-def match_frame(boxes: np.ndarray, scores: np.ndarray, required: np.ndarray, ignore: np.ndarray, iou_threshold: float = IOU_MATCH) -> FrameMatch:
+def match_frame(
+    boxes: np.ndarray, scores: np.ndarray, required: np.ndarray, ignore: np.ndarray, iou_threshold: float = IOU_MATCH
+) -> FrameMatch:
     """Match detections (``boxes`` Nx4, ``scores`` N) to ``required`` Mx4 boxes and ``ignore`` Kx4 regions [px]."""
     order = np.argsort(-np.asarray(scores), kind="stable")
     iou = iou_matrix(np.asarray(boxes, np.float64).reshape(-1, 4), np.asarray(required, np.float64).reshape(-1, 4))

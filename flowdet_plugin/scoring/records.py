@@ -14,10 +14,26 @@ from flowdet_plugin.scoring.matching import match_frame
 from flowdet_plugin.types import Detections
 
 
-def frame_record(t: float, index: int, regime: str, ego_speed: float, decision: dict, dets: Detections, required: np.ndarray, ignore: np.ndarray) -> dict:
+def frame_record(
+    t: float,
+    index: int,
+    regime: str,
+    ego_speed: float,
+    decision: dict,
+    dets: Detections,
+    required: np.ndarray,
+    ignore: np.ndarray,
+) -> dict:
     """One line of frames.jsonl (timely scores are added once every frame is known)."""
-    return {"t": t, "frame": index, "regime": regime, "ego_speed": ego_speed, "decision": decision,
-            "detections": dets.to_records(), "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts()}
+    return {
+        "t": t,
+        "frame": index,
+        "regime": regime,
+        "ego_speed": ego_speed,
+        "decision": decision,
+        "detections": dets.to_records(),
+        "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts(),
+    }
 
 
 def _totals(records: list[dict], key: str, regime: str | None) -> tuple[dict[str, int], int]:
@@ -28,4 +44,7 @@ def _totals(records: list[dict], key: str, regime: str | None) -> tuple[dict[str
 
 def score_summary(records: list[dict], regime: str | None = None) -> dict:
     """Capture-time and timely scores of ``records`` (all, or those of one ``regime``)."""
-    return {"capture": counts_summary(*_totals(records, "scores", regime)), "timely": counts_summary(*_totals(records, "timely_scores", regime))}
+    return {
+        "capture": counts_summary(*_totals(records, "scores", regime)),
+        "timely": counts_summary(*_totals(records, "timely_scores", regime)),
+    }

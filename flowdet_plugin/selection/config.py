@@ -40,7 +40,9 @@ DEFAULT_PLATFORM_SCALE = 24.0
 DEFAULT_RUN_V = 0.1
 
 
-def paper_actions(w1: float = 3.64, w2: float = 2.41, w_p: float = 1.005, ofen: str = DEFAULT_HYBRID_OFEN) -> list[Action]:
+def paper_actions(
+    w1: float = 3.64, w2: float = 2.41, w_p: float = 1.005, ofen: str = DEFAULT_HYBRID_OFEN
+) -> list[Action]:
     """The paper's pair: Hybrid (H: b = w1, P = w_p * num) and the real-time ODN (T: b = w2, P = num)."""
     return [
         Action(name="odn", detector="tiny", service=w2),

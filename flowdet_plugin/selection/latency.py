@@ -24,7 +24,9 @@ class LatencyProfile(BaseModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> LatencyProfile:
-        bad = {k: v for k, v in self.base_ms.items() if v <= 0} | {k: v for k, v in self.per_candidate_ms.items() if v < 0}
+        bad = {k: v for k, v in self.base_ms.items() if v <= 0} | {
+            k: v for k, v in self.per_candidate_ms.items() if v < 0
+        }
         if bad:
             raise ValueError(f"latency profile: costs must be positive, got {bad}")
         extra = set(self.per_candidate_ms) - set(self.base_ms)
@@ -42,7 +44,9 @@ class LatencyProfile(BaseModel):
 
 # `python benchmarks/bench_latency_profile.py` on this 2-core CPU (0% steal, 197 frames): tiny ODN
 # 6.0 ms, tiny + DIS fast (`paper`) 11.0 ms; candidates barely matter (R^2 ~ 0 at 20-300 of them).
-DEFAULT_PROFILE = LatencyProfile(base_ms={"odn": 6.0, "hybrid": 11.013}, per_candidate_ms={"odn": 0.00245, "hybrid": 0.00129})
+DEFAULT_PROFILE = LatencyProfile(
+    base_ms={"odn": 6.0, "hybrid": 11.013}, per_candidate_ms={"odn": 0.00245, "hybrid": 0.00129}
+)
 
 
 def scaled_profile(platform_scale: float) -> LatencyProfile:

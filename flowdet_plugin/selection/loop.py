@@ -19,7 +19,14 @@ from flowdet_plugin.types import Decision
 class SelectionLoop:
     """Selector + queue + run-time estimates: ``decide``, then ``charge`` the chosen action's outcome."""
 
-    def __init__(self, config: SelectionConfig, policy: str | Selector, latency: LatencySource, profile: LatencyProfile, queue_capacity: float | None) -> None:
+    def __init__(
+        self,
+        config: SelectionConfig,
+        policy: str | Selector,
+        latency: LatencySource,
+        profile: LatencyProfile,
+        queue_capacity: float | None,
+    ) -> None:
         if latency not in ("measured", "model"):
             raise ValueError(f"latency: expected 'measured' or 'model', got {latency!r}")
         self.config, self.actions = config, config.actions
@@ -33,12 +40,24 @@ class SelectionLoop:
     def reset(self) -> None:
         self.selector.reset()
         self.queue = ComputeQueue(self.config.weights.w_fps, self.queue_capacity)
-        self.estimates = [ActionEstimate(self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0) for a in self.actions]
+        self.estimates = [
+            ActionEstimate(self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0)
+            for a in self.actions
+        ]
 
     def decide(self) -> Choice:
         return self.selector.choose(self.queue.backlog, self.estimates)
 
-    def charge(self, choice: Choice, t: float, frame: int, candidates: int, detections: int, used_flow: bool, wall_s: float | None) -> Decision:
+    def charge(
+        self,
+        choice: Choice,
+        t: float,
+        frame: int,
+        candidates: int,
+        detections: int,
+        used_flow: bool,
+        wall_s: float | None,
+    ) -> Decision:
         """Update queue and estimates with the chosen action's cost; the frame's Decision record."""
         action = self.actions[choice.index]
         if self.latency == "measured" and wall_s is None:
@@ -49,7 +68,17 @@ class SelectionLoop:
         self.estimates[choice.index].observe(cycle_s, detections)
         names = [a.name for a in self.actions]
         return Decision(
-            t=t, frame=frame, backlog_before=before, backlog_after=after, arrivals=arrivals, service=action.service,
-            performance_estimates=dict(zip(names, choice.performance)), arrival_estimates=dict(zip(names, choice.arrivals)),
-            action=action.name, latency_ms=cycle_s * 1e3, candidates=candidates, detections=detections, used_flow=used_flow,
+            t=t,
+            frame=frame,
+            backlog_before=before,
+            backlog_after=after,
+            arrivals=arrivals,
+            service=action.service,
+            performance_estimates=dict(zip(names, choice.performance)),
+            arrival_estimates=dict(zip(names, choice.arrivals)),
+            action=action.name,
+            latency_ms=cycle_s * 1e3,
+            candidates=candidates,
+            detections=detections,
+            used_flow=used_flow,
         )

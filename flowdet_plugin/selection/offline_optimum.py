@@ -44,7 +44,9 @@ def offline_optimum(costs: Sequence[Sequence[float]], scores: Sequence[Sequence[
     """
     c, s = np.asarray(costs, float), np.asarray(scores, float)
     if c.shape != s.shape or c.ndim != 2 or c.shape[0] == 0:
-        raise ValueError(f"offline optimum: costs {c.shape} and scores {s.shape} must be the same non-empty frames x actions")
+        raise ValueError(
+            f"offline optimum: costs {c.shape} and scores {s.shape} must be the same non-empty frames x actions"
+        )
     total_score, spent, upgrades = 0.0, 0.0, []
     for i in range(c.shape[0]):
         base, ups = _hull_upgrades(c[i], s[i])
@@ -62,4 +64,8 @@ def offline_optimum(costs: Sequence[Sequence[float]], scores: Sequence[Sequence[
         take = min(1.0, room / dc) if dc > 0 else 1.0
         total_score, spent = total_score + take * ds, spent + take * dc
         upgraded.add(i)
-    return {"score": round(total_score, 4), "cost": round(spent, 6), "upgraded_fraction": round(len(upgraded) / c.shape[0], 4)}
+    return {
+        "score": round(total_score, 4),
+        "cost": round(spent, 6),
+        "upgraded_fraction": round(len(upgraded) / c.shape[0], 4),
+    }

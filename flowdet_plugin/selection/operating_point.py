@@ -54,7 +54,9 @@ def load_warning(loads: dict[str, float]) -> str | None:
     return None
 
 
-def operating_point(fps: float, V: float = DEFAULT_RUN_V, platform_scale: float | None = None) -> tuple[SelectionConfig, LatencyProfile, OperatingPoint]:
+def operating_point(
+    fps: float, V: float = DEFAULT_RUN_V, platform_scale: float | None = None
+) -> tuple[SelectionConfig, LatencyProfile, OperatingPoint]:
     """The paper's action pair at camera rate ``fps``, its latency profile, and the loads they give."""
     scale = camera_platform_scale(fps) if platform_scale is None else platform_scale
     selection, profile = camera_selection(fps, V), scaled_profile(scale)
@@ -64,7 +66,13 @@ def operating_point(fps: float, V: float = DEFAULT_RUN_V, platform_scale: float 
 def point_of(selection: SelectionConfig, profile: LatencyProfile, source: str = "given") -> OperatingPoint:
     """The operating point of a selection (its w_fps is the camera rate) on ``profile``."""
     loads = queue_loads(selection, profile)
-    return OperatingPoint(fps=selection.weights.w_fps, platform_scale=round(profile.platform_scale, 6), source=source, loads=loads, warning=load_warning(loads))
+    return OperatingPoint(
+        fps=selection.weights.w_fps,
+        platform_scale=round(profile.platform_scale, 6),
+        source=source,
+        loads=loads,
+        warning=load_warning(loads),
+    )
 
 
 def describe(point: OperatingPoint) -> str:

@@ -27,4 +27,6 @@ def make_selector(policy: str, actions: Sequence[Action], weights: DppWeights) -
         return SELECTORS[policy](actions, weights)
     if policy in {a.name for a in actions}:
         return FixedSelector(actions, weights, policy)
-    raise ValueError(f"policy: unknown {policy!r}; choose from {', '.join(POLICIES)} or an action name ({', '.join(a.name for a in actions)})")
+    raise ValueError(
+        f"policy: unknown {policy!r}; choose from {', '.join(POLICIES)} or an action name ({', '.join(a.name for a in actions)})"
+    )

@@ -20,10 +20,10 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from flowdet_plugin.common.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
 from flowdet_plugin.selection.config import Action, DppWeights
 from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.selectors import Choice, Selector
-from flowdet_plugin.common.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
 
 STATE_SIZE, HIDDEN = 10, 128
 POLICY_WEIGHTS = Path(__file__).parent / "weights" / "reinforce.safetensors"
@@ -34,7 +34,14 @@ class PolicyNet(nn.Module):
 
     def __init__(self, actions: int = 2) -> None:
         super().__init__()
-        self.layers = nn.Sequential(nn.Linear(STATE_SIZE, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, actions), nn.ReLU())
+        self.layers = nn.Sequential(
+            nn.Linear(STATE_SIZE, HIDDEN),
+            nn.ReLU(),
+            nn.Linear(HIDDEN, HIDDEN),
+            nn.ReLU(),
+            nn.Linear(HIDDEN, actions),
+            nn.ReLU(),
+        )
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
         return self.layers(state)
@@ -44,14 +51,29 @@ class PolicyNet(nn.Module):
         return sum(2 * m.in_features * m.out_features + m.out_features for m in self.layers if isinstance(m, nn.Linear))
 
 
-def state_vector(backlog: float, last: int | None, actions: Sequence[Action], perf: Sequence[float], weights: DppWeights) -> np.ndarray:
+def state_vector(
+    backlog: float, last: int | None, actions: Sequence[Action], perf: Sequence[float], weights: DppWeights
+) -> np.ndarray:
     """Table 6's 10-d state (see the module docstring for a_hat[t] and the log scaling)."""
     best = int(np.argmax(perf))
     last_service = actions[last].service if last is not None else 0.0
     service = {a.name: a.service for a in actions}
     w_p = max(a.performance_weight for a in actions)
-    return np.array([math.log1p(backlog), -1.0 if last is None else float(last), last_service, actions[best].service, perf[best],
-                     service.get("hybrid", actions[-1].service), service.get("odn", actions[0].service), weights.w_fps / 30.0, w_p, math.log1p(weights.V)], np.float32)
+    return np.array(
+        [
+            math.log1p(backlog),
+            -1.0 if last is None else float(last),
+            last_service,
+            actions[best].service,
+            perf[best],
+            service.get("hybrid", actions[-1].service),
+            service.get("odn", actions[0].service),
+            weights.w_fps / 30.0,
+            w_p,
+            math.log1p(weights.V),
+        ],
+        np.float32,
+    )
 
 
 class ReinforceSelector(Selector):
@@ -59,10 +81,14 @@ class ReinforceSelector(Selector):
 
     name = "reinforce"
 
-    def __init__(self, actions: Sequence[Action], weights: DppWeights, net: PolicyNet, sample: bool = False, seed: int = 0) -> None:
+    def __init__(
+        self, actions: Sequence[Action], weights: DppWeights, net: PolicyNet, sample: bool = False, seed: int = 0
+    ) -> None:
         super().__init__(actions, weights)
         if net.layers[-2].out_features != len(self.actions):
-            raise ValueError(f"reinforce: the policy has {net.layers[-2].out_features} outputs for {len(self.actions)} actions")
+            raise ValueError(
+                f"reinforce: the policy has {net.layers[-2].out_features} outputs for {len(self.actions)} actions"
+            )
         self.net, self.sample = net, sample
         self.generator = torch.Generator().manual_seed(seed)
         self.last: int | None = None
@@ -92,7 +118,11 @@ class ReinforceSelector(Selector):
 def save_policy(net: PolicyNet, path: Path, record: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     state = {k: v.contiguous() for k, v in net.state_dict().items()}
-    save_file(state, str(path), metadata={"flowdet": "reinforce-policy", "record": str(record), DIGEST_KEY: tensor_digest(state)})
+    save_file(
+        state,
+        str(path),
+        metadata={"flowdet": "reinforce-policy", "record": str(record), DIGEST_KEY: tensor_digest(state)},
+    )
 
 
 def load_policy(path: Path = POLICY_WEIGHTS, actions: int = 2) -> PolicyNet:

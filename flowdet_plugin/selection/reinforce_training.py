@@ -16,7 +16,14 @@ from flowdet_plugin.selection.reinforce import PolicyNet, ReinforceSelector
 from flowdet_plugin.selection.replay import FrameOutcomes
 
 
-def train_policy(recorded: list[FrameOutcomes], config: SelectionConfig, profile: LatencyProfile, episodes: int = 150, seed: int = 0, queue_capacity: float | None = 300.0) -> tuple[PolicyNet, list[float]]:
+def train_policy(
+    recorded: list[FrameOutcomes],
+    config: SelectionConfig,
+    profile: LatencyProfile,
+    episodes: int = 150,
+    seed: int = 0,
+    queue_capacity: float | None = 300.0,
+) -> tuple[PolicyNet, list[float]]:
     """REINFORCE on replays of ``recorded``; the net and the return of each episode."""
     torch.manual_seed(seed)
     net = PolicyNet(len(config.actions))
@@ -32,7 +39,9 @@ def train_policy(recorded: list[FrameOutcomes], config: SelectionConfig, profile
             dets, candidates, used_flow = f.outcomes[choice.index]
             loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, None)
             action = config.actions[choice.index]
-            rewards.append(config.weights.V * action.performance_weight * len(dets) + backlog * action.service)  # Table 6's reward
+            rewards.append(
+                config.weights.V * action.performance_weight * len(dets) + backlog * action.service
+            )  # Table 6's reward
         g = np.cumsum(np.asarray(rewards, np.float64)[::-1])[::-1].copy()  # return-to-go
         g = (g - g.mean()) / (g.std() + 1e-8)
         loss = -(torch.stack(selector.log_probs) * torch.from_numpy(g).float()).sum()

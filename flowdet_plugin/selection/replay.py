@@ -33,8 +33,14 @@ class FrameOutcomes:
     wall_s: tuple[float, ...] = ()  # each action's measured run time on this frame [s]
 
 
-def replay(recorded: list[FrameOutcomes], config: SelectionConfig, policy: str, profile: LatencyProfile, queue_capacity: float | None = None,
-           measured_scale: float | None = None) -> tuple[SelectionLoop, list[tuple[Decision, Detections]]]:
+def replay(
+    recorded: list[FrameOutcomes],
+    config: SelectionConfig,
+    policy: str,
+    profile: LatencyProfile,
+    queue_capacity: float | None = None,
+    measured_scale: float | None = None,
+) -> tuple[SelectionLoop, list[tuple[Decision, Detections]]]:
     """The decisions and detections of ``policy`` on the recorded frames.
 
     Latency: the ``model`` profile, or with ``measured_scale`` each action's recorded wall time on

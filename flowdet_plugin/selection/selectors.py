@@ -83,7 +83,9 @@ class LyapunovSelector(RuleSelector):
     name = "lyapunov"
 
     def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
-        return [self.weights.V * p - backlog * (a_hat - act.service) for p, a_hat, act in zip(perf, arrivals, self.actions)]
+        return [
+            self.weights.V * p - backlog * (a_hat - act.service) for p, a_hat, act in zip(perf, arrivals, self.actions)
+        ]
 
     @property
     def decision_flops(self) -> int:

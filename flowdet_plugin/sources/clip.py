@@ -48,10 +48,24 @@ class FrameMaker:
     def flow_between(self, out, snap: SimSnapshot, other: SimSnapshot) -> np.ndarray:
         """Ground-truth flow [px] of the rendered ``out`` (state ``snap``) towards state ``other``."""
         return rigid_flow(
-            out.depth, out.instance_ids, out.camera, self.rig.camera_model(other.ego), vehicle_poses(snap.vehicles), vehicle_poses(other.vehicles)
+            out.depth,
+            out.instance_ids,
+            out.camera,
+            self.rig.camera_model(other.ego),
+            vehicle_poses(snap.vehicles),
+            vehicle_poses(other.vehicles),
         )
 
-    def frame(self, renderer, sim: ScenarioSimulation, snap: SimSnapshot, previous: SimSnapshot | None, index: int, seed: int, rng: np.random.Generator):
+    def frame(
+        self,
+        renderer,
+        sim: ScenarioSimulation,
+        snap: SimSnapshot,
+        previous: SimSnapshot | None,
+        index: int,
+        seed: int,
+        rng: np.random.Generator,
+    ):
         """The Frame of ``snap`` (no regime label, no forward flow) and the renderer's output."""
         out = renderer.render(snap)
         objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, self.floors)
@@ -85,7 +99,13 @@ class SimulatedClip:
     """
 
     def __init__(
-        self, spec: ScenarioSpec, seed: int | None = None, frames: int | None = None, renderer: str = "tiny", with_flow: bool = False, frame_step: int = 1
+        self,
+        spec: ScenarioSpec,
+        seed: int | None = None,
+        frames: int | None = None,
+        renderer: str = "tiny",
+        with_flow: bool = False,
+        frame_step: int = 1,
     ) -> None:
         if frames is not None and frames <= 0:
             raise ValueError(f"frames must be positive, got {frames}")

@@ -50,7 +50,9 @@ class EnvCamera:
     def __init__(self, core, rig: CameraRig = DEFAULT_RIG, seed: int = 0, renderer: str = "tiny") -> None:
         self.core, self.rig = core, rig
         self._rng = np.random.default_rng([seed, 6021])
-        self._identities: dict[int, tuple[int, object, tuple[float, float, float], object]] = {}  # id(vehicle) -> (track id, model, colour, vehicle)
+        self._identities: dict[
+            int, tuple[int, object, tuple[float, float, float], object]
+        ] = {}  # id(vehicle) -> (track id, model, colour, vehicle)
         self._next_id = 0
         x, y = core.vehicle.position
         region = (x - ROAD_REACH_M, y - ROAD_REACH_M, x + ROAD_REACH_M, y + ROAD_REACH_M)
@@ -59,7 +61,12 @@ class EnvCamera:
     def _identity(self, vehicle) -> tuple[int, object, tuple[float, float, float]]:
         entry = self._identities.get(id(vehicle))
         if entry is None or entry[3] is not vehicle:  # a new object (ids of dead objects can be reused)
-            entry = (self._next_id, sample_model(self._rng, {category_of(vehicle): 1.0}), sample_colour(self._rng), vehicle)
+            entry = (
+                self._next_id,
+                sample_model(self._rng, {category_of(vehicle): 1.0}),
+                sample_colour(self._rng),
+                vehicle,
+            )
             self._identities[id(vehicle)] = entry
             self._next_id += 1
         return entry[:3]
@@ -67,15 +74,34 @@ class EnvCamera:
     def snapshot(self, tick: int, t: float) -> SimSnapshot:
         """World-frame state (pybullet axes, DESIGN §3) of the ego and every other vehicle."""
         ego = self.core.vehicle
-        ego_state = EgoState(x=float(ego.position[0]), y=float(-ego.position[1]), speed=float(ego.speed), yaw=float(-wrap_to_pi(ego.heading)))
+        ego_state = EgoState(
+            x=float(ego.position[0]),
+            y=float(-ego.position[1]),
+            speed=float(ego.speed),
+            yaw=float(-wrap_to_pi(ego.heading)),
+        )
         vehicles = []
         for v in self.core.road.vehicles:
             if v is ego:
                 continue
             track_id, model, colour = self._identity(v)
             vx, vy = v.velocity
-            vehicles.append(VehicleState(track_id, model.category, model.name, colour, float(v.position[0]), float(-v.position[1]), float(-wrap_to_pi(v.heading)),
-                                         float(v.speed), (float(vx), float(-vy)), float(v.LENGTH), float(v.WIDTH), model.height))
+            vehicles.append(
+                VehicleState(
+                    track_id,
+                    model.category,
+                    model.name,
+                    colour,
+                    float(v.position[0]),
+                    float(-v.position[1]),
+                    float(-wrap_to_pi(v.heading)),
+                    float(v.speed),
+                    (float(vx), float(-vy)),
+                    float(v.LENGTH),
+                    float(v.WIDTH),
+                    model.height,
+                )
+            )
         alive = {id(v) for v in self.core.road.vehicles}
         for key in [k for k in self._identities if k not in alive]:  # vehicles the env removed
             del self._identities[key]
@@ -86,8 +112,19 @@ class EnvCamera:
         snap = self.snapshot(index, t)
         out = self.renderer.render(snap)
         objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids)
-        return Frame(index=index, t=t, scenario=scenario, seed=seed, rgb=out.rgb, depth=out.depth, instance_ids=out.instance_ids,
-                     camera=out.camera, ego=snap.ego, objects=objects, regime=regime)
+        return Frame(
+            index=index,
+            t=t,
+            scenario=scenario,
+            seed=seed,
+            rgb=out.rgb,
+            depth=out.depth,
+            instance_ids=out.instance_ids,
+            camera=out.camera,
+            ego=snap.ego,
+            objects=objects,
+            regime=regime,
+        )
 
     def close(self) -> None:
         self.renderer.close()

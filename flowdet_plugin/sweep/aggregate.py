@@ -8,8 +8,38 @@ from collections import defaultdict
 import numpy as np
 
 # two-sided 95% Student-t quantiles for 1..30 degrees of freedom (above: the normal 1.96)
-_T95 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042]
+_T95 = [
+    12.706,
+    4.303,
+    3.182,
+    2.776,
+    2.571,
+    2.447,
+    2.365,
+    2.306,
+    2.262,
+    2.228,
+    2.201,
+    2.179,
+    2.160,
+    2.145,
+    2.131,
+    2.120,
+    2.110,
+    2.101,
+    2.093,
+    2.086,
+    2.080,
+    2.074,
+    2.069,
+    2.064,
+    2.060,
+    2.056,
+    2.052,
+    2.048,
+    2.045,
+    2.042,
+]
 GROUP_KEYS = ("kind", "scenario", "policy", "V", "platform_scale", "frames", "size")
 
 
@@ -27,8 +57,12 @@ def mean_ci(values: list[float]) -> dict:
 
 def run_metrics(result: dict) -> dict[str, float | None]:
     """The per-run numbers that are averaged: scores per regime (capture and timely), queue, shares."""
-    m = {"queue_mean": result["queue"]["time_average"], "queue_max": result["queue"]["max"], "switches": result["switches"],
-         "hybrid_share": result["action_share"].get("hybrid", 0.0)}
+    m = {
+        "queue_mean": result["queue"]["time_average"],
+        "queue_max": result["queue"]["max"],
+        "switches": result["switches"],
+        "hybrid_share": result["action_share"].get("hybrid", 0.0),
+    }
     for regime, scores in [("overall", result["overall"]), *result["per_regime"].items()]:
         for when in ("capture", "timely"):
             for k in ("recall", "precision"):
@@ -51,6 +85,11 @@ def aggregate(records: list[dict]) -> list[dict]:
     for key, recs in groups.items():
         per_run = [run_metrics(r["result"]) for r in recs]
         names = sorted({n for m in per_run for n in m})
-        rows.append({**dict(zip(GROUP_KEYS, key)), "seeds": sorted(r["params"]["seed"] for r in recs),
-                     "metrics": {n: mean_ci([m.get(n) for m in per_run]) for n in names}})
+        rows.append(
+            {
+                **dict(zip(GROUP_KEYS, key)),
+                "seeds": sorted(r["params"]["seed"] for r in recs),
+                "metrics": {n: mean_ci([m.get(n) for m in per_run]) for n in names},
+            }
+        )
     return rows

@@ -96,7 +96,13 @@ def safe_execute(params: dict, out: str, threads: int) -> dict:
         return error_record(params, f"{type(exc).__name__}: {exc}", 1, traceback.format_exc())
 
 
-def run_local(tasks: list[Task], workers: int, on_record: OnRecord, attempts: int = 3, execute: Callable[[dict, str, int], dict] = safe_execute) -> None:
+def run_local(
+    tasks: list[Task],
+    workers: int,
+    on_record: OnRecord,
+    attempts: int = 3,
+    execute: Callable[[dict, str, int], dict] = safe_execute,
+) -> None:
     """Run ``tasks`` on a pool of ``workers`` processes (spawned: no state shared with the parent).
 
     ``execute(params, out, threads)`` runs one task in a worker (a module-level function).
@@ -106,8 +112,15 @@ def run_local(tasks: list[Task], workers: int, on_record: OnRecord, attempts: in
     threads = worker_threads(workers)
     while pending:
         lost = []
-        with _spawn_env(thread_env(threads)), ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                                                initializer=exit_with_parent, initargs=(os.getpid(),)) as pool:
+        with (
+            _spawn_env(thread_env(threads)),
+            ProcessPoolExecutor(
+                max_workers=workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=exit_with_parent,
+                initargs=(os.getpid(),),
+            ) as pool,
+        ):
             futures = {pool.submit(execute, params, out, threads): (key, params, out) for key, params, out in pending}
             for future in as_completed(futures):
                 key, params, out = futures[future]
@@ -124,7 +137,9 @@ def run_local(tasks: list[Task], workers: int, on_record: OnRecord, attempts: in
                 on_record(key, error_record(params, f"worker died {tried[key]} times running it", tried[key]))
 
 
-def run_ray(tasks: list[Task], workers: int, on_record: OnRecord, address: str | None = None, attempts: int = 3) -> None:
+def run_ray(
+    tasks: list[Task], workers: int, on_record: OnRecord, address: str | None = None, attempts: int = 3
+) -> None:
     """Run ``tasks`` on Ray: the cluster at ``address``, or a local one with ``workers`` CPUs.
 
     On a cluster every node needs this package installed (``pip install 'flowdet[ray]'``).
@@ -137,8 +152,14 @@ def run_ray(tasks: list[Task], workers: int, on_record: OnRecord, address: str |
     threads = worker_threads(workers)
     reaper = ProcessReaper() if started and address is None else None  # a local Ray dies with this driver
     if started:
-        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False, log_to_driver=False, configure_logging=False,
-                 runtime_env={"env_vars": thread_env(threads)})
+        ray.init(
+            address=address,
+            num_cpus=None if address else workers,
+            include_dashboard=False,
+            log_to_driver=False,
+            configure_logging=False,
+            runtime_env={"env_vars": thread_env(threads)},
+        )
     try:
         remote = ray.remote(num_cpus=1, max_retries=attempts - 1)(safe_execute)
         refs = {remote.remote(params, out, threads): (key, params) for key, params, out in tasks}

@@ -57,6 +57,11 @@ def keyed_tasks(tasks: list[dict]) -> list[tuple[str, dict]]:
             scenarios[params["scenario"]] = scenario_content(params["scenario"])
         if params["policy"] not in weights:
             weights[params["policy"]] = weights_used(params["policy"])
-        content = {"params": params, "scenario": scenarios[params["scenario"]], "flowdet": version, "weights": weights[params["policy"]]}
+        content = {
+            "params": params,
+            "scenario": scenarios[params["scenario"]],
+            "flowdet": version,
+            "weights": weights[params["policy"]],
+        }
         keyed.append((hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16], params))
     return keyed

@@ -77,8 +77,11 @@ class ProcessReaper:
         if not Path("/proc/self/stat").exists():
             return
         read_end, self._write_end = os.pipe()  # both close-on-exec: no other child holds the write end
-        self._proc = subprocess.Popen([sys.executable, "-c", f"from flowdet_plugin.sweep.reaper import watch; watch({os.getpid()})"],
-                                      stdin=read_end, start_new_session=True)
+        self._proc = subprocess.Popen(
+            [sys.executable, "-c", f"from flowdet_plugin.sweep.reaper import watch; watch({os.getpid()})"],
+            stdin=read_end,
+            start_new_session=True,
+        )
         os.close(read_end)
 
     def close(self) -> None:

@@ -11,24 +11,28 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
+from tqdm import tqdm
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from flowdet_plugin.export.report import markdown_table, write_outputs  # noqa: E402
-from flowdet_plugin.sweep.aggregate import aggregate  # noqa: E402
-from flowdet_plugin.sweep.backends import run_local, run_ray  # noqa: E402
-from flowdet_plugin.export.staging import resumable_output_dir  # noqa: E402
-from flowdet_plugin.sweep.keys import keyed_tasks  # noqa: E402
-from flowdet_plugin.sweep.spec import SweepSpec  # noqa: E402
-from flowdet_plugin.sweep.store import RunStore  # noqa: E402
+from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.export.report import markdown_table, write_outputs
+from flowdet_plugin.export.staging import resumable_output_dir
+from flowdet_plugin.sweep.aggregate import aggregate
+from flowdet_plugin.sweep.backends import run_local, run_ray
+from flowdet_plugin.sweep.keys import keyed_tasks
+from flowdet_plugin.sweep.spec import SweepSpec
+from flowdet_plugin.sweep.store import RunStore
 
 BACKENDS = ("local", "ray")
 
 
-def run_sweep(spec: SweepSpec, out: Path, backend: str = "local", workers: int = 2, address: str | None = None, command: str = "sweep") -> dict:
+def run_sweep(
+    spec: SweepSpec,
+    out: Path,
+    backend: str = "local",
+    workers: int = 2,
+    address: str | None = None,
+    command: str = "sweep",
+) -> dict:
     """Execute the runs not yet done into ``out`` (a folder of flowdet ``command``'s own); counts, keys and the aggregate rows."""
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
@@ -57,9 +61,18 @@ def run_sweep(spec: SweepSpec, out: Path, backend: str = "local", workers: int =
     counts["wall_s"] = round(time.perf_counter() - start, 2)
     records = [store.record(key) for key, _ in keyed]
     rows = aggregate([r for r in records if r is not None])
-    errors = {key: f"{p['scenario']} {p['policy']} seed {p['seed']}: " + " ".join(r["error"].split())[:300]
-              for (key, p), r in zip(keyed, records) if r is not None and r["status"] == "error"}
-    data = {"spec": spec.model_dump(), "counts": counts, "errors": errors, "keys": [key for key, _ in keyed], "rows": rows}
+    errors = {
+        key: f"{p['scenario']} {p['policy']} seed {p['seed']}: " + " ".join(r["error"].split())[:300]
+        for (key, p), r in zip(keyed, records)
+        if r is not None and r["status"] == "error"
+    }
+    data = {
+        "spec": spec.model_dump(),
+        "counts": counts,
+        "errors": errors,
+        "keys": [key for key, _ in keyed],
+        "rows": rows,
+    }
     write_outputs(Path(out), "aggregate", data, _markdown(spec, counts, errors, rows), {"timely_recall": _figure(rows)})
     return data
 
@@ -71,16 +84,51 @@ def _cell(metric: dict) -> str:
 
 
 def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> str:
-    columns = ["capture_recall[overall]", "timely_recall[overall]", "timely_precision[overall]", "queue_mean", "queue_max", "hybrid_share"]
+    columns = [
+        "capture_recall[overall]",
+        "timely_recall[overall]",
+        "timely_precision[overall]",
+        "queue_mean",
+        "queue_max",
+        "hybrid_share",
+    ]
     if spec.kind == "closed_loop":
         columns += ["passed", "collision", "min_ttc_s"]
-    table = [[r["scenario"], r["policy"], r["V"], "camera" if r["platform_scale"] is None else r["platform_scale"], len(r["seeds"]), *(_cell(r["metrics"][c]) if c in r["metrics"] else "–" for c in columns)] for r in rows]
-    regimes = sorted({k.split("[")[1][:-1] for r in rows for k in r["metrics"] if k.startswith("timely_recall[")} - {"overall"})
-    per_regime = [[r["scenario"], r["policy"], r["V"], *(_cell(r["metrics"].get(f"timely_recall[{g}]", {"mean": None})) for g in regimes)] for r in rows]
-    lines = [f"# Sweep {spec.name}", "", f"{counts['runs']} runs: {counts['skipped']} already done, {counts['ok']} ok, {counts['error']} failed this time "
-             f"({counts['wall_s']} s). Mean ± 95% CI across seeds (Student t).", "",
-             markdown_table(["scenario", "policy", "V", "platform scale", "seeds", *columns], table), "", "## Timely recall per regime", "",
-             markdown_table(["scenario", "policy", "V", *regimes], per_regime)]
+    table = [
+        [
+            r["scenario"],
+            r["policy"],
+            r["V"],
+            "camera" if r["platform_scale"] is None else r["platform_scale"],
+            len(r["seeds"]),
+            *(_cell(r["metrics"][c]) if c in r["metrics"] else "–" for c in columns),
+        ]
+        for r in rows
+    ]
+    regimes = sorted(
+        {k.split("[")[1][:-1] for r in rows for k in r["metrics"] if k.startswith("timely_recall[")} - {"overall"}
+    )
+    per_regime = [
+        [
+            r["scenario"],
+            r["policy"],
+            r["V"],
+            *(_cell(r["metrics"].get(f"timely_recall[{g}]", {"mean": None})) for g in regimes),
+        ]
+        for r in rows
+    ]
+    lines = [
+        f"# Sweep {spec.name}",
+        "",
+        f"{counts['runs']} runs: {counts['skipped']} already done, {counts['ok']} ok, {counts['error']} failed this time "
+        f"({counts['wall_s']} s). Mean ± 95% CI across seeds (Student t).",
+        "",
+        markdown_table(["scenario", "policy", "V", "platform scale", "seeds", *columns], table),
+        "",
+        "## Timely recall per regime",
+        "",
+        markdown_table(["scenario", "policy", "V", *regimes], per_regime),
+    ]
     if errors:
         lines += ["", "## Failed runs", ""] + [f"- `{k}`: {v}" for k, v in errors.items()]
     return "\n".join(lines)
@@ -94,7 +142,14 @@ def _figure(rows: list[dict]):
         means = [r["metrics"].get(f"timely_recall[{g}]", {}).get("mean") for g in regimes]
         cis = [r["metrics"].get(f"timely_recall[{g}]", {}).get("ci95") or 0.0 for g in regimes]
         xs = [j + i * width for j in range(len(regimes))]
-        ax.bar(xs, [m if m is not None else 0.0 for m in means], width, yerr=cis, capsize=3, label=f"{r['scenario']} {r['policy']} V={r['V']}")
+        ax.bar(
+            xs,
+            [m if m is not None else 0.0 for m in means],
+            width,
+            yerr=cis,
+            capsize=3,
+            label=f"{r['scenario']} {r['policy']} V={r['V']}",
+        )
     ax.set_xticks([j + 0.4 - width / 2 for j in range(len(regimes))], regimes)
     ax.set_ylabel("timely recall (mean, 95% CI)")
     ax.legend(fontsize=7)

@@ -1,14 +1,14 @@
 """The sweep YAML: lists of values whose product is the set of runs.
 
-    name: small
-    kind: run            # run (open loop, `flowdet run`) or closed_loop (`flowdet test-scenarios`)
-    scenarios: [stop_and_go]
-    seeds: "3:6"         # or a list; held-out seeds only (< 10000)
-    policies: [odn, hybrid, lyapunov]
-    V: [0.1]
-    platform_scale: [24]  # optional; default null = follows the camera fps (ODN's load 0.90)
-    frames: 60           # optional, one value for every run
-    size: 320x192        # optional camera size (kind run)
+name: small
+kind: run            # run (open loop, `flowdet run`) or closed_loop (`flowdet test-scenarios`)
+scenarios: [stop_and_go]
+seeds: "3:6"         # or a list; held-out seeds only (< 10000)
+policies: [odn, hybrid, lyapunov]
+V: [0.1]
+platform_scale: [24]  # optional; default null = follows the camera fps (ODN's load 0.90)
+frames: 60           # optional, one value for every run
+size: 320x192        # optional camera size (kind run)
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from flowdet_plugin.common.camera_size import CameraSize
-from scenarios.seeds import EVAL_SEED_MAX
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from scenarios.catalogue import load_scenario
+from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.yaml_model import parse_yaml_model
 
 POLICIES = ("lyapunov", "literal", "reinforce", "odn", "hybrid")
@@ -40,7 +40,9 @@ class SweepSpec(BaseModel):
     seeds: list[int] = Field(min_length=1)
     policies: list[str] = Field(default_factory=lambda: ["lyapunov"], min_length=1)
     V: list[float] = Field(default_factory=lambda: [DEFAULT_RUN_V], min_length=1)
-    platform_scale: list[float | None] = Field(default_factory=lambda: [None], min_length=1, description="null: follows the camera fps")
+    platform_scale: list[float | None] = Field(
+        default_factory=lambda: [None], min_length=1, description="null: follows the camera fps"
+    )
     frames: int | None = Field(default=None, gt=0)
     size: CameraSize | None = None
 
@@ -51,7 +53,12 @@ class SweepSpec(BaseModel):
         base = (info.context or {}).get("base")
         if base is None or not isinstance(value, list):
             return value
-        return [str(Path(base) / v) if isinstance(v, str) and v.endswith((".yaml", ".yml")) and not Path(v).is_absolute() else v for v in value]
+        return [
+            str(Path(base) / v)
+            if isinstance(v, str) and v.endswith((".yaml", ".yml")) and not Path(v).is_absolute()
+            else v
+            for v in value
+        ]
 
     @field_validator("seeds", mode="before")
     @classmethod
@@ -85,12 +92,30 @@ class SweepSpec(BaseModel):
     def tasks(self) -> list[dict]:
         """The parameters of every run, in a stable order."""
         grid = itertools.product(self.scenarios, self.policies, self.V, self.platform_scale, self.seeds)
-        return [{"kind": self.kind, "scenario": sc, "policy": p, "V": v, "platform_scale": ps, "seed": seed, "frames": self.frames, "size": self.size}
-                for sc, p, v, ps, seed in grid]
+        return [
+            {
+                "kind": self.kind,
+                "scenario": sc,
+                "policy": p,
+                "V": v,
+                "platform_scale": ps,
+                "seed": seed,
+                "frames": self.frames,
+                "size": self.size,
+            }
+            for sc, p, v, ps, seed in grid
+        ]
 
 
 def load_sweep_spec(path: str | Path) -> SweepSpec:
     path = Path(path)
     if not path.is_file():
         raise SweepSpecError(f"sweep spec {path}: no such file")
-    return parse_yaml_model(path.read_text(encoding="utf-8"), str(path), SweepSpec, "sweep spec", SweepSpecError, context={"base": path.parent})
+    return parse_yaml_model(
+        path.read_text(encoding="utf-8"),
+        str(path),
+        SweepSpec,
+        "sweep spec",
+        SweepSpecError,
+        context={"base": path.parent},
+    )

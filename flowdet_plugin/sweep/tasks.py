@@ -17,14 +17,24 @@ TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second")
 
 
 def _split_timing(summary: dict) -> tuple[dict, dict]:
-    return {k: v for k, v in summary.items() if k not in TIMING_KEYS}, {k: summary[k] for k in TIMING_KEYS if k in summary}
+    return {k: v for k, v in summary.items() if k not in TIMING_KEYS}, {
+        k: summary[k] for k in TIMING_KEYS if k in summary
+    }
 
 
 def _open_loop(params: dict, out: Path) -> tuple[dict, dict]:
     from flowdet_plugin.run import RunConfig, run_scenario
 
-    cfg = RunConfig(scenario=params["scenario"], seed=params["seed"], frames=params["frames"], policy=params["policy"], V=params["V"],
-                    platform_scale=params["platform_scale"], size=params["size"], video=False)
+    cfg = RunConfig(
+        scenario=params["scenario"],
+        seed=params["seed"],
+        frames=params["frames"],
+        policy=params["policy"],
+        V=params["V"],
+        platform_scale=params["platform_scale"],
+        size=params["size"],
+        video=False,
+    )
     return _split_timing(run_scenario(cfg, out, overwrite=True))
 
 
@@ -35,7 +45,14 @@ def _closed_loop(params: dict, out: Path) -> tuple[dict, dict]:
     from scenarios.catalogue import load_scenario
 
     t0 = time.perf_counter()
-    cfg = ClosedLoopConfig(scenario=params["scenario"], seed=params["seed"], policy=params["policy"], V=params["V"], platform_scale=params["platform_scale"], frames=params["frames"])
+    cfg = ClosedLoopConfig(
+        scenario=params["scenario"],
+        seed=params["seed"],
+        policy=params["policy"],
+        V=params["V"],
+        platform_scale=params["platform_scale"],
+        frames=params["frames"],
+    )
     trace, summary = run_closed_loop(cfg)
     measured = measure(trace, summary)
     criteria = load_scenario(params["scenario"]).criteria
@@ -53,4 +70,9 @@ def execute(params: dict, out: str) -> dict:
     start = time.perf_counter()
     runner = {"run": _open_loop, "closed_loop": _closed_loop}[params["kind"]]
     result, timing = runner(params, Path(out))
-    return {"params": params, "status": "ok", "result": result, "timing": {**timing, "task_s": round(time.perf_counter() - start, 2)}}
+    return {
+        "params": params,
+        "status": "ok",
+        "result": result,
+        "timing": {**timing, "task_s": round(time.perf_counter() - start, 2)},
+    }

@@ -33,7 +33,13 @@ def _affine_boxes(xyxy: np.ndarray, s: float, tx: float, ty: float, flip: bool, 
     return out
 
 
-def augment(image: np.ndarray, boxes: np.ndarray, ignore: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig = AugmentConfig()):
+def augment(
+    image: np.ndarray,
+    boxes: np.ndarray,
+    ignore: np.ndarray,
+    rng: np.random.Generator,
+    cfg: AugmentConfig = AugmentConfig(),
+):
     """One random view of (image HxWx3 uint8, boxes Nx5, ignore Mx4) -> the same triple."""
     h, w = image.shape[:2]
     s = float(np.exp(rng.uniform(np.log(cfg.scale[0]), np.log(cfg.scale[1]))))
@@ -43,7 +49,9 @@ def augment(image: np.ndarray, boxes: np.ndarray, ignore: np.ndarray, rng: np.ra
     m = np.array([[s, 0.0, tx], [0.0, s, ty]])
     if flip:
         m = np.array([[-1.0, 0.0, w], [0.0, 1.0, 0.0]]) @ np.vstack([m, [0.0, 0.0, 1.0]])
-    out = cv2.warpAffine(image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(FILL, FILL, FILL))
+    out = cv2.warpAffine(
+        image, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=(FILL, FILL, FILL)
+    )
 
     img = out.astype(np.float32)
     gray = img.mean(axis=2, keepdims=True)

@@ -19,14 +19,13 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors.model import resize_to_input
 from flowdet_plugin.export.coco import CATEGORIES
 from flowdet_plugin.export.staging import resumable_output_dir
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Frame
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import TRAIN_SEED_MIN
-
 
 
 @dataclass(frozen=True)
@@ -41,7 +40,9 @@ class DataPlan:
 
     def __post_init__(self) -> None:
         if not self.seeds or min(self.seeds) < TRAIN_SEED_MIN:
-            raise ValueError(f"seeds: detector training uses seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {sorted(self.seeds)[:3]}")
+            raise ValueError(
+                f"seeds: detector training uses seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {sorted(self.seeds)[:3]}"
+            )
 
     @property
     def key(self) -> str:
@@ -61,7 +62,11 @@ def varied_spec(name: str, seed: int):
         sensor={
             "noise_sigma": float(rng.uniform(0.0, 4.0)),
             "motion_blur_shutter": float(rng.uniform(0.0, 0.5)),
-            "exposure": {"base": float(rng.uniform(0.75, 1.25)), "amplitude": float(rng.uniform(0.0, 0.12)), "period": float(rng.uniform(6.0, 20.0))},
+            "exposure": {
+                "base": float(rng.uniform(0.75, 1.25)),
+                "amplitude": float(rng.uniform(0.0, 0.12)),
+                "period": float(rng.uniform(6.0, 20.0)),
+            },
             "lighting": {
                 "sun_azimuth_deg": float(rng.uniform(0.0, 360.0)),
                 "sun_elevation_deg": float(rng.uniform(15.0, 80.0)),
@@ -83,7 +88,14 @@ def frame_labels(frame: Frame, scale: tuple[float, float]) -> dict:
         x0, y0, x1, y1 = obj.visible_box
         box = [round(x0 * sx, 2), round(y0 * sy, 2), round(x1 * sx, 2), round(y1 * sy, 2)]
         (ignore if obj.ignore else boxes).append(box if obj.ignore else [CATEGORIES.index(obj.category), *box])
-    return {"scenario": frame.scenario, "seed": frame.seed, "index": frame.index, "regime": frame.regime.value, "boxes": boxes, "ignore": ignore}
+    return {
+        "scenario": frame.scenario,
+        "seed": frame.seed,
+        "index": frame.index,
+        "regime": frame.regime.value,
+        "boxes": boxes,
+        "ignore": ignore,
+    }
 
 
 def _render_clip(job: tuple[str, int, int, int, tuple[int, int]]) -> tuple[np.ndarray, list[dict]]:
@@ -109,14 +121,18 @@ def build_training_data(plan: DataPlan, cache_dir: Path, workers: int = 0) -> tu
     labels: list[dict] = []
     started = time.perf_counter()
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        for images, clip_labels in tqdm(pool.imap(_render_clip, jobs), total=len(jobs), desc="render training clips", unit="clip"):
+        for images, clip_labels in tqdm(
+            pool.imap(_render_clip, jobs), total=len(jobs), desc="render training clips", unit="clip"
+        ):
             chunks.append(images)
             labels.extend(clip_labels)
     stacked = np.concatenate(chunks)
     tmp_images, tmp_labels = images_path.with_suffix(".tmp.npy"), labels_path.with_suffix(".tmp")
     np.save(tmp_images, stacked)
     render_s = round(time.perf_counter() - started, 1)
-    tmp_labels.write_text(json.dumps({"plan": asdict(plan), "workers": workers, "render_seconds": render_s, "labels": labels}))
+    tmp_labels.write_text(
+        json.dumps({"plan": asdict(plan), "workers": workers, "render_seconds": render_s, "labels": labels})
+    )
     os.replace(tmp_images, images_path)
     os.replace(tmp_labels, labels_path)
     return stacked, labels

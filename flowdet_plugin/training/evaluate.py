@@ -21,11 +21,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.detectors.model import GridModel
 from flowdet_plugin.export.coco import CocoBuilder, coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.matching import match_frame, precision_recall
+from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Detections, Frame, Regime
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
@@ -45,9 +45,18 @@ class EvalRecord:
     latency_ms: list[float] = field(default_factory=list)
 
     def add(self, frame: Frame, dets: Detections, latency_ms: float) -> None:
-        image_id = self.coco.add(frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(self.coco.images) + 1)
+        image_id = self.coco.add(
+            frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(self.coco.images) + 1
+        )
         self.results.extend(coco_results(image_id, dets))
-        self.frames.append({"image_id": image_id, "regime": frame.regime.value, "boxes": dets.boxes.copy(), "scores": dets.scores.copy()})
+        self.frames.append(
+            {
+                "image_id": image_id,
+                "regime": frame.regime.value,
+                "boxes": dets.boxes.copy(),
+                "scores": dets.scores.copy(),
+            }
+        )
         self.latency_ms.append(latency_ms)
 
 
@@ -68,7 +77,9 @@ def _pr_at(record: EvalRecord, c_th: float, image_ids: set[int], keep: Callable[
         required = [xyxy(a) for a in anns if not a["iscrowd"] and (keep is None or keep(a))]
         ignore = [xyxy(a) for a in anns if a["iscrowd"] or (keep is not None and not keep(a))]
         sel = fr["scores"] >= c_th
-        counts = match_frame(fr["boxes"][sel], fr["scores"][sel], np.array(required).reshape(-1, 4), np.array(ignore).reshape(-1, 4)).counts()
+        counts = match_frame(
+            fr["boxes"][sel], fr["scores"][sel], np.array(required).reshape(-1, 4), np.array(ignore).reshape(-1, 4)
+        ).counts()
         for k in totals:
             totals[k] += counts[k]
     return {**precision_recall(totals), "counts": totals}
@@ -94,8 +105,16 @@ def score(record: EvalRecord, c_th: float = 0.5) -> dict:
         "overall": entry(all_ids),
         "per_regime": {name: entry(ids) for name, ids in regimes.items() if ids},
         "per_distance": {name: entry(all_ids, _band("distance", lo, hi)) for name, (lo, hi) in DISTANCE_BANDS.items()},
-        "per_visibility": {name: entry(all_ids, _band("visible_fraction", lo, hi)) for name, (lo, hi) in VISIBILITY_BANDS.items()},
-        "latency_ms": {"median": round(float(np.median(lat)), 2), "p95": round(float(np.percentile(lat, 95)), 2), "frames": int(lat.size)} if lat.size else None,
+        "per_visibility": {
+            name: entry(all_ids, _band("visible_fraction", lo, hi)) for name, (lo, hi) in VISIBILITY_BANDS.items()
+        },
+        "latency_ms": {
+            "median": round(float(np.median(lat)), 2),
+            "p95": round(float(np.percentile(lat, 95)), 2),
+            "frames": int(lat.size),
+        }
+        if lat.size
+        else None,
     }
 
 
@@ -106,7 +125,13 @@ def run_detector(detector: GridModel, clips: list[tuple[ScenarioSpec, int]], fra
         if seed > EVAL_SEED_MAX:
             raise ValueError(f"--seed: evaluation uses held-out seeds < {EVAL_SEED_MAX + 1} (DESIGN §3), got {seed}")
         clip = SimulatedClip(spec, seed=seed, frames=frames)
-        for frame in tqdm(clip, total=clip.rendered_count, desc=f"eval {detector.name} on {spec.name} s{seed}", unit="frame", file=sys.stderr):
+        for frame in tqdm(
+            clip,
+            total=clip.rendered_count,
+            desc=f"eval {detector.name} on {spec.name} s{seed}",
+            unit="frame",
+            file=sys.stderr,
+        ):
             t0 = time.perf_counter()
             grids = detector.dense(frame.rgb)
             dets = detector.decode(grids, MAP_THRESHOLD)
@@ -125,11 +150,16 @@ def write_evaluation(record: EvalRecord, metrics: dict, out: Path) -> None:
 def metrics_table(metrics: dict) -> str:
     """Markdown table of a metrics.json (rows: overall, regimes, bands)."""
     c = metrics["c_th"]
-    lines = [f"| subset | images | objects | mAP50 | mAP50:95 | mAP50 class-agnostic | precision@{c} | recall@{c} |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"| subset | images | objects | mAP50 | mAP50:95 | mAP50 class-agnostic | precision@{c} | recall@{c} |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     rows = [("overall", metrics["overall"])]
     for group in ("per_regime", "per_distance", "per_visibility"):
         rows += list(metrics[group].items())
     fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
     for name, m in rows:
-        lines.append(f"| {name} | {m['images']} | {m['objects']} | {fmt(m['mAP50'])} | {fmt(m['mAP50_95'])} | {fmt(m['mAP50_class_agnostic'])} | {fmt(m[f'precision@{c}'])} | {fmt(m[f'recall@{c}'])} |")
+        lines.append(
+            f"| {name} | {m['images']} | {m['objects']} | {fmt(m['mAP50'])} | {fmt(m['mAP50_95'])} | {fmt(m['mAP50_class_agnostic'])} | {fmt(m[f'precision@{c}'])} | {fmt(m[f'recall@{c}'])} |"
+        )
     return "\n".join(lines)

@@ -58,7 +58,11 @@ def _ignore_mask(ignore: torch.Tensor, batch: int, rows: int, cols: int, stride:
 
 
 def detection_loss(
-    outputs: list[torch.Tensor], targets: torch.Tensor, ignore: torch.Tensor, layout: DenseLayout, weights: LossWeights = LossWeights()
+    outputs: list[torch.Tensor],
+    targets: torch.Tensor,
+    ignore: torch.Tensor,
+    layout: DenseLayout,
+    weights: LossWeights = LossWeights(),
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Loss of a batch.
 
@@ -85,8 +89,15 @@ def detection_loss(
             tm = t[t_idx]
             gxy = tm[:, 2:4] / spec.stride  # centre in grid units
             frac = gxy % 1.0
-            near = torch.stack([torch.ones_like(frac[:, 0], dtype=torch.bool), (frac[:, 0] < 0.5) & (gxy[:, 0] > 1), (frac[:, 1] < 0.5) & (gxy[:, 1] > 1),
-                                (frac[:, 0] > 0.5) & (gxy[:, 0] < cols - 1), (frac[:, 1] > 0.5) & (gxy[:, 1] < rows - 1)])  # (5, m)
+            near = torch.stack(
+                [
+                    torch.ones_like(frac[:, 0], dtype=torch.bool),
+                    (frac[:, 0] < 0.5) & (gxy[:, 0] > 1),
+                    (frac[:, 1] < 0.5) & (gxy[:, 1] > 1),
+                    (frac[:, 0] > 0.5) & (gxy[:, 0] < cols - 1),
+                    (frac[:, 1] > 0.5) & (gxy[:, 1] < rows - 1),
+                ]
+            )  # (5, m)
             # candidate cells: the centre's, then left / up if the centre is in that half, right / down likewise
             shift = torch.tensor([[0.0, 0.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0], [0.0, 1.0]], device=device)
             sel_o, sel_m = near.nonzero(as_tuple=True)
@@ -109,7 +120,9 @@ def detection_loss(
             masked = _ignore_mask(ignore, b, rows, cols, spec.stride).to(device)[:, None].expand_as(obj_target)
             obj_weight = torch.where(masked & (obj_target == 0), torch.zeros_like(obj_weight), obj_weight)
         bce = F.binary_cross_entropy_with_logits(pred[..., 4], obj_target, reduction="none")
-        obj_loss = obj_loss + GRID_BALANCE[min(g, len(GRID_BALANCE) - 1)] * (bce * obj_weight).sum() / obj_weight.sum().clamp(min=1)
+        obj_loss = obj_loss + GRID_BALANCE[min(g, len(GRID_BALANCE) - 1)] * (
+            bce * obj_weight
+        ).sum() / obj_weight.sum().clamp(min=1)
     total = weights.box * box_loss + weights.objectness * obj_loss + weights.classes * cls_loss
     batch = outputs[0].shape[0]
     parts = {"box": float(box_loss.detach()), "obj": float(obj_loss.detach()), "cls": float(cls_loss.detach())}

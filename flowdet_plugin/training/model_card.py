@@ -14,9 +14,9 @@ import argparse
 import json
 from pathlib import Path
 
+from flowdet_plugin.detectors.weights import read_metadata
 from flowdet_plugin.training.augment import AugmentConfig
 from flowdet_plugin.training.evaluate import metrics_table
-from flowdet_plugin.detectors.weights import read_metadata
 
 AUG = AugmentConfig()  # what train.py uses
 RESOLUTION_NOTE = """\
@@ -35,7 +35,9 @@ input, so their accuracy difference is the network's, not the resolution's."""
 def _design_row(name: str, record: dict) -> str:
     t = record["training"]
     arch = record["arch"]
-    grids = ", ".join(f"s{g['stride']}: " + " ".join(f"{w:g}x{h:g}" for w, h in g["anchors"]) for g in record["layout"]["grids"])
+    grids = ", ".join(
+        f"s{g['stride']}: " + " ".join(f"{w:g}x{h:g}" for w, h in g["anchors"]) for g in record["layout"]["grids"]
+    )
     return (
         f"| {name} | {t['parameters'] / 1e6:.2f} M | {t['macs'] / 1e9:.2f} | widths {tuple(arch['widths'])}, blocks {tuple(arch['depths'])}, "
         f"neck {arch['neck']} | {grids} |"
@@ -73,7 +75,9 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
         "# flowdet detectors: model card",
         "",
         "YOLO-style single-stage detectors (``flowdet_plugin/detectors/network.py``), trained from scratch on",
-        "flowdet's own pybullet renders of highway-env traffic. Classes: " + ", ".join(next(iter(records.values()))["layout"]["class_names"]) + ".",
+        "flowdet's own pybullet renders of highway-env traffic. Classes: "
+        + ", ".join(next(iter(records.values()))["layout"]["class_names"])
+        + ".",
         "Output: three grids (strides 8, 16, 32), three anchors per cell, raw per-cell confidence and box",
         "(``flowdet_plugin/detectors/layout.py``); decoding takes a scalar or per-cell threshold, then NMS (IoU 0.2).",
         "",
@@ -110,7 +114,12 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
         lines += ["Side by side on the same frames:", "", comparison_table(metrics), ""]
     for name, m in metrics.items():
         clips = ", ".join(f"{c['scenario']} seed {c['seed']}" for c in m["clips"])
-        lines += [f"### {name}", "", f"Clips: {clips} (every frame). Command: `flowdet eval-detector --model {m['model']} ...` (see README).", ""]
+        lines += [
+            f"### {name}",
+            "",
+            f"Clips: {clips} (every frame). Command: `flowdet eval-detector --model {m['model']} ...` (see README).",
+            "",
+        ]
         lines += [metrics_table(m), ""]
     lines += [
         "## Limits",

@@ -20,15 +20,15 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from tqdm import tqdm
 
 from flowdet_plugin.detectors.architectures import ANCHORS_PER_CELL, DESIGNS
-from flowdet_plugin.training.augment import augment
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
-from flowdet_plugin.training.loss import detection_loss
 from flowdet_plugin.detectors.network import GridDetector, count_macs
-from flowdet_plugin.training.data import DataPlan, build_training_data
-from scenarios.seeds import TRAIN_SEED_MIN
 from flowdet_plugin.detectors.weights import save_weights
 from flowdet_plugin.export.coco import CATEGORIES
 from flowdet_plugin.export.staging import resumable_output_dir
+from flowdet_plugin.training.augment import augment
+from flowdet_plugin.training.data import DataPlan, build_training_data
+from flowdet_plugin.training.loss import detection_loss
+from scenarios.seeds import TRAIN_SEED_MIN
 
 
 class TrainConfig(BaseModel):
@@ -37,7 +37,9 @@ class TrainConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
     model: str = Field("tiny", description="registered design: tiny | complex")
-    scenarios: tuple[str, ...] = Field(("cruise", "dense_traffic", "jam", "roundabout", "stop_and_go"), description="the whole catalogue")
+    scenarios: tuple[str, ...] = Field(
+        ("cruise", "dense_traffic", "jam", "roundabout", "stop_and_go"), description="the whole catalogue"
+    )
     seeds: tuple[int, ...] = Field(tuple(range(10000, 10010)), description="training seeds, all >= 10000")
     clip_frames: int = Field(240, gt=0, description="simulation ticks per clip")
     frame_step: int = Field(4, ge=1, description="keep one frame in this many")
@@ -58,7 +60,9 @@ class TrainConfig(BaseModel):
         return seeds
 
     def data_plan(self) -> DataPlan:
-        return DataPlan(tuple(self.scenarios), tuple(self.seeds), self.clip_frames, self.frame_step, DESIGNS[self.model].input_size)
+        return DataPlan(
+            tuple(self.scenarios), tuple(self.seeds), self.clip_frames, self.frame_step, DESIGNS[self.model].input_size
+        )
 
 
 def fit_anchors(wh: np.ndarray, count: int, seed: int = 0, iterations: int = 30) -> np.ndarray:
@@ -80,17 +84,29 @@ def build_layout(model: str, labels: list[dict], seed: int) -> DenseLayout:
     design = DESIGNS[model]
     boxes = np.array([b[1:] for lab in labels for b in lab["boxes"]], np.float64).reshape(-1, 4)
     anchors = fit_anchors(boxes[:, 2:] - boxes[:, :2], len(design.strides) * ANCHORS_PER_CELL, seed)
-    grids = [GridSpec(stride=s, anchors=tuple(map(tuple, np.round(anchors[i * ANCHORS_PER_CELL : (i + 1) * ANCHORS_PER_CELL], 2)))) for i, s in enumerate(design.strides)]
+    grids = [
+        GridSpec(
+            stride=s, anchors=tuple(map(tuple, np.round(anchors[i * ANCHORS_PER_CELL : (i + 1) * ANCHORS_PER_CELL], 2)))
+        )
+        for i, s in enumerate(design.strides)
+    ]
     w, h = design.input_size
     return DenseLayout(input_width=w, input_height=h, class_names=CATEGORIES, grids=grids)
 
 
-def make_batch(images: np.ndarray, labels: list[dict], indices: np.ndarray, rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def make_batch(
+    images: np.ndarray, labels: list[dict], indices: np.ndarray, rng: np.random.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Augmented batch: images (B, 3, h, w) in [0, 1], targets (n, 6) [img, cls, cx, cy, w, h], ignore (m, 5)."""
     views, targets, ignores = [], [], []
     for b, i in enumerate(indices):
         lab = labels[i]
-        image, boxes, ignore = augment(np.asarray(images[i]), np.asarray(lab["boxes"], np.float32).reshape(-1, 5), np.asarray(lab["ignore"], np.float32).reshape(-1, 4), rng)
+        image, boxes, ignore = augment(
+            np.asarray(images[i]),
+            np.asarray(lab["boxes"], np.float32).reshape(-1, 5),
+            np.asarray(lab["ignore"], np.float32).reshape(-1, 4),
+            rng,
+        )
         views.append(image)
         if len(boxes):
             cxcywh = np.concatenate([(boxes[:, 1:3] + boxes[:, 3:5]) / 2, boxes[:, 3:5] - boxes[:, 1:3]], 1)
@@ -138,7 +154,9 @@ def _param_groups(net: GridDetector, weight_decay: float) -> list[dict]:
     return [{"params": decay, "weight_decay": weight_decay}, {"params": other, "weight_decay": 0.0}]
 
 
-def train_detector(cfg: TrainConfig, out: Path, cache_dir: Path, command: str = "", device: str | None = None, workers: int = 0) -> Path:
+def train_detector(
+    cfg: TrainConfig, out: Path, cache_dir: Path, command: str = "", device: str | None = None, workers: int = 0
+) -> Path:
     """Train (or resume) into ``out``; returns the exported weights path."""
     if cfg.model not in DESIGNS:
         raise ValueError(f"model: unknown design {cfg.model!r}; choose from {', '.join(DESIGNS)}")
@@ -159,7 +177,9 @@ def train_detector(cfg: TrainConfig, out: Path, cache_dir: Path, command: str = 
     if checkpoint.exists():
         state = torch.load(checkpoint, map_location=device, weights_only=True)
         if state["config"] != cfg.model_dump(mode="json"):
-            raise ValueError(f"{checkpoint}: was written by a run with different settings; use another --out or delete it")
+            raise ValueError(
+                f"{checkpoint}: was written by a run with different settings; use another --out or delete it"
+            )
         net.load_state_dict(state["net"])
         ema.net.load_state_dict(state["ema"])
         ema.updates = int(state["ema_updates"])
@@ -190,8 +210,14 @@ def train_detector(cfg: TrainConfig, out: Path, cache_dir: Path, command: str = 
         elapsed += time.perf_counter() - t0
         history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "elapsed_s": round(elapsed, 1)})
         state = {
-            "config": cfg.model_dump(mode="json"), "net": net.state_dict(), "ema": ema.net.state_dict(), "ema_updates": ema.updates,
-            "optimizer": optimizer.state_dict(), "epoch": epoch + 1, "history": history, "elapsed_s": elapsed,
+            "config": cfg.model_dump(mode="json"),
+            "net": net.state_dict(),
+            "ema": ema.net.state_dict(),
+            "ema_updates": ema.updates,
+            "optimizer": optimizer.state_dict(),
+            "epoch": epoch + 1,
+            "history": history,
+            "elapsed_s": elapsed,
         }
         torch.save(state, checkpoint.with_suffix(".tmp"))
         checkpoint.with_suffix(".tmp").replace(checkpoint)
