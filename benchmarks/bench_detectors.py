@@ -128,12 +128,14 @@ def main() -> None:
         f"Detector latency, medians over {args.repeats} calls, {THREADS} torch threads, {results['frames']}; "
         f"CPU stolen by the hypervisor during the run: {100 * results['machine']['cpu_stolen_fraction']:.0f}%.",
         "",
-        f"| model | input | params | GMACs | resize ms | forward ms (torch) | forward ms (onnxruntime) | dense decode ms | NMS ms @0.5 | NMS ms @{LOW_THRESHOLD:.3f} | detect() ms |",
+        "| model | input | params | GMACs | resize ms | forward ms (torch) | forward ms (onnxruntime) | dense decode "
+        f"ms | NMS ms @0.5 | NMS ms @{LOW_THRESHOLD:.3f} | detect() ms |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['model']} | {r['input']} | {r['parameters'] / 1e6:.2f} M | {r['gmacs']} | {r['resize_ms']} | {r['forward_ms']} | {r.get('onnxruntime_forward_ms', '–')} | "
+            f"| {r['model']} | {r['input']} | {r['parameters'] / 1e6:.2f} M | {r['gmacs']} | {r['resize_ms']} | "
+            f"{r['forward_ms']} | {r.get('onnxruntime_forward_ms', '–')} | "
             f"{r['dense_decode_ms']} | {r['nms_ms_at_0.5']} | {r[low]} | {r['detect_end_to_end_ms']} |"
         )
     lines += [

@@ -60,7 +60,8 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "flow.json").write_text(json.dumps(results, indent=2))
     lines = [
-        f"Flow stages, medians over {args.repeats} calls ({results['frames']}); CPU stolen by the hypervisor during the run: "
+        f"Flow stages, medians over {args.repeats} calls ({results['frames']}); CPU stolen by the hypervisor during "
+        "the run: "
         f"{100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.",
         "",
         "| estimator | ms (flow at frame size) | ms (working size) |",

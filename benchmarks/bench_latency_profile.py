@@ -44,13 +44,16 @@ def main() -> None:
     }
     odn = fits["odn"]["median_ms"]
     lines = [
-        f"Latency profile ({results['frames']}); CPU stolen by the hypervisor during the run: {100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.",
+        f"Latency profile ({results['frames']}); CPU stolen by the hypervisor during the run: "
+        f"{100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.",
         "",
-        "| action | base ms | per candidate ms | R^2 | outliers dropped | median ms | median candidates | median vs odn |",
+        "| action | base ms | per candidate ms | R^2 | outliers dropped | median ms | median candidates | median vs "
+        "odn |",
         "|---|---|---|---|---|---|---|---|",
     ]
     lines += [
-        f"| {n} | {f['base_ms']} | {f['per_candidate_ms']} | {f['r2']} | {100 * f['outlier_fraction']:.0f}% | {f['median_ms']} | {f['median_candidates']:.0f} | {f['median_ms'] / odn:.2f}x |"
+        f"| {n} | {f['base_ms']} | {f['per_candidate_ms']} | {f['r2']} | {100 * f['outlier_fraction']:.0f}% | "
+        f"{f['median_ms']} | {f['median_candidates']:.0f} | {f['median_ms'] / odn:.2f}x |"
         for n, f in fits.items()
     ]
     write_results(args.out, "latency_profile", results, lines)

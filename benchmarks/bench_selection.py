@@ -51,7 +51,8 @@ def main() -> None:
         "decision": rows,
     }
     lines = [
-        f"Decision overhead per frame, {args.repeats} frames; CPU stolen by the hypervisor during the run: {100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.",
+        f"Decision overhead per frame, {args.repeats} frames; CPU stolen by the hypervisor during the run: "
+        f"{100 * (results['machine']['cpu_stolen_fraction'] or 0):.0f}%.",
         "",
         "| selector | median [us] | p95 [us] | FLOPs |",
         "|---|---|---|---|",

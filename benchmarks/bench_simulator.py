@@ -143,13 +143,15 @@ def main() -> None:
     ]
     for r in results["render"]:
         lines.append(
-            f"| {r['resolution']} | {r['vehicles_in_sim']} / {r['drawn']} | {r['render_ms']} | {r['ground_truth_ms']} | {r['render_plus_gt_ms']} | {r['gt_flow_ms']} |"
+            f"| {r['resolution']} | {r['vehicles_in_sim']} / {r['drawn']} | {r['render_ms']} | {r['ground_truth_ms']} "
+            f"| {r['render_plus_gt_ms']} | {r['gt_flow_ms']} |"
         )
     s = results["soak"]
     lines += [
         "",
         f"highway-env step (ms, median): {results['highway_env_step_ms']}",
-        f"soak: {s['frames']} frames at {s['resolution']}, RSS growth from the first checkpoint to the end: {s['rss_growth_mb']} MB, "
+        f"soak: {s['frames']} frames at {s['resolution']}, RSS growth from the first checkpoint to the end: "
+        f"{s['rss_growth_mb']} MB, "
         f"{s['clip_ms_per_frame']} ms/frame end to end",
         "",
         "| frame | RSS MB | pybullet bodies |",

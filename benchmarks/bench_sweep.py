@@ -1,4 +1,5 @@
-"""Benchmark of sweep scaling: the same 40 short runs locally with 1 and 2 workers and on Ray with 2 (target: 2 local workers <= 0.6x of 1).
+"""Benchmark of sweep scaling: the same 40 short runs locally with 1 and 2 workers and on Ray with 2
+(target: 2 local workers <= 0.6x of 1).
 
 40 runs = stop_and_go x 20 held-out seeds x {odn, lyapunov}, ``--frames`` frames each at 320x192.
 Each configuration starts from an empty results folder; the per-run results of all three are
@@ -56,13 +57,15 @@ def main() -> None:
         "identical_results": identical,
     }
     lines = [
-        f"Sweep of {data['runs']} runs ({args.frames} frames each, 320x192); CPU stolen by the hypervisor: {100 * (data['machine']['cpu_stolen_fraction'] or 0):.0f}%.",
+        f"Sweep of {data['runs']} runs ({args.frames} frames each, 320x192); CPU stolen by the hypervisor: "
+        f"{100 * (data['machine']['cpu_stolen_fraction'] or 0):.0f}%.",
         "",
         "| backend | wall s |",
         "|---|---|",
         *[f"| {k} | {v} |" for k, v in walls.items()],
         "",
-        f"Local, 2 workers / 1 worker: **{data['ratio_2_over_1']}** (target <= 0.6); per-run results identical across all three: {identical}.",
+        f"Local, 2 workers / 1 worker: **{data['ratio_2_over_1']}** (target <= 0.6); per-run results identical across "
+        f"all three: {identical}.",
     ]
     write_results(args.out, "sweep", data, lines)
 

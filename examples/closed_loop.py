@@ -38,7 +38,8 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     plot_closed_loop(trace, out / "closed_loop.png")
     print(
-        f"{'PASSED' if all(r.passed for r in results) else 'FAILED'}; queue time-average {summary['queue']['time_average']} frames; wrote {out / 'closed_loop.png'}"
+        f"{'PASSED' if all(r.passed for r in results) else 'FAILED'}; queue time-average "
+        f"{summary['queue']['time_average']} frames; wrote {out / 'closed_loop.png'}"
     )
 
 

@@ -36,11 +36,13 @@ def main() -> None:
         found[frame.regime.value] += int(match.gt_matched.sum())
         required[frame.regime.value] += len(gt)
         print(
-            f"t={frame.t:5.2f}s {frame.regime.value:10s} ego {frame.ego.speed:5.1f} m/s  vehicles {len(gt):2d}  detections {len(dets):2d}  found {int(match.gt_matched.sum()):2d}"
+            f"t={frame.t:5.2f}s {frame.regime.value:10s} ego {frame.ego.speed:5.1f} m/s  vehicles {len(gt):2d}  "
+            f"detections {len(dets):2d}  found {int(match.gt_matched.sum()):2d}"
         )
     for regime in required:
         print(
-            f"recall@0.5 {regime:10s} {found[regime] / max(1, required[regime]):.3f} ({found[regime]}/{required[regime]})"
+            f"recall@0.5 {regime:10s} {found[regime] / max(1, required[regime]):.3f} "
+            f"({found[regime]}/{required[regime]})"
         )
 
     image = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR)

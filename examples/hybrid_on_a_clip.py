@@ -58,7 +58,8 @@ def main() -> None:
         print(
             f"{regime:10s} required {n:4d} | "
             + " | ".join(
-                f"{name}: found {tally[(regime, name, 'found')]:4d} ({tally[(regime, name, 'found')] / max(n, 1):.3f}), false {tally[(regime, name, 'false')]:3d}"
+                f"{name}: found {tally[(regime, name, 'found')]:4d} "
+                f"({tally[(regime, name, 'found')] / max(n, 1):.3f}), false {tally[(regime, name, 'false')]:3d}"
                 for name in ("odn", "hybrid")
             )
         )

@@ -51,8 +51,10 @@ def main() -> None:
         judged = tally[(regime, "detections")] - tally[(regime, "overlapped")] - tally[(regime, "ignored")]
         frames = sum(n for (r, _), n in chosen.items() if r == regime)
         print(
-            f"{regime:10s} frames {frames:4d}  recall {tally[(regime, 'found')] / max(1, tally[(regime, 'objects')]):.3f}  "
-            f"precision {tally[(regime, 'correct')] / max(1, judged):.3f}  Hybrid share {chosen[(regime, 'hybrid')] / max(1, frames):.2f}"
+            f"{regime:10s} frames {frames:4d}  recall "
+            f"{tally[(regime, 'found')] / max(1, tally[(regime, 'objects')]):.3f}  "
+            f"precision {tally[(regime, 'correct')] / max(1, judged):.3f}  Hybrid share "
+            f"{chosen[(regime, 'hybrid')] / max(1, frames):.2f}"
         )
     print(f"queue backlog [frames]: time-average {sum(backlog) / len(backlog):.2f}, max {max(backlog):.2f}")
 

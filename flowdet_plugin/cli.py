@@ -1,4 +1,5 @@
-"""`flowdet` command line: scenarios, labelled clips, datasets, the detectors (train, evaluate, export) and the paper's experiments."""
+"""`flowdet` command line: scenarios, labelled clips, datasets, the detectors (train, evaluate, export)
+and the paper's experiments."""
 
 from __future__ import annotations
 
@@ -29,7 +30,8 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
         spec = load_scenario(name)
         c = spec.camera
         print(
-            f"{name:16s} {spec.env_id:14s} {spec.duration:5.0f} s  {c.width}x{c.height}@{c.fps:g}fps  {spec.description.strip()}"
+            f"{name:16s} {spec.env_id:14s} {spec.duration:5.0f} s  {c.width}x{c.height}@{c.fps:g}fps  "
+            f"{spec.description.strip()}"
         )
     return 0
 
@@ -337,7 +339,8 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
     for c in cases:
         bad = [r["name"] for r in c["results"] if not r["passed"]]
         print(
-            f"{c['scenario']:12s} {c['name']:28s} {'ERROR' if c['error'] else 'FAIL ' + ', '.join(bad) if bad else 'pass'}"
+            f"{c['scenario']:12s} {c['name']:28s} "
+            f"{'ERROR' if c['error'] else 'FAIL ' + ', '.join(bad) if bad else 'pass'}"
         )
     print(f"{len(cases) - len(failed)}/{len(cases)} passed; wrote {out / 'junit.xml'} and {out / 'aggregate.md'}")
     return 1 if failed else 0
@@ -480,7 +483,8 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument(
         "name",
         nargs="+",
-        help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), all (those five), stress (traffic density), soak (20,000 frames)",
+        help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), all "
+        "(those five), stress (traffic density), soak (20,000 frames)",
     )
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
     experiment.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")

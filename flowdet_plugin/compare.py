@@ -45,7 +45,7 @@ def replay_records(
     fps: float,
     measured_scale: float | None = None,
 ) -> tuple[SelectionLoop, list[dict]]:
-    """``policy`` replayed on a recording: its loop and one ``frames.jsonl`` record per frame, timely scores included."""
+    """``policy`` replayed on a recording: its loop and one ``frames.jsonl`` record per frame (timely scores too)."""
     loop, steps = replay(recorded, selection, policy, profile, capacity, measured_scale)
     records = [
         frame_record(f.t, f.index, f.regime, f.ego_speed, d.to_record(), dets, f.required, f.ignore)
@@ -135,7 +135,8 @@ def _table(results: dict, point: OperatingPoint) -> str:
                 s["queue"]["dropped_frames"],
                 s["switches"],
                 s["action_share"].get("hybrid", 0.0),
-                f"{s['offline_optimum']['found']} / {s['offline_optimum']['score']:.0f} = {s['offline_optimum']['fraction']}",
+                f"{s['offline_optimum']['found']} / {s['offline_optimum']['score']:.0f} = "
+                f"{s['offline_optimum']['fraction']}",
                 s["decision_flops"],
             ]
         )
@@ -145,8 +146,10 @@ def _table(results: dict, point: OperatingPoint) -> str:
         + stated
         + "\n\n"
         + markdown_table(header, rows)
-        + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is available. "
-        "Offline optimum: the most vehicles found by any choice of action per frame that spends the policy's own total compute, knowing the ground truth (DESIGN §4.2).\n"
+        + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is "
+        "available. "
+        "Offline optimum: the most vehicles found by any choice of action per frame that spends the policy's own total "
+        "compute, knowing the ground truth (DESIGN §4.2).\n"
     )
 
 

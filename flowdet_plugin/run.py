@@ -63,7 +63,8 @@ class RunConfig(BaseModel):
     platform_scale: float | None = Field(
         default=None,
         gt=0.0,
-        description="model latency x this (> 1 emulates slower hardware); default: follows the camera fps (selection/operating_point.py)",
+        description="model latency x this (> 1 emulates slower hardware); default: follows the camera fps "
+        "(selection/operating_point.py)",
     )
     V: float = Field(
         default=DEFAULT_RUN_V,
@@ -94,7 +95,10 @@ def annotate(frame: Frame, dets: Detections, decision: dict) -> np.ndarray:
         cv2.rectangle(image, (x0, y0), (x1, y1), (60, 220, 60), 1)
     for x0, y0, x1, y1 in dets.boxes.astype(int):
         cv2.rectangle(image, (x0, y0), (x1, y1), (255, 0, 255), 1)
-    status = f"t={frame.t:5.1f}s {frame.ego.speed:4.1f} m/s {frame.regime.value:10s} {decision['action']:7s} Q={decision['backlog_after']:6.1f}"
+    status = (
+        f"t={frame.t:5.1f}s {frame.ego.speed:4.1f} m/s {frame.regime.value:10s} "
+        f"{decision['action']:7s} Q={decision['backlog_after']:6.1f}"
+    )
     cv2.rectangle(image, (0, 0), (image.shape[1], 16), (0, 0, 0), -1)
     cv2.putText(image, status, (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
     return image
@@ -251,7 +255,8 @@ def summary_lines(summary: dict) -> list[str]:
         point = OperatingPoint(**summary["operating_point"])
         lines += [f"warning: {point.warning}"] if point.warning else []
     lines += [
-        f"{summary['frames']} frames, {summary['frames_per_second']} frames/s; queue: time-average {summary['queue']['time_average']}, max {summary['queue']['max']}, "
+        f"{summary['frames']} frames, {summary['frames_per_second']} frames/s; queue: time-average "
+        f"{summary['queue']['time_average']}, max {summary['queue']['max']}, "
         f"dropped {summary['queue']['dropped_frames']}; switches {summary['switches']}"
     ]
     for name, s in [("overall", summary["overall"]), *summary["per_regime"].items()]:

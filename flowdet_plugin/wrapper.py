@@ -73,7 +73,8 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.fps = float(core.config.get("policy_frequency", 1))
         if core.config.get("simulation_frequency") != core.config.get("policy_frequency"):
             warnings.warn(
-                f"env: policy_frequency {core.config.get('policy_frequency')} != simulation_frequency {core.config.get('simulation_frequency')}: "
+                f"env: policy_frequency {core.config.get('policy_frequency')} != simulation_frequency "
+                f"{core.config.get('simulation_frequency')}: "
                 "one camera frame per step spans several simulation ticks (set both equal, DESIGN §3)",
                 stacklevel=2,
             )

@@ -8,7 +8,8 @@ from highway_env.road.lane import LineType, StraightLane
 from flowdet_plugin.types import LaneLine, RoadGeometry
 
 CURVED_STEP = 1.0  # [m] arc-length sampling of curved lanes
-STRAIGHT_STEP = 3.0  # [m] sampling of straight lanes (small quads: TinyRenderer's cost grows with triangle bounding boxes; 25 m -> 52 ms, 4 m -> 43 ms at 640x384)
+# small quads: TinyRenderer's cost grows with triangle bounding boxes (25 m -> 52 ms, 4 m -> 43 ms at 640x384)
+STRAIGHT_STEP = 3.0  # [m] sampling of straight lanes
 
 
 def _arc_samples(lane, region: tuple[float, float, float, float]) -> np.ndarray:

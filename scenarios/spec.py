@@ -196,7 +196,8 @@ class ScenarioSpec(_Strict):
             raise ValueError(f"lead is only supported on highway-v0 (env_id is {self.env_id})")
         if self.lead is not None and self.traffic.ego_lane_clear_ahead < self.lead.gap + 20.0:
             raise ValueError(
-                f"lead: traffic.ego_lane_clear_ahead ({self.traffic.ego_lane_clear_ahead} m) must exceed lead.gap + 20 m, or spawned traffic sits between"
+                f"lead: traffic.ego_lane_clear_ahead ({self.traffic.ego_lane_clear_ahead} m) must exceed lead.gap + 20 "
+                "m, or spawned traffic sits between"
             )
         return self
 

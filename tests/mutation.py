@@ -97,18 +97,21 @@ TARGETS = (
 # Mutants that cannot change what the code does, by name (see ``Mutant.name``), each with why.
 _RESHAPE = "numpy reads any negative size in reshape(-1, 4) as 'the rest': reshape(-2, 4) is the same"
 EQUIVALENT: dict[str, str] = {
-    **{
-        f"flowdet_plugin.scoring.matching:{at}:constant:1->2": _RESHAPE
-        for at in ("46:60-61", "46:109-110", "47:67-68", "47:114-115", "68:51-52", "68:96-97")
-    },
-    "flowdet_plugin.detectors.dense:139:186-187:constant:1->2": _RESHAPE,
-    "flowdet_plugin.scoring.matching:28:72-76:constant:1e-09->2e-09": "a guard against a zero union; the union is 0 only when the intersection is, and 0 / eps = 0 for any eps",
-    "flowdet_plugin.scoring.matching:51:34-37:constant:1.0->2.0": "marks a taken box below any IoU; every negative does",
-    "flowdet_plugin.scoring.timely:23:61-65:constant:1e-09->2e-09": "a float-noise tolerance on frame times; any value far below a frame interval picks the same frames",
-    "flowdet_plugin.hybrid.flow_map:69:37-40:constant:1.0->2.0": "the span of a flat field, whose deviations are all 0: 0 / 1 = 0 / 2",
-    "flowdet_plugin.hybrid.flow_map:84:52-57:constant:False->True": "astype(copy=True) only copies",
-    "flowdet_plugin.hybrid.flow_map:119:74-78:constant:80.0->160.0": "an overflow guard: exp(80) and exp(160) both drive 2 c_th / (1 + exp) below the floor it is clamped to",
-    "flowdet_plugin.selection.queue:33:41-69:compare:0:Gt->GtE": "at backlog == capacity both drop 0 frames and keep the backlog at the capacity",
+    **{f"flowdet_plugin.scoring.matching:match_frame:constant:1->2#{n}": _RESHAPE for n in (2, 3, 4, 5)},
+    **{f"flowdet_plugin.scoring.matching:frame_boxes:constant:1->2#{n}": _RESHAPE for n in (1, 2)},
+    "flowdet_plugin.detectors.dense:Candidates.gather:constant:1->2#1": _RESHAPE,
+    "flowdet_plugin.scoring.matching:iou_matrix:constant:1e-09->2e-09#1": "a guard against a zero union; it is 0 "
+    "only when the intersection is, and 0 / eps = 0 for any eps",
+    "flowdet_plugin.scoring.matching:match_frame:constant:1.0->2.0#1": "marks a taken box below any IoU (-1 -> -2)",
+    "flowdet_plugin.scoring.timely:timely_frame:constant:1e-09->2e-09#1": "a float-noise tolerance on frame times; any "
+    "value far below a frame interval picks the same frames",
+    "flowdet_plugin.hybrid.flow_map:_normalisation:constant:1.0->2.0#2": "the span of a flat field, whose deviations "
+    "are all 0: 0 / 1 = 0 / 2",
+    "flowdet_plugin.hybrid.flow_map:resize_clamped:constant:False->True#1": "astype(copy=True) only copies",
+    "flowdet_plugin.hybrid.flow_map:threshold_maps:constant:80.0->160.0#1": "an overflow guard: exp(80) and exp(160) "
+    "both drive 2 c_th / (1 + exp) below the floor it is clamped to",
+    "flowdet_plugin.selection.queue:ComputeQueue.update:compare:0:Gt->GtE#1": "at backlog == capacity both drop 0 "
+    "frames and keep the backlog at the capacity",
 }
 
 SWAP_BINOP = {
@@ -140,13 +143,33 @@ class Mutant:
     module: str
     index: int  # the n-th mutable site of the module, in AST walk order
     line: int
-    column: str  # start-end offsets
+    scope: str  # the enclosing function or class (qualified), or <module>
     kind: str
     detail: str
+    occurrence: int  # among the sites of this scope with the same kind and detail, in order
 
     @property
     def name(self) -> str:
-        return f"{self.module}:{self.line}:{self.column}:{self.kind}:{self.detail}"
+        """Stable under reformatting and moved lines: module, scope, change and its occurrence."""
+        return f"{self.module}:{self.scope}:{self.kind}:{self.detail}#{self.occurrence}"
+
+
+def _scopes(tree: ast.Module) -> dict[int, str]:
+    """id(node) -> qualified name of the innermost function or class around it."""
+    out: dict[int, str] = {}
+
+    def visit(node: ast.AST, scope: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            inner = scope
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                inner = child.name if scope == "<module>" else f"{scope}.{child.name}"
+            out[id(child)] = (
+                inner if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) else scope
+            )
+            visit(child, inner)
+
+    visit(tree, "<module>")
+    return out
 
 
 def _docstring_nodes(tree: ast.AST) -> set[int]:
@@ -246,10 +269,12 @@ def source_of(module: str) -> Path:
 
 def mutants_of(target: Target) -> list[Mutant]:
     tree = ast.parse(source_of(target.module).read_text())
-    return [
-        Mutant(target.module, i, node.lineno, f"{node.col_offset}-{node.end_col_offset}", kind, detail)
-        for i, (node, kind, detail, _) in enumerate(_sites(tree, target.functions))
-    ]
+    scopes, seen, out = _scopes(tree), {}, []
+    for i, (node, kind, detail, _) in enumerate(_sites(tree, target.functions)):
+        scope = scopes.get(id(node), "<module>")
+        n = seen[(scope, kind, detail)] = seen.get((scope, kind, detail), 0) + 1
+        out.append(Mutant(target.module, i, node.lineno, scope, kind, detail, n))
+    return out
 
 
 class _Plus(ast.NodeTransformer):
@@ -262,12 +287,9 @@ def mutated_code(target: Target, mutant: Mutant):
     tree = ast.parse(source_of(target.module).read_text())
     for i, (node, kind, detail, apply) in enumerate(_sites(tree, target.functions)):
         if i == mutant.index:
-            assert (node.lineno, f"{node.col_offset}-{node.end_col_offset}", kind, detail) == (
-                mutant.line,
-                mutant.column,
-                mutant.kind,
-                mutant.detail,
-            ), "the module changed under the mutation run"
+            assert (node.lineno, kind, detail) == (mutant.line, mutant.kind, mutant.detail), (
+                "the module changed under the run"
+            )
             apply()
             node._mutated = True
             break

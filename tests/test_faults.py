@@ -203,7 +203,8 @@ def test_pool_workers_exit_with_their_driver(tmp_path):
         "import time, sys\nfrom concurrent.futures import ProcessPoolExecutor\nimport multiprocessing, os\n"
         "from flowdet_plugin.sweep.backends import exit_with_parent\n"
         "if __name__ == '__main__':\n"
-        "    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context('spawn'), initializer=exit_with_parent, initargs=(os.getpid(),))\n"
+        "    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context('spawn'), "
+        "initializer=exit_with_parent, initargs=(os.getpid(),))\n"
         "    futures = [pool.submit(time.sleep, 300) for _ in range(2)]\n"
         "    print('ready', flush=True)\n    time.sleep(300)\n"
     )

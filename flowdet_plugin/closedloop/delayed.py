@@ -1,7 +1,8 @@
 """Results that become available only after queueing and processing (DESIGN §4.3's timely model).
 
 A frame captured at t with backlog Q[t] [frames] and cycle time p [s] yields its result at
-t + Q[t] / fps + p (``scoring.timely.available_time``). ``DelayedResults.ready(now)`` hands out, in order, every result available by
+t + Q[t] / fps + p (``scoring.timely.available_time``). ``DelayedResults.ready(now)`` hands out, in
+order, every result available by
 ``now`` [s]; a controller acting at ``now`` knows only those.
 """
 

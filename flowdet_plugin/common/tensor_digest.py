@@ -28,7 +28,7 @@ def check_digest(state: dict[str, torch.Tensor], metadata: dict, path) -> str | 
     """None when ``state`` matches the digest in ``metadata``, else what is wrong (naming ``path``)."""
     expected = metadata.get(DIGEST_KEY)
     if expected is None:
-        return f"{path}: no {DIGEST_KEY} in its metadata, so its tensors cannot be checked (save it again with this flowdet)"
+        return f"{path}: no {DIGEST_KEY} in its metadata, so its tensors cannot be checked (save it again with flowdet)"
     if tensor_digest(state) != expected:
         return f"{path}: tensor data does not match its digest (the file is damaged; restore or retrain it)"
     return None

@@ -83,7 +83,8 @@ class OnnxDetector(GridModel):
             or not set(self.output_names) <= set(names)
         ):
             raise ValueError(
-                f"{model_path}: outputs {names} do not match the {len(self.layout.grids)} declared grids {self.output_names}"
+                f"{model_path}: outputs {names} do not match the {len(self.layout.grids)} declared grids "
+                f"{self.output_names}"
             )
 
     def raw_outputs(self, batch: np.ndarray) -> list[np.ndarray]:
@@ -95,7 +96,8 @@ class OnnxDetector(GridModel):
             expected = (len(batch), self.layout.channels(g), *self.layout.grid_shape(g))
             if out.shape != expected:
                 raise ValueError(
-                    f"{self.name}: output {self.output_names[g]} has shape {out.shape}, the declared layout needs {expected}"
+                    f"{self.name}: output {self.output_names[g]} has shape {out.shape}, the declared layout needs "
+                    f"{expected}"
                 )
         return outputs
 

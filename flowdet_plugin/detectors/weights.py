@@ -4,7 +4,8 @@ Floating-point tensors are stored as float16 (half the size; the shipped pair mu
 10 MB) and computed in float32 after loading.
 
 Loading never unpickles: a missing, truncated or foreign file, one whose tensor bytes do not match
-the digest stored beside them, or one whose tensors do not fit the declared architecture, raises ``WeightsError`` naming the file and what is wrong.
+the digest stored beside them, or one whose tensors do not fit the declared architecture, raises
+``WeightsError`` naming the file and what is wrong.
 """
 
 from __future__ import annotations

@@ -21,7 +21,8 @@ class ClipRef(BaseModel):
     def _held_out(cls, seed: int) -> int:
         if seed > EVAL_SEED_MAX:
             raise ValueError(
-                f"experiments use held-out seeds < {EVAL_SEED_MAX + 1} (detector training uses >= {EVAL_SEED_MAX + 1}), got {seed}"
+                f"experiments use held-out seeds < {EVAL_SEED_MAX + 1} (detector training uses >= "
+                f"{EVAL_SEED_MAX + 1}), got {seed}"
             )
         return seed
 

@@ -78,10 +78,13 @@ def table3(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
         "# Table 3: mAP50 of ODN and Hybrid, from ground truth",
         "",
         _header_note(run),
-        "mAP50 of each system's output (faster-coco-eval, category-averaged). Kinds: `odn` at c_th; `hybrid` = ODN + OFEN:variant;",
+        "mAP50 of each system's output (faster-coco-eval, category-averaged). Kinds: `odn` at c_th; `hybrid` = ODN + "
+        "OFEN:variant;",
         "controls `odn_uniform` (ODN at c_th/(1+e)) and `odn_same_mean` (ODN at the Hybrid run's mean cell threshold);",
-        "ceilings (from ground truth) `oracle_cells` (floor threshold c_th/(1+e^2) exactly in the cells with a candidate that localises a required object),",
-        "`oracle_centre_cells` (floor only in cells holding an object's box centre: no ceiling for a head that also predicts from neighbouring cells) and `odn_ranking` (c = 0.01).",
+        "ceilings (from ground truth) `oracle_cells` (floor threshold c_th/(1+e^2) exactly in the cells with a "
+        "candidate that localises a required object),",
+        "`oracle_centre_cells` (floor only in cells holding an object's box centre: no ceiling for a head that also "
+        "predicts from neighbouring cells) and `odn_ranking` (c = 0.01).",
         "",
         markdown_table(header, rows),
         "",
@@ -191,9 +194,12 @@ def table5(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
         "# Table 5: detection counts of ODN and Hybrid, from ground truth",
         "",
         _header_note(run),
-        "total = all detections; correct = first match of a ground-truth box (IoU >= 0.5); overlapped = a further detection on a matched box;",
-        "ignored = on a vehicle below the ground-truth size / visibility floor (neither right nor wrong); false = the rest;",
-        "TPR = correct / (total - overlapped - ignored) (the paper's, with ignored ones set aside); recall = matched boxes / required boxes.",
+        "total = all detections; correct = first match of a ground-truth box (IoU >= 0.5); overlapped = a further "
+        "detection on a matched box;",
+        "ignored = on a vehicle below the ground-truth size / visibility floor (neither right nor wrong); false = the "
+        "rest;",
+        "TPR = correct / (total - overlapped - ignored) (the paper's, with ignored ones set aside); recall = matched "
+        "boxes / required boxes.",
         "",
     ]
     for regime in subsets:

@@ -162,8 +162,10 @@ def table4(cfg: LatencyConfig, measurements: list[dict]) -> tuple[dict, str, dic
     md = [
         "# Table 4: latency of Hybrid, real-time ODN and complex ODN",
         "",
-        f"{cfg.clip.scenario} seed {cfg.clip.seed}, the first {cfg.frames} frames at the scenario's resolution ({WARMUP_FRAMES} warm-up frames not counted); "
-        f"Hybrid = {cfg.realtime_model} + OFEN + `{cfg.variant}` flow map; c_th = {cfg.c_th}. Image in -> Detections out, rendering excluded.",
+        f"{cfg.clip.scenario} seed {cfg.clip.seed}, the first {cfg.frames} frames at the scenario's resolution "
+        f"({WARMUP_FRAMES} warm-up frames not counted); "
+        f"Hybrid = {cfg.realtime_model} + OFEN + `{cfg.variant}` flow map; c_th = {cfg.c_th}. Image in -> Detections "
+        "out, rendering excluded.",
         "",
     ]
     for s in summaries:
@@ -184,7 +186,8 @@ def table4(cfg: LatencyConfig, measurements: list[dict]) -> tuple[dict, str, dic
         md += [markdown_table(["pipeline", "stage", "median [ms]", "p95 [ms]"], stage_rows), ""]
         for name, h in s["hybrid_vs_odn"].items():
             md += [
-                f"- {name}: {h['over_odn']:.2f}x ODN (paper, CPU: {s['paper_cpu_hybrid_over_odn']:.2f}x = 133 / 67 ms); adds {h['added_ms']:.2f} ms = {h['added_pct_of_odn']:.0f}% of ODN (target <= 40%)."
+                f"- {name}: {h['over_odn']:.2f}x ODN (paper, CPU: {s['paper_cpu_hybrid_over_odn']:.2f}x = 133 / 67 "
+                f"ms); adds {h['added_ms']:.2f} ms = {h['added_pct_of_odn']:.0f}% of ODN (target <= 40%)."
             ]
         md += [f"- complex / real-time ODN = {s['complex_over_odn']:.2f}x.", ""]
     data = {"config": cfg.model_dump(), "machine": machine_info(), "results": summaries, "per_frame": measurements}
@@ -211,7 +214,8 @@ def fig3(cfg: LatencyConfig, measurements: list[dict]) -> tuple[dict, str, dict]
             ax.grid(alpha=0.3)
             ax.legend()
         fig.suptitle(
-            f"Fig. 3 on {m['device']}: {cfg.clip.scenario} seed {cfg.clip.seed}, {m['frames_timed']} frames (CPU stolen {fmt_pct(m['cpu_stolen_fraction'])})"
+            f"Fig. 3 on {m['device']}: {cfg.clip.scenario} seed {cfg.clip.seed}, {m['frames_timed']} frames (CPU "
+            f"stolen {fmt_pct(m['cpu_stolen_fraction'])})"
         )
         figures[f"cdf_{m['device']}"] = fig
         s = summarise(m)

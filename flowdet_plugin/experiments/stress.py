@@ -194,8 +194,10 @@ def _stress_md(cfg: StressConfig, platform_scale: float, levels: list[dict], nam
         rows,
     )
     return (
-        f"# Stress: {cfg.scenario} seed {cfg.seed}, {cfg.frames} frames per level, platform scale {platform_scale:g}, V = {cfg.V}\n\n## Stages (medians)\n\n{stage}\n\n"
-        f"## Policies (latency: model = calibrated profile; measured = this run's time per action x the scale)\n\n{policies}\n"
+        f"# Stress: {cfg.scenario} seed {cfg.seed}, {cfg.frames} frames per level, platform scale {platform_scale:g}, "
+        f"V = {cfg.V}\n\n## Stages (medians)\n\n{stage}\n\n"
+        "## Policies (latency: model = calibrated profile; measured = this run's time per action x the "
+        f"scale)\n\n{policies}\n"
     )
 
 
@@ -257,7 +259,8 @@ def soak(cfg: SoakConfig) -> tuple[dict, str, dict]:
         "wall_s": round(time.perf_counter() - start, 1),
     }
     md = (
-        f"# Soak: {cfg.frames} frames of {cfg.scenario} at {cfg.size} ({data['wall_s']} s)\n\nRSS growth from frame {after[0]['frame']} to the end: **{growth} MB** "
+        f"# Soak: {cfg.frames} frames of {cfg.scenario} at {cfg.size} ({data['wall_s']} s)\n\nRSS growth from frame "
+        f"{after[0]['frame']} to the end: **{growth} MB** "
         f"(target < 50); pybullet bodies at most {data['bodies_max']}.\n\n"
         + markdown_table(
             ["frame", "RSS MB", "pybullet bodies", "Q"],

@@ -91,6 +91,7 @@ def yolo_lines(frame: Frame) -> list[str]:
             continue
         x0, y0, x1, y1 = obj.visible_box
         rows.append(
-            f"{CATEGORY_IDS[obj.category] - 1} {(x0 + x1) / 2 / w:.6f} {(y0 + y1) / 2 / h:.6f} {(x1 - x0) / w:.6f} {(y1 - y0) / h:.6f}"
+            f"{CATEGORY_IDS[obj.category] - 1} {(x0 + x1) / 2 / w:.6f} {(y0 + y1) / 2 / h:.6f} {(x1 - x0) / w:.6f} "
+            f"{(y1 - y0) / h:.6f}"
         )
     return rows

@@ -28,7 +28,8 @@ def draw_ground_truth(frame: Frame) -> np.ndarray:
             cv2.putText(
                 image, str(obj.track_id), (x0, max(10, y0 - 2)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, colour, 1, cv2.LINE_AA
             )
-    status = f"t={frame.t:5.1f}s  ego {frame.ego.speed:5.1f} m/s  {frame.regime.value}  objects {sum(not o.ignore for o in frame.objects)}"
+    objects = sum(not o.ignore for o in frame.objects)
+    status = f"t={frame.t:5.1f}s  ego {frame.ego.speed:5.1f} m/s  {frame.regime.value}  objects {objects}"
     cv2.rectangle(image, (0, 0), (image.shape[1], 16), (0, 0, 0), -1)
     cv2.putText(image, status, (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
     return image
@@ -44,7 +45,7 @@ def pad_to_even(rgb: np.ndarray) -> np.ndarray:
 
 
 class PreviewWriter:
-    """Writes frames to an MP4 file as they come, pixel for pixel (odd sides padded by one black line, said once on stderr)."""
+    """Writes frames to an MP4 file as they come, pixel for pixel (an odd side padded by one black line, said once)."""
 
     def __init__(self, path: Path, fps: float) -> None:
         self.path = Path(path)
@@ -60,7 +61,8 @@ class PreviewWriter:
         padded = pad_to_even(rgb)
         if padded is not rgb and not self._told:
             print(
-                f"flowdet: {self.path.name}: {rgb.shape[1]}x{rgb.shape[0]} padded to {padded.shape[1]}x{padded.shape[0]} (H.264 needs even sides)",
+                f"flowdet: {self.path.name}: {rgb.shape[1]}x{rgb.shape[0]} padded to "
+                f"{padded.shape[1]}x{padded.shape[0]} (H.264 needs even sides)",
                 file=sys.stderr,
             )
             self._told = True

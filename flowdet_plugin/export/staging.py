@@ -84,7 +84,8 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
             raise OutputDirError(f"output directory {out} is not empty; pass --overwrite to replace it")
         if read_manifest(out) is None:
             raise OutputDirError(
-                f"output directory {out} was not written by flowdet (no {MANIFEST}); --overwrite replaces only flowdet's own folders"
+                f"output directory {out} was not written by flowdet (no {MANIFEST}); --overwrite replaces only "
+                "flowdet's own folders"
             )
     _make_parent(out)
 
@@ -171,11 +172,13 @@ def resumable_output_dir(out: Path, command: str) -> Path:
         manifest = read_manifest(out)
         if manifest is None:
             raise OutputDirError(
-                f"output directory {out} is not empty and was not written by flowdet {command} (no {MANIFEST}); choose another folder"
+                f"output directory {out} is not empty and was not written by flowdet {command} (no {MANIFEST}); choose "
+                "another folder"
             )
         if manifest.get("command") != command:
             raise OutputDirError(
-                f"output directory {out} was written by flowdet {manifest.get('command')}, not {command}; choose another folder"
+                f"output directory {out} was written by flowdet {manifest.get('command')}, not {command}; choose "
+                "another folder"
             )
         return out
     _make_parent(out)

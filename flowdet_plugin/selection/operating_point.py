@@ -48,9 +48,15 @@ def load_warning(loads: dict[str, float]) -> str | None:
     """A plain sentence when no action keeps up, or every action does; None when there is a trade-off."""
     shown = ", ".join(f"{k} {v:.2f}" for k, v in loads.items())
     if min(loads.values()) >= 1.0:
-        return f"no action keeps up (queue load a/b: {shown}): the backlog grows under every policy; lower --platform-scale or the camera fps"
+        return (
+            f"no action keeps up (queue load a/b: {shown}): the backlog grows under every policy; "
+            "lower --platform-scale or the camera fps"
+        )
     if len(loads) > 1 and max(loads.values()) < 1.0:
-        return f"every action keeps up (queue load a/b: {shown}): the queue never fills, so switching has nothing to trade; raise --platform-scale"
+        return (
+            f"every action keeps up (queue load a/b: {shown}): the queue never fills, so switching has "
+            "nothing to trade; raise --platform-scale"
+        )
     return None
 
 
@@ -78,7 +84,8 @@ def point_of(selection: SelectionConfig, profile: LatencyProfile, source: str = 
 def describe(point: OperatingPoint) -> str:
     """One line for the terminal."""
     loads = ", ".join(f"{k} {v:.2f}" for k, v in point.loads.items())
-    return f"Operating point: {point.fps:g} fps, platform scale {point.platform_scale:g} ({point.source}); queue load a/b: {loads}"
+    scale = f"platform scale {point.platform_scale:g} ({point.source})"
+    return f"Operating point: {point.fps:g} fps, {scale}; queue load a/b: {loads}"
 
 
 def announce(point: OperatingPoint) -> None:

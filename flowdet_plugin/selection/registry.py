@@ -28,5 +28,6 @@ def make_selector(policy: str, actions: Sequence[Action], weights: DppWeights) -
     if policy in {a.name for a in actions}:
         return FixedSelector(actions, weights, policy)
     raise ValueError(
-        f"policy: unknown {policy!r}; choose from {', '.join(POLICIES)} or an action name ({', '.join(a.name for a in actions)})"
+        f"policy: unknown {policy!r}; choose from {', '.join(POLICIES)} or an action name "
+        f"({', '.join(a.name for a in actions)})"
     )

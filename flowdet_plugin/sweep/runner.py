@@ -33,7 +33,10 @@ def run_sweep(
     address: str | None = None,
     command: str = "sweep",
 ) -> dict:
-    """Execute the runs not yet done into ``out`` (a folder of flowdet ``command``'s own); counts, keys and the aggregate rows."""
+    """Execute the runs not yet done into ``out`` (a folder of flowdet ``command``'s own).
+
+    Returns the counts, the run keys and the aggregate rows.
+    """
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     if workers < 1:
@@ -120,7 +123,8 @@ def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> 
     lines = [
         f"# Sweep {spec.name}",
         "",
-        f"{counts['runs']} runs: {counts['skipped']} already done, {counts['ok']} ok, {counts['error']} failed this time "
+        f"{counts['runs']} runs: {counts['skipped']} already done, {counts['ok']} ok, {counts['error']} failed this "
+        "time "
         f"({counts['wall_s']} s). Mean ± 95% CI across seeds (Student t).",
         "",
         markdown_table(["scenario", "policy", "V", "platform scale", "seeds", *columns], table),

@@ -79,7 +79,10 @@ def varied_spec(name: str, seed: int):
 
 
 def frame_labels(frame: Frame, scale: tuple[float, float]) -> dict:
-    """Visible boxes of a frame scaled to the network input: ``boxes`` [[class, x0, y0, x1, y1]], ``ignore`` [[x0, y0, x1, y1]]."""
+    """Visible boxes of a frame scaled to the network input.
+
+    ``boxes`` [[class, x0, y0, x1, y1]], ``ignore`` [[x0, y0, x1, y1]] [px].
+    """
     sx, sy = scale
     boxes, ignore = [], []
     for obj in frame.objects:

@@ -160,6 +160,7 @@ def metrics_table(metrics: dict) -> str:
     fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
     for name, m in rows:
         lines.append(
-            f"| {name} | {m['images']} | {m['objects']} | {fmt(m['mAP50'])} | {fmt(m['mAP50_95'])} | {fmt(m['mAP50_class_agnostic'])} | {fmt(m[f'precision@{c}'])} | {fmt(m[f'recall@{c}'])} |"
+            f"| {name} | {m['images']} | {m['objects']} | {fmt(m['mAP50'])} | {fmt(m['mAP50_95'])} | "
+            f"{fmt(m['mAP50_class_agnostic'])} | {fmt(m[f'precision@{c}'])} | {fmt(m[f'recall@{c}'])} |"
         )
     return "\n".join(lines)

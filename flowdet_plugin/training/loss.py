@@ -47,7 +47,7 @@ def ciou(p: torch.Tensor, t: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:
 
 
 def _ignore_mask(ignore: torch.Tensor, batch: int, rows: int, cols: int, stride: int) -> torch.Tensor:
-    """(B, rows, cols) True where a cell centre lies inside an ignore box; ``ignore`` is (n, 5) [img, x0, y0, x1, y1]."""
+    """(B, rows, cols): True where a cell centre lies in an ignore box; ``ignore`` (n, 5) [img, x0, y0, x1, y1]."""
     mask = torch.zeros(batch, rows, cols, dtype=torch.bool)
     for img, x0, y0, x1, y1 in ignore.tolist():
         c0, c1 = max(0, math.ceil(x0 / stride - 0.5)), min(cols, math.floor(x1 / stride - 0.5) + 1)

@@ -39,7 +39,8 @@ def _design_row(name: str, record: dict) -> str:
         f"s{g['stride']}: " + " ".join(f"{w:g}x{h:g}" for w, h in g["anchors"]) for g in record["layout"]["grids"]
     )
     return (
-        f"| {name} | {t['parameters'] / 1e6:.2f} M | {t['macs'] / 1e9:.2f} | widths {tuple(arch['widths'])}, blocks {tuple(arch['depths'])}, "
+        f"| {name} | {t['parameters'] / 1e6:.2f} M | {t['macs'] / 1e9:.2f} | widths {tuple(arch['widths'])}, blocks "
+        f"{tuple(arch['depths'])}, "
         f"neck {arch['neck']} | {grids} |"
     )
 
@@ -98,14 +99,19 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
             f"### {name}",
             "",
             f"- Command: `{t['command']}`",
-            f"- Data: scenarios {', '.join(c['scenarios'])}; seeds {min(c['seeds'])}-{max(c['seeds'])} (all >= 10000, never evaluated on); "
-            f"{c['clip_frames']} ticks per clip, one frame in {c['frame_step']} kept: {t['images']} images, {t['boxes']} required boxes. "
+            f"- Data: scenarios {', '.join(c['scenarios'])}; seeds {min(c['seeds'])}-{max(c['seeds'])} (all >= 10000, "
+            "never evaluated on); "
+            f"{c['clip_frames']} ticks per clip, one frame in {c['frame_step']} kept: {t['images']} images, "
+            f"{t['boxes']} required boxes. "
             "Each clip has its own seeded sun direction, shading, exposure drift, sensor noise and motion blur.",
-            f"- Augmentation: random scale {AUG.scale[0]}-{AUG.scale[1]} with translation, horizontal flip (p {AUG.flip}), "
+            f"- Augmentation: random scale {AUG.scale[0]}-{AUG.scale[1]} with translation, horizontal flip (p "
+            f"{AUG.flip}), "
             f"brightness / contrast / saturation jitter (+-{AUG.brightness} / {AUG.contrast} / {AUG.saturation}).",
-            f"- Optimiser: AdamW lr {c['lr']}, weight decay {c['weight_decay']}, batch {c['batch_size']}, {c['epochs']} epochs, cosine schedule, "
+            f"- Optimiser: AdamW lr {c['lr']}, weight decay {c['weight_decay']}, batch {c['batch_size']}, "
+            f"{c['epochs']} epochs, cosine schedule, "
             f"EMA {c['ema_decay']} (the EMA weights are shipped). Seed {c['seed']}.",
-            f"- Trained in {t['train_seconds'] / 60:.1f} min (the epoch loop; rendering the data is separate and cached) on {t['device']} ({t['threads']} threads, torch {t['torch']}); "
+            f"- Trained in {t['train_seconds'] / 60:.1f} min (the epoch loop; rendering the data is separate and "
+            f"cached) on {t['device']} ({t['threads']} threads, torch {t['torch']}); "
             "loss per epoch: " + ", ".join(f"{e['loss']:.3f}" for e in epochs) + ".",
             "",
         ]
