@@ -14,9 +14,9 @@ import gymnasium as gym
 import highway_env  # noqa: F401  (registers the env ids)
 import numpy as np
 from highway_env.road.lane import StraightLane
-from highway_env.utils import wrap_to_pi
 
-from flowdet_plugin.types import EgoState, SimSnapshot, VehicleState
+from flowdet_plugin.types import SimSnapshot
+from scenarios.highway_state import ego_state, vehicle_state
 from scenarios.road_geometry import extract_road_geometry
 from scenarios.spec import EgoSpec, LeadSpec, ScenarioSpec
 from scenarios.traffic import ProfiledIDMVehicle, ScriptedLeadVehicle
@@ -322,34 +322,13 @@ class ScenarioSimulation:
 
     def snapshot(self) -> SimSnapshot:
         """World-frame state of the ego and all identified traffic (pybullet axes, DESIGN §3)."""
-        ego = self.ego
-        ego_state = EgoState(
-            x=float(ego.position[0]),
-            y=float(-ego.position[1]),
-            speed=float(ego.speed),
-            yaw=float(-wrap_to_pi(ego.heading)),
-        )
         vehicles = []
         for vehicle in self._traffic_vehicles():
             ident = self._identities[vehicle]
-            vx, vy = vehicle.velocity
             vehicles.append(
-                VehicleState(
-                    track_id=ident.track_id,
-                    category=ident.model.category,
-                    model=ident.model.name,
-                    colour=ident.colour,
-                    x=float(vehicle.position[0]),
-                    y=float(-vehicle.position[1]),
-                    yaw=float(-wrap_to_pi(vehicle.heading)),
-                    speed=float(vehicle.speed),
-                    velocity=(float(vx), float(-vy)),
-                    length=ident.model.length,
-                    width=ident.model.width,
-                    height=ident.model.height,
-                )
+                vehicle_state(vehicle, ident.track_id, ident.model, ident.colour, ident.model.length, ident.model.width)
             )
-        return SimSnapshot(tick=self.tick, t=self.t, ego=ego_state, vehicles=tuple(vehicles))
+        return SimSnapshot(tick=self.tick, t=self.t, ego=ego_state(self.ego), vehicles=tuple(vehicles))
 
     def close(self) -> None:
         self.env.close()

@@ -7,11 +7,12 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from flowdet_plugin.sources.frames import assemble_frame
 from flowdet_plugin.sources.regimes import CHANGE_MARGIN, regime_at
 from flowdet_plugin.types import Frame, SimSnapshot
 from renderers import CameraRig, Lighting, make_renderer
 from renderers.flow import rigid_flow, vehicle_poses
-from renderers.ground_truth import IgnoreFloors, extract_ground_truth
+from renderers.ground_truth import IgnoreFloors
 from renderers.sensor_effects import SensorEffects
 from scenarios.simulation import ScenarioSimulation
 from scenarios.spec import ScenarioSpec
@@ -68,24 +69,13 @@ class FrameMaker:
     ):
         """The Frame of ``snap`` (no regime label, no forward flow) and the renderer's output."""
         out = renderer.render(snap)
-        objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, self.floors)
         backward = self.flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
-        frame = Frame(
-            index=index,
-            t=snap.t,
-            scenario=self.spec.name,
-            seed=seed,
-            rgb=self.effects.apply(out.rgb, snap.t, rng, backward),
-            depth=out.depth,
-            instance_ids=out.instance_ids,
-            camera=out.camera,
-            ego=snap.ego,
-            objects=objects,
-            extras={
-                "ego_target_speed": round(sim.ego_command.profile_target(snap.t), 4),
-                "ego_limited_by_leader": bool(sim.limited_by_leader),
-            },
-        )
+        extras = {
+            "ego_target_speed": round(sim.ego_command.profile_target(snap.t), 4),
+            "ego_limited_by_leader": bool(sim.limited_by_leader),
+        }
+        rgb = self.effects.apply(out.rgb, snap.t, rng, backward)
+        frame = assemble_frame(out, snap, index, self.spec.name, seed, rgb, self.floors, extras=extras)
         return frame, out
 
 

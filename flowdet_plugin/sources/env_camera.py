@@ -13,12 +13,12 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from highway_env.utils import wrap_to_pi
 
+from flowdet_plugin.sources.frames import assemble_frame
 from flowdet_plugin.sources.regimes import CHANGE_MARGIN, raw_regime
-from flowdet_plugin.types import EgoState, Frame, Regime, SimSnapshot, VehicleState
+from flowdet_plugin.types import Frame, Regime, SimSnapshot
 from renderers import CameraRig, make_renderer
-from renderers.ground_truth import extract_ground_truth
+from scenarios.highway_state import ego_state, vehicle_state
 from scenarios.road_geometry import extract_road_geometry
 from scenarios.vehicle_models import sample_colour, sample_model
 
@@ -74,57 +74,21 @@ class EnvCamera:
     def snapshot(self, tick: int, t: float) -> SimSnapshot:
         """World-frame state (pybullet axes, DESIGN §3) of the ego and every other vehicle."""
         ego = self.core.vehicle
-        ego_state = EgoState(
-            x=float(ego.position[0]),
-            y=float(-ego.position[1]),
-            speed=float(ego.speed),
-            yaw=float(-wrap_to_pi(ego.heading)),
-        )
         vehicles = []
         for v in self.core.road.vehicles:
             if v is ego:
                 continue
             track_id, model, colour = self._identity(v)
-            vx, vy = v.velocity
-            vehicles.append(
-                VehicleState(
-                    track_id,
-                    model.category,
-                    model.name,
-                    colour,
-                    float(v.position[0]),
-                    float(-v.position[1]),
-                    float(-wrap_to_pi(v.heading)),
-                    float(v.speed),
-                    (float(vx), float(-vy)),
-                    float(v.LENGTH),
-                    float(v.WIDTH),
-                    model.height,
-                )
-            )
+            vehicles.append(vehicle_state(v, track_id, model, colour, float(v.LENGTH), float(v.WIDTH)))
         alive = {id(v) for v in self.core.road.vehicles}
         for key in [k for k in self._identities if k not in alive]:  # vehicles the env removed
             del self._identities[key]
-        return SimSnapshot(tick=tick, t=t, ego=ego_state, vehicles=tuple(vehicles))
+        return SimSnapshot(tick=tick, t=t, ego=ego_state(ego), vehicles=tuple(vehicles))
 
     def frame(self, index: int, t: float, regime: Regime, scenario: str = "env", seed: int = 0) -> Frame:
         """Render the current state as frame ``index`` at sim time ``t`` [s] with its ground truth."""
         snap = self.snapshot(index, t)
-        out = self.renderer.render(snap)
-        objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids)
-        return Frame(
-            index=index,
-            t=t,
-            scenario=scenario,
-            seed=seed,
-            rgb=out.rgb,
-            depth=out.depth,
-            instance_ids=out.instance_ids,
-            camera=out.camera,
-            ego=snap.ego,
-            objects=objects,
-            regime=regime,
-        )
+        return assemble_frame(self.renderer.render(snap), snap, index, scenario, seed, regime=regime)
 
     def close(self) -> None:
         self.renderer.close()
