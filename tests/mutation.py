@@ -43,18 +43,6 @@ class Target:
     functions: tuple[str, ...] = ()  # only these (qualified) functions; empty = the whole module
 
 
-SELECTION_UNITS = tuple(
-    f"tests/test_selection.py::{name}"
-    for name in (
-        "test_queue_adds_arrivals_subtracts_service_and_clips_at_zero",
-        "test_lyapunov_case1_huge_backlog_picks_the_fastest_and_case2_empty_queue_the_most_accurate",
-        "test_literal_rule_is_the_printed_formula_and_picks_hybrid_under_backlog",
-        "test_any_action_list_works_and_fixed_policies_never_switch",
-        "test_unobserved_action_borrows_the_pooled_detection_count",
-        "test_bad_selection_input_gets_a_clear_error",
-        "test_queue_capacity_drops_the_overflow_and_counts_it",
-    )
-)
 MATCHING_UNITS = tuple(
     f"tests/test_evaluation.py::{name}"
     for name in (
@@ -73,17 +61,11 @@ TARGETS = (
         "flowdet_plugin.hybrid.flow_map",
         ("tests/test_flow_map.py", "-k", "not estimators and not end_point_error and not hybrid_falls_back"),
     ),
-    Target("flowdet_plugin.selection.selectors", ("tests/test_queue_and_selectors.py", *SELECTION_UNITS)),
-    Target("flowdet_plugin.selection.queue", ("tests/test_queue_and_selectors.py", *SELECTION_UNITS)),
+    Target("flowdet_plugin.selection.selectors", ("tests/test_queue_and_selectors.py",)),
+    Target("flowdet_plugin.selection.queue", ("tests/test_queue_and_selectors.py",)),
     Target("flowdet_plugin.scoring.matching", (*MATCHING_UNITS, "tests/test_decode.py")),
     Target("flowdet_plugin.detectors.dense", ("tests/test_decode.py",)),
-    Target(
-        "flowdet_plugin.scoring.timely",
-        (
-            "tests/test_timely_scoring.py",
-            "tests/test_selection.py::test_timely_scoring_uses_the_first_frame_at_or_after_availability",
-        ),
-    ),
+    Target("flowdet_plugin.scoring.timely", ("tests/test_timely_scoring.py",)),
     Target(
         "scenarios.spec",
         (

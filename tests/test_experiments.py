@@ -177,3 +177,14 @@ def test_experiment_cli_times_the_three_pipelines_and_rejects_bad_input(tmp_path
     assert "seed: experiments use held-out seeds < 10000" in capsys.readouterr().err
     assert main(["experiment", "table3", "--out", str(tmp_path), "--estimators", "raft"]) == 2
     assert "unknown flow estimator" in capsys.readouterr().err
+
+
+def test_vsweep_spans_odn_to_hybrid_and_writes_the_tradeoff_plot(tmp_path):
+    from flowdet_plugin.cli import main
+
+    assert main(["experiment", "vsweep", "--frames", "8", "--seed", "4", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "vsweep.json").read_text())
+    by_v = {p["V"]: p for p in data["points"]}
+    assert by_v[0.0]["hybrid_share"] == 0.0 and data["ends"]["hybrid"]["hybrid_share"] == 1.0
+    assert by_v[90.0]["utility"] >= by_v[0.0]["utility"]
+    assert (tmp_path / "vsweep_tradeoff.png").exists()

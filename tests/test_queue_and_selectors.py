@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import pytest
+from pydantic import ValidationError
 
-from flowdet_plugin.selection.config import Action, DppWeights, paper_actions
+from flowdet_plugin.selection.config import Action, DppWeights, SelectionConfig, paper_actions
 from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.queue import ComputeQueue
 from flowdet_plugin.selection.registry import make_selector
@@ -115,3 +116,90 @@ def test_reinforce_is_built_from_the_shipped_policy():
 
     sel = make_selector("reinforce", paper_actions(), DppWeights())
     assert isinstance(sel, ReinforceSelector) and sel.choose(0.0, _estimates((0.1, 0.2), (3, 5))).index in (0, 1)
+
+
+ODN_S, HYBRID_S = 0.067, 0.133  # the paper's CPU cycle times [s]
+
+
+def paper_estimates(odn_count: float = 5.0, hybrid_count: float = 8.0) -> list[ActionEstimate]:
+    odn, hybrid = ActionEstimate(ODN_S), ActionEstimate(HYBRID_S)
+    odn.observe(ODN_S, int(odn_count))
+    hybrid.observe(HYBRID_S, int(hybrid_count))
+    return [odn, hybrid]
+
+
+def test_queue_adds_arrivals_subtracts_service_and_clips_at_zero():
+    q = ComputeQueue(w_fps=30.0)
+    a, backlog = q.update(0.133, 3.64)  # 3.99 frames arrive, 3.64 served
+    assert a == pytest.approx(3.99) and backlog == pytest.approx(0.35)
+    _, backlog = q.update(0.067, 2.41)  # 2.01 arrive, 2.41 served: 0.35 - 0.40 -> clipped
+    assert backlog == 0.0
+    with pytest.raises(ValueError, match="cycle time"):
+        q.update(-0.1, 1.0)
+
+
+def test_lyapunov_case1_huge_backlog_picks_the_fastest_and_case2_empty_queue_the_most_accurate():
+    actions = paper_actions()
+    sel = make_selector("lyapunov", actions, DppWeights())
+    est = paper_estimates()
+    assert actions[sel.choose(0.0, est).index].name == "hybrid"  # Case 2: 1.005 * 8 > 5
+    assert actions[sel.choose(1e6, est).index].name == "odn"  # Case 1: only ODN drains the queue
+    choice = sel.choose(10.0, est)
+    assert choice.arrivals == pytest.approx((30 * ODN_S, 30 * HYBRID_S))
+    assert choice.scores[1] == pytest.approx(90 * 1.005 * 8 - 10.0 * (30 * HYBRID_S - 3.64))
+
+
+def test_literal_rule_is_the_printed_formula_and_picks_hybrid_under_backlog():
+    actions = paper_actions()
+    sel = make_selector("literal", actions, DppWeights())
+    choice = sel.choose(50.0, paper_estimates())
+    assert choice.scores == pytest.approx((90 * 5 + 50 * 2.41, 90 * 1.005 * 8 + 50 * 3.64))
+    assert actions[sel.choose(1e6, paper_estimates()).index].name == "hybrid"  # against Case 1 (DESIGN §4.2)
+
+
+def test_any_action_list_works_and_fixed_policies_never_switch():
+    actions = [
+        Action(name=n, service=s, performance_weight=w)
+        for n, s, w in (
+            ("tiny", 2.4, 1.0),
+            ("tiny+flow", 3.6, 1.005),
+            ("complex", 1.2, 1.1),
+            ("complex+flow", 0.9, 1.12),
+        )
+    ]
+    est = [ActionEstimate(c) for c in (0.067, 0.133, 0.2, 0.25)]
+    for e, n in zip(est, (5, 8, 6, 9)):
+        e.observe(e.prior_cycle_s, n)
+    lyapunov = make_selector("lyapunov", actions, DppWeights())
+    assert actions[lyapunov.choose(0.0, est).index].name == "complex+flow"
+    assert actions[lyapunov.choose(1e6, est).index].name == "tiny"
+    assert lyapunov.decision_flops == 24
+    fixed = make_selector("complex", actions, DppWeights())
+    assert {fixed.choose(q, est).index for q in (0.0, 10.0, 1e6)} == {2} and fixed.decision_flops == 0
+
+
+def test_unobserved_action_borrows_the_pooled_detection_count():
+    odn, hybrid = ActionEstimate(ODN_S), ActionEstimate(HYBRID_S)
+    odn.observe(ODN_S, 6)
+    choice = make_selector("lyapunov", paper_actions(), DppWeights()).choose(0.0, [odn, hybrid])
+    assert choice.performance == pytest.approx((6.0, 1.005 * 6.0))
+
+
+def test_bad_selection_input_gets_a_clear_error():
+    with pytest.raises(ValueError, match="unknown 'greedy'"):
+        make_selector("greedy", paper_actions(), DppWeights())
+    with pytest.raises(ValidationError, match="V"):
+        DppWeights(V=-1.0)
+    with pytest.raises(ValidationError, match="actions"):
+        SelectionConfig(actions=[])
+    with pytest.raises(ValidationError, match="unique"):
+        SelectionConfig(actions=[Action(name="odn", service=1.0), Action(name="odn", service=2.0)])
+    with pytest.raises(ValueError, match="at least one action"):
+        make_selector("lyapunov", [], DppWeights())
+
+
+def test_queue_capacity_drops_the_overflow_and_counts_it():
+    q = ComputeQueue(w_fps=10.0, capacity=5.0)
+    for _ in range(3):
+        q.update(1.0, 2.0)  # +8 frames per cycle
+    assert q.backlog == 5.0 and q.dropped == pytest.approx(8 + 8 + 8 - 5)

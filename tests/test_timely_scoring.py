@@ -88,3 +88,11 @@ def test_queueing_delay_scales_with_the_frame_rate(fps):
     ]
     add_timely_scores(records, [(_box(j), np.zeros((0, 4)), _detection_at(j)) for j in range(6)], fps)
     assert records[0]["available_t"] == round(3.0 / fps, 4) and records[0]["scored_against_frame"] == 3
+
+
+def test_timely_scoring_uses_the_first_frame_at_or_after_availability():
+    from flowdet_plugin.scoring.timely import timely_frame
+
+    times = [0.0, 0.1, 0.2, 0.3]
+    assert timely_frame(times, 0.0) == 0 and timely_frame(times, 0.15) == 2 and timely_frame(times, 0.2) == 2
+    assert timely_frame(times, 9.0) == 3  # past the clip: its last frame

@@ -1,0 +1,66 @@
+"""`flowdet run` and `flowdet compare`: every promised file, bad input refused."""
+
+from __future__ import annotations
+
+import json
+
+
+def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, capsys):
+    from flowdet_plugin.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "stop_and_go", "--frames", "8", "--seed", "4", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "annotated.mp4",
+        "flowdet-manifest.json",
+        "frames.jsonl",
+        "latency_cdf.png",
+        "queue.png",
+        "summary.json",
+    ]
+    records = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
+    assert len(records) == 8 and {"decision", "detections", "scores", "timely_scores", "regime", "available_t"} <= set(
+        records[0]
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    assert (
+        summary["frames"] == 8 and summary["decision_flops"] == 12 and {"capture", "timely"} <= set(summary["overall"])
+    )
+    assert set(summary["wall_ms_per_frame"]) == {"render_and_ground_truth", "perception", "scoring_and_writing"}
+    assert "frames/s" in capsys.readouterr().out
+    assert main(["run", "stop_and_go", "--policy", "greedy", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
+    assert "unknown 'greedy'" in capsys.readouterr().err
+    assert main(["run", "stop_and_go", "--V", "-1", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
+    assert "V: Input should be greater than or equal to 0" in capsys.readouterr().err
+    assert main(["run", "stop_and_go", "--size", "320by192", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
+    assert "size: expected WIDTHxHEIGHT in pixels" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()  # nothing half-written
+
+
+def test_flowdet_compare_writes_fig4_and_a_row_per_policy(tmp_path, capsys):
+    from flowdet_plugin.cli import main
+
+    assert (
+        main(
+            [
+                "compare",
+                "stop_and_go",
+                "--frames",
+                "6",
+                "--seed",
+                "4",
+                "--out",
+                str(tmp_path),
+                "--policies",
+                "odn",
+                "hybrid",
+                "lyapunov",
+            ]
+        )
+        == 0
+    )
+    data = json.loads((tmp_path / "compare.json").read_text())
+    assert list(data["policies"]) == ["odn", "hybrid", "lyapunov"]
+    assert data["policies"]["odn"]["action_share"] == {"odn": 1.0, "hybrid": 0.0}
+    assert (tmp_path / "compare_fig4.png").exists() and "| lyapunov |" in capsys.readouterr().out
+    assert main(["compare", "--frames", "6", "--out", str(tmp_path / "bad"), "--policies", "greedy"]) == 2
