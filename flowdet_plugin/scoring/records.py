@@ -7,11 +7,35 @@ is known. Summaries sum the counts overall or per regime (``counts.counts_summar
 
 from __future__ import annotations
 
+from typing import TypedDict
+
 import numpy as np
 
 from flowdet_plugin.scoring.counts import COUNT_KEYS, counts_summary
 from flowdet_plugin.scoring.matching import match_frame
 from flowdet_plugin.types import Detections
+
+
+class _CaptureRecord(TypedDict):
+    t: float  # capture time [s]
+    frame: int  # frame index in the clip
+    regime: str  # stopped / moving / transition
+    ego_speed: float  # [m/s]
+    decision: dict  # ``Decision.to_record()``
+    detections: list[dict]  # ``Detections.to_records()``
+    scores: dict[str, int]  # match counts at capture time (``FrameMatch.counts``)
+
+
+class FrameRecord(_CaptureRecord, total=False):
+    """One line of ``frames.jsonl``: a dict at run time (written as JSON), typed for readers and checkers.
+
+    The capture-time fields are always there; the timely ones once ``timely.add_timely_scores`` ran.
+    """
+
+    available_t: float  # when the result is available [s]
+    scored_against_frame: int  # the frame whose ground truth it meets then
+    timely_scores: dict[str, int]  # match counts against that frame
+    closed_loop: dict  # the closed loop's truth, estimate and command (``closedloop/runner.py``)
 
 
 def frame_record(
@@ -23,7 +47,7 @@ def frame_record(
     dets: Detections,
     required: np.ndarray,
     ignore: np.ndarray,
-) -> dict:
+) -> FrameRecord:
     """One line of frames.jsonl (timely scores are added once every frame is known)."""
     return {
         "t": t,
@@ -36,13 +60,13 @@ def frame_record(
     }
 
 
-def _totals(records: list[dict], key: str, regime: str | None) -> tuple[dict[str, int], int]:
+def _totals(records: list[FrameRecord], key: str, regime: str | None) -> tuple[dict[str, int], int]:
     """Summed match counts under ``key`` ('scores' or 'timely_scores') and the frame count."""
     chosen = [x for x in records if regime is None or x["regime"] == regime]
     return {k: sum(x[key][k] for x in chosen) for k in COUNT_KEYS}, len(chosen)
 
 
-def score_summary(records: list[dict], regime: str | None = None) -> dict:
+def score_summary(records: list[FrameRecord], regime: str | None = None) -> dict:
     """Capture-time and timely scores of ``records`` (all, or those of one ``regime``)."""
     return {
         "capture": counts_summary(*_totals(records, "scores", regime)),

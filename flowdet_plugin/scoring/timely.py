@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from flowdet_plugin.scoring.matching import match_frame
+from flowdet_plugin.scoring.records import FrameRecord
 from flowdet_plugin.types import Detections
 
 
@@ -24,7 +25,9 @@ def timely_frame(times: list[float], available_t: float) -> int:
     return min(i, len(times) - 1)
 
 
-def add_timely_scores(records: list[dict], boxes: list[tuple[np.ndarray, np.ndarray, Detections]], fps: float) -> None:
+def add_timely_scores(
+    records: list[FrameRecord], boxes: list[tuple[np.ndarray, np.ndarray, Detections]], fps: float
+) -> None:
     """Score each result against the frame at which it becomes available (DESIGN §4.3)."""
     times = [r["t"] for r in records]
     for rec, (_, _, dets) in zip(records, boxes):
