@@ -26,14 +26,7 @@ def _open_loop(params: dict, out: Path) -> tuple[dict, dict]:
     from flowdet_plugin.run import RunConfig, run_scenario
 
     cfg = RunConfig(
-        scenario=params["scenario"],
-        seed=params["seed"],
-        frames=params["frames"],
-        policy=params["policy"],
-        V=params["V"],
-        platform_scale=params["platform_scale"],
-        size=params["size"],
-        video=False,
+        **{k: params[k] for k in ("scenario", "seed", "frames", "policy", "V", "platform_scale", "size")}, video=False
     )
     return _split_timing(run_scenario(cfg, out, overwrite=True))
 
@@ -45,14 +38,7 @@ def _closed_loop(params: dict, out: Path) -> tuple[dict, dict]:
     from scenarios.catalogue import load_scenario
 
     t0 = time.perf_counter()
-    cfg = ClosedLoopConfig(
-        scenario=params["scenario"],
-        seed=params["seed"],
-        policy=params["policy"],
-        V=params["V"],
-        platform_scale=params["platform_scale"],
-        frames=params["frames"],
-    )
+    cfg = ClosedLoopConfig(**{k: params[k] for k in ("scenario", "seed", "policy", "V", "platform_scale", "frames")})
     trace, summary = run_closed_loop(cfg)
     measured = measure(trace, summary)
     criteria = load_scenario(params["scenario"]).criteria
