@@ -221,3 +221,10 @@ def test_nms_of_nothing_is_an_empty_index_array_and_grids_are_frozen():
 
     with pytest.raises(dataclasses.FrozenInstanceError):
         Candidates.gather([g], 0.5).scores = None
+
+
+def test_nms_keeps_overlapping_boxes_of_other_classes_at_any_threshold():
+    boxes = np.array([[0, 0, 100, 100], [0, 0, 100, 100], [2, 2, 102, 102]], float)
+    kept = nms(boxes, np.array([0.9, 0.8, 0.7]), np.array([0, 1, 2]), iou_threshold=0.01)
+    assert kept.tolist() == [0, 1, 2]  # three classes: nothing suppresses across them
+    assert nms(boxes, np.array([0.9, 0.8, 0.7]), np.array([1, 1, 1]), iou_threshold=0.01).tolist() == [0]

@@ -228,3 +228,14 @@ def test_resize_clamped_clamps_to_the_given_range():
     assert out.shape == (16, 16) and out.max() == pytest.approx(0.5) and out.min() >= 0.0
     own = resize_clamped(values, (16, 16))
     assert own.max() <= 1.0 and own.min() >= 0.0 and own.max() > 0.9
+
+
+def test_minmax_scales_by_a_span_below_one_pixel():
+    from flowdet_plugin.hybrid.flow_map import motion_map
+
+    flow = field(h=8, w=8)
+    flow[..., 0] = np.linspace(1.0, 1.4, 64, dtype=np.float32).reshape(8, 8)  # magnitudes span 0.4 px
+    mag = flow[..., 0].astype(np.float64)
+    expected = _sigmoid(np.abs(mag - np.median(mag)) / 0.4)
+    np.testing.assert_allclose(normalise(flow_magnitude(flow), "minmax").max(), 1.0, rtol=1e-5)
+    np.testing.assert_allclose(motion_map(flow, "minmax"), expected, rtol=1e-4)
