@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flowdet_plugin.export.coco import CATEGORIES
+from flowdet_plugin.scoring.coco_format import CATEGORIES
 from flowdet_plugin.scoring.matching import match_frame, precision_recall
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.training.evaluate import EvalRecord, score

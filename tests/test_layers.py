@@ -23,7 +23,7 @@ ALLOWED = {
     "flowdet_plugin.types": (),
     "flowdet_plugin.common": (),
     "renderers": ("flowdet_plugin.types", "scenarios"),
-    "flowdet_plugin.scoring": ("flowdet_plugin.types",),
+    "flowdet_plugin.scoring": ("flowdet_plugin.types", "scenarios"),
     "flowdet_plugin.selection": ("flowdet_plugin.types", "flowdet_plugin.common"),
     "flowdet_plugin.detectors": ("flowdet_plugin.types", "flowdet_plugin.common", "flowdet_plugin.scoring"),
     "flowdet_plugin.flow": ("flowdet_plugin.types",),
@@ -37,7 +37,7 @@ ALLOWED = {
         "flowdet_plugin.scoring",
     ),
     "flowdet_plugin.sources": ("flowdet_plugin.types", "renderers", "scenarios"),
-    "flowdet_plugin.export": ("flowdet_plugin.types", "flowdet_plugin.common", "scenarios"),
+    "flowdet_plugin.export": ("flowdet_plugin.types", "flowdet_plugin.common", "flowdet_plugin.scoring", "scenarios"),
 }
 EXPERIMENTS_USERS = ("flowdet_plugin.experiments", "flowdet_plugin.cli")
 

@@ -13,7 +13,7 @@ import sys
 from tqdm import tqdm
 
 from flowdet_plugin.experiments.shadow import ShadowRun
-from flowdet_plugin.export.coco import coco_results
+from flowdet_plugin.scoring.coco_format import coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.counts import COUNT_KEYS, counts_summary  # noqa: F401  (counts_summary: re-used by the tables)
 from flowdet_plugin.scoring.matching import match_frame

@@ -30,10 +30,10 @@ from tqdm import tqdm
 from flowdet_plugin.detectors.dense import Candidates
 from flowdet_plugin.detectors.registry import open_detector
 from flowdet_plugin.experiments.config import HybridExperimentConfig
-from flowdet_plugin.export.coco import CocoBuilder
 from flowdet_plugin.flow.errors import EndPointError
 from flowdet_plugin.flow.estimators import make_estimator, to_frame_size
 from flowdet_plugin.hybrid.flow_map import threshold_maps
+from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import IOU_MATCH, frame_boxes, iou_matrix
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.training.evaluate import MAP_THRESHOLD

@@ -9,8 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from flowdet_plugin.export.coco import CocoBuilder, yolo_lines
 from flowdet_plugin.export.preview import PreviewWriter
+from flowdet_plugin.scoring.coco_format import CocoBuilder, yolo_lines
 from flowdet_plugin.types import Frame
 
 

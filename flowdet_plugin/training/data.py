@@ -20,8 +20,8 @@ import numpy as np
 from tqdm import tqdm
 
 from flowdet_plugin.detectors.model import resize_to_input
-from flowdet_plugin.export.coco import CATEGORIES
 from flowdet_plugin.export.staging import resumable_output_dir
+from flowdet_plugin.scoring.coco_format import CATEGORIES
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Frame
 from scenarios.catalogue import load_scenario

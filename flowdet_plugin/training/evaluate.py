@@ -22,7 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from flowdet_plugin.detectors.model import GridModel
-from flowdet_plugin.export.coco import CocoBuilder, coco_results
+from flowdet_plugin.scoring.coco_format import CocoBuilder, coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.matching import match_frame, precision_recall
 from flowdet_plugin.sources.clip import SimulatedClip

@@ -23,8 +23,8 @@ from flowdet_plugin.detectors.architectures import ANCHORS_PER_CELL, DESIGNS
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
 from flowdet_plugin.detectors.network import GridDetector, count_macs
 from flowdet_plugin.detectors.weights import save_weights
-from flowdet_plugin.export.coco import CATEGORIES
 from flowdet_plugin.export.staging import resumable_output_dir
+from flowdet_plugin.scoring.coco_format import CATEGORIES
 from flowdet_plugin.training.augment import augment
 from flowdet_plugin.training.data import DataPlan, build_training_data
 from flowdet_plugin.training.loss import detection_loss

@@ -1,0 +1,123 @@
+"""Streaming AP (sAP) on hand-made streams: pairing by availability, misses, lag; sAP = AP for instant results."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flowdet_plugin.scoring.coco_format import coco_results
+from flowdet_plugin.scoring.coco_map import coco_map
+from flowdet_plugin.scoring.streaming import StreamedResult, pair_stream, stream_statistics, streaming_ap
+from flowdet_plugin.types import Detections
+
+CLASSES = ("car", "truck", "bus")
+FPS = 10.0
+
+
+def _dets(boxes, scores=None) -> Detections:
+    boxes = np.asarray(boxes, np.float32).reshape(-1, 4)
+    n = len(boxes)
+    return Detections(
+        boxes=boxes,
+        scores=np.asarray(scores if scores is not None else [0.9] * n, np.float32),
+        class_ids=np.zeros(n, np.int64),
+        grid=np.zeros(n, np.int64),
+        cells=np.zeros((n, 2), np.int64),
+        anchors=np.zeros(n, np.int64),
+        class_names=CLASSES,
+    )
+
+
+def _car_at(i: int) -> list[float]:
+    """A car that moves 30 px per frame: frame i's box overlaps no other frame's."""
+    return [30.0 * i, 10.0, 30.0 * i + 20.0, 30.0]
+
+
+def _ground_truth(frames: int) -> dict:
+    images = [
+        {"id": i + 1, "width": 640, "height": 64, "t": i / FPS, "regime": "moving" if i < 3 else "stopped"}
+        for i in range(frames)
+    ]
+    annotations = [
+        {
+            "id": i + 1,
+            "image_id": i + 1,
+            "category_id": 1,
+            "bbox": [30.0 * i, 10.0, 20.0, 20.0],
+            "area": 400.0,
+            "iscrowd": 0,
+            "ignore": 0,
+        }
+        for i in range(frames)
+    ]
+    return {
+        "images": images,
+        "annotations": annotations,
+        "categories": [{"id": 1, "name": "car"}, {"id": 2, "name": "truck"}, {"id": 3, "name": "bus"}],
+    }
+
+
+def test_each_frame_meets_the_last_result_available_by_its_time():
+    times = [0.0, 0.1, 0.2, 0.3, 0.4]
+    # results of frames 0, 1, 2: the first arrives after frame 1 was captured, one exactly at frame 3's time
+    available = [0.15, 0.3, 0.41]
+    assert pair_stream(times, available, FPS) == [None, None, 0, 1, 1]
+    assert pair_stream(times, available, FPS, eta=-1.0) == [None, 0, 1, 1, 2]  # eta < 0: a frame later
+    assert pair_stream(times, [], FPS) == [None] * 5
+    # a later output that became available first: the newest available result answers
+    assert pair_stream(times, [0.3, 0.2, 0.35], FPS) == [None, None, 1, 1, 2]
+
+
+def test_miss_in_time_and_lag_by_hand():
+    pairs = [None, None, 0, 1, 1, 2]
+    stats = stream_statistics(range(6), pairs, capture_frames=[0, 1, 4])
+    assert stats == {
+        "frames": 6,
+        "miss": 2,
+        "in_time": 0,
+        "mismatch": (2 - 0) + (3 - 1) + (4 - 1) + (5 - 4),
+        "mean_lag_frames": 2.0,
+    }
+    instant = stream_statistics(range(3), [0, 1, 2], [0, 1, 2])
+    assert instant["in_time"] == 3 and instant["mismatch"] == 0 and instant["miss"] == 0
+    assert stream_statistics([], [], [])["mean_lag_frames"] is None
+
+
+def test_instant_results_give_the_offline_ap_and_late_ones_less():
+    n = 6
+    gt = _ground_truth(n)
+    rng = np.random.default_rng(3)
+    dets = [
+        _dets([_car_at(i), [500.0, 40.0, 520.0, 60.0]], [0.9, float(rng.uniform(0.2, 0.8))]) for i in range(n)
+    ]  # a hit and a false alarm
+    offline = coco_map(gt, [r for i, d in enumerate(dets) for r in coco_results(i + 1, d)])
+    instant = streaming_ap(gt, [StreamedResult(i, i / FPS, d) for i, d in enumerate(dets)], FPS)
+    assert (
+        instant["overall"]["sAP50"] == pytest.approx(offline["mAP50"])
+        and instant["overall"]["miss"] == 0
+        and instant["overall"]["in_time"] == n
+    )
+    late = streaming_ap(
+        gt, [StreamedResult(i, i / FPS + 0.15, d) for i, d in enumerate(dets)], FPS
+    )  # every result 1.5 frames late
+    o = late["overall"]
+    assert (
+        o["miss"] == 2 and o["in_time"] == 0 and o["mean_lag_frames"] == 2.0
+    )  # frames 0, 1 unanswered; frame i meets frame i-2's boxes
+    assert o["sAP50"] == 0.0  # the car has moved on: every streamed box misses
+    subsets = {"moving": [1, 2, 3], "stopped": [4, 5, 6]}
+    per = streaming_ap(gt, [StreamedResult(i, i / FPS + 0.15, d) for i, d in enumerate(dets)], FPS, subsets=subsets)
+    assert per["moving"]["miss"] == 2 and per["stopped"]["miss"] == 0 and per["stopped"]["frames"] == 3
+
+
+def test_a_standing_car_is_found_late_and_only_the_unanswered_frame_costs():
+    n = 5
+    gt = _ground_truth(n)
+    for ann in gt["annotations"]:
+        ann["bbox"] = [100.0, 10.0, 20.0, 20.0]  # the car stands still
+    dets = [_dets([[100.0, 10.0, 120.0, 30.0]]) for _ in range(n)]
+    late = streaming_ap(gt, [StreamedResult(i, i / FPS + 0.1, d) for i, d in enumerate(dets)], FPS)["overall"]
+    assert late["miss"] == 1 and late["mean_lag_frames"] == 1.0
+    # the same boxes one frame later still find the car on frames 2-5; frame 1, unanswered, costs its car
+    offline_without_frame_1 = coco_map(gt, [r for i in range(1, n) for r in coco_results(i + 1, dets[i])])["mAP50"]
+    assert late["sAP50"] == pytest.approx(offline_without_frame_1) and 0.75 < late["sAP50"] < 0.85
