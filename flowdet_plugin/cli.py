@@ -227,7 +227,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     summary = run_scenario(cfg, out, overwrite=args.overwrite)
     print("\n".join(summary_lines(summary)))
     print(
-        f"wrote {out}/ (frames.jsonl, summary.json, queue.png, latency_cdf.png{', annotated.mp4' if cfg.video else ''})"
+        f"wrote {out}/ (frames.jsonl, summary.json, ground_truth.coco.json, results.stream.json, queue.png, "
+        f"latency_cdf.png{', annotated.mp4' if cfg.video else ''})"
     )
     return 0
 

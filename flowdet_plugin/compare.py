@@ -16,8 +16,10 @@ from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.export.report import markdown_table, write_outputs
 from flowdet_plugin.perception.recording import record_outcomes
 from flowdet_plugin.run import RunConfig, summarise
+from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import match_frame
 from flowdet_plugin.scoring.records import frame_record
+from flowdet_plugin.scoring.streaming import run_streaming_ap
 from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.latency import LatencyProfile
@@ -68,6 +70,13 @@ def outcome_tables(
     return np.array(costs), np.array(found, float)
 
 
+def _adding_to(coco: CocoBuilder, frames):
+    """The frames, each added to ``coco`` (its ground truth, with its time) as it passes."""
+    for frame in frames:
+        coco.add(frame, f"{frame.index:06d}")
+        yield frame
+
+
 def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     """Replay every policy on one recording of the clip: JSON data, the Markdown table and Fig. 4."""
     spec = cfg.scenario_spec()
@@ -77,12 +86,16 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     for policy in cfg.policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity)
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
-    recorded = record_outcomes(clip, selection, cfg.c_th, total=clip.rendered_count)
+    coco = CocoBuilder(f"flowdet compare {spec.name} seed {clip.seed}")
+    recorded = record_outcomes(_adding_to(coco, clip), selection, cfg.c_th, total=clip.rendered_count)
+    gt, names = coco.to_dict(), [a.name for a in selection.actions]
     costs, found = outcome_tables(recorded, profile, selection)
     results, traces = {}, {}
     for policy in cfg.policies:
         loop, records = replay_records(recorded, selection, policy, profile, cfg.queue_capacity, fps)
         summary = summarise(records, loop)
+        chosen = [f.outcomes[names.index(r["decision"]["action"])][0] for f, r in zip(recorded, records)]
+        summary["streaming"] = run_streaming_ap(gt, records, chosen, fps)[1]
         budget = sum(r["decision"]["latency_ms"] for r in records) / 1e3
         best = offline_optimum(costs, found, budget)
         got = summary["overall"]["capture"]["found"]
@@ -111,6 +124,9 @@ def _table(results: dict, point: OperatingPoint) -> str:
         "TPR",
         "timely recall",
         "timely precision",
+        "sAP50",
+        "miss",
+        "mean lag [frames]",
         "Q time-average",
         "Q max",
         "dropped",
@@ -130,6 +146,9 @@ def _table(results: dict, point: OperatingPoint) -> str:
                 c["tpr"],
                 t["recall"],
                 t["precision"],
+                s["streaming"]["overall"]["sAP50"],
+                s["streaming"]["overall"]["miss"],
+                s["streaming"]["overall"]["mean_lag_frames"],
                 s["queue"]["time_average"],
                 s["queue"]["max"],
                 s["queue"]["dropped_frames"],
@@ -147,7 +166,8 @@ def _table(results: dict, point: OperatingPoint) -> str:
         + "\n\n"
         + markdown_table(header, rows)
         + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is "
-        "available. "
+        "available. sAP50: streaming AP (every frame answered by the newest result available at its time; miss = "
+        "frames with none yet; lag = frames between a frame and the one its answer was computed on). "
         "Offline optimum: the most vehicles found by any choice of action per frame that spends the policy's own total "
         "compute, knowing the ground truth (DESIGN §4.2).\n"
     )

@@ -33,8 +33,10 @@ from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.export.preview import PreviewWriter
 from flowdet_plugin.export.staging import check_output_dir, staged_output_dir
 from flowdet_plugin.perception.step import PerceptionStep
+from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.scoring.records import frame_record, score_summary
+from flowdet_plugin.scoring.streaming import run_streaming_ap, write_stream_files
 from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.latency import LatencySource
@@ -198,6 +200,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
     stage_s: dict[str, float] = defaultdict(float)
     records, boxes = [], []
+    coco = CocoBuilder(f"flowdet run {spec.name} seed {clip.seed}")
     with staged_output_dir(out, overwrite=overwrite, command="run") as stage:
         video = PreviewWriter(stage / "annotated.mp4", fps) if cfg.video else None
         frames_iter = iter(
@@ -223,6 +226,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             )
             records.append(rec)
             boxes.append((required, ignore, dets))
+            coco.add(frame, f"{frame.index:06d}")
             if video is not None:
                 video.add_image(annotate(frame, dets, rec["decision"]))
             t3 = time.perf_counter()
@@ -235,6 +239,9 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
         with open(stage / "frames.jsonl", "w") as fh:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")
+        gt = coco.to_dict()
+        stream, streaming = run_streaming_ap(gt, records, [d for _, _, d in boxes], fps)
+        write_stream_files(stage, gt, stream)
         summary = {
             "config": cfg.model_dump(),
             "scenario_fps": fps,
@@ -242,6 +249,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             "actions": [a.model_dump() for a in step.actions],
             "profile": profile.model_dump(),
             **summarise(records, step.loop, stage_s),
+            "streaming": streaming,
         }
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
         plot_run(records, stage, fps)
@@ -262,8 +270,14 @@ def summary_lines(summary: dict) -> list[str]:
     for name, s in [("overall", summary["overall"]), *summary["per_regime"].items()]:
         c, t = s["capture"], s["timely"]
         share = summary["action_share_per_regime"].get(name)
+        stream = summary.get("streaming", {}).get(name)
+        sap = (
+            f"  sAP50 {stream['sAP50']} (miss {stream['miss']}, lag {stream['mean_lag_frames']} frames)"
+            if stream
+            else ""
+        )
         lines.append(
-            f"  {name:10s} recall {c['recall']}  precision {c['precision']}  timely recall {t['recall']}"
+            f"  {name:10s} recall {c['recall']}  precision {c['precision']}  timely recall {t['recall']}{sap}"
             + (f"  share {share}" if share else "")
         )
     return lines

@@ -14,10 +14,19 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
         "annotated.mp4",
         "flowdet-manifest.json",
         "frames.jsonl",
+        "ground_truth.coco.json",
         "latency_cdf.png",
         "queue.png",
+        "results.stream.json",
         "summary.json",
     ]
+    from flowdet_plugin.scoring.streaming import streaming_ap_of_folder
+
+    written = json.loads((out / "summary.json").read_text())
+    assert streaming_ap_of_folder(out, written["scenario_fps"]) == written["streaming"]  # recomputable from the files
+    assert {"sAP50", "miss", "in_time", "mean_lag_frames"} <= set(written["streaming"]["overall"])
+    gt = json.loads((out / "ground_truth.coco.json").read_text())
+    assert len(gt["images"]) == 8 and all("t" in im for im in gt["images"])
     records = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
     assert len(records) == 8 and {"decision", "detections", "scores", "timely_scores", "regime", "available_t"} <= set(
         records[0]
@@ -62,5 +71,7 @@ def test_flowdet_compare_writes_fig4_and_a_row_per_policy(tmp_path, capsys):
     data = json.loads((tmp_path / "compare.json").read_text())
     assert list(data["policies"]) == ["odn", "hybrid", "lyapunov"]
     assert data["policies"]["odn"]["action_share"] == {"odn": 1.0, "hybrid": 0.0}
-    assert (tmp_path / "compare_fig4.png").exists() and "| lyapunov |" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert (tmp_path / "compare_fig4.png").exists() and "| lyapunov |" in printed and "| sAP50 | miss |" in printed
+    assert all("sAP50" in p["streaming"]["overall"] for p in data["policies"].values())
     assert main(["compare", "--frames", "6", "--out", str(tmp_path / "bad"), "--policies", "greedy"]) == 2

@@ -7,7 +7,13 @@ import pytest
 
 from flowdet_plugin.scoring.coco_format import coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
-from flowdet_plugin.scoring.streaming import StreamedResult, pair_stream, stream_statistics, streaming_ap
+from flowdet_plugin.scoring.streaming import (
+    StreamedResult,
+    pair_stream,
+    stream_records,
+    stream_statistics,
+    streaming_ap,
+)
 from flowdet_plugin.types import Detections
 
 CLASSES = ("car", "truck", "bus")
@@ -31,6 +37,10 @@ def _dets(boxes, scores=None) -> Detections:
 def _car_at(i: int) -> list[float]:
     """A car that moves 30 px per frame: frame i's box overlaps no other frame's."""
     return [30.0 * i, 10.0, 30.0 * i + 20.0, 30.0]
+
+
+def _stream(gt: dict, results: list[StreamedResult]) -> list[dict]:
+    return stream_records(results, [im["id"] for im in gt["images"]])
 
 
 def _ground_truth(frames: int) -> dict:
@@ -91,14 +101,14 @@ def test_instant_results_give_the_offline_ap_and_late_ones_less():
         _dets([_car_at(i), [500.0, 40.0, 520.0, 60.0]], [0.9, float(rng.uniform(0.2, 0.8))]) for i in range(n)
     ]  # a hit and a false alarm
     offline = coco_map(gt, [r for i, d in enumerate(dets) for r in coco_results(i + 1, d)])
-    instant = streaming_ap(gt, [StreamedResult(i, i / FPS, d) for i, d in enumerate(dets)], FPS)
+    instant = streaming_ap(gt, _stream(gt, [StreamedResult(i, i / FPS, d) for i, d in enumerate(dets)]), FPS)
     assert (
         instant["overall"]["sAP50"] == pytest.approx(offline["mAP50"])
         and instant["overall"]["miss"] == 0
         and instant["overall"]["in_time"] == n
     )
     late = streaming_ap(
-        gt, [StreamedResult(i, i / FPS + 0.15, d) for i, d in enumerate(dets)], FPS
+        gt, _stream(gt, [StreamedResult(i, i / FPS + 0.15, d) for i, d in enumerate(dets)]), FPS
     )  # every result 1.5 frames late
     o = late["overall"]
     assert (
@@ -106,7 +116,9 @@ def test_instant_results_give_the_offline_ap_and_late_ones_less():
     )  # frames 0, 1 unanswered; frame i meets frame i-2's boxes
     assert o["sAP50"] == 0.0  # the car has moved on: every streamed box misses
     subsets = {"moving": [1, 2, 3], "stopped": [4, 5, 6]}
-    per = streaming_ap(gt, [StreamedResult(i, i / FPS + 0.15, d) for i, d in enumerate(dets)], FPS, subsets=subsets)
+    per = streaming_ap(
+        gt, _stream(gt, [StreamedResult(i, i / FPS + 0.15, d) for i, d in enumerate(dets)]), FPS, subsets=subsets
+    )
     assert per["moving"]["miss"] == 2 and per["stopped"]["miss"] == 0 and per["stopped"]["frames"] == 3
 
 
@@ -116,7 +128,9 @@ def test_a_standing_car_is_found_late_and_only_the_unanswered_frame_costs():
     for ann in gt["annotations"]:
         ann["bbox"] = [100.0, 10.0, 20.0, 20.0]  # the car stands still
     dets = [_dets([[100.0, 10.0, 120.0, 30.0]]) for _ in range(n)]
-    late = streaming_ap(gt, [StreamedResult(i, i / FPS + 0.1, d) for i, d in enumerate(dets)], FPS)["overall"]
+    late = streaming_ap(gt, _stream(gt, [StreamedResult(i, i / FPS + 0.1, d) for i, d in enumerate(dets)]), FPS)[
+        "overall"
+    ]
     assert late["miss"] == 1 and late["mean_lag_frames"] == 1.0
     # the same boxes one frame later still find the car on frames 2-5; frame 1, unanswered, costs its car
     offline_without_frame_1 = coco_map(gt, [r for i in range(1, n) for r in coco_results(i + 1, dets[i])])["mAP50"]

@@ -13,13 +13,16 @@ instantly (available at their own capture time) give sAP = the offline AP.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from flowdet_plugin.scoring.coco_format import coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
+from flowdet_plugin.scoring.timely import available_time
 from flowdet_plugin.types import Detections
 
 TIME_TOLERANCE_S = 1e-9
@@ -64,34 +67,43 @@ def stream_statistics(positions: Sequence[int], pairs: Sequence[int | None], cap
     }
 
 
-def streamed_coco_results(
-    image_ids: Sequence[int], pairs: Sequence[int | None], results: Sequence[StreamedResult]
-) -> list[dict]:
-    """COCO results: ground-truth frame i (``image_ids[i]``) answered by its paired result's detections."""
-    out: list[dict] = []
-    for image_id, j in zip(image_ids, pairs):
-        if j is not None:
-            out += coco_results(image_id, results[j].detections)
-    return out
+def stream_records(results: Sequence[StreamedResult], image_ids: Sequence[int]) -> list[dict]:
+    """The stream as written to ``results.stream.json``: per output, in output order, the image id of the
+    frame it was computed on, its availability time [s] and its detections (COCO results: xywh [px],
+    category, score), so that anyone can pair and score it again with their own evaluator."""
+    return [
+        {
+            "capture_image_id": int(image_ids[r.capture_frame]),
+            "available_t": r.available_t,
+            "detections": coco_results(image_ids[r.capture_frame], r.detections),
+        }
+        for r in results
+    ]
+
+
+def streamed_coco_results(image_ids: Sequence[int], pairs: Sequence[int | None], stream: Sequence[dict]) -> list[dict]:
+    """COCO results: ground-truth frame i (``image_ids[i]``) answered by its paired output's detections."""
+    return [
+        {**d, "image_id": int(image_id)}
+        for image_id, j in zip(image_ids, pairs)
+        if j is not None
+        for d in stream[j]["detections"]
+    ]
 
 
 def streaming_ap(
-    gt: dict,
-    results: Sequence[StreamedResult],
-    fps: float,
-    eta: float = 0.0,
-    subsets: dict[str, list[int]] | None = None,
+    gt: dict, stream: Sequence[dict], fps: float, eta: float = 0.0, subsets: dict[str, list[int]] | None = None
 ) -> dict:
-    """sAP of a stream on the COCO ground truth ``gt`` of every frame (its images in clip order, with ``t``).
+    """sAP of ``stream`` (``stream_records``) on the COCO ground truth ``gt`` (every frame, in clip order, with ``t``).
 
     Overall and on each named subset of image ids (e.g. one regime): sAP50, sAP50:95, class-agnostic
     sAP50, and the pairing statistics of the subset's frames.
     """
     images = gt["images"]
-    pairs = pair_stream([im["t"] for im in images], [r.available_t for r in results], fps, eta)
-    captured = [r.capture_frame for r in results]
-    streamed = streamed_coco_results([im["id"] for im in images], pairs, results)
     position = {im["id"]: i for i, im in enumerate(images)}
+    pairs = pair_stream([im["t"] for im in images], [r["available_t"] for r in stream], fps, eta)
+    captured = [position[r["capture_image_id"]] for r in stream]
+    streamed = streamed_coco_results([im["id"] for im in images], pairs, stream)
     out = {}
     for name, ids in {"overall": [im["id"] for im in images], **(subsets or {})}.items():
         m = coco_map(gt, streamed, ids)
@@ -99,3 +111,46 @@ def streaming_ap(
         stats = stream_statistics([position[i] for i in ids], [pairs[position[i]] for i in ids], captured)
         out[name] = {"sAP50": m["mAP50"], "sAP50_95": m["mAP50_95"], "sAP50_class_agnostic": agnostic["mAP50"], **stats}
     return out
+
+
+def stream_of(records: Sequence[dict], detections: Sequence[Detections], fps: float) -> list[StreamedResult]:
+    """The results of a run's per-frame records (one per frame, processed in order) as a stream.
+
+    Availability as in timely scoring: capture time + queueing (Q[t] / fps) + latency.
+    """
+    return [
+        StreamedResult(
+            i, available_time(r["t"], r["decision"]["backlog_before"], r["decision"]["latency_ms"] / 1e3, fps), d
+        )
+        for i, (r, d) in enumerate(zip(records, detections))
+    ]
+
+
+def regime_subsets(gt: dict) -> dict[str, list[int]]:
+    """Image ids per ego regime present (from the ground truth's ``regime`` image field)."""
+    subsets: dict[str, list[int]] = {}
+    for im in gt["images"]:
+        subsets.setdefault(im["regime"], []).append(im["id"])
+    return {k: subsets[k] for k in ("stopped", "moving", "transition") if k in subsets}
+
+
+def run_streaming_ap(
+    gt: dict, records: Sequence[dict], detections: Sequence[Detections], fps: float
+) -> tuple[list[dict], dict]:
+    """A run's stream (``stream_records``) and its sAP overall and per regime."""
+    stream = stream_records(stream_of(records, detections, fps), [im["id"] for im in gt["images"]])
+    return stream, streaming_ap(gt, stream, fps, subsets=regime_subsets(gt))
+
+
+def write_stream_files(folder: Path, gt: dict, stream: Sequence[dict]) -> None:
+    """``ground_truth.coco.json`` (every frame, with its time ``t`` [s]) and ``results.stream.json`` into ``folder``."""
+    (folder / "ground_truth.coco.json").write_text(json.dumps(gt))
+    (folder / "results.stream.json").write_text(json.dumps(list(stream)))
+
+
+def streaming_ap_of_folder(folder: Path, fps: float, eta: float = 0.0) -> dict:
+    """sAP recomputed from the two files a run wrote: what ``summary.json`` reports under ``streaming``."""
+    folder = Path(folder)
+    gt = json.loads((folder / "ground_truth.coco.json").read_text())
+    stream = json.loads((folder / "results.stream.json").read_text())
+    return streaming_ap(gt, stream, fps, eta, regime_subsets(gt))
