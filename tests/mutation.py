@@ -67,6 +67,10 @@ TARGETS = (
     Target("flowdet_plugin.detectors.dense", ("tests/test_decode.py",)),
     Target("flowdet_plugin.scoring.timely", ("tests/test_timely_scoring.py",)),
     Target(
+        "flowdet_plugin.scoring.streaming",
+        ("tests/test_streaming.py", "tests/test_run_and_compare.py", "-k", "not compare"),
+    ),
+    Target(
         "scenarios.spec",
         (
             "tests/test_scenario_validation.py",

@@ -135,3 +135,30 @@ def test_a_standing_car_is_found_late_and_only_the_unanswered_frame_costs():
     # the same boxes one frame later still find the car on frames 2-5; frame 1, unanswered, costs its car
     offline_without_frame_1 = coco_map(gt, [r for i in range(1, n) for r in coco_results(i + 1, dets[i])])["mAP50"]
     assert late["sAP50"] == pytest.approx(offline_without_frame_1) and 0.75 < late["sAP50"] < 0.85
+
+
+def test_a_runs_records_become_a_stream_that_files_reproduce(tmp_path):
+    from flowdet_plugin.scoring.streaming import (
+        regime_subsets,
+        run_streaming_ap,
+        stream_of,
+        streaming_ap_of_folder,
+        write_stream_files,
+    )
+
+    n = 5
+    gt = _ground_truth(n)
+    records = [{"t": i / FPS, "decision": {"backlog_before": 0.5 * i, "latency_ms": 120.0}} for i in range(n)]
+    dets = [_dets([_car_at(i)]) for i in range(n)]
+    stream = stream_of(records, dets, FPS)
+    assert [r.capture_frame for r in stream] == list(range(n))
+    assert [r.available_t for r in stream] == pytest.approx([i / FPS + 0.05 * i + 0.12 for i in range(n)])
+    assert regime_subsets(gt) == {"stopped": [4, 5], "moving": [1, 2, 3]}
+    written, scores = run_streaming_ap(gt, records, dets, FPS)
+    assert written[1]["capture_image_id"] == 2 and written[1]["available_t"] == pytest.approx(0.27)
+    assert scores["overall"]["miss"] == 2 and scores["moving"]["frames"] == 3 and scores["stopped"]["frames"] == 2
+    write_stream_files(tmp_path, gt, written)
+    assert streaming_ap_of_folder(tmp_path, FPS) == scores
+    assert (
+        streaming_ap_of_folder(tmp_path, FPS, eta=-2.0)["overall"]["miss"] == 0
+    )  # two frames of slack answer every frame
