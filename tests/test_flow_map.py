@@ -239,3 +239,11 @@ def test_minmax_scales_by_a_span_below_one_pixel():
     expected = _sigmoid(np.abs(mag - np.median(mag)) / 0.4)
     np.testing.assert_allclose(normalise(flow_magnitude(flow), "minmax").max(), 1.0, rtol=1e-5)
     np.testing.assert_allclose(motion_map(flow, "minmax"), expected, rtol=1e-4)
+
+
+def test_the_default_c_th_is_the_papers_and_an_infinite_vector_alone_is_replaced():
+    flow = _spread_field(1.0)
+    for got, want in zip(threshold_maps(flow, GRIDS), threshold_maps(flow, GRIDS, 0.5)):
+        np.testing.assert_array_equal(got, want)
+    inf_only = np.array([[[3.0, 4.0], [np.inf, 0.0]], [[0.0, 1.0], [0.0, 2.0]]], np.float32)  # no NaN: min stays finite
+    np.testing.assert_allclose(flow_magnitude(inf_only), [[5.0, 2.0], [1.0, 2.0]])  # inf -> median of (5, 1, 2)
