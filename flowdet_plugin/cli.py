@@ -19,6 +19,11 @@ from renderers import RENDERERS, RendererUnavailable
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
 from scenarios.seeds import TRAIN_SEED_MIN
 
+PLATFORM_CHOICES = ("measured-here", "paper-cpu", "paper-gpu")
+PLATFORM_HELP = (
+    "latency profile: measured-here (default; this machine, scaled to the camera), "
+    "paper-cpu (ODN 67 ms, Hybrid 133 ms) or paper-gpu (55 / 83 ms)"
+)
 PLATFORM_SCALE_HELP = (
     f"model latency multiplier (> 1 emulates slower hardware); default {DEFAULT_PLATFORM_SCALE:g} x 15 / camera fps, "
     "which keeps ODN's queue load at 0.90 at any frame rate"
@@ -430,6 +435,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
     run.add_argument("--V", type=float, help=f"Lyapunov trade-off V (default {DEFAULT_RUN_V:g}; the paper's is 90)")
     run.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
+    run.add_argument(
+        "--fps", type=float, help="camera frames per second instead of the scenario's (the duration stays)"
+    )
+    run.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY)")
     run.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
@@ -443,6 +452,10 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
     compare.add_argument("--V", type=float)
     compare.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
+    compare.add_argument(
+        "--fps", type=float, help="camera frames per second instead of the scenario's (the duration stays)"
+    )
+    compare.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     compare.add_argument("--out", required=True)
     compare.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
     compare.set_defaults(func=_cmd_compare)

@@ -81,7 +81,7 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     """Replay every policy on one recording of the clip: JSON data, the Markdown table and Fig. 4."""
     spec = cfg.scenario_spec()
     fps = spec.camera.fps
-    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale)
+    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale, cfg.platform)
     announce(point)
     for policy in cfg.policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity)

@@ -41,7 +41,7 @@ from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.loop import SelectionLoop
-from flowdet_plugin.selection.operating_point import OperatingPoint, announce, operating_point
+from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, operating_point
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Detections, Frame, Regime
 from scenarios.catalogue import load_scenario
@@ -78,15 +78,23 @@ class RunConfig(BaseModel):
     )
     c_th: float = Field(default=0.5, gt=0.0, le=1.0)
     size: CameraSize | None = Field(default=None, description="camera WxH [px] instead of the scenario's, e.g. 320x192")
+    fps: float | None = Field(
+        default=None, gt=0.0, le=120.0, description="camera frames per second instead of the scenario's"
+    )
+    platform: Platform = Field(
+        default="measured-here", description="latency profile: measured-here, paper-cpu or paper-gpu"
+    )
     video: bool = True
 
     def scenario_spec(self) -> ScenarioSpec:
-        """The scenario, with the camera size replaced when ``size`` is given."""
+        """The scenario, with the camera size and frame rate replaced where ``size`` / ``fps`` are given."""
         spec = load_scenario(self.scenario)
-        if self.size is None:
-            return spec
-        width, height = parse_camera_size(self.size)
-        return spec.with_overrides(camera={"width": width, "height": height})
+        camera = {}
+        if self.size is not None:
+            camera["width"], camera["height"] = parse_camera_size(self.size)
+        if self.fps is not None:
+            camera["fps"] = self.fps  # the duration stays: frames = duration x fps
+        return spec.with_overrides(camera=camera) if camera else spec
 
 
 def annotate(frame: Frame, dets: Detections, decision: dict) -> np.ndarray:
@@ -194,7 +202,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     check_output_dir(out, overwrite)  # before any work
     spec = cfg.scenario_spec()
     fps = spec.camera.fps
-    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale)
+    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale, cfg.platform)
     announce(point)
     step = PerceptionStep(selection, cfg.policy, cfg.latency, profile, cfg.c_th, queue_capacity=cfg.queue_capacity)
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)

@@ -323,3 +323,24 @@ def test_a_user_yaml_run_is_named_after_its_scenario(tmp_path, monkeypatch, caps
     monkeypatch.chdir(tmp_path)
     assert main(["run", "deep/folder/road.yaml", "--frames", "2", "--no-video"]) == 0
     assert [p.name for p in (tmp_path / "runs").iterdir()] == ["run_my_road_v2_lyapunov"]
+
+
+def test_named_platforms_and_an_fps_override():
+    from flowdet_plugin.run import RunConfig
+    from flowdet_plugin.selection.operating_point import operating_point
+
+    cpu30 = operating_point(30.0, platform="paper-cpu")[2]
+    assert (
+        cpu30.loads == {"odn": pytest.approx(0.834, abs=1e-3), "hybrid": pytest.approx(1.096, abs=1e-3)}
+        and cpu30.warning is None
+    )
+    assert cpu30.platform == "paper-cpu" and cpu30.source == "platform" and cpu30.platform_scale == 1.0
+    assert (
+        "nothing to trade" in operating_point(15.0, platform="paper-cpu")[2].warning
+    )  # the paper's CPU at 15 fps keeps up
+    gpu = operating_point(30.0, platform="paper-gpu")[2]
+    assert gpu.loads["odn"] == pytest.approx(gpu.loads["hybrid"], abs=1e-3)  # b was set to the GPU's own times
+    with pytest.raises(ValueError, match="platform: expected one of"):
+        operating_point(15.0, platform="tpu")
+    spec = RunConfig(scenario="cruise", fps=30.0).scenario_spec()
+    assert spec.camera.fps == 30.0 and spec.frame_count == 2 * RunConfig(scenario="cruise").scenario_spec().frame_count

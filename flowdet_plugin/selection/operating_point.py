@@ -14,13 +14,21 @@ Loads are taken at zero candidates (the calibrated base cost; candidates add < 1
 from __future__ import annotations
 
 import sys
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, SelectionConfig, camera_selection
-from flowdet_plugin.selection.latency import LatencyProfile, scaled_profile
+from flowdet_plugin.selection.latency import DEFAULT_PROFILE, LatencyProfile
 
 REFERENCE_FPS = 15.0  # [frames/s] the camera rate at which DEFAULT_PLATFORM_SCALE was chosen
+
+Platform = Literal["measured-here", "paper-cpu", "paper-gpu"]
+PLATFORMS: dict[str, LatencyProfile] = {
+    "measured-here": DEFAULT_PROFILE,  # benchmarks/bench_latency_profile.py on this 2-core CPU
+    "paper-cpu": LatencyProfile(base_ms={"odn": 67.0, "hybrid": 133.0}),  # the paper's CPU (Table 4)
+    "paper-gpu": LatencyProfile(base_ms={"odn": 55.0, "hybrid": 83.0}),  # the paper's GPU (Table 4)
+}
 
 
 class OperatingPoint(BaseModel):
@@ -28,8 +36,11 @@ class OperatingPoint(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     fps: float = Field(gt=0.0, description="camera frames per second")
+    platform: str = Field("measured-here", description="the latency profile: measured-here, paper-cpu or paper-gpu")
     platform_scale: float = Field(gt=0.0)
-    source: str = Field(description="'camera' (default, follows fps) or 'given'")
+    source: str = Field(
+        description="'camera' (the default scale, follows fps), 'given' or 'platform' (a named one as it is)"
+    )
     loads: dict[str, float] = Field(description="a/b per action name at zero candidates")
     warning: str | None = None
 
@@ -61,19 +72,32 @@ def load_warning(loads: dict[str, float]) -> str | None:
 
 
 def operating_point(
-    fps: float, V: float = DEFAULT_RUN_V, platform_scale: float | None = None
+    fps: float, V: float = DEFAULT_RUN_V, platform_scale: float | None = None, platform: Platform = "measured-here"
 ) -> tuple[SelectionConfig, LatencyProfile, OperatingPoint]:
-    """The paper's action pair at camera rate ``fps``, its latency profile, and the loads they give."""
-    scale = camera_platform_scale(fps) if platform_scale is None else platform_scale
-    selection, profile = camera_selection(fps, V), scaled_profile(scale)
-    return selection, profile, point_of(selection, profile, "camera" if platform_scale is None else "given")
+    """The paper's action pair at camera rate ``fps``, its latency profile, and the loads they give.
+
+    ``platform``: ``measured-here`` (the calibrated profile of this machine, scaled to follow the
+    camera unless ``platform_scale`` is given) or one of the paper's platforms (``paper-cpu``: ODN
+    67 ms, Hybrid 133 ms; ``paper-gpu``: 55 / 83 ms), taken as they are (scale 1 unless given).
+    """
+    if platform not in PLATFORMS:
+        raise ValueError(f"platform: expected one of {', '.join(PLATFORMS)}, got {platform!r}")
+    follows_camera = platform == "measured-here" and platform_scale is None
+    scale = camera_platform_scale(fps) if follows_camera else 1.0 if platform_scale is None else platform_scale
+    selection = camera_selection(fps, V)
+    profile = LatencyProfile(**{**PLATFORMS[platform].model_dump(), "platform_scale": scale})
+    source = "camera" if follows_camera else "given" if platform_scale is not None else "platform"
+    return selection, profile, point_of(selection, profile, source, platform)
 
 
-def point_of(selection: SelectionConfig, profile: LatencyProfile, source: str = "given") -> OperatingPoint:
+def point_of(
+    selection: SelectionConfig, profile: LatencyProfile, source: str = "given", platform: str = "measured-here"
+) -> OperatingPoint:
     """The operating point of a selection (its w_fps is the camera rate) on ``profile``."""
     loads = queue_loads(selection, profile)
     return OperatingPoint(
         fps=selection.weights.w_fps,
+        platform=platform,
         platform_scale=round(profile.platform_scale, 6),
         source=source,
         loads=loads,
@@ -84,7 +108,7 @@ def point_of(selection: SelectionConfig, profile: LatencyProfile, source: str = 
 def describe(point: OperatingPoint) -> str:
     """One line for the terminal."""
     loads = ", ".join(f"{k} {v:.2f}" for k, v in point.loads.items())
-    scale = f"platform scale {point.platform_scale:g} ({point.source})"
+    scale = f"platform {point.platform} x {point.platform_scale:g} ({point.source})"
     return f"Operating point: {point.fps:g} fps, {scale}; queue load a/b: {loads}"
 
 
