@@ -162,3 +162,28 @@ def test_a_runs_records_become_a_stream_that_files_reproduce(tmp_path):
     assert (
         streaming_ap_of_folder(tmp_path, FPS, eta=-2.0)["overall"]["miss"] == 0
     )  # two frames of slack answer every frame
+
+
+def test_class_agnostic_sap_ignores_a_wrong_class_and_records_are_frozen():
+    import dataclasses
+
+    gt = _ground_truth(3)
+    truck = [
+        Detections(
+            boxes=np.asarray([_car_at(i)], np.float32),
+            scores=np.full(1, 0.9, np.float32),
+            class_ids=np.ones(1, np.int64),
+            grid=np.zeros(1, np.int64),
+            cells=np.zeros((1, 2), np.int64),
+            anchors=np.zeros(1, np.int64),
+            class_names=CLASSES,
+        )
+        for i in range(3)
+    ]
+    scores = streaming_ap(gt, _stream(gt, [StreamedResult(i, i / FPS, d) for i, d in enumerate(truck)]), FPS)["overall"]
+    assert scores["sAP50"] == 0.0 and scores["sAP50_class_agnostic"] == pytest.approx(1.0)  # right place, wrong class
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        StreamedResult(0, 0.0, truck[0]).available_t = 1.0
+    assert (
+        stream_statistics(range(4), [0, 0, 1, 1], [0, 0, 0, 1])["mean_lag_frames"] == 1.3333
+    )  # (1 + 2 + 1) / 3, 4 decimals
