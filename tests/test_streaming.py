@@ -184,6 +184,4 @@ def test_class_agnostic_sap_ignores_a_wrong_class_and_records_are_frozen():
     assert scores["sAP50"] == 0.0 and scores["sAP50_class_agnostic"] == pytest.approx(1.0)  # right place, wrong class
     with pytest.raises(dataclasses.FrozenInstanceError):
         StreamedResult(0, 0.0, truck[0]).available_t = 1.0
-    assert (
-        stream_statistics(range(4), [0, 0, 1, 1], [0, 0, 0, 1])["mean_lag_frames"] == 1.3333
-    )  # (1 + 2 + 1) / 3, 4 decimals
+    assert stream_statistics([1, 2, 4], [0, 0, 0], [0])["mean_lag_frames"] == 2.3333  # (1 + 2 + 4) / 3, 4 decimals
