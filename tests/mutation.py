@@ -90,6 +90,8 @@ EQUIVALENT: dict[str, str] = {
     "only when the intersection is, and 0 / eps = 0 for any eps",
     "flowdet_plugin.scoring.matching:iou_matrix:boolop:Or->And#1": "with one side empty the vectorised IoU is the "
     "same (0, n) or (n, 0) array of zeros the shortcut returns",
+    "flowdet_plugin.detectors.dense:nms:constant:1.0->2.0#1": "the margin added to the box span; any positive one "
+    "keeps classes apart",
     "flowdet_plugin.detectors.dense:nms:constant:2.0->4.0#1": "any class offset of at least 2 x the box span keeps "
     "classes apart",
     "flowdet_plugin.detectors.dense:nms:constant:1->2#2": "shifted[best : best + 2] adds a row that [0] never reads",

@@ -228,3 +228,13 @@ def test_nms_keeps_overlapping_boxes_of_other_classes_at_any_threshold():
     kept = nms(boxes, np.array([0.9, 0.8, 0.7]), np.array([0, 1, 2]), iou_threshold=0.01)
     assert kept.tolist() == [0, 1, 2]  # three classes: nothing suppresses across them
     assert nms(boxes, np.array([0.9, 0.8, 0.7]), np.array([1, 1, 1]), iou_threshold=0.01).tolist() == [0]
+
+
+def test_no_candidate_gives_empty_detections_and_exactly_the_cap_enters_nms_whole():
+    from flowdet_plugin.detectors.dense import MAX_CANDIDATES, Candidates
+
+    empty = decode([grid()], 0.5, CLASSES)  # every confidence 0
+    assert isinstance(empty, Detections) and len(empty) == 0 and empty.class_names == CLASSES
+    g = grid(rows=1, cols=MAX_CANDIDATES, k=1)
+    g.confidence[0, :, 0] = np.linspace(0.2, 0.9, MAX_CANDIDATES, dtype=np.float32)
+    assert len(Candidates.gather([g], 0.1).suppress(CLASSES, max_detections=10 * MAX_CANDIDATES)) == MAX_CANDIDATES
