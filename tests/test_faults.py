@@ -164,6 +164,10 @@ def test_kill_9_of_a_sweep_leaves_no_worker_and_resumes_to_the_same_results(tmp_
         assert execute(rec["params"], str(tmp_path / "reference" / key))["result"] == rec["result"]
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_while_starting_or_running_never_prints_a_traceback(tmp_path):
     for delay_s in (0.3, 6.0):  # while the modules import, and while rendering
         proc = subprocess.Popen(
@@ -172,6 +176,7 @@ def test_ctrl_c_while_starting_or_running_never_prints_a_traceback(tmp_path):
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
+            preexec_fn=_default_sigint,  # as in a terminal, whatever this test runs under (a CI job may ignore SIGINT)
         )
         time.sleep(delay_s)
         proc.send_signal(signal.SIGINT)
