@@ -92,6 +92,8 @@ EQUIVALENT: dict[str, str] = {
     "same (0, n) or (n, 0) array of zeros the shortcut returns",
     "flowdet_plugin.detectors.dense:nms:constant:1.0->2.0#1": "the margin added to the box span; any positive one "
     "keeps classes apart",
+    "flowdet_plugin.detectors.dense:nms:binop:Add->Sub#2": "shifting each class's boxes the other way separates "
+    "them just as well",
     "flowdet_plugin.detectors.dense:nms:constant:2.0->4.0#1": "any class offset of at least 2 x the box span keeps "
     "classes apart",
     "flowdet_plugin.detectors.dense:nms:constant:1->2#2": "shifted[best : best + 2] adds a row that [0] never reads",

@@ -238,3 +238,8 @@ def test_no_candidate_gives_empty_detections_and_exactly_the_cap_enters_nms_whol
     g = grid(rows=1, cols=MAX_CANDIDATES, k=1)
     g.confidence[0, :, 0] = np.linspace(0.2, 0.9, MAX_CANDIDATES, dtype=np.float32)
     assert len(Candidates.gather([g], 0.1).suppress(CLASSES, max_detections=10 * MAX_CANDIDATES)) == MAX_CANDIDATES
+
+
+def test_nms_keeps_classes_apart_even_for_boxes_within_a_pixel_of_the_origin():
+    boxes = np.array([[0.0, 0.0, 0.5, 0.5], [0.0, 0.0, 0.5, 0.5]])
+    assert nms(boxes, np.array([0.9, 0.8]), np.array([0, 1]), iou_threshold=0.2).tolist() == [0, 1]
