@@ -241,5 +241,7 @@ def test_no_candidate_gives_empty_detections_and_exactly_the_cap_enters_nms_whol
 
 
 def test_nms_keeps_classes_apart_even_for_boxes_within_a_pixel_of_the_origin():
-    boxes = np.array([[0.0, 0.0, 0.5, 0.5], [0.0, 0.0, 0.5, 0.5]])
+    boxes = np.array(
+        [[0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 1.0, 1.0]]
+    )  # |box| max 1: a span of 1 - 1 would not shift at all
     assert nms(boxes, np.array([0.9, 0.8]), np.array([0, 1]), iou_threshold=0.2).tolist() == [0, 1]
