@@ -245,3 +245,12 @@ def test_nms_keeps_classes_apart_even_for_boxes_within_a_pixel_of_the_origin():
         [[0.0, 0.0, 1.0, 1.0], [0.0, 0.0, 1.0, 1.0]]
     )  # |box| max 1: a span of 1 - 1 would not shift at all
     assert nms(boxes, np.array([0.9, 0.8]), np.array([0, 1]), iou_threshold=0.2).tolist() == [0, 1]
+
+
+def test_nms_keeps_a_box_whose_iou_equals_the_threshold():
+    boxes = np.array([[0.0, 0.0, 10.0, 10.0], [0.0, 0.0, 10.0, 2.0]])  # IoU exactly 20 / 100 = 0.2
+    assert nms(boxes, np.array([0.9, 0.8]), np.array([0, 0]), iou_threshold=0.2).tolist() == [
+        0,
+        1,
+    ]  # suppressed only above
+    assert nms(boxes, np.array([0.9, 0.8]), np.array([0, 0]), iou_threshold=0.19).tolist() == [0]
