@@ -313,6 +313,7 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         seeds=seeds,
         policies=args.policy or ["lyapunov"],
         frames=args.frames,
+        fps=args.fps,
     )
     out = Path(args.out)
     data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios")
@@ -488,6 +489,9 @@ def build_parser() -> argparse.ArgumentParser:
     tests.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: the scenario's)")
     tests.add_argument("--policy", action="append", help="repeatable (default lyapunov)")
     tests.add_argument("--frames", type=int)
+    tests.add_argument(
+        "--fps", type=float, help="camera frames per second instead of the scenario's (the duration stays)"
+    )
     tests.add_argument("--backend", choices=["local", "ray"], default="local")
     tests.add_argument("--workers", type=int, default=2)
     tests.add_argument("--out", default="runs/scenario_tests", help="junit.xml, aggregate.md and one folder per run")

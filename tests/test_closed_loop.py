@@ -150,3 +150,16 @@ def test_closed_loop_run_is_deterministic_and_the_acc_reacts_to_detections():
     seen = next(e for e in estimates if e is not None)
     assert seen["gap_m"] == pytest.approx(40.0, rel=0.15)  # the lead, ranged from its detected box
     assert not summary["collision"] and len(trace) == 12
+
+
+def test_a_closed_loop_at_another_frame_rate_keeps_the_trade_off():
+    from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
+
+    trace, summary = run_closed_loop(ClosedLoopConfig(frames=4, fps=30.0))
+    assert [round(r["t"], 4) for r in trace] == [round(i / 30.0, 4) for i in range(len(trace))]
+    point = summary["operating_point"]
+    assert (
+        point["fps"] == 30.0
+        and point["platform_scale"] == 12.0
+        and point["loads"]["odn"] == pytest.approx(0.8963, abs=1e-4)
+    )

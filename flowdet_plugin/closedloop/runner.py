@@ -38,6 +38,9 @@ class ClosedLoopConfig(BaseModel):
     )
     V: float = Field(default=DEFAULT_RUN_V, ge=0.0)
     frames: int | None = Field(default=None, gt=0)
+    fps: float | None = Field(
+        default=None, gt=0.0, le=120.0, description="camera frames per second instead of the scenario's"
+    )
     acc: AccConfig = Field(default_factory=AccConfig)
 
 
@@ -59,6 +62,8 @@ def true_lead_metrics(leader: tuple[float, float] | None, ego_speed: float) -> d
 def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
     """The per-frame trace (``frames.jsonl`` records plus a ``closed_loop`` entry) and its summary."""
     spec = load_scenario(cfg.scenario)
+    if cfg.fps is not None:
+        spec = spec.with_overrides(camera={"fps": cfg.fps})  # the duration stays: frames = duration x fps
     env = ScenarioEnv(spec, cfg.policy, "model", cfg.platform_scale, cfg.V, cfg.frames)
     tracker, acc, pending = LeadTracker(), AccController(cfg.acc), DelayedResults()
     records, boxes = [], []

@@ -9,6 +9,7 @@ V: [0.1]
 platform_scale: [24]  # optional; default null = follows the camera fps (ODN's load 0.90)
 frames: 60           # optional, one value for every run
 size: 320x192        # optional camera size (kind run)
+    fps: 30              # optional camera frame rate instead of the scenario's (both kinds; the duration stays)
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ class SweepSpec(BaseModel):
     )
     frames: int | None = Field(default=None, gt=0)
     size: CameraSize | None = None
+    fps: float | None = Field(
+        default=None, gt=0.0, le=120.0, description="camera frames per second instead of the scenario's"
+    )
 
     @field_validator("scenarios", mode="before")
     @classmethod
@@ -102,6 +106,7 @@ class SweepSpec(BaseModel):
                 "seed": seed,
                 "frames": self.frames,
                 "size": self.size,
+                "fps": self.fps,
             }
             for sc, p, v, ps, seed in grid
         ]

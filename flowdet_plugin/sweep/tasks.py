@@ -26,7 +26,8 @@ def _open_loop(params: dict, out: Path) -> tuple[dict, dict]:
     from flowdet_plugin.run import RunConfig, run_scenario
 
     cfg = RunConfig(
-        **{k: params[k] for k in ("scenario", "seed", "frames", "policy", "V", "platform_scale", "size")}, video=False
+        **{k: params[k] for k in ("scenario", "seed", "frames", "policy", "V", "platform_scale", "size", "fps")},
+        video=False,
     )
     return _split_timing(run_scenario(cfg, out, overwrite=True))
 
@@ -38,7 +39,9 @@ def _closed_loop(params: dict, out: Path) -> tuple[dict, dict]:
     from scenarios.catalogue import load_scenario
 
     t0 = time.perf_counter()
-    cfg = ClosedLoopConfig(**{k: params[k] for k in ("scenario", "seed", "policy", "V", "platform_scale", "frames")})
+    cfg = ClosedLoopConfig(
+        **{k: params[k] for k in ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps")}
+    )
     trace, summary = run_closed_loop(cfg)
     measured = measure(trace, summary)
     criteria = load_scenario(params["scenario"]).criteria
