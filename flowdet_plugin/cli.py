@@ -52,7 +52,7 @@ def _write_clip(clip: SimulatedClip, writer: ClipWriter, label: str) -> int:
 
 def _cmd_render(args: argparse.Namespace) -> int:
     spec = load_scenario(args.scenario)
-    out = Path(args.out or f"runs/{spec.name}")
+    out = Path(args.out or f"runs/{folder_name(spec.name)}")
     clip = SimulatedClip(spec, seed=args.seed, frames=args.frames, renderer=args.renderer, with_flow=args.flow)
     with staged_output_dir(out, overwrite=args.overwrite, command="render") as stage:
         writer = ClipWriter(
