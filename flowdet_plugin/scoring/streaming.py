@@ -22,6 +22,7 @@ import numpy as np
 
 from flowdet_plugin.scoring.coco_format import coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
+from flowdet_plugin.scoring.subsets import KITTI_IMAGE_HEIGHT_PX, Keep, difficulties, distance_bands
 from flowdet_plugin.scoring.timely import available_time
 from flowdet_plugin.types import Detections
 
@@ -92,12 +93,19 @@ def streamed_coco_results(image_ids: Sequence[int], pairs: Sequence[int | None],
 
 
 def streaming_ap(
-    gt: dict, stream: Sequence[dict], fps: float, eta: float = 0.0, subsets: dict[str, list[int]] | None = None
+    gt: dict,
+    stream: Sequence[dict],
+    fps: float,
+    eta: float = 0.0,
+    subsets: dict[str, list[int]] | None = None,
+    objects: dict[str, dict[str, Keep]] | None = None,
 ) -> dict:
     """sAP of ``stream`` (``stream_records``) on the COCO ground truth ``gt`` (every frame, in clip order, with ``t``).
 
     Overall and on each named subset of image ids (e.g. one regime): sAP50, sAP50:95, class-agnostic
-    sAP50, and the pairing statistics of the subset's frames.
+    sAP50, and the pairing statistics of the subset's frames. ``objects``: groups of object subsets
+    (e.g. ``{"per_distance": {...}, "per_difficulty": {...}}``, predicates of ``subsets.py``) scored
+    on every frame, each under its group.
     """
     images = gt["images"]
     position = {im["id"]: i for i, im in enumerate(images)}
@@ -110,7 +118,19 @@ def streaming_ap(
         agnostic = coco_map(gt, streamed, ids, class_agnostic=True)
         stats = stream_statistics([position[i] for i in ids], [pairs[position[i]] for i in ids], captured)
         out[name] = {"sAP50": m["mAP50"], "sAP50_95": m["mAP50_95"], "sAP50_class_agnostic": agnostic["mAP50"], **stats}
+    every = [im["id"] for im in images]
+    for group, keeps in (objects or {}).items():
+        out[group] = {}
+        for name, keep in keeps.items():
+            m = coco_map(gt, streamed, every, keep)
+            out[group][name] = {"objects": m["objects"], "sAP50": m["mAP50"], "sAP50_95": m["mAP50_95"]}
     return out
+
+
+def object_subsets(gt: dict) -> dict[str, dict[str, Keep]]:
+    """Distance bands and KITTI difficulties for ``gt``'s image height (``subsets.py``)."""
+    height = gt["images"][0]["height"] if gt["images"] else KITTI_IMAGE_HEIGHT_PX
+    return {"per_distance": distance_bands(), "per_difficulty": difficulties(height)}
 
 
 def stream_of(records: Sequence[dict], detections: Sequence[Detections], fps: float) -> list[StreamedResult]:
@@ -139,7 +159,7 @@ def run_streaming_ap(
 ) -> tuple[list[dict], dict]:
     """A run's stream (``stream_records``) and its sAP overall and per regime."""
     stream = stream_records(stream_of(records, detections, fps), [im["id"] for im in gt["images"]])
-    return stream, streaming_ap(gt, stream, fps, subsets=regime_subsets(gt))
+    return stream, streaming_ap(gt, stream, fps, subsets=regime_subsets(gt), objects=object_subsets(gt))
 
 
 def write_stream_files(folder: Path, gt: dict, stream: Sequence[dict]) -> None:
@@ -153,4 +173,4 @@ def streaming_ap_of_folder(folder: Path, fps: float, eta: float = 0.0) -> dict:
     folder = Path(folder)
     gt = json.loads((folder / "ground_truth.coco.json").read_text())
     stream = json.loads((folder / "results.stream.json").read_text())
-    return streaming_ap(gt, stream, fps, eta, regime_subsets(gt))
+    return streaming_ap(gt, stream, fps, eta, regime_subsets(gt), object_subsets(gt))

@@ -25,14 +25,13 @@ from flowdet_plugin.detectors.model import GridModel
 from flowdet_plugin.scoring.coco_format import CocoBuilder, coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.matching import match_frame, precision_recall
+from flowdet_plugin.scoring.subsets import DISTANCE_BANDS, VISIBILITY_BANDS, band
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Detections, Frame, Regime
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
 
 MAP_THRESHOLD = 0.01
-DISTANCE_BANDS = {"near <25 m": (0.0, 25.0), "mid 25-50 m": (25.0, 50.0), "far >=50 m": (50.0, float("inf"))}
-VISIBILITY_BANDS = {"occluded <0.5": (0.0, 0.5), "partial 0.5-0.9": (0.5, 0.9), "clear >=0.9": (0.9, 1.01)}
 
 
 @dataclass
@@ -58,10 +57,6 @@ class EvalRecord:
             }
         )
         self.latency_ms.append(latency_ms)
-
-
-def _band(key: str, lo: float, hi: float) -> Callable[[dict], bool]:
-    return lambda ann: lo <= ann[key] < hi
 
 
 def _pr_at(record: EvalRecord, c_th: float, image_ids: set[int], keep: Callable[[dict], bool] | None) -> dict:
@@ -104,9 +99,9 @@ def score(record: EvalRecord, c_th: float = 0.5) -> dict:
         "c_th": c_th,
         "overall": entry(all_ids),
         "per_regime": {name: entry(ids) for name, ids in regimes.items() if ids},
-        "per_distance": {name: entry(all_ids, _band("distance", lo, hi)) for name, (lo, hi) in DISTANCE_BANDS.items()},
+        "per_distance": {name: entry(all_ids, band("distance", lo, hi)) for name, (lo, hi) in DISTANCE_BANDS.items()},
         "per_visibility": {
-            name: entry(all_ids, _band("visible_fraction", lo, hi)) for name, (lo, hi) in VISIBILITY_BANDS.items()
+            name: entry(all_ids, band("visible_fraction", lo, hi)) for name, (lo, hi) in VISIBILITY_BANDS.items()
         },
         "latency_ms": {
             "median": round(float(np.median(lat)), 2),
