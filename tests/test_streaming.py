@@ -155,7 +155,7 @@ def test_a_runs_records_become_a_stream_that_files_reproduce(tmp_path):
     assert [r.available_t for r in stream] == pytest.approx([i / FPS + 0.05 * i + 0.12 for i in range(n)])
     assert regime_subsets(gt) == {"stopped": [4, 5], "moving": [1, 2, 3]}
     for ann in gt["annotations"]:
-        ann.update(distance=10.0 * ann["id"], visible_fraction=1.0, truncation=0.0)  # 10-50 m; 20 px high: hard only
+        ann.update(distance=10.0 * ann["id"], visible_fraction=1.0, truncation=0.0)  # 10-50 m, fully visible
     written, scores = run_streaming_ap(gt, records, dets, FPS)
     assert written[1]["capture_image_id"] == 2 and written[1]["available_t"] == pytest.approx(0.27)
     assert scores["overall"]["miss"] == 2 and scores["moving"]["frames"] == 3 and scores["stopped"]["frames"] == 2
@@ -165,10 +165,10 @@ def test_a_runs_records_become_a_stream_that_files_reproduce(tmp_path):
         "far >=50 m": 1,
     }
     assert {k: v["objects"] for k, v in scores["per_difficulty"].items()} == {
-        "easy": 0,
-        "moderate": 0,
-        "hard": 0,
-    }  # 20 px < 25 px
+        "easy": 5,
+        "moderate": 5,
+        "hard": 5,
+    }  # 64-px-high images: KITTI heights scale to 6.8 / 4.3 px
     write_stream_files(tmp_path, gt, written)
     assert streaming_ap_of_folder(tmp_path, FPS) == scores
     assert (
