@@ -47,3 +47,20 @@ def test_bands_are_half_open():
         and near(_ann(30, 1, 0, distance=24.99))
         and not near(_ann(30, 1, 0, distance=25.0))
     )
+
+
+def test_the_bands_as_documented_and_difficulty_follows_the_images_height():
+    from flowdet_plugin.scoring.streaming import object_subsets
+    from flowdet_plugin.scoring.subsets import DISTANCE_BANDS, VISIBILITY_BANDS
+
+    assert DISTANCE_BANDS == {
+        "near <25 m": (0.0, 25.0),
+        "mid 25-50 m": (25.0, 50.0),
+        "far >=50 m": (50.0, float("inf")),
+    }
+    assert VISIBILITY_BANDS == {"occluded <0.5": (0.0, 0.5), "partial 0.5-0.9": (0.5, 0.9), "clear >=0.9": (0.9, 1.01)}
+    tall = object_subsets({"images": [{"id": 1, "height": 750}]})["per_difficulty"]["easy"]
+    assert tall(_ann(80.0, 1.0, 0.0)) and not tall(_ann(79.0, 1.0, 0.0))
+    assert object_subsets({"images": []})["per_difficulty"]["easy"](
+        _ann(40.0, 1.0, 0.0)
+    )  # no image: KITTI's own 375 px
