@@ -66,7 +66,7 @@ TARGETS = (
     Target("flowdet_plugin.scoring.matching", (*MATCHING_UNITS, "tests/test_decode.py")),
     Target("flowdet_plugin.detectors.dense", ("tests/test_decode.py",)),
     Target("flowdet_plugin.scoring.timely", ("tests/test_timely_scoring.py",)),
-    Target("flowdet_plugin.scoring.streaming", ("tests/test_streaming.py",)),
+    Target("flowdet_plugin.scoring.streaming", ("tests/test_streaming.py", "tests/test_subsets.py")),
     Target("flowdet_plugin.scoring.subsets", ("tests/test_subsets.py", "tests/test_streaming.py")),
     Target(
         "scenarios.spec",
