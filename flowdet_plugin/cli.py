@@ -7,6 +7,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import get_args
 
 from pydantic import ValidationError
 from tqdm import tqdm
@@ -14,12 +15,15 @@ from tqdm import tqdm
 from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
+from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.sources.clip import SimulatedClip
 from renderers import RENDERERS, RendererUnavailable
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
 from scenarios.seeds import TRAIN_SEED_MIN
 
-PLATFORM_CHOICES = ("measured-here", "paper-cpu", "paper-gpu")
+PLATFORM_CHOICES = get_args(Platform)
+FPS_HELP = "camera frames per second instead of the scenario's (the duration stays)"
+OVERWRITE_HELP = "replace an earlier flowdet output in --out"
 PLATFORM_HELP = (
     "latency profile: measured-here (default; this machine, scaled to the camera), "
     "paper-cpu (ODN 67 ms, Hybrid 133 ms) or paper-gpu (55 / 83 ms)"
@@ -417,7 +421,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--c-th", type=float, default=0.5, help="confidence threshold for precision / recall")
     evaluate.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     evaluate.add_argument("--out", required=True)
-    evaluate.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
+    evaluate.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     evaluate.set_defaults(func=_cmd_eval_detector)
 
     export = sub.add_parser("export-onnx", help="export a detector to ONNX with its layout declaration")
@@ -436,13 +440,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
     run.add_argument("--V", type=float, help=f"Lyapunov trade-off V (default {DEFAULT_RUN_V:g}; the paper's is 90)")
     run.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
-    run.add_argument(
-        "--fps", type=float, help="camera frames per second instead of the scenario's (the duration stays)"
-    )
+    run.add_argument("--fps", type=float, help=FPS_HELP)
     run.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY)")
-    run.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
+    run.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     run.set_defaults(func=_cmd_run)
 
     compare = sub.add_parser("compare", help="every policy on the same rendered frames (the paper's Fig. 4)")
@@ -453,12 +455,10 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
     compare.add_argument("--V", type=float)
     compare.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
-    compare.add_argument(
-        "--fps", type=float, help="camera frames per second instead of the scenario's (the duration stays)"
-    )
+    compare.add_argument("--fps", type=float, help=FPS_HELP)
     compare.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     compare.add_argument("--out", required=True)
-    compare.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
+    compare.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     compare.set_defaults(func=_cmd_compare)
 
     policy = sub.add_parser(
@@ -489,9 +489,7 @@ def build_parser() -> argparse.ArgumentParser:
     tests.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: the scenario's)")
     tests.add_argument("--policy", action="append", help="repeatable (default lyapunov)")
     tests.add_argument("--frames", type=int)
-    tests.add_argument(
-        "--fps", type=float, help="camera frames per second instead of the scenario's (the duration stays)"
-    )
+    tests.add_argument("--fps", type=float, help=FPS_HELP)
     tests.add_argument("--backend", choices=["local", "ray"], default="local")
     tests.add_argument("--workers", type=int, default=2)
     tests.add_argument("--out", default="runs/scenario_tests", help="junit.xml, aggregate.md and one folder per run")
@@ -505,7 +503,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(those five), stress (traffic density), soak (20,000 frames)",
     )
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
-    experiment.add_argument("--overwrite", action="store_true", help="replace an earlier flowdet output in --out")
+    experiment.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     experiment.add_argument("--scenario", default="stop_and_go", help="scenario of the --seed clips")
     experiment.add_argument(
         "--seed", type=int, action="append", help="held-out seed, repeatable (default: stop_and_go seeds 1 and 2)"

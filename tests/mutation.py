@@ -95,11 +95,9 @@ EQUIVALENT: dict[str, str] = {
     "flowdet_plugin.detectors.dense:nms:constant:2.0->4.0#1": "any class offset of at least 2 x the box span keeps "
     "classes apart",
     "flowdet_plugin.detectors.dense:nms:constant:1->2#2": "shifted[best : best + 2] adds a row that [0] never reads",
-    "flowdet_plugin.scoring.streaming:<module>:constant:1e-09->2e-09#1": "a float-noise tolerance on availability "
-    "times, as in timely scoring",
     "flowdet_plugin.scoring.matching:match_frame:constant:1.0->2.0#1": "marks a taken box below any IoU (-1 -> -2)",
-    "flowdet_plugin.scoring.timely:timely_frame:constant:1e-09->2e-09#1": "a float-noise tolerance on frame times; any "
-    "value far below a frame interval picks the same frames",
+    "flowdet_plugin.scoring.timely:<module>:constant:1e-09->2e-09#1": "a float-noise tolerance on frame and "
+    "availability times (timely and streaming pairing); any value far below a frame interval picks the same frames",
     "flowdet_plugin.hybrid.flow_map:_normalisation:constant:1.0->2.0#2": "the span of a flat field, whose deviations "
     "are all 0: 0 / 1 = 0 / 2",
     "flowdet_plugin.hybrid.flow_map:resize_clamped:constant:False->True#1": "astype(copy=True) only copies",

@@ -12,6 +12,8 @@ import heapq
 from itertools import count
 from typing import Any
 
+from flowdet_plugin.scoring.timely import TIME_TOLERANCE_S
+
 
 class DelayedResults:
     """A time-ordered buffer of (available_t, result)."""
@@ -26,7 +28,7 @@ class DelayedResults:
     def ready(self, now: float) -> list[Any]:
         """Every result with available_t <= ``now`` [s], earliest first; they leave the buffer."""
         out = []
-        while self._heap and self._heap[0][0] <= now + 1e-9:
+        while self._heap and self._heap[0][0] <= now + TIME_TOLERANCE_S:
             out.append(heapq.heappop(self._heap)[2])
         return out
 

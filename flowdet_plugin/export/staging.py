@@ -73,12 +73,17 @@ def _is_nonempty_dir(out: Path) -> bool:
     return out.is_dir() and any(out.iterdir())
 
 
-def check_output_dir(out: Path, overwrite: bool) -> None:
-    """Fail early, before any work, if ``out`` cannot be (re)written under the output rule."""
-    out = Path(out)
+def _check_target(out: Path) -> None:
+    """Neither a protected folder nor an existing file."""
     _refuse_protected(out)
     if out.exists() and not out.is_dir():
         raise OutputDirError(f"output path {out} exists and is not a directory")
+
+
+def check_output_dir(out: Path, overwrite: bool) -> None:
+    """Fail early, before any work, if ``out`` cannot be (re)written under the output rule."""
+    out = Path(out)
+    _check_target(out)
     if _is_nonempty_dir(out):
         if not overwrite:
             raise OutputDirError(f"output directory {out} is not empty; pass --overwrite to replace it")
@@ -90,7 +95,7 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
     _make_parent(out)
 
 
-def _make_parent(out: Path) -> Path:
+def _make_parent(out: Path) -> None:
     parent = out.resolve().parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
@@ -98,7 +103,6 @@ def _make_parent(out: Path) -> Path:
         raise OutputDirError(f"cannot create output directory {out}: {exc.strerror}") from None
     if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputDirError(f"output directory {out} is not writable (no write permission on {parent})")
-    return parent
 
 
 def _pid_alive(pid: int) -> bool:
@@ -165,9 +169,7 @@ def staged_output_dir(out: Path, overwrite: bool = False, command: str = "flowde
 def resumable_output_dir(out: Path, command: str) -> Path:
     """``out`` ready for a resumable ``command``: new (with a manifest), empty, or its own earlier folder."""
     out = Path(out)
-    _refuse_protected(out)
-    if out.exists() and not out.is_dir():
-        raise OutputDirError(f"output path {out} exists and is not a directory")
+    _check_target(out)
     if _is_nonempty_dir(out):
         manifest = read_manifest(out)
         if manifest is None:

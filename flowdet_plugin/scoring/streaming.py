@@ -23,10 +23,8 @@ import numpy as np
 from flowdet_plugin.scoring.coco_format import coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.subsets import KITTI_IMAGE_HEIGHT_PX, Keep, difficulties, distance_bands
-from flowdet_plugin.scoring.timely import available_time
+from flowdet_plugin.scoring.timely import TIME_TOLERANCE_S, available_time
 from flowdet_plugin.types import Detections
-
-TIME_TOLERANCE_S = 1e-9
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,8 @@ from flowdet_plugin.scoring.matching import match_frame
 from flowdet_plugin.scoring.records import FrameRecord
 from flowdet_plugin.types import Detections
 
+TIME_TOLERANCE_S = 1e-9  # float noise below this [s] never moves a result to another frame
+
 
 def available_time(t_capture: float, backlog_frames: float, latency_s: float, fps: float) -> float:
     """When a frame's result is available [s]."""
@@ -21,7 +23,7 @@ def available_time(t_capture: float, backlog_frames: float, latency_s: float, fp
 
 def timely_frame(times: list[float], available_t: float) -> int:
     """Index of the first frame captured at or after ``available_t`` [s] (the last frame if none)."""
-    i = int(np.searchsorted(np.asarray(times), available_t - 1e-9))
+    i = int(np.searchsorted(np.asarray(times), available_t - TIME_TOLERANCE_S))
     return min(i, len(times) - 1)
 
 

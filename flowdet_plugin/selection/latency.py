@@ -49,6 +49,6 @@ DEFAULT_PROFILE = LatencyProfile(
 )
 
 
-def scaled_profile(platform_scale: float) -> LatencyProfile:
-    """``DEFAULT_PROFILE`` on a platform ``platform_scale`` times slower (validated)."""
-    return LatencyProfile(**{**DEFAULT_PROFILE.model_dump(), "platform_scale": platform_scale})
+def scaled_profile(platform_scale: float, base: LatencyProfile = DEFAULT_PROFILE) -> LatencyProfile:
+    """``base`` (default: the calibrated profile of this machine), ``platform_scale`` times slower (validated)."""
+    return LatencyProfile(**{**base.model_dump(), "platform_scale": platform_scale})

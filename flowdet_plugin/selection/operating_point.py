@@ -19,7 +19,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, SelectionConfig, camera_selection
-from flowdet_plugin.selection.latency import DEFAULT_PROFILE, LatencyProfile
+from flowdet_plugin.selection.latency import DEFAULT_PROFILE, LatencyProfile, scaled_profile
 
 REFERENCE_FPS = 15.0  # [frames/s] the camera rate at which DEFAULT_PLATFORM_SCALE was chosen
 
@@ -36,7 +36,9 @@ class OperatingPoint(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     fps: float = Field(gt=0.0, description="camera frames per second")
-    platform: str = Field("measured-here", description="the latency profile: measured-here, paper-cpu or paper-gpu")
+    platform: Platform = Field(
+        "measured-here", description="the latency profile: measured-here, paper-cpu or paper-gpu"
+    )
     platform_scale: float = Field(gt=0.0)
     source: str = Field(
         description="'camera' (the default scale, follows fps), 'given' or 'platform' (a named one as it is)"
@@ -85,13 +87,13 @@ def operating_point(
     follows_camera = platform == "measured-here" and platform_scale is None
     scale = camera_platform_scale(fps) if follows_camera else 1.0 if platform_scale is None else platform_scale
     selection = camera_selection(fps, V)
-    profile = LatencyProfile(**{**PLATFORMS[platform].model_dump(), "platform_scale": scale})
+    profile = scaled_profile(scale, PLATFORMS[platform])
     source = "camera" if follows_camera else "given" if platform_scale is not None else "platform"
     return selection, profile, point_of(selection, profile, source, platform)
 
 
 def point_of(
-    selection: SelectionConfig, profile: LatencyProfile, source: str = "given", platform: str = "measured-here"
+    selection: SelectionConfig, profile: LatencyProfile, source: str = "given", platform: Platform = "measured-here"
 ) -> OperatingPoint:
     """The operating point of a selection (its w_fps is the camera rate) on ``profile``."""
     loads = queue_loads(selection, profile)
