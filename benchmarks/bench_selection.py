@@ -28,7 +28,7 @@ def decision_us(policy: str, repeats: int) -> dict:
     times = []
     for i in range(repeats):
         t0 = time.perf_counter()
-        choice = loop.decide()
+        choice = loop.decide(i / 15.0)
         loop.charge(choice, i / 15.0, i, int(candidates[i]), int(detections[i]), choice.index == 1, None)
         times.append(time.perf_counter() - t0)
     return {

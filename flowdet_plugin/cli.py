@@ -16,6 +16,7 @@ from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
 from flowdet_plugin.selection.operating_point import Platform
+from flowdet_plugin.selection.schedulers import SCHEDULERS
 from flowdet_plugin.sources.clip import SimulatedClip
 from renderers import RENDERERS, RendererUnavailable
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
@@ -27,6 +28,10 @@ OVERWRITE_HELP = "replace an earlier flowdet output in --out"
 PLATFORM_HELP = (
     "latency profile: measured-here (default; this machine, scaled to the camera), "
     "paper-cpu (ODN 67 ms, Hybrid 133 ms) or paper-gpu (55 / 83 ms)"
+)
+SCHEDULER_HELP = (
+    "fifo (default; the paper's queue: every frame in order) or latest (a real-time stack: the newest frame "
+    "when the processor frees, the overtaken ones skipped)"
 )
 PLATFORM_SCALE_HELP = (
     f"model latency multiplier (> 1 emulates slower hardware); default {DEFAULT_PLATFORM_SCALE:g} x 15 / camera fps, "
@@ -318,13 +323,16 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         policies=args.policy or ["lyapunov"],
         frames=args.frames,
         fps=args.fps,
+        schedulers=args.scheduler or ["fifo"],
+        platform=args.platform,
     )
     out = Path(args.out)
     data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios")
     store, cases = RunStore(out), []
     for key, params in zip(data["keys"], spec.tasks()):
         rec = store.record(key)
-        name = f"{params['policy']}[seed={params['seed']}]"
+        scheduler = "" if params["scheduler"] == "fifo" else f",{params['scheduler']}"
+        name = f"{params['policy']}[seed={params['seed']}{scheduler}]"
         if rec["status"] == "ok":
             cases.append(
                 {
@@ -442,6 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
     run.add_argument("--fps", type=float, help=FPS_HELP)
     run.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
+    run.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY)")
     run.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
@@ -457,6 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
     compare.add_argument("--fps", type=float, help=FPS_HELP)
     compare.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
+    compare.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
     compare.add_argument("--out", required=True)
     compare.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     compare.set_defaults(func=_cmd_compare)
@@ -490,6 +500,8 @@ def build_parser() -> argparse.ArgumentParser:
     tests.add_argument("--policy", action="append", help="repeatable (default lyapunov)")
     tests.add_argument("--frames", type=int)
     tests.add_argument("--fps", type=float, help=FPS_HELP)
+    tests.add_argument("--scheduler", action="append", choices=SCHEDULERS, help=SCHEDULER_HELP + "; repeatable")
+    tests.add_argument("--platform", choices=PLATFORM_CHOICES, default="measured-here", help=PLATFORM_HELP)
     tests.add_argument("--backend", choices=["local", "ray"], default="local")
     tests.add_argument("--workers", type=int, default=2)
     tests.add_argument("--out", default="runs/scenario_tests", help="junit.xml, aggregate.md and one folder per run")

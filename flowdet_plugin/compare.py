@@ -27,7 +27,9 @@ from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.offline_optimum import offline_optimum
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, operating_point
 from flowdet_plugin.selection.replay import FrameOutcomes, replay
+from flowdet_plugin.selection.schedulers import SchedulerName
 from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.types import Detections
 
 
 class CompareConfig(RunConfig):
@@ -46,15 +48,17 @@ def replay_records(
     capacity: float | None,
     fps: float,
     measured_scale: float | None = None,
-) -> tuple[SelectionLoop, list[dict]]:
-    """``policy`` replayed on a recording: its loop and one ``frames.jsonl`` record per frame (timely scores too)."""
-    loop, steps = replay(recorded, selection, policy, profile, capacity, measured_scale)
+    scheduler: SchedulerName = "fifo",
+) -> tuple[SelectionLoop, list[dict], list[Detections]]:
+    """``policy`` replayed on a recording: its loop, one ``frames.jsonl`` record per frame (timely scores
+    too) and each frame's detections (none on a frame the scheduler skipped)."""
+    loop, steps = replay(recorded, selection, policy, profile, capacity, measured_scale, scheduler, fps)
     records = [
         frame_record(f.t, f.index, f.regime, f.ego_speed, d.to_record(), dets, f.required, f.ignore)
         for f, (d, dets) in zip(recorded, steps)
     ]
-    add_timely_scores(records, [(f.required, f.ignore, dets) for f, (_, dets) in zip(recorded, steps)], fps)
-    return loop, records
+    add_timely_scores(records, [(f.required, f.ignore, dets) for f, (_, dets) in zip(recorded, steps)])
+    return loop, records, [dets for _, dets in steps]
 
 
 def outcome_tables(
@@ -84,17 +88,18 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale, cfg.platform)
     announce(point)
     for policy in cfg.policies:  # bad names fail before the expensive pass
-        replay([], selection, policy, profile, cfg.queue_capacity)
+        replay([], selection, policy, profile, cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
     coco = CocoBuilder(f"flowdet compare {spec.name} seed {clip.seed}")
     recorded = record_outcomes(_adding_to(coco, clip), selection, cfg.c_th, total=clip.rendered_count)
-    gt, names = coco.to_dict(), [a.name for a in selection.actions]
+    gt = coco.to_dict()
     costs, found = outcome_tables(recorded, profile, selection)
     results, traces = {}, {}
     for policy in cfg.policies:
-        loop, records = replay_records(recorded, selection, policy, profile, cfg.queue_capacity, fps)
+        loop, records, chosen = replay_records(
+            recorded, selection, policy, profile, cfg.queue_capacity, fps, scheduler=cfg.scheduler
+        )
         summary = summarise(records, loop)
-        chosen = [f.outcomes[names.index(r["decision"]["action"])][0] for f, r in zip(recorded, records)]
         summary["streaming"] = run_streaming_ap(gt, records, chosen, fps)[1]
         budget = sum(r["decision"]["latency_ms"] for r in records) / 1e3
         best = offline_optimum(costs, found, budget)

@@ -42,8 +42,9 @@ from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, operating_point
+from flowdet_plugin.selection.schedulers import SchedulerName
 from flowdet_plugin.sources.clip import SimulatedClip
-from flowdet_plugin.types import Detections, Frame, Regime
+from flowdet_plugin.types import SKIPPED, Detections, Frame, Regime
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
@@ -62,6 +63,11 @@ class RunConfig(BaseModel):
     frames: int | None = Field(default=None, gt=0, description="default: the scenario's duration")
     policy: str = "lyapunov"
     latency: LatencySource = "model"
+    scheduler: SchedulerName = Field(
+        default="fifo",
+        description="fifo: every frame in order behind the paper's queue; latest: the newest frame when the "
+        "processor frees, the overtaken ones skipped",
+    )
     platform_scale: float | None = Field(
         default=None,
         gt=0.0,
@@ -142,6 +148,8 @@ def summarise(records: list[dict], loop: SelectionLoop, stage_s: dict[str, float
             "final": round(float(q[-1]), 3),
             "dropped_frames": round(loop.queue.dropped, 3),
             "capacity": loop.queue.capacity,
+            "scheduler": loop.scheduler,
+            "skipped_frames": loop.queue.skipped,
         },
         "switches": sum(1 for a, b in zip(actions, actions[1:]) if a != b),
         "action_share": {a.name: round(actions.count(a.name) / frames, 3) for a in loop.actions},
@@ -161,8 +169,9 @@ def summarise(records: list[dict], loop: SelectionLoop, stage_s: dict[str, float
 def plot_run(records: list[dict], out: Path, fps: float) -> None:
     t = np.array([x["t"] for x in records])
     q = np.array([x["decision"]["backlog_after"] for x in records])
-    found = np.array([x["scores"]["found"] for x in records], float)
-    objects = np.array([x["scores"]["objects"] for x in records], float)
+    processed = np.array([x["decision"]["action"] != SKIPPED for x in records])
+    found = np.array([x["scores"]["found"] for x in records], float) * processed
+    objects = np.array([x["scores"]["objects"] for x in records], float) * processed
     k = min(15, len(records))  # rolling window [frames]
     recall = np.convolve(found, np.ones(k), "same") / np.maximum(np.convolve(objects, np.ones(k), "same"), 1)
     fig, (ax_q, ax_r) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
@@ -178,14 +187,15 @@ def plot_run(records: list[dict], out: Path, fps: float) -> None:
     ax_q.set_ylabel("Q [frames]")
     ax_q.legend(loc="upper left", fontsize=8)
     ax_r.plot(t, recall, color="tab:green")
-    ax_r.set_ylabel(f"recall ({k}-frame window)")
+    ax_r.set_ylabel(f"recall ({k}-frame window, processed frames)")
     ax_r.set_xlabel("sim time [s]  (shading: red stopped, yellow transition, green moving)")
     fig.savefig(out / "queue.png", dpi=100, bbox_inches="tight")
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(6, 4))
     by_action = defaultdict(list)
     for x in records:
-        by_action[x["decision"]["action"]].append(x["decision"]["latency_ms"])
+        if x["decision"]["action"] != SKIPPED:
+            by_action[x["decision"]["action"]].append(x["decision"]["latency_ms"])
     for name, values in by_action.items():
         v = np.sort(values)
         ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=f"{name} ({v.size} frames)")
@@ -204,7 +214,9 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     fps = spec.camera.fps
     selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale, cfg.platform)
     announce(point)
-    step = PerceptionStep(selection, cfg.policy, cfg.latency, profile, cfg.c_th, queue_capacity=cfg.queue_capacity)
+    step = PerceptionStep(
+        selection, cfg.policy, cfg.latency, profile, cfg.c_th, None, cfg.queue_capacity, cfg.scheduler, fps
+    )
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
     stage_s: dict[str, float] = defaultdict(float)
     records, boxes = [], []
@@ -243,7 +255,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             stage_s["scoring_and_writing"] += t3 - t2
         if video is not None:
             video.close()
-        add_timely_scores(records, boxes, fps)
+        add_timely_scores(records, boxes)
         with open(stage / "frames.jsonl", "w") as fh:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")
@@ -273,7 +285,9 @@ def summary_lines(summary: dict) -> list[str]:
     lines += [
         f"{summary['frames']} frames, {summary['frames_per_second']} frames/s; queue: time-average "
         f"{summary['queue']['time_average']}, max {summary['queue']['max']}, "
-        f"dropped {summary['queue']['dropped_frames']}; switches {summary['switches']}"
+        f"dropped {summary['queue']['dropped_frames']}"
+        + (f", skipped {summary['queue']['skipped_frames']} (latest)" if summary["queue"].get("skipped_frames") else "")
+        + f"; switches {summary['switches']}"
     ]
     for name, s in [("overall", summary["overall"]), *summary["per_regime"].items()]:
         c, t = s["capture"], s["timely"]

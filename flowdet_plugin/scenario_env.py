@@ -25,8 +25,10 @@ import numpy as np
 
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
+from flowdet_plugin.selection.controls import odn_at
 from flowdet_plugin.selection.latency import LatencySource
-from flowdet_plugin.selection.operating_point import operating_point
+from flowdet_plugin.selection.operating_point import Platform, operating_point
+from flowdet_plugin.selection.schedulers import SchedulerName
 from flowdet_plugin.sources.clip import FrameMaker, lighting
 from flowdet_plugin.sources.env_camera import CausalRegimes
 from flowdet_plugin.types import Decision, Detections, Frame
@@ -55,6 +57,9 @@ class ScenarioEnv(gym.Env):
         render_mode: str | None = None,
         renderer: str = "tiny",
         device: str | None = None,
+        scheduler: SchedulerName = "fifo",
+        platform: Platform = "measured-here",
+        odn_c_th: float | None = None,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
@@ -65,11 +70,15 @@ class ScenarioEnv(gym.Env):
         self.frames = self.spec_.frame_count if frames is None else int(frames)
         self.render_mode, self.renderer_name = render_mode, renderer
         selection, profile, self.operating_point = operating_point(
-            self.fps, V, platform_scale
+            self.fps, V, platform_scale, platform
         )  # default scale: follows the camera fps
         if self.operating_point.warning:
             warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)
-        self.perception = PerceptionStep(selection, policy, latency, profile, device=device)
+        if odn_c_th is not None:  # a same-threshold control: plain ODN alone at this threshold
+            selection = odn_at(selection, odn_c_th)
+        self.perception = PerceptionStep(
+            selection, policy, latency, profile, device=device, scheduler=scheduler, fps=self.fps
+        )
         self.maker = FrameMaker(self.spec_)
         cam = self.spec_.camera
         self.observation_space = gym.spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8)

@@ -22,6 +22,8 @@ import numpy as np
 
 BoxXYXY = tuple[float, float, float, float]
 
+SKIPPED = "skipped"  # the action of a frame the ``latest`` scheduler did not process
+
 
 class Regime(str, Enum):
     """Ego motion regime of a frame (DESIGN §4.3)."""
@@ -326,7 +328,11 @@ class Detections:
 
 @dataclass(frozen=True)
 class Decision:
-    """One frame's selection: what was known, what was chosen, what it cost."""
+    """One frame's selection: what was known, what was chosen, what it cost.
+
+    A frame the scheduler skipped (``latest``: overtaken by a newer frame) has ``action`` SKIPPED,
+    no cost and no result (``available_t`` None).
+    """
 
     t: float  # capture time of the frame [s]
     frame: int
@@ -341,6 +347,11 @@ class Decision:
     candidates: int  # candidates that passed the thresholds (before NMS)
     detections: int
     used_flow: bool
+    available_t: float | None  # when its result is available [s] (``selection/schedulers.py``)
+
+    @property
+    def skipped(self) -> bool:
+        return self.action == SKIPPED
 
     def to_record(self) -> dict:
         return asdict(self)

@@ -24,6 +24,7 @@ from flowdet_plugin.scoring.matching import frame_boxes, match_frame
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.latency import LatencyProfile, LatencySource
 from flowdet_plugin.selection.operating_point import operating_point, point_of
+from flowdet_plugin.selection.schedulers import SchedulerName
 from flowdet_plugin.sources.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
 from flowdet_plugin.types import Decision, Detections, Frame
 from renderers import CameraRig
@@ -54,6 +55,7 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         image_observation: bool = False,
         renderer: str = "tiny",
         device: str | None = None,
+        scheduler: SchedulerName = "fifo",
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
             self,
@@ -65,6 +67,7 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
             image_observation=image_observation,
             renderer=renderer,
             device=device,
+            scheduler=scheduler,
         )
         gym.Wrapper.__init__(self, env)
         core = env.unwrapped
@@ -84,7 +87,9 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.operating_point = point_of(selection, profile, "camera" if profile is default_profile else "given")
         if self.operating_point.warning:
             warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)
-        self.perception = PerceptionStep(selection, policy, latency, profile, device=device)
+        self.perception = PerceptionStep(
+            selection, policy, latency, profile, device=device, scheduler=scheduler, fps=self.fps
+        )
         self.rig, self.renderer_name, self.image_observation = rig, renderer, image_observation
         if image_observation:
             self.observation_space = gym.spaces.Dict(

@@ -10,7 +10,6 @@ from flowdet_plugin.closedloop.criteria import evaluate, failures, measure
 from flowdet_plugin.closedloop.delayed import DelayedResults
 from flowdet_plugin.closedloop.geometry import box_ranges
 from flowdet_plugin.closedloop.lead import LeadEstimate, LeadTracker, pick_lead
-from flowdet_plugin.scoring.timely import available_time
 from flowdet_plugin.types import EgoState
 from renderers import CameraRig
 from scenarios.spec import CriteriaSpec
@@ -50,11 +49,10 @@ def test_lead_gap_from_the_rendered_ground_truth_box_matches_the_simulator():
 
 
 def test_delayed_results_arrive_after_queueing_and_processing():
-    assert available_time(2.0, backlog_frames=3.0, latency_s=0.25, fps=15.0) == pytest.approx(2.45)
     buf = DelayedResults()
-    buf.push(available_time(0.0, 0.0, 0.145, 15.0), "frame0")  # ODN at 145 ms
-    buf.push(available_time(1 / 15, 1.5, 0.264, 15.0), "frame1")  # Hybrid behind a backlog
-    buf.push(available_time(2 / 15, 0.0, 0.145, 15.0), "frame2")
+    buf.push(0.145, "frame0")  # ODN at 145 ms
+    buf.push(1 / 15 + 1.5 / 15 + 0.264, "frame1")  # Hybrid behind a backlog of 1.5 frames
+    buf.push(2 / 15 + 0.145, "frame2")
     assert buf.ready(0.1) == [] and buf.ready(0.145) == ["frame0"]
     assert buf.ready(0.3) == ["frame2"]  # frame 2 overtakes frame 1, which waits in the queue
     assert buf.ready(0.431) == ["frame1"] and len(buf) == 0

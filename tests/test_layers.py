@@ -23,7 +23,7 @@ ALLOWED = {
     "flowdet_plugin.types": (),
     "flowdet_plugin.common": (),
     "renderers": ("flowdet_plugin.types", "scenarios"),
-    "flowdet_plugin.scoring": ("flowdet_plugin.types", "scenarios"),
+    "flowdet_plugin.scoring": ("flowdet_plugin.types", "flowdet_plugin.common", "scenarios"),
     "flowdet_plugin.selection": ("flowdet_plugin.types", "flowdet_plugin.common"),
     "flowdet_plugin.detectors": ("flowdet_plugin.types", "flowdet_plugin.common", "flowdet_plugin.scoring"),
     "flowdet_plugin.flow": ("flowdet_plugin.types",),

@@ -49,7 +49,8 @@ def test_hybrid_that_did_not_run_on_the_previous_frame_still_has_it(short_clip):
     assert result.used_flow and result.candidates >= len(result.detections)
 
 
-def test_replay_on_recorded_outcomes_equals_a_live_run(short_clip):
+@pytest.mark.parametrize("scheduler", ["fifo", "latest"])
+def test_replay_on_recorded_outcomes_equals_a_live_run(short_clip, scheduler):
     from flowdet_plugin.perception.recording import record_outcomes
     from flowdet_plugin.perception.step import PerceptionStep
     from flowdet_plugin.selection.replay import replay
@@ -57,10 +58,14 @@ def test_replay_on_recorded_outcomes_equals_a_live_run(short_clip):
     profile = LatencyProfile(
         base_ms={"odn": 10.0, "hybrid": 16.0}, per_candidate_ms={"hybrid": 0.01}, platform_scale=15.0
     )
-    config = SelectionConfig()
+    config, fps = SelectionConfig(), 15.0  # the clip's camera rate
     recorded = record_outcomes(short_clip, config)
     for policy in ("lyapunov", "odn", "hybrid"):
-        live = PerceptionStep(config, policy, "model", profile)
+        live = PerceptionStep(config, policy, "model", profile, scheduler=scheduler, fps=fps)
         expected = [(dec.to_record(), dets.to_records()) for dets, dec in (live(f) for f in short_clip)]
-        _, steps = replay(recorded, config, policy, profile)
+        _, steps = replay(recorded, config, policy, profile, scheduler=scheduler, fps=fps)
         assert [(d.to_record(), dets.to_records()) for d, dets in steps] == expected, policy
+        skipped = [d.frame for d, _ in steps if d.skipped]
+        # 150-240 ms cycles at 66.7 ms per frame: latest skips the frames overtaken while busy, fifo none
+        assert (scheduler == "latest") == bool(skipped), (policy, skipped)
+        assert all(len(dets) == 0 for d, dets in steps if d.skipped)

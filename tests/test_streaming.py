@@ -148,11 +148,12 @@ def test_a_runs_records_become_a_stream_that_files_reproduce(tmp_path):
 
     n = 5
     gt = _ground_truth(n)
-    records = [{"t": i / FPS, "decision": {"backlog_before": 0.5 * i, "latency_ms": 120.0}} for i in range(n)]
+    available = [i / FPS + 0.05 * i + 0.12 for i in range(n)]  # behind a backlog of 0.5 i frames, 120 ms each
+    records = [{"t": i / FPS, "decision": {"action": "odn", "available_t": available[i]}} for i in range(n)]
     dets = [_dets([_car_at(i)]) for i in range(n)]
-    stream = stream_of(records, dets, FPS)
+    stream = stream_of(records, dets)
     assert [r.capture_frame for r in stream] == list(range(n))
-    assert [r.available_t for r in stream] == pytest.approx([i / FPS + 0.05 * i + 0.12 for i in range(n)])
+    assert [r.available_t for r in stream] == available
     assert regime_subsets(gt) == {"stopped": [4, 5], "moving": [1, 2, 3]}
     for ann in gt["annotations"]:
         ann.update(distance=10.0 * ann["id"], visible_fraction=1.0, truncation=0.0)  # 10-50 m, fully visible
@@ -174,6 +175,28 @@ def test_a_runs_records_become_a_stream_that_files_reproduce(tmp_path):
     assert (
         streaming_ap_of_folder(tmp_path, FPS, eta=-2.0)["overall"]["miss"] == 0
     )  # two frames of slack answer every frame
+
+
+def test_a_skipped_frame_gives_no_result_and_its_frame_takes_the_newest_earlier_one():
+    from flowdet_plugin.scoring.streaming import run_streaming_ap, stream_of
+    from flowdet_plugin.types import SKIPPED
+
+    n = 4
+    gt = _ground_truth(n)
+    for ann in gt["annotations"]:
+        ann.update(distance=20.0, visible_fraction=1.0, truncation=0.0)
+    records = [
+        {"t": 0.0, "decision": {"action": "odn", "available_t": 0.0}},
+        {"t": 0.1, "decision": {"action": SKIPPED, "available_t": None}},
+        {"t": 0.2, "decision": {"action": "odn", "available_t": 0.2}},
+        {"t": 0.3, "decision": {"action": SKIPPED, "available_t": None}},
+    ]
+    dets = [_dets([_car_at(i)]) for i in range(n)]
+    assert [r.capture_frame for r in stream_of(records, dets)] == [0, 2]
+    written, scores = run_streaming_ap(gt, records, dets, FPS)
+    assert [r["capture_image_id"] for r in written] == [1, 3]
+    o = scores["overall"]
+    assert (o["miss"], o["in_time"], o["mismatch"]) == (0, 2, 2)  # frames 1 and 3 take the result of the frame before
 
 
 def test_class_agnostic_sap_ignores_a_wrong_class_and_records_are_frozen():

@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flowdet_plugin.scoring.timely import add_timely_scores, timely_frame
-from flowdet_plugin.types import Detections
+from flowdet_plugin.common.frame_time import first_frame_at
+from flowdet_plugin.scoring.timely import add_timely_scores
+from flowdet_plugin.selection.schedulers import FifoScheduler
+from flowdet_plugin.types import SKIPPED, Detections
 
 FPS = 10.0
 CLASSES = ("car", "truck", "bus")
@@ -40,14 +42,27 @@ CASES = [
 ]
 
 
+def _fifo_decision(t: float, backlog: float, latency_ms: float, fps: float = FPS) -> dict:
+    """The decision record's timing fields of a frame captured at ``t`` behind ``backlog`` under fifo."""
+    scheduler = FifoScheduler(fps, fps, None)
+    scheduler.queue.backlog = backlog
+    return {"action": "odn", "available_t": scheduler.serve(t, latency_ms / 1e3, 2.41).available_t}
+
+
+@pytest.mark.parametrize("backlog, latency_ms, available, _", CASES)
+def test_fifo_makes_a_result_available_after_the_queue_and_its_own_cycle(backlog, latency_ms, available, _):
+    t = 0.1 * CASES.index((backlog, latency_ms, available, _))
+    assert _fifo_decision(t, backlog, latency_ms)["available_t"] == pytest.approx(available, abs=1e-12)
+
+
 def test_each_result_is_scored_against_the_first_frame_at_or_after_its_availability():
     times = [0.1 * i for i in range(len(CASES))]
     records = [
-        {"t": t, "frame": 100 + i, "decision": {"backlog_before": b, "latency_ms": lat}}
+        {"t": t, "frame": 100 + i, "decision": _fifo_decision(t, b, lat)}
         for i, (t, (b, lat, _, _)) in enumerate(zip(times, CASES))
     ]
     boxes = [(_box(j), np.zeros((0, 4)), _detection_at(target)) for j, (_, _, _, target) in enumerate(CASES)]
-    add_timely_scores(records, boxes, FPS)
+    add_timely_scores(records, boxes)
     for rec, (_, _, available, target) in zip(records, CASES):
         assert rec["available_t"] == round(available, 4)
         assert rec["scored_against_frame"] == 100 + target
@@ -60,11 +75,11 @@ def test_each_result_is_scored_against_the_first_frame_at_or_after_its_availabil
 
 def test_a_result_scored_against_another_frame_misses_what_moved():
     records = [
-        {"t": 0.0, "frame": 0, "decision": {"backlog_before": 0.0, "latency_ms": 250.0}},
-        *({"t": 0.1 * i, "frame": i, "decision": {"backlog_before": 0.0, "latency_ms": 0.0}} for i in (1, 2, 3)),
+        {"t": 0.0, "frame": 0, "decision": _fifo_decision(0.0, 0.0, 250.0)},
+        *({"t": 0.1 * i, "frame": i, "decision": _fifo_decision(0.1 * i, 0.0, 0.0)} for i in (1, 2, 3)),
     ]
     boxes = [(_box(j), np.zeros((0, 4)), _detection_at(j)) for j in range(4)]  # every frame detects its own vehicle
-    add_timely_scores(records, boxes, FPS)
+    add_timely_scores(records, boxes)
     assert (
         records[0]["scored_against_frame"] == 3
         and records[0]["timely_scores"]["found"] == 0
@@ -73,26 +88,31 @@ def test_a_result_scored_against_another_frame_misses_what_moved():
     assert [r["timely_scores"]["found"] for r in records[1:]] == [1, 1, 1]  # instant results: timely = capture
 
 
-def test_timely_frame_on_hand_made_times():
+def test_first_frame_at_on_hand_made_times():
     times = [0.0, 0.1, 0.2, 0.3]
-    assert [timely_frame(times, t) for t in (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.31, 9.0)] == [0, 1, 1, 2, 2, 3, 3, 3]
-    assert timely_frame(times, 0.1 - 5e-10) == 1  # float noise below a frame time does not skip it
-    assert timely_frame([0.0], 5.0) == 0
+    assert [first_frame_at(times, t) for t in (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.31, 9.0)] == [0, 1, 1, 2, 2, 3, 3, 3]
+    assert first_frame_at(times, 0.1 - 5e-10) == 1  # float noise below a frame time does not skip it
+    assert first_frame_at(times, 0.1 + 5e-10) == 1
+    assert first_frame_at([0.0], 5.0) == 0
 
 
 @pytest.mark.parametrize("fps", [5.0, 30.0])
 def test_queueing_delay_scales_with_the_frame_rate(fps):
     records = [
-        {"t": i / fps, "frame": i, "decision": {"backlog_before": 3.0 if i == 0 else 0.0, "latency_ms": 0.0}}
+        {"t": i / fps, "frame": i, "decision": _fifo_decision(i / fps, 3.0 if i == 0 else 0.0, 0.0, fps)}
         for i in range(6)
     ]
-    add_timely_scores(records, [(_box(j), np.zeros((0, 4)), _detection_at(j)) for j in range(6)], fps)
+    add_timely_scores(records, [(_box(j), np.zeros((0, 4)), _detection_at(j)) for j in range(6)])
     assert records[0]["available_t"] == round(3.0 / fps, 4) and records[0]["scored_against_frame"] == 3
 
 
-def test_timely_scoring_uses_the_first_frame_at_or_after_availability():
-    from flowdet_plugin.scoring.timely import timely_frame
-
-    times = [0.0, 0.1, 0.2, 0.3]
-    assert timely_frame(times, 0.0) == 0 and timely_frame(times, 0.15) == 2 and timely_frame(times, 0.2) == 2
-    assert timely_frame(times, 9.0) == 3  # past the clip: its last frame
+def test_a_skipped_frame_has_no_timely_score_and_is_not_scored_against():
+    records = [
+        {"t": 0.0, "frame": 0, "decision": _fifo_decision(0.0, 0.0, 150.0)},
+        {"t": 0.1, "frame": 1, "decision": {"action": SKIPPED, "available_t": None}},
+        {"t": 0.2, "frame": 2, "decision": _fifo_decision(0.2, 0.0, 0.0)},
+    ]
+    add_timely_scores(records, [(_box(j), np.zeros((0, 4)), _detection_at(j)) for j in range(3)])
+    assert "timely_scores" not in records[1] and "available_t" not in records[1]
+    assert records[0]["scored_against_frame"] == 2 and records[0]["timely_scores"]["found"] == 0
+    assert records[2]["timely_scores"]["found"] == 1

@@ -1,9 +1,8 @@
 """Results that become available only after queueing and processing (DESIGN §4.3's timely model).
 
-A frame captured at t with backlog Q[t] [frames] and cycle time p [s] yields its result at
-t + Q[t] / fps + p (``scoring.timely.available_time``). ``DelayedResults.ready(now)`` hands out, in
-order, every result available by
-``now`` [s]; a controller acting at ``now`` knows only those.
+Each processed frame's result is available at its decision's ``available_t`` (the scheduler's compute
+model, ``selection/schedulers.py``). ``DelayedResults.ready(now)`` hands out, in order, every
+result available by ``now`` [s]; a controller acting at ``now`` knows only those.
 """
 
 from __future__ import annotations
@@ -12,7 +11,7 @@ import heapq
 from itertools import count
 from typing import Any
 
-from flowdet_plugin.scoring.timely import TIME_TOLERANCE_S
+from flowdet_plugin.common.frame_time import TIME_TOLERANCE_S
 
 
 class DelayedResults:

@@ -1,10 +1,11 @@
 """One closed-loop run: the ego's speed comes from the ACC, which sees only delayed detections.
 
-Per frame k (capture time t_k): the perception step runs on the frame (ODN or Hybrid, chosen by
-the policy); its result joins the ``DelayedResults`` and becomes available at t_k + Q / fps +
-latency. The results available by t_k update the lead tracker (at their capture times), the ACC
-turns the lead estimate into a target speed, and the env steps. The set speed is the scenario's
-ego profile. Ground truth (the true leader, collisions) is recorded beside, never fed back.
+Per frame k (capture time t_k): the perception step runs on the frame (ODN or Hybrid, chosen by the
+policy) unless the scheduler skips it; its result joins the ``DelayedResults`` and becomes available
+when the scheduler says (``fifo``: t_k + Q / fps + latency). The results available by t_k update the
+lead tracker (at their capture times), the ACC turns the lead estimate into a target speed, and the
+env steps. The set speed is the scenario's ego profile. Ground truth (the true leader, collisions)
+is recorded beside, never fed back.
 """
 
 from __future__ import annotations
@@ -18,8 +19,11 @@ from flowdet_plugin.run import summarise
 from flowdet_plugin.scenario_env import ScenarioEnv
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.scoring.records import frame_record
-from flowdet_plugin.scoring.timely import add_timely_scores, available_time
+from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
+from flowdet_plugin.selection.controls import UNIFORM_C_TH
+from flowdet_plugin.selection.operating_point import Platform
+from flowdet_plugin.selection.schedulers import SchedulerName
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import EVAL_SEED_MAX
 
@@ -41,6 +45,8 @@ class ClosedLoopConfig(BaseModel):
     fps: float | None = Field(
         default=None, gt=0.0, le=120.0, description="camera frames per second instead of the scenario's"
     )
+    scheduler: SchedulerName = "fifo"
+    platform: Platform = "measured-here"
     acc: AccConfig = Field(default_factory=AccConfig)
 
 
@@ -60,11 +66,36 @@ def true_lead_metrics(leader: tuple[float, float] | None, ego_speed: float) -> d
 
 
 def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
-    """The per-frame trace (``frames.jsonl`` records plus a ``closed_loop`` entry) and its summary."""
+    """The per-frame trace (``frames.jsonl`` records plus a ``closed_loop`` entry) and its summary.
+
+    The controls (``selection/controls.py``) drive plain ODN alone at their threshold: ``odn_uniform``
+    at c_th / (1 + e); ``odn_same_mean`` at the mean cell threshold of a ``lyapunov`` run of the same
+    scenario, seed and settings, which it runs first.
+    """
+    if cfg.policy == "odn_uniform":
+        return _drive(cfg, UNIFORM_C_TH)
+    if cfg.policy == "odn_same_mean":
+        _, reference = _drive(cfg.model_copy(update={"policy": "lyapunov"}), None)
+        return _drive(cfg, reference["mean_threshold"])
+    return _drive(cfg, None)
+
+
+def _drive(cfg: ClosedLoopConfig, odn_c_th: float | None) -> tuple[list[dict], dict]:
     spec = load_scenario(cfg.scenario)
     if cfg.fps is not None:
         spec = spec.with_overrides(camera={"fps": cfg.fps})  # the duration stays: frames = duration x fps
-    env = ScenarioEnv(spec, cfg.policy, "model", cfg.platform_scale, cfg.V, cfg.frames)
+    policy = cfg.policy if odn_c_th is None else "odn"
+    env = ScenarioEnv(
+        spec,
+        policy,
+        "model",
+        cfg.platform_scale,
+        cfg.V,
+        cfg.frames,
+        scheduler=cfg.scheduler,
+        platform=cfg.platform,
+        odn_c_th=odn_c_th,
+    )
     tracker, acc, pending = LeadTracker(), AccController(cfg.acc), DelayedResults()
     records, boxes = [], []
     try:
@@ -72,10 +103,8 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
         done = False
         while True:
             frame, dets, decision = env.last_frame, env.last_detections, env.last_decision
-            pending.push(
-                available_time(frame.t, decision.backlog_before, decision.latency_ms / 1e3, env.fps),
-                (frame.t, pick_lead(frame.camera, frame.ego, dets.boxes)),
-            )
+            if not decision.skipped:
+                pending.push(decision.available_t, (frame.t, pick_lead(frame.camera, frame.ego, dets.boxes)))
             for t_capture, gap in pending.ready(frame.t):
                 tracker.update(t_capture, gap)
             lead = tracker.estimate(frame.t)
@@ -99,11 +128,12 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
                 break
             _, _, terminated, truncated, info = env.step([command])
             done = terminated or truncated
-        add_timely_scores(records, boxes, env.fps)
+        add_timely_scores(records, boxes)
         summary = {
             "config": cfg.model_dump(),
             "operating_point": env.operating_point.model_dump(),
             **summarise(records, env.perception.loop),
+            "mean_threshold": round(env.perception.mean_threshold, 6),
             "collision": any(r["closed_loop"]["crashed"] for r in records),
         }
     finally:

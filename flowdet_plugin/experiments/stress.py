@@ -119,14 +119,11 @@ def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
             "policies": {},
         }
         for policy in cfg.policies:
-            level["policies"][policy] = {
-                "model": _policy_row(*replay_records(recorded, selection, policy, profile, None, fps)),
-                "measured": _policy_row(
-                    *replay_records(
-                        recorded, selection, policy, profile, None, fps, measured_scale=point.platform_scale
-                    )
-                ),
-            }
+            rows = {}
+            for latency, scale in (("model", None), ("measured", point.platform_scale)):
+                loop, records, _ = replay_records(recorded, selection, policy, profile, None, fps, scale)
+                rows[latency] = _policy_row(loop, records)
+            level["policies"][policy] = rows
         levels.append(level)
         del frames, recorded
     return (

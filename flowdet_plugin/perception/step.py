@@ -1,7 +1,8 @@
 """The perception step: per frame, ask the selection loop, run the chosen action, charge its cost.
 
 ``PerceptionStep(frame)`` returns the frame's Detections and a ``Decision`` record (t, Q before /
-after, a[t], b, P_hat and a_hat per action, the action chosen, its latency and candidates). Every
+after, a[t], b, P_hat and a_hat per action, the action chosen, its latency and candidates, when
+its result is available). A frame the ``latest`` scheduler skips gets no detections. Every
 Hybrid action sees every frame (``HybridDetector.observe``), so its flow always has the previous
 frame, whichever model ran on it.
 """
@@ -9,6 +10,8 @@ frame, whichever model ran on it.
 from __future__ import annotations
 
 import time
+
+import numpy as np
 
 from flowdet_plugin.detectors.dense import Candidates
 from flowdet_plugin.detectors.model import GridModel
@@ -18,21 +21,30 @@ from flowdet_plugin.hybrid.detector import HybridDetector
 from flowdet_plugin.selection.config import Action, SelectionConfig
 from flowdet_plugin.selection.latency import DEFAULT_PROFILE, LatencyProfile, LatencySource
 from flowdet_plugin.selection.loop import SelectionLoop
-from flowdet_plugin.selection.queue import ComputeQueue
+from flowdet_plugin.selection.schedulers import FifoScheduler, LatestScheduler, SchedulerName
 from flowdet_plugin.types import Decision, Detections, Frame
 
 
 class ActionRunner:
-    """Runs one action on a frame: plain ODN at c_th, or Hybrid."""
+    """Runs one action on a frame: plain ODN at its threshold, or Hybrid; keeps the mean threshold it applied."""
 
     def __init__(self, action: Action, odn: GridModel, c_th: float) -> None:
-        self.odn, self.c_th = odn, c_th
-        self.hybrid = HybridDetector(odn, make_estimator(action.ofen), c_th, action.variant) if action.ofen else None
+        self.odn, self.c_th = odn, action.c_th if action.c_th is not None else c_th
+        self.hybrid = (
+            HybridDetector(odn, make_estimator(action.ofen), self.c_th, action.variant) if action.ofen else None
+        )
+        self.reset()
 
     def run(self, frame: Frame) -> tuple[Detections, int, bool]:
+        self.frames += 1
         if self.hybrid is not None:
             result = self.hybrid(frame)
+            maps = result.thresholds
+            self.threshold_sum += (
+                sum(float(m.sum(dtype=np.float64)) for m in maps) / sum(m.size for m in maps) if maps else self.c_th
+            )
             return result.detections, result.candidates, result.used_flow
+        self.threshold_sum += self.c_th
         cands = Candidates.gather(self.odn.dense(frame.rgb), self.c_th)
         return cands.suppress(self.odn.layout.class_names), int(cands.scores.size), False
 
@@ -41,6 +53,8 @@ class ActionRunner:
             self.hybrid.observe(frame)
 
     def reset(self) -> None:
+        """A new clip: no previous frame, no threshold sums."""
+        self.frames, self.threshold_sum = 0, 0.0  # frames run, sum of each one's mean cell threshold
         if self.hybrid is not None:
             self.hybrid.reset()
 
@@ -57,16 +71,24 @@ class PerceptionStep:
         c_th: float = 0.5,
         device: str | None = None,
         queue_capacity: float | None = None,
+        scheduler: SchedulerName = "fifo",
+        fps: float | None = None,
     ) -> None:
         self.loop = SelectionLoop(
-            config or SelectionConfig(), policy, latency, profile or DEFAULT_PROFILE, queue_capacity
+            config or SelectionConfig(), policy, latency, profile or DEFAULT_PROFILE, queue_capacity, scheduler, fps
         )
         self.actions, self.selector = self.loop.actions, self.loop.selector
         detectors = {name: open_detector(name, device) for name in {a.detector for a in self.actions}}
         self.runners = [ActionRunner(a, detectors[a.detector], c_th) for a in self.actions]
 
     @property
-    def queue(self) -> ComputeQueue:
+    def mean_threshold(self) -> float | None:
+        """The confidence threshold applied, averaged over the cells of every processed frame (None before one)."""
+        frames = sum(r.frames for r in self.runners)
+        return sum(r.threshold_sum for r in self.runners) / frames if frames else None
+
+    @property
+    def queue(self) -> FifoScheduler | LatestScheduler:
         return self.loop.queue
 
     def reset(self) -> None:
@@ -76,7 +98,11 @@ class PerceptionStep:
             runner.reset()
 
     def __call__(self, frame: Frame) -> tuple[Detections, Decision]:
-        choice = self.loop.decide()
+        choice = self.loop.decide(frame.t)
+        if choice is None:  # skipped by the scheduler: every Hybrid still sees the frame
+            for runner in self.runners:
+                runner.observe(frame)
+            return Detections.empty(self.runners[0].odn.layout.class_names), self.loop.skip(frame.t, frame.index)
         t0 = time.perf_counter()
         dets, candidates, used_flow = self.runners[choice.index].run(frame)
         wall_s = time.perf_counter() - t0

@@ -2,7 +2,8 @@
 
 Each record holds the frame's time, regime and ego speed, the decision, the detections and the
 match counts at capture time; ``timely.add_timely_scores`` adds the timely ones once every frame
-is known. Summaries sum the counts overall or per regime (``counts.counts_summary``).
+is known. Summaries sum the counts overall or per regime (``counts.counts_summary``) over the processed
+frames.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 
 from flowdet_plugin.scoring.counts import COUNT_KEYS, counts_summary
 from flowdet_plugin.scoring.matching import match_frame
-from flowdet_plugin.types import Detections
+from flowdet_plugin.types import SKIPPED, Detections
 
 
 class _CaptureRecord(TypedDict):
@@ -61,8 +62,9 @@ def frame_record(
 
 
 def _totals(records: list[FrameRecord], key: str, regime: str | None) -> tuple[dict[str, int], int]:
-    """Summed match counts under ``key`` ('scores' or 'timely_scores') and the frame count."""
-    chosen = [x for x in records if regime is None or x["regime"] == regime]
+    """Summed match counts under ``key`` ('scores' or 'timely_scores') and the frame count, over the
+    processed frames (a frame the scheduler skipped has no result to score; sAP counts it)."""
+    chosen = [x for x in records if (regime is None or x["regime"] == regime) and x["decision"]["action"] != SKIPPED]
     return {k: sum(x[key][k] for x in chosen) for k in COUNT_KEYS}, len(chosen)
 
 

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from flowdet_plugin.common.frame_time import TIME_TOLERANCE_S
 from flowdet_plugin.scoring.coco_format import coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.subsets import KITTI_IMAGE_HEIGHT_PX, Keep, difficulties, distance_bands
-from flowdet_plugin.scoring.timely import TIME_TOLERANCE_S, available_time
 from flowdet_plugin.types import Detections
 
 
@@ -131,16 +131,16 @@ def object_subsets(gt: dict) -> dict[str, dict[str, Keep]]:
     return {"per_distance": distance_bands(), "per_difficulty": difficulties(height)}
 
 
-def stream_of(records: Sequence[dict], detections: Sequence[Detections], fps: float) -> list[StreamedResult]:
-    """The results of a run's per-frame records (one per frame, processed in order) as a stream.
+def stream_of(records: Sequence[dict], detections: Sequence[Detections]) -> list[StreamedResult]:
+    """The results of a run's per-frame records (one per frame, in clip order) as a stream.
 
-    Availability as in timely scoring: capture time + queueing (Q[t] / fps) + latency.
+    Each processed frame's decision says when its result is available (``available_t``, the
+    scheduler's compute model); a skipped frame has no result.
     """
     return [
-        StreamedResult(
-            i, available_time(r["t"], r["decision"]["backlog_before"], r["decision"]["latency_ms"] / 1e3, fps), d
-        )
+        StreamedResult(i, r["decision"]["available_t"], d)
         for i, (r, d) in enumerate(zip(records, detections))
+        if r["decision"]["available_t"] is not None
     ]
 
 
@@ -156,7 +156,7 @@ def run_streaming_ap(
     gt: dict, records: Sequence[dict], detections: Sequence[Detections], fps: float
 ) -> tuple[list[dict], dict]:
     """A run's stream (``stream_records``) and its sAP overall and per regime."""
-    stream = stream_records(stream_of(records, detections, fps), [im["id"] for im in gt["images"]])
+    stream = stream_records(stream_of(records, detections), [im["id"] for im in gt["images"]])
     return stream, streaming_ap(gt, stream, fps, subsets=regime_subsets(gt), objects=object_subsets(gt))
 
 

@@ -19,6 +19,9 @@ class Action(BaseModel):
     variant: str = "paper"
     service: float = Field(gt=0.0, description="b(a), Eq. 7 [frames per cycle]")
     performance_weight: float = Field(default=1.0, gt=0.0, description="w_p for Hybrid, 1 for ODN (Eq. 9)")
+    c_th: float | None = Field(
+        default=None, gt=0.0, le=1.0, description="confidence threshold of this action; None: the run's c_th"
+    )
 
 
 class DppWeights(BaseModel):

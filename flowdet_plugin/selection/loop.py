@@ -1,8 +1,11 @@
 """The selection loop without models: ``decide`` from the queue and the estimates, then ``charge`` the outcome.
 
-Numbers only (DESIGN §2): the perception step (``flowdet_plugin/perception/step.py``) runs the chosen
-action on a frame between the two calls; a replay (``replay.py``) looks the outcome up in recorded runs
-of every action instead, with identical decisions.
+Per frame: ``decide(t)`` asks the scheduler whether the frame is processed (``fifo``: always;
+``latest``: only if the processor frees before the next frame) and returns the selector's choice, or
+None for a skipped frame (then ``skip`` gives its record). Numbers only (DESIGN §2): the perception
+step (``flowdet_plugin/perception/step.py``) runs the chosen action on a frame between the two
+calls; a replay (``replay.py``) looks the outcome up in recorded runs of every action instead, with
+identical decisions.
 """
 
 from __future__ import annotations
@@ -10,14 +13,17 @@ from __future__ import annotations
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.latency import LatencyProfile, LatencySource
-from flowdet_plugin.selection.queue import ComputeQueue
 from flowdet_plugin.selection.registry import make_selector
+from flowdet_plugin.selection.schedulers import FifoScheduler, LatestScheduler, SchedulerName, make_scheduler
 from flowdet_plugin.selection.selectors import Choice, Selector
-from flowdet_plugin.types import Decision
+from flowdet_plugin.types import SKIPPED, Decision
 
 
 class SelectionLoop:
-    """Selector + queue + run-time estimates: ``decide``, then ``charge`` the chosen action's outcome."""
+    """Selector + scheduler (its queue) + run-time estimates: ``decide``, then ``charge`` the chosen action's outcome.
+
+    ``fps``: the camera rate [frames/s] the scheduler times frames by (default: the weights' w_fps).
+    """
 
     def __init__(
         self,
@@ -26,12 +32,15 @@ class SelectionLoop:
         latency: LatencySource,
         profile: LatencyProfile,
         queue_capacity: float | None,
+        scheduler: SchedulerName = "fifo",
+        fps: float | None = None,
     ) -> None:
         if latency not in ("measured", "model"):
             raise ValueError(f"latency: expected 'measured' or 'model', got {latency!r}")
         self.config, self.actions = config, config.actions
         self.selector = policy if isinstance(policy, Selector) else make_selector(policy, self.actions, config.weights)
         self.latency, self.profile, self.queue_capacity = latency, profile, queue_capacity
+        self.scheduler, self.fps = scheduler, fps or config.weights.w_fps
         if latency == "model":
             for a in self.actions:
                 self.profile.cycle_s(a.name)  # every action needs a modelled cost: fail now, not mid-run
@@ -39,14 +48,26 @@ class SelectionLoop:
 
     def reset(self) -> None:
         self.selector.reset()
-        self.queue = ComputeQueue(self.config.weights.w_fps, self.queue_capacity)
+        self.queue: FifoScheduler | LatestScheduler = make_scheduler(
+            self.scheduler, self.config.weights.w_fps, self.fps, self.queue_capacity
+        )
         self.estimates = [
             ActionEstimate(self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0)
             for a in self.actions
         ]
 
-    def decide(self) -> Choice:
+    def decide(self, t: float) -> Choice | None:
+        """The action for the frame captured at ``t`` [s], or None when the scheduler skips the frame."""
+        if not self.queue.takes(t):
+            return None
         return self.selector.choose(self.queue.backlog, self.estimates)
+
+    def skip(self, t: float, frame: int) -> Decision:
+        """The record of a frame the scheduler skipped: no action, no cost, no result."""
+        before = self.queue.backlog
+        after = self.queue.skip(t)
+        none = {a.name: 0.0 for a in self.actions}
+        return Decision(t, frame, before, after, 0.0, 0.0, none, dict(none), SKIPPED, 0.0, 0, 0, False, None)
 
     def charge(
         self,
@@ -64,15 +85,15 @@ class SelectionLoop:
             raise ValueError("latency 'measured' needs the wall time of the run")
         cycle_s = wall_s if self.latency == "measured" else self.profile.cycle_s(action.name, candidates)
         before = self.queue.backlog
-        arrivals, after = self.queue.update(cycle_s, action.service)
+        served = self.queue.serve(t, cycle_s, action.service)
         self.estimates[choice.index].observe(cycle_s, detections)
         names = [a.name for a in self.actions]
         return Decision(
             t=t,
             frame=frame,
             backlog_before=before,
-            backlog_after=after,
-            arrivals=arrivals,
+            backlog_after=served.backlog_after,
+            arrivals=served.arrivals,
             service=action.service,
             performance_estimates=dict(zip(names, choice.performance)),
             arrival_estimates=dict(zip(names, choice.arrivals)),
@@ -81,4 +102,5 @@ class SelectionLoop:
             candidates=candidates,
             detections=detections,
             used_flow=used_flow,
+            available_t=served.available_t,
         )

@@ -35,7 +35,7 @@ def train_policy(
         rewards = []
         for f in recorded:
             backlog = loop.queue.backlog
-            choice = loop.decide()
+            choice = loop.decide(f.t)
             dets, candidates, used_flow = f.outcomes[choice.index]
             loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, None)
             action = config.actions[choice.index]

@@ -1,10 +1,11 @@
 """Replay: any policy simulated on recorded outcomes of every action (``perception/recording.py`` records them).
 
-With the ``model`` latency source a decision depends only on the queue and on the outcomes of
-earlier chosen frames, and each action's output on a frame does not depend on which action ran on
-the frame before (Hybrid always sees the previous frame). So recording every action's outcome per
-frame and replaying the selection loop over them gives exactly the decisions and detections a
-live ``PerceptionStep`` would, for every policy, from one pass over the frames.
+With the ``model`` latency source a decision (and whether the scheduler takes the frame at all)
+depends only on the queue and on the outcomes of earlier chosen frames, and each action's output on
+a frame does not depend on which action ran on the frame before (Hybrid always sees the previous
+frame). So recording every action's outcome per frame and replaying the selection loop over them
+gives exactly the decisions and detections a live ``PerceptionStep`` would, for every policy, from
+one pass over the frames.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.loop import SelectionLoop
+from flowdet_plugin.selection.schedulers import SchedulerName
 from flowdet_plugin.types import Decision, Detections
 
 
@@ -40,16 +42,23 @@ def replay(
     profile: LatencyProfile,
     queue_capacity: float | None = None,
     measured_scale: float | None = None,
+    scheduler: SchedulerName = "fifo",
+    fps: float | None = None,
 ) -> tuple[SelectionLoop, list[tuple[Decision, Detections]]]:
-    """The decisions and detections of ``policy`` on the recorded frames.
+    """The decisions and detections of ``policy`` on the recorded frames (a skipped frame: no detections).
 
     Latency: the ``model`` profile, or with ``measured_scale`` each action's recorded wall time on
     the frame times that scale (the measured costs of this machine, on an emulated slower platform).
+    ``scheduler`` and ``fps`` [frames/s] as in ``SelectionLoop``.
     """
-    loop = SelectionLoop(config, policy, "model" if measured_scale is None else "measured", profile, queue_capacity)
+    latency = "model" if measured_scale is None else "measured"
+    loop = SelectionLoop(config, policy, latency, profile, queue_capacity, scheduler, fps)
     out = []
     for f in recorded:
-        choice = loop.decide()
+        choice = loop.decide(f.t)
+        if choice is None:
+            out.append((loop.skip(f.t, f.index), Detections.empty(f.outcomes[0][0].class_names)))
+            continue
         dets, candidates, used_flow = f.outcomes[choice.index]
         wall = None if measured_scale is None else f.wall_s[choice.index] * measured_scale
         out.append((loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, wall), dets))

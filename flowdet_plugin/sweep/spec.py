@@ -9,7 +9,9 @@ V: [0.1]
 platform_scale: [24]  # optional; default null = follows the camera fps (ODN's load 0.90)
 frames: 60           # optional, one value for every run
 size: 320x192        # optional camera size (kind run)
-    fps: 30              # optional camera frame rate instead of the scenario's (both kinds; the duration stays)
+fps: 30              # optional camera frame rate instead of the scenario's (both kinds; the duration stays)
+schedulers: [fifo, latest]  # optional; default [fifo]
+platform: paper-cpu  # optional latency profile (default measured-here)
 """
 
 from __future__ import annotations
@@ -22,11 +24,14 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validat
 
 from flowdet_plugin.common.camera_size import CameraSize
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
+from flowdet_plugin.selection.controls import CONTROLS
+from flowdet_plugin.selection.operating_point import Platform
+from flowdet_plugin.selection.schedulers import SchedulerName
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.yaml_model import parse_yaml_model
 
-POLICIES = ("lyapunov", "literal", "reinforce", "odn", "hybrid")
+POLICIES = ("lyapunov", "literal", "reinforce", "odn", "hybrid", *CONTROLS)
 
 
 class SweepSpecError(ValueError):
@@ -49,6 +54,8 @@ class SweepSpec(BaseModel):
     fps: float | None = Field(
         default=None, gt=0.0, le=120.0, description="camera frames per second instead of the scenario's"
     )
+    schedulers: list[SchedulerName] = Field(default_factory=lambda: ["fifo"], min_length=1)
+    platform: Platform = "measured-here"
 
     @field_validator("scenarios", mode="before")
     @classmethod
@@ -83,6 +90,9 @@ class SweepSpec(BaseModel):
         unknown = [p for p in self.policies if p not in POLICIES]
         if unknown:
             raise ValueError(f"policies: unknown {unknown}; choose from {', '.join(POLICIES)}")
+        controls = [p for p in self.policies if p in CONTROLS]
+        if controls and self.kind != "closed_loop":
+            raise ValueError(f"policies: the controls {controls} run in closed-loop sweeps (kind closed_loop) only")
         if any(v < 0 for v in self.V) or any(s is not None and s <= 0 for s in self.platform_scale):
             raise ValueError("V must be >= 0 and platform_scale > 0")
         for name in self.scenarios:
@@ -95,12 +105,16 @@ class SweepSpec(BaseModel):
 
     def tasks(self) -> list[dict]:
         """The parameters of every run, in a stable order."""
-        grid = itertools.product(self.scenarios, self.policies, self.V, self.platform_scale, self.seeds)
+        grid = itertools.product(
+            self.scenarios, self.policies, self.schedulers, self.V, self.platform_scale, self.seeds
+        )
         return [
             {
                 "kind": self.kind,
                 "scenario": sc,
                 "policy": p,
+                "scheduler": sch,
+                "platform": self.platform,
                 "V": v,
                 "platform_scale": ps,
                 "seed": seed,
@@ -108,7 +122,7 @@ class SweepSpec(BaseModel):
                 "size": self.size,
                 "fps": self.fps,
             }
-            for sc, p, v, ps, seed in grid
+            for sc, p, sch, v, ps, seed in grid
         ]
 
 

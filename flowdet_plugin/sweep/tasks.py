@@ -14,6 +14,7 @@ from pathlib import Path
 from flowdet_plugin.export.staging import staged_output_dir
 
 TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second")
+RUN_KEYS = ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps", "scheduler", "platform")
 
 
 def _split_timing(summary: dict) -> tuple[dict, dict]:
@@ -25,10 +26,7 @@ def _split_timing(summary: dict) -> tuple[dict, dict]:
 def _open_loop(params: dict, out: Path) -> tuple[dict, dict]:
     from flowdet_plugin.run import RunConfig, run_scenario
 
-    cfg = RunConfig(
-        **{k: params[k] for k in ("scenario", "seed", "frames", "policy", "V", "platform_scale", "size", "fps")},
-        video=False,
-    )
+    cfg = RunConfig(**{k: params[k] for k in (*RUN_KEYS, "size")}, video=False)
     return _split_timing(run_scenario(cfg, out, overwrite=True))
 
 
@@ -40,7 +38,10 @@ def _closed_loop(params: dict, out: Path) -> tuple[dict, dict]:
 
     t0 = time.perf_counter()
     cfg = ClosedLoopConfig(
-        **{k: params[k] for k in ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps")}
+        **{
+            k: params[k]
+            for k in ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps", "scheduler", "platform")
+        }
     )
     trace, summary = run_closed_loop(cfg)
     measured = measure(trace, summary)

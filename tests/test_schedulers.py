@@ -1,0 +1,89 @@
+"""The two schedulers by hand: which frames are processed, when each result is available, what is skipped."""
+
+from __future__ import annotations
+
+import pytest
+
+from flowdet_plugin.selection.config import SelectionConfig
+from flowdet_plugin.selection.latency import LatencyProfile
+from flowdet_plugin.selection.loop import SelectionLoop
+from flowdet_plugin.selection.schedulers import FifoScheduler, LatestScheduler, make_scheduler
+
+FPS = 10.0  # one frame every 0.1 s
+
+
+def _latest_run(cycles_s: list[float]) -> list[tuple[int, float, float]]:
+    """(frame, lag when taken [frames], available [s]) of every frame ``latest`` processes."""
+    scheduler, out = LatestScheduler(FPS, FPS), []
+    for i, cycle in enumerate(cycles_s):
+        t = i / FPS
+        if scheduler.takes(t):
+            lag = scheduler.backlog
+            out.append((i, lag, scheduler.serve(t, cycle, 1.0).available_t))
+        else:
+            scheduler.skip(t)
+    return out
+
+
+def test_latest_takes_the_newest_frame_when_the_processor_frees():
+    # 250 ms cycles: frame 0 ends at 0.25 (frame 1 is overtaken by frame 2, captured 0.2), frame 2 starts at
+    # 0.25 behind a lag of half a frame and ends at 0.5, exactly when frame 5 arrives: frames 3 and 4 skipped
+    taken = _latest_run([0.25] * 7)
+    assert [f for f, _, _ in taken] == [0, 2, 5]
+    assert [lag for _, lag, _ in taken] == pytest.approx([0.0, 0.5, 0.0])
+    assert [a for _, _, a in taken] == pytest.approx([0.25, 0.5, 0.75])
+
+
+def test_latest_processes_every_frame_when_each_cycle_is_shorter_than_a_frame():
+    taken = _latest_run([0.06, 0.09, 0.02, 0.099])
+    assert [f for f, _, _ in taken] == [0, 1, 2, 3] and all(lag == 0.0 for _, lag, _ in taken)
+    assert [a for _, _, a in taken] == pytest.approx([0.06, 0.19, 0.22, 0.399])
+
+
+def test_latest_counts_skipped_frames_and_never_waits_a_frame():
+    scheduler, taken = LatestScheduler(FPS, FPS), []
+    for i in range(20):
+        t = i / FPS
+        if scheduler.takes(t):
+            assert scheduler.backlog < 1.0  # the selector never sees a frame that waited behind another
+            scheduler.serve(t, 0.33, 1.0)
+            taken.append(i)
+        else:
+            scheduler.skip(t)
+    # 0.33 s cycles end at 0.33, 0.66, 0.99, 1.32 (frame 12 at 1.2 is overtaken by frame 13 at 1.3), ...
+    assert taken == [0, 3, 6, 9, 13, 16, 19]
+    assert scheduler.skipped == 13 and scheduler.dropped == 0
+
+
+def test_fifo_processes_every_frame_behind_its_queue():
+    scheduler = FifoScheduler(FPS, FPS, None)
+    served = []
+    for i in range(3):
+        assert scheduler.takes(i / FPS)
+        served.append(scheduler.serve(i / FPS, 0.25, 2.0))  # a = 2.5 frames, b = 2: Q grows 0.5 per frame
+    assert [s.backlog_after for s in served] == pytest.approx([0.5, 1.0, 1.5])
+    assert [s.available_t for s in served] == pytest.approx([0.25, 0.1 + 0.05 + 0.25, 0.2 + 0.1 + 0.25])
+
+
+def test_a_skipped_frame_has_a_record_without_cost_or_result():
+    profile = LatencyProfile(base_ms={"odn": 250.0, "hybrid": 400.0})
+    loop = SelectionLoop(SelectionConfig(), "odn", "model", profile, None, "latest", FPS)
+    decisions = []
+    for i in range(4):
+        choice = loop.decide(i / FPS)
+        decisions.append(
+            loop.skip(i / FPS, i) if choice is None else loop.charge(choice, i / FPS, i, 0, 0, False, None)
+        )
+    assert [d.action for d in decisions] == ["odn", "skipped", "odn", "skipped"]
+    skipped = decisions[1]
+    assert skipped.skipped and skipped.available_t is None and skipped.latency_ms == 0.0
+    assert skipped.backlog_before == pytest.approx(1.5) and loop.queue.skipped == 2
+
+
+def test_bad_scheduler_names_and_rates_are_named():
+    with pytest.raises(ValueError, match="scheduler: expected one of fifo, latest, got 'newest'"):
+        make_scheduler("newest", FPS, FPS)
+    with pytest.raises(ValueError, match="fps"):
+        LatestScheduler(FPS, 0.0)
+    with pytest.raises(ValueError, match="scheduler"):
+        SelectionLoop(SelectionConfig(), "odn", "model", LatencyProfile(base_ms={"odn": 1, "hybrid": 2}), None, "x")
