@@ -28,8 +28,10 @@ from flowdet_plugin.selection.offline_optimum import offline_optimum
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, operating_point
 from flowdet_plugin.selection.replay import FrameOutcomes, replay
 from flowdet_plugin.selection.schedulers import SchedulerName
+from flowdet_plugin.selection.timely_ceiling import TimelyCeiling, timely_ceiling
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Detections
+from scenarios.spec import ScenarioSpec
 
 
 class CompareConfig(RunConfig):
@@ -74,11 +76,77 @@ def outcome_tables(
     return np.array(costs), np.array(found, float)
 
 
+def ceiling_of(
+    recorded: list[FrameOutcomes],
+    selection: SelectionConfig,
+    profile: LatencyProfile,
+    scheduler: SchedulerName,
+    fps: float,
+    capacity: float | None,
+) -> TimelyCeiling:
+    """The timely ceiling of a recording (``selection/timely_ceiling.py``), each action's cost from ``profile``."""
+    names = [a.name for a in selection.actions]
+    cycles = np.array([[profile.cycle_s(n, cand) for n, (_, cand, _) in zip(names, f.outcomes)] for f in recorded])
+    memo: dict[tuple[int, int, int], int] = {}
+
+    def found(i: int, a: int, j: int) -> int:
+        if (i, a, j) not in memo:
+            dets = recorded[i].outcomes[a][0]
+            memo[i, a, j] = match_frame(dets.boxes, dets.scores, recorded[j].required, recorded[j].ignore).counts()[
+                "found"
+            ]
+        return memo[i, a, j]
+
+    services = [a.service for a in selection.actions]
+    times = [f.t for f in recorded]
+    return timely_ceiling(times, cycles, services, found, scheduler, selection.weights.w_fps, fps, capacity)
+
+
 def _adding_to(coco: CocoBuilder, frames):
     """The frames, each added to ``coco`` (its ground truth, with its time) as it passes."""
     for frame in frames:
         coco.add(frame, f"{frame.index:06d}")
         yield frame
+
+
+def record_clip(
+    spec: ScenarioSpec, seed: int | None, frames: int | None, selection: SelectionConfig, c_th: float
+) -> tuple[list[FrameOutcomes], dict]:
+    """Every action of ``selection`` on every frame of the clip, and the clip's COCO ground truth (with times)."""
+    clip = SimulatedClip(spec, seed=seed, frames=frames)
+    coco = CocoBuilder(f"flowdet {spec.name} seed {clip.seed}")
+    recorded = record_outcomes(_adding_to(coco, clip), selection, c_th, total=clip.rendered_count)
+    return recorded, coco.to_dict()
+
+
+def score_policies(
+    recorded: list[FrameOutcomes],
+    gt: dict,
+    selection: SelectionConfig,
+    profile: LatencyProfile,
+    policies: list[str],
+    scheduler: SchedulerName,
+    capacity: float | None,
+    fps: float,
+) -> tuple[dict, dict, TimelyCeiling]:
+    """Each policy replayed on a recording under ``scheduler``: its summary (capture, timely, sAP, both bounds),
+    its per-frame records, and the timely ceiling they are measured against."""
+    costs, found = outcome_tables(recorded, profile, selection)
+    ceiling = ceiling_of(recorded, selection, profile, scheduler, fps, capacity)
+    results, traces = {}, {}
+    for policy in policies:
+        loop, records, chosen = replay_records(recorded, selection, policy, profile, capacity, fps, scheduler=scheduler)
+        summary = summarise(records, loop)
+        summary["streaming"] = run_streaming_ap(gt, records, chosen, fps)[1]
+        summary["offline_optimum"] = _capture_optimum(records, summary, costs, found, scheduler)
+        timely_found = summary["overall"]["timely"]["found"]
+        summary["timely_ceiling"] = {
+            **ceiling.to_record(),
+            "found": timely_found,
+            "fraction": round(timely_found / ceiling.upper, 4) if ceiling.upper else None,
+        }
+        results[policy], traces[policy] = summary, records
+    return results, traces, ceiling
 
 
 def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
@@ -89,39 +157,40 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     announce(point)
     for policy in cfg.policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)
-    clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
-    coco = CocoBuilder(f"flowdet compare {spec.name} seed {clip.seed}")
-    recorded = record_outcomes(_adding_to(coco, clip), selection, cfg.c_th, total=clip.rendered_count)
-    gt = coco.to_dict()
-    costs, found = outcome_tables(recorded, profile, selection)
-    results, traces = {}, {}
-    for policy in cfg.policies:
-        loop, records, chosen = replay_records(
-            recorded, selection, policy, profile, cfg.queue_capacity, fps, scheduler=cfg.scheduler
-        )
-        summary = summarise(records, loop)
-        summary["streaming"] = run_streaming_ap(gt, records, chosen, fps)[1]
-        budget = sum(r["decision"]["latency_ms"] for r in records) / 1e3
-        best = offline_optimum(costs, found, budget)
-        got = summary["overall"]["capture"]["found"]
-        summary["offline_optimum"] = {
-            **best,
-            "found": got,
-            "fraction": round(got / best["score"], 4) if best["score"] else None,
-        }
-        results[policy] = summary
-        traces[policy] = records
+    recorded, gt = record_clip(spec, cfg.seed, cfg.frames, selection, cfg.c_th)
+    results, traces, ceiling = score_policies(
+        recorded, gt, selection, profile, cfg.policies, cfg.scheduler, cfg.queue_capacity, fps
+    )
     data = {
         "config": cfg.model_dump(),
         "scenario_fps": fps,
         "operating_point": point.model_dump(),
         "profile": profile.model_dump(),
+        "scheduler": cfg.scheduler,
+        "timely_ceiling": ceiling.to_record(),
         "policies": results,
     }
-    return data, _table(results, point), {"fig4": _fig4(traces, cfg, point)}
+    return data, _table(results, point, cfg.scheduler), {"fig4": _fig4(traces, cfg, point)}
 
 
-def _table(results: dict, point: OperatingPoint) -> str:
+def _capture_optimum(records: list[dict], summary: dict, costs: np.ndarray, found: np.ndarray, scheduler: str):
+    """The capture-time optimum at the policy's own compute (fifo: every frame is processed); None under
+    ``latest``, whose skipped frames have no capture-time result to choose."""
+    if scheduler != "fifo":
+        return None
+    best = offline_optimum(costs, found, sum(r["decision"]["latency_ms"] for r in records) / 1e3)
+    got = summary["overall"]["capture"]["found"]
+    return {**best, "found": got, "fraction": round(got / best["score"], 4) if best["score"] else None}
+
+
+def _of(bound: dict | None, best_key: str) -> str:
+    """'found / best = fraction' of a bound record, or n/a."""
+    if bound is None:
+        return "n/a"
+    return f"{bound['found']} / {bound[best_key]:.0f} = {bound['fraction']}"
+
+
+def _table(results: dict, point: OperatingPoint, scheduler: str) -> str:
     header = [
         "policy",
         "recall",
@@ -138,6 +207,7 @@ def _table(results: dict, point: OperatingPoint) -> str:
         "switches",
         "Hybrid share",
         "found / offline optimum",
+        "timely found / ceiling",
         "decision FLOPs",
     ]
     rows = []
@@ -159,22 +229,29 @@ def _table(results: dict, point: OperatingPoint) -> str:
                 s["queue"]["dropped_frames"],
                 s["switches"],
                 s["action_share"].get("hybrid", 0.0),
-                f"{s['offline_optimum']['found']} / {s['offline_optimum']['score']:.0f} = "
-                f"{s['offline_optimum']['fraction']}",
+                _of(s["offline_optimum"], "score"),
+                _of(s["timely_ceiling"], "upper"),
                 s["decision_flops"],
             ]
         )
-    stated = describe(point) + (f"\n\n**Warning**: {point.warning}" if point.warning else "")
+    ceiling = next(iter(results.values()))["timely_ceiling"]
+    stated = (
+        describe(point) + f"; scheduler {scheduler}" + (f"\n\n**Warning**: {point.warning}" if point.warning else "")
+    )
     return (
         "# Policies on the same frames\n\n"
         + stated
         + "\n\n"
         + markdown_table(header, rows)
-        + "\n\nHybrid share: fraction of frames run with flow. Timely: scored against the frame at which the result is "
-        "available. sAP50: streaming AP (every frame answered by the newest result available at its time; miss = "
-        "frames with none yet; lag = frames between a frame and the one its answer was computed on). "
-        "Offline optimum: the most vehicles found by any choice of action per frame that spends the policy's own total "
-        "compute, knowing the ground truth (DESIGN §4.2).\n"
+        + "\n\nHybrid share: fraction of the processed frames run with flow (latest skips frames overtaken while "
+        "the processor was busy). Timely: each result scored against the frame at which it is available. sAP50: "
+        "streaming AP (every frame answered by the newest result available at its time; miss = frames with none "
+        "yet; lag = frames between a frame and the one its answer was computed on). Offline optimum: the most "
+        "vehicles found by any choice of action per frame that spends the policy's own total compute, knowing the "
+        "ground truth (DESIGN §4.2; fifo only, where every frame is processed). Timely ceiling: no per-frame "
+        f"schedule of the actions finds more vehicles timely (summed over its results) than {ceiling['upper']:.0f} "
+        f"(a bound over the {scheduler} scheduler's state in bins of {ceiling['bin_frames']} frames); a real "
+        f"schedule found {ceiling['achieved']:.0f} (gap {ceiling['gap']:.0f}).\n"
     )
 
 

@@ -121,23 +121,23 @@ def annotate(frame: Frame, dets: Detections, decision: dict) -> np.ndarray:
 
 
 def summarise(records: list[dict], loop: SelectionLoop, stage_s: dict[str, float] | None = None) -> dict:
-    """Scores overall and per regime (capture time and timely), queue statistics, switches, shares."""
+    """Scores overall and per regime (capture time and timely), queue statistics, switches, shares.
+
+    Switches and action shares count the processed frames (all of them under ``fifo``; ``latest``
+    skips some, counted in ``queue.skipped_frames``).
+    """
     frames = len(records)
     regimes = [r.value for r in Regime if any(x["regime"] == r.value for x in records)]
+    processed = [x for x in records if x["decision"]["action"] != SKIPPED]
 
-    q = np.array([x["decision"]["backlog_after"] for x in records])
-    actions = [x["decision"]["action"] for x in records]
-    share = {
-        r: {
-            a.name: round(
-                sum(1 for x in records if x["regime"] == r and x["decision"]["action"] == a.name)
-                / max(1, sum(1 for x in records if x["regime"] == r)),
-                3,
-            )
+    def shares(chosen: list[dict]) -> dict[str, float]:
+        return {
+            a.name: round(sum(1 for x in chosen if x["decision"]["action"] == a.name) / max(1, len(chosen)), 3)
             for a in loop.actions
         }
-        for r in regimes
-    }
+
+    q = np.array([x["decision"]["backlog_after"] for x in records])
+    actions = [x["decision"]["action"] for x in processed]
     return {
         "frames": frames,
         "overall": score_summary(records),
@@ -152,8 +152,8 @@ def summarise(records: list[dict], loop: SelectionLoop, stage_s: dict[str, float
             "skipped_frames": loop.queue.skipped,
         },
         "switches": sum(1 for a, b in zip(actions, actions[1:]) if a != b),
-        "action_share": {a.name: round(actions.count(a.name) / frames, 3) for a in loop.actions},
-        "action_share_per_regime": share,
+        "action_share": shares(processed),
+        "action_share_per_regime": {r: shares([x for x in processed if x["regime"] == r]) for r in regimes},
         "decision_flops": loop.selector.decision_flops,
         **(
             {

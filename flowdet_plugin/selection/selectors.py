@@ -120,3 +120,29 @@ class FixedSelector(RuleSelector):
     @property
     def decision_flops(self) -> int:
         return 0
+
+
+class ScriptedSelector(RuleSelector):
+    """A given sequence of action indices, one per decision (e.g. the timely ceiling's schedule, replayed)."""
+
+    name = "scripted"
+
+    def __init__(self, actions: Sequence[Action], weights: DppWeights, script: Sequence[int]) -> None:
+        super().__init__(actions, weights)
+        if any(not 0 <= a < len(self.actions) for a in script):
+            raise ValueError(f"script: action indices must lie in 0..{len(self.actions) - 1}")
+        self.script = list(script)
+        self.reset()
+
+    def reset(self) -> None:
+        self.step = 0
+
+    def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
+        if self.step >= len(self.script):
+            raise ValueError(f"script: {len(self.script)} decisions given, a decision {self.step + 1} asked")
+        chosen, self.step = self.script[self.step], self.step + 1
+        return [1.0 if i == chosen else 0.0 for i in range(len(self.actions))]
+
+    @property
+    def decision_flops(self) -> int:
+        return 0

@@ -1,0 +1,110 @@
+"""The timely ceiling against brute force on small hand-made clips, for both schedulers."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from flowdet_plugin.common.frame_time import first_frame_at
+from flowdet_plugin.selection.config import SelectionConfig
+from flowdet_plugin.selection.latency import LatencyProfile
+from flowdet_plugin.selection.loop import SelectionLoop
+from flowdet_plugin.selection.schedulers import make_scheduler
+from flowdet_plugin.selection.selectors import ScriptedSelector
+from flowdet_plugin.selection.timely_ceiling import timely_ceiling
+
+FPS = 10.0
+SERVICES = (2.41, 3.64)  # the paper's b: ODN, Hybrid
+
+
+def _instance(seed: int, n: int = 8):
+    rng = np.random.default_rng(seed)
+    times = np.arange(n) / FPS
+    cycles = np.column_stack([rng.uniform(0.1, 0.25, n), rng.uniform(0.2, 0.45, n)])  # [s]
+    table = rng.integers(0, 4, (n, 2, n))  # found(i, a, j)
+    return times, cycles, lambda i, a, j: int(table[i, a, j])
+
+
+def _score(schedule, times, cycles, found, scheduler) -> tuple[float, tuple]:
+    """What a per-frame schedule finds timely, with the exact scheduler; the choices actually made."""
+    state, total, made = make_scheduler(scheduler, FPS, FPS, None), 0.0, []
+    for i, t in enumerate(times):
+        if not state.takes(t):
+            state.skip(t)
+            made.append(None)
+            continue
+        served = state.serve(t, cycles[i, schedule[i]], SERVICES[schedule[i]])
+        total += found(i, schedule[i], first_frame_at(times, served.available_t))
+        made.append(schedule[i])
+    return total, tuple(made)
+
+
+@pytest.mark.parametrize("scheduler", ["fifo", "latest"])
+@pytest.mark.parametrize("seed", range(6))
+def test_the_optimum_lies_between_the_schedule_found_and_the_bound(scheduler, seed):
+    times, cycles, found = _instance(seed)
+    best = max(_score(s, times, cycles, found, scheduler)[0] for s in itertools.product((0, 1), repeat=len(times)))
+    ceiling = timely_ceiling(times, cycles, SERVICES, found, scheduler, FPS, FPS, bin_frames=0.05)
+    assert ceiling.achieved <= best <= ceiling.upper + 1e-9
+    assert ceiling.gap >= 0
+    # the schedule is real: the exact scheduler, following it, finds what the ceiling says it found
+    script = [a if a is not None else 0 for a in ceiling.schedule]
+    assert _score(script, times, cycles, found, scheduler) == (ceiling.achieved, ceiling.schedule)
+
+
+def test_finer_bins_tighten_the_bound_and_the_bound_is_not_slack_on_these_clips():
+    gaps = []
+    for seed in range(6):
+        times, cycles, found = _instance(seed)
+        best = max(_score(s, times, cycles, found, "fifo")[0] for s in itertools.product((0, 1), repeat=len(times)))
+        coarse = timely_ceiling(times, cycles, SERVICES, found, "fifo", FPS, FPS, bin_frames=0.5)
+        fine = timely_ceiling(times, cycles, SERVICES, found, "fifo", FPS, FPS, bin_frames=0.01)
+        assert fine.upper <= coarse.upper + 1e-9
+        gaps.append(fine.upper - best)
+    assert max(gaps) <= 1.0  # within one vehicle of brute force on every clip
+
+
+def test_instant_results_make_the_ceiling_the_capture_optimum():
+    times = np.arange(5) / FPS
+    cycles = np.zeros((5, 2))  # available at capture: scored against its own frame
+    table = {(i, a): v for i, row in enumerate([(1, 2), (3, 0), (0, 0), (2, 2), (1, 4)]) for a, v in enumerate(row)}
+    found = lambda i, a, j: table[i, a] if j == i else 0  # noqa: E731 - found only on its own frame
+    for scheduler in ("fifo", "latest"):
+        ceiling = timely_ceiling(times, cycles, SERVICES, found, scheduler, FPS, FPS)
+        assert ceiling.upper == ceiling.achieved == 2 + 3 + 0 + 2 + 4
+
+
+def test_the_ceiling_schedule_replays_through_the_selection_loop():
+    times, cycles, found = _instance(3)
+    ceiling = timely_ceiling(times, cycles, SERVICES, found, "latest", FPS, FPS)
+    config = SelectionConfig()
+    script = [a for a in ceiling.schedule if a is not None]
+    loop = SelectionLoop(
+        config,
+        ScriptedSelector(config.actions, config.weights, script),
+        "measured",
+        LatencyProfile(base_ms={"odn": 1.0, "hybrid": 1.0}),
+        None,
+        "latest",
+        FPS,
+    )
+    made = []
+    for i, t in enumerate(times):
+        choice = loop.decide(t)
+        if choice is None:
+            made.append(loop.skip(t, i).action)
+            continue
+        made.append(loop.charge(choice, t, i, 0, 0, False, cycles[i, choice.index]).action)
+    assert made == [config.actions[a].name if a is not None else "skipped" for a in ceiling.schedule]
+
+
+def test_bad_ceiling_input_is_named():
+    times, cycles, found = _instance(0)
+    with pytest.raises(ValueError, match="bin_frames"):
+        timely_ceiling(times, cycles, SERVICES, found, "latest", FPS, FPS, bin_frames=0.3)
+    with pytest.raises(ValueError, match="scheduler"):
+        timely_ceiling(times, cycles, SERVICES, found, "newest", FPS, FPS)
+    with pytest.raises(ValueError, match="script"):
+        ScriptedSelector(SelectionConfig().actions, SelectionConfig().weights, [0, 2])
