@@ -220,9 +220,19 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         from flowdet_plugin.experiments.stress import SoakConfig
 
         soak_cfg = SoakConfig(**{k: v for k, v in {"frames": args.soak_frames}.items() if v is not None})
+    streaming_cfg = None
+    if "streaming" in args.name:
+        from flowdet_plugin.experiments.streaming import StreamingConfig
+
+        given = {"frames": args.frames, "fps": args.fps, "workers": args.workers, "platform": args.platform}
+        if args.seed:
+            given["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
+        streaming_cfg = StreamingConfig(**{k: v for k, v in given.items() if v is not None})
     out = Path(args.out)
     with staged_output_dir(out, args.overwrite, "experiment") as stage:
-        paths = run_experiments(args.name, stage, shadow_cfg, LatencyConfig(**timing), vsweep_cfg, stress_cfg, soak_cfg)
+        paths = run_experiments(
+            args.name, stage, shadow_cfg, LatencyConfig(**timing), vsweep_cfg, stress_cfg, soak_cfg, streaming_cfg
+        )
     for path in paths:
         print(f"wrote {out / path.name}")
     return 0
@@ -512,7 +522,8 @@ def build_parser() -> argparse.ArgumentParser:
         "name",
         nargs="+",
         help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), all "
-        "(those five), stress (traffic density), soak (20,000 frames)",
+        "(those five), stress (traffic density), soak (20,000 frames), streaming (both schedulers x fps, sAP and the "
+        "timely ceiling)",
     )
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
     experiment.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
@@ -534,6 +545,9 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--c-th", type=float, default=0.5, help="ODN confidence threshold c_th")
     experiment.add_argument("--levels", type=int, nargs="+", help="stress: vehicle counts (default 20 50 100 200)")
     experiment.add_argument("--soak-frames", type=int, help="soak: frames (default 20000)")
+    experiment.add_argument("--fps", type=float, nargs="+", help="streaming: camera frame rates (default 10 15 30)")
+    experiment.add_argument("--platform", choices=PLATFORM_CHOICES, help="streaming: " + PLATFORM_HELP)
+    experiment.add_argument("--workers", type=int, help="streaming: clips recorded in parallel (default 2)")
     experiment.set_defaults(func=_cmd_experiment)
     return parser
 

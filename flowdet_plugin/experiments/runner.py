@@ -2,7 +2,8 @@
 
 table3 and table5 share one shadow run (``shadow.collect``); table4 and fig3 share one timing run
 (``latency.measure``, on the CPU and, where torch sees one, on the GPU); vsweep replays the
-selection over a range of V (``vsweep.py``).
+selection over a range of V (``vsweep.py``); streaming scores both schedulers at several frame
+rates against the timely ceiling (``streaming.py``).
 """
 
 from __future__ import annotations
@@ -17,12 +18,12 @@ from flowdet_plugin.export.report import write_outputs
 
 SHADOW_EXPERIMENTS = {"table3": hybrid_tables.table3, "table5": hybrid_tables.table5}
 TIMING_EXPERIMENTS = {"table4": latency.table4, "fig3": latency.fig3}
-EXPERIMENTS = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep", "stress", "soak")
+EXPERIMENTS = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep", "stress", "soak", "streaming")
 ALL = (
     *SHADOW_EXPERIMENTS,
     *TIMING_EXPERIMENTS,
     "vsweep",
-)  # `all`: the paper's experiments (stress and soak only by name)
+)  # `all`: the paper's experiments (stress, soak and streaming only by name)
 
 
 def wanted_experiments(names: list[str]) -> list[str]:
@@ -42,6 +43,7 @@ def run_experiments(
     vsweep_cfg=None,
     stress_cfg=None,
     soak_cfg=None,
+    streaming_cfg=None,
 ) -> list[Path]:
     """Run ``names`` (or 'all'), write each one's JSON / Markdown / PNGs into ``out``; the paths written."""
     wanted = wanted_experiments(names)
@@ -71,4 +73,8 @@ def run_experiments(
         from flowdet_plugin.experiments.stress import SoakConfig, soak
 
         written += write_outputs(out, "soak", *soak(soak_cfg or SoakConfig()))
+    if "streaming" in wanted:
+        from flowdet_plugin.experiments.streaming import StreamingConfig, streaming
+
+        written += write_outputs(out, "streaming", *streaming(streaming_cfg or StreamingConfig()))
     return written

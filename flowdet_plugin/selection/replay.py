@@ -10,7 +10,7 @@ one pass over the frames.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -33,6 +33,14 @@ class FrameOutcomes:
     ignore: np.ndarray
     outcomes: tuple[tuple[Detections, int, bool], ...]
     wall_s: tuple[float, ...] = ()  # each action's measured run time on this frame [s]
+
+
+def with_actions(recorded: list[FrameOutcomes], indices: list[int]) -> list[FrameOutcomes]:
+    """The recording reduced to the actions at ``indices`` (in that order): what a selection of those alone replays."""
+    return [
+        replace(f, outcomes=tuple(f.outcomes[i] for i in indices), wall_s=tuple(f.wall_s[i] for i in indices))
+        for f in recorded
+    ]
 
 
 def replay(
