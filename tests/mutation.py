@@ -66,6 +66,9 @@ TARGETS = (
     Target("flowdet_plugin.scoring.matching", (*MATCHING_UNITS, "tests/test_decode.py")),
     Target("flowdet_plugin.detectors.dense", ("tests/test_decode.py",)),
     Target("flowdet_plugin.scoring.timely", ("tests/test_timely_scoring.py",)),
+    Target("flowdet_plugin.common.frame_time", ("tests/test_timely_scoring.py", "tests/test_streaming.py")),
+    Target("flowdet_plugin.selection.schedulers", ("tests/test_schedulers.py", "tests/test_timely_scoring.py")),
+    Target("flowdet_plugin.selection.timely_ceiling", ("tests/test_timely_ceiling.py",)),
     Target("flowdet_plugin.scoring.streaming", ("tests/test_streaming.py", "tests/test_subsets.py")),
     Target("flowdet_plugin.scoring.subsets", ("tests/test_subsets.py", "tests/test_streaming.py")),
     Target(
@@ -96,7 +99,7 @@ EQUIVALENT: dict[str, str] = {
     "classes apart",
     "flowdet_plugin.detectors.dense:nms:constant:1->2#2": "shifted[best : best + 2] adds a row that [0] never reads",
     "flowdet_plugin.scoring.matching:match_frame:constant:1.0->2.0#1": "marks a taken box below any IoU (-1 -> -2)",
-    "flowdet_plugin.scoring.timely:<module>:constant:1e-09->2e-09#1": "a float-noise tolerance on frame and "
+    "flowdet_plugin.common.frame_time:<module>:constant:1e-09->2e-09#1": "a float-noise tolerance on frame and "
     "availability times (timely and streaming pairing); any value far below a frame interval picks the same frames",
     "flowdet_plugin.hybrid.flow_map:_normalisation:constant:1.0->2.0#2": "the span of a flat field, whose deviations "
     "are all 0: 0 / 1 = 0 / 2",

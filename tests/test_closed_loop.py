@@ -161,3 +161,34 @@ def test_a_closed_loop_at_another_frame_rate_keeps_the_trade_off():
         and point["platform_scale"] == 12.0
         and point["loads"]["odn"] == pytest.approx(0.8963, abs=1e-4)
     )
+
+
+def test_the_threshold_controls_drive_odn_alone_at_their_threshold():
+    from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
+    from flowdet_plugin.selection.controls import UNIFORM_C_TH
+
+    base = {"scenario": "lead_brake", "seed": 4, "frames": 10}
+    _, lyapunov = run_closed_loop(ClosedLoopConfig(**base, policy="lyapunov"))
+    uniform_trace, uniform = run_closed_loop(ClosedLoopConfig(**base, policy="odn_uniform"))
+    same_trace, same = run_closed_loop(ClosedLoopConfig(**base, policy="odn_same_mean"))
+    assert UNIFORM_C_TH == pytest.approx(0.5 / 3.71828)
+    assert uniform["mean_threshold"] == pytest.approx(UNIFORM_C_TH, abs=1e-6)
+    assert lyapunov["action_share"]["hybrid"] > 0 and lyapunov["mean_threshold"] < 0.5  # Hybrid frames lower it
+    assert same["mean_threshold"] == pytest.approx(lyapunov["mean_threshold"], abs=1e-6)
+    for trace in (uniform_trace, same_trace):
+        assert {r["decision"]["action"] for r in trace} == {"odn"}
+    # a lower threshold lets more candidates through than ODN at 0.5 on the same frames
+    _, odn = run_closed_loop(ClosedLoopConfig(**base, policy="odn"))
+    assert odn["mean_threshold"] == 0.5
+    candidates = [sum(r["decision"]["candidates"] for r in trace) for trace in (uniform_trace, same_trace)]
+    assert candidates[0] > candidates[1]
+
+
+def test_a_closed_loop_under_latest_skips_frames_and_feeds_only_results():
+    from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
+
+    trace, summary = run_closed_loop(ClosedLoopConfig(scenario="lead_brake", seed=4, frames=12, scheduler="latest"))
+    skipped = [r for r in trace if r["decision"]["action"] == "skipped"]
+    assert skipped and summary["queue"]["skipped_frames"] == len(skipped) and summary["queue"]["scheduler"] == "latest"
+    assert all(r["detections"] == [] and "timely_scores" not in r for r in skipped)
+    assert max(r["decision"]["backlog_before"] for r in trace if r not in skipped) < 1.0

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 
 def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, capsys):
     from flowdet_plugin.cli import main
@@ -46,6 +48,27 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
     assert not (tmp_path / "bad").exists()  # nothing half-written
 
 
+def test_flowdet_run_under_latest_skips_frames_and_streams_only_results(tmp_path, capsys):
+    from flowdet_plugin.cli import main
+    from flowdet_plugin.scoring.streaming import streaming_ap_of_folder
+
+    out = tmp_path / "latest"
+    argv = ["run", "stop_and_go", "--frames", "10", "--seed", "4", "--no-video", "--scheduler", "latest"]
+    assert main([*argv, "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    records = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
+    skipped = [r for r in records if r["decision"]["action"] == "skipped"]
+    stream = json.loads((out / "results.stream.json").read_text())
+    assert summary["config"]["scheduler"] == "latest" and summary["queue"]["skipped_frames"] == len(skipped) > 0
+    assert len(stream) == len(records) - len(skipped)  # one output per processed frame
+    assert summary["overall"]["capture"]["frames"] == len(records) - len(skipped)  # scores count the processed
+    assert streaming_ap_of_folder(out, 15.0) == summary["streaming"]
+    assert "skipped" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as stopped:
+        main([*argv[:-1], "newest", "--out", str(tmp_path / "bad")])
+    assert stopped.value.code == 2 and "invalid choice: 'newest'" in capsys.readouterr().err
+
+
 def test_flowdet_compare_writes_fig4_and_a_row_per_policy(tmp_path, capsys):
     from flowdet_plugin.cli import main
 
@@ -74,4 +97,8 @@ def test_flowdet_compare_writes_fig4_and_a_row_per_policy(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert (tmp_path / "compare_fig4.png").exists() and "| lyapunov |" in printed and "| sAP50 | miss |" in printed
     assert all("sAP50" in p["streaming"]["overall"] for p in data["policies"].values())
+    ceiling = data["timely_ceiling"]
+    assert ceiling["achieved"] <= ceiling["upper"] and "timely found / ceiling" in printed
+    for p in data["policies"].values():  # no policy finds more timely than the bound
+        assert p["timely_ceiling"]["found"] <= ceiling["upper"]
     assert main(["compare", "--frames", "6", "--out", str(tmp_path / "bad"), "--policies", "greedy"]) == 2

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from flowdet_plugin.sweep.aggregate import mean_ci
+from flowdet_plugin.sweep.keys import keyed_tasks
 from flowdet_plugin.sweep.runner import run_sweep
 from flowdet_plugin.sweep.spec import SweepSpec, SweepSpecError, load_sweep_spec
 
@@ -81,6 +82,9 @@ def test_bad_sweep_specs_get_clear_errors(tmp_path):
         "seeds: 'a:b'": "START:STOP",
         "V: [-1]": "V must be >= 0",
         "colour: red": "colour",
+        "schedulers: [newest]": "schedulers.0",
+        "platform: paper-tpu": "platform",
+        "policies: [odn_uniform]": "closed-loop sweeps (kind closed_loop) only",
     }
     base = "name: t\nscenarios: [stop_and_go]\nseeds: [1]\n"
     for i, (line, message) in enumerate(cases.items()):
@@ -97,6 +101,20 @@ def test_bad_sweep_specs_get_clear_errors(tmp_path):
         load_sweep_spec(tmp_path / "missing.yaml")
     with pytest.raises(ValueError, match="backend"):
         run_sweep(SweepSpec.model_validate(TINY), tmp_path / "x", "slurm")
+
+
+def test_schedulers_are_a_grid_axis_and_the_platform_reaches_every_run():
+    spec = SweepSpec.model_validate(
+        {**TINY, "schedulers": ["fifo", "latest"], "platform": "paper-cpu", "policies": ["odn", "lyapunov"]}
+    )
+    tasks = spec.tasks()
+    assert len(tasks) == 2 * 2 * len(spec.seeds) * len(spec.V) * len(spec.platform_scale)
+    assert {(t["policy"], t["scheduler"]) for t in tasks} == {
+        (p, s) for p in ("odn", "lyapunov") for s in ("fifo", "latest")
+    }
+    assert {t["platform"] for t in tasks} == {"paper-cpu"}
+    keys = keyed_tasks(tasks)
+    assert len({k for k, _ in keys}) == len(tasks)  # the scheduler and the platform are part of each run's key
 
 
 def test_mean_and_student_t_interval():
