@@ -188,3 +188,34 @@ def test_vsweep_spans_odn_to_hybrid_and_writes_the_tradeoff_plot(tmp_path):
     assert by_v[0.0]["hybrid_share"] == 0.0 and data["ends"]["hybrid"]["hybrid_share"] == 1.0
     assert by_v[90.0]["utility"] >= by_v[0.0]["utility"]
     assert (tmp_path / "vsweep_tradeoff.png").exists()
+
+
+def test_streaming_experiment_scores_both_schedulers_against_the_ceiling(tmp_path):
+    from flowdet_plugin.experiments.streaming import CONTROL, StreamingConfig, figures_of, streaming
+
+    cfg = StreamingConfig(
+        clips=[{"scenario": "stop_and_go", "seed": 4}],
+        fps=[15.0],
+        frames=12,
+        policies=["odn", "lyapunov"],
+        V_values=[0.0, 1.0],
+        workers=1,
+    )
+    data, markdown, figures = streaming(cfg)
+    (run,) = data["runs"]
+    assert set(run["by"]) == {"fifo", "latest"}
+    for scheduler, entry in run["by"].items():
+        ceiling = entry["ceiling"]
+        assert ceiling["achieved"] <= ceiling["upper"]
+        for policy in ("odn", "lyapunov"):
+            assert entry["policies"][policy]["timely_found"] <= ceiling["upper"], (scheduler, policy)
+        assert set(entry["V"]) == {"0.0", "1.0"}
+        # V = 0 makes lyapunov plain ODN (the penalty weighs nothing)
+        assert entry["V"]["0.0"]["overall"]["sAP50"] == entry["policies"]["odn"]["overall"]["sAP50"]
+    assert (
+        run["by"]["latest"]["policies"]["odn"]["skipped_frames"]
+        > 0
+        == run["by"]["fifo"]["policies"]["odn"]["skipped_frames"]
+    )
+    assert "## Scheduler `fifo`" in markdown and "## Scheduler `latest`" in markdown and f"| {CONTROL} |" in markdown
+    assert set(figures) == set(figures_of(json.loads(json.dumps(data)))) == {"regimes", "v"}

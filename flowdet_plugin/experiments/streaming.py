@@ -154,11 +154,13 @@ def streaming(cfg: StreamingConfig) -> tuple[dict, str, dict]:
         )
     runs = [done[key] for key, _, _ in tasks]
     data = {"config": cfg.model_dump(), "runs": runs, "pooled": _pooled(cfg, runs)}
-    return (
-        data,
-        _markdown(cfg, data["pooled"]),
-        {"regimes": _regime_figure(cfg, data["pooled"]), "v": _v_figure(cfg, runs)},
-    )
+    return data, _markdown(cfg, data["pooled"]), figures_of(data)
+
+
+def figures_of(data: dict) -> dict:
+    """The two figures from a ``streaming.json``'s content (so they can be redrawn without rerunning)."""
+    cfg = StreamingConfig(**data["config"])
+    return {"regimes": _regime_figure(cfg, data["pooled"]), "v": _v_figure(cfg, data["runs"])}
 
 
 def _mean(values: list) -> float | None:
@@ -292,12 +294,13 @@ def _v_figure(cfg: StreamingConfig, runs: list[dict]):
             continue
         means = [_mean([m["V"][str(v)]["overall"]["sAP50"] for m in mine]) for v in values]
         ax.plot(values, means, marker="o", label=f"lyapunov, {scheduler}")
-        for policy, style in (("odn", ":"), ("hybrid", "--")):
-            if policy in cfg.policies:
+        for policy, style in (("odn", ":"), ("hybrid", "--"), (CONTROL, "-.")):
+            if policy in (*cfg.policies, CONTROL):
                 level = _mean([m["policies"][policy]["overall"]["sAP50"] for m in mine])
                 ax.axhline(level, ls=style, color="grey", lw=0.8)
                 ax.annotate(f"{policy} ({scheduler})", (values[-1], level), fontsize=7, ha="right", va="bottom")
     ax.set_xscale("symlog", linthresh=0.03)
+    ax.set_xlim(0, max(values) * 1.5 if max(values) > 0 else 1.0)
     ax.set_xlabel("V")
     ax.set_ylabel(f"sAP50, mean over clips ({cfg.V_fps:g} fps)")
     ax.grid(alpha=0.3)
