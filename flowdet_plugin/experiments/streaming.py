@@ -286,23 +286,22 @@ def _regime_figure(cfg: StreamingConfig, pooled: dict):
 
 
 def _v_figure(cfg: StreamingConfig, runs: list[dict]):
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(7, 4.5))
     values = cfg.V_values
-    for scheduler in cfg.schedulers:
+    for scheduler, colour in zip(cfg.schedulers, ("tab:blue", "tab:orange", "tab:green")):
         mine = [r["by"][scheduler] for r in runs if r["fps"] == cfg.V_fps]
         if not mine:
             continue
         means = [_mean([m["V"][str(v)]["overall"]["sAP50"] for m in mine]) for v in values]
-        ax.plot(values, means, marker="o", label=f"lyapunov, {scheduler}")
+        ax.plot(values, means, marker="o", color=colour, label=f"lyapunov ({scheduler})")
         for policy, style in (("odn", ":"), ("hybrid", "--"), (CONTROL, "-.")):
             if policy in (*cfg.policies, CONTROL):
                 level = _mean([m["policies"][policy]["overall"]["sAP50"] for m in mine])
-                ax.axhline(level, ls=style, color="grey", lw=0.8)
-                ax.annotate(f"{policy} ({scheduler})", (values[-1], level), fontsize=7, ha="right", va="bottom")
+                ax.axhline(level, ls=style, color=colour, lw=0.9, label=f"{policy} ({scheduler})")
     ax.set_xscale("symlog", linthresh=0.03)
     ax.set_xlim(0, max(values) * 1.5 if max(values) > 0 else 1.0)
     ax.set_xlabel("V")
     ax.set_ylabel(f"sAP50, mean over clips ({cfg.V_fps:g} fps)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     return fig
