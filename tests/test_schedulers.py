@@ -87,3 +87,31 @@ def test_bad_scheduler_names_and_rates_are_named():
         LatestScheduler(FPS, 0.0)
     with pytest.raises(ValueError, match="scheduler"):
         SelectionLoop(SelectionConfig(), "odn", "model", LatencyProfile(base_ms={"odn": 1, "hybrid": 2}), None, "x")
+
+
+def test_latest_reports_arrivals_and_the_lag_at_the_next_frame():
+    scheduler = LatestScheduler(30.0, FPS)  # arrivals counted at w_fps = 30, frames timed at 10 fps
+    assert (scheduler.backlog, scheduler.dropped, scheduler.skipped) == (0.0, 0.0, 0)
+    assert scheduler.takes(0.0)
+    served = scheduler.serve(0.0, 0.25, 1.0)
+    assert served.arrivals == pytest.approx(7.5) and served.available_t == pytest.approx(0.25)
+    assert served.backlog_after == pytest.approx(1.5)  # free at 0.25, the next frame arrives at 0.1
+    assert not scheduler.takes(0.1) and scheduler.backlog == pytest.approx(1.5)
+    assert scheduler.skip(0.1) == pytest.approx(0.5) and scheduler.skipped == 1  # lag at frame 2 (0.2 s)
+    assert scheduler.takes(0.2) and scheduler.serve(0.2, 0.0, 1.0).available_t == pytest.approx(0.25)  # 0 s is fine
+    with pytest.raises(ValueError, match="cycle time"):
+        scheduler.serve(0.3, -0.01, 1.0)
+
+
+def test_fifo_exposes_its_queue_and_refuses_to_skip():
+    import dataclasses
+
+    scheduler = make_scheduler("fifo", FPS, FPS, capacity=1.0)
+    assert isinstance(scheduler, FifoScheduler) and isinstance(make_scheduler("latest", FPS, FPS), LatestScheduler)
+    assert (scheduler.backlog, scheduler.dropped, scheduler.skipped) == (0.0, 0.0, 0)
+    served = scheduler.serve(0.0, 0.5, 2.0)  # 5 frames arrive, 2 served: 3 waiting, 2 beyond the capacity
+    assert scheduler.backlog == served.backlog_after == 1.0 and scheduler.dropped == pytest.approx(2.0)
+    with pytest.raises(RuntimeError, match="every frame"):
+        scheduler.skip(0.1)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        served.available_t = 0.0

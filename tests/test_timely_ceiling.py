@@ -54,6 +54,20 @@ def test_the_optimum_lies_between_the_schedule_found_and_the_bound(scheduler, se
     assert _score(script, times, cycles, found, scheduler) == (ceiling.achieved, ceiling.schedule)
 
 
+@pytest.mark.parametrize("scheduler", ["fifo", "latest"])
+def test_with_fine_bins_the_ceiling_is_the_brute_force_optimum(scheduler):
+    slack = 0.0
+    for seed in range(12):
+        times, cycles, found = _instance(seed, 9)
+        best = max(_score(s, times, cycles, found, scheduler)[0] for s in itertools.product((0, 1), repeat=9))
+        ceiling = timely_ceiling(times, cycles, SERVICES, found, scheduler, FPS, FPS, bin_frames=0.01)
+        assert ceiling.achieved == best, seed  # the rollout finds an optimal schedule on every clip
+        assert ceiling.upper >= best and ceiling.gap == ceiling.upper - ceiling.achieved
+        slack += ceiling.upper - best
+    # fifo's bound is exact on all twelve clips; latest's is loose by 2 + 1 vehicles on two of them
+    assert slack == {"fifo": 0.0, "latest": 3.0}[scheduler]
+
+
 def test_finer_bins_tighten_the_bound_and_the_bound_is_not_slack_on_these_clips():
     gaps = []
     for seed in range(6):

@@ -61,7 +61,7 @@ class FifoScheduler:
         arrivals, after = self.queue.update(cycle_s, service)
         return Served(arrivals, after, t + waited + cycle_s)
 
-    def skip(self, t: float) -> float:  # pragma: no cover - fifo takes every frame
+    def skip(self, t: float) -> float:
         raise RuntimeError("fifo processes every frame")
 
 

@@ -92,10 +92,9 @@ def timely_ceiling(
     cycles = np.asarray(cycles, np.float64)
     services = np.asarray(services, np.float64)
     n, actions = cycles.shape
+    make_scheduler(scheduler, w_fps, fps)  # a bad name fails before the work
     if scheduler == "latest" and not math.isclose(round(1.0 / bin_frames) * bin_frames, 1.0):
         raise ValueError(f"bin_frames: latest needs a bin width that divides one frame, got {bin_frames}")
-    if scheduler not in ("fifo", "latest"):
-        make_scheduler(scheduler, w_fps, fps)  # raises with the known names
     cap = math.inf if capacity is None or scheduler == "latest" else capacity
     most = _state_limits(cycles, services, scheduler, w_fps, fps, cap)
     bins = int(math.floor(most.max() / bin_frames)) + 2
@@ -127,7 +126,7 @@ def timely_ceiling(
             best[k] = np.maximum(best[k], now + later)
         skipped = np.flatnonzero(~taken)
         best[skipped] = value[i + 1, skipped - per_frame]
-        if scheduler == "latest" and per_frame - 1 < reach:  # a lag within float noise of 1 is skipped
+        if scheduler == "latest" and reach >= per_frame:  # a lag within float noise of 1 frame is skipped
             best[per_frame - 1] = max(best[per_frame - 1], value[i + 1, 0])
         value[i, :reach] = best
     upper = float(value[0, 0])
