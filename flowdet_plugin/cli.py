@@ -228,10 +228,27 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         if args.seed:
             given["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
         streaming_cfg = StreamingConfig(**{k: v for k, v in given.items() if v is not None})
+    forecast_cfg = None
+    if "forecast" in args.name:
+        from flowdet_plugin.experiments.forecasting import ForecastConfig
+
+        given = {"frames": args.frames, "workers": args.workers, "platform": args.platform}
+        given["fps"] = args.fps[0] if args.fps else None
+        if args.seed:
+            given["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
+        forecast_cfg = ForecastConfig(**{k: v for k, v in given.items() if v is not None})
     out = Path(args.out)
     with staged_output_dir(out, args.overwrite, "experiment") as stage:
         paths = run_experiments(
-            args.name, stage, shadow_cfg, LatencyConfig(**timing), vsweep_cfg, stress_cfg, soak_cfg, streaming_cfg
+            args.name,
+            stage,
+            shadow_cfg,
+            LatencyConfig(**timing),
+            vsweep_cfg,
+            stress_cfg,
+            soak_cfg,
+            streaming_cfg,
+            forecast_cfg,
         )
     for path in paths:
         print(f"wrote {out / path.name}")
@@ -523,7 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), all "
         "(those five), stress (traffic density), soak (20,000 frames), streaming (both schedulers x fps, sAP and the "
-        "timely ceiling)",
+        "timely ceiling), forecast (each action's results forecast by flow or a tracker)",
     )
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
     experiment.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)

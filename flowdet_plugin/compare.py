@@ -110,12 +110,20 @@ def _adding_to(coco: CocoBuilder, frames):
 
 
 def record_clip(
-    spec: ScenarioSpec, seed: int | None, frames: int | None, selection: SelectionConfig, c_th: float
+    spec: ScenarioSpec,
+    seed: int | None,
+    frames: int | None,
+    selection: SelectionConfig,
+    c_th: float,
+    motion_flow: str | None = None,
 ) -> tuple[list[FrameOutcomes], dict]:
-    """Every action of ``selection`` on every frame of the clip, and the clip's COCO ground truth (with times)."""
+    """Every action of ``selection`` on every frame of the clip (with each box's image motion when
+    ``motion_flow`` names a flow estimator), and the clip's COCO ground truth (with times)."""
     clip = SimulatedClip(spec, seed=seed, frames=frames)
     coco = CocoBuilder(f"flowdet {spec.name} seed {clip.seed}")
-    recorded = record_outcomes(_adding_to(coco, clip), selection, c_th, total=clip.rendered_count)
+    recorded = record_outcomes(
+        _adding_to(coco, clip), selection, c_th, total=clip.rendered_count, motion_flow=motion_flow
+    )
     return recorded, coco.to_dict()
 
 

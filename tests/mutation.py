@@ -106,6 +106,28 @@ EQUIVALENT: dict[str, str] = {
     "flowdet_plugin.hybrid.flow_map:resize_clamped:constant:False->True#1": "astype(copy=True) only copies",
     "flowdet_plugin.hybrid.flow_map:threshold_maps:constant:80.0->160.0#1": "an overflow guard: exp(80) and exp(160) "
     "both drive 2 c_th / (1 + exp) below the floor it is clamped to",
+    **{
+        f"flowdet_plugin.selection.timely_ceiling:{name}": "widens the range of backlog bins the dynamic program "
+        "covers (or a clip at its end that never binds); bins beyond what a schedule can reach hold no real state, "
+        "so the bound and the schedule stay the same"
+        for name in (
+            "_state_limits:constant:1->2#1",
+            "_state_limits:binop:Sub->Add#2",
+            "_state_limits:binop:Sub->Add#3",
+            "_state_limits:constant:0.0->1.0#1",
+            "timely_ceiling:constant:2->3#1",
+            "timely_ceiling:constant:1->2#4",
+            "timely_ceiling:constant:1->2#5",
+            "timely_ceiling:binop:Sub->Add#3",
+            "timely_ceiling:binop:Sub->Add#4",
+            "timely_ceiling:constant:1->2#6",
+            "timely_ceiling:constant:1->2#7",
+        )
+    },
+    "flowdet_plugin.selection.timely_ceiling:timely_ceiling:compare:0:Lt->LtE#1": "no bin starts exactly at "
+    "1 - 1e-12 frames (bins start at multiples of a width that divides 1)",
+    "flowdet_plugin.selection.timely_ceiling:timely_ceiling:constant:1e-12->2e-12#1": "no bin starts within 1e-11 "
+    "of a frame (bins start at multiples of a width that divides 1)",
     "flowdet_plugin.selection.queue:ComputeQueue.update:compare:0:Gt->GtE#1": "at backlog == capacity both drop 0 "
     "frames and keep the backlog at the capacity",
 }

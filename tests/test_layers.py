@@ -28,6 +28,7 @@ ALLOWED = {
     "flowdet_plugin.detectors": ("flowdet_plugin.types", "flowdet_plugin.common", "flowdet_plugin.scoring"),
     "flowdet_plugin.flow": ("flowdet_plugin.types",),
     "flowdet_plugin.hybrid": ("flowdet_plugin.types", "flowdet_plugin.detectors", "flowdet_plugin.flow"),
+    "flowdet_plugin.forecast": ("flowdet_plugin.types", "flowdet_plugin.scoring"),
     "flowdet_plugin.perception": (
         "flowdet_plugin.types",
         "flowdet_plugin.detectors",
@@ -35,6 +36,7 @@ ALLOWED = {
         "flowdet_plugin.hybrid",
         "flowdet_plugin.selection",
         "flowdet_plugin.scoring",
+        "flowdet_plugin.forecast",
     ),
     "flowdet_plugin.sources": ("flowdet_plugin.types", "renderers", "scenarios"),
     "flowdet_plugin.export": ("flowdet_plugin.types", "flowdet_plugin.common", "flowdet_plugin.scoring", "scenarios"),

@@ -122,3 +122,14 @@ def test_bad_ceiling_input_is_named():
         timely_ceiling(times, cycles, SERVICES, found, "newest", FPS, FPS)
     with pytest.raises(ValueError, match="script"):
         ScriptedSelector(SelectionConfig().actions, SelectionConfig().weights, [0, 2])
+
+
+def test_the_ceiling_record_rounds_to_a_thousandth_and_is_frozen():
+    import dataclasses
+
+    from flowdet_plugin.selection.timely_ceiling import TimelyCeiling
+
+    ceiling = TimelyCeiling(1000 / 3, 1000 / 7, (0, None, 1), 0.05)
+    assert ceiling.to_record() == {"upper": 333.333, "achieved": 142.857, "gap": 190.476, "bin_frames": 0.05}
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ceiling.upper = 0.0

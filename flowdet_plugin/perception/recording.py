@@ -6,9 +6,12 @@ import sys
 import time
 from collections.abc import Iterable
 
+import numpy as np
 from tqdm import tqdm
 
 from flowdet_plugin.detectors.registry import open_detector
+from flowdet_plugin.flow.estimators import make_estimator
+from flowdet_plugin.forecast.box_motion import box_motion
 from flowdet_plugin.perception.step import ActionRunner
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.selection.config import SelectionConfig
@@ -22,11 +25,18 @@ def record_outcomes(
     c_th: float = 0.5,
     device: str | None = None,
     total: int | None = None,
+    motion_flow: str | None = None,
 ) -> list[FrameOutcomes]:
-    """Run every action of ``config`` on every frame."""
+    """Run every action of ``config`` on every frame.
+
+    With ``motion_flow`` (a flow estimator's name) the consumer's flow previous -> current is
+    estimated on every frame and each action's detections get their image motion
+    (``forecast/box_motion.py``): what the flow forecaster moves them by.
+    """
     detectors = {name: open_detector(name, device) for name in {a.detector for a in config.actions}}
     runners = [ActionRunner(a, detectors[a.detector], c_th) for a in config.actions]
-    recorded = []
+    estimator = make_estimator(motion_flow) if motion_flow else None
+    recorded, previous = [], None
     for frame in tqdm(frames, total=total, desc="run every action", unit="frame", file=sys.stderr):
         required, ignore = frame_boxes(frame)
         outcomes, wall = [], []
@@ -34,6 +44,17 @@ def record_outcomes(
             t0 = time.perf_counter()
             outcomes.append(runner.run(frame))
             wall.append(time.perf_counter() - t0)
+        motions, motion_s = (), None
+        if estimator is not None:
+            t0 = time.perf_counter()
+            size = (frame.rgb.shape[1], frame.rgb.shape[0])
+            flow = estimator.working_flow(previous, frame) if previous is not None else None
+            motions = tuple(
+                box_motion(flow, dets.boxes, size) if flow is not None else np.zeros((len(dets), 4), np.float32)
+                for dets, _, _ in outcomes
+            )
+            motion_s = time.perf_counter() - t0
+            previous = frame
         recorded.append(
             FrameOutcomes(
                 frame.t,
@@ -44,6 +65,8 @@ def record_outcomes(
                 ignore,
                 tuple(outcomes),
                 tuple(wall),
+                motions,
+                motion_s,
             )
         )
     return recorded

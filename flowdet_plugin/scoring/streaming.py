@@ -14,7 +14,7 @@ instantly (available at their own capture time) give sAP = the offline AP.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,13 +80,26 @@ def stream_records(results: Sequence[StreamedResult], image_ids: Sequence[int]) 
     ]
 
 
-def streamed_coco_results(image_ids: Sequence[int], pairs: Sequence[int | None], stream: Sequence[dict]) -> list[dict]:
-    """COCO results: ground-truth frame i (``image_ids[i]``) answered by its paired output's detections."""
+Answer = Callable[[int, int], Detections]  # (ground-truth frame position i, output index j) -> what frame i gets
+
+
+def streamed_coco_results(
+    image_ids: Sequence[int], pairs: Sequence[int | None], stream: Sequence[dict], answer: Answer | None = None
+) -> list[dict]:
+    """COCO results: ground-truth frame i (``image_ids[i]``) answered by its paired output's detections, or by
+    ``answer(i, j)`` (e.g. the output forecast to frame i's time; called in frame order)."""
+    if answer is None:
+        return [
+            {**d, "image_id": int(image_id)}
+            for image_id, j in zip(image_ids, pairs)
+            if j is not None
+            for d in stream[j]["detections"]
+        ]
     return [
-        {**d, "image_id": int(image_id)}
-        for image_id, j in zip(image_ids, pairs)
+        d
+        for i, (image_id, j) in enumerate(zip(image_ids, pairs))
         if j is not None
-        for d in stream[j]["detections"]
+        for d in coco_results(int(image_id), answer(i, j))
     ]
 
 
@@ -97,19 +110,21 @@ def streaming_ap(
     eta: float = 0.0,
     subsets: dict[str, list[int]] | None = None,
     objects: dict[str, dict[str, Keep]] | None = None,
+    answer: Answer | None = None,
 ) -> dict:
     """sAP of ``stream`` (``stream_records``) on the COCO ground truth ``gt`` (every frame, in clip order, with ``t``).
 
     Overall and on each named subset of image ids (e.g. one regime): sAP50, sAP50:95, class-agnostic
     sAP50, and the pairing statistics of the subset's frames. ``objects``: groups of object subsets
     (e.g. ``{"per_distance": {...}, "per_difficulty": {...}}``, predicates of ``subsets.py``) scored
-    on every frame, each under its group.
+    on every frame, each under its group. ``answer``: what each frame gets from its paired output
+    instead of the output's own detections (a forecast of them to the frame's time).
     """
     images = gt["images"]
     position = {im["id"]: i for i, im in enumerate(images)}
     pairs = pair_stream([im["t"] for im in images], [r["available_t"] for r in stream], fps, eta)
     captured = [position[r["capture_image_id"]] for r in stream]
-    streamed = streamed_coco_results([im["id"] for im in images], pairs, stream)
+    streamed = streamed_coco_results([im["id"] for im in images], pairs, stream, answer)
     out = {}
     for name, ids in {"overall": [im["id"] for im in images], **(subsets or {})}.items():
         m = coco_map(gt, streamed, ids)

@@ -33,12 +33,19 @@ class FrameOutcomes:
     ignore: np.ndarray
     outcomes: tuple[tuple[Detections, int, bool], ...]
     wall_s: tuple[float, ...] = ()  # each action's measured run time on this frame [s]
+    motions: tuple[np.ndarray, ...] = ()  # per action, each detection's image motion (forecast/box_motion.py)
+    motion_s: float | None = None  # measured time of the consumer's flow on this frame [s]
 
 
 def with_actions(recorded: list[FrameOutcomes], indices: list[int]) -> list[FrameOutcomes]:
     """The recording reduced to the actions at ``indices`` (in that order): what a selection of those alone replays."""
     return [
-        replace(f, outcomes=tuple(f.outcomes[i] for i in indices), wall_s=tuple(f.wall_s[i] for i in indices))
+        replace(
+            f,
+            outcomes=tuple(f.outcomes[i] for i in indices),
+            wall_s=tuple(f.wall_s[i] for i in indices),
+            motions=tuple(f.motions[i] for i in indices) if f.motions else (),
+        )
         for f in recorded
     ]
 

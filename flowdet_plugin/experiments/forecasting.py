@@ -1,0 +1,296 @@
+"""``flowdet experiment forecast``: each fixed action's results forecast to the time they are used, by the
+flow inside each box and by a Kalman tracker, against no forecast; sAP and timely scores per regime.
+
+The compute model: the detector's processor runs the action (queue and latency as ever, under
+``fifo`` or ``latest``); the consumer that receives a result forecasts it. Its cost is charged
+there, never to the detector's cycle: a result becomes usable ``cost`` after it arrives (the flow
+forecaster computes half-size DIS on the result's capture frame and the per-box flow medians; the
+tracker folds the result in), and every frame is answered by the newest usable result, moved to the
+frame's time (sAP), or each result is scored at the frame at which it becomes usable (timely).
+Costs are this machine's medians times the platform scale, as the detector's are.
+
+The flow forecaster's gain (the fraction of the horizon a box is moved) is tuned on a training
+seed (``tune_seed`` >= 10000), then frozen for the held-out clips.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from flowdet_plugin.common.frame_time import first_frame_at
+from flowdet_plugin.compare import record_clip, replay_records
+from flowdet_plugin.experiments.config import ClipRef
+from flowdet_plugin.experiments.streaming import REGIMES, _default_clips
+from flowdet_plugin.export.report import fmt, markdown_table
+from flowdet_plugin.forecast.forecasters import KalmanForecaster, shift_by_flow
+from flowdet_plugin.scoring.counts import COUNT_KEYS, counts_summary
+from flowdet_plugin.scoring.matching import match_frame
+from flowdet_plugin.scoring.streaming import StreamedResult, regime_subsets, stream_records, streaming_ap
+from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_at
+from flowdet_plugin.selection.operating_point import Platform, operating_point
+from flowdet_plugin.selection.replay import FrameOutcomes, with_actions
+from flowdet_plugin.selection.schedulers import SchedulerName
+from flowdet_plugin.sweep.backends import run_local
+from flowdet_plugin.types import Detections
+from scenarios.catalogue import load_scenario
+from scenarios.seeds import TRAIN_SEED_MIN
+
+MOTION_FLOW = "dis_ultrafast_x0.5"  # the consumer's flow: DIS ultrafast on half-size frames
+# The consumer's cost per result on this 2-core CPU [ms] (medians of 39 results of stop_and_go seed
+# 10003 with both cores busy): DIS ultrafast x0.5 1.6 + per-box medians 2.1; the tracker 2.0.
+FORECAST_COST_MS = {"none": 0.0, "flow": 3.7, "kalman": 2.0}
+FORECASTERS = tuple(FORECAST_COST_MS)
+ACTIONS = ("odn", "hybrid", "odn_uniform")
+
+
+class ForecastConfig(BaseModel):
+    """What ``flowdet experiment forecast`` records and scores (held-out clips; tuning on a training seed)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    clips: list[ClipRef] = Field(default_factory=_default_clips, min_length=1)
+    fps: float = Field(default=15.0, gt=0.0, le=120.0)
+    schedulers: list[SchedulerName] = Field(default_factory=lambda: ["fifo", "latest"], min_length=1)
+    gains: list[float] = Field(default_factory=lambda: [0.4, 0.55, 0.7, 0.85, 1.0], min_length=1)
+    tune_scenario: str = "stop_and_go"
+    tune_seed: int = Field(default=10003, description="a training seed (>= 10000): the gain is tuned there")
+    frames: int | None = Field(default=None, gt=1)
+    platform: Platform = "measured-here"
+    queue_capacity: float | None = Field(default=300.0, gt=0.0)
+    c_th: float = Field(default=0.5, gt=0.0, le=1.0)
+    workers: int = Field(default=2, ge=1)
+
+    @field_validator("tune_seed")
+    @classmethod
+    def _training_seed(cls, seed: int) -> int:
+        if seed < TRAIN_SEED_MIN:
+            raise ValueError(f"the gain is tuned on a training seed >= {TRAIN_SEED_MIN} (DESIGN §3), got {seed}")
+        return seed
+
+
+def _answers(kind: str, outputs: list[tuple[int, Detections, np.ndarray]], times, fps, image_wh, gain, names):
+    """(i, j) -> output j's detections as frame i gets them: as they are, moved by flow, or from the tracker."""
+    if kind == "none":
+        return lambda i, j: outputs[j][1]
+    if kind == "flow":
+        return lambda i, j: shift_by_flow(
+            outputs[j][1], outputs[j][2], (times[i] - times[outputs[j][0]]) * fps, image_wh, gain
+        )
+    tracker, fed = KalmanForecaster(names, image_wh), [0]
+
+    def answer(i: int, j: int) -> Detections:
+        while fed[0] <= j:
+            capture, dets, _ = outputs[fed[0]]
+            tracker.update(times[capture], dets)
+            fed[0] += 1
+        return tracker.forecast(times[i])
+
+    return answer
+
+
+def _scores(
+    recorded: list[FrameOutcomes],
+    records: list[dict],
+    dets: list[Detections],
+    gt: dict,
+    fps: float,
+    kind: str,
+    cost_s: float,
+    gain: float,
+) -> dict:
+    """sAP50 and timely recall / precision, overall and per regime, of one action's results under one forecaster."""
+    times = [f.t for f in recorded]
+    image_wh = (gt["images"][0]["width"], gt["images"][0]["height"])
+    names = next(d.class_names for d in dets)
+    outputs = [
+        (i, dets[i], recorded[i].motions[0]) for i, r in enumerate(records) if r["decision"]["available_t"] is not None
+    ]
+    usable = [records[i]["decision"]["available_t"] + cost_s for i, _, _ in outputs]
+    stream = stream_records(
+        [StreamedResult(i, t, d) for (i, d, _), t in zip(outputs, usable)], [im["id"] for im in gt["images"]]
+    )
+    answer = _answers(kind, outputs, times, fps, image_wh, gain, names)
+    sap = streaming_ap(gt, stream, fps, subsets=regime_subsets(gt), answer=answer)
+    timely_answer = _answers(kind, outputs, times, fps, image_wh, gain, names)
+    totals: dict[str, dict[str, int]] = {}
+    for j, ((i, _, _), t) in enumerate(zip(outputs, usable)):
+        m = first_frame_at(times, t)
+        forecast = timely_answer(m, j)
+        counts = match_frame(forecast.boxes, forecast.scores, recorded[m].required, recorded[m].ignore).counts()
+        for key in ("overall", recorded[i].regime):
+            acc = totals.setdefault(key, dict.fromkeys(COUNT_KEYS, 0))
+            for k in COUNT_KEYS:
+                acc[k] += counts[k]
+    out = {}
+    for key in ("overall", *REGIMES):
+        if key not in sap:
+            continue
+        timely = counts_summary(totals.get(key, dict.fromkeys(COUNT_KEYS, 0)), 0)
+        out[key] = {
+            "sAP50": sap[key]["sAP50"],
+            "timely_recall": timely["recall"],
+            "timely_precision": timely["precision"],
+        }
+    return out
+
+
+def _actions(fps: float, platform: Platform):
+    """The paper's pair plus ODN at c_th / (1 + e), each as a one-action selection, and the recording's list."""
+    selection, profile, point = operating_point(fps, platform=platform)
+    control = odn_at(selection, UNIFORM_C_TH)
+    single = {a.name: selection.model_copy(update={"actions": [a]}) for a in selection.actions}
+    single["odn_uniform"] = control
+    every = [*selection.actions, *control.actions]  # recorded in this order: odn, hybrid, odn_uniform
+    return single, every, selection, profile, point
+
+
+def _clip_results(cfg: ForecastConfig, clip: ClipRef, gains: list[float], schedulers: list[str]) -> dict:
+    spec = load_scenario(clip.scenario).with_overrides(camera={"fps": cfg.fps})
+    single, every, selection, profile, point = _actions(cfg.fps, cfg.platform)
+    recorded, gt = record_clip(
+        spec, clip.seed, cfg.frames, selection.model_copy(update={"actions": every}), cfg.c_th, MOTION_FLOW
+    )
+    out = {"operating_point": point.model_dump(), "by": {}}
+    for scheduler in schedulers:
+        out["by"][scheduler] = {}
+        for index, name in enumerate(ACTIONS):
+            view = with_actions(recorded, [index])
+            policy = single[name].actions[0].name
+            _, records, dets = replay_records(
+                view, single[name], policy, profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler
+            )
+            out["by"][scheduler][name] = {
+                f"{kind}@{gain:g}" if kind == "flow" else kind: _scores(
+                    view, records, dets, gt, cfg.fps, kind, profile.platform_scale * FORECAST_COST_MS[kind] / 1e3, gain
+                )
+                for kind in FORECASTERS
+                for gain in (gains if kind == "flow" else [0.0])
+            }
+    out["consumer_ms"] = (
+        round(1e3 * float(np.median([f.motion_s for f in recorded[1:]])), 2) if len(recorded) > 1 else None
+    )
+    return out
+
+
+def clip_task(params: dict, out: str, threads: int) -> dict:
+    """One clip (a pool worker's task): the tuning clip with every gain, or a held-out clip with the tuned one."""
+    import cv2
+    import torch
+
+    torch.set_num_threads(threads)
+    cv2.setNumThreads(threads)
+    cfg = ForecastConfig(**params["config"])
+    clip = params["clip"]
+    ref = ClipRef.model_construct(scenario=clip["scenario"], seed=clip["seed"])  # the tuning seed is a training one
+    result = _clip_results(cfg, ref, params["gains"], params["schedulers"])
+    return {"status": "ok", "clip": clip, **result}
+
+
+def _run_task(params: dict, out: str, threads: int) -> dict:
+    import traceback
+
+    try:
+        return clip_task(params, out, threads)
+    except Exception as exc:  # noqa: BLE001  (reported with the clip it belongs to)
+        return {
+            "status": "error",
+            "params": params,
+            "error": f"{type(exc).__name__}: {exc}",
+            "tb": traceback.format_exc(),
+        }
+
+
+def _run(tasks: list[tuple[str, dict, str]], workers: int) -> dict[str, dict]:
+    done: dict[str, dict] = {}
+    run_local(tasks, workers, done.__setitem__, execute=_run_task)
+    failed = [r for r in done.values() if r.get("status") != "ok"]
+    if failed:
+        raise RuntimeError(
+            f"forecast: {len(failed)} clip(s) failed; first: {failed[0]['error']}\n{failed[0].get('tb', '')}"
+        )
+    return done
+
+
+def forecast(cfg: ForecastConfig) -> tuple[dict, str, dict]:
+    """Tune the flow gain on the training seed, then score every action x forecaster on the held-out clips."""
+    for clip in cfg.clips:
+        load_scenario(clip.scenario)
+    base = cfg.model_dump()
+    tune = {"scenario": cfg.tune_scenario, "seed": cfg.tune_seed}
+    tuned = _run([("tune", {"config": base, "clip": tune, "gains": cfg.gains, "schedulers": ["fifo"]}, "")], 1)["tune"]
+    by_gain = {g: tuned["by"]["fifo"]["odn"][f"flow@{g:g}"]["overall"]["sAP50"] for g in cfg.gains}
+    gain = max(cfg.gains, key=lambda g: (by_gain[g], -g))
+    tasks = [
+        (
+            f"{c.scenario}_s{c.seed}",
+            {"config": base, "clip": c.model_dump(), "gains": [gain], "schedulers": cfg.schedulers},
+            "",
+        )
+        for c in cfg.clips
+    ]
+    done = _run(tasks, cfg.workers)
+    runs = [done[key] for key, _, _ in tasks]
+    data = {"config": base, "tuning": {"clip": tune, "sAP50_by_gain": by_gain, "gain": gain}, "runs": runs}
+    data["pooled"] = _pooled(cfg, runs, gain)
+    return data, _markdown(cfg, data), {}
+
+
+def _pooled(cfg: ForecastConfig, runs: list[dict], gain: float) -> dict:
+    """Per scheduler, action and forecaster: each metric's mean over the clips."""
+    pooled: dict = {}
+    for scheduler in cfg.schedulers:
+        for action in ACTIONS:
+            for kind in FORECASTERS:
+                key = f"flow@{gain:g}" if kind == "flow" else kind
+                per = [r["by"][scheduler][action][key] for r in runs]
+                pooled.setdefault(scheduler, {}).setdefault(action, {})[kind] = {
+                    region: {
+                        m: _mean([p[region][m] for p in per if region in p])
+                        for m in ("sAP50", "timely_recall", "timely_precision")
+                    }
+                    for region in ("overall", *REGIMES)
+                }
+    return pooled
+
+
+def _mean(values: list) -> float | None:
+    v = [x for x in values if x is not None]
+    return round(float(np.mean(v)), 4) if v else None
+
+
+def _markdown(cfg: ForecastConfig, data: dict) -> str:
+    tuning = data["tuning"]
+    gains = ", ".join(f"{g:g}: {v}" for g, v in tuning["sAP50_by_gain"].items())
+    consumer = [r["consumer_ms"] for r in data["runs"] if r["consumer_ms"] is not None]
+    lines = [
+        "# Forecasting each result to the time it is used",
+        "",
+        f"Held-out clips: {', '.join(f'{c.scenario} seed {c.seed}' for c in cfg.clips)} at {cfg.fps:g} fps, "
+        f"platform {cfg.platform}. The consumer's costs per result, times the platform scale: flow "
+        f"{FORECAST_COST_MS['flow']} ms, tracker {FORECAST_COST_MS['kalman']} ms (measured in these recordings: "
+        f"{_mean(consumer)} ms per frame for the flow and the medians of all three actions' boxes). The flow "
+        f"forecaster's gain was tuned on {tuning['clip']['scenario']} seed {tuning['clip']['seed']} (training; "
+        f"`odn`, fifo, sAP50 by gain: {gains}) -> {tuning['gain']:g}. Each cell: mean over the clips.",
+    ]
+    header = [
+        "action",
+        "forecast",
+        *(f"{m} {r}" for r in ("overall", *REGIMES) for m in ("sAP50", "timely R", "timely P")),
+    ]
+    for scheduler, by_action in data["pooled"].items():
+        rows = []
+        for action, by_kind in by_action.items():
+            for kind, regions in by_kind.items():
+                rows.append(
+                    [
+                        action,
+                        kind,
+                        *(
+                            fmt(regions[r][m])
+                            for r in ("overall", *REGIMES)
+                            for m in ("sAP50", "timely_recall", "timely_precision")
+                        ),
+                    ]
+                )
+        lines += ["", f"## Scheduler `{scheduler}`", "", markdown_table(header, rows)]
+    return "\n".join(lines) + "\n"
