@@ -70,3 +70,11 @@ def test_kalman_forecaster_starts_and_drops_tracks():
     assert len(kf.tracks) == 1
     kf.update(0.4, _dets(np.zeros((0, 4))))
     assert len(kf.forecast(0.4)) == 0 and len(kf.tracks) == 1
+
+
+def test_a_deadband_keeps_flow_noise_from_moving_slow_boxes():
+    dets = _dets([[100, 100, 120, 110], [150, 50, 170, 70]])
+    motion = np.array([[0.3, -0.4, 0.0, 0.0], [2.0, 0.0, 0.0, 0.0]], np.float32)
+    moved = shift_by_flow(dets, motion, 4.0, (W, H), gain=1.0, deadband_px=0.5).boxes
+    assert moved[0] == pytest.approx([100, 100, 120, 110])  # under the deadband: stays
+    assert moved[1] == pytest.approx([156, 50, 176, 70])  # 2 - 0.5 = 1.5 px per frame for 4 frames

@@ -7,9 +7,10 @@ there, never to the detector's cycle: a result becomes usable ``cost`` after it 
 forecaster computes half-size DIS on the result's capture frame and the per-box flow medians; the
 tracker folds the result in), and every frame is answered by the newest usable result, moved to the
 frame's time (sAP), or each result is scored at the frame at which it becomes usable (timely).
-Costs are this machine's medians times the platform scale, as the detector's are.
+Costs are this machine's medians times ``consumer_scale`` (1 by default: the consumer is a processor
+of this machine's speed beside the emulated detector; null: as slow as the detector's platform).
 
-The flow forecaster's gain (the fraction of the horizon a box is moved) is tuned on a training
+Each forecaster's settings (the flow's gain and deadband, the tracker's process noise) are tuned on a training
 seed (``tune_seed`` >= 10000), then frozen for the held-out clips.
 """
 
@@ -40,7 +41,6 @@ MOTION_FLOW = "dis_ultrafast_x0.5"  # the consumer's flow: DIS ultrafast on half
 # The consumer's cost per result on this 2-core CPU [ms] (medians of 39 results of stop_and_go seed
 # 10003 with both cores busy): DIS ultrafast x0.5 1.6 + per-box medians 2.1; the tracker 2.0.
 FORECAST_COST_MS = {"none": 0.0, "flow": 3.7, "kalman": 2.0}
-FORECASTERS = tuple(FORECAST_COST_MS)
 ACTIONS = ("odn", "hybrid", "odn_uniform")
 
 
@@ -51,11 +51,19 @@ class ForecastConfig(BaseModel):
     clips: list[ClipRef] = Field(default_factory=_default_clips, min_length=1)
     fps: float = Field(default=15.0, gt=0.0, le=120.0)
     schedulers: list[SchedulerName] = Field(default_factory=lambda: ["fifo", "latest"], min_length=1)
-    gains: list[float] = Field(default_factory=lambda: [0.4, 0.55, 0.7, 0.85, 1.0], min_length=1)
+    gains: list[float] = Field(default_factory=lambda: [0.5, 0.7, 1.0], min_length=1)
+    deadbands_px: list[float] = Field(default_factory=lambda: [0.0, 0.5, 1.0, 1.5], min_length=1)
+    accels_px_s2: list[float] = Field(default_factory=lambda: [30.0, 100.0, 300.0], min_length=1)
     tune_scenario: str = "stop_and_go"
-    tune_seed: int = Field(default=10003, description="a training seed (>= 10000): the gain is tuned there")
+    tune_seed: int = Field(default=10003, description="a training seed (>= 10000): the forecasters are tuned there")
     frames: int | None = Field(default=None, gt=1)
     platform: Platform = "measured-here"
+    consumer_scale: float | None = Field(
+        default=1.0,
+        gt=0.0,
+        description="the consumer's costs x this (1: it runs at this machine's speed, beside the emulated detector; "
+        "null: as slow as the detector's platform)",
+    )
     queue_capacity: float | None = Field(default=300.0, gt=0.0)
     c_th: float = Field(default=0.5, gt=0.0, le=1.0)
     workers: int = Field(default=2, ge=1)
@@ -64,19 +72,32 @@ class ForecastConfig(BaseModel):
     @classmethod
     def _training_seed(cls, seed: int) -> int:
         if seed < TRAIN_SEED_MIN:
-            raise ValueError(f"the gain is tuned on a training seed >= {TRAIN_SEED_MIN} (DESIGN §3), got {seed}")
+            raise ValueError(
+                f"the forecasters are tuned on a training seed >= {TRAIN_SEED_MIN} (DESIGN §3), got {seed}"
+            )
         return seed
 
 
-def _answers(kind: str, outputs: list[tuple[int, Detections, np.ndarray]], times, fps, image_wh, gain, names):
+def _variants(params: dict) -> dict[str, tuple[str, dict]]:
+    """Name -> (forecaster, settings) of every variant: none, flow per (gain, deadband), kalman per accel."""
+    out = {"none": ("none", {})}
+    for g in params["gains"]:
+        for d in params["deadbands_px"]:
+            out[f"flow@{g:g},{d:g}"] = ("flow", {"gain": g, "deadband_px": d})
+    for a in params["accels_px_s2"]:
+        out[f"kalman@{a:g}"] = ("kalman", {"accel_px_s2": a})
+    return out
+
+
+def _answers(kind: str, settings: dict, outputs: list[tuple[int, Detections, np.ndarray]], times, fps, image_wh, names):
     """(i, j) -> output j's detections as frame i gets them: as they are, moved by flow, or from the tracker."""
     if kind == "none":
         return lambda i, j: outputs[j][1]
     if kind == "flow":
         return lambda i, j: shift_by_flow(
-            outputs[j][1], outputs[j][2], (times[i] - times[outputs[j][0]]) * fps, image_wh, gain
+            outputs[j][1], outputs[j][2], (times[i] - times[outputs[j][0]]) * fps, image_wh, **settings
         )
-    tracker, fed = KalmanForecaster(names, image_wh), [0]
+    tracker, fed = KalmanForecaster(names, image_wh, **settings), [0]
 
     def answer(i: int, j: int) -> Detections:
         while fed[0] <= j:
@@ -95,8 +116,8 @@ def _scores(
     gt: dict,
     fps: float,
     kind: str,
+    settings: dict,
     cost_s: float,
-    gain: float,
 ) -> dict:
     """sAP50 and timely recall / precision, overall and per regime, of one action's results under one forecaster."""
     times = [f.t for f in recorded]
@@ -109,9 +130,9 @@ def _scores(
     stream = stream_records(
         [StreamedResult(i, t, d) for (i, d, _), t in zip(outputs, usable)], [im["id"] for im in gt["images"]]
     )
-    answer = _answers(kind, outputs, times, fps, image_wh, gain, names)
+    answer = _answers(kind, settings, outputs, times, fps, image_wh, names)
     sap = streaming_ap(gt, stream, fps, subsets=regime_subsets(gt), answer=answer)
-    timely_answer = _answers(kind, outputs, times, fps, image_wh, gain, names)
+    timely_answer = _answers(kind, settings, outputs, times, fps, image_wh, names)
     totals: dict[str, dict[str, int]] = {}
     for j, ((i, _, _), t) in enumerate(zip(outputs, usable)):
         m = first_frame_at(times, t)
@@ -144,27 +165,42 @@ def _actions(fps: float, platform: Platform):
     return single, every, selection, profile, point
 
 
-def _clip_results(cfg: ForecastConfig, clip: ClipRef, gains: list[float], schedulers: list[str]) -> dict:
+def _clip_results(cfg: ForecastConfig, clip: ClipRef, params: dict) -> dict:
+    """Every action (``params["actions"]``) x scheduler x forecaster variant on one clip."""
     spec = load_scenario(clip.scenario).with_overrides(camera={"fps": cfg.fps})
     single, every, selection, profile, point = _actions(cfg.fps, cfg.platform)
+    indices = [ACTIONS.index(a) for a in params["actions"]]
     recorded, gt = record_clip(
-        spec, clip.seed, cfg.frames, selection.model_copy(update={"actions": every}), cfg.c_th, MOTION_FLOW
+        spec,
+        clip.seed,
+        cfg.frames,
+        selection.model_copy(update={"actions": [every[i] for i in indices]}),
+        cfg.c_th,
+        MOTION_FLOW,
     )
+    variants = _variants(params)
+    scale = profile.platform_scale if cfg.consumer_scale is None else cfg.consumer_scale
     out = {"operating_point": point.model_dump(), "by": {}}
-    for scheduler in schedulers:
+    for scheduler in params["schedulers"]:
         out["by"][scheduler] = {}
-        for index, name in enumerate(ACTIONS):
-            view = with_actions(recorded, [index])
+        for position, name in enumerate(params["actions"]):
+            view = with_actions(recorded, [position])
             policy = single[name].actions[0].name
             _, records, dets = replay_records(
                 view, single[name], policy, profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler
             )
             out["by"][scheduler][name] = {
-                f"{kind}@{gain:g}" if kind == "flow" else kind: _scores(
-                    view, records, dets, gt, cfg.fps, kind, profile.platform_scale * FORECAST_COST_MS[kind] / 1e3, gain
+                label: _scores(
+                    view,
+                    records,
+                    dets,
+                    gt,
+                    cfg.fps,
+                    kind,
+                    settings,
+                    scale * FORECAST_COST_MS[kind] / 1e3,
                 )
-                for kind in FORECASTERS
-                for gain in (gains if kind == "flow" else [0.0])
+                for label, (kind, settings) in variants.items()
             }
     out["consumer_ms"] = (
         round(1e3 * float(np.median([f.motion_s for f in recorded[1:]])), 2) if len(recorded) > 1 else None
@@ -173,7 +209,7 @@ def _clip_results(cfg: ForecastConfig, clip: ClipRef, gains: list[float], schedu
 
 
 def clip_task(params: dict, out: str, threads: int) -> dict:
-    """One clip (a pool worker's task): the tuning clip with every gain, or a held-out clip with the tuned one."""
+    """One clip (a pool worker's task): the tuning clip with every variant, or a held-out clip with the tuned ones."""
     import cv2
     import torch
 
@@ -182,7 +218,7 @@ def clip_task(params: dict, out: str, threads: int) -> dict:
     cfg = ForecastConfig(**params["config"])
     clip = params["clip"]
     ref = ClipRef.model_construct(scenario=clip["scenario"], seed=clip["seed"])  # the tuning seed is a training one
-    result = _clip_results(cfg, ref, params["gains"], params["schedulers"])
+    result = _clip_results(cfg, ref, params)
     return {"status": "ok", "clip": clip, **result}
 
 
@@ -212,38 +248,55 @@ def _run(tasks: list[tuple[str, dict, str]], workers: int) -> dict[str, dict]:
 
 
 def forecast(cfg: ForecastConfig) -> tuple[dict, str, dict]:
-    """Tune the flow gain on the training seed, then score every action x forecaster on the held-out clips."""
+    """Tune each forecaster on the training seed, then score every action x forecaster on the held-out clips."""
     for clip in cfg.clips:
         load_scenario(clip.scenario)
     base = cfg.model_dump()
     tune = {"scenario": cfg.tune_scenario, "seed": cfg.tune_seed}
-    tuned = _run([("tune", {"config": base, "clip": tune, "gains": cfg.gains, "schedulers": ["fifo"]}, "")], 1)["tune"]
-    by_gain = {g: tuned["by"]["fifo"]["odn"][f"flow@{g:g}"]["overall"]["sAP50"] for g in cfg.gains}
-    gain = max(cfg.gains, key=lambda g: (by_gain[g], -g))
+    grid = {"gains": cfg.gains, "deadbands_px": cfg.deadbands_px, "accels_px_s2": cfg.accels_px_s2}
+    tuning_task = {"config": base, "clip": tune, **grid, "actions": ["odn"], "schedulers": ["fifo"]}
+    tuned = _run([("tune", tuning_task, "")], 1)["tune"]["by"]["fifo"]["odn"]
+    scores = {label: v["overall"]["sAP50"] for label, v in tuned.items()}
+    best = {
+        kind: max((label for label in scores if label.startswith(kind)), key=lambda label: (scores[label], label))
+        for kind in ("flow", "kalman")
+    }
+    chosen = {"none": ("none", {}), "flow": _variants(grid)[best["flow"]], "kalman": _variants(grid)[best["kalman"]]}
+    held_out = {
+        "gains": [chosen["flow"][1]["gain"]],
+        "deadbands_px": [chosen["flow"][1]["deadband_px"]],
+        "accels_px_s2": [chosen["kalman"][1]["accel_px_s2"]],
+    }
     tasks = [
         (
             f"{c.scenario}_s{c.seed}",
-            {"config": base, "clip": c.model_dump(), "gains": [gain], "schedulers": cfg.schedulers},
+            {
+                "config": base,
+                "clip": c.model_dump(),
+                **held_out,
+                "actions": list(ACTIONS),
+                "schedulers": cfg.schedulers,
+            },
             "",
         )
         for c in cfg.clips
     ]
     done = _run(tasks, cfg.workers)
     runs = [done[key] for key, _, _ in tasks]
-    data = {"config": base, "tuning": {"clip": tune, "sAP50_by_gain": by_gain, "gain": gain}, "runs": runs}
-    data["pooled"] = _pooled(cfg, runs, gain)
+    labels = {"none": "none", "flow": best["flow"], "kalman": best["kalman"]}
+    data = {"config": base, "tuning": {"clip": tune, "sAP50": scores, "chosen": labels}, "runs": runs}
+    data["pooled"] = _pooled(cfg, runs, labels)
     return data, _markdown(cfg, data), {}
 
 
-def _pooled(cfg: ForecastConfig, runs: list[dict], gain: float) -> dict:
-    """Per scheduler, action and forecaster: each metric's mean over the clips."""
+def _pooled(cfg: ForecastConfig, runs: list[dict], labels: dict[str, str]) -> dict:
+    """Per scheduler, action and forecaster (its tuned variant): each metric's mean over the clips."""
     pooled: dict = {}
     for scheduler in cfg.schedulers:
         for action in ACTIONS:
-            for kind in FORECASTERS:
-                key = f"flow@{gain:g}" if kind == "flow" else kind
-                per = [r["by"][scheduler][action][key] for r in runs]
-                pooled.setdefault(scheduler, {}).setdefault(action, {})[kind] = {
+            for kind, label in labels.items():
+                per = [r["by"][scheduler][action][label] for r in runs]
+                pooled.setdefault(scheduler, {}).setdefault(action, {})[label] = {
                     region: {
                         m: _mean([p[region][m] for p in per if region in p])
                         for m in ("sAP50", "timely_recall", "timely_precision")
@@ -260,17 +313,19 @@ def _mean(values: list) -> float | None:
 
 def _markdown(cfg: ForecastConfig, data: dict) -> str:
     tuning = data["tuning"]
-    gains = ", ".join(f"{g:g}: {v}" for g, v in tuning["sAP50_by_gain"].items())
+    tried = ", ".join(f"{k} {v}" for k, v in tuning["sAP50"].items())
     consumer = [r["consumer_ms"] for r in data["runs"] if r["consumer_ms"] is not None]
     lines = [
         "# Forecasting each result to the time it is used",
         "",
         f"Held-out clips: {', '.join(f'{c.scenario} seed {c.seed}' for c in cfg.clips)} at {cfg.fps:g} fps, "
-        f"platform {cfg.platform}. The consumer's costs per result, times the platform scale: flow "
+        f"platform {cfg.platform}. The consumer's costs per result, times "
+        f"{'the platform scale' if cfg.consumer_scale is None else cfg.consumer_scale}: flow "
         f"{FORECAST_COST_MS['flow']} ms, tracker {FORECAST_COST_MS['kalman']} ms (measured in these recordings: "
-        f"{_mean(consumer)} ms per frame for the flow and the medians of all three actions' boxes). The flow "
-        f"forecaster's gain was tuned on {tuning['clip']['scenario']} seed {tuning['clip']['seed']} (training; "
-        f"`odn`, fifo, sAP50 by gain: {gains}) -> {tuning['gain']:g}. Each cell: mean over the clips.",
+        f"{_mean(consumer)} ms per frame for the flow and the medians of all three actions' boxes). Each "
+        f"forecaster was tuned on {tuning['clip']['scenario']} seed {tuning['clip']['seed']} (a training seed; "
+        f"`odn`, fifo, sAP50: {tried}) -> {tuning['chosen']['flow']} (gain, deadband [px / frame]) and "
+        f"{tuning['chosen']['kalman']} (process noise [px / s^2]). Each cell: mean over the clips.",
     ]
     header = [
         "action",

@@ -34,14 +34,35 @@ def _with_boxes(dets: Detections, boxes: np.ndarray) -> Detections:
     )
 
 
+def shrink(values: np.ndarray, deadband: float) -> np.ndarray:
+    """Soft threshold: each value moved ``deadband`` towards 0, and 0 within it (motion below the flow's noise)."""
+    return np.sign(values) * np.maximum(np.abs(values) - deadband, 0.0)
+
+
 def shift_by_flow(
-    dets: Detections, motion: np.ndarray, horizon_frames: float, image_wh: tuple[int, int], gain: float
+    dets: Detections,
+    motion: np.ndarray,
+    horizon_frames: float,
+    image_wh: tuple[int, int],
+    gain: float,
+    deadband_px: float = 0.0,
 ) -> Detections:
-    """``dets`` moved ``horizon_frames`` ahead by their per-box ``motion`` (N x 4: dx, dy, sx, sy per frame)."""
+    """``dets`` moved ``horizon_frames`` ahead by their per-box ``motion`` (N x 4: dx, dy, sx, sy per frame).
+
+    ``deadband_px`` [px per frame] shrinks the translation towards 0 (``shrink``) and the growth by
+    the same amount relative to the box's half size, so that flow noise on slow boxes moves nothing.
+    """
     if not len(dets) or horizon_frames <= 0:
         return dets
     w_img, h_img = image_wh
     b = dets.boxes.astype(np.float64)
+    half_size = np.maximum(np.column_stack([b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]]) / 2, 1.0)
+    motion = np.column_stack(
+        [
+            shrink(motion[:, :2].astype(np.float64), deadband_px),
+            shrink(motion[:, 2:].astype(np.float64), deadband_px / half_size),
+        ]
+    )
     k = gain * horizon_frames
     cx, cy = (b[:, 0] + b[:, 2]) / 2 + k * motion[:, 0], (b[:, 1] + b[:, 3]) / 2 + k * motion[:, 1]
     half_w = (b[:, 2] - b[:, 0]) / 2 * np.maximum(1.0 + k * motion[:, 2], 0.0)
