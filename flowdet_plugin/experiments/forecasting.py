@@ -22,6 +22,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from flowdet_plugin.common.frame_time import first_frame_at
 from flowdet_plugin.compare import record_clip, replay_records
 from flowdet_plugin.experiments.config import ClipRef
+from flowdet_plugin.experiments.parallel import run_tasks
 from flowdet_plugin.experiments.streaming import REGIMES, _default_clips
 from flowdet_plugin.export.report import fmt, markdown_table
 from flowdet_plugin.forecast.forecasters import KalmanForecaster, shift_by_flow
@@ -32,7 +33,6 @@ from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_at
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.replay import FrameOutcomes, with_actions
 from flowdet_plugin.selection.schedulers import SchedulerName
-from flowdet_plugin.sweep.backends import run_local
 from flowdet_plugin.types import Detections
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import TRAIN_SEED_MIN
@@ -42,6 +42,7 @@ MOTION_FLOW = "dis_ultrafast_x0.5"  # the consumer's flow: DIS ultrafast on half
 # 10003 with both cores busy): DIS ultrafast x0.5 1.6 + per-box medians 2.1; the tracker 2.0.
 FORECAST_COST_MS = {"none": 0.0, "flow": 3.7, "kalman": 2.0}
 ACTIONS = ("odn", "hybrid", "odn_uniform")
+TASK = "flowdet_plugin.experiments.forecasting:clip_task"
 
 
 class ForecastConfig(BaseModel):
@@ -208,43 +209,12 @@ def _clip_results(cfg: ForecastConfig, clip: ClipRef, params: dict) -> dict:
     return out
 
 
-def clip_task(params: dict, out: str, threads: int) -> dict:
+def clip_task(params: dict, out: str) -> dict:
     """One clip (a pool worker's task): the tuning clip with every variant, or a held-out clip with the tuned ones."""
-    import cv2
-    import torch
-
-    torch.set_num_threads(threads)
-    cv2.setNumThreads(threads)
     cfg = ForecastConfig(**params["config"])
     clip = params["clip"]
     ref = ClipRef.model_construct(scenario=clip["scenario"], seed=clip["seed"])  # the tuning seed is a training one
-    result = _clip_results(cfg, ref, params)
-    return {"status": "ok", "clip": clip, **result}
-
-
-def _run_task(params: dict, out: str, threads: int) -> dict:
-    import traceback
-
-    try:
-        return clip_task(params, out, threads)
-    except Exception as exc:  # noqa: BLE001  (reported with the clip it belongs to)
-        return {
-            "status": "error",
-            "params": params,
-            "error": f"{type(exc).__name__}: {exc}",
-            "tb": traceback.format_exc(),
-        }
-
-
-def _run(tasks: list[tuple[str, dict, str]], workers: int) -> dict[str, dict]:
-    done: dict[str, dict] = {}
-    run_local(tasks, workers, done.__setitem__, execute=_run_task)
-    failed = [r for r in done.values() if r.get("status") != "ok"]
-    if failed:
-        raise RuntimeError(
-            f"forecast: {len(failed)} clip(s) failed; first: {failed[0]['error']}\n{failed[0].get('tb', '')}"
-        )
-    return done
+    return {"clip": clip, **_clip_results(cfg, ref, params)}
 
 
 def forecast(cfg: ForecastConfig) -> tuple[dict, str, dict]:
@@ -254,8 +224,8 @@ def forecast(cfg: ForecastConfig) -> tuple[dict, str, dict]:
     base = cfg.model_dump()
     tune = {"scenario": cfg.tune_scenario, "seed": cfg.tune_seed}
     grid = {"gains": cfg.gains, "deadbands_px": cfg.deadbands_px, "accels_px_s2": cfg.accels_px_s2}
-    tuning_task = {"config": base, "clip": tune, **grid, "actions": ["odn"], "schedulers": ["fifo"]}
-    tuned = _run([("tune", tuning_task, "")], 1)["tune"]["by"]["fifo"]["odn"]
+    tuning_task = {"task": TASK, "config": base, "clip": tune, **grid, "actions": ["odn"], "schedulers": ["fifo"]}
+    tuned = run_tasks("forecast", [("tune", tuning_task, "")], 1)["tune"]["by"]["fifo"]["odn"]
     scores = {label: v["overall"]["sAP50"] for label, v in tuned.items()}
     best = {
         kind: max((label for label in scores if label.startswith(kind)), key=lambda label: (scores[label], label))
@@ -281,7 +251,7 @@ def forecast(cfg: ForecastConfig) -> tuple[dict, str, dict]:
         )
         for c in cfg.clips
     ]
-    done = _run(tasks, cfg.workers)
+    done = run_tasks("forecast", tasks, cfg.workers)
     runs = [done[key] for key, _, _ in tasks]
     labels = {"none": "none", "flow": best["flow"], "kalman": best["kalman"]}
     data = {"config": base, "tuning": {"clip": tune, "sAP50": scores, "chosen": labels}, "runs": runs}

@@ -19,16 +19,17 @@ from pydantic import BaseModel, ConfigDict, Field
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.compare import record_clip, score_policies
 from flowdet_plugin.experiments.config import ClipRef
+from flowdet_plugin.experiments.parallel import run_tasks
 from flowdet_plugin.export.report import fmt, markdown_table
 from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_at
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.replay import with_actions
 from flowdet_plugin.selection.schedulers import SchedulerName
-from flowdet_plugin.sweep.backends import run_local
 from flowdet_plugin.types import Regime
 from scenarios.catalogue import load_scenario
 
 REGIMES = tuple(r.value for r in Regime)
+TASK = "flowdet_plugin.experiments.streaming:clip_task"
 CONTROL = "odn_uniform"  # ODN alone at c_th / (1 + e): does a lower threshold alone explain a gain?
 
 
@@ -88,13 +89,8 @@ def _metrics(summary: dict, records: list[dict]) -> dict:
     return out
 
 
-def clip_task(params: dict, out: str, threads: int) -> dict:
+def clip_task(params: dict, out: str) -> dict:
     """One clip at one frame rate: every scheduler and policy, and lyapunov over V (a pool worker's task)."""
-    import cv2
-    import torch
-
-    torch.set_num_threads(threads)
-    cv2.setNumThreads(threads)
     cfg = StreamingConfig(**params["config"])
     clip, fps = ClipRef(**params["clip"]), params["fps"]
     spec = load_scenario(clip.scenario).with_overrides(camera={"fps": fps})
@@ -103,7 +99,7 @@ def clip_task(params: dict, out: str, threads: int) -> dict:
     both = selection.model_copy(update={"actions": [*selection.actions, *control.actions]})
     recorded, gt = record_clip(spec, clip.seed, cfg.frames, both, cfg.c_th)
     paper, low = with_actions(recorded, list(range(len(selection.actions)))), with_actions(recorded, [-1])
-    result = {"status": "ok", "clip": params["clip"], "fps": fps, "operating_point": point.model_dump(), "by": {}}
+    result = {"clip": params["clip"], "fps": fps, "operating_point": point.model_dump(), "by": {}}
     for scheduler in cfg.schedulers:
         results, traces, ceiling = score_policies(
             paper, gt, selection, profile, cfg.policies, scheduler, cfg.queue_capacity, fps
@@ -121,37 +117,20 @@ def clip_task(params: dict, out: str, threads: int) -> dict:
     return result
 
 
-def _run_task(params: dict, out: str, threads: int) -> dict:
-    """``clip_task`` with a failure turned into an error record (the pool's contract)."""
-    import traceback
-
-    try:
-        return clip_task(params, out, threads)
-    except Exception as exc:  # noqa: BLE001  (reported with the clip it belongs to)
-        return {
-            "status": "error",
-            "params": params,
-            "error": f"{type(exc).__name__}: {exc}",
-            "tb": traceback.format_exc(),
-        }
-
-
 def streaming(cfg: StreamingConfig) -> tuple[dict, str, dict]:
     """Run every clip x fps (in parallel) and gather the tables and figures."""
     for clip in cfg.clips:
         load_scenario(clip.scenario)  # a bad name fails before the long pass
     tasks = [
-        (f"{c.scenario}_s{c.seed}_{fps:g}fps", {"config": cfg.model_dump(), "clip": c.model_dump(), "fps": fps}, "")
+        (
+            f"{c.scenario}_s{c.seed}_{fps:g}fps",
+            {"task": TASK, "config": cfg.model_dump(), "clip": c.model_dump(), "fps": fps},
+            "",
+        )
         for c in cfg.clips
         for fps in cfg.fps
     ]
-    done: dict[str, dict] = {}
-    run_local(tasks, cfg.workers, done.__setitem__, execute=_run_task)
-    failed = [r for r in done.values() if r.get("status") != "ok"]
-    if failed:
-        raise RuntimeError(
-            f"streaming: {len(failed)} clip(s) failed; first: {failed[0]['error']}\n{failed[0].get('tb', '')}"
-        )
+    done = run_tasks("streaming", tasks, cfg.workers)
     runs = [done[key] for key, _, _ in tasks]
     data = {"config": cfg.model_dump(), "runs": runs, "pooled": _pooled(cfg, runs)}
     return data, _markdown(cfg, data["pooled"]), figures_of(data)
