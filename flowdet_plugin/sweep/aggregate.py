@@ -67,6 +67,11 @@ def run_metrics(result: dict) -> dict[str, float | None]:
         for when in ("capture", "timely"):
             for k in ("recall", "precision"):
                 m[f"{when}_{k}[{regime}]"] = scores[when][k]
+    if "mean_threshold" in result:
+        m["mean_threshold"] = result["mean_threshold"]
+    for regime, stream in result.get("streaming", {}).items():
+        if isinstance(stream, dict) and "sAP50" in stream and "frames" in stream:
+            m[f"sAP50[{regime}]"] = stream["sAP50"]
     if "measured" in result:
         m["passed"] = float(result["passed"])
         m["collision"] = float(result["measured"]["collision"])
