@@ -223,21 +223,24 @@ def test_streaming_experiment_scores_both_schedulers_against_the_ceiling(tmp_pat
 
 def test_forecast_experiment_without_a_forecast_scores_what_compare_scores():
     from flowdet_plugin.compare import record_clip, score_policies
-    from flowdet_plugin.experiments.config import ClipRef
-    from flowdet_plugin.experiments.forecasting import ForecastConfig, _actions, _clip_results
+    from flowdet_plugin.experiments.forecasting import ForecastConfig, _actions, forecast
     from scenarios.catalogue import load_scenario
 
-    cfg = ForecastConfig(frames=10, workers=1)
-    params = {
-        "gains": [1.0],
-        "deadbands_px": [0.5],
-        "accels_px_s2": [30.0],
-        "actions": ["odn"],
-        "schedulers": ["latest"],
-    }
-    result = _clip_results(cfg, ClipRef(scenario="stop_and_go", seed=4), params)
-    scores = result["by"]["latest"]["odn"]
-    assert set(scores) == {"none", "flow@1,0.5", "kalman@30"}
+    cfg = ForecastConfig(
+        clips=[{"scenario": "stop_and_go", "seed": 4}],
+        frames=10,
+        workers=1,
+        schedulers=["latest"],
+        gains=[1.0],
+        deadbands_px=[0.5, 1.0],
+        accels_px_s2=[30.0],
+    )
+    data, markdown, _ = forecast(cfg)
+    assert data["tuning"]["clip"] == {"scenario": "stop_and_go", "seed": 10003}
+    assert set(data["tuning"]["sAP50"]) == {"none", "flow@1,0.5", "flow@1,1", "kalman@30"}
+    flow = data["tuning"]["chosen"]["flow"]
+    scores = data["runs"][0]["by"]["latest"]["odn"]
+    assert set(scores) == {"none", flow, "kalman@30"} and "## Scheduler `latest`" in markdown
     single, _, _, profile, _ = _actions(15.0, "measured-here")
     recorded, gt = record_clip(load_scenario("stop_and_go"), 4, 10, single["odn"], 0.5)
     summary, _, _ = score_policies(recorded, gt, single["odn"], profile, ["odn"], "latest", 300.0, 15.0)

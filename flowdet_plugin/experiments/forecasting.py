@@ -241,6 +241,7 @@ def forecast(cfg: ForecastConfig) -> tuple[dict, str, dict]:
         (
             f"{c.scenario}_s{c.seed}",
             {
+                "task": TASK,
                 "config": base,
                 "clip": c.model_dump(),
                 **held_out,
