@@ -11,6 +11,9 @@ from flowdet_plugin.types import Detections
 
 CLASSES = ("car", "truck", "bus")
 W, H = 320, 200
+# the default filter on the jittered 40 px/s track below: box at 0.8 s and the position / size variances [px^2]
+PINNED_KALMAN = [84.8952, 80.0, 104.8952, 93.628]
+PINNED_KALMAN_VAR = [6.7466, 5.8166, 6.7466, 5.8166]
 
 
 def _dets(boxes, scores=None) -> Detections:
@@ -78,3 +81,51 @@ def test_a_deadband_keeps_flow_noise_from_moving_slow_boxes():
     moved = shift_by_flow(dets, motion, 4.0, (W, H), gain=1.0, deadband_px=0.5).boxes
     assert moved[0] == pytest.approx([100, 100, 120, 110])  # under the deadband: stays
     assert moved[1] == pytest.approx([156, 50, 176, 70])  # 2 - 0.5 = 1.5 px per frame for 4 frames
+
+
+def test_box_motion_reads_exactly_the_pixels_under_the_box_at_half_resolution():
+    ys, xs = np.mgrid[0 : H // 2, 0 : W // 2].astype(np.float32)
+    flow = np.stack([xs, ys], axis=-1)  # u = the half-res column, v = the half-res row
+    (motion,) = box_motion(flow, np.array([[40.0, 20.0, 80.0, 40.0]]), (W, H))  # half-res cols 20-39, rows 10-19
+    assert motion[0] == pytest.approx(29.5) and motion[1] == pytest.approx(14.5)
+    assert motion[2] == pytest.approx((34.5 - 24.5) / 20.0) and motion[3] == pytest.approx((17.0 - 12.0) / 10.0)
+    (edge,) = box_motion(flow, np.array([[300.0, 180.0, 330.0, 210.0]]), (W, H))  # runs off the image: clipped
+    assert edge[0] == pytest.approx(154.5) and edge[1] == pytest.approx(94.5)
+    thin = box_motion(flow, np.array([[40.0, 20.0, 41.0, 21.0], [50.0, 20.0, 50.0, 40.0]]), (W, H))
+    assert thin[0, 0] == pytest.approx(20.0) and thin[0, 2] == 0.0 and thin[0, 3] == 0.0  # one pixel: no spread
+    assert thin[1, 2] == 0.0  # no width: no growth
+    unknown = np.full_like(flow, np.nan)
+    assert box_motion(unknown, np.array([[40.0, 20.0, 80.0, 40.0]]), (W, H))[0] == pytest.approx([0, 0, 0, 0])
+
+
+def test_shift_by_flow_grows_shrinks_and_clips_on_every_side():
+    dets = _dets([[100, 100, 120, 110], [100, 5, 120, 15], [1.5, 50, 20, 60]])
+    grow_y = np.array([[0.0, 0.0, 0.0, 0.1], [0.0, -3.0, 0.0, 0.0], [-1.0, 0.0, -0.1, 0.0]], np.float32)
+    moved = shift_by_flow(dets, grow_y, 3.0, (W, H), gain=1.0).boxes
+    assert moved[0] == pytest.approx([100, 98.5, 120, 111.5])  # 30% taller
+    assert moved[1] == pytest.approx([100, 0, 120, 6])  # moved up past the top: clipped at 0
+    # 1.5 px from the border is not on it: the centre moves 3 px left, the width shrinks by 30%
+    assert moved[2] == pytest.approx([7.75 - 6.475, 50, 7.75 + 6.475, 60], abs=1e-5)
+    on_borders = _dets([[0, 0, 20, 10], [300, 190, W, H]])
+    still = np.array([[5.0, 5.0, 0.0, 0.0], [-5.0, -5.0, 0.0, 0.0]], np.float32)
+    moved = shift_by_flow(on_borders, still, 2.0, (W, H), gain=1.0).boxes
+    assert moved[0] == pytest.approx([0, 0, 30, 20]) and moved[1] == pytest.approx([290, 180, W, H])
+
+
+def test_the_deadband_on_growth_is_relative_to_each_half_size():
+    dets = _dets([[100, 100, 120, 110]])  # half sizes 10 x 5 px
+    motion = np.array([[0.0, 0.0, 0.06, 0.12]], np.float32)
+    moved = shift_by_flow(dets, motion, 4.0, (W, H), gain=1.0, deadband_px=0.5).boxes[0]
+    # growth shrunk by 0.5 / 10 = 0.05 in x and 0.5 / 5 = 0.1 in y: 1% and 2% per frame for 4 frames
+    assert moved == pytest.approx([100 - 0.4, 100 - 0.4, 120 + 0.4, 110 + 0.4], abs=1e-5)
+
+
+def test_kalman_forecaster_numbers_on_a_noisy_track_are_pinned():
+    kf = KalmanForecaster(CLASSES, (W, H))
+    jitter = [0.0, 1.0, -1.0, 0.5, -0.5, 1.0]
+    for k, dx in enumerate(jitter):
+        t = 0.1 * k
+        kf.update(t, _dets([[50 + 40 * t + dx, 80, 70 + 40 * t + dx, 96 - dx]]))
+    assert kf.forecast(0.8).boxes[0] == pytest.approx(PINNED_KALMAN, abs=1e-3)
+    (track,) = kf.tracks
+    assert np.diag(track.p)[:4] == pytest.approx(PINNED_KALMAN_VAR, rel=1e-3)
