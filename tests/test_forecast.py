@@ -62,6 +62,15 @@ def test_kalman_forecaster_learns_a_constant_velocity_and_forecasts_it():
     assert kf.forecast(0.7).scores[0] == pytest.approx(0.9)
 
 
+def test_kalman_forecasts_are_clipped_to_the_image():
+    kf = KalmanForecaster(CLASSES, (W, H))
+    for k in range(6):
+        t = 0.1 * k
+        kf.update(t, _dets([[20 - 100 * t, 80, 40 - 100 * t, 95]]))  # 100 px/s to the left, towards the border
+    box = kf.forecast(1.0).boxes[0]
+    assert box[0] == 0.0 and 0.0 <= box[2] < 20.0
+
+
 def test_kalman_forecaster_starts_and_drops_tracks():
     kf = KalmanForecaster(CLASSES, (W, H), max_misses=1)
     kf.update(0.0, _dets([[10, 10, 30, 30]]))
@@ -94,6 +103,9 @@ def test_box_motion_reads_exactly_the_pixels_under_the_box_at_half_resolution():
     thin = box_motion(flow, np.array([[40.0, 20.0, 41.0, 21.0], [50.0, 20.0, 50.0, 40.0]]), (W, H))
     assert thin[0, 0] == pytest.approx(20.0) and thin[0, 2] == 0.0 and thin[0, 3] == 0.0  # one pixel: no spread
     assert thin[1, 2] == 0.0  # no width: no growth
+    corner = box_motion(flow, np.array([[0.0, 0.0, 4.0, 4.0], [330.0, 210.0, 340.0, 220.0]]), (W, H))
+    assert corner[0] == pytest.approx([0.5, 0.5, 0.5, 0.5])  # half-res cols / rows 0-1: (1 - 0) / 2
+    assert corner[1, :2] == pytest.approx([159.0, 99.0]) and corner[1, 2] == 0.0  # past the image: its last pixel
     unknown = np.full_like(flow, np.nan)
     assert box_motion(unknown, np.array([[40.0, 20.0, 80.0, 40.0]]), (W, H))[0] == pytest.approx([0, 0, 0, 0])
 
@@ -113,11 +125,11 @@ def test_shift_by_flow_grows_shrinks_and_clips_on_every_side():
 
 
 def test_the_deadband_on_growth_is_relative_to_each_half_size():
-    dets = _dets([[100, 100, 120, 110]])  # half sizes 10 x 5 px
+    dets = _dets([[60, 100, 80, 110]])  # half sizes 10 x 5 px
     motion = np.array([[0.0, 0.0, 0.06, 0.12]], np.float32)
     moved = shift_by_flow(dets, motion, 4.0, (W, H), gain=1.0, deadband_px=0.5).boxes[0]
     # growth shrunk by 0.5 / 10 = 0.05 in x and 0.5 / 5 = 0.1 in y: 1% and 2% per frame for 4 frames
-    assert moved == pytest.approx([100 - 0.4, 100 - 0.4, 120 + 0.4, 110 + 0.4], abs=1e-5)
+    assert moved == pytest.approx([60 - 0.4, 100 - 0.4, 80 + 0.4, 110 + 0.4], abs=1e-5)
 
 
 def test_kalman_forecaster_numbers_on_a_noisy_track_are_pinned():

@@ -28,14 +28,15 @@ def box_motion(flow: np.ndarray, boxes: np.ndarray, image_wh: tuple[int, int]) -
     h, w = flow.shape[:2]
     kx, ky = w / image_wh[0], h / image_wh[1]
     for n, (x0, y0, x1, y1) in enumerate(boxes):
-        c0, c1 = int(np.clip(np.floor(x0 * kx), 0, w - 1)), int(np.clip(np.ceil(x1 * kx), 1, w))
-        r0, r1 = int(np.clip(np.floor(y0 * ky), 0, h - 1)), int(np.clip(np.ceil(y1 * ky), 1, h))
-        region = flow[r0 : max(r1, r0 + 1), c0 : max(c1, c0 + 1)]
-        u, v = region[..., 0], region[..., 1]
+        c0 = int(np.clip(np.floor(x0 * kx), 0, w - 1))
+        c1 = int(np.clip(np.ceil(x1 * kx), c0 + 1, w))  # at least one column, inside the image
+        r0 = int(np.clip(np.floor(y0 * ky), 0, h - 1))
+        r1 = int(np.clip(np.ceil(y1 * ky), r0 + 1, h))
+        u, v = flow[r0:r1, c0:c1, 0], flow[r0:r1, c0:c1, 1]
         out[n, 0], out[n, 1] = _median(u), _median(v)
-        cols, rows = u.shape[1], u.shape[0]
-        if cols >= 2 and x1 > x0:
+        rows, cols = u.shape
+        if cols >= 2:
             out[n, 2] = (_median(u[:, cols // 2 :]) - _median(u[:, : cols // 2])) / ((x1 - x0) / 2.0)
-        if rows >= 2 and y1 > y0:
+        if rows >= 2:
             out[n, 3] = (_median(v[rows // 2 :]) - _median(v[: rows // 2])) / ((y1 - y0) / 2.0)
     return out
