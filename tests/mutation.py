@@ -118,8 +118,8 @@ EQUIVALENT: dict[str, str] = {
         for name in (
             "_state_limits:constant:1->2#1",
             "_state_limits:binop:Sub->Add#2",
-            "_state_limits:binop:Sub->Add#3",
             "_state_limits:constant:0.0->1.0#1",
+            "_roll_out:binop:Sub->Add#1",
             "timely_ceiling:constant:2->3#1",
             "timely_ceiling:constant:1->2#4",
             "timely_ceiling:constant:1->2#5",
@@ -127,6 +127,18 @@ EQUIVALENT: dict[str, str] = {
             "timely_ceiling:binop:Sub->Add#4",
             "timely_ceiling:constant:1->2#6",
             "timely_ceiling:constant:1->2#7",
+        )
+    },
+    **{
+        f"flowdet_plugin.selection.timely_ceiling:timely_ceiling:{name}": "the guard for a lag within 1e-9 s of a "
+        "frame (the scheduler skips it): the interval relaxation already reaches the skipped bin from below unless "
+        "the lag sits within that noise of its interval's top, which no clip of finite frame times can be built to hit"
+        for name in (
+            "compare:0:GtE->Gt#1",
+            "binop:Sub->Add#6",
+            "constant:1->2#9",
+            "binop:Add->Sub#13",
+            "constant:0->1#3",
         )
     },
     "flowdet_plugin.selection.timely_ceiling:timely_ceiling:compare:0:Lt->LtE#1": "no bin starts exactly at "

@@ -102,7 +102,9 @@ def test_box_motion_reads_exactly_the_pixels_under_the_box_at_half_resolution():
     assert edge[0] == pytest.approx(154.5) and edge[1] == pytest.approx(94.5)
     thin = box_motion(flow, np.array([[40.0, 20.0, 41.0, 21.0], [50.0, 20.0, 50.0, 40.0]]), (W, H))
     assert thin[0, 0] == pytest.approx(20.0) and thin[0, 2] == 0.0 and thin[0, 3] == 0.0  # one pixel: no spread
-    assert thin[1, 2] == 0.0  # no width: no growth
+    assert thin[1, 0] == pytest.approx(25.0) and thin[1, 2] == 0.0  # no width: its column, no growth
+    (flat,) = box_motion(flow, np.array([[40.0, 30.0, 60.0, 30.0]]), (W, H))
+    assert flat[1] == pytest.approx(15.0) and flat[3] == 0.0  # no height: its row
     corner = box_motion(flow, np.array([[0.0, 0.0, 4.0, 4.0], [330.0, 210.0, 340.0, 220.0]]), (W, H))
     assert corner[0] == pytest.approx([0.5, 0.5, 0.5, 0.5])  # half-res cols / rows 0-1: (1 - 0) / 2
     assert corner[1, :2] == pytest.approx([159.0, 99.0]) and corner[1, 2] == 0.0  # past the image: its last pixel

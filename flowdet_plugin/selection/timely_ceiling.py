@@ -71,7 +71,7 @@ def _state_limits(cycles: np.ndarray, services: np.ndarray, scheduler: str, w_fp
     grow = cycles * w_fps - services[None, :] if scheduler == "fifo" else cycles * fps - 1.0
     most = np.zeros(cycles.shape[0] + 1)
     for i in range(cycles.shape[0]):
-        most[i + 1] = min(max(most[i] + grow[i].max(), most[i] - 1.0 if scheduler == "latest" else 0.0, 0.0), cap)
+        most[i + 1] = min(max(most[i] + grow[i].max(), 0.0), cap)  # a skip (lag - 1) never exceeds a serve
     return most
 
 
