@@ -120,6 +120,7 @@ EQUIVALENT: dict[str, str] = {
             "_state_limits:binop:Sub->Add#2",
             "_state_limits:constant:0.0->1.0#1",
             "_roll_out:binop:Sub->Add#1",
+            "_roll_out:constant:1->2#4",
             "timely_ceiling:constant:2->3#1",
             "timely_ceiling:constant:1->2#4",
             "timely_ceiling:constant:1->2#5",
