@@ -178,9 +178,12 @@ def plot_run(records: list[dict], out: Path, fps: float) -> None:
     for ax in (ax_q, ax_r):
         for i, x in enumerate(records):
             ax.axvspan(t[i] - 0.5 / fps, t[i] + 0.5 / fps, color=REGIME_COLOURS[x["regime"]], lw=0)
-    ax_q.plot(t, q, color="k", label="queue backlog Q [frames]")
-    hybrid = np.array([x["decision"]["action"] != "odn" for x in records])
-    ax_q.scatter(t[hybrid], q[hybrid], s=4, color="tab:orange", label="frames run with flow")
+    ax_q.plot(t, q, color="k", label="Q [frames]: queue backlog (latest: the processor's lag)")
+    flow = np.array([x["decision"]["used_flow"] for x in records])
+    ax_q.scatter(t[flow], q[flow], s=4, color="tab:orange", label="frames run with flow")
+    skipped = ~processed
+    if skipped.any():
+        ax_q.scatter(t[skipped], q[skipped], s=4, color="tab:grey", marker="x", label="frames skipped (latest)")
     speed_ax = ax_q.twinx()
     speed_ax.plot(t, [x["ego_speed"] for x in records], color="tab:blue", alpha=0.6)
     speed_ax.set_ylabel("ego speed [m/s]", color="tab:blue")
