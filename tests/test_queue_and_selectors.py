@@ -203,3 +203,21 @@ def test_queue_capacity_drops_the_overflow_and_counts_it():
     for _ in range(3):
         q.update(1.0, 2.0)  # +8 frames per cycle
     assert q.backlog == 5.0 and q.dropped == pytest.approx(8 + 8 + 8 - 5)
+
+
+def test_a_scripted_selector_replays_its_script_and_refuses_more():
+    from flowdet_plugin.selection.selectors import ScriptedSelector
+
+    config = SelectionConfig()
+    selector = ScriptedSelector(config.actions, config.weights, [1, 0, 1])
+    estimates = [ActionEstimate(0.1), ActionEstimate(0.2)]
+    picks = [selector.choose(0.0, estimates) for _ in range(3)]
+    assert [p.index for p in picks] == [1, 0, 1] and picks[0].scores == (0.0, 1.0)
+    with pytest.raises(ValueError, match="script: 3 decisions given, a decision 4 asked"):
+        selector.choose(0.0, estimates)
+    selector.reset()  # a new episode replays it from the start
+    assert selector.choose(0.0, estimates).index == 1 and selector.decision_flops == 0
+    ScriptedSelector(config.actions, config.weights, [0, 1])  # both ends of the range are actions
+    for bad in ([2], [-1]):
+        with pytest.raises(ValueError, match=r"script: action indices must lie in 0\.\.1"):
+            ScriptedSelector(config.actions, config.weights, bad)

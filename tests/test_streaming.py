@@ -220,3 +220,25 @@ def test_class_agnostic_sap_ignores_a_wrong_class_and_records_are_frozen():
     with pytest.raises(dataclasses.FrozenInstanceError):
         StreamedResult(0, 0.0, truck[0]).available_t = 1.0
     assert stream_statistics([1, 2, 4], [0, 0, 0], [0])["mean_lag_frames"] == 2.3333  # (1 + 2 + 4) / 3, 4 decimals
+
+
+def test_an_answer_replaces_each_paired_output_and_unanswered_frames_stay_misses():
+    from flowdet_plugin.scoring.streaming import streaming_ap
+
+    n = 5
+    gt = _ground_truth(n)
+    # each output is available two frames late, with the box of its own frame: late answers miss the moving car
+    stream = stream_records(
+        [StreamedResult(i, i / FPS + 2 / FPS, _dets([_car_at(i)])) for i in range(n)], list(range(1, n + 1))
+    )
+    late = streaming_ap(gt, stream, FPS)["overall"]
+    asked = []
+
+    def forecast(i: int, j: int) -> Detections:
+        asked.append((i, j))
+        return _dets([_car_at(i)])  # a perfect forecast to the frame's own time
+
+    fixed = streaming_ap(gt, stream, FPS, answer=forecast)["overall"]
+    assert asked == [(2, 0), (3, 1), (4, 2)]  # frames 0 and 1 have no output yet: nothing is asked for them
+    assert fixed["miss"] == late["miss"] == 2 and fixed["sAP50"] > late["sAP50"]
+    assert fixed["sAP50"] == pytest.approx(0.6, abs=0.01)  # 3 of 5 cars found, each with the only detection
