@@ -220,23 +220,21 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         from flowdet_plugin.experiments.stress import SoakConfig
 
         soak_cfg = SoakConfig(**{k: v for k, v in {"frames": args.soak_frames}.items() if v is not None})
-    streaming_cfg = None
+    streaming_cfg = forecast_cfg = None
+    common = {"frames": args.frames, "workers": args.workers, "platform": args.platform}
+    given = {k: v for k, v in common.items() if v is not None}
+    if args.seed:
+        given["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
     if "streaming" in args.name:
         from flowdet_plugin.experiments.streaming import StreamingConfig
 
-        given = {"frames": args.frames, "fps": args.fps, "workers": args.workers, "platform": args.platform}
-        if args.seed:
-            given["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
-        streaming_cfg = StreamingConfig(**{k: v for k, v in given.items() if v is not None})
-    forecast_cfg = None
+        streaming_cfg = StreamingConfig(**given, **({"fps": args.fps} if args.fps else {}))
     if "forecast" in args.name:
         from flowdet_plugin.experiments.forecasting import ForecastConfig
 
-        given = {"frames": args.frames, "workers": args.workers, "platform": args.platform}
-        given["fps"] = args.fps[0] if args.fps else None
-        if args.seed:
-            given["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
-        forecast_cfg = ForecastConfig(**{k: v for k, v in given.items() if v is not None})
+        if args.fps and len(args.fps) > 1:
+            raise ValueError(f"--fps: forecast runs at one frame rate, got {args.fps}")
+        forecast_cfg = ForecastConfig(**given, **({"fps": args.fps[0]} if args.fps else {}))
     out = Path(args.out)
     with staged_output_dir(out, args.overwrite, "experiment") as stage:
         paths = run_experiments(
@@ -562,9 +560,11 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--c-th", type=float, default=0.5, help="ODN confidence threshold c_th")
     experiment.add_argument("--levels", type=int, nargs="+", help="stress: vehicle counts (default 20 50 100 200)")
     experiment.add_argument("--soak-frames", type=int, help="soak: frames (default 20000)")
-    experiment.add_argument("--fps", type=float, nargs="+", help="streaming: camera frame rates (default 10 15 30)")
-    experiment.add_argument("--platform", choices=PLATFORM_CHOICES, help="streaming: " + PLATFORM_HELP)
-    experiment.add_argument("--workers", type=int, help="streaming: clips recorded in parallel (default 2)")
+    experiment.add_argument(
+        "--fps", type=float, nargs="+", help="streaming: camera frame rates (default 10 15 30); forecast: one (15)"
+    )
+    experiment.add_argument("--platform", choices=PLATFORM_CHOICES, help="streaming, forecast: " + PLATFORM_HELP)
+    experiment.add_argument("--workers", type=int, help="streaming, forecast: clips recorded in parallel (default 2)")
     experiment.set_defaults(func=_cmd_experiment)
     return parser
 

@@ -79,14 +79,12 @@ def outcome_tables(
 def ceiling_of(
     recorded: list[FrameOutcomes],
     selection: SelectionConfig,
-    profile: LatencyProfile,
+    costs: np.ndarray,
     scheduler: SchedulerName,
     fps: float,
     capacity: float | None,
 ) -> TimelyCeiling:
-    """The timely ceiling of a recording (``selection/timely_ceiling.py``), each action's cost from ``profile``."""
-    names = [a.name for a in selection.actions]
-    cycles = np.array([[profile.cycle_s(n, cand) for n, (_, cand, _) in zip(names, f.outcomes)] for f in recorded])
+    """The timely ceiling of a recording (``selection/timely_ceiling.py``); ``costs`` [s]: ``outcome_tables``."""
     memo: dict[tuple[int, int, int], int] = {}
 
     def found(i: int, a: int, j: int) -> int:
@@ -99,7 +97,7 @@ def ceiling_of(
 
     services = [a.service for a in selection.actions]
     times = [f.t for f in recorded]
-    return timely_ceiling(times, cycles, services, found, scheduler, selection.weights.w_fps, fps, capacity)
+    return timely_ceiling(times, costs, services, found, scheduler, selection.weights.w_fps, fps, capacity)
 
 
 def _adding_to(coco: CocoBuilder, frames):
@@ -136,11 +134,14 @@ def score_policies(
     scheduler: SchedulerName,
     capacity: float | None,
     fps: float,
+    ceiling: TimelyCeiling | None = None,
 ) -> tuple[dict, dict, TimelyCeiling]:
     """Each policy replayed on a recording under ``scheduler``: its summary (capture, timely, sAP, both bounds),
-    its per-frame records, and the timely ceiling they are measured against."""
+    its per-frame records, and the timely ceiling they are measured against (computed unless given: it
+    depends on the recording, the actions' costs and services and the scheduler, not on the policy or V)."""
     costs, found = outcome_tables(recorded, profile, selection)
-    ceiling = ceiling_of(recorded, selection, profile, scheduler, fps, capacity)
+    if ceiling is None:
+        ceiling = ceiling_of(recorded, selection, costs, scheduler, fps, capacity)
     results, traces = {}, {}
     for policy in policies:
         loop, records, chosen = replay_records(recorded, selection, policy, profile, capacity, fps, scheduler=scheduler)

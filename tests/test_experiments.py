@@ -177,6 +177,8 @@ def test_experiment_cli_times_the_three_pipelines_and_rejects_bad_input(tmp_path
     assert "seed: experiments use held-out seeds < 10000" in capsys.readouterr().err
     assert main(["experiment", "table3", "--out", str(tmp_path), "--estimators", "raft"]) == 2
     assert "unknown flow estimator" in capsys.readouterr().err
+    assert main(["experiment", "forecast", "--out", str(tmp_path / "fc"), "--fps", "10", "15"]) == 2
+    assert "--fps: forecast runs at one frame rate" in capsys.readouterr().err and not (tmp_path / "fc").exists()
 
 
 def test_vsweep_spans_odn_to_hybrid_and_writes_the_tradeoff_plot(tmp_path):

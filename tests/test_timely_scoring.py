@@ -116,3 +116,19 @@ def test_a_skipped_frame_has_no_timely_score_and_is_not_scored_against():
     assert "timely_scores" not in records[1] and "available_t" not in records[1]
     assert records[0]["scored_against_frame"] == 2 and records[0]["timely_scores"]["found"] == 0
     assert records[2]["timely_scores"]["found"] == 1
+
+
+def test_an_answer_shows_each_result_as_it_is_when_it_meets_its_frame():
+    records = [{"t": 0.1 * i, "frame": i, "decision": _fifo_decision(0.1 * i, 0.0, 250.0)} for i in range(4)]
+    boxes = [(_box(j), np.zeros((0, 4)), _detection_at(j)) for j in range(4)]
+    asked = []
+
+    def forecast(i: int, j: int) -> Detections:
+        asked.append((i, j))
+        return _detection_at(j)  # a perfect forecast to the frame it meets
+
+    add_timely_scores(records, boxes, forecast)
+    assert asked == [(0, 3), (1, 3), (2, 3), (3, 3)]  # 250 ms late: frame 3 (0.3 s), then the clip has ended
+    assert [r["timely_scores"]["found"] for r in records] == [1, 1, 1, 1]
+    add_timely_scores(records, boxes)  # without it, the late results miss what moved
+    assert [r["timely_scores"]["found"] for r in records] == [0, 0, 0, 1]

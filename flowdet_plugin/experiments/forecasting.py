@@ -19,17 +19,15 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from flowdet_plugin.common.frame_time import first_frame_at
 from flowdet_plugin.compare import record_clip, replay_records
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.experiments.parallel import run_tasks
-from flowdet_plugin.experiments.streaming import REGIMES, _default_clips
+from flowdet_plugin.experiments.streaming import REGIMES, default_clips, mean_over, with_control
 from flowdet_plugin.export.report import fmt, markdown_table
 from flowdet_plugin.forecast.forecasters import KalmanForecaster, shift_by_flow
-from flowdet_plugin.scoring.counts import COUNT_KEYS, counts_summary
-from flowdet_plugin.scoring.matching import match_frame
+from flowdet_plugin.scoring.records import score_summary
 from flowdet_plugin.scoring.streaming import StreamedResult, regime_subsets, stream_records, streaming_ap
-from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_at
+from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.replay import FrameOutcomes, with_actions
 from flowdet_plugin.selection.schedulers import SchedulerName
@@ -49,7 +47,7 @@ class ForecastConfig(BaseModel):
     """What ``flowdet experiment forecast`` records and scores (held-out clips; tuning on a training seed)."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    clips: list[ClipRef] = Field(default_factory=_default_clips, min_length=1)
+    clips: list[ClipRef] = Field(default_factory=default_clips, min_length=1)
     fps: float = Field(default=15.0, gt=0.0, le=120.0)
     schedulers: list[SchedulerName] = Field(default_factory=lambda: ["fifo", "latest"], min_length=1)
     gains: list[float] = Field(default_factory=lambda: [0.5, 0.7, 1.0], min_length=1)
@@ -127,27 +125,28 @@ def _scores(
     outputs = [
         (i, dets[i], recorded[i].motions[0]) for i, r in enumerate(records) if r["decision"]["available_t"] is not None
     ]
-    usable = [records[i]["decision"]["available_t"] + cost_s for i, _, _ in outputs]
+    usable = [t for t in _usable_times(records, cost_s) if t is not None]
     stream = stream_records(
         [StreamedResult(i, t, d) for (i, d, _), t in zip(outputs, usable)], [im["id"] for im in gt["images"]]
     )
     answer = _answers(kind, settings, outputs, times, fps, image_wh, names)
     sap = streaming_ap(gt, stream, fps, subsets=regime_subsets(gt), answer=answer)
-    timely_answer = _answers(kind, settings, outputs, times, fps, image_wh, names)
-    totals: dict[str, dict[str, int]] = {}
-    for j, ((i, _, _), t) in enumerate(zip(outputs, usable)):
-        m = first_frame_at(times, t)
-        forecast = timely_answer(m, j)
-        counts = match_frame(forecast.boxes, forecast.scores, recorded[m].required, recorded[m].ignore).counts()
-        for key in ("overall", recorded[i].regime):
-            acc = totals.setdefault(key, dict.fromkeys(COUNT_KEYS, 0))
-            for k in COUNT_KEYS:
-                acc[k] += counts[k]
+    timely_answer = _answers(kind, settings, outputs, times, fps, image_wh, names)  # a tracker of its own
+    output_of = {i: j for j, (i, _, _) in enumerate(outputs)}
+    usable_records = [
+        r if r["decision"]["available_t"] is None else {**r, "decision": {**r["decision"], "available_t": t}}
+        for r, t in zip(records, _usable_times(records, cost_s))
+    ]
+    add_timely_scores(
+        usable_records,
+        [(f.required, f.ignore, d) for f, d in zip(recorded, dets)],
+        lambda i, m: timely_answer(m, output_of[i]),
+    )
     out = {}
     for key in ("overall", *REGIMES):
         if key not in sap:
             continue
-        timely = counts_summary(totals.get(key, dict.fromkeys(COUNT_KEYS, 0)), 0)
+        timely = score_summary(usable_records, None if key == "overall" else key)["timely"]
         out[key] = {
             "sAP50": sap[key]["sAP50"],
             "timely_recall": timely["recall"],
@@ -156,14 +155,18 @@ def _scores(
     return out
 
 
+def _usable_times(records: list[dict], cost_s: float) -> list[float | None]:
+    """When each record's result is usable by the consumer [s]: ``cost_s`` after it arrives (None: skipped)."""
+    return [None if r["decision"]["available_t"] is None else r["decision"]["available_t"] + cost_s for r in records]
+
+
 def _actions(fps: float, platform: Platform):
     """The paper's pair plus ODN at c_th / (1 + e), each as a one-action selection, and the recording's list."""
     selection, profile, point = operating_point(fps, platform=platform)
-    control = odn_at(selection, UNIFORM_C_TH)
+    control, both = with_control(selection)
     single = {a.name: selection.model_copy(update={"actions": [a]}) for a in selection.actions}
     single["odn_uniform"] = control
-    every = [*selection.actions, *control.actions]  # recorded in this order: odn, hybrid, odn_uniform
-    return single, every, selection, profile, point
+    return single, both.actions, selection, profile, point  # recorded in this order: odn, hybrid, odn_uniform
 
 
 def _clip_results(cfg: ForecastConfig, clip: ClipRef, params: dict) -> dict:
@@ -269,17 +272,12 @@ def _pooled(cfg: ForecastConfig, runs: list[dict], labels: dict[str, str]) -> di
                 per = [r["by"][scheduler][action][label] for r in runs]
                 pooled.setdefault(scheduler, {}).setdefault(action, {})[label] = {
                     region: {
-                        m: _mean([p[region][m] for p in per if region in p])
+                        m: mean_over([p[region][m] for p in per if region in p])
                         for m in ("sAP50", "timely_recall", "timely_precision")
                     }
                     for region in ("overall", *REGIMES)
                 }
     return pooled
-
-
-def _mean(values: list) -> float | None:
-    v = [x for x in values if x is not None]
-    return round(float(np.mean(v)), 4) if v else None
 
 
 def _markdown(cfg: ForecastConfig, data: dict) -> str:
@@ -293,7 +291,7 @@ def _markdown(cfg: ForecastConfig, data: dict) -> str:
         f"platform {cfg.platform}. The consumer's costs per result, times "
         f"{'the platform scale' if cfg.consumer_scale is None else cfg.consumer_scale}: flow "
         f"{FORECAST_COST_MS['flow']} ms, tracker {FORECAST_COST_MS['kalman']} ms (measured in these recordings: "
-        f"{_mean(consumer)} ms per frame for the flow and the medians of all three actions' boxes). Each "
+        f"{mean_over(consumer)} ms per frame for the flow and the medians of all three actions' boxes). Each "
         f"forecaster was tuned on {tuning['clip']['scenario']} seed {tuning['clip']['seed']} (a training seed; "
         f"`odn`, fifo, sAP50: {tried}) -> {tuning['chosen']['flow']} (gain, deadband [px / frame]) and "
         f"{tuning['chosen']['kalman']} (process noise [px / s^2]). Each cell: mean over the clips.",

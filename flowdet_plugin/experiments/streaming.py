@@ -21,6 +21,7 @@ from flowdet_plugin.compare import record_clip, score_policies
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.experiments.parallel import run_tasks
 from flowdet_plugin.export.report import fmt, markdown_table
+from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_at
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.replay import with_actions
@@ -33,7 +34,8 @@ TASK = "flowdet_plugin.experiments.streaming:clip_task"
 CONTROL = "odn_uniform"  # ODN alone at c_th / (1 + e): does a lower threshold alone explain a gain?
 
 
-def _default_clips() -> list[ClipRef]:
+def default_clips() -> list[ClipRef]:
+    """The held-out clips of the streaming and forecasting tables."""
     return [
         ClipRef(scenario="stop_and_go", seed=1),
         ClipRef(scenario="stop_and_go", seed=2),
@@ -47,7 +49,7 @@ class StreamingConfig(BaseModel):
     """What ``flowdet experiment streaming`` records and replays (held-out seeds only)."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    clips: list[ClipRef] = Field(default_factory=_default_clips, min_length=1)
+    clips: list[ClipRef] = Field(default_factory=default_clips, min_length=1)
     fps: list[float] = Field(default_factory=lambda: [10.0, 15.0, 30.0], min_length=1)
     schedulers: list[SchedulerName] = Field(default_factory=lambda: ["fifo", "latest"], min_length=1)
     policies: list[str] = Field(
@@ -83,10 +85,17 @@ def _metrics(summary: dict, records: list[dict]) -> dict:
             "Q_mean": round(float(q.mean()), 3),
             "Q_max": round(float(q.max()), 3),
         }
-    out["timely_found"] = summary["timely_ceiling"]["found"]
+    out["timely_found"] = summary["overall"]["timely"]["found"]
     out["skipped_frames"] = summary["queue"]["skipped_frames"]
     out["hybrid_share"] = summary["action_share"].get("hybrid", 0.0)
     return out
+
+
+def with_control(selection: SelectionConfig) -> tuple[SelectionConfig, SelectionConfig]:
+    """The control (ODN alone at c_th / (1 + e), costed as ODN) and what to record: the selection's actions
+    then the control's (left unvalidated: both are named ``odn``, which only the replay of a view tells apart)."""
+    control = odn_at(selection, UNIFORM_C_TH)
+    return control, selection.model_copy(update={"actions": [*selection.actions, *control.actions]})
 
 
 def clip_task(params: dict, out: str) -> dict:
@@ -95,8 +104,7 @@ def clip_task(params: dict, out: str) -> dict:
     clip, fps = ClipRef(**params["clip"]), params["fps"]
     spec = load_scenario(clip.scenario).with_overrides(camera={"fps": fps})
     selection, profile, point = operating_point(fps, platform=cfg.platform)
-    control = odn_at(selection, UNIFORM_C_TH)  # ODN alone at c_th / (1 + e), costed as ODN
-    both = selection.model_copy(update={"actions": [*selection.actions, *control.actions]})
+    control, both = with_control(selection)
     recorded, gt = record_clip(spec, clip.seed, cfg.frames, both, cfg.c_th)
     paper, low = with_actions(recorded, list(range(len(selection.actions)))), with_actions(recorded, [-1])
     result = {"clip": params["clip"], "fps": fps, "operating_point": point.model_dump(), "by": {}}
@@ -105,13 +113,15 @@ def clip_task(params: dict, out: str) -> dict:
             paper, gt, selection, profile, cfg.policies, scheduler, cfg.queue_capacity, fps
         )
         metrics = {p: _metrics(results[p], traces[p]) for p in cfg.policies}
-        s, t, _ = score_policies(low, gt, control, profile, ["odn"], scheduler, cfg.queue_capacity, fps)
+        s, t, _ = score_policies(low, gt, control, profile, ["odn"], scheduler, cfg.queue_capacity, fps, ceiling)
         metrics[CONTROL] = _metrics(s["odn"], t["odn"])
         entry = {"ceiling": ceiling.to_record(), "policies": metrics, "V": {}}
         if fps == cfg.V_fps:
             for V in cfg.V_values:
                 by_v, _, _ = operating_point(fps, V, platform=cfg.platform)
-                s, t, _ = score_policies(paper, gt, by_v, profile, ["lyapunov"], scheduler, cfg.queue_capacity, fps)
+                s, t, _ = score_policies(
+                    paper, gt, by_v, profile, ["lyapunov"], scheduler, cfg.queue_capacity, fps, ceiling
+                )
                 entry["V"][str(V)] = _metrics(s["lyapunov"], t["lyapunov"])
         result["by"][scheduler] = entry
     return result
@@ -142,7 +152,8 @@ def figures_of(data: dict) -> dict:
     return {"regimes": _regime_figure(cfg, data["pooled"]), "v": _v_figure(cfg, data["runs"])}
 
 
-def _mean(values: list) -> float | None:
+def mean_over(values: list) -> float | None:
+    """The mean of the defined values (None when none is), to 4 decimals."""
     v = [x for x in values if x is not None]
     return round(float(np.mean(v)), 4) if v else None
 
@@ -159,14 +170,14 @@ def _pooled(cfg: StreamingConfig, runs: list[dict]) -> dict:
             for policy in (*cfg.policies, CONTROL):
                 per = [m["policies"][policy] for m in mine]
                 row = {
-                    name: {k: _mean([p[name][k] for p in per if name in p]) for k in per[0]["overall"]}
+                    name: {k: mean_over([p[name][k] for p in per if name in p]) for k in per[0]["overall"]}
                     for name in ("overall", *REGIMES)
                     if any(name in p for p in per)
                 }
                 found = sum(p["timely_found"] for p in per)
                 row["timely_found"], row["of_ceiling"] = found, round(found / upper, 4) if upper else None
                 row["skipped_frames"] = sum(p["skipped_frames"] for p in per)
-                row["hybrid_share"] = _mean([p["hybrid_share"] for p in per])
+                row["hybrid_share"] = mean_over([p["hybrid_share"] for p in per])
                 rows[policy] = row
             pooled[scheduler][str(fps)] = {
                 "ceiling": {
@@ -271,11 +282,11 @@ def _v_figure(cfg: StreamingConfig, runs: list[dict]):
         mine = [r["by"][scheduler] for r in runs if r["fps"] == cfg.V_fps]
         if not mine:
             continue
-        means = [_mean([m["V"][str(v)]["overall"]["sAP50"] for m in mine]) for v in values]
+        means = [mean_over([m["V"][str(v)]["overall"]["sAP50"] for m in mine]) for v in values]
         ax.plot(values, means, marker="o", color=colour, label=f"lyapunov ({scheduler})")
         for policy, style in (("odn", ":"), ("hybrid", "--"), (CONTROL, "-.")):
             if policy in (*cfg.policies, CONTROL):
-                level = _mean([m["policies"][policy]["overall"]["sAP50"] for m in mine])
+                level = mean_over([m["policies"][policy]["overall"]["sAP50"] for m in mine])
                 ax.axhline(level, ls=style, color=colour, lw=0.9, label=f"{policy} ({scheduler})")
     ax.set_xscale("symlog", linthresh=0.03)
     ax.set_xlim(0, max(values) * 1.5 if max(values) > 0 else 1.0)

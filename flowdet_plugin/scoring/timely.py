@@ -9,6 +9,8 @@ and no timely score.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from flowdet_plugin.common.frame_time import first_frame_at
@@ -17,14 +19,23 @@ from flowdet_plugin.scoring.records import FrameRecord
 from flowdet_plugin.types import Detections
 
 
-def add_timely_scores(records: list[FrameRecord], boxes: list[tuple[np.ndarray, np.ndarray, Detections]]) -> None:
-    """Score each result against the frame at which it becomes available (DESIGN §4.3)."""
+def add_timely_scores(
+    records: list[FrameRecord],
+    boxes: list[tuple[np.ndarray, np.ndarray, Detections]],
+    answer: Callable[[int, int], Detections] | None = None,
+) -> None:
+    """Score each result against the frame at which it becomes available (DESIGN §4.3).
+
+    ``answer(i, j)``: what record i's result shows when it meets frame j (e.g. its boxes forecast
+    to that frame's time; called in record order); by default its own detections.
+    """
     times = [r["t"] for r in records]
-    for rec, (_, _, dets) in zip(records, boxes):
+    for i, (rec, (_, _, dets)) in enumerate(zip(records, boxes)):
         available = rec["decision"]["available_t"]
         if available is None:
             continue
         j = first_frame_at(times, available)
         required, ignore, _ = boxes[j]
+        shown = dets if answer is None else answer(i, j)
         rec["available_t"], rec["scored_against_frame"] = round(available, 4), records[j]["frame"]
-        rec["timely_scores"] = match_frame(dets.boxes, dets.scores, required, ignore).counts()
+        rec["timely_scores"] = match_frame(shown.boxes, shown.scores, required, ignore).counts()
