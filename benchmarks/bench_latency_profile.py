@@ -16,14 +16,14 @@ from timing import write_results
 
 from flowdet_plugin.common.machine import StealMeter, machine_info
 from flowdet_plugin.perception.calibrate import calibrate
+from flowdet_plugin.selection.action_sets import full_actions
 from flowdet_plugin.selection.config import Action
 from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
 
-ACTIONS = [
-    Action(name="odn", service=2.41),
-    Action(name="hybrid", ofen="dis_ultrafast", service=3.64, performance_weight=1.005),
-    Action(name="hybrid_dis_fast", ofen="dis_fast", service=3.64, performance_weight=1.005),
+ACTIONS = [  # every action of the named sets (``hybrid`` is DIS fast), and two cheaper flows for Hybrid
+    *full_actions(),
+    Action(name="hybrid_dis_ultrafast", ofen="dis_ultrafast", service=3.64, performance_weight=1.005),
     Action(name="hybrid_x0.5", ofen="dis_ultrafast_x0.5", service=3.64, performance_weight=1.005),
 ]
 

@@ -14,6 +14,7 @@ from tqdm import tqdm
 
 from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
+from flowdet_plugin.selection.action_sets import ACTION_SETS, DEFAULT_ACTION_SET
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
 from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.schedulers import SCHEDULERS
@@ -32,6 +33,11 @@ PLATFORM_HELP = (
 SCHEDULER_HELP = (
     "fifo (default; the paper's queue: every frame in order) or latest (a real-time stack: the newest frame "
     "when the processor frees, the overtaken ones skipped)"
+)
+ACTION_SET_NAMES = tuple(ACTION_SETS)
+ACTIONS_HELP = (
+    "action set: paper (default; odn, hybrid), sizes (odn at 320x192, 480x288, 640x384, 800x480) or full "
+    "(sizes, hybrid and complex)"
 )
 PLATFORM_SCALE_HELP = (
     f"model latency multiplier (> 1 emulates slower hardware); default {DEFAULT_PLATFORM_SCALE:g} x 15 / camera fps, "
@@ -350,6 +356,7 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         fps=args.fps,
         schedulers=args.scheduler or ["fifo"],
         platform=args.platform,
+        actions=args.actions,
     )
     out = Path(args.out)
     data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios")
@@ -464,7 +471,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="the main job: ODN / Hybrid chosen per frame by drift-plus-penalty on a scenario")
     run.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
-    run.add_argument("--policy", help="lyapunov (default), literal, odn or hybrid")
+    run.add_argument(
+        "--policy", help="lyapunov (default), lyapunov_timely, literal, reinforce or an action of the set alone"
+    )
+    run.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
     run.add_argument("--frames", type=int, help="frames (default: the scenario's duration)")
     run.add_argument("--seed", type=int, help="held-out seed (default: the scenario's)")
     run.add_argument(
@@ -483,7 +493,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     compare = sub.add_parser("compare", help="every policy on the same rendered frames (the paper's Fig. 4)")
     compare.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
-    compare.add_argument("--policies", nargs="+", help="default: odn hybrid lyapunov literal reinforce")
+    compare.add_argument(
+        "--policies", nargs="+", help="default: each action alone, lyapunov, lyapunov_timely, literal (reinforce)"
+    )
+    compare.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
     compare.add_argument("--frames", type=int)
     compare.add_argument("--seed", type=int)
     compare.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
@@ -523,6 +536,7 @@ def build_parser() -> argparse.ArgumentParser:
     tests.add_argument("scenarios", nargs="*", help="default: every catalogue scenario with criteria")
     tests.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: the scenario's)")
     tests.add_argument("--policy", action="append", help="repeatable (default lyapunov)")
+    tests.add_argument("--actions", choices=ACTION_SET_NAMES, default=DEFAULT_ACTION_SET, help=ACTIONS_HELP)
     tests.add_argument("--frames", type=int)
     tests.add_argument("--fps", type=float, help=FPS_HELP)
     tests.add_argument("--scheduler", action="append", choices=SCHEDULERS, help=SCHEDULER_HELP + "; repeatable")

@@ -21,6 +21,7 @@ from flowdet_plugin.scoring.matching import match_frame
 from flowdet_plugin.scoring.records import frame_record
 from flowdet_plugin.scoring.streaming import run_streaming_ap
 from flowdet_plugin.scoring.timely import add_timely_scores
+from flowdet_plugin.selection.action_sets import action_set
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.loop import SelectionLoop
@@ -37,9 +38,18 @@ from scenarios.spec import ScenarioSpec
 class CompareConfig(RunConfig):
     """A run's settings plus the policies to compare (the latency source is always ``model``)."""
 
-    policies: list[str] = Field(
-        default_factory=lambda: ["odn", "hybrid", "lyapunov", "literal", "reinforce"], min_length=1
+    policies: list[str] | None = Field(
+        default=None,
+        min_length=1,
+        description="default: each action alone, lyapunov, lyapunov_timely, literal, and reinforce for the "
+        "paper's pair (the shipped policy knows two actions)",
     )
+
+    def policy_names(self) -> list[str]:
+        if self.policies is not None:
+            return self.policies
+        rules = ["lyapunov", "lyapunov_timely", "literal", *(["reinforce"] if self.actions == "paper" else [])]
+        return [*(a.name for a in action_set(self.actions)), *rules]
 
 
 def replay_records(
@@ -162,13 +172,14 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     """Replay every policy on one recording of the clip: JSON data, the Markdown table and Fig. 4."""
     spec = cfg.scenario_spec()
     fps = spec.camera.fps
-    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale, cfg.platform)
+    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
-    for policy in cfg.policies:  # bad names fail before the expensive pass
+    policies = cfg.policy_names()
+    for policy in policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)
     recorded, gt = record_clip(spec, cfg.seed, cfg.frames, selection, cfg.c_th)
     results, traces, ceiling = score_policies(
-        recorded, gt, selection, profile, cfg.policies, cfg.scheduler, cfg.queue_capacity, fps
+        recorded, gt, selection, profile, policies, cfg.scheduler, cfg.queue_capacity, fps
     )
     data = {
         "config": cfg.model_dump(),

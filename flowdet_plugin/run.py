@@ -38,6 +38,7 @@ from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.scoring.records import frame_record, score_summary
 from flowdet_plugin.scoring.streaming import run_streaming_ap, write_stream_files
 from flowdet_plugin.scoring.timely import add_timely_scores
+from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.loop import SelectionLoop
@@ -62,6 +63,9 @@ class RunConfig(BaseModel):
     )
     frames: int | None = Field(default=None, gt=0, description="default: the scenario's duration")
     policy: str = "lyapunov"
+    actions: ActionSetName = Field(
+        default=DEFAULT_ACTION_SET, description="action set by name: paper, sizes or full (selection/action_sets.py)"
+    )
     latency: LatencySource = "model"
     scheduler: SchedulerName = Field(
         default="fifo",
@@ -215,7 +219,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     check_output_dir(out, overwrite)  # before any work
     spec = cfg.scenario_spec()
     fps = spec.camera.fps
-    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale, cfg.platform)
+    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
     step = PerceptionStep(
         selection, cfg.policy, cfg.latency, profile, cfg.c_th, None, cfg.queue_capacity, cfg.scheduler, fps

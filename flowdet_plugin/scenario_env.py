@@ -19,13 +19,14 @@
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
 
 from flowdet_plugin.perception.step import PerceptionStep
-from flowdet_plugin.selection.config import DEFAULT_RUN_V
-from flowdet_plugin.selection.controls import odn_at
+from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET
+from flowdet_plugin.selection.config import DEFAULT_RUN_V, Action
 from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.schedulers import SchedulerName
@@ -59,7 +60,7 @@ class ScenarioEnv(gym.Env):
         device: str | None = None,
         scheduler: SchedulerName = "fifo",
         platform: Platform = "measured-here",
-        odn_c_th: float | None = None,
+        actions: str | Sequence[Action] = DEFAULT_ACTION_SET,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
@@ -70,12 +71,10 @@ class ScenarioEnv(gym.Env):
         self.frames = self.spec_.frame_count if frames is None else int(frames)
         self.render_mode, self.renderer_name = render_mode, renderer
         selection, profile, self.operating_point = operating_point(
-            self.fps, V, platform_scale, platform
+            self.fps, V, platform_scale, platform, actions
         )  # default scale: follows the camera fps
         if self.operating_point.warning:
             warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)
-        if odn_c_th is not None:  # a same-threshold control: plain ODN alone at this threshold
-            selection = odn_at(selection, odn_c_th)
         self.perception = PerceptionStep(
             selection, policy, latency, profile, device=device, scheduler=scheduler, fps=self.fps
         )

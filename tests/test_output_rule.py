@@ -151,7 +151,7 @@ def test_run_keys_follow_the_scenario_content_and_the_weights(tmp_path, monkeypa
         path.write_text(yaml.safe_dump(edited))
         assert keys.keyed_tasks(spec.tasks())[0][0] != first[0][0], f"{section}.{field}"
     path.write_text(yaml.safe_dump(data))
-    monkeypatch.setattr(keys, "weights_used", lambda policy: {"tiny": "another digest"})
+    monkeypatch.setattr(keys, "weights_used", lambda policy, actions: {"tiny": "another digest"})
     assert keys.keyed_tasks(spec.tasks())[0][0] != first[0][0]
 
 

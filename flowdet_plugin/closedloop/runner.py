@@ -20,8 +20,9 @@ from flowdet_plugin.scenario_env import ScenarioEnv
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.scoring.records import frame_record
 from flowdet_plugin.scoring.timely import add_timely_scores
-from flowdet_plugin.selection.config import DEFAULT_RUN_V
-from flowdet_plugin.selection.controls import UNIFORM_C_TH
+from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName, action_set
+from flowdet_plugin.selection.config import DEFAULT_RUN_V, Action
+from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_action
 from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.schedulers import SchedulerName
 from scenarios.catalogue import load_scenario
@@ -37,6 +38,9 @@ class ClosedLoopConfig(BaseModel):
     scenario: str = "lead_brake"
     seed: int | None = Field(default=None, ge=0, le=EVAL_SEED_MAX)
     policy: str = "lyapunov"
+    actions: ActionSetName = Field(
+        default=DEFAULT_ACTION_SET, description="action set by name: paper, sizes or full (selection/action_sets.py)"
+    )
     platform_scale: float | None = Field(
         default=None, gt=0.0, description="default: follows the camera fps (selection/operating_point.py)"
     )
@@ -72,19 +76,19 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
     at c_th / (1 + e); ``odn_same_mean`` at the mean cell threshold of a ``lyapunov`` run of the same
     scenario, seed and settings, which it runs first.
     """
+    actions = action_set(cfg.actions)
     if cfg.policy == "odn_uniform":
-        return _drive(cfg, UNIFORM_C_TH)
+        return _drive(cfg, "odn", [odn_action(actions, UNIFORM_C_TH)])
     if cfg.policy == "odn_same_mean":
-        _, reference = _drive(cfg.model_copy(update={"policy": "lyapunov"}), None)
-        return _drive(cfg, reference["mean_threshold"])
-    return _drive(cfg, None)
+        _, reference = _drive(cfg, "lyapunov", actions)
+        return _drive(cfg, "odn", [odn_action(actions, reference["mean_threshold"])])
+    return _drive(cfg, cfg.policy, actions)
 
 
-def _drive(cfg: ClosedLoopConfig, odn_c_th: float | None) -> tuple[list[dict], dict]:
+def _drive(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[list[dict], dict]:
     spec = load_scenario(cfg.scenario)
     if cfg.fps is not None:
         spec = spec.with_overrides(camera={"fps": cfg.fps})  # the duration stays: frames = duration x fps
-    policy = cfg.policy if odn_c_th is None else "odn"
     env = ScenarioEnv(
         spec,
         policy,
@@ -94,7 +98,7 @@ def _drive(cfg: ClosedLoopConfig, odn_c_th: float | None) -> tuple[list[dict], d
         cfg.frames,
         scheduler=cfg.scheduler,
         platform=cfg.platform,
-        odn_c_th=odn_c_th,
+        actions=actions,
     )
     tracker, acc, pending = LeadTracker(), AccController(cfg.acc), DelayedResults()
     records, boxes = [], []

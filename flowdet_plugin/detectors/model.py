@@ -16,6 +16,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from pydantic import ValidationError
 from torch import nn
 
 from flowdet_plugin.detectors.dense import NMS_IOU, DenseGrid, Thresholds, decode, decode_raw
@@ -68,6 +69,20 @@ class GridModel(ABC):
     def detect(self, rgb: np.ndarray, thresholds: Thresholds = 0.5, nms_iou: float = NMS_IOU) -> Detections:
         """Detections of one image at a scalar or per-cell confidence threshold."""
         return self.decode(self.dense(rgb), thresholds, nms_iou)
+
+    def at_input_size(self, size: tuple[int, int] | None) -> GridModel:
+        """This detector reading its input at ``size`` (w, h) [px]: the same weights (the network is fully
+        convolutional, anchors stay in input pixels), a finer or coarser view. None: as trained."""
+        if size is None or tuple(size) == (self.layout.input_width, self.layout.input_height):
+            return self
+        w, h = size
+        try:
+            layout = DenseLayout.model_validate({**self.layout.model_dump(), "input_width": w, "input_height": h})
+        except ValidationError as exc:
+            raise ValueError(f"input size {w}x{h}: {exc.errors()[0]['msg']}") from None
+        resized = copy.copy(self)
+        resized.layout, resized.name = layout, f"{self.name}@{w}x{h}"
+        return resized
 
 
 def fuse_batchnorm(net: nn.Module) -> nn.Module:

@@ -87,6 +87,15 @@ class OnnxDetector(GridModel):
                 f"{self.output_names}"
             )
 
+    def at_input_size(self, size: tuple[int, int] | None) -> GridModel:
+        """An ONNX graph has the input size it was exported with: only that one."""
+        if size is None or tuple(size) == (self.layout.input_width, self.layout.input_height):
+            return self
+        raise ValueError(
+            f"{self.name}: an ONNX model reads only its declared input "
+            f"{self.layout.input_width}x{self.layout.input_height}, not {size[0]}x{size[1]}"
+        )
+
     def raw_outputs(self, batch: np.ndarray) -> list[np.ndarray]:
         x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32) * np.float32(
             self.declaration.pixel_scale

@@ -14,8 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from flowdet_plugin.detectors.registry import open_detector
-from flowdet_plugin.perception.step import ActionRunner
+from flowdet_plugin.perception.step import action_runners
 from flowdet_plugin.selection.config import Action
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.types import Frame
@@ -55,8 +54,7 @@ def time_actions(
     actions: Sequence[Action], frames: Sequence[Frame], c_th: float = 0.5, warmup: int = 3, device: str | None = None
 ) -> dict[str, dict[str, list]]:
     """Wall time [ms] and candidates of every action on every frame (the first ``warmup`` frames untimed)."""
-    detectors = {name: open_detector(name, device) for name in {a.detector for a in actions}}
-    runners = [ActionRunner(a, detectors[a.detector], c_th) for a in actions]
+    runners = action_runners(actions, c_th, device)
     timed: dict[str, dict[str, list]] = {a.name: {"ms": [], "candidates": []} for a in actions}
     for i, frame in enumerate(frames):
         order = [(i + k) % len(runners) for k in range(len(runners))]

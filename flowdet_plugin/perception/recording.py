@@ -9,10 +9,9 @@ from collections.abc import Iterable
 import numpy as np
 from tqdm import tqdm
 
-from flowdet_plugin.detectors.registry import open_detector
 from flowdet_plugin.flow.estimators import make_estimator
 from flowdet_plugin.forecast.box_motion import box_motion
-from flowdet_plugin.perception.step import ActionRunner
+from flowdet_plugin.perception.step import action_runners
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.replay import FrameOutcomes
@@ -33,8 +32,7 @@ def record_outcomes(
     estimated on every frame and each action's detections get their image motion
     (``forecast/box_motion.py``): what the flow forecaster moves them by.
     """
-    detectors = {name: open_detector(name, device) for name in {a.detector for a in config.actions}}
-    runners = [ActionRunner(a, detectors[a.detector], c_th) for a in config.actions]
+    runners = action_runners(config.actions, c_th, device)
     estimator = make_estimator(motion_flow) if motion_flow else None
     recorded, previous = [], None
     for frame in tqdm(frames, total=total, desc="run every action", unit="frame", file=sys.stderr):

@@ -10,6 +10,7 @@ frame, whichever model ran on it.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -59,6 +60,22 @@ class ActionRunner:
             self.hybrid.reset()
 
 
+def action_runners(actions: Sequence[Action], c_th: float, device: str | None = None) -> list[ActionRunner]:
+    """One runner per action; each detector is loaded once and shared by the actions that read it at one size."""
+    loaded: dict[str, GridModel] = {}
+    sized: dict[tuple, GridModel] = {}
+    for a in actions:
+        if a.detector not in loaded:
+            loaded[a.detector] = open_detector(a.detector, device)
+        key = (a.detector, a.input_size)
+        if key not in sized:
+            try:
+                sized[key] = loaded[a.detector].at_input_size(a.input_size)
+            except ValueError as exc:
+                raise ValueError(f"action {a.name!r}: {exc}") from None
+    return [ActionRunner(a, sized[(a.detector, a.input_size)], c_th) for a in actions]
+
+
 class PerceptionStep:
     """Selector + queue + the actions' models; call it on each rendered frame in order."""
 
@@ -78,8 +95,7 @@ class PerceptionStep:
             config or SelectionConfig(), policy, latency, profile or DEFAULT_PROFILE, queue_capacity, scheduler, fps
         )
         self.actions, self.selector = self.loop.actions, self.loop.selector
-        detectors = {name: open_detector(name, device) for name in {a.detector for a in self.actions}}
-        self.runners = [ActionRunner(a, detectors[a.detector], c_th) for a in self.actions]
+        self.runners = action_runners(self.actions, c_th, device)
 
     @property
     def mean_threshold(self) -> float | None:
@@ -109,4 +125,6 @@ class PerceptionStep:
         for i, runner in enumerate(self.runners):
             if i != choice.index:
                 runner.observe(frame)
-        return dets, self.loop.charge(choice, frame.t, frame.index, candidates, len(dets), used_flow, wall_s)
+        return dets, self.loop.charge(
+            choice, frame.t, frame.index, candidates, len(dets), used_flow, wall_s, dets.boxes
+        )

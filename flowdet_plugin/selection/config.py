@@ -6,7 +6,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
 class Action(BaseModel):
-    """One choice per frame: a detector, optionally with flow (Hybrid).
+    """One choice per frame: a detector at an input size, optionally with flow (Hybrid).
 
     ``service`` is b(a) of Eq. 7 [frames per cycle]; ``performance_weight`` scales the detected
     count in P(a) (Eq. 9: w_p for Hybrid, 1 for ODN).
@@ -15,6 +15,9 @@ class Action(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     name: str = Field(min_length=1)
     detector: str = "tiny"
+    input_size: tuple[int, int] | None = Field(
+        default=None, description="network input (w, h) [px], multiples of its largest stride; None: as trained"
+    )
     ofen: str | None = Field(default=None, description="flow estimator; None = plain ODN")
     variant: str = "paper"
     service: float = Field(gt=0.0, description="b(a), Eq. 7 [frames per cycle]")
@@ -22,6 +25,12 @@ class Action(BaseModel):
     c_th: float | None = Field(
         default=None, gt=0.0, le=1.0, description="confidence threshold of this action; None: the run's c_th"
     )
+
+    @model_validator(mode="after")
+    def _positive_size(self) -> Action:
+        if self.input_size is not None and min(self.input_size) <= 0:
+            raise ValueError(f"input_size: expected positive (w, h) [px], got {self.input_size}")
+        return self
 
 
 class DppWeights(BaseModel):
@@ -53,9 +62,9 @@ def paper_actions(
     ]
 
 
-def camera_selection(fps: float, V: float = DEFAULT_RUN_V) -> SelectionConfig:
-    """The paper's pair with camera frames arriving at ``fps`` [frames/s] (a[t] = fps * p[t])."""
-    return SelectionConfig(actions=paper_actions(), weights=DppWeights(V=V, w_fps=fps))
+def camera_selection(fps: float, V: float = DEFAULT_RUN_V, actions: list[Action] | None = None) -> SelectionConfig:
+    """``actions`` (default: the paper's pair) with camera frames arriving at ``fps`` [frames/s] (a[t] = fps * p[t])."""
+    return SelectionConfig(actions=actions or paper_actions(), weights=DppWeights(V=V, w_fps=fps))
 
 
 class SelectionConfig(BaseModel):

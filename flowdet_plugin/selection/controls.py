@@ -9,17 +9,23 @@ gain comes from where flow lowers the threshold or only from lowering it.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
-from flowdet_plugin.selection.config import SelectionConfig
+from flowdet_plugin.selection.config import Action, SelectionConfig
 
 DEFAULT_C_TH = 0.5  # the confidence threshold of `flowdet run` and the closed loop
 CONTROLS = ("odn_uniform", "odn_same_mean")
 UNIFORM_C_TH = DEFAULT_C_TH / (1.0 + math.e)
 
 
-def odn_at(selection: SelectionConfig, c_th: float) -> SelectionConfig:
-    """``selection`` reduced to its plain-ODN action (the first without flow), run at ``c_th``."""
-    plain = [a for a in selection.actions if a.ofen is None]
+def odn_action(actions: Sequence[Action], c_th: float) -> Action:
+    """The set's ODN (the action named ``odn``, else the first without flow), run at ``c_th``."""
+    plain = [a for a in actions if a.name == "odn"] or [a for a in actions if a.ofen is None]
     if not plain:
         raise ValueError("controls: the selection has no action without flow (no ODN to run alone)")
-    return selection.model_copy(update={"actions": [plain[0].model_copy(update={"c_th": c_th})]})
+    return plain[0].model_copy(update={"c_th": c_th})
+
+
+def odn_at(selection: SelectionConfig, c_th: float) -> SelectionConfig:
+    """``selection`` reduced to its ODN (``odn_action``), run at ``c_th``."""
+    return selection.model_copy(update={"actions": [odn_action(selection.actions, c_th)]})

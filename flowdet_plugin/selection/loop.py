@@ -10,6 +10,8 @@ identical decisions.
 
 from __future__ import annotations
 
+import numpy as np
+
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.latency import LatencyProfile, LatencySource
@@ -78,8 +80,11 @@ class SelectionLoop:
         detections: int,
         used_flow: bool,
         wall_s: float | None,
+        boxes: np.ndarray | None = None,
     ) -> Decision:
-        """Update queue and estimates with the chosen action's cost; the frame's Decision record."""
+        """Update queue and estimates with the chosen action's cost; the frame's Decision record.
+
+        ``boxes`` (n, 4) xyxy [px]: the result's boxes, for a selector that watches the scene's motion."""
         action = self.actions[choice.index]
         if self.latency == "measured" and wall_s is None:
             raise ValueError("latency 'measured' needs the wall time of the run")
@@ -87,6 +92,8 @@ class SelectionLoop:
         before = self.queue.backlog
         served = self.queue.serve(t, cycle_s, action.service)
         self.estimates[choice.index].observe(cycle_s, detections)
+        if boxes is not None:
+            self.selector.observe_result(t, boxes)
         names = [a.name for a in self.actions]
         return Decision(
             t=t,

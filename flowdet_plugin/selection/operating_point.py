@@ -14,11 +14,19 @@ Loads are taken at zero candidates (the calibrated base cost; candidates add < 1
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V, SelectionConfig, camera_selection
+from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, action_set
+from flowdet_plugin.selection.config import (
+    DEFAULT_PLATFORM_SCALE,
+    DEFAULT_RUN_V,
+    Action,
+    SelectionConfig,
+    camera_selection,
+)
 from flowdet_plugin.selection.latency import DEFAULT_PROFILE, LatencyProfile, scaled_profile
 
 REFERENCE_FPS = 15.0  # [frames/s] the camera rate at which DEFAULT_PLATFORM_SCALE was chosen
@@ -74,9 +82,14 @@ def load_warning(loads: dict[str, float]) -> str | None:
 
 
 def operating_point(
-    fps: float, V: float = DEFAULT_RUN_V, platform_scale: float | None = None, platform: Platform = "measured-here"
+    fps: float,
+    V: float = DEFAULT_RUN_V,
+    platform_scale: float | None = None,
+    platform: Platform = "measured-here",
+    actions: str | Sequence[Action] = DEFAULT_ACTION_SET,
 ) -> tuple[SelectionConfig, LatencyProfile, OperatingPoint]:
-    """The paper's action pair at camera rate ``fps``, its latency profile, and the loads they give.
+    """An action set (its name in ``action_sets.py``, default the paper's pair, or the actions themselves) at
+    camera rate ``fps``, its latency profile, and the loads they give.
 
     ``platform``: ``measured-here`` (the calibrated profile of this machine, scaled to follow the
     camera unless ``platform_scale`` is given) or one of the paper's platforms (``paper-cpu``: ODN
@@ -86,8 +99,14 @@ def operating_point(
         raise ValueError(f"platform: expected one of {', '.join(PLATFORMS)}, got {platform!r}")
     follows_camera = platform == "measured-here" and platform_scale is None
     scale = camera_platform_scale(fps) if follows_camera else 1.0 if platform_scale is None else platform_scale
-    selection = camera_selection(fps, V)
+    selection = camera_selection(fps, V, action_set(actions) if isinstance(actions, str) else list(actions))
     profile = scaled_profile(scale, PLATFORMS[platform])
+    missing = [a.name for a in selection.actions if a.name not in profile.base_ms]
+    if missing:
+        raise ValueError(
+            f"actions: platform {platform} has costs for {', '.join(profile.base_ms)} only, not for "
+            f"{', '.join(missing)}; use --platform measured-here or --actions paper"
+        )
     source = "camera" if follows_camera else "given" if platform_scale is not None else "platform"
     return selection, profile, point_of(selection, profile, source, platform)
 

@@ -6,7 +6,13 @@ from collections.abc import Callable, Sequence
 
 from flowdet_plugin.selection.config import Action, DppWeights
 from flowdet_plugin.selection.reinforce import ReinforceSelector, load_policy
-from flowdet_plugin.selection.selectors import FixedSelector, LiteralSelector, LyapunovSelector, Selector
+from flowdet_plugin.selection.selectors import (
+    FixedSelector,
+    LiteralSelector,
+    LyapunovSelector,
+    Selector,
+    TimelyLyapunovSelector,
+)
 
 
 def _reinforce(actions: Sequence[Action], weights: DppWeights) -> Selector:
@@ -15,6 +21,7 @@ def _reinforce(actions: Sequence[Action], weights: DppWeights) -> Selector:
 
 SELECTORS: dict[str, Callable[[Sequence[Action], DppWeights], Selector]] = {
     "lyapunov": LyapunovSelector,
+    "lyapunov_timely": TimelyLyapunovSelector,
     "literal": LiteralSelector,
     "reinforce": _reinforce,
 }

@@ -37,7 +37,7 @@ def train_policy(
             backlog = loop.queue.backlog
             choice = loop.decide(f.t)
             dets, candidates, used_flow = f.outcomes[choice.index]
-            loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, None)
+            loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, None, dets.boxes)
             action = config.actions[choice.index]
             rewards.append(
                 config.weights.V * action.performance_weight * len(dets) + backlog * action.service

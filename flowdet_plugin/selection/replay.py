@@ -76,5 +76,5 @@ def replay(
             continue
         dets, candidates, used_flow = f.outcomes[choice.index]
         wall = None if measured_scale is None else f.wall_s[choice.index] * measured_scale
-        out.append((loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, wall), dets))
+        out.append((loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, wall, dets.boxes), dets))
     return loop, out

@@ -3,6 +3,9 @@
 - ``lyapunov`` (default): argmax_a V * P_hat(a) - Q * (a_hat(a) - b(a)), a_hat(a) = w_fps * p_hat(a).
   Keeps the arrivals that the chosen model causes: Q -> inf picks the action that drains the
   queue fastest (Case 1), Q = 0 the most accurate one (Case 2).
+- ``lyapunov_timely``: the same rule with a utility that knows time: P_hat(a) times the share of
+  results still matched when used, after the wait behind the queue and the action's own cycle
+  (``scene_motion.py``: from the recent results' image motion; no ground truth).
 - ``literal``: the paper's boxed rule as printed, argmax_a V * P(a) + Q * b(a).
 - an action's name (``odn`` = Comp1, ``hybrid`` = Comp2): always that action;
 - ``reinforce`` (Comp3): the trained policy network of ``reinforce.py``.
@@ -18,8 +21,11 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from flowdet_plugin.selection.config import Action, DppWeights
 from flowdet_plugin.selection.estimates import ActionEstimate
+from flowdet_plugin.selection.scene_motion import SceneMotion
 
 
 @dataclass(frozen=True)
@@ -56,8 +62,13 @@ class Selector(ABC):
     def reset(self) -> None:
         """Forget any per-episode state (a new clip or episode starts)."""
 
-    def estimates_of(self, estimates: Sequence[ActionEstimate]) -> tuple[list[float], list[float]]:
-        """P_hat(a) and a_hat(a) = w_fps * p_hat(a) [frames] per action."""
+    def observe_result(self, t: float, boxes: np.ndarray) -> None:
+        """A processed frame's result: the frame's capture time ``t`` [s] and its boxes (n, 4) xyxy [px]."""
+
+    def estimates_of(
+        self, estimates: Sequence[ActionEstimate], backlog: float = 0.0
+    ) -> tuple[list[float], list[float]]:
+        """P_hat(a) and a_hat(a) = w_fps * p_hat(a) [frames] per action (``backlog`` Q [frames], unused here)."""
         return performance_estimates(self.actions, estimates), [self.weights.w_fps * e.cycle_s for e in estimates]
 
     @property
@@ -70,7 +81,7 @@ class RuleSelector(Selector):
     """A closed-form rule: argmax over the actions of ``objective``."""
 
     def choose(self, backlog: float, estimates: Sequence[ActionEstimate]) -> Choice:
-        perf, arrivals = self.estimates_of(estimates)
+        perf, arrivals = self.estimates_of(estimates, backlog)
         scores = self.objective(backlog, perf, arrivals)
         return Choice(max(range(len(scores)), key=scores.__getitem__), tuple(perf), tuple(arrivals), tuple(scores))
 
@@ -90,6 +101,41 @@ class LyapunovSelector(RuleSelector):
     @property
     def decision_flops(self) -> int:
         return 6 * len(self.actions)  # per action: w_p * num, w_fps * p, a_hat - b, Q * (.), V * P, subtraction
+
+
+class TimelyLyapunovSelector(LyapunovSelector):
+    """``lyapunov`` whose P_hat(a) is discounted by the scene's motion over the time until the result is used.
+
+    Horizon h(a) = Q / w_fps + USE_CYCLES * p_hat(a) [s]: the wait behind the queue (under ``latest`` Q
+    is the processor's lag), the action's cycle, then half a cycle more, the mean age of a result
+    while it is the newest one. P_hat(a) = w_p * N_hat(a) * kept(h(a)) (``SceneMotion.kept_fraction``).
+    """
+
+    name = "lyapunov_timely"
+    USE_CYCLES = 1.5
+
+    def __init__(self, actions: Sequence[Action], weights: DppWeights) -> None:
+        super().__init__(actions, weights)
+        self.motion = SceneMotion()
+
+    def reset(self) -> None:
+        self.motion.reset()
+
+    def observe_result(self, t: float, boxes: np.ndarray) -> None:
+        self.motion.observe(t, boxes)
+
+    def estimates_of(
+        self, estimates: Sequence[ActionEstimate], backlog: float = 0.0
+    ) -> tuple[list[float], list[float]]:
+        perf, arrivals = super().estimates_of(estimates, backlog)
+        wait_s = backlog / self.weights.w_fps
+        kept = [self.motion.kept_fraction(wait_s + self.USE_CYCLES * e.cycle_s) for e in estimates]
+        return [p * k for p, k in zip(perf, kept)], arrivals
+
+    @property
+    def decision_flops(self) -> int:
+        # + per action: the horizon (2), r * h (1), 1 - exp(-1/(3x)) (4, exp as one), P * kept (1); Q / w_fps once
+        return super().decision_flops + 8 * len(self.actions) + 1
 
 
 class LiteralSelector(RuleSelector):

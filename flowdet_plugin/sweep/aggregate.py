@@ -40,7 +40,19 @@ _T95 = [
     2.045,
     2.042,
 ]
-GROUP_KEYS = ("kind", "scenario", "policy", "scheduler", "platform", "V", "platform_scale", "frames", "size", "fps")
+GROUP_KEYS = (
+    "kind",
+    "scenario",
+    "policy",
+    "actions",
+    "scheduler",
+    "platform",
+    "V",
+    "platform_scale",
+    "frames",
+    "size",
+    "fps",
+)
 
 
 def mean_ci(values: list[float]) -> dict:

@@ -13,7 +13,7 @@ import json
 from pathlib import Path
 
 from flowdet_plugin.export.staging import package_version
-from flowdet_plugin.selection.config import paper_actions
+from flowdet_plugin.selection.action_sets import action_set
 from scenarios.catalogue import ScenarioError, load_scenario
 
 
@@ -26,12 +26,12 @@ def file_digest(path: Path) -> str:
     return digest.hexdigest()
 
 
-def weights_used(policy: str) -> dict[str, str]:
-    """Name -> SHA-256 of every weights file a run of ``policy`` loads."""
+def weights_used(policy: str, actions: str) -> dict[str, str]:
+    """Name -> SHA-256 of every weights file a run of ``policy`` over the action set ``actions`` loads."""
     from flowdet_plugin.detectors.model import weights_path
     from flowdet_plugin.selection.reinforce import POLICY_WEIGHTS
 
-    files = {a.detector: weights_path(a.detector) for a in paper_actions()}
+    files = {a.detector: weights_path(a.detector) for a in action_set(actions)}
     if policy == "reinforce":
         files["reinforce"] = POLICY_WEIGHTS
     return {name: file_digest(path) for name, path in sorted(files.items())}
@@ -55,13 +55,14 @@ def keyed_tasks(tasks: list[dict]) -> list[tuple[str, dict]]:
     for params in tasks:
         if params["scenario"] not in scenarios:
             scenarios[params["scenario"]] = scenario_content(params["scenario"])
-        if params["policy"] not in weights:
-            weights[params["policy"]] = weights_used(params["policy"])
+        used = (params["policy"], params["actions"])
+        if used not in weights:
+            weights[used] = weights_used(*used)
         content = {
             "params": params,
             "scenario": scenarios[params["scenario"]],
             "flowdet": version,
-            "weights": weights[params["policy"]],
+            "weights": weights[used],
         }
         keyed.append((hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16], params))
     return keyed

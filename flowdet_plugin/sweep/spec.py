@@ -23,15 +23,15 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from flowdet_plugin.common.camera_size import CameraSize
+from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName, action_set
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.controls import CONTROLS
 from flowdet_plugin.selection.operating_point import Platform
+from flowdet_plugin.selection.registry import SELECTORS
 from flowdet_plugin.selection.schedulers import SchedulerName
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.yaml_model import parse_yaml_model
-
-POLICIES = ("lyapunov", "literal", "reinforce", "odn", "hybrid", *CONTROLS)
 
 
 class SweepSpecError(ValueError):
@@ -56,6 +56,7 @@ class SweepSpec(BaseModel):
     )
     schedulers: list[SchedulerName] = Field(default_factory=lambda: ["fifo"], min_length=1)
     platform: Platform = "measured-here"
+    actions: ActionSetName = Field(default=DEFAULT_ACTION_SET, description="action set: paper, sizes or full")
 
     @field_validator("scenarios", mode="before")
     @classmethod
@@ -87,9 +88,10 @@ class SweepSpec(BaseModel):
         bad = [s for s in self.seeds if not 0 <= s <= EVAL_SEED_MAX]
         if bad:
             raise ValueError(f"seeds: sweeps evaluate on held-out seeds 0..{EVAL_SEED_MAX} (DESIGN §3), got {bad}")
-        unknown = [p for p in self.policies if p not in POLICIES]
+        known = (*SELECTORS, *(a.name for a in action_set(self.actions)), *CONTROLS)
+        unknown = [p for p in self.policies if p not in known]
         if unknown:
-            raise ValueError(f"policies: unknown {unknown}; choose from {', '.join(POLICIES)}")
+            raise ValueError(f"policies: unknown {unknown}; with actions {self.actions} choose from {', '.join(known)}")
         controls = [p for p in self.policies if p in CONTROLS]
         if controls and self.kind != "closed_loop":
             raise ValueError(f"policies: the controls {controls} run in closed-loop sweeps (kind closed_loop) only")
@@ -115,6 +117,7 @@ class SweepSpec(BaseModel):
                 "policy": p,
                 "scheduler": sch,
                 "platform": self.platform,
+                "actions": self.actions,
                 "V": v,
                 "platform_scale": ps,
                 "seed": seed,

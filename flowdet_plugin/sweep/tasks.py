@@ -14,7 +14,7 @@ from pathlib import Path
 from flowdet_plugin.export.staging import staged_output_dir
 
 TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second")
-RUN_KEYS = ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps", "scheduler", "platform")
+RUN_KEYS = ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps", "scheduler", "platform", "actions")
 
 
 def _split_timing(summary: dict) -> tuple[dict, dict]:
@@ -37,12 +37,7 @@ def _closed_loop(params: dict, out: Path) -> tuple[dict, dict]:
     from scenarios.catalogue import load_scenario
 
     t0 = time.perf_counter()
-    cfg = ClosedLoopConfig(
-        **{
-            k: params[k]
-            for k in ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps", "scheduler", "platform")
-        }
-    )
+    cfg = ClosedLoopConfig(**{k: params[k] for k in RUN_KEYS})
     trace, summary = run_closed_loop(cfg)
     measured = measure(trace, summary)
     criteria = load_scenario(params["scenario"]).criteria

@@ -1,0 +1,91 @@
+"""How fast the scene moves in the image, from the results alone (no ground truth, no flow).
+
+Each new result's boxes are paired with the previous result's: each new box with the previous box
+whose centre lies nearest in units of its size (within ``MAX_CENTRE_SHIFT`` sizes, sides within a
+factor 2). A pair's relative displacement x is the largest of |dcx| / w, |dcy| / h, |dw| / w and
+|dh| / h: a box moved by a fraction x of its size along one axis keeps IoU (1 - x) / (1 + x) with
+where it was, so it still matches at IoU 0.5 while x <= 1/3. The rate x / dt [1/s] of the pairs is
+averaged over the last ``window`` pairs (so detector jitter sets a floor near 0.03 per frame
+interval).
+
+``kept_fraction(h)`` turns a horizon h [s] into the share of results still matched at IoU 0.5 when
+used h seconds after capture, taking the rates as exponential with the measured mean r:
+P(r_i h <= 1/3) = 1 - exp(-1 / (3 r h)). It is 1 for a still scene or a zero horizon.
+
+Cost: pairing is O(n_new x n_prev) per result (``pairing_flops``), never per decision.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+MAX_CENTRE_SHIFT = 1.5  # [box sizes] farther than this, two boxes are not the same vehicle
+IOU_KEEP_SHIFT = 1.0 / 3.0  # relative shift at which a box's IoU with where it was falls to 0.5
+
+
+def pair_rates(prev: np.ndarray, new: np.ndarray, dt: float) -> np.ndarray:
+    """Relative displacement rates [1/s] of the new boxes paired with previous ones (xyxy [px])."""
+    if dt <= 0 or not len(prev) or not len(new):
+        return np.zeros(0)
+    wp, hp = prev[:, 2] - prev[:, 0], prev[:, 3] - prev[:, 1]
+    wn, hn = new[:, 2] - new[:, 0], new[:, 3] - new[:, 1]
+    keep_p, keep_n = (wp > 0) & (hp > 0), (wn > 0) & (hn > 0)
+    prev, new, wp, hp, wn, hn = prev[keep_p], new[keep_n], wp[keep_p], hp[keep_p], wn[keep_n], hn[keep_n]
+    if not len(prev) or not len(new):
+        return np.zeros(0)
+    dcx = (new[:, None, 0] + new[:, None, 2] - prev[None, :, 0] - prev[None, :, 2]) / 2
+    dcy = (new[:, None, 1] + new[:, None, 3] - prev[None, :, 1] - prev[None, :, 3]) / 2
+    size = np.sqrt(wp * hp)[None, :]
+    distance = np.hypot(dcx, dcy) / size
+    ratio_w, ratio_h = wn[:, None] / wp[None, :], hn[:, None] / hp[None, :]
+    plausible = (distance <= MAX_CENTRE_SHIFT) & (ratio_w > 0.5) & (ratio_w < 2) & (ratio_h > 0.5) & (ratio_h < 2)
+    distance = np.where(plausible, distance, np.inf)
+    nearest = distance.argmin(1)
+    rows = np.flatnonzero(np.isfinite(distance[np.arange(len(new)), nearest]))
+    j = nearest[rows]
+    shift = np.maximum.reduce(
+        [
+            np.abs(dcx[rows, j]) / wp[j],
+            np.abs(dcy[rows, j]) / hp[j],
+            np.abs(wn[rows] - wp[j]) / wp[j],
+            np.abs(hn[rows] - hp[j]) / hp[j],
+        ]
+    )
+    return shift / dt
+
+
+class SceneMotion:
+    """Mean relative image motion rate [1/s] of the recent results' boxes."""
+
+    def __init__(self, window: int = 60) -> None:
+        if window < 1:
+            raise ValueError(f"scene motion window: expected >= 1 pairs, got {window}")
+        self.window = window
+        self.reset()
+
+    def reset(self) -> None:
+        self._rates: deque[float] = deque(maxlen=self.window)
+        self._last: tuple[float, np.ndarray] | None = None
+        self.pairing_flops = 0  # of the last result
+
+    def observe(self, t: float, boxes: np.ndarray) -> None:
+        """A result of the frame captured at ``t`` [s] with ``boxes`` (n, 4) xyxy [px]."""
+        boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
+        if self._last is not None:
+            t0, prev = self._last
+            self._rates.extend(pair_rates(prev, boxes, t - t0).tolist())
+            self.pairing_flops = 20 * len(prev) * len(boxes)
+        self._last = (t, boxes)
+
+    @property
+    def rate(self) -> float:
+        """Mean relative displacement rate [1/s]; 0 before two results."""
+        return sum(self._rates) / len(self._rates) if self._rates else 0.0
+
+    def kept_fraction(self, horizon_s: float) -> float:
+        """Share of results still matched at IoU 0.5 when used ``horizon_s`` [s] after capture."""
+        x = self.rate * max(horizon_s, 0.0)
+        return 1.0 if x <= 0 else 1.0 - math.exp(-IOU_KEEP_SHIFT / x)
