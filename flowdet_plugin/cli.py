@@ -14,6 +14,7 @@ from tqdm import tqdm
 
 from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
+from flowdet_plugin.forecast.consumer import FORECASTERS
 from flowdet_plugin.selection.action_sets import ACTION_SETS, DEFAULT_ACTION_SET
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
 from flowdet_plugin.selection.operating_point import Platform
@@ -38,6 +39,10 @@ ACTION_SET_NAMES = tuple(ACTION_SETS)
 ACTIONS_HELP = (
     "action set: paper (default; odn, hybrid), sizes (odn at 320x192, 480x288, 640x384, 800x480) or full "
     "(sizes, hybrid and complex)"
+)
+FORECAST_HELP = (
+    "forecast each result to the time it is used, on the consumer (not the detector's queue): none (default), "
+    "flow (the flow inside each box: Hybrid's own, else half-size DIS) or kalman (a tracker over results)"
 )
 PLATFORM_SCALE_HELP = (
     f"model latency multiplier (> 1 emulates slower hardware); default {DEFAULT_PLATFORM_SCALE:g} x 15 / camera fps, "
@@ -475,6 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--policy", help="lyapunov (default), lyapunov_timely, literal, reinforce or an action of the set alone"
     )
     run.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
+    run.add_argument("--forecast", choices=FORECASTERS, help=FORECAST_HELP)
     run.add_argument("--frames", type=int, help="frames (default: the scenario's duration)")
     run.add_argument("--seed", type=int, help="held-out seed (default: the scenario's)")
     run.add_argument(

@@ -32,12 +32,12 @@ from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.export.preview import PreviewWriter
 from flowdet_plugin.export.staging import check_output_dir, staged_output_dir
+from flowdet_plugin.forecast.consumer import ForecasterName, ForecastSettings, MotionSource, score_with_consumer
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.scoring.records import frame_record, score_summary
-from flowdet_plugin.scoring.streaming import run_streaming_ap, write_stream_files
-from flowdet_plugin.scoring.timely import add_timely_scores
+from flowdet_plugin.scoring.streaming import object_subsets, write_stream_files
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.latency import LatencySource
@@ -95,6 +95,11 @@ class RunConfig(BaseModel):
         default="measured-here", description="latency profile: measured-here, paper-cpu or paper-gpu"
     )
     video: bool = True
+    forecast: ForecasterName = Field(
+        default="none",
+        description="the consumer's forecast of each result to the time it is used: none, flow (the flow inside "
+        "each box) or kalman (a tracker over results); charged to the consumer, not the detector's queue",
+    )
 
     def scenario_spec(self) -> ScenarioSpec:
         """The scenario, with the camera size and frame rate replaced where ``size`` / ``fps`` are given."""
@@ -226,7 +231,9 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     )
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
     stage_s: dict[str, float] = defaultdict(float)
-    records, boxes = [], []
+    records, boxes, motions, previous = [], [], [], None
+    settings = ForecastSettings(kind=cfg.forecast)
+    source = MotionSource((spec.camera.width, spec.camera.height)) if cfg.forecast == "flow" else None
     coco = CocoBuilder(f"flowdet run {spec.name} seed {clip.seed}")
     with staged_output_dir(out, overwrite=overwrite, command="run") as stage:
         video = PreviewWriter(stage / "annotated.mp4", fps) if cfg.video else None
@@ -246,6 +253,9 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
                 break
             t1 = time.perf_counter()
             dets, decision = step(frame)
+            if source is not None:  # the consumer's measurement, on its own processor: not charged to the queue
+                motions.append(None if decision.skipped else source(previous, frame, dets, step.last_flow))
+            previous = frame
             t2 = time.perf_counter()
             required, ignore = frame_boxes(frame)
             rec = frame_record(
@@ -262,12 +272,13 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             stage_s["scoring_and_writing"] += t3 - t2
         if video is not None:
             video.close()
-        add_timely_scores(records, boxes)
+        gt = coco.to_dict()
+        stream, streaming = score_with_consumer(
+            records, boxes, motions or [None] * len(records), gt, fps, settings, object_subsets(gt)
+        )
         with open(stage / "frames.jsonl", "w") as fh:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")
-        gt = coco.to_dict()
-        stream, streaming = run_streaming_ap(gt, records, [d for _, _, d in boxes], fps)
         write_stream_files(stage, gt, stream)
         summary = {
             "config": cfg.model_dump(),
@@ -277,6 +288,10 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             "profile": profile.model_dump(),
             **summarise(records, step.loop, stage_s),
             "streaming": streaming,
+            "forecast": {
+                **settings.model_dump(),
+                "consumer_ms": {"own_flow": 1e3 * settings.cost_s(True), "other": 1e3 * settings.cost_s(False)},
+            },
         }
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
         plot_run(records, stage, fps)

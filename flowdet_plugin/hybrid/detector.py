@@ -29,6 +29,7 @@ class HybridResult:
     thresholds: list[np.ndarray] | None
     timings_ms: dict[str, float]
     candidates: int = 0  # candidates that passed their cell's threshold (before NMS)
+    flow: np.ndarray | None = None  # the flow previous -> this frame it used, at its working size (h, w, 2) [frame px]
 
 
 class HybridDetector:
@@ -65,4 +66,4 @@ class HybridDetector:
         cands = Candidates.gather(grids, maps)
         dets = cands.suppress(self.odn.layout.class_names)
         timings.update(flow_ms=(t2 - t1) * 1e3, flow_map_ms=(t3 - t2) * 1e3, decode_ms=(time.perf_counter() - t3) * 1e3)
-        return HybridResult(dets, True, maps, timings, int(cands.scores.size))
+        return HybridResult(dets, True, maps, timings, int(cands.scores.size), flow)

@@ -15,8 +15,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from flowdet_plugin.perception.step import action_runners
+from flowdet_plugin.scoring.matching import match_frame
 from flowdet_plugin.selection.config import Action
 from flowdet_plugin.selection.latency import LatencyProfile
+from flowdet_plugin.selection.replay import FrameOutcomes
 from flowdet_plugin.types import Frame
 
 
@@ -79,3 +81,28 @@ def calibrate(
         per_candidate_ms={n: f["per_candidate_ms"] for n, f in fits.items()},
     )
     return profile, fits
+
+
+def match_yields(recorded: Sequence[FrameOutcomes], names: Sequence[str], reference: str = "odn") -> dict[str, dict]:
+    """Per action over recorded frames (``perception/recording.py``, training seeds only): detections and
+    ground-truth matches per frame, precision, and the match yield, its matches over ``reference``'s on the
+    same frames (what ``lyapunov_timely`` expects of an action it has not run lately)."""
+    if reference not in names:
+        raise ValueError(f"match yields: the reference action {reference!r} is not among {list(names)}")
+    totals = {n: {"detections": 0, "correct": 0} for n in names}
+    for f in recorded:
+        for name, (dets, _, _) in zip(names, f.outcomes):
+            counts = match_frame(dets.boxes, dets.scores, f.required, f.ignore).counts()
+            totals[name]["detections"] += counts["detections"] - counts["ignored"]
+            totals[name]["correct"] += counts["correct"]
+    ref = max(totals[reference]["correct"], 1)
+    frames = max(len(recorded), 1)
+    return {
+        n: {
+            "detections_per_frame": round(t["detections"] / frames, 3),
+            "matches_per_frame": round(t["correct"] / frames, 3),
+            "precision": round(t["correct"] / t["detections"], 4) if t["detections"] else 1.0,
+            "match_yield": round(t["correct"] / ref, 4),
+        }
+        for n, t in totals.items()
+    }

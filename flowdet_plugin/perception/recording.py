@@ -6,11 +6,9 @@ import sys
 import time
 from collections.abc import Iterable
 
-import numpy as np
 from tqdm import tqdm
 
-from flowdet_plugin.flow.estimators import make_estimator
-from flowdet_plugin.forecast.box_motion import box_motion
+from flowdet_plugin.forecast.consumer import MotionSource, motion_of
 from flowdet_plugin.perception.step import action_runners
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.selection.config import SelectionConfig
@@ -30,26 +28,28 @@ def record_outcomes(
 
     With ``motion_flow`` (a flow estimator's name) the consumer's flow previous -> current is
     estimated on every frame and each action's detections get their image motion
-    (``forecast/box_motion.py``): what the flow forecaster moves them by.
+    (``forecast/consumer.py``: from the action's own flow where it used one, Hybrid's, else from the
+    consumer's): what the flow forecaster moves them by.
     """
     runners = action_runners(config.actions, c_th, device)
-    estimator = make_estimator(motion_flow) if motion_flow else None
-    recorded, previous = [], None
+    recorded, previous, source = [], None, None
     for frame in tqdm(frames, total=total, desc="run every action", unit="frame", file=sys.stderr):
         required, ignore = frame_boxes(frame)
-        outcomes, wall = [], []
+        outcomes, wall, flows = [], [], []
         for runner in runners:
             t0 = time.perf_counter()
             outcomes.append(runner.run(frame))
             wall.append(time.perf_counter() - t0)
+            flows.append(runner.last_flow)
         motions, motion_s = (), None
-        if estimator is not None:
+        if motion_flow is not None:
             t0 = time.perf_counter()
             size = (frame.rgb.shape[1], frame.rgb.shape[0])
-            flow = estimator.working_flow(previous, frame) if previous is not None else None
+            source = source or MotionSource(size, motion_flow)
+            consumer = source.consumer_flow(previous, frame)
             motions = tuple(
-                box_motion(flow, dets.boxes, size) if flow is not None else np.zeros((len(dets), 4), np.float32)
-                for dets, _, _ in outcomes
+                motion_of(own if own is not None else consumer, dets, size)
+                for (dets, _, _), own in zip(outcomes, flows)
             )
             motion_s = time.perf_counter() - t0
             previous = frame

@@ -38,8 +38,10 @@ class ActionRunner:
 
     def run(self, frame: Frame) -> tuple[Detections, int, bool]:
         self.frames += 1
+        self.last_flow = None  # the flow this run used (Hybrid's), for a consumer that forecasts by flow
         if self.hybrid is not None:
             result = self.hybrid(frame)
+            self.last_flow = result.flow
             maps = result.thresholds
             self.threshold_sum += (
                 sum(float(m.sum(dtype=np.float64)) for m in maps) / sum(m.size for m in maps) if maps else self.c_th
@@ -56,6 +58,7 @@ class ActionRunner:
     def reset(self) -> None:
         """A new clip: no previous frame, no threshold sums."""
         self.frames, self.threshold_sum = 0, 0.0  # frames run, sum of each one's mean cell threshold
+        self.last_flow: np.ndarray | None = None
         if self.hybrid is not None:
             self.hybrid.reset()
 
@@ -96,6 +99,7 @@ class PerceptionStep:
         )
         self.actions, self.selector = self.loop.actions, self.loop.selector
         self.runners = action_runners(self.actions, c_th, device)
+        self.last_flow: np.ndarray | None = None
 
     @property
     def mean_threshold(self) -> float | None:
@@ -115,6 +119,7 @@ class PerceptionStep:
 
     def __call__(self, frame: Frame) -> tuple[Detections, Decision]:
         choice = self.loop.decide(frame.t)
+        self.last_flow = None  # the flow the frame's action used (Hybrid's), None otherwise
         if choice is None:  # skipped by the scheduler: every Hybrid still sees the frame
             for runner in self.runners:
                 runner.observe(frame)
@@ -122,6 +127,7 @@ class PerceptionStep:
         t0 = time.perf_counter()
         dets, candidates, used_flow = self.runners[choice.index].run(frame)
         wall_s = time.perf_counter() - t0
+        self.last_flow = self.runners[choice.index].last_flow
         for i, runner in enumerate(self.runners):
             if i != choice.index:
                 runner.observe(frame)

@@ -9,7 +9,7 @@ and no timely score.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -23,15 +23,18 @@ def add_timely_scores(
     records: list[FrameRecord],
     boxes: list[tuple[np.ndarray, np.ndarray, Detections]],
     answer: Callable[[int, int], Detections] | None = None,
+    usable_t: Sequence[float | None] | None = None,
 ) -> None:
     """Score each result against the frame at which it becomes available (DESIGN §4.3).
 
     ``answer(i, j)``: what record i's result shows when it meets frame j (e.g. its boxes forecast
-    to that frame's time; called in record order); by default its own detections.
+    to that frame's time; called in record order); by default its own detections. ``usable_t``
+    [s]: when each record's result can be used (a consumer's forecast takes time after the result
+    arrives); by default its decision's ``available_t``.
     """
     times = [r["t"] for r in records]
     for i, (rec, (_, _, dets)) in enumerate(zip(records, boxes)):
-        available = rec["decision"]["available_t"]
+        available = rec["decision"]["available_t"] if usable_t is None else usable_t[i]
         if available is None:
             continue
         j = first_frame_at(times, available)

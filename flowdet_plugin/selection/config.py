@@ -25,6 +25,12 @@ class Action(BaseModel):
     c_th: float | None = Field(
         default=None, gt=0.0, le=1.0, description="confidence threshold of this action; None: the run's c_th"
     )
+    match_yield: float = Field(
+        default=1.0, gt=0.0, description="ground-truth matches relative to odn's on the same frames (training seeds)"
+    )
+    expected_precision: float = Field(
+        default=1.0, gt=0.0, le=1.0, description="share of its detections that match (training seeds)"
+    )
 
     @model_validator(mode="after")
     def _positive_size(self) -> Action:

@@ -93,7 +93,7 @@ class SelectionLoop:
         served = self.queue.serve(t, cycle_s, action.service)
         self.estimates[choice.index].observe(cycle_s, detections)
         if boxes is not None:
-            self.selector.observe_result(t, boxes)
+            self.selector.observe_result(t, choice.index, boxes)
         names = [a.name for a in self.actions]
         return Decision(
             t=t,

@@ -18,6 +18,7 @@ Each reports its decision cost in FLOPs: the arithmetic of one decision over |A|
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -62,8 +63,9 @@ class Selector(ABC):
     def reset(self) -> None:
         """Forget any per-episode state (a new clip or episode starts)."""
 
-    def observe_result(self, t: float, boxes: np.ndarray) -> None:
-        """A processed frame's result: the frame's capture time ``t`` [s] and its boxes (n, 4) xyxy [px]."""
+    def observe_result(self, t: float, index: int, boxes: np.ndarray) -> None:
+        """A processed frame's result: its capture time ``t`` [s], the action ``index`` that ran, its boxes
+        (n, 4) xyxy [px]."""
 
     def estimates_of(
         self, estimates: Sequence[ActionEstimate], backlog: float = 0.0
@@ -104,38 +106,58 @@ class LyapunovSelector(RuleSelector):
 
 
 class TimelyLyapunovSelector(LyapunovSelector):
-    """``lyapunov`` whose P_hat(a) is discounted by the scene's motion over the time until the result is used.
+    """``lyapunov`` with a utility that knows time: the matches an action's result is expected to hold when used.
 
-    Horizon h(a) = Q / w_fps + USE_CYCLES * p_hat(a) [s]: the wait behind the queue (under ``latest`` Q
-    is the processor's lag), the action's cycle, then half a cycle more, the mean age of a result
-    while it is the newest one. P_hat(a) = w_p * N_hat(a) * kept(h(a)) (``SceneMotion.kept_fraction``).
+    The scene's match count M_hat: over the last ``window`` results, each result's detections times
+    its action's expected precision over its match yield (what odn would have matched on the frame).
+    An action's matches on capture: match_yield(a) * M_hat (both calibrated on training seeds,
+    ``benchmarks/bench_action_yields.py``), so an action not run lately is judged on the current
+    scene, not on a stale count of its own. Its horizon h(a) = Q / w_fps + USE_CYCLES * p_hat(a) [s]:
+    the wait behind the queue (under ``latest`` Q is the processor's lag), its cycle, then half a
+    cycle more, the mean age of a result while it is the newest one. P_hat(a) = match_yield(a) *
+    M_hat * kept(h(a)) (``SceneMotion.kept_fraction``: the share still matched after the scene's
+    image motion over h).
     """
 
     name = "lyapunov_timely"
     USE_CYCLES = 1.5
 
-    def __init__(self, actions: Sequence[Action], weights: DppWeights) -> None:
+    def __init__(self, actions: Sequence[Action], weights: DppWeights, window: int = 30) -> None:
         super().__init__(actions, weights)
         self.motion = SceneMotion()
+        self._matches: deque[float] = deque(maxlen=window)
+        self._sum = 0.0  # of the window, kept as results come: the decision reads it in O(1)
 
     def reset(self) -> None:
         self.motion.reset()
+        self._matches.clear()
+        self._sum = 0.0
 
-    def observe_result(self, t: float, boxes: np.ndarray) -> None:
+    def observe_result(self, t: float, index: int, boxes: np.ndarray) -> None:
         self.motion.observe(t, boxes)
+        action = self.actions[index]
+        if len(self._matches) == self._matches.maxlen:
+            self._sum -= self._matches[0]
+        self._matches.append(len(boxes) * action.expected_precision / action.match_yield)
+        self._sum += self._matches[-1]
 
     def estimates_of(
         self, estimates: Sequence[ActionEstimate], backlog: float = 0.0
     ) -> tuple[list[float], list[float]]:
-        perf, arrivals = super().estimates_of(estimates, backlog)
+        _, arrivals = super().estimates_of(estimates, backlog)
+        scene = self._sum / len(self._matches) if self._matches else 0.0
         wait_s = backlog / self.weights.w_fps
-        kept = [self.motion.kept_fraction(wait_s + self.USE_CYCLES * e.cycle_s) for e in estimates]
-        return [p * k for p, k in zip(perf, kept)], arrivals
+        perf = [
+            a.match_yield * scene * self.motion.kept_fraction(wait_s + self.USE_CYCLES * e.cycle_s)
+            for a, e in zip(self.actions, estimates)
+        ]
+        return perf, arrivals
 
     @property
     def decision_flops(self) -> int:
-        # + per action: the horizon (2), r * h (1), 1 - exp(-1/(3x)) (4, exp as one), P * kept (1); Q / w_fps once
-        return super().decision_flops + 8 * len(self.actions) + 1
+        # per action: w_fps * p (1), the horizon (2), r * h (1), 1 - exp(-1/(3x)) (4, exp as one), yield * M * kept
+        # (2), the objective (3); once: the scene mean and Q / w_fps (the rate is updated per result, not here)
+        return 13 * len(self.actions) + 2
 
 
 class LiteralSelector(RuleSelector):

@@ -1,0 +1,126 @@
+"""Action sets by name, detectors at other input sizes, the scene-motion estimate and the timely utility."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from flowdet_plugin.selection.action_sets import ACTION_SETS, action_set
+from flowdet_plugin.selection.config import Action, DppWeights
+from flowdet_plugin.selection.estimates import ActionEstimate
+from flowdet_plugin.selection.operating_point import operating_point
+from flowdet_plugin.selection.registry import make_selector
+from flowdet_plugin.selection.scene_motion import SceneMotion, pair_rates
+
+
+def test_the_named_sets_and_their_costs():
+    assert [a.name for a in action_set("paper")] == ["odn", "hybrid"]
+    assert [a.name for a in action_set("sizes")] == ["odn_320", "odn", "odn_640", "odn_800"]
+    assert [a.input_size for a in action_set("sizes")] == [(320, 192), None, (640, 384), (800, 480)]
+    assert [a.name for a in action_set("full")] == [*(a.name for a in action_set("sizes")), "hybrid", "complex"]
+    with pytest.raises(ValueError, match=r"actions: unknown set 'big'; choose from paper, sizes, full"):
+        action_set("big")
+    # every action of every set has a modelled cost; the load grows with the input's pixels
+    for name in ACTION_SETS:
+        _, _, point = operating_point(15.0, actions=name)
+        assert set(point.loads) == {a.name for a in action_set(name)}
+    loads = operating_point(15.0, actions="sizes")[2].loads
+    assert loads["odn_320"] < loads["odn"] < loads["odn_640"] < loads["odn_800"]
+    assert loads["odn"] == pytest.approx(0.8963, abs=1e-4)  # the paper pair's operating point stays
+    with pytest.raises(ValueError, match=r"platform paper-cpu has costs for odn, hybrid only, not for odn_320"):
+        operating_point(15.0, platform="paper-cpu", actions="sizes")
+
+
+def test_an_action_input_size_is_validated():
+    with pytest.raises(ValidationError, match="input_size: expected positive"):
+        Action(name="x", service=1.0, input_size=(0, 192))
+    from flowdet_plugin.perception.step import action_runners
+
+    with pytest.raises(ValueError, match=r"action 'odd': input size 500x300: .*stride 8 does not divide"):
+        action_runners([Action(name="odd", service=1.0, input_size=(500, 300))], 0.5, "cpu")
+
+
+def test_a_detector_at_another_input_size_shares_its_weights_and_maps_boxes_back():
+    from flowdet_plugin.detectors.registry import open_detector
+
+    tiny = open_detector("tiny", "cpu")
+    big = tiny.at_input_size((800, 480))
+    assert tiny.at_input_size(None) is tiny and tiny.at_input_size((480, 288)) is tiny
+    assert big.net is tiny.net and big.name == "tiny@800x480"
+    assert (big.layout.input_width, big.layout.input_height) == (800, 480)
+    assert (tiny.layout.input_width, tiny.layout.input_height) == (480, 288)  # the original is untouched
+    rgb = np.zeros((384, 640, 3), np.uint8)
+    rgb[150:230, 250:390] = (200, 30, 30)  # a block: whatever it finds lies in the frame's pixels
+    grids = big.dense(rgb)
+    assert [g.boxes.shape[:2] for g in grids] == [(60, 100), (30, 50), (15, 25)]
+    assert grids[0].boxes[..., 2].max() <= 640 * 2  # boxes in frame pixels, not the 800 px input
+
+
+def test_pair_rates_by_hand():
+    prev = np.array([[100.0, 100.0, 140.0, 120.0], [300.0, 50.0, 310.0, 60.0]])
+    new = np.array([[110.0, 100.0, 150.0, 120.0], [600.0, 300.0, 610.0, 310.0]])  # one moved 10 px, one is new
+    rates = pair_rates(prev, new, 0.5)
+    assert rates == pytest.approx([10.0 / 40.0 / 0.5])  # x = dcx / w = 0.25 over 0.5 s; the far one unpaired
+    grown = np.array([[95.0, 95.0, 145.0, 125.0]])  # same centre, 1.25x the width, 1.5x the height
+    assert pair_rates(prev[:1], grown, 1.0) == pytest.approx([0.5])  # the largest relative change: |dh| / h
+    assert pair_rates(prev, new, 0.0).size == 0 and pair_rates(prev[:0], new, 1.0).size == 0
+
+
+def test_scene_motion_turns_a_rate_into_the_share_still_matched():
+    motion = SceneMotion(window=4)
+    assert motion.rate == 0.0 and motion.kept_fraction(1.0) == 1.0  # nothing seen: a still scene
+    box = np.array([[100.0, 100.0, 140.0, 120.0]])
+    for k in range(6):  # 4 px per 0.1 s: x = 0.1 per 0.1 s = 1 / s
+        motion.observe(0.1 * k, box + [4.0 * k, 0.0, 4.0 * k, 0.0])
+    assert motion.rate == pytest.approx(1.0)
+    assert motion.kept_fraction(0.0) == 1.0
+    assert motion.kept_fraction(0.5) == pytest.approx(1.0 - math.exp(-(1 / 3) / 0.5))
+    assert motion.kept_fraction(0.2) > motion.kept_fraction(0.5)
+    motion.reset()
+    assert motion.rate == 0.0
+    with pytest.raises(ValueError, match="scene motion window"):
+        SceneMotion(window=0)
+
+
+def _two(fast_cycle: float, slow_cycle: float):
+    actions = [
+        Action(name="small", service=1.0, match_yield=0.6, expected_precision=0.9),
+        Action(name="large", service=1.0, match_yield=1.5, expected_precision=0.9),
+    ]
+    est = [ActionEstimate(fast_cycle), ActionEstimate(slow_cycle)]
+    return actions, est
+
+
+def test_the_timely_utility_prefers_the_faster_action_when_the_scene_moves():
+    actions, est = _two(0.05, 0.3)
+    sel = make_selector("lyapunov_timely", actions, DppWeights(V=1.0, w_fps=15.0))
+    box = np.array([[100.0, 100.0, 140.0, 120.0]] * 1)
+    for k in range(3):  # a still scene, 10 detections per result from "small"
+        sel.observe_result(0.1 * k, 0, np.repeat(box, 10, 0))
+    choice = sel.choose(0.0, est)
+    scene = 10 * 0.9 / 0.6  # odn-equivalent matches
+    assert choice.performance == pytest.approx((0.6 * scene, 1.5 * scene))  # still: no discount
+    assert choice.index == 1  # the one that sees more
+    sel.reset()
+    for k in range(6):  # now everything moves a box width per 0.1 s
+        sel.observe_result(0.1 * k, 0, np.repeat(box + [40.0 * k, 0, 40.0 * k, 0], 10, 0))
+    choice = sel.choose(0.0, est)
+    kept = [1.0 - math.exp(-(1 / 3) / (10.0 * 1.5 * c)) for c in (0.05, 0.3)]
+    assert choice.performance == pytest.approx((0.6 * scene * kept[0], 1.5 * scene * kept[1]))
+    assert choice.index == 0
+    assert sel.decision_flops == 13 * 2 + 2
+
+
+def test_the_timely_horizon_counts_the_wait_behind_the_queue():
+    actions, est = _two(0.1, 0.1)
+    sel = make_selector("lyapunov_timely", actions, DppWeights(V=1.0, w_fps=10.0))
+    box = np.array([[100.0, 100.0, 140.0, 120.0]])
+    for k in range(3):
+        sel.observe_result(0.1 * k, 1, box + [4.0 * k, 0, 4.0 * k, 0])  # rate 1 / s
+    now, later = sel.choose(0.0, est), sel.choose(5.0, est)  # Q = 5 frames at 10 fps: 0.5 s more to wait
+    scene = 1 * 0.9 / 1.5  # one detection of "large": precision over yield
+    assert now.performance[1] == pytest.approx(1.5 * scene * (1 - math.exp(-(1 / 3) / 0.15)))
+    assert later.performance[1] == pytest.approx(1.5 * scene * (1 - math.exp(-(1 / 3) / 0.65)))
