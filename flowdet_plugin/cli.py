@@ -12,6 +12,7 @@ from typing import get_args
 from pydantic import ValidationError
 from tqdm import tqdm
 
+from flowdet_plugin.common.camera_size import parse_camera_size
 from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
 from flowdet_plugin.forecast.consumer import FORECASTERS
@@ -174,12 +175,12 @@ def _cmd_eval_detector(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     check_output_dir(out, args.overwrite)
-    detector = open_detector(args.model, args.device)
+    detector = open_detector(args.model, args.device).at_input_size(args.input_size)
     specs = [load_scenario(name) for name in args.scenario]
     clips = [(spec, seed) for spec in specs for seed in (args.seed or [spec.seed])]
     record = run_detector(detector, clips, args.frames)
     metrics = score(record, args.c_th)
-    metrics["model"] = args.model
+    metrics["model"] = detector.name
     metrics["clips"] = [{"scenario": spec.name, "seed": seed} for spec, seed in clips]
     with staged_output_dir(out, args.overwrite, "eval-detector") as stage:
         write_evaluation(record, metrics, stage)
@@ -231,7 +232,7 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         from flowdet_plugin.experiments.stress import SoakConfig
 
         soak_cfg = SoakConfig(**{k: v for k, v in {"frames": args.soak_frames}.items() if v is not None})
-    streaming_cfg = forecast_cfg = None
+    streaming_cfg = forecast_cfg = switching_cfg = None
     common = {"frames": args.frames, "workers": args.workers, "platform": args.platform}
     given = {k: v for k, v in common.items() if v is not None}
     if args.seed:
@@ -246,6 +247,12 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
         if args.fps and len(args.fps) > 1:
             raise ValueError(f"--fps: forecast runs at one frame rate, got {args.fps}")
         forecast_cfg = ForecastConfig(**given, **({"fps": args.fps[0]} if args.fps else {}))
+    if "switching" in args.name:
+        from flowdet_plugin.experiments.switching import SwitchingConfig
+
+        if args.fps and len(args.fps) > 1:
+            raise ValueError(f"--fps: switching runs at one frame rate, got {args.fps}")
+        switching_cfg = SwitchingConfig(**given, **({"fps": args.fps[0]} if args.fps else {}))
     out = Path(args.out)
     with staged_output_dir(out, args.overwrite, "experiment") as stage:
         paths = run_experiments(
@@ -258,6 +265,7 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
             soak_cfg,
             streaming_cfg,
             forecast_cfg,
+            switching_cfg,
         )
     for path in paths:
         print(f"wrote {out / path.name}")
@@ -464,6 +472,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     evaluate.add_argument("--frames", type=int, help="frames per clip (default: the scenario's duration)")
     evaluate.add_argument("--c-th", type=float, default=0.5, help="confidence threshold for precision / recall")
+    evaluate.add_argument(
+        "--input-size", type=parse_camera_size, help="network input WxH instead of the trained one, e.g. 800x480"
+    )
     evaluate.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     evaluate.add_argument("--out", required=True)
     evaluate.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
@@ -558,7 +569,8 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         help="table3 (mAP50), table4 (latency), table5 (counts), fig3 (CDFs), vsweep (utility vs backlog over V), all "
         "(those five), stress (traffic density), soak (20,000 frames), streaming (both schedulers x fps, sAP and the "
-        "timely ceiling), forecast (each action's results forecast by flow or a tracker)",
+        "timely ceiling), forecast (each action's results forecast by flow or a tracker), switching (the action sets x "
+        "both utilities x forecasters against the best fixed action and the ceiling)",
     )
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
     experiment.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)

@@ -24,10 +24,8 @@ from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.experiments.parallel import run_tasks
 from flowdet_plugin.experiments.streaming import REGIMES, default_clips, mean_over, with_control
 from flowdet_plugin.export.report import fmt, markdown_table
-from flowdet_plugin.forecast.forecasters import KalmanForecaster, shift_by_flow
+from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, COST_MS, ForecastSettings, score_with_consumer
 from flowdet_plugin.scoring.records import score_summary
-from flowdet_plugin.scoring.streaming import StreamedResult, regime_subsets, stream_records, streaming_ap
-from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.replay import FrameOutcomes, with_actions
 from flowdet_plugin.selection.schedulers import SchedulerName
@@ -35,10 +33,6 @@ from flowdet_plugin.types import Detections
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import TRAIN_SEED_MIN
 
-MOTION_FLOW = "dis_ultrafast_x0.5"  # the consumer's flow: DIS ultrafast on half-size frames
-# The consumer's cost per result on this 2-core CPU [ms] (medians of 39 results of stop_and_go seed
-# 10003 with both cores busy): DIS ultrafast x0.5 1.6 + per-box medians 2.1; the tracker 2.0.
-FORECAST_COST_MS = {"none": 0.0, "flow": 3.7, "kalman": 2.0}
 ACTIONS = ("odn", "hybrid", "odn_uniform")
 TASK = "flowdet_plugin.experiments.forecasting:clip_task"
 
@@ -88,76 +82,36 @@ def _variants(params: dict) -> dict[str, tuple[str, dict]]:
     return out
 
 
-def _answers(kind: str, settings: dict, outputs: list[tuple[int, Detections, np.ndarray]], times, fps, image_wh, names):
-    """(i, j) -> output j's detections as frame i gets them: as they are, moved by flow, or from the tracker."""
-    if kind == "none":
-        return lambda i, j: outputs[j][1]
-    if kind == "flow":
-        return lambda i, j: shift_by_flow(
-            outputs[j][1], outputs[j][2], (times[i] - times[outputs[j][0]]) * fps, image_wh, **settings
-        )
-    tracker, fed = KalmanForecaster(names, image_wh, **settings), [0]
-
-    def answer(i: int, j: int) -> Detections:
-        while fed[0] <= j:
-            capture, dets, _ = outputs[fed[0]]
-            tracker.update(times[capture], dets)
-            fed[0] += 1
-        return tracker.forecast(times[i])
-
-    return answer
-
-
-def _scores(
+def forecast_scores(
     recorded: list[FrameOutcomes],
     records: list[dict],
     dets: list[Detections],
     gt: dict,
     fps: float,
-    kind: str,
-    settings: dict,
-    cost_s: float,
+    settings: ForecastSettings,
+    names: list[str],
 ) -> dict:
-    """sAP50 and timely recall / precision, overall and per regime, of one action's results under one forecaster."""
-    times = [f.t for f in recorded]
-    image_wh = (gt["images"][0]["width"], gt["images"][0]["height"])
-    names = next(d.class_names for d in dets)
-    outputs = [
-        (i, dets[i], recorded[i].motions[0]) for i, r in enumerate(records) if r["decision"]["available_t"] is not None
+    """sAP50 and timely recall / precision, overall and per regime, of a replay's results as the consumer gives
+    them (``forecast/consumer.py``); ``names``: the recording's actions (each result moves by its own action's
+    box motion)."""
+    records = [dict(r) for r in records]  # the timely scores of this forecaster only
+    motions = [
+        f.motions[names.index(r["decision"]["action"])] if r["decision"]["available_t"] is not None else None
+        for f, r in zip(recorded, records)
     ]
-    usable = [t for t in _usable_times(records, cost_s) if t is not None]
-    stream = stream_records(
-        [StreamedResult(i, t, d) for (i, d, _), t in zip(outputs, usable)], [im["id"] for im in gt["images"]]
-    )
-    answer = _answers(kind, settings, outputs, times, fps, image_wh, names)
-    sap = streaming_ap(gt, stream, fps, subsets=regime_subsets(gt), answer=answer)
-    timely_answer = _answers(kind, settings, outputs, times, fps, image_wh, names)  # a tracker of its own
-    output_of = {i: j for j, (i, _, _) in enumerate(outputs)}
-    usable_records = [
-        r if r["decision"]["available_t"] is None else {**r, "decision": {**r["decision"], "available_t": t}}
-        for r, t in zip(records, _usable_times(records, cost_s))
-    ]
-    add_timely_scores(
-        usable_records,
-        [(f.required, f.ignore, d) for f, d in zip(recorded, dets)],
-        lambda i, m: timely_answer(m, output_of[i]),
-    )
+    boxes = [(f.required, f.ignore, d) for f, d in zip(recorded, dets)]
+    _, sap = score_with_consumer(records, boxes, motions, gt, fps, settings)
     out = {}
     for key in ("overall", *REGIMES):
         if key not in sap:
             continue
-        timely = score_summary(usable_records, None if key == "overall" else key)["timely"]
+        timely = score_summary(records, None if key == "overall" else key)["timely"]
         out[key] = {
             "sAP50": sap[key]["sAP50"],
             "timely_recall": timely["recall"],
             "timely_precision": timely["precision"],
         }
     return out
-
-
-def _usable_times(records: list[dict], cost_s: float) -> list[float | None]:
-    """When each record's result is usable by the consumer [s]: ``cost_s`` after it arrives (None: skipped)."""
-    return [None if r["decision"]["available_t"] is None else r["decision"]["available_t"] + cost_s for r in records]
 
 
 def _actions(fps: float, platform: Platform):
@@ -180,10 +134,13 @@ def _clip_results(cfg: ForecastConfig, clip: ClipRef, params: dict) -> dict:
         cfg.frames,
         selection.model_copy(update={"actions": [every[i] for i in indices]}),
         cfg.c_th,
-        MOTION_FLOW,
+        CONSUMER_FLOW,
     )
-    variants = _variants(params)
     scale = profile.platform_scale if cfg.consumer_scale is None else cfg.consumer_scale
+    variants = {
+        label: ForecastSettings(kind=kind, consumer_scale=scale, **settings)
+        for label, (kind, settings) in _variants(params).items()
+    }
     out = {"operating_point": point.model_dump(), "by": {}}
     for scheduler in params["schedulers"]:
         out["by"][scheduler] = {}
@@ -194,17 +151,8 @@ def _clip_results(cfg: ForecastConfig, clip: ClipRef, params: dict) -> dict:
                 view, single[name], policy, profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler
             )
             out["by"][scheduler][name] = {
-                label: _scores(
-                    view,
-                    records,
-                    dets,
-                    gt,
-                    cfg.fps,
-                    kind,
-                    settings,
-                    scale * FORECAST_COST_MS[kind] / 1e3,
-                )
-                for label, (kind, settings) in variants.items()
+                label: forecast_scores(view, records, dets, gt, cfg.fps, settings, [policy])
+                for label, settings in variants.items()
             }
     out["consumer_ms"] = (
         round(1e3 * float(np.median([f.motion_s for f in recorded[1:]])), 2) if len(recorded) > 1 else None
@@ -290,7 +238,8 @@ def _markdown(cfg: ForecastConfig, data: dict) -> str:
         f"Held-out clips: {', '.join(f'{c.scenario} seed {c.seed}' for c in cfg.clips)} at {cfg.fps:g} fps, "
         f"platform {cfg.platform}. The consumer's costs per result, times "
         f"{'the platform scale' if cfg.consumer_scale is None else cfg.consumer_scale}: flow "
-        f"{FORECAST_COST_MS['flow']} ms, tracker {FORECAST_COST_MS['kalman']} ms (measured in these recordings: "
+        f"{COST_MS['flow']} ms ({COST_MS['flow_reused']} ms with Hybrid's own flow), tracker {COST_MS['kalman']} ms "
+        "(measured in these recordings: "
         f"{mean_over(consumer)} ms per frame for the flow and the medians of all three actions' boxes). Each "
         f"forecaster was tuned on {tuning['clip']['scenario']} seed {tuning['clip']['seed']} (a training seed; "
         f"`odn`, fifo, sAP50: {tried}) -> {tuning['chosen']['flow']} (gain, deadband [px / frame]) and "

@@ -18,12 +18,21 @@ from flowdet_plugin.export.report import write_outputs
 
 SHADOW_EXPERIMENTS = {"table3": hybrid_tables.table3, "table5": hybrid_tables.table5}
 TIMING_EXPERIMENTS = {"table4": latency.table4, "fig3": latency.fig3}
-EXPERIMENTS = (*SHADOW_EXPERIMENTS, *TIMING_EXPERIMENTS, "vsweep", "stress", "soak", "streaming", "forecast")
+EXPERIMENTS = (
+    *SHADOW_EXPERIMENTS,
+    *TIMING_EXPERIMENTS,
+    "vsweep",
+    "stress",
+    "soak",
+    "streaming",
+    "forecast",
+    "switching",
+)
 ALL = (
     *SHADOW_EXPERIMENTS,
     *TIMING_EXPERIMENTS,
     "vsweep",
-)  # `all`: the paper's experiments (stress, soak, streaming and forecast only by name)
+)  # `all`: the paper's experiments (stress, soak, streaming, forecast and switching only by name)
 
 
 def wanted_experiments(names: list[str]) -> list[str]:
@@ -45,6 +54,7 @@ def run_experiments(
     soak_cfg=None,
     streaming_cfg=None,
     forecast_cfg=None,
+    switching_cfg=None,
 ) -> list[Path]:
     """Run ``names`` (or 'all'), write each one's JSON / Markdown / PNGs into ``out``; the paths written."""
     wanted = wanted_experiments(names)
@@ -82,4 +92,8 @@ def run_experiments(
         from flowdet_plugin.experiments.forecasting import ForecastConfig, forecast
 
         written += write_outputs(out, "forecast", *forecast(forecast_cfg or ForecastConfig()))
+    if "switching" in wanted:
+        from flowdet_plugin.experiments.switching import SwitchingConfig, switching
+
+        written += write_outputs(out, "switching", *switching(switching_cfg or SwitchingConfig()))
     return written

@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Literal
 
-from flowdet_plugin.selection.config import Action, paper_actions
+from flowdet_plugin.selection.config import YIELDS, Action, paper_actions
 
 ODN_SERVICE = 2.41  # w2 of the paper: b of the real-time detector [frames per cycle]
 
@@ -25,7 +25,10 @@ SIZES = {"odn_320": (320, 192), "odn": None, "odn_640": (640, 384), "odn_800": (
 
 def size_actions() -> list[Action]:
     """ODN (tiny) at 320x192, 480x288 (as trained), 640x384 and 800x480."""
-    return [Action(name=name, detector="tiny", input_size=size, service=ODN_SERVICE) for name, size in SIZES.items()]
+    return [
+        Action(name=name, detector="tiny", input_size=size, service=ODN_SERVICE, **YIELDS[name])
+        for name, size in SIZES.items()
+    ]
 
 
 def full_actions() -> list[Action]:
@@ -33,7 +36,7 @@ def full_actions() -> list[Action]:
     return [
         *size_actions(),
         paper_actions()[1],
-        Action(name="complex", detector="complex", service=ODN_SERVICE),
+        Action(name="complex", detector="complex", service=ODN_SERVICE, **YIELDS["complex"]),
     ]
 
 

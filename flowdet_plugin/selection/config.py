@@ -58,13 +58,26 @@ DEFAULT_PLATFORM_SCALE = 24.0
 DEFAULT_RUN_V = 0.1
 
 
+# Ground-truth matches per frame relative to odn's, and precision, on training seeds (stop_and_go 10003,
+# cruise 10002; `python benchmarks/bench_action_yields.py`, benchmarks/results/action_yields.md): what
+# `lyapunov_timely` expects of each action. Hybrid finds 1.20x ODN's vehicles at precision 0.63.
+YIELDS = {
+    "odn_320": {"match_yield": 0.768, "expected_precision": 0.911},
+    "odn": {"match_yield": 1.0, "expected_precision": 0.924},
+    "odn_640": {"match_yield": 1.001, "expected_precision": 0.895},
+    "odn_800": {"match_yield": 1.213, "expected_precision": 0.910},
+    "hybrid": {"match_yield": 1.196, "expected_precision": 0.627},
+    "complex": {"match_yield": 0.979, "expected_precision": 0.926},
+}
+
+
 def paper_actions(
     w1: float = 3.64, w2: float = 2.41, w_p: float = 1.005, ofen: str = DEFAULT_HYBRID_OFEN
 ) -> list[Action]:
     """The paper's pair: Hybrid (H: b = w1, P = w_p * num) and the real-time ODN (T: b = w2, P = num)."""
     return [
-        Action(name="odn", detector="tiny", service=w2),
-        Action(name="hybrid", detector="tiny", ofen=ofen, service=w1, performance_weight=w_p),
+        Action(name="odn", detector="tiny", service=w2, **YIELDS["odn"]),
+        Action(name="hybrid", detector="tiny", ofen=ofen, service=w1, performance_weight=w_p, **YIELDS["hybrid"]),
     ]
 
 

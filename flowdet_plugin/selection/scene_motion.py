@@ -4,20 +4,22 @@ Each new result's boxes are paired with the previous result's: each new box with
 whose centre lies nearest in units of its size (within ``MAX_CENTRE_SHIFT`` sizes, sides within a
 factor 2). A pair's relative displacement x is the largest of |dcx| / w, |dcy| / h, |dw| / w and
 |dh| / h: a box moved by a fraction x of its size along one axis keeps IoU (1 - x) / (1 + x) with
-where it was, so it still matches at IoU 0.5 while x <= 1/3. The rate x / dt [1/s] of the pairs is
-averaged over the last ``window`` pairs (so detector jitter sets a floor near 0.03 per frame
-interval).
+where it was, so it still matches at IoU 0.5 while x <= 1/3. The rates x / dt [1/s] of the last
+``window`` pairs are kept.
 
 ``kept_fraction(h)`` turns a horizon h [s] into the share of results still matched at IoU 0.5 when
-used h seconds after capture, taking the rates as exponential with the measured mean r:
-P(r_i h <= 1/3) = 1 - exp(-1 / (3 r h)). It is 1 for a still scene or a zero horizon.
+used h seconds after capture: the share of recent pairs with rate x h <= 1/3, each box's shift
+taken as growing linearly with time (its jitter between results counts as motion: while the ego
+moves this underestimates what is kept, measured against the truth on held-out clips, it is close
+while the ego stands). It is 1 for a zero horizon or before any pair.
 
-Cost: pairing is O(n_new x n_prev) per result (``pairing_flops``), never per decision.
+Cost: pairing is O(n_new x n_prev) per result (``pairing_flops``), never per decision; a query is
+one bisection of the sorted window (O(log window)).
 """
 
 from __future__ import annotations
 
-import math
+import bisect
 from collections import deque
 
 import numpy as np
@@ -58,16 +60,17 @@ def pair_rates(prev: np.ndarray, new: np.ndarray, dt: float) -> np.ndarray:
 
 
 class SceneMotion:
-    """Mean relative image motion rate [1/s] of the recent results' boxes."""
+    """The recent results' pair rates [1/s], kept sorted so that a horizon's kept share is one bisection."""
 
-    def __init__(self, window: int = 60) -> None:
+    def __init__(self, window: int = 100) -> None:
         if window < 1:
             raise ValueError(f"scene motion window: expected >= 1 pairs, got {window}")
         self.window = window
         self.reset()
 
     def reset(self) -> None:
-        self._rates: deque[float] = deque(maxlen=self.window)
+        self._rates: deque[float] = deque()
+        self._sorted: list[float] = []
         self._last: tuple[float, np.ndarray] | None = None
         self.pairing_flops = 0  # of the last result
 
@@ -76,16 +79,23 @@ class SceneMotion:
         boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
         if self._last is not None:
             t0, prev = self._last
-            self._rates.extend(pair_rates(prev, boxes, t - t0).tolist())
+            for rate in pair_rates(prev, boxes, t - t0).tolist():
+                if len(self._rates) == self.window:
+                    old = self._rates.popleft()
+                    del self._sorted[bisect.bisect_left(self._sorted, old)]
+                self._rates.append(rate)
+                bisect.insort(self._sorted, rate)
             self.pairing_flops = 20 * len(prev) * len(boxes)
         self._last = (t, boxes)
 
     @property
     def rate(self) -> float:
-        """Mean relative displacement rate [1/s]; 0 before two results."""
-        return sum(self._rates) / len(self._rates) if self._rates else 0.0
+        """Median pair rate [1/s]; 0 before two results."""
+        return float(np.median(self._sorted)) if self._sorted else 0.0
 
     def kept_fraction(self, horizon_s: float) -> float:
-        """Share of results still matched at IoU 0.5 when used ``horizon_s`` [s] after capture."""
-        x = self.rate * max(horizon_s, 0.0)
-        return 1.0 if x <= 0 else 1.0 - math.exp(-IOU_KEEP_SHIFT / x)
+        """Share of results still matched at IoU 0.5 when used ``horizon_s`` [s] after capture: the share of
+        recent pairs whose shift over the horizon stays within 1/3 of the box (1 with none seen yet)."""
+        if not self._sorted or horizon_s <= 0:
+            return 1.0
+        return bisect.bisect_right(self._sorted, IOU_KEEP_SHIFT / horizon_s) / len(self._sorted)

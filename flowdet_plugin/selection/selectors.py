@@ -17,6 +17,7 @@ Each reports its decision cost in FLOPs: the arithmetic of one decision over |A|
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Sequence
@@ -155,9 +156,10 @@ class TimelyLyapunovSelector(LyapunovSelector):
 
     @property
     def decision_flops(self) -> int:
-        # per action: w_fps * p (1), the horizon (2), r * h (1), 1 - exp(-1/(3x)) (4, exp as one), yield * M * kept
-        # (2), the objective (3); once: the scene mean and Q / w_fps (the rate is updated per result, not here)
-        return 13 * len(self.actions) + 2
+        # per action: w_fps * p (1), the horizon (2), 1 / (3 h) (2), the kept share (a bisection of the window's
+        # sorted rates: log2(window) comparisons, 1 division), yield * M * kept (2), the objective (3); once: the
+        # scene mean and Q / w_fps (the rates are updated per result, not here)
+        return (11 + math.ceil(math.log2(self.motion.window))) * len(self.actions) + 2
 
 
 class LiteralSelector(RuleSelector):

@@ -2,8 +2,8 @@
 
 Runs the detector on every frame of the requested clips (model time measured apart from
 evaluation), writes COCO ground truth and results, and scores: mAP50 and mAP50:95 (faster-coco-eval)
-plus precision / recall at c_th, each overall, per ego regime, per distance band and per
-visibility band (recall only for bands: a false detection has no distance or visibility, so
+plus precision / recall at c_th, each overall, per ego regime, per distance band, per
+visibility band and per KITTI difficulty (recall only for bands: a false detection has no distance or visibility, so
 band precision is undefined; mAP per band treats out-of-band objects as crowd regions). Detections
 are decoded once at ``MAP_THRESHOLD`` (COCO wants the low-confidence
 tail); precision / recall keep those >= c_th, which NMS makes identical to decoding at c_th.
@@ -25,7 +25,7 @@ from flowdet_plugin.detectors.model import GridModel
 from flowdet_plugin.scoring.coco_format import CocoBuilder, coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.matching import match_frame, precision_recall
-from flowdet_plugin.scoring.subsets import DISTANCE_BANDS, VISIBILITY_BANDS, band
+from flowdet_plugin.scoring.subsets import DISTANCE_BANDS, VISIBILITY_BANDS, band, difficulties
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Detections, Frame, Regime
 from scenarios.seeds import EVAL_SEED_MAX
@@ -103,6 +103,10 @@ def score(record: EvalRecord, c_th: float = 0.5) -> dict:
         "per_visibility": {
             name: entry(all_ids, band("visible_fraction", lo, hi)) for name, (lo, hi) in VISIBILITY_BANDS.items()
         },
+        "per_difficulty": {
+            name: entry(all_ids, keep)
+            for name, keep in difficulties(gt["images"][0]["height"] if gt["images"] else 375).items()
+        },
         "latency_ms": {
             "median": round(float(np.median(lat)), 2),
             "p95": round(float(np.percentile(lat, 95)), 2),
@@ -150,8 +154,8 @@ def metrics_table(metrics: dict) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     rows = [("overall", metrics["overall"])]
-    for group in ("per_regime", "per_distance", "per_visibility"):
-        rows += list(metrics[group].items())
+    for group in ("per_regime", "per_distance", "per_visibility", "per_difficulty"):
+        rows += list(metrics.get(group, {}).items())
     fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
     for name, m in rows:
         lines.append(

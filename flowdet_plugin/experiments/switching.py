@@ -1,0 +1,339 @@
+"""``flowdet experiment switching``: does switching pay off under sAP once the actions differ in what they see and
+when, and the utility knows time?
+
+Per held-out clip (at one frame rate): one recording of every action of the ``full`` set plus the
+threshold control (ODN alone at c_th / (1 + e)), each with its boxes' image motion. Then under each
+scheduler, for each action set (``paper``, ``sizes``, ``full``: views of the one recording), every
+action alone and ``lyapunov`` with the paper's utility (detections) and with the timely one
+(``lyapunov_timely``) are replayed, and each replay is scored as the consumer gives its results:
+no forecast, the flow forecast and the Kalman tracker (``forecast/consumer.py``). Beside them: the
+timely ceiling of each set and the threshold control.
+
+Writes switching.json (every number per clip), switching.md (means over the clips: sAP50 overall and
+per regime, the best fixed action, the margin, timely recall and precision while stopped, Q, the
+fraction of the ceiling) and switching_shares.png (which action each policy runs in which regime).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.compare import ceiling_of, outcome_tables, record_clip, replay_records
+from flowdet_plugin.experiments.config import ClipRef
+from flowdet_plugin.experiments.forecasting import forecast_scores
+from flowdet_plugin.experiments.parallel import run_tasks
+from flowdet_plugin.experiments.streaming import REGIMES, mean_over
+from flowdet_plugin.export.report import fmt, markdown_table
+from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecasterName, ForecastSettings
+from flowdet_plugin.scoring.records import score_summary
+from flowdet_plugin.selection.action_sets import ACTION_SETS, ActionSetName, action_set
+from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_action
+from flowdet_plugin.selection.operating_point import Platform, operating_point
+from flowdet_plugin.selection.replay import with_actions
+from flowdet_plugin.selection.schedulers import SchedulerName
+from scenarios.catalogue import load_scenario
+
+TASK = "flowdet_plugin.experiments.switching:clip_task"
+CONTROL = "odn_uniform"
+RULES = ("lyapunov", "lyapunov_timely")
+
+
+def target_clips() -> list[ClipRef]:
+    """The held-out clips of issue 16's targets: stop_and_go 1-5, cruise 2, jam 1, dense_traffic 5."""
+    return [
+        *(ClipRef(scenario="stop_and_go", seed=s) for s in range(1, 6)),
+        ClipRef(scenario="cruise", seed=2),
+        ClipRef(scenario="jam", seed=1),
+        ClipRef(scenario="dense_traffic", seed=5),
+    ]
+
+
+class SwitchingConfig(BaseModel):
+    """What ``flowdet experiment switching`` records and replays (held-out seeds only)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    clips: list[ClipRef] = Field(default_factory=target_clips, min_length=1)
+    fps: float = Field(default=15.0, gt=0.0, le=120.0)
+    schedulers: list[SchedulerName] = Field(default_factory=lambda: ["fifo", "latest"], min_length=1)
+    sets: list[ActionSetName] = Field(default_factory=lambda: list(ACTION_SETS), min_length=1)
+    forecasters: list[ForecasterName] = Field(default_factory=lambda: ["none", "flow", "kalman"], min_length=1)
+    V: float = Field(default=0.1, ge=0.0)
+    frames: int | None = Field(default=None, gt=1, description="frames per clip (default: the whole scenario)")
+    platform: Platform = "measured-here"
+    queue_capacity: float | None = Field(default=300.0, gt=0.0)
+    c_th: float = Field(default=0.5, gt=0.0, le=1.0)
+    workers: int = Field(default=2, ge=1)
+
+
+def _policy_metrics(view, records, dets, gt, fps: float, forecasters, names: list[str]) -> dict:
+    """One replay's numbers: per forecaster sAP50 and timely scores per regime; the queue; action shares."""
+    processed = [r for r in records if r["decision"]["available_t"] is not None]
+    shares = {}
+    for regime in ("overall", *REGIMES):
+        mine = [r for r in processed if regime == "overall" or r["regime"] == regime]
+        if mine:
+            chosen = [r["decision"]["action"] for r in mine]
+            shares[regime] = {a: round(chosen.count(a) / len(chosen), 4) for a in names if a in chosen}
+    q = np.array([r["decision"]["backlog_after"] for r in records])
+    return {
+        "forecast": {
+            kind: forecast_scores(view, records, dets, gt, fps, ForecastSettings(kind=kind), names)
+            for kind in forecasters
+        },
+        "timely_found": score_summary(records)["timely"]["found"],
+        "Q_mean": round(float(q.mean()), 3),
+        "Q_max": round(float(q.max()), 3),
+        "skipped_frames": len(records) - len(processed),
+        "shares": shares,
+    }
+
+
+def clip_task(params: dict, out: str) -> dict:
+    """One clip: every set x scheduler x policy x forecaster, the ceilings and the control (a pool worker's task)."""
+    cfg = SwitchingConfig(**params["config"])
+    clip = ClipRef(**params["clip"])
+    spec = load_scenario(clip.scenario).with_overrides(camera={"fps": cfg.fps})
+    full, profile, point = operating_point(cfg.fps, cfg.V, platform=cfg.platform, actions="full")
+    control = odn_action(full.actions, UNIFORM_C_TH).model_copy(update={"name": CONTROL})
+    recorded, gt = record_clip(
+        spec,
+        clip.seed,
+        cfg.frames,
+        full.model_copy(update={"actions": [*full.actions, control]}),
+        cfg.c_th,
+        CONSUMER_FLOW,
+    )
+    names = [a.name for a in full.actions]
+    result = {"clip": params["clip"], "operating_point": point.model_dump(), "by": {}}
+    control_profile = profile.model_copy(
+        update={
+            "base_ms": {**profile.base_ms, CONTROL: profile.base_ms["odn"]},
+            "per_candidate_ms": {**profile.per_candidate_ms, CONTROL: profile.per_candidate_ms.get("odn", 0.0)},
+        }
+    )
+    for scheduler in cfg.schedulers:
+        entry: dict = {"sets": {}, "fixed": {}}
+        for position, name in enumerate([*names, CONTROL]):
+            view = with_actions(recorded, [position])
+            single = full.model_copy(update={"actions": [control if name == CONTROL else full.actions[position]]})
+            _, records, dets = replay_records(
+                view, single, name, control_profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler
+            )
+            entry["fixed"][name] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, [name])
+        for set_name in cfg.sets:
+            members = [a.name for a in action_set(set_name)]
+            indices = [names.index(n) for n in members]
+            view = with_actions(recorded, indices)
+            selection = full.model_copy(update={"actions": [full.actions[i] for i in indices]})
+            costs, _ = outcome_tables(view, profile, selection)
+            ceiling = ceiling_of(view, selection, costs, scheduler, cfg.fps, cfg.queue_capacity)
+            rules = {}
+            for rule in RULES:
+                _, records, dets = replay_records(
+                    view, selection, rule, profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler
+                )
+                rules[rule] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, members)
+            entry["sets"][set_name] = {"ceiling": ceiling.to_record(), "rules": rules}
+        result["by"][scheduler] = entry
+    return result
+
+
+def switching(cfg: SwitchingConfig) -> tuple[dict, str, dict]:
+    """Run every clip (in parallel) and gather the tables and the figure."""
+    for clip in cfg.clips:
+        load_scenario(clip.scenario)  # a bad name fails before the long pass
+    tasks = [
+        (f"{c.scenario}_s{c.seed}", {"task": TASK, "config": cfg.model_dump(), "clip": c.model_dump()}, "")
+        for c in cfg.clips
+    ]
+    done = run_tasks("switching", tasks, cfg.workers)
+    runs = [done[key] for key, _, _ in tasks]
+    data = {"config": cfg.model_dump(), "runs": runs, "pooled": pooled(cfg, runs)}
+    return data, markdown(cfg, data["pooled"]), {"shares": shares_figure(cfg, data["pooled"])}
+
+
+def _mean_metrics(per: list[dict], forecasters) -> dict:
+    """Means over clips of one policy's metrics (sAP and timely per forecaster and regime; Q; shares)."""
+    out = {"forecast": {}}
+    for kind in forecasters:
+        out["forecast"][kind] = {
+            regime: {
+                k: mean_over([p["forecast"][kind][regime][k] for p in per if regime in p["forecast"][kind]])
+                for k in ("sAP50", "timely_recall", "timely_precision")
+            }
+            for regime in ("overall", *REGIMES)
+            if any(regime in p["forecast"][kind] for p in per)
+        }
+    out["timely_found"] = sum(p["timely_found"] for p in per)
+    out["Q_mean"] = mean_over([p["Q_mean"] for p in per])
+    out["Q_max"] = max(p["Q_max"] for p in per)
+    out["skipped_frames"] = sum(p["skipped_frames"] for p in per)
+    names = sorted({a for p in per for s in p["shares"].values() for a in s})
+    out["shares"] = {
+        regime: {a: mean_over([p["shares"].get(regime, {}).get(a, 0.0) for p in per]) for a in names}
+        for regime in ("overall", *REGIMES)
+    }
+    return out
+
+
+def pooled(cfg: SwitchingConfig, runs: list[dict]) -> dict:
+    """Per scheduler: each fixed action's and each set's rules' means over the clips, the best fixed action
+    per forecaster, and each set's ceiling summed over the clips."""
+    out: dict = {}
+    for scheduler in cfg.schedulers:
+        mine = [r["by"][scheduler] for r in runs]
+        fixed = {name: _mean_metrics([m["fixed"][name] for m in mine], cfg.forecasters) for name in mine[0]["fixed"]}
+        sets = {}
+        for set_name in cfg.sets:
+            upper = sum(m["sets"][set_name]["ceiling"]["upper"] for m in mine)
+            members = [a.name for a in action_set(set_name)]
+            rules = {
+                rule: _mean_metrics([m["sets"][set_name]["rules"][rule] for m in mine], cfg.forecasters)
+                for rule in RULES
+            }
+            for rule in rules.values():
+                rule["of_ceiling"] = round(rule["timely_found"] / upper, 4) if upper else None
+            best = {
+                kind: max(members, key=lambda n: (fixed[n]["forecast"][kind]["overall"]["sAP50"] or 0.0, n))
+                for kind in cfg.forecasters
+            }
+            sets[set_name] = {
+                "ceiling": {
+                    "upper": round(upper, 1),
+                    "achieved": round(sum(m["sets"][set_name]["ceiling"]["achieved"] for m in mine), 1),
+                },
+                "best_fixed": best,
+                "fixed_of_ceiling": {n: round(fixed[n]["timely_found"] / upper, 4) if upper else None for n in members},
+                "rules": rules,
+            }
+        out[scheduler] = {"fixed": fixed, "sets": sets}
+    return out
+
+
+def _sap(metrics: dict, kind: str, regime: str = "overall") -> float | None:
+    return metrics["forecast"][kind].get(regime, {}).get("sAP50")
+
+
+def markdown(cfg: SwitchingConfig, data: dict) -> str:
+    clips = ", ".join(f"{c.scenario} seed {c.seed}" for c in cfg.clips)
+    lines = [
+        "# Switching over actions that differ in what they see and when",
+        "",
+        f"Held-out clips: {clips}; {cfg.fps:g} fps, platform {cfg.platform} (scale follows the camera), V = {cfg.V:g}, "
+        f"c_th {cfg.c_th:g}. Each cell: the mean over the clips. `{CONTROL}`: ODN alone at c_th / (1 + e) = "
+        f"{UNIFORM_C_TH:.3f} (the control for Hybrid's lower thresholds). Forecast: the consumer's (none, flow, "
+        "kalman), charged after a result arrives, never to the detector's queue.",
+    ]
+    regimes_cols = [f"sAP50 {r}" for r in REGIMES]
+    for scheduler, entry in data.items():
+        lines += ["", f"## Scheduler `{scheduler}`"]
+        for kind in cfg.forecasters:
+            rows = []
+            for name, m in entry["fixed"].items():
+                rows.append(
+                    [name, "fixed", fmt(_sap(m, kind)), *(fmt(_sap(m, kind, r)) for r in REGIMES), fmt(m["Q_max"], 1)]
+                )
+            for set_name, s in entry["sets"].items():
+                for rule, m in s["rules"].items():
+                    rows.append(
+                        [
+                            f"{rule} ({set_name})",
+                            f"best fixed {s['best_fixed'][kind]}",
+                            fmt(_sap(m, kind)),
+                            *(fmt(_sap(m, kind, r)) for r in REGIMES),
+                            fmt(m["Q_max"], 1),
+                        ]
+                    )
+            lines += [
+                "",
+                f"### sAP50, forecast `{kind}`",
+                "",
+                markdown_table(["policy", "kind", "sAP50", *regimes_cols, "Q max"], rows),
+            ]
+        rows = []
+        for set_name, s in entry["sets"].items():
+            for rule, m in s["rules"].items():
+                for kind in cfg.forecasters:
+                    best = entry["fixed"][s["best_fixed"][kind]]
+                    margin = [
+                        None
+                        if _sap(m, kind, r) is None or _sap(best, kind, r) is None
+                        else round(_sap(m, kind, r) - _sap(best, kind, r), 4)
+                        for r in ("overall", *REGIMES)
+                    ]
+                    stopped = m["forecast"][kind].get("stopped", {})
+                    rows.append(
+                        [
+                            set_name,
+                            rule,
+                            kind,
+                            s["best_fixed"][kind],
+                            *(fmt(v) for v in margin),
+                            fmt(stopped.get("timely_recall")),
+                            fmt(stopped.get("timely_precision")),
+                            fmt(m["of_ceiling"]),
+                        ]
+                    )
+        lines += [
+            "",
+            "### Against the best fixed action of the set (sAP50 points: rule - best fixed)",
+            "",
+            markdown_table(
+                [
+                    "set",
+                    "rule",
+                    "forecast",
+                    "best fixed",
+                    "overall",
+                    *REGIMES,
+                    "timely R stopped",
+                    "timely P stopped",
+                    "timely found / ceiling",
+                ],
+                rows,
+            ),
+        ]
+        ceilings = "; ".join(
+            f"{n}: bound {s['ceiling']['upper']:.0f}, a real schedule {s['ceiling']['achieved']:.0f}, fixed actions "
+            + ", ".join(f"{a} {fmt(v)}" for a, v in s["fixed_of_ceiling"].items())
+            for n, s in entry["sets"].items()
+        )
+        lines += ["", f"Timely ceiling (vehicles found timely, summed over the clips): {ceilings}."]
+    return "\n".join(lines) + "\n"
+
+
+def shares_figure(cfg: SwitchingConfig, data: dict):
+    """Per scheduler, the share of processed frames each action gets from each set's rules, per regime."""
+    bars = [(s, rule) for s in cfg.sets for rule in RULES]
+    fig, axes = plt.subplots(
+        len(cfg.schedulers), 1, figsize=(max(8, 1.9 * len(bars)), 3.6 * len(cfg.schedulers)), squeeze=False
+    )
+    names = [a.name for a in action_set("full")]
+    colours = dict(zip(names, plt.cm.tab10.colors))
+    for row, scheduler in enumerate(cfg.schedulers):
+        ax = axes[row][0]
+        labels = []
+        for x, (set_name, rule) in enumerate(bars):
+            shares = data[scheduler]["sets"][set_name]["rules"][rule]["shares"]
+            for k, regime in enumerate(("overall", *REGIMES)):
+                bottom = 0.0
+                for name in names:
+                    v = shares.get(regime, {}).get(name) or 0.0
+                    ax.bar(
+                        x + k * 0.2,
+                        v,
+                        0.18,
+                        bottom=bottom,
+                        color=colours[name],
+                        label=name if x == 0 and k == 0 and row == 0 else None,
+                    )
+                    bottom += v
+            labels.append(f"{rule}\n({set_name})")
+        ax.set_xticks(np.arange(len(bars)) + 0.3, labels, fontsize=7)
+        ax.set_ylabel("share of processed frames")
+        ax.set_title(f"{scheduler}: bars per rule = overall, " + ", ".join(REGIMES), fontsize=9)
+    axes[0][0].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    fig.tight_layout()
+    return fig
