@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -69,18 +67,20 @@ def test_pair_rates_by_hand():
     assert pair_rates(prev, new, 0.0).size == 0 and pair_rates(prev[:0], new, 1.0).size == 0
 
 
-def test_scene_motion_turns_a_rate_into_the_share_still_matched():
+def test_scene_motion_turns_the_recent_rates_into_the_share_still_matched():
     motion = SceneMotion(window=4)
     assert motion.rate == 0.0 and motion.kept_fraction(1.0) == 1.0  # nothing seen: a still scene
-    box = np.array([[100.0, 100.0, 140.0, 120.0]])
-    for k in range(6):  # 4 px per 0.1 s: x = 0.1 per 0.1 s = 1 / s
-        motion.observe(0.1 * k, box + [4.0 * k, 0.0, 4.0 * k, 0.0])
-    assert motion.rate == pytest.approx(1.0)
+    slow = np.array([[100.0, 100.0, 140.0, 120.0]])  # x = 0.1 per 0.1 s: 1 / s
+    fast = np.array([[400.0, 100.0, 440.0, 120.0]])  # x = 0.4 per 0.1 s: 4 / s
+    for k in range(6):
+        motion.observe(0.1 * k, np.concatenate([slow + [4.0 * k, 0, 4.0 * k, 0], fast + [16.0 * k, 0, 16.0 * k, 0]]))
+    assert motion.rate == pytest.approx(2.5)  # the window's median: two pairs of each
     assert motion.kept_fraction(0.0) == 1.0
-    assert motion.kept_fraction(0.5) == pytest.approx(1.0 - math.exp(-(1 / 3) / 0.5))
-    assert motion.kept_fraction(0.2) > motion.kept_fraction(0.5)
+    assert motion.kept_fraction(0.05) == 1.0  # both shift <= 1/3 of a box
+    assert motion.kept_fraction(0.2) == 0.5  # only the slow one
+    assert motion.kept_fraction(0.5) == 0.0
     motion.reset()
-    assert motion.rate == 0.0
+    assert motion.rate == 0.0 and motion.kept_fraction(0.5) == 1.0
     with pytest.raises(ValueError, match="scene motion window"):
         SceneMotion(window=0)
 
@@ -97,21 +97,20 @@ def _two(fast_cycle: float, slow_cycle: float):
 def test_the_timely_utility_prefers_the_faster_action_when_the_scene_moves():
     actions, est = _two(0.05, 0.3)
     sel = make_selector("lyapunov_timely", actions, DppWeights(V=1.0, w_fps=15.0))
-    box = np.array([[100.0, 100.0, 140.0, 120.0]] * 1)
+    box = np.array([[100.0, 100.0, 140.0, 120.0]])
     for k in range(3):  # a still scene, 10 detections per result from "small"
         sel.observe_result(0.1 * k, 0, np.repeat(box, 10, 0))
     choice = sel.choose(0.0, est)
-    scene = 10 * 0.9 / 0.6  # odn-equivalent matches
+    scene = 10 * 0.9 / 0.6  # odn-equivalent matches: detections x precision / yield
     assert choice.performance == pytest.approx((0.6 * scene, 1.5 * scene))  # still: no discount
     assert choice.index == 1  # the one that sees more
     sel.reset()
-    for k in range(6):  # now everything moves a box width per 0.1 s
-        sel.observe_result(0.1 * k, 0, np.repeat(box + [40.0 * k, 0, 40.0 * k, 0], 10, 0))
+    for k in range(6):  # now everything moves 8 px per 0.1 s: x = 0.2 per 0.1 s, 2 / s
+        sel.observe_result(0.1 * k, 0, np.repeat(box + [8.0 * k, 0, 8.0 * k, 0], 10, 0))
     choice = sel.choose(0.0, est)
-    kept = [1.0 - math.exp(-(1 / 3) / (10.0 * 1.5 * c)) for c in (0.05, 0.3)]
-    assert choice.performance == pytest.approx((0.6 * scene * kept[0], 1.5 * scene * kept[1]))
-    assert choice.index == 0
-    assert sel.decision_flops == 13 * 2 + 2
+    # horizons 1.5 x 0.05 s (shift 0.15 <= 1/3: kept) and 1.5 x 0.3 s (0.9: lost)
+    assert choice.performance == pytest.approx((0.6 * scene, 0.0)) and choice.index == 0
+    assert sel.decision_flops == (11 + 7) * 2 + 2
 
 
 def test_the_timely_horizon_counts_the_wait_behind_the_queue():
@@ -122,5 +121,5 @@ def test_the_timely_horizon_counts_the_wait_behind_the_queue():
         sel.observe_result(0.1 * k, 1, box + [4.0 * k, 0, 4.0 * k, 0])  # rate 1 / s
     now, later = sel.choose(0.0, est), sel.choose(5.0, est)  # Q = 5 frames at 10 fps: 0.5 s more to wait
     scene = 1 * 0.9 / 1.5  # one detection of "large": precision over yield
-    assert now.performance[1] == pytest.approx(1.5 * scene * (1 - math.exp(-(1 / 3) / 0.15)))
-    assert later.performance[1] == pytest.approx(1.5 * scene * (1 - math.exp(-(1 / 3) / 0.65)))
+    assert now.performance[1] == pytest.approx(1.5 * scene)  # h = 0.15 s: shift 0.15 of a box, kept
+    assert later.performance[1] == 0.0  # h = 0.65 s: shift 0.65, lost

@@ -250,3 +250,27 @@ def test_forecast_experiment_without_a_forecast_scores_what_compare_scores():
     assert scores["none"]["overall"]["timely_recall"] == summary["odn"]["overall"]["timely"]["recall"]
     with pytest.raises(ValueError, match="training seed"):
         ForecastConfig(tune_seed=3)
+
+
+def test_switching_experiment_holds_every_set_rule_and_forecaster_and_bounds_them():
+    from flowdet_plugin.experiments.switching import CONTROL, SwitchingConfig, switching
+
+    cfg = SwitchingConfig(
+        clips=[{"scenario": "stop_and_go", "seed": 4}],
+        frames=10,
+        workers=1,
+        schedulers=["latest"],
+        sets=["paper", "sizes"],
+        forecasters=["none", "flow"],
+    )
+    data, markdown, figures = switching(cfg)
+    entry = data["runs"][0]["by"]["latest"]
+    assert set(entry["fixed"]) == {"odn_320", "odn", "odn_640", "odn_800", "hybrid", "complex", CONTROL}
+    for set_name in ("paper", "sizes"):
+        s = entry["sets"][set_name]
+        assert set(s["rules"]) == {"lyapunov", "lyapunov_timely"}
+        for rule in s["rules"].values():
+            assert rule["timely_found"] <= s["ceiling"]["upper"] and set(rule["forecast"]) == {"none", "flow"}
+    pooled = data["pooled"]["latest"]["sets"]["sizes"]
+    assert pooled["best_fixed"]["none"] in {"odn_320", "odn", "odn_640", "odn_800"}
+    assert "### Against the best fixed action" in markdown and set(figures) == {"shares"}

@@ -143,3 +143,62 @@ def test_kalman_forecaster_numbers_on_a_noisy_track_are_pinned():
     assert kf.forecast(0.8).boxes[0] == pytest.approx(PINNED_KALMAN, abs=1e-3)
     (track,) = kf.tracks
     assert np.diag(track.p)[:4] == pytest.approx(PINNED_KALMAN_VAR, rel=1e-3)
+
+
+def _frame_record(i: int, t: float, available: float, used_flow: bool) -> dict:
+    return {
+        "t": t,
+        "frame": i,
+        "regime": "stopped",
+        "decision": {"action": "odn", "available_t": available, "used_flow": used_flow},
+    }
+
+
+def _gt(frames: int, fps: float = 10.0) -> dict:
+    """One 20 px car per frame moving 4 px per frame (as ``_frame_record``'s boxes), 10 fps."""
+    return {
+        "images": [
+            {"id": i + 1, "width": 320, "height": 200, "t": i / fps, "regime": "stopped"} for i in range(frames)
+        ],
+        "annotations": [
+            {
+                "id": i + 1,
+                "image_id": i + 1,
+                "category_id": 1,
+                "bbox": [10.0 + 4 * i, 10.0, 20.0, 20.0],
+                "area": 400.0,
+                "iscrowd": 0,
+                "ignore": 0,
+            }
+            for i in range(frames)
+        ],
+        "categories": [{"id": 1, "name": "car"}, {"id": 2, "name": "truck"}, {"id": 3, "name": "bus"}],
+    }
+
+
+def test_the_consumer_without_a_forecast_scores_as_the_plain_path_and_charges_its_cost_after_arrival():
+    from flowdet_plugin.forecast.consumer import ForecastSettings, consumer_outputs, score_with_consumer
+    from flowdet_plugin.scoring.streaming import regime_subsets, stream_of, stream_records, streaming_ap
+    from flowdet_plugin.scoring.timely import add_timely_scores
+
+    frames = [_frame_record(i, 0.1 * i, 0.1 * i + 0.25, used_flow=i % 2 == 1) for i in range(6)]
+    dets = [_dets([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]) for i in range(6)]
+    boxes = [(np.array([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]), np.zeros((0, 4)), d) for i, d in enumerate(dets)]
+    gt = _gt(6)
+    plain = [dict(r) for r in frames]
+    add_timely_scores(plain, boxes)
+    plain_stream = stream_records(stream_of(plain, dets), [im["id"] for im in gt["images"]])
+    plain_sap = streaming_ap(gt, plain_stream, 10.0, subsets=regime_subsets(gt))
+    none = [dict(r) for r in frames]
+    none_stream, none_sap = score_with_consumer(none, boxes, [None] * 6, gt, 10.0, ForecastSettings())
+    assert none == plain and none_stream == plain_stream and none_sap == plain_sap
+    settings = ForecastSettings(kind="flow", consumer_scale=2.0)
+    _, usable = consumer_outputs(frames, dets, [None] * 6, settings)
+    for rec, t in zip(frames, usable):  # 2 x 3.7 ms, or 2 x 2.1 ms where the result brought its own flow
+        cost = 2 * (2.1 if rec["decision"]["used_flow"] else 3.7) / 1e3
+        assert t == pytest.approx(rec["decision"]["available_t"] + cost)
+    motion = [np.array([[4.0, 0.0, 0.0, 0.0]], np.float32)] * 6  # 4 px per frame, as the boxes move
+    moved = [dict(r) for r in frames]
+    _, moved_sap = score_with_consumer(moved, boxes, motion, gt, 10.0, ForecastSettings(kind="flow", gain=1.0))
+    assert sum(r["timely_scores"]["found"] for r in moved) > sum(r["timely_scores"]["found"] for r in plain)
+    assert moved_sap["overall"]["sAP50"] >= plain_sap["overall"]["sAP50"]

@@ -28,7 +28,7 @@ ALLOWED = {
     "flowdet_plugin.detectors": ("flowdet_plugin.types", "flowdet_plugin.common", "flowdet_plugin.scoring"),
     "flowdet_plugin.flow": ("flowdet_plugin.types",),
     "flowdet_plugin.hybrid": ("flowdet_plugin.types", "flowdet_plugin.detectors", "flowdet_plugin.flow"),
-    "flowdet_plugin.forecast": ("flowdet_plugin.types", "flowdet_plugin.scoring"),
+    "flowdet_plugin.forecast": ("flowdet_plugin.types", "flowdet_plugin.scoring", "flowdet_plugin.flow"),
     "flowdet_plugin.perception": (
         "flowdet_plugin.types",
         "flowdet_plugin.detectors",

@@ -17,7 +17,7 @@ fraction of the ceiling) and switching_shares.png (which action each policy runs
 from __future__ import annotations
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.compare import ceiling_of, outcome_tables, record_clip, replay_records
@@ -29,6 +29,7 @@ from flowdet_plugin.export.report import fmt, markdown_table
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecasterName, ForecastSettings
 from flowdet_plugin.scoring.records import score_summary
 from flowdet_plugin.selection.action_sets import ACTION_SETS, ActionSetName, action_set
+from flowdet_plugin.selection.config import DEFAULT_RUN_V, TIMELY_V
 from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_action
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.replay import with_actions
@@ -38,6 +39,7 @@ from scenarios.catalogue import load_scenario
 TASK = "flowdet_plugin.experiments.switching:clip_task"
 CONTROL = "odn_uniform"
 RULES = ("lyapunov", "lyapunov_timely")
+DEFAULT_V = {"lyapunov": DEFAULT_RUN_V, "lyapunov_timely": TIMELY_V}  # each rule at its own tuned V
 
 
 def target_clips() -> list[ClipRef]:
@@ -59,12 +61,19 @@ class SwitchingConfig(BaseModel):
     schedulers: list[SchedulerName] = Field(default_factory=lambda: ["fifo", "latest"], min_length=1)
     sets: list[ActionSetName] = Field(default_factory=lambda: list(ACTION_SETS), min_length=1)
     forecasters: list[ForecasterName] = Field(default_factory=lambda: ["none", "flow", "kalman"], min_length=1)
-    V: float = Field(default=0.1, ge=0.0)
+    V: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_V), description="V per rule")
     frames: int | None = Field(default=None, gt=1, description="frames per clip (default: the whole scenario)")
     platform: Platform = "measured-here"
     queue_capacity: float | None = Field(default=300.0, gt=0.0)
     c_th: float = Field(default=0.5, gt=0.0, le=1.0)
     workers: int = Field(default=2, ge=1)
+
+    @field_validator("V")
+    @classmethod
+    def _every_rule(cls, v: dict[str, float]) -> dict[str, float]:
+        if set(v) != set(RULES) or min(v.values()) < 0:
+            raise ValueError(f"V: expected a V >= 0 for each of {', '.join(RULES)}, got {v}")
+        return v
 
 
 def _policy_metrics(view, records, dets, gt, fps: float, forecasters, names: list[str]) -> dict:
@@ -95,7 +104,7 @@ def clip_task(params: dict, out: str) -> dict:
     cfg = SwitchingConfig(**params["config"])
     clip = ClipRef(**params["clip"])
     spec = load_scenario(clip.scenario).with_overrides(camera={"fps": cfg.fps})
-    full, profile, point = operating_point(cfg.fps, cfg.V, platform=cfg.platform, actions="full")
+    full, profile, point = operating_point(cfg.fps, platform=cfg.platform, actions="full")
     control = odn_action(full.actions, UNIFORM_C_TH).model_copy(update={"name": CONTROL})
     recorded, gt = record_clip(
         spec,
@@ -131,8 +140,15 @@ def clip_task(params: dict, out: str) -> dict:
             ceiling = ceiling_of(view, selection, costs, scheduler, cfg.fps, cfg.queue_capacity)
             rules = {}
             for rule in RULES:
+                weights = selection.weights.model_copy(update={"V": cfg.V[rule]})
                 _, records, dets = replay_records(
-                    view, selection, rule, profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler
+                    view,
+                    selection.model_copy(update={"weights": weights}),
+                    rule,
+                    profile,
+                    cfg.queue_capacity,
+                    cfg.fps,
+                    scheduler=scheduler,
                 )
                 rules[rule] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, members)
             entry["sets"][set_name] = {"ceiling": ceiling.to_record(), "rules": rules}
@@ -221,7 +237,9 @@ def markdown(cfg: SwitchingConfig, data: dict) -> str:
     lines = [
         "# Switching over actions that differ in what they see and when",
         "",
-        f"Held-out clips: {clips}; {cfg.fps:g} fps, platform {cfg.platform} (scale follows the camera), V = {cfg.V:g}, "
+        f"Held-out clips: {clips}; {cfg.fps:g} fps, platform {cfg.platform} (scale follows the camera), V: "
+        + ", ".join(f"{rule} {v:g}" for rule, v in cfg.V.items())
+        + "; "
         f"c_th {cfg.c_th:g}. Each cell: the mean over the clips. `{CONTROL}`: ODN alone at c_th / (1 + e) = "
         f"{UNIFORM_C_TH:.3f} (the control for Hybrid's lower thresholds). Forecast: the consumer's (none, flow, "
         "kalman), charged after a result arrives, never to the detector's queue.",

@@ -26,6 +26,7 @@ from typing import Literal, get_args
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from flowdet_plugin.flow.estimators import make_estimator
 from flowdet_plugin.forecast.box_motion import box_motion
 from flowdet_plugin.forecast.forecasters import KalmanForecaster, shift_by_flow
 from flowdet_plugin.scoring.streaming import StreamedResult, regime_subsets, stream_records, streaming_ap
@@ -117,8 +118,6 @@ class MotionSource:
     result's frame and the one before (none for a first frame or after a gap)."""
 
     def __init__(self, image_wh: tuple[int, int], flow_name: str = CONSUMER_FLOW) -> None:
-        from flowdet_plugin.flow.estimators import make_estimator
-
         self.image_wh, self.flow = image_wh, make_estimator(flow_name)
 
     def consumer_flow(self, previous: Frame | None, frame: Frame) -> np.ndarray | None:

@@ -56,6 +56,9 @@ class DppWeights(BaseModel):
 DEFAULT_HYBRID_OFEN = "dis_fast"
 DEFAULT_PLATFORM_SCALE = 24.0
 DEFAULT_RUN_V = 0.1
+# V of `lyapunov_timely`, tuned with the scene motion's jitter on training seeds (`scene_motion.py`): its
+# utility discounts late results itself, so a larger V does not let the backlog run away.
+TIMELY_V = 3.0
 
 
 # Ground-truth matches per frame relative to odn's, and precision, on training seeds (stop_and_go 10003,

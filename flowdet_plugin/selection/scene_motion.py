@@ -26,10 +26,16 @@ import numpy as np
 
 MAX_CENTRE_SHIFT = 1.5  # [box sizes] farther than this, two boxes are not the same vehicle
 IOU_KEEP_SHIFT = 1.0 / 3.0  # relative shift at which a box's IoU with where it was falls to 0.5
+# The relative shift between two results that is the detector's noise, not motion (``pair_rates``): tuned
+# with V on training seeds (stop_and_go 10003, cruise 10002, 15 fps, the `full` set under `latest` with flow
+# forecasting; sAP50 0.530 / 0.545 / 0.574 / 0.635 / 0.637 at 0 / 0.03 / 0.06 / 0.09 / 0.12 with V = 3 or
+# V = 1 at the smaller ones), never on the held-out clips it is reported on.
+JITTER = 0.09
 
 
-def pair_rates(prev: np.ndarray, new: np.ndarray, dt: float) -> np.ndarray:
-    """Relative displacement rates [1/s] of the new boxes paired with previous ones (xyxy [px])."""
+def pair_rates(prev: np.ndarray, new: np.ndarray, dt: float, jitter: float = 0.0) -> np.ndarray:
+    """Relative displacement rates [1/s] of the new boxes paired with previous ones (xyxy [px]); ``jitter``
+    (a relative shift) is taken off each pair's shift first, as the detector's noise."""
     if dt <= 0 or not len(prev) or not len(new):
         return np.zeros(0)
     wp, hp = prev[:, 2] - prev[:, 0], prev[:, 3] - prev[:, 1]
@@ -56,16 +62,16 @@ def pair_rates(prev: np.ndarray, new: np.ndarray, dt: float) -> np.ndarray:
             np.abs(hn[rows] - hp[j]) / hp[j],
         ]
     )
-    return shift / dt
+    return np.maximum(shift - jitter, 0.0) / dt
 
 
 class SceneMotion:
     """The recent results' pair rates [1/s], kept sorted so that a horizon's kept share is one bisection."""
 
-    def __init__(self, window: int = 100) -> None:
+    def __init__(self, window: int = 100, jitter: float = JITTER) -> None:
         if window < 1:
             raise ValueError(f"scene motion window: expected >= 1 pairs, got {window}")
-        self.window = window
+        self.window, self.jitter = window, jitter
         self.reset()
 
     def reset(self) -> None:
@@ -79,7 +85,7 @@ class SceneMotion:
         boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
         if self._last is not None:
             t0, prev = self._last
-            for rate in pair_rates(prev, boxes, t - t0).tolist():
+            for rate in pair_rates(prev, boxes, t - t0, self.jitter).tolist():
                 if len(self._rates) == self.window:
                     old = self._rates.popleft()
                     del self._sorted[bisect.bisect_left(self._sorted, old)]
