@@ -17,9 +17,9 @@ from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
 from flowdet_plugin.forecast.consumer import FORECASTERS
 from flowdet_plugin.selection.action_sets import ACTION_SETS, DEFAULT_ACTION_SET
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_RUN_V
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_POLICY, DEFAULT_RUN_V, TIMELY_V
 from flowdet_plugin.selection.operating_point import Platform
-from flowdet_plugin.selection.schedulers import SCHEDULERS
+from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SCHEDULERS
 from flowdet_plugin.sources.clip import SimulatedClip
 from renderers import RENDERERS, RendererUnavailable
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
@@ -33,17 +33,17 @@ PLATFORM_HELP = (
     "paper-cpu (ODN 67 ms, Hybrid 133 ms) or paper-gpu (55 / 83 ms)"
 )
 SCHEDULER_HELP = (
-    "fifo (default; the paper's queue: every frame in order) or latest (a real-time stack: the newest frame "
-    "when the processor frees, the overtaken ones skipped)"
+    "latest (default; a real-time stack: the newest frame when the processor frees, the overtaken ones skipped) "
+    "or fifo (the paper's queue: every frame in order)"
 )
 ACTION_SET_NAMES = tuple(ACTION_SETS)
 ACTIONS_HELP = (
-    "action set: paper (default; odn, hybrid), sizes (odn at 320x192, 480x288, 640x384, 800x480) or full "
-    "(sizes, hybrid and complex)"
+    "action set: full (default; odn at 320x192, 480x288, 640x384 and 800x480, hybrid, complex), sizes (the four "
+    "odn sizes) or paper (odn, hybrid: the paper's pair)"
 )
 FORECAST_HELP = (
-    "forecast each result to the time it is used, on the consumer (not the detector's queue): none (default), "
-    "flow (the flow inside each box: Hybrid's own, else half-size DIS) or kalman (a tracker over results)"
+    "forecast each result to the time it is used, on the consumer (not the detector's queue): flow (default; the "
+    "flow inside each box: Hybrid's own, else half-size DIS), kalman (a tracker over results) or none"
 )
 PLATFORM_SCALE_HELP = (
     f"model latency multiplier (> 1 emulates slower hardware); default {DEFAULT_PLATFORM_SCALE:g} x 15 / camera fps, "
@@ -364,10 +364,10 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         kind="closed_loop",
         scenarios=names,
         seeds=seeds,
-        policies=args.policy or ["lyapunov"],
+        policies=args.policy or [DEFAULT_POLICY],
         frames=args.frames,
         fps=args.fps,
-        schedulers=args.scheduler or ["fifo"],
+        schedulers=args.scheduler or [DEFAULT_SCHEDULER],
         platform=args.platform,
         actions=args.actions,
     )
@@ -376,7 +376,7 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
     store, cases = RunStore(out), []
     for key, params in zip(data["keys"], spec.tasks()):
         rec = store.record(key)
-        scheduler = "" if params["scheduler"] == "fifo" else f",{params['scheduler']}"
+        scheduler = "" if params["scheduler"] == DEFAULT_SCHEDULER else f",{params['scheduler']}"
         name = f"{params['policy']}[seed={params['seed']}{scheduler}]"
         if rec["status"] == "ok":
             cases.append(
@@ -488,7 +488,9 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="the main job: ODN / Hybrid chosen per frame by drift-plus-penalty on a scenario")
     run.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
     run.add_argument(
-        "--policy", help="lyapunov (default), lyapunov_timely, literal, reinforce or an action of the set alone"
+        "--policy",
+        help="lyapunov_timely (default), lyapunov (the paper's utility), literal, reinforce (paper set only) or an "
+        "action of the set alone",
     )
     run.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
     run.add_argument("--forecast", choices=FORECASTERS, help=FORECAST_HELP)
@@ -498,7 +500,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--latency", choices=["measured", "model"], help="latency charged to the queue (default model: reproducible)"
     )
     run.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
-    run.add_argument("--V", type=float, help=f"Lyapunov trade-off V (default {DEFAULT_RUN_V:g}; the paper's is 90)")
+    run.add_argument(
+        "--V",
+        type=float,
+        help=f"Lyapunov trade-off V (default {TIMELY_V:g} for lyapunov_timely, {DEFAULT_RUN_V:g} for the others; "
+        "the paper's is 90)",
+    )
     run.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
     run.add_argument("--fps", type=float, help=FPS_HELP)
     run.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
@@ -514,6 +521,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--policies", nargs="+", help="default: each action alone, lyapunov, lyapunov_timely, literal (reinforce)"
     )
     compare.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
+    compare.add_argument("--forecast", choices=FORECASTERS, help=FORECAST_HELP)
     compare.add_argument("--frames", type=int)
     compare.add_argument("--seed", type=int)
     compare.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)

@@ -7,6 +7,7 @@ DIR/compare.md (a table per policy) and DIR/fig4.png (queue backlog and time-ave
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -14,15 +15,16 @@ from pydantic import Field
 
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.export.report import markdown_table, write_outputs
+from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecastSettings, score_with_consumer
 from flowdet_plugin.perception.recording import record_outcomes
 from flowdet_plugin.run import RunConfig, summarise
 from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import match_frame
 from flowdet_plugin.scoring.records import frame_record
-from flowdet_plugin.scoring.streaming import run_streaming_ap
+from flowdet_plugin.scoring.streaming import object_subsets
 from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.action_sets import action_set
-from flowdet_plugin.selection.config import SelectionConfig
+from flowdet_plugin.selection.config import SelectionConfig, default_V
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.offline_optimum import offline_optimum
@@ -145,18 +147,39 @@ def score_policies(
     capacity: float | None,
     fps: float,
     ceiling: TimelyCeiling | None = None,
+    V_of: Callable[[str], float] | None = None,
+    forecast: ForecastSettings | None = None,
 ) -> tuple[dict, dict, TimelyCeiling]:
     """Each policy replayed on a recording under ``scheduler``: its summary (capture, timely, sAP, both bounds),
     its per-frame records, and the timely ceiling they are measured against (computed unless given: it
-    depends on the recording, the actions' costs and services and the scheduler, not on the policy or V)."""
+    depends on the recording, the actions' costs and services and the scheduler, not on the policy or V).
+
+    ``V_of(policy)``: each policy's V (default: the selection's); ``forecast``: the consumer's forecaster
+    for the timely and streaming scores (the recording needs the boxes' motion for ``flow``)."""
     costs, found = outcome_tables(recorded, profile, selection)
     if ceiling is None:
         ceiling = ceiling_of(recorded, selection, costs, scheduler, fps, capacity)
     results, traces = {}, {}
+    names = [a.name for a in selection.actions]
     for policy in policies:
-        loop, records, chosen = replay_records(recorded, selection, policy, profile, capacity, fps, scheduler=scheduler)
+        mine = (
+            selection
+            if V_of is None
+            else selection.model_copy(update={"weights": selection.weights.model_copy(update={"V": V_of(policy)})})
+        )
+        loop, records, chosen = replay_records(recorded, mine, policy, profile, capacity, fps, scheduler=scheduler)
+        motions = [
+            f.motions[names.index(r["decision"]["action"])]
+            if f.motions and r["decision"]["available_t"] is not None
+            else None
+            for f, r in zip(recorded, records)
+        ]
+        boxes = [(f.required, f.ignore, d) for f, d in zip(recorded, chosen)]
+        _, streaming = score_with_consumer(
+            records, boxes, motions, gt, fps, forecast or ForecastSettings(), object_subsets(gt)
+        )
         summary = summarise(records, loop)
-        summary["streaming"] = run_streaming_ap(gt, records, chosen, fps)[1]
+        summary["streaming"] = streaming
         summary["offline_optimum"] = _capture_optimum(records, summary, costs, found, scheduler)
         timely_found = summary["overall"]["timely"]["found"]
         summary["timely_ceiling"] = {
@@ -172,14 +195,25 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     """Replay every policy on one recording of the clip: JSON data, the Markdown table and Fig. 4."""
     spec = cfg.scenario_spec()
     fps = spec.camera.fps
-    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale, cfg.platform, cfg.actions)
+    selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
     policies = cfg.policy_names()
     for policy in policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)
-    recorded, gt = record_clip(spec, cfg.seed, cfg.frames, selection, cfg.c_th)
+    recorded, gt = record_clip(
+        spec, cfg.seed, cfg.frames, selection, cfg.c_th, CONSUMER_FLOW if cfg.forecast == "flow" else None
+    )
     results, traces, ceiling = score_policies(
-        recorded, gt, selection, profile, policies, cfg.scheduler, cfg.queue_capacity, fps
+        recorded,
+        gt,
+        selection,
+        profile,
+        policies,
+        cfg.scheduler,
+        cfg.queue_capacity,
+        fps,
+        V_of=None if cfg.V is not None else default_V,
+        forecast=ForecastSettings(kind=cfg.forecast),
     )
     data = {
         "config": cfg.model_dump(),
@@ -293,8 +327,9 @@ def _fig4(traces: dict, cfg: CompareConfig, point: OperatingPoint):
     for ax in (ax_q, ax_a):
         ax.grid(alpha=0.3)
         ax.legend()
+    v = "each policy's default" if cfg.V is None else f"{cfg.V:g}"
     fig.suptitle(
-        f"Fig. 4: {cfg.scenario} seed {cfg.seed}, V = {cfg.V}, platform scale {point.platform_scale:g} (model latency)"
+        f"Fig. 4: {cfg.scenario} seed {cfg.seed}, V = {v}, platform scale {point.platform_scale:g} (model latency)"
     )
     return fig
 

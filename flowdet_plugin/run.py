@@ -32,18 +32,24 @@ from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.export.preview import PreviewWriter
 from flowdet_plugin.export.staging import check_output_dir, staged_output_dir
-from flowdet_plugin.forecast.consumer import ForecasterName, ForecastSettings, MotionSource, score_with_consumer
+from flowdet_plugin.forecast.consumer import (
+    DEFAULT_FORECAST,
+    ForecasterName,
+    ForecastSettings,
+    MotionSource,
+    score_with_consumer,
+)
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.scoring.records import frame_record, score_summary
 from flowdet_plugin.scoring.streaming import object_subsets, write_stream_files
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName
-from flowdet_plugin.selection.config import DEFAULT_RUN_V
+from flowdet_plugin.selection.config import DEFAULT_POLICY, default_V
 from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, operating_point
-from flowdet_plugin.selection.schedulers import SchedulerName
+from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import SKIPPED, Detections, Frame, Regime
 from scenarios.catalogue import load_scenario
@@ -62,13 +68,13 @@ class RunConfig(BaseModel):
         default=None, ge=0, le=EVAL_SEED_MAX, description="held-out seed (default: the scenario's)"
     )
     frames: int | None = Field(default=None, gt=0, description="default: the scenario's duration")
-    policy: str = "lyapunov"
+    policy: str = DEFAULT_POLICY
     actions: ActionSetName = Field(
         default=DEFAULT_ACTION_SET, description="action set by name: paper, sizes or full (selection/action_sets.py)"
     )
     latency: LatencySource = "model"
     scheduler: SchedulerName = Field(
-        default="fifo",
+        default=DEFAULT_SCHEDULER,
         description="fifo: every frame in order behind the paper's queue; latest: the newest frame when the "
         "processor frees, the overtaken ones skipped",
     )
@@ -78,10 +84,11 @@ class RunConfig(BaseModel):
         description="model latency x this (> 1 emulates slower hardware); default: follows the camera fps "
         "(selection/operating_point.py)",
     )
-    V: float = Field(
-        default=DEFAULT_RUN_V,
+    V: float | None = Field(
+        default=None,
         ge=0.0,
-        description="Lyapunov trade-off (the paper's 90 never switches within a clip here)",
+        description="Lyapunov trade-off; default the policy's (lyapunov_timely 3, the others 0.1; the paper's 90 "
+        "never switches within a clip here)",
     )
     queue_capacity: float | None = Field(
         default=300.0, gt=0.0, description="frames buffered before the oldest are dropped"
@@ -96,10 +103,15 @@ class RunConfig(BaseModel):
     )
     video: bool = True
     forecast: ForecasterName = Field(
-        default="none",
+        default=DEFAULT_FORECAST,
         description="the consumer's forecast of each result to the time it is used: none, flow (the flow inside "
         "each box) or kalman (a tracker over results); charged to the consumer, not the detector's queue",
     )
+
+    @property
+    def V_used(self) -> float:
+        """V as given, else the policy's default (``selection.config.default_V``)."""
+        return default_V(self.policy) if self.V is None else self.V
 
     def scenario_spec(self) -> ScenarioSpec:
         """The scenario, with the camera size and frame rate replaced where ``size`` / ``fps`` are given."""
@@ -224,7 +236,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     check_output_dir(out, overwrite)  # before any work
     spec = cfg.scenario_spec()
     fps = spec.camera.fps
-    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale, cfg.platform, cfg.actions)
+    selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
     step = PerceptionStep(
         selection, cfg.policy, cfg.latency, profile, cfg.c_th, None, cfg.queue_capacity, cfg.scheduler, fps

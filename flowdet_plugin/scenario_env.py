@@ -26,10 +26,10 @@ import numpy as np
 
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET
-from flowdet_plugin.selection.config import DEFAULT_RUN_V, Action
+from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
 from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.operating_point import Platform, operating_point
-from flowdet_plugin.selection.schedulers import SchedulerName
+from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.sources.clip import FrameMaker, lighting
 from flowdet_plugin.sources.env_camera import CausalRegimes
 from flowdet_plugin.types import Decision, Detections, Frame
@@ -50,15 +50,15 @@ class ScenarioEnv(gym.Env):
     def __init__(
         self,
         scenario: str | ScenarioSpec = "stop_and_go",
-        policy: str = "lyapunov",
+        policy: str = DEFAULT_POLICY,
         latency: LatencySource = "model",
         platform_scale: float | None = None,
-        V: float = DEFAULT_RUN_V,
+        V: float | None = None,
         frames: int | None = None,
         render_mode: str | None = None,
         renderer: str = "tiny",
         device: str | None = None,
-        scheduler: SchedulerName = "fifo",
+        scheduler: SchedulerName = DEFAULT_SCHEDULER,
         platform: Platform = "measured-here",
         actions: str | Sequence[Action] = DEFAULT_ACTION_SET,
     ) -> None:
@@ -71,7 +71,7 @@ class ScenarioEnv(gym.Env):
         self.frames = self.spec_.frame_count if frames is None else int(frames)
         self.render_mode, self.renderer_name = render_mode, renderer
         selection, profile, self.operating_point = operating_point(
-            self.fps, V, platform_scale, platform, actions
+            self.fps, default_V(policy) if V is None else V, platform_scale, platform, actions
         )  # default scale: follows the camera fps
         if self.operating_point.warning:
             warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)

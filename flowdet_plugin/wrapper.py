@@ -21,10 +21,11 @@ import numpy as np
 
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
-from flowdet_plugin.selection.config import SelectionConfig
+from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET
+from flowdet_plugin.selection.config import DEFAULT_POLICY, SelectionConfig, default_V
 from flowdet_plugin.selection.latency import LatencyProfile, LatencySource
 from flowdet_plugin.selection.operating_point import operating_point, point_of
-from flowdet_plugin.selection.schedulers import SchedulerName
+from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.sources.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
 from flowdet_plugin.types import Decision, Detections, Frame
 from renderers import CameraRig
@@ -47,7 +48,7 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(
         self,
         env: gym.Env,
-        policy: str = "lyapunov",
+        policy: str = DEFAULT_POLICY,
         latency: LatencySource = "model",
         selection: SelectionConfig | None = None,
         profile: LatencyProfile | None = None,
@@ -55,7 +56,7 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         image_observation: bool = False,
         renderer: str = "tiny",
         device: str | None = None,
-        scheduler: SchedulerName = "fifo",
+        scheduler: SchedulerName = DEFAULT_SCHEDULER,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
             self,
@@ -82,7 +83,7 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 stacklevel=2,
             )
         # default: `flowdet run`'s operating point at the env's frame rate (the platform scale follows the fps)
-        default_selection, default_profile, _ = operating_point(self.fps)
+        default_selection, default_profile, _ = operating_point(self.fps, default_V(policy), actions=DEFAULT_ACTION_SET)
         selection, profile = selection or default_selection, profile or default_profile
         self.operating_point = point_of(selection, profile, "camera" if profile is default_profile else "given")
         if self.operating_point.warning:

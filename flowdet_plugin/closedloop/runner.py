@@ -21,10 +21,10 @@ from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.scoring.records import frame_record
 from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName, action_set
-from flowdet_plugin.selection.config import DEFAULT_RUN_V, Action
+from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
 from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_action
 from flowdet_plugin.selection.operating_point import Platform
-from flowdet_plugin.selection.schedulers import SchedulerName
+from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import EVAL_SEED_MAX
 
@@ -37,19 +37,19 @@ class ClosedLoopConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     scenario: str = "lead_brake"
     seed: int | None = Field(default=None, ge=0, le=EVAL_SEED_MAX)
-    policy: str = "lyapunov"
+    policy: str = DEFAULT_POLICY
     actions: ActionSetName = Field(
         default=DEFAULT_ACTION_SET, description="action set by name: paper, sizes or full (selection/action_sets.py)"
     )
     platform_scale: float | None = Field(
         default=None, gt=0.0, description="default: follows the camera fps (selection/operating_point.py)"
     )
-    V: float = Field(default=DEFAULT_RUN_V, ge=0.0)
+    V: float | None = Field(default=None, ge=0.0, description="default: the policy's (selection.config.default_V)")
     frames: int | None = Field(default=None, gt=0)
     fps: float | None = Field(
         default=None, gt=0.0, le=120.0, description="camera frames per second instead of the scenario's"
     )
-    scheduler: SchedulerName = "fifo"
+    scheduler: SchedulerName = DEFAULT_SCHEDULER
     platform: Platform = "measured-here"
     acc: AccConfig = Field(default_factory=AccConfig)
 
@@ -94,7 +94,7 @@ def _drive(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[l
         policy,
         "model",
         cfg.platform_scale,
-        cfg.V,
+        default_V(policy) if cfg.V is None else cfg.V,
         cfg.frames,
         scheduler=cfg.scheduler,
         platform=cfg.platform,

@@ -35,6 +35,7 @@ from flowdet_plugin.types import Detections, Frame
 
 ForecasterName = Literal["none", "flow", "kalman"]
 FORECASTERS: tuple[str, ...] = get_args(ForecasterName)
+DEFAULT_FORECAST: ForecasterName = "flow"  # of `flowdet run`
 CONSUMER_FLOW = "dis_ultrafast_x0.5"  # the consumer's own flow: DIS ultrafast on half-size frames
 # The consumer's cost per result on this 2-core CPU [ms] (medians of 39 results of stop_and_go seed
 # 10003 with both cores busy): DIS ultrafast x0.5 1.6 + per-box medians 2.1; the tracker 2.0. A result

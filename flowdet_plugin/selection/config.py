@@ -59,6 +59,12 @@ DEFAULT_RUN_V = 0.1
 # V of `lyapunov_timely`, tuned with the scene motion's jitter on training seeds (`scene_motion.py`): its
 # utility discounts late results itself, so a larger V does not let the backlog run away.
 TIMELY_V = 3.0
+DEFAULT_POLICY = "lyapunov_timely"  # of `flowdet run`, the closed loop and the wrappers
+
+
+def default_V(policy: str) -> float:
+    """V when none is given: ``TIMELY_V`` for lyapunov_timely, ``DEFAULT_RUN_V`` for every other rule."""
+    return TIMELY_V if policy == "lyapunov_timely" else DEFAULT_RUN_V
 
 
 # Ground-truth matches per frame relative to odn's, and precision, on training seeds (stop_and_go 10003,

@@ -19,7 +19,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, action_set
+from flowdet_plugin.selection.action_sets import action_set
 from flowdet_plugin.selection.config import (
     DEFAULT_PLATFORM_SCALE,
     DEFAULT_RUN_V,
@@ -86,7 +86,7 @@ def operating_point(
     V: float = DEFAULT_RUN_V,
     platform_scale: float | None = None,
     platform: Platform = "measured-here",
-    actions: str | Sequence[Action] = DEFAULT_ACTION_SET,
+    actions: str | Sequence[Action] = "paper",
 ) -> tuple[SelectionConfig, LatencyProfile, OperatingPoint]:
     """An action set (its name in ``action_sets.py``, default the paper's pair, or the actions themselves) at
     camera rate ``fps``, its latency profile, and the loads they give.

@@ -23,6 +23,7 @@ from flowdet_plugin.selection.queue import ComputeQueue
 
 SchedulerName = Literal["fifo", "latest"]
 SCHEDULERS: tuple[str, ...] = get_args(SchedulerName)
+DEFAULT_SCHEDULER: SchedulerName = "latest"  # of `flowdet run`, the closed loop and the wrappers: a real-time stack
 
 
 @dataclass(frozen=True)

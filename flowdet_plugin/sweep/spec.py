@@ -24,11 +24,11 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validat
 
 from flowdet_plugin.common.camera_size import CameraSize
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName, action_set
-from flowdet_plugin.selection.config import DEFAULT_RUN_V
+from flowdet_plugin.selection.config import DEFAULT_POLICY
 from flowdet_plugin.selection.controls import CONTROLS
 from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.registry import SELECTORS
-from flowdet_plugin.selection.schedulers import SchedulerName
+from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.yaml_model import parse_yaml_model
@@ -44,8 +44,10 @@ class SweepSpec(BaseModel):
     kind: Literal["run", "closed_loop"] = "run"
     scenarios: list[str] = Field(min_length=1)
     seeds: list[int] = Field(min_length=1)
-    policies: list[str] = Field(default_factory=lambda: ["lyapunov"], min_length=1)
-    V: list[float] = Field(default_factory=lambda: [DEFAULT_RUN_V], min_length=1)
+    policies: list[str] = Field(default_factory=lambda: [DEFAULT_POLICY], min_length=1)
+    V: list[float | None] = Field(
+        default_factory=lambda: [None], min_length=1, description="null: each policy's default V"
+    )
     platform_scale: list[float | None] = Field(
         default_factory=lambda: [None], min_length=1, description="null: follows the camera fps"
     )
@@ -54,7 +56,7 @@ class SweepSpec(BaseModel):
     fps: float | None = Field(
         default=None, gt=0.0, le=120.0, description="camera frames per second instead of the scenario's"
     )
-    schedulers: list[SchedulerName] = Field(default_factory=lambda: ["fifo"], min_length=1)
+    schedulers: list[SchedulerName] = Field(default_factory=lambda: [DEFAULT_SCHEDULER], min_length=1)
     platform: Platform = "measured-here"
     actions: ActionSetName = Field(default=DEFAULT_ACTION_SET, description="action set: paper, sizes or full")
 
@@ -95,7 +97,7 @@ class SweepSpec(BaseModel):
         controls = [p for p in self.policies if p in CONTROLS]
         if controls and self.kind != "closed_loop":
             raise ValueError(f"policies: the controls {controls} run in closed-loop sweeps (kind closed_loop) only")
-        if any(v < 0 for v in self.V) or any(s is not None and s <= 0 for s in self.platform_scale):
+        if any(v is not None and v < 0 for v in self.V) or any(s is not None and s <= 0 for s in self.platform_scale):
             raise ValueError("V must be >= 0 and platform_scale > 0")
         for name in self.scenarios:
             spec = load_scenario(name)  # raises ScenarioError naming the file
