@@ -296,7 +296,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             "config": cfg.model_dump(),
             "scenario_fps": fps,
             "operating_point": point.model_dump(),
-            "actions": [a.model_dump() for a in step.actions],
+            "actions": [a.model_dump(mode="json") for a in step.actions],
             "profile": profile.model_dump(),
             **summarise(records, step.loop, stage_s),
             "streaming": streaming,

@@ -68,7 +68,7 @@ def test_pair_rates_by_hand():
 
 
 def test_scene_motion_turns_the_recent_rates_into_the_share_still_matched():
-    motion = SceneMotion(window=4)
+    motion = SceneMotion(window=4, jitter=0.0)
     assert motion.rate == 0.0 and motion.kept_fraction(1.0) == 1.0  # nothing seen: a still scene
     slow = np.array([[100.0, 100.0, 140.0, 120.0]])  # x = 0.1 per 0.1 s: 1 / s
     fast = np.array([[400.0, 100.0, 440.0, 120.0]])  # x = 0.4 per 0.1 s: 4 / s
@@ -117,9 +117,10 @@ def test_the_timely_horizon_counts_the_wait_behind_the_queue():
     actions, est = _two(0.1, 0.1)
     sel = make_selector("lyapunov_timely", actions, DppWeights(V=1.0, w_fps=10.0))
     box = np.array([[100.0, 100.0, 140.0, 120.0]])
-    for k in range(3):
-        sel.observe_result(0.1 * k, 1, box + [4.0 * k, 0, 4.0 * k, 0])  # rate 1 / s
+    for k in range(3):  # x = 0.2 per 0.1 s, less the jitter 0.09: 1.1 / s
+        sel.observe_result(0.1 * k, 1, box + [8.0 * k, 0, 8.0 * k, 0])
     now, later = sel.choose(0.0, est), sel.choose(5.0, est)  # Q = 5 frames at 10 fps: 0.5 s more to wait
     scene = 1 * 0.9 / 1.5  # one detection of "large": precision over yield
-    assert now.performance[1] == pytest.approx(1.5 * scene)  # h = 0.15 s: shift 0.15 of a box, kept
-    assert later.performance[1] == 0.0  # h = 0.65 s: shift 0.65, lost
+    assert now.performance[1] == pytest.approx(1.5 * scene)  # h = 0.15 s: shift 0.165 of a box, kept
+    assert later.performance[1] == 0.0  # h = 0.65 s: shift 0.715, lost
+    assert sel.motion.jitter == 0.09 and pair_rates(box, box + [8.0, 0, 8.0, 0], 0.1, 0.09) == pytest.approx([1.1])

@@ -167,7 +167,7 @@ def test_the_threshold_controls_drive_odn_alone_at_their_threshold():
     from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
     from flowdet_plugin.selection.controls import UNIFORM_C_TH
 
-    base = {"scenario": "lead_brake", "seed": 4, "frames": 10}
+    base = {"scenario": "lead_brake", "seed": 4, "frames": 10, "actions": "paper", "scheduler": "fifo"}
     _, lyapunov = run_closed_loop(ClosedLoopConfig(**base, policy="lyapunov"))
     uniform_trace, uniform = run_closed_loop(ClosedLoopConfig(**base, policy="odn_uniform"))
     same_trace, same = run_closed_loop(ClosedLoopConfig(**base, policy="odn_same_mean"))

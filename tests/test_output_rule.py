@@ -194,7 +194,9 @@ def test_a_20fps_scenario_run_states_its_loads_and_stays_stable(tmp_path, capsys
     data = load_scenario("stop_and_go").model_dump(mode="json")
     data["camera"].update(fps=20.0, width=160, height=96)
     path.write_text(yaml.safe_dump(data))
-    summary = run_scenario(RunConfig(scenario=str(path), frames=20, policy="odn", video=False), tmp_path / "run")
+    summary = run_scenario(
+        RunConfig(scenario=str(path), frames=20, policy="odn", scheduler="fifo", video=False), tmp_path / "run"
+    )
     point = summary["operating_point"]
     assert (
         point["platform_scale"] == 18.0
@@ -204,7 +206,16 @@ def test_a_20fps_scenario_run_states_its_loads_and_stays_stable(tmp_path, capsys
     assert summary["queue"]["max"] < 1.0  # ODN alone keeps up at 20 fps, as at 15
     assert "queue load a/b" in capsys.readouterr().err
     slow = run_scenario(
-        RunConfig(scenario=str(path), frames=20, policy="odn", video=False, platform_scale=24.0), tmp_path / "slow"
+        RunConfig(
+            scenario=str(path),
+            frames=20,
+            policy="odn",
+            actions="paper",
+            scheduler="fifo",
+            video=False,
+            platform_scale=24.0,
+        ),
+        tmp_path / "slow",
     )
     assert "no action keeps up" in slow["operating_point"]["warning"] and slow["queue"]["final"] > 5.0
 
@@ -291,11 +302,14 @@ def test_damaged_tensor_bytes_are_caught_on_load(tmp_path):
 
 def test_the_small_items(tmp_path, capsys):
     from flowdet_plugin.export.preview import PreviewWriter
-    from flowdet_plugin.selection.config import DEFAULT_RUN_V
+    from flowdet_plugin.selection.config import DEFAULT_RUN_V, TIMELY_V
 
     with pytest.raises(SystemExit):
         main(["run", "--help"])
-    assert f"(default {DEFAULT_RUN_V:g}; the paper's is 90)" in " ".join(capsys.readouterr().out.split())
+    assert (
+        f"(default {TIMELY_V:g} for lyapunov_timely, {DEFAULT_RUN_V:g} for the others; the paper's is 90)"
+        in " ".join(capsys.readouterr().out.split())
+    )
     assert main(["test-scenarios", "--seed", "20000"]) == 2
     assert capsys.readouterr().err.startswith("flowdet: error: seeds: sweeps evaluate")
     assert main(["run", "--size", "0x0"]) == 2
@@ -322,7 +336,7 @@ def test_a_user_yaml_run_is_named_after_its_scenario(tmp_path, monkeypatch, caps
     (folder / "road.yaml").write_text(yaml.safe_dump(data))
     monkeypatch.chdir(tmp_path)
     assert main(["run", "deep/folder/road.yaml", "--frames", "2", "--no-video"]) == 0
-    assert [p.name for p in (tmp_path / "runs").iterdir()] == ["run_my_road_v2_lyapunov"]
+    assert [p.name for p in (tmp_path / "runs").iterdir()] == ["run_my_road_v2_lyapunov_timely"]
 
 
 def test_named_platforms_and_an_fps_override():

@@ -35,7 +35,9 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
     )
     summary = json.loads((out / "summary.json").read_text())
     assert (
-        summary["frames"] == 8 and summary["decision_flops"] == 12 and {"capture", "timely"} <= set(summary["overall"])
+        summary["frames"] == 8
+        and summary["decision_flops"] == (11 + 7) * 6 + 2
+        and {"capture", "timely"} <= set(summary["overall"])
     )
     assert set(summary["wall_ms_per_frame"]) == {"render_and_ground_truth", "perception", "scoring_and_writing"}
     assert "frames/s" in capsys.readouterr().out
@@ -87,6 +89,8 @@ def test_flowdet_compare_writes_fig4_and_a_row_per_policy(tmp_path, capsys):
                 "odn",
                 "hybrid",
                 "lyapunov",
+                "--actions",
+                "paper",
             ]
         )
         == 0

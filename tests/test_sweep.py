@@ -18,6 +18,8 @@ TINY = {
     "policies": ["odn", "lyapunov"],
     "frames": 3,
     "size": "160x96",
+    "schedulers": ["fifo"],
+    "actions": "paper",
 }
 
 
