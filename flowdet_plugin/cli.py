@@ -171,21 +171,25 @@ def _cmd_train_detector(args: argparse.Namespace) -> int:
 
 def _cmd_eval_detector(args: argparse.Namespace) -> int:
     from flowdet_plugin.detectors.registry import open_detector
-    from flowdet_plugin.training.evaluate import metrics_table, run_detector, score, write_evaluation
+    from flowdet_plugin.training.evaluate import metrics_table, run_detectors, score, write_evaluation
 
     out = Path(args.out)
     check_output_dir(out, args.overwrite)
-    detector = open_detector(args.model, args.device).at_input_size(args.input_size)
+    model = open_detector(args.model, args.device)
+    detectors = [model.at_input_size(size) for size in (args.input_size or [None])]
     specs = [load_scenario(name) for name in args.scenario]
     clips = [(spec, seed) for spec in specs for seed in (args.seed or [spec.seed])]
-    record = run_detector(detector, clips, args.frames)
-    metrics = score(record, args.c_th)
-    metrics["model"] = detector.name
-    metrics["clips"] = [{"scenario": spec.name, "seed": seed} for spec, seed in clips]
+    records = run_detectors(detectors, clips, args.frames)
     with staged_output_dir(out, args.overwrite, "eval-detector") as stage:
-        write_evaluation(record, metrics, stage)
-    print(metrics_table(metrics))
-    print(f"wrote {out}/metrics.json, detections.coco.json, annotations.coco.json")
+        for detector, record in zip(detectors, records):
+            metrics = score(record, args.c_th)
+            metrics["model"] = detector.name
+            metrics["clips"] = [{"scenario": spec.name, "seed": seed} for spec, seed in clips]
+            folder = stage if len(detectors) == 1 else stage / folder_name(detector.name)
+            write_evaluation(record, metrics, folder)
+            print(f"{detector.name}:\n{metrics_table(metrics)}")
+    where = f"{out}/" if len(detectors) == 1 else f"{out}/<model@size>/ for each size:"
+    print(f"wrote {where} metrics.json, detections.coco.json, annotations.coco.json")
     return 0
 
 
@@ -473,7 +477,11 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--frames", type=int, help="frames per clip (default: the scenario's duration)")
     evaluate.add_argument("--c-th", type=float, default=0.5, help="confidence threshold for precision / recall")
     evaluate.add_argument(
-        "--input-size", type=parse_camera_size, help="network input WxH instead of the trained one, e.g. 800x480"
+        "--input-size",
+        type=parse_camera_size,
+        nargs="+",
+        help="network input WxH instead of the trained one, e.g. 800x480; several: one pass over the frames, one "
+        "folder per size",
     )
     evaluate.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     evaluate.add_argument("--out", required=True)

@@ -119,7 +119,14 @@ def score(record: EvalRecord, c_th: float = 0.5) -> dict:
 
 def run_detector(detector: GridModel, clips: list[tuple[ScenarioSpec, int]], frames: int | None) -> EvalRecord:
     """Detections of ``detector`` on every frame of each (spec, seed) clip (held-out seeds only)."""
-    record = EvalRecord()
+    return run_detectors([detector], clips, frames)[0]
+
+
+def run_detectors(
+    detectors: list[GridModel], clips: list[tuple[ScenarioSpec, int]], frames: int | None
+) -> list[EvalRecord]:
+    """Each detector's detections on every frame of each (spec, seed) clip, rendered once (held-out seeds only)."""
+    records = [EvalRecord() for _ in detectors]
     for spec, seed in clips:
         if seed > EVAL_SEED_MAX:
             raise ValueError(f"--seed: evaluation uses held-out seeds < {EVAL_SEED_MAX + 1} (DESIGN §3), got {seed}")
@@ -127,15 +134,16 @@ def run_detector(detector: GridModel, clips: list[tuple[ScenarioSpec, int]], fra
         for frame in tqdm(
             clip,
             total=clip.rendered_count,
-            desc=f"eval {detector.name} on {spec.name} s{seed}",
+            desc=f"eval {', '.join(d.name for d in detectors)} on {spec.name} s{seed}",
             unit="frame",
             file=sys.stderr,
         ):
-            t0 = time.perf_counter()
-            grids = detector.dense(frame.rgb)
-            dets = detector.decode(grids, MAP_THRESHOLD)
-            record.add(frame, dets, (time.perf_counter() - t0) * 1e3)
-    return record
+            for detector, record in zip(detectors, records):
+                t0 = time.perf_counter()
+                grids = detector.dense(frame.rgb)
+                dets = detector.decode(grids, MAP_THRESHOLD)
+                record.add(frame, dets, (time.perf_counter() - t0) * 1e3)
+    return records
 
 
 def write_evaluation(record: EvalRecord, metrics: dict, out: Path) -> None:

@@ -28,8 +28,14 @@ time, not inference: ``tiny``'s 22 epochs used the whole 30 minutes this 2-core 
 640x384 has 1.78x the pixels. Inference would have fitted (forward 8.1 ms tiny / 24.7 ms complex at
 640x384 against 5.9 / 16.1 ms at 480x288, ``benchmarks/results/detectors.md``), at the cost of the
 head-room Hybrid's optical flow needs within a frame. We did not train at other resolutions, so
-how much accuracy on far vehicles 640x384 would buy is not measured. Both detectors read the same
-input, so their accuracy difference is the network's, not the resolution's."""
+how much accuracy on far vehicles training at 640x384 would buy is not measured. Both detectors read
+the same input, so their accuracy difference is the network's, not the resolution's.
+
+**Other input sizes, same weights.** The network is fully convolutional and its anchors are in input
+pixels, so ``tiny`` also reads 320x192, 640x384 or 800x480 (``Detector.at_input_size``; the camera
+frame is resized to it, up-sampled at 800x480): a vehicle then has the pixels it would have at that
+resolution, inside the 0.7-1.5x scale range the training augmentation covered. These are the
+actions of the ``sizes`` set; the table "Input sizes" below scores each on the same frames."""
 
 
 def _design_row(name: str, record: dict) -> str:
@@ -51,8 +57,8 @@ def comparison_table(metrics: dict[str, dict]) -> str:
     first = metrics[names[0]]
     c = first["c_th"]
     rows = [("overall", "overall", None)]
-    for group in ("per_regime", "per_distance", "per_visibility"):
-        rows += [(sub, group, sub) for sub in first[group]]
+    for group in ("per_regime", "per_distance", "per_visibility", "per_difficulty"):
+        rows += [(sub, group, sub) for sub in first.get(group, {})]
     head = " | ".join(f"{n} mAP50 | {n} mAP50:95 | {n} recall@{c}" for n in names)
     lines = [f"| subset | objects | {head} |", "|---|---|" + "---|" * (3 * len(names))]
     fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
@@ -64,6 +70,16 @@ def comparison_table(metrics: dict[str, dict]) -> str:
         objects = (first[group] if sub is None else first[group][sub])["objects"]
         lines.append(f"| {label} | {objects} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+MAP_THRESHOLD_NOTE = "0.01 (every candidate COCO needs)"
+
+
+def _pixels(metrics: dict) -> int:
+    """Input pixels of an evaluated model named ``tiny`` (480x288) or ``tiny@WxH``."""
+    name = str(metrics["model"])
+    w, h = (480, 288) if "@" not in name else (int(v) for v in name.split("@")[1].split("x"))
+    return w * h
 
 
 def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
@@ -116,9 +132,28 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
             "",
         ]
     lines += ["## Evaluation on held-out seeds", ""]
-    if len(metrics) > 1:
-        lines += ["Side by side on the same frames:", "", comparison_table(metrics), ""]
-    for name, m in metrics.items():
+    trained = {n: m for n, m in metrics.items() if "@" not in n}
+    if len(trained) > 1:
+        lines += ["Side by side on the same frames:", "", comparison_table(trained), ""]
+    sized = {n: m for n, m in metrics.items() if n.split("@")[0] == "tiny"}
+    if len(sized) > 1:
+        order = sorted(sized, key=lambda n: _pixels(sized[n]))
+        lines += [
+            "### Input sizes",
+            "",
+            "`tiny` with the same weights at each network input, on the same frames (`flowdet eval-detector "
+            "--model tiny --input-size WxH`); latency: the median of the evaluation's forward + decode at "
+            f"c_th {MAP_THRESHOLD_NOTE} on this CPU, other work beside it (the calibrated costs are in "
+            "`benchmarks/results/latency_profile.md`).",
+            "",
+            comparison_table({n: sized[n] for n in order}),
+            "",
+            "| input | median latency [ms] |",
+            "|---|---|",
+            *(f"| {n} | {sized[n]['latency_ms']['median']} |" for n in order),
+            "",
+        ]
+    for name, m in trained.items():
         clips = ", ".join(f"{c['scenario']} seed {c['seed']}" for c in m["clips"])
         lines += [
             f"### {name}",
