@@ -3,8 +3,9 @@
     python examples/closed_loop.py [--policy lyapunov] [--seed 3] [--frames 330]
 
 Each frame is rendered, ODN or Hybrid runs on it (chosen by the policy on the compute queue), and
-the result reaches the ACC only after its queueing + processing delay. The ACC ranges the lead from
-its box (ground-plane geometry), tracks gap and closing speed, and commands the ego's speed.
+the result reaches the ACC only after its queueing + processing delay.
+The ACC ranges the lead from its box (ground-plane geometry), tracks gap and closing speed and
+commands the ego's speed.
 Prints the scenario's criteria (no collision, time-to-collision, gap, queue, timely recall) and
 writes closed_loop.png.
 """
@@ -17,12 +18,15 @@ from pathlib import Path
 from flowdet_plugin.closedloop.criteria import evaluate, measure
 from flowdet_plugin.closedloop.plot import plot_closed_loop
 from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
+from flowdet_plugin.selection.config import DEFAULT_POLICY
 from scenarios.catalogue import load_scenario
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--policy", default="lyapunov", help="lyapunov, literal, odn, hybrid or reinforce")
+    parser.add_argument(
+        "--policy", default=DEFAULT_POLICY, help="lyapunov (default), lyapunov_timely, literal or an action's name"
+    )
     parser.add_argument("--seed", type=int, default=3, help="held-out seed (< 10000)")
     parser.add_argument("--frames", type=int, help="default: the scenario's 22 s")
     parser.add_argument("--out", default="runs/closed_loop_example")

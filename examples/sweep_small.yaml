@@ -7,6 +7,8 @@ name: small
 kind: run
 scenarios: [stop_and_go]
 seeds: "20:23"
+actions: paper        # the paper's pair (odn, hybrid), behind its queue
+schedulers: [fifo]
 policies: [odn, hybrid, lyapunov]
 V: [0.1]
 platform_scale: [24]

@@ -33,13 +33,13 @@ PLATFORM_HELP = (
     "paper-cpu (ODN 67 ms, Hybrid 133 ms) or paper-gpu (55 / 83 ms)"
 )
 SCHEDULER_HELP = (
-    "latest (default; a real-time stack: the newest frame when the processor frees, the overtaken ones skipped) "
-    "or fifo (the paper's queue: every frame in order)"
+    "fifo (default; the paper's queue: every frame in order) or latest (a real-time stack: the newest frame when "
+    "the processor frees, the overtaken ones skipped)"
 )
 ACTION_SET_NAMES = tuple(ACTION_SETS)
 ACTIONS_HELP = (
-    "action set: full (default; odn at 320x192, 480x288, 640x384 and 800x480, hybrid, complex), sizes (the four "
-    "odn sizes) or paper (odn, hybrid: the paper's pair)"
+    "action set: paper (default; odn, hybrid: the paper's pair), sizes (odn at 320x192, 480x288, 640x384 and "
+    "800x480) or full (the sizes, hybrid and complex)"
 )
 FORECAST_HELP = (
     "forecast each result to the time it is used, on the consumer (not the detector's queue): flow (default; the "
@@ -497,8 +497,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
     run.add_argument(
         "--policy",
-        help="lyapunov_timely (default), lyapunov (the paper's utility), literal, reinforce (paper set only) or an "
-        "action of the set alone",
+        help="lyapunov (default; the paper's utility), lyapunov_timely (a utility that knows time), literal, "
+        "reinforce (paper set only) or an action of the set alone",
     )
     run.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
     run.add_argument("--forecast", choices=FORECASTERS, help=FORECAST_HELP)

@@ -336,7 +336,7 @@ def test_a_user_yaml_run_is_named_after_its_scenario(tmp_path, monkeypatch, caps
     (folder / "road.yaml").write_text(yaml.safe_dump(data))
     monkeypatch.chdir(tmp_path)
     assert main(["run", "deep/folder/road.yaml", "--frames", "2", "--no-video"]) == 0
-    assert [p.name for p in (tmp_path / "runs").iterdir()] == ["run_my_road_v2_lyapunov_timely"]
+    assert [p.name for p in (tmp_path / "runs").iterdir()] == ["run_my_road_v2_lyapunov"]
 
 
 def test_named_platforms_and_an_fps_override():

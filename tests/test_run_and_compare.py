@@ -36,7 +36,7 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
     summary = json.loads((out / "summary.json").read_text())
     assert (
         summary["frames"] == 8
-        and summary["decision_flops"] == (11 + 7) * 6 + 2
+        and summary["decision_flops"] == 12  # lyapunov over the paper's pair
         and {"capture", "timely"} <= set(summary["overall"])
     )
     assert set(summary["wall_ms_per_frame"]) == {"render_and_ground_truth", "perception", "scoring_and_writing"}

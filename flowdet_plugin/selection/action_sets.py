@@ -46,7 +46,7 @@ ACTION_SETS: dict[str, Callable[[], list[Action]]] = {
     "sizes": size_actions,
     "full": full_actions,
 }
-DEFAULT_ACTION_SET: ActionSetName = "full"  # of `flowdet run`, the closed loop and the wrappers
+DEFAULT_ACTION_SET: ActionSetName = "paper"  # of `flowdet run`, the closed loop and the wrappers
 
 
 def action_set(name: str) -> list[Action]:

@@ -59,7 +59,10 @@ DEFAULT_RUN_V = 0.1
 # V of `lyapunov_timely`, tuned with the scene motion's jitter on training seeds (`scene_motion.py`): its
 # utility discounts late results itself, so a larger V does not let the backlog run away.
 TIMELY_V = 3.0
-DEFAULT_POLICY = "lyapunov_timely"  # of `flowdet run`, the closed loop and the wrappers
+# The default rule of `flowdet run`, the closed loop and the wrappers: the paper's. `lyapunov_timely` over the
+# `full` set under `latest` wins sAP on the training clips but failed lead_brake on 3 of 10 held-out seeds
+# (README, "Actions that differ"), so it is not the default.
+DEFAULT_POLICY = "lyapunov"
 
 
 def default_V(policy: str) -> float:

@@ -23,7 +23,7 @@ from flowdet_plugin.selection.queue import ComputeQueue
 
 SchedulerName = Literal["fifo", "latest"]
 SCHEDULERS: tuple[str, ...] = get_args(SchedulerName)
-DEFAULT_SCHEDULER: SchedulerName = "latest"  # of `flowdet run`, the closed loop and the wrappers: a real-time stack
+DEFAULT_SCHEDULER: SchedulerName = "fifo"  # of `flowdet run`, the closed loop and the wrappers: the paper's queue
 
 
 @dataclass(frozen=True)
