@@ -31,6 +31,7 @@ from flowdet_plugin.selection.offline_optimum import offline_optimum
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, operating_point
 from flowdet_plugin.selection.replay import FrameOutcomes, replay
 from flowdet_plugin.selection.schedulers import SchedulerName
+from flowdet_plugin.selection.selectors import Selector
 from flowdet_plugin.selection.timely_ceiling import TimelyCeiling, timely_ceiling
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Detections
@@ -57,7 +58,7 @@ class CompareConfig(RunConfig):
 def replay_records(
     recorded: list[FrameOutcomes],
     selection: SelectionConfig,
-    policy: str,
+    policy: str | Selector,
     profile: LatencyProfile,
     capacity: float | None,
     fps: float,

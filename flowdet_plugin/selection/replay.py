@@ -18,6 +18,7 @@ from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.schedulers import SchedulerName
+from flowdet_plugin.selection.selectors import Selector
 from flowdet_plugin.types import Decision, Detections
 
 
@@ -53,7 +54,7 @@ def with_actions(recorded: list[FrameOutcomes], indices: list[int]) -> list[Fram
 def replay(
     recorded: list[FrameOutcomes],
     config: SelectionConfig,
-    policy: str,
+    policy: str | Selector,
     profile: LatencyProfile,
     queue_capacity: float | None = None,
     measured_scale: float | None = None,

@@ -26,10 +26,10 @@ import numpy as np
 
 MAX_CENTRE_SHIFT = 1.5  # [box sizes] farther than this, two boxes are not the same vehicle
 IOU_KEEP_SHIFT = 1.0 / 3.0  # relative shift at which a box's IoU with where it was falls to 0.5
-# The relative shift between two results that is the detector's noise, not motion (``pair_rates``): tuned
-# with V on training seeds (stop_and_go 10003, cruise 10002, 15 fps, the `full` set under `latest` with flow
-# forecasting; sAP50 0.530 / 0.545 / 0.574 / 0.635 / 0.637 at 0 / 0.03 / 0.06 / 0.09 / 0.12 with V = 3 or
-# V = 1 at the smaller ones), never on the held-out clips it is reported on.
+# The relative shift between two results that is the detector's noise, not motion (``pair_rates``): chosen
+# with V on training clips (stop_and_go 10003, cruise 10002, 15 fps, the `full` set under `latest` with flow
+# forecasting; `python benchmarks/calibrate_timely_utility.py`, benchmarks/results/timely_utility.md), never
+# on the held-out clips it is reported on.
 JITTER = 0.09
 
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from flowdet_plugin.selection.config import Action, DppWeights
 from flowdet_plugin.selection.estimates import ActionEstimate
-from flowdet_plugin.selection.scene_motion import SceneMotion
+from flowdet_plugin.selection.scene_motion import JITTER, SceneMotion
 
 
 @dataclass(frozen=True)
@@ -123,9 +123,11 @@ class TimelyLyapunovSelector(LyapunovSelector):
     name = "lyapunov_timely"
     USE_CYCLES = 1.5
 
-    def __init__(self, actions: Sequence[Action], weights: DppWeights, window: int = 30) -> None:
+    def __init__(
+        self, actions: Sequence[Action], weights: DppWeights, window: int = 30, jitter: float = JITTER
+    ) -> None:
         super().__init__(actions, weights)
-        self.motion = SceneMotion()
+        self.motion = SceneMotion(jitter=jitter)
         self._matches: deque[float] = deque(maxlen=window)
         self._sum = 0.0  # of the window, kept as results come: the decision reads it in O(1)
 

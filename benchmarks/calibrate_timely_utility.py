@@ -1,0 +1,95 @@
+"""Choose the timely utility's jitter and V on training clips (never on the clips it is reported on).
+
+Records every action of the ``full`` set on training clips (seeds >= 10000: stop_and_go 10003 and
+cruise 10002 at 15 fps, with each box's image motion), then replays ``lyapunov_timely`` over a grid
+of the scene motion's jitter (``selection/scene_motion.py``) and V, under both schedulers, scored by
+sAP50 with and without the consumer's flow forecast. Writes DIR/timely_utility.json and
+DIR/timely_utility.md (the grid, means over the clips; the embedded defaults are marked).
+
+    python benchmarks/calibrate_timely_utility.py --out benchmarks/results
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+
+import numpy as np
+from timing import write_results
+
+from flowdet_plugin.compare import record_clip, replay_records
+from flowdet_plugin.experiments.forecasting import forecast_scores
+from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecastSettings
+from flowdet_plugin.selection import scene_motion
+from flowdet_plugin.selection.config import TIMELY_V
+from flowdet_plugin.selection.operating_point import operating_point
+from flowdet_plugin.selection.replay import with_actions
+from flowdet_plugin.selection.selectors import TimelyLyapunovSelector
+from scenarios.catalogue import load_scenario
+
+CLIPS = (("stop_and_go", 10003), ("cruise", 10002))
+JITTERS = (0.0, 0.03, 0.06, 0.09, 0.12)
+VS = (1.0, 3.0, 10.0)
+FPS = 15.0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="benchmarks/results")
+    parser.add_argument("--frames", type=int, help="frames per clip (default: the whole scenario)")
+    args = parser.parse_args()
+    full, profile, _ = operating_point(FPS, actions="full")
+    names = [a.name for a in full.actions]
+    clips = [
+        record_clip(load_scenario(n).with_overrides(camera={"fps": FPS}), s, args.frames, full, 0.5, CONSUMER_FLOW)
+        for n, s in CLIPS
+    ]
+    grid = {}
+    for jitter, V, scheduler in itertools.product(JITTERS, VS, ("fifo", "latest")):
+        selection = full.model_copy(update={"weights": full.weights.model_copy(update={"V": V})})
+        scores = {"none": [], "flow": []}
+        for recorded, gt in clips:
+            rule = TimelyLyapunovSelector(selection.actions, selection.weights, jitter=jitter)
+            _, records, dets = replay_records(recorded, selection, rule, profile, 300.0, FPS, scheduler=scheduler)
+            for kind in scores:
+                s = forecast_scores(recorded, records, dets, gt, FPS, ForecastSettings(kind=kind), names)
+                scores[kind].append(s["overall"]["sAP50"])
+        grid[f"{jitter:g},{V:g},{scheduler}"] = {k: round(float(np.mean(v)), 4) for k, v in scores.items()}
+    fixed = {}
+    for i, name in enumerate(names):
+        single = full.model_copy(update={"actions": [full.actions[i]]})
+        for scheduler in ("fifo", "latest"):
+            vals = {"none": [], "flow": []}
+            for recorded, gt in clips:
+                view = with_actions(recorded, [i])
+                _, records, dets = replay_records(view, single, name, profile, 300.0, FPS, scheduler=scheduler)
+                for kind in vals:
+                    s = forecast_scores(view, records, dets, gt, FPS, ForecastSettings(kind=kind), [name])
+                    vals[kind].append(s["overall"]["sAP50"])
+            fixed[f"{name},{scheduler}"] = {k: round(float(np.mean(v)), 4) for k, v in vals.items()}
+    where = ", ".join(f"{n} seed {s}" for n, s in CLIPS)
+    results = {"clips": where, "fps": FPS, "grid": grid, "fixed": fixed, "defaults": [scene_motion.JITTER, TIMELY_V]}
+    lines = [
+        f"lyapunov_timely over the `full` set on training clips ({where}, {FPS:g} fps): mean sAP50 by jitter, V and "
+        f"scheduler, without / with the flow forecast. Embedded: jitter {scene_motion.JITTER:g}, V {TIMELY_V:g}.",
+        "",
+        "| jitter | V | scheduler | sAP50 no forecast | sAP50 flow forecast |",
+        "|---|---|---|---|---|",
+    ]
+    for key, v in grid.items():
+        j, V, sch = key.split(",")
+        mark = " (embedded)" if float(j) == scene_motion.JITTER and float(V) == TIMELY_V else ""
+        lines.append(f"| {j}{mark} | {V} | {sch} | {v['none']} | {v['flow']} |")
+    lines += [
+        "",
+        "Each action alone on the same clips:",
+        "",
+        "| action | scheduler | no forecast | flow |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| {k.split(',')[0]} | {k.split(',')[1]} | {v['none']} | {v['flow']} |" for k, v in fixed.items()]
+    write_results(args.out, "timely_utility", results, lines)
+
+
+if __name__ == "__main__":
+    main()
