@@ -43,7 +43,7 @@ from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.scoring.records import frame_record, score_summary
-from flowdet_plugin.scoring.streaming import object_subsets, write_stream_files
+from flowdet_plugin.scoring.streaming import object_subsets, regime_subsets, streaming_ap, write_stream_files
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName
 from flowdet_plugin.selection.config import DEFAULT_POLICY, default_V
 from flowdet_plugin.selection.latency import LatencySource
@@ -231,6 +231,11 @@ def plot_run(records: list[dict], out: Path, fps: float) -> None:
     plt.close(fig)
 
 
+def _as_delivered(gt: dict, stream: list[dict], fps: float) -> dict:
+    """sAP of the results as delivered, without the consumer's forecast: what ``results.stream.json`` rescores to."""
+    return streaming_ap(gt, stream, fps, 0.0, regime_subsets(gt), object_subsets(gt))
+
+
 def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     """Run the perception loop on a rendered clip and write every output into ``out``; the summary."""
     check_output_dir(out, overwrite)  # before any work
@@ -300,6 +305,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             "profile": profile.model_dump(),
             **summarise(records, step.loop, stage_s),
             "streaming": streaming,
+            **({} if cfg.forecast == "none" else {"streaming_as_delivered": _as_delivered(gt, stream, fps)}),
             "forecast": {
                 **settings.model_dump(),
                 "consumer_ms": {"own_flow": 1e3 * settings.cost_s(True), "other": 1e3 * settings.cost_s(False)},

@@ -25,7 +25,9 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
     from flowdet_plugin.scoring.streaming import streaming_ap_of_folder
 
     written = json.loads((out / "summary.json").read_text())
-    assert streaming_ap_of_folder(out, written["scenario_fps"]) == written["streaming"]  # recomputable from the files
+    # the stream file holds each result as delivered: it rescores to the sAP without the consumer's forecast
+    assert written["config"]["forecast"] == "flow"
+    assert streaming_ap_of_folder(out, written["scenario_fps"]) == written["streaming_as_delivered"]
     assert {"sAP50", "miss", "in_time", "mean_lag_frames"} <= set(written["streaming"]["overall"])
     gt = json.loads((out / "ground_truth.coco.json").read_text())
     assert len(gt["images"]) == 8 and all("t" in im for im in gt["images"])
@@ -64,7 +66,7 @@ def test_flowdet_run_under_latest_skips_frames_and_streams_only_results(tmp_path
     assert summary["config"]["scheduler"] == "latest" and summary["queue"]["skipped_frames"] == len(skipped) > 0
     assert len(stream) == len(records) - len(skipped)  # one output per processed frame
     assert summary["overall"]["capture"]["frames"] == len(records) - len(skipped)  # scores count the processed
-    assert streaming_ap_of_folder(out, 15.0) == summary["streaming"]
+    assert streaming_ap_of_folder(out, 15.0) == summary["streaming_as_delivered"]
     assert "skipped" in capsys.readouterr().out
     with pytest.raises(SystemExit) as stopped:
         main([*argv[:-1], "newest", "--out", str(tmp_path / "bad")])
