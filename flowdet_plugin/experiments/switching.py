@@ -166,6 +166,11 @@ def switching(cfg: SwitchingConfig) -> tuple[dict, str, dict]:
     ]
     done = run_tasks("switching", tasks, cfg.workers)
     runs = [done[key] for key, _, _ in tasks]
+    return outputs_of(cfg, runs)
+
+
+def outputs_of(cfg: SwitchingConfig, runs: list[dict]) -> tuple[dict, str, dict]:
+    """switching.json's content, the Markdown and the figure from the per-clip results (redrawn without rerunning)."""
     data = {"config": cfg.model_dump(), "runs": runs, "pooled": pooled(cfg, runs)}
     return data, markdown(cfg, data["pooled"]), {"shares": shares_figure(cfg, data["pooled"])}
 
@@ -187,9 +192,10 @@ def _mean_metrics(per: list[dict], forecasters) -> dict:
     out["Q_max"] = max(p["Q_max"] for p in per)
     out["skipped_frames"] = sum(p["skipped_frames"] for p in per)
     names = sorted({a for p in per for s in p["shares"].values() for a in s})
-    out["shares"] = {
-        regime: {a: mean_over([p["shares"].get(regime, {}).get(a, 0.0) for p in per]) for a in names}
+    out["shares"] = {  # over the clips that have the regime
+        regime: {a: mean_over([p["shares"][regime].get(a, 0.0) for p in per if regime in p["shares"]]) for a in names}
         for regime in ("overall", *REGIMES)
+        if any(regime in p["shares"] for p in per)
     }
     return out
 
