@@ -124,3 +124,30 @@ def test_the_timely_horizon_counts_the_wait_behind_the_queue():
     assert now.performance[1] == pytest.approx(1.5 * scene)  # h = 0.15 s: shift 0.165 of a box, kept
     assert later.performance[1] == 0.0  # h = 0.65 s: shift 0.715, lost
     assert sel.motion.jitter == 0.09 and pair_rates(box, box + [8.0, 0, 8.0, 0], 0.1, 0.09) == pytest.approx([1.1])
+
+
+def test_pair_rates_pair_only_plausible_boxes():
+    box = np.array([[100.0, 100.0, 140.0, 120.0]])  # 40 x 20 px: size sqrt(800) = 28.28 px
+    size = np.sqrt(800.0)
+    at = lambda dx, dy=0.0: box + [dx, dy, dx, dy]  # noqa: E731
+    assert pair_rates(box, at(1.5 * size), 1.0) == pytest.approx([1.5 * size / 40.0])  # 1.5 sizes away: paired
+    assert pair_rates(box, at(1.6 * size), 1.0).size == 0  # farther: another vehicle
+    assert pair_rates(box, at(0.0, 4.0), 1.0) == pytest.approx([4.0 / 20.0])  # vertical shift over the height
+    wide = np.array([[90.0, 100.0, 150.0, 120.0]])  # 1.5x the width, same centre
+    assert pair_rates(box, wide, 1.0) == pytest.approx([0.5])
+    for w_factor in (2.0, 2.5, 0.5):  # sides within a factor 2 only (open bounds)
+        half = 20.0 * w_factor
+        other = np.array([[120.0 - half, 100.0, 120.0 + half, 120.0]])
+        assert pair_rates(box, other, 1.0).size == 0, w_factor
+    flat = np.array([[100.0, 100.0, 100.0, 120.0]])  # zero width: no size to compare
+    assert pair_rates(flat, box, 1.0).size == 0 and pair_rates(box, flat, 1.0).size == 0
+    assert pair_rates(np.concatenate([flat, box]), at(2.0), 1.0) == pytest.approx([2.0 / 40.0])
+
+
+def test_scene_motion_window_defaults_and_cost():
+    motion = SceneMotion()
+    assert motion.window == 100 and SceneMotion(window=1).window == 1
+    boxes = np.array([[100.0, 100.0, 140.0, 120.0], [300.0, 100.0, 340.0, 120.0]])
+    motion.observe(0.0, boxes)
+    motion.observe(0.1, np.concatenate([boxes, boxes[:1] + [200.0, 0, 200.0, 0]]))
+    assert motion.pairing_flops == 20 * 2 * 3
