@@ -105,6 +105,11 @@ EQUIVALENT: dict[str, str] = {
     "classes apart",
     "flowdet_plugin.detectors.dense:nms:constant:1->2#2": "shifted[best : best + 2] adds a row that [0] never reads",
     "flowdet_plugin.scoring.matching:match_frame:constant:1.0->2.0#1": "marks a taken box below any IoU (-1 -> -2)",
+    **{
+        f"flowdet_plugin.selection.scene_motion:pair_rates:compare:0:Gt->GtE#{n}": "a zero-size box kept past the "
+        "guard divides by zero, so its distance and size ratios are inf or nan and the plausibility gate drops it"
+        for n in (1, 2, 3, 4)
+    },
     "flowdet_plugin.common.frame_time:<module>:constant:1e-09->2e-09#1": "a float-noise tolerance on frame and "
     "availability times (timely and streaming pairing); any value far below a frame interval picks the same frames",
     "flowdet_plugin.hybrid.flow_map:_normalisation:constant:1.0->2.0#2": "the span of a flat field, whose deviations "

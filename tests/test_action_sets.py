@@ -139,6 +139,12 @@ def test_pair_rates_pair_only_plausible_boxes():
         half = 20.0 * w_factor
         other = np.array([[120.0 - half, 100.0, 120.0 + half, 120.0]])
         assert pair_rates(box, other, 1.0).size == 0, w_factor
+    for h_factor in (2.0, 2.5, 0.5):  # likewise the heights
+        half = 10.0 * h_factor
+        other = np.array([[100.0, 110.0 - half, 140.0, 110.0 + half]])
+        assert pair_rates(box, other, 1.0).size == 0, h_factor
+    speck = np.array([[100.0, 100.0, 100.8, 100.8]])  # a sub-pixel box still pairs with itself moved
+    assert pair_rates(speck, speck + [0.2, 0.0, 0.2, 0.0], 1.0) == pytest.approx([0.25])
     flat = np.array([[100.0, 100.0, 100.0, 120.0]])  # zero width: no size to compare
     assert pair_rates(flat, box, 1.0).size == 0 and pair_rates(box, flat, 1.0).size == 0
     assert pair_rates(np.concatenate([flat, box]), at(2.0), 1.0) == pytest.approx([2.0 / 40.0])
