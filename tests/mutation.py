@@ -91,6 +91,7 @@ EQUIVALENT: dict[str, str] = {
     **{f"flowdet_plugin.scoring.matching:frame_boxes:constant:1->2#{n}": _RESHAPE for n in (1, 2)},
     "flowdet_plugin.detectors.dense:Candidates.gather:constant:1->2#1": _RESHAPE,
     "flowdet_plugin.forecast.box_motion:box_motion:constant:1->2#1": _RESHAPE,
+    "flowdet_plugin.selection.scene_motion:SceneMotion.observe:constant:1->2#1": _RESHAPE,
     "flowdet_plugin.forecast.forecasters:KalmanForecaster.update:constant:1->2#2": _RESHAPE,
     "flowdet_plugin.forecast.forecasters:KalmanForecaster.forecast:constant:1->2#1": _RESHAPE,
     "flowdet_plugin.scoring.matching:iou_matrix:constant:1e-09->2e-09#1": "a guard against a zero union; it is 0 "

@@ -12,6 +12,7 @@ from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.operating_point import operating_point
 from flowdet_plugin.selection.registry import make_selector
 from flowdet_plugin.selection.scene_motion import SceneMotion, pair_rates
+from flowdet_plugin.selection.selectors import TimelyLyapunovSelector
 
 
 def test_the_named_sets_and_their_costs():
@@ -157,3 +158,35 @@ def test_scene_motion_window_defaults_and_cost():
     motion.observe(0.0, boxes)
     motion.observe(0.1, np.concatenate([boxes, boxes[:1] + [200.0, 0, 200.0, 0]]))
     assert motion.pairing_flops == 20 * 2 * 3
+
+
+def test_the_timely_horizon_and_the_scene_window_by_hand():
+    actions, _ = _two(0.2, 0.2)
+    sel = make_selector("lyapunov_timely", actions, DppWeights(V=1.0, w_fps=10.0))
+    box = np.array([[100.0, 100.0, 140.0, 120.0]])
+    for k in range(3):  # 1.1 / s after the jitter
+        sel.observe_result(0.1 * k, 1, box + [8.0 * k, 0, 8.0 * k, 0])
+    est = [ActionEstimate(0.2), ActionEstimate(0.2)]
+    assert sel.choose(0.0, est).performance[1] > 0  # h = 1.5 x 0.2 = 0.3 s: shift 0.33 <= 1/3, kept
+    assert sel.choose(0.5, est).performance[1] == 0.0  # + 0.05 s behind half a frame of queue: lost
+    quick = [ActionEstimate(0.1), ActionEstimate(0.1)]
+    assert sel.choose(1.0, quick).performance[1] > 0  # 0.1 s behind a frame at 10 fps, then 0.15 s: 0.275, kept
+    window = make_selector("lyapunov_timely", actions, DppWeights(V=1.0, w_fps=10.0))
+    window.observe_result(0.0, 1, np.repeat(box, 100, 0))  # an old crowded result, then 30 with one box
+    for k in range(1, 31):
+        window.observe_result(0.1 * k, 1, box)
+    assert window.choose(0.0, est).performance[1] == pytest.approx(1.5 * (0.9 / 1.5))  # only the last 30 count
+    short = TimelyLyapunovSelector(actions, DppWeights(V=1.0, w_fps=10.0), window=2)
+    for n in (10, 1, 1):
+        short.observe_result(0.0, 1, np.repeat(box, n, 0))
+    assert short.choose(0.0, est).performance[1] == pytest.approx(1.5 * (0.9 / 1.5))  # the 10 fell out
+
+
+def test_a_reset_scene_motion_has_no_cost_left():
+    motion = SceneMotion()
+    box = np.array([[100.0, 100.0, 140.0, 120.0]])
+    motion.observe(0.0, box)
+    motion.observe(0.1, box)
+    assert motion.pairing_flops == 20
+    motion.reset()
+    assert motion.pairing_flops == 0
