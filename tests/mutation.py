@@ -72,6 +72,7 @@ TARGETS = (
     Target("flowdet_plugin.selection.timely_ceiling", ("tests/test_timely_ceiling.py",)),
     Target("flowdet_plugin.forecast.box_motion", ("tests/test_forecast.py",)),
     Target("flowdet_plugin.forecast.forecasters", ("tests/test_forecast.py",)),
+    Target("flowdet_plugin.forecast.consumer", ("tests/test_forecast.py",)),
     Target("flowdet_plugin.scoring.streaming", ("tests/test_streaming.py", "tests/test_subsets.py")),
     Target("flowdet_plugin.scoring.subsets", ("tests/test_subsets.py", "tests/test_streaming.py")),
     Target(

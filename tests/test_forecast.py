@@ -145,6 +145,13 @@ def test_kalman_forecaster_numbers_on_a_noisy_track_are_pinned():
     assert np.diag(track.p)[:4] == pytest.approx(PINNED_KALMAN_VAR, rel=1e-3)
 
 
+def cv2_blur(image: np.ndarray) -> np.ndarray:
+    """Noise smoothed to a texture DIS can follow."""
+    import cv2
+
+    return cv2.GaussianBlur(image, (0, 0), 2.0)
+
+
 def _frame_record(i: int, t: float, available: float, used_flow: bool) -> dict:
     return {
         "t": t,
@@ -202,3 +209,59 @@ def test_the_consumer_without_a_forecast_scores_as_the_plain_path_and_charges_it
     _, moved_sap = score_with_consumer(moved, boxes, motion, gt, 10.0, ForecastSettings(kind="flow", gain=1.0))
     assert sum(r["timely_scores"]["found"] for r in moved) > sum(r["timely_scores"]["found"] for r in plain)
     assert moved_sap["overall"]["sAP50"] >= plain_sap["overall"]["sAP50"]
+
+
+def test_the_consumer_measures_motion_from_the_action_flow_or_its_own_dis():
+    from types import SimpleNamespace
+
+    from flowdet_plugin.forecast.consumer import MotionSource, motion_of
+
+    rng = np.random.default_rng(0)
+    texture = cv2_blur((rng.random((H, W, 3)) * 255).astype(np.uint8))
+    prev = SimpleNamespace(index=4, rgb=texture)
+    cur = SimpleNamespace(index=5, rgb=np.roll(texture, 4, axis=1))  # everything 4 px to the right
+    dets = _dets([[100.0, 50.0, 180.0, 130.0]])
+    source = MotionSource((W, H))  # half-size DIS ultrafast, the real estimator
+    measured = source(prev, cur, dets, None)
+    assert measured[0, 0] == pytest.approx(4.0, abs=0.75) and abs(measured[0, 1]) < 0.75
+    own = np.zeros((H, W, 2), np.float32)
+    own[..., 1] = -2.0
+    assert source(prev, cur, dets, own)[0, :2] == pytest.approx([0.0, -2.0])  # the action's own flow wins
+    zero = [[0.0, 0.0, 0.0, 0.0]]
+    assert source(None, cur, dets, None).tolist() == zero  # a first frame: no flow, no motion
+    gap = SimpleNamespace(index=2, rgb=texture)
+    assert source.consumer_flow(gap, cur) is None and source(gap, cur, dets, None).tolist() == zero
+    assert motion_of(None, dets, (W, H)).tolist() == zero and motion_of(own, dets, (W, H))[0, 1] == -2.0
+
+
+def test_the_consumer_settings_and_the_tracker_path():
+    from pydantic import ValidationError
+
+    from flowdet_plugin.forecast.consumer import ForecastSettings, answers, consumer_outputs, score_with_consumer
+
+    default = ForecastSettings()
+    assert (default.kind, default.gain, default.deadband_px, default.accel_px_s2, default.consumer_scale) == (
+        "none",
+        0.7,
+        0.5,
+        300.0,
+        1.0,
+    )
+    assert default.cost_s() == 0.0 and ForecastSettings(kind="kalman").cost_s(own_flow=True) == pytest.approx(2e-3)
+    assert ForecastSettings(kind="flow").cost_s() == pytest.approx(3.7e-3)
+    with pytest.raises(ValidationError):
+        ForecastSettings(kind="flow", spare=1)
+    with pytest.raises(ValidationError):
+        default.gain = 1.0  # frozen
+    frames = [_frame_record(i, 0.1 * i, 0.1 * i + 0.25, used_flow=False) for i in range(8)]
+    dets = [_dets([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]) for i in range(8)]
+    boxes = [(np.array([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]), np.zeros((0, 4)), d) for i, d in enumerate(dets)]
+    kalman = ForecastSettings(kind="kalman")
+    outputs, _ = consumer_outputs(frames, dets, [None] * 8, kalman)
+    answer = answers(kalman, outputs, [r["t"] for r in frames], 10.0, (W, H), CLASSES)
+    late = answer(7, 5)  # output 5 (frame 5) asked at frame 7: the track, moved 2 frames on
+    assert late.boxes[0, 0] == pytest.approx(10.0 + 4 * 7, abs=1.5)
+    plain, tracked = [dict(r) for r in frames], [dict(r) for r in frames]
+    score_with_consumer(plain, boxes, [None] * 8, _gt(8), 10.0, ForecastSettings())
+    score_with_consumer(tracked, boxes, [None] * 8, _gt(8), 10.0, kalman)
+    assert sum(r["timely_scores"]["found"] for r in tracked) > sum(r["timely_scores"]["found"] for r in plain)
