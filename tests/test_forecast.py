@@ -265,3 +265,27 @@ def test_the_consumer_settings_and_the_tracker_path():
     score_with_consumer(plain, boxes, [None] * 8, _gt(8), 10.0, ForecastSettings())
     score_with_consumer(tracked, boxes, [None] * 8, _gt(8), 10.0, kalman)
     assert sum(r["timely_scores"]["found"] for r in tracked) > sum(r["timely_scores"]["found"] for r in plain)
+
+
+def test_the_consumer_guards_and_edges():
+    from pydantic import ValidationError
+
+    from flowdet_plugin.forecast.consumer import ForecastSettings, answers, consumer_outputs, score_with_consumer
+
+    with pytest.raises(ValidationError):
+        ForecastSettings(gain=float("inf"))
+    assert ForecastSettings(accel_px_s2=0.5).accel_px_s2 == 0.5 and ForecastSettings(consumer_scale=0.5).cost_s() == 0
+    frames = [_frame_record(i, 0.1 * i, 0.1 * i + 0.25, used_flow=False) for i in range(8)]
+    dets = [_dets([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]) for i in range(8)]
+    boxes = [(np.array([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]), np.zeros((0, 4)), d) for i, d in enumerate(dets)]
+    kalman = ForecastSettings(kind="kalman")
+    outputs, _ = consumer_outputs(frames, dets, [None] * 8, kalman)
+    assert len(answers(kalman, outputs, [r["t"] for r in frames], 10.0, (W, H), CLASSES)(0, 0)) == 1  # fed first
+    plain, tracked, still = ([dict(r) for r in frames] for _ in range(3))
+    _, plain_sap = score_with_consumer(plain, boxes, [None] * 8, _gt(8), 10.0, ForecastSettings())
+    _, tracked_sap = score_with_consumer(tracked, boxes, [None] * 8, _gt(8), 10.0, kalman)
+    assert tracked_sap["overall"]["sAP50"] > plain_sap["overall"]["sAP50"]  # the sAP queries are forecast too
+    # flow without measured motion: every box stays where it was, as with no forecast
+    _, still_sap = score_with_consumer(still, boxes, [None] * 8, _gt(8), 10.0, ForecastSettings(kind="flow"))
+    assert [r["timely_scores"] for r in still] == [r["timely_scores"] for r in plain]
+    assert still_sap["overall"]["sAP50"] == plain_sap["overall"]["sAP50"]
