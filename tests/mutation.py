@@ -97,7 +97,7 @@ EQUIVALENT: dict[str, str] = {
         f"flowdet_plugin.forecast.consumer:score_with_consumer:constant:0->1#{n}": "every image of a clip has one "
         "size and every detection one list of class names (the second reads the same as the first), and the "
         "(0, 0) size of a clip with no images is never read: no image, no output to move"
-        for n in (1, 3, 4, 5)
+        for n in (1, 2, 3, 4, 5)
     },
     "flowdet_plugin.forecast.forecasters:KalmanForecaster.update:constant:1->2#2": _RESHAPE,
     "flowdet_plugin.forecast.forecasters:KalmanForecaster.forecast:constant:1->2#1": _RESHAPE,

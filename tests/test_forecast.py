@@ -275,6 +275,7 @@ def test_the_consumer_guards_and_edges():
     with pytest.raises(ValidationError):
         ForecastSettings(gain=float("inf"))
     assert ForecastSettings(accel_px_s2=0.5).accel_px_s2 == 0.5 and ForecastSettings(consumer_scale=0.5).cost_s() == 0
+    assert ForecastSettings(gain=0.5, deadband_px=0.2).gain == 0.5  # fractions of a frame's motion are fine
     frames = [_frame_record(i, 0.1 * i, 0.1 * i + 0.25, used_flow=False) for i in range(8)]
     dets = [_dets([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]) for i in range(8)]
     boxes = [(np.array([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]), np.zeros((0, 4)), d) for i, d in enumerate(dets)]
