@@ -17,14 +17,15 @@ from timing import write_results
 from flowdet_plugin.common.machine import StealMeter, machine_info
 from flowdet_plugin.perception.calibrate import calibrate
 from flowdet_plugin.selection.action_sets import full_actions
-from flowdet_plugin.selection.config import Action
+from flowdet_plugin.selection.config import paper_actions
 from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
 
+HYBRID = paper_actions()[1]
 ACTIONS = [  # every action of the named sets (``hybrid`` is DIS fast), and two cheaper flows for Hybrid
     *full_actions(),
-    Action(name="hybrid_dis_ultrafast", ofen="dis_ultrafast", service=3.64, performance_weight=1.005),
-    Action(name="hybrid_x0.5", ofen="dis_ultrafast_x0.5", service=3.64, performance_weight=1.005),
+    HYBRID.model_copy(update={"name": "hybrid_dis_ultrafast", "ofen": "dis_ultrafast"}),
+    HYBRID.model_copy(update={"name": "hybrid_x0.5", "ofen": "dis_ultrafast_x0.5"}),
 ]
 
 

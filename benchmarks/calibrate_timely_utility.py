@@ -46,7 +46,7 @@ def main() -> None:
     ]
     grid = {}
     for jitter, V, scheduler in itertools.product(JITTERS, VS, ("fifo", "latest")):
-        selection = full.model_copy(update={"weights": full.weights.model_copy(update={"V": V})})
+        selection = full.with_V(V)
         scores = {"none": [], "flow": []}
         for recorded, gt in clips:
             rule = TimelyLyapunovSelector(selection.actions, selection.weights, jitter=jitter)

@@ -76,6 +76,29 @@ def replay_records(
     return loop, records, [dets for _, dets in steps]
 
 
+def score_replay(
+    recorded: list[FrameOutcomes],
+    records: list[dict],
+    dets: list[Detections],
+    gt: dict,
+    fps: float,
+    settings: ForecastSettings,
+    names: list[str],
+    objects: dict | None = None,
+) -> tuple[list[dict], dict]:
+    """A replay's timely scores (into ``records``), its stream and its sAP, each result used as the consumer gives
+    it (``forecast/consumer.py``), moved by its own action's recorded box motion (``names``: the recording's
+    actions; a recording without motion leaves every box where it was)."""
+    motions = [
+        f.motions[names.index(r["decision"]["action"])]
+        if f.motions and r["decision"]["available_t"] is not None
+        else None
+        for f, r in zip(recorded, records)
+    ]
+    boxes = [(f.required, f.ignore, d) for f, d in zip(recorded, dets)]
+    return score_with_consumer(records, boxes, motions, gt, fps, settings, objects)
+
+
 def outcome_tables(
     recorded: list[FrameOutcomes], profile: LatencyProfile, selection: SelectionConfig
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -163,21 +186,10 @@ def score_policies(
     results, traces = {}, {}
     names = [a.name for a in selection.actions]
     for policy in policies:
-        mine = (
-            selection
-            if V_of is None
-            else selection.model_copy(update={"weights": selection.weights.model_copy(update={"V": V_of(policy)})})
-        )
+        mine = selection if V_of is None else selection.with_V(V_of(policy))
         loop, records, chosen = replay_records(recorded, mine, policy, profile, capacity, fps, scheduler=scheduler)
-        motions = [
-            f.motions[names.index(r["decision"]["action"])]
-            if f.motions and r["decision"]["available_t"] is not None
-            else None
-            for f, r in zip(recorded, records)
-        ]
-        boxes = [(f.required, f.ignore, d) for f, d in zip(recorded, chosen)]
-        _, streaming = score_with_consumer(
-            records, boxes, motions, gt, fps, forecast or ForecastSettings(), object_subsets(gt)
+        _, streaming = score_replay(
+            recorded, records, chosen, gt, fps, forecast or ForecastSettings(), names, object_subsets(gt)
         )
         summary = summarise(records, loop)
         summary["streaming"] = streaming

@@ -19,12 +19,12 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from flowdet_plugin.compare import record_clip, replay_records
+from flowdet_plugin.compare import record_clip, replay_records, score_replay
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.experiments.parallel import run_tasks
 from flowdet_plugin.experiments.streaming import REGIMES, default_clips, mean_over, with_control
 from flowdet_plugin.export.report import fmt, markdown_table
-from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, COST_MS, ForecastSettings, score_with_consumer
+from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, COST_MS, ForecastSettings
 from flowdet_plugin.scoring.records import score_summary
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.replay import FrameOutcomes, with_actions
@@ -95,12 +95,7 @@ def forecast_scores(
     them (``forecast/consumer.py``); ``names``: the recording's actions (each result moves by its own action's
     box motion)."""
     records = [dict(r) for r in records]  # the timely scores of this forecaster only
-    motions = [
-        f.motions[names.index(r["decision"]["action"])] if r["decision"]["available_t"] is not None else None
-        for f, r in zip(recorded, records)
-    ]
-    boxes = [(f.required, f.ignore, d) for f, d in zip(recorded, dets)]
-    _, sap = score_with_consumer(records, boxes, motions, gt, fps, settings)
+    _, sap = score_replay(recorded, records, dets, gt, fps, settings, names)
     out = {}
     for key in ("overall", *REGIMES):
         if key not in sap:

@@ -29,7 +29,7 @@ from flowdet_plugin.export.report import fmt, markdown_table
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecasterName, ForecastSettings
 from flowdet_plugin.scoring.records import score_summary
 from flowdet_plugin.selection.action_sets import ACTION_SETS, ActionSetName, action_set
-from flowdet_plugin.selection.config import DEFAULT_RUN_V, TIMELY_V
+from flowdet_plugin.selection.config import default_V
 from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_action
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.replay import with_actions
@@ -39,7 +39,7 @@ from scenarios.catalogue import load_scenario
 TASK = "flowdet_plugin.experiments.switching:clip_task"
 CONTROL = "odn_uniform"
 RULES = ("lyapunov", "lyapunov_timely")
-DEFAULT_V = {"lyapunov": DEFAULT_RUN_V, "lyapunov_timely": TIMELY_V}  # each rule at its own tuned V
+DEFAULT_V = {rule: default_V(rule) for rule in RULES}  # each rule at its own tuned V
 
 
 def target_clips() -> list[ClipRef]:
@@ -140,15 +140,8 @@ def clip_task(params: dict, out: str) -> dict:
             ceiling = ceiling_of(view, selection, costs, scheduler, cfg.fps, cfg.queue_capacity)
             rules = {}
             for rule in RULES:
-                weights = selection.weights.model_copy(update={"V": cfg.V[rule]})
                 _, records, dets = replay_records(
-                    view,
-                    selection.model_copy(update={"weights": weights}),
-                    rule,
-                    profile,
-                    cfg.queue_capacity,
-                    cfg.fps,
-                    scheduler=scheduler,
+                    view, selection.with_V(cfg.V[rule]), rule, profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler
                 )
                 rules[rule] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, members)
             entry["sets"][set_name] = {"ceiling": ceiling.to_record(), "rules": rules}

@@ -16,9 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Literal
 
-from flowdet_plugin.selection.config import YIELDS, Action, paper_actions
-
-ODN_SERVICE = 2.41  # w2 of the paper: b of the real-time detector [frames per cycle]
+from flowdet_plugin.selection.config import ODN_SERVICE, YIELDS, Action, paper_actions
 
 SIZES = {"odn_320": (320, 192), "odn": None, "odn_640": (640, 384), "odn_800": (800, 480)}
 

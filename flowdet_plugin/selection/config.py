@@ -83,8 +83,11 @@ YIELDS = {
 }
 
 
+HYBRID_SERVICE, ODN_SERVICE = 3.64, 2.41  # the paper's w1 and w2: b of Hybrid and ODN (Eq. 7) [frames per cycle]
+
+
 def paper_actions(
-    w1: float = 3.64, w2: float = 2.41, w_p: float = 1.005, ofen: str = DEFAULT_HYBRID_OFEN
+    w1: float = HYBRID_SERVICE, w2: float = ODN_SERVICE, w_p: float = 1.005, ofen: str = DEFAULT_HYBRID_OFEN
 ) -> list[Action]:
     """The paper's pair: Hybrid (H: b = w1, P = w_p * num) and the real-time ODN (T: b = w2, P = num)."""
     return [
@@ -104,6 +107,10 @@ class SelectionConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     actions: list[Action] = Field(default_factory=paper_actions, min_length=1)
     weights: DppWeights = Field(default_factory=DppWeights)
+
+    def with_V(self, V: float) -> SelectionConfig:
+        """The same actions and w_fps at another V."""
+        return self.model_copy(update={"weights": self.weights.model_copy(update={"V": V})})
 
     @model_validator(mode="after")
     def _unique_names(self) -> SelectionConfig:

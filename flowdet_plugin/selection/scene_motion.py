@@ -9,9 +9,9 @@ where it was, so it still matches at IoU 0.5 while x <= 1/3. The rates x / dt [1
 
 ``kept_fraction(h)`` turns a horizon h [s] into the share of results still matched at IoU 0.5 when
 used h seconds after capture: the share of recent pairs with rate x h <= 1/3, each box's shift
-taken as growing linearly with time (its jitter between results counts as motion: while the ego
-moves this underestimates what is kept, measured against the truth on held-out clips, it is close
-while the ego stands). It is 1 for a zero horizon or before any pair.
+taken as growing linearly with time, after ``JITTER`` of it is taken off each pair as the
+detector's own noise between results (without that, jitter counted as motion makes a moving ego's
+results look shorter-lived than they are). It is 1 for a zero horizon or before any pair.
 
 Cost: pairing is O(n_new x n_prev) per result (``pairing_flops``), never per decision; a query is
 one bisection of the sorted window (O(log window)).
