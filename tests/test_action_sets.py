@@ -190,3 +190,51 @@ def test_a_reset_scene_motion_has_no_cost_left():
     assert motion.pairing_flops == 20
     motion.reset()
     assert motion.pairing_flops == 0
+
+
+def test_eval_detector_scores_several_input_sizes_on_one_pass_of_the_same_frames(tmp_path):
+    import json
+
+    from flowdet_plugin.cli import main
+
+    out = tmp_path / "sizes"
+    argv = ["eval-detector", "--model", "tiny", "--seed", "4", "--frames", "2", "--out", str(out)]
+    assert main([*argv, "--input-size", "320x192", "480x288"]) == 0
+    small = json.loads((out / "tiny_320x192" / "metrics.json").read_text())
+    trained = json.loads((out / "tiny" / "metrics.json").read_text())
+    assert small["model"] == "tiny@320x192" and trained["model"] == "tiny"
+    assert small["overall"]["images"] == trained["overall"]["images"] == 4  # 2 frames of 2 clips, for both
+    assert {"easy", "moderate", "hard"} == set(trained["per_difficulty"])
+    alone = tmp_path / "alone"
+    assert main([*argv[:-1], str(alone)]) == 0  # one size: the folder itself, as before
+    assert json.loads((alone / "metrics.json").read_text())["overall"] == trained["overall"]
+
+
+def test_match_yields_by_hand():
+    from flowdet_plugin.perception.calibrate import match_yields
+    from flowdet_plugin.selection.replay import FrameOutcomes
+    from flowdet_plugin.types import Detections
+
+    def dets(boxes):
+        b = np.asarray(boxes, np.float32).reshape(-1, 4)
+        z = np.zeros(len(b), np.int64)
+        return Detections(b, np.full(len(b), 0.9, np.float32), z, z, np.zeros((len(b), 2), np.int64), z, ("car",))
+
+    truth = np.array([[0.0, 0.0, 10.0, 10.0], [20.0, 0.0, 30.0, 10.0]])
+    frame = FrameOutcomes(
+        0.0,
+        0,
+        "moving",
+        10.0,
+        truth,
+        np.array([[70.0, 70.0, 80.0, 80.0]]),  # an ignored region: a detection there counts for nothing
+        (
+            (dets(truth[:1]), 1, False),  # odn: one of two
+            (dets([*truth, [50.0, 50.0, 60.0, 60.0], [70.0, 70.0, 80.0, 80.0]]), 4, False),  # big: both, a false one
+        ),
+    )
+    y = match_yields([frame, frame], ["odn", "big"])
+    assert y["odn"] == {"detections_per_frame": 1.0, "matches_per_frame": 1.0, "precision": 1.0, "match_yield": 1.0}
+    assert y["big"] == {"detections_per_frame": 3.0, "matches_per_frame": 2.0, "precision": 0.6667, "match_yield": 2.0}
+    with pytest.raises(ValueError, match="reference action 'odn' is not among"):
+        match_yields([frame], ["a", "b"])
