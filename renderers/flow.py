@@ -12,6 +12,13 @@ import numpy as np
 from flowdet_plugin.types import CameraModel
 
 
+def _project(m: np.ndarray, rx: np.ndarray, ry: np.ndarray, z: np.ndarray, w: np.ndarray) -> tuple:
+    """Pixel coordinates in camera B of the points (rx z, ry z, z, w) of camera A, moved by the 4x4 ``m``
+    (A camera -> B camera), and their B z-depth; elementwise, any broadcastable shapes."""
+    cam = [z * (m[i, 0] * rx + m[i, 1] * ry + m[i, 2]) + m[i, 3] * w for i in range(3)]
+    return cam[0], cam[1], cam[2]
+
+
 def rigid_flow(
     depth: np.ndarray,
     instance_ids: np.ndarray,
@@ -21,38 +28,40 @@ def rigid_flow(
     poses_b: dict[int, np.ndarray],
 ) -> np.ndarray:
     """Flow A -> B [px], HxWx2 float32 (u, v). NaN where undefined: the point's vehicle no longer
-    exists in B, or the point ends behind camera B."""
+    exists in B, or the point ends behind camera B.
+
+    Each pixel's point goes from camera A to camera B in one 4x4 transform: the static world's
+    (B's world-to-camera after A's camera-to-world), or that composed with its vehicle's motion.
+    """
     h, w = depth.shape
-    u, v = np.meshgrid(np.arange(w, dtype=np.float64) + 0.5, np.arange(h, dtype=np.float64) + 0.5)
+    u = np.arange(w, dtype=np.float64) + 0.5
+    v = (np.arange(h, dtype=np.float64) + 0.5)[:, None]
+    rx, ry = (u - camera_a.cx) / camera_a.fx, (v - camera_a.cy) / camera_a.fy
     finite = np.isfinite(depth)
-    z = np.where(finite, depth, 1.0)
-    pts = np.stack(
-        [(u - camera_a.cx) / camera_a.fx * z, (v - camera_a.cy) / camera_a.fy * z, z, finite.astype(np.float64)],
-        axis=-1,
-    )
-    # A camera -> world (w = 0 rows are directions: translation does not apply).
-    world = pts.reshape(-1, 4) @ camera_a.camera_to_world.T
-    ids = instance_ids.reshape(-1)
-    valid = np.ones(len(ids), dtype=bool)
-    on_vehicle = np.flatnonzero(ids >= 0)
-    if len(on_vehicle):
-        present = np.unique(ids[on_vehicle])
-        motions = np.full((len(present), 4, 4), np.nan)
+    z = np.where(finite, depth, 1.0).astype(np.float64)
+    hom = finite.astype(np.float64)  # 0: a point at infinity (a direction: translation does not apply)
+    static = camera_b.world_to_camera @ camera_a.camera_to_world
+    xb, yb, zb = _project(static, rx, ry, z, hom)
+    valid = np.ones((h, w), dtype=bool)
+    rows, cols = np.nonzero(instance_ids >= 0)
+    if len(rows):
+        ids = instance_ids[rows, cols]
+        present, slot = np.unique(ids, return_inverse=True)
+        moved = np.full((len(present), 4, 4), np.nan)
         for k, track_id in enumerate(present):
             if track_id in poses_a and track_id in poses_b:
-                motions[k] = poses_b[track_id] @ np.linalg.inv(poses_a[track_id])
-        slot = np.searchsorted(present, ids[on_vehicle])
-        world[on_vehicle] = np.einsum("nij,nj->ni", motions[slot], world[on_vehicle])
-        valid[on_vehicle] = np.isfinite(motions[slot, 0, 0])
-    cam_b = world @ camera_b.world_to_camera.T
-    zb = cam_b[:, 2]
+                motion = poses_b[track_id] @ np.linalg.inv(poses_a[track_id])
+                moved[k] = camera_b.world_to_camera @ motion @ camera_a.camera_to_world
+        m = moved[slot].transpose(1, 2, 0)  # 4 x 4 x n: one transform per vehicle pixel
+        xb[rows, cols], yb[rows, cols], zb[rows, cols] = _project(
+            m, rx[cols], ry[rows, 0], z[rows, cols], hom[rows, cols]
+        )
+        valid[rows, cols] = np.isfinite(m[0, 0])
     valid &= zb > 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        ub = camera_b.fx * cam_b[:, 0] / zb + camera_b.cx
-        vb = camera_b.fy * cam_b[:, 1] / zb + camera_b.cy
-    flow = np.stack([ub - u.reshape(-1), vb - v.reshape(-1)], axis=-1)
+        flow = np.stack([camera_b.fx * xb / zb + camera_b.cx - u, camera_b.fy * yb / zb + camera_b.cy - v], axis=-1)
     flow[~valid] = np.nan
-    return flow.reshape(h, w, 2).astype(np.float32)
+    return flow.astype(np.float32)
 
 
 def vehicle_poses(vehicles) -> dict[int, np.ndarray]:

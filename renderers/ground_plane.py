@@ -21,28 +21,34 @@ class GroundAndSky:
 
     def __init__(self, camera: CameraModel, grass: np.ndarray, sky: np.ndarray, shade: float) -> None:
         h, w = camera.height, camera.width
-        u, v = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
-        self._rays = np.stack([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, np.ones_like(u)], axis=-1)
+        # Each pixel's ray in the camera frame is (rx[col], ry[row], 1): two 1-D arrays broadcast over the image.
+        self._rx = (np.arange(w) + 0.5 - camera.cx) / camera.fx
+        self._ry = ((np.arange(h) + 0.5 - camera.cy) / camera.fy)[:, None]
         self._grass = grass
         self._sky = sky
         self._shade = shade
 
+    def _ray_component(self, axis: np.ndarray, rows=None, cols=None) -> np.ndarray:
+        """World-frame component (unit camera z) of the rays of every pixel, or of ``rows``/``cols`` only."""
+        rx, ry = (self._rx, self._ry) if rows is None else (self._rx[cols], self._ry[rows, 0])
+        return rx * axis[0] + ry * axis[1] + axis[2]
+
     def fill(self, rgb: np.ndarray, depth: np.ndarray, background: np.ndarray, camera: CameraModel) -> None:
         """Write ground/sky colour into ``rgb`` and z-depth [m] (inf for sky) into ``depth`` in place."""
-        rows, cols = np.nonzero(background)
-        rays = self._rays[rows, cols]  # camera frame, z = 1
         rot, origin = camera.camera_to_world[:3, :3], camera.camera_to_world[:3, 3]
-        dir_z = rays @ rot[2]
+        dir_z = self._ray_component(rot[2])
         with np.errstate(divide="ignore", invalid="ignore"):
             z_depth = (GROUND_Z - origin[2]) / dir_z  # ray parameter = z-depth since ray z = 1
-        hit = (dir_z < 0) & (z_depth < camera.far)
-        colour = self._sky[rows, cols].astype(np.float32)
-        if np.any(hit):
-            hr, hc, hz = rows[hit], cols[hit], z_depth[hit]
-            world = origin[:2] + (rays[hit] @ rot[:2].T) * hz[:, None]
+        hit = background & (dir_z < 0) & (z_depth < camera.far)
+        sky = background & ~hit
+        rgb[sky] = self._sky[sky]
+        depth[sky] = np.inf
+        rows, cols = np.nonzero(hit)
+        if len(rows):
+            hz = z_depth[rows, cols]
+            world = [origin[k] + self._ray_component(rot[k], rows, cols) * hz for k in (0, 1)]
             size = self._grass.shape[0]
-            tex = np.floor(world / GRASS_TILE * size).astype(np.int64) % size
-            colour[hit] = self._grass[tex[:, 1], tex[:, 0]] * self._shade
-            depth[hr, hc] = hz
-        depth[rows[~hit], cols[~hit]] = np.inf
-        rgb[rows, cols] = np.clip(colour, 0, 255).astype(np.uint8)
+            tex = [np.floor(c / GRASS_TILE * size).astype(np.int64) % size for c in world]
+            colour = (self._grass[tex[1], tex[0]] * self._shade).astype(np.float32)
+            rgb[rows, cols] = np.clip(colour, 0, 255).astype(np.uint8)
+            depth[rows, cols] = hz

@@ -41,22 +41,31 @@ class SensorEffects:
         """
         image = rgb.astype(np.float32)
         if self.blur_shutter > 0.0 and backward_flow is not None:
-            flow = np.nan_to_num(backward_flow, nan=0.0)
-            h, w = rgb.shape[:2]
-            gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-            acc = np.zeros_like(image)
-            for s in np.linspace(0.0, self.blur_shutter, self.blur_samples, dtype=np.float32):
-                acc += cv2.remap(
-                    image,
-                    gx + s * flow[..., 0],
-                    gy + s * flow[..., 1],
-                    cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE,
-                )
-            image = acc / self.blur_samples
+            image = self._blur(image, backward_flow)
         gain = self.exposure_gain(t)
         if gain != 1.0:
             image *= gain
         if self.noise_sigma > 0.0:
-            image += rng.normal(0.0, self.noise_sigma, image.shape).astype(np.float32)
-        return np.clip(image + 0.5, 0, 255).astype(np.uint8)
+            # the draws of rng.normal(0, sigma) (0 + sigma z), rounded to float32 as before, without a float64 copy
+            noise = np.empty(image.shape, dtype=np.float32)
+            np.multiply(rng.standard_normal(image.shape), self.noise_sigma, out=noise, casting="same_kind")
+            image += noise
+        image += 0.5
+        np.clip(image, 0, 255, out=image)
+        return image.astype(np.uint8)
+
+    def _blur(self, image: np.ndarray, backward_flow: np.ndarray) -> np.ndarray:
+        """Mean of ``blur_samples`` samples along each pixel's motion; the sample at offset 0 is the image itself
+        (a remap at integer coordinates returns each pixel unchanged, so it is not redone)."""
+        flow = np.nan_to_num(backward_flow, nan=0.0)
+        h, w = image.shape[:2]
+        gx = np.arange(w, dtype=np.float32)[None, :]
+        gy = np.arange(h, dtype=np.float32)[:, None]
+        acc = np.zeros_like(image)
+        for s in np.linspace(0.0, self.blur_shutter, self.blur_samples, dtype=np.float32):
+            if s == 0.0:
+                acc += image
+                continue
+            mx, my = gx + s * flow[..., 0], gy + s * flow[..., 1]
+            acc += cv2.remap(image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return acc / self.blur_samples

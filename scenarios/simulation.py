@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers the env ids)
 import numpy as np
+from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.road.lane import StraightLane
 
 from flowdet_plugin.types import SimSnapshot
@@ -104,6 +105,10 @@ class ScenarioSimulation:
         self.env.reset(seed=self.seed)
         self.core = self.env.unwrapped
         self._idle_action = self.core.action_type.actions_indexes["IDLE"]
+        # highway-env's step() also builds an observation, a reward and an info dict that nothing here
+        # reads (a third of a tick at 40 vehicles); where the env keeps AbstractEnv's step, only its
+        # dynamics are run: the same world, bit for bit (tests/test_simulation_speed.py).
+        self.dynamics_only = type(self.core).step is AbstractEnv.step
         self.ego = self.core.vehicle
         self.ego.speed = spec.ego.initial_speed
         self.ego.target_speed = spec.ego.initial_speed
@@ -249,11 +254,19 @@ class ScenarioSimulation:
                 raise ValueError(f"ego_target_speed: expected a finite speed >= 0 m/s, got {ego_target_speed}")
             self.limited_by_leader = False
             self.ego.target_speed = float(ego_target_speed)
-        self.core.step(self._idle_action)
+        self._advance_env()
         self.tick += 1
         if self.spec.traffic.recycle:
             self._recycle()
         self._forget_removed()
+
+    def _advance_env(self) -> None:
+        """One env tick: AbstractEnv.step's clock and dynamics, or the env's own step where it has one."""
+        if self.dynamics_only:
+            self.core.time += 1 / self.core.config["policy_frequency"]
+            self.core._simulate(self._idle_action)
+        else:
+            self.core.step(self._idle_action)
 
     def leader(self) -> tuple[float, float] | None:
         """Ground truth: bumper gap [m] and speed [m/s] of the vehicle ahead in the ego's lane, or None."""

@@ -206,7 +206,7 @@ def test_pool_workers_exit_with_their_driver(tmp_path):
     """The watchdog alone: a pool driver killed mid-task takes its idle and busy workers with it."""
     code = (
         "import time, sys\nfrom concurrent.futures import ProcessPoolExecutor\nimport multiprocessing, os\n"
-        "from flowdet_plugin.sweep.backends import exit_with_parent\n"
+        "from flowdet_plugin.common.processes import exit_with_parent\n"
         "if __name__ == '__main__':\n"
         "    pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context('spawn'), "
         "initializer=exit_with_parent, initargs=(os.getpid(),))\n"

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterator
+from dataclasses import dataclass
 
 import numpy as np
 
 from flowdet_plugin.sources.frames import assemble_frame
 from flowdet_plugin.sources.regimes import CHANGE_MARGIN, regime_at
 from flowdet_plugin.types import Frame, SimSnapshot
-from renderers import CameraRig, Lighting, make_renderer
+from renderers import CameraRig, Lighting, RenderOutput, make_renderer
 from renderers.flow import rigid_flow, vehicle_poses
 from renderers.ground_truth import IgnoreFloors
 from renderers.sensor_effects import SensorEffects
@@ -39,8 +40,25 @@ def sensor_effects(spec: ScenarioSpec) -> SensorEffects:
     )
 
 
+@dataclass
+class Tick:
+    """One simulation tick as the world produces it: its state and, when the tick is drawn, the render,
+    the scenario's extras and the renderer's body count. Sent between processes as is."""
+
+    index: int
+    snap: SimSnapshot
+    out: RenderOutput | None = None
+    extras: dict | None = None
+    body_count: int = 0
+
+
 class FrameMaker:
-    """One rendered Frame of a simulation state: image with sensor effects, depth, ids, ground truth."""
+    """One rendered Frame of a simulation state: image with sensor effects, depth, ids, ground truth.
+
+    The work falls in two halves that can run in different processes: ``render`` needs the
+    simulation and the renderer; ``finish`` (motion blur from the ground-truth flow, exposure, noise,
+    ground truth) needs only the render and the two states.
+    """
 
     def __init__(self, spec: ScenarioSpec) -> None:
         self.spec, self.rig, self.effects = spec, camera_rig(spec), sensor_effects(spec)
@@ -57,6 +75,31 @@ class FrameMaker:
             vehicle_poses(other.vehicles),
         )
 
+    @staticmethod
+    def render(renderer, sim: ScenarioSimulation, snap: SimSnapshot) -> tuple[RenderOutput, dict]:
+        """The clean render of ``snap`` and the scenario's extras for its Frame."""
+        extras = {
+            "ego_target_speed": round(sim.ego_command.profile_target(snap.t), 4),
+            "ego_limited_by_leader": bool(sim.limited_by_leader),
+        }
+        return renderer.render(snap), extras
+
+    def finish(
+        self,
+        out: RenderOutput,
+        snap: SimSnapshot,
+        previous: SimSnapshot | None,
+        index: int,
+        seed: int,
+        rng: np.random.Generator,
+        extras: dict,
+    ) -> Frame:
+        """The Frame of the render ``out`` of ``snap`` (no regime label, no forward flow): sensor effects
+        (``rng`` draws the noise, in frame order) and ground truth."""
+        backward = self.flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
+        rgb = self.effects.apply(out.rgb, snap.t, rng, backward)
+        return assemble_frame(out, snap, index, self.spec.name, seed, rgb, self.floors, extras=extras)
+
     def frame(
         self,
         renderer,
@@ -68,15 +111,8 @@ class FrameMaker:
         rng: np.random.Generator,
     ):
         """The Frame of ``snap`` (no regime label, no forward flow) and the renderer's output."""
-        out = renderer.render(snap)
-        backward = self.flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
-        extras = {
-            "ego_target_speed": round(sim.ego_command.profile_target(snap.t), 4),
-            "ego_limited_by_leader": bool(sim.limited_by_leader),
-        }
-        rgb = self.effects.apply(out.rgb, snap.t, rng, backward)
-        frame = assemble_frame(out, snap, index, self.spec.name, seed, rgb, self.floors, extras=extras)
-        return frame, out
+        out, extras = self.render(renderer, sim, snap)
+        return self.finish(out, snap, previous, index, seed, rng, extras), out
 
 
 class SimulatedClip:
@@ -86,6 +122,10 @@ class SimulatedClip:
     ``with_flow``, the ground-truth forward flow to the next frame. ``frame_step`` > 1 renders only
     every ``frame_step``-th simulation tick (training data: consecutive frames are near-duplicates);
     the simulation still runs every tick, so frame indices and times stay those of the full clip.
+
+    ``pipelined``: the simulation and the renderer run in a second process, ahead of the caller
+    (``sources/render_process.py``); sensor effects and ground truth stay here. The frames are the
+    same either way, byte for byte.
     """
 
     def __init__(
@@ -96,6 +136,7 @@ class SimulatedClip:
         renderer: str = "tiny",
         with_flow: bool = False,
         frame_step: int = 1,
+        pipelined: bool = False,
     ) -> None:
         if frames is not None and frames <= 0:
             raise ValueError(f"frames must be positive, got {frames}")
@@ -107,6 +148,7 @@ class SimulatedClip:
         self.frames = spec.frame_count if frames is None else int(frames)
         self.renderer_name = renderer
         self.with_flow = with_flow
+        self.pipelined = pipelined
         self.maker = FrameMaker(spec)
         self.body_count = 0  # pybullet bodies after the latest rendered frame
 
@@ -115,36 +157,64 @@ class SimulatedClip:
         """Frames this clip yields."""
         return -(-self.frames // self.frame_step)
 
+    @property
+    def horizon(self) -> int:
+        """Ticks simulated past the last frame: the regime label's look-ahead."""
+        return int(round(CHANGE_MARGIN * self.spec.camera.fps))
+
     def __iter__(self) -> Iterator[Frame]:
+        if self.pipelined:
+            from flowdet_plugin.sources.render_process import remote_ticks
+
+            yield from self._frames(remote_ticks(self))
+        else:
+            yield from self._frames(self.ticks())
+
+    def drawn(self, index: int) -> bool:
+        return index < self.frames and index % self.frame_step == 0
+
+    def ticks(self) -> Iterator[Tick]:
+        """The world's half: every tick's state from 0 to the end of the look-ahead, the drawn ones rendered."""
         sim = ScenarioSimulation(self.spec, self.seed)
         renderer = make_renderer(self.renderer_name, sim.road_geometry, self.maker.rig, lighting(self.spec))
         try:
-            yield from self._frames(sim, renderer)
+            for index in range(self.frames + self.horizon + 1):
+                snap = sim.snapshot()
+                if self.drawn(index):
+                    out, extras = self.maker.render(renderer, sim, snap)
+                    yield Tick(index, snap, out, extras, renderer.body_count)
+                else:
+                    yield Tick(index, snap)
+                if index < self.frames + self.horizon:
+                    sim.step()
         finally:
             renderer.close()
             sim.close()
 
-    def _frames(self, sim: ScenarioSimulation, renderer) -> Iterator[Frame]:
+    def _frames(self, ticks: Iterator[Tick]) -> Iterator[Frame]:
+        """The camera's half: sensor effects and ground truth per drawn tick, then forward flow and regime."""
         fps = self.spec.camera.fps
-        horizon = int(round(CHANGE_MARGIN * fps))
         rng = np.random.default_rng([self.seed, 31])
         speeds: list[float] = []
         pending: deque[Frame] = deque()
-        snap, previous = sim.snapshot(), None
-        for index in range(self.frames + horizon):
-            frame = None
-            if index < self.frames and index % self.frame_step == 0:
-                frame, out = self.maker.frame(renderer, sim, snap, previous, index, self.seed, rng)
-                self.body_count = renderer.body_count
-            sim.step()
-            previous, following = snap, sim.snapshot()
-            if frame is not None:
+        previous: SimSnapshot | None = None
+        waiting = None  # the latest drawn (frame, tick), until the next tick's state gives its forward flow
+        for tick in ticks:
+            if waiting is not None:
+                frame, drawn = waiting
                 if self.with_flow:
-                    frame.flow = self.maker.flow_between(out, snap, following)
+                    frame.flow = self.maker.flow_between(drawn.out, drawn.snap, tick.snap)
                 pending.append(frame)
-            speeds.append(snap.ego.speed)
-            snap = following
-            while pending and len(speeds) - 1 - pending[0].index >= horizon:
+                waiting = None
+            if tick.index >= self.frames + self.horizon:
+                break  # the final state: only the forward flow of the frame before needed it
+            if tick.out is not None:
+                frame = self.maker.finish(tick.out, tick.snap, previous, tick.index, self.seed, rng, tick.extras)
+                self.body_count = tick.body_count
+                waiting = (frame, tick)
+            speeds.append(tick.snap.ego.speed)
+            previous = tick.snap
+            while pending and len(speeds) - 1 - pending[0].index >= self.horizon:
                 ready = pending.popleft()
                 ready.regime = regime_at(speeds, ready.index, fps)
                 yield ready

@@ -16,69 +16,22 @@ from __future__ import annotations
 
 import multiprocessing
 import os
-import threading
-import time
 import traceback
 from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
 
+from flowdet_plugin.common.processes import exit_with_parent, spawn_env, thread_env, worker_threads
 from flowdet_plugin.sweep.reaper import ProcessReaper
 
 Task = tuple[str, dict, str]  # key, parameters, artefact directory
 OnRecord = Callable[[str, dict], None]
 
 
-THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def worker_threads(workers: int) -> int:
-    return max(1, (os.cpu_count() or 1) // max(1, workers))
-
-
-def thread_env(threads: int) -> dict[str, str]:
-    """Environment that caps the native thread pools a worker loads at start (before numpy)."""
-    return {name: str(threads) for name in THREAD_ENV}
-
-
-@contextmanager
-def _spawn_env(env: dict[str, str]):
-    """Processes spawned inside inherit ``env``; the parent's environment is restored after."""
-    saved = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
 def error_record(params: dict, message: str, attempts: int, details: str = "") -> dict:
     """``message``: what went wrong, in a line or a few; ``details``: the traceback."""
     return {"params": params, "status": "error", "error": message, "traceback": details, "attempts": attempts}
-
-
-WATCHDOG_PERIOD_S = 0.25
-
-
-def exit_with_parent(parent_pid: int) -> None:
-    """Pool initializer: a daemon thread ends this worker as soon as its driver (``parent_pid``) is gone.
-
-    A ``kill -9`` of the driver gives its workers no chance to be told; they are re-parented, which
-    this notices within ``WATCHDOG_PERIOD_S``. Their exit closes the resource tracker's pipe, so it ends too.
-    """
-
-    def watch() -> None:
-        while os.getppid() == parent_pid:
-            time.sleep(WATCHDOG_PERIOD_S)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="flowdet-parent-watchdog", daemon=True).start()
 
 
 def safe_execute(params: dict, out: str, threads: int) -> dict:
@@ -113,7 +66,7 @@ def run_local(
     while pending:
         lost = []
         with (
-            _spawn_env(thread_env(threads)),
+            spawn_env(thread_env(threads)),
             ProcessPoolExecutor(
                 max_workers=workers,
                 mp_context=multiprocessing.get_context("spawn"),
