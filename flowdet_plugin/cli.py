@@ -519,6 +519,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     run.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
+    run.add_argument(
+        "--one-process",
+        dest="pipeline",
+        action="store_false",
+        default=None,
+        help="simulate and render in this process (default: a second process renders ahead; the outputs are the same)",
+    )
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY)")
     run.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     run.set_defaults(func=_cmd_run)

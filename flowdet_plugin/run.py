@@ -21,6 +21,7 @@ import json
 import sys
 import time
 from collections import defaultdict
+from contextlib import nullcontext
 from pathlib import Path
 
 import cv2
@@ -30,6 +31,8 @@ from tqdm import tqdm
 
 from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.common.processes import native_threads
+from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.export.preview import PreviewWriter
 from flowdet_plugin.export.staging import check_output_dir, staged_output_dir
 from flowdet_plugin.forecast.consumer import (
@@ -102,6 +105,11 @@ class RunConfig(BaseModel):
         default="measured-here", description="latency profile: measured-here, paper-cpu or paper-gpu"
     )
     video: bool = True
+    pipeline: bool = Field(
+        default=True,
+        description="simulate and render in a second process, a few frames ahead of perception (the same outputs, "
+        "byte for byte); false: everything in this process",
+    )
     forecast: ForecasterName = Field(
         default=DEFAULT_FORECAST,
         description="the consumer's forecast of each result to the time it is used: none, flow (the flow inside "
@@ -141,8 +149,9 @@ def annotate(frame: Frame, dets: Detections, decision: dict) -> np.ndarray:
     return image
 
 
-def summarise(records: list[dict], loop: SelectionLoop, stage_s: dict[str, float] | None = None) -> dict:
-    """Scores overall and per regime (capture time and timely), queue statistics, switches, shares.
+def summarise(records: list[dict], loop: SelectionLoop, speed: dict | None = None) -> dict:
+    """Scores overall and per regime (capture time and timely), queue statistics, switches, shares, and
+    ``speed`` (wall-clock fields) as given.
 
     Switches and action shares count the processed frames (all of them under ``fifo``; ``latest``
     skips some, counted in ``queue.skipped_frames``).
@@ -176,14 +185,7 @@ def summarise(records: list[dict], loop: SelectionLoop, stage_s: dict[str, float
         "action_share": shares(processed),
         "action_share_per_regime": {r: shares([x for x in processed if x["regime"] == r]) for r in regimes},
         "decision_flops": loop.selector.decision_flops,
-        **(
-            {
-                "wall_ms_per_frame": {k: round(1e3 * v / frames, 2) for k, v in stage_s.items()},
-                "frames_per_second": round(frames / sum(stage_s.values()), 2),
-            }
-            if stage_s
-            else {}
-        ),
+        **(speed or {}),
     }
 
 
@@ -231,14 +233,32 @@ def plot_run(records: list[dict], out: Path, fps: float) -> None:
     plt.close(fig)
 
 
+def run_speed(clock: StageClock, frames: int, loop_s: float, pipelined: bool) -> dict:
+    """The wall-clock fields of a summary: ms per frame of each stage (in whichever process it ran) and
+    frames/s over the whole frame loop [s] (setup of the world and the first frame included)."""
+    return {
+        "wall_ms_per_frame": clock.ms_per(frames),
+        "frames_per_second": round(frames / max(loop_s, 1e-9), 2),
+        "render_process": pipelined,
+    }
+
+
 def _as_delivered(gt: dict, stream: list[dict], fps: float) -> dict:
     """sAP of the results as delivered, without the consumer's forecast: what ``results.stream.json`` rescores to."""
     return streaming_ap(gt, stream, fps, 0.0, regime_subsets(gt), object_subsets(gt))
 
 
 def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
-    """Run the perception loop on a rendered clip and write every output into ``out``; the summary."""
+    """Run the perception loop on a rendered clip and write every output into ``out``; the summary.
+
+    With ``cfg.pipeline`` a second process simulates and renders ahead and this one keeps a thread
+    per native pool (``native_threads``)."""
     check_output_dir(out, overwrite)  # before any work
+    with native_threads(1) if cfg.pipeline else nullcontext():
+        return _run_scenario(cfg, out, overwrite)
+
+
+def _run_scenario(cfg: RunConfig, out: Path, overwrite: bool) -> dict:
     spec = cfg.scenario_spec()
     fps = spec.camera.fps
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
@@ -246,8 +266,8 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     step = PerceptionStep(
         selection, cfg.policy, cfg.latency, profile, cfg.c_th, None, cfg.queue_capacity, cfg.scheduler, fps
     )
-    clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
-    stage_s: dict[str, float] = defaultdict(float)
+    clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames, pipelined=cfg.pipeline)
+    clock = clip.clock  # the clip's stages (world and camera) and this loop's
     records, boxes, motions, previous = [], [], [], None
     settings = ForecastSettings(kind=cfg.forecast)
     source = MotionSource((spec.camera.width, spec.camera.height)) if cfg.forecast == "flow" else None
@@ -263,36 +283,41 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
                 file=sys.stderr,
             )
         )
-        while True:
-            t0 = time.perf_counter()
-            frame = next(frames_iter, None)
-            if frame is None:
-                break
-            t1 = time.perf_counter()
-            dets, decision = step(frame)
-            if source is not None:  # the consumer's measurement, on its own processor: not charged to the queue
-                motions.append(None if decision.skipped else source(previous, frame, dets, step.last_flow))
+        start = time.perf_counter()
+        for frame in frames_iter:
+            with clock("perception"):
+                dets, decision = step(frame)
+            with clock("consumer_motion"):  # the consumer's measurement, on its own processor: not charged to the queue
+                if source is not None:
+                    motions.append(None if decision.skipped else source(previous, frame, dets, step.last_flow))
             previous = frame
-            t2 = time.perf_counter()
-            required, ignore = frame_boxes(frame)
-            rec = frame_record(
-                frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore
-            )
-            records.append(rec)
-            boxes.append((required, ignore, dets))
-            coco.add(frame, f"{frame.index:06d}")
+            with clock("scoring_and_writing"):
+                required, ignore = frame_boxes(frame)
+                rec = frame_record(
+                    frame.t,
+                    frame.index,
+                    frame.regime.value,
+                    frame.ego.speed,
+                    decision.to_record(),
+                    dets,
+                    required,
+                    ignore,
+                )
+                records.append(rec)
+                boxes.append((required, ignore, dets))
+                coco.add(frame, f"{frame.index:06d}")
+            with clock("video"):
+                if video is not None:
+                    video.add_image(annotate(frame, dets, rec["decision"]))
+        with clock("video"):
             if video is not None:
-                video.add_image(annotate(frame, dets, rec["decision"]))
-            t3 = time.perf_counter()
-            stage_s["render_and_ground_truth"] += t1 - t0
-            stage_s["perception"] += t2 - t1
-            stage_s["scoring_and_writing"] += t3 - t2
-        if video is not None:
-            video.close()
+                video.close()
+        loop_s = time.perf_counter() - start
         gt = coco.to_dict()
-        stream, streaming = score_with_consumer(
-            records, boxes, motions or [None] * len(records), gt, fps, settings, object_subsets(gt)
-        )
+        with clock("streaming_scores"):
+            stream, streaming = score_with_consumer(
+                records, boxes, motions or [None] * len(records), gt, fps, settings, object_subsets(gt)
+            )
         with open(stage / "frames.jsonl", "w") as fh:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")
@@ -303,7 +328,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             "operating_point": point.model_dump(),
             "actions": [a.model_dump(mode="json") for a in step.actions],
             "profile": profile.model_dump(),
-            **summarise(records, step.loop, stage_s),
+            **summarise(records, step.loop, run_speed(clock, len(records), loop_s, cfg.pipeline)),
             "streaming": streaming,
             **({} if cfg.forecast == "none" else {"streaming_as_delivered": _as_delivered(gt, stream, fps)}),
             "forecast": {

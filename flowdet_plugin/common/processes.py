@@ -51,3 +51,20 @@ def exit_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
     threading.Thread(target=watch, name="flowdet-parent-watchdog", daemon=True).start()
+
+
+@contextmanager
+def native_threads(threads: int):
+    """torch's and OpenCV's thread pools at ``threads`` inside, as they were after: beside a second busy
+    process, two threads each spin against it. Their results do not depend on the count (tests pin it)."""
+    import cv2
+    import torch
+
+    saved = torch.get_num_threads(), cv2.getNumThreads()
+    torch.set_num_threads(threads)
+    cv2.setNumThreads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(saved[0])
+        cv2.setNumThreads(saved[1])

@@ -13,6 +13,7 @@ from flowdet_plugin.types import Frame
 
 COLOURS = {"car": (60, 220, 60), "truck": (255, 170, 40), "bus": (80, 160, 255)}
 IGNORED = (150, 150, 150)
+X264_PARAMS = ["-preset", "ultrafast", "-crf", "23"]
 
 
 def draw_ground_truth(frame: Frame) -> np.ndarray:
@@ -49,8 +50,16 @@ class PreviewWriter:
 
     def __init__(self, path: Path, fps: float) -> None:
         self.path = Path(path)
+        # x264's default preset costs ~38 ms of CPU a frame at 640x384 (measured): a second core's worth
+        # beside a 15 fps loop. ultrafast at CRF 23 costs 2.7 ms and writes smaller files for these noisy frames.
         self._writer = imageio.get_writer(
-            str(path), fps=fps, codec="libx264", quality=7, macro_block_size=1, ffmpeg_log_level="error"
+            str(path),
+            fps=fps,
+            codec="libx264",
+            quality=None,
+            macro_block_size=1,
+            ffmpeg_log_level="error",
+            ffmpeg_params=X264_PARAMS,
         )
         self._told = False
 

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.sources.frames import assemble_frame
 from flowdet_plugin.sources.regimes import CHANGE_MARGIN, regime_at
 from flowdet_plugin.types import Frame, SimSnapshot
@@ -50,6 +51,7 @@ class Tick:
     out: RenderOutput | None = None
     extras: dict | None = None
     body_count: int = 0
+    seconds: dict[str, float] = field(default_factory=dict)  # [s] per world stage since the previous tick
 
 
 class FrameMaker:
@@ -93,12 +95,17 @@ class FrameMaker:
         seed: int,
         rng: np.random.Generator,
         extras: dict,
+        clock: StageClock | None = None,
     ) -> Frame:
         """The Frame of the render ``out`` of ``snap`` (no regime label, no forward flow): sensor effects
-        (``rng`` draws the noise, in frame order) and ground truth."""
-        backward = self.flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
-        rgb = self.effects.apply(out.rgb, snap.t, rng, backward)
-        return assemble_frame(out, snap, index, self.spec.name, seed, rgb, self.floors, extras=extras)
+        (``rng`` draws the noise, in frame order) and ground truth; ``clock`` times the three stages."""
+        clock = clock or StageClock()
+        with clock("ground_truth_flow"):
+            backward = self.flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
+        with clock("sensor_effects"):
+            rgb = self.effects.apply(out.rgb, snap.t, rng, backward)
+        with clock("ground_truth"):
+            return assemble_frame(out, snap, index, self.spec.name, seed, rgb, self.floors, extras=extras)
 
     def frame(
         self,
@@ -151,6 +158,7 @@ class SimulatedClip:
         self.pipelined = pipelined
         self.maker = FrameMaker(spec)
         self.body_count = 0  # pybullet bodies after the latest rendered frame
+        self.clock = StageClock()  # wall time per stage, in whichever process the stage ran
 
     @property
     def rendered_count(self) -> int:
@@ -175,18 +183,23 @@ class SimulatedClip:
 
     def ticks(self) -> Iterator[Tick]:
         """The world's half: every tick's state from 0 to the end of the look-ahead, the drawn ones rendered."""
-        sim = ScenarioSimulation(self.spec, self.seed)
-        renderer = make_renderer(self.renderer_name, sim.road_geometry, self.maker.rig, lighting(self.spec))
+        clock = StageClock()
+        with clock("setup"):
+            sim = ScenarioSimulation(self.spec, self.seed)
+            renderer = make_renderer(self.renderer_name, sim.road_geometry, self.maker.rig, lighting(self.spec))
         try:
             for index in range(self.frames + self.horizon + 1):
                 snap = sim.snapshot()
+                tick = Tick(index, snap)
                 if self.drawn(index):
-                    out, extras = self.maker.render(renderer, sim, snap)
-                    yield Tick(index, snap, out, extras, renderer.body_count)
-                else:
-                    yield Tick(index, snap)
+                    with clock("render"):
+                        tick.out, tick.extras = self.maker.render(renderer, sim, snap)
+                    tick.body_count = renderer.body_count
+                tick.seconds, clock = dict(clock.seconds), StageClock()
+                yield tick
                 if index < self.frames + self.horizon:
-                    sim.step()
+                    with clock("simulation"):
+                        sim.step()
         finally:
             renderer.close()
             sim.close()
@@ -200,16 +213,20 @@ class SimulatedClip:
         previous: SimSnapshot | None = None
         waiting = None  # the latest drawn (frame, tick), until the next tick's state gives its forward flow
         for tick in ticks:
+            self.clock.add(tick.seconds)
             if waiting is not None:
                 frame, drawn = waiting
                 if self.with_flow:
-                    frame.flow = self.maker.flow_between(drawn.out, drawn.snap, tick.snap)
+                    with self.clock("ground_truth_flow"):
+                        frame.flow = self.maker.flow_between(drawn.out, drawn.snap, tick.snap)
                 pending.append(frame)
                 waiting = None
             if tick.index >= self.frames + self.horizon:
                 break  # the final state: only the forward flow of the frame before needed it
             if tick.out is not None:
-                frame = self.maker.finish(tick.out, tick.snap, previous, tick.index, self.seed, rng, tick.extras)
+                frame = self.maker.finish(
+                    tick.out, tick.snap, previous, tick.index, self.seed, rng, tick.extras, self.clock
+                )
                 self.body_count = tick.body_count
                 waiting = (frame, tick)
             speeds.append(tick.snap.ego.speed)
