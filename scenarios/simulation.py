@@ -17,6 +17,7 @@ from highway_env.envs.common.abstract import AbstractEnv
 from highway_env.road.lane import StraightLane
 
 from flowdet_plugin.types import SimSnapshot
+from scenarios.fast_road import use_fast_road
 from scenarios.highway_state import ego_state, vehicle_state
 from scenarios.road_geometry import extract_road_geometry
 from scenarios.spec import EgoSpec, LeadSpec, ScenarioSpec
@@ -109,6 +110,7 @@ class ScenarioSimulation:
         # reads (a third of a tick at 40 vehicles); where the env keeps AbstractEnv's step, only its
         # dynamics are run: the same world, bit for bit (tests/test_simulation_speed.py).
         self.dynamics_only = type(self.core).step is AbstractEnv.step
+        use_fast_road(self.core.road)
         self.ego = self.core.vehicle
         self.ego.speed = spec.ego.initial_speed
         self.ego.target_speed = spec.ego.initial_speed

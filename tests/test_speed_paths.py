@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 from conftest import car, snapshot
+from highway_env.road.road import Road
 
 from flowdet_plugin.common.processes import native_threads
 from flowdet_plugin.run import RunConfig, run_scenario
@@ -20,23 +21,34 @@ from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.sources.render_process import RenderProcessError
 from renderers.flow import rigid_flow
 from renderers.sensor_effects import SensorEffects
+from scenarios.catalogue import load_scenario
+from scenarios.fast_road import FastRoad
 from scenarios.simulation import ScenarioSimulation
 
 SPEED_FIELDS = ("wall_ms_per_frame", "frames_per_second", "render_process")
 
 
-def test_dynamics_only_ticks_leave_the_world_as_highway_envs_step_does(small_spec):
-    spec = small_spec("dense_traffic")
-    fast, full = ScenarioSimulation(spec, 3), ScenarioSimulation(spec, 3)
-    assert fast.dynamics_only
-    full.dynamics_only = False  # highway-env's own step: observation, reward and info too
-    for _ in range(25):
-        fast.step()
-        full.step()
-        assert fast.snapshot() == full.snapshot()
-    assert fast.core.time == full.core.time and fast.core.steps == full.core.steps
+@pytest.mark.parametrize("name, ticks, ram", [("dense_traffic", 40, False), ("lead_brake", 150, True)])
+def test_the_fast_road_and_dynamics_only_ticks_leave_the_world_as_highway_env_does(name, ticks, ram):
+    """``ram``: the ego holds 30 m/s into the braking lead, so crashes and impacts are compared too."""
+    spec = load_scenario(name)
+    fast, plain = ScenarioSimulation(spec, 3), ScenarioSimulation(spec, 3)
+    assert fast.dynamics_only and isinstance(fast.core.road, FastRoad)
+    plain.dynamics_only = False  # highway-env's own step: observation, reward and info too
+    plain.core.road.__class__ = Road  # highway-env's neighbour search and collision checks
+    for _ in range(ticks):
+        for sim in (fast, plain):
+            sim.step(30.0 if ram else None)
+        assert fast.snapshot() == plain.snapshot()
+        assert [v.crashed for v in fast.core.road.vehicles] == [v.crashed for v in plain.core.road.vehicles]
+        assert all(
+            np.array_equal(a.impact if a.impact is not None else [], b.impact if b.impact is not None else [])
+            for a, b in zip(fast.core.road.vehicles, plain.core.road.vehicles)
+        )
+    assert fast.core.time == plain.core.time and fast.core.steps == plain.core.steps
+    assert fast.ego.crashed is ram
     fast.close()
-    full.close()
+    plain.close()
 
 
 def _arrays(frames):
