@@ -24,9 +24,9 @@ class GroundAndSky:
         # Each pixel's ray in the camera frame is (rx[col], ry[row], 1): two 1-D arrays broadcast over the image.
         self._rx = (np.arange(w) + 0.5 - camera.cx) / camera.fx
         self._ry = ((np.arange(h) + 0.5 - camera.cy) / camera.fy)[:, None]
-        self._grass = grass
+        # each texel as the fill writes it (shaded, rounded to float32, clipped, truncated): one gather a pixel
+        self._grass = np.clip((grass * shade).astype(np.float32), 0, 255).astype(np.uint8)
         self._sky = sky
-        self._shade = shade
 
     def _ray_component(self, axis: np.ndarray, rows=None, cols=None) -> np.ndarray:
         """World-frame component (unit camera z) of the rays of every pixel, or of ``rows``/``cols`` only."""
@@ -41,14 +41,13 @@ class GroundAndSky:
             z_depth = (GROUND_Z - origin[2]) / dir_z  # ray parameter = z-depth since ray z = 1
         hit = background & (dir_z < 0) & (z_depth < camera.far)
         sky = background & ~hit
-        rgb[sky] = self._sky[sky]
-        depth[sky] = np.inf
+        np.copyto(rgb, self._sky, where=sky[..., None])
+        np.copyto(depth, np.inf, where=sky)
         rows, cols = np.nonzero(hit)
         if len(rows):
             hz = z_depth[rows, cols]
             world = [origin[k] + self._ray_component(rot[k], rows, cols) * hz for k in (0, 1)]
             size = self._grass.shape[0]
             tex = [np.floor(c / GRASS_TILE * size).astype(np.int64) % size for c in world]
-            colour = (self._grass[tex[1], tex[0]] * self._shade).astype(np.float32)
-            rgb[rows, cols] = np.clip(colour, 0, 255).astype(np.uint8)
+            rgb[rows, cols] = self._grass[tex[1], tex[0]]
             depth[rows, cols] = hz

@@ -13,6 +13,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pybullet
 
@@ -243,7 +244,7 @@ class PybulletRenderer:
             physicsClientId=self._client,
         )
         shape = (camera.height, camera.width)
-        rgb = np.asarray(rgba, dtype=np.uint8).reshape(*shape, 4)[..., :3].copy()
+        rgb = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(*shape, 4), cv2.COLOR_RGBA2RGB)
         seg = np.asarray(seg, dtype=np.int64).reshape(shape)
         depth = depth_from_buffer(np.asarray(depth_buffer).reshape(shape), camera.near, camera.far)
         self._background.fill(rgb, depth, seg < 0, camera)
