@@ -11,10 +11,10 @@ import numpy as np
 from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.sources.frames import assemble_frame
 from flowdet_plugin.sources.regimes import CHANGE_MARGIN, regime_at
-from flowdet_plugin.types import Frame, SimSnapshot
+from flowdet_plugin.types import Frame, GroundTruthObject, SimSnapshot
 from renderers import CameraRig, Lighting, RenderOutput, make_renderer
 from renderers.flow import rigid_flow, vehicle_poses
-from renderers.ground_truth import IgnoreFloors
+from renderers.ground_truth import IgnoreFloors, extract_ground_truth
 from renderers.sensor_effects import SensorEffects
 from scenarios.simulation import ScenarioSimulation
 from scenarios.spec import ScenarioSpec
@@ -50,6 +50,7 @@ class Tick:
     snap: SimSnapshot
     out: RenderOutput | None = None
     extras: dict | None = None
+    objects: list[GroundTruthObject] | None = None
     body_count: int = 0
     seconds: dict[str, float] = field(default_factory=dict)  # [s] per world stage since the previous tick
 
@@ -57,9 +58,9 @@ class Tick:
 class FrameMaker:
     """One rendered Frame of a simulation state: image with sensor effects, depth, ids, ground truth.
 
-    The work falls in two halves that can run in different processes: ``render`` needs the
-    simulation and the renderer; ``finish`` (motion blur from the ground-truth flow, exposure, noise,
-    ground truth) needs only the render and the two states.
+    The work falls in two halves that can run in different processes: ``render`` (and the ground
+    truth of the render, ``ground_truth``) needs the simulation and the renderer; ``finish`` (motion
+    blur from the ground-truth flow, exposure, noise) needs only the render and the two states.
     """
 
     def __init__(self, spec: ScenarioSpec) -> None:
@@ -86,6 +87,10 @@ class FrameMaker:
         }
         return renderer.render(snap), extras
 
+    def ground_truth(self, out: RenderOutput, snap: SimSnapshot) -> list[GroundTruthObject]:
+        """The objects of the render ``out`` of ``snap``: boxes, visibility, distance, motion."""
+        return extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, self.floors)
+
     def finish(
         self,
         out: RenderOutput,
@@ -95,17 +100,17 @@ class FrameMaker:
         seed: int,
         rng: np.random.Generator,
         extras: dict,
+        objects: list[GroundTruthObject],
         clock: StageClock | None = None,
     ) -> Frame:
-        """The Frame of the render ``out`` of ``snap`` (no regime label, no forward flow): sensor effects
-        (``rng`` draws the noise, in frame order) and ground truth; ``clock`` times the three stages."""
+        """The Frame of the render ``out`` of ``snap`` with its ``objects`` (no regime label, no forward flow):
+        sensor effects (``rng`` draws the noise, in frame order); ``clock`` times the two stages."""
         clock = clock or StageClock()
         with clock("ground_truth_flow"):
             backward = self.flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
         with clock("sensor_effects"):
             rgb = self.effects.apply(out.rgb, snap.t, rng, backward)
-        with clock("ground_truth"):
-            return assemble_frame(out, snap, index, self.spec.name, seed, rgb, self.floors, extras=extras)
+        return assemble_frame(out, snap, index, self.spec.name, seed, rgb, extras=extras, objects=objects)
 
     def frame(
         self,
@@ -119,7 +124,7 @@ class FrameMaker:
     ):
         """The Frame of ``snap`` (no regime label, no forward flow) and the renderer's output."""
         out, extras = self.render(renderer, sim, snap)
-        return self.finish(out, snap, previous, index, seed, rng, extras), out
+        return self.finish(out, snap, previous, index, seed, rng, extras, self.ground_truth(out, snap)), out
 
 
 class SimulatedClip:
@@ -131,7 +136,7 @@ class SimulatedClip:
     the simulation still runs every tick, so frame indices and times stay those of the full clip.
 
     ``pipelined``: the simulation and the renderer run in a second process, ahead of the caller
-    (``sources/render_process.py``); sensor effects and ground truth stay here. The frames are the
+    (``sources/render_process.py``), with the ground truth; sensor effects stay here. The frames are the
     same either way, byte for byte.
     """
 
@@ -182,7 +187,7 @@ class SimulatedClip:
         return index < self.frames and index % self.frame_step == 0
 
     def ticks(self) -> Iterator[Tick]:
-        """The world's half: every tick's state from 0 to the end of the look-ahead, the drawn ones rendered."""
+        """The world's half: each tick's state to the end of the look-ahead; drawn ones rendered, with ground truth."""
         clock = StageClock()
         with clock("setup"):
             sim = ScenarioSimulation(self.spec, self.seed)
@@ -194,6 +199,8 @@ class SimulatedClip:
                 if self.drawn(index):
                     with clock("render"):
                         tick.out, tick.extras = self.maker.render(renderer, sim, snap)
+                    with clock("ground_truth"):
+                        tick.objects = self.maker.ground_truth(tick.out, snap)
                     tick.body_count = renderer.body_count
                 tick.seconds, clock = dict(clock.seconds), StageClock()
                 yield tick
@@ -205,7 +212,7 @@ class SimulatedClip:
             sim.close()
 
     def _frames(self, ticks: Iterator[Tick]) -> Iterator[Frame]:
-        """The camera's half: sensor effects and ground truth per drawn tick, then forward flow and regime."""
+        """The camera's half: sensor effects per drawn tick, then forward flow and regime."""
         fps = self.spec.camera.fps
         rng = np.random.default_rng([self.seed, 31])
         speeds: list[float] = []
@@ -225,7 +232,7 @@ class SimulatedClip:
                 break  # the final state: only the forward flow of the frame before needed it
             if tick.out is not None:
                 frame = self.maker.finish(
-                    tick.out, tick.snap, previous, tick.index, self.seed, rng, tick.extras, self.clock
+                    tick.out, tick.snap, previous, tick.index, self.seed, rng, tick.extras, tick.objects, self.clock
                 )
                 self.body_count = tick.body_count
                 waiting = (frame, tick)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flowdet_plugin.types import Frame, Regime, SimSnapshot
+from flowdet_plugin.types import Frame, GroundTruthObject, Regime, SimSnapshot
 from renderers.ground_truth import IgnoreFloors, extract_ground_truth
 
 
@@ -19,9 +19,12 @@ def assemble_frame(
     floors: IgnoreFloors | None = None,
     regime: Regime = Regime.TRANSITION,
     extras: dict | None = None,
+    objects: list[GroundTruthObject] | None = None,
 ) -> Frame:
-    """The Frame of state ``snap`` rendered as ``out``; ``rgb`` replaces the rendered image (sensor effects)."""
-    objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, floors or IgnoreFloors())
+    """The Frame of state ``snap`` rendered as ``out``; ``rgb`` replaces the rendered image (sensor effects),
+    ``objects`` the ground truth extracted from ``out`` (already done elsewhere)."""
+    if objects is None:
+        objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, floors or IgnoreFloors())
     return Frame(
         index=index,
         t=snap.t,
