@@ -41,11 +41,19 @@ def _clip_near(points_cam: np.ndarray, near: float) -> np.ndarray:
     return np.concatenate([a, pa + s[:, None] * (pb - pa)])
 
 
+def _bounds(lengths) -> list[tuple[int, int]]:
+    """(start, stop) rows of consecutive blocks of ``lengths`` rows (slicing: cheaper than np.split)."""
+    stops = np.cumsum(lengths).tolist()
+    return list(zip([0, *stops[:-1]], stops))
+
+
 @lru_cache(maxsize=None)
-def _stacked_vertices(category: str, length: float, width: float, height: float) -> tuple[np.ndarray, np.ndarray]:
-    """All part vertices of a model stacked (Nx3, vehicle frame) and the split indices per part."""
+def _stacked_vertices(
+    category: str, length: float, width: float, height: float
+) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """All part vertices of a model stacked (Nx3, vehicle frame) and each part's (start, stop) rows."""
     verts = [part.vertices() for part in vehicle_parts(category, length, width, height)]
-    return np.concatenate(verts), np.cumsum([len(v) for v in verts])[:-1]
+    return np.concatenate(verts), _bounds([len(v) for v in verts])
 
 
 def project_parts(
@@ -54,16 +62,16 @@ def project_parts(
     """Pixel polygons (Nx2, continuous coordinates) of each part of ``vehicle`` in front of the camera."""
     w2c = camera.world_to_camera if world_to_camera is None else world_to_camera
     to_cam = w2c @ vehicle.pose_matrix()
-    verts, splits = _stacked_vertices(vehicle.category, vehicle.length, vehicle.width, vehicle.height)
+    verts, bounds = _stacked_vertices(vehicle.category, vehicle.length, vehicle.width, vehicle.height)
     pts = verts @ to_cam[:3, :3].T + to_cam[:3, 3]
     if pts[:, 2].min() < camera.near:
-        parts = [p for p in (_clip_near(p, camera.near) for p in np.split(pts, splits)) if len(p)]
+        parts = [p for p in (_clip_near(pts[a:b], camera.near) for a, b in bounds) if len(p)]
         if not parts:
             return []
-        splits = np.cumsum([len(p) for p in parts])[:-1]
+        bounds = _bounds([len(p) for p in parts])
         pts = np.concatenate(parts)
     uv = pts[:, :2] / pts[:, 2:3] * (camera.fx, camera.fy) + (camera.cx, camera.cy)
-    return np.split(uv, splits)
+    return [uv[a:b] for a, b in bounds]
 
 
 def _silhouette_mask(polygons: list[np.ndarray], box: tuple[int, int, int, int]) -> np.ndarray:
@@ -74,8 +82,8 @@ def _silhouette_mask(polygons: list[np.ndarray], box: tuple[int, int, int, int])
     # Pixel (i, j) has its centre at (i + 0.5, j + 0.5); OpenCV samples integer coordinates.
     pts = np.concatenate(polygons) - (x0 + 0.5, y0 + 0.5)
     pts = np.clip(np.round(pts * scale), -(1 << 20), 1 << 20).astype(np.int32)
-    for part in np.split(pts, np.cumsum([len(p) for p in polygons])[:-1]):
-        cv2.fillConvexPoly(mask, cv2.convexHull(part), 1, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
+    for a, b in _bounds([len(p) for p in polygons]):
+        cv2.fillConvexPoly(mask, cv2.convexHull(pts[a:b]), 1, lineType=cv2.LINE_8, shift=SUBPIXEL_BITS)
     return mask.astype(bool)
 
 
