@@ -30,13 +30,12 @@ from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
 from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
-from flowdet_plugin.sources.clip import FrameMaker, lighting
+from flowdet_plugin.sources.clip import FrameMaker
 from flowdet_plugin.sources.env_camera import CausalRegimes
+from flowdet_plugin.sources.render_process import LocalWorld, RemoteWorld
 from flowdet_plugin.types import Decision, Detections, Frame
 from flowdet_plugin.wrapper import perception_info
-from renderers import make_renderer
 from scenarios.catalogue import load_scenario
-from scenarios.simulation import ScenarioSimulation
 from scenarios.spec import ScenarioSpec
 
 MAX_SPEED = 40.0  # [m/s] top of the action space (highway-env's Vehicle.MAX_SPEED)
@@ -82,57 +81,71 @@ class ScenarioEnv(gym.Env):
         cam = self.spec_.camera
         self.observation_space = gym.spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8)
         self.action_space = gym.spaces.Box(0.0, MAX_SPEED, (1,), np.float32)
-        self._sim: ScenarioSimulation | None = None
-        self._renderer = None
+        self._world = None  # a LocalWorld or RemoteWorld (sources/render_process.py)
         self.last_frame: Frame | None = None  # the latest step's Frame, Detections and Decision objects
         self.last_detections: Detections | None = None
         self.last_decision: Decision | None = None
 
     def _close_world(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-        if self._sim is not None:
-            self._sim.close()
-        self._sim = self._renderer = None
+        if self._world is not None:
+            self._world.close()
+        self._world = None
 
-    def _perceive(self) -> tuple[np.ndarray, dict]:
-        snap = self._sim.snapshot()
-        frame, _ = self.maker.frame(self._renderer, self._sim, snap, self._previous, self._index, self._seed, self._rng)
-        frame.regime = self._regimes(snap.ego.speed)
-        self._previous = snap
-        dets, decision = self.perception(frame)
-        self.last_frame, self.last_detections, self.last_decision = frame, dets, decision
-        info = {
-            "flowdet": perception_info(frame, dets, decision),
-            "profile_speed": frame.extras["ego_target_speed"],
-            "crashed": bool(self._sim.ego.crashed),
-        }
-        self._index += 1
-        return frame.rgb, info
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+    def open_world(self, seed: int | None = None, remote: bool = False):
+        """Start a new episode's world (tick 0 waits in it) and return its handle: ``receive()`` a tick,
+        ``request(target speed)`` the next. ``remote``: in a second process, simulating and rendering
+        the next tick while this one perceives the current (the closed-loop runner's schedule)."""
         self._close_world()
         self._seed = self.spec_.seed if seed is None else int(seed)
-        self._sim = ScenarioSimulation(self.spec_, self._seed)
-        self._renderer = make_renderer(
-            self.renderer_name, self._sim.road_geometry, self.maker.rig, lighting(self.spec_)
-        )
+        world = RemoteWorld if remote else LocalWorld
+        self._world = world(self.spec_, self._seed, self.maker, self.renderer_name)
         self._rng = np.random.default_rng([self._seed, 31])
         self._regimes = CausalRegimes(self.fps)
         self._previous, self._index = None, 0
         self.perception.reset()
-        obs, info = self._perceive()
+        return self._world
+
+    def frame_of(self, tick) -> Frame:
+        """The Frame of the world's next tick: sensor effects (the noise drawn in frame order) and the causal regime."""
+        frame = self.maker.finish(
+            tick.out, tick.snap, self._previous, tick.index, self._seed, self._rng, tick.extras, tick.objects
+        )
+        frame.regime = self._regimes(tick.snap.ego.speed)
+        self._previous = tick.snap
+        self._index += 1
+        return frame
+
+    def perceive(self, frame: Frame) -> tuple[Detections, Decision]:
+        """The perception step on ``frame`` (kept as ``last_*``)."""
+        dets, decision = self.perception(frame)
+        self.last_frame, self.last_detections, self.last_decision = frame, dets, decision
+        return dets, decision
+
+    def _observe(self) -> tuple[np.ndarray, dict, object]:
+        tick = self._world.receive()
+        frame = self.frame_of(tick)
+        dets, decision = self.perceive(frame)
+        info = {
+            "flowdet": perception_info(frame, dets, decision),
+            "profile_speed": frame.extras["ego_target_speed"],
+            "crashed": tick.truth["crashed"],
+        }
+        return frame.rgb, info, tick
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.open_world(seed)
+        obs, info, _ = self._observe()
         return obs, {**info, "operating_point": self.operating_point.model_dump()}
 
     def step(self, action):
-        if self._sim is None:
+        if self._world is None:
             raise RuntimeError("step() before reset()")
         target = float(np.clip(np.asarray(action, np.float64).reshape(-1)[0], 0.0, MAX_SPEED))
-        self._sim.step(ego_target_speed=target)
-        obs, info = self._perceive()
+        self._world.request(target)
+        obs, info, tick = self._observe()
         crashed = info["crashed"]
-        reward = -1.0 if crashed else float(self._sim.ego.speed) / MAX_SPEED
+        reward = -1.0 if crashed else tick.snap.ego.speed / MAX_SPEED
         return obs, reward, crashed, self._index >= self.frames, info
 
     def render(self):

@@ -62,5 +62,5 @@ def test_catalogue_scenarios_are_gymnasium_envs_with_perception_in_the_loop():
         assert not terminated and 0.0 <= reward <= 1.0
     assert steps == 3 and info["flowdet"]["decision"]["frame"] == 3
     with pytest.raises(ValueError, match="ego_target_speed"):
-        env.unwrapped._sim.step(ego_target_speed=float("nan"))
+        env.unwrapped._world.world.sim.step(ego_target_speed=float("nan"))
     env.close()

@@ -10,11 +10,14 @@ is recorded beside, never fed back.
 
 from __future__ import annotations
 
+from contextlib import nullcontext
+
 from pydantic import BaseModel, ConfigDict, Field
 
 from flowdet_plugin.closedloop.acc import AccConfig, AccController
 from flowdet_plugin.closedloop.delayed import DelayedResults
 from flowdet_plugin.closedloop.lead import LeadTracker, pick_lead
+from flowdet_plugin.common.processes import native_threads
 from flowdet_plugin.run import summarise
 from flowdet_plugin.scenario_env import ScenarioEnv
 from flowdet_plugin.scoring.matching import frame_boxes
@@ -52,6 +55,11 @@ class ClosedLoopConfig(BaseModel):
     scheduler: SchedulerName = DEFAULT_SCHEDULER
     platform: Platform = "measured-here"
     acc: AccConfig = Field(default_factory=AccConfig)
+    render_process: bool = Field(
+        default=True,
+        description="simulate and render the next frame in a second process while this one perceives the current "
+        "(the same trace, byte for byte); false: one process",
+    )
 
 
 def true_lead_metrics(leader: tuple[float, float] | None, ego_speed: float) -> dict:
@@ -86,6 +94,11 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
 
 
 def _drive(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[list[dict], dict]:
+    with native_threads(1) if cfg.render_process else nullcontext():  # one core each: this and the world's
+        return _drive_here(cfg, policy, actions)
+
+
+def _drive_here(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[list[dict], dict]:
     spec = load_scenario(cfg.scenario)
     if cfg.fps is not None:
         spec = spec.with_overrides(camera={"fps": cfg.fps})  # the duration stays: frames = duration x fps
@@ -102,25 +115,34 @@ def _drive(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[l
     )
     tracker, acc, pending = LeadTracker(), AccController(cfg.acc), DelayedResults()
     records, boxes = [], []
+    world = env.open_world(cfg.seed, remote=cfg.render_process)
     try:
-        _, info = env.reset(seed=cfg.seed)
-        done = False
+        tick = world.receive()
         while True:
-            frame, dets, decision = env.last_frame, env.last_detections, env.last_decision
-            if not decision.skipped:
-                pending.push(decision.available_t, (frame.t, pick_lead(frame.camera, frame.ego, dets.boxes)))
-            for t_capture, gap in pending.ready(frame.t):
+            t, ego_speed, set_speed = tick.snap.t, tick.snap.ego.speed, tick.extras["ego_target_speed"]
+            # What the ACC knows at t_k: results that arrived by then, all of earlier frames (a result comes
+            # after its capture), so the command is ready before frame k is even finished (sensor effects).
+            for t_capture, gap in pending.ready(t):
                 tracker.update(t_capture, gap)
-            lead = tracker.estimate(frame.t)
-            command = acc.target_speed(frame.ego.speed, info["profile_speed"], lead)
+            lead = tracker.estimate(t)
+            command = acc.target_speed(ego_speed, set_speed, lead)
+            last = tick.index > 0 and (tick.truth["crashed"] or tick.index + 1 >= env.frames)
+            if not last:
+                world.request(command)  # the world simulates and renders frame k+1 meanwhile
+            frame = env.frame_of(tick)
+            dets, decision = env.perceive(frame)
+            if not decision.skipped:
+                if decision.available_t <= frame.t:
+                    raise RuntimeError(f"frame {frame.index}: a result available at its own capture time")
+                pending.push(decision.available_t, (frame.t, pick_lead(frame.camera, frame.ego, dets.boxes)))
             required, ignore = frame_boxes(frame)
             rec = frame_record(
                 frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore
             )
             rec["closed_loop"] = {
-                "truth": true_lead_metrics(env._sim.leader(), frame.ego.speed),
-                "crashed": info["crashed"],
-                "set_speed": info["profile_speed"],
+                "truth": true_lead_metrics(tick.truth["leader"], frame.ego.speed),
+                "crashed": tick.truth["crashed"],
+                "set_speed": set_speed,
                 "estimate": None
                 if lead is None
                 else {"gap_m": round(lead.gap_m, 3), "rate_mps": round(lead.rate_mps, 3)},
@@ -128,10 +150,9 @@ def _drive(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[l
             }
             records.append(rec)
             boxes.append((required, ignore, dets))
-            if done:
+            if last:
                 break
-            _, _, terminated, truncated, info = env.step([command])
-            done = terminated or truncated
+            tick = world.receive()
         add_timely_scores(records, boxes)
         summary = {
             "config": cfg.model_dump(),

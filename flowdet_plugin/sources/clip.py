@@ -4,15 +4,15 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.sources.frames import assemble_frame
 from flowdet_plugin.sources.regimes import CHANGE_MARGIN, regime_at
+from flowdet_plugin.sources.world import ScenarioWorld, Tick
 from flowdet_plugin.types import Frame, GroundTruthObject, SimSnapshot
-from renderers import CameraRig, Lighting, RenderOutput, make_renderer
+from renderers import CameraRig, RenderOutput
 from renderers.flow import rigid_flow, vehicle_poses
 from renderers.ground_truth import IgnoreFloors, extract_ground_truth
 from renderers.sensor_effects import SensorEffects
@@ -25,10 +25,6 @@ def camera_rig(spec: ScenarioSpec) -> CameraRig:
     return CameraRig(c.width, c.height, c.hfov_deg, tuple(c.mount), c.pitch_deg, c.near, c.far)
 
 
-def lighting(spec: ScenarioSpec) -> Lighting:
-    return Lighting(**spec.sensor.lighting.model_dump())
-
-
 def sensor_effects(spec: ScenarioSpec) -> SensorEffects:
     s = spec.sensor
     return SensorEffects(
@@ -39,20 +35,6 @@ def sensor_effects(spec: ScenarioSpec) -> SensorEffects:
         exposure_amplitude=s.exposure.amplitude,
         exposure_period=s.exposure.period,
     )
-
-
-@dataclass
-class Tick:
-    """One simulation tick as the world produces it: its state and, when the tick is drawn, the render,
-    the scenario's extras and the renderer's body count. Sent between processes as is."""
-
-    index: int
-    snap: SimSnapshot
-    out: RenderOutput | None = None
-    extras: dict | None = None
-    objects: list[GroundTruthObject] | None = None
-    body_count: int = 0
-    seconds: dict[str, float] = field(default_factory=dict)  # [s] per world stage since the previous tick
 
 
 class FrameMaker:
@@ -188,28 +170,14 @@ class SimulatedClip:
 
     def ticks(self) -> Iterator[Tick]:
         """The world's half: each tick's state to the end of the look-ahead; drawn ones rendered, with ground truth."""
-        clock = StageClock()
-        with clock("setup"):
-            sim = ScenarioSimulation(self.spec, self.seed)
-            renderer = make_renderer(self.renderer_name, sim.road_geometry, self.maker.rig, lighting(self.spec))
+        world = ScenarioWorld(self.spec, self.seed, self.maker, self.renderer_name)
         try:
             for index in range(self.frames + self.horizon + 1):
-                snap = sim.snapshot()
-                tick = Tick(index, snap)
-                if self.drawn(index):
-                    with clock("render"):
-                        tick.out, tick.extras = self.maker.render(renderer, sim, snap)
-                    with clock("ground_truth"):
-                        tick.objects = self.maker.ground_truth(tick.out, snap)
-                    tick.body_count = renderer.body_count
-                tick.seconds, clock = dict(clock.seconds), StageClock()
-                yield tick
+                yield world.tick(index, self.drawn(index))
                 if index < self.frames + self.horizon:
-                    with clock("simulation"):
-                        sim.step()
+                    world.step()
         finally:
-            renderer.close()
-            sim.close()
+            world.close()
 
     def _frames(self, ticks: Iterator[Tick]) -> Iterator[Frame]:
         """The camera's half: sensor effects per drawn tick, then forward flow and regime."""

@@ -1,4 +1,4 @@
-"""The world's half of a clip (simulation + renderer) in a second process, running ahead of the caller.
+"""The world (simulation + renderer, ``sources/world.py``) in a second process, running beside the caller.
 
 On two cores a render loop leaves one idle: the simulation and pybullet run here while the caller
 applies sensor effects, ground truth and perception to the frame before. The process is forked
@@ -6,6 +6,10 @@ where the platform can (no re-import, no ``if __name__ == "__main__"`` needed in
 script; it uses only what the caller had imported) and spawned elsewhere, and it sends each
 ``Tick`` through a bounded queue: it runs at most ``AHEAD`` ticks ahead, so memory stays flat.
 Frames are the same as in one process (the same code on the same inputs); tests pin it.
+
+Two ways to drive it: ``remote_ticks`` streams a recorded clip's ticks (the world runs ahead on the
+scenario's speed profile); ``RemoteWorld`` steps on request (a closed loop: the controller's target
+speed for tick k+1 is sent, and the world simulates and renders it while the caller perceives tick k).
 
 The process never outlives the caller: it ends with the caller's process (``exit_with_parent``),
 is terminated when the caller stops reading (a run that fails or is interrupted), and an error in
@@ -21,6 +25,7 @@ import traceback
 from collections.abc import Iterator
 
 from flowdet_plugin.common.processes import exit_with_parent, spawn_env, thread_env
+from flowdet_plugin.sources.world import ScenarioWorld
 
 AHEAD = 4  # [ticks] the world may run ahead of the caller (a drawn tick holds ~2.7 MB at 640x384)
 POLL_S = 1.0  # [s] how often a waiting caller checks that the process is still alive
@@ -41,32 +46,114 @@ def _produce(clip, ticks: multiprocessing.Queue, parent_pid: int) -> None:
         ticks.put(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
 
 
+def _context():
+    return multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+
+
+def _start(context, target, args: tuple) -> multiprocessing.Process:
+    with spawn_env(thread_env(1)):  # a spawned child's native pools: one thread each
+        process = context.Process(target=target, args=(*args, os.getpid()), name="flowdet-render", daemon=True)
+        process.start()
+    return process
+
+
+def _next(ticks: multiprocessing.Queue, process: multiprocessing.Process, name: str):
+    """The next ("tick", Tick) or ("end", None) from the child; its error raised here."""
+    while True:
+        try:
+            kind, item = ticks.get(timeout=POLL_S)
+        except queue.Empty:
+            if not process.is_alive():
+                raise RenderProcessError(
+                    f"the render process of {name!r} ended without a result (exit code {process.exitcode})"
+                ) from None
+            continue
+        if kind == "error":
+            raise RenderProcessError(f"the render process of {name!r} failed: {item}")
+        return kind, item
+
+
+def _stop(process: multiprocessing.Process, *queues: multiprocessing.Queue) -> None:
+    if process.is_alive():
+        process.terminate()
+    process.join(timeout=5.0)
+    for q in queues:
+        q.close()
+        q.cancel_join_thread()
+
+
 def remote_ticks(clip) -> Iterator:
     """The ticks of ``clip`` (a ``SimulatedClip``) as ``clip.ticks()`` gives them, made in a second process."""
-    context = multiprocessing.get_context("fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn")
+    context = _context()
     ticks = context.Queue(maxsize=AHEAD)
-    with spawn_env(thread_env(1)):  # a spawned child's native pools: one thread each
-        process = context.Process(target=_produce, args=(clip, ticks, os.getpid()), name="flowdet-render", daemon=True)
-        process.start()
+    process = _start(context, _produce, (clip, ticks))
     try:
         while True:
-            try:
-                kind, item = ticks.get(timeout=POLL_S)
-            except queue.Empty:
-                if not process.is_alive():
-                    raise RenderProcessError(
-                        f"the render process of {clip.spec.name!r} ended without a result "
-                        f"(exit code {process.exitcode})"
-                    ) from None
-                continue
+            kind, item = _next(ticks, process, clip.spec.name)
             if kind == "end":
                 return
-            if kind == "error":
-                raise RenderProcessError(f"the render process of {clip.spec.name!r} failed: {item}")
             yield item
     finally:
-        if process.is_alive():
-            process.terminate()
-        process.join(timeout=5.0)
-        ticks.close()
-        ticks.cancel_join_thread()
+        _stop(process, ticks)
+
+
+def _serve(spec, seed: int, maker, renderer: str, requests, ticks, parent_pid: int) -> None:
+    """Child: tick 0, then one more tick per ("step", target speed) request, until ("stop", None)."""
+    exit_with_parent(parent_pid)
+    try:
+        world = ScenarioWorld(spec, seed, maker, renderer)
+        try:
+            index = 0
+            ticks.put(("tick", world.tick(index)))
+            while (request := requests.get())[0] == "step":
+                world.step(request[1])
+                index += 1
+                ticks.put(("tick", world.tick(index)))
+        finally:
+            world.close()
+    except BaseException as exc:  # noqa: BLE001  (every failure is reported to the caller)
+        ticks.put(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+
+
+class LocalWorld:
+    """A ``ScenarioWorld`` driven by requests, in this process: ``receive()`` gives tick 0, then after each
+    ``request(target)`` the next tick (``RemoteWorld``'s protocol, nothing run ahead)."""
+
+    def __init__(self, spec, seed: int, maker, renderer: str = "tiny") -> None:
+        self.world = ScenarioWorld(spec, seed, maker, renderer)
+        self._index, self._target = -1, None
+
+    def request(self, ego_target_speed: float | None) -> None:
+        self._target = ego_target_speed
+
+    def receive(self):
+        if self._index >= 0:
+            self.world.step(self._target)
+        self._index += 1
+        return self.world.tick(self._index)
+
+    def close(self) -> None:
+        self.world.close()
+
+
+class RemoteWorld:
+    """``LocalWorld``'s protocol with the world in a second process: after ``request(target)`` it simulates
+    and renders the next tick while the caller works; ``receive()`` waits for it."""
+
+    def __init__(self, spec, seed: int, maker, renderer: str = "tiny") -> None:
+        context = _context()
+        self._name = spec.name
+        self._requests, self._ticks = context.Queue(), context.Queue(maxsize=2)
+        self._process = _start(context, _serve, (spec, seed, maker, renderer, self._requests, self._ticks))
+
+    def request(self, ego_target_speed: float | None) -> None:
+        self._requests.put(("step", ego_target_speed))
+
+    def receive(self):
+        return _next(self._ticks, self._process, self._name)[1]
+
+    def close(self) -> None:
+        if self._process.is_alive():
+            self._requests.put(("stop", None))
+            self._process.join(timeout=5.0)
+        _stop(self._process, self._requests, self._ticks)

@@ -1,0 +1,75 @@
+"""A scenario's world: the highway-env simulation and the renderer, ticked on demand.
+
+``ScenarioWorld`` is the world half of every rendered source (DESIGN §1): a recorded clip steps it
+with the scenario's speed profile (``SimulatedClip.ticks``), a closed loop with a controller's
+target speed (``ScenarioEnv``, ``closedloop/runner.py``). Each ``tick`` is the current state,
+rendered with its ground truth when asked, and the ground-truth facts a closed loop records beside
+it (``Tick.truth``: the ego's true leader and whether it crashed); nothing in it depends on the
+process it runs in, so a second process can run it (``sources/render_process.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from flowdet_plugin.common.stage_clock import StageClock
+from flowdet_plugin.types import GroundTruthObject, SimSnapshot
+from renderers import Lighting, RenderOutput, make_renderer
+from scenarios.simulation import ScenarioSimulation
+from scenarios.spec import ScenarioSpec
+
+
+@dataclass
+class Tick:
+    """One simulation tick as the world produces it: its state and, when the tick is drawn, the render,
+    the scenario's extras, the ground truth and the renderer's body count. Sent between processes as is."""
+
+    index: int
+    snap: SimSnapshot
+    out: RenderOutput | None = None
+    extras: dict | None = None
+    objects: list[GroundTruthObject] | None = None
+    body_count: int = 0
+    truth: dict = field(default_factory=dict)  # leader: (gap [m], speed [m/s]) or None; crashed: bool
+    seconds: dict[str, float] = field(default_factory=dict)  # [s] per world stage since the previous tick
+
+
+def lighting(spec: ScenarioSpec) -> Lighting:
+    return Lighting(**spec.sensor.lighting.model_dump())
+
+
+class ScenarioWorld:
+    """``spec`` simulated with ``seed`` and drawn by the renderer ``renderer`` through ``maker`` (a FrameMaker)."""
+
+    def __init__(self, spec: ScenarioSpec, seed: int, maker, renderer: str = "tiny") -> None:
+        self.maker = maker
+        self.clock = StageClock()
+        with self.clock("setup"):
+            self.sim = ScenarioSimulation(spec, seed)
+            try:
+                self.renderer = make_renderer(renderer, self.sim.road_geometry, maker.rig, lighting(spec))
+            except Exception:
+                self.sim.close()
+                raise
+
+    def tick(self, index: int, draw: bool = True) -> Tick:
+        """The current state as tick ``index``; rendered, with its ground truth, when ``draw``."""
+        snap = self.sim.snapshot()
+        tick = Tick(index, snap, truth={"leader": self.sim.leader(), "crashed": bool(self.sim.ego.crashed)})
+        if draw:
+            with self.clock("render"):
+                tick.out, tick.extras = self.maker.render(self.renderer, self.sim, snap)
+            with self.clock("ground_truth"):
+                tick.objects = self.maker.ground_truth(tick.out, snap)
+            tick.body_count = self.renderer.body_count
+        tick.seconds, self.clock = dict(self.clock.seconds), StageClock()
+        return tick
+
+    def step(self, ego_target_speed: float | None = None) -> None:
+        """One tick of 1/fps s: the scenario's speed profile, or a controller's target speed [m/s]."""
+        with self.clock("simulation"):
+            self.sim.step(ego_target_speed)
+
+    def close(self) -> None:
+        self.renderer.close()
+        self.sim.close()
