@@ -189,6 +189,17 @@ def summarise(records: list[dict], loop: SelectionLoop, speed: dict | None = Non
     }
 
 
+def regime_runs(regimes: list[str]) -> list[tuple[int, int, str]]:
+    """(first, last, regime) of each run of consecutive frames in the same regime."""
+    runs = []
+    for i, regime in enumerate(regimes):
+        if runs and runs[-1][2] == regime:
+            runs[-1] = (runs[-1][0], i, regime)
+        else:
+            runs.append((i, i, regime))
+    return runs
+
+
 def plot_run(records: list[dict], out: Path, fps: float) -> None:
     t = np.array([x["t"] for x in records])
     q = np.array([x["decision"]["backlog_after"] for x in records])
@@ -199,8 +210,8 @@ def plot_run(records: list[dict], out: Path, fps: float) -> None:
     recall = np.convolve(found, np.ones(k), "same") / np.maximum(np.convolve(objects, np.ones(k), "same"), 1)
     fig, (ax_q, ax_r) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     for ax in (ax_q, ax_r):
-        for i, x in enumerate(records):
-            ax.axvspan(t[i] - 0.5 / fps, t[i] + 0.5 / fps, color=REGIME_COLOURS[x["regime"]], lw=0)
+        for first, last, regime in regime_runs([x["regime"] for x in records]):  # one patch per run of frames
+            ax.axvspan(t[first] - 0.5 / fps, t[last] + 0.5 / fps, color=REGIME_COLOURS[regime], lw=0)
     ax_q.plot(t, q, color="k", label="Q [frames]: queue backlog (latest: the processor's lag)")
     flow = np.array([x["decision"]["used_flow"] for x in records])
     ax_q.scatter(t[flow], q[flow], s=4, color="tab:orange", label="frames run with flow")

@@ -19,15 +19,16 @@ def write_obj(path: Path, vertices: np.ndarray, triangles: np.ndarray, uvs: np.n
     a, b, c = vertices[tris[:, 0]], vertices[tris[:, 1]], vertices[tris[:, 2]]
     normals = np.cross(b - a, c - a)
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
-    lines = [f"v {x:.4f} {y:.4f} {z:.4f}" for x, y, z in vertices]
-    lines += [f"vn {x:.5f} {y:.5f} {z:.5f}" for x, y, z in normals]
+    # Python floats and ints (.tolist()) format as numpy's do, ~5x faster
+    lines = [f"v {x:.4f} {y:.4f} {z:.4f}" for x, y, z in np.asarray(vertices).tolist()]
+    lines += [f"vn {x:.5f} {y:.5f} {z:.5f}" for x, y, z in normals.tolist()]
     if uvs is not None:
-        lines += [f"vt {u:.5f} {v:.5f}" for u, v in uvs]
+        lines += [f"vt {u:.5f} {v:.5f}" for u, v in np.asarray(uvs).tolist()]
         lines += [
             f"f {i + 1}/{i + 1}/{n} {j + 1}/{j + 1}/{n} {k + 1}/{k + 1}/{n}"
-            for n, (i, j, k) in enumerate(tris, start=1)
+            for n, (i, j, k) in enumerate(tris.tolist(), start=1)
         ]
     else:
-        lines += [f"f {i + 1}//{n} {j + 1}//{n} {k + 1}//{n}" for n, (i, j, k) in enumerate(tris, start=1)]
+        lines += [f"f {i + 1}//{n} {j + 1}//{n} {k + 1}//{n}" for n, (i, j, k) in enumerate(tris.tolist(), start=1)]
     path.write_text("\n".join(lines) + "\n", encoding="ascii")
     return path

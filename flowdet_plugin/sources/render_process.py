@@ -18,6 +18,7 @@ it is raised in the caller with its traceback.
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 import os
 import queue
@@ -25,6 +26,7 @@ import traceback
 from collections.abc import Iterator
 
 from flowdet_plugin.common.processes import exit_with_parent, spawn_env, thread_env
+from flowdet_plugin.common.shared_ring import SharedRing
 from flowdet_plugin.sources.world import ScenarioWorld
 
 AHEAD = 4  # [ticks] the world may run ahead of the caller (a drawn tick holds ~2.7 MB at 640x384)
@@ -35,12 +37,40 @@ class RenderProcessError(RuntimeError):
     """The render process failed; the message carries its traceback."""
 
 
-def _produce(clip, ticks: multiprocessing.Queue, parent_pid: int) -> None:
+RENDER_ARRAYS = ("rgb", "depth", "instance_ids")
+
+
+def _render_ring(context, spec, slots: int) -> SharedRing | None:
+    """Shared slots for the renders of ``spec``'s camera; None where the child is not forked (then they are pickled)."""
+    if context.get_start_method() != "fork":
+        return None
+    h, w = spec.camera.height, spec.camera.width
+    fields = {"rgb": ((h, w, 3), "uint8"), "depth": ((h, w), "float32"), "instance_ids": ((h, w), "int32")}
+    return SharedRing(context, fields, slots)
+
+
+def _send(ticks: multiprocessing.Queue, ring: SharedRing | None, tick) -> None:
+    """Child: ``tick`` to the caller, its render's arrays through ``ring`` where there is one."""
+    slot = None
+    if ring is not None and tick.out is not None:
+        slot = ring.put({name: getattr(tick.out, name) for name in RENDER_ARRAYS})
+        tick = dataclasses.replace(tick, out=dataclasses.replace(tick.out, **dict.fromkeys(RENDER_ARRAYS)))
+    ticks.put(("tick", (tick, slot)))
+
+
+def _received(ring: SharedRing | None, item):
+    tick, slot = item
+    if slot is not None:
+        tick.out = dataclasses.replace(tick.out, **ring.take(slot))
+    return tick
+
+
+def _produce(clip, ticks: multiprocessing.Queue, ring: SharedRing | None, parent_pid: int) -> None:
     """Child: every tick of ``clip`` into ``ticks``, then ("end", None); ("error", text) if it fails."""
     exit_with_parent(parent_pid)
     try:
         for tick in clip.ticks():
-            ticks.put(("tick", tick))
+            _send(ticks, ring, tick)
         ticks.put(("end", None))
     except BaseException as exc:  # noqa: BLE001  (every failure is reported to the caller)
         ticks.put(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
@@ -73,42 +103,44 @@ def _next(ticks: multiprocessing.Queue, process: multiprocessing.Process, name: 
         return kind, item
 
 
-def _stop(process: multiprocessing.Process, *queues: multiprocessing.Queue) -> None:
+def _stop(process: multiprocessing.Process, ring: SharedRing | None, *queues: multiprocessing.Queue) -> None:
     if process.is_alive():
         process.terminate()
     process.join(timeout=5.0)
     for q in queues:
         q.close()
         q.cancel_join_thread()
+    if ring is not None:
+        ring.close()
 
 
 def remote_ticks(clip) -> Iterator:
     """The ticks of ``clip`` (a ``SimulatedClip``) as ``clip.ticks()`` gives them, made in a second process."""
     context = _context()
-    ticks = context.Queue(maxsize=AHEAD)
-    process = _start(context, _produce, (clip, ticks))
+    ticks, ring = context.Queue(maxsize=AHEAD), _render_ring(context, clip.spec, AHEAD + 1)
+    process = _start(context, _produce, (clip, ticks, ring))
     try:
         while True:
             kind, item = _next(ticks, process, clip.spec.name)
             if kind == "end":
                 return
-            yield item
+            yield _received(ring, item)
     finally:
-        _stop(process, ticks)
+        _stop(process, ring, ticks)
 
 
-def _serve(spec, seed: int, maker, renderer: str, requests, ticks, parent_pid: int) -> None:
+def _serve(spec, seed: int, maker, renderer: str, requests, ticks, ring, parent_pid: int) -> None:
     """Child: tick 0, then one more tick per ("step", target speed) request, until ("stop", None)."""
     exit_with_parent(parent_pid)
     try:
         world = ScenarioWorld(spec, seed, maker, renderer)
         try:
             index = 0
-            ticks.put(("tick", world.tick(index)))
+            _send(ticks, ring, world.tick(index))
             while (request := requests.get())[0] == "step":
                 world.step(request[1])
                 index += 1
-                ticks.put(("tick", world.tick(index)))
+                _send(ticks, ring, world.tick(index))
         finally:
             world.close()
     except BaseException as exc:  # noqa: BLE001  (every failure is reported to the caller)
@@ -144,16 +176,17 @@ class RemoteWorld:
         context = _context()
         self._name = spec.name
         self._requests, self._ticks = context.Queue(), context.Queue(maxsize=2)
-        self._process = _start(context, _serve, (spec, seed, maker, renderer, self._requests, self._ticks))
+        self._ring = _render_ring(context, spec, 2)
+        self._process = _start(context, _serve, (spec, seed, maker, renderer, self._requests, self._ticks, self._ring))
 
     def request(self, ego_target_speed: float | None) -> None:
         self._requests.put(("step", ego_target_speed))
 
     def receive(self):
-        return _next(self._ticks, self._process, self._name)[1]
+        return _received(self._ring, _next(self._ticks, self._process, self._name)[1])
 
     def close(self) -> None:
         if self._process.is_alive():
             self._requests.put(("stop", None))
             self._process.join(timeout=5.0)
-        _stop(self._process, self._requests, self._ticks)
+        _stop(self._process, self._ring, self._requests, self._ticks)

@@ -44,7 +44,7 @@ def safe_execute(params: dict, out: str, threads: int) -> dict:
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
     try:
-        return execute(params, out)
+        return execute(params, out, threads)
     except Exception as exc:  # noqa: BLE001  (any failure of a run is that run's result)
         return error_record(params, f"{type(exc).__name__}: {exc}", 1, traceback.format_exc())
 
@@ -62,6 +62,7 @@ def run_local(
     """
     tried: Counter[str] = Counter()
     pending = list(tasks)
+    workers = max(1, min(workers, len(pending)))  # one task needs one worker, with every core
     threads = worker_threads(workers)
     while pending:
         lost = []

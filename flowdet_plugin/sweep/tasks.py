@@ -13,7 +13,7 @@ from pathlib import Path
 
 from flowdet_plugin.export.staging import staged_output_dir
 
-TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second")
+TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second", "render_process")
 RUN_KEYS = ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps", "scheduler", "platform", "actions")
 
 
@@ -23,22 +23,25 @@ def _split_timing(summary: dict) -> tuple[dict, dict]:
     }
 
 
-def _open_loop(params: dict, out: Path) -> tuple[dict, dict]:
+def _open_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]:
     from flowdet_plugin.run import RunConfig, run_scenario
 
-    cfg = RunConfig(**{k: params[k] for k in (*RUN_KEYS, "size")}, video=False)
-    return _split_timing(run_scenario(cfg, out, overwrite=True))
+    cfg = RunConfig(**{k: params[k] for k in (*RUN_KEYS, "size")}, video=False, pipeline=render_process)
+    result, timing = _split_timing(run_scenario(cfg, out, overwrite=True))
+    result["config"].pop("pipeline")  # how it ran, not what: the result is the same either way
+    return result, timing
 
 
-def _closed_loop(params: dict, out: Path) -> tuple[dict, dict]:
+def _closed_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]:
     from flowdet_plugin.closedloop.criteria import evaluate, measure
     from flowdet_plugin.closedloop.plot import plot_closed_loop
     from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
     from scenarios.catalogue import load_scenario
 
     t0 = time.perf_counter()
-    cfg = ClosedLoopConfig(**{k: params[k] for k in RUN_KEYS})
+    cfg = ClosedLoopConfig(**{k: params[k] for k in RUN_KEYS}, render_process=render_process)
     trace, summary = run_closed_loop(cfg)
+    summary["config"].pop("render_process")  # how it ran, not what: the trace is the same either way
     measured = measure(trace, summary)
     criteria = load_scenario(params["scenario"]).criteria
     results = [r.to_record() for r in evaluate(criteria, measured)] if criteria is not None else []
@@ -50,11 +53,14 @@ def _closed_loop(params: dict, out: Path) -> tuple[dict, dict]:
     return result, {"wall_s": round(time.perf_counter() - t0, 2)}
 
 
-def execute(params: dict, out: str) -> dict:
-    """Run one task; raises whatever the run raises (the caller records it)."""
+def execute(params: dict, out: str, cores: int = 1) -> dict:
+    """Run one task on ``cores`` cores of its own; raises whatever the run raises (the caller records it).
+
+    With two or more the world (simulation + renderer) runs in a second process beside perception; with
+    one it would only compete with it."""
     start = time.perf_counter()
     runner = {"run": _open_loop, "closed_loop": _closed_loop}[params["kind"]]
-    result, timing = runner(params, Path(out))
+    result, timing = runner(params, Path(out), cores >= 2)
     return {
         "params": params,
         "status": "ok",
