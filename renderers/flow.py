@@ -12,11 +12,18 @@ import numpy as np
 from flowdet_plugin.types import CameraModel
 
 
-def _project(m: np.ndarray, rx: np.ndarray, ry: np.ndarray, z: np.ndarray, w: np.ndarray) -> tuple:
-    """Pixel coordinates in camera B of the points (rx z, ry z, z, w) of camera A, moved by the 4x4 ``m``
-    (A camera -> B camera), and their B z-depth; elementwise, any broadcastable shapes."""
-    cam = [z * (m[i, 0] * rx + m[i, 1] * ry + m[i, 2]) + m[i, 3] * w for i in range(3)]
-    return cam[0], cam[1], cam[2]
+def _project(m: np.ndarray, rx: np.ndarray, ry: np.ndarray, z: np.ndarray, finite: np.ndarray) -> list:
+    """Camera-B coordinates (x, y, z) of the points (rx z, ry z, z) of camera A moved by the 4x4 ``m`` (A camera
+    -> B camera); where not ``finite`` the point is at infinity (a direction: translation does not apply).
+    Elementwise over any broadcastable shapes; in place where it can (the same values as written out)."""
+    cam = []
+    for i in range(3):
+        c = m[i, 0] * rx + m[i, 1] * ry
+        c += m[i, 2]
+        c *= z
+        np.add(c, m[i, 3], out=c, where=finite)
+        cam.append(c)
+    return cam
 
 
 def rigid_flow(
@@ -39,9 +46,8 @@ def rigid_flow(
     rx, ry = (u - camera_a.cx) / camera_a.fx, (v - camera_a.cy) / camera_a.fy
     finite = np.isfinite(depth)
     z = np.where(finite, depth, 1.0).astype(np.float64)
-    hom = finite.astype(np.float64)  # 0: a point at infinity (a direction: translation does not apply)
     static = camera_b.world_to_camera @ camera_a.camera_to_world
-    xb, yb, zb = _project(static, rx, ry, z, hom)
+    xb, yb, zb = _project(static, rx, ry, z, finite)
     valid = np.ones((h, w), dtype=bool)
     rows, cols = np.nonzero(instance_ids >= 0)
     if len(rows):
@@ -54,14 +60,21 @@ def rigid_flow(
                 moved[k] = camera_b.world_to_camera @ motion @ camera_a.camera_to_world
         m = moved[slot].transpose(1, 2, 0)  # 4 x 4 x n: one transform per vehicle pixel
         xb[rows, cols], yb[rows, cols], zb[rows, cols] = _project(
-            m, rx[cols], ry[rows, 0], z[rows, cols], hom[rows, cols]
+            m, rx[cols], ry[rows, 0], z[rows, cols], finite[rows, cols]
         )
         valid[rows, cols] = np.isfinite(m[0, 0])
     valid &= zb > 0.0
+    flow = np.empty((h, w, 2), dtype=np.float32)
     with np.errstate(divide="ignore", invalid="ignore"):
-        flow = np.stack([camera_b.fx * xb / zb + camera_b.cx - u, camera_b.fy * yb / zb + camera_b.cy - v], axis=-1)
+        for k, (coord, f, c, pixel) in enumerate(
+            ((xb, camera_b.fx, camera_b.cx, u), (yb, camera_b.fy, camera_b.cy, v))
+        ):
+            coord *= f  # f x / z + c - pixel, in place, rounded to float32 once at the end
+            coord /= zb
+            coord += c
+            np.subtract(coord, pixel, out=flow[..., k], casting="same_kind")
     flow[~valid] = np.nan
-    return flow.astype(np.float32)
+    return flow
 
 
 def vehicle_poses(vehicles) -> dict[int, np.ndarray]:

@@ -38,7 +38,7 @@ ALLOWED = {
         "flowdet_plugin.scoring",
         "flowdet_plugin.forecast",
     ),
-    "flowdet_plugin.sources": ("flowdet_plugin.types", "renderers", "scenarios"),
+    "flowdet_plugin.sources": ("flowdet_plugin.types", "flowdet_plugin.common", "renderers", "scenarios"),
     "flowdet_plugin.export": ("flowdet_plugin.types", "flowdet_plugin.common", "flowdet_plugin.scoring", "scenarios"),
 }
 EXPERIMENTS_USERS = ("flowdet_plugin.experiments", "flowdet_plugin.cli")

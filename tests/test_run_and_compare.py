@@ -41,7 +41,10 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
         and summary["decision_flops"] == 12  # lyapunov over the paper's pair
         and {"capture", "timely"} <= set(summary["overall"])
     )
-    assert set(summary["wall_ms_per_frame"]) == {"render_and_ground_truth", "perception", "scoring_and_writing"}
+    world = {"setup", "simulation", "render", "ground_truth"}  # timed in the render process
+    camera = {"ground_truth_flow", "sensor_effects", "perception", "consumer_motion", "scoring_and_writing", "video"}
+    assert set(summary["wall_ms_per_frame"]) == world | camera | {"streaming_scores"}
+    assert summary["render_process"] is True and summary["frames_per_second"] > 0
     assert "frames/s" in capsys.readouterr().out
     assert main(["run", "stop_and_go", "--policy", "greedy", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
     assert "unknown 'greedy'" in capsys.readouterr().err

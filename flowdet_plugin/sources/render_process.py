@@ -24,6 +24,7 @@ import os
 import queue
 import traceback
 from collections.abc import Iterator
+from multiprocessing.connection import Connection
 
 from flowdet_plugin.common.processes import exit_with_parent, spawn_env, thread_env
 from flowdet_plugin.common.shared_ring import SharedRing
@@ -49,13 +50,13 @@ def _render_ring(context, spec, slots: int) -> SharedRing | None:
     return SharedRing(context, fields, slots)
 
 
-def _send(ticks: multiprocessing.Queue, ring: SharedRing | None, tick) -> None:
-    """Child: ``tick`` to the caller, its render's arrays through ``ring`` where there is one."""
+def _send(ticks, ring: SharedRing | None, tick) -> None:
+    """Child: ``tick`` to the caller (a Queue or a Pipe end), its render's arrays through ``ring`` if any."""
     slot = None
     if ring is not None and tick.out is not None:
         slot = ring.put({name: getattr(tick.out, name) for name in RENDER_ARRAYS})
         tick = dataclasses.replace(tick, out=dataclasses.replace(tick.out, **dict.fromkeys(RENDER_ARRAYS)))
-    ticks.put(("tick", (tick, slot)))
+    (ticks.send if isinstance(ticks, Connection) else ticks.put)(("tick", (tick, slot)))
 
 
 def _received(ring: SharedRing | None, item):
@@ -87,11 +88,17 @@ def _start(context, target, args: tuple) -> multiprocessing.Process:
     return process
 
 
-def _next(ticks: multiprocessing.Queue, process: multiprocessing.Process, name: str):
-    """The next ("tick", Tick) or ("end", None) from the child; its error raised here."""
+def _next(ticks, process: multiprocessing.Process, name: str):
+    """The next ("tick", Tick) or ("end", None) from the child (through a Queue or a Pipe end); its error
+    raised here."""
     while True:
         try:
-            kind, item = ticks.get(timeout=POLL_S)
+            if isinstance(ticks, Connection):
+                if not ticks.poll(POLL_S):
+                    raise queue.Empty
+                kind, item = ticks.recv()
+            else:
+                kind, item = ticks.get(timeout=POLL_S)
         except queue.Empty:
             if not process.is_alive():
                 raise RenderProcessError(
@@ -129,22 +136,22 @@ def remote_ticks(clip) -> Iterator:
         _stop(process, ring, ticks)
 
 
-def _serve(spec, seed: int, maker, renderer: str, requests, ticks, ring, parent_pid: int) -> None:
+def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, parent_pid: int) -> None:
     """Child: tick 0, then one more tick per ("step", target speed) request, until ("stop", None)."""
     exit_with_parent(parent_pid)
     try:
         world = ScenarioWorld(spec, seed, maker, renderer)
         try:
             index = 0
-            _send(ticks, ring, world.tick(index))
-            while (request := requests.get())[0] == "step":
+            _send(conn, ring, world.tick(index))
+            while (request := conn.recv())[0] == "step":
                 world.step(request[1])
                 index += 1
-                _send(ticks, ring, world.tick(index))
+                _send(conn, ring, world.tick(index))
         finally:
             world.close()
     except BaseException as exc:  # noqa: BLE001  (every failure is reported to the caller)
-        ticks.put(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+        conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
 
 
 class LocalWorld:
@@ -170,23 +177,30 @@ class LocalWorld:
 
 class RemoteWorld:
     """``LocalWorld``'s protocol with the world in a second process: after ``request(target)`` it simulates
-    and renders the next tick while the caller works; ``receive()`` waits for it."""
+    and renders the next tick while the caller works; ``receive()`` waits for it. Requests and ticks go
+    through a pipe, sent by the calling thread (a Queue's feeder thread would wait for the GIL while the
+    caller works)."""
 
     def __init__(self, spec, seed: int, maker, renderer: str = "tiny") -> None:
         context = _context()
         self._name = spec.name
-        self._requests, self._ticks = context.Queue(), context.Queue(maxsize=2)
+        self._conn, child = context.Pipe()
         self._ring = _render_ring(context, spec, 2)
-        self._process = _start(context, _serve, (spec, seed, maker, renderer, self._requests, self._ticks, self._ring))
+        self._process = _start(context, _serve, (spec, seed, maker, renderer, child, self._ring))
+        child.close()
 
     def request(self, ego_target_speed: float | None) -> None:
-        self._requests.put(("step", ego_target_speed))
+        self._conn.send(("step", ego_target_speed))
 
     def receive(self):
-        return _received(self._ring, _next(self._ticks, self._process, self._name)[1])
+        return _received(self._ring, _next(self._conn, self._process, self._name)[1])
 
     def close(self) -> None:
         if self._process.is_alive():
-            self._requests.put(("stop", None))
+            try:
+                self._conn.send(("stop", None))
+            except OSError:  # the child is gone already
+                pass
             self._process.join(timeout=5.0)
-        _stop(self._process, self._ring, self._requests, self._ticks)
+        _stop(self._process, self._ring)
+        self._conn.close()
