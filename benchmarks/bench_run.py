@@ -8,8 +8,8 @@ turn; the table gives medians:
   the frame loop (``summary.json``) and the command's wall time end to end;
 - ``flowdet test-scenarios lead_brake --seed 1 --policy lyapunov`` (one closed-loop run, 22 s of
   scenario): the run's own wall time (its sweep record) and the real-time factor;
-- the same commands at ``--baseline`` (a commit before this work, from a temporary git worktree, with
-  this venv), so the ratios compare runs on the same machine at the same time;
+- the same commands at ``--baseline`` (a commit before this work, unpacked by ``git archive`` into a
+  temporary folder, with this venv), so the ratios compare runs on the same machine at the same time;
 - the wall time per stage (ms per frame, in whichever process the stage ran: with the render process
   they overlap, so they add up to more than the wall time of a frame), and whether the render process
   wrote the same ``frames.jsonl`` as one process, and both the same as the baseline.
@@ -60,9 +60,12 @@ def closed_loop_once(tree: Path, out: Path) -> dict:
     return {"wall_s": wall, "run_s": record["timing"]["wall_s"]}
 
 
-def worktree(commit: str, where: Path) -> Path:
+def unpack(commit: str, where: Path) -> Path:
+    """The source tree of ``commit`` in ``where`` (the repository itself is left as it is)."""
     path = where / f"baseline-{commit}"
-    subprocess.run(["git", "worktree", "add", "--detach", str(path), commit], cwd=ROOT, check=True, capture_output=True)
+    path.mkdir()
+    archive = subprocess.run(["git", "archive", commit], cwd=ROOT, check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(path)], input=archive, check=True)
     return path
 
 
@@ -83,26 +86,23 @@ def main() -> None:
     identical = baseline_identical = True
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        base = worktree(args.baseline, tmp)
-        try:
-            for r in range(args.repeats):
-                for size, mode in configs:
-                    tree = base if mode == "baseline" else ROOT
-                    out = tmp / f"{size}-{mode.replace(' ', '_')}-{r}"
-                    runs[f"{size}, {mode}"].append(run_once(tree, size, mode == "one process", out))
-                    print(f"repeat {r}: {size}, {mode}: {runs[f'{size}, {mode}'][-1]['fps']} frames/s", flush=True)
-                for size in SIZES:
-                    old, one, two = (
-                        (tmp / f"{size}-{m}-{r}" / "frames.jsonl").read_bytes()
-                        for m in ("baseline", "one_process", "render_process")
-                    )
-                    identical &= one == two
-                    baseline_identical &= old == one
-                for name, tree in (("baseline", base), ("now", ROOT)):
-                    loops[name].append(closed_loop_once(tree, tmp / f"closed-{name}-{r}"))
-                    print(f"repeat {r}: closed loop, {name}: {loops[name][-1]}", flush=True)
-        finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT, capture_output=True)
+        base = unpack(args.baseline, tmp)
+        for r in range(args.repeats):
+            for size, mode in configs:
+                tree = base if mode == "baseline" else ROOT
+                out = tmp / f"{size}-{mode.replace(' ', '_')}-{r}"
+                runs[f"{size}, {mode}"].append(run_once(tree, size, mode == "one process", out))
+                print(f"repeat {r}: {size}, {mode}: {runs[f'{size}, {mode}'][-1]['fps']} frames/s", flush=True)
+            for size in SIZES:
+                old, one, two = (
+                    (tmp / f"{size}-{m}-{r}" / "frames.jsonl").read_bytes()
+                    for m in ("baseline", "one_process", "render_process")
+                )
+                identical &= one == two
+                baseline_identical &= old == one
+            for name, tree in (("baseline", base), ("now", ROOT)):
+                loops[name].append(closed_loop_once(tree, tmp / f"closed-{name}-{r}"))
+                print(f"repeat {r}: closed loop, {name}: {loops[name][-1]}", flush=True)
     data = {
         "machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()},
         "baseline": args.baseline,

@@ -168,3 +168,25 @@ def test_rigid_flow_equals_the_point_by_point_formula(renderer):
     assert {1, 2, 3} <= set(np.unique(ids)) and np.isinf(out.depth[rows, cols]).any()  # cars, road and sky
     assert np.isnan(sub[ids == 3]).all()  # car 3 is gone in B
     np.testing.assert_allclose(sub, direct, atol=1e-5, equal_nan=True)
+
+
+def test_ground_truth_left_to_the_camera_half_gives_the_same_frame(small_spec):
+    """The render process moves ground-truth extraction between the halves (GroundTruthBalance): same objects."""
+    from flowdet_plugin.sources.clip import FrameMaker
+    from flowdet_plugin.sources.world import ScenarioWorld
+
+    spec = small_spec("dense_traffic")
+    maker = FrameMaker(spec)
+    frames = []
+    for in_world in (True, False):
+        world = ScenarioWorld(spec, 2, maker)
+        for _ in range(3):
+            world.step()
+        tick = world.tick(3, ground_truth=in_world)
+        assert (tick.objects is None) is not in_world
+        frames.append(
+            maker.finish(tick.out, tick.snap, None, 3, 2, np.random.default_rng(0), tick.extras, tick.objects)
+        )
+        world.close()
+    assert frames[0].to_record() == frames[1].to_record() and len(frames[0].objects) > 3
+    assert np.array_equal(frames[0].rgb, frames[1].rgb)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -82,12 +82,15 @@ class FrameMaker:
         seed: int,
         rng: np.random.Generator,
         extras: dict,
-        objects: list[GroundTruthObject],
+        objects: list[GroundTruthObject] | None,
         clock: StageClock | None = None,
     ) -> Frame:
-        """The Frame of the render ``out`` of ``snap`` with its ``objects`` (no regime label, no forward flow):
-        sensor effects (``rng`` draws the noise, in frame order); ``clock`` times the two stages."""
+        """The Frame of the render ``out`` of ``snap`` with its ``objects`` (extracted here if None; no regime
+        label, no forward flow): sensor effects (``rng`` draws the noise, in frame order); ``clock`` times it."""
         clock = clock or StageClock()
+        if objects is None:
+            with clock("ground_truth"):
+                objects = self.ground_truth(out, snap)
         with clock("ground_truth_flow"):
             backward = self.flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
         with clock("sensor_effects"):
@@ -168,12 +171,13 @@ class SimulatedClip:
     def drawn(self, index: int) -> bool:
         return index < self.frames and index % self.frame_step == 0
 
-    def ticks(self) -> Iterator[Tick]:
-        """The world's half: each tick's state to the end of the look-ahead; drawn ones rendered, with ground truth."""
+    def ticks(self, ground_truth: Callable[[], bool] = lambda: True) -> Iterator[Tick]:
+        """The world's half: each tick's state to the end of the look-ahead; drawn ones rendered, with their
+        ground truth while ``ground_truth()`` says so (else the camera's half extracts it)."""
         world = ScenarioWorld(self.spec, self.seed, self.maker, self.renderer_name)
         try:
             for index in range(self.frames + self.horizon + 1):
-                yield world.tick(index, self.drawn(index))
+                yield world.tick(index, self.drawn(index), ground_truth())
                 if index < self.frames + self.horizon:
                     world.step()
         finally:

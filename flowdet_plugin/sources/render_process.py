@@ -22,6 +22,7 @@ import dataclasses
 import multiprocessing
 import os
 import queue
+import time
 import traceback
 from collections.abc import Iterator
 from multiprocessing.connection import Connection
@@ -32,6 +33,29 @@ from flowdet_plugin.sources.world import ScenarioWorld
 
 AHEAD = 4  # [ticks] the world may run ahead of the caller (a drawn tick holds ~2.7 MB at 640x384)
 POLL_S = 1.0  # [s] how often a waiting caller checks that the process is still alive
+WAITING_S = 1e-3  # [s] mean wait for a tick above which the world is the slower half (GroundTruthBalance)
+
+
+class GroundTruthBalance:
+    """Which process extracts the ground truth of the next drawn ticks: the world's while the caller keeps
+    it waiting, the caller's while the caller waits for the world (a mean wait above ``WAITING_S``).
+
+    Where the two halves cost about the same (640x384 vs 320x192, many vehicles or few, a closed loop
+    or a clip) a fixed split leaves one process idle; this moves the one stage both can run. The
+    objects are the same either way (the same function of the same render); only the time moves.
+    """
+
+    def __init__(self, context) -> None:
+        self._world_does_it = context.Value("b", 1, lock=False)  # read by the world before each tick
+        self._mean_wait = 0.0  # [s] exponential mean over the last few ticks
+
+    def in_world(self) -> bool:
+        return bool(self._world_does_it.value)
+
+    def waited(self, seconds: float) -> None:
+        """The caller waited ``seconds`` for a tick."""
+        self._mean_wait = 0.8 * self._mean_wait + 0.2 * seconds
+        self._world_does_it.value = 0 if self._mean_wait > WAITING_S else 1
 
 
 class RenderProcessError(RuntimeError):
@@ -66,11 +90,11 @@ def _received(ring: SharedRing | None, item):
     return tick
 
 
-def _produce(clip, ticks: multiprocessing.Queue, ring: SharedRing | None, parent_pid: int) -> None:
+def _produce(clip, ticks: multiprocessing.Queue, ring: SharedRing | None, balance, parent_pid: int) -> None:
     """Child: every tick of ``clip`` into ``ticks``, then ("end", None); ("error", text) if it fails."""
     exit_with_parent(parent_pid)
     try:
-        for tick in clip.ticks():
+        for tick in clip.ticks(balance.in_world):
             _send(ticks, ring, tick)
         ticks.put(("end", None))
     except BaseException as exc:  # noqa: BLE001  (every failure is reported to the caller)
@@ -88,9 +112,10 @@ def _start(context, target, args: tuple) -> multiprocessing.Process:
     return process
 
 
-def _next(ticks, process: multiprocessing.Process, name: str):
+def _next(ticks, process: multiprocessing.Process, name: str, balance: GroundTruthBalance):
     """The next ("tick", Tick) or ("end", None) from the child (through a Queue or a Pipe end); its error
-    raised here."""
+    raised here; the wait told to ``balance``."""
+    start = time.perf_counter()
     while True:
         try:
             if isinstance(ticks, Connection):
@@ -107,6 +132,7 @@ def _next(ticks, process: multiprocessing.Process, name: str):
             continue
         if kind == "error":
             raise RenderProcessError(f"the render process of {name!r} failed: {item}")
+        balance.waited(time.perf_counter() - start)
         return kind, item
 
 
@@ -125,10 +151,11 @@ def remote_ticks(clip) -> Iterator:
     """The ticks of ``clip`` (a ``SimulatedClip``) as ``clip.ticks()`` gives them, made in a second process."""
     context = _context()
     ticks, ring = context.Queue(maxsize=AHEAD), _render_ring(context, clip.spec, AHEAD + 1)
-    process = _start(context, _produce, (clip, ticks, ring))
+    balance = GroundTruthBalance(context)
+    process = _start(context, _produce, (clip, ticks, ring, balance))
     try:
         while True:
-            kind, item = _next(ticks, process, clip.spec.name)
+            kind, item = _next(ticks, process, clip.spec.name, balance)
             if kind == "end":
                 return
             yield _received(ring, item)
@@ -136,18 +163,18 @@ def remote_ticks(clip) -> Iterator:
         _stop(process, ring, ticks)
 
 
-def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, parent_pid: int) -> None:
+def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, balance, parent_pid: int) -> None:
     """Child: tick 0, then one more tick per ("step", target speed) request, until ("stop", None)."""
     exit_with_parent(parent_pid)
     try:
         world = ScenarioWorld(spec, seed, maker, renderer)
         try:
             index = 0
-            _send(conn, ring, world.tick(index))
+            _send(conn, ring, world.tick(index, ground_truth=balance.in_world()))
             while (request := conn.recv())[0] == "step":
                 world.step(request[1])
                 index += 1
-                _send(conn, ring, world.tick(index))
+                _send(conn, ring, world.tick(index, ground_truth=balance.in_world()))
         finally:
             world.close()
     except BaseException as exc:  # noqa: BLE001  (every failure is reported to the caller)
@@ -185,15 +212,15 @@ class RemoteWorld:
         context = _context()
         self._name = spec.name
         self._conn, child = context.Pipe()
-        self._ring = _render_ring(context, spec, 2)
-        self._process = _start(context, _serve, (spec, seed, maker, renderer, child, self._ring))
+        self._ring, self._balance = _render_ring(context, spec, 2), GroundTruthBalance(context)
+        self._process = _start(context, _serve, (spec, seed, maker, renderer, child, self._ring, self._balance))
         child.close()
 
     def request(self, ego_target_speed: float | None) -> None:
         self._conn.send(("step", ego_target_speed))
 
     def receive(self):
-        return _received(self._ring, _next(self._conn, self._process, self._name)[1])
+        return _received(self._ring, _next(self._conn, self._process, self._name, self._balance)[1])
 
     def close(self) -> None:
         if self._process.is_alive():

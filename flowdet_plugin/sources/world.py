@@ -52,15 +52,17 @@ class ScenarioWorld:
                 self.sim.close()
                 raise
 
-    def tick(self, index: int, draw: bool = True) -> Tick:
-        """The current state as tick ``index``; rendered, with its ground truth, when ``draw``."""
+    def tick(self, index: int, draw: bool = True, ground_truth: bool = True) -> Tick:
+        """The current state as tick ``index``; rendered when ``draw``, with its ground truth when
+        ``ground_truth`` too (else ``objects`` stays None and whoever finishes the frame extracts it)."""
         snap = self.sim.snapshot()
         tick = Tick(index, snap, truth={"leader": self.sim.leader(), "crashed": bool(self.sim.ego.crashed)})
         if draw:
             with self.clock("render"):
                 tick.out, tick.extras = self.maker.render(self.renderer, self.sim, snap)
-            with self.clock("ground_truth"):
-                tick.objects = self.maker.ground_truth(tick.out, snap)
+            if ground_truth:
+                with self.clock("ground_truth"):
+                    tick.objects = self.maker.ground_truth(tick.out, snap)
             tick.body_count = self.renderer.body_count
         tick.seconds, self.clock = dict(self.clock.seconds), StageClock()
         return tick
