@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from timing import write_results
+from timing import unpack_commit, write_results
 
 from flowdet_plugin.common.machine import StealMeter, machine_info
 
@@ -60,15 +60,6 @@ def closed_loop_once(tree: Path, out: Path) -> dict:
     return {"wall_s": wall, "run_s": record["timing"]["wall_s"]}
 
 
-def unpack(commit: str, where: Path) -> Path:
-    """The source tree of ``commit`` in ``where`` (the repository itself is left as it is)."""
-    path = where / f"baseline-{commit}"
-    path.mkdir()
-    archive = subprocess.run(["git", "archive", commit], cwd=ROOT, check=True, capture_output=True).stdout
-    subprocess.run(["tar", "-x", "-C", str(path)], input=archive, check=True)
-    return path
-
-
 def median(rows: list[dict], key: str) -> float:
     return round(statistics.median(r[key] for r in rows), 2)
 
@@ -86,7 +77,7 @@ def main() -> None:
     identical = baseline_identical = True
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        base = unpack(args.baseline, tmp)
+        base = unpack_commit(args.baseline, ROOT, tmp)
         for r in range(args.repeats):
             for size, mode in configs:
                 tree = base if mode == "baseline" else ROOT
@@ -148,8 +139,8 @@ def report(data: dict) -> list[str]:
         "Wall time per stage [ms per frame] (render process: the world's stages and this process's overlap):",
         "",
     ]
-    stages = sorted({s for v in run.values() for r in v["all"] for s in r["stages"]}, key=_stage_order)
     keys = [f"{size}, {m}" for size in SIZES for m in ("one process", "render process")]
+    stages = sorted({s for k in keys for r in run[k]["all"] for s in r["stages"]}, key=_stage_order)
     lines += ["| stage | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
     for stage in stages:
         cells = [str(round(statistics.median(r["stages"].get(stage, 0.0) for r in run[k]["all"]), 2)) for k in keys]

@@ -1,8 +1,10 @@
-"""Shared by the benchmark scripts: median wall time of a call, and writing DIR/NAME.json + NAME.md."""
+"""Shared by the benchmark scripts: median wall time of a call, writing DIR/NAME.json + NAME.md, and a baseline
+commit's source tree to run beside the current one."""
 
 from __future__ import annotations
 
 import json
+import subprocess
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -33,3 +35,13 @@ def write_results(out: str | Path, name: str, data: dict, lines: list[str]) -> N
     (out / f"{name}.json").write_text(json.dumps(data, indent=2))
     (out / f"{name}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+
+
+def unpack_commit(commit: str, repository: Path, where: Path) -> Path:
+    """The source tree of ``commit`` of ``repository``, unpacked by ``git archive`` into a new folder of ``where``
+    (the repository itself is left as it is)."""
+    path = Path(where) / f"baseline-{commit}"
+    path.mkdir()
+    archive = subprocess.run(["git", "archive", commit], cwd=repository, check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(path)], input=archive, check=True)
+    return path

@@ -168,10 +168,11 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def test_ctrl_c_while_starting_or_running_never_prints_a_traceback(tmp_path):
+@pytest.mark.parametrize("command", ["render", "run"])  # run: with its render process
+def test_ctrl_c_while_starting_or_running_never_prints_a_traceback(tmp_path, command):
     for delay_s in (0.3, 6.0):  # while the modules import, and while rendering
         proc = subprocess.Popen(
-            [sys.executable, "-c", LAUNCH, "render", str(small_scenario(tmp_path)), "--out", str(tmp_path / "clip")],
+            [sys.executable, "-c", LAUNCH, command, str(small_scenario(tmp_path)), "--out", str(tmp_path / "clip")],
             cwd=tmp_path,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,

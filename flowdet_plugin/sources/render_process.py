@@ -22,6 +22,7 @@ import dataclasses
 import multiprocessing
 import os
 import queue
+import signal
 import time
 import traceback
 from collections.abc import Iterator
@@ -90,9 +91,15 @@ def _received(ring: SharedRing | None, item):
     return tick
 
 
+def _child_start(parent_pid: int) -> None:
+    """A child ends with its parent, and leaves Ctrl-C to it (the parent stops it and says "interrupted")."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    exit_with_parent(parent_pid)
+
+
 def _produce(clip, ticks: multiprocessing.Queue, ring: SharedRing | None, balance, parent_pid: int) -> None:
     """Child: every tick of ``clip`` into ``ticks``, then ("end", None); ("error", text) if it fails."""
-    exit_with_parent(parent_pid)
+    _child_start(parent_pid)
     try:
         for tick in clip.ticks(balance.in_world):
             _send(ticks, ring, tick)
@@ -165,7 +172,7 @@ def remote_ticks(clip) -> Iterator:
 
 def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, balance, parent_pid: int) -> None:
     """Child: tick 0, then one more tick per ("step", target speed) request, until ("stop", None)."""
-    exit_with_parent(parent_pid)
+    _child_start(parent_pid)
     try:
         world = ScenarioWorld(spec, seed, maker, renderer)
         try:
