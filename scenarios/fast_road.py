@@ -90,9 +90,7 @@ class FastRoad(Road):
                 vehicle.handle_collisions(other, dt)
 
 
-def use_fast_road(road) -> bool:
-    """Make ``road`` (a plain highway-env ``Road``) a ``FastRoad`` in place; False (unchanged) for other kinds."""
-    if type(road) is not Road:
-        return False
-    road.__class__ = FastRoad
-    return True
+def use_fast_road(road) -> None:
+    """Make ``road`` a ``FastRoad`` in place if it is a plain highway-env ``Road`` (other kinds stay as they are)."""
+    if type(road) is Road:
+        road.__class__ = FastRoad

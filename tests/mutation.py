@@ -75,6 +75,7 @@ TARGETS = (
     Target("flowdet_plugin.forecast.consumer", ("tests/test_forecast.py",)),
     Target("flowdet_plugin.scoring.streaming", ("tests/test_streaming.py", "tests/test_subsets.py")),
     Target("flowdet_plugin.scoring.subsets", ("tests/test_subsets.py", "tests/test_streaming.py")),
+    Target("scenarios.fast_road", ("tests/test_speed_paths.py", "-k", "fast_road or ties or collision or edge")),
     Target(
         "scenarios.spec",
         (
@@ -88,6 +89,17 @@ TARGETS = (
 # Mutants that cannot change what the code does, by name (see ``Mutant.name``), each with why.
 _RESHAPE = "numpy reads any negative size in reshape(-1, 4) as 'the rest': reshape(-2, 4) is the same"
 EQUIVALENT: dict[str, str] = {
+    **{
+        f"scenarios.fast_road:{name}": "the pre-check only drops pairs; it keeps more (a larger margin, reach or "
+        "travel) or drops only pairs at exactly its threshold, which highway-env's own test (strictly greater than "
+        "a threshold below it) drops too; every pair kept is checked by highway-env"
+        for name in (
+            "<module>:constant:1e-06->2e-06#1",
+            "FastRoad.step:binop:Div->Mult#1",
+            "FastRoad.step:binop:Mult->Div#1",
+            "FastRoad.step:compare:0:LtE->Lt#1",
+        )
+    },
     **{f"flowdet_plugin.scoring.matching:match_frame:constant:1->2#{n}": _RESHAPE for n in (2, 3, 4, 5)},
     **{f"flowdet_plugin.scoring.matching:frame_boxes:constant:1->2#{n}": _RESHAPE for n in (1, 2)},
     "flowdet_plugin.detectors.dense:Candidates.gather:constant:1->2#1": _RESHAPE,

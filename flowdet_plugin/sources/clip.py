@@ -121,8 +121,8 @@ class SimulatedClip:
     the simulation still runs every tick, so frame indices and times stay those of the full clip.
 
     ``pipelined``: the simulation and the renderer run in a second process, ahead of the caller
-    (``sources/render_process.py``), with the ground truth; sensor effects stay here. The frames are the
-    same either way, byte for byte.
+    (``sources/render_process.py``); the sensor effects stay here, and the ground truth goes to whichever
+    side is not the slower (``GroundTruthBalance``). The frames are the same either way, byte for byte.
     """
 
     def __init__(
