@@ -71,10 +71,27 @@ def _write_clip(clip: SimulatedClip, writer: ClipWriter, label: str) -> int:
     return n
 
 
+def _one_process_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--one-process",
+        dest="pipeline",
+        action="store_false",
+        default=None,
+        help="simulate and render in this process (default: a second process renders ahead; the outputs are the same)",
+    )
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
     spec = load_scenario(args.scenario)
     out = Path(args.out or f"runs/{folder_name(spec.name)}")
-    clip = SimulatedClip(spec, seed=args.seed, frames=args.frames, renderer=args.renderer, with_flow=args.flow)
+    clip = SimulatedClip(
+        spec,
+        seed=args.seed,
+        frames=args.frames,
+        renderer=args.renderer,
+        with_flow=args.flow,
+        pipelined=args.pipeline is not False,
+    )
     with staged_output_dir(out, overwrite=args.overwrite, command="render") as stage:
         writer = ClipWriter(
             stage, spec.camera.fps, f"flowdet {spec.name} seed {clip.seed}", flow=args.flow, depth=args.depth
@@ -424,6 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--frames", type=int, help="number of frames (default: the scenario's duration)")
     render.add_argument("--seed", type=int, help="seed (default: the scenario's)")
     render.add_argument("--out", help="output directory (default: runs/SCENARIO)")
+    _one_process_flag(render)
     render.add_argument("--flow", action="store_true", help="also write ground-truth forward flow (flow/NNNNNN.npy)")
     render.add_argument("--depth", action="store_true", help="also write depth in metres (depth/NNNNNN.npy)")
     render.add_argument(
@@ -519,13 +537,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     run.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
-    run.add_argument(
-        "--one-process",
-        dest="pipeline",
-        action="store_false",
-        default=None,
-        help="simulate and render in this process (default: a second process renders ahead; the outputs are the same)",
-    )
+    _one_process_flag(run)
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY)")
     run.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     run.set_defaults(func=_cmd_run)
@@ -546,6 +558,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     compare.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
     compare.add_argument("--out", required=True)
+    _one_process_flag(compare)
     compare.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     compare.set_defaults(func=_cmd_compare)
 

@@ -262,3 +262,31 @@ def test_a_pair_at_the_edge_of_the_distance_test_is_still_checked():
         r.step(dt)
     assert plain.vehicles[0].impact is not None and np.abs(plain.vehicles[0].impact).sum() > 0
     assert np.array_equal(road.vehicles[0].impact, plain.vehicles[0].impact)
+
+
+def test_render_and_compare_with_the_render_process_write_what_one_process_writes(tmp_path):
+    from flowdet_plugin.cli import main
+    from flowdet_plugin.compare import CompareConfig, compare_policies
+
+    scenario = tmp_path / "small.yaml"
+    data = load_scenario("stop_and_go").model_dump(mode="json")
+    data["camera"].update(width=160, height=96)
+    scenario.write_text(__import__("yaml").safe_dump(data))
+    for flag in ([], ["--one-process"]):
+        assert main(["render", str(scenario), "--frames", "6", "--flow", "--out", str(tmp_path / f"r{len(flag)}")]) == 0
+    files = [
+        sorted(p.relative_to(d) for p in d.rglob("*") if p.suffix != ".mp4") for d in (tmp_path / "r0", tmp_path / "r1")
+    ]
+    assert files[0] == files[1] and len(files[0]) > 6
+    assert all(
+        (tmp_path / "r0" / f).read_bytes() == (tmp_path / "r1" / f).read_bytes()
+        for f in files[0]
+        if (tmp_path / "r0" / f).is_file() and f.name != "flowdet-manifest.json"
+    )
+    outputs = []
+    for pipeline in (True, False):
+        cfg = CompareConfig(scenario=str(scenario), frames=12, policies=["odn", "lyapunov"], pipeline=pipeline)
+        result = compare_policies(cfg)[0]
+        result["config"].pop("pipeline")
+        outputs.append(json.dumps(result, sort_keys=True, default=str))
+    assert outputs[0] == outputs[1]
