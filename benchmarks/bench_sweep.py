@@ -76,7 +76,7 @@ def main() -> None:
                 )
     reference = next(iter(results.values()))
     identical = all(r == reference for r in results.values())
-    same_as_baseline = all(_comparable(r) == _comparable(reference) for r in baseline_results.values())
+    same_as_baseline = all(r == reference for r in baseline_results.values())  # how a run ran is not in its result
     one, two = walls["local, 1 worker"], walls["local, 2 workers"]
     data = {
         "machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()},
@@ -106,11 +106,6 @@ def main() -> None:
         f"all three: {identical}; the same as the baseline's: {same_as_baseline}.",
     ]
     write_results(args.out, "sweep", data, lines)
-
-
-def _comparable(results: dict) -> dict:
-    """Per-run results without the fields that say how a run ran (``config.pipeline`` did not exist before)."""
-    return {k: {**r, "config": {c: v for c, v in r["config"].items() if c != "pipeline"}} for k, r in results.items()}
 
 
 if __name__ == "__main__":

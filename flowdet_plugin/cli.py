@@ -74,7 +74,7 @@ def _write_clip(clip: SimulatedClip, writer: ClipWriter, label: str) -> int:
 def _one_process_flag(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--one-process",
-        dest="pipeline",
+        dest="render_process",
         action="store_false",
         default=None,
         help="simulate and render in this process (default: a second process renders ahead; the outputs are the same)",
@@ -90,7 +90,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         frames=args.frames,
         renderer=args.renderer,
         with_flow=args.flow,
-        pipelined=args.pipeline is not False,
+        pipelined=args.render_process is not False,
     )
     with staged_output_dir(out, overwrite=args.overwrite, command="render") as stage:
         writer = ClipWriter(

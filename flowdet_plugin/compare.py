@@ -8,14 +8,12 @@ DIR/compare.md (a table per policy) and DIR/fig4.png (queue backlog and time-ave
 from __future__ import annotations
 
 from collections.abc import Callable
-from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
 from pydantic import Field
 
 from flowdet_plugin.common.plotting import plt
-from flowdet_plugin.common.processes import native_threads
 from flowdet_plugin.export.report import markdown_table, write_outputs
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecastSettings, score_with_consumer
 from flowdet_plugin.perception.recording import record_outcomes
@@ -156,13 +154,12 @@ def record_clip(
 ) -> tuple[list[FrameOutcomes], dict]:
     """Every action of ``selection`` on every frame of the clip (with each box's image motion when
     ``motion_flow`` names a flow estimator), and the clip's COCO ground truth (with times).
-    ``pipelined``: the clip's world in a second process (``SimulatedClip``), one thread per native pool here."""
+    ``pipelined``: the clip's world in a second process (``SimulatedClip``)."""
     clip = SimulatedClip(spec, seed=seed, frames=frames, pipelined=pipelined)
     coco = CocoBuilder(f"flowdet {spec.name} seed {clip.seed}")
-    with native_threads(1) if pipelined else nullcontext():
-        recorded = record_outcomes(
-            _adding_to(coco, clip), selection, c_th, total=clip.rendered_count, motion_flow=motion_flow
-        )
+    recorded = record_outcomes(
+        _adding_to(coco, clip), selection, c_th, total=clip.rendered_count, motion_flow=motion_flow
+    )
     return recorded, coco.to_dict()
 
 
@@ -219,7 +216,13 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     for policy in policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)
     recorded, gt = record_clip(
-        spec, cfg.seed, cfg.frames, selection, cfg.c_th, CONSUMER_FLOW if cfg.forecast == "flow" else None, cfg.pipeline
+        spec,
+        cfg.seed,
+        cfg.frames,
+        selection,
+        cfg.c_th,
+        CONSUMER_FLOW if cfg.forecast == "flow" else None,
+        cfg.render_process,
     )
     results, traces, ceiling = score_policies(
         recorded,

@@ -21,7 +21,6 @@ import json
 import sys
 import time
 from collections import defaultdict
-from contextlib import nullcontext
 from pathlib import Path
 
 import cv2
@@ -31,7 +30,6 @@ from tqdm import tqdm
 
 from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.common.plotting import plt
-from flowdet_plugin.common.processes import native_threads
 from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.export.preview import PreviewWriter
 from flowdet_plugin.export.staging import check_output_dir, staged_output_dir
@@ -105,7 +103,7 @@ class RunConfig(BaseModel):
         default="measured-here", description="latency profile: measured-here, paper-cpu or paper-gpu"
     )
     video: bool = True
-    pipeline: bool = Field(
+    render_process: bool = Field(
         default=True,
         description="simulate and render in a second process, a few frames ahead of perception (the same outputs, "
         "byte for byte); false: everything in this process",
@@ -244,13 +242,12 @@ def plot_run(records: list[dict], out: Path, fps: float) -> None:
     plt.close(fig)
 
 
-def run_speed(clock: StageClock, frames: int, loop_s: float, pipelined: bool) -> dict:
+def run_speed(clock: StageClock, frames: int, loop_s: float) -> dict:
     """The wall-clock fields of a summary: ms per frame of each stage (in whichever process it ran) and
     frames/s over the whole frame loop [s] (setup of the world and the first frame included)."""
     return {
         "wall_ms_per_frame": clock.ms_per(frames),
         "frames_per_second": round(frames / max(loop_s, 1e-9), 2),
-        "render_process": pipelined,
     }
 
 
@@ -260,16 +257,8 @@ def _as_delivered(gt: dict, stream: list[dict], fps: float) -> dict:
 
 
 def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
-    """Run the perception loop on a rendered clip and write every output into ``out``; the summary.
-
-    With ``cfg.pipeline`` a second process simulates and renders ahead and this one keeps a thread
-    per native pool (``native_threads``)."""
+    """Run the perception loop on a rendered clip and write every output into ``out``; the summary."""
     check_output_dir(out, overwrite)  # before any work
-    with native_threads(1) if cfg.pipeline else nullcontext():
-        return _run_scenario(cfg, out, overwrite)
-
-
-def _run_scenario(cfg: RunConfig, out: Path, overwrite: bool) -> dict:
     spec = cfg.scenario_spec()
     fps = spec.camera.fps
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
@@ -277,7 +266,7 @@ def _run_scenario(cfg: RunConfig, out: Path, overwrite: bool) -> dict:
     step = PerceptionStep(
         selection, cfg.policy, cfg.latency, profile, cfg.c_th, None, cfg.queue_capacity, cfg.scheduler, fps
     )
-    clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames, pipelined=cfg.pipeline)
+    clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames, pipelined=cfg.render_process)
     clock = clip.clock  # the clip's stages (world and camera) and this loop's
     records, boxes, motions, previous = [], [], [], None
     settings = ForecastSettings(kind=cfg.forecast)
@@ -339,7 +328,7 @@ def _run_scenario(cfg: RunConfig, out: Path, overwrite: bool) -> dict:
             "operating_point": point.model_dump(),
             "actions": [a.model_dump(mode="json") for a in step.actions],
             "profile": profile.model_dump(),
-            **summarise(records, step.loop, run_speed(clock, len(records), loop_s, cfg.pipeline)),
+            **summarise(records, step.loop, run_speed(clock, len(records), loop_s)),
             "streaming": streaming,
             **({} if cfg.forecast == "none" else {"streaming_as_delivered": _as_delivered(gt, stream, fps)}),
             "forecast": {

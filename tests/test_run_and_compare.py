@@ -44,7 +44,7 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
     world = {"setup", "simulation", "render", "ground_truth"}  # timed in the render process
     camera = {"ground_truth_flow", "sensor_effects", "perception", "consumer_motion", "scoring_and_writing", "video"}
     assert set(summary["wall_ms_per_frame"]) == world | camera | {"streaming_scores"}
-    assert summary["render_process"] is True and summary["frames_per_second"] > 0
+    assert summary["config"]["render_process"] is True and summary["frames_per_second"] > 0
     assert "frames/s" in capsys.readouterr().out
     assert main(["run", "stop_and_go", "--policy", "greedy", "--frames", "2", "--out", str(tmp_path / "bad")]) == 2
     assert "unknown 'greedy'" in capsys.readouterr().err

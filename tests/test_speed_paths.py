@@ -25,7 +25,7 @@ from scenarios.catalogue import load_scenario
 from scenarios.fast_road import FastRoad
 from scenarios.simulation import ScenarioSimulation
 
-SPEED_FIELDS = ("wall_ms_per_frame", "frames_per_second", "render_process")
+SPEED_FIELDS = ("wall_ms_per_frame", "frames_per_second")
 
 
 @pytest.mark.parametrize("name, ticks, ram", [("dense_traffic", 40, False), ("lead_brake", 150, True)])
@@ -80,12 +80,12 @@ def test_run_with_the_render_process_writes_the_same_bytes(tmp_path):
     """frames.jsonl byte for byte, summary.json but its wall-clock fields (model latency)."""
     outputs = {}
     for pipeline in (False, True):
-        cfg = RunConfig(scenario="stop_and_go", frames=14, size="160x96", video=False, pipeline=pipeline)
+        cfg = RunConfig(scenario="stop_and_go", frames=14, size="160x96", video=False, render_process=pipeline)
         summary = run_scenario(cfg, tmp_path / str(pipeline))
-        assert summary["render_process"] is pipeline and summary["frames_per_second"] > 0
+        assert summary["config"]["render_process"] is pipeline and summary["frames_per_second"] > 0
         for name in SPEED_FIELDS:
             summary.pop(name)
-        summary["config"].pop("pipeline")
+        summary["config"].pop("render_process")
         outputs[pipeline] = ((tmp_path / str(pipeline) / "frames.jsonl").read_bytes(), json.dumps(summary))
     assert outputs[False] == outputs[True]
     assert torch.get_num_threads() > 1 or torch.get_num_threads() == cv2.getNumThreads() == 1  # restored
@@ -285,8 +285,8 @@ def test_render_and_compare_with_the_render_process_write_what_one_process_write
     )
     outputs = []
     for pipeline in (True, False):
-        cfg = CompareConfig(scenario=str(scenario), frames=12, policies=["odn", "lyapunov"], pipeline=pipeline)
+        cfg = CompareConfig(scenario=str(scenario), frames=12, policies=["odn", "lyapunov"], render_process=pipeline)
         result = compare_policies(cfg)[0]
-        result["config"].pop("pipeline")
+        result["config"].pop("render_process")
         outputs.append(json.dumps(result, sort_keys=True, default=str))
     assert outputs[0] == outputs[1]

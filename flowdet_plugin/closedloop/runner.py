@@ -10,14 +10,11 @@ is recorded beside, never fed back.
 
 from __future__ import annotations
 
-from contextlib import nullcontext
-
 from pydantic import BaseModel, ConfigDict, Field
 
 from flowdet_plugin.closedloop.acc import AccConfig, AccController
 from flowdet_plugin.closedloop.delayed import DelayedResults
 from flowdet_plugin.closedloop.lead import LeadTracker, pick_lead
-from flowdet_plugin.common.processes import native_threads
 from flowdet_plugin.run import summarise
 from flowdet_plugin.scenario_env import ScenarioEnv
 from flowdet_plugin.scoring.matching import frame_boxes
@@ -94,11 +91,6 @@ def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
 
 
 def _drive(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[list[dict], dict]:
-    with native_threads(1) if cfg.render_process else nullcontext():  # one core each: this and the world's
-        return _drive_here(cfg, policy, actions)
-
-
-def _drive_here(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[list[dict], dict]:
     spec = load_scenario(cfg.scenario)
     if cfg.fps is not None:
         spec = spec.with_overrides(camera={"fps": cfg.fps})  # the duration stays: frames = duration x fps

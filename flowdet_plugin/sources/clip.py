@@ -97,20 +97,6 @@ class FrameMaker:
             rgb = self.effects.apply(out.rgb, snap.t, rng, backward)
         return assemble_frame(out, snap, index, self.spec.name, seed, rgb, extras=extras, objects=objects)
 
-    def frame(
-        self,
-        renderer,
-        sim: ScenarioSimulation,
-        snap: SimSnapshot,
-        previous: SimSnapshot | None,
-        index: int,
-        seed: int,
-        rng: np.random.Generator,
-    ):
-        """The Frame of ``snap`` (no regime label, no forward flow) and the renderer's output."""
-        out, extras = self.render(renderer, sim, snap)
-        return self.finish(out, snap, previous, index, seed, rng, extras, self.ground_truth(out, snap)), out
-
 
 class SimulatedClip:
     """Frames of ``spec`` run with ``seed``: ``frames`` of them (default: the scenario's duration).

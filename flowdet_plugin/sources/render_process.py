@@ -11,6 +11,9 @@ Two ways to drive it: ``remote_ticks`` streams a recorded clip's ticks (the worl
 scenario's speed profile); ``RemoteWorld`` steps on request (a closed loop: the controller's target
 speed for tick k+1 is sent, and the world simulates and renders it while the caller perceives tick k).
 
+While it runs, the caller keeps one thread per native pool (torch, OpenCV: ``native_threads``), so
+the two processes have a core each; the pools are restored when it ends.
+
 The process never outlives the caller: it ends with the caller's process (``exit_with_parent``),
 is terminated when the caller stops reading (a run that fails or is interrupted), and an error in
 it is raised in the caller with its traceback.
@@ -26,9 +29,10 @@ import signal
 import time
 import traceback
 from collections.abc import Iterator
+from contextlib import ExitStack
 from multiprocessing.connection import Connection
 
-from flowdet_plugin.common.processes import exit_with_parent, spawn_env, thread_env
+from flowdet_plugin.common.processes import exit_with_parent, native_threads, spawn_env, thread_env
 from flowdet_plugin.common.shared_ring import SharedRing
 from flowdet_plugin.sources.world import ScenarioWorld
 
@@ -161,11 +165,12 @@ def remote_ticks(clip) -> Iterator:
     balance = GroundTruthBalance(context)
     process = _start(context, _produce, (clip, ticks, ring, balance))
     try:
-        while True:
-            kind, item = _next(ticks, process, clip.spec.name, balance)
-            if kind == "end":
-                return
-            yield _received(ring, item)
+        with native_threads(1):
+            while True:
+                kind, item = _next(ticks, process, clip.spec.name, balance)
+                if kind == "end":
+                    return
+                yield _received(ring, item)
     finally:
         _stop(process, ring, ticks)
 
@@ -174,14 +179,12 @@ def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, balanc
     """Child: tick 0, then one more tick per ("step", target speed) request, until ("stop", None)."""
     _child_start(parent_pid)
     try:
-        world = ScenarioWorld(spec, seed, maker, renderer)
+        world = LocalWorld(spec, seed, maker, renderer, balance.in_world)
         try:
-            index = 0
-            _send(conn, ring, world.tick(index, ground_truth=balance.in_world()))
+            _send(conn, ring, world.receive())
             while (request := conn.recv())[0] == "step":
-                world.step(request[1])
-                index += 1
-                _send(conn, ring, world.tick(index, ground_truth=balance.in_world()))
+                world.request(request[1])
+                _send(conn, ring, world.receive())
         finally:
             world.close()
     except BaseException as exc:  # noqa: BLE001  (every failure is reported to the caller)
@@ -190,11 +193,12 @@ def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, balanc
 
 class LocalWorld:
     """A ``ScenarioWorld`` driven by requests, in this process: ``receive()`` gives tick 0, then after each
-    ``request(target)`` the next tick (``RemoteWorld``'s protocol, nothing run ahead)."""
+    ``request(target)`` the next tick (``RemoteWorld``'s protocol, nothing run ahead). ``ground_truth()``:
+    whether to extract each tick's ground truth here (``GroundTruthBalance.in_world`` in the render process)."""
 
-    def __init__(self, spec, seed: int, maker, renderer: str = "tiny") -> None:
+    def __init__(self, spec, seed: int, maker, renderer: str = "tiny", ground_truth=lambda: True) -> None:
         self.world = ScenarioWorld(spec, seed, maker, renderer)
-        self._index, self._target = -1, None
+        self._index, self._target, self._ground_truth = -1, None, ground_truth
 
     def request(self, ego_target_speed: float | None) -> None:
         self._target = ego_target_speed
@@ -203,7 +207,7 @@ class LocalWorld:
         if self._index >= 0:
             self.world.step(self._target)
         self._index += 1
-        return self.world.tick(self._index)
+        return self.world.tick(self._index, ground_truth=self._ground_truth())
 
     def close(self) -> None:
         self.world.close()
@@ -222,6 +226,8 @@ class RemoteWorld:
         self._ring, self._balance = _render_ring(context, spec, 2), GroundTruthBalance(context)
         self._process = _start(context, _serve, (spec, seed, maker, renderer, child, self._ring, self._balance))
         child.close()
+        self._threads = ExitStack()
+        self._threads.enter_context(native_threads(1))
 
     def request(self, ego_target_speed: float | None) -> None:
         self._conn.send(("step", ego_target_speed))
@@ -238,3 +244,4 @@ class RemoteWorld:
             self._process.join(timeout=5.0)
         _stop(self._process, self._ring)
         self._conn.close()
+        self._threads.close()

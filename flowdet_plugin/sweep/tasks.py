@@ -13,7 +13,7 @@ from pathlib import Path
 
 from flowdet_plugin.export.staging import staged_output_dir
 
-TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second", "render_process")
+TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second")
 RUN_KEYS = ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps", "scheduler", "platform", "actions")
 
 
@@ -26,9 +26,9 @@ def _split_timing(summary: dict) -> tuple[dict, dict]:
 def _open_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]:
     from flowdet_plugin.run import RunConfig, run_scenario
 
-    cfg = RunConfig(**{k: params[k] for k in (*RUN_KEYS, "size")}, video=False, pipeline=render_process)
+    cfg = RunConfig(**{k: params[k] for k in (*RUN_KEYS, "size")}, video=False, render_process=render_process)
     result, timing = _split_timing(run_scenario(cfg, out, overwrite=True))
-    result["config"].pop("pipeline")  # how it ran, not what: the result is the same either way
+    result["config"].pop("render_process")  # how it ran, not what: the result is the same either way
     return result, timing
 
 
