@@ -223,6 +223,7 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     from flowdet_plugin.experiments.config import ClipRef, HybridExperimentConfig
     from flowdet_plugin.experiments.latency import LatencyConfig
     from flowdet_plugin.experiments.runner import run_experiments, wanted_experiments
+    from flowdet_plugin.report import write_report
 
     wanted_experiments(args.name)  # bad names fail before the output folder is looked at
     shadow = {"frames": args.frames, "c_th": args.c_th}
@@ -288,6 +289,7 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
             forecast_cfg,
             switching_cfg,
         )
+        paths.append(write_report(stage))
     for path in paths:
         print(f"wrote {out / path.name}")
     return 0
@@ -307,18 +309,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print("\n".join(summary_lines(summary)))
     print(
         f"wrote {out}/ (frames.jsonl, summary.json, ground_truth.coco.json, results.stream.json, queue.png, "
-        f"latency_cdf.png{', annotated.mp4' if cfg.video else ''})"
+        f"latency_cdf.png{', annotated.mp4' if cfg.video else ''}, report.html)"
     )
     return 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from flowdet_plugin.compare import CompareConfig, write_comparison
+    from flowdet_plugin.report import write_report
 
     cfg = CompareConfig(**_given_fields(args, CompareConfig))
     out = Path(args.out)
     with staged_output_dir(out, args.overwrite, "compare") as stage:
-        paths = write_comparison(cfg, stage)
+        paths = [*write_comparison(cfg, stage), write_report(stage)]
         table = (stage / "compare.md").read_text()
     for path in paths:
         print(f"wrote {out / path.name}")
@@ -360,23 +363,27 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from flowdet_plugin.report import write_report
     from flowdet_plugin.sweep.runner import run_sweep
     from flowdet_plugin.sweep.spec import load_sweep_spec
 
     data = run_sweep(
         load_sweep_spec(args.spec), Path(args.out), args.backend, args.workers, args.address, command="sweep"
     )
+    write_report(Path(args.out))
     c = data["counts"]
     print(f"{c['runs']} runs: {c['skipped']} already done, {c['ok']} ok, {c['error']} failed ({c['wall_s']} s)")
     print((Path(args.out) / "aggregate.md").read_text())
+    print(f"wrote {Path(args.out) / 'report.html'}")
     return 1 if c["error"] else 0
 
 
 def _cmd_test_scenarios(args: argparse.Namespace) -> int:
+    from flowdet_plugin.closedloop.cases import case_failed, scenario_cases
     from flowdet_plugin.closedloop.junit import write_junit
+    from flowdet_plugin.report import write_report
     from flowdet_plugin.sweep.runner import run_sweep
     from flowdet_plugin.sweep.spec import SweepSpec
-    from flowdet_plugin.sweep.store import RunStore
 
     names = args.scenarios or [n for n in catalogue_names() if load_scenario(n).criteria is not None]
     seeds = args.seed or [load_scenario(n).seed for n in names[:1]]
@@ -394,41 +401,29 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
     )
     out = Path(args.out)
     data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios")
-    store, cases = RunStore(out), []
-    for key, params in zip(data["keys"], spec.tasks()):
-        rec = store.record(key)
-        scheduler = "" if params["scheduler"] == DEFAULT_SCHEDULER else f",{params['scheduler']}"
-        name = f"{params['policy']}[seed={params['seed']}{scheduler}]"
-        if rec["status"] == "ok":
-            cases.append(
-                {
-                    "scenario": params["scenario"],
-                    "name": name,
-                    "time_s": rec["timing"]["task_s"],
-                    "results": rec["result"]["criteria"],
-                    "error": None,
-                }
-            )
-        else:
-            cases.append(
-                {
-                    "scenario": params["scenario"],
-                    "name": name,
-                    "time_s": 0.0,
-                    "results": [],
-                    "error": rec["error"] + "\n" + rec.get("traceback", ""),
-                }
-            )
+    cases = scenario_cases(out, data["keys"])
     write_junit(out / "junit.xml", cases)
-    failed = [c for c in cases if c["error"] or not all(r["passed"] for r in c["results"])]
+    write_report(out)
+    failed = [c for c in cases if case_failed(c)]
     for c in cases:
         bad = [r["name"] for r in c["results"] if not r["passed"]]
         print(
             f"{c['scenario']:12s} {c['name']:28s} "
             f"{'ERROR' if c['error'] else 'FAIL ' + ', '.join(bad) if bad else 'pass'}"
         )
-    print(f"{len(cases) - len(failed)}/{len(cases)} passed; wrote {out / 'junit.xml'} and {out / 'aggregate.md'}")
+    print(
+        f"{len(cases) - len(failed)}/{len(cases)} passed; wrote {out / 'junit.xml'}, {out / 'aggregate.md'} and "
+        f"{out / 'report.html'}"
+    )
     return 1 if failed else 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from flowdet_plugin.report import rebuild_reports
+
+    for path in rebuild_reports(Path(args.folder)):
+        print(f"wrote {path}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -634,6 +629,12 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument("--platform", choices=PLATFORM_CHOICES, help="streaming, forecast: " + PLATFORM_HELP)
     experiment.add_argument("--workers", type=int, help="streaming, forecast: clips recorded in parallel (default 2)")
     experiment.set_defaults(func=_cmd_experiment)
+
+    report = sub.add_parser(
+        "report", help="(re)build report.html of a run, compare, test-scenarios, sweep or experiment folder"
+    )
+    report.add_argument("folder", help="a folder that one of those commands wrote (its runs' pages too)")
+    report.set_defaults(func=_cmd_report)
     return parser
 
 

@@ -238,6 +238,7 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     )
     data = {
         "config": cfg.model_dump(),
+        "scenario": spec.identity(cfg.seed),
         "scenario_fps": fps,
         "operating_point": point.model_dump(),
         "profile": profile.model_dump(),
@@ -265,26 +266,29 @@ def _of(bound: dict | None, best_key: str) -> str:
     return f"{bound['found']} / {bound[best_key]:.0f} = {bound['fraction']}"
 
 
-def _table(results: dict, point: OperatingPoint, scheduler: str) -> str:
-    header = [
-        "policy",
-        "recall",
-        "precision",
-        "TPR",
-        "timely recall",
-        "timely precision",
-        "sAP50",
-        "miss",
-        "mean lag [frames]",
-        "Q time-average",
-        "Q max",
-        "dropped",
-        "switches",
-        "Hybrid share",
-        "found / offline optimum",
-        "timely found / ceiling",
-        "decision FLOPs",
-    ]
+POLICY_HEADER = (
+    "policy",
+    "recall",
+    "precision",
+    "TPR",
+    "timely recall",
+    "timely precision",
+    "sAP50",
+    "miss",
+    "mean lag [frames]",
+    "Q time-average",
+    "Q max",
+    "dropped",
+    "switches",
+    "Hybrid share",
+    "found / offline optimum",
+    "timely found / ceiling",
+    "decision FLOPs",
+)
+
+
+def policy_rows(results: dict) -> list[list]:
+    """One row of ``POLICY_HEADER`` per policy of a comparison's ``policies`` record (Markdown and the report)."""
     rows = []
     for policy, s in results.items():
         c, t = s["overall"]["capture"], s["overall"]["timely"]
@@ -309,16 +313,14 @@ def _table(results: dict, point: OperatingPoint, scheduler: str) -> str:
                 s["decision_flops"],
             ]
         )
+    return rows
+
+
+def policy_notes(results: dict, scheduler: str) -> str:
+    """What the columns of ``POLICY_HEADER`` mean, with this comparison's timely ceiling."""
     ceiling = next(iter(results.values()))["timely_ceiling"]
-    stated = (
-        describe(point) + f"; scheduler {scheduler}" + (f"\n\n**Warning**: {point.warning}" if point.warning else "")
-    )
     return (
-        "# Policies on the same frames\n\n"
-        + stated
-        + "\n\n"
-        + markdown_table(header, rows)
-        + "\n\nHybrid share: fraction of the processed frames run with flow (latest skips frames overtaken while "
+        "Hybrid share: fraction of the processed frames run with flow (latest skips frames overtaken while "
         "the processor was busy). Timely: each result scored against the frame at which it is available. sAP50: "
         "streaming AP (every frame answered by the newest result available at its time; miss = frames with none "
         "yet; lag = frames between a frame and the one its answer was computed on). Offline optimum: the most "
@@ -326,7 +328,22 @@ def _table(results: dict, point: OperatingPoint, scheduler: str) -> str:
         "ground truth (DESIGN §4.2; fifo only, where every frame is processed). Timely ceiling: no per-frame "
         f"schedule of the actions finds more vehicles timely (summed over its results) than {ceiling['upper']:.0f} "
         f"(a bound over the {scheduler} scheduler's state in bins of {ceiling['bin_frames']} frames); a real "
-        f"schedule found {ceiling['achieved']:.0f} (gap {ceiling['gap']:.0f}).\n"
+        f"schedule found {ceiling['achieved']:.0f} (gap {ceiling['gap']:.0f})."
+    )
+
+
+def _table(results: dict, point: OperatingPoint, scheduler: str) -> str:
+    stated = (
+        describe(point) + f"; scheduler {scheduler}" + (f"\n\n**Warning**: {point.warning}" if point.warning else "")
+    )
+    return (
+        "# Policies on the same frames\n\n"
+        + stated
+        + "\n\n"
+        + markdown_table(POLICY_HEADER, policy_rows(results))
+        + "\n\n"
+        + policy_notes(results, scheduler)
+        + "\n"
     )
 
 

@@ -41,6 +41,7 @@ from flowdet_plugin.forecast.consumer import (
     score_with_consumer,
 )
 from flowdet_plugin.perception.step import PerceptionStep
+from flowdet_plugin.report import write_report
 from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.scoring.records import frame_record, score_summary
@@ -324,6 +325,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
         write_stream_files(stage, gt, stream)
         summary = {
             "config": cfg.model_dump(),
+            "scenario": spec.identity(clip.seed),
             "scenario_fps": fps,
             "operating_point": point.model_dump(),
             "actions": [a.model_dump(mode="json") for a in step.actions],
@@ -338,6 +340,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
         }
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
         plot_run(records, stage, fps)
+        write_report(stage)
     return summary
 
 

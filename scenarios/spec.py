@@ -206,6 +206,15 @@ class ScenarioSpec(_Strict):
         """Frames in a full clip: duration x fps."""
         return max(1, round(self.duration * self.camera.fps))
 
+    def identity(self, seed: int | None) -> dict:
+        """What a result was made from, for its summary: name, the seed used, camera 'WxH' [px], fps [frames/s]."""
+        return {
+            "name": self.name,
+            "seed": self.seed if seed is None else int(seed),
+            "camera": f"{self.camera.width}x{self.camera.height}",
+            "fps": self.camera.fps,
+        }
+
     def with_overrides(self, **sections: dict) -> ScenarioSpec:
         """A validated copy with some fields replaced, e.g. ``camera={"width": 320}``."""
         data = self.model_dump()

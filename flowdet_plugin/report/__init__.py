@@ -1,0 +1,56 @@
+"""``report.html``: one self-contained page per result folder, built from the folder's files alone.
+
+``write_report(DIR)`` reads the manifest to learn which command wrote DIR, builds that kind's page
+(``pages.py``) from its files and writes DIR/report.html atomically. Plots are embedded; the
+annotated video and the linked run pages are relative paths inside the folder.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from flowdet_plugin.common.atomic import atomic_write_text
+from flowdet_plugin.export.staging import MANIFEST, read_manifest
+from flowdet_plugin.report.pages import PAGES, REPORT, ReportError, files_of
+from flowdet_plugin.report.render import render_page
+
+__all__ = ["REPORT", "ReportError", "rebuild_reports", "write_report"]
+FOLDERS_WITH_RUNS = ("sweep", "test-scenarios")
+
+
+def _command(folder: Path) -> str:
+    manifest = read_manifest(folder)
+    if manifest is None:
+        raise ReportError(
+            f"{folder}: not a folder that flowdet wrote (no {MANIFEST}); a report is made from the folder of "
+            "`flowdet run`, `compare`, `test-scenarios`, `sweep` or `experiment`"
+        )
+    if manifest["command"] not in PAGES:
+        raise ReportError(
+            f"{folder}: written by `flowdet {manifest['command']}`, which has no report; reports cover the folders "
+            "of `flowdet run`, `compare`, `test-scenarios`, `sweep` and `experiment`"
+        )
+    return manifest["command"]
+
+
+def write_report(folder: Path) -> Path:
+    """DIR/report.html for the folder flowdet wrote at DIR; its path. A ``ReportError`` names what is wrong."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ReportError(f"{folder}: no such folder")
+    command = _command(folder)
+    template, context = PAGES[command](folder)
+    html = render_page(template, {**context, "manifest": read_manifest(folder), "files": files_of(folder)})
+    atomic_write_text(folder / REPORT, html)
+    return folder / REPORT
+
+
+def rebuild_reports(folder: Path) -> list[Path]:
+    """``flowdet report DIR``: DIR's page and, for a sweep or scenario tests, first each run's page it links."""
+    folder = Path(folder)
+    written = []
+    if folder.is_dir() and _command(folder) in FOLDERS_WITH_RUNS and (folder / "runs").is_dir():
+        for run in sorted((folder / "runs").iterdir()):
+            if run.is_dir() and not run.name.startswith(".") and read_manifest(run) is not None:
+                written.append(write_report(run))
+    return [*written, write_report(folder)]

@@ -1,0 +1,390 @@
+"""One report page per kind of result folder, built from the folder's files alone.
+
+Each ``*_page(folder)`` reads what its command wrote and returns the template and its context; a
+missing or unreadable file is a ``ReportError`` that names it.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from markdown_it import MarkdownIt
+from markupsafe import Markup
+
+from flowdet_plugin.report.render import image_uri
+from flowdet_plugin.report.tables import (
+    Cell,
+    Table,
+    band_table,
+    criteria_table,
+    key_values,
+    queue_table,
+    regimes_of,
+    score_table,
+    verdict,
+)
+
+REPORT = "report.html"
+
+
+class ReportError(ValueError):
+    """A folder's files cannot be made into a report; the message names the file."""
+
+
+@dataclass(frozen=True)
+class Figure:
+    title: str
+    file: str
+    uri: str
+
+
+@dataclass(frozen=True)
+class Video:
+    """The annotated video: ``src`` relative to the page, ``fps`` its frame rate, ``timeline`` one entry a frame."""
+
+    src: str
+    fps: float
+    timeline: list[dict]
+
+
+def read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ReportError(f"{path}: missing; the report needs it (was the command interrupted?)") from None
+    except (OSError, ValueError) as exc:
+        raise ReportError(f"{path}: cannot be read as JSON ({exc})") from None
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    try:
+        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    except FileNotFoundError:
+        raise ReportError(f"{path}: missing; the report needs it") from None
+    except (OSError, ValueError) as exc:
+        raise ReportError(f"{path}: cannot be read as JSON lines ({exc})") from None
+
+
+def figures(folder: Path, titles: dict[str, str]) -> list[Figure]:
+    """The PNGs among ``titles`` (file name -> title) that exist, embedded."""
+    return [Figure(title, name, image_uri(folder / name)) for name, title in titles.items() if (folder / name).is_file()]
+
+
+def files_of(folder: Path) -> list[dict]:
+    """The folder's own files (not hidden, not the report), for the page's file list."""
+    return [
+        {"name": p.name + ("/" if p.is_dir() else ""), "bytes": None if p.is_dir() else p.stat().st_size}
+        for p in sorted(folder.iterdir())
+        if not p.name.startswith(".") and p.name != REPORT
+    ]
+
+
+def _settings(config: dict, scenario: dict, not_shown: tuple[str, ...] = ()) -> Table:
+    shown = {
+        "scenario": scenario.get("name", config.get("scenario")),
+        "scenario file / name given": config.get("scenario"),
+        "seed": scenario.get("seed", config.get("seed")),
+        "camera [px]": scenario.get("camera"),
+        "camera rate [frames/s]": scenario.get("fps", config.get("fps")),
+    }
+    shown.update({k: v for k, v in config.items() if k not in ("scenario", "seed", "acc", *not_shown)})
+    return key_values("settings", shown)
+
+
+def _operating_point(point: dict | None) -> str | None:
+    if not point:
+        return None
+    loads = ", ".join(f"{k} {v:.2f}" for k, v in point["loads"].items())
+    text = (
+        f"{point['fps']:g} frames/s, platform {point['platform']} x {point['platform_scale']:g} ({point['source']}); "
+        f"queue load a/b: {loads}"
+    )
+    return text + (f". Warning: {point['warning']}" if point.get("warning") else "")
+
+
+def _actions(summary: dict) -> Table | None:
+    actions = summary.get("actions")
+    if not actions:
+        return None
+    header = ("action", "detector", "input size", "flow estimator", "service [frames]", "expected precision")
+    rows = [
+        [a["name"], a["detector"], a["input_size"], a["ofen"], a["service"], a.get("expected_precision")]
+        for a in actions
+    ]
+    return Table("actions", header, rows)
+
+
+def _speed(summary: dict) -> Table | None:
+    stages = summary.get("wall_ms_per_frame")
+    if not stages:
+        return None
+    rows = [[stage, ms] for stage, ms in stages.items()]
+    rows.append(["frame loop [frames/s]", summary.get("frames_per_second")])
+    caption = "Wall clock on the machine that ran it (the two processes overlap); not part of any score."
+    return Table("speed", ("stage", "wall ms per frame"), rows, caption)
+
+
+def _timeline(records: list[dict]) -> list[dict]:
+    return [
+        {
+            "frame": r["frame"],
+            "t": r["t"],
+            "regime": r["regime"],
+            "action": r["decision"].get("action") or "skipped",
+            "backlog": r["decision"].get("backlog_after"),
+            "detections": len(r["detections"]),
+        }
+        for r in records
+    ]
+
+
+def run_page(folder: Path) -> tuple[str, dict]:
+    """``flowdet run`` (and each run of a sweep): settings, scores per regime, queue, plots, video."""
+    summary = read_json(folder / "summary.json")
+    config, scenario = summary["config"], summary.get("scenario", {})
+    records = read_jsonl(folder / "frames.jsonl")
+    streaming = summary.get("streaming", {})
+    video = None
+    if (folder / "annotated.mp4").is_file():
+        video = Video("annotated.mp4", summary["scenario_fps"], _timeline(records))
+    name = scenario.get("name", config["scenario"])
+    return "run.html.j2", {
+        "title": f"run · {name} · {config['policy']}",
+        "scenario": name,
+        "settings": _settings(config, scenario),
+        "operating_point": _operating_point(summary.get("operating_point")),
+        "actions": _actions(summary),
+        "scores": score_table(summary),
+        "bands": [band_table(k, streaming[k]) for k in ("per_distance", "per_difficulty") if k in streaming],
+        "queue": queue_table(summary),
+        "speed": _speed(summary),
+        "figures": figures(
+            folder,
+            {
+                "queue.png": "Queue backlog and decisions over time",
+                "latency_cdf.png": "Latency CDF per action",
+            },
+        ),
+        "video": video,
+    }
+
+
+def case_page(folder: Path) -> tuple[str, dict]:
+    """One closed-loop scenario test: its criteria (measured against limits), scores, queue and plot."""
+    summary = read_json(folder / "summary.json")
+    config = summary["config"]
+    return "case.html.j2", {
+        "title": f"scenario test · {config['scenario']} · {config['policy']} seed {config['seed']}",
+        "scenario": config["scenario"],
+        "passed": summary["passed"],
+        "criteria": criteria_table(summary["criteria"]),
+        "settings": _settings(config, {}),
+        "measured": key_values("measured", {k: v for k, v in summary["measured"].items() if k != "timely_recall"}),
+        "scores": score_table(summary),
+        "queue": queue_table(summary),
+        "figures": figures(folder, {"closed_loop.png": "Closed loop: gap, speeds, commands and the queue"}),
+    }
+
+
+def compare_page(folder: Path) -> tuple[str, dict]:
+    """``flowdet compare``: every policy on the same frames, the offline optimum and the timely ceiling."""
+    from flowdet_plugin.compare import POLICY_HEADER, policy_notes, policy_rows
+
+    data = read_json(folder / "compare.json")
+    scenario = data.get("scenario", {})
+    policies = data["policies"]
+    first = next(iter(policies.values()))
+    regimes = [g for g in regimes_of(first) if g != "overall"]
+    per_regime = []
+    for policy, s in policies.items():
+        row = [policy]
+        for g in regimes:
+            row += [s["per_regime"].get(g, {}).get("timely", {}).get("recall"), s["streaming"].get(g, {}).get("sAP50")]
+        per_regime.append(row)
+    regime_header = ("policy", *(f"{g} {m}" for g in regimes for m in ("timely recall", "sAP50")))
+    return "compare.html.j2", {
+        "title": f"compare · {scenario.get('name', data['config']['scenario'])}",
+        "scenario": scenario.get("name", data["config"]["scenario"]),
+        "settings": _settings(data["config"], scenario, ("policy", "video")),
+        "operating_point": _operating_point(data.get("operating_point")),
+        "policies": Table("policies", POLICY_HEADER, policy_rows(policies)),
+        "per_regime": Table("per_regime", regime_header, per_regime),
+        "notes": policy_notes(policies, data["scheduler"]),
+        "figures": figures(folder, {"compare_fig4.png": "Fig. 4: queue backlog and time-average recall"}),
+    }
+
+
+def _run_link(folder: Path, key: str) -> str | None:
+    return f"runs/{key}/{REPORT}" if (folder / "runs" / key / REPORT).is_file() else None
+
+
+def tests_page(folder: Path) -> tuple[str, dict]:
+    """``flowdet test-scenarios``: one table per scenario, a row per case, each criterion's value and limit."""
+    from flowdet_plugin.closedloop.cases import case_failed, scenario_cases
+
+    data = read_json(folder / "aggregate.json")
+    cases = scenario_cases(folder, data["keys"])
+    suites = []
+    for scenario in dict.fromkeys(c["scenario"] for c in cases):
+        mine = [c for c in cases if c["scenario"] == scenario]
+        criteria = list(dict.fromkeys(r["name"] for c in mine for r in c["results"]))
+        rows = []
+        for c in mine:
+            results = {r["name"]: r for r in c["results"]}
+            cells = [
+                Cell(f"{_value(results[n]['value'])} (limit {_value(results[n]['limit'])})", css=_css(results[n]))
+                if n in results
+                else "–"
+                for n in criteria
+            ]
+            status = verdict(not case_failed(c), error=c["error"] is not None)
+            rows.append([Cell(c["name"], href=_run_link(folder, c["key"])), status, c["time_s"], *cells])
+        suites.append(Table(scenario, ("case", "result", "time [s]", *criteria), rows))
+    failed = sum(case_failed(c) for c in cases)
+    errors = [{"name": f"{c['scenario']} {c['name']}", "text": c["error"]} for c in cases if c["error"]]
+    return "tests.html.j2", {
+        "title": f"scenario tests · {len(cases) - failed}/{len(cases)} passed",
+        "scenario": ", ".join(dict.fromkeys(c["scenario"] for c in cases)),
+        "passed": len(cases) - failed,
+        "total": len(cases),
+        "suites": suites,
+        "errors": errors,
+        "aggregate": _aggregate_table(data["rows"]),
+        "figures": figures(folder, {"aggregate_timely_recall.png": "Timely recall per regime (mean, 95% CI)"}),
+    }
+
+
+def _value(value) -> str:
+    return "–" if value is None else (f"{value:.4g}" if isinstance(value, float) else str(value))
+
+
+def _css(result: dict) -> str:
+    return "pass" if result["passed"] else "fail"
+
+
+AGGREGATE_COLUMNS = (
+    "capture_recall[overall]",
+    "timely_recall[overall]",
+    "timely_precision[overall]",
+    "sAP50[overall]",
+    "queue_mean",
+    "queue_max",
+    "hybrid_share",
+    "passed",
+    "min_ttc_s",
+)
+
+
+def _interval(metric: dict | None, seeds: int) -> str:
+    """'mean ± 95% half-width' of an aggregate metric, with its n where a run had none of it."""
+    if not metric or metric["mean"] is None:
+        return "–"
+    half = "" if metric["ci95"] is None else f" ± {metric['ci95']:.3f}"
+    return f"{metric['mean']:.3f}{half}" + ("" if metric["n"] == seeds else f" (n={metric['n']})")
+
+
+def _metric_title(name: str) -> str:
+    """'timely_recall[overall]' -> 'timely recall'; other regimes stay in brackets."""
+    return name.replace("[overall]", "").replace("_", " ")
+
+
+def _aggregate_table(rows: list[dict]) -> Table:
+    columns = [c for c in AGGREGATE_COLUMNS if any(c in r["metrics"] for r in rows)]
+    body = [
+        [
+            r["scenario"],
+            r["policy"],
+            r["V"],
+            "camera" if r["platform_scale"] is None else r["platform_scale"],
+            ", ".join(str(s) for s in r["seeds"]),
+            *(_interval(r["metrics"].get(c), len(r["seeds"])) for c in columns),
+        ]
+        for r in rows
+    ]
+    caption = "Mean ± 95% confidence half-width across the seeds (Student t); a single seed has no interval."
+    header = ("scenario", "policy", "V", "platform scale", "seeds", *map(_metric_title, columns))
+    return Table("aggregate", header, body, caption)
+
+
+def sweep_page(folder: Path) -> tuple[str, dict]:
+    """``flowdet sweep``: the aggregate with its intervals, and every run linked."""
+    from flowdet_plugin.sweep.store import RunStore
+
+    data = read_json(folder / "aggregate.json")
+    store = RunStore(folder)
+    runs = []
+    for key in data["keys"]:
+        rec = store.record(key)
+        if rec is None:
+            runs.append([key, "–", "–", "–", "–", Cell("not run", css="error"), None, None, None])
+            continue
+        p = rec["params"]
+        ok = rec["status"] == "ok"
+        result = rec["result"] if ok else {}
+        runs.append(
+            [
+                Cell(key, href=_run_link(folder, key)),
+                p["scenario"],
+                p["policy"],
+                p["seed"],
+                p["V"],
+                Cell("ok", css="pass") if ok else Cell("error", css="error"),
+                result.get("overall", {}).get("timely", {}).get("recall"),
+                result.get("streaming", {}).get("overall", {}).get("sAP50"),
+                result.get("queue", {}).get("time_average"),
+            ]
+        )
+    header = ("run", "scenario", "policy", "seed", "V", "status", "timely recall", "sAP50", "Q time-average")
+    spec = data["spec"]
+    return "sweep.html.j2", {
+        "title": f"sweep · {spec['name']}",
+        "scenario": ", ".join(spec["scenarios"]),
+        "counts": data["counts"],
+        "spec": key_values("spec", {k: v for k, v in spec.items() if v is not None}, ("field", "value")),
+        "aggregate": _aggregate_table(data["rows"]),
+        "runs": Table("runs", header, runs),
+        "errors": [{"name": k, "text": v} for k, v in data["errors"].items()],
+        "figures": figures(folder, {"aggregate_timely_recall.png": "Timely recall per regime (mean, 95% CI)"}),
+    }
+
+
+def _markdown() -> MarkdownIt:
+    """CommonMark with tables; raw HTML in the text is shown as text, never run."""
+    return MarkdownIt("commonmark", {"html": False}).enable("table")
+
+
+def experiment_page(folder: Path) -> tuple[str, dict]:
+    """``flowdet experiment``: each experiment's table (its NAME.md) and figures (NAME_*.png)."""
+    md = _markdown()
+    sections = []
+    for table in sorted(folder.glob("*.md")):
+        name = table.stem
+        if not (folder / f"{name}.json").is_file():
+            continue
+        pngs = sorted(p.name for p in folder.glob(f"{name}_*.png"))
+        sections.append(
+            {
+                "name": name,
+                "html": Markup(md.render(table.read_text())),
+                "figures": figures(folder, {p: p.removeprefix(f"{name}_").removesuffix(".png") for p in pngs}),
+            }
+        )
+    if not sections:
+        raise ReportError(f"{folder}: no experiment results (NAME.json with NAME.md) to report")
+    return "experiment.html.j2", {
+        "title": "experiment · " + ", ".join(s["name"] for s in sections),
+        "scenario": None,
+        "sections": sections,
+    }
+
+
+PAGES = {
+    "run": run_page,
+    "closed-loop": case_page,
+    "compare": compare_page,
+    "test-scenarios": tests_page,
+    "sweep": sweep_page,
+    "experiment": experiment_page,
+}

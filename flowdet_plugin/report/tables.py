@@ -1,0 +1,124 @@
+"""The tables of a report page, as plain data: a header and rows of cells (values, or links and verdicts).
+
+Pages pass them to the templates, which only lay them out; every number comes from a file that the
+command wrote (summary.json, compare.json, aggregate.json, the run records).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+REGIMES = ("overall", "stopped", "moving", "transition")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """A cell that is more than a value: a link (``href``, relative to the page) and/or a CSS class."""
+
+    text: object
+    href: str | None = None
+    css: str | None = None
+
+
+@dataclass(frozen=True)
+class Table:
+    """``header`` and ``rows`` of equal length; ``name`` is the table's ``data-table`` in the page."""
+
+    name: str
+    header: tuple[str, ...]
+    rows: list[list] = field(default_factory=list)
+    caption: str | None = None
+
+
+def verdict(passed: bool | None, error: bool = False) -> Cell:
+    """A pass / FAIL / ERROR cell (its class colours it and lets a test find it)."""
+    if error:
+        return Cell("ERROR", css="error")
+    return Cell("pass", css="pass") if passed else Cell("FAIL", css="fail")
+
+
+def regimes_of(summary: dict) -> list[str]:
+    """'overall' and the regimes a summary scored, in the order stopped, moving, transition."""
+    return ["overall", *(g for g in REGIMES[1:] if g in summary.get("per_regime", {}))]
+
+
+def _share(shares: dict | None) -> str:
+    return " · ".join(f"{k} {v:.3f}" for k, v in (shares or {}).items()) or "–"
+
+
+SCORE_HEADER = (
+    "regime",
+    "frames",
+    "capture recall",
+    "capture precision",
+    "timely recall",
+    "timely precision",
+    "sAP50",
+    "sAP50:95",
+    "miss",
+    "mean lag [frames]",
+    "action share",
+)
+
+
+def score_table(summary: dict) -> Table:
+    """Overall and per regime: capture and timely recall / precision, sAP (where the run scored it), shares."""
+    rows = []
+    streaming = summary.get("streaming", {})
+    for regime in regimes_of(summary):
+        scores = summary["overall"] if regime == "overall" else summary["per_regime"][regime]
+        stream = streaming.get(regime, {})
+        shares = summary.get("action_share") if regime == "overall" else summary.get("action_share_per_regime", {})
+        rows.append(
+            [
+                regime,
+                scores["capture"]["frames"],
+                scores["capture"]["recall"],
+                scores["capture"]["precision"],
+                scores["timely"]["recall"],
+                scores["timely"]["precision"],
+                stream.get("sAP50"),
+                stream.get("sAP50_95"),
+                stream.get("miss"),
+                stream.get("mean_lag_frames"),
+                _share(shares if regime == "overall" else shares.get(regime)),
+            ]
+        )
+    caption = (
+        "Capture: each result against the frame it was computed on. Timely: against the frame at which it "
+        "is available. sAP: streaming AP, every frame answered by the newest result available at its time."
+    )
+    if not streaming:
+        caption += " This run has no streaming scores (–)."
+    return Table("scores", SCORE_HEADER, rows, caption)
+
+
+def band_table(name: str, bands: dict) -> Table:
+    """sAP per distance band or difficulty (``streaming.per_distance`` / ``per_difficulty``)."""
+    rows = [[band, b["objects"], b["sAP50"], b["sAP50_95"]] for band, b in bands.items()]
+    return Table(name, (name.replace("_", " "), "objects", "sAP50", "sAP50:95"), rows)
+
+
+def queue_table(summary: dict) -> Table:
+    q = summary["queue"]
+    rows = [
+        ["time-average backlog [frames]", q["time_average"]],
+        ["max backlog [frames]", q["max"]],
+        ["final backlog [frames]", q["final"]],
+        ["dropped frames", q["dropped_frames"]],
+        ["skipped frames", q.get("skipped_frames")],
+        ["queue capacity [frames]", q["capacity"]],
+        ["scheduler", q["scheduler"]],
+        ["switches", summary["switches"]],
+        ["decision cost [FLOPs]", summary.get("decision_flops")],
+    ]
+    return Table("queue", ("queue", "value"), rows)
+
+
+def criteria_table(criteria: list[dict]) -> Table:
+    rows = [[c["name"], c["value"], c["limit"], verdict(c["passed"])] for c in criteria]
+    return Table("criteria", ("criterion", "measured", "limit", "result"), rows)
+
+
+def key_values(name: str, items: dict, header: tuple[str, str] = ("setting", "value")) -> Table:
+    return Table(name, header, [[k, v] for k, v in items.items()])
