@@ -14,6 +14,7 @@ import numpy as np
 from pydantic import Field
 
 from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.export.policy_table import POLICY_HEADER, policy_notes, policy_rows
 from flowdet_plugin.export.report import markdown_table, write_outputs
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecastSettings, score_with_consumer
 from flowdet_plugin.perception.recording import record_outcomes
@@ -257,79 +258,6 @@ def _capture_optimum(records: list[dict], summary: dict, costs: np.ndarray, foun
     best = offline_optimum(costs, found, sum(r["decision"]["latency_ms"] for r in records) / 1e3)
     got = summary["overall"]["capture"]["found"]
     return {**best, "found": got, "fraction": round(got / best["score"], 4) if best["score"] else None}
-
-
-def _of(bound: dict | None, best_key: str) -> str:
-    """'found / best = fraction' of a bound record, or n/a."""
-    if bound is None:
-        return "n/a"
-    return f"{bound['found']} / {bound[best_key]:.0f} = {bound['fraction']}"
-
-
-POLICY_HEADER = (
-    "policy",
-    "recall",
-    "precision",
-    "TPR",
-    "timely recall",
-    "timely precision",
-    "sAP50",
-    "miss",
-    "mean lag [frames]",
-    "Q time-average",
-    "Q max",
-    "dropped",
-    "switches",
-    "Hybrid share",
-    "found / offline optimum",
-    "timely found / ceiling",
-    "decision FLOPs",
-)
-
-
-def policy_rows(results: dict) -> list[list]:
-    """One row of ``POLICY_HEADER`` per policy of a comparison's ``policies`` record (Markdown and the report)."""
-    rows = []
-    for policy, s in results.items():
-        c, t = s["overall"]["capture"], s["overall"]["timely"]
-        rows.append(
-            [
-                policy,
-                c["recall"],
-                c["precision"],
-                c["tpr"],
-                t["recall"],
-                t["precision"],
-                s["streaming"]["overall"]["sAP50"],
-                s["streaming"]["overall"]["miss"],
-                s["streaming"]["overall"]["mean_lag_frames"],
-                s["queue"]["time_average"],
-                s["queue"]["max"],
-                s["queue"]["dropped_frames"],
-                s["switches"],
-                s["action_share"].get("hybrid", 0.0),
-                _of(s["offline_optimum"], "score"),
-                _of(s["timely_ceiling"], "upper"),
-                s["decision_flops"],
-            ]
-        )
-    return rows
-
-
-def policy_notes(results: dict, scheduler: str) -> str:
-    """What the columns of ``POLICY_HEADER`` mean, with this comparison's timely ceiling."""
-    ceiling = next(iter(results.values()))["timely_ceiling"]
-    return (
-        "Hybrid share: fraction of the processed frames run with flow (latest skips frames overtaken while "
-        "the processor was busy). Timely: each result scored against the frame at which it is available. sAP50: "
-        "streaming AP (every frame answered by the newest result available at its time; miss = frames with none "
-        "yet; lag = frames between a frame and the one its answer was computed on). Offline optimum: the most "
-        "vehicles found by any choice of action per frame that spends the policy's own total compute, knowing the "
-        "ground truth (DESIGN §4.2; fifo only, where every frame is processed). Timely ceiling: no per-frame "
-        f"schedule of the actions finds more vehicles timely (summed over its results) than {ceiling['upper']:.0f} "
-        f"(a bound over the {scheduler} scheduler's state in bins of {ceiling['bin_frames']} frames); a real "
-        f"schedule found {ceiling['achieved']:.0f} (gap {ceiling['gap']:.0f})."
-    )
 
 
 def _table(results: dict, point: OperatingPoint, scheduler: str) -> str:

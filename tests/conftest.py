@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+import yaml
 
 from flowdet_plugin.types import EgoState, RoadGeometry, SimSnapshot, VehicleState
 from renderers import CameraRig, make_renderer
@@ -64,3 +67,14 @@ def small_spec():
         return load_scenario(name).with_overrides(camera={"width": 160, "height": 96, **(camera or {})}, **over)
 
     return make
+
+
+def small_scenario(folder: Path, base: str = "stop_and_go", file_name: str | None = None, **changes) -> Path:
+    """A catalogue scenario at 160x96 with some sections changed, as a YAML file in ``folder``; its path."""
+    data = load_scenario(base).model_dump(mode="json")
+    data["camera"].update(width=160, height=96)
+    for section, fields in changes.items():
+        data[section] = {**(data[section] or {}), **fields} if isinstance(fields, dict) else fields
+    path = folder / (file_name or f"small_{base}.yaml")
+    path.write_text(yaml.safe_dump(data))
+    return path

@@ -17,24 +17,14 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import small_scenario
 
 from flowdet_plugin.cli import main
 from flowdet_plugin.sweep.reaper import descendants
 from flowdet_plugin.sweep.tasks import execute
-from scenarios.catalogue import load_scenario
 
 LAUNCH = "import sys; from flowdet_console import main; sys.exit(main())"
 TIMEOUT_S = 120.0
-
-
-def small_scenario(folder: Path, name: str = "stop_and_go", **changes) -> Path:
-    data = load_scenario(name).model_dump(mode="json")
-    data["camera"].update(width=160, height=96)
-    for section, fields in changes.items():
-        data[section] = {**(data[section] or {}), **fields} if isinstance(fields, dict) else fields
-    path = folder / f"small_{name}.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 def start(args: list[str], cwd: Path) -> subprocess.Popen:

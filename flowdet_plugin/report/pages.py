@@ -13,6 +13,7 @@ from pathlib import Path
 from markdown_it import MarkdownIt
 from markupsafe import Markup
 
+from flowdet_plugin.export.policy_table import POLICY_HEADER, policy_notes, policy_rows
 from flowdet_plugin.report.render import image_uri
 from flowdet_plugin.report.tables import (
     Cell,
@@ -69,7 +70,8 @@ def read_jsonl(path: Path) -> list[dict]:
 
 def figures(folder: Path, titles: dict[str, str]) -> list[Figure]:
     """The PNGs among ``titles`` (file name -> title) that exist, embedded."""
-    return [Figure(title, name, image_uri(folder / name)) for name, title in titles.items() if (folder / name).is_file()]
+    present = {name: title for name, title in titles.items() if (folder / name).is_file()}
+    return [Figure(title, name, image_uri(folder / name)) for name, title in present.items()]
 
 
 def files_of(folder: Path) -> list[dict]:
@@ -190,8 +192,6 @@ def case_page(folder: Path) -> tuple[str, dict]:
 
 def compare_page(folder: Path) -> tuple[str, dict]:
     """``flowdet compare``: every policy on the same frames, the offline optimum and the timely ceiling."""
-    from flowdet_plugin.compare import POLICY_HEADER, policy_notes, policy_rows
-
     data = read_json(folder / "compare.json")
     scenario = data.get("scenario", {})
     policies = data["policies"]

@@ -1,0 +1,258 @@
+"""report.html: every result folder gets a page built from its files, escaped, and right in a real browser.
+
+The browser half loads pages made by short real runs in headless Chromium (Debian's ``chromium``;
+``.ci/run`` installs it and sets FLOWDET_REQUIRE_BROWSER=1, so there a missing browser fails rather
+than skips) and reads the rendered DOM: the tables hold the files' numbers, every image has loaded,
+the video has a duration and steps by frames, and a failing scenario case is marked failed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+import yaml
+from conftest import small_scenario
+
+from flowdet_plugin.cli import main
+from flowdet_plugin.report import REPORT, ReportError, rebuild_reports, write_report
+from flowdet_plugin.report.browser import chromium_path
+
+HOSTILE_NAME = '<script>window.__owned = 1</script> & "quoted" <b>bold</b>'
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory) -> dict[str, Path]:
+    """One short real run of each command that writes a report (about 40 s on 2 cores)."""
+    root = tmp_path_factory.mktemp("reports")
+    hostile = small_scenario(root, "stop_and_go", file_name="hostile.yaml", name=HOSTILE_NAME)
+    assert main(["run", str(hostile), "--frames", "12", "--out", str(root / "run")]) == 0
+    passing = small_scenario(root, "lead_brake", file_name="lead_brake_pass.yaml")
+    failing = small_scenario(root, "lead_brake", file_name="lead_brake_fail.yaml", criteria={"min_gap_m": 1000.0})
+    argv = ["test-scenarios", str(passing), str(failing), "--frames", "20", "--out", str(root / "tests")]
+    assert main(argv) == 1  # the impossible gap fails its case
+    sweep = root / "sweep.yaml"
+    sweep.write_text(
+        yaml.safe_dump(
+            {
+                "name": "tiny",
+                "kind": "run",
+                "scenarios": [str(small_scenario(root, "stop_and_go"))],
+                "seeds": [3, 4],
+                "policies": ["lyapunov"],
+                "frames": 20,
+            }
+        )
+    )
+    assert main(["sweep", str(sweep), "--workers", "1", "--out", str(root / "sweep")]) == 0
+    argv = ["compare", str(small_scenario(root)), "--frames", "10", "--policies", "odn", "lyapunov"]
+    assert main([*argv, "--out", str(root / "compare")]) == 0
+    assert main(["experiment", "vsweep", "--frames", "6", "--seed", "4", "--out", str(root / "experiment")]) == 0
+    return {name: root / name for name in ("run", "tests", "sweep", "compare", "experiment")}
+
+
+def test_every_command_leaves_a_report_and_report_rebuilds_it_from_the_files_alone(folders, capsys):
+    pages = {name: folder / REPORT for name, folder in folders.items()}
+    assert all(p.is_file() for p in pages.values())
+    cases = sorted((folders["tests"] / "runs").glob(f"*/{REPORT}"))
+    runs = sorted((folders["sweep"] / "runs").glob(f"*/{REPORT}"))
+    assert len(cases) == 2 and len(runs) == 2  # each case and each sweep run has its own page
+    before = {p: p.read_text() for p in [*pages.values(), *cases, *runs]}
+    for p in before:
+        p.unlink()
+    for name in folders:
+        assert main(["report", str(folders[name])]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert {p: p.read_text() for p in before} == before  # the same page, from the files alone
+
+
+def test_a_hostile_scenario_name_is_text_in_the_page(folders):
+    html = (folders["run"] / REPORT).read_text()
+    assert HOSTILE_NAME not in html and "<script>window.__owned" not in html
+    assert "&lt;script&gt;window.__owned = 1&lt;/script&gt; &amp; &#34;quoted&#34; &lt;b&gt;bold&lt;/b&gt;" in html
+
+
+def test_report_refuses_what_is_not_a_flowdet_result_and_writes_nothing_there(tmp_path, folders, capsys):
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "summary.json").write_text("{}")
+    assert main(["report", str(foreign)]) == 2
+    assert "not a folder that flowdet wrote" in capsys.readouterr().err
+    assert sorted(p.name for p in foreign.iterdir()) == ["summary.json"]
+    clip = tmp_path / "clip"
+    assert main(["render", str(small_scenario(tmp_path)), "--frames", "2", "--out", str(clip)]) == 0
+    with pytest.raises(ReportError, match="written by `flowdet render`, which has no report"):
+        write_report(clip)
+    assert not (clip / REPORT).exists()
+    with pytest.raises(ReportError, match="no such folder"):
+        rebuild_reports(tmp_path / "absent")
+
+
+def test_a_damaged_result_file_is_named(tmp_path, folders):
+    copy = tmp_path / "run"
+    copy.mkdir()
+    for p in folders["run"].iterdir():
+        if p.name != REPORT:
+            (copy / p.name).write_bytes(p.read_bytes())
+    (copy / "summary.json").write_text('{"config": ')
+    with pytest.raises(ReportError, match=r"summary\.json: cannot be read as JSON"):
+        write_report(copy)
+    (copy / "summary.json").unlink()
+    with pytest.raises(ReportError, match=r"summary\.json: missing"):
+        write_report(copy)
+    assert not (copy / REPORT).exists()
+
+
+# --- in a real browser -------------------------------------------------------------------------------
+
+needs_browser = pytest.mark.skipif(
+    chromium_path() is None and not os.environ.get("FLOWDET_REQUIRE_BROWSER"),
+    reason="no Chromium here (apt-get install chromium; .ci/run installs it)",
+)
+
+
+@pytest.fixture(scope="module")
+def page():
+    from flowdet_plugin.report.browser import headless_chromium
+
+    with headless_chromium() as p:
+        yield p
+
+
+def _open(page, path: Path) -> None:
+    page.goto(path.resolve().as_uri())
+    page.wait_for_load_state("load")  # images included
+
+
+def _table(page, name: str) -> list[dict[str, str]]:
+    """A table of the rendered page as one dict per row, header -> the cell's visible text."""
+    return page.evaluate(
+        """(name) => {
+            const t = document.querySelector(`table[data-table="${name}"]`);
+            const head = [...t.querySelectorAll("thead th")].map((th) => th.innerText.trim());
+            return [...t.querySelectorAll("tbody tr")].map((tr) =>
+                Object.fromEntries([...tr.children].map((td, i) => [head[i], td.innerText.trim()])));
+        }""",
+        name,
+    )
+
+
+def _cell_classes(page, name: str, column: str) -> list[str]:
+    return page.evaluate(
+        """([name, column]) => {
+            const t = document.querySelector(`table[data-table="${name}"]`);
+            const i = [...t.querySelectorAll("thead th")].findIndex((th) => th.innerText.trim() === column);
+            return [...t.querySelectorAll("tbody tr")].map((tr) => tr.children[i].className);
+        }""",
+        [name, column],
+    )
+
+
+def _images_loaded(page) -> list[int]:
+    widths = page.evaluate("[...document.images].map((img) => img.complete ? img.naturalWidth : 0)")
+    assert widths, "the page has no images"
+    return widths
+
+
+def _close(text: str, value) -> bool:
+    if value is None:
+        return text == "–"
+    return abs(float(text) - value) <= 5e-5
+
+
+@needs_browser
+def test_run_page_in_a_browser_shows_the_summary_the_plots_and_a_steppable_video(folders, page):
+    summary = json.loads((folders["run"] / "summary.json").read_text())
+    _open(page, folders["run"] / REPORT)
+    assert page.inner_text('[data-field="scenario"]') == HOSTILE_NAME
+    assert page.evaluate("window.__owned") is None  # the name's <script> never ran
+    rows = {r["regime"]: r for r in _table(page, "scores")}
+    assert set(rows) == {"overall", *summary["per_regime"]}
+    for regime, row in rows.items():
+        scores = summary["overall"] if regime == "overall" else summary["per_regime"][regime]
+        stream = summary["streaming"][regime]
+        assert int(row["frames"]) == scores["capture"]["frames"]
+        for when in ("capture", "timely"):
+            for what in ("recall", "precision"):
+                assert _close(row[f"{when} {what}"], scores[when][what]), (regime, when, what)
+        assert _close(row["sAP50"], stream["sAP50"]) and _close(row["sAP50:95"], stream["sAP50_95"])
+        assert _close(row["mean lag [frames]"], stream["mean_lag_frames"])
+    queue = {r["queue"]: r["value"] for r in _table(page, "queue")}
+    assert _close(queue["time-average backlog [frames]"], summary["queue"]["time_average"])
+    assert int(queue["switches"]) == summary["switches"]
+    assert all(w > 0 for w in _images_loaded(page))
+    page.wait_for_function("document.getElementById('video').readyState >= 1", timeout=20_000)
+    duration = page.evaluate("document.getElementById('video').duration")
+    assert duration == pytest.approx(summary["frames"] / summary["scenario_fps"], abs=1.5 / summary["scenario_fps"])
+    records = [json.loads(line) for line in (folders["run"] / "frames.jsonl").read_text().splitlines()]
+    for _ in range(3):
+        page.click("button[data-step='1']")
+        page.wait_for_function("document.getElementById('video').seeking === false")
+    page.wait_for_function("document.getElementById('frame-readout').innerText.startsWith('frame 3 ')")
+    readout = page.inner_text("#frame-readout")
+    assert f"· {records[3]['regime']} · {records[3]['decision']['action']} ·" in readout
+    assert f"{len(records[3]['detections'])} detections" in readout
+
+
+@needs_browser
+def test_scenario_tests_page_marks_the_failing_case_and_links_each_case_page(folders, page):
+    _open(page, folders["tests"] / REPORT)
+    assert page.inner_text('[data-field="verdict"]') == "1 of 2 cases passed"
+    suites = page.eval_on_selector_all("table[data-table]", "ts => ts.map((t) => t.dataset.table)")
+    failing = next(s for s in suites if s.endswith("lead_brake_fail.yaml"))
+    passing = next(s for s in suites if s.endswith("lead_brake_pass.yaml"))
+    (bad,), (good,) = _table(page, failing), _table(page, passing)
+    assert bad["result"] == "FAIL" and _cell_classes(page, failing, "result") == ["fail"]
+    assert good["result"] == "pass" and _cell_classes(page, passing, "result") == ["pass"]
+    assert bad["min_gap_m"].endswith("(limit 1000)") and _cell_classes(page, failing, "min_gap_m") == ["fail"]
+    assert _cell_classes(page, failing, "no_collision") == ["pass"]  # the other criteria still pass
+    assert all(w > 0 for w in _images_loaded(page))
+    page.click(f'table[data-table="{failing}"] a')  # the case's own page
+    page.wait_for_load_state("load")
+    assert page.inner_text('[data-field="verdict"]') == "FAILED"
+    summary = json.loads((Path(page.url.removeprefix("file://")).parent / "summary.json").read_text())
+    shown = {r["criterion"]: r for r in _table(page, "criteria")}
+    for c in summary["criteria"]:
+        assert shown[c["name"]]["result"] == ("pass" if c["passed"] else "FAIL")
+        assert shown[c["name"]]["limit"] == str(c["limit"]) or _close(shown[c["name"]]["limit"], c["limit"])
+    assert all(w > 0 for w in _images_loaded(page))
+
+
+@needs_browser
+def test_sweep_page_shows_the_aggregate_and_links_every_run(folders, page):
+    data = json.loads((folders["sweep"] / "aggregate.json").read_text())
+    _open(page, folders["sweep"] / REPORT)
+    (row,) = _table(page, "aggregate")
+    seeds, metric = data["rows"][0]["seeds"], data["rows"][0]["metrics"]["timely_recall[overall]"]
+    interval = f"{metric['mean']:.3f}" + ("" if metric["ci95"] is None else f" ± {metric['ci95']:.3f}")
+    assert row["timely recall"] == interval + ("" if metric["n"] == len(seeds) else f" (n={metric['n']})")
+    assert row["seeds"] == ", ".join(map(str, seeds))
+    runs = _table(page, "runs")
+    assert [r["run"] for r in runs] == data["keys"] and {r["status"] for r in runs} == {"ok"}
+    links = page.eval_on_selector_all('table[data-table="runs"] a', "as => as.map((a) => a.href)")
+    assert len(links) == 2
+    for link in links:
+        page.goto(link)
+        page.wait_for_load_state("load")
+        assert page.title().startswith("flowdet run")
+        assert all(w > 0 for w in _images_loaded(page))
+
+
+@needs_browser
+def test_compare_and_experiment_pages_hold_their_files_numbers(folders, page):
+    data = json.loads((folders["compare"] / "compare.json").read_text())
+    _open(page, folders["compare"] / REPORT)
+    rows = {r["policy"]: r for r in _table(page, "policies")}
+    assert set(rows) == set(data["policies"])
+    for policy, s in data["policies"].items():
+        assert _close(rows[policy]["timely recall"], s["overall"]["timely"]["recall"])
+        assert _close(rows[policy]["sAP50"], s["streaming"]["overall"]["sAP50"])
+    assert all(w > 0 for w in _images_loaded(page))
+    _open(page, folders["experiment"] / REPORT)
+    assert page.eval_on_selector_all("section[data-experiment]", "s => s.map((x) => x.dataset.experiment)") == [
+        "vsweep"
+    ]
+    assert page.eval_on_selector_all("section table tbody tr", "rows => rows.length") > 0
+    assert all(w > 0 for w in _images_loaded(page))
