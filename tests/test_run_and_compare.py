@@ -19,6 +19,7 @@ def test_flowdet_run_writes_every_promised_file_and_rejects_bad_input(tmp_path, 
         "ground_truth.coco.json",
         "latency_cdf.png",
         "queue.png",
+        "report.html",
         "results.stream.json",
         "summary.json",
     ]
