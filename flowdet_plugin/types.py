@@ -84,7 +84,8 @@ class EgoState:
     yaw: float
 
     def to_record(self) -> dict:
-        return {k: round(float(v), 6) for k, v in asdict(self).items()}
+        """Exact floats: a recorded clip gives back the same state (and the same regime and frame records)."""
+        return {k: float(v) for k, v in asdict(self).items()}
 
 
 @dataclass(frozen=True)
@@ -176,10 +177,10 @@ class Frame:
     extras: dict = field(default_factory=dict)
 
     def to_record(self) -> dict:
-        """JSON-ready ground-truth record (no pixel arrays)."""
+        """JSON-ready ground-truth record (no pixel arrays); ``t`` exact, as timely scoring compares times."""
         return {
             "index": self.index,
-            "t": round(self.t, 6),
+            "t": self.t,
             "scenario": self.scenario,
             "seed": self.seed,
             "regime": self.regime.value,
