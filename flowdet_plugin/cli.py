@@ -14,7 +14,13 @@ from tqdm import tqdm
 
 from flowdet_plugin.common.camera_size import parse_camera_size
 from flowdet_plugin.export.clip_writer import ClipWriter
-from flowdet_plugin.export.staging import OutputDirError, check_output_dir, folder_name, staged_output_dir
+from flowdet_plugin.export.staging import (
+    MANIFEST,
+    OutputDirError,
+    check_output_dir,
+    folder_name,
+    staged_output_dir,
+)
 from flowdet_plugin.forecast.consumer import FORECASTERS
 from flowdet_plugin.selection.action_sets import ACTION_SETS, DEFAULT_ACTION_SET
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_POLICY, DEFAULT_RUN_V, TIMELY_V
@@ -27,6 +33,7 @@ from scenarios.seeds import TRAIN_SEED_MIN
 
 PLATFORM_CHOICES = get_args(Platform)
 FPS_HELP = "camera frames per second instead of the scenario's (the duration stays)"
+CLIP_HELP = "a folder `flowdet render` wrote: run on its frames and ground truth instead of rendering"
 OVERWRITE_HELP = "replace an earlier flowdet output in --out"
 PLATFORM_HELP = (
     "latency profile: measured-here (default; this machine, scaled to the camera), "
@@ -304,13 +311,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from flowdet_plugin.run import RunConfig, run_scenario, summary_lines
 
     cfg = RunConfig(**_given_fields(args, RunConfig))
-    out = Path(args.out or f"runs/run_{folder_name(cfg.scenario_spec().name)}_{cfg.policy}")
+    given = cfg.clip or cfg.video_file or cfg.images
+    name = Path(given).stem if given else cfg.scenario_spec().name
+    out = Path(args.out or f"runs/run_{folder_name(name)}_{cfg.policy}")
     summary = run_scenario(cfg, out, overwrite=args.overwrite)
     print("\n".join(summary_lines(summary)))
-    print(
-        f"wrote {out}/ (frames.jsonl, summary.json, ground_truth.coco.json, results.stream.json, queue.png, "
-        f"latency_cdf.png{', annotated.mp4' if cfg.video else ''}, report.html)"
-    )
+    written = sorted(p.name for p in out.iterdir() if not p.name.startswith(".") and p.name != MANIFEST)
+    print(f"wrote {out}/ ({', '.join(written)})")
     return 0
 
 
@@ -528,8 +535,16 @@ def build_parser() -> argparse.ArgumentParser:
         "the paper's is 90)",
     )
     run.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
-    run.add_argument("--fps", type=float, help=FPS_HELP)
+    run.add_argument(
+        "--fps", type=float, help=FPS_HELP + "; with --video / --images: their frame rate (needed where none is stored)"
+    )
     run.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
+    source = run.add_mutually_exclusive_group()
+    source.add_argument("--clip", help=CLIP_HELP)
+    source.add_argument("--video", dest="video_file", help="a video file: detect and switch on it, no ground truth")
+    source.add_argument(
+        "--images", help="a folder of images (png, jpg, bmp; name order): detect and switch, no ground truth"
+    )
     run.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
     _one_process_flag(run)
@@ -552,6 +567,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--fps", type=float, help=FPS_HELP)
     compare.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     compare.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
+    compare.add_argument("--clip", help=CLIP_HELP)
     compare.add_argument("--out", required=True)
     _one_process_flag(compare)
     compare.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)

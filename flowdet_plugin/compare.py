@@ -157,9 +157,16 @@ def record_clip(
     ``motion_flow`` names a flow estimator), and the clip's COCO ground truth (with times).
     ``pipelined``: the clip's world in a second process (``SimulatedClip``)."""
     clip = SimulatedClip(spec, seed=seed, frames=frames, pipelined=pipelined)
-    coco = CocoBuilder(f"flowdet {spec.name} seed {clip.seed}")
+    return record_frames(clip, f"flowdet {spec.name} seed {clip.seed}", selection, c_th, motion_flow)
+
+
+def record_frames(
+    frames, description: str, selection: SelectionConfig, c_th: float, motion_flow: str | None = None
+) -> tuple[list[FrameOutcomes], dict]:
+    """``record_clip`` on any source of labelled frames (``rendered_count`` of them): a render or a recorded clip."""
+    coco = CocoBuilder(description)
     recorded = record_outcomes(
-        _adding_to(coco, clip), selection, c_th, total=clip.rendered_count, motion_flow=motion_flow
+        _adding_to(coco, frames), selection, c_th, total=frames.rendered_count, motion_flow=motion_flow
     )
     return recorded, coco.to_dict()
 
@@ -209,21 +216,24 @@ def score_policies(
 
 def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     """Replay every policy on one recording of the clip: JSON data, the Markdown table and Fig. 4."""
-    spec = cfg.scenario_spec()
-    fps = spec.camera.fps
+    frames, info = cfg.frame_source()
+    if not info.scored:
+        raise ValueError(
+            f"compare: {info.name} has no ground truth, and a comparison scores the policies against it; "
+            "`flowdet run --policy NAME` runs one policy on it"
+        )
+    fps = info.fps
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
     policies = cfg.policy_names()
     for policy in policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)
-    recorded, gt = record_clip(
-        spec,
-        cfg.seed,
-        cfg.frames,
+    recorded, gt = record_frames(
+        frames,
+        f"flowdet {info.name} seed {info.identity['seed']}",
         selection,
         cfg.c_th,
         CONSUMER_FLOW if cfg.forecast == "flow" else None,
-        cfg.render_process,
     )
     results, traces, ceiling = score_policies(
         recorded,
@@ -239,7 +249,7 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     )
     data = {
         "config": cfg.model_dump(),
-        "scenario": spec.identity(cfg.seed),
+        "scenario": info.identity,
         "scenario_fps": fps,
         "operating_point": point.model_dump(),
         "profile": profile.model_dump(),
@@ -247,7 +257,7 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         "timely_ceiling": ceiling.to_record(),
         "policies": results,
     }
-    return data, _table(results, point, cfg.scheduler), {"fig4": _fig4(traces, cfg, point)}
+    return data, _table(results, point, cfg.scheduler), {"fig4": _fig4(traces, cfg, point, info.identity)}
 
 
 def _capture_optimum(records: list[dict], summary: dict, costs: np.ndarray, found: np.ndarray, scheduler: str):
@@ -275,7 +285,7 @@ def _table(results: dict, point: OperatingPoint, scheduler: str) -> str:
     )
 
 
-def _fig4(traces: dict, cfg: CompareConfig, point: OperatingPoint):
+def _fig4(traces: dict, cfg: CompareConfig, point: OperatingPoint, scenario: dict):
     fig, (ax_q, ax_a) = plt.subplots(1, 2, figsize=(12, 4))
     styles = ["-", "--", ":", "-."]  # policies that decide alike overlap: keep each one visible
     for i, (policy, records) in enumerate(traces.items()):
@@ -295,7 +305,8 @@ def _fig4(traces: dict, cfg: CompareConfig, point: OperatingPoint):
         ax.legend()
     v = "each policy's default" if cfg.V is None else f"{cfg.V:g}"
     fig.suptitle(
-        f"Fig. 4: {cfg.scenario} seed {cfg.seed}, V = {v}, platform scale {point.platform_scale:g} (model latency)"
+        f"Fig. 4: {scenario['name']} seed {scenario['seed']}, V = {v}, platform scale {point.platform_scale:g} "
+        "(model latency)"
     )
     return fig
 

@@ -21,11 +21,12 @@ import json
 import sys
 import time
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 from tqdm import tqdm
 
 from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
@@ -53,6 +54,8 @@ from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, operating_point
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.sources.recorded import RecordedClip, SourceError
+from flowdet_plugin.sources.unlabelled import ImageFolder, VideoFile
 from flowdet_plugin.types import SKIPPED, Detections, Frame, Regime
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import EVAL_SEED_MAX
@@ -114,6 +117,42 @@ class RunConfig(BaseModel):
         description="the consumer's forecast of each result to the time it is used: none, flow (the flow inside "
         "each box) or kalman (a tracker over results); charged to the consumer, not the detector's queue",
     )
+    clip: str | None = Field(
+        default=None, description="a folder `flowdet render` wrote: its frames and ground truth instead of a render"
+    )
+    video_file: str | None = Field(default=None, description="a video file: frames without ground truth")
+    images: str | None = Field(default=None, description="a folder of images: frames without ground truth")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> RunConfig:
+        given = [k for k in ("clip", "video_file", "images") if getattr(self, k) is not None]
+        if len(given) > 1:
+            raise ValueError(f"give one frame source, not {' and '.join(given)}")
+        fixed = {"clip": ("seed", "size", "fps"), "video_file": ("seed", "size"), "images": ("seed", "size")}
+        for name in fixed.get(given[0], ()) if given else ():
+            if getattr(self, name) is not None:
+                raise ValueError(f"{name}: the frames of {given[0]} are already made; it cannot change them")
+        if given and "scenario" in self.model_fields_set:
+            raise ValueError(f"scenario: give a scenario or {given[0]}, not both")
+        return self
+
+    def frame_source(self):
+        """The frames to run on, and what the run records of them (``FrameSourceInfo``)."""
+        if self.clip is not None:
+            clip = RecordedClip(Path(self.clip), frames=self.frames)
+            return clip, FrameSourceInfo.of_spec(clip.spec, clip.seed, scored=True)
+        if self.video_file is not None or self.images is not None:
+            frames = (
+                VideoFile(Path(self.video_file), self.fps, self.frames)
+                if self.video_file is not None
+                else ImageFolder(Path(self.images), self.fps, self.frames)
+            )
+            return frames, FrameSourceInfo(
+                frames.name, frames.fps, frames.width, frames.height, frames.identity(), False
+            )
+        spec = self.scenario_spec()
+        clip = SimulatedClip(spec, seed=self.seed, frames=self.frames, pipelined=self.render_process)
+        return clip, FrameSourceInfo.of_spec(spec, clip.seed, scored=True)
 
     @property
     def V_used(self) -> float:
@@ -131,18 +170,48 @@ class RunConfig(BaseModel):
         return spec.with_overrides(camera=camera) if camera else spec
 
 
+@dataclass(frozen=True)
+class FrameSourceInfo:
+    """What a run needs to know of its frames: a name, the rate [frames/s], the size [px], the summary's
+    ``scenario`` record, and whether they carry ground truth to score against."""
+
+    name: str
+    fps: float
+    width: int
+    height: int
+    identity: dict
+    scored: bool
+
+    @classmethod
+    def of_spec(cls, spec: ScenarioSpec, seed: int, scored: bool) -> FrameSourceInfo:
+        c = spec.camera
+        return cls(spec.name, c.fps, c.width, c.height, spec.identity(seed), scored)
+
+
+def unscored_record(t: float, index: int, decision: dict, dets: Detections) -> dict:
+    """One line of frames.jsonl for a frame without ground truth: its time [s], decision and detections."""
+    return {
+        "t": t,
+        "frame": index,
+        "regime": None,
+        "ego_speed": None,
+        "decision": decision,
+        "detections": dets.to_records(),
+    }
+
+
 def annotate(frame: Frame, dets: Detections, decision: dict) -> np.ndarray:
-    """RGB image with detections (magenta), ground truth (green) and a status line."""
+    """RGB image with detections (magenta), ground truth where known (green) and a status line."""
     image = frame.rgb.copy()
-    required, _ = frame_boxes(frame)
-    for x0, y0, x1, y1 in required.astype(int):
-        cv2.rectangle(image, (x0, y0), (x1, y1), (60, 220, 60), 1)
+    if frame.objects is not None:
+        required, _ = frame_boxes(frame)
+        for x0, y0, x1, y1 in required.astype(int):
+            cv2.rectangle(image, (x0, y0), (x1, y1), (60, 220, 60), 1)
     for x0, y0, x1, y1 in dets.boxes.astype(int):
         cv2.rectangle(image, (x0, y0), (x1, y1), (255, 0, 255), 1)
-    status = (
-        f"t={frame.t:5.1f}s {frame.ego.speed:4.1f} m/s {frame.regime.value:10s} "
-        f"{decision['action']:7s} Q={decision['backlog_after']:6.1f}"
-    )
+    ego = "" if frame.ego is None else f"{frame.ego.speed:4.1f} m/s "
+    regime = "no ground truth" if frame.regime is None else frame.regime.value
+    status = f"t={frame.t:5.1f}s {ego}{regime:10s} {decision['action']:7s} Q={decision['backlog_after']:6.1f}"
     cv2.rectangle(image, (0, 0), (image.shape[1], 16), (0, 0, 0), -1)
     cv2.putText(image, status, (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
     return image
@@ -167,10 +236,11 @@ def summarise(records: list[dict], loop: SelectionLoop, speed: dict | None = Non
 
     q = np.array([x["decision"]["backlog_after"] for x in records])
     actions = [x["decision"]["action"] for x in processed]
+    scored = "scores" in records[0]  # frames without ground truth have none
     return {
         "frames": frames,
-        "overall": score_summary(records),
-        "per_regime": {r: score_summary(records, r) for r in regimes},
+        **({"overall": score_summary(records)} if scored else {}),
+        **({"per_regime": {r: score_summary(records, r) for r in regimes}} if scored else {}),
         "queue": {
             "time_average": round(float(q.mean()), 3),
             "max": round(float(q.max()), 3),
@@ -200,31 +270,39 @@ def regime_runs(regimes: list[str]) -> list[tuple[int, int, str]]:
 
 
 def plot_run(records: list[dict], out: Path, fps: float) -> None:
+    """queue.png (backlog, frames run with flow, ego speed and regimes; recall where scored), latency_cdf.png."""
+    scored = "scores" in records[0]
     t = np.array([x["t"] for x in records])
     q = np.array([x["decision"]["backlog_after"] for x in records])
     processed = np.array([x["decision"]["action"] != SKIPPED for x in records])
-    found = np.array([x["scores"]["found"] for x in records], float) * processed
-    objects = np.array([x["scores"]["objects"] for x in records], float) * processed
-    k = min(15, len(records))  # rolling window [frames]
-    recall = np.convolve(found, np.ones(k), "same") / np.maximum(np.convolve(objects, np.ones(k), "same"), 1)
-    fig, (ax_q, ax_r) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-    for ax in (ax_q, ax_r):
+    fig, axes = plt.subplots(2 if scored else 1, 1, figsize=(10, 6 if scored else 3.5), sharex=True, squeeze=False)
+    ax_q = axes[0, 0]
+    for ax in axes[:, 0]:
         for first, last, regime in regime_runs([x["regime"] for x in records]):  # one patch per run of frames
-            ax.axvspan(t[first] - 0.5 / fps, t[last] + 0.5 / fps, color=REGIME_COLOURS[regime], lw=0)
+            if regime is not None:
+                ax.axvspan(t[first] - 0.5 / fps, t[last] + 0.5 / fps, color=REGIME_COLOURS[regime], lw=0)
     ax_q.plot(t, q, color="k", label="Q [frames]: queue backlog (latest: the processor's lag)")
     flow = np.array([x["decision"]["used_flow"] for x in records])
     ax_q.scatter(t[flow], q[flow], s=4, color="tab:orange", label="frames run with flow")
     skipped = ~processed
     if skipped.any():
         ax_q.scatter(t[skipped], q[skipped], s=4, color="tab:grey", marker="x", label="frames skipped (latest)")
-    speed_ax = ax_q.twinx()
-    speed_ax.plot(t, [x["ego_speed"] for x in records], color="tab:blue", alpha=0.6)
-    speed_ax.set_ylabel("ego speed [m/s]", color="tab:blue")
     ax_q.set_ylabel("Q [frames]")
     ax_q.legend(loc="upper left", fontsize=8)
-    ax_r.plot(t, recall, color="tab:green")
-    ax_r.set_ylabel(f"recall ({k}-frame window, processed frames)")
-    ax_r.set_xlabel("sim time [s]  (shading: red stopped, yellow transition, green moving)")
+    if not scored:
+        ax_q.set_xlabel("time [s] (index / fps; no ground truth: no recall, ego speed or regimes)")
+    else:
+        speed_ax = ax_q.twinx()
+        speed_ax.plot(t, [x["ego_speed"] for x in records], color="tab:blue", alpha=0.6)
+        speed_ax.set_ylabel("ego speed [m/s]", color="tab:blue")
+        found = np.array([x["scores"]["found"] for x in records], float) * processed
+        objects = np.array([x["scores"]["objects"] for x in records], float) * processed
+        k = min(15, len(records))  # rolling window [frames]
+        recall = np.convolve(found, np.ones(k), "same") / np.maximum(np.convolve(objects, np.ones(k), "same"), 1)
+        ax_r = axes[1, 0]
+        ax_r.plot(t, recall, color="tab:green")
+        ax_r.set_ylabel(f"recall ({k}-frame window, processed frames)")
+        ax_r.set_xlabel("sim time [s]  (shading: red stopped, yellow transition, green moving)")
     fig.savefig(out / "queue.png", dpi=100, bbox_inches="tight")
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -258,28 +336,28 @@ def _as_delivered(gt: dict, stream: list[dict], fps: float) -> dict:
 
 
 def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
-    """Run the perception loop on a rendered clip and write every output into ``out``; the summary."""
+    """Run the perception loop on the config's frames (a render, a recorded clip, a video or images) and
+    write every output into ``out``; the summary. Frames without ground truth are not scored."""
     check_output_dir(out, overwrite)  # before any work
-    spec = cfg.scenario_spec()
-    fps = spec.camera.fps
+    frames, info = cfg.frame_source()
+    fps = info.fps
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
     step = PerceptionStep(
         selection, cfg.policy, cfg.latency, profile, cfg.c_th, None, cfg.queue_capacity, cfg.scheduler, fps
     )
-    clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames, pipelined=cfg.render_process)
-    clock = clip.clock  # the clip's stages (world and camera) and this loop's
+    clock = frames.clock  # the source's stages (world and camera, or reading) and this loop's
     records, boxes, motions, previous = [], [], [], None
     settings = ForecastSettings(kind=cfg.forecast)
-    source = MotionSource((spec.camera.width, spec.camera.height)) if cfg.forecast == "flow" else None
-    coco = CocoBuilder(f"flowdet run {spec.name} seed {clip.seed}")
+    source = MotionSource((info.width, info.height)) if cfg.forecast == "flow" and info.scored else None
+    coco = CocoBuilder(f"flowdet run {info.name} seed {info.identity['seed']}")
     with staged_output_dir(out, overwrite=overwrite, command="run") as stage:
         video = PreviewWriter(stage / "annotated.mp4", fps) if cfg.video else None
         frames_iter = iter(
             tqdm(
-                clip,
-                total=clip.rendered_count,
-                desc=f"flowdet run {spec.name} ({cfg.policy})",
+                frames,
+                total=frames.rendered_count,
+                desc=f"flowdet run {info.name} ({cfg.policy})",
                 unit="frame",
                 file=sys.stderr,
             )
@@ -293,51 +371,66 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
                     motions.append(None if decision.skipped else source(previous, frame, dets, step.last_flow))
             previous = frame
             with clock("scoring_and_writing"):
-                required, ignore = frame_boxes(frame)
-                rec = frame_record(
-                    frame.t,
-                    frame.index,
-                    frame.regime.value,
-                    frame.ego.speed,
-                    decision.to_record(),
-                    dets,
-                    required,
-                    ignore,
-                )
+                if info.scored:
+                    required, ignore = frame_boxes(frame)
+                    rec = frame_record(
+                        frame.t,
+                        frame.index,
+                        frame.regime.value,
+                        frame.ego.speed,
+                        decision.to_record(),
+                        dets,
+                        required,
+                        ignore,
+                    )
+                    boxes.append((required, ignore, dets))
+                    coco.add(frame, f"{frame.index:06d}")
+                else:
+                    rec = unscored_record(frame.t, frame.index, decision.to_record(), dets)
                 records.append(rec)
-                boxes.append((required, ignore, dets))
-                coco.add(frame, f"{frame.index:06d}")
             with clock("video"):
                 if video is not None:
                     video.add_image(annotate(frame, dets, rec["decision"]))
         with clock("video"):
             if video is not None:
                 video.close()
+        if not records:
+            raise SourceError(f"{info.name}: no frames to run on")
         loop_s = time.perf_counter() - start
-        gt = coco.to_dict()
-        with clock("streaming_scores"):
-            stream, streaming = score_with_consumer(
-                records, boxes, motions or [None] * len(records), gt, fps, settings, object_subsets(gt)
-            )
-        with open(stage / "frames.jsonl", "w") as fh:
-            for rec in records:
-                fh.write(json.dumps(rec) + "\n")
-        write_stream_files(stage, gt, stream)
         summary = {
             "config": cfg.model_dump(),
-            "scenario": spec.identity(clip.seed),
+            "scenario": info.identity,
             "scenario_fps": fps,
             "operating_point": point.model_dump(),
             "actions": [a.model_dump(mode="json") for a in step.actions],
             "profile": profile.model_dump(),
-            **summarise(records, step.loop, run_speed(clock, len(records), loop_s)),
-            "streaming": streaming,
-            **({} if cfg.forecast == "none" else {"streaming_as_delivered": _as_delivered(gt, stream, fps)}),
-            "forecast": {
-                **settings.model_dump(),
-                "consumer_ms": {"own_flow": 1e3 * settings.cost_s(True), "other": 1e3 * settings.cost_s(False)},
-            },
         }
+        if info.scored:
+            gt = coco.to_dict()
+            with clock("streaming_scores"):
+                stream, streaming = score_with_consumer(
+                    records, boxes, motions or [None] * len(records), gt, fps, settings, object_subsets(gt)
+                )
+            write_stream_files(stage, gt, stream)
+            summary |= {
+                **summarise(records, step.loop, run_speed(clock, len(records), loop_s)),
+                "streaming": streaming,
+                **({} if cfg.forecast == "none" else {"streaming_as_delivered": _as_delivered(gt, stream, fps)}),
+                "forecast": {
+                    **settings.model_dump(),
+                    "consumer_ms": {"own_flow": 1e3 * settings.cost_s(True), "other": 1e3 * settings.cost_s(False)},
+                },
+            }
+        else:
+            summary |= {
+                **summarise(records, step.loop, run_speed(clock, len(records), loop_s)),
+                "scored": False,
+                "not_scored_because": f"{info.name} has no ground truth (a video or images): detections, decisions "
+                "and the queue only",
+            }
+        with open(stage / "frames.jsonl", "w") as fh:
+            for rec in records:
+                fh.write(json.dumps(rec) + "\n")
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
         plot_run(records, stage, fps)
         write_report(stage)
@@ -357,6 +450,8 @@ def summary_lines(summary: dict) -> list[str]:
         + (f", skipped {summary['queue']['skipped_frames']} (latest)" if summary["queue"].get("skipped_frames") else "")
         + f"; switches {summary['switches']}"
     ]
+    if "overall" not in summary:
+        return [*lines, f"  not scored: {summary['not_scored_because']}; action share {summary['action_share']}"]
     for name, s in [("overall", summary["overall"]), *summary["per_regime"].items()]:
         c, t = s["capture"], s["timely"]
         share = summary["action_share_per_regime"].get(name)

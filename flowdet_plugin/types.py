@@ -155,24 +155,27 @@ class GroundTruthObject:
 
 @dataclass
 class Frame:
-    """One rendered ego-camera frame with its ground truth.
+    """One ego-camera frame with its ground truth, from whatever source (DESIGN §1).
 
-    ``rgb`` HxWx3 uint8 (after sensor effects), ``depth`` HxW float32 z-depth [m] along the optical
-    axis (``inf`` for sky), ``instance_ids`` HxW int32 stable vehicle id per pixel (-1 background),
-    ``flow`` optional HxWx2 float32 forward flow t -> t+1 [px] (NaN where undefined).
+    Perception needs only ``index``, ``t`` [s] and ``rgb`` (HxWx3 uint8, after sensor effects). The
+    rest is ground truth, None where the source has none: ``depth`` HxW float32 z-depth [m] along the
+    optical axis (``inf`` for sky), ``instance_ids`` HxW int32 stable vehicle id per pixel (-1
+    background), ``flow`` HxWx2 float32 forward flow t -> t+1 [px] (NaN where undefined), the
+    ``camera`` model, the ``ego`` state, the ``objects`` (None: not known, so nothing is scored; an
+    empty list: none there) and the ego's ``regime``.
     """
 
     index: int
     t: float
     scenario: str
-    seed: int
+    seed: int | None
     rgb: np.ndarray
-    depth: np.ndarray
-    instance_ids: np.ndarray
-    camera: CameraModel
-    ego: EgoState
-    objects: list[GroundTruthObject]
-    regime: Regime = Regime.TRANSITION
+    depth: np.ndarray | None
+    instance_ids: np.ndarray | None
+    camera: CameraModel | None
+    ego: EgoState | None
+    objects: list[GroundTruthObject] | None
+    regime: Regime | None = Regime.TRANSITION
     flow: np.ndarray | None = None
     extras: dict = field(default_factory=dict)
 
