@@ -1,0 +1,168 @@
+"""Frames from any source (DESIGN §1): a recorded clip gives exactly what the live render gives, frames
+without ground truth run unscored, another camera's Frames go through the same perception step, and
+bad input is an error that names the file and leaves nothing half-written."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from conftest import small_scenario
+
+from flowdet_plugin.cli import main
+from flowdet_plugin.export.preview import PreviewWriter
+from flowdet_plugin.report import REPORT
+
+ROOT = Path(__file__).resolve().parents[1]
+FRAMES = 24
+TIMING = ("wall_ms_per_frame", "frames_per_second")
+
+
+@pytest.fixture(scope="module")
+def clip_and_live(tmp_path_factory) -> tuple[Path, Path, Path]:
+    """A rendered clip of a small stop_and_go (seed 4) and a live `flowdet run` of the same frames."""
+    root = tmp_path_factory.mktemp("sources")
+    scenario = small_scenario(root)
+    assert main(["render", str(scenario), "--seed", "4", "--frames", str(FRAMES), "--out", str(root / "clip")]) == 0
+    argv = ["run", str(scenario), "--seed", "4", "--frames", str(FRAMES), "--out", str(root / "live")]
+    assert main(argv) == 0
+    return root, root / "clip", root / "live"
+
+
+def _summary(folder: Path) -> dict:
+    data = json.loads((folder / "summary.json").read_text())
+    return {k: v for k, v in data.items() if k not in (*TIMING, "config")}
+
+
+def test_run_on_a_recorded_clip_gives_every_result_of_the_live_run(clip_and_live):
+    root, clip, live = clip_and_live
+    assert main(["run", "--clip", str(clip), "--out", str(root / "recorded")]) == 0
+    for name in ("frames.jsonl", "ground_truth.coco.json", "results.stream.json"):
+        assert (root / "recorded" / name).read_bytes() == (live / name).read_bytes(), name
+    assert _summary(root / "recorded") == _summary(live)  # scores, queue, decisions, sAP, scenario and seed
+    assert "read_clip" in json.loads((root / "recorded" / "summary.json").read_text())["wall_ms_per_frame"]
+
+
+def test_compare_on_a_recorded_clip_equals_compare_on_the_render(clip_and_live):
+    root, clip, _ = clip_and_live
+    policies = ["--policies", "odn", "lyapunov", "--frames", "12"]
+    assert main(["compare", "--clip", str(clip), *policies, "--out", str(root / "cmp_clip")]) == 0
+    argv = ["compare", str(small_scenario(root)), "--seed", "4", *policies, "--out", str(root / "cmp_live")]
+    assert main(argv) == 0
+    recorded, rendered = (json.loads((root / d / "compare.json").read_text()) for d in ("cmp_clip", "cmp_live"))
+    assert recorded["policies"] == rendered["policies"] and recorded["timely_ceiling"] == rendered["timely_ceiling"]
+    assert (
+        recorded["scenario"]
+        == rendered["scenario"]
+        == {"name": "stop_and_go", "seed": 4, "camera": "160x96", "fps": 15.0}
+    )
+
+
+def test_images_without_ground_truth_decide_as_the_live_run_and_score_nothing(clip_and_live):
+    root, clip, live = clip_and_live
+    out = root / "images"
+    assert main(["run", "--images", str(clip / "frames"), "--fps", "15", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scored"] is False and "no ground truth" in summary["not_scored_because"]
+    assert "overall" not in summary and "streaming" not in summary
+    assert not (out / "ground_truth.coco.json").exists() and not (out / "results.stream.json").exists()
+    unscored = [json.loads(line) for line in (out / "frames.jsonl").read_text().splitlines()]
+    scored = [json.loads(line) for line in (live / "frames.jsonl").read_text().splitlines()]
+    # the same images at the same times (index / fps here, to the last bit of a float): the same detections
+    # and decisions; only the scores are absent
+    timeless = lambda r: ({k: v for k, v in r["decision"].items() if k not in ("t", "available_t")}, r["detections"])
+    assert [timeless(r) for r in unscored] == [timeless(r) for r in scored]
+    assert [r["t"] for r in unscored] == pytest.approx([r["t"] for r in scored], abs=1e-12)
+    assert all("scores" not in r and r["regime"] is None for r in unscored)
+    assert {p.name for p in out.iterdir()} >= {"queue.png", "latency_cdf.png", "annotated.mp4", REPORT}
+    assert "Not scored:" in (out / REPORT).read_text()
+
+
+def test_a_video_runs_at_its_containers_rate_and_fps_overrides_it(clip_and_live, tmp_path):
+    _, clip, _ = clip_and_live
+    video = tmp_path / "camera.mp4"
+    writer = PreviewWriter(video, 10.0)
+    for png in sorted((clip / "frames").glob("*.png"))[:12]:
+        writer.add_image(cv2.cvtColor(cv2.imread(str(png)), cv2.COLOR_BGR2RGB))
+    writer.close()
+    assert main(["run", "--video", str(video), "--out", str(tmp_path / "v"), "--no-video"]) == 0
+    summary = json.loads((tmp_path / "v" / "summary.json").read_text())
+    assert summary["frames"] == 12 and summary["scenario_fps"] == 10.0 and summary["scenario"]["camera"] == "160x96"
+    assert main(["run", "--video", str(video), "--fps", "20", "--frames", "5", "--out", str(tmp_path / "w")]) == 0
+    summary = json.loads((tmp_path / "w" / "summary.json").read_text())
+    assert summary["frames"] == 5 and summary["scenario_fps"] == 20.0
+
+
+def test_another_cameras_frames_through_the_adapter_example_score_as_the_live_run(clip_and_live):
+    _, clip, live = clip_and_live
+    printed = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "camera_adapter.py"), str(clip)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+    ).stdout
+    capture = json.loads((live / "summary.json").read_text())["overall"]["capture"]
+    assert f"capture recall {capture['recall']:.4f} ({capture['found']}/{capture['objects']})" in printed
+    decisions = [json.loads(line)["decision"]["action"] for line in (live / "frames.jsonl").read_text().splitlines()]
+    assert re.findall(r" s  (\w+) +Q=", printed) == decisions
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    dst.mkdir()
+    for p in src.rglob("*"):
+        target = dst / p.relative_to(src)
+        if p.is_dir():
+            target.mkdir(exist_ok=True)
+        else:
+            target.write_bytes(p.read_bytes())
+    return dst
+
+
+def _fails(argv: list[str], out: Path, capsys, *expected: str) -> None:
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    for text in expected:
+        assert text in err, err
+    assert not out.exists() and not list(out.parent.glob(f".{out.name}.*"))  # nothing half-written
+
+
+def test_bad_sources_are_errors_that_name_the_file(clip_and_live, tmp_path, capsys):
+    _, clip, _ = clip_and_live
+    out = tmp_path / "out"
+    not_a_clip = tmp_path / "photos"
+    not_a_clip.mkdir()
+    _fails(["run", "--clip", str(not_a_clip)], out, capsys, f"--clip {not_a_clip}: not a clip (no scenario.json)")
+    missing = _copy(clip, tmp_path / "missing")
+    (missing / "frames" / "000007.png").unlink()
+    _fails(["run", "--clip", str(missing)], out, capsys, f"{missing / 'frames' / '000007.png'}: missing")
+    corrupt = _copy(clip, tmp_path / "corrupt")
+    (corrupt / "frames" / "000003.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")
+    _fails(["run", "--clip", str(corrupt)], out, capsys, "000003.png: not a readable image")
+    broken = _copy(clip, tmp_path / "broken")
+    lines = (broken / "frames.jsonl").read_text().splitlines()
+    (broken / "frames.jsonl").write_text("\n".join([*lines[:5], "{not json", *lines[6:]]) + "\n")
+    _fails(["run", "--clip", str(broken)], out, capsys, "frames.jsonl: line 6 is not JSON")
+    _fails(["run", "--clip", str(clip), "--seed", "5"], out, capsys, "seed: the frames of clip are already made")
+    _fails(["run", "--clip", str(clip), "--frames", "99"], out, capsys, f"--frames 99: the clip {clip} has {FRAMES}")
+    fake = tmp_path / "fake.mp4"
+    fake.write_text("not a video")
+    _fails(["run", "--video", str(fake)], out, capsys, f"--video {fake}: cannot be decoded")
+    _fails(["run", "--images", str(clip / "frames")], out, capsys, "has no frame rate: give --fps")
+    mixed = _copy(clip / "frames", tmp_path / "mixed")
+    cv2.imwrite(str(mixed / "000010.png"), np.zeros((48, 80, 3), np.uint8))
+    _fails(
+        ["run", "--images", str(mixed), "--fps", "15"],
+        out,
+        capsys,
+        "000010.png: 80x48 px, but the first frame is 160x96",
+    )
+    _fails(["compare", "--clip", str(not_a_clip)], out, capsys, "not a clip")
+    with pytest.raises(SystemExit):  # argparse: one source at a time
+        main(["run", "--clip", str(clip), "--images", str(clip / "frames")])
