@@ -48,6 +48,7 @@ class Video:
     src: str
     fps: float
     timeline: list[dict]
+    ground_truth: bool = True
 
 
 def read_json(path: Path) -> dict:
@@ -83,15 +84,25 @@ def files_of(folder: Path) -> list[dict]:
     ]
 
 
+SOURCES = {"clip": "recorded clip", "video_file": "video file", "images": "image folder"}
+
+
 def _settings(config: dict, scenario: dict, not_shown: tuple[str, ...] = ()) -> Table:
+    """The scenario the run used (name, seed, camera) and its configuration; where the frames came from."""
+    source = next(((label, config[k]) for k, label in SOURCES.items() if config.get(k) is not None), None)
     shown = {
         "scenario": scenario.get("name", config.get("scenario")),
-        "scenario file / name given": config.get("scenario"),
+        **(
+            {f"frames from ({source[0]})": source[1]}
+            if source
+            else {"scenario file / name given": config.get("scenario")}
+        ),
         "seed": scenario.get("seed", config.get("seed")),
         "camera [px]": scenario.get("camera"),
         "camera rate [frames/s]": scenario.get("fps", config.get("fps")),
     }
-    shown.update({k: v for k, v in config.items() if k not in ("scenario", "seed", "acc", *not_shown)})
+    hidden = ("scenario", "seed", "acc", *SOURCES, *not_shown)
+    shown.update({k: v for k, v in config.items() if k not in hidden})
     return key_values("settings", shown)
 
 
@@ -150,7 +161,7 @@ def run_page(folder: Path) -> tuple[str, dict]:
     streaming = summary.get("streaming", {})
     video = None
     if (folder / "annotated.mp4").is_file():
-        video = Video("annotated.mp4", summary["scenario_fps"], _timeline(records))
+        video = Video("annotated.mp4", summary["scenario_fps"], _timeline(records), "overall" in summary)
     name = scenario.get("name", config["scenario"])
     return "run.html.j2", {
         "title": f"run · {name} · {config['policy']}",
