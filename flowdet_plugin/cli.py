@@ -19,6 +19,7 @@ from flowdet_plugin.export.staging import (
     OutputDirError,
     check_output_dir,
     folder_name,
+    refuse_reading_from,
     staged_output_dir,
 )
 from flowdet_plugin.forecast.consumer import FORECASTERS
@@ -230,7 +231,7 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     from flowdet_plugin.experiments.config import ClipRef, HybridExperimentConfig
     from flowdet_plugin.experiments.latency import LatencyConfig
     from flowdet_plugin.experiments.runner import run_experiments, wanted_experiments
-    from flowdet_plugin.report import write_report
+    from flowdet_plugin.report import report_beside
 
     wanted_experiments(args.name)  # bad names fail before the output folder is looked at
     shadow = {"frames": args.frames, "c_th": args.c_th}
@@ -296,7 +297,7 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
             forecast_cfg,
             switching_cfg,
         )
-        paths.append(write_report(stage))
+        paths += filter(None, [report_beside(stage)])
     for path in paths:
         print(f"wrote {out / path.name}")
     return 0
@@ -323,12 +324,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from flowdet_plugin.compare import CompareConfig, write_comparison
-    from flowdet_plugin.report import write_report
+    from flowdet_plugin.report import report_beside
 
     cfg = CompareConfig(**_given_fields(args, CompareConfig))
     out = Path(args.out)
+    refuse_reading_from(out, cfg.inputs())
     with staged_output_dir(out, args.overwrite, "compare") as stage:
-        paths = [*write_comparison(cfg, stage), write_report(stage)]
+        paths = [*write_comparison(cfg, stage), *filter(None, [report_beside(stage)])]
         table = (stage / "compare.md").read_text()
     for path in paths:
         print(f"wrote {out / path.name}")
@@ -370,25 +372,25 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from flowdet_plugin.report import write_report
+    from flowdet_plugin.report import report_beside
     from flowdet_plugin.sweep.runner import run_sweep
     from flowdet_plugin.sweep.spec import load_sweep_spec
 
     data = run_sweep(
         load_sweep_spec(args.spec), Path(args.out), args.backend, args.workers, args.address, command="sweep"
     )
-    write_report(Path(args.out))
+    page = report_beside(Path(args.out))
     c = data["counts"]
     print(f"{c['runs']} runs: {c['skipped']} already done, {c['ok']} ok, {c['error']} failed ({c['wall_s']} s)")
     print((Path(args.out) / "aggregate.md").read_text())
-    print(f"wrote {Path(args.out) / 'report.html'}")
+    print(f"wrote {page}" if page else "report.html not written (see the warning above)")
     return 1 if c["error"] else 0
 
 
 def _cmd_test_scenarios(args: argparse.Namespace) -> int:
     from flowdet_plugin.closedloop.cases import case_failed, scenario_cases
     from flowdet_plugin.closedloop.junit import write_junit
-    from flowdet_plugin.report import write_report
+    from flowdet_plugin.report import report_beside
     from flowdet_plugin.sweep.runner import run_sweep
     from flowdet_plugin.sweep.spec import SweepSpec
 
@@ -410,7 +412,7 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
     data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios")
     cases = scenario_cases(out, data["keys"])
     write_junit(out / "junit.xml", cases)
-    write_report(out)
+    report_beside(out)
     failed = [c for c in cases if case_failed(c)]
     for c in cases:
         bad = [r["name"] for r in c["results"] if not r["passed"]]

@@ -33,7 +33,7 @@ from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.export.preview import PreviewWriter
-from flowdet_plugin.export.staging import check_output_dir, staged_output_dir
+from flowdet_plugin.export.staging import check_output_dir, refuse_reading_from, staged_output_dir
 from flowdet_plugin.forecast.consumer import (
     DEFAULT_FORECAST,
     ForecasterName,
@@ -42,7 +42,7 @@ from flowdet_plugin.forecast.consumer import (
     score_with_consumer,
 )
 from flowdet_plugin.perception.step import PerceptionStep
-from flowdet_plugin.report import write_report
+from flowdet_plugin.report import report_beside
 from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import frame_boxes
 from flowdet_plugin.scoring.records import frame_record, score_summary
@@ -135,6 +135,10 @@ class RunConfig(BaseModel):
         if given and "scenario" in self.model_fields_set:
             raise ValueError(f"scenario: give a scenario or {given[0]}, not both")
         return self
+
+    def inputs(self) -> list[Path]:
+        """The files or folders the frames are read from (none for a render)."""
+        return [Path(p) for p in (self.clip, self.video_file, self.images) if p is not None]
 
     def frame_source(self):
         """The frames to run on, and what the run records of them (``FrameSourceInfo``)."""
@@ -338,8 +342,9 @@ def _as_delivered(gt: dict, stream: list[dict], fps: float) -> dict:
 def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     """Run the perception loop on the config's frames (a render, a recorded clip, a video or images) and
     write every output into ``out``; the summary. Frames without ground truth are not scored."""
+    frames, info = cfg.frame_source()  # a bad source fails before the output folder is looked at
+    refuse_reading_from(out, cfg.inputs())
     check_output_dir(out, overwrite)  # before any work
-    frames, info = cfg.frame_source()
     fps = info.fps
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
@@ -433,7 +438,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
                 fh.write(json.dumps(rec) + "\n")
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
         plot_run(records, stage, fps)
-        write_report(stage)
+        report_beside(stage)
     return summary
 
 

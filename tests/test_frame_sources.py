@@ -133,6 +133,19 @@ def _fails(argv: list[str], out: Path, capsys, *expected: str) -> None:
     assert not out.exists() and not list(out.parent.glob(f".{out.name}.*"))  # nothing half-written
 
 
+def test_a_run_never_replaces_the_clip_it_reads(clip_and_live, tmp_path, capsys):
+    _, clip, _ = clip_and_live
+    before = sorted(p.name for p in clip.iterdir())
+    for argv in (
+        ["run", "--clip", str(clip)],
+        ["compare", "--clip", str(clip)],
+        ["run", "--images", str(clip / "frames"), "--fps", "15"],
+    ):
+        assert main([*argv, "--out", str(clip), "--overwrite"]) == 2
+        assert f"output directory {clip} holds the input" in capsys.readouterr().err
+    assert sorted(p.name for p in clip.iterdir()) == before and len(list((clip / "frames").iterdir())) == FRAMES
+
+
 def test_bad_sources_are_errors_that_name_the_file(clip_and_live, tmp_path, capsys):
     _, clip, _ = clip_and_live
     out = tmp_path / "out"
@@ -164,5 +177,14 @@ def test_bad_sources_are_errors_that_name_the_file(clip_and_live, tmp_path, caps
         "000010.png: 80x48 px, but the first frame is 160x96",
     )
     _fails(["compare", "--clip", str(not_a_clip)], out, capsys, "not a clip")
+    listing = tmp_path / "listing"
+    listing_clip = _copy(clip, listing)
+    (listing / "frames.jsonl").write_text("[1, 2]\n")
+    _fails(["run", "--clip", str(listing_clip)], out, capsys, "frames.jsonl: line 1 is not a frame record")
+    bad_ego = _copy(clip, tmp_path / "bad_ego")
+    rec = json.loads((bad_ego / "frames.jsonl").read_text().splitlines()[0])
+    rec["ego"] = {"speed": "fast"}
+    (bad_ego / "frames.jsonl").write_text(json.dumps(rec) + "\n")
+    _fails(["run", "--clip", str(bad_ego)], out, capsys, "frames.jsonl: line 1: TypeError")
     with pytest.raises(SystemExit):  # argparse: one source at a time
         main(["run", "--clip", str(clip), "--images", str(clip / "frames")])

@@ -17,6 +17,7 @@ import yaml
 from conftest import small_scenario
 
 from flowdet_plugin.cli import main
+from flowdet_plugin.export.staging import write_manifest
 from flowdet_plugin.report import REPORT, ReportError, rebuild_reports, write_report
 from flowdet_plugin.report.browser import chromium_path
 
@@ -103,6 +104,35 @@ def test_a_damaged_result_file_is_named(tmp_path, folders):
     with pytest.raises(ReportError, match=r"summary\.json: missing"):
         write_report(copy)
     assert not (copy / REPORT).exists()
+
+
+def test_an_experiments_markdown_cannot_run_script_or_fetch_from_the_network(tmp_path):
+    folder = tmp_path / "experiment"
+    folder.mkdir()
+    write_manifest(folder, "experiment")
+    (folder / "hostile.json").write_text("{}")
+    (folder / "hostile.md").write_text(
+        "# <script>window.__owned = 1</script>\n\n| a | b |\n|---|---|\n| <img src=x onerror=alert(1)> | 2 |\n\n"
+        "![tracker](http://example.com/pixel.png) [link](javascript:alert(1))\n"
+    )
+    html = write_report(folder).read_text()
+    assert "<script>window" not in html and "&lt;script&gt;window.__owned = 1&lt;/script&gt;" in html
+    assert "<img src=x" not in html and "&lt;img src=x onerror=alert(1)&gt;" in html  # a table cell's raw HTML
+    assert "<img" not in html.split('<div class="markdown">')[1].split("</div>")[0]  # no image is fetched
+    assert 'href="javascript:' not in html and 'src="http://example.com' not in html
+
+
+def test_a_page_that_cannot_be_made_costs_the_run_nothing(tmp_path, monkeypatch, capsys):
+    from flowdet_plugin.report import pages
+
+    def broken(folder):
+        raise KeyError("a page bug")
+
+    monkeypatch.setitem(pages.PAGES, "run", broken)
+    out = tmp_path / "run"
+    assert main(["run", str(small_scenario(tmp_path)), "--frames", "3", "--no-video", "--out", str(out)]) == 0
+    assert "warning: report.html not written (KeyError" in capsys.readouterr().err
+    assert (out / "summary.json").is_file() and (out / "frames.jsonl").is_file() and not (out / REPORT).exists()
 
 
 # --- in a real browser -------------------------------------------------------------------------------

@@ -148,6 +148,7 @@ def _drive(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[l
         add_timely_scores(records, boxes)
         summary = {
             "config": cfg.model_dump(),
+            "scenario": spec.identity(cfg.seed),
             "operating_point": env.operating_point.model_dump(),
             **summarise(records, env.perception.loop),
             "mean_threshold": round(env.perception.mean_threshold, 6),

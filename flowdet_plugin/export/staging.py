@@ -95,6 +95,16 @@ def check_output_dir(out: Path, overwrite: bool) -> None:
     _make_parent(out)
 
 
+def refuse_reading_from(out: Path, inputs: list[Path]) -> None:
+    """An ``OutputDirError`` when ``out`` is, or holds, one of the ``inputs`` a command reads: replacing
+    ``out`` would delete what it is made from."""
+    target = Path(out).resolve()
+    for given in inputs:
+        source = Path(given).resolve()
+        if source == target or target in source.parents:
+            raise OutputDirError(f"output directory {out} holds the input {given}; write the result somewhere else")
+
+
 def _make_parent(out: Path) -> None:
     parent = out.resolve().parent
     try:

@@ -7,6 +7,7 @@ annotated video and the linked run pages are relative paths inside the folder.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from flowdet_plugin.common.atomic import atomic_write_text
@@ -14,7 +15,7 @@ from flowdet_plugin.export.staging import MANIFEST, read_manifest
 from flowdet_plugin.report.pages import PAGES, REPORT, ReportError, files_of
 from flowdet_plugin.report.render import render_page
 
-__all__ = ["REPORT", "ReportError", "rebuild_reports", "write_report"]
+__all__ = ["REPORT", "ReportError", "rebuild_reports", "report_beside", "write_report"]
 FOLDERS_WITH_RUNS = ("sweep", "test-scenarios")
 
 
@@ -43,6 +44,20 @@ def write_report(folder: Path) -> Path:
     html = render_page(template, {**context, "manifest": read_manifest(folder), "files": files_of(folder)})
     atomic_write_text(folder / REPORT, html)
     return folder / REPORT
+
+
+def report_beside(folder: Path) -> Path | None:
+    """``write_report`` as the last step of a command: a page that cannot be made is a warning on stderr,
+    not the loss of the results it would show (``flowdet report DIR`` makes it later)."""
+    try:
+        return write_report(folder)
+    except Exception as exc:  # any: a view must never cost the results it shows
+        print(
+            f"flowdet: warning: report.html not written ({type(exc).__name__}: {exc}); the results are complete, "
+            "and `flowdet report DIR` makes the page from them",
+            file=sys.stderr,
+        )
+        return None
 
 
 def rebuild_reports(folder: Path) -> list[Path]:

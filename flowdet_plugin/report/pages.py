@@ -194,7 +194,7 @@ def case_page(folder: Path) -> tuple[str, dict]:
         "scenario": config["scenario"],
         "passed": summary["passed"],
         "criteria": criteria_table(summary["criteria"]),
-        "settings": _settings(config, {}),
+        "settings": _settings(config, summary.get("scenario", {})),
         "measured": key_values("measured", {k: v for k, v in summary["measured"].items() if k != "timely_recall"}),
         "scores": score_table(summary),
         "queue": queue_table(summary),
@@ -363,8 +363,9 @@ def sweep_page(folder: Path) -> tuple[str, dict]:
 
 
 def _markdown() -> MarkdownIt:
-    """CommonMark with tables; raw HTML in the text is shown as text, never run."""
-    return MarkdownIt("commonmark", {"html": False}).enable("table")
+    """CommonMark with tables; raw HTML in the text is shown as text, never run, and no image is fetched
+    (the page stays offline)."""
+    return MarkdownIt("commonmark", {"html": False}).enable("table").disable("image")
 
 
 def experiment_page(folder: Path) -> tuple[str, dict]:

@@ -121,5 +121,5 @@ def criteria_table(criteria: list[dict]) -> Table:
 
 
 def key_values(name: str, items: dict, header: tuple[str, str] = ("setting", "value")) -> Table:
-    """Settings as given: floats in their shortest form (20, 0.5, 1e-06), not to table digits."""
-    return Table(name, header, [[k, f"{v:g}" if isinstance(v, float) else v] for k, v in items.items()])
+    """Settings as given: floats as Python writes them (20.0, 0.5, 29.97002997002997), not to table digits."""
+    return Table(name, header, [[k, repr(v) if isinstance(v, float) else v] for k, v in items.items()])

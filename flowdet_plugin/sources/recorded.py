@@ -99,12 +99,18 @@ class RecordedClip:
     @staticmethod
     def _records(path: Path) -> list[dict]:
         records = []
-        for number, line in enumerate(path.read_text().splitlines(), 1):
+        try:
+            lines = path.read_text(encoding="utf-8").splitlines()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise SourceError(f"{path}: cannot be read as text ({exc})") from None
+        for number, line in enumerate(lines, 1):
             try:
                 rec = json.loads(line)
-                missing = [k for k in (*RECORD_KEYS, "file_name") if k not in rec]
             except ValueError as exc:
                 raise SourceError(f"{path}: line {number} is not JSON ({exc})") from None
+            if not isinstance(rec, dict):
+                raise SourceError(f"{path}: line {number} is not a frame record (a JSON object)")
+            missing = [k for k in (*RECORD_KEYS, "file_name") if k not in rec]
             if missing:
                 raise SourceError(f"{path}: line {number} has no {', '.join(missing)}")
             records.append(rec)
@@ -123,30 +129,30 @@ class RecordedClip:
             yield frame
 
     def _frame(self, rec: dict, number: int) -> Frame:
-        image = self.folder / rec["file_name"]
-        rgb = read_rgb(image)
         try:
-            camera = camera_of(rec["camera"])
-            objects = [object_of(o) for o in rec["objects"]]
-            regime = Regime(rec["regime"])
+            image = self.folder / rec["file_name"]
+            fields = {
+                "index": int(rec["index"]),
+                "t": float(rec["t"]),
+                "scenario": str(rec["scenario"]),
+                "seed": int(rec["seed"]),
+                "camera": camera_of(rec["camera"]),
+                "ego": EgoState(**rec["ego"]),
+                "objects": [object_of(o) for o in rec["objects"]],
+                "regime": Regime(rec["regime"]),
+            }
         except (KeyError, TypeError, ValueError) as exc:
             raise SourceError(f"{self.folder / 'frames.jsonl'}: line {number}: {type(exc).__name__}: {exc}") from None
+        rgb, camera = read_rgb(image), fields["camera"]
         if rgb.shape[:2] != (camera.height, camera.width):
             raise SourceError(
                 f"{image}: {rgb.shape[1]}x{rgb.shape[0]} px, but its record's camera is {camera.width}x{camera.height}"
             )
         return Frame(
-            index=int(rec["index"]),
-            t=float(rec["t"]),
-            scenario=rec["scenario"],
-            seed=int(rec["seed"]),
+            **fields,
             rgb=rgb,
             depth=self._array(rec, "depth_file") if self.with_depth else None,
             instance_ids=None,
-            camera=camera,
-            ego=EgoState(**rec["ego"]),
-            objects=objects,
-            regime=regime,
             flow=self._array(rec, "flow_file") if self.with_flow else None,
             extras={k: v for k, v in rec.items() if k not in (*RECORD_KEYS, *FILE_KEYS)},
         )

@@ -128,6 +128,11 @@ class VideoFile(_Unlabelled):
                 with self.clock("read_video"):
                     ok, bgr = capture.read()
                 if not ok:
+                    if self.rendered_count is not None and index < self.rendered_count:
+                        raise SourceError(
+                            f"{self.path} frame {index}: cannot be decoded (the container holds "
+                            f"{self.rendered_count}); the file is damaged or cut short"
+                        )
                     break
                 rgb = self._checked(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), f"{self.path} frame {index}")
                 yield unlabelled_frame(index, self.fps, rgb, self.name)

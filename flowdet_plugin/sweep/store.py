@@ -14,8 +14,7 @@ from flowdet_plugin.common.atomic import atomic_write_json
 
 class RunStore:
     def __init__(self, out: Path) -> None:
-        self.runs = Path(out) / "runs"
-        self.runs.mkdir(parents=True, exist_ok=True)
+        self.runs = Path(out) / "runs"  # made by the first write: reading a store creates nothing
 
     def artefacts(self, key: str) -> Path:
         return self.runs / key
@@ -34,4 +33,5 @@ class RunStore:
         return rec is not None and rec.get("status") == "ok"
 
     def write(self, key: str, record: dict) -> None:
+        self.runs.mkdir(parents=True, exist_ok=True)
         atomic_write_json(self.runs / f"{key}.json", record)

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from flowdet_plugin.export.staging import staged_output_dir
-from flowdet_plugin.report import write_report
+from flowdet_plugin.report import report_beside
 
 TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second")
 RUN_KEYS = ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps", "scheduler", "platform", "actions")
@@ -51,7 +51,7 @@ def _closed_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, d
         (stage / "trace.jsonl").write_text("".join(json.dumps(r) + "\n" for r in trace))
         plot_closed_loop(trace, stage / "closed_loop.png")
         (stage / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
-        write_report(stage)
+        report_beside(stage)
     return result, {"wall_s": round(time.perf_counter() - t0, 2)}
 
 
