@@ -78,3 +78,14 @@ def small_scenario(folder: Path, base: str = "stop_and_go", file_name: str | Non
     path = folder / (file_name or f"small_{base}.yaml")
     path.write_text(yaml.safe_dump(data))
     return path
+
+
+def copy_tree(src: Path, dst: Path) -> Path:
+    """A plain copy of the folder ``src`` at ``dst`` (files only, parents made); ``dst``."""
+    dst.mkdir(parents=True, exist_ok=True)
+    for p in sorted(src.rglob("*")):
+        if p.is_file():
+            target = dst / p.relative_to(src)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(p.read_bytes())
+    return dst

@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import small_scenario
+from conftest import copy_tree, small_scenario
 
 from flowdet_plugin.cli import main
 from flowdet_plugin.export.preview import PreviewWriter
@@ -47,6 +47,18 @@ def test_run_on_a_recorded_clip_gives_every_result_of_the_live_run(clip_and_live
         assert (root / "recorded" / name).read_bytes() == (live / name).read_bytes(), name
     assert _summary(root / "recorded") == _summary(live)  # scores, queue, decisions, sAP, scenario and seed
     assert "read_clip" in json.loads((root / "recorded" / "summary.json").read_text())["wall_ms_per_frame"]
+
+
+def test_the_latest_scheduler_on_a_clip_skips_and_scores_as_it_does_live(clip_and_live):
+    root, clip, _ = clip_and_live
+    args = ["--scheduler", "latest", "--platform-scale", "40", "--frames", "12", "--forecast", "kalman"]
+    argv = ["run", str(small_scenario(root)), "--seed", "4", *args, "--out", str(root / "latest_live")]
+    assert main(argv) == 0
+    assert main(["run", "--clip", str(clip), *args, "--out", str(root / "latest_clip")]) == 0
+    for name in ("frames.jsonl", "results.stream.json"):
+        assert (root / "latest_clip" / name).read_bytes() == (root / "latest_live" / name).read_bytes(), name
+    assert _summary(root / "latest_clip") == _summary(root / "latest_live")
+    assert _summary(root / "latest_live")["queue"]["skipped_frames"] > 0  # the scheduler did skip frames
 
 
 def test_compare_on_a_recorded_clip_equals_compare_on_the_render(clip_and_live):
@@ -114,17 +126,6 @@ def test_another_cameras_frames_through_the_adapter_example_score_as_the_live_ru
     assert re.findall(r" s  (\w+) +Q=", printed) == decisions
 
 
-def _copy(src: Path, dst: Path) -> Path:
-    dst.mkdir()
-    for p in src.rglob("*"):
-        target = dst / p.relative_to(src)
-        if p.is_dir():
-            target.mkdir(exist_ok=True)
-        else:
-            target.write_bytes(p.read_bytes())
-    return dst
-
-
 def _fails(argv: list[str], out: Path, capsys, *expected: str) -> None:
     assert main([*argv, "--out", str(out)]) == 2
     err = capsys.readouterr().err
@@ -152,13 +153,13 @@ def test_bad_sources_are_errors_that_name_the_file(clip_and_live, tmp_path, caps
     not_a_clip = tmp_path / "photos"
     not_a_clip.mkdir()
     _fails(["run", "--clip", str(not_a_clip)], out, capsys, f"--clip {not_a_clip}: not a clip (no scenario.json)")
-    missing = _copy(clip, tmp_path / "missing")
+    missing = copy_tree(clip, tmp_path / "missing")
     (missing / "frames" / "000007.png").unlink()
     _fails(["run", "--clip", str(missing)], out, capsys, f"{missing / 'frames' / '000007.png'}: missing")
-    corrupt = _copy(clip, tmp_path / "corrupt")
+    corrupt = copy_tree(clip, tmp_path / "corrupt")
     (corrupt / "frames" / "000003.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")
     _fails(["run", "--clip", str(corrupt)], out, capsys, "000003.png: not a readable image")
-    broken = _copy(clip, tmp_path / "broken")
+    broken = copy_tree(clip, tmp_path / "broken")
     lines = (broken / "frames.jsonl").read_text().splitlines()
     (broken / "frames.jsonl").write_text("\n".join([*lines[:5], "{not json", *lines[6:]]) + "\n")
     _fails(["run", "--clip", str(broken)], out, capsys, "frames.jsonl: line 6 is not JSON")
@@ -168,7 +169,7 @@ def test_bad_sources_are_errors_that_name_the_file(clip_and_live, tmp_path, caps
     fake.write_text("not a video")
     _fails(["run", "--video", str(fake)], out, capsys, f"--video {fake}: cannot be decoded")
     _fails(["run", "--images", str(clip / "frames")], out, capsys, "has no frame rate: give --fps")
-    mixed = _copy(clip / "frames", tmp_path / "mixed")
+    mixed = copy_tree(clip / "frames", tmp_path / "mixed")
     cv2.imwrite(str(mixed / "000010.png"), np.zeros((48, 80, 3), np.uint8))
     _fails(
         ["run", "--images", str(mixed), "--fps", "15"],
@@ -178,10 +179,10 @@ def test_bad_sources_are_errors_that_name_the_file(clip_and_live, tmp_path, caps
     )
     _fails(["compare", "--clip", str(not_a_clip)], out, capsys, "not a clip")
     listing = tmp_path / "listing"
-    listing_clip = _copy(clip, listing)
+    listing_clip = copy_tree(clip, listing)
     (listing / "frames.jsonl").write_text("[1, 2]\n")
     _fails(["run", "--clip", str(listing_clip)], out, capsys, "frames.jsonl: line 1 is not a frame record")
-    bad_ego = _copy(clip, tmp_path / "bad_ego")
+    bad_ego = copy_tree(clip, tmp_path / "bad_ego")
     rec = json.loads((bad_ego / "frames.jsonl").read_text().splitlines()[0])
     rec["ego"] = {"speed": "fast"}
     (bad_ego / "frames.jsonl").write_text(json.dumps(rec) + "\n")

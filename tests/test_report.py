@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import small_scenario
+from conftest import copy_tree, small_scenario
 
 from flowdet_plugin.cli import main
 from flowdet_plugin.export.staging import write_manifest
@@ -104,6 +104,24 @@ def test_a_damaged_result_file_is_named(tmp_path, folders):
     with pytest.raises(ReportError, match=r"summary\.json: missing"):
         write_report(copy)
     assert not (copy / REPORT).exists()
+
+
+def test_a_run_that_raised_is_an_error_row_with_its_traceback_on_both_pages(folders, tmp_path):
+    """Pages are made from the files: a run record that says error (as a crashed worker leaves it) is shown."""
+    for kind in ("tests", "sweep"):
+        copy = copy_tree(folders[kind], tmp_path / kind)
+        key = json.loads((copy / "aggregate.json").read_text())["keys"][0]
+        record_path = copy / "runs" / f"{key}.json"
+        record = json.loads(record_path.read_text())
+        broken = {"params": record["params"], "status": "error", "error": "RuntimeError: <b>boom</b>"}
+        record_path.write_text(
+            json.dumps({**broken, "traceback": "Traceback (most recent call last): ...", "attempts": 2})
+        )
+        html = write_report(copy).read_text()
+        assert '<td class="error">ERROR</td>' in html if kind == "tests" else '<td class="error">error</td>' in html
+        assert "RuntimeError: &lt;b&gt;boom&lt;/b&gt;" in html and "<b>boom</b>" not in html
+        if kind == "tests":
+            assert "Traceback (most recent call last)" in html
 
 
 def test_an_experiments_markdown_cannot_run_script_or_fetch_from_the_network(tmp_path):

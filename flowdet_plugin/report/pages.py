@@ -326,7 +326,7 @@ def sweep_page(folder: Path) -> tuple[str, dict]:
 
     data = read_json(folder / "aggregate.json")
     store = RunStore(folder)
-    runs = []
+    runs, errors = [], []
     for key in data["keys"]:
         rec = store.record(key)
         if rec is None:
@@ -335,6 +335,9 @@ def sweep_page(folder: Path) -> tuple[str, dict]:
         p = rec["params"]
         ok = rec["status"] == "ok"
         result = rec["result"] if ok else {}
+        if not ok:
+            name = f"{key}: {p['scenario']} {p['policy']} seed {p['seed']}"
+            errors.append({"name": name, "text": rec.get("error", "") + "\n" + rec.get("traceback", "")})
         runs.append(
             [
                 Cell(key, href=_run_link(folder, key)),
@@ -357,7 +360,7 @@ def sweep_page(folder: Path) -> tuple[str, dict]:
         "spec": key_values("spec", {k: v for k, v in spec.items() if v is not None}, ("field", "value")),
         "aggregate": _aggregate_table(data["rows"]),
         "runs": Table("runs", header, runs),
-        "errors": [{"name": k, "text": v} for k, v in data["errors"].items()],
+        "errors": errors,
         "figures": figures(folder, {"aggregate_timely_recall.png": "Timely recall per regime (mean, 95% CI)"}),
     }
 
