@@ -542,10 +542,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     source = run.add_mutually_exclusive_group()
-    source.add_argument("--clip", help=CLIP_HELP)
-    source.add_argument("--video", dest="video_file", help="a video file: detect and switch on it, no ground truth")
+    source.add_argument("--clip", metavar="DIR", help=CLIP_HELP)
     source.add_argument(
-        "--images", help="a folder of images (png, jpg, bmp; name order): detect and switch, no ground truth"
+        "--video", dest="video_file", metavar="FILE", help="a video file: detect and switch on it, no ground truth"
+    )
+    source.add_argument(
+        "--images",
+        metavar="DIR",
+        help="a folder of images (png, jpg, bmp; name order): detect and switch, no ground truth",
     )
     run.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
@@ -569,7 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--fps", type=float, help=FPS_HELP)
     compare.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     compare.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
-    compare.add_argument("--clip", help=CLIP_HELP)
+    compare.add_argument("--clip", metavar="DIR", help=CLIP_HELP)
     compare.add_argument("--out", required=True)
     _one_process_flag(compare)
     compare.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
@@ -651,7 +655,9 @@ def build_parser() -> argparse.ArgumentParser:
     report = sub.add_parser(
         "report", help="(re)build report.html of a run, compare, test-scenarios, sweep or experiment folder"
     )
-    report.add_argument("folder", help="a folder that one of those commands wrote (its runs' pages too)")
+    report.add_argument(
+        "folder", metavar="DIR", help="a folder that one of those commands wrote (a sweep's run pages are rebuilt too)"
+    )
     report.set_defaults(func=_cmd_report)
     return parser
 
