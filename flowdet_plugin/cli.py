@@ -312,8 +312,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from flowdet_plugin.run import RunConfig, run_scenario, summary_lines
 
     cfg = RunConfig(**_given_fields(args, RunConfig))
-    given = cfg.clip or cfg.video_file or cfg.images
-    name = Path(given).stem if given else cfg.scenario_spec().name
+    inputs = cfg.inputs()
+    name = inputs[0].stem if inputs else cfg.scenario_spec().name
     out = Path(args.out or f"runs/run_{folder_name(name)}_{cfg.policy}")
     summary = run_scenario(cfg, out, overwrite=args.overwrite)
     print("\n".join(summary_lines(summary)))
@@ -412,7 +412,7 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
     data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios")
     cases = scenario_cases(out, data["keys"])
     write_junit(out / "junit.xml", cases)
-    report_beside(out)
+    page = report_beside(out)
     failed = [c for c in cases if case_failed(c)]
     for c in cases:
         bad = [r["name"] for r in c["results"] if not r["passed"]]
@@ -420,10 +420,8 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
             f"{c['scenario']:12s} {c['name']:28s} "
             f"{'ERROR' if c['error'] else 'FAIL ' + ', '.join(bad) if bad else 'pass'}"
         )
-    print(
-        f"{len(cases) - len(failed)}/{len(cases)} passed; wrote {out / 'junit.xml'}, {out / 'aggregate.md'} and "
-        f"{out / 'report.html'}"
-    )
+    written = [out / "junit.xml", out / "aggregate.md", *([page] if page else [])]
+    print(f"{len(cases) - len(failed)}/{len(cases)} passed; wrote {', '.join(map(str, written))}")
     return 1 if failed else 0
 
 

@@ -64,6 +64,9 @@ from scenarios.spec import ScenarioSpec
 REGIME_COLOURS = {"stopped": "#f4cccc", "transition": "#fff2cc", "moving": "#d9ead3"}
 
 
+SOURCE_FIELDS = ("clip", "video_file", "images")  # RunConfig's frame sources other than a render
+
+
 class RunConfig(BaseModel):
     """What ``flowdet run`` does; every field has an embedded default."""
 
@@ -125,7 +128,7 @@ class RunConfig(BaseModel):
 
     @model_validator(mode="after")
     def _one_source(self) -> RunConfig:
-        given = [k for k in ("clip", "video_file", "images") if getattr(self, k) is not None]
+        given = [k for k in SOURCE_FIELDS if getattr(self, k) is not None]
         if len(given) > 1:
             raise ValueError(f"give one frame source, not {' and '.join(given)}")
         fixed = {"clip": ("seed", "size", "fps"), "video_file": ("seed", "size"), "images": ("seed", "size")}
@@ -138,25 +141,23 @@ class RunConfig(BaseModel):
 
     def inputs(self) -> list[Path]:
         """The files or folders the frames are read from (none for a render)."""
-        return [Path(p) for p in (self.clip, self.video_file, self.images) if p is not None]
+        return [Path(getattr(self, k)) for k in SOURCE_FIELDS if getattr(self, k) is not None]
 
     def frame_source(self):
         """The frames to run on, and what the run records of them (``FrameSourceInfo``)."""
         if self.clip is not None:
             clip = RecordedClip(Path(self.clip), frames=self.frames)
-            return clip, FrameSourceInfo.of_spec(clip.spec, clip.seed, scored=True)
-        if self.video_file is not None or self.images is not None:
-            frames = (
-                VideoFile(Path(self.video_file), self.fps, self.frames)
-                if self.video_file is not None
-                else ImageFolder(Path(self.images), self.fps, self.frames)
-            )
-            return frames, FrameSourceInfo(
-                frames.name, frames.fps, frames.width, frames.height, frames.identity(), False
-            )
-        spec = self.scenario_spec()
-        clip = SimulatedClip(spec, seed=self.seed, frames=self.frames, pipelined=self.render_process)
-        return clip, FrameSourceInfo.of_spec(spec, clip.seed, scored=True)
+            return clip, FrameSourceInfo.of_spec(clip.spec, clip.seed)
+        if self.video_file is not None:
+            frames = VideoFile(Path(self.video_file), self.fps, self.frames)
+        elif self.images is not None:
+            frames = ImageFolder(Path(self.images), self.fps, self.frames)
+        else:
+            spec = self.scenario_spec()
+            clip = SimulatedClip(spec, seed=self.seed, frames=self.frames, pipelined=self.render_process)
+            return clip, FrameSourceInfo.of_spec(spec, clip.seed)
+        info = FrameSourceInfo(frames.name, frames.fps, frames.width, frames.height, frames.identity(), scored=False)
+        return frames, info
 
     @property
     def V_used(self) -> float:
@@ -187,9 +188,10 @@ class FrameSourceInfo:
     scored: bool
 
     @classmethod
-    def of_spec(cls, spec: ScenarioSpec, seed: int, scored: bool) -> FrameSourceInfo:
+    def of_spec(cls, spec: ScenarioSpec, seed: int) -> FrameSourceInfo:
+        """A scenario's frames (rendered or recorded): they carry ground truth."""
         c = spec.camera
-        return cls(spec.name, c.fps, c.width, c.height, spec.identity(seed), scored)
+        return cls(spec.name, c.fps, c.width, c.height, spec.identity(seed), scored=True)
 
 
 def unscored_record(t: float, index: int, decision: dict, dets: Detections) -> dict:
@@ -412,13 +414,12 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
         }
         if info.scored:
             gt = coco.to_dict()
-            with clock("streaming_scores"):
+            with clock("streaming_scores"):  # before the summary reads the clock and the records' timely scores
                 stream, streaming = score_with_consumer(
                     records, boxes, motions or [None] * len(records), gt, fps, settings, object_subsets(gt)
                 )
             write_stream_files(stage, gt, stream)
-            summary |= {
-                **summarise(records, step.loop, run_speed(clock, len(records), loop_s)),
+            scoring = {
                 "streaming": streaming,
                 **({} if cfg.forecast == "none" else {"streaming_as_delivered": _as_delivered(gt, stream, fps)}),
                 "forecast": {
@@ -427,12 +428,12 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
                 },
             }
         else:
-            summary |= {
-                **summarise(records, step.loop, run_speed(clock, len(records), loop_s)),
+            scoring = {
                 "scored": False,
                 "not_scored_because": f"{info.name} has no ground truth (a video or images): detections, decisions "
                 "and the queue only",
             }
+        summary |= {**summarise(records, step.loop, run_speed(clock, len(records), loop_s)), **scoring}
         with open(stage / "frames.jsonl", "w") as fh:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")

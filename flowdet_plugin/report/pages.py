@@ -26,6 +26,7 @@ from flowdet_plugin.report.tables import (
     score_table,
     verdict,
 )
+from flowdet_plugin.selection.operating_point import OperatingPoint, describe
 
 REPORT = "report.html"
 
@@ -106,15 +107,12 @@ def _settings(config: dict, scenario: dict, not_shown: tuple[str, ...] = ()) -> 
     return key_values("settings", shown)
 
 
-def _operating_point(point: dict | None) -> str | None:
-    if not point:
+def _operating_point(record: dict | None) -> str | None:
+    """The terminal's line for the operating point (``describe``), with its warning."""
+    if not record:
         return None
-    loads = ", ".join(f"{k} {v:.2f}" for k, v in point["loads"].items())
-    text = (
-        f"{point['fps']:g} frames/s, platform {point['platform']} x {point['platform_scale']:g} ({point['source']}); "
-        f"queue load a/b: {loads}"
-    )
-    return text + (f". Warning: {point['warning']}" if point.get("warning") else "")
+    point = OperatingPoint(**record)
+    return describe(point) + (f". Warning: {point.warning}" if point.warning else "")
 
 
 def _actions(summary: dict) -> Table | None:
@@ -145,8 +143,8 @@ def _timeline(records: list[dict]) -> list[dict]:
             "frame": r["frame"],
             "t": r["t"],
             "regime": r["regime"],
-            "action": r["decision"].get("action") or "skipped",
-            "backlog": r["decision"].get("backlog_after"),
+            "action": r["decision"]["action"],  # SKIPPED for a frame the scheduler skipped
+            "backlog": r["decision"]["backlog_after"],
             "detections": len(r["detections"]),
         }
         for r in records
