@@ -189,3 +189,98 @@ def test_bad_sources_are_errors_that_name_the_file(clip_and_live, tmp_path, caps
     _fails(["run", "--clip", str(bad_ego)], out, capsys, "frames.jsonl: line 1: TypeError")
     with pytest.raises(SystemExit):  # argparse: one source at a time
         main(["run", "--clip", str(clip), "--images", str(clip / "frames")])
+
+
+def _edited_clip(clip: Path, folder: Path, lines=None, scenario=None) -> Path:
+    """A copy of ``clip`` with its frames.jsonl lines and / or its scenario.json record edited."""
+    copy = copy_tree(clip, folder)
+    if lines is not None:
+        records = (copy / "frames.jsonl").read_text().splitlines()
+        (copy / "frames.jsonl").write_text("\n".join(lines(records)) + "\n")
+    if scenario is not None:
+        meta = json.loads((copy / "scenario.json").read_text())
+        scenario(meta["spec"])
+        (copy / "scenario.json").write_text(json.dumps(meta))
+    return copy
+
+
+def _with_record(number: int, edit):
+    """A frames.jsonl edit: line ``number``'s record changed by ``edit(record)`` (written as Python's json does)."""
+
+    def lines(records: list[str]) -> list[str]:
+        record = json.loads(records[number - 1])
+        edit(record)
+        return [*records[: number - 1], json.dumps(record), *records[number:]]
+
+    return lines
+
+
+def _set_object(field: str, value):
+    return lambda record: record["objects"][0].__setitem__(field, value)
+
+
+CLIP_FAULTS = {
+    "line deleted": ({"lines": lambda r: r[:5] + r[6:]}, "frames.jsonl: line 6: frame 6 where frame 5 belongs"),
+    "lines swapped": ({"lines": lambda r: [*r[:3], r[4], r[3], *r[5:]]}, "line 4: frame 4 where frame 3 belongs"),
+    "line duplicated": ({"lines": lambda r: [*r[:4], r[3], *r[4:]]}, "line 5: frame 3 where frame 4 belongs"),
+    "fps edited": (
+        {"scenario": lambda spec: spec["camera"].update(fps=30.0)},
+        "line 2: t = 0.06666666666666667 s, but frame 1 at the clip's 30 frames/s is at 0.033333 s",
+    ),
+    "camera edited": (
+        {"scenario": lambda spec: spec["camera"].update(width=320, height=192)},
+        "line 1: its camera is 160x96, but scenario.json's is 320x192",
+    ),
+    "NaN box": (
+        {"lines": _with_record(3, _set_object("visible_box", [float("nan")] * 4))},
+        "frames.jsonl: line 3 is not JSON (NaN is not a number strict JSON allows)",
+    ),
+    "infinite box": (
+        {"lines": _with_record(3, _set_object("amodal_box", [0.0, 1.0, float("inf"), 9.0]))},
+        "line 3 is not JSON (Infinity is not a number strict JSON allows)",
+    ),
+    "overflowing box": (
+        {"lines": lambda r: [*r[:2], re.sub(r'"amodal_box": \[[^,]+', '"amodal_box": [1e999', r[2], count=1), *r[3:]]},
+        "line 3: ValueError: amodal_box: expected finite numbers, got [inf,",
+    ),
+    "2-element box": (
+        {"lines": _with_record(3, _set_object("amodal_box", [1.0, 2.0]))},
+        "frames.jsonl: line 3: ValueError: amodal_box: expected 4 numbers [x0, y0, x1, y1], got [1.0, 2.0]",
+    ),
+    "absolute file name": (
+        {"lines": _with_record(2, lambda record: record.update(file_name=str(ROOT / "README.md")))},
+        "frames.jsonl: line 2: ValueError: file_name '/",
+    ),
+    "file name through ..": (
+        {"lines": _with_record(2, lambda record: record.update(file_name="../clip/frames/000001.png"))},
+        "frames.jsonl: line 2: ValueError: file_name '../clip/frames/000001.png': not inside the clip",
+    ),
+}
+
+
+@pytest.mark.parametrize("fault", CLIP_FAULTS)
+def test_a_clip_is_checked_against_itself_when_opened(clip_and_live, tmp_path, fault):
+    from flowdet_plugin.sources.recorded import RecordedClip, SourceError
+
+    _, clip, _ = clip_and_live
+    edits, message = CLIP_FAULTS[fault]
+    edited = _edited_clip(clip, tmp_path / "clip", **edits)
+    with pytest.raises(SourceError) as raised:
+        RecordedClip(edited)
+    assert message in str(raised.value) and "\n" not in str(raised.value)
+
+
+def test_opening_a_clip_reads_each_png_header_not_its_image(clip_and_live, tmp_path, monkeypatch, capsys):
+    from flowdet_plugin.sources import recorded
+
+    _, clip, _ = clip_and_live
+    resized = copy_tree(clip, tmp_path / "resized")
+    cv2.imwrite(str(resized / "frames" / "000010.png"), np.zeros((48, 80, 3), np.uint8))
+    decoded = []
+    monkeypatch.setattr(recorded, "read_rgb", lambda path: decoded.append(path))
+    with pytest.raises(recorded.SourceError, match=r"000010.png: 80x48 px, but the clip's camera \(scenario.json\)"):
+        recorded.RecordedClip(resized)
+    assert len(recorded.RecordedClip(clip).entries) == FRAMES and decoded == []
+    monkeypatch.undo()
+    nan = _edited_clip(clip, tmp_path / "nan", lines=_with_record(3, _set_object("visible_box", [float("nan")] * 4)))
+    _fails(["run", "--clip", str(nan)], tmp_path / "out", capsys, "frames.jsonl: line 3 is not JSON (NaN")
