@@ -23,7 +23,7 @@ from timing import median_ms
 
 from flowdet_plugin.common.machine import StealMeter
 from flowdet_plugin.detectors.dense import decode, decode_raw
-from flowdet_plugin.detectors.model import load_detector
+from flowdet_plugin.detectors.model import INFERENCE_THREADS, load_detector
 from flowdet_plugin.detectors.network import count_macs
 from flowdet_plugin.detectors.onnx_adapter import OnnxDetector, export_onnx
 from flowdet_plugin.sources.clip import SimulatedClip
@@ -34,7 +34,8 @@ LOW_THRESHOLD = 0.5 / (1 + math.e**2)
 
 
 def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
-    det = load_detector(name, "cpu")
+    det = load_detector(name, "cpu", numerics="native")  # the float32 network as deployed
+    exact = load_detector(name, "cpu")  # float64, the same outputs on every CPU (what runs score)
     batches = [det.prepare(f)[None] for f in frames]
     raws = [det.raw_outputs(b) for b in batches]
     size = (frames[0].shape[1], frames[0].shape[0])
@@ -48,13 +49,22 @@ def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
         "gmacs": round(count_macs(det.net) / 1e9, 3),
         "resize_ms": median_ms(det.prepare, frames, repeats),
         "forward_ms": median_ms(det.raw_outputs, batches, repeats),
+        "forward_ms_exact": median_ms(exact.raw_outputs, batches, repeats),
+        "exact_outputs_max_abs_difference": float(
+            max(
+                np.abs(a - b).max()
+                for batch in batches[:5]
+                for a, b in zip(det.raw_outputs(batch), exact.raw_outputs(batch))
+            )
+        ),
         "dense_decode_ms": median_ms(lambda raw: decode_raw([r[0] for r in raw], det.layout, size), raws, repeats),
         "nms_ms_at_0.5": median_ms(lambda g: decode(g, 0.5, det.layout.class_names), grids, repeats),
         f"nms_ms_at_{LOW_THRESHOLD:.3f}": median_ms(
             lambda g: decode(g, LOW_THRESHOLD, det.layout.class_names), grids, repeats
         ),
-        "detect_end_to_end_ms": median_ms(det.detect, frames, repeats),
+        "detect_end_to_end_ms": median_ms(exact.detect, frames, repeats),
     }
+    row["exact_over_native_forward"] = round(row["forward_ms_exact"] / row["forward_ms"], 2)
     row["decode_plus_nms_ms"] = round(row["dense_decode_ms"] + row["nms_ms_at_0.5"], 3)
     if name == "tiny":
         with tempfile.TemporaryDirectory() as tmp:
@@ -112,7 +122,7 @@ def main() -> None:
             "cpu_count": os.cpu_count(),
             "python": platform.python_version(),
             "torch": torch.__version__,
-            "threads": THREADS,
+            "threads": {"torch_inference": INFERENCE_THREADS, "onnxruntime": THREADS},
             "cpu_stolen_fraction": stolen,
         },
         "frames": f"stop_and_go seed 5, {len(frames)} frames at 640x384",
@@ -125,17 +135,22 @@ def main() -> None:
     (out / "detectors.json").write_text(json.dumps(results, indent=2))
     low = f"nms_ms_at_{LOW_THRESHOLD:.3f}"
     lines = [
-        f"Detector latency, medians over {args.repeats} calls, {THREADS} torch threads, {results['frames']}; "
-        f"CPU stolen by the hypervisor during the run: {100 * results['machine']['cpu_stolen_fraction']:.0f}%.",
+        f"Detector latency, medians over {args.repeats} calls, {results['frames']}; the torch network runs "
+        f"with {INFERENCE_THREADS} thread (flowdet's fixed count), onnxruntime with {THREADS}; "
+        f"CPU stolen by the hypervisor during the run: {100 * results['machine']['cpu_stolen_fraction']:.0f}%. "
+        "forward ms (torch): float32 as deployed (`native`); exact: float64 rounded to float32, what scored runs use "
+        "(the same outputs on every CPU).",
         "",
-        "| model | input | params | GMACs | resize ms | forward ms (torch) | forward ms (onnxruntime) | dense decode "
-        f"ms | NMS ms @0.5 | NMS ms @{LOW_THRESHOLD:.3f} | detect() ms |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| model | input | params | GMACs | resize ms | forward ms (torch) | forward ms (exact) | exact / native "
+        f"| max abs output difference | forward ms (onnxruntime) | dense decode ms | NMS ms @0.5 | "
+        f"NMS ms @{LOW_THRESHOLD:.3f} | detect() ms (exact) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['model']} | {r['input']} | {r['parameters'] / 1e6:.2f} M | {r['gmacs']} | {r['resize_ms']} | "
-            f"{r['forward_ms']} | {r.get('onnxruntime_forward_ms', '–')} | "
+            f"{r['forward_ms']} | {r['forward_ms_exact']} | {r['exact_over_native_forward']}x | "
+            f"{r['exact_outputs_max_abs_difference']:.1e} | {r.get('onnxruntime_forward_ms', '–')} | "
             f"{r['dense_decode_ms']} | {r['nms_ms_at_0.5']} | {r[low]} | {r['detect_end_to_end_ms']} |"
         )
     lines += [

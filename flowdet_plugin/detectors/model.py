@@ -12,6 +12,7 @@ import copy
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -19,6 +20,7 @@ import torch
 from pydantic import ValidationError
 from torch import nn
 
+from flowdet_plugin.common.processes import native_threads
 from flowdet_plugin.detectors.dense import NMS_IOU, DenseGrid, Thresholds, decode, decode_raw
 from flowdet_plugin.detectors.layout import DenseLayout
 from flowdet_plugin.detectors.network import GridDetector
@@ -27,6 +29,9 @@ from flowdet_plugin.types import Detections
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 SHIPPED = ("tiny", "complex")
+Numerics = Literal["exact", "native"]
+NUMERICS = ("exact", "native")
+INFERENCE_THREADS = 1  # torch / OpenCV threads inside every forward pass, whatever the caller's pools hold
 
 
 def resize_to_input(rgb: np.ndarray, input_size: tuple[int, int]) -> np.ndarray:
@@ -101,23 +106,43 @@ def fuse_batchnorm(net: nn.Module) -> nn.Module:
 
 
 class TorchDetector(GridModel):
-    """One of our trained networks (``GridDetector``), on CPU or CUDA."""
+    """One of our trained networks (``GridDetector``), on CPU or CUDA.
+
+    ``numerics``: ``exact`` (the default on the CPU) computes in float64 and returns the outputs rounded
+    to float32. float32 convolutions sum in an order set by the thread count and the CPU's vector
+    width (outputs differ by up to ~4e-6 between 1 and 2 threads on an AVX-512 CPU); float64 sums
+    differ by ~1e-15, far below float32's last digit, so the rounded outputs are the same bytes on
+    any x86 CPU at any thread count, ~2.7x slower than float32 on the CPU. ``native`` is the float32 network as
+    deployed: what a latency measurement should time; its outputs belong to the CPU and thread count
+    that made them. On CUDA the network runs in float32 either way. Every forward pass runs with
+    ``INFERENCE_THREADS`` torch and OpenCV threads, restored after.
+    """
 
     def __init__(
-        self, net: GridDetector, name: str, record: dict | None = None, device: str | torch.device = "cpu"
+        self,
+        net: GridDetector,
+        name: str,
+        record: dict | None = None,
+        device: str | torch.device = "cpu",
+        *,
+        numerics: Numerics = "exact",
     ) -> None:
+        if numerics not in NUMERICS:
+            raise ValueError(f"numerics: expected one of {', '.join(NUMERICS)}, got {numerics!r}")
         self.name = name
         self.layout = net.layout
         self.record = record or {}
         self.device = torch.device(device)
-        self.net = fuse_batchnorm(net).to(self.device).to(memory_format=torch.channels_last)
+        self.dtype = torch.float64 if numerics == "exact" and self.device.type == "cpu" else torch.float32
+        self.numerics: Numerics = "exact" if self.dtype == torch.float64 else "native"
+        self.net = fuse_batchnorm(net).to(self.device, self.dtype).to(memory_format=torch.channels_last)
 
     def to_tensor(self, batch: np.ndarray) -> torch.Tensor:
-        x = torch.from_numpy(np.ascontiguousarray(batch)).to(self.device).permute(0, 3, 1, 2).float().div_(255.0)
+        x = torch.from_numpy(np.ascontiguousarray(batch)).to(self.device).permute(0, 3, 1, 2).to(self.dtype).div_(255.0)
         return x.contiguous(memory_format=torch.channels_last)
 
     def raw_outputs(self, batch: np.ndarray) -> list[np.ndarray]:
-        with torch.inference_mode():
+        with native_threads(INFERENCE_THREADS), torch.inference_mode():
             return [o.float().cpu().numpy() for o in self.net(self.to_tensor(batch))]
 
 
@@ -132,11 +157,14 @@ def default_device() -> str:
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 
-def load_detector(name_or_path: str | Path, device: str | None = None) -> TorchDetector:
-    """Load a shipped detector by name or a weights file by path (clear ``WeightsError`` otherwise)."""
+def load_detector(
+    name_or_path: str | Path, device: str | None = None, *, numerics: Numerics = "exact"
+) -> TorchDetector:
+    """Load a shipped detector by name or a weights file by path (clear ``WeightsError`` otherwise);
+    ``numerics`` as in ``TorchDetector``."""
     path = weights_path(name_or_path)
     if not path.exists() and str(name_or_path) not in SHIPPED and path.suffix != ".safetensors":
         raise WeightsError(f"{name_or_path}: not a shipped detector ({', '.join(SHIPPED)}) nor a weights file")
     net, record = load_network(path)
     name = str(name_or_path) if str(name_or_path) in SHIPPED else path.stem
-    return TorchDetector(net, name, record, device or default_device())
+    return TorchDetector(net, name, record, device or default_device(), numerics=numerics)

@@ -49,7 +49,7 @@ class LatencyConfig(BaseModel):
 
 
 def _pipelines(cfg: LatencyConfig, device: str) -> dict[str, Callable[[Frame], tuple[Detections, dict]]]:
-    tiny, complex_ = load_detector(cfg.realtime_model, device), load_detector(cfg.complex_model, device)
+    tiny, complex_ = (load_detector(m, device, numerics="native") for m in (cfg.realtime_model, cfg.complex_model))
 
     def odn(model):
         def run(frame: Frame) -> tuple[Detections, dict]:

@@ -56,7 +56,7 @@ def time_actions(
     actions: Sequence[Action], frames: Sequence[Frame], c_th: float = 0.5, warmup: int = 3, device: str | None = None
 ) -> dict[str, dict[str, list]]:
     """Wall time [ms] and candidates of every action on every frame (the first ``warmup`` frames untimed)."""
-    runners = action_runners(actions, c_th, device)
+    runners = action_runners(actions, c_th, device, numerics="native")  # the network as deployed is what is timed
     timed: dict[str, dict[str, list]] = {a.name: {"ms": [], "candidates": []} for a in actions}
     for i, frame in enumerate(frames):
         order = [(i + k) % len(runners) for k in range(len(runners))]

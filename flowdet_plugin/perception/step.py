@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from flowdet_plugin.detectors.dense import Candidates
-from flowdet_plugin.detectors.model import GridModel
+from flowdet_plugin.detectors.model import GridModel, Numerics
 from flowdet_plugin.detectors.registry import open_detector
 from flowdet_plugin.flow.estimators import make_estimator
 from flowdet_plugin.hybrid.detector import HybridDetector
@@ -63,13 +63,16 @@ class ActionRunner:
             self.hybrid.reset()
 
 
-def action_runners(actions: Sequence[Action], c_th: float, device: str | None = None) -> list[ActionRunner]:
-    """One runner per action; each detector is loaded once and shared by the actions that read it at one size."""
+def action_runners(
+    actions: Sequence[Action], c_th: float, device: str | None = None, *, numerics: Numerics = "exact"
+) -> list[ActionRunner]:
+    """One runner per action; each detector is loaded once and shared by the actions that read it at one size.
+    ``numerics``: exact (the same outputs on every CPU) or native (the deployed float32 network, to time)."""
     loaded: dict[str, GridModel] = {}
     sized: dict[tuple, GridModel] = {}
     for a in actions:
         if a.detector not in loaded:
-            loaded[a.detector] = open_detector(a.detector, device)
+            loaded[a.detector] = open_detector(a.detector, device, numerics=numerics)
         key = (a.detector, a.input_size)
         if key not in sized:
             try:
@@ -98,7 +101,9 @@ class PerceptionStep:
             config or SelectionConfig(), policy, latency, profile or DEFAULT_PROFILE, queue_capacity, scheduler, fps
         )
         self.actions, self.selector = self.loop.actions, self.loop.selector
-        self.runners = action_runners(self.actions, c_th, device)
+        # a measured latency times the network as deployed; a modelled one keeps the outputs exact
+        numerics = "native" if latency == "measured" else "exact"
+        self.runners = action_runners(self.actions, c_th, device, numerics=numerics)
         self.last_flow: np.ndarray | None = None
 
     @property
