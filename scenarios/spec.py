@@ -6,6 +6,8 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from flowdet_plugin.common.camera_size import check_frame_size
+
 VehicleCategory = Literal["car", "truck", "bus"]
 
 
@@ -94,6 +96,10 @@ class CameraSpec(_Strict):
     def _check(self) -> CameraSpec:
         if self.far <= self.near:
             raise ValueError(f"camera.far ({self.far}) must exceed camera.near ({self.near})")
+        try:
+            check_frame_size(self.width, self.height)
+        except ValueError as exc:
+            raise ValueError(f"camera.width x camera.height: {exc}") from None
         return self
 
 
@@ -199,6 +205,13 @@ class ScenarioSpec(_Strict):
                 f"lead: traffic.ego_lane_clear_ahead ({self.traffic.ego_lane_clear_ahead} m) must exceed lead.gap + 20 "
                 "m, or spawned traffic sits between"
             )
+        return self
+
+    @model_validator(mode="after")
+    def _check_lane(self) -> ScenarioSpec:
+        lane, lanes = self.ego.lane_id, self.road.lanes_count
+        if lane is not None and self.env_id == "highway-v0" and lane >= lanes:
+            raise ValueError(f"ego.lane_id ({lane}) must be below road.lanes_count ({lanes}): lanes are 0..{lanes - 1}")
         return self
 
     @property

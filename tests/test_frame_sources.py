@@ -284,3 +284,26 @@ def test_opening_a_clip_reads_each_png_header_not_its_image(clip_and_live, tmp_p
     monkeypatch.undo()
     nan = _edited_clip(clip, tmp_path / "nan", lines=_with_record(3, _set_object("visible_box", [float("nan")] * 4)))
     _fails(["run", "--clip", str(nan)], tmp_path / "out", capsys, "frames.jsonl: line 3 is not JSON (NaN")
+
+
+def test_a_raw_stream_shorter_than_frames_says_what_it_holds(clip_and_live, tmp_path, capsys):
+    import imageio.v2 as imageio
+
+    _, clip, _ = clip_and_live
+    raw = tmp_path / "eight.h264"  # a raw H.264 stream: no container, so no frame count
+    writer = imageio.get_writer(str(raw), format="FFMPEG", fps=15, codec="libx264", output_params=["-f", "h264"])
+    for path in sorted((clip / "frames").iterdir())[:8]:
+        writer.append_data(cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB))
+    writer.close()
+    _fails(
+        ["run", "--video", str(raw), "--frames", "20"], tmp_path / "out", capsys, f"--frames 20: {raw} holds 8 frames"
+    )
+    tiny = tmp_path / "tiny"
+    tiny.mkdir()
+    cv2.imwrite(str(tiny / "000000.png"), np.zeros((16, 16, 3), np.uint8))
+    _fails(
+        ["run", "--images", str(tiny), "--fps", "15"],
+        tmp_path / "out",
+        capsys,
+        f"{tiny / '000000.png'}: 16x16 px is too small",
+    )

@@ -40,8 +40,8 @@ BOUNDS = [
     (S.EgoSpec, "lane_id", [0, None], [-1]),
     (S.EgoSpec, "profile", [[SEG]], [[]]),
     (S.CameraSpec, "fps", [1e-3, 120.0], [0.0, 120.01]),
-    (S.CameraSpec, "width", [1, 4096], [0, 4097]),
-    (S.CameraSpec, "height", [1, 4096], [0, 4097]),
+    (S.CameraSpec, "width", [15, 4096], [14, 4097]),  # the flow's smallest frame side (the other is 384)
+    (S.CameraSpec, "height", [15, 4096], [14, 4097]),
     (S.CameraSpec, "hfov_deg", [1.01, 169.9], [1.0, 170.0]),
     (S.CameraSpec, "pitch_deg", [-30.0, 45.0], [-30.01, 45.01]),
     (S.CameraSpec, "near", [1e-3], [0.0]),
@@ -166,6 +166,11 @@ def test_scenario_level_rules_on_both_sides():
     assert (
         S.ScenarioSpec.model_validate(_scenario(traffic={"ego_lane_clear_ahead": 60.0}, lead=lead)).lead.gap == 40.0
     )  # exactly gap + 20
+    with pytest.raises(
+        ValidationError, match=r"ego.lane_id \(5\) must be below road.lanes_count \(2\): lanes are 0..1"
+    ):
+        S.ScenarioSpec.model_validate(_scenario(road={"lanes_count": 2}, ego={"profile": [SEG], "lane_id": 5}))
+    assert S.ScenarioSpec.model_validate(_scenario(road={"lanes_count": 2}, ego={"profile": [SEG], "lane_id": 1}))
     for bad in ({"duration": 0.0}, {"seed": -1}, {"name": ""}):
         with pytest.raises(ValidationError):
             S.ScenarioSpec.model_validate(_scenario(**bad))
@@ -204,3 +209,15 @@ def test_non_finite_numbers_are_rejected_and_specs_are_frozen(model, field, valu
         model.model_validate({field: value})
     with pytest.raises(ValidationError):
         S.CameraSpec().fps = 10.0
+
+
+def test_frames_too_small_for_the_flow_are_refused_where_sizes_are_given(capsys):
+    from flowdet_plugin.cli import main
+
+    for width, height in ((15, 23), (23, 15), (23, 23)):
+        assert S.CameraSpec(width=width, height=height).width == width
+    for width, height in ((22, 22), (16, 16), (14, 40), (40, 14)):
+        with pytest.raises(ValidationError, match=rf"camera.width x camera.height: {width}x{height} px is too small"):
+            S.CameraSpec(width=width, height=height)
+    assert main(["run", "stop_and_go", "--size", "16x16", "--frames", "2"]) == 2
+    assert "flowdet: error: size: 16x16 px is too small: frames need 15 px a side" in capsys.readouterr().err

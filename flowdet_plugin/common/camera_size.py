@@ -1,4 +1,5 @@
-"""A camera size given as text, ``WxH`` in pixels (``--size 320x192``), validated with a plain message."""
+"""A camera size given as text, ``WxH`` in pixels (``--size 320x192``), validated with a plain message, and the
+smallest frames flowdet runs on."""
 
 from __future__ import annotations
 
@@ -8,6 +9,19 @@ from typing import Annotated
 from pydantic import AfterValidator
 
 MAX_SIDE_PX = 4096  # as the scenario schema's camera width / height
+# The smallest frames the consumer's optical flow runs on: OpenCV's DIS on half-size frames needs 8 px
+# a side and 12 px on one of them, so a frame needs 15 px a side and 23 px on one of them (round(x / 2)).
+MIN_SIDE_PX = 15
+MIN_LONG_SIDE_PX = 23
+
+
+def check_frame_size(width: int, height: int) -> None:
+    """A ``ValueError`` in words when frames of ``width`` x ``height`` [px] are too small to run on."""
+    if min(width, height) < MIN_SIDE_PX or max(width, height) < MIN_LONG_SIDE_PX:
+        raise ValueError(
+            f"{width}x{height} px is too small: frames need {MIN_SIDE_PX} px a side and {MIN_LONG_SIDE_PX} px on "
+            "one of them (the optical flow runs on half-size frames)"
+        )
 
 
 def parse_camera_size(text: str) -> tuple[int, int]:
@@ -23,6 +37,7 @@ def parse_camera_size(text: str) -> tuple[int, int]:
 
 def _normalised(text: str) -> str:
     width, height = parse_camera_size(text)
+    check_frame_size(width, height)
     return f"{width}x{height}"
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from flowdet_plugin.common.camera_size import check_frame_size
 from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.sources.recorded import SourceError, read_rgb
 from flowdet_plugin.types import Frame
@@ -44,7 +45,12 @@ class _Unlabelled:
     spec = None
     seed = None
 
-    def __init__(self, name: str, fps: float, width: int, height: int, count: int | None) -> None:
+    def __init__(self, name: str, fps: float, width: int, height: int, count: int | None, *, where: str) -> None:
+        """``where`` names the source in errors (frames too small to run on)."""
+        try:
+            check_frame_size(width, height)
+        except ValueError as exc:
+            raise SourceError(f"{where}: {exc}") from None
         self.name, self.fps, self.width, self.height = name, float(fps), int(width), int(height)
         self.rendered_count = count
         self.clock = StageClock()
@@ -87,6 +93,7 @@ class ImageFolder(_Unlabelled):
             first.shape[1],
             first.shape[0],
             len(self.paths),
+            where=str(self.paths[0]),
         )
 
     def __iter__(self) -> Iterator[Frame]:
@@ -114,11 +121,19 @@ class VideoFile(_Unlabelled):
         finally:
             capture.release()
         rate = fps if fps is not None else (stated if stated and stated > 0 else None)
-        count = count if count > 0 else None
+        self.container_count = count if count > 0 else None  # None: the container does not say (a raw stream)
+        count = self.container_count
         if frames is not None:
             count = frames if count is None else min(count, frames)
         self.frames = frames
-        super().__init__(self.path.name, _fps_given(rate, f"--video {self.path}"), bgr.shape[1], bgr.shape[0], count)
+        super().__init__(
+            self.path.name,
+            _fps_given(rate, f"--video {self.path}"),
+            bgr.shape[1],
+            bgr.shape[0],
+            count,
+            where=f"--video {self.path}",
+        )
 
     def __iter__(self) -> Iterator[Frame]:
         capture = cv2.VideoCapture(str(self.path))
@@ -128,14 +143,21 @@ class VideoFile(_Unlabelled):
                 with self.clock("read_video"):
                     ok, bgr = capture.read()
                 if not ok:
-                    if self.rendered_count is not None and index < self.rendered_count:
-                        raise SourceError(
-                            f"{self.path} frame {index}: cannot be decoded (the container holds "
-                            f"{self.rendered_count}); the file is damaged or cut short"
-                        )
+                    self._check_ended(index)
                     break
                 rgb = self._checked(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), f"{self.path} frame {index}")
                 yield unlabelled_frame(index, self.fps, rgb, self.name)
                 index += 1
         finally:
             capture.release()
+
+    def _check_ended(self, index: int) -> None:
+        """The stream ended after ``index`` frames: a ``SourceError`` when the container or ``--frames`` said more."""
+        if self.rendered_count is None or index >= self.rendered_count:
+            return
+        if self.container_count is None:  # the count was --frames alone
+            raise SourceError(f"--frames {self.frames}: {self.path} holds {index} frames")
+        raise SourceError(
+            f"{self.path} frame {index}: cannot be decoded (the container holds {self.container_count}); "
+            "the file is damaged or cut short"
+        )
