@@ -6,7 +6,7 @@ from importlib import resources
 from pathlib import Path
 
 from scenarios.spec import ScenarioSpec
-from scenarios.yaml_model import parse_yaml_model
+from scenarios.yaml_model import parse_yaml_model, read_yaml_text
 
 
 class ScenarioError(ValueError):
@@ -31,7 +31,7 @@ def load_scenario(name_or_path: str | Path) -> ScenarioSpec:
     if text_name.endswith((".yaml", ".yml")) or path.is_file():
         if not path.is_file():
             raise ScenarioError(f"scenario file not found: {path}")
-        return parse_scenario(path.read_text(encoding="utf-8"), str(path))
+        return parse_scenario(read_yaml_text(path, "scenario", ScenarioError), str(path))
     names = catalogue_names()
     if text_name not in names:
         raise ScenarioError(

@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TypeVar
 
 import yaml
 from pydantic import BaseModel, ValidationError
 
 Model = TypeVar("Model", bound=BaseModel)
+
+
+def read_yaml_text(path: Path, kind: str, error: type[Exception]) -> str:
+    """The text of the YAML file ``path``, read as UTF-8; ``error`` names ``kind`` and the file where it is not."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{kind} {path}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
 
 
 def parse_yaml_model(

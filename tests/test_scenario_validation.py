@@ -221,3 +221,15 @@ def test_frames_too_small_for_the_flow_are_refused_where_sizes_are_given(capsys)
             S.CameraSpec(width=width, height=height)
     assert main(["run", "stop_and_go", "--size", "16x16", "--frames", "2"]) == 2
     assert "flowdet: error: size: 16x16 px is too small: frames need 15 px a side" in capsys.readouterr().err
+
+
+def test_a_spec_file_that_is_not_utf8_is_named(tmp_path):
+    from flowdet_plugin.sweep.spec import SweepSpecError, load_sweep_spec
+    from scenarios.catalogue import ScenarioError, load_scenario
+
+    latin1 = tmp_path / "latin1.yaml"
+    latin1.write_bytes("name: café\nego: {profile: [{speed: 1, duration: 1}]}\n".encode("latin-1"))
+    with pytest.raises(ScenarioError, match=rf"^scenario {latin1}: not UTF-8 text \(byte 9"):
+        load_scenario(latin1)
+    with pytest.raises(SweepSpecError, match=rf"^sweep spec {latin1}: not UTF-8 text \(byte 9"):
+        load_sweep_spec(latin1)

@@ -31,7 +31,7 @@ from flowdet_plugin.selection.registry import SELECTORS
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import EVAL_SEED_MAX
-from scenarios.yaml_model import parse_yaml_model
+from scenarios.yaml_model import parse_yaml_model, read_yaml_text
 
 
 class SweepSpecError(ValueError):
@@ -136,7 +136,7 @@ def load_sweep_spec(path: str | Path) -> SweepSpec:
     if not path.is_file():
         raise SweepSpecError(f"sweep spec {path}: no such file")
     return parse_yaml_model(
-        path.read_text(encoding="utf-8"),
+        read_yaml_text(path, "sweep spec", SweepSpecError),
         str(path),
         SweepSpec,
         "sweep spec",
