@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import json
+import socket
+import subprocess
+import sys
 
 import pytest
+import yaml
 
 from flowdet_plugin.sweep.aggregate import mean_ci
 from flowdet_plugin.sweep.keys import keyed_tasks
@@ -74,6 +78,20 @@ def test_ray_backend_matches_local_run_for_run(tmp_path):
     local, ray = _results(tmp_path / "local"), _results(tmp_path / "ray")
     assert set(local) == set(ray) and len(local) == 2
     assert all(local[k]["result"] == ray[k]["result"] for k in local)
+
+
+def test_a_ray_address_where_nothing_answers_fails_naming_it(tmp_path):
+    pytest.importorskip("ray")
+    with socket.socket() as probe:  # a port nothing listens on: bound, then closed
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text(yaml.safe_dump({**TINY, "seeds": [3]}))
+    launch = "import sys; from flowdet_console import main; sys.exit(main())"
+    argv = ["sweep", str(spec), "--backend", "ray", "--address", f"127.0.0.1:{port}", "--out", str(tmp_path / "out")]
+    done = subprocess.run([sys.executable, "-c", launch, *argv], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert f"flowdet: error: --address 127.0.0.1:{port}: no Ray cluster answers there" in done.stderr
 
 
 def test_bad_sweep_specs_get_clear_errors(tmp_path):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import socket
 import traceback
 from collections import Counter
 from collections.abc import Callable
@@ -91,6 +92,18 @@ def run_local(
                 on_record(key, error_record(params, f"worker died {tried[key]} times running it", tried[key]))
 
 
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A ``RuntimeError`` naming ``address`` (``HOST:PORT`` or ``ray://HOST:PORT``) when nothing accepts a TCP
+    connection there within ``timeout_s`` [s]; Ray itself would retry for minutes."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        raise RuntimeError(f"--address {address}: expected HOST:PORT or ray://HOST:PORT")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise RuntimeError(f"--address {address}: no Ray cluster answers there ({exc.strerror or exc})") from None
+
+
 def run_ray(
     tasks: list[Task], workers: int, on_record: OnRecord, address: str | None = None, attempts: int = 3
 ) -> None:
@@ -103,6 +116,8 @@ def run_ray(
     except ImportError:
         raise RuntimeError("backend 'ray' needs Ray: pip install 'flowdet[ray]'") from None
     started = not ray.is_initialized()
+    if started and address not in (None, "auto"):
+        check_reachable(address)
     threads = worker_threads(workers)
     reaper = ProcessReaper() if started and address is None else None  # a local Ray dies with this driver
     if started:
