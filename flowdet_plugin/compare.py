@@ -198,17 +198,18 @@ def score_policies(
     for policy in policies:
         mine = selection if V_of is None else selection.with_V(V_of(policy))
         loop, records, chosen = replay_records(recorded, mine, policy, profile, capacity, fps, scheduler=scheduler)
+        # the ceiling bounds results as computed; the consumer's forecast (below) rescores them
+        as_computed = sum(r["timely_scores"]["found"] for r in records if "timely_scores" in r)
         _, streaming = score_replay(
             recorded, records, chosen, gt, fps, forecast or ForecastSettings(), names, object_subsets(gt)
         )
         summary = summarise(records, loop)
         summary["streaming"] = streaming
         summary["offline_optimum"] = _capture_optimum(records, summary, costs, found, scheduler)
-        timely_found = summary["overall"]["timely"]["found"]
         summary["timely_ceiling"] = {
             **ceiling.to_record(),
-            "found": timely_found,
-            "fraction": round(timely_found / ceiling.upper, 4) if ceiling.upper else None,
+            "found": as_computed,
+            "fraction": round(as_computed / ceiling.upper, 4) if ceiling.upper else None,
         }
         results[policy], traces[policy] = summary, records
     return results, traces, ceiling

@@ -251,7 +251,8 @@ def summarise(records: list[dict], loop: SelectionLoop, speed: dict | None = Non
             "time_average": round(float(q.mean()), 3),
             "max": round(float(q.max()), 3),
             "final": round(float(q[-1]), 3),
-            "dropped_frames": round(loop.queue.dropped, 3),
+            "dropped_frames": loop.queue.overflows,  # frames whose cycle overflowed the buffer
+            "dropped_work": round(loop.queue.dropped, 3),  # the backlog it discarded [frames of work]
             "capacity": loop.queue.capacity,
             "scheduler": loop.scheduler,
             "skipped_frames": loop.queue.skipped,

@@ -112,3 +112,34 @@ def test_flowdet_compare_writes_fig4_and_a_row_per_policy(tmp_path, capsys):
     for p in data["policies"].values():  # no policy finds more timely than the bound
         assert p["timely_ceiling"]["found"] <= ceiling["upper"]
     assert main(["compare", "--frames", "6", "--out", str(tmp_path / "bad"), "--policies", "greedy"]) == 2
+
+
+def test_results_that_arrive_after_the_clip_are_missed_and_dropped_frames_count_frames(tmp_path):
+    """At 2000x the calibrated cost every result comes seconds after the 0.6 s clip has ended."""
+    from flowdet_plugin.run import RunConfig, run_scenario
+
+    cfg = RunConfig(scenario="stop_and_go", frames=10, size="160x96", platform_scale=2000.0, video=False)
+    summary = run_scenario(cfg, tmp_path / "late")
+    records = [json.loads(line) for line in (tmp_path / "late" / "frames.jsonl").read_text().splitlines()]
+    end = records[-1]["t"]
+    assert all(r["available_t"] > end and r["scored_against_frame"] is None for r in records)
+    timely, capture = summary["overall"]["timely"], summary["overall"]["capture"]
+    assert capture["recall"] > 0.5 and timely["found"] == 0 and timely["recall"] == 0.0
+    assert summary["streaming"]["overall"]["miss"] == 10  # no frame of the clip met a result
+    queue = summary["queue"]
+    assert 0 < queue["dropped_frames"] <= 10 and isinstance(queue["dropped_frames"], int)
+    assert queue["dropped_work"] > 10  # the backlog it discarded, in Q's unit, can exceed the clip
+
+
+def test_the_ceiling_bounds_the_results_as_computed_when_a_forecast_rescores_them(tmp_path, capsys):
+    from flowdet_plugin.cli import main
+
+    argv = ["compare", "roundabout", "--frames", "30", "--size", "160x96", "--forecast", "kalman"]
+    assert main([*argv, "--policies", "odn", "hybrid", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "compare.json").read_text())
+    upper = data["timely_ceiling"]["upper"]
+    for policy in data["policies"].values():
+        assert policy["timely_ceiling"]["found"] <= upper and policy["timely_ceiling"]["fraction"] <= 1.0
+    # the tracker's forecast finds more than any schedule of the results as computed: not compared with the ceiling
+    assert data["policies"]["odn"]["overall"]["timely"]["found"] > upper
+    assert "not forecast" in (tmp_path / "compare.md").read_text()

@@ -36,7 +36,8 @@ def _score(schedule, times, cycles, found, scheduler) -> tuple[float, tuple]:
             made.append(None)
             continue
         served = state.serve(t, cycles[i, schedule[i]], SERVICES[schedule[i]])
-        total += found(i, schedule[i], first_frame_at(times, served.available_t))
+        j = first_frame_at(times, served.available_t)
+        total += 0 if j is None else found(i, schedule[i], j)  # after the clip's end: late, nothing found
         made.append(schedule[i])
     return total, tuple(made)
 
@@ -64,8 +65,17 @@ def test_with_fine_bins_the_ceiling_is_the_brute_force_optimum(scheduler):
         assert ceiling.achieved == best, seed  # the rollout finds an optimal schedule on every clip
         assert ceiling.upper >= best and ceiling.gap == ceiling.upper - ceiling.achieved
         slack += ceiling.upper - best
-    # fifo's bound is exact on all twelve clips; latest's is loose by 2 + 1 vehicles on two of them
-    assert slack == {"fifo": 0.0, "latest": 3.0}[scheduler]
+    # fifo's bound is exact on all twelve clips; latest's is loose by 1 vehicle on one of them
+    assert slack == {"fifo": 0.0, "latest": 1.0}[scheduler]
+
+
+def test_a_result_available_after_the_clip_ended_finds_nothing_in_the_ceiling():
+    times = np.arange(3) / FPS
+    cycles = np.array([[0.05, 0.5], [0.05, 0.5], [0.05, 0.5]])  # hybrid (index 1) always lands after 0.2 s
+    found = lambda i, a, j: 5 if a == 1 else 1  # noqa: E731 - hybrid would find more, had it arrived
+    ceiling = timely_ceiling(times, cycles, SERVICES, found, "fifo", FPS, FPS, bin_frames=0.01)
+    # odn on every frame; the last one's result (0.25 s) comes after the clip's end (0.2 s) and finds nothing
+    assert ceiling.upper == ceiling.achieved == 2 and ceiling.schedule == (0, 0, 0)
 
 
 def test_finer_bins_tighten_the_bound_and_the_bound_is_not_slack_on_these_clips():

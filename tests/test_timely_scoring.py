@@ -38,7 +38,7 @@ CASES = [
     (0.5, 123.456, 0.373456, 4),  # 0.2 + 0.05 + 0.123456 (rounded to 0.3735 in the record)
     (0.0, 100.0, 0.4, 4),  # 0.3 + 0.1 = 0.4 exactly: the frame captured at that instant
     (0.0, 30.0, 0.43, 5),
-    (7.0, 10.0, 1.21, 5),  # past the clip: its last frame
+    (7.0, 10.0, 1.21, None),  # after the clip's last frame (0.5 s): late, meets no frame
 ]
 
 
@@ -61,16 +61,16 @@ def test_each_result_is_scored_against_the_first_frame_at_or_after_its_availabil
         {"t": t, "frame": 100 + i, "decision": _fifo_decision(t, b, lat)}
         for i, (t, (b, lat, _, _)) in enumerate(zip(times, CASES))
     ]
-    boxes = [(_box(j), np.zeros((0, 4)), _detection_at(target)) for j, (_, _, _, target) in enumerate(CASES)]
+    boxes = [(_box(j), np.zeros((0, 4)), _detection_at(j if t is None else t)) for j, (*_, t) in enumerate(CASES)]
     add_timely_scores(records, boxes)
     for rec, (_, _, available, target) in zip(records, CASES):
         assert rec["available_t"] == round(available, 4)
-        assert rec["scored_against_frame"] == 100 + target
-        assert (
-            rec["timely_scores"]["found"] == 1
-            and rec["timely_scores"]["correct"] == 1
-            and rec["timely_scores"]["objects"] == 1
-        )
+        assert rec["scored_against_frame"] == (None if target is None else 100 + target)
+        found = 0 if target is None else 1  # a late result found none of its own frame's objects in time
+        assert rec["timely_scores"]["found"] == rec["timely_scores"]["correct"] == found
+        assert rec["timely_scores"]["objects"] == 1
+    late = records[-1]["timely_scores"]
+    assert late["detections"] == late["false"] == 0  # its detections never reached the world
 
 
 def test_a_result_scored_against_another_frame_misses_what_moved():
@@ -90,10 +90,11 @@ def test_a_result_scored_against_another_frame_misses_what_moved():
 
 def test_first_frame_at_on_hand_made_times():
     times = [0.0, 0.1, 0.2, 0.3]
-    assert [first_frame_at(times, t) for t in (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.31, 9.0)] == [0, 1, 1, 2, 2, 3, 3, 3]
+    moments = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.3 + 5e-10, 0.31, 9.0)
+    assert [first_frame_at(times, t) for t in moments] == [0, 1, 1, 2, 2, 3, 3, None, None]  # None: after the end
     assert first_frame_at(times, 0.1 - 5e-10) == 1  # float noise below a frame time does not skip it
     assert first_frame_at(times, 0.1 + 5e-10) == 1
-    assert first_frame_at([0.0], 5.0) == 0
+    assert first_frame_at([0.0], 5.0) is None and first_frame_at([0.0], 0.0) == 0
 
 
 @pytest.mark.parametrize("fps", [5.0, 30.0])
@@ -128,7 +129,20 @@ def test_an_answer_shows_each_result_as_it_is_when_it_meets_its_frame():
         return _detection_at(j)  # a perfect forecast to the frame it meets
 
     add_timely_scores(records, boxes, forecast)
-    assert asked == [(0, 3), (1, 3), (2, 3), (3, 3)]  # 250 ms late: frame 3 (0.3 s), then the clip has ended
-    assert [r["timely_scores"]["found"] for r in records] == [1, 1, 1, 1]
-    add_timely_scores(records, boxes)  # without it, the late results miss what moved
-    assert [r["timely_scores"]["found"] for r in records] == [0, 0, 0, 1]
+    assert asked == [(0, 3)]  # 250 ms late: frame 3 (0.3 s); the later results arrive after the clip has ended
+    assert [r["timely_scores"]["found"] for r in records] == [1, 0, 0, 0]
+    assert [r["scored_against_frame"] for r in records] == [3, None, None, None]
+    add_timely_scores(records, boxes)  # without it, the result that arrived misses what moved
+    assert [r["timely_scores"]["found"] for r in records] == [0, 0, 0, 0]
+
+
+def test_results_that_all_arrive_after_the_clip_ended_are_all_missed():
+    """10 frames of 0.6 s whose results come 12-33 s later: timely recall 0, not the capture recall."""
+    times = [0.0667 * i for i in range(10)]
+    records = [
+        {"t": t, "frame": i, "decision": _fifo_decision(t, 0.0, 12000.0 + 2000.0 * i)} for i, t in enumerate(times)
+    ]
+    add_timely_scores(records, [(_box(j), np.zeros((0, 4)), _detection_at(j)) for j in range(10)])
+    assert all(r["scored_against_frame"] is None for r in records)
+    assert sum(r["timely_scores"]["found"] for r in records) == 0
+    assert sum(r["timely_scores"]["objects"] for r in records) == 10

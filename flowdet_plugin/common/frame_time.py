@@ -9,7 +9,8 @@ import numpy as np
 TIME_TOLERANCE_S = 1e-9  # float noise below this [s] never moves a result to another frame
 
 
-def first_frame_at(times: Sequence[float] | np.ndarray, t: float) -> int:
-    """Index of the first frame captured at or after ``t`` [s] in ``times`` (ascending; the last frame if none)."""
+def first_frame_at(times: Sequence[float] | np.ndarray, t: float) -> int | None:
+    """Index of the first frame captured at or after ``t`` [s] in ``times`` (ascending); None when ``t`` is after
+    the last frame: the clip ended before that moment, and no frame of it meets what arrives then."""
     i = int(np.searchsorted(np.asarray(times), t - TIME_TOLERANCE_S))
-    return min(i, len(times) - 1)
+    return i if i < len(times) else None

@@ -86,12 +86,13 @@ def _policy_metrics(view, records, dets, gt, fps: float, forecasters, names: lis
             chosen = [r["decision"]["action"] for r in mine]
             shares[regime] = {a: round(chosen.count(a) / len(chosen), 4) for a in names if a in chosen}
     q = np.array([r["decision"]["backlog_after"] for r in records])
+    as_computed = score_summary(records)["timely"]["found"]  # what the ceiling bounds; each forecast rescores records
     return {
         "forecast": {
             kind: forecast_scores(view, records, dets, gt, fps, ForecastSettings(kind=kind), names)
             for kind in forecasters
         },
-        "timely_found": score_summary(records)["timely"]["found"],
+        "timely_found": as_computed,
         "Q_mean": round(float(q.mean()), 3),
         "Q_max": round(float(q.max()), 3),
         "skipped_frames": len(records) - len(processed),

@@ -72,5 +72,7 @@ def policy_notes(results: dict, scheduler: str) -> str:
         "ground truth (DESIGN §4.2; fifo only, where every frame is processed). Timely ceiling: no per-frame "
         f"schedule of the actions finds more vehicles timely (summed over its results) than {ceiling['upper']:.0f} "
         f"(a bound over the {scheduler} scheduler's state in bins of {ceiling['bin_frames']} frames); a real "
-        f"schedule found {ceiling['achieved']:.0f} (gap {ceiling['gap']:.0f})."
+        f"schedule found {ceiling['achieved']:.0f} (gap {ceiling['gap']:.0f}). The ceiling and each policy's found "
+        "beside it count the results as computed, not forecast; a result available after the clip's last frame "
+        "finds nothing."
     )

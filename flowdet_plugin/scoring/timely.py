@@ -3,8 +3,9 @@
 Each processed frame's decision says when its result is available (``available_t`` [s]; the
 scheduler's compute model, ``selection/schedulers.py``: under ``fifo`` capture time + Q[t] / fps +
 cycle time). The result is scored against the ground truth of the first frame captured at or
-after that time (the clip's last frame when none is). A frame the scheduler skipped has no result
-and no timely score.
+after that time. A result available only after the clip's last frame is late: it is scored as an
+empty answer to its own frame (every object of it missed, ``scored_against_frame`` None), never
+against the last frame. A frame the scheduler skipped has no result and no timely score.
 """
 
 from __future__ import annotations
@@ -38,7 +39,12 @@ def add_timely_scores(
         if available is None:
             continue
         j = first_frame_at(times, available)
-        required, ignore, _ = boxes[j]
-        shown = dets if answer is None else answer(i, j)
-        rec["available_t"], rec["scored_against_frame"] = round(available, 4), records[j]["frame"]
+        if j is None:  # after the clip's end: nothing of it arrived in time
+            required, ignore, _ = boxes[i]
+            shown = Detections.empty(dets.class_names)
+        else:
+            required, ignore, _ = boxes[j]
+            shown = dets if answer is None else answer(i, j)
+        rec["available_t"] = round(available, 4)
+        rec["scored_against_frame"] = None if j is None else records[j]["frame"]
         rec["timely_scores"] = match_frame(shown.boxes, shown.scores, required, ignore).counts()

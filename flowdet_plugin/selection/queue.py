@@ -8,7 +8,8 @@ class ComputeQueue:
 
     ``a[t]`` counts the camera frames that arrived while the cycle took ``p[t]`` seconds; ``b`` is
     the service of the chosen action (Eq. 7). With a ``capacity`` [frames] the backlog beyond it is
-    dropped (a camera buffer overflowing) and counted in ``dropped``.
+    dropped (a camera buffer overflowing): ``dropped`` sums it [frames of work, Q's unit, which a long
+    cycle can make larger than the clip], ``overflows`` counts the cycles that overflowed [frames processed].
     """
 
     def __init__(self, w_fps: float, capacity: float | None = None) -> None:
@@ -19,6 +20,7 @@ class ComputeQueue:
         self.w_fps, self.capacity = float(w_fps), capacity
         self.backlog = 0.0
         self.dropped = 0.0
+        self.overflows = 0
 
     def arrivals(self, cycle_s: float) -> float:
         """a[t] [frames] for a cycle of ``cycle_s`` seconds."""
@@ -32,5 +34,6 @@ class ComputeQueue:
         self.backlog = max(self.backlog + a - service, 0.0)
         if self.capacity is not None and self.backlog > self.capacity:
             self.dropped += self.backlog - self.capacity
+            self.overflows += 1
             self.backlog = self.capacity
         return a, self.backlog

@@ -10,7 +10,7 @@ and the frames overtaken while it was busy are skipped and counted. So a frame c
 processed iff the processor is free before the next frame arrives (at t + 1 / fps); it starts at
 max(t, free) and its result is available at start + p. The backlog is the processor's lag,
 max(free - t, 0) x fps [frames]: when a frame is taken it is below 1 by construction, which is
-what the selector sees. Nothing waits, so nothing overflows (``dropped`` stays 0).
+what the selector sees. Nothing waits, so nothing overflows (``dropped`` and ``overflows`` stay 0).
 """
 
 from __future__ import annotations
@@ -49,8 +49,13 @@ class FifoScheduler:
 
     @property
     def dropped(self) -> float:
-        """Frames dropped on overflow of the capacity."""
+        """Backlog dropped on overflow of the capacity [frames of work]."""
         return self.queue.dropped
+
+    @property
+    def overflows(self) -> int:
+        """Processed frames whose cycle overflowed the capacity."""
+        return self.queue.overflows
 
     def takes(self, t: float) -> bool:
         """Whether the frame captured at ``t`` [s] is processed: always."""
@@ -74,7 +79,7 @@ class LatestScheduler:
             raise ValueError(f"fps: expected a positive frame rate, got {fps}")
         self.w_fps, self.fps, self.capacity = w_fps, fps, None
         self.free_at = float("-inf")  # when the processor frees [s]
-        self.backlog, self.dropped, self.skipped = 0.0, 0.0, 0
+        self.backlog, self.dropped, self.overflows, self.skipped = 0.0, 0.0, 0, 0
 
     def _lag(self, t: float) -> float:
         """How far the processor is booked beyond ``t`` [frames]."""

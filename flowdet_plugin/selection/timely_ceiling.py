@@ -30,6 +30,7 @@ from flowdet_plugin.common.frame_time import TIME_TOLERANCE_S, first_frame_at
 from flowdet_plugin.selection.schedulers import make_scheduler
 
 Found = Callable[[int, int, int], int]  # (frame i, action a, frame j) -> vehicles of frame j found
+# A result available after the clip's last frame meets no frame and finds nothing (as in timely scoring).
 
 
 @dataclass(frozen=True)
@@ -55,14 +56,15 @@ class TimelyCeiling:
 
 
 def _frames_at(times: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """``first_frame_at`` for an array of moments [s]."""
-    return np.minimum(np.searchsorted(times, t - TIME_TOLERANCE_S), times.size - 1)
+    """``first_frame_at`` for an array of moments [s]; ``times.size`` where a moment is after the last frame."""
+    return np.searchsorted(times, t - TIME_TOLERANCE_S)
 
 
-def _found_at(found: Found, i: int, a: int, j_lo: np.ndarray, j_hi: np.ndarray) -> np.ndarray:
-    """max(found(i, a, j_lo), found(i, a, j_hi)) per bin, asking ``found`` once per distinct frame."""
+def _found_at(found: Found, i: int, a: int, j_lo: np.ndarray, j_hi: np.ndarray, frames: int) -> np.ndarray:
+    """max(found(i, a, j_lo), found(i, a, j_hi)) per bin, asking ``found`` once per distinct frame (0 at
+    ``frames``: after the clip's end)."""
     js = np.unique(np.concatenate([j_lo, j_hi]))
-    values = np.array([found(i, a, int(j)) for j in js], np.float64)
+    values = np.array([found(i, a, int(j)) if j < frames else 0 for j in js], np.float64)
     return np.maximum(values[np.searchsorted(js, j_lo)], values[np.searchsorted(js, j_hi)])
 
 
@@ -119,7 +121,7 @@ def timely_ceiling(
                 n_lo, n_hi = np.maximum(q_lo + fps * p - 1.0, 0.0), np.maximum(q_hi + fps * p - 1.0, 0.0)
             j_lo = _frames_at(times, times[i] + q_lo / fps + p)
             j_hi = _frames_at(times, times[i] + q_hi / fps + p)
-            now = _found_at(found, i, a, j_lo, j_hi)
+            now = _found_at(found, i, a, j_lo, j_hi, n)
             b_lo = np.minimum((n_lo / bin_frames).astype(int), bins - 1)
             b_hi = np.minimum((n_hi / bin_frames).astype(int), bins - 1)
             later = np.maximum(value[i + 1, b_lo], value[i + 1, b_hi])
@@ -148,7 +150,8 @@ def _roll_out(times, cycles, services, found, scheduler, w_fps, fps, capacity, v
         for a in range(cycles.shape[1]):
             trial = copy.deepcopy(state)
             served = trial.serve(float(t), float(cycles[i, a]), float(services[a]))
-            now = found(i, a, first_frame_at(times, served.available_t))
+            j = first_frame_at(times, served.available_t)
+            now = 0 if j is None else found(i, a, j)
             nxt = value[i + 1, min(int(served.backlog_after / bin_frames), bins - 1)]
             options.append((now + nxt, now, a, trial))
         _, now, a, state = max(options, key=lambda o: (o[0], -o[2]))
