@@ -106,6 +106,36 @@ def test_a_damaged_result_file_is_named(tmp_path, folders):
     assert not (copy / REPORT).exists()
 
 
+def _report_fails(folder: Path, capsys, expected: str) -> None:
+    assert main(["report", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and len(err.strip().splitlines()) == 1, err
+    assert not (folder / REPORT).exists()
+
+
+def test_report_on_files_without_what_the_page_shows_fails_naming_the_file(tmp_path, folders, capsys):
+    def run_copy(name: str) -> Path:
+        copy = copy_tree(folders["run"], tmp_path / name)
+        (copy / REPORT).unlink()
+        return copy
+
+    listing = run_copy("listing")
+    (listing / "summary.json").write_text("[]")
+    _report_fails(listing, capsys, f"{listing / 'summary.json'}: expected a JSON object, got list")
+    empty = run_copy("empty")
+    (empty / "frames.jsonl").write_text("")
+    _report_fails(empty, capsys, f"{empty / 'frames.jsonl'}: empty; the report needs its records")
+    unplotted = run_copy("unplotted")
+    (unplotted / "queue.png").unlink()
+    _report_fails(unplotted, capsys, f"{unplotted / 'queue.png'}: missing; the report needs it")
+    sweep = copy_tree(folders["sweep"], tmp_path / "sweep")
+    (sweep / REPORT).unlink()
+    key = json.loads((sweep / "aggregate.json").read_text())["keys"][0]
+    record = json.loads((sweep / "runs" / f"{key}.json").read_text())
+    (sweep / "runs" / f"{key}.json").write_text(json.dumps({k: v for k, v in record.items() if k != "params"}))
+    _report_fails(sweep, capsys, f"{sweep / 'runs' / f'{key}.json'}: no params; the report needs it")
+
+
 def test_a_run_that_raised_is_an_error_row_with_its_traceback_on_both_pages(folders, tmp_path):
     """Pages are made from the files: a run record that says error (as a crashed worker leaves it) is shown."""
     for kind in ("tests", "sweep"):

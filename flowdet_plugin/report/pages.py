@@ -52,28 +52,49 @@ class Video:
     ground_truth: bool = True
 
 
-def read_json(path: Path) -> dict:
+def require(record, where: str | Path, *keys: str) -> dict:
+    """``record`` when it is a JSON object holding ``keys``; else a ``ReportError`` naming ``where``."""
+    if not isinstance(record, dict):
+        raise ReportError(f"{where}: expected a JSON object, got {type(record).__name__}")
+    missing = [k for k in keys if k not in record]
+    if missing:
+        raise ReportError(f"{where}: no {', '.join(missing)}; the report needs it")
+    return record
+
+
+def read_json(path: Path, *keys: str) -> dict:
+    """The JSON object in ``path``, holding ``keys``; a ``ReportError`` naming the file otherwise."""
     try:
-        return json.loads(path.read_text())
+        data = json.loads(path.read_text())
     except FileNotFoundError:
         raise ReportError(f"{path}: missing; the report needs it (was the command interrupted?)") from None
     except (OSError, ValueError) as exc:
         raise ReportError(f"{path}: cannot be read as JSON ({exc})") from None
+    return require(data, path, *keys)
 
 
 def read_jsonl(path: Path) -> list[dict]:
+    """The records of a JSON-lines file, at least one; a ``ReportError`` naming the file otherwise."""
     try:
-        return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     except FileNotFoundError:
         raise ReportError(f"{path}: missing; the report needs it") from None
     except (OSError, ValueError) as exc:
         raise ReportError(f"{path}: cannot be read as JSON lines ({exc})") from None
+    if not records:
+        raise ReportError(f"{path}: empty; the report needs its records")
+    return records
 
 
 def figures(folder: Path, titles: dict[str, str]) -> list[Figure]:
-    """The PNGs among ``titles`` (file name -> title) that exist, embedded."""
-    present = {name: title for name, title in titles.items() if (folder / name).is_file()}
-    return [Figure(title, name, image_uri(folder / name)) for name, title in present.items()]
+    """The PNGs of ``titles`` (file name -> title), embedded; a ``ReportError`` naming one that is missing."""
+    for name in titles:
+        if not (folder / name).is_file():
+            raise ReportError(f"{folder / name}: missing; the report needs it")
+    return [Figure(title, name, image_uri(folder / name)) for name, title in titles.items()]
+
+
+RUN_PARAMS = ("scenario", "policy", "seed", "V")  # what the sweep page shows of each run's parameters
 
 
 def files_of(folder: Path) -> list[dict]:
@@ -153,7 +174,7 @@ def _timeline(records: list[dict]) -> list[dict]:
 
 def run_page(folder: Path) -> tuple[str, dict]:
     """``flowdet run`` (and each run of a sweep): settings, scores per regime, queue, plots, video."""
-    summary = read_json(folder / "summary.json")
+    summary = read_json(folder / "summary.json", "config")
     config, scenario = summary["config"], summary.get("scenario", {})
     records = read_jsonl(folder / "frames.jsonl")
     streaming = summary.get("streaming", {})
@@ -330,7 +351,8 @@ def sweep_page(folder: Path) -> tuple[str, dict]:
         if rec is None:
             runs.append([key, "–", "–", "–", "–", Cell("not run", css="error"), None, None, None])
             continue
-        p = rec["params"]
+        where = store.runs / f"{key}.json"
+        p = require(require(rec, where, "params", "status")["params"], f"{where} params", *RUN_PARAMS)
         ok = rec["status"] == "ok"
         result = rec["result"] if ok else {}
         if not ok:
