@@ -1,10 +1,14 @@
+import errno
 import json
+import os
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import yaml
 
 from flowdet_plugin import cli
+from flowdet_plugin.common import writing
 from flowdet_plugin.export import clip_writer
 from flowdet_plugin.sources.clip import SimulatedClip
 
@@ -73,6 +77,30 @@ def test_failed_render_leaves_nothing_and_keeps_old_output(tmp_path, monkeypatch
     assert cli.main(["render", str(_user_yaml(tmp_path)), "--frames", "5", "--out", str(out), "--overwrite"]) == 2
     assert (out / "keep.txt").read_text() == "earlier result"
     assert [p.name for p in tmp_path.iterdir() if "partial" in p.name] == []
+
+
+def _refuse(exc: OSError):
+    def write(*args, **kwargs):
+        raise exc
+
+    return write
+
+
+@pytest.mark.parametrize(
+    "target, attribute, write, message",
+    [
+        (np, "save", _refuse(OSError("245760 requested and 207840 written")), "depth/000000.npy: 245760 requested"),
+        (np, "save", _refuse(OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))), "depth/000000.npy: No space left"),
+        (writing, "cv2", SimpleNamespace(imwrite=lambda *args: False), "frames/000000.png: the image could not be"),
+    ],
+)
+def test_a_full_disk_names_the_file_being_written(tmp_path, monkeypatch, capsys, target, attribute, write, message):
+    monkeypatch.setattr(target, attribute, write)
+    out = tmp_path / "out"
+    assert cli.main(["render", str(_user_yaml(tmp_path)), "--frames", "2", "--depth", "--out", str(out)]) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("flowdet: error:")]
+    assert len(errors) == 1 and message in errors[0], errors
+    assert not out.exists()
 
 
 @pytest.mark.parametrize(

@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from flowdet_plugin.common.writing import naming, write_image
 from flowdet_plugin.export.preview import PreviewWriter
 from flowdet_plugin.scoring.coco_format import CocoBuilder, yolo_lines
 from flowdet_plugin.types import Frame
@@ -39,26 +40,37 @@ class ClipWriter:
         self._preview = PreviewWriter(self.folder / "preview.mp4", fps) if preview else None
 
     def add(self, frame: Frame) -> None:
+        """Write ``frame``'s files and records; an ``OSError`` names the file it could not write (a full disk)."""
         stem = f"{self.prefix}{frame.index:06d}"
         file_name = f"frames/{stem}.png"
-        cv2.imwrite(str(self.folder / file_name), cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
+        write_image(self.folder / file_name, cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR))
         record = frame.to_record()
         record["file_name"] = file_name
         if self.flow and frame.flow is not None:
-            np.save(self.folder / "flow" / f"{stem}.npy", frame.flow)
-            record["flow_file"] = f"flow/{stem}.npy"
+            record["flow_file"] = self._save(f"flow/{stem}.npy", frame.flow)
         if self.depth:
-            np.save(self.folder / "depth" / f"{stem}.npy", frame.depth)
-            record["depth_file"] = f"depth/{stem}.npy"
+            record["depth_file"] = self._save(f"depth/{stem}.npy", frame.depth)
         if self.yolo:
-            (self.folder / "labels" / f"{stem}.txt").write_text("\n".join(yolo_lines(frame)) + "\n", encoding="utf-8")
-        self._jsonl.write(json.dumps(record) + "\n")
+            with naming(labels := self.folder / "labels" / f"{stem}.txt"):
+                labels.write_text("\n".join(yolo_lines(frame)) + "\n", encoding="utf-8")
+        with naming(self.folder / "frames.jsonl"):
+            self._jsonl.write(json.dumps(record) + "\n")
         self.coco.add(frame, file_name)
         if self._preview is not None:
-            self._preview.add(frame)
+            with naming(self._preview.path):
+                self._preview.add(frame)
+
+    def _save(self, name: str, array: np.ndarray) -> str:
+        """``array`` as the .npy file ``name`` in the clip; ``name``."""
+        with naming(self.folder / name):
+            np.save(self.folder / name, array)
+        return name
 
     def close(self) -> None:
-        self._jsonl.close()
+        with naming(self.folder / "frames.jsonl"):
+            self._jsonl.close()
         if self._preview is not None:
-            self._preview.close()
-        (self.folder / "annotations.coco.json").write_text(json.dumps(self.coco.to_dict()), encoding="utf-8")
+            with naming(self._preview.path):
+                self._preview.close()
+        with naming(coco := self.folder / "annotations.coco.json"):
+            coco.write_text(json.dumps(self.coco.to_dict()), encoding="utf-8")
