@@ -93,3 +93,11 @@ def test_a_run_writes_the_same_bytes_at_any_thread_count_and_on_an_avx2_cpu(tmp_
     for name, outputs in runs.items():
         assert outputs[0] == reference[0], f"frames.jsonl differs: {name}"
         assert outputs[1] == reference[1], f"summary.json differs: {name}"
+
+
+def test_a_measured_latency_times_the_network_as_deployed_and_a_modelled_one_keeps_it_exact():
+    from flowdet_plugin.perception.step import PerceptionStep
+
+    for latency, numerics in (("measured", "native"), ("model", "exact")):
+        step = PerceptionStep(latency=latency)
+        assert {r.odn.numerics for r in step.runners} == {numerics}, latency
