@@ -388,19 +388,19 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_test_scenarios(args: argparse.Namespace) -> int:
-    from flowdet_plugin.closedloop.cases import case_failed, scenario_cases
-    from flowdet_plugin.closedloop.junit import write_junit
-    from flowdet_plugin.report import report_beside
+    from flowdet_plugin.closedloop.cases import case_line, case_outcome, scenario_cases
+    from flowdet_plugin.closedloop.criteria import short_run_warning
+    from flowdet_plugin.closedloop.junit import JUNIT, write_junit
+    from flowdet_plugin.report import REPORT, report_beside
     from flowdet_plugin.sweep.runner import run_sweep
     from flowdet_plugin.sweep.spec import SweepSpec
 
     names = args.scenarios or [n for n in catalogue_names() if load_scenario(n).criteria is not None]
-    seeds = args.seed or [load_scenario(n).seed for n in names[:1]]
     spec = SweepSpec(
         name="test-scenarios",
         kind="closed_loop",
         scenarios=names,
-        seeds=seeds,
+        seeds=args.seed,  # None: each scenario's own
         policies=args.policy or [DEFAULT_POLICY],
         frames=args.frames,
         fps=args.fps,
@@ -408,21 +408,21 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         platform=args.platform,
         actions=args.actions,
     )
+    for name in names:
+        if warning := short_run_warning(load_scenario(name), frames=args.frames, fps=args.fps):
+            print(f"flowdet: warning: {warning}", file=sys.stderr)
     out = Path(args.out)
-    data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios")
+    data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios", stale=(JUNIT, REPORT))
     cases = scenario_cases(out, data["keys"])
-    write_junit(out / "junit.xml", cases)
+    write_junit(out / JUNIT, cases)
     page = report_beside(out)
-    failed = [c for c in cases if case_failed(c)]
     for c in cases:
-        bad = [r["name"] for r in c["results"] if not r["passed"]]
-        print(
-            f"{c['scenario']:12s} {c['name']:28s} "
-            f"{'ERROR' if c['error'] else 'FAIL ' + ', '.join(bad) if bad else 'pass'}"
-        )
-    written = [out / "junit.xml", out / "aggregate.md", *([page] if page else [])]
-    print(f"{len(cases) - len(failed)}/{len(cases)} passed; wrote {', '.join(map(str, written))}")
-    return 1 if failed else 0
+        print(f"{c['scenario']:12s} {c['name']:28s} {case_line(c)}")
+    outcomes = [case_outcome(c) for c in cases]
+    skipped = f", {outcomes.count('skipped')} skipped (not measured)" if "skipped" in outcomes else ""
+    written = [out / JUNIT, out / "aggregate.md", *([page] if page else [])]
+    print(f"{outcomes.count('passed')}/{len(cases)} passed{skipped}; wrote {', '.join(map(str, written))}")
+    return 1 if {"failed", "error"} & set(outcomes) else 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -602,7 +602,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     tests = sub.add_parser("test-scenarios", help="closed-loop scenario tests against their criteria; JUnit XML")
     tests.add_argument("scenarios", nargs="*", help="default: every catalogue scenario with criteria")
-    tests.add_argument("--seed", type=int, action="append", help="held-out seed, repeatable (default: the scenario's)")
+    tests.add_argument(
+        "--seed", type=int, action="append", help="held-out seed, repeatable (default: each scenario's own)"
+    )
     tests.add_argument("--policy", action="append", help="repeatable (default lyapunov)")
     tests.add_argument("--actions", choices=ACTION_SET_NAMES, default=DEFAULT_ACTION_SET, help=ACTIONS_HELP)
     tests.add_argument("--frames", type=int)

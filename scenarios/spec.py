@@ -174,6 +174,15 @@ class CriteriaSpec(_Strict):
         default_factory=dict, description="lowest timely recall allowed per regime"
     )
 
+    @model_validator(mode="after")
+    def _checks_something(self) -> CriteriaSpec:
+        limits = (self.min_ttc_s, self.min_headway_s, self.min_gap_m, self.max_queue_mean, self.max_queue_max)
+        if not self.no_collision and all(v is None for v in limits) and not self.min_recall:
+            raise ValueError(
+                "criteria check nothing (no_collision is false, every limit null); set one, or remove the section"
+            )
+        return self
+
 
 class ScenarioSpec(_Strict):
     """One scenario: env, traffic, ego profile, camera, sensor effects, duration and seed."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import small_scenario
 
 from flowdet_plugin.closedloop.acc import AccController
 from flowdet_plugin.closedloop.criteria import evaluate, failures, measure
@@ -83,22 +84,24 @@ def _trace(gaps, lead_speeds, ego_speeds, crashed_at=None):
 
     return [
         {
+            "t": i * 0.5,
             "closed_loop": {
                 "truth": true_lead_metrics((g, lv), ev),
                 "crashed": crashed_at is not None and i >= crashed_at,
-            }
+            },
         }
         for i, (g, lv, ev) in enumerate(zip(gaps, lead_speeds, ego_speeds))
     ]
 
 
-def _summary(trace, q_mean=0.5, q_max=1.0, recall=0.6):
+def _summary(trace, q_mean=0.5, q_max=1.0, recall=0.6, last_event_s=0.0):
     scores = {"timely": {"recall": recall}}
     return {
         "collision": any(r["closed_loop"]["crashed"] for r in trace),
         "queue": {"time_average": q_mean, "max": q_max},
         "overall": scores,
         "per_regime": {"moving": scores},
+        "last_event_s": last_event_s,
     }
 
 
@@ -133,6 +136,105 @@ def test_a_collision_fails_the_scenario():
     crash = _trace([10, 3, 0.0], [5, 0, 0], [15, 10, 0], crashed_at=2)
     results = evaluate(CriteriaSpec(), measure(crash, _summary(crash)))
     assert not next(r for r in results if r.name == "no_collision").passed and "no_collision" in failures(results)
+
+
+def test_a_criterion_that_was_not_measured_is_skipped_not_passed():
+    criteria = CriteriaSpec(
+        min_ttc_s=1.5, min_headway_s=0.8, min_gap_m=2.0, min_recall={"overall": 0.5, "stopped": 0.5}
+    )
+    level = _trace([40, 40, 40], [25, 25, 25], [25, 25, 25])  # the lead never closes in: no TTC
+    results = {r.name: r for r in evaluate(criteria, measure(level, _summary(level)))}
+    assert results["min_ttc_s"].skipped == "no leader closed in" and not results["min_ttc_s"].passed
+    assert results["min_recall[stopped]"].skipped == "no vehicle to find in stopped frames"
+    assert results["min_gap_m"].outcome == "passed" and "min_ttc_s: None (limit 1.5) skipped" in failures(
+        list(results.values())
+    )
+    # ended at 1 s, before an event at 6 s: what passed so far is skipped, a limit already broken still fails
+    short = _trace([40, 12, 6], [25, 10, 5], [25, 20, 15])  # TTC 1.2 s
+    measured = measure(short, _summary(short, recall=0.9, last_event_s=6.0))
+    results = {r.name: r for r in evaluate(criteria, measured)}
+    why = "the run ended at 1.0 s, before the scenario's last scripted event at 6 s"
+    assert {n for n, r in results.items() if r.skipped == why} == {"no_collision", "min_gap_m", "min_recall[overall]"}
+    assert results["min_ttc_s"].outcome == "failed" and results["min_headway_s"].outcome == "failed"
+    low_recall = evaluate(CriteriaSpec(min_recall={"overall": 0.95}), measured)[-1]  # an average may still rise
+    assert low_recall.name == "min_recall[overall]" and low_recall.skipped == why
+
+
+def test_a_scenarios_last_scripted_event_and_a_run_that_ends_before_it():
+    from flowdet_plugin.closedloop.criteria import last_event_s, planned_end_s, short_run_warning
+    from scenarios.catalogue import load_scenario
+
+    lead_brake = load_scenario("lead_brake")  # the lead brakes at 6 s and drives off at 12 s
+    assert last_event_s(lead_brake) == 12.0 and last_event_s(load_scenario("cruise")) == 0.0
+    assert planned_end_s(lead_brake, frames=40, fps=None) == pytest.approx(39 / 15)
+    assert planned_end_s(lead_brake, frames=None, fps=30.0) == pytest.approx((22 * 30 - 1) / 30)
+    warning = short_run_warning(lead_brake, frames=40, fps=None)
+    assert "the run ended at 2.6 s, before the scenario's last scripted event at 12 s" in warning
+    assert short_run_warning(lead_brake, frames=None, fps=None) is None
+
+
+def test_criteria_that_check_nothing_are_refused(tmp_path):
+    from pydantic import ValidationError
+
+    from scenarios.catalogue import ScenarioError, load_scenario
+
+    with pytest.raises(ValidationError, match="criteria check nothing"):
+        CriteriaSpec(no_collision=False, min_ttc_s=None)
+    path = small_scenario(
+        tmp_path,
+        "lead_brake",
+        criteria={**dict.fromkeys(CriteriaSpec.model_fields), "no_collision": False, "min_recall": {}},
+    )
+    with pytest.raises(ScenarioError, match=r"lead_brake\.yaml:\n  criteria: .*criteria check nothing"):
+        load_scenario(path)
+
+
+def _case(results, error=None):
+    return {"scenario": "lead_brake", "name": "lyapunov[seed=1]", "time_s": 1.0, "results": results, "error": error}
+
+
+def test_junit_marks_an_unmeasured_case_skipped_with_its_reasons():
+    import xml.etree.ElementTree as ET
+
+    from flowdet_plugin.closedloop.criteria import CriterionResult
+    from flowdet_plugin.closedloop.junit import junit_xml
+
+    ok = CriterionResult("min_gap_m", 40.0, 2.0, True).to_record()
+    unmeasured = CriterionResult("min_ttc_s", None, 1.5, False, skipped="no leader closed in").to_record()
+    broken = CriterionResult("max_queue_max", 30.0, 20.0, False).to_record()
+    root = ET.fromstring(junit_xml([_case([ok, unmeasured]), {**_case([unmeasured, broken]), "name": "odn[seed=1]"}]))
+    suite = root.find("testsuite")
+    assert (suite.get("tests"), suite.get("skipped"), suite.get("failures")) == ("2", "1", "1")
+    skipped_case, failed_case = suite.findall("testcase")
+    assert skipped_case.find("skipped").get("message") == "not measured: no leader closed in (min_ttc_s)"
+    assert skipped_case.find("failure") is None and failed_case.find("skipped") is None
+    assert failed_case.find("failure").text == "max_queue_max: 30.0 (limit 20.0)"
+    props = {p.get("name"): p.get("value") for p in skipped_case.iter("property")}
+    assert props == {"min_gap_m": "40.0", "min_ttc_s": "not measured"}
+
+
+def test_a_short_scenario_test_warns_is_skipped_and_a_rerun_first_removes_the_old_junit(tmp_path, capsys, monkeypatch):
+    from flowdet_plugin.cli import main
+    from flowdet_plugin.sweep import runner
+
+    scenario = small_scenario(tmp_path, "lead_brake")
+    out = tmp_path / "tests"
+    argv = ["test-scenarios", str(scenario), "--frames", "4", "--workers", "1", "--out", str(out)]
+    assert main(argv) == 0  # skipped is not failed
+    captured = capsys.readouterr()
+    assert (
+        "warning: lead_brake: the run ended at 0.2 s, before the scenario's last scripted event at 12 s" in captured.err
+    )
+    assert "SKIP the run ended at 0.2 s" in captured.out and "0/1 passed, 1 skipped (not measured)" in captured.out
+    junit = (out / "junit.xml").read_text()
+    assert 'skipped="1"' in junit and '<skipped message="not measured: the run ended at 0.2 s' in junit
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(runner, "run_local", killed)
+    assert main([*argv, "--seed", "2"]) == 130  # a rerun with a new run to do, interrupted
+    assert not (out / "junit.xml").exists() and not (out / "report.html").exists()
 
 
 def test_closed_loop_run_is_deterministic_and_the_acc_reacts_to_detections():

@@ -178,7 +178,7 @@ def test_ctrl_c_while_starting_or_running_never_prints_a_traceback(tmp_path, com
 
 def test_editing_a_scenarios_criteria_reruns_its_test_and_fails_it(tmp_path, capsys):
     criteria = {"no_collision": True, "min_ttc_s": None}
-    scenario = small_scenario(tmp_path, "lead_brake", criteria=criteria)
+    scenario = small_scenario(tmp_path, "lead_brake", criteria=criteria, duration=1.4)  # 20 frames: all of it
     argv = ["test-scenarios", str(scenario), "--frames", "20", "--workers", "1", "--out", str(tmp_path / "tests")]
     assert main(argv) == 0
     assert "1/1 passed" in capsys.readouterr().out

@@ -30,8 +30,13 @@ def folders(tmp_path_factory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("reports")
     hostile = small_scenario(root, "stop_and_go", file_name="hostile.yaml", name=HOSTILE_NAME)
     assert main(["run", str(hostile), "--frames", "12", "--out", str(root / "run")]) == 0
-    passing = small_scenario(root, "lead_brake", file_name="lead_brake_pass.yaml")
-    failing = small_scenario(root, "lead_brake", file_name="lead_brake_fail.yaml", criteria={"min_gap_m": 1000.0})
+    # 1.4 s: 20 frames see all of it; the lead does not close in (no TTC: skipped in the failing case)
+    passing = small_scenario(
+        root, "lead_brake", file_name="lead_brake_pass.yaml", duration=1.4, criteria={"min_ttc_s": None}
+    )
+    failing = small_scenario(
+        root, "lead_brake", file_name="lead_brake_fail.yaml", duration=1.4, criteria={"min_gap_m": 1000.0}
+    )
     argv = ["test-scenarios", str(passing), str(failing), "--frames", "20", "--out", str(root / "tests")]
     assert main(argv) == 1  # the impossible gap fails its case
     sweep = root / "sweep.yaml"
@@ -152,6 +157,22 @@ def test_a_run_that_raised_is_an_error_row_with_its_traceback_on_both_pages(fold
         assert "RuntimeError: &lt;b&gt;boom&lt;/b&gt;" in html and "<b>boom</b>" not in html
         if kind == "tests":
             assert "Traceback (most recent call last)" in html
+
+
+def test_a_criterion_not_measured_is_shown_skipped_not_passed(folders, tmp_path):
+    html = (folders["tests"] / REPORT).read_text()
+    assert '<td class="skipped">skipped: no leader closed in (limit 1.5)</td>' in html  # the failing case's TTC
+    copy = copy_tree(folders["tests"], tmp_path / "tests")
+    for record_path in (copy / "runs").glob("*.json"):
+        record = json.loads(record_path.read_text())
+        criteria = record["result"]["criteria"]
+        if all(c["passed"] for c in criteria):  # the passing case: its gap now unmeasured
+            gap = next(c for c in criteria if c["name"] == "min_gap_m")
+            gap.update(passed=False, skipped="no leader in the ego's lane")
+            record_path.write_text(json.dumps(record))
+    html = write_report(copy).read_text()
+    assert "0 of 2 cases passed, 1 skipped (not measured)" in html and '<td class="skipped">skipped</td>' in html
+    assert '<td class="skipped">skipped: no leader in the ego&#39;s lane (limit 2)</td>' in html
 
 
 def test_an_experiments_markdown_cannot_run_script_or_fetch_from_the_network(tmp_path):
@@ -276,6 +297,8 @@ def test_run_page_in_a_browser_shows_the_summary_the_plots_and_a_steppable_video
 
 @needs_browser
 def test_scenario_tests_page_marks_the_failing_case_and_links_each_case_page(folders, page):
+    from flowdet_plugin.closedloop.criteria import record_outcome
+
     _open(page, folders["tests"] / REPORT)
     assert page.inner_text('[data-field="verdict"]') == "1 of 2 cases passed"
     suites = page.eval_on_selector_all("table[data-table]", "ts => ts.map((t) => t.dataset.table)")
@@ -293,7 +316,9 @@ def test_scenario_tests_page_marks_the_failing_case_and_links_each_case_page(fol
     summary = json.loads((Path(page.url.removeprefix("file://")).parent / "summary.json").read_text())
     shown = {r["criterion"]: r for r in _table(page, "criteria")}
     for c in summary["criteria"]:
-        assert shown[c["name"]]["result"] == ("pass" if c["passed"] else "FAIL")
+        assert (
+            shown[c["name"]]["result"] == {"passed": "pass", "failed": "FAIL", "skipped": "skipped"}[record_outcome(c)]
+        )
         assert shown[c["name"]]["limit"] == str(c["limit"]) or _close(shown[c["name"]]["limit"], c["limit"])
     assert all(w > 0 for w in _images_loaded(page))
 
@@ -304,7 +329,9 @@ def test_sweep_page_shows_the_aggregate_and_links_every_run(folders, page):
     _open(page, folders["sweep"] / REPORT)
     (row,) = _table(page, "aggregate")
     seeds, metric = data["rows"][0]["seeds"], data["rows"][0]["metrics"]["timely_recall[overall]"]
-    interval = f"{metric['mean']:.3f}" + ("" if metric["ci95"] is None else f" ± {metric['ci95']:.3f}")
+    interval = f"{metric['mean']:.3f}" + (
+        "" if metric["low"] is None else f" [{metric['low']:.3f}, {metric['high']:.3f}]"
+    )
     assert row["timely recall"] == interval + ("" if metric["n"] == len(seeds) else f" (n={metric['n']})")
     assert row["seeds"] == ", ".join(map(str, seeds))
     runs = _table(page, "runs")

@@ -140,8 +140,75 @@ def test_schedulers_are_a_grid_axis_and_the_platform_reaches_every_run():
 
 def test_mean_and_student_t_interval():
     m = mean_ci([1.0, 2.0, 3.0])
-    assert m["mean"] == 2.0 and m["ci95"] == pytest.approx(4.303 * 1.0 / 3**0.5, abs=1e-3) and m["n"] == 3
-    assert mean_ci([5.0])["ci95"] is None and mean_ci([None])["n"] == 0
+    half = 4.303 * 1.0 / 3**0.5
+    assert m["mean"] == 2.0 and m["n"] == 3
+    assert m["low"] == pytest.approx(2.0 - half, abs=1e-3) and m["high"] == pytest.approx(2.0 + half, abs=1e-3)
+    assert mean_ci([5.0])["low"] is None and mean_ci([None])["n"] == 0
+
+
+def test_intervals_of_bounded_metrics_stay_in_their_range():
+    from flowdet_plugin.sweep.aggregate import format_interval, metric_ci
+
+    recall = metric_ci("timely_recall[overall]", [0.0, 1.0])  # two seeds: t's interval is 0.5 +- 6.4
+    assert (recall["mean"], recall["low"], recall["high"]) == (0.5, 0.0, 1.0)
+    for name in ("capture_precision[moving]", "sAP50[overall]", "hybrid_share", "queue_mean"):
+        m = metric_ci(name, [0.05, 0.9])
+        assert m["low"] == 0.0 and (m["high"] <= 1.0 or name == "queue_mean"), name
+    assert metric_ci("min_ttc_s", [0.5, 3.0])["low"] < 0.0  # unbounded: t's interval as it is
+    passed = metric_ci("passed", [1.0] * 10)  # every seed passed: Wilson's interval, not a zero-width one
+    assert passed["mean"] == 1.0 and passed["low"] == pytest.approx(0.7225, abs=1e-4) and passed["high"] == 1.0
+    assert format_interval(recall) == "0.500 [0.000, 1.000]" and format_interval(metric_ci("x", [0.2])) == "0.200"
+
+
+def test_a_repeated_grid_entry_is_an_error_naming_the_field_and_the_entry(tmp_path):
+    repeats = {
+        "seeds: [1, 1]": "seeds: Value error, 1 is listed more than once",
+        "scenarios: [stop_and_go, stop_and_go]": "scenarios: Value error, 'stop_and_go' is listed more than once",
+        "policies: [odn, lyapunov, odn]": "policies: Value error, 'odn' is listed more than once",
+        "V: [0.1, 0.1]": "V: Value error, 0.1 is listed more than once",
+    }
+    base = "name: t\nscenarios: [stop_and_go]\nseeds: [1]\n"
+    for i, (line, message) in enumerate(repeats.items()):
+        path = tmp_path / f"repeat{i}.yaml"
+        key = line.split(":")[0]
+        path.write_text("\n".join(x for x in base.splitlines() if not x.startswith(key + ":")) + "\n" + line + "\n")
+        with pytest.raises(SweepSpecError, match=f"repeat{i}.yaml") as err:
+            load_sweep_spec(path)
+        assert message in str(err.value), (line, str(err.value))
+
+
+def test_without_seeds_each_scenario_runs_its_own_seed(tmp_path):
+    from conftest import small_scenario
+
+    spec = SweepSpec.model_validate(
+        {**TINY, "scenarios": ["stop_and_go", "cruise"], "seeds": None, "policies": ["odn"]}
+    )
+    assert [(t["scenario"], t["seed"]) for t in spec.tasks()] == [("stop_and_go", 1), ("cruise", 2)]
+    with pytest.raises(ValueError, match=r"held-out seeds 0\.\.9999.*\[12000\]"):
+        SweepSpec.model_validate({**TINY, "scenarios": [str(small_scenario(tmp_path, seed=12000))], "seeds": None})
+
+
+class _Planned(Exception):
+    """Raised by a stand-in for run_sweep: the spec that test-scenarios planned, without running it."""
+
+
+def test_test_scenarios_gives_each_scenario_its_own_seed_and_refuses_a_repeated_seed(tmp_path, monkeypatch, capsys):
+    from conftest import small_scenario
+
+    from flowdet_plugin.cli import main
+    from flowdet_plugin.sweep import runner
+
+    def planned(spec, *args, **kwargs):
+        raise _Planned([(t["scenario"], t["seed"]) for t in spec.tasks()])
+
+    monkeypatch.setattr(runner, "run_sweep", planned)
+    a = small_scenario(tmp_path, "lead_brake", file_name="a.yaml", seed=5)
+    b = small_scenario(tmp_path, "lead_brake", file_name="b.yaml", seed=7)
+    with pytest.raises(_Planned) as seen:
+        main(["test-scenarios", str(a), str(b), "--out", str(tmp_path / "out")])
+    assert seen.value.args[0] == [(str(a), 5), (str(b), 7)]
+    assert main(["test-scenarios", str(a), "--seed", "3", "--seed", "3", "--out", str(tmp_path / "out")]) == 2
+    assert "seeds: 3 is listed more than once" in capsys.readouterr().err
 
 
 def die_on_first_attempt(params: dict, out: str, threads: int) -> dict:

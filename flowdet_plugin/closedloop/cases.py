@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from flowdet_plugin.closedloop.criteria import outcome, record_outcome, skip_reasons
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER
 from flowdet_plugin.sweep.store import RunStore
 
@@ -38,5 +39,16 @@ def scenario_cases(out: Path, keys: list[str]) -> list[dict]:
     return cases
 
 
-def case_failed(case: dict) -> bool:
-    return case["error"] is not None or not all(r["passed"] for r in case["results"])
+def case_outcome(case: dict) -> str:
+    """'error' (the run raised), 'failed', 'skipped' (a criterion not measured, none failed) or 'passed'."""
+    return "error" if case["error"] is not None else outcome(case["results"])
+
+
+def case_line(case: dict) -> str:
+    """'pass', 'FAIL <criteria>', 'SKIP <criterion (why)>' or 'ERROR': one case's verdict on a line."""
+    result = case_outcome(case)
+    if result == "failed":
+        return "FAIL " + ", ".join(r["name"] for r in case["results"] if record_outcome(r) == "failed")
+    if result == "skipped":
+        return "SKIP " + skip_reasons(case["results"])
+    return {"error": "ERROR", "passed": "pass"}[result]

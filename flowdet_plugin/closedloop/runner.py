@@ -13,6 +13,7 @@ from __future__ import annotations
 from pydantic import BaseModel, ConfigDict, Field
 
 from flowdet_plugin.closedloop.acc import AccConfig, AccController
+from flowdet_plugin.closedloop.criteria import last_event_s
 from flowdet_plugin.closedloop.delayed import DelayedResults
 from flowdet_plugin.closedloop.lead import LeadTracker, pick_lead
 from flowdet_plugin.run import summarise
@@ -153,6 +154,7 @@ def _drive(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[l
             **summarise(records, env.perception.loop),
             "mean_threshold": round(env.perception.mean_threshold, 6),
             "collision": any(r["closed_loop"]["crashed"] for r in records),
+            "last_event_s": last_event_s(spec),
         }
     finally:
         env.close()

@@ -13,6 +13,7 @@ from pathlib import Path
 from markdown_it import MarkdownIt
 from markupsafe import Markup
 
+from flowdet_plugin.closedloop.criteria import outcome, record_outcome
 from flowdet_plugin.export.policy_table import POLICY_HEADER, policy_notes, policy_rows
 from flowdet_plugin.report.render import image_uri
 from flowdet_plugin.report.tables import (
@@ -27,6 +28,7 @@ from flowdet_plugin.report.tables import (
     verdict,
 )
 from flowdet_plugin.selection.operating_point import OperatingPoint, describe
+from flowdet_plugin.sweep.aggregate import INTERVALS, format_interval
 
 REPORT = "report.html"
 
@@ -211,7 +213,7 @@ def case_page(folder: Path) -> tuple[str, dict]:
     return "case.html.j2", {
         "title": f"scenario test · {config['scenario']} · {config['policy']} seed {config['seed']}",
         "scenario": config["scenario"],
-        "passed": summary["passed"],
+        "outcome": outcome(summary["criteria"]),
         "criteria": criteria_table(summary["criteria"]),
         "settings": _settings(config, summary.get("scenario", {})),
         "measured": key_values("measured", {k: v for k, v in summary["measured"].items() if k != "timely_recall"}),
@@ -253,7 +255,7 @@ def _run_link(folder: Path, key: str) -> str | None:
 
 def tests_page(folder: Path) -> tuple[str, dict]:
     """``flowdet test-scenarios``: one table per scenario, a row per case, each criterion's value and limit."""
-    from flowdet_plugin.closedloop.cases import case_failed, scenario_cases
+    from flowdet_plugin.closedloop.cases import case_outcome, scenario_cases
 
     data = read_json(folder / "aggregate.json")
     cases = scenario_cases(folder, data["keys"])
@@ -264,21 +266,17 @@ def tests_page(folder: Path) -> tuple[str, dict]:
         rows = []
         for c in mine:
             results = {r["name"]: r for r in c["results"]}
-            cells = [
-                Cell(f"{_value(results[n]['value'])} (limit {_value(results[n]['limit'])})", css=_css(results[n]))
-                if n in results
-                else "–"
-                for n in criteria
-            ]
-            status = verdict(not case_failed(c), error=c["error"] is not None)
+            cells = [_criterion_cell(results[n]) if n in results else "–" for n in criteria]
+            status = verdict(case_outcome(c))
             rows.append([Cell(c["name"], href=_run_link(folder, c["key"])), status, c["time_s"], *cells])
         suites.append(Table(scenario, ("case", "result", "time [s]", *criteria), rows))
-    failed = sum(case_failed(c) for c in cases)
+    outcomes = [case_outcome(c) for c in cases]
     errors = [{"name": f"{c['scenario']} {c['name']}", "text": c["error"]} for c in cases if c["error"]]
     return "tests.html.j2", {
-        "title": f"scenario tests · {len(cases) - failed}/{len(cases)} passed",
+        "title": f"scenario tests · {outcomes.count('passed')}/{len(cases)} passed",
         "scenario": ", ".join(dict.fromkeys(c["scenario"] for c in cases)),
-        "passed": len(cases) - failed,
+        "passed": outcomes.count("passed"),
+        "skipped": outcomes.count("skipped"),
         "total": len(cases),
         "suites": suites,
         "errors": errors,
@@ -291,8 +289,10 @@ def _value(value) -> str:
     return "–" if value is None else (f"{value:.4g}" if isinstance(value, float) else str(value))
 
 
-def _css(result: dict) -> str:
-    return "pass" if result["passed"] else "fail"
+def _criterion_cell(result: dict) -> Cell:
+    """'value (limit L)' coloured by its outcome; 'skipped: why (limit L)' for a criterion not measured."""
+    shown = f"skipped: {result['skipped']}" if result.get("skipped") else _value(result["value"])
+    return Cell(f"{shown} (limit {_value(result['limit'])})", css=verdict(record_outcome(result)).css)
 
 
 AGGREGATE_COLUMNS = (
@@ -309,11 +309,10 @@ AGGREGATE_COLUMNS = (
 
 
 def _interval(metric: dict | None, seeds: int) -> str:
-    """'mean ± 95% half-width' of an aggregate metric, with its n where a run had none of it."""
+    """'mean [95% interval]' of an aggregate metric, with its n where a run had none of it."""
     if not metric or metric["mean"] is None:
         return "–"
-    half = "" if metric["ci95"] is None else f" ± {metric['ci95']:.3f}"
-    return f"{metric['mean']:.3f}{half}" + ("" if metric["n"] == seeds else f" (n={metric['n']})")
+    return format_interval(metric) + ("" if metric["n"] == seeds else f" (n={metric['n']})")
 
 
 def _metric_title(name: str) -> str:
@@ -334,7 +333,7 @@ def _aggregate_table(rows: list[dict]) -> Table:
         ]
         for r in rows
     ]
-    caption = "Mean ± 95% confidence half-width across the seeds (Student t); a single seed has no interval."
+    caption = INTERVALS
     header = ("scenario", "policy", "V", "platform scale", "seeds", *map(_metric_title, columns))
     return Table("aggregate", header, body, caption)
 

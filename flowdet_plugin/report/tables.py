@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from flowdet_plugin.closedloop.criteria import record_outcome
+
 REGIMES = ("overall", "stopped", "moving", "transition")
 
 
@@ -30,11 +32,19 @@ class Table:
     caption: str | None = None
 
 
-def verdict(passed: bool | None, error: bool = False) -> Cell:
-    """A pass / FAIL / ERROR cell (its class colours it and lets a test find it)."""
-    if error:
-        return Cell("ERROR", css="error")
-    return Cell("pass", css="pass") if passed else Cell("FAIL", css="fail")
+VERDICTS = {
+    "passed": ("pass", "pass"),
+    "failed": ("FAIL", "fail"),
+    "skipped": ("skipped", "skipped"),
+    "error": ("ERROR", "error"),
+}
+
+
+def verdict(outcome: str) -> Cell:
+    """A pass / FAIL / skipped / ERROR cell for an outcome ('passed', 'failed', 'skipped' or 'error'); its
+    class colours it and lets a test find it."""
+    text, css = VERDICTS[outcome]
+    return Cell(text, css=css)
 
 
 def regimes_of(summary: dict) -> list[str]:
@@ -116,8 +126,8 @@ def queue_table(summary: dict) -> Table:
 
 
 def criteria_table(criteria: list[dict]) -> Table:
-    rows = [[c["name"], c["value"], c["limit"], verdict(c["passed"])] for c in criteria]
-    return Table("criteria", ("criterion", "measured", "limit", "result"), rows)
+    rows = [[c["name"], c["value"], c["limit"], verdict(record_outcome(c)), c.get("skipped") or ""] for c in criteria]
+    return Table("criteria", ("criterion", "measured", "limit", "result", "skipped because"), rows)
 
 
 def key_values(name: str, items: dict, header: tuple[str, str] = ("setting", "value")) -> Table:

@@ -1,4 +1,11 @@
-"""Across seeds: mean and 95% confidence interval (Student t) of each metric, per configuration and regime."""
+"""Across seeds: mean and 95% confidence interval of each metric, per configuration and regime.
+
+The interval is Student t's, clipped to the range the metric can take (``metric_range``: recall,
+precision, AP, shares and the mean threshold in [0, 1]; queue and switch counts >= 0), so it never
+claims values the metric cannot have. A pass or collision rate (one 0/1 outcome per seed) is a
+proportion: its interval is Wilson's score interval, which stays in [0, 1] and is not of zero width
+when every seed agrees.
+"""
 
 from __future__ import annotations
 
@@ -55,16 +62,65 @@ GROUP_KEYS = (
 )
 
 
-def mean_ci(values: list[float]) -> dict:
-    """Mean, 95% CI half-width (None for one value) and n of the finite values."""
+UNIT_METRICS = ("capture_recall", "capture_precision", "timely_recall", "timely_precision", "sAP50", "hybrid_share")
+RATES = ("passed", "collision")  # one 0/1 outcome per seed
+COUNTS = ("queue_mean", "queue_max", "switches")
+Z95 = 1.96
+
+
+def metric_range(name: str) -> tuple[float, float]:
+    """The values metric ``name`` (e.g. 'timely_recall[moving]') can take: its interval is clipped to them."""
+    base = name.split("[")[0]
+    if base in (*UNIT_METRICS, *RATES, "mean_threshold"):
+        return (0.0, 1.0)
+    return (0.0, math.inf) if base in COUNTS else (-math.inf, math.inf)
+
+
+def mean_ci(values: list[float], bounds: tuple[float, float] = (-math.inf, math.inf)) -> dict:
+    """Mean, 95% interval [low, high] (None for one value) and n of the finite values.
+
+    Student t's interval, clipped to ``bounds`` (the values the metric can take)."""
     v = np.array([x for x in values if x is not None and math.isfinite(x)], float)
     if v.size == 0:
-        return {"mean": None, "ci95": None, "n": 0}
-    half = None
+        return {"mean": None, "low": None, "high": None, "n": 0}
+    mean, low, high = float(v.mean()), None, None
     if v.size > 1:
-        t = _T95[v.size - 2] if v.size - 1 <= len(_T95) else 1.96
-        half = round(float(t * v.std(ddof=1) / math.sqrt(v.size)), 4)
-    return {"mean": round(float(v.mean()), 4), "ci95": half, "n": int(v.size)}
+        t = _T95[v.size - 2] if v.size - 1 <= len(_T95) else Z95
+        half = t * v.std(ddof=1) / math.sqrt(v.size)
+        low, high = round(float(max(mean - half, bounds[0])), 4), round(float(min(mean + half, bounds[1])), 4)
+    return {"mean": round(mean, 4), "low": low, "high": high, "n": int(v.size)}
+
+
+def rate_ci(values: list[float]) -> dict:
+    """Share of 1s among the 0/1 ``values`` with its 95% Wilson score interval [low, high], and n."""
+    v = [x for x in values if x is not None and math.isfinite(x)]
+    if not v:
+        return {"mean": None, "low": None, "high": None, "n": 0}
+    n, p = len(v), sum(v) / len(v)
+    centre = (p + Z95**2 / (2 * n)) / (1 + Z95**2 / n)
+    half = Z95 * math.sqrt(p * (1 - p) / n + Z95**2 / (4 * n * n)) / (1 + Z95**2 / n)
+    low, high = round(max(centre - half, 0.0), 4), round(min(centre + half, 1.0), 4)
+    return {"mean": round(p, 4), "low": low, "high": high, "n": n}
+
+
+def metric_ci(name: str, values: list[float]) -> dict:
+    """The mean and 95% interval of metric ``name`` across seeds, by the method that fits it."""
+    return rate_ci(values) if name.split("[")[0] in RATES else mean_ci(values, metric_range(name))
+
+
+INTERVALS = (
+    "Mean [95% interval] across seeds: Student t, clipped to the metric's range (recall, precision, AP and "
+    "shares in [0, 1], queue >= 0); pass and collision rates: Wilson; a single seed has no t interval."
+)
+
+
+def format_interval(metric: dict) -> str:
+    """'mean [low, high]', or the mean alone when there is no interval; '–' for no value."""
+    if metric.get("mean") is None:
+        return "–"
+    if metric.get("low") is None:
+        return f"{metric['mean']:.3f}"
+    return f"{metric['mean']:.3f} [{metric['low']:.3f}, {metric['high']:.3f}]"
 
 
 def run_metrics(result: dict) -> dict[str, float | None]:
@@ -106,7 +162,7 @@ def aggregate(records: list[dict]) -> list[dict]:
             {
                 **dict(zip(GROUP_KEYS, key)),
                 "seeds": sorted(r["params"]["seed"] for r in recs),
-                "metrics": {n: mean_ci([m.get(n) for m in per_run]) for n in names},
+                "metrics": {n: metric_ci(n, [m.get(n) for m in per_run]) for n in names},
             }
         )
     return rows

@@ -16,7 +16,7 @@ from tqdm import tqdm
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.export.report import markdown_table, write_outputs
 from flowdet_plugin.export.staging import resumable_output_dir
-from flowdet_plugin.sweep.aggregate import aggregate
+from flowdet_plugin.sweep.aggregate import INTERVALS, aggregate, format_interval
 from flowdet_plugin.sweep.backends import run_local, run_ray
 from flowdet_plugin.sweep.keys import keyed_tasks
 from flowdet_plugin.sweep.spec import SweepSpec
@@ -32,16 +32,21 @@ def run_sweep(
     workers: int = 2,
     address: str | None = None,
     command: str = "sweep",
+    stale: tuple[str, ...] = (),
 ) -> dict:
     """Execute the runs not yet done into ``out`` (a folder of flowdet ``command``'s own).
 
-    Returns the counts, the run keys and the aggregate rows.
+    ``stale``: files of an earlier run in ``out`` removed before any run starts (an interrupted
+    rerun then leaves none of them describing runs it did not finish). Returns the counts, the
+    run keys and the aggregate rows.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     if workers < 1:
         raise ValueError(f"workers: expected >= 1, got {workers}")
     store = RunStore(resumable_output_dir(out, command))
+    for name in stale:
+        (Path(out) / name).unlink(missing_ok=True)
     keyed = keyed_tasks(spec.tasks())
     todo = [(key, p, str(store.artefacts(key))) for key, p in keyed if not store.done(key)]
     counts = {"runs": len(keyed), "skipped": len(keyed) - len(todo), "ok": 0, "error": 0}
@@ -80,12 +85,6 @@ def run_sweep(
     return data
 
 
-def _cell(metric: dict) -> str:
-    if metric["mean"] is None:
-        return "–"
-    return f"{metric['mean']:.3f}" + (f" ± {metric['ci95']:.3f}" if metric["ci95"] is not None else "")
-
-
 def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> str:
     columns = [
         "capture_recall[overall]",
@@ -104,7 +103,7 @@ def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> 
             r["V"],
             "camera" if r["platform_scale"] is None else r["platform_scale"],
             len(r["seeds"]),
-            *(_cell(r["metrics"][c]) if c in r["metrics"] else "–" for c in columns),
+            *(format_interval(r["metrics"].get(c, {})) for c in columns),
         ]
         for r in rows
     ]
@@ -116,7 +115,7 @@ def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> 
             r["scenario"],
             r["policy"],
             r["V"],
-            *(_cell(r["metrics"].get(f"timely_recall[{g}]", {"mean": None})) for g in regimes),
+            *(format_interval(r["metrics"].get(f"timely_recall[{g}]", {})) for g in regimes),
         ]
         for r in rows
     ]
@@ -125,7 +124,7 @@ def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> 
         "",
         f"{counts['runs']} runs: {counts['skipped']} already done, {counts['ok']} ok, {counts['error']} failed this "
         "time "
-        f"({counts['wall_s']} s). Mean ± 95% CI across seeds (Student t).",
+        f"({counts['wall_s']} s). {INTERVALS}",
         "",
         markdown_table(["scenario", "policy", "V", "platform scale", "seeds", *columns], table),
         "",
@@ -143,14 +142,16 @@ def _figure(rows: list[dict]):
     regimes = ["overall", "stopped", "moving", "transition"]
     width = 0.8 / max(1, len(rows))
     for i, r in enumerate(rows):
-        means = [r["metrics"].get(f"timely_recall[{g}]", {}).get("mean") for g in regimes]
-        cis = [r["metrics"].get(f"timely_recall[{g}]", {}).get("ci95") or 0.0 for g in regimes]
+        metrics = [r["metrics"].get(f"timely_recall[{g}]", {}) for g in regimes]
+        means = [m.get("mean") or 0.0 for m in metrics]
+        below = [means[j] - m["low"] if m.get("low") is not None else 0.0 for j, m in enumerate(metrics)]
+        above = [m["high"] - means[j] if m.get("high") is not None else 0.0 for j, m in enumerate(metrics)]
         xs = [j + i * width for j in range(len(regimes))]
         ax.bar(
             xs,
-            [m if m is not None else 0.0 for m in means],
+            means,
             width,
-            yerr=cis,
+            yerr=[below, above],
             capsize=3,
             label=f"{r['scenario']} {r['policy']} V={r['V']}",
         )

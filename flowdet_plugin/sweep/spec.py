@@ -3,8 +3,8 @@
 name: small
 kind: run            # run (open loop, `flowdet run`) or closed_loop (`flowdet test-scenarios`)
 scenarios: [stop_and_go]
-seeds: "3:6"         # or a list; held-out seeds only (< 10000)
-policies: [odn, hybrid, lyapunov]
+seeds: "3:6"         # or a list; held-out seeds only (< 10000); omitted: each scenario's own seed
+policies: [odn, hybrid, lyapunov]  # no list may repeat an entry
 V: [0.1]
 platform_scale: [24]  # optional; default null = follows the camera fps (ODN's load 0.90)
 frames: 60           # optional, one value for every run
@@ -20,7 +20,7 @@ import itertools
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationInfo, field_validator, model_validator
 
 from flowdet_plugin.common.camera_size import CameraSize
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName, action_set
@@ -43,7 +43,7 @@ class SweepSpec(BaseModel):
     name: str = Field(min_length=1)
     kind: Literal["run", "closed_loop"] = "run"
     scenarios: list[str] = Field(min_length=1)
-    seeds: list[int] = Field(min_length=1)
+    seeds: list[int] | None = Field(default=None, min_length=1, description="null: each scenario's own seed")
     policies: list[str] = Field(default_factory=lambda: [DEFAULT_POLICY], min_length=1)
     V: list[float | None] = Field(
         default_factory=lambda: [None], min_length=1, description="null: each policy's default V"
@@ -59,6 +59,7 @@ class SweepSpec(BaseModel):
     schedulers: list[SchedulerName] = Field(default_factory=lambda: [DEFAULT_SCHEDULER], min_length=1)
     platform: Platform = "measured-here"
     actions: ActionSetName = Field(default=DEFAULT_ACTION_SET, description="action set: paper, sizes or full")
+    _seeds: dict[str, list[int]] = PrivateAttr(default_factory=dict)  # scenario -> its seeds, once validated
 
     @field_validator("scenarios", mode="before")
     @classmethod
@@ -85,9 +86,23 @@ class SweepSpec(BaseModel):
             return list(range(lo, hi))
         return value
 
+    @field_validator("scenarios", "seeds", "policies", "V", "platform_scale", "schedulers")
+    @classmethod
+    def _no_duplicates(cls, value: list | None) -> list | None:
+        """A grid axis that repeats an entry would run one configuration twice and count it twice."""
+        repeated = [v for i, v in enumerate(value or []) if v in value[:i]]
+        if repeated:
+            raise ValueError(f"{repeated[0]!r} is listed more than once; list each entry once")
+        return value
+
     @model_validator(mode="after")
     def _check(self) -> SweepSpec:
-        bad = [s for s in self.seeds if not 0 <= s <= EVAL_SEED_MAX]
+        for name in self.scenarios:
+            spec = load_scenario(name)  # raises ScenarioError naming the file
+            if self.kind == "closed_loop" and spec.criteria is None:
+                raise ValueError(f"scenarios: {name!r} has no criteria section; kind closed_loop needs one")
+            self._seeds[name] = [spec.seed] if self.seeds is None else self.seeds
+        bad = sorted({s for seeds in self._seeds.values() for s in seeds if not 0 <= s <= EVAL_SEED_MAX})
         if bad:
             raise ValueError(f"seeds: sweeps evaluate on held-out seeds 0..{EVAL_SEED_MAX} (DESIGN §3), got {bad}")
         known = (*SELECTORS, *(a.name for a in action_set(self.actions)), *CONTROLS)
@@ -99,19 +114,14 @@ class SweepSpec(BaseModel):
             raise ValueError(f"policies: the controls {controls} run in closed-loop sweeps (kind closed_loop) only")
         if any(v is not None and v < 0 for v in self.V) or any(s is not None and s <= 0 for s in self.platform_scale):
             raise ValueError("V must be >= 0 and platform_scale > 0")
-        for name in self.scenarios:
-            spec = load_scenario(name)  # raises ScenarioError naming the file
-            if self.kind == "closed_loop" and spec.criteria is None:
-                raise ValueError(f"scenarios: {name!r} has no criteria section; kind closed_loop needs one")
         if self.kind == "closed_loop" and self.size is not None:
             raise ValueError("size: closed-loop runs use the scenario's own camera")
         return self
 
     def tasks(self) -> list[dict]:
         """The parameters of every run, in a stable order."""
-        grid = itertools.product(
-            self.scenarios, self.policies, self.schedulers, self.V, self.platform_scale, self.seeds
-        )
+        axes = itertools.product(self.scenarios, self.policies, self.schedulers, self.V, self.platform_scale)
+        grid = ((*axis, seed) for axis in axes for seed in self._seeds[axis[0]])
         return [
             {
                 "kind": self.kind,
