@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from flowdet_plugin.closedloop.criteria import evaluate, measure
+from flowdet_plugin.closedloop.criteria import evaluate, measure, outcome
 from flowdet_plugin.closedloop.plot import plot_closed_loop
 from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
 from flowdet_plugin.selection.config import DEFAULT_POLICY
@@ -42,7 +42,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     plot_closed_loop(trace, out / "closed_loop.png")
     print(
-        f"{'PASSED' if all(r.passed for r in results) else 'FAILED'}; queue time-average "
+        f"{outcome([r.to_record() for r in results]).upper()}; queue time-average "
         f"{summary['queue']['time_average']} frames; wrote {out / 'closed_loop.png'}"
     )
 
