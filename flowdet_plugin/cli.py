@@ -13,6 +13,7 @@ from pydantic import ValidationError
 from tqdm import tqdm
 
 from flowdet_plugin.common.camera_size import parse_camera_size
+from flowdet_plugin.common.sigterm import Terminated, sigterm_as_interrupt
 from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import (
     MANIFEST,
@@ -21,6 +22,7 @@ from flowdet_plugin.export.staging import (
     folder_name,
     refuse_reading_from,
     staged_output_dir,
+    staged_output_files,
 )
 from flowdet_plugin.forecast.consumer import FORECASTERS
 from flowdet_plugin.selection.action_sets import ACTION_SETS, DEFAULT_ACTION_SET
@@ -36,6 +38,8 @@ PLATFORM_CHOICES = get_args(Platform)
 FPS_HELP = "camera frames per second instead of the scenario's (the duration stays)"
 CLIP_HELP = "a folder `flowdet render` wrote: run on its frames and ground truth instead of rendering"
 OVERWRITE_HELP = "replace an earlier flowdet output in --out"
+FILE_OVERWRITE_HELP = "replace an earlier file of flowdet's at --out (one whose metadata says flowdet wrote it)"
+DEFAULT_POLICY_OUT = "runs/reinforce.safetensors"
 PLATFORM_HELP = (
     "latency profile: measured-here (default; this machine, scaled to the camera), "
     "paper-cpu (ODN 67 ms, Hybrid 133 ms) or paper-gpu (55 / 83 ms)"
@@ -220,10 +224,16 @@ def _cmd_eval_detector(args: argparse.Namespace) -> int:
 
 def _cmd_export_onnx(args: argparse.Namespace) -> int:
     from flowdet_plugin.detectors.model import load_detector
-    from flowdet_plugin.detectors.onnx_adapter import declaration_path, export_onnx
+    from flowdet_plugin.detectors.onnx_adapter import declaration_path, export_onnx, is_flowdet_export
 
-    path = export_onnx(load_detector(args.model, "cpu"), Path(args.out))
-    print(f"wrote {path} and {declaration_path(path)}")
+    out = Path(args.out)
+    detector = load_detector(args.model, "cpu")
+    files = [out, declaration_path(out)]
+    with staged_output_files(
+        files, args.overwrite, written_by_flowdet=is_flowdet_export, command="export-onnx"
+    ) as stage:
+        export_onnx(detector, stage / out.name)
+    print(f"wrote {out} and {files[1]}")
     return 0
 
 
@@ -314,7 +324,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     cfg = RunConfig(**_given_fields(args, RunConfig))
     inputs = cfg.inputs()
     name = inputs[0].stem if inputs else cfg.scenario_spec().name
-    out = Path(args.out or f"runs/run_{folder_name(name)}_{cfg.policy}")
+    out = Path(args.out or f"runs/run_{folder_name(name)}_{folder_name(cfg.policy)}")
     summary = run_scenario(cfg, out, overwrite=args.overwrite)
     print("\n".join(summary_lines(summary)))
     written = sorted(p.name for p in out.iterdir() if not p.name.startswith(".") and p.name != MANIFEST)
@@ -341,7 +351,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     from flowdet_plugin.perception.recording import record_outcomes
     from flowdet_plugin.selection.operating_point import announce, operating_point
-    from flowdet_plugin.selection.reinforce import save_policy
+    from flowdet_plugin.selection.reinforce import is_policy_file, save_policy
     from flowdet_plugin.selection.reinforce_training import train_policy
     from flowdet_plugin.sources.clip import SimulatedClip
 
@@ -350,23 +360,25 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
         raise ValueError(f"--seed: policies train on training seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {bad}")
     spec = load_scenario(args.scenario)
     config, profile, point = operating_point(spec.camera.fps, args.V, args.platform_scale)
-    announce(point)
-    recorded = []
-    for seed in args.seed:
-        clip = SimulatedClip(spec, seed=seed, frames=args.frames)
-        recorded += record_outcomes(clip, config, total=clip.rendered_count)
-    net, returns = train_policy(recorded, config, profile, args.episodes, args.train_seed)
-    record = {
-        "scenario": spec.name,
-        "seeds": args.seed,
-        "frames": len(recorded),
-        "episodes": args.episodes,
-        "V": args.V,
-        "platform_scale": point.platform_scale,
-        "first_return": returns[0],
-        "last_return": returns[-1],
-    }
-    save_policy(net, Path(args.out), record)
+    out = Path(args.out)
+    with staged_output_files([out], args.overwrite, written_by_flowdet=is_policy_file, command="train-policy") as stage:
+        announce(point)
+        recorded = []
+        for seed in args.seed:
+            clip = SimulatedClip(spec, seed=seed, frames=args.frames)
+            recorded += record_outcomes(clip, config, total=clip.rendered_count)
+        net, returns = train_policy(recorded, config, profile, args.episodes, args.train_seed)
+        record = {
+            "scenario": spec.name,
+            "seeds": args.seed,
+            "frames": len(recorded),
+            "episodes": args.episodes,
+            "V": args.V,
+            "platform_scale": point.platform_scale,
+            "first_return": returns[0],
+            "last_return": returns[-1],
+        }
+        save_policy(net, stage / out.name, record)
     print(f"returns: first {returns[0]:.0f}, best {max(returns):.0f}, last {returns[-1]:.0f}; wrote {args.out}")
     return 0
 
@@ -510,7 +522,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     export = sub.add_parser("export-onnx", help="export a detector to ONNX with its layout declaration")
     export.add_argument("--model", default="tiny", help="tiny, complex or a .safetensors file")
-    export.add_argument("--out", required=True, help="path of the .onnx file")
+    export.add_argument(
+        "--out",
+        required=True,
+        help="path of the .onnx file (its layout declaration goes beside it: NAME.layout.json); an existing file "
+        "needs --overwrite",
+    )
+    export.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a model flowdet exported (its ONNX metadata holds written_by=flowdet) and its layout file",
+    )
     export.set_defaults(func=_cmd_export_onnx)
 
     run = sub.add_parser("run", help="the main job: ODN / Hybrid chosen per frame by drift-plus-penalty on a scenario")
@@ -587,7 +609,17 @@ def build_parser() -> argparse.ArgumentParser:
     policy.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
     policy.add_argument("--V", type=float, default=DEFAULT_RUN_V)
     policy.add_argument("--train-seed", type=int, default=0)
-    policy.add_argument("--out", default="flowdet_plugin/selection/weights/reinforce.safetensors")
+    policy.add_argument(
+        "--out",
+        default=DEFAULT_POLICY_OUT,
+        help=f"policy file (default {DEFAULT_POLICY_OUT}; `--policy reinforce` uses the shipped "
+        "flowdet_plugin/selection/weights/reinforce.safetensors, replaced only when named here with --overwrite)",
+    )
+    policy.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a policy file flowdet wrote (its safetensors metadata holds flowdet=reinforce-policy)",
+    )
     policy.set_defaults(func=_cmd_train_policy)
 
     sweep = sub.add_parser(
@@ -663,6 +695,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line; SIGTERM ends a command as Ctrl-C does (status 143)."""
+    with sigterm_as_interrupt():
+        return _main(argv)
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     if getattr(args, "frames", None) is not None and args.frames <= 0:
         print(f"flowdet: error: --frames must be positive, got {args.frames}", file=sys.stderr)
@@ -684,9 +722,9 @@ def main(argv: list[str] | None = None) -> int:
         where = exc.filename or ""
         print(f"flowdet: error: {where}{': ' if where else ''}{exc.strerror or exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print("flowdet: interrupted; nothing was left half-written", file=sys.stderr)
-        return 130
+        return 143 if isinstance(exc, Terminated) else 130
 
 
 if __name__ == "__main__":

@@ -125,6 +125,20 @@ def test_kill_9_during_a_run_then_rerun_equals_an_uninterrupted_run(tmp_path):
     assert strip(out / "summary.json") == strip(tmp_path / "reference" / "summary.json")
 
 
+def test_sigterm_ends_a_run_as_ctrl_c_does_and_leaves_no_stage(tmp_path):
+    """``timeout`` and ``kill`` send SIGTERM to flowdet alone: status 143, no stage, no render process left."""
+    proc = start(["run", small_scenario(tmp_path), "--no-video", "--out", tmp_path / "run"], tmp_path)
+    wait_for(lambda: bool(stages(tmp_path, "run")), "the stage", proc)
+    wait_for(lambda: bool(descendants(proc.pid)), "the render process", proc)
+    children = set(descendants(proc.pid))
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 143
+    wait_for(lambda: not any(alive(pid) for pid in children), "the render process to exit", timeout=20.0)
+    assert not (tmp_path / "run").exists() and [p.name for p in tmp_path.glob(".*")] == []
+    log = "".join(p.read_text() for p in tmp_path.glob("log_*.txt"))
+    assert "interrupted" in log and "Traceback" not in log
+
+
 def test_kill_9_of_a_sweep_leaves_no_worker_and_resumes_to_the_same_results(tmp_path, capsys):
     spec = tmp_path / "sweep.yaml"
     spec.write_text(

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -23,6 +25,7 @@ from flowdet_plugin.export.staging import (
     read_manifest,
     resumable_output_dir,
     staged_output_dir,
+    write_manifest,
 )
 from scenarios.catalogue import ScenarioError, load_scenario, parse_scenario
 
@@ -105,8 +108,9 @@ def test_overwrite_replaces_only_flowdet_folders_and_stale_stages_go(tmp_path):
     dead = subprocess.run(
         [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
     ).stdout.strip()
-    stale = tmp_path / f".result.partial-{dead}-0000"
+    stale = tmp_path / f".result.partial-{dead}-0000abcd"  # as a kill -9 leaves it: named, with its manifest
     stale.mkdir()
+    write_manifest(stale, "render")
     (stale / "big.npy").write_bytes(b"0" * 1000)
     with staged_output_dir(out, overwrite=True, command="render") as stage:
         (stage / "b.txt").write_text("second")
@@ -126,6 +130,175 @@ def test_resumable_commands_resume_their_own_folder_and_refuse_others(tmp_path):
         resumable_output_dir(own, "test-scenarios")
     with pytest.raises(OutputDirError, match="not written by flowdet"):
         resumable_output_dir(_user_dir(tmp_path / "user"), "sweep")
+
+
+# --- 1b. the rule when the result is moved in, and for files ------------------------------------
+
+
+def _umask_mode() -> int:
+    """0o666 less this process's umask (0o644 under umask 022)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def _dot_entries(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
+
+
+def test_a_folder_that_appears_while_a_command_runs_is_never_deleted(tmp_path):
+    for overwrite in (False, True):
+        out = tmp_path / f"out_{overwrite}"
+        with pytest.raises(OutputDirError, match=re.escape(str(out))):
+            with staged_output_dir(out, overwrite=overwrite, command="render") as stage:
+                (stage / "result.txt").write_text("new")
+                _user_dir(out)  # made by someone else while the command ran
+        assert _untouched(out)
+    assert _dot_entries(tmp_path) == []  # no stage, no lock file left
+
+
+HOLDER = """
+import sys
+from flowdet_plugin.export.staging import output_lock
+with output_lock(sys.argv[1]):  # as a sweep, or another command writing there, holds it
+    print("held", flush=True)
+    sys.stdin.readline()
+"""
+
+
+def test_a_target_in_use_by_another_flowdet_process_is_refused(tmp_path, capsys):
+    out = tmp_path / "out"
+    with staged_output_dir(out, command="render") as stage:
+        (stage / "result.txt").write_text("first")
+    holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(out)], stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    try:
+        assert holder.stdout.readline() == b"held\n"
+        with pytest.raises(OutputDirError, match=rf"{re.escape(str(out))} is in use by another flowdet process"):
+            with staged_output_dir(out, overwrite=True):
+                pass
+        assert main(["run", "stop_and_go", "--frames", "2", "--overwrite", "--out", str(out)]) == 2
+        assert f"output {out} is in use by another flowdet process (pid {holder.pid})" in capsys.readouterr().err
+    finally:
+        holder.communicate(b"\n", timeout=30)
+    assert (out / "result.txt").read_text() == "first" and _dot_entries(tmp_path) == []
+
+
+KILLED_BETWEEN_MOVES = """
+import os, signal, sys
+from pathlib import Path
+from flowdet_plugin.export.staging import staged_output_dir
+
+moves, rename = [], Path.rename
+def killed_at_the_second(self, target):
+    moves.append(self)
+    if len(moves) == 2:  # the earlier result moved aside, the new one not yet in place
+        os.kill(os.getpid(), signal.SIGKILL)
+    return rename(self, target)
+Path.rename = killed_at_the_second
+with staged_output_dir(Path(sys.argv[1]), overwrite=True, command="render") as stage:
+    (stage / "result.txt").write_text("new")
+"""
+
+
+def test_an_overwrite_killed_between_its_two_moves_keeps_the_earlier_result(tmp_path):
+    out = tmp_path / "out"
+    with staged_output_dir(out, command="render") as stage:
+        (stage / "result.txt").write_text("old")
+    killed = subprocess.run([sys.executable, "-c", KILLED_BETWEEN_MOVES, str(out)], capture_output=True)
+    assert killed.returncode == -9 and not out.exists()
+    with pytest.raises(OutputDirError, match="not empty"):  # the next run puts the earlier result back
+        with staged_output_dir(out, command="render"):
+            pass
+    assert (out / "result.txt").read_text() == "old"
+    with staged_output_dir(out, overwrite=True, command="render") as stage:
+        (stage / "result.txt").write_text("newer")
+    assert (out / "result.txt").read_text() == "newer" and _dot_entries(tmp_path) == []
+
+
+def test_only_flowdet_stages_are_reaped(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    lookalike = _user_dir(tmp_path / f".out.partial-{dead.stdout.strip()}-deadbeef")  # a stage's name, no manifest
+    with staged_output_dir(tmp_path / "out", command="render"):
+        pass
+    assert _untouched(lookalike)
+
+
+def test_an_invalid_policy_creates_nothing(tmp_path, monkeypatch, capsys):
+    work = tmp_path / "a" / "b" / "c"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    assert main(["run", "stop_and_go", "--frames", "2", "--no-video", "--policy", "../../../X/a/b"]) == 2
+    assert "policy: unknown '../../../X/a/b'" in capsys.readouterr().err
+    assert main(["compare", "stop_and_go", "--frames", "2", "--policies", "../X", "--out", "new/out"]) == 2
+    assert "policy: unknown '../X'" in capsys.readouterr().err
+    assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == ["a", "a/b", "a/b/c"]
+
+
+def test_weights_files_get_the_mode_of_any_new_file(tmp_path):
+    import torch
+    from safetensors.torch import save_file
+
+    from flowdet_plugin.common.atomic import atomic_write
+
+    path = tmp_path / "w.safetensors"
+    atomic_write(path, lambda tmp: save_file({"a": torch.zeros(2)}, str(tmp)))  # safetensors alone writes 0o600
+    assert stat.S_IMODE(path.stat().st_mode) == _umask_mode()
+
+
+def test_train_policy_replaces_only_its_own_files_and_never_the_shipped_one(tmp_path, monkeypatch, capsys):
+    from flowdet_plugin.cli import build_parser
+    from flowdet_plugin.selection.reinforce import POLICY_WEIGHTS, is_policy_file
+
+    monkeypatch.chdir(Path(__file__).parents[1])  # the repository root
+    default = build_parser().parse_args(["train-policy", "--seed", "10000"]).out
+    assert Path(default).resolve() != POLICY_WEIGHTS.resolve() and "reinforce.safetensors" in default
+    monkeypatch.chdir(tmp_path)
+    mine = tmp_path / "policy.safetensors"
+    mine.write_text("my notes")
+    train = ["train-policy", "--seed", "10000", "--frames", "2", "--episodes", "1"]
+    for extra, why in (([], "exists; pass --overwrite"), (["--overwrite"], "was not written by flowdet")):
+        assert main([*train, "--out", str(mine), *extra]) == 2
+        assert f"output file {mine} {why}" in capsys.readouterr().err
+    assert mine.read_text() == "my notes"
+    fresh = tmp_path / "new" / "policy.safetensors"
+    assert main([*train, "--out", str(fresh)]) == 0 and is_policy_file(fresh)
+    assert stat.S_IMODE(fresh.stat().st_mode) == _umask_mode()
+    assert main([*train, "--out", str(fresh)]) == 2
+    assert main([*train, "--out", str(fresh), "--overwrite"]) == 0 and is_policy_file(fresh)
+    assert _dot_entries(fresh.parent) == [] and sorted(p.name for p in tmp_path.iterdir()) == [
+        "new",
+        "policy.safetensors",
+    ]
+
+
+def test_export_onnx_replaces_only_its_own_files(tmp_path, capsys):
+    import onnx
+    from onnx import TensorProto, helper
+
+    model, layout = tmp_path / "mine.onnx", tmp_path / "mine.layout.json"
+    layout.write_text('{"my": "layout"}')  # a user's own declaration, beside no model yet
+    for extra in ([], ["--overwrite"]):
+        assert main(["export-onnx", "--out", str(model), *extra]) == 2
+        assert str(layout) in capsys.readouterr().err
+    assert layout.read_text() == '{"my": "layout"}' and not model.exists()
+    from flowdet_plugin.detectors.onnx_adapter import _mark_as_flowdet, is_flowdet_export
+    from flowdet_plugin.export.staging import check_output_files, staged_output_files
+
+    value = helper.make_tensor_value_info("x", TensorProto.FLOAT, [1])
+    graph = helper.make_graph([helper.make_node("Identity", ["x"], ["y"])], "g", [value], [value])
+    files = [tmp_path / "new.onnx", tmp_path / "new.layout.json"]
+    with staged_output_files(files, False, written_by_flowdet=is_flowdet_export, command="export-onnx") as stage:
+        onnx.save(helper.make_model(graph), str(stage / "new.onnx"))
+        (stage / "new.layout.json").write_text("{}")
+        os.chmod(stage / "new.onnx", 0o600)  # as a writer through tempfile leaves it
+    assert {stat.S_IMODE(p.stat().st_mode) for p in files} == {_umask_mode()} and not is_flowdet_export(files[0])
+    with pytest.raises(OutputDirError, match="was not written by flowdet"):
+        check_output_files(files, True, is_flowdet_export)
+    _mark_as_flowdet(files[0])  # what export_onnx does to every model it writes
+    with pytest.raises(OutputDirError, match="exists; pass --overwrite"):
+        check_output_files(files, False, is_flowdet_export)
+    check_output_files(files, True, is_flowdet_export)  # its own: replaceable
+    assert _dot_entries(tmp_path) == []
 
 
 # --- 2. run keys from content -------------------------------------------------------------------

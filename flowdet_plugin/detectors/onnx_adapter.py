@@ -111,8 +111,32 @@ class OnnxDetector(GridModel):
         return outputs
 
 
+WRITER_KEY = "written_by"  # a metadata_props entry of every model export_onnx writes, value "flowdet"
+
+
+def _mark_as_flowdet(path: Path) -> None:
+    import onnx
+
+    model = onnx.load(str(path))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = WRITER_KEY, "flowdet"
+    onnx.save(model, str(path))
+
+
+def is_flowdet_export(path: Path) -> bool:
+    """``path`` is an ONNX model that ``export_onnx`` wrote (its metadata says so)."""
+    import onnx
+
+    try:
+        model = onnx.load(str(path), load_external_data=False)
+    except Exception:  # noqa: BLE001  (anything onnx cannot read is not ours)
+        return False
+    return any(p.key == WRITER_KEY and p.value == "flowdet" for p in model.metadata_props)
+
+
 def export_onnx(detector: TorchDetector, path: Path, opset: int = 18) -> Path:
-    """Export one of our detectors to ``path`` (+ its ``.layout.json``); returns the model path."""
+    """Export one of our detectors to ``path`` (+ its ``.layout.json``), marked as flowdet's by a
+    ``WRITER_KEY`` metadata entry; returns the model path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     layout = detector.layout
@@ -131,6 +155,7 @@ def export_onnx(detector: TorchDetector, path: Path, opset: int = 18) -> Path:
         external_data=False,
     )
     net.to(detector.device)
+    _mark_as_flowdet(path)
     declaration = OnnxDeclaration(layout=layout, pixel_scale=1.0 / 255.0, output_names=tuple(names))
     declaration_path(path).write_text(declaration.model_dump_json(indent=2))
     return path

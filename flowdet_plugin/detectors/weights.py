@@ -17,6 +17,7 @@ import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
+from flowdet_plugin.common.atomic import atomic_write
 from flowdet_plugin.common.tensor_digest import DIGEST_KEY, check_digest, tensor_digest
 from flowdet_plugin.detectors.layout import DenseLayout
 from flowdet_plugin.detectors.network import ArchSpec, GridDetector
@@ -43,9 +44,7 @@ def save_weights(path: Path, net: GridDetector, training: dict) -> None:
     }  # one metadata entry: safetensors writes several in no fixed order
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    save_file(state, str(tmp), metadata={METADATA_KEY: json.dumps(record)})
-    tmp.replace(path)
+    atomic_write(path, lambda tmp: save_file(state, str(tmp), metadata={METADATA_KEY: json.dumps(record)}))
 
 
 def read_metadata(path: Path) -> dict:

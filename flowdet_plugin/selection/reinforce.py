@@ -115,14 +115,26 @@ class ReinforceSelector(Selector):
         return self.net.flops()
 
 
+POLICY_METADATA = "reinforce-policy"  # the "flowdet" metadata entry that marks a policy file flowdet wrote
+
+
 def save_policy(net: PolicyNet, path: Path, record: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Write ``net`` to ``path`` (an existing folder), marked as flowdet's with ``POLICY_METADATA``."""
     state = {k: v.contiguous() for k, v in net.state_dict().items()}
     save_file(
         state,
         str(path),
-        metadata={"flowdet": "reinforce-policy", "record": str(record), DIGEST_KEY: tensor_digest(state)},
+        metadata={"flowdet": POLICY_METADATA, "record": str(record), DIGEST_KEY: tensor_digest(state)},
     )
+
+
+def is_policy_file(path: Path) -> bool:
+    """``path`` is a policy file flowdet wrote (its safetensors metadata says so)."""
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            return (f.metadata() or {}).get("flowdet") == POLICY_METADATA
+    except (SafetensorError, OSError, ValueError):
+        return False
 
 
 def load_policy(path: Path = POLICY_WEIGHTS, actions: int = 2) -> PolicyNet:

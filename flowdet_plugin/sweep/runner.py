@@ -15,7 +15,7 @@ from tqdm import tqdm
 
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.export.report import markdown_table, write_outputs
-from flowdet_plugin.export.staging import resumable_output_dir
+from flowdet_plugin.export.staging import output_lock, resumable_output_dir
 from flowdet_plugin.sweep.aggregate import INTERVALS, aggregate, format_interval
 from flowdet_plugin.sweep.backends import run_local, run_ray
 from flowdet_plugin.sweep.keys import keyed_tasks
@@ -25,7 +25,14 @@ from flowdet_plugin.sweep.store import RunStore
 BACKENDS = ("local", "ray")
 
 
-def run_sweep(
+def run_sweep(spec: SweepSpec, out: Path, *args, **kwargs) -> dict:
+    """``_sweep_into`` while holding ``out``'s lock: another flowdet process writing there is refused, and
+    none can replace the folder while its runs are written."""
+    with output_lock(Path(out)):
+        return _sweep_into(spec, out, *args, **kwargs)
+
+
+def _sweep_into(
     spec: SweepSpec,
     out: Path,
     backend: str = "local",

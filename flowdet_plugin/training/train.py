@@ -23,7 +23,7 @@ from flowdet_plugin.detectors.architectures import ANCHORS_PER_CELL, DESIGNS
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
 from flowdet_plugin.detectors.network import GridDetector, count_macs
 from flowdet_plugin.detectors.weights import save_weights
-from flowdet_plugin.export.staging import resumable_output_dir
+from flowdet_plugin.export.staging import output_lock, resumable_output_dir
 from flowdet_plugin.scoring.coco_format import CATEGORIES
 from flowdet_plugin.training.augment import augment
 from flowdet_plugin.training.data import DataPlan, build_training_data
@@ -157,10 +157,18 @@ def _param_groups(net: GridDetector, weight_decay: float) -> list[dict]:
 def train_detector(
     cfg: TrainConfig, out: Path, cache_dir: Path, command: str = "", device: str | None = None, workers: int = 0
 ) -> Path:
-    """Train (or resume) into ``out``; returns the exported weights path."""
+    """Train (or resume) into ``out``, holding its lock (a second run into it is refused); returns the
+    exported weights path."""
     if cfg.model not in DESIGNS:
         raise ValueError(f"model: unknown design {cfg.model!r}; choose from {', '.join(DESIGNS)}")
-    out = resumable_output_dir(out, "train-detector")
+    with output_lock(Path(out)):
+        folder = resumable_output_dir(out, "train-detector")
+        return _train_into(cfg, folder, cache_dir, command=command, device=device, workers=workers)
+
+
+def _train_into(
+    cfg: TrainConfig, out: Path, cache_dir: Path, *, command: str, device: str | None, workers: int
+) -> Path:
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     torch.set_num_threads(os.cpu_count() or 1)
     images, labels = build_training_data(cfg.data_plan(), cache_dir, workers)
