@@ -9,6 +9,7 @@ Our own networks export to exactly this with ``export_onnx``.
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -140,7 +141,7 @@ def export_onnx(detector: TorchDetector, path: Path, opset: int = 18) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     layout = detector.layout
-    net = detector.net.cpu().eval()
+    net = copy.deepcopy(detector.net).cpu().float().eval()  # the float32 network as deployed, whatever its numerics
     dummy = torch.zeros(1, 3, layout.input_height, layout.input_width)
     names = [f"grid_s{g.stride}" for g in layout.grids]
     torch.onnx.export(
@@ -154,7 +155,6 @@ def export_onnx(detector: TorchDetector, path: Path, opset: int = 18) -> Path:
         dynamo=True,
         external_data=False,
     )
-    net.to(detector.device)
     _mark_as_flowdet(path)
     declaration = OnnxDeclaration(layout=layout, pixel_scale=1.0 / 255.0, output_names=tuple(names))
     declaration_path(path).write_text(declaration.model_dump_json(indent=2))
