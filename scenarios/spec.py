@@ -6,8 +6,6 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from flowdet_plugin.common.camera_size import check_frame_size
-
 VehicleCategory = Literal["car", "truck", "bus"]
 
 
@@ -96,10 +94,6 @@ class CameraSpec(_Strict):
     def _check(self) -> CameraSpec:
         if self.far <= self.near:
             raise ValueError(f"camera.far ({self.far}) must exceed camera.near ({self.near})")
-        try:
-            check_frame_size(self.width, self.height)
-        except ValueError as exc:
-            raise ValueError(f"camera.width x camera.height: {exc}") from None
         return self
 
 

@@ -40,8 +40,8 @@ BOUNDS = [
     (S.EgoSpec, "lane_id", [0, None], [-1]),
     (S.EgoSpec, "profile", [[SEG]], [[]]),
     (S.CameraSpec, "fps", [1e-3, 120.0], [0.0, 120.01]),
-    (S.CameraSpec, "width", [15, 4096], [14, 4097]),  # the flow's smallest frame side (the other is 384)
-    (S.CameraSpec, "height", [15, 4096], [14, 4097]),
+    (S.CameraSpec, "width", [1, 4096], [0, 4097]),
+    (S.CameraSpec, "height", [1, 4096], [0, 4097]),
     (S.CameraSpec, "hfov_deg", [1.01, 169.9], [1.0, 170.0]),
     (S.CameraSpec, "pitch_deg", [-30.0, 45.0], [-30.01, 45.01]),
     (S.CameraSpec, "near", [1e-3], [0.0]),
@@ -213,12 +213,18 @@ def test_non_finite_numbers_are_rejected_and_specs_are_frozen(model, field, valu
 
 def test_frames_too_small_for_the_flow_are_refused_where_sizes_are_given(capsys):
     from flowdet_plugin.cli import main
+    from flowdet_plugin.sources.clip import SimulatedClip
+    from scenarios.catalogue import load_scenario
 
+    spec = load_scenario("stop_and_go")
     for width, height in ((15, 23), (23, 15), (23, 23)):
-        assert S.CameraSpec(width=width, height=height).width == width
+        small = spec.with_overrides(camera={"width": width, "height": height})
+        assert SimulatedClip(small, frames=1).spec.camera.width == width
     for width, height in ((22, 22), (16, 16), (14, 40), (40, 14)):
-        with pytest.raises(ValidationError, match=rf"camera.width x camera.height: {width}x{height} px is too small"):
-            S.CameraSpec(width=width, height=height)
+        small = spec.with_overrides(camera={"width": width, "height": height})
+        message = rf"scenario stop_and_go: camera.width x camera.height: {width}x{height} px is too small"
+        with pytest.raises(ValueError, match=message):
+            SimulatedClip(small, frames=1)
     assert main(["run", "stop_and_go", "--size", "16x16", "--frames", "2"]) == 2
     assert "flowdet: error: size: 16x16 px is too small: frames need 15 px a side" in capsys.readouterr().err
 

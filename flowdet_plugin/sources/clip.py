@@ -7,6 +7,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from flowdet_plugin.common.camera_size import check_frame_size
 from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.sources.frames import assemble_frame
 from flowdet_plugin.sources.regimes import CHANGE_MARGIN, regime_at
@@ -125,6 +126,10 @@ class SimulatedClip:
             raise ValueError(f"frames must be positive, got {frames}")
         if frame_step < 1:
             raise ValueError(f"frame_step must be >= 1, got {frame_step}")
+        try:
+            check_frame_size(spec.camera.width, spec.camera.height)
+        except ValueError as exc:
+            raise ValueError(f"scenario {spec.name}: camera.width x camera.height: {exc}") from None
         self.frame_step = int(frame_step)
         self.spec = spec
         self.seed = spec.seed if seed is None else int(seed)
