@@ -719,7 +719,8 @@ def _main(argv: list[str] | None) -> int:
         print(f"flowdet: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # a path that cannot be read or written: name it, no traceback
-        where = exc.filename or ""
+        out = getattr(args, "out", None)  # an error naming no file (a full disk) arose writing the command's output
+        where = exc.filename or (f"{out} (while writing it)" if out else "")
         print(f"flowdet: error: {where}{': ' if where else ''}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:

@@ -103,6 +103,24 @@ def test_a_full_disk_names_the_file_being_written(tmp_path, monkeypatch, capsys,
     assert not out.exists()
 
 
+def test_a_full_disk_while_a_run_writes_names_its_output(tmp_path, monkeypatch, capsys):
+    """An OSError naming no file (here from the plots, after frames.jsonl and summary.json) names --out."""
+    import errno
+
+    import flowdet_plugin.run as run_module
+
+    def full(*_args, **_kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(run_module, "plot_run", full)
+    out = tmp_path / "out"
+    argv = ["run", str(_user_yaml(tmp_path)), "--frames", "2", "--no-video", "--out", str(out)]
+    assert cli.main(argv) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("flowdet: error:")]
+    assert errors == [f"flowdet: error: {out} (while writing it): No space left on device"]
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
