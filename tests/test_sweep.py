@@ -94,6 +94,18 @@ def test_a_ray_address_where_nothing_answers_fails_naming_it(tmp_path):
     assert f"flowdet: error: --address 127.0.0.1:{port}: no Ray cluster answers there" in done.stderr
 
 
+def _assert_spec_errors(folder, cases: dict[str, str]) -> None:
+    """Each ``line`` ("key: value") set in a one-scenario, one-seed spec file is refused by an error naming
+    the file and holding its ``message``."""
+    base = "name: t\nscenarios: [stop_and_go]\nseeds: [1]\n"
+    for i, (line, message) in enumerate(cases.items()):
+        path, key = folder / f"spec{i}.yaml", line.split(":")[0]
+        path.write_text("\n".join(x for x in base.splitlines() if not x.startswith(key + ":")) + "\n" + line + "\n")
+        with pytest.raises(SweepSpecError, match=path.name) as err:
+            load_sweep_spec(path)
+        assert message in str(err.value), (line, str(err.value))
+
+
 def test_bad_sweep_specs_get_clear_errors(tmp_path):
     cases = {
         "seeds: [12000]": "held-out seeds",
@@ -107,14 +119,7 @@ def test_bad_sweep_specs_get_clear_errors(tmp_path):
         "platform: paper-tpu": "platform",
         "policies: [odn_uniform]": "closed-loop sweeps (kind closed_loop) only",
     }
-    base = "name: t\nscenarios: [stop_and_go]\nseeds: [1]\n"
-    for i, (line, message) in enumerate(cases.items()):
-        path = tmp_path / f"bad{i}.yaml"
-        key = line.split(":")[0]
-        path.write_text("\n".join(x for x in base.splitlines() if not x.startswith(key + ":")) + "\n" + line + "\n")
-        with pytest.raises(SweepSpecError, match="bad") as err:
-            load_sweep_spec(path)
-        assert message in str(err.value), (line, str(err.value))
+    _assert_spec_errors(tmp_path, cases)
     (tmp_path / "broken.yaml").write_text("name: [unclosed")
     with pytest.raises(SweepSpecError, match="invalid YAML in sweep spec"):
         load_sweep_spec(tmp_path / "broken.yaml")
@@ -167,14 +172,7 @@ def test_a_repeated_grid_entry_is_an_error_naming_the_field_and_the_entry(tmp_pa
         "policies: [odn, lyapunov, odn]": "policies: Value error, 'odn' is listed more than once",
         "V: [0.1, 0.1]": "V: Value error, 0.1 is listed more than once",
     }
-    base = "name: t\nscenarios: [stop_and_go]\nseeds: [1]\n"
-    for i, (line, message) in enumerate(repeats.items()):
-        path = tmp_path / f"repeat{i}.yaml"
-        key = line.split(":")[0]
-        path.write_text("\n".join(x for x in base.splitlines() if not x.startswith(key + ":")) + "\n" + line + "\n")
-        with pytest.raises(SweepSpecError, match=f"repeat{i}.yaml") as err:
-            load_sweep_spec(path)
-        assert message in str(err.value), (line, str(err.value))
+    _assert_spec_errors(tmp_path, repeats)
 
 
 def test_without_seeds_each_scenario_runs_its_own_seed(tmp_path):
