@@ -158,6 +158,10 @@ def test_a_criterion_that_was_not_measured_is_skipped_not_passed():
     assert results["min_ttc_s"].outcome == "failed" and results["min_headway_s"].outcome == "failed"
     low_recall = evaluate(CriteriaSpec(min_recall={"overall": 0.95}), measured)[-1]  # an average may still rise
     assert low_recall.name == "min_recall[overall]" and low_recall.skipped == why
+    # a maximum queue above its limit stays broken; a time-average above it can still fall
+    busy = measure(short, _summary(short, q_mean=9.0, q_max=30.0, last_event_s=6.0))
+    queue = {r.name: r for r in evaluate(CriteriaSpec(max_queue_mean=5.0, max_queue_max=20.0), busy)}
+    assert queue["max_queue_max"].outcome == "failed" and queue["max_queue_mean"].skipped == why
 
 
 def test_a_scenarios_last_scripted_event_and_a_run_that_ends_before_it():

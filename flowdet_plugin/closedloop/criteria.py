@@ -7,8 +7,8 @@ that is set. From pytest: ``assert all(r.passed for r in results), failures(resu
 A criterion that the run did not measure is *skipped*, with the reason, and has not passed: a
 quantity never defined (no leader closed in: no TTC), or a run that ended before the scenario's
 last scripted event. Such a short run still fails a worst-case limit it already broke (a
-collision, a TTC, headway or gap below its limit, a queue above its limit: more time cannot undo
-them); every other verdict of it is skipped.
+collision, a TTC, headway or gap below its limit, a maximum queue above its limit: more time cannot
+undo them); every other verdict of it (a time-average, a recall) is skipped.
 """
 
 from __future__ import annotations
@@ -135,7 +135,9 @@ def evaluate(criteria: CriteriaSpec, measured: dict) -> list[CriterionResult]:
     for name, key in QUEUE_LIMITS.items():
         limit, value = getattr(criteria, name), measured[key]
         if limit is not None:
-            results.append(_judge(name, value, limit, ok=value <= limit, short=short, worst_case=True))
+            # a maximum above its limit stays there; a time-average can still fall in the frames not run
+            worst = name == "max_queue_max"
+            results.append(_judge(name, value, limit, ok=value <= limit, short=short, worst_case=worst))
     for regime, limit in criteria.min_recall.items():
         value = measured["timely_recall"].get(regime)
         ok = value is not None and value >= limit
