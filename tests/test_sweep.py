@@ -92,6 +92,7 @@ def test_a_ray_address_where_nothing_answers_fails_naming_it(tmp_path):
     done = subprocess.run([sys.executable, "-c", launch, *argv], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2, done.stderr
     assert f"flowdet: error: --address 127.0.0.1:{port}: no Ray cluster answers there" in done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tiny.yaml"]  # refused before anything was created
 
 
 def _assert_spec_errors(folder, cases: dict[str, str]) -> None:

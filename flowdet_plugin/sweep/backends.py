@@ -115,9 +115,7 @@ def run_ray(
         import ray
     except ImportError:
         raise RuntimeError("backend 'ray' needs Ray: pip install 'flowdet[ray]'") from None
-    started = not ray.is_initialized()
-    if started and address not in (None, "auto"):
-        check_reachable(address)
+    started = not ray.is_initialized()  # a cluster's address is checked by run_sweep, before anything is created
     threads = worker_threads(workers)
     reaper = ProcessReaper() if started and address is None else None  # a local Ray dies with this driver
     if started:

@@ -17,7 +17,7 @@ from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.export.report import markdown_table, write_outputs
 from flowdet_plugin.export.staging import output_lock, resumable_output_dir
 from flowdet_plugin.sweep.aggregate import INTERVALS, aggregate, format_interval
-from flowdet_plugin.sweep.backends import run_local, run_ray
+from flowdet_plugin.sweep.backends import check_reachable, run_local, run_ray
 from flowdet_plugin.sweep.keys import keyed_tasks
 from flowdet_plugin.sweep.spec import SweepSpec
 from flowdet_plugin.sweep.store import RunStore
@@ -25,19 +25,28 @@ from flowdet_plugin.sweep.store import RunStore
 BACKENDS = ("local", "ray")
 
 
-def run_sweep(spec: SweepSpec, out: Path, *args, **kwargs) -> dict:
+def run_sweep(
+    spec: SweepSpec, out: Path, backend: str = "local", workers: int = 2, address: str | None = None, **kwargs
+) -> dict:
     """``_sweep_into`` while holding ``out``'s lock: another flowdet process writing there is refused, and
-    none can replace the folder while its runs are written."""
+    none can replace the folder while its runs are written. The backend is checked first (a Ray address
+    where nothing answers included), so a refused one creates nothing."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if workers < 1:
+        raise ValueError(f"workers: expected >= 1, got {workers}")
+    if backend == "ray" and address not in (None, "auto"):
+        check_reachable(address)
     with output_lock(Path(out)):
-        return _sweep_into(spec, out, *args, **kwargs)
+        return _sweep_into(spec, out, backend, workers, address, **kwargs)
 
 
 def _sweep_into(
     spec: SweepSpec,
     out: Path,
-    backend: str = "local",
-    workers: int = 2,
-    address: str | None = None,
+    backend: str,
+    workers: int,
+    address: str | None,
     command: str = "sweep",
     stale: tuple[str, ...] = (),
 ) -> dict:
@@ -47,10 +56,6 @@ def _sweep_into(
     rerun then leaves none of them describing runs it did not finish). Returns the counts, the
     run keys and the aggregate rows.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
-    if workers < 1:
-        raise ValueError(f"workers: expected >= 1, got {workers}")
     store = RunStore(resumable_output_dir(out, command))
     for name in stale:
         (Path(out) / name).unlink(missing_ok=True)
