@@ -240,3 +240,26 @@ def test_runs_lost_with_a_dead_worker_are_retried(tmp_path):
         execute=die_on_first_attempt,
     )
     assert never["k9"]["status"] == "error" and "worker died" in never["k9"]["error"]
+
+
+def test_a_case_that_was_not_measured_is_left_out_of_the_pass_rate():
+    from flowdet_plugin.sweep.aggregate import aggregate
+
+    def record(seed: int, criteria: list[dict]) -> dict:
+        result = {
+            "queue": {"time_average": 0.1, "max": 0.2},
+            "switches": 0,
+            "action_share": {},
+            "overall": {w: {"recall": 0.5, "precision": 0.5} for w in ("capture", "timely")},
+            "per_regime": {},
+            "measured": {"collision": False, "min_ttc_s": None, "min_gap_m": 3.0},
+            "criteria": criteria,
+            "passed": all(c["passed"] for c in criteria),
+        }
+        return {"status": "ok", "params": {"scenario": "s", "policy": "odn", "seed": seed}, "result": result}
+
+    passed = [{"name": "min_gap_m", "passed": True, "skipped": None}]
+    failed = [{"name": "min_gap_m", "passed": False, "skipped": None}]
+    skipped = [{"name": "min_ttc_s", "passed": False, "skipped": "no leader closed in"}]
+    (row,) = aggregate([record(1, passed), record(2, failed), record(3, skipped)])
+    assert row["metrics"]["passed"]["mean"] == 0.5 and row["metrics"]["passed"]["n"] == 2  # 1 of the 2 measured

@@ -14,6 +14,8 @@ from collections import defaultdict
 
 import numpy as np
 
+from flowdet_plugin.closedloop.criteria import outcome
+
 # two-sided 95% Student-t quantiles for 1..30 degrees of freedom (above: the normal 1.96)
 _T95 = [
     12.706,
@@ -141,7 +143,8 @@ def run_metrics(result: dict) -> dict[str, float | None]:
         if isinstance(stream, dict) and "sAP50" in stream and "frames" in stream:
             m[f"sAP50[{regime}]"] = stream["sAP50"]
     if "measured" in result:
-        m["passed"] = float(result["passed"])
+        # a case that was not measured (skipped) has neither passed nor failed: not in the pass rate
+        m["passed"] = None if outcome(result["criteria"]) == "skipped" else float(result["passed"])
         m["collision"] = float(result["measured"]["collision"])
         m["min_ttc_s"] = result["measured"]["min_ttc_s"]
         m["min_gap_m"] = result["measured"]["min_gap_m"]
