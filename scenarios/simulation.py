@@ -20,7 +20,7 @@ from flowdet_plugin.types import SimSnapshot
 from scenarios.fast_road import use_fast_road
 from scenarios.highway_state import ego_state, vehicle_state
 from scenarios.road_geometry import extract_road_geometry
-from scenarios.spec import EgoSpec, LeadSpec, ScenarioSpec
+from scenarios.spec import EgoSpec, LaneChangeSpec, LeadSpec, ScenarioSpec
 from scenarios.traffic import ProfiledIDMVehicle, ScriptedLeadVehicle
 from scenarios.vehicle_models import VehicleModel, sample_colour, sample_model
 
@@ -55,6 +55,18 @@ class EgoSpeedCommand:
         step = float(np.clip(step, -self._spec.max_deceleration * dt, self._spec.max_acceleration * dt))
         self.commanded += step
         return self.commanded
+
+
+@dataclass
+class ScriptedVehicle:
+    """A scripted vehicle on the road: its spec, the highway-env vehicle, its speed command and when
+    its lane change began [s] (None: not yet)."""
+
+    spec: LeadSpec
+    vehicle: ScriptedLeadVehicle
+    command: EgoSpeedCommand
+    lane_change_t: float | None = None
+    name: str = ""
 
 
 @dataclass
@@ -117,7 +129,7 @@ class ScenarioSimulation:
         self.ego_command = EgoSpeedCommand(spec.ego)
         self.limited_by_leader = False
         self._init_traffic()
-        self.lead = self._add_lead(spec.lead) if spec.lead is not None else None
+        self.scripted = [self._add_scripted(name, v) for name, v in spec.scripted_vehicles()]
         self.road_geometry = extract_road_geometry(self.core.road.network, self._region_of_interest())
 
     # --- setup --------------------------------------------------------------------------
@@ -151,34 +163,77 @@ class ScenarioSimulation:
         vehicle.LENGTH, vehicle.WIDTH = model.length, model.width
         vehicle.diagonal = float(np.hypot(model.length, model.width))
 
-    def _add_lead(self, lead: LeadSpec) -> ScriptedLeadVehicle:
-        """The scripted lead, ``lead.gap`` [m] ahead of the ego's front bumper in its lane."""
-        lane = self.ego.lane
+    def _add_scripted(self, name: str, spec: LeadSpec) -> ScriptedVehicle:
+        """A scripted vehicle ``spec.gap`` [m] ahead of the ego's front bumper, in the lane ``spec.lane``
+        relative to the ego's, ``spec.lateral_offset`` [m] to the left of that lane's centre."""
+        lane_index = self._lane_beside(spec.lane)
+        lane = self.core.road.network.get_lane(lane_index)
+        model = sample_model(self._rng, {spec.category: 1.0})
+        s = lane.local_coordinates(self.ego.position)[0] + self.ego.LENGTH / 2 + spec.gap + model.length / 2
+        lateral = -spec.lateral_offset  # highway-env's lateral axis points to the driver's right
         vehicle = ScriptedLeadVehicle(
             self.core.road,
-            lane.position(0.0, 0.0),
-            0.0,
-            lead.initial_speed,
-            lead.max_acceleration,
-            lead.max_deceleration,
+            lane.position(s, lateral),
+            lane.heading_at(s),
+            spec.initial_speed,
+            spec.max_acceleration,
+            spec.max_deceleration,
         )
-        model = sample_model(self._rng, {lead.category: 1.0})
-        self._identify(vehicle, model, lead.initial_speed)
-        s = lane.local_coordinates(self.ego.position)[0] + self.ego.LENGTH / 2 + lead.gap + model.length / 2
-        vehicle.position, vehicle.heading = lane.position(s, 0.0), lane.heading_at(s)
-        vehicle.lane_index, vehicle.lane = self.ego.lane_index, lane
-        vehicle.target_lane_index = self.ego.lane_index
+        self._identify(vehicle, model, spec.initial_speed)
+        vehicle.lane_index, vehicle.lane, vehicle.target_lane_index = lane_index, lane, lane_index
+        vehicle.hold_heading = spec.lateral_offset != 0.0
         self.core.road.vehicles.append(vehicle)
-        self.lead_command = EgoSpeedCommand(
+        command = EgoSpeedCommand(
             EgoSpec(
-                profile=lead.profile,
-                initial_speed=lead.initial_speed,
-                max_acceleration=lead.max_acceleration,
-                max_deceleration=lead.max_deceleration,
-                loop=lead.loop,
+                profile=spec.profile,
+                initial_speed=spec.initial_speed,
+                max_acceleration=spec.max_acceleration,
+                max_deceleration=spec.max_deceleration,
+                loop=spec.loop,
             )
         )
-        return vehicle
+        return ScriptedVehicle(spec, vehicle, command, name=name)
+
+    def _lane_beside(self, offset: int) -> tuple:
+        """The lane index ``offset`` lanes from the ego's (highway-env's lane order) on its road."""
+        start, end, lane_id = self.ego.lane_index
+        return (start, end, lane_id + offset)
+
+    def _start_lane_changes(self, t: float) -> None:
+        """Steer each scripted vehicle whose lane-change trigger is met into its new lane (once)."""
+        for scripted in self.scripted:
+            change = scripted.spec.lane_change
+            if change is None or scripted.lane_change_t is not None or scripted.vehicle.crashed:
+                continue
+            if self._triggered(change, scripted.vehicle, t):
+                scripted.lane_change_t = t
+                scripted.vehicle.hold_heading = False
+                scripted.vehicle.target_lane_index = self._lane_beside(change.to_lane)
+
+    def _triggered(self, change: LaneChangeSpec, vehicle, t: float) -> bool:
+        """Whether a trigger of ``change`` that is set is met at ``t`` [s]."""
+        if change.at_s is not None and t >= change.at_s - 1e-9:
+            return True
+        ego_ttc = self._longitudinal_ttc(vehicle) if change.ego_ttc_s is not None else None
+        if ego_ttc is not None and ego_ttc <= change.ego_ttc_s:
+            return True
+        if change.ahead_ttc_s is not None:
+            front, _ = self.core.road.neighbour_vehicles(vehicle, vehicle.lane_index)
+            if front is not None:
+                gap = vehicle.lane_distance_to(front) - (vehicle.LENGTH + front.LENGTH) / 2
+                closing = float(vehicle.speed - front.speed)
+                return closing > 0.1 and max(gap, 0.0) / closing <= change.ahead_ttc_s
+        return False
+
+    def _longitudinal_gap(self, vehicle) -> float:
+        """Bumper gap [m] from the ego's front to ``vehicle``'s rear along the ego's lane (negative: behind)."""
+        ds = self.ego.lane.local_coordinates(vehicle.position)[0] - self.ego.lane.local_coordinates(self.ego.position)[0]
+        return float(ds - (self.ego.LENGTH + vehicle.LENGTH) / 2)
+
+    def _longitudinal_ttc(self, vehicle) -> float | None:
+        """The ego's time-to-collision [s] with ``vehicle`` along the road, or None when not closing in on it."""
+        gap, closing = self._longitudinal_gap(vehicle), float(self.ego.speed - vehicle.speed)
+        return max(gap, 0.0) / closing if closing > 0.1 and gap > -vehicle.LENGTH else None
 
     def _init_traffic(self) -> None:
         if self.spec.traffic.recycle:
@@ -236,10 +291,12 @@ class ScenarioSimulation:
         """
         t = self.tick * self.dt
         scale = self._speed_scale(t)
-        if self.lead is not None:
-            self.lead.scripted_speed = self.lead_command.update(t, self.dt)
+        self._start_lane_changes(t)
+        for scripted in self.scripted:
+            scripted.vehicle.scripted_speed = scripted.command.update(t, self.dt)
+        mine = {id(s.vehicle) for s in self.scripted}
         for vehicle in self._traffic_vehicles():
-            if vehicle is self.lead:
+            if id(vehicle) in mine:
                 continue
             identity = self._identities.get(vehicle)
             if identity is None:  # spawned by the env itself (e.g. merge / roundabout)
@@ -276,6 +333,23 @@ class ScenarioSimulation:
         if front is None:
             return None
         return self.ego.lane_distance_to(front) - (self.ego.LENGTH + front.LENGTH) / 2, float(front.speed)
+
+    def scripted_states(self) -> list[dict]:
+        """Ground truth of each scripted vehicle still on the road, in spec order: ``name`` (lead,
+        scripted[i]), longitudinal bumper ``gap_m`` [m] and ``speed`` [m/s], ``lane`` relative to the
+        ego's, ``lane_change_s`` (when its lane change began, or None) and ``crashed``."""
+        ego_lane = self.ego.lane_index[2]
+        return [
+            {
+                "name": s.name,
+                "gap_m": round(self._longitudinal_gap(s.vehicle), 4),
+                "speed": round(float(s.vehicle.speed), 4),
+                "lane": int(s.vehicle.lane_index[2] - ego_lane),
+                "lane_change_s": s.lane_change_t,
+                "crashed": bool(s.vehicle.crashed),
+            }
+            for s in self.scripted
+        ]
 
     def _leader_safe_speed(self) -> float:
         """Highest target speed [m/s] that keeps the time gap to the ego's leader (inf if none)."""
@@ -326,8 +400,7 @@ class ScenarioSimulation:
         alive = set(map(id, self.core.road.vehicles))
         for vehicle in [v for v in self._identities if id(v) not in alive]:
             del self._identities[vehicle]
-        if self.lead is not None and id(self.lead) not in alive:
-            self.lead = None  # recycled out of the window
+        self.scripted = [s for s in self.scripted if id(s.vehicle) in alive]  # recycled out of the window
 
     # --- read-only state ----------------------------------------------------------------
     @property

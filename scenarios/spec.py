@@ -137,12 +137,42 @@ class GroundTruthSpec(_Strict):
     min_visible_fraction: float = Field(0.1, ge=0.0, le=1.0)
 
 
+class LaneChangeSpec(_Strict):
+    """A scripted lane change: when a trigger that is set is met (whichever comes first), the vehicle
+    steers into ``to_lane`` with highway-env's lane-keeping controller (a few seconds)."""
+
+    to_lane: int = Field(..., ge=-7, le=7, description="the lane it moves to, relative to the ego's (0: the ego's)")
+    at_s: float | None = Field(None, ge=0.0, description="start at this time [s]")
+    ego_ttc_s: float | None = Field(
+        None,
+        ge=0.0,
+        description="start when the ego's time-to-collision with it (longitudinal gap over closing speed) falls to "
+        "this [s] (a cut-in)",
+    )
+    ahead_ttc_s: float | None = Field(
+        None, gt=0.0, description="start when its own time-to-collision with the vehicle ahead of it falls to this [s]"
+    )
+
+    @model_validator(mode="after")
+    def _has_trigger(self) -> LaneChangeSpec:
+        if self.at_s is None and self.ego_ttc_s is None and self.ahead_ttc_s is None:
+            raise ValueError("lane_change needs a trigger: at_s, ego_ttc_s or ahead_ttc_s")
+        return self
+
+
 class LeadSpec(_Strict):
-    """A scripted vehicle ahead of the ego in its lane: ``gap`` [m] bumper to bumper at t = 0,
-    then the piecewise target speeds of ``profile``, reached within the acceleration limits (no
-    IDM, no lane changes: it brakes as hard as scripted whatever follows it)."""
+    """A scripted vehicle ahead of the ego: ``gap`` [m] bumper to bumper at t = 0 (along the road),
+    in the lane ``lane`` relative to the ego's, ``lateral_offset`` [m] from that lane's centre, then
+    the piecewise target speeds of ``profile``, reached within the acceleration limits (no IDM, no
+    lane change of its own: it brakes as hard as scripted whatever follows it, and changes lane only
+    when its ``lane_change`` says)."""
 
     gap: float = Field(40.0, gt=2.0, le=200.0, description="[m] from the ego's front to its rear")
+    lane: int = Field(0, ge=-7, le=7, description="its lane at t = 0, relative to the ego's (0: the ego's lane)")
+    lateral_offset: float = Field(
+        0.0, ge=-2.0, le=2.0, description="[m] from its lane's centre, to the ego's left (positive) or right"
+    )
+    lane_change: LaneChangeSpec | None = None
     initial_speed: float = Field(20.0, ge=0.0, le=40.0, description="[m/s]")
     profile: tuple[SpeedSegment, ...] = Field(..., min_length=1)
     max_acceleration: float = Field(2.0, gt=0.0, le=10.0, description="[m/s^2]")
@@ -193,6 +223,9 @@ class ScenarioSpec(_Strict):
     duration: float = Field(30.0, gt=0.0, description="Clip length [s]")
     seed: int = Field(0, ge=0, description="Default seed; evaluation seeds are < 10000")
     lead: LeadSpec | None = Field(None, description="A scripted vehicle ahead of the ego (highway-v0)")
+    scripted: tuple[LeadSpec, ...] = Field(
+        (), description="More scripted vehicles (highway-v0): a car parked behind the lead, a cut-in from the next lane"
+    )
     criteria: CriteriaSpec | None = Field(None, description="Closed-loop pass/fail criteria")
 
     @model_validator(mode="after")
@@ -201,20 +234,35 @@ class ScenarioSpec(_Strict):
             raise ValueError(
                 f"traffic.recycle is only supported on highway-v0 (env_id is {self.env_id}); set it to false"
             )
-        if self.lead is not None and self.env_id != "highway-v0":
-            raise ValueError(f"lead is only supported on highway-v0 (env_id is {self.env_id})")
-        if self.lead is not None and self.traffic.ego_lane_clear_ahead < self.lead.gap + 20.0:
-            raise ValueError(
-                f"lead: traffic.ego_lane_clear_ahead ({self.traffic.ego_lane_clear_ahead} m) must exceed lead.gap + 20 "
-                "m, or spawned traffic sits between"
-            )
+        for where, vehicle in self.scripted_vehicles():
+            if self.env_id != "highway-v0":
+                raise ValueError(f"{where} is only supported on highway-v0 (env_id is {self.env_id})")
+            if vehicle.lane == 0 and self.road.vehicles_count and self.traffic.ego_lane_clear_ahead < vehicle.gap + 20:
+                raise ValueError(
+                    f"{where}: traffic.ego_lane_clear_ahead ({self.traffic.ego_lane_clear_ahead} m) must exceed "
+                    f"{where}.gap + 20 m, or spawned traffic sits between"
+                )
         return self
+
+    def scripted_vehicles(self) -> list[tuple[str, LeadSpec]]:
+        """(field name, spec) of every scripted vehicle: ``lead``, then ``scripted[i]``."""
+        lead = [("lead", self.lead)] if self.lead is not None else []
+        return lead + [(f"scripted[{i}]", v) for i, v in enumerate(self.scripted)]
 
     @model_validator(mode="after")
     def _check_lane(self) -> ScenarioSpec:
         lane, lanes = self.ego.lane_id, self.road.lanes_count
         if lane is not None and self.env_id == "highway-v0" and lane >= lanes:
             raise ValueError(f"ego.lane_id ({lane}) must be below road.lanes_count ({lanes}): lanes are 0..{lanes - 1}")
+        for where, vehicle in self.scripted_vehicles():
+            changes = [vehicle.lane] + ([vehicle.lane_change.to_lane] if vehicle.lane_change else [])
+            if any(offset != 0 for offset in changes) and lane is None:
+                raise ValueError(f"{where}: a vehicle outside the ego's lane needs ego.lane_id")
+            bad = [offset for offset in changes if lane is not None and not 0 <= lane + offset < lanes]
+            if bad:
+                raise ValueError(
+                    f"{where}: lane offset {bad[0]} from ego.lane_id {lane} is off the road (lanes 0..{lanes - 1})"
+                )
         return self
 
     @property

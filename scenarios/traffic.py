@@ -26,7 +26,7 @@ class ProfiledIDMVehicle(IDMVehicle):
 
 
 class ScriptedLeadVehicle(IDMVehicle):
-    """A vehicle that holds its lane and tracks ``scripted_speed`` [m/s] within fixed limits.
+    """A vehicle that holds its lane (or its heading) and tracks ``scripted_speed`` [m/s] within fixed limits.
 
     IDM would soften the braking (and MOBIL would change lanes); a scripted lead brakes as hard as
     its scenario says, whatever follows it. The speed reaches 0 and stays there (never reverses).
@@ -46,9 +46,14 @@ class ScriptedLeadVehicle(IDMVehicle):
         super().__init__(road, position, heading, speed, enable_lane_change=False)
         self.max_acceleration, self.max_deceleration = float(max_acceleration), float(max_deceleration)
         self.scripted_speed = float(speed)
+        self.hold_heading = False  # True: drive straight on (an offset from the lane centre is kept, straight lanes)
 
     def act(self, action=None) -> None:
-        super().act(action)  # steering: lane keeping
+        super().act(action)  # steering: lane keeping (to its target lane: a scripted lane change)
+        if self.crashed:
+            return
+        if self.hold_heading:
+            self.action["steering"] = 0.0
         accel = self.SPEED_GAIN * (self.scripted_speed - self.speed)
         if self.scripted_speed < 0.05 and self.speed < 1.0:
             accel = -self.SPEED_GAIN * self.speed  # hold the brake: decay to exactly 0

@@ -1,4 +1,4 @@
-"""closed_loop.png: speeds, true vs estimated gap, and the queue, over sim time."""
+"""closed_loop.png: speeds, true vs estimated gap, and the queue (when a detector ran), over sim time."""
 
 from __future__ import annotations
 
@@ -14,14 +14,16 @@ def plot_closed_loop(trace: list[dict], path: Path) -> None:
     t = np.array([r["t"] for r in trace])
     cl = [r["closed_loop"] for r in trace]
     nan = float("nan")
-    fig, (ax_v, ax_g, ax_q) = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    queued = "decision" in trace[0]  # a run that fed ground truth or nothing has no queue
+    fig, axes = plt.subplots(3 if queued else 2, 1, figsize=(10, 8 if queued else 5.5), sharex=True)
+    ax_v, ax_g = axes[:2]
     ax_v.plot(t, [r["ego_speed"] for r in trace], label="ego speed")
     ax_v.plot(
         t,
         [c["truth"]["lead_speed"] if c["truth"]["lead_speed"] is not None else nan for c in cl],
         label="true lead speed",
     )
-    ax_v.plot(t, [c["command"] for c in cl], lw=0.8, alpha=0.7, label="ACC command")
+    ax_v.plot(t, [c["command"] for c in cl], lw=0.8, alpha=0.7, label="command (target speed)")
     ax_v.set_ylabel("[m/s]")
     ax_g.plot(t, [c["truth"]["gap_m"] if c["truth"]["gap_m"] is not None else nan for c in cl], label="true gap")
     ax_g.plot(
@@ -30,15 +32,18 @@ def plot_closed_loop(trace: list[dict], path: Path) -> None:
         label="estimated gap (from delayed detections)",
     )
     ax_g.set_ylabel("gap to lead [m]")
-    ax_g.set_ylim(0, 80)
-    q = np.array([r["decision"]["backlog_after"] for r in trace])
-    hybrid = np.array([r["decision"]["action"] != "odn" for r in trace])
-    ax_q.plot(t, q, color="k", label="queue backlog Q [frames]")
-    ax_q.scatter(t[hybrid], q[hybrid], s=4, color="tab:orange", label="frames run with flow")
-    ax_q.set_ylabel("Q [frames]")
-    ax_q.set_xlabel("sim time [s]")
+    gaps = [c["truth"]["gap_m"] for c in cl if c["truth"]["gap_m"] is not None]
+    ax_g.set_ylim(0, max(80.0, min(250.0, max(gaps, default=0.0) * 1.05)))
+    if queued:
+        ax_q = axes[2]
+        q = np.array([r["decision"]["backlog_after"] for r in trace])
+        hybrid = np.array([r["decision"]["action"] != "odn" for r in trace])
+        ax_q.plot(t, q, color="k", label="queue backlog Q [frames]")
+        ax_q.scatter(t[hybrid], q[hybrid], s=4, color="tab:orange", label="frames run with flow")
+        ax_q.set_ylabel("Q [frames]")
+    axes[-1].set_xlabel("sim time [s]")
     crashed = [x for x, c in zip(t, cl) if c["crashed"]]
-    for ax in (ax_v, ax_g, ax_q):
+    for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
         if crashed:

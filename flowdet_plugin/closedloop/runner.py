@@ -1,20 +1,33 @@
-"""One closed-loop run: the ego's speed comes from the ACC, which sees only delayed detections.
+"""One closed-loop run: the ego's speed comes from the driving function, which sees only delayed detections.
 
 Per frame k (capture time t_k): the perception step runs on the frame (ODN or Hybrid, chosen by the
 policy) unless the scheduler skips it; its result joins the ``DelayedResults`` and becomes available
 when the scheduler says (``fifo``: t_k + Q / fps + latency). The results available by t_k update the
-lead tracker (at their capture times), the ACC turns the lead estimate into a target speed, and the
-env steps. The set speed is the scenario's ego profile. Ground truth (the true leader, collisions)
-is recorded beside, never fed back.
+lead tracker (at their capture times), the driving function (an ACC, an AEB or both:
+``closedloop/function.py``) turns the lead estimate into a target speed, and the env steps. The set
+speed is the scenario's ego profile. Ground truth (the true leader, the scripted vehicles,
+collisions) is recorded beside, never fed back.
+
+What the tracker is fed is the run's *perception condition*:
+
+- ``detections``: the policy's detections, when they arrive (the default);
+- ``ground_truth``: the true visible boxes (ignore-labelled ones included), at their capture time;
+- ``ground_truth_delayed``: the true boxes, when the policy's result of that frame arrives (the policy
+  runs as under ``detections``: the same queue and latencies, only what is seen differs);
+- ``none``: nothing (the function drives blind: a test of the test).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Literal
+
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from flowdet_plugin.closedloop.acc import AccConfig, AccController
 from flowdet_plugin.closedloop.criteria import last_event_s
 from flowdet_plugin.closedloop.delayed import DelayedResults
+from flowdet_plugin.closedloop.function import DrivingFunction, FunctionConfig
 from flowdet_plugin.closedloop.lead import LeadTracker, pick_lead
 from flowdet_plugin.run import summarise
 from flowdet_plugin.scenario_env import ScenarioEnv
@@ -28,8 +41,12 @@ from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import EVAL_SEED_MAX
+from scenarios.spec import ScenarioSpec
 
 MOVING_FOR_HEADWAY = 1.0  # [m/s] headway is measured only above this ego speed
+PerceptionCondition = Literal["detections", "ground_truth", "ground_truth_delayed", "none"]
+PERCEPTION_CONDITIONS: tuple[str, ...] = PerceptionCondition.__args__
+Decided = Callable[[dict, float], bool]  # (a tick's ground truth, ego speed [m/s]) -> the outcome is known
 
 
 class ClosedLoopConfig(BaseModel):
@@ -52,7 +69,10 @@ class ClosedLoopConfig(BaseModel):
     )
     scheduler: SchedulerName = DEFAULT_SCHEDULER
     platform: Platform = "measured-here"
-    acc: AccConfig = Field(default_factory=AccConfig)
+    function: FunctionConfig = Field(default_factory=FunctionConfig, description="ACC, AEB or both")
+    perception: PerceptionCondition = Field(
+        default="detections", description="what the function sees (module docstring)"
+    )
     render_process: bool = Field(
         default=True,
         description="simulate and render the next frame in a second process while this one perceives the current "
@@ -75,26 +95,38 @@ def true_lead_metrics(leader: tuple[float, float] | None, ego_speed: float) -> d
     }
 
 
-def run_closed_loop(cfg: ClosedLoopConfig) -> tuple[list[dict], dict]:
+def run_closed_loop(
+    cfg: ClosedLoopConfig, *, spec: ScenarioSpec | None = None, decided: Decided | None = None
+) -> tuple[list[dict], dict]:
     """The per-frame trace (``frames.jsonl`` records plus a ``closed_loop`` entry) and its summary.
+
+    ``spec``: the scenario itself (default: ``cfg.scenario`` from the catalogue or a file);
+    ``decided``: a rule that ends the run once its outcome is known (checked on every frame).
 
     The controls (``selection/controls.py``) drive plain ODN alone at their threshold: ``odn_uniform``
     at c_th / (1 + e); ``odn_same_mean`` at the mean cell threshold of a ``lyapunov`` run of the same
     scenario, seed and settings, which it runs first.
     """
-    actions = action_set(cfg.actions)
-    if cfg.policy == "odn_uniform":
-        return _drive(cfg, "odn", [odn_action(actions, UNIFORM_C_TH)])
-    if cfg.policy == "odn_same_mean":
-        _, reference = _drive(cfg, "lyapunov", actions)
-        return _drive(cfg, "odn", [odn_action(actions, reference["mean_threshold"])])
-    return _drive(cfg, cfg.policy, actions)
-
-
-def _drive(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[list[dict], dict]:
-    spec = load_scenario(cfg.scenario)
+    spec = load_scenario(cfg.scenario) if spec is None else spec
     if cfg.fps is not None:
         spec = spec.with_overrides(camera={"fps": cfg.fps})  # the duration stays: frames = duration x fps
+    actions = action_set(cfg.actions)
+    if cfg.policy == "odn_uniform":
+        return _drive(cfg, spec, "odn", [odn_action(actions, UNIFORM_C_TH)], decided)
+    if cfg.policy == "odn_same_mean":
+        _, reference = _drive(cfg, spec, "lyapunov", actions, decided)
+        return _drive(cfg, spec, "odn", [odn_action(actions, reference["mean_threshold"])], decided)
+    return _drive(cfg, spec, cfg.policy, actions, decided)
+
+
+def _seen_boxes(frame) -> np.ndarray:
+    """Every visible true box of ``frame`` (ignore-labelled ones too), N x 4 [px]: what perfect perception sees."""
+    return np.array([o.visible_box for o in frame.objects if o.visible_box is not None], np.float64).reshape(-1, 4)
+
+
+def _drive(
+    cfg: ClosedLoopConfig, spec: ScenarioSpec, policy: str, actions: list[Action], decided: Decided | None
+) -> tuple[list[dict], dict]:
     env = ScenarioEnv(
         spec,
         policy,
@@ -106,56 +138,75 @@ def _drive(cfg: ClosedLoopConfig, policy: str, actions: list[Action]) -> tuple[l
         platform=cfg.platform,
         actions=actions,
     )
-    tracker, acc, pending = LeadTracker(), AccController(cfg.acc), DelayedResults()
+    detector = cfg.perception in ("detections", "ground_truth_delayed")
+    tracker, function, pending = LeadTracker(), DrivingFunction(cfg.function), DelayedResults()
     records, boxes = [], []
     world = env.open_world(cfg.seed, remote=cfg.render_process)
     try:
         tick = world.receive()
         while True:
             t, ego_speed, set_speed = tick.snap.t, tick.snap.ego.speed, tick.extras["ego_target_speed"]
-            # What the ACC knows at t_k: results that arrived by then, all of earlier frames (a result comes
-            # after its capture), so the command is ready before frame k is even finished (sensor effects).
-            for t_capture, gap in pending.ready(t):
+            frame = env.frame_of(tick)
+            if cfg.perception == "ground_truth":  # seen at once: this frame's command already knows it
+                pending.push(frame.t, (frame.t, pick_lead(frame.camera, frame.ego, _seen_boxes(frame))))
+            # What the function knows at t_k: results that arrived by then, all of earlier frames (a result
+            # comes after its capture), so the command is ready before frame k is even finished.
+            arrived = pending.ready(t)
+            for t_capture, gap in arrived:
                 tracker.update(t_capture, gap)
             lead = tracker.estimate(t)
-            command = acc.target_speed(ego_speed, set_speed, lead)
-            last = tick.index > 0 and (tick.truth["crashed"] or tick.index + 1 >= env.frames)
+            command = function.target_speed(ego_speed, set_speed, lead)
+            last = tick.index > 0 and (
+                tick.truth["crashed"]
+                or tick.index + 1 >= env.frames
+                or (decided is not None and decided(tick.truth, ego_speed))
+            )
             if not last:
                 world.request(command)  # the world simulates and renders frame k+1 meanwhile
-            frame = env.frame_of(tick)
-            dets, decision = env.perceive(frame)
-            if not decision.skipped:
-                if decision.available_t <= frame.t:
-                    raise RuntimeError(f"frame {frame.index}: a result available at its own capture time")
-                pending.push(decision.available_t, (frame.t, pick_lead(frame.camera, frame.ego, dets.boxes)))
             required, ignore = frame_boxes(frame)
-            rec = frame_record(
-                frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore
-            )
+            if detector:
+                dets, decision = env.perceive(frame)
+                if not decision.skipped:
+                    if decision.available_t <= frame.t:
+                        raise RuntimeError(f"frame {frame.index}: a result available at its own capture time")
+                    shown = dets.boxes if cfg.perception == "detections" else _seen_boxes(frame)
+                    pending.push(decision.available_t, (frame.t, pick_lead(frame.camera, frame.ego, shown)))
+                rec = frame_record(
+                    frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore
+                )
+                boxes.append((required, ignore, dets))
+            else:
+                rec = {"t": frame.t, "frame": frame.index, "regime": frame.regime.value, "ego_speed": frame.ego.speed}
             rec["closed_loop"] = {
                 "truth": true_lead_metrics(tick.truth["leader"], frame.ego.speed),
+                "scripted": tick.truth.get("scripted", []),
                 "crashed": tick.truth["crashed"],
                 "set_speed": set_speed,
+                "arrived": [[round(tc, 4), None if g is None else round(g, 3)] for tc, g in arrived],
                 "estimate": None
                 if lead is None
                 else {"gap_m": round(lead.gap_m, 3), "rate_mps": round(lead.rate_mps, 3)},
                 "command": round(command, 4),
+                **function.state(),
             }
             records.append(rec)
-            boxes.append((required, ignore, dets))
             if last:
                 break
             tick = world.receive()
-        add_timely_scores(records, boxes)
         summary = {
             "config": cfg.model_dump(),
             "scenario": spec.identity(cfg.seed),
-            "operating_point": env.operating_point.model_dump(),
-            **summarise(records, env.perception.loop),
-            "mean_threshold": round(env.perception.mean_threshold, 6),
+            "frames": len(records),
             "collision": any(r["closed_loop"]["crashed"] for r in records),
             "last_event_s": last_event_s(spec),
         }
+        if detector:
+            add_timely_scores(records, boxes)
+            summary.update(
+                operating_point=env.operating_point.model_dump(),
+                **summarise(records, env.perception.loop),
+                mean_threshold=round(env.perception.mean_threshold, 6),
+            )
     finally:
         env.close()
     return records, summary

@@ -4,7 +4,7 @@
 with the scenario's speed profile (``SimulatedClip.ticks``), a closed loop with a controller's
 target speed (``ScenarioEnv``, ``closedloop/runner.py``). Each ``tick`` is the current state,
 rendered with its ground truth when asked, and the ground-truth facts a closed loop records beside
-it (``Tick.truth``: the ego's true leader and whether it crashed); nothing in it depends on the
+it (``Tick.truth``: the ego's true leader, the scripted vehicles and whether it crashed); nothing in it depends on the
 process it runs in, so a second process can run it (``sources/render_process.py``).
 """
 
@@ -30,7 +30,7 @@ class Tick:
     extras: dict | None = None
     objects: list[GroundTruthObject] | None = None
     body_count: int = 0
-    truth: dict = field(default_factory=dict)  # leader: (gap [m], speed [m/s]) or None; crashed: bool
+    truth: dict = field(default_factory=dict)  # leader: (gap [m], speed [m/s]) or None; crashed: bool; scripted
     seconds: dict[str, float] = field(default_factory=dict)  # [s] per world stage since the previous tick
 
 
@@ -56,7 +56,8 @@ class ScenarioWorld:
         """The current state as tick ``index``; rendered when ``draw``, with its ground truth when
         ``ground_truth`` too (else ``objects`` stays None and whoever finishes the frame extracts it)."""
         snap = self.sim.snapshot()
-        tick = Tick(index, snap, truth={"leader": self.sim.leader(), "crashed": bool(self.sim.ego.crashed)})
+        truth = {"leader": self.sim.leader(), "crashed": bool(self.sim.ego.crashed), "scripted": self.sim.scripted_states()}
+        tick = Tick(index, snap, truth=truth)
         if draw:
             with self.clock("render"):
                 tick.out, tick.extras = self.maker.render(self.renderer, self.sim, snap)

@@ -25,44 +25,52 @@ from flowdet_plugin.sweep.store import RunStore
 BACKENDS = ("local", "ray")
 
 
-def run_sweep(
-    spec: SweepSpec, out: Path, backend: str = "local", workers: int = 2, address: str | None = None, **kwargs
-) -> dict:
-    """``_sweep_into`` while holding ``out``'s lock: another flowdet process writing there is refused, and
-    none can replace the folder while its runs are written. The backend is checked first (a Ray address
-    where nothing answers included), so a refused one creates nothing."""
+def check_backend(backend: str, workers: int, address: str | None) -> None:
+    """A ``ValueError`` or ``RuntimeError`` for a backend, worker count or Ray address that cannot run
+    anything (a Ray address where nothing answers included), before anything is created."""
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     if workers < 1:
         raise ValueError(f"workers: expected >= 1, got {workers}")
     if backend == "ray" and address not in (None, "auto"):
         check_reachable(address)
+
+
+def run_sweep(
+    spec: SweepSpec, out: Path, backend: str = "local", workers: int = 2, address: str | None = None, **kwargs
+) -> dict:
+    """``_sweep_into`` while holding ``out``'s lock: another flowdet process writing there is refused, and
+    none can replace the folder while its runs are written. The backend is checked first, so a refused
+    one creates nothing."""
+    check_backend(backend, workers, address)
     with output_lock(Path(out)):
         return _sweep_into(spec, out, backend, workers, address, **kwargs)
 
 
-def _sweep_into(
-    spec: SweepSpec,
+def run_tasks(
+    tasks: list[dict],
     out: Path,
+    *,
     backend: str,
     workers: int,
     address: str | None,
-    command: str = "sweep",
+    command: str,
+    label: str,
     stale: tuple[str, ...] = (),
-) -> dict:
-    """Execute the runs not yet done into ``out`` (a folder of flowdet ``command``'s own).
+) -> tuple[list[tuple[str, dict]], dict, list[dict | None]]:
+    """Execute the ``tasks`` not yet done into ``out`` (a folder of flowdet ``command``'s own; the caller
+    holds its lock); returns the keyed tasks, the counts and every task's record (None: none yet).
 
     ``stale``: files of an earlier run in ``out`` removed before any run starts (an interrupted
-    rerun then leaves none of them describing runs it did not finish). Returns the counts, the
-    run keys and the aggregate rows.
+    rerun then leaves none of them describing runs it did not finish).
     """
     store = RunStore(resumable_output_dir(out, command))
     for name in stale:
         (Path(out) / name).unlink(missing_ok=True)
-    keyed = keyed_tasks(spec.tasks())
+    keyed = keyed_tasks(tasks)
     todo = [(key, p, str(store.artefacts(key))) for key, p in keyed if not store.done(key)]
     counts = {"runs": len(keyed), "skipped": len(keyed) - len(todo), "ok": 0, "error": 0}
-    bar = tqdm(total=len(todo), desc=f"sweep {spec.name} ({backend}, {workers} workers)", unit="run", file=sys.stderr)
+    bar = tqdm(total=len(todo), desc=f"{label} ({backend}, {workers} workers)", unit="run", file=sys.stderr)
 
     def on_record(key: str, record: dict) -> None:
         store.write(key, record)
@@ -79,7 +87,30 @@ def _sweep_into(
     finally:
         bar.close()
     counts["wall_s"] = round(time.perf_counter() - start, 2)
-    records = [store.record(key) for key, _ in keyed]
+    return keyed, counts, [store.record(key) for key, _ in keyed]
+
+
+def _sweep_into(
+    spec: SweepSpec,
+    out: Path,
+    backend: str,
+    workers: int,
+    address: str | None,
+    command: str = "sweep",
+    stale: tuple[str, ...] = (),
+) -> dict:
+    """Every run of ``spec`` into ``out`` (``run_tasks``), then the aggregate. Returns the counts, the
+    run keys and the aggregate rows."""
+    keyed, counts, records = run_tasks(
+        spec.tasks(),
+        out,
+        backend=backend,
+        workers=workers,
+        address=address,
+        command=command,
+        label=f"sweep {spec.name}",
+        stale=stale,
+    )
     rows = aggregate([r for r in records if r is not None])
     errors = {
         key: f"{p['scenario']} {p['policy']} seed {p['seed']}: " + " ".join(r["error"].split())[:300]

@@ -55,13 +55,19 @@ def _closed_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, d
     return result, {"wall_s": round(time.perf_counter() - t0, 2)}
 
 
+def _protocol_case(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]:
+    from flowdet_plugin.protocols.task import run_case
+
+    return run_case(params, out, render_process)
+
+
 def execute(params: dict, out: str, cores: int = 1) -> dict:
     """Run one task on ``cores`` cores of its own; raises whatever the run raises (the caller records it).
 
     With two or more the world (simulation + renderer) runs in a second process beside perception; with
     one it would only compete with it."""
     start = time.perf_counter()
-    runner = {"run": _open_loop, "closed_loop": _closed_loop}[params["kind"]]
+    runner = {"run": _open_loop, "closed_loop": _closed_loop, "protocol": _protocol_case}[params["kind"]]
     result, timing = runner(params, Path(out), cores >= 2)
     return {
         "params": params,

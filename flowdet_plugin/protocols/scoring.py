@@ -1,0 +1,79 @@
+"""How each protocol scores a case, and the totals per perception condition.
+
+- ``ncap_band`` (Euro NCAP AEB Car-to-Car): the relative impact speed [km/h] gives the colour band,
+  green (no impact), yellow (under 10), orange (10 to under 20), brown (20 to under 30) or red (30
+  and over), and its points 1, 0.75, 0.5, 0.25 or 0.
+- ``acc`` (Euro NCAP Vehicle Assistance, ACC): full points (1) when the speed reduction exceeds the
+  relative test speed less 2 km/h, half (0.5) when it exceeds 15 km/h, else 0; the band as above.
+  A cut-out is judged against the lead's speed (the relative speed is the lead's, the target stands).
+- ``r152`` (UN R152, M1): pass (1) when the impact speed stays within the regulation's maximum for
+  the relative test speed (0 up to 40 km/h; 10 at 42; 15 at 45; 25 at 50; 30 at 55; 35 at 60,
+  linear in between), else fail (0).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BANDS = (("green", 1.0), ("yellow", 0.75), ("orange", 0.5), ("brown", 0.25), ("red", 0.0))
+R152_LIMITS = ((40.0, 0.0), (42.0, 10.0), (45.0, 15.0), (50.0, 25.0), (55.0, 30.0), (60.0, 35.0))  # km/h
+
+
+def band(impact_speed_kmh: float | None) -> str:
+    """Euro NCAP's colour band for a relative impact speed [km/h] (None or 0: no impact, green)."""
+    if not impact_speed_kmh:
+        return "green"
+    return BANDS[1 + min(3, int(impact_speed_kmh // 10))][0]
+
+
+def band_points(name: str) -> float:
+    return dict(BANDS)[name]
+
+
+def r152_limit(relative_kmh: float) -> float:
+    """UN R152's maximum impact speed [km/h] for a relative test speed [km/h] (0 up to 40)."""
+    speeds, limits = zip(*R152_LIMITS)
+    if relative_kmh > speeds[-1] + 1e-9:
+        raise ValueError(f"UN R152 gives no limit above {speeds[-1]:g} km/h relative, got {relative_kmh:g}")
+    return float(np.interp(relative_kmh, speeds, limits, left=0.0))
+
+
+def score(scoring: str, relative_kmh: float, impact_speed_kmh: float | None, speed_reduction_kmh: float) -> dict:
+    """``band``, ``points`` and ``passed`` of one case under its family's ``scoring`` rule."""
+    colour = band(impact_speed_kmh)
+    if scoring == "ncap_band":
+        points = band_points(colour)
+        return {"band": colour, "points": points, "passed": colour == "green"}
+    if scoring == "acc":
+        points = 1.0 if speed_reduction_kmh > relative_kmh - 2.0 else 0.5 if speed_reduction_kmh > 15.0 else 0.0
+        return {"band": colour, "points": points, "passed": points == 1.0}
+    if scoring == "r152":
+        limit = r152_limit(relative_kmh)
+        passed = (impact_speed_kmh or 0.0) <= limit + 1e-9
+        return {"band": colour, "points": 1.0 if passed else 0.0, "passed": passed, "limit_kmh": limit}
+    raise ValueError(f"scoring: unknown rule {scoring!r}")
+
+
+def totals(cases: list[dict]) -> list[dict]:
+    """Per perception condition: each family's and the suite's points, maximum, share and passes
+    (cases that raised count 0 points and are listed as errors)."""
+    out = []
+    for perception in dict.fromkeys(c["perception"] for c in cases):
+        mine = [c for c in cases if c["perception"] == perception]
+        families = {}
+        for family in dict.fromkeys(c["family"] for c in mine):
+            families[family] = _sum([c for c in mine if c["family"] == family])
+        out.append({"perception": perception, "families": families, "suite": _sum(mine)})
+    return out
+
+
+def _sum(cases: list[dict]) -> dict:
+    points = sum(c["points"] or 0.0 for c in cases)
+    return {
+        "cases": len(cases),
+        "points": round(points, 3),
+        "share": round(points / len(cases), 4) if cases else None,
+        "passed": sum(1 for c in cases if c["passed"]),
+        "errors": sum(1 for c in cases if c.get("error")),
+        "bands": {name: sum(1 for c in cases if c["band"] == name) for name, _ in BANDS},
+    }

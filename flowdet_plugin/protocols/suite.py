@@ -1,0 +1,297 @@
+"""A protocol suite: a base scenario expanded over a protocol's parameter grid into named cases.
+
+A suite YAML (``scenarios/suites/NAME.yaml``, or a user's file) names the driving function under
+test, the base scenario fields every case shares (road, camera, sensor) and its families, each a
+grid of test speeds [km/h], overlaps [%] and, by family kind, target speeds, headways and
+decelerations:
+
+- ``stationary`` / ``moving`` (CCRs / CCRm): the target straight ahead at ``target_kmh`` (0 for
+  stationary), offset to the ego's left by (1 - overlap) x the ego's width; the case starts at the
+  gap that gives ``start_ttc_s`` seconds to collision.
+- ``braking`` (CCRb): target and ego at the test speed, ``headway_m`` apart; after ``steady_s`` the
+  target brakes at ``deceleration`` [m/s^2] to a stop. A ``time_headway_s`` gives the gap instead.
+- ``cut_in``: the target, slower, drives in the next lane and changes into the ego's when the ego's
+  time-to-collision with it falls to ``lane_change_ttc_s``.
+- ``cut_out``: the ego follows a lead at ``lead_kmh`` (at the ACC's time headway); the lead changes
+  lane when its own time-to-collision with a stationary car ahead falls to ``lane_change_ttc_s``.
+
+Each case is one ``ScenarioSpec`` on an empty road (no other traffic, as on a test track), named
+like ``CCRs_40kmh_o75``, with the scoring rule of its family (``protocols/scoring.py``).
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from flowdet_plugin.closedloop.function import FunctionConfig
+from scenarios.spec import CameraSpec, ScenarioSpec, SensorSpec
+from scenarios.yaml_model import parse_yaml_model, read_yaml_text
+
+KMH = 1 / 3.6  # [m/s] per km/h
+EGO_WIDTH = 2.0  # [m] highway-env's vehicle width, the ego's
+FamilyKind = Literal["stationary", "moving", "braking", "cut_in", "cut_out"]
+Scoring = Literal["ncap_band", "acc", "r152"]
+
+
+class SuiteError(ValueError):
+    """A suite could not be found or is invalid; the message names the file and field."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class FamilySpec(_Strict):
+    """One test family: its kind, its grid and how it is scored (module docstring)."""
+
+    name: str = Field(..., pattern=r"^[A-Za-z][A-Za-z0-9]*$", description="e.g. CCRs (the cases' name prefix)")
+    kind: FamilyKind
+    scoring: Scoring
+    ego_kmh: tuple[float, ...] = Field(..., min_length=1, description="test speeds of the ego [km/h]")
+    target_kmh: float = Field(0.0, ge=0.0, le=144.0, description="the target's speed [km/h]")
+    lead_kmh: tuple[float, ...] = Field((), description="cut_out: the lead's speed for each test speed [km/h]")
+    overlaps_pct: tuple[float, ...] = Field((100.0,), min_length=1, description="[%] of the ego's width")
+    headway_m: tuple[float, ...] = Field((), description="braking: gaps [m]")
+    time_headway_s: float | None = Field(None, gt=0.0, description="braking: the gap as a time headway [s] instead")
+    deceleration: tuple[float, ...] = Field((), description="braking: the target's deceleration [m/s^2]")
+    steady_s: float = Field(2.0, gt=0.0, description="braking: steady driving before the target brakes [s]")
+    lane_change_ttc_s: tuple[float, ...] = Field((), description="cut_in / cut_out: one per test speed [s]")
+    start_ttc_s: float = Field(4.5, gt=0.0, description="stationary / moving / cut_in: time-to-collision at t = 0 [s]")
+    fcw_from_kmh: float | None = Field(
+        None, description="test speeds from this up are the protocol's FCW cells (the rest AEB cells)"
+    )
+
+    @model_validator(mode="after")
+    def _grid(self) -> FamilySpec:
+        one_per_speed = {"cut_in": ("lane_change_ttc_s",), "cut_out": ("lane_change_ttc_s", "lead_kmh")}
+        for field in one_per_speed.get(self.kind, ()):
+            if len(getattr(self, field)) != len(self.ego_kmh):
+                raise ValueError(f"{self.name}: {field} needs one value per ego_kmh entry ({len(self.ego_kmh)})")
+        if self.kind == "braking":
+            if not self.deceleration or (not self.headway_m) == (self.time_headway_s is None):
+                raise ValueError(f"{self.name}: braking needs deceleration and one of headway_m, time_headway_s")
+        if self.kind in ("stationary", "cut_out") and self.target_kmh != 0:
+            raise ValueError(f"{self.name}: a {self.kind} family's target stands (target_kmh 0)")
+        if self.kind in ("moving", "cut_in") and any(v <= self.target_kmh for v in self.ego_kmh):
+            raise ValueError(f"{self.name}: every ego_kmh must exceed target_kmh ({self.target_kmh}) to close in")
+        if any(not 0 < o <= 100 for o in self.overlaps_pct):
+            raise ValueError(f"{self.name}: overlaps_pct must lie in (0, 100]")
+        return self
+
+
+class SuiteSpec(_Strict):
+    """A protocol suite: the function under test, the shared scenario fields and the families."""
+
+    name: str = Field(..., pattern=r"^[A-Za-z0-9_.-]+$")
+    protocol: str = Field(..., min_length=1, description="the protocol and version it follows")
+    description: str = ""
+    function: FunctionConfig
+    camera: CameraSpec = Field(default_factory=CameraSpec)
+    sensor: SensorSpec = Field(default_factory=SensorSpec)
+    lanes_count: int = Field(3, ge=2, le=8)
+    ego_lane: int = Field(1, ge=0)
+    max_duration_s: float = Field(30.0, gt=0.0, description="a case ends by then if its outcome is still open [s]")
+    seed: int = Field(1, ge=0)
+    families: tuple[FamilySpec, ...] = Field(..., min_length=1)
+
+    @model_validator(mode="after")
+    def _lanes(self) -> SuiteSpec:
+        if not 0 < self.ego_lane < self.lanes_count - 1 and any(f.kind in ("cut_in", "cut_out") for f in self.families):
+            raise ValueError("ego_lane: cut-in and cut-out need a lane on the ego's right (ego_lane < lanes_count - 1)")
+        names = [f.name for f in self.families]
+        if len(set(names)) != len(names):
+            raise ValueError(f"families: names must differ, got {names}")
+        return self
+
+
+class ProtocolCase(BaseModel):
+    """One case: its name, family, scoring, grid parameters and scenario (target: the vehicle scored against)."""
+
+    model_config = ConfigDict(frozen=True, arbitrary_types_allowed=True)
+    name: str
+    family: str
+    kind: FamilyKind
+    scoring: Scoring
+    cell: Literal["AEB", "FCW", "ACC", "R152"]
+    params: dict
+    target: str  # "lead" or "scripted[0]": the vehicle whose impact is scored
+    scenario: ScenarioSpec
+
+
+def _fmt(value: float) -> str:
+    return f"{value:g}"
+
+
+def _base(suite: SuiteSpec, name: str, ego_kmh: float, duration: float, set_kmh: float | None = None) -> dict:
+    return {
+        "name": name,
+        "description": f"{suite.name}: {name}",
+        "env_id": "highway-v0",
+        "road": {"lanes_count": suite.lanes_count, "vehicles_count": 0},
+        "traffic": {"recycle": False},
+        "ego": {
+            "lane_id": suite.ego_lane,
+            "initial_speed": ego_kmh * KMH,
+            "profile": [{"speed": (set_kmh or ego_kmh) * KMH, "duration": duration}],
+            "loop": False,
+            "max_acceleration": 3.0,
+            "max_deceleration": 10.0,
+        },
+        "camera": suite.camera.model_dump(),
+        "sensor": suite.sensor.model_dump(),
+        "duration": duration,
+        "seed": suite.seed,
+    }
+
+
+def _vehicle(gap: float, speed_kmh: float, *, offset: float = 0.0, lane: int = 0, **extra) -> dict:
+    profile = extra.pop("profile", [{"speed": speed_kmh * KMH, "duration": 1000.0}])
+    return {
+        "gap": gap,
+        "lane": lane,
+        "lateral_offset": offset,
+        "initial_speed": speed_kmh * KMH,
+        "profile": profile,
+        "max_deceleration": extra.pop("max_deceleration", 10.0),
+        "max_acceleration": 3.0,
+        **extra,
+    }
+
+
+def _cell(family: FamilySpec, ego_kmh: float) -> str:
+    if family.scoring == "acc":
+        return "ACC"
+    if family.scoring == "r152":
+        return "R152"
+    return "FCW" if family.fcw_from_kmh is not None and ego_kmh >= family.fcw_from_kmh else "AEB"
+
+
+def expand(suite: SuiteSpec) -> list[ProtocolCase]:
+    """Every case of ``suite``, in the order of its families and grids."""
+    cases = []
+    for fam in suite.families:
+        for i, ego in enumerate(fam.ego_kmh):
+            for case in _family_cases(suite, fam, i, ego):
+                cases.append(case)
+    return cases
+
+
+def _family_cases(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float) -> list[ProtocolCase]:
+    out = []
+    for overlap in fam.overlaps_pct:
+        offset = round((1 - overlap / 100) * EGO_WIDTH, 4)
+        o = "" if len(fam.overlaps_pct) == 1 and fam.kind in ("braking", "cut_in", "cut_out") else f"_o{_fmt(overlap)}"
+        common = {"ego_kmh": ego, "overlap_pct": overlap}
+        if fam.kind in ("stationary", "moving"):
+            closing = (ego - fam.target_kmh) * KMH
+            gap = round(closing * fam.start_ttc_s, 3)
+            duration = min(suite.max_duration_s, fam.start_ttc_s + ego * KMH / 4.0 + 3.0)
+            name = f"{fam.name}_{_fmt(ego)}kmh{o}"
+            spec = {**_base(suite, name, ego, duration), "lead": _vehicle(gap, fam.target_kmh, offset=offset)}
+            params = {**common, "target_kmh": fam.target_kmh, "start_gap_m": gap}
+            out.append(_case(fam, ego, name, params, "lead", spec))
+        elif fam.kind == "braking":
+            gaps = fam.headway_m or (round(fam.time_headway_s * ego * KMH, 3),)
+            for gap in gaps:
+                for decel in fam.deceleration:
+                    duration = min(suite.max_duration_s, fam.steady_s + ego * KMH / decel + 4.0)
+                    name = f"{fam.name}_{_fmt(ego)}kmh_d{_fmt(decel)}_h{_fmt(gap)}{o}"
+                    lead = _vehicle(
+                        gap,
+                        ego,
+                        offset=offset,
+                        profile=[{"speed": ego * KMH, "duration": fam.steady_s}, {"speed": 0.0, "duration": 1000.0}],
+                        max_deceleration=decel,
+                    )
+                    spec = {**_base(suite, name, ego, duration), "lead": lead}
+                    params = {**common, "target_kmh": ego, "headway_m": gap, "deceleration": decel}
+                    out.append(_case(fam, ego, name, params, "lead", spec, brake_at_s=fam.steady_s))
+        elif fam.kind == "cut_in":
+            ttc = fam.lane_change_ttc_s[i]
+            closing = (ego - fam.target_kmh) * KMH
+            gap = round(closing * max(fam.start_ttc_s, ttc + 2.0), 3)
+            duration = min(suite.max_duration_s, max(fam.start_ttc_s, ttc + 2.0) + ego * KMH / 4.0 + 4.0)
+            name = f"{fam.name}_{_fmt(ego)}v{_fmt(fam.target_kmh)}kmh_ttc{_fmt(ttc)}"
+            lead = _vehicle(gap, fam.target_kmh, lane=1, lane_change={"to_lane": 0, "ego_ttc_s": ttc})
+            spec = {**_base(suite, name, ego, duration), "lead": lead}
+            params = {**common, "target_kmh": fam.target_kmh, "lane_change_ttc_s": ttc, "start_gap_m": gap}
+            out.append(_case(fam, ego, name, params, "lead", spec))
+        else:  # cut_out
+            ttc, lead_kmh = fam.lane_change_ttc_s[i], fam.lead_kmh[i]
+            headway = suite.function.acc.time_headway_s if suite.function.acc is not None else 1.5
+            follow_gap = round(headway * lead_kmh * KMH + 4.0, 3)
+            ahead = round(lead_kmh * KMH * (ttc + 3.0), 3)  # the lead's gap to the parked car: 3 s of run-in
+            parked_gap = round(follow_gap + 5.0 + ahead, 3)  # the lead is 5 m long
+            duration = min(suite.max_duration_s, 3.0 + ttc + lead_kmh * KMH / 4.0 + 4.0)
+            name = f"{fam.name}_{_fmt(ego)}v{_fmt(lead_kmh)}kmh_ttc{_fmt(ttc)}"
+            lead = _vehicle(follow_gap, lead_kmh, lane_change={"to_lane": 1, "ahead_ttc_s": ttc})
+            spec = {
+                **_base(suite, name, lead_kmh, duration, set_kmh=ego),
+                "lead": lead,
+                "scripted": [_vehicle(parked_gap, 0.0, offset=offset)],
+            }
+            params = {**common, "lead_kmh": lead_kmh, "target_kmh": 0.0, "lane_change_ttc_s": ttc}
+            out.append(_case(fam, ego, name, params, "scripted[0]", spec, relative_kmh=lead_kmh))
+    return out
+
+
+def _case(fam: FamilySpec, ego: float, name: str, params: dict, target: str, spec: dict, **more) -> ProtocolCase:
+    relative = more.pop("relative_kmh", ego - params["target_kmh"])
+    return ProtocolCase(
+        name=name,
+        family=fam.name,
+        kind=fam.kind,
+        scoring=fam.scoring,
+        cell=_cell(fam, ego),
+        params={**params, "relative_kmh": round(relative, 4), **more},
+        target=target,
+        scenario=ScenarioSpec.model_validate(spec),
+    )
+
+
+def select(cases: list[ProtocolCase], patterns: list[str] | None) -> list[ProtocolCase]:
+    """The cases whose name matches any of the shell-style ``patterns`` (all when None); an error
+    naming a pattern that matches none."""
+    if not patterns:
+        return cases
+    for pattern in patterns:
+        if not any(fnmatch.fnmatchcase(c.name, pattern) for c in cases):
+            raise SuiteError(f"--cases {pattern!r} matches no case; cases are e.g. {', '.join(c.name for c in cases[:3])}")
+    return [c for c in cases if any(fnmatch.fnmatchcase(c.name, p) for p in patterns)]
+
+
+def suite_names() -> list[str]:
+    """Names of the suites shipped with the package, sorted."""
+    folder = resources.files("scenarios") / "suites"
+    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def is_suite(name_or_path: str) -> bool:
+    """Whether ``name_or_path`` names a shipped suite or a YAML file with a ``families`` section."""
+    if name_or_path in suite_names():
+        return True
+    path = Path(name_or_path)
+    return path.suffix in (".yaml", ".yml") and path.is_file() and "\nfamilies:" in "\n" + _text(path)
+
+
+def _text(path: Path) -> str:
+    return read_yaml_text(path, "suite", SuiteError)
+
+
+def load_suite(name_or_path: str) -> SuiteSpec:
+    """A shipped suite by name, or a user's suite YAML by path."""
+    path = Path(name_or_path)
+    if name_or_path.endswith((".yaml", ".yml")) or path.is_file():
+        if not path.is_file():
+            raise SuiteError(f"suite file not found: {path}")
+        return parse_yaml_model(_text(path), str(path), SuiteSpec, "suite", SuiteError)
+    names = suite_names()
+    if name_or_path not in names:
+        raise SuiteError(f"unknown suite {name_or_path!r}; shipped suites: {', '.join(names)} (or pass a .yaml path)")
+    resource = resources.files("scenarios") / "suites" / f"{name_or_path}.yaml"
+    return parse_yaml_model(resource.read_text(encoding="utf-8"), f"{name_or_path} (suite)", SuiteSpec, "suite", SuiteError)

@@ -1,0 +1,78 @@
+"""One protocol case under one perception condition: run in a sweep worker, its artefacts into DIR/runs/KEY/.
+
+A perception condition is ``ground_truth``, ``none``, ``ground_truth_delayed`` (the true boxes with the
+default policy's latencies) or ``ground_truth_delayed:POLICY``, or a policy name (its detections).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from flowdet_plugin.closedloop.plot import plot_closed_loop
+from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
+from flowdet_plugin.export.staging import staged_output_dir
+from flowdet_plugin.protocols.measure import decided_rule, measure
+from flowdet_plugin.protocols.scoring import score
+from flowdet_plugin.protocols.suite import ProtocolCase, expand, load_suite
+from flowdet_plugin.report import report_beside
+from flowdet_plugin.selection.config import DEFAULT_POLICY
+
+DELAYED = "ground_truth_delayed"
+FIXED_CONDITIONS = ("ground_truth", "none")
+
+
+def condition(name: str) -> tuple[str, str]:
+    """(the runner's perception condition, the policy that runs) of a perception condition's name."""
+    if name in FIXED_CONDITIONS:
+        return name, DEFAULT_POLICY
+    if name == DELAYED or name.startswith(DELAYED + ":"):
+        return DELAYED, name.partition(":")[2] or DEFAULT_POLICY
+    return "detections", name
+
+
+def find_case(suite_ref: str, name: str) -> ProtocolCase:
+    cases = {c.name: c for c in expand(load_suite(suite_ref))}
+    if name not in cases:
+        raise ValueError(f"suite {suite_ref}: no case {name!r}")
+    return cases[name]
+
+
+def run_case(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]:
+    """The case's measured values and score (``result``), and its wall time (``timing``)."""
+    t0 = time.perf_counter()
+    suite = load_suite(params["scenario"])
+    case = find_case(params["scenario"], params["case"])
+    perception, policy = condition(params["perception"])
+    cfg = ClosedLoopConfig(
+        scenario=case.name,
+        seed=params["seed"],
+        policy=policy,
+        actions=params["actions"],
+        scheduler=params["scheduler"],
+        platform=params["platform"],
+        fps=params["fps"],
+        function=suite.function,
+        perception=perception,
+        render_process=render_process,
+    )
+    trace, summary = run_closed_loop(cfg, spec=case.scenario, decided=decided_rule(case))
+    summary["config"].pop("render_process")  # how it ran, not what: the trace is the same either way
+    measured = measure(case, trace)
+    verdict = score(case.scoring, case.params["relative_kmh"], measured["impact_speed_kmh"], measured["speed_reduction_kmh"])
+    result = {
+        "name": case.name,
+        "family": case.family,
+        "cell": case.cell,
+        "params": case.params,
+        "perception": params["perception"],
+        **measured,
+        **verdict,
+        "summary": summary,
+    }
+    with staged_output_dir(out, overwrite=True, command="closed-loop") as stage:
+        (stage / "trace.jsonl").write_text("".join(json.dumps(r) + "\n" for r in trace))
+        plot_closed_loop(trace, stage / "closed_loop.png")
+        (stage / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result, {"wall_s": round(time.perf_counter() - t0, 2), "frames": len(trace)}
