@@ -31,6 +31,7 @@ from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SCHEDULERS
 from flowdet_plugin.sources.clip import SimulatedClip
 from renderers import RENDERERS, RendererUnavailable
+from flowdet_plugin.protocols.suite import expand, is_suite, load_suite, suite_names
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
 from scenarios.seeds import TRAIN_SEED_MIN
 
@@ -71,6 +72,11 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
             f"{name:16s} {spec.env_id:14s} {spec.duration:5.0f} s  {c.width}x{c.height}@{c.fps:g}fps  "
             f"{spec.description.strip()}"
         )
+    print("\nsuites (flowdet test-scenarios SUITE):")
+    for name in suite_names():
+        suite = load_suite(name)
+        families = ", ".join(f.name for f in suite.families)
+        print(f"{name:16s} {len(expand(suite)):3d} cases  {families}  ({suite.protocol})")
     return 0
 
 
@@ -407,6 +413,13 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
     from flowdet_plugin.sweep.runner import run_sweep
     from flowdet_plugin.sweep.spec import SweepSpec
 
+    suites = [name for name in args.scenarios if is_suite(name)]
+    if suites:
+        if len(args.scenarios) > 1:
+            raise ValueError(f"test-scenarios: run one suite at a time, without scenarios beside it (got {args.scenarios})")
+        return _test_suite(args)
+    if args.cases or args.perception:
+        raise ValueError("--cases and --perception apply to a suite (flowdet scenarios lists them)")
     names = args.scenarios or [n for n in catalogue_names() if load_scenario(n).criteria is not None]
     spec = SweepSpec(
         name="test-scenarios",
@@ -424,7 +437,7 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         if warning := short_run_warning(load_scenario(name), frames=args.frames, fps=args.fps):
             print(f"flowdet: warning: {warning}", file=sys.stderr)
     out = Path(args.out)
-    data = run_sweep(spec, out, args.backend, args.workers, command="test-scenarios", stale=(JUNIT, REPORT))
+    data = run_sweep(spec, out, args.backend, args.workers, args.address, command="test-scenarios", stale=(JUNIT, REPORT))
     cases = scenario_cases(out, data["keys"])
     write_junit(out / JUNIT, cases)
     page = report_beside(out)
@@ -435,6 +448,38 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
     written = [out / JUNIT, out / "aggregate.md", *([page] if page else [])]
     print(f"{outcomes.count('passed')}/{len(cases)} passed{skipped}; wrote {', '.join(map(str, written))}")
     return 1 if {"failed", "error"} & set(outcomes) else 0
+
+
+def _test_suite(args: argparse.Namespace) -> int:
+    from flowdet_plugin.protocols.results import JUNIT, SUITE_JSON
+    from flowdet_plugin.protocols.run import run_suite
+    from flowdet_plugin.protocols.summary import totals_table
+    from flowdet_plugin.report import report_beside
+
+    if args.frames is not None:
+        raise ValueError("--frames: a suite's cases end when their outcome is decided (or at the suite's max_duration_s)")
+    out = Path(args.out)
+    data = run_suite(
+        args.scenarios[0],
+        out,
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        cases=args.cases,
+        perceptions=args.perception,
+        seeds=args.seed,
+        actions=args.actions,
+        scheduler=(args.scheduler or [DEFAULT_SCHEDULER])[0],
+        platform=args.platform,
+        fps=args.fps,
+    )
+    page = report_beside(out)
+    c = data["counts"]
+    print(f"{c['runs']} runs: {c['skipped']} already done, {c['ok']} ok, {c['error']} failed ({c['wall_s']} s)")
+    print(totals_table(data))
+    written = [out / JUNIT, out / SUITE_JSON, *([page] if page else [])]
+    print(f"wrote {', '.join(map(str, written))}")
+    return 1 if any(not case["passed"] for case in data["cases"]) else 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -633,7 +678,22 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.set_defaults(func=_cmd_sweep)
 
     tests = sub.add_parser("test-scenarios", help="closed-loop scenario tests against their criteria; JUnit XML")
-    tests.add_argument("scenarios", nargs="*", help="default: every catalogue scenario with criteria")
+    tests.add_argument(
+        "scenarios",
+        nargs="*",
+        help="scenario names or YAML paths (default: every catalogue scenario with criteria), or one suite "
+        "(euro_ncap_aeb, euro_ncap_acc, un_r152 or a suite YAML: see flowdet scenarios)",
+    )
+    tests.add_argument("--cases", nargs="+", action="extend", metavar="GLOB", help="a suite's cases, e.g. 'CCRs_*_o100'")
+    tests.add_argument(
+        "--perception",
+        nargs="+",
+        action="extend",
+        metavar="NAME",
+        help="a suite's perception conditions: ground_truth, ground_truth_delayed[:POLICY], none or a policy "
+        "(default: the default policy)",
+    )
+    tests.add_argument("--address", help="Ray cluster address (with --backend ray; default: start a local Ray)")
     tests.add_argument(
         "--seed", type=int, action="append", help="held-out seed, repeatable (default: each scenario's own)"
     )

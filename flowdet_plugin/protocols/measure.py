@@ -72,7 +72,7 @@ def measure(case: ProtocolCase, trace: list[dict]) -> dict:
         "start_speed_kmh": round(ego_start / KMH, 2),
         "end_speed_kmh": round(ego_end / KMH, 2),
         "speed_reduction_kmh": round((ego_start - ego_end) / KMH, 2),
-        "min_ttc_s": round(min(ttcs), 3) if ttcs else None,
+        "min_ttc_s": round(min(ttcs), 3) + 0.0 if ttcs else None,  # + 0.0: no -0.0
         "fcw_s": None if fcw is None else fcw["t"],
         "fcw_ttc_s": _ttc_at(fcw, trace, targets),
         "aeb_s": None if aeb is None else aeb["t"],

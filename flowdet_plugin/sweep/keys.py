@@ -1,6 +1,7 @@
 """Content keys of sweep and scenario-test runs: a stored run is reused only when nothing it depends on changed.
 
-A run's key hashes its parameters, the resolved scenario spec (every field, criteria included), the
+A run's key hashes its parameters, the resolved scenario spec (every field, criteria included; for a
+protocol case the expanded case and the suite's driving function), the
 flowdet version and the SHA-256 of each weights file the run loads (the actions' detectors, and the
 REINFORCE policy when that is the policy). Editing any of them gives a new key: the run is done
 again and the earlier record stays beside it in ``runs/``, no longer read.
@@ -46,6 +47,19 @@ def scenario_content(name_or_path: str) -> dict:
         return {"unreadable": file_digest(path) if path.is_file() else None}
 
 
+def case_content(suite_ref: str, case: str) -> dict:
+    """A protocol case as run: its expanded scenario, parameters and scoring, and the suite's function."""
+    from flowdet_plugin.protocols.suite import SuiteError, expand, load_suite
+
+    try:
+        suite = load_suite(suite_ref)
+    except SuiteError:
+        path = Path(suite_ref)
+        return {"unreadable": file_digest(path) if path.is_file() else None}
+    found = [c.model_dump(mode="json") for c in expand(suite) if c.name == case]
+    return {"case": found[0] if found else None, "function": suite.function.model_dump(mode="json")}
+
+
 def keyed_tasks(tasks: list[dict]) -> list[tuple[str, dict]]:
     """(content key, parameters) of each task, in order."""
     scenarios: dict[str, dict] = {}
@@ -53,14 +67,15 @@ def keyed_tasks(tasks: list[dict]) -> list[tuple[str, dict]]:
     version = package_version()
     keyed = []
     for params in tasks:
-        if params["scenario"] not in scenarios:
-            scenarios[params["scenario"]] = scenario_content(params["scenario"])
+        where = (params["scenario"], params.get("case"))
+        if where not in scenarios:
+            scenarios[where] = case_content(*where) if params["kind"] == "protocol" else scenario_content(where[0])
         used = (params["policy"], params["actions"])
         if used not in weights:
             weights[used] = weights_used(*used)
         content = {
             "params": params,
-            "scenario": scenarios[params["scenario"]],
+            "scenario": scenarios[where],
             "flowdet": version,
             "weights": weights[used],
         }

@@ -1,0 +1,132 @@
+"""A suite run's results: its cases from the run records, ``suite.json``, ``junit.xml`` and what failed first.
+
+``suite.json``: ``suite`` (name, protocol, function), ``cases`` (one record per case x perception x
+seed: ``name``, ``family``, ``cell``, ``params``, ``perception``, ``seed``, ``impact``,
+``impact_speed_kmh``, ``speed_reduction_kmh``, ``min_ttc_s``, ``first_detection_m`` and the other
+measured values, ``band``, ``points``, ``passed``, ``failed_first``, ``key``, ``time_s``, ``error``)
+and ``totals`` per perception condition (``protocols/scoring.totals``).
+
+What failed first, for a case that is not green (or not passed) under a policy, from the same case
+under the other conditions: ``controller`` when it fails with ground truth too, ``delay`` when it
+passes with ground truth but fails with the true boxes delayed as the policy's results were, and
+``detection`` when it passes with both (what was detected, or when first, is what failed).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+from flowdet_plugin.common.atomic import atomic_write_json, atomic_write_text
+from flowdet_plugin.protocols.scoring import totals
+from flowdet_plugin.protocols.task import DELAYED
+from flowdet_plugin.sweep.store import RunStore
+
+SUITE_JSON = "suite.json"
+JUNIT = "junit.xml"
+VALUES = (  # what each case reports, in order (the JUnit properties)
+    "impact",
+    "impact_speed_kmh",
+    "speed_reduction_kmh",
+    "min_ttc_s",
+    "fcw_s",
+    "fcw_ttc_s",
+    "aeb_s",
+    "aeb_ttc_s",
+    "first_detection_s",
+    "first_detection_m",
+    "band",
+    "points",
+    "passed",
+    "tolerances_held",
+)
+
+
+def case_records(out: Path, keyed: list[tuple[str, dict]]) -> list[dict]:
+    """One record per task that has run (ok or error), in task order."""
+    store, cases = RunStore(out), []
+    for key, params in keyed:
+        rec = store.record(key)
+        if rec is None:
+            continue
+        base = {"name": params["case"], "perception": params["perception"], "seed": params["seed"], "key": key}
+        if rec["status"] != "ok":
+            error = rec["error"] + "\n" + rec.get("traceback", "")
+            cases.append({**base, "family": params["family"], "error": error, "band": None, "points": 0.0, "passed": False, "time_s": 0.0})
+            continue
+        result = {k: v for k, v in rec["result"].items() if k != "summary"}
+        held = all(t["held"] for t in result["tolerances"].values())
+        cases.append({**result, **base, "tolerances_held": held, "time_s": rec["timing"]["task_s"], "error": None})
+    _failed_first(cases)
+    return cases
+
+
+def _failed_first(cases: list[dict]) -> None:
+    by = {(c["name"], c["seed"], c["perception"]): c for c in cases}
+    for c in cases:
+        c["failed_first"] = None
+        if c["passed"] or c["error"] or c["perception"] in ("ground_truth", "none") or c["perception"].startswith(DELAYED):
+            continue
+        truth = by.get((c["name"], c["seed"], "ground_truth"))
+        delayed = by.get((c["name"], c["seed"], f"{DELAYED}:{c['perception']}")) or (
+            by.get((c["name"], c["seed"], DELAYED)) if c["perception"] == _default_policy() else None
+        )
+        if truth is None or truth["error"]:
+            continue
+        if not truth["passed"]:
+            c["failed_first"] = "controller"
+        elif delayed is not None and not delayed["error"]:
+            c["failed_first"] = "delay" if not delayed["passed"] else "detection"
+
+
+def _default_policy() -> str:
+    from flowdet_plugin.selection.config import DEFAULT_POLICY
+
+    return DEFAULT_POLICY
+
+
+def write_suite_json(out: Path, suite: dict, cases: list[dict], timing: dict) -> dict:
+    data = {"suite": suite, "cases": cases, "totals": totals(cases), "timing": timing}
+    atomic_write_json(Path(out) / SUITE_JSON, data)
+    return data
+
+
+def junit_xml(suite_name: str, cases: list[dict]) -> str:
+    """One testsuite per family x perception condition, one testcase per case (and seed): failed when
+    not passed, an error when the run raised; every measured value a property."""
+    root = ET.Element("testsuites", name=f"flowdet {suite_name}")
+    groups = dict.fromkeys((c["family"], c["perception"]) for c in cases)
+    for family, perception in groups:
+        mine = [c for c in cases if (c["family"], c["perception"]) == (family, perception)]
+        node = ET.SubElement(
+            root,
+            "testsuite",
+            name=f"{suite_name}.{family}[{perception}]",
+            tests=str(len(mine)),
+            failures=str(sum(1 for c in mine if not c["error"] and not c["passed"])),
+            errors=str(sum(1 for c in mine if c["error"])),
+            skipped="0",
+            time=f"{sum(c['time_s'] for c in mine):.2f}",
+        )
+        for c in mine:
+            seed = "" if c["seed"] is None else f",seed={c['seed']}"
+            case = ET.SubElement(
+                node, "testcase", classname=f"flowdet.{suite_name}.{family}", name=f"{c['name']}[{perception}{seed}]",
+                time=f"{c['time_s']:.2f}",
+            )
+            props = ET.SubElement(case, "properties")
+            for key in VALUES:
+                if key in c:
+                    ET.SubElement(props, "property", name=key, value="not measured" if c[key] is None else str(c[key]))
+            if c["error"]:
+                ET.SubElement(case, "error", message=c["error"].splitlines()[0][:200]).text = c["error"]
+            elif not c["passed"]:
+                why = f"band {c['band']}, impact at {c['impact_speed_kmh']} km/h" if c["impact"] else f"band {c['band']}"
+                first = f"; failed first: {c['failed_first']}" if c.get("failed_first") else ""
+                ET.SubElement(case, "failure", message=f"{why}{first}").text = f"points {c['points']}{first}"
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
+
+
+def write_junit(out: Path, suite_name: str, cases: list[dict]) -> None:
+    atomic_write_text(Path(out) / JUNIT, junit_xml(suite_name, cases))
