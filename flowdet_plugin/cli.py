@@ -25,13 +25,14 @@ from flowdet_plugin.export.staging import (
     staged_output_files,
 )
 from flowdet_plugin.forecast.consumer import FORECASTERS
+from flowdet_plugin.protocols.cases import expand
+from flowdet_plugin.protocols.suite import is_suite, load_suite, suite_names
 from flowdet_plugin.selection.action_sets import ACTION_SETS, DEFAULT_ACTION_SET
 from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_POLICY, DEFAULT_RUN_V, TIMELY_V
 from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SCHEDULERS
 from flowdet_plugin.sources.clip import SimulatedClip
 from renderers import RENDERERS, RendererUnavailable
-from flowdet_plugin.protocols.suite import expand, is_suite, load_suite, suite_names
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
 from scenarios.seeds import TRAIN_SEED_MIN
 
@@ -416,7 +417,9 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
     suites = [name for name in args.scenarios if is_suite(name)]
     if suites:
         if len(args.scenarios) > 1:
-            raise ValueError(f"test-scenarios: run one suite at a time, without scenarios beside it (got {args.scenarios})")
+            raise ValueError(
+                f"test-scenarios: run one suite at a time, without scenarios beside it (got {args.scenarios})"
+            )
         return _test_suite(args)
     if args.cases or args.perception:
         raise ValueError("--cases and --perception apply to a suite (flowdet scenarios lists them)")
@@ -437,7 +440,9 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         if warning := short_run_warning(load_scenario(name), frames=args.frames, fps=args.fps):
             print(f"flowdet: warning: {warning}", file=sys.stderr)
     out = Path(args.out)
-    data = run_sweep(spec, out, args.backend, args.workers, args.address, command="test-scenarios", stale=(JUNIT, REPORT))
+    data = run_sweep(
+        spec, out, args.backend, args.workers, args.address, command="test-scenarios", stale=(JUNIT, REPORT)
+    )
     cases = scenario_cases(out, data["keys"])
     write_junit(out / JUNIT, cases)
     page = report_beside(out)
@@ -457,7 +462,9 @@ def _test_suite(args: argparse.Namespace) -> int:
     from flowdet_plugin.report import report_beside
 
     if args.frames is not None:
-        raise ValueError("--frames: a suite's cases end when their outcome is decided (or at the suite's max_duration_s)")
+        raise ValueError(
+            "--frames: a suite's cases end when their outcome is decided (or at the suite's max_duration_s)"
+        )
     out = Path(args.out)
     data = run_suite(
         args.scenarios[0],
@@ -684,7 +691,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="scenario names or YAML paths (default: every catalogue scenario with criteria), or one suite "
         "(euro_ncap_aeb, euro_ncap_acc, un_r152 or a suite YAML: see flowdet scenarios)",
     )
-    tests.add_argument("--cases", nargs="+", action="extend", metavar="GLOB", help="a suite's cases, e.g. 'CCRs_*_o100'")
+    tests.add_argument(
+        "--cases", nargs="+", action="extend", metavar="GLOB", help="a suite's cases, e.g. 'CCRs_*_o100'"
+    )
     tests.add_argument(
         "--perception",
         nargs="+",

@@ -227,7 +227,9 @@ class ScenarioSimulation:
 
     def _longitudinal_gap(self, vehicle) -> float:
         """Bumper gap [m] from the ego's front to ``vehicle``'s rear along the ego's lane (negative: behind)."""
-        ds = self.ego.lane.local_coordinates(vehicle.position)[0] - self.ego.lane.local_coordinates(self.ego.position)[0]
+        ds = (
+            self.ego.lane.local_coordinates(vehicle.position)[0] - self.ego.lane.local_coordinates(self.ego.position)[0]
+        )
         return float(ds - (self.ego.LENGTH + vehicle.LENGTH) / 2)
 
     def _longitudinal_ttc(self, vehicle) -> float | None:

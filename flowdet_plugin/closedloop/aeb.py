@@ -1,12 +1,14 @@
 """Autonomous emergency braking fed only by the lead estimate: a forward-collision warning, then braking.
 
-From the tracked lead's gap s [m] and closing speed c = -d gap / dt [m/s]: time-to-collision
-TTC = s / c. The warning (FCW) is raised when TTC falls to ``fcw_ttc_s``, braking starts when it
-falls to ``brake_ttc_s``, each once it has held on ``confirm_ticks`` consecutive ticks (the estimate
-of a box-based range is noisy). The demand is the deceleration that stops ``stop_gap_m`` short of
-the lead, c^2 / (2 (s - stop_gap_m)), times ``demand_margin``, at least ``min_deceleration`` and at
-most the vehicle's ``max_deceleration`` [m/s^2], and never lowered while the threat lasts. Once braking, the AEB brakes
-the ego to a standstill (through a lost track, at the last demand), as AEB systems do in these tests.
+From the tracked lead's gap s [m] and closing speed c = -d gap / dt [m/s], c at most the ego's own
+speed (every vehicle ahead drives the ego's way): time-to-collision TTC = s / c. The warning (FCW)
+is raised when TTC falls to ``fcw_ttc_s``, braking starts when it falls to ``brake_ttc_s``, each
+once it has held on ``confirm_ticks`` consecutive ticks (the estimate of a box-based range is
+noisy). The demand is the deceleration that stops ``stop_gap_m`` short of the lead,
+c^2 / (2 (s - stop_gap_m)), times ``demand_margin``, at least ``min_deceleration`` and at most the
+vehicle's ``max_deceleration`` [m/s^2], and never lowered while the threat lasts. Once braking, the
+AEB brakes the ego to a standstill (through a lost track, at the last demand), as AEB systems do in
+these tests.
 """
 
 from __future__ import annotations
@@ -51,7 +53,9 @@ class Aeb:
         if speed < STANDSTILL:
             self.braking = False
             return 0.0
-        closing = -lead.rate_mps if lead is not None else 0.0
+        # the vehicles ahead drive the ego's way: none closes in faster than the ego drives (a rate
+        # estimate from noisy far ranges can say otherwise, and would brake for a car 100 m away)
+        closing = min(-lead.rate_mps, speed) if lead is not None else 0.0
         if lead is None or closing <= 0.0:
             self._warn_ticks = self._threat_ticks = 0
             return self._demand if self.braking else 0.0  # braking holds through a lost track

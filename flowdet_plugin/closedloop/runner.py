@@ -172,7 +172,14 @@ def _drive(
                     shown = dets.boxes if cfg.perception == "detections" else _seen_boxes(frame)
                     pending.push(decision.available_t, (frame.t, pick_lead(frame.camera, frame.ego, shown)))
                 rec = frame_record(
-                    frame.t, frame.index, frame.regime.value, frame.ego.speed, decision.to_record(), dets, required, ignore
+                    frame.t,
+                    frame.index,
+                    frame.regime.value,
+                    frame.ego.speed,
+                    decision.to_record(),
+                    dets,
+                    required,
+                    ignore,
                 )
                 boxes.append((required, ignore, dets))
             else:

@@ -18,8 +18,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from flowdet_plugin.common.atomic import atomic_write_json, atomic_write_text
+from flowdet_plugin.protocols.conditions import DELAYED
 from flowdet_plugin.protocols.scoring import totals
-from flowdet_plugin.protocols.task import DELAYED
 from flowdet_plugin.sweep.store import RunStore
 
 SUITE_JSON = "suite.json"
@@ -52,7 +52,17 @@ def case_records(out: Path, keyed: list[tuple[str, dict]]) -> list[dict]:
         base = {"name": params["case"], "perception": params["perception"], "seed": params["seed"], "key": key}
         if rec["status"] != "ok":
             error = rec["error"] + "\n" + rec.get("traceback", "")
-            cases.append({**base, "family": params["family"], "error": error, "band": None, "points": 0.0, "passed": False, "time_s": 0.0})
+            cases.append(
+                {
+                    **base,
+                    "family": params["family"],
+                    "error": error,
+                    "band": None,
+                    "points": 0.0,
+                    "passed": False,
+                    "time_s": 0.0,
+                }
+            )
             continue
         result = {k: v for k, v in rec["result"].items() if k != "summary"}
         held = all(t["held"] for t in result["tolerances"].values())
@@ -65,7 +75,12 @@ def _failed_first(cases: list[dict]) -> None:
     by = {(c["name"], c["seed"], c["perception"]): c for c in cases}
     for c in cases:
         c["failed_first"] = None
-        if c["passed"] or c["error"] or c["perception"] in ("ground_truth", "none") or c["perception"].startswith(DELAYED):
+        if (
+            c["passed"]
+            or c["error"]
+            or c["perception"] in ("ground_truth", "none")
+            or c["perception"].startswith(DELAYED)
+        ):
             continue
         truth = by.get((c["name"], c["seed"], "ground_truth"))
         delayed = by.get((c["name"], c["seed"], f"{DELAYED}:{c['perception']}")) or (
@@ -111,7 +126,10 @@ def junit_xml(suite_name: str, cases: list[dict]) -> str:
         for c in mine:
             seed = "" if c["seed"] is None else f",seed={c['seed']}"
             case = ET.SubElement(
-                node, "testcase", classname=f"flowdet.{suite_name}.{family}", name=f"{c['name']}[{perception}{seed}]",
+                node,
+                "testcase",
+                classname=f"flowdet.{suite_name}.{family}",
+                name=f"{c['name']}[{perception}{seed}]",
                 time=f"{c['time_s']:.2f}",
             )
             props = ET.SubElement(case, "properties")
@@ -121,7 +139,9 @@ def junit_xml(suite_name: str, cases: list[dict]) -> str:
             if c["error"]:
                 ET.SubElement(case, "error", message=c["error"].splitlines()[0][:200]).text = c["error"]
             elif not c["passed"]:
-                why = f"band {c['band']}, impact at {c['impact_speed_kmh']} km/h" if c["impact"] else f"band {c['band']}"
+                why = (
+                    f"band {c['band']}, impact at {c['impact_speed_kmh']} km/h" if c["impact"] else f"band {c['band']}"
+                )
                 first = f"; failed first: {c['failed_first']}" if c.get("failed_first") else ""
                 ET.SubElement(case, "failure", message=f"{why}{first}").text = f"points {c['points']}{first}"
     ET.indent(root)

@@ -8,9 +8,10 @@ from __future__ import annotations
 from pathlib import Path
 
 from flowdet_plugin.export.staging import output_lock
+from flowdet_plugin.protocols.cases import expand
+from flowdet_plugin.protocols.conditions import DELAYED, condition
 from flowdet_plugin.protocols.results import JUNIT, SUITE_JSON, case_records, write_junit, write_suite_json
-from flowdet_plugin.protocols.suite import expand, load_suite, select
-from flowdet_plugin.protocols.task import DELAYED, condition
+from flowdet_plugin.protocols.suite import load_suite, select
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, action_set
 from flowdet_plugin.selection.config import DEFAULT_POLICY
 from flowdet_plugin.selection.controls import CONTROLS

@@ -54,7 +54,9 @@ class FamilySpec(_Strict):
     scoring: Scoring
     ego_kmh: tuple[float, ...] = Field(..., min_length=1, description="test speeds of the ego [km/h]")
     target_kmh: float = Field(0.0, ge=0.0, le=144.0, description="the target's speed [km/h]")
-    lead_kmh: tuple[float, ...] = Field((), description="cut_out: the lead's speed for each test speed [km/h]")
+    other_kmh: tuple[float, ...] = Field(
+        (), description="cut_in: the cutting-in car's, cut_out: the lead's speed, one per test speed [km/h]"
+    )
     overlaps_pct: tuple[float, ...] = Field((100.0,), min_length=1, description="[%] of the ego's width")
     headway_m: tuple[float, ...] = Field((), description="braking: gaps [m]")
     time_headway_s: float | None = Field(None, gt=0.0, description="braking: the gap as a time headway [s] instead")
@@ -68,7 +70,7 @@ class FamilySpec(_Strict):
 
     @model_validator(mode="after")
     def _grid(self) -> FamilySpec:
-        one_per_speed = {"cut_in": ("lane_change_ttc_s",), "cut_out": ("lane_change_ttc_s", "lead_kmh")}
+        one_per_speed = {"cut_in": ("lane_change_ttc_s", "other_kmh"), "cut_out": ("lane_change_ttc_s", "other_kmh")}
         for field in one_per_speed.get(self.kind, ()):
             if len(getattr(self, field)) != len(self.ego_kmh):
                 raise ValueError(f"{self.name}: {field} needs one value per ego_kmh entry ({len(self.ego_kmh)})")
@@ -77,8 +79,9 @@ class FamilySpec(_Strict):
                 raise ValueError(f"{self.name}: braking needs deceleration and one of headway_m, time_headway_s")
         if self.kind in ("stationary", "cut_out") and self.target_kmh != 0:
             raise ValueError(f"{self.name}: a {self.kind} family's target stands (target_kmh 0)")
-        if self.kind in ("moving", "cut_in") and any(v <= self.target_kmh for v in self.ego_kmh):
-            raise ValueError(f"{self.name}: every ego_kmh must exceed target_kmh ({self.target_kmh}) to close in")
+        targets = self.other_kmh if self.kind == "cut_in" else (self.target_kmh,) * len(self.ego_kmh)
+        if self.kind in ("moving", "cut_in") and any(v <= t for v, t in zip(self.ego_kmh, targets)):
+            raise ValueError(f"{self.name}: every ego_kmh must exceed the target's speed to close in")
         if any(not 0 < o <= 100 for o in self.overlaps_pct):
             raise ValueError(f"{self.name}: overlaps_pct must lie in (0, 100]")
         return self
@@ -123,137 +126,6 @@ class ProtocolCase(BaseModel):
     scenario: ScenarioSpec
 
 
-def _fmt(value: float) -> str:
-    return f"{value:g}"
-
-
-def _base(suite: SuiteSpec, name: str, ego_kmh: float, duration: float, set_kmh: float | None = None) -> dict:
-    return {
-        "name": name,
-        "description": f"{suite.name}: {name}",
-        "env_id": "highway-v0",
-        "road": {"lanes_count": suite.lanes_count, "vehicles_count": 0},
-        "traffic": {"recycle": False},
-        "ego": {
-            "lane_id": suite.ego_lane,
-            "initial_speed": ego_kmh * KMH,
-            "profile": [{"speed": (set_kmh or ego_kmh) * KMH, "duration": duration}],
-            "loop": False,
-            "max_acceleration": 3.0,
-            "max_deceleration": 10.0,
-        },
-        "camera": suite.camera.model_dump(),
-        "sensor": suite.sensor.model_dump(),
-        "duration": duration,
-        "seed": suite.seed,
-    }
-
-
-def _vehicle(gap: float, speed_kmh: float, *, offset: float = 0.0, lane: int = 0, **extra) -> dict:
-    profile = extra.pop("profile", [{"speed": speed_kmh * KMH, "duration": 1000.0}])
-    return {
-        "gap": gap,
-        "lane": lane,
-        "lateral_offset": offset,
-        "initial_speed": speed_kmh * KMH,
-        "profile": profile,
-        "max_deceleration": extra.pop("max_deceleration", 10.0),
-        "max_acceleration": 3.0,
-        **extra,
-    }
-
-
-def _cell(family: FamilySpec, ego_kmh: float) -> str:
-    if family.scoring == "acc":
-        return "ACC"
-    if family.scoring == "r152":
-        return "R152"
-    return "FCW" if family.fcw_from_kmh is not None and ego_kmh >= family.fcw_from_kmh else "AEB"
-
-
-def expand(suite: SuiteSpec) -> list[ProtocolCase]:
-    """Every case of ``suite``, in the order of its families and grids."""
-    cases = []
-    for fam in suite.families:
-        for i, ego in enumerate(fam.ego_kmh):
-            for case in _family_cases(suite, fam, i, ego):
-                cases.append(case)
-    return cases
-
-
-def _family_cases(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float) -> list[ProtocolCase]:
-    out = []
-    for overlap in fam.overlaps_pct:
-        offset = round((1 - overlap / 100) * EGO_WIDTH, 4)
-        o = "" if len(fam.overlaps_pct) == 1 and fam.kind in ("braking", "cut_in", "cut_out") else f"_o{_fmt(overlap)}"
-        common = {"ego_kmh": ego, "overlap_pct": overlap}
-        if fam.kind in ("stationary", "moving"):
-            closing = (ego - fam.target_kmh) * KMH
-            gap = round(closing * fam.start_ttc_s, 3)
-            duration = min(suite.max_duration_s, fam.start_ttc_s + ego * KMH / 4.0 + 3.0)
-            name = f"{fam.name}_{_fmt(ego)}kmh{o}"
-            spec = {**_base(suite, name, ego, duration), "lead": _vehicle(gap, fam.target_kmh, offset=offset)}
-            params = {**common, "target_kmh": fam.target_kmh, "start_gap_m": gap}
-            out.append(_case(fam, ego, name, params, "lead", spec))
-        elif fam.kind == "braking":
-            gaps = fam.headway_m or (round(fam.time_headway_s * ego * KMH, 3),)
-            for gap in gaps:
-                for decel in fam.deceleration:
-                    duration = min(suite.max_duration_s, fam.steady_s + ego * KMH / decel + 4.0)
-                    name = f"{fam.name}_{_fmt(ego)}kmh_d{_fmt(decel)}_h{_fmt(gap)}{o}"
-                    lead = _vehicle(
-                        gap,
-                        ego,
-                        offset=offset,
-                        profile=[{"speed": ego * KMH, "duration": fam.steady_s}, {"speed": 0.0, "duration": 1000.0}],
-                        max_deceleration=decel,
-                    )
-                    spec = {**_base(suite, name, ego, duration), "lead": lead}
-                    params = {**common, "target_kmh": ego, "headway_m": gap, "deceleration": decel}
-                    out.append(_case(fam, ego, name, params, "lead", spec, brake_at_s=fam.steady_s))
-        elif fam.kind == "cut_in":
-            ttc = fam.lane_change_ttc_s[i]
-            closing = (ego - fam.target_kmh) * KMH
-            gap = round(closing * max(fam.start_ttc_s, ttc + 2.0), 3)
-            duration = min(suite.max_duration_s, max(fam.start_ttc_s, ttc + 2.0) + ego * KMH / 4.0 + 4.0)
-            name = f"{fam.name}_{_fmt(ego)}v{_fmt(fam.target_kmh)}kmh_ttc{_fmt(ttc)}"
-            lead = _vehicle(gap, fam.target_kmh, lane=1, lane_change={"to_lane": 0, "ego_ttc_s": ttc})
-            spec = {**_base(suite, name, ego, duration), "lead": lead}
-            params = {**common, "target_kmh": fam.target_kmh, "lane_change_ttc_s": ttc, "start_gap_m": gap}
-            out.append(_case(fam, ego, name, params, "lead", spec))
-        else:  # cut_out
-            ttc, lead_kmh = fam.lane_change_ttc_s[i], fam.lead_kmh[i]
-            headway = suite.function.acc.time_headway_s if suite.function.acc is not None else 1.5
-            follow_gap = round(headway * lead_kmh * KMH + 4.0, 3)
-            ahead = round(lead_kmh * KMH * (ttc + 3.0), 3)  # the lead's gap to the parked car: 3 s of run-in
-            parked_gap = round(follow_gap + 5.0 + ahead, 3)  # the lead is 5 m long
-            duration = min(suite.max_duration_s, 3.0 + ttc + lead_kmh * KMH / 4.0 + 4.0)
-            name = f"{fam.name}_{_fmt(ego)}v{_fmt(lead_kmh)}kmh_ttc{_fmt(ttc)}"
-            lead = _vehicle(follow_gap, lead_kmh, lane_change={"to_lane": 1, "ahead_ttc_s": ttc})
-            spec = {
-                **_base(suite, name, lead_kmh, duration, set_kmh=ego),
-                "lead": lead,
-                "scripted": [_vehicle(parked_gap, 0.0, offset=offset)],
-            }
-            params = {**common, "lead_kmh": lead_kmh, "target_kmh": 0.0, "lane_change_ttc_s": ttc}
-            out.append(_case(fam, ego, name, params, "scripted[0]", spec, relative_kmh=lead_kmh))
-    return out
-
-
-def _case(fam: FamilySpec, ego: float, name: str, params: dict, target: str, spec: dict, **more) -> ProtocolCase:
-    relative = more.pop("relative_kmh", ego - params["target_kmh"])
-    return ProtocolCase(
-        name=name,
-        family=fam.name,
-        kind=fam.kind,
-        scoring=fam.scoring,
-        cell=_cell(fam, ego),
-        params={**params, "relative_kmh": round(relative, 4), **more},
-        target=target,
-        scenario=ScenarioSpec.model_validate(spec),
-    )
-
-
 def select(cases: list[ProtocolCase], patterns: list[str] | None) -> list[ProtocolCase]:
     """The cases whose name matches any of the shell-style ``patterns`` (all when None); an error
     naming a pattern that matches none."""
@@ -261,7 +133,9 @@ def select(cases: list[ProtocolCase], patterns: list[str] | None) -> list[Protoc
         return cases
     for pattern in patterns:
         if not any(fnmatch.fnmatchcase(c.name, pattern) for c in cases):
-            raise SuiteError(f"--cases {pattern!r} matches no case; cases are e.g. {', '.join(c.name for c in cases[:3])}")
+            raise SuiteError(
+                f"--cases {pattern!r} matches no case; cases are e.g. {', '.join(c.name for c in cases[:3])}"
+            )
     return [c for c in cases if any(fnmatch.fnmatchcase(c.name, p) for p in patterns)]
 
 
@@ -294,4 +168,6 @@ def load_suite(name_or_path: str) -> SuiteSpec:
     if name_or_path not in names:
         raise SuiteError(f"unknown suite {name_or_path!r}; shipped suites: {', '.join(names)} (or pass a .yaml path)")
     resource = resources.files("scenarios") / "suites" / f"{name_or_path}.yaml"
-    return parse_yaml_model(resource.read_text(encoding="utf-8"), f"{name_or_path} (suite)", SuiteSpec, "suite", SuiteError)
+    return parse_yaml_model(
+        resource.read_text(encoding="utf-8"), f"{name_or_path} (suite)", SuiteSpec, "suite", SuiteError
+    )

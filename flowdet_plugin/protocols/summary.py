@@ -17,16 +17,16 @@ def totals_table(data: dict) -> str:
             for f in families
         ]
         s = t["suite"]
-        rows.append([t["perception"], *cells, f"{s['points']:g} / {s['cases']} ({100 * s['share']:.0f} %)", s["passed"]])
+        rows.append(
+            [t["perception"], *cells, f"{s['points']:g} / {s['cases']} ({100 * s['share']:.0f} %)", s["passed"]]
+        )
     return markdown_table(["perception", *families, "suite points", "passed"], rows)
 
 
 def grid_table(data: dict, family: str, perception: str, seed=None) -> str:
     """One family under one condition as the protocols draw it: test speed (rows) x overlap (columns),
     each cell its band's letter (G Y O B R; ! an error) and the impact speed [km/h] where there was one."""
-    mine = [
-        c for c in data["cases"] if c["family"] == family and c["perception"] == perception and c["seed"] == seed
-    ]
+    mine = [c for c in data["cases"] if c["family"] == family and c["perception"] == perception and c["seed"] == seed]
     overlaps = sorted({c["params"]["overlap_pct"] for c in mine if "params" in c})
     speeds = sorted({c["params"]["ego_kmh"] for c in mine if "params" in c})
     rows = []

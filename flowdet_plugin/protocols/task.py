@@ -1,7 +1,6 @@
 """One protocol case under one perception condition: run in a sweep worker, its artefacts into DIR/runs/KEY/.
 
-A perception condition is ``ground_truth``, ``none``, ``ground_truth_delayed`` (the true boxes with the
-default policy's latencies) or ``ground_truth_delayed:POLICY``, or a policy name (its detections).
+The perception condition's name says what the function sees (``protocols/conditions.py``).
 """
 
 from __future__ import annotations
@@ -13,23 +12,11 @@ from pathlib import Path
 from flowdet_plugin.closedloop.plot import plot_closed_loop
 from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
 from flowdet_plugin.export.staging import staged_output_dir
+from flowdet_plugin.protocols.cases import expand
+from flowdet_plugin.protocols.conditions import condition
 from flowdet_plugin.protocols.measure import decided_rule, measure
 from flowdet_plugin.protocols.scoring import score
-from flowdet_plugin.protocols.suite import ProtocolCase, expand, load_suite
-from flowdet_plugin.report import report_beside
-from flowdet_plugin.selection.config import DEFAULT_POLICY
-
-DELAYED = "ground_truth_delayed"
-FIXED_CONDITIONS = ("ground_truth", "none")
-
-
-def condition(name: str) -> tuple[str, str]:
-    """(the runner's perception condition, the policy that runs) of a perception condition's name."""
-    if name in FIXED_CONDITIONS:
-        return name, DEFAULT_POLICY
-    if name == DELAYED or name.startswith(DELAYED + ":"):
-        return DELAYED, name.partition(":")[2] or DEFAULT_POLICY
-    return "detections", name
+from flowdet_plugin.protocols.suite import ProtocolCase, load_suite
 
 
 def find_case(suite_ref: str, name: str) -> ProtocolCase:
@@ -60,7 +47,9 @@ def run_case(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]
     trace, summary = run_closed_loop(cfg, spec=case.scenario, decided=decided_rule(case))
     summary["config"].pop("render_process")  # how it ran, not what: the trace is the same either way
     measured = measure(case, trace)
-    verdict = score(case.scoring, case.params["relative_kmh"], measured["impact_speed_kmh"], measured["speed_reduction_kmh"])
+    verdict = score(
+        case.scoring, case.params["relative_kmh"], measured["impact_speed_kmh"], measured["speed_reduction_kmh"]
+    )
     result = {
         "name": case.name,
         "family": case.family,

@@ -56,7 +56,11 @@ class ScenarioWorld:
         """The current state as tick ``index``; rendered when ``draw``, with its ground truth when
         ``ground_truth`` too (else ``objects`` stays None and whoever finishes the frame extracts it)."""
         snap = self.sim.snapshot()
-        truth = {"leader": self.sim.leader(), "crashed": bool(self.sim.ego.crashed), "scripted": self.sim.scripted_states()}
+        truth = {
+            "leader": self.sim.leader(),
+            "crashed": bool(self.sim.ego.crashed),
+            "scripted": self.sim.scripted_states(),
+        }
         tick = Tick(index, snap, truth=truth)
         if draw:
             with self.clock("render"):

@@ -10,6 +10,10 @@ and a render loop runs 2-10x slower.
 Workers never outlive their driver: local workers watch their parent and exit when it is gone
 (``exit_with_parent``); a local Ray started here is guarded by a ``ProcessReaper`` (its agents
 outlive a killed driver otherwise); on a cluster Ray ends a job's tasks when its driver exits.
+
+On a cluster this project's own packages reach the nodes through Ray's ``runtime_env`` (``py_modules``,
+``cluster_runtime_env``): nothing of flowdet is installed there. Its third-party dependencies (torch,
+highway-env, pybullet, OpenCV...) are not shipped: every node's Python must have them (the same image).
 """
 
 from __future__ import annotations
@@ -22,12 +26,15 @@ from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from importlib.util import find_spec
 
 from flowdet_plugin.common.processes import exit_with_parent, spawn_env, thread_env, worker_threads
 from flowdet_plugin.sweep.reaper import ProcessReaper
 
 Task = tuple[str, dict, str]  # key, parameters, artefact directory
 OnRecord = Callable[[str, dict], None]
+PACKAGES = ("flowdet_plugin", "scenarios", "renderers")  # the project's top-level packages, as pyproject lists them
+UPLOAD_EXCLUDES = ["__pycache__/", "*.pyc"]  # gitignore patterns, relative to each package's folder
 
 
 def error_record(params: dict, message: str, attempts: int, details: str = "") -> dict:
@@ -104,12 +111,45 @@ def check_reachable(address: str, timeout_s: float = 5.0) -> None:
         raise RuntimeError(f"--address {address}: no Ray cluster answers there ({exc.strerror or exc})") from None
 
 
+def package_dirs() -> list[str]:
+    """The folder of each of ``PACKAGES`` as this driver imports them (found without importing them)."""
+    dirs = []
+    for name in PACKAGES:
+        spec = find_spec(name)
+        if spec is None or spec.origin is None:
+            raise RuntimeError(f"backend 'ray': cannot find package {name} to ship to the cluster")
+        dirs.append(os.path.dirname(spec.origin))
+    return dirs
+
+
+def cluster_runtime_env(threads: int) -> dict:
+    """Ray's ``runtime_env`` for a job on a cluster: the thread caps of ``thread_env`` and this project's
+    packages as ``py_modules``.
+
+    Each package folder is zipped whole (package data included: detector and selection weights,
+    scenario and suite YAMLs, report templates; about 5 MiB zipped in all, Ray refuses 512 MiB),
+    bytecode caches left out; Ray uploads it once per content hash and puts it first on the workers'
+    ``sys.path``, before any installed copy. Third-party dependencies are not in it.
+    """
+    return {"env_vars": thread_env(threads), "py_modules": package_dirs(), "excludes": list(UPLOAD_EXCLUDES)}
+
+
+def ray_execute(params: dict, out: str, threads: int) -> dict:
+    """``safe_execute`` in a Ray worker; the record also names the Ray node that ran it (``node``)."""
+    import ray
+
+    return {**safe_execute(params, out, threads), "node": ray.get_runtime_context().get_node_id()}
+
+
 def run_ray(
     tasks: list[Task], workers: int, on_record: OnRecord, address: str | None = None, attempts: int = 3
 ) -> None:
     """Run ``tasks`` on Ray: the cluster at ``address``, or a local one with ``workers`` CPUs.
 
-    On a cluster every node needs this package installed (``pip install 'flowdet[ray]'``).
+    On a cluster this project's packages travel with the job (``cluster_runtime_env``): the nodes need
+    no flowdet install, only its third-party dependencies (torch, highway-env, pybullet, ...) in their
+    Python, as on this machine (the same image). A local Ray runs on this machine's install.
+    Each record also names the Ray node that ran it (``node``).
     """
     try:
         import ray
@@ -125,10 +165,10 @@ def run_ray(
             include_dashboard=False,
             log_to_driver=False,
             configure_logging=False,
-            runtime_env={"env_vars": thread_env(threads)},
+            runtime_env=cluster_runtime_env(threads) if address else {"env_vars": thread_env(threads)},
         )
     try:
-        remote = ray.remote(num_cpus=1, max_retries=attempts - 1)(safe_execute)
+        remote = ray.remote(num_cpus=1, max_retries=attempts - 1)(ray_execute)
         refs = {remote.remote(params, out, threads): (key, params) for key, params, out in tasks}
         while refs:
             done, _ = ray.wait(list(refs), num_returns=1)

@@ -49,7 +49,8 @@ def scenario_content(name_or_path: str) -> dict:
 
 def case_content(suite_ref: str, case: str) -> dict:
     """A protocol case as run: its expanded scenario, parameters and scoring, and the suite's function."""
-    from flowdet_plugin.protocols.suite import SuiteError, expand, load_suite
+    from flowdet_plugin.protocols.cases import expand
+    from flowdet_plugin.protocols.suite import SuiteError, load_suite
 
     try:
         suite = load_suite(suite_ref)
