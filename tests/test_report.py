@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
@@ -20,6 +21,8 @@ from flowdet_plugin.cli import main
 from flowdet_plugin.export.staging import write_manifest
 from flowdet_plugin.report import REPORT, ReportError, rebuild_reports, write_report
 from flowdet_plugin.report.browser import chromium_path
+from flowdet_plugin.report.grids import BAND_COLOURS, family_grids
+from flowdet_plugin.report.timeline import TIMELINE_PNG, frames_of, target_of
 
 HOSTILE_NAME = '<script>window.__owned = 1</script> & "quoted" <b>bold</b>'
 
@@ -192,16 +195,176 @@ def test_an_experiments_markdown_cannot_run_script_or_fetch_from_the_network(tmp
 
 
 def test_a_page_that_cannot_be_made_costs_the_run_nothing(tmp_path, monkeypatch, capsys):
-    from flowdet_plugin.report import pages
+    from flowdet_plugin.report import registry
 
     def broken(folder):
         raise KeyError("a page bug")
 
-    monkeypatch.setitem(pages.PAGES, "run", broken)
+    monkeypatch.setitem(registry.PAGES, "run", broken)
     out = tmp_path / "run"
     assert main(["run", str(small_scenario(tmp_path)), "--frames", "3", "--no-video", "--out", str(out)]) == 0
     assert "warning: report.html not written (KeyError" in capsys.readouterr().err
     assert (out / "summary.json").is_file() and (out / "frames.jsonl").is_file() and not (out / REPORT).exists()
+
+
+# --- a protocol suite's pages --------------------------------------------------------------------------
+
+SUITE_CASES = ("CCRs_10kmh_o100", "CCRs_20kmh_o100", "CCRb_50kmh_d6_h12")
+
+
+@pytest.fixture(scope="module")
+def suite_run(tmp_path_factory) -> Path:
+    """``flowdet test-scenarios SUITE`` on three Euro NCAP AEB cases (two CCRs grid cells, one CCRb case) with no
+    perception and with ground truth, at a small camera (about 15 s on 2 cores)."""
+    from importlib import resources
+
+    root = tmp_path_factory.mktemp("suite")
+    data = yaml.safe_load((resources.files("scenarios") / "suites" / "euro_ncap_aeb.yaml").read_text())
+    data["camera"].update(width=256, height=160)  # the physics does not depend on the camera's size
+    (root / "aeb_small.yaml").write_text(yaml.safe_dump(data))
+    argv = ["test-scenarios", str(root / "aeb_small.yaml"), "--cases", *SUITE_CASES]
+    argv += ["--perception", "none", "ground_truth", "--workers", "1", "--out", str(root / "out")]
+    assert main(argv) == 1  # with no perception the ego hits
+    return root / "out"
+
+
+class _Cells(HTMLParser):
+    """The grid cells of a suite page: one dict a cell with its grid, case, band, class, text and link."""
+
+    def __init__(self):
+        super().__init__()
+        self.grid, self.cells, self.ids = None, [], set()
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if "id" in a:
+            self.ids.add(a["id"])
+        if "data-grid" in a:
+            self.grid = a["data-grid"]
+        elif "data-case" in a and self.grid:
+            self.cells.append({"grid": self.grid, "case": a["data-case"], "band": a["data-band"], "css": a["class"]})
+            self.cells[-1].update(title=a["title"], href=None, text="")
+        elif tag == "a" and self.cells and self.cells[-1]["href"] is None and self.cells[-1].get("open", True):
+            self.cells[-1]["href"] = a["href"]
+
+    def handle_endtag(self, tag):
+        if tag in ("td", "li") and self.cells:
+            self.cells[-1]["open"] = False
+
+    def handle_data(self, data):
+        if self.cells and self.cells[-1].get("open", True):
+            self.cells[-1]["text"] += data
+
+
+def _grid_cells(html: str) -> tuple[dict[tuple[str, str], dict], set[str]]:
+    parser = _Cells()
+    parser.feed(html)
+    return {(c["grid"], c["case"]): c for c in parser.cells}, parser.ids
+
+
+def test_a_suite_folder_gets_grids_per_perception_linked_to_a_page_per_case(suite_run):
+    html = (suite_run / REPORT).read_text()
+    data = json.loads((suite_run / "suite.json").read_text())
+    cells, _ = _grid_cells(html)
+    assert len(cells) == len(data["cases"]) == 6
+    assert "3 cases x 2 perception conditions; " in html and "green: no impact" in html
+    assert data["suite"]["protocol"] in html
+    none_10, none_20 = cells["CCRs[none]", "CCRs_10kmh_o100"], cells["CCRs[none]", "CCRs_20kmh_o100"]
+    assert (none_10["band"], none_10["css"], none_10["text"]) == ("orange", "band band-orange", "10")  # 10 km/h
+    assert (none_20["band"], none_20["css"], none_20["text"]) == ("brown", "band band-brown", "20")
+    for name in SUITE_CASES[:2]:
+        truth = cells["CCRs[ground_truth]", name]
+        assert (truth["band"], truth["css"], truth["text"]) == ("green", "band band-green", "")
+    assert '<td class="band band-orange" data-case="CCRs_10kmh_o100"' in html  # a test-speed x overlap grid
+    assert '<li class="band band-' in html.split('data-family="CCRb"')[1]  # headway x deceleration: case by case
+    for case in data["cases"]:
+        cell = cells[f"{case['family']}[{case['perception']}]", case["name"]]
+        assert cell["band"] == case["band"] and cell["href"] == f"runs/{case['key']}/{REPORT}"
+        page = (suite_run / cell["href"]).read_text()  # the link works: the case's page is there
+        assert f"suite case · {case['name']} · {case['perception']}" in page
+        assert f'data-field="verdict">{case["band"]}:' in page and f'href="../../{REPORT}"' in page
+        assert (suite_run / "runs" / case["key"] / TIMELINE_PNG).is_file()
+
+
+def test_a_case_page_holds_its_measured_values_and_the_detection_timeline_of_its_target(suite_run):
+    data = json.loads((suite_run / "suite.json").read_text())
+    case = next(c for c in data["cases"] if c["name"] == "CCRs_20kmh_o100" and c["perception"] == "ground_truth")
+    folder = suite_run / "runs" / case["key"]
+    html = (folder / REPORT).read_text()
+    for label, key in (("AEB onset [s]", "aeb_s"), ("true distance at first detection [m]", "first_detection_m")):
+        assert f"<td>{label}</td><td>{round(case[key], 3) + 0.0:g}</td>" in html
+    assert "<td>ego speed [km/h]</td>" in html and '<td class="pass">pass</td>' in html  # a tolerance held
+    assert html.count('<img src="data:image/png;base64,') == 2  # the timeline and closed_loop.png
+    trace = [json.loads(line) for line in (folder / "trace.jsonl").read_text().splitlines()]
+    frames = frames_of(trace, "lead")
+    assert [f.true_gap_m for f in frames] == [r["closed_loop"]["scripted"][0]["gap_m"] for r in trace]
+    assert sum(len(f.arrived) for f in frames) > 0 and frames[0].estimate_m is not None  # ground truth arrives
+    assert target_of({"ego_kmh": 70.0, "lead_kmh": 50.0}) == "scripted[0]" and target_of(case["params"]) == "lead"
+    vehicles = [{"name": "lead", "gap_m": 9.0, "lane": 0}, {"name": "scripted[0]", "gap_m": 40.0, "lane": 0}]
+    cut_out = [{"t": 0.0, "closed_loop": {"scripted": vehicles, "arrived": [[0.0, None]], "estimate": None}}]
+    (frame,) = frames_of(cut_out, "scripted[0]")
+    assert (frame.true_gap_m, frame.estimate_m, frame.arrived) == (40.0, None, ((0.0, None),))
+
+
+def test_report_rebuilds_the_suite_page_and_every_case_page_from_the_files_alone(suite_run, tmp_path):
+    copy = copy_tree(suite_run, tmp_path / "suite")
+    pages = sorted(copy.rglob(REPORT))
+    assert len(pages) == 7
+    before = {p: p.read_text() for p in pages}
+    for p in [*pages, *copy.rglob(TIMELINE_PNG)]:
+        p.unlink()
+    written = rebuild_reports(copy)
+    assert sorted(written) == pages and written[-1] == copy / REPORT  # the case pages first
+    assert {p: p.read_text() for p in pages} == before  # the same pages, from the files alone
+    (copy / "runs" / json.loads((copy / "suite.json").read_text())["cases"][0]["key"] / REPORT).unlink()
+    write_report(copy)  # the suite page makes a case page it links that is missing
+    assert {p: p.read_text() for p in pages} == before
+
+
+def test_a_suite_case_that_raised_is_a_grey_cell_linked_to_its_error_and_file_text_is_escaped(suite_run, tmp_path):
+    copy = copy_tree(suite_run, tmp_path / "suite")
+    data = json.loads((copy / "suite.json").read_text())
+    i, case = next((i, c) for i, c in enumerate(data["cases"]) if c["name"] == "CCRs_20kmh_o100")
+    data["cases"][i] = {  # as protocols/results.case_records writes a run that raised (no params)
+        **{k: case[k] for k in ("name", "perception", "seed", "key", "family")},
+        **{"error": "RuntimeError: <b>boom</b>\nTraceback ...", "band": None, "points": 0.0, "passed": False},
+        **{"time_s": 0.0, "failed_first": None},
+    }
+    data["suite"]["protocol"] = HOSTILE_NAME
+    (copy / "suite.json").write_text(json.dumps(data))
+    for p in (copy / "runs" / case["key"]).iterdir():  # a run that raised leaves no folder
+        p.unlink()
+    (copy / "runs" / case["key"]).rmdir()
+    html = write_report(copy).read_text()
+    cells, ids = _grid_cells(html)
+    error = cells[f"CCRs[{case['perception']}]", "CCRs_20kmh_o100"]  # in the grid: its params from the other run
+    assert (error["band"], error["css"], error["text"]) == ("error", "band band-error", "!")
+    assert error["href"] == f"#error-{case['key']}" and f"error-{case['key']}" in ids
+    assert f'<td><a href="#error-{case["key"]}">CCRs_20kmh_o100</a></td>' in html  # its row in the cases table
+    assert "RuntimeError: &lt;b&gt;boom&lt;/b&gt;" in html and "<b>boom</b>" not in html
+    assert HOSTILE_NAME not in html and "&lt;script&gt;window.__owned = 1&lt;/script&gt;" in html
+    assert "1 error under" in html
+
+
+def test_families_beyond_speed_and_overlap_are_drawn_case_by_case():
+    def case(name, family, **params):
+        base = {"perception": "ground_truth", "seed": None, "key": name, "band": "green", "points": 1.0}
+        return {"name": name, "family": family, "params": params, **base, "passed": True, "impact": False}
+
+    cases = [
+        case("CCRs_10kmh_o50", "CCRs", ego_kmh=10.0, overlap_pct=50.0, target_kmh=0.0, start_gap_m=6.2),
+        case("CCRs_10kmh_o100", "CCRs", ego_kmh=10.0, overlap_pct=100.0, target_kmh=0.0, start_gap_m=6.2),
+        case("CCRb_50kmh_d6_h12", "CCRb", ego_kmh=50.0, overlap_pct=100.0, target_kmh=50.0, headway_m=12.0),
+        case("CutIn_50v10kmh", "CutIn", ego_kmh=50.0, overlap_pct=100.0, target_kmh=10.0, lane_change_ttc_s=2.5),
+        case("CutIn_120v70kmh", "CutIn", ego_kmh=120.0, overlap_pct=100.0, target_kmh=70.0, lane_change_ttc_s=3.0),
+    ]
+    grids = family_grids(cases, lambda c: None)
+    (ccrs,) = grids["CCRs"]
+    assert ccrs.columns == ("50 %", "100 %") and [label for label, _ in ccrs.rows] == ["10"]
+    assert [g.cells and [c.name for c in g.cells] for g in grids["CCRb"] + grids["CutIn"]] == [
+        ["CCRb_50kmh_d6_h12"],
+        ["CutIn_50v10kmh", "CutIn_120v70kmh"],
+    ]
 
 
 # --- in a real browser -------------------------------------------------------------------------------
@@ -361,3 +524,31 @@ def test_compare_and_experiment_pages_hold_their_files_numbers(folders, page):
     ]
     assert page.eval_on_selector_all("section table tbody tr", "rows => rows.length") > 0
     assert all(w > 0 for w in _images_loaded(page))
+
+
+@needs_browser
+def test_suite_grids_render_in_their_band_colours_uncut_and_each_cell_opens_its_case_page(suite_run, page):
+    _open(page, suite_run / REPORT)
+    cells = page.eval_on_selector_all(
+        "[data-grid] [data-case]",
+        "cs => cs.map((c) => ({case: c.dataset.case, band: c.dataset.band, bg: getComputedStyle(c).backgroundColor}))",
+    )
+    assert len(cells) == 6
+    for c in cells:
+        hex_colour = BAND_COLOURS[c["band"]].lstrip("#")
+        assert c["bg"] == "rgb({}, {}, {})".format(*(int(hex_colour[i : i + 2], 16) for i in (0, 2, 4))), c
+    cut = page.evaluate(
+        """() => [...document.querySelectorAll("[data-grid]")].filter((g) =>
+            g.getBoundingClientRect().right > document.documentElement.clientWidth
+            || g.scrollWidth > g.clientWidth + 1).map((g) => g.dataset.grid)"""
+    )
+    assert cut == [] and page.evaluate("document.documentElement.scrollWidth <= window.innerWidth")
+    page.click('[data-grid="CCRs[none]"] [data-case="CCRs_20kmh_o100"] a')
+    page.wait_for_load_state("load")
+    assert page.inner_text('[data-field="verdict"]').startswith("brown: impact at 20")
+    assert len(_images_loaded(page)) == 2 and all(w > 0 for w in _images_loaded(page))
+    measured = {r["measured"]: r["value"] for r in _table(page, "measured")}
+    assert measured["impact"] == "yes" and measured["impact speed (relative) [km/h]"] == "20"
+    page.click('[data-field="suite-link"]')
+    page.wait_for_load_state("load")
+    assert page.title() == "flowdet suite · euro_ncap_aeb"

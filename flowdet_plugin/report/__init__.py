@@ -12,7 +12,8 @@ from pathlib import Path
 
 from flowdet_plugin.common.atomic import atomic_write_text
 from flowdet_plugin.export.staging import MANIFEST, read_manifest
-from flowdet_plugin.report.pages import PAGES, REPORT, ReportError, files_of
+from flowdet_plugin.report.pages import REPORT, ReportError, files_of
+from flowdet_plugin.report.registry import PAGES, is_suite_folder
 from flowdet_plugin.report.render import render_page
 
 __all__ = ["REPORT", "ReportError", "rebuild_reports", "report_beside", "write_report"]
@@ -34,12 +35,27 @@ def _command(folder: Path) -> str:
     return manifest["command"]
 
 
+def _case_pages_missing(folder: Path) -> None:
+    """A protocol suite's case pages (DIR/runs/KEY/report.html) that are not there yet, each made as
+    ``report_beside`` makes one: the suite page links them, and its runs' workers do not write them."""
+    if not is_suite_folder(folder) or not (folder / "runs").is_dir():
+        return
+    for run in sorted((folder / "runs").iterdir()):
+        if run.is_dir() and not run.name.startswith(".") and not (run / REPORT).exists() and read_manifest(run):
+            report_beside(run)
+
+
 def write_report(folder: Path) -> Path:
-    """DIR/report.html for the folder flowdet wrote at DIR; its path. A ``ReportError`` names what is wrong."""
+    """DIR/report.html for the folder flowdet wrote at DIR; its path. A ``ReportError`` names what is wrong.
+
+    For a protocol suite's folder, first the case pages it links that are missing (one that cannot be made
+    is a warning, and its cell has no link)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise ReportError(f"{folder}: no such folder")
     command = _command(folder)
+    if command == "test-scenarios":
+        _case_pages_missing(folder)
     template, context = PAGES[command](folder)
     html = render_page(template, {**context, "manifest": read_manifest(folder), "files": files_of(folder)})
     atomic_write_text(folder / REPORT, html)
@@ -61,7 +77,8 @@ def report_beside(folder: Path) -> Path | None:
 
 
 def rebuild_reports(folder: Path) -> list[Path]:
-    """``flowdet report DIR``: DIR's page and, for a sweep or scenario tests, first each run's page it links."""
+    """``flowdet report DIR``: DIR's page and, for a sweep, scenario tests or a protocol suite, first each run's
+    (each case's) page it links."""
     folder = Path(folder)
     written = []
     if folder.is_dir() and _command(folder) in FOLDERS_WITH_RUNS and (folder / "runs").is_dir():

@@ -111,7 +111,7 @@ def files_of(folder: Path) -> list[dict]:
 SOURCES = {"clip": "recorded clip", "video_file": "video file", "images": "image folder"}
 
 
-def _settings(config: dict, scenario: dict, not_shown: tuple[str, ...] = ()) -> Table:
+def settings_table(config: dict, scenario: dict, not_shown: tuple[str, ...] = ()) -> Table:
     """The scenario the run used (name, seed, camera) and its configuration; where the frames came from."""
     source = next(((label, config[k]) for k, label in SOURCES.items() if config.get(k) is not None), None)
     shown = {
@@ -187,7 +187,7 @@ def run_page(folder: Path) -> tuple[str, dict]:
     return "run.html.j2", {
         "title": f"run · {name} · {config['policy']}",
         "scenario": name,
-        "settings": _settings(config, scenario),
+        "settings": settings_table(config, scenario),
         "operating_point": _operating_point(summary.get("operating_point")),
         "actions": _actions(summary),
         "scores": score_table(summary) if "overall" in summary else None,
@@ -215,7 +215,7 @@ def case_page(folder: Path) -> tuple[str, dict]:
         "scenario": config["scenario"],
         "outcome": outcome(summary["criteria"]),
         "criteria": criteria_table(summary["criteria"]),
-        "settings": _settings(config, summary.get("scenario", {})),
+        "settings": settings_table(config, summary.get("scenario", {})),
         "measured": key_values("measured", {k: v for k, v in summary["measured"].items() if k != "timely_recall"}),
         "scores": score_table(summary),
         "queue": queue_table(summary),
@@ -240,7 +240,7 @@ def compare_page(folder: Path) -> tuple[str, dict]:
     return "compare.html.j2", {
         "title": f"compare · {scenario.get('name', data['config']['scenario'])}",
         "scenario": scenario.get("name", data["config"]["scenario"]),
-        "settings": _settings(data["config"], scenario, ("policy", "video")),
+        "settings": settings_table(data["config"], scenario, ("policy", "video")),
         "operating_point": _operating_point(data.get("operating_point")),
         "policies": Table("policies", POLICY_HEADER, policy_rows(policies)),
         "per_regime": Table("per_regime", regime_header, per_regime),
@@ -249,7 +249,7 @@ def compare_page(folder: Path) -> tuple[str, dict]:
     }
 
 
-def _run_link(folder: Path, key: str) -> str | None:
+def run_link(folder: Path, key: str) -> str | None:
     return f"runs/{key}/{REPORT}" if (folder / "runs" / key / REPORT).is_file() else None
 
 
@@ -268,7 +268,7 @@ def tests_page(folder: Path) -> tuple[str, dict]:
             results = {r["name"]: r for r in c["results"]}
             cells = [_criterion_cell(results[n]) if n in results else "–" for n in criteria]
             status = verdict(case_outcome(c))
-            rows.append([Cell(c["name"], href=_run_link(folder, c["key"])), status, c["time_s"], *cells])
+            rows.append([Cell(c["name"], href=run_link(folder, c["key"])), status, c["time_s"], *cells])
         suites.append(Table(scenario, ("case", "result", "time [s]", *criteria), rows))
     outcomes = [case_outcome(c) for c in cases]
     errors = [{"name": f"{c['scenario']} {c['name']}", "text": c["error"]} for c in cases if c["error"]]
@@ -359,7 +359,7 @@ def sweep_page(folder: Path) -> tuple[str, dict]:
             errors.append({"name": name, "text": rec.get("error", "") + "\n" + rec.get("traceback", "")})
         runs.append(
             [
-                Cell(key, href=_run_link(folder, key)),
+                Cell(key, href=run_link(folder, key)),
                 p["scenario"],
                 p["policy"],
                 p["seed"],
@@ -413,13 +413,3 @@ def experiment_page(folder: Path) -> tuple[str, dict]:
         "scenario": None,
         "sections": sections,
     }
-
-
-PAGES = {
-    "run": run_page,
-    "closed-loop": case_page,
-    "compare": compare_page,
-    "test-scenarios": tests_page,
-    "sweep": sweep_page,
-    "experiment": experiment_page,
-}
