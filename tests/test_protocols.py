@@ -16,7 +16,7 @@ from flowdet_plugin.protocols.scoring import band, r152_limit, score
 from flowdet_plugin.protocols.suite import SuiteError, load_suite, select, suite_names
 from scenarios.simulation import ScenarioSimulation
 
-SMALL_CAMERA = {"width": 256, "height": 160}  # the physics does not depend on the camera's size
+SMALL_CAMERA = {"width": 160, "height": 96}  # the physics depends on neither the camera's size nor its effects
 
 
 def test_the_shipped_suites_expand_into_the_protocols_grids():
@@ -115,6 +115,7 @@ def small_aeb_suite(tmp_path_factory):
     folder = tmp_path_factory.mktemp("suite")
     data = yaml.safe_load(open(next(p for p in _suite_files() if p.name == "euro_ncap_aeb.yaml")))
     data["camera"].update(SMALL_CAMERA)
+    data["sensor"] = {}
     path = folder / "aeb_small.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
