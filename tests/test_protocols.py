@@ -140,3 +140,26 @@ def test_physics_sanity_perfect_perception_avoids_every_aeb_cell_and_none_hits_a
         assert c["impact"] and c["impact_speed_kmh"] == pytest.approx(c["params"]["relative_kmh"], abs=2.0), c["name"]
     suite = json.loads((tmp_path / "none" / "suite.json").read_text())
     assert suite["totals"][0]["suite"]["passed"] == 0 and (tmp_path / "none" / "junit.xml").is_file()
+
+
+def test_the_suite_command_writes_its_results_resumes_and_refuses_a_foreign_folder(small_aeb_suite, tmp_path, capsys):
+    from flowdet_plugin.cli import main
+
+    out = tmp_path / "out"
+    args = ["test-scenarios", str(small_aeb_suite), "--cases", "CCRs_10kmh_o100", "--perception", "none"]
+    assert main([*args, "--out", str(out)]) == 1  # blind: it hits, the case fails
+    printed = capsys.readouterr().out
+    assert "1 runs: 0 already done, 1 ok" in printed and "| none | 0.5 / 1 |" in printed
+    junit = (out / "junit.xml").read_text()
+    assert 'name="CCRs_10kmh_o100[none]"' in junit and "band orange, impact at 10.0 km/h" in junit
+    assert 'name="impact_speed_kmh" value="10.0"' in junit
+    (case,) = json.loads((out / "suite.json").read_text())["cases"]
+    assert case["band"] == "orange" and case["impact_speed_kmh"] == pytest.approx(10.0, abs=2.0)
+    assert (out / "report.html").is_file() and (out / "runs" / case["key"] / "report.html").is_file()
+    assert main([*args, "--out", str(out)]) == 1
+    assert "1 runs: 1 already done" in capsys.readouterr().out
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    assert main([*args, "--out", str(foreign)]) == 2
+    assert (foreign / "notes.txt").read_text() == "mine" and sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
