@@ -8,7 +8,9 @@ to m/s for the scenario.
 
 from __future__ import annotations
 
-from flowdet_plugin.protocols.suite import EGO_WIDTH, KMH, FamilySpec, ProtocolCase, SuiteSpec
+from pydantic import ValidationError
+
+from flowdet_plugin.protocols.suite import EGO_WIDTH, KMH, FamilySpec, ProtocolCase, SuiteError, SuiteSpec
 from scenarios.spec import ScenarioSpec
 
 STOP_DECELERATION = 4.0  # [m/s^2] a case lasts long enough to stop from its test speed at this
@@ -18,8 +20,12 @@ LEAD_LENGTH = 5.0  # [m] a car's length, between the ego's gap to the lead and t
 
 
 def expand(suite: SuiteSpec) -> list[ProtocolCase]:
-    """Every case of ``suite``, in the order of its families and grids."""
-    return [case for fam in suite.families for case in family_cases(suite, fam)]
+    """Every case of ``suite``, in the order of its families and grids; a ``SuiteError`` naming the suite,
+    family and case whose scenario is invalid (e.g. a start gap beyond 200 m)."""
+    try:
+        return [case for fam in suite.families for case in family_cases(suite, fam)]
+    except SuiteError as err:
+        raise SuiteError(f"suite {suite.name}: {err}") from None
 
 
 def family_cases(suite: SuiteSpec, fam: FamilySpec) -> list[ProtocolCase]:
@@ -101,6 +107,11 @@ def _cell(fam: FamilySpec, ego_kmh: float) -> str:
 
 def _case(fam: FamilySpec, ego: float, name: str, params: dict, target: str, spec: dict, **more) -> ProtocolCase:
     relative = more.pop("relative_kmh", ego - params["target_kmh"])
+    try:
+        scenario = ScenarioSpec.model_validate(spec)
+    except ValidationError as err:
+        where = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in err.errors())
+        raise SuiteError(f"family {fam.name}, case {name}: its scenario is invalid ({where})") from None
     return ProtocolCase(
         name=name,
         family=fam.name,
@@ -109,7 +120,7 @@ def _case(fam: FamilySpec, ego: float, name: str, params: dict, target: str, spe
         cell=_cell(fam, ego),
         params={**params, "relative_kmh": round(relative, 4), **more},
         target=target,
-        scenario=ScenarioSpec.model_validate(spec),
+        scenario=scenario,
     )
 
 
