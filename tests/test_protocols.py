@@ -61,7 +61,7 @@ def test_a_suite_yaml_error_names_the_file_and_field(tmp_path):
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(SuiteError, match=r"bad.yaml(.|\n)*overlaps_pct must lie in"):
         load_suite(str(path))
-    data["families"][0].update(overlaps_pct=[100], start_ttc_s=12.0)  # 60 km/h x 12 s: 200 m is the limit
+    data["families"][0].update(overlaps_pct=[100], start_ttc_s=13.0)  # 60 km/h x 13 s: 217 m, past the 200 m limit
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(SuiteError, match=r"family Stationary, case Stationary_60kmh_o100: .*lead.gap"):
         expand(load_suite(str(path)))
