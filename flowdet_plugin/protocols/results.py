@@ -23,6 +23,7 @@ from flowdet_plugin.protocols.scoring import totals
 from flowdet_plugin.sweep.store import RunStore
 
 SUITE_JSON = "suite.json"
+SUITE_MD = "suite.md"
 JUNIT = "junit.xml"
 VALUES = (  # what each case reports, in order (the JUnit properties)
     "impact",

@@ -1,17 +1,19 @@
 """``flowdet test-scenarios SUITE``: every case x perception condition x seed of a suite, resumable, locally
 or on Ray, into DIR/runs/ (one record and folder per run, as a sweep's), then suite.json, junit.xml and
-report.html.
+report.html (and suite.md: the same in text).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from flowdet_plugin.common.atomic import atomic_write_text
 from flowdet_plugin.export.staging import output_lock
 from flowdet_plugin.protocols.cases import expand
 from flowdet_plugin.protocols.conditions import DELAYED, condition
-from flowdet_plugin.protocols.results import JUNIT, SUITE_JSON, case_records, write_junit, write_suite_json
+from flowdet_plugin.protocols.results import JUNIT, SUITE_JSON, SUITE_MD, case_records, write_junit, write_suite_json
 from flowdet_plugin.protocols.suite import load_suite, select
+from flowdet_plugin.protocols.summary import suite_markdown
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, action_set
 from flowdet_plugin.selection.config import DEFAULT_POLICY
 from flowdet_plugin.selection.controls import CONTROLS
@@ -95,11 +97,12 @@ def run_suite(
             address=address,
             command=COMMAND,
             label=f"suite {suite.name}",
-            stale=(JUNIT, SUITE_JSON, REPORT),
+            stale=(JUNIT, SUITE_JSON, SUITE_MD, REPORT),
         )
         cases = case_records(Path(out), keyed)
         header = {"name": suite.name, "protocol": suite.protocol, "function": suite.function.model_dump()}
         timing = {"wall_s": counts["wall_s"], "case_s": sum(c["time_s"] for c in cases)}
         data = write_suite_json(out, header, cases, timing)
+        atomic_write_text(Path(out) / SUITE_MD, suite_markdown(data) + "\n")
         write_junit(out, suite.name, cases)
     return {**data, "counts": counts}

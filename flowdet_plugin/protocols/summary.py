@@ -1,4 +1,5 @@
-"""A suite run in text: the totals per perception condition and each family's grid (suite.json's data)."""
+"""A suite run in text (suite.md, the command's output): the totals per perception condition, what did not pass, and
+each family's grid (from suite.json's data)."""
 
 from __future__ import annotations
 
@@ -23,22 +24,81 @@ def totals_table(data: dict) -> str:
     return markdown_table(["perception", *families, "suite points", "passed"], rows)
 
 
-def grid_table(data: dict, family: str, perception: str, seed=None) -> str:
-    """One family under one condition as the protocols draw it: test speed (rows) x overlap (columns),
-    each cell its band's letter (G Y O B R; ! an error) and the impact speed [km/h] where there was one."""
-    mine = [c for c in data["cases"] if c["family"] == family and c["perception"] == perception and c["seed"] == seed]
-    overlaps = sorted({c["params"]["overlap_pct"] for c in mine if "params" in c})
-    speeds = sorted({c["params"]["ego_kmh"] for c in mine if "params" in c})
+def family_grid(data: dict, family: str, seed=None) -> str:
+    """One family as the protocols draw it, every perception condition side by side: a row per test speed
+    (or per case, where the cases differ by more than speed and overlap: a braking target's headway and
+    deceleration, cut-ins), a column per condition; a cell holds each overlap's band letter, in the order
+    of the header, with the relative impact speed [km/h] where there was one."""
+    mine = [c for c in data["cases"] if c["family"] == family and c["seed"] == seed and "params" in c]
+    perceptions = list(dict.fromkeys(c["perception"] for c in mine))
+    overlaps = sorted({c["params"]["overlap_pct"] for c in mine})
+    names = list(dict.fromkeys(c["name"] for c in mine))
+    by_speed = len({(c["params"]["ego_kmh"], c["params"]["overlap_pct"]) for c in mine}) == len(names)
     rows = []
-    for v in speeds:
-        row = [f"{v:g}"]
-        for o in overlaps:
-            hit = [c for c in mine if c["params"]["ego_kmh"] == v and c["params"]["overlap_pct"] == o]
-            row.append(", ".join(_mark(c) for c in hit) or "")
+    for key in sorted({c["params"]["ego_kmh"] for c in mine}) if by_speed else names:
+        row = [f"{key:g}" if by_speed else key]
+        for p in perceptions:
+            hits = [
+                c for c in mine if c["perception"] == p and (c["params"]["ego_kmh"] if by_speed else c["name"]) == key
+            ]
+            hits.sort(key=lambda c: c["params"]["overlap_pct"])
+            row.append(" ".join(_mark(c) for c in hits))
         rows.append(row)
-    return markdown_table(["ego km/h", *(f"{o:g} %" for o in overlaps)], rows)
+    first = "ego km/h" if by_speed else "case"
+    order = " / ".join(f"{o:g} %" for o in overlaps)
+    return markdown_table([f"{first} (overlap {order})" if len(overlaps) > 1 else first, *perceptions], rows)
+
+
+def _row_key(case: dict, by_speed: bool):
+    return case["params"]["ego_kmh"] if by_speed else case["name"]
 
 
 def _mark(case: dict) -> str:
     mark = BAND_MARK[case["band"]]
-    return f"{mark} {case['impact_speed_kmh']:g}" if case.get("impact") and case["impact_speed_kmh"] else mark
+    impact = case.get("impact_speed_kmh") if case.get("impact") else None
+    return f"{mark}{round(impact, 1):g}" if impact else mark
+
+
+def not_passed_table(data: dict) -> str:
+    """Every case that did not pass, under the policies (not the fixed conditions): its band, impact speed
+    [km/h], minimum TTC [s], first detection [m] and what failed first."""
+    fixed = ("ground_truth", "none")
+    rows = [
+        [
+            c["name"],
+            c["perception"],
+            c["band"] or "error",
+            _blank(c.get("impact_speed_kmh")),
+            _blank(c.get("min_ttc_s")),
+            _blank(c.get("first_detection_m")),
+            c.get("failed_first") or "-",
+        ]
+        for c in data["cases"]
+        if not c["passed"] and c["perception"] not in fixed
+    ]
+    if not rows:
+        return "Every case passed under every policy and delayed condition."
+    headers = ["case", "perception", "band", "impact [km/h]", "min TTC [s]", "first detection [m]", "failed first"]
+    return markdown_table(headers, rows)
+
+
+def _blank(value) -> str:
+    return "-" if value is None else f"{value:g}"
+
+
+def suite_markdown(data: dict) -> str:
+    """suite.md: the totals, what did not pass, and each family's grid per perception condition."""
+    suite = data["suite"]
+    lines = [f"# {suite['name']}", "", suite["protocol"], "", totals_table(data), "", "## Not passed", ""]
+    lines += [not_passed_table(data), "", "## Grids", "", GRID_LEGEND, ""]
+    for seed in dict.fromkeys(c["seed"] for c in data["cases"]):
+        for family in dict.fromkeys(c["family"] for c in data["cases"]):
+            where = "" if seed is None else f", seed {seed}"
+            lines += [f"### {family}{where}", "", family_grid(data, family, seed), ""]
+    return "\n".join(lines)
+
+
+GRID_LEGEND = (
+    "Cells: G green (no impact), Y yellow (impact under 10 km/h), O orange (10-20), B brown (20-30), R red (30 "
+    "and over), ! an error; the number after a letter is the relative impact speed [km/h]."
+)
