@@ -9,7 +9,8 @@ and ``totals`` per perception condition (``protocols/scoring.totals``).
 What failed first, for a case that is not green (or not passed) under a policy, from the same case
 under the other conditions: ``controller`` when it fails with ground truth too, ``delay`` when it
 passes with ground truth but fails with the true boxes delayed as the policy's results were, and
-``detection`` when it passes with both (what was detected, or when first, is what failed).
+``detection`` when it passes with both (what was detected, or when first, is what failed); ``perception``
+(detection or delay) when it passes with ground truth and no delayed run of that policy is there.
 """
 
 from __future__ import annotations
@@ -91,7 +92,9 @@ def _failed_first(cases: list[dict]) -> None:
             continue
         if not truth["passed"]:
             c["failed_first"] = "controller"
-        elif delayed is not None and not delayed["error"]:
+        elif delayed is None or delayed["error"]:
+            c["failed_first"] = "perception"  # no delayed run of its own to tell detection from delay
+        else:
             c["failed_first"] = "delay" if not delayed["passed"] else "detection"
 
 
