@@ -3,7 +3,8 @@
     python docs/report_screenshots.py                     # about 4 minutes on 2 cores
     python docs/report_screenshots.py --work runs/shots --figures /tmp/figures
 
-Runs ``flowdet run``, ``compare``, ``test-scenarios``, ``sweep`` and ``experiment`` into ``--work``
+Runs ``flowdet run``, ``compare``, ``test-scenarios`` (scenario tests, and the UN R152 suite), ``sweep`` and
+``experiment`` into ``--work``
 (their own folders there, replaced on a rerun) and writes ``report_<kind>.png`` into ``--figures``:
 the top of each page at 1280 CSS px wide.
 """
@@ -27,6 +28,7 @@ def commands(work: Path) -> dict[str, list[str]]:
         "run": "run stop_and_go --frames 150 --overwrite".split() + ["--out", str(work / "run")],
         "compare": "compare stop_and_go --frames 150 --overwrite".split() + ["--out", str(work / "compare")],
         "test_scenarios": "test-scenarios --frames 150 --seed 1 --seed 2".split() + ["--out", str(work / "tests")],
+        "suite": "test-scenarios un_r152 --perception ground_truth odn none".split() + ["--out", str(work / "suite")],
         "sweep": ["sweep", str(ROOT / "examples" / "sweep_small.yaml"), "--out", str(work / "sweep")],
         "experiment": "experiment vsweep --frames 60 --seed 4 --overwrite".split()
         + ["--out", str(work / "experiment")],
@@ -38,9 +40,16 @@ def main() -> int:
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "report_screenshots")
     parser.add_argument("--figures", type=Path, default=ROOT / "docs" / "figures")
     parser.add_argument("--height", type=int, default=1100, help="CSS px of each page shown")
+    parser.add_argument("--only", nargs="+", help="these page kinds only (default: all)")
     args = parser.parse_args()
     folders = {}
-    for kind, argv in commands(args.work).items():
+    chosen = commands(args.work)
+    unknown = sorted(set(args.only or []) - set(chosen))
+    if unknown:
+        parser.error(f"--only: unknown {unknown}; choose from {', '.join(chosen)}")
+    for kind, argv in chosen.items():
+        if args.only and kind not in args.only:
+            continue
         status = flowdet(argv)
         if status not in (0, 1):  # test-scenarios exits 1 when a case fails: its page shows that
             raise SystemExit(f"flowdet {' '.join(argv)} exited {status}")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pydantic import ValidationError
 
-from flowdet_plugin.protocols.suite import EGO_WIDTH, KMH, FamilySpec, ProtocolCase, SuiteError, SuiteSpec
+from flowdet_plugin.protocols.suite import EGO_WIDTH, KMH, FamilySpec, ProtocolCase, SuiteError, SuiteSpec, load_suite
 from scenarios.spec import ScenarioSpec
 
 STOP_DECELERATION = 4.0  # [m/s^2] a case lasts long enough to stop from its test speed at this
@@ -26,6 +26,14 @@ def expand(suite: SuiteSpec) -> list[ProtocolCase]:
         return [case for fam in suite.families for case in family_cases(suite, fam)]
     except SuiteError as err:
         raise SuiteError(f"suite {suite.name}: {err}") from None
+
+
+def find_case(suite_ref: str, name: str) -> ProtocolCase:
+    """The case ``name`` of the suite ``suite_ref`` (a name or a YAML path)."""
+    cases = {c.name: c for c in expand(load_suite(suite_ref))}
+    if name not in cases:
+        raise ValueError(f"suite {suite_ref}: no case {name!r}")
+    return cases[name]
 
 
 def family_cases(suite: SuiteSpec, fam: FamilySpec) -> list[ProtocolCase]:
@@ -54,8 +62,11 @@ def _offset(overlap: float) -> float:
     return round((1 - overlap / 100) * EGO_WIDTH, 4)
 
 
-def _duration(suite: SuiteSpec, before_s: float, speed_kmh: float) -> float:
-    """[s] ``before_s`` of approach, time to stop from ``speed_kmh`` at STOP_DECELERATION, and the run-out."""
+def _duration(suite: SuiteSpec, fam: FamilySpec, before_s: float, speed_kmh: float) -> float:
+    """[s] ``before_s`` of approach, time to stop from ``speed_kmh`` at STOP_DECELERATION, and the run-out;
+    for an ACC family the suite's ``max_duration_s`` (an ACC slows down gently: its case ends when decided)."""
+    if fam.scoring == "acc":
+        return suite.max_duration_s
     return min(suite.max_duration_s, before_s + speed_kmh * KMH / STOP_DECELERATION + RUN_OUT_S)
 
 
@@ -129,7 +140,7 @@ def _closing(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: flo
     gap = round((ego - fam.target_kmh) * KMH * fam.start_ttc_s, 3)
     name = f"{fam.name}_{_fmt(ego)}kmh{_overlap_tag(fam, overlap)}"
     spec = {
-        **_base(suite, name, ego, _duration(suite, fam.start_ttc_s, ego)),
+        **_base(suite, name, ego, _duration(suite, fam, fam.start_ttc_s, ego)),
         "lead": _vehicle(gap, fam.target_kmh, offset=_offset(overlap)),
     }
     params = {"ego_kmh": ego, "overlap_pct": overlap, "target_kmh": fam.target_kmh, "start_gap_m": gap}
@@ -142,7 +153,11 @@ def _braking(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: flo
     out = []
     for gap in fam.headway_m or (round(fam.time_headway_s * ego * KMH, 3),):
         for decel in fam.deceleration:
-            duration = min(suite.max_duration_s, fam.steady_s + ego * KMH / decel + 4.0)
+            duration = (
+                suite.max_duration_s
+                if fam.scoring == "acc"
+                else min(suite.max_duration_s, fam.steady_s + ego * KMH / decel + 4.0)
+            )
             name = f"{fam.name}_{_fmt(ego)}kmh_d{_fmt(decel)}_h{_fmt(round(gap, 1))}{_overlap_tag(fam, overlap)}"
             lead = _vehicle(
                 gap,
@@ -168,7 +183,7 @@ def _cut_in(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: floa
     ttc, target = fam.lane_change_ttc_s[i], fam.other_kmh[i]
     start_ttc = max(fam.start_ttc_s, ttc + 2.0)
     gap = round((ego - target) * KMH * start_ttc, 3)
-    duration = min(suite.max_duration_s, start_ttc + ego * KMH / 4.0 + 4.0)
+    duration = _duration(suite, fam, start_ttc + 1.0, ego)
     name = f"{fam.name}_{_fmt(ego)}v{_fmt(target)}kmh_ttc{_fmt(ttc)}"
     lead = _vehicle(gap, target, lane=1, lane_change={"to_lane": 0, "ego_ttc_s": ttc})
     spec = {**_base(suite, name, ego, duration), "lead": lead}
@@ -190,7 +205,7 @@ def _cut_out(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: flo
     follow_gap = round(headway * lead_kmh * KMH + 4.0, 3)
     ahead = round(lead_kmh * KMH * (ttc + CUT_OUT_RUN_IN_S), 3)  # the lead's gap to the parked car
     parked_gap = round(follow_gap + LEAD_LENGTH + ahead, 3)
-    duration = min(suite.max_duration_s, CUT_OUT_RUN_IN_S + ttc + lead_kmh * KMH / 4.0 + 4.0)
+    duration = _duration(suite, fam, CUT_OUT_RUN_IN_S + ttc + 1.0, lead_kmh)
     name = f"{fam.name}_{_fmt(ego)}v{_fmt(lead_kmh)}kmh_ttc{_fmt(ttc)}"
     lead = _vehicle(follow_gap, lead_kmh, lane_change={"to_lane": 1, "ahead_ttc_s": ttc})
     spec = {

@@ -3,7 +3,8 @@
 ``suite.json``: ``suite`` (name, protocol, function), ``cases`` (one record per case x perception x
 seed: ``name``, ``family``, ``cell``, ``params``, ``perception``, ``seed``, ``impact``,
 ``impact_speed_kmh``, ``speed_reduction_kmh``, ``min_ttc_s``, ``first_detection_m`` and the other
-measured values, ``band``, ``points``, ``passed``, ``failed_first``, ``key``, ``time_s``, ``error``)
+measured values, ``end`` (impact, decided or time limit), ``band``, ``points``, ``passed``,
+``failed_first``, ``key``, ``time_s``, ``error``)
 and ``totals`` per perception condition (``protocols/scoring.totals``).
 
 What failed first, for a case that is not green (or not passed) under a policy, from the same case
@@ -19,6 +20,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from flowdet_plugin.common.atomic import atomic_write_json, atomic_write_text
+from flowdet_plugin.protocols.cases import find_case
 from flowdet_plugin.protocols.conditions import DELAYED
 from flowdet_plugin.protocols.scoring import totals
 from flowdet_plugin.sweep.store import RunStore
@@ -27,6 +29,7 @@ SUITE_JSON = "suite.json"
 SUITE_MD = "suite.md"
 JUNIT = "junit.xml"
 VALUES = (  # what each case reports, in order (the JUnit properties)
+    "end",
     "impact",
     "impact_speed_kmh",
     "speed_reduction_kmh",
@@ -68,9 +71,22 @@ def case_records(out: Path, keyed: list[tuple[str, dict]]) -> list[dict]:
             continue
         result = {k: v for k, v in rec["result"].items() if k != "summary"}
         held = all(t["held"] for t in result["tolerances"].values())
-        cases.append({**result, **base, "tolerances_held": held, "time_s": rec["timing"]["task_s"], "error": None})
+        end = _end(params, result, rec["result"]["summary"])
+        cases.append(
+            {**result, **base, "end": end, "tolerances_held": held, "time_s": rec["timing"]["task_s"], "error": None}
+        )
     _failed_first(cases)
     return cases
+
+
+def _end(params: dict, result: dict, summary: dict) -> str:
+    """How the case ended: ``impact``, ``decided`` (the ego no faster than the target at its final speed) or
+    ``time limit`` (the scenario's duration ran out first: the outcome was still open)."""
+    if result["impact"]:
+        return "impact"
+    scenario = find_case(params["scenario"], params["case"]).scenario
+    fps = summary["config"]["fps"] or scenario.camera.fps
+    return "time limit" if summary["frames"] >= round(scenario.duration * fps) else "decided"
 
 
 def _failed_first(cases: list[dict]) -> None:

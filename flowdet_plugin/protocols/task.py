@@ -12,18 +12,11 @@ from pathlib import Path
 from flowdet_plugin.closedloop.plot import plot_closed_loop
 from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
 from flowdet_plugin.export.staging import staged_output_dir
-from flowdet_plugin.protocols.cases import expand
+from flowdet_plugin.protocols.cases import find_case
 from flowdet_plugin.protocols.conditions import condition
 from flowdet_plugin.protocols.measure import decided_rule, measure
 from flowdet_plugin.protocols.scoring import score
-from flowdet_plugin.protocols.suite import ProtocolCase, load_suite
-
-
-def find_case(suite_ref: str, name: str) -> ProtocolCase:
-    cases = {c.name: c for c in expand(load_suite(suite_ref))}
-    if name not in cases:
-        raise ValueError(f"suite {suite_ref}: no case {name!r}")
-    return cases[name]
+from flowdet_plugin.protocols.suite import load_suite
 
 
 def run_case(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]:
