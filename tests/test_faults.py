@@ -244,7 +244,7 @@ def test_kill_9_of_a_ray_sweep_leaves_no_ray_process(tmp_path):
     )
     proc = start(["sweep", spec, "--out", tmp_path / "sweep", "--backend", "ray", "--workers", "2"], tmp_path)
     wait_for(
-        lambda: any(b"safe_execute" in command_line(pid) for pid in descendants(proc.pid)), "a Ray task to run", proc
+        lambda: any(b"ray_execute" in command_line(pid) for pid in descendants(proc.pid)), "a Ray task to run", proc
     )
     children = kill_9(proc)
     assert len(children) >= 5  # gcs, raylet, agents, workers, the reaper
