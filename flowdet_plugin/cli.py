@@ -456,7 +456,7 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
 
 
 def _test_suite(args: argparse.Namespace) -> int:
-    from flowdet_plugin.protocols.results import JUNIT, SUITE_JSON
+    from flowdet_plugin.protocols.results import JUNIT, SUITE_JSON, SUITE_MD
     from flowdet_plugin.protocols.run import run_suite
     from flowdet_plugin.protocols.summary import totals_table
     from flowdet_plugin.report import report_beside
@@ -484,7 +484,7 @@ def _test_suite(args: argparse.Namespace) -> int:
     c = data["counts"]
     print(f"{c['runs']} runs: {c['skipped']} already done, {c['ok']} ok, {c['error']} failed ({c['wall_s']} s)")
     print(totals_table(data))
-    written = [out / JUNIT, out / SUITE_JSON, *([page] if page else [])]
+    written = [out / JUNIT, out / SUITE_JSON, out / SUITE_MD, *([page] if page else [])]
     print(f"wrote {', '.join(map(str, written))}")
     return 1 if any(not case["passed"] for case in data["cases"]) else 0
 
