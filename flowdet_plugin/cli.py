@@ -465,6 +465,12 @@ def _test_suite(args: argparse.Namespace) -> int:
         raise ValueError(
             "--frames: a suite's cases end when their outcome is decided (or at the suite's max_duration_s)"
         )
+    if args.policy:
+        raise ValueError(
+            f"--policy: a suite runs policies as perception conditions: --perception {' '.join(args.policy)}"
+        )
+    if args.scheduler and len(args.scheduler) > 1:
+        raise ValueError("--scheduler: a suite runs one scheduler; run each into its own --out")
     out = Path(args.out)
     data = run_suite(
         args.scenarios[0],

@@ -42,8 +42,16 @@ def test_the_shipped_suites_expand_into_the_protocols_grids():
 
 def test_scoring_follows_the_protocols_tables():
     assert [band(v) for v in (None, 0.0, 9.9, 10.0, 19.9, 20.0, 29.9, 30.0, 70.0)] == [
-        "green", "green", "yellow", "orange", "orange", "brown", "brown", "red", "red"
-    ]  # fmt: skip
+        "green",
+        "yellow",
+        "yellow",
+        "orange",
+        "orange",
+        "brown",
+        "brown",
+        "red",
+        "red",
+    ]  # fmt: skip  (an impact at 0 km/h relative is an impact)
     assert score("ncap_band", 40.0, 12.0, 28.0) == {"band": "orange", "points": 0.5, "passed": False}
     assert score("acc", 50.0, None, 48.5)["points"] == 1.0  # reduction > 50 - 2
     assert score("acc", 50.0, 30.0, 20.0)["points"] == 0.5  # > 15 km/h
@@ -65,6 +73,15 @@ def test_a_suite_yaml_error_names_the_file_and_field(tmp_path):
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(SuiteError, match=r"family Stationary, case Stationary_60kmh_o100: .*lead.gap"):
         expand(load_suite(str(path)))
+    for change, message in [
+        ({"kind": "braking", "headway_m": [12], "deceleration": [0]}, "greater than 0"),
+        ({"ego_kmh": [20, 40, 80]}, "UN R152 gives limits up to 60 km/h relative, got 80"),
+        ({"ego_kmh": [20, 20]}, "ego_kmh lists a speed more than once"),
+    ]:
+        bad = {**data, "families": [{**data["families"][0], **change}]}
+        path.write_text(yaml.safe_dump(bad))
+        with pytest.raises(SuiteError, match=message):
+            load_suite(str(path))
     with pytest.raises(ValueError, match="--perception odn_typo"):
         suite_tasks("un_r152", perceptions=["odn_typo"])
 
@@ -111,7 +128,7 @@ def test_the_aeb_warns_then_brakes_once_the_threat_is_confirmed_and_holds_to_a_s
     demand = aeb.deceleration(20.0, LeadEstimate(30.0, -20.0))
     assert aeb.braking and demand == pytest.approx(min(9.0, 1.2 * 400 / (2 * 28.5)))
     assert aeb.deceleration(15.0, None) == demand  # a lost track: braking holds
-    assert aeb.deceleration(0.05, LeadEstimate(3.0, 0.0)) == 0.0 and not aeb.braking  # stopped
+    assert aeb.deceleration(0.05, LeadEstimate(3.0, 0.0)) == demand and aeb.braking  # stopped: it holds the brake
 
 
 @pytest.fixture(scope="module")
@@ -162,6 +179,8 @@ def test_the_suite_command_writes_its_results_resumes_and_refuses_a_foreign_fold
     assert (out / "report.html").is_file() and (out / "runs" / case["key"] / "report.html").is_file()
     assert main([*args, "--out", str(out)]) == 1
     assert "1 runs: 1 already done" in capsys.readouterr().out
+    assert main([*args, "--policy", "odn", "--out", str(tmp_path / "p")]) == 2
+    assert "--perception odn" in capsys.readouterr().err and not (tmp_path / "p").exists()
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("mine")

@@ -7,8 +7,8 @@ once it has held on ``confirm_ticks`` consecutive ticks (the estimate of a box-b
 noisy). The demand is the deceleration that stops ``stop_gap_m`` short of the lead,
 c^2 / (2 (s - stop_gap_m)), times ``demand_margin``, at least ``min_deceleration`` and at most the
 vehicle's ``max_deceleration`` [m/s^2], and never lowered while the threat lasts. Once braking, the
-AEB brakes the ego to a standstill (through a lost track, at the last demand), as AEB systems do in
-these tests.
+AEB brakes the ego to a standstill (through a lost track, at the last demand) and holds it there,
+as AEB systems do in these tests.
 """
 
 from __future__ import annotations
@@ -51,8 +51,7 @@ class Aeb:
     def deceleration(self, speed: float, lead: LeadEstimate | None) -> float:
         c = self.config
         if speed < STANDSTILL:
-            self.braking = False
-            return 0.0
+            return self._demand if self.braking else 0.0  # at a standstill it holds the brake
         # the vehicles ahead drive the ego's way: none closes in faster than the ego drives (a rate
         # estimate from noisy far ranges can say otherwise, and would brake for a car 100 m away)
         closing = min(-lead.rate_mps, speed) if lead is not None else 0.0

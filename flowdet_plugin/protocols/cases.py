@@ -23,9 +23,14 @@ def expand(suite: SuiteSpec) -> list[ProtocolCase]:
     """Every case of ``suite``, in the order of its families and grids; a ``SuiteError`` naming the suite,
     family and case whose scenario is invalid (e.g. a start gap beyond 200 m)."""
     try:
-        return [case for fam in suite.families for case in family_cases(suite, fam)]
+        cases = [case for fam in suite.families for case in family_cases(suite, fam)]
     except SuiteError as err:
         raise SuiteError(f"suite {suite.name}: {err}") from None
+    names = [c.name for c in cases]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise SuiteError(f"suite {suite.name}: case names repeat ({', '.join(repeated)}); list each grid value once")
+    return cases
 
 
 def find_case(suite_ref: str, name: str) -> ProtocolCase:

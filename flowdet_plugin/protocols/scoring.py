@@ -20,8 +20,9 @@ R152_LIMITS = ((40.0, 0.0), (42.0, 10.0), (45.0, 15.0), (50.0, 25.0), (55.0, 30.
 
 
 def band(impact_speed_kmh: float | None) -> str:
-    """Euro NCAP's colour band for a relative impact speed [km/h] (None or 0: no impact, green)."""
-    if not impact_speed_kmh:
+    """Euro NCAP's colour band for a relative impact speed [km/h]; None: no impact, green (an impact at
+    0 km/h relative is still an impact: yellow)."""
+    if impact_speed_kmh is None:
         return "green"
     return BANDS[1 + min(3, int(impact_speed_kmh // 10))][0]
 
@@ -49,7 +50,7 @@ def score(scoring: str, relative_kmh: float, impact_speed_kmh: float | None, spe
         return {"band": colour, "points": points, "passed": points == 1.0}
     if scoring == "r152":
         limit = r152_limit(relative_kmh)
-        passed = (impact_speed_kmh or 0.0) <= limit + 1e-9
+        passed = impact_speed_kmh is None or (limit > 0 and impact_speed_kmh <= limit + 1e-9)
         return {"band": colour, "points": 1.0 if passed else 0.0, "passed": passed, "limit_kmh": limit}
     raise ValueError(f"scoring: unknown rule {scoring!r}")
 

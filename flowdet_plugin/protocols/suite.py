@@ -26,13 +26,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
 from flowdet_plugin.closedloop.function import FunctionConfig
 from scenarios.spec import CameraSpec, ScenarioSpec, SensorSpec
 from scenarios.yaml_model import parse_yaml_model, read_yaml_text
 
 KMH = 1 / 3.6  # [m/s] per km/h
+R152_MAX_KMH = 60.0  # the highest relative speed UN R152 gives an impact-speed limit for [km/h]
 EGO_WIDTH = 2.0  # [m] highway-env's vehicle width, the ego's
 FamilyKind = Literal["stationary", "moving", "braking", "cut_in", "cut_out"]
 Scoring = Literal["ncap_band", "acc", "r152"]
@@ -52,15 +53,15 @@ class FamilySpec(_Strict):
     name: str = Field(..., pattern=r"^[A-Za-z][A-Za-z0-9]*$", description="e.g. CCRs (the cases' name prefix)")
     kind: FamilyKind
     scoring: Scoring
-    ego_kmh: tuple[float, ...] = Field(..., min_length=1, description="test speeds of the ego [km/h]")
+    ego_kmh: tuple[PositiveFloat, ...] = Field(..., min_length=1, description="test speeds of the ego [km/h]")
     target_kmh: float = Field(0.0, ge=0.0, le=144.0, description="the target's speed [km/h]")
     other_kmh: tuple[float, ...] = Field(
         (), description="cut_in: the cutting-in car's, cut_out: the lead's speed, one per test speed [km/h]"
     )
     overlaps_pct: tuple[float, ...] = Field((100.0,), min_length=1, description="[%] of the ego's width")
-    headway_m: tuple[float, ...] = Field((), description="braking: gaps [m]")
+    headway_m: tuple[PositiveFloat, ...] = Field((), description="braking: gaps [m]")
     time_headway_s: float | None = Field(None, gt=0.0, description="braking: the gap as a time headway [s] instead")
-    deceleration: tuple[float, ...] = Field((), description="braking: the target's deceleration [m/s^2]")
+    deceleration: tuple[PositiveFloat, ...] = Field((), description="braking: the target's deceleration [m/s^2]")
     steady_s: float = Field(2.0, gt=0.0, description="braking: steady driving before the target brakes [s]")
     lane_change_ttc_s: tuple[float, ...] = Field((), description="cut_in / cut_out: one per test speed [s]")
     start_ttc_s: float = Field(4.5, gt=0.0, description="stationary / moving / cut_in: time-to-collision at t = 0 [s]")
@@ -84,6 +85,13 @@ class FamilySpec(_Strict):
             raise ValueError(f"{self.name}: every ego_kmh must exceed the target's speed to close in")
         if any(not 0 < o <= 100 for o in self.overlaps_pct):
             raise ValueError(f"{self.name}: overlaps_pct must lie in (0, 100]")
+        if len(set(self.ego_kmh)) != len(self.ego_kmh):
+            raise ValueError(f"{self.name}: ego_kmh lists a speed more than once")
+        relative = max(v - t for v, t in zip(self.ego_kmh, targets)) if self.kind != "braking" else max(self.ego_kmh)
+        if self.scoring == "r152" and relative > R152_MAX_KMH:
+            raise ValueError(
+                f"{self.name}: UN R152 gives limits up to {R152_MAX_KMH:g} km/h relative, got {relative:g}"
+            )
         return self
 
 
@@ -104,7 +112,7 @@ class SuiteSpec(_Strict):
 
     @model_validator(mode="after")
     def _lanes(self) -> SuiteSpec:
-        if not 0 < self.ego_lane < self.lanes_count - 1 and any(f.kind in ("cut_in", "cut_out") for f in self.families):
+        if self.ego_lane >= self.lanes_count - 1 and any(f.kind in ("cut_in", "cut_out") for f in self.families):
             raise ValueError("ego_lane: cut-in and cut-out need a lane on the ego's right (ego_lane < lanes_count - 1)")
         names = [f.name for f in self.families]
         if len(set(names)) != len(names):

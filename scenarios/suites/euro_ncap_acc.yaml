@@ -4,9 +4,10 @@ description: >
   The ACC with its AEB on an empty three-lane track, the set speed the test speed, seeing the road
   only through flowdet's delayed detections. Full points when the speed reduction exceeds the relative
   speed less 2 km/h, half when it exceeds 15 km/h. The targets start 7 s of closing away (at most
-  200 m), where the ACC must first see them.
+  200 m), where the ACC must first see them. The ACC keeps a 1.0 s time headway (its shortest
+  setting, as the protocol's CCRb asks).
 function:
-  acc: {time_headway_s: 1.5, standstill_gap_m: 4.0, max_acceleration: 1.5, comfortable_deceleration: 3.0, max_deceleration: 8.0}
+  acc: {time_headway_s: 1.0, standstill_gap_m: 4.0, max_acceleration: 1.5, comfortable_deceleration: 3.0, max_deceleration: 8.0}
   aeb: {fcw_ttc_s: 2.6, brake_ttc_s: 1.6, min_deceleration: 5.0, max_deceleration: 9.0}
 camera: {fps: 15, width: 640, height: 384, hfov_deg: 70.0, mount: [1.0, 0.0, 1.4], pitch_deg: 2.0}
 sensor:
