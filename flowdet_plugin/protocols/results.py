@@ -20,10 +20,13 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from flowdet_plugin.common.atomic import atomic_write_json, atomic_write_text
-from flowdet_plugin.protocols.cases import find_case
+from flowdet_plugin.protocols.cases import expand
 from flowdet_plugin.protocols.conditions import DELAYED
 from flowdet_plugin.protocols.scoring import totals
+from flowdet_plugin.protocols.suite import load_suite
+from flowdet_plugin.selection.config import DEFAULT_POLICY
 from flowdet_plugin.sweep.store import RunStore
+from scenarios.spec import ScenarioSpec
 
 SUITE_JSON = "suite.json"
 SUITE_MD = "suite.md"
@@ -49,7 +52,7 @@ VALUES = (  # what each case reports, in order (the JUnit properties)
 
 def case_records(out: Path, keyed: list[tuple[str, dict]]) -> list[dict]:
     """One record per task that has run (ok or error), in task order."""
-    store, cases = RunStore(out), []
+    store, cases, scenarios = RunStore(out), [], {}
     for key, params in keyed:
         rec = store.record(key)
         if rec is None:
@@ -71,7 +74,10 @@ def case_records(out: Path, keyed: list[tuple[str, dict]]) -> list[dict]:
             continue
         result = {k: v for k, v in rec["result"].items() if k != "summary"}
         held = all(t["held"] for t in result["tolerances"].values())
-        end = _end(params, result, rec["result"]["summary"])
+        suite_ref = params["scenario"]
+        if suite_ref not in scenarios:  # each suite expanded once, not once a record
+            scenarios[suite_ref] = {c.name: c.scenario for c in expand(load_suite(suite_ref))}
+        end = _end(scenarios[suite_ref][params["case"]], result, rec["result"]["summary"])
         cases.append(
             {**result, **base, "end": end, "tolerances_held": held, "time_s": rec["timing"]["task_s"], "error": None}
         )
@@ -79,12 +85,11 @@ def case_records(out: Path, keyed: list[tuple[str, dict]]) -> list[dict]:
     return cases
 
 
-def _end(params: dict, result: dict, summary: dict) -> str:
+def _end(scenario: ScenarioSpec, result: dict, summary: dict) -> str:
     """How the case ended: ``impact``, ``decided`` (the ego no faster than the target at its final speed) or
     ``time limit`` (the scenario's duration ran out first: the outcome was still open)."""
     if result["impact"]:
         return "impact"
-    scenario = find_case(params["scenario"], params["case"]).scenario
     fps = summary["config"]["fps"] or scenario.camera.fps
     return "time limit" if summary["frames"] >= round(scenario.duration * fps) else "decided"
 
@@ -102,7 +107,7 @@ def _failed_first(cases: list[dict]) -> None:
             continue
         truth = by.get((c["name"], c["seed"], "ground_truth"))
         delayed = by.get((c["name"], c["seed"], f"{DELAYED}:{c['perception']}")) or (
-            by.get((c["name"], c["seed"], DELAYED)) if c["perception"] == _default_policy() else None
+            by.get((c["name"], c["seed"], DELAYED)) if c["perception"] == DEFAULT_POLICY else None
         )
         if truth is None or truth["error"]:
             continue
@@ -112,12 +117,6 @@ def _failed_first(cases: list[dict]) -> None:
             c["failed_first"] = "perception"  # no delayed run of its own to tell detection from delay
         else:
             c["failed_first"] = "delay" if not delayed["passed"] else "detection"
-
-
-def _default_policy() -> str:
-    from flowdet_plugin.selection.config import DEFAULT_POLICY
-
-    return DEFAULT_POLICY
 
 
 def write_suite_json(out: Path, suite: dict, cases: list[dict], timing: dict) -> dict:
