@@ -45,7 +45,7 @@ from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.report import report_beside
 from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import frame_boxes
-from flowdet_plugin.scoring.records import frame_record, score_summary
+from flowdet_plugin.scoring.records import score_summary, scored_frame
 from flowdet_plugin.scoring.streaming import object_subsets, regime_subsets, streaming_ap, write_stream_files
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName
 from flowdet_plugin.selection.config import DEFAULT_POLICY, default_V
@@ -380,18 +380,8 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             previous = frame
             with clock("scoring_and_writing"):
                 if info.scored:
-                    required, ignore = frame_boxes(frame)
-                    rec = frame_record(
-                        frame.t,
-                        frame.index,
-                        frame.regime.value,
-                        frame.ego.speed,
-                        decision.to_record(),
-                        dets,
-                        required,
-                        ignore,
-                    )
-                    boxes.append((required, ignore, dets))
+                    rec, scored = scored_frame(frame, decision.to_record(), dets)
+                    boxes.append(scored)
                     coco.add(frame, f"{frame.index:06d}")
                 else:
                     rec = unscored_record(frame.t, frame.index, decision.to_record(), dets)

@@ -31,8 +31,7 @@ from flowdet_plugin.closedloop.function import DrivingFunction, FunctionConfig
 from flowdet_plugin.closedloop.lead import LeadTracker, pick_lead
 from flowdet_plugin.run import summarise
 from flowdet_plugin.scenario_env import ScenarioEnv
-from flowdet_plugin.scoring.matching import frame_boxes
-from flowdet_plugin.scoring.records import frame_record
+from flowdet_plugin.scoring.records import scored_frame
 from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName, action_set
 from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
@@ -163,7 +162,6 @@ def _drive(
             )
             if not last:
                 world.request(command)  # the world simulates and renders frame k+1 meanwhile
-            required, ignore = frame_boxes(frame)
             if detector:
                 dets, decision = env.perceive(frame)
                 if not decision.skipped:
@@ -171,17 +169,8 @@ def _drive(
                         raise RuntimeError(f"frame {frame.index}: a result available at its own capture time")
                     shown = dets.boxes if cfg.perception == "detections" else _seen_boxes(frame)
                     pending.push(decision.available_t, (frame.t, pick_lead(frame.camera, frame.ego, shown)))
-                rec = frame_record(
-                    frame.t,
-                    frame.index,
-                    frame.regime.value,
-                    frame.ego.speed,
-                    decision.to_record(),
-                    dets,
-                    required,
-                    ignore,
-                )
-                boxes.append((required, ignore, dets))
+                rec, scored = scored_frame(frame, decision.to_record(), dets)
+                boxes.append(scored)
             else:
                 rec = {"t": frame.t, "frame": frame.index, "regime": frame.regime.value, "ego_speed": frame.ego.speed}
             rec["closed_loop"] = {

@@ -13,8 +13,8 @@ from typing import TypedDict
 import numpy as np
 
 from flowdet_plugin.scoring.counts import COUNT_KEYS, counts_summary
-from flowdet_plugin.scoring.matching import match_frame
-from flowdet_plugin.types import SKIPPED, Detections
+from flowdet_plugin.scoring.matching import frame_boxes, match_frame
+from flowdet_plugin.types import SKIPPED, Detections, Frame
 
 
 class _CaptureRecord(TypedDict):
@@ -59,6 +59,16 @@ def frame_record(
         "detections": dets.to_records(),
         "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts(),
     }
+
+
+def scored_frame(
+    frame: Frame, decision: dict, dets: Detections
+) -> tuple[FrameRecord, tuple[np.ndarray, np.ndarray, Detections]]:
+    """A rendered frame's record against its own ground truth, and the (required, ignore, detections) that
+    its timely scores need once every frame is known (``scoring/timely.add_timely_scores``)."""
+    required, ignore = frame_boxes(frame)
+    rec = frame_record(frame.t, frame.index, frame.regime.value, frame.ego.speed, decision, dets, required, ignore)
+    return rec, (required, ignore, dets)
 
 
 def _totals(records: list[FrameRecord], key: str, regime: str | None) -> tuple[dict[str, int], int]:
