@@ -131,7 +131,7 @@ def _parse_seeds(text: str) -> list[int]:
             return list(range(lo, hi))
         return [int(p) for p in text.split(",") if p]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--seeds: expected 'A:B' or 'A,B,...' integers, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected 'A:B' or 'A,B,...' integers, got {text!r}") from None
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
@@ -185,11 +185,15 @@ def _cmd_train_detector(args: argparse.Namespace) -> int:
     from flowdet_plugin.training.train import TrainConfig, train_detector
 
     fields = {"model": args.model, "seed": args.train_seed}
-    for name in ("epochs", "batch_size", "max_images", "clip_frames", "frame_step"):
+    for name in ("epochs", "batch_size", "lr", "max_images", "clip_frames", "frame_step"):
         if getattr(args, name) is not None:
             fields[name] = getattr(args, name)
     if args.seeds is not None:
         fields["seeds"] = tuple(args.seeds)
+    if args.approach_seeds is not None:
+        fields["approach_seeds"] = tuple(args.approach_seeds)
+    if args.init is not None:
+        fields["init"] = args.init
     if args.scenarios:
         fields["scenarios"] = tuple(args.scenarios)
     cfg = TrainConfig(**fields)
@@ -207,6 +211,7 @@ def _cmd_train_detector(args: argparse.Namespace) -> int:
 
 def _cmd_eval_detector(args: argparse.Namespace) -> int:
     from flowdet_plugin.detectors.registry import open_detector
+    from flowdet_plugin.training.detection_range import detection_ranges, range_summary
     from flowdet_plugin.training.evaluate import metrics_table, run_detectors, score, write_evaluation
 
     out = Path(args.out)
@@ -216,16 +221,21 @@ def _cmd_eval_detector(args: argparse.Namespace) -> int:
     specs = [load_scenario(name) for name in args.scenario]
     clips = [(spec, seed) for spec in specs for seed in (args.seed or [spec.seed])]
     records = run_detectors(detectors, clips, args.frames)
+    curves = detection_ranges(detectors, seeds=tuple(args.range_seeds), c_th=args.c_th) if args.range_seeds else []
     with staged_output_dir(out, args.overwrite, "eval-detector") as stage:
-        for detector, record in zip(detectors, records):
+        for i, (detector, record) in enumerate(zip(detectors, records)):
             metrics = score(record, args.c_th)
             metrics["model"] = detector.name
             metrics["clips"] = [{"scenario": spec.name, "seed": seed} for spec, seed in clips]
             folder = stage if len(detectors) == 1 else stage / folder_name(detector.name)
             write_evaluation(record, metrics, folder)
             print(f"{detector.name}:\n{metrics_table(metrics)}")
+            if curves:
+                (folder / "range.json").write_text(curves[i].model_dump_json(indent=2))
+                print(range_summary(curves[i]))
     where = f"{out}/" if len(detectors) == 1 else f"{out}/<model@size>/ for each size:"
-    print(f"wrote {where} metrics.json, detections.coco.json, annotations.coco.json")
+    extra = ", range.json" if curves else ""
+    print(f"wrote {where} metrics.json, detections.coco.json, annotations.coco.json{extra}")
     return 0
 
 
@@ -543,8 +553,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--epochs", type=int)
     train.add_argument("--batch-size", type=int)
+    train.add_argument("--lr", type=float, help="peak learning rate of the cosine schedule (default 0.002)")
     train.add_argument("--seeds", type=_parse_seeds, help="training seeds, 'A:B' or 'A,B' (default 10000:10010)")
     train.add_argument("--scenarios", nargs="*", help="catalogue names (default: the whole catalogue)")
+    train.add_argument(
+        "--approach-seeds",
+        type=_parse_seeds,
+        help="one approach scene (a stopped or slow vehicle closed on from 120-190 m) per seed (default 10000:10040)",
+    )
+    train.add_argument("--init", help="start from these weights of the same design (a .safetensors path)")
     train.add_argument("--clip-frames", type=int, help="simulation ticks per clip (default 240)")
     train.add_argument("--frame-step", type=int, help="keep one rendered frame in this many (default 4)")
     train.add_argument("--max-images", type=int, help="train on the first N images only (smoke runs)")
@@ -572,6 +589,12 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         help="network input WxH instead of the trained one, e.g. 800x480; several: one pass over the frames, one "
         "folder per size",
+    )
+    evaluate.add_argument(
+        "--range-seeds",
+        type=_parse_seeds,
+        help="also run the range probe (a stationary car closed on from 200 m at 80 km/h on an empty road) on "
+        "these held-out seeds, 'A:B' or 'A,B'; writes range.json",
     )
     evaluate.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     evaluate.add_argument("--out", required=True)

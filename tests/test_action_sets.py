@@ -17,8 +17,8 @@ from flowdet_plugin.selection.selectors import TimelyLyapunovSelector
 
 def test_the_named_sets_and_their_costs():
     assert [a.name for a in action_set("paper")] == ["odn", "hybrid"]
-    assert [a.name for a in action_set("sizes")] == ["odn_320", "odn", "odn_640", "odn_800"]
-    assert [a.input_size for a in action_set("sizes")] == [(320, 192), None, (640, 384), (800, 480)]
+    assert [a.name for a in action_set("sizes")] == ["odn_320", "odn_480", "odn", "odn_800"]
+    assert [a.input_size for a in action_set("sizes")] == [(320, 192), (480, 288), None, (800, 480)]
     assert [a.name for a in action_set("full")] == [*(a.name for a in action_set("sizes")), "hybrid", "complex"]
     with pytest.raises(ValueError, match=r"actions: unknown set 'big'; choose from paper, sizes, full"):
         action_set("big")
@@ -27,7 +27,7 @@ def test_the_named_sets_and_their_costs():
         _, _, point = operating_point(15.0, actions=name)
         assert set(point.loads) == {a.name for a in action_set(name)}
     loads = operating_point(15.0, actions="sizes")[2].loads
-    assert loads["odn_320"] < loads["odn"] < loads["odn_640"] < loads["odn_800"]
+    assert loads["odn_320"] < loads["odn_480"] < loads["odn"] < loads["odn_800"]
     assert loads["odn"] == pytest.approx(0.8963, abs=1e-4)  # the paper pair's operating point stays
     with pytest.raises(ValueError, match=r"platform paper-cpu has costs for odn, hybrid only, not for odn_320"):
         operating_point(15.0, platform="paper-cpu", actions="sizes")
@@ -47,10 +47,10 @@ def test_a_detector_at_another_input_size_shares_its_weights_and_maps_boxes_back
 
     tiny = open_detector("tiny", "cpu")
     big = tiny.at_input_size((800, 480))
-    assert tiny.at_input_size(None) is tiny and tiny.at_input_size((480, 288)) is tiny
+    assert tiny.at_input_size(None) is tiny and tiny.at_input_size((640, 384)) is tiny
     assert big.net is tiny.net and big.name == "tiny@800x480"
     assert (big.layout.input_width, big.layout.input_height) == (800, 480)
-    assert (tiny.layout.input_width, tiny.layout.input_height) == (480, 288)  # the original is untouched
+    assert (tiny.layout.input_width, tiny.layout.input_height) == (640, 384)  # the original is untouched
     rgb = np.zeros((384, 640, 3), np.uint8)
     rgb[150:230, 250:390] = (200, 30, 30)  # a block: whatever it finds lies in the frame's pixels
     grids = big.dense(rgb)

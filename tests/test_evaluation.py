@@ -207,3 +207,31 @@ def test_iou_uses_both_extents_and_a_half_overlap_on_a_taken_box_is_overlapped()
     required = np.array([[0, 0, 10, 10]], float)
     boxes = np.array([[0, 0, 10, 10], [0, 0, 10, 5]], float)  # the second: IoU exactly 0.5 with the taken box
     assert match_frame(boxes, np.array([0.9, 0.8]), required, np.zeros((0, 4))).status == ["correct", "overlapped"]
+
+
+def test_far_recall_at_precision_picks_the_lowest_threshold_that_reaches_it(frames):
+    from flowdet_plugin.training.evaluate import far_recall_at_precision
+
+    record = EvalRecord()
+    for f in frames:
+        dets = _detections_from(f.objects)
+        n = len(dets.scores)
+        # every true box at 0.9, plus false boxes in the sky at 0.3: precision reaches 0.9 only above 0.3
+        false = [[x, 0.0, x + 3.0, 3.0] for x in (0.0, 10.0, 20.0, 30.0)]
+        record.add(
+            f,
+            Detections(
+                boxes=np.concatenate([dets.boxes, false]).astype(np.float32),
+                scores=np.concatenate([np.full(n, 0.9), np.full(len(false), 0.3)]).astype(np.float32),
+                class_ids=np.concatenate([dets.class_ids, np.zeros(len(false), np.int64)]),
+                grid=np.zeros(n + len(false), np.int64),
+                cells=np.zeros((n + len(false), 2), np.int64),
+                anchors=np.zeros(n + len(false), np.int64),
+                class_names=CATEGORIES,
+            ),
+            1.0,
+        )
+    point = far_recall_at_precision(record)
+    objects = sum(len([o for o in f.objects if o.visible_box is not None and not o.ignore]) for f in frames)
+    assert objects / (objects + 4 * len(frames)) < 0.9  # with the false boxes precision falls short
+    assert point == {"c_th": 0.35, "precision": 1.0, "far_recall": 1.0}

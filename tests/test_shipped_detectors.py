@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 
 import numpy as np
@@ -130,6 +131,8 @@ def test_train_detector_cli_trains_checkpoints_and_resumes(tmp_path, capsys):
         "cruise",
         "--seeds",
         "10000",
+        "--approach-seeds",
+        "10001",
         "--clip-frames",
         "8",
         "--frame-step",
@@ -149,7 +152,7 @@ def test_train_detector_cli_trains_checkpoints_and_resumes(tmp_path, capsys):
     first = (tmp_path / "run" / "tiny.safetensors").read_bytes()
     assert (tmp_path / "run" / "checkpoint.pt").is_file()
     record = json.loads((tmp_path / "run" / "training.json").read_text())
-    assert record["images"] == 4 and record["config"]["seeds"] == [10000]
+    assert record["images"] == 4 + 3 and record["config"]["seeds"] == [10000]  # 8 ticks: 4 + 3 approach frames
     assert main(args) == 0  # resume: nothing left to train, same weights
     assert "resuming tiny from epoch 1" in capsys.readouterr().out
     assert (tmp_path / "run" / "tiny.safetensors").read_bytes() == first
@@ -165,3 +168,11 @@ def test_train_detector_cli_trains_checkpoints_and_resumes(tmp_path, capsys):
     bad = [a if a != "10000" else "42" for a in args]
     assert main(bad) == 2
     assert "seeds: detector training uses seeds >= 10000" in capsys.readouterr().err
+    tuned = [*again[: again.index("--out") + 1], str(tmp_path / "run3"), *again[again.index("--out") + 2 :]]
+    assert main([*tuned, "--init", str(tmp_path / "run" / "tiny.safetensors")]) == 0  # fine-tune from a file
+    record = json.loads((tmp_path / "run3" / "training.json").read_text())
+    assert record["config"]["init_sha256"] == hashlib.sha256(first).hexdigest()
+    capsys.readouterr()
+    wrong = [a if a != str(tmp_path / "run3") else str(tmp_path / "run4") for a in tuned]
+    assert main([*wrong, "--init", str(WEIGHTS_DIR / "complex.safetensors")]) == 2  # not tiny's design
+    assert "complex.safetensors is another design" in capsys.readouterr().err

@@ -13,18 +13,10 @@ import hashlib
 import json
 from pathlib import Path
 
+from flowdet_plugin.common.file_digest import file_digest
 from flowdet_plugin.export.staging import package_version
 from flowdet_plugin.selection.action_sets import action_set
 from scenarios.catalogue import ScenarioError, load_scenario
-
-
-def file_digest(path: Path) -> str:
-    """SHA-256 of a file's bytes (hex)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def weights_used(policy: str, actions: str) -> dict[str, str]:

@@ -1,6 +1,10 @@
-"""Training augmentation: random scale/translate, horizontal flip, photometric jitter.
+"""Training augmentation: random scale/translate onto the network input, horizontal flip, photometric jitter.
 
-Boxes are ``[class, x0, y0, x1, y1]`` and ignore regions ``[x0, y0, x1, y1]`` in pixels of the image.
+The stored image (the camera's size) is warped onto an ``out_size`` canvas (the network input) at
+``out_size / image size`` times a random scale, so one image set trains networks of any input size.
+The scale range is wide (0.5-1.6): the same weights serve inputs from 320x192 to 800x480, where a
+vehicle has 0.5-1.25 times its pixels at 640x384.
+Boxes are ``[class, x0, y0, x1, y1]`` and ignore regions ``[x0, y0, x1, y1]`` in pixels.
 A box that leaves the image for the most part is dropped; one that becomes smaller than
 ``MIN_BOX_PX`` becomes an ignore region (the detector is not asked to find it, nor punished for it).
 """
@@ -19,7 +23,7 @@ FILL = 114  # grey for areas the warp uncovers
 
 @dataclass(frozen=True)
 class AugmentConfig:
-    scale: tuple[float, float] = (0.7, 1.5)
+    scale: tuple[float, float] = (0.5, 1.6)
     flip: float = 0.5
     brightness: float = 0.25
     contrast: float = 0.2
@@ -38,13 +42,20 @@ def augment(
     boxes: np.ndarray,
     ignore: np.ndarray,
     rng: np.random.Generator,
+    *,
+    out_size: tuple[int, int] | None = None,
     cfg: AugmentConfig = AugmentConfig(),
 ):
-    """One random view of (image HxWx3 uint8, boxes Nx5, ignore Mx4) -> the same triple."""
-    h, w = image.shape[:2]
-    s = float(np.exp(rng.uniform(np.log(cfg.scale[0]), np.log(cfg.scale[1]))))
-    tx = rng.uniform(min(0.0, w - s * w), max(0.0, w - s * w))
-    ty = rng.uniform(min(0.0, h - s * h), max(0.0, h - s * h))
+    """One random view of (image HxWx3 uint8, boxes Nx5, ignore Mx4) -> the same triple, the view
+    ``out_size`` (w, h) [px] (default: the image's size; the aspect ratio must be the image's)."""
+    w, h = out_size or (image.shape[1], image.shape[0])
+    base = w / image.shape[1]
+    if abs(h / image.shape[0] - base) > 0.01:
+        raise ValueError(f"out_size {w}x{h} does not keep the image's aspect {image.shape[1]}x{image.shape[0]}")
+    s = base * float(np.exp(rng.uniform(np.log(cfg.scale[0]), np.log(cfg.scale[1]))))
+    span_x, span_y = w - s * image.shape[1], h - s * image.shape[0]
+    tx = rng.uniform(min(0.0, span_x), max(0.0, span_x))
+    ty = rng.uniform(min(0.0, span_y), max(0.0, span_y))
     flip = rng.random() < cfg.flip
     m = np.array([[s, 0.0, tx], [0.0, s, ty]])
     if flip:

@@ -1,9 +1,11 @@
 """Detector training data rendered from the scenario catalogue on training seeds (>= 10000).
 
-Each (scenario, seed) clip gets its own seeded lighting, exposure and sensor-noise variation, is
-rendered with every ``frame_step``-th frame kept, and is resized to the network input. Clips are
-rendered in parallel worker processes and cached in ``DIR/data/`` (images as one ``.npy``, labels
-as JSON) keyed by the build parameters, so a resumed training run does not render again.
+Two kinds of clip: each (catalogue scenario, seed) and each approach scene
+(``training/approach.py``: a stopped or slow vehicle closed on from 120-190 m). Every clip gets its
+own seeded lighting, exposure and sensor-noise variation, is rendered with every ``frame_step``-th
+frame kept and stored at ``image_size`` (the camera size; training warps each view to the network
+input). Clips are rendered in parallel worker processes and cached (images as one ``.npy``, labels
+as JSON) keyed by the build parameters and every scene's content, so a resumed run does not render again.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import json
 import multiprocessing
 import os
 import time
+import zlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -23,41 +26,57 @@ from flowdet_plugin.detectors.model import resize_to_input
 from flowdet_plugin.export.staging import resumable_output_dir
 from flowdet_plugin.scoring.coco_format import CATEGORIES
 from flowdet_plugin.sources.clip import SimulatedClip
+from flowdet_plugin.training.approach import approach_spec, approach_ticks
 from flowdet_plugin.types import Frame
 from scenarios.catalogue import load_scenario
 from scenarios.seeds import TRAIN_SEED_MIN
+from scenarios.spec import ScenarioSpec
 
 
 @dataclass(frozen=True)
 class DataPlan:
-    """Which clips to render: scenarios x seeds, ``frames`` ticks each, one kept per ``frame_step``."""
+    """Which clips to render: catalogue ``scenarios`` x ``seeds``, ``frames`` ticks each, one kept per
+    ``frame_step``; plus one approach scene per ``approach_seeds`` entry, one frame kept per
+    ``approach_frame_step``. Images are stored at ``image_size`` (w, h) [px]."""
 
     scenarios: tuple[str, ...]
     seeds: tuple[int, ...]
     frames: int
     frame_step: int
-    input_size: tuple[int, int]  # (w, h) [px]
+    image_size: tuple[int, int]
+    approach_seeds: tuple[int, ...] = ()
+    approach_frame_step: int = 2
 
     def __post_init__(self) -> None:
-        if not self.seeds or min(self.seeds) < TRAIN_SEED_MIN:
+        seeds = (*self.seeds, *self.approach_seeds)
+        if not self.seeds or min(seeds) < TRAIN_SEED_MIN:
             raise ValueError(
-                f"seeds: detector training uses seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {sorted(self.seeds)[:3]}"
+                f"seeds: detector training uses seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {sorted(seeds)[:3]}"
             )
 
     @property
     def key(self) -> str:
-        """A hash of the plan and of each scenario's content: editing a scenario renders its data again."""
-        content = {**asdict(self), "specs": [load_scenario(name).model_dump(mode="json") for name in self.scenarios]}
+        """A hash of the plan and of each clip's scene: editing a scenario renders its data again."""
+        content = {**asdict(self), "specs": [job[0].model_dump(mode="json") for job in self.jobs()]}
         return hashlib.sha1(json.dumps(content, sort_keys=True).encode()).hexdigest()[:12]
 
-    def clips(self) -> list[tuple[str, int]]:
-        return [(name, seed) for name in self.scenarios for seed in self.seeds]
+    def jobs(self) -> list[tuple[ScenarioSpec, int, int, int, tuple[int, int]]]:
+        """(varied scene, seed, ticks, frame step, image size) of every clip, catalogue clips first."""
+        jobs = [
+            (varied_spec(load_scenario(name), seed), seed, self.frames, self.frame_step, self.image_size)
+            for name in self.scenarios
+            for seed in self.seeds
+        ]
+        for seed in self.approach_seeds:
+            spec = varied_spec(approach_spec(seed), seed)
+            jobs.append((spec, seed, approach_ticks(spec, self.frames), self.approach_frame_step, self.image_size))
+        return jobs
 
 
-def varied_spec(name: str, seed: int):
-    """The scenario with seeded lighting / exposure / noise variation (the appearance domain to cover)."""
-    spec = load_scenario(name)
-    rng = np.random.default_rng([seed, 77])
+def varied_spec(spec: ScenarioSpec, seed: int) -> ScenarioSpec:
+    """``spec`` with lighting / exposure / noise variation (the appearance domain to cover), seeded by
+    ``seed`` and the scene's name."""
+    rng = np.random.default_rng([seed, 77, zlib.crc32(spec.name.encode())])
     return spec.with_overrides(
         sensor={
             "noise_sigma": float(rng.uniform(0.0, 4.0)),
@@ -79,7 +98,7 @@ def varied_spec(name: str, seed: int):
 
 
 def frame_labels(frame: Frame, scale: tuple[float, float]) -> dict:
-    """Visible boxes of a frame scaled to the network input.
+    """Visible boxes of a frame scaled to the stored image.
 
     ``boxes`` [[class, x0, y0, x1, y1]], ``ignore`` [[x0, y0, x1, y1]] [px].
     """
@@ -101,13 +120,13 @@ def frame_labels(frame: Frame, scale: tuple[float, float]) -> dict:
     }
 
 
-def _render_clip(job: tuple[str, int, int, int, tuple[int, int]]) -> tuple[np.ndarray, list[dict]]:
-    name, seed, frames, frame_step, input_size = job
-    clip = SimulatedClip(varied_spec(name, seed), seed=seed, frames=frames, frame_step=frame_step)
+def _render_clip(job: tuple[ScenarioSpec, int, int, int, tuple[int, int]]) -> tuple[np.ndarray, list[dict]]:
+    spec, seed, frames, frame_step, image_size = job
+    clip = SimulatedClip(spec, seed=seed, frames=frames, frame_step=frame_step)
     images, labels = [], []
     for frame in clip:
-        scale = (input_size[0] / frame.camera.width, input_size[1] / frame.camera.height)
-        images.append(resize_to_input(frame.rgb, input_size))
+        scale = (image_size[0] / frame.camera.width, image_size[1] / frame.camera.height)
+        images.append(resize_to_input(frame.rgb, image_size))
         labels.append(frame_labels(frame, scale))
     return np.stack(images), labels
 
@@ -118,7 +137,7 @@ def build_training_data(plan: DataPlan, cache_dir: Path, workers: int = 0) -> tu
     images_path, labels_path = cache_dir / f"images_{plan.key}.npy", cache_dir / f"labels_{plan.key}.json"
     if images_path.exists() and labels_path.exists():
         return np.load(images_path, mmap_mode="r"), json.loads(labels_path.read_text())["labels"]
-    jobs = [(name, seed, plan.frames, plan.frame_step, plan.input_size) for name, seed in plan.clips()]
+    jobs = plan.jobs()
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     chunks: list[np.ndarray] = []
     labels: list[dict] = []

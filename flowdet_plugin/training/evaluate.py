@@ -32,6 +32,8 @@ from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
 
 MAP_THRESHOLD = 0.01
+TARGET_PRECISION = 0.9  # the far-range operating point: the lowest threshold with this overall precision
+THRESHOLD_GRID = tuple(round(0.05 * i, 2) for i in range(1, 20))  # thresholds searched for it
 
 
 @dataclass
@@ -80,6 +82,20 @@ def _pr_at(record: EvalRecord, c_th: float, image_ids: set[int], keep: Callable[
     return {**precision_recall(totals), "counts": totals}
 
 
+def far_recall_at_precision(record: EvalRecord, target: float = TARGET_PRECISION) -> dict | None:
+    """Recall on vehicles >= 50 m at the lowest threshold (of ``THRESHOLD_GRID``) whose overall
+    precision reaches ``target``: the range a consumer gets without more false alarms than that.
+    None when no threshold reaches it."""
+    all_ids = {im["id"] for im in record.coco.images}
+    lo, hi = DISTANCE_BANDS["far >=50 m"]
+    for c_th in THRESHOLD_GRID:
+        overall = _pr_at(record, c_th, all_ids, None)
+        if overall["precision"] is not None and overall["precision"] >= target:
+            far = _pr_at(record, c_th, all_ids, band("distance", lo, hi))
+            return {"c_th": c_th, "precision": overall["precision"], "far_recall": far["recall"]}
+    return None
+
+
 def score(record: EvalRecord, c_th: float = 0.5) -> dict:
     """Metrics overall, per regime, per distance band and per visibility band."""
     gt = record.coco.to_dict()
@@ -107,6 +123,7 @@ def score(record: EvalRecord, c_th: float = 0.5) -> dict:
             name: entry(all_ids, keep)
             for name, keep in difficulties(gt["images"][0]["height"] if gt["images"] else 375).items()
         },
+        f"far_recall_at_precision_{TARGET_PRECISION}": far_recall_at_precision(record),
         "latency_ms": {
             "median": round(float(np.median(lat)), 2),
             "p95": round(float(np.percentile(lat, 95)), 2),

@@ -14,27 +14,24 @@ import argparse
 import json
 from pathlib import Path
 
+from flowdet_plugin.detectors.architectures import DESIGNS
 from flowdet_plugin.detectors.weights import read_metadata
 from flowdet_plugin.training.augment import AugmentConfig
+from flowdet_plugin.training.detection_range import RangeCurve
 from flowdet_plugin.training.evaluate import metrics_table
 
 AUG = AugmentConfig()  # what train.py uses
 RESOLUTION_NOTE = """\
-**Input resolution: 480x288** (0.75 of the 640x384 camera, aspect kept, both sides divisible by 32).
-Small, distant vehicles are where the paper expects flow to help, so the input keeps as many of
-their pixels as the budgets allow: a vehicle at the 6 px ground-truth floor at 640x384 is 4.5 px
-here, still covered by a stride-8 cell and its smallest anchor. The binding budget was training
-time, not inference: ``tiny``'s 22 epochs used the whole 30 minutes this 2-core CPU allows, and
-640x384 has 1.78x the pixels. Inference would have fitted (forward 8.1 ms tiny / 24.7 ms complex at
-640x384 against 5.9 / 16.1 ms at 480x288, ``benchmarks/results/detectors.md``), at the cost of the
-head-room Hybrid's optical flow needs within a frame. We did not train at other resolutions, so
-how much accuracy on far vehicles training at 640x384 would buy is not measured. Both detectors read
-the same input, so their accuracy difference is the network's, not the resolution's.
+**Input resolution.** ``tiny`` reads the 640x384 camera frame as it is; ``complex`` reads it
+up-sampled to 800x480. An AEB or ACC at 60-80 km/h must find a stopped car 60-90 m ahead, where a
+car is 9x8 px at 640x384: the stride-8 grid then has about one cell per car, and up-sampling gives
+``complex`` 1.56 times the cells on it. Both are trained on the same images (stored at 640x384,
+each training view warped onto the network's input).
 
 **Other input sizes, same weights.** The network is fully convolutional and its anchors are in input
-pixels, so ``tiny`` also reads 320x192, 640x384 or 800x480 (``Detector.at_input_size``; the camera
+pixels, so ``tiny`` also reads 320x192, 480x288 or 800x480 (``Detector.at_input_size``; the camera
 frame is resized to it, up-sampled at 800x480): a vehicle then has the pixels it would have at that
-resolution, inside the 0.7-1.5x scale range the training augmentation covered. These are the
+resolution, inside the 0.5-1.6x scale range the training augmentation covers. These are the
 actions of the ``sizes`` set; the table "Input sizes" below scores each on the same frames."""
 
 
@@ -73,21 +70,70 @@ def comparison_table(metrics: dict[str, dict]) -> str:
 
 
 MAP_THRESHOLD_NOTE = "0.01 (every candidate COCO needs)"
+FAR = "far >=50 m"
+
+
+def range_table(evals: dict[str, tuple[dict, dict | None]]) -> str:
+    """One row per evaluated model: accuracy on far vehicles and the range probe (``training/detection_range.py``)."""
+    lines = [
+        "| model | mAP50 | far mAP50 | far recall@0.5 | far recall at precision >= 0.9 (threshold) | stopped car first "
+        "detected, median [m] | detected in >= 90 % of frames up to [m] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    fmt = lambda v: "–" if v is None else f"{v:.3f}"  # noqa: E731
+    for name, (m, curve) in evals.items():
+        far = m["per_distance"][FAR]
+        at_p = m.get("far_recall_at_precision_0.9")
+        at_p_text = "–" if at_p is None else f"{at_p['far_recall']:.3f} ({at_p['c_th']:g})"
+        if curve is None:
+            first = reach = "–"
+        else:
+            probe = RangeCurve.model_validate(curve)
+            median = probe.median_first_detected_m()
+            first = "not every seed" if median is None else f"{median:.1f}"
+            reach = f"{probe.range_at_rate(0.9):.0f}"
+        lines.append(
+            f"| {name} | {fmt(m['overall']['mAP50'])} | {fmt(far['mAP50'])} | {fmt(far[f'recall@{m['c_th']}'])} | "
+            f"{at_p_text} | {first} | {reach} |"
+        )
+    return "\n".join(lines)
 
 
 def _pixels(metrics: dict) -> int:
-    """Input pixels of an evaluated model named ``tiny`` (480x288) or ``tiny@WxH``."""
+    """Input pixels of an evaluated model named ``tiny`` (its design's input) or ``tiny@WxH``."""
     name = str(metrics["model"])
-    w, h = (480, 288) if "@" not in name else (int(v) for v in name.split("@")[1].split("x"))
+    w, h = DESIGNS["tiny"].input_size if "@" not in name else (int(v) for v in name.split("@")[1].split("x"))
     return w * h
+
+
+def _approach_text(config: dict) -> str:
+    seeds = config.get("approach_seeds") or []
+    if not seeds:
+        return ""
+    return (
+        f"plus {len(seeds)} approach scenes (seeds {min(seeds)}-{max(seeds)}, `training/approach.py`: a stopped or "
+        f"slow vehicle closed on from 120-190 m, one frame in {config['approach_frame_step']} kept): "
+    )
+
+
+def _init_text(config: dict) -> list[str]:
+    if not config.get("init"):
+        return ["- Initialised at random (seeded)."]
+    return [
+        f"- Initialised from `{config['init']}` (sha256 {config['init_sha256'][:12]}), the previous release's "
+        "weights of the same design, themselves trained from scratch on this project's renders."
+    ]
 
 
 def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
     records = {p.stem: read_metadata(p) for p in sorted(weights_dir.glob("*.safetensors"))}
-    metrics = {}
+    metrics, curves = {}, {}
     for d in eval_dirs:
         m = json.loads((d / "metrics.json").read_text())
         metrics[Path(str(m["model"])).stem] = m
+        curves[Path(str(m["model"])).stem] = (
+            json.loads((d / "range.json").read_text()) if (d / "range.json").exists() else None
+        )
     lines = [
         "# flowdet detectors: model card",
         "",
@@ -115,11 +161,12 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
             f"### {name}",
             "",
             f"- Command: `{t['command']}`",
-            f"- Data: scenarios {', '.join(c['scenarios'])}; seeds {min(c['seeds'])}-{max(c['seeds'])} (all >= 10000, "
-            "never evaluated on); "
-            f"{c['clip_frames']} ticks per clip, one frame in {c['frame_step']} kept: {t['images']} images, "
-            f"{t['boxes']} required boxes. "
+            f"- Data: scenarios {', '.join(c['scenarios'])}; seeds {min(c['seeds'])}-{max(c['seeds'])}, "
+            f"{c['clip_frames']} ticks per clip, one frame in {c['frame_step']} kept; "
+            + _approach_text(c)
+            + f"{t['images']} images, {t['boxes']} required boxes, all seeds >= 10000 (never evaluated on). "
             "Each clip has its own seeded sun direction, shading, exposure drift, sensor noise and motion blur.",
+            *_init_text(c),
             f"- Augmentation: random scale {AUG.scale[0]}-{AUG.scale[1]} with translation, horizontal flip (p "
             f"{AUG.flip}), "
             f"brightness / contrast / saturation jitter (+-{AUG.brightness} / {AUG.contrast} / {AUG.saturation}).",
@@ -135,6 +182,17 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
     trained = {n: m for n, m in metrics.items() if "@" not in n}
     if len(trained) > 1:
         lines += ["Side by side on the same frames:", "", comparison_table(trained), ""]
+    lines += [
+        "### Range",
+        "",
+        "Every evaluated model (earlier weights too) on the same frames; far = vehicles >= 50 m. The threshold for",
+        "precision >= 0.9 is the lowest of 0.05, 0.10, ... whose overall precision reaches 0.9. The range probe",
+        "(`flowdet eval-detector --range-seeds 1:9`): a stationary car straight ahead on an empty road, closed on at",
+        "80 km/h from 200 m, detected at c_th 0.5 when a box overlaps it with IoU >= 0.5 (8 held-out seeds).",
+        "",
+        range_table({n: (metrics[n], curves[n]) for n in metrics}),
+        "",
+    ]
     sized = {n: m for n, m in metrics.items() if n.split("@")[0] == "tiny"}
     if len(sized) > 1:
         order = sorted(sized, key=lambda n: _pixels(sized[n]))
@@ -153,7 +211,7 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
             *(f"| {n} | {sized[n]['latency_ms']['median']} |" for n in order),
             "",
         ]
-    for name, m in trained.items():
+    for name, m in ((n, m) for n, m in trained.items() if n in records):
         clips = ", ".join(f"{c['scenario']} seed {c['seed']}" for c in m["clips"])
         lines += [
             f"### {name}",

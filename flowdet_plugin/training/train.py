@@ -2,8 +2,9 @@
 
 Seeded end to end (data order, augmentation, initialisation), resumable from ``DIR/checkpoint.pt``
 (written atomically after every epoch), with a progress bar, an EMA of the weights (what is
-exported), and the CUDA device when one is present. The result is ``DIR/<model>.safetensors``
-plus ``DIR/training.json``.
+exported), and the CUDA device when one is present. ``init`` starts from another weights file of
+the same design (its tensors; the anchors are fitted again on this run's data, at this design's
+input). The result is ``DIR/<model>.safetensors`` plus ``DIR/training.json``.
 """
 
 from __future__ import annotations
@@ -19,16 +20,19 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 from tqdm import tqdm
 
+from flowdet_plugin.common.file_digest import file_digest
 from flowdet_plugin.detectors.architectures import ANCHORS_PER_CELL, DESIGNS
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
 from flowdet_plugin.detectors.network import GridDetector, count_macs
-from flowdet_plugin.detectors.weights import save_weights
+from flowdet_plugin.detectors.weights import load_network, save_weights
 from flowdet_plugin.export.staging import output_lock, resumable_output_dir
 from flowdet_plugin.scoring.coco_format import CATEGORIES
 from flowdet_plugin.training.augment import augment
 from flowdet_plugin.training.data import DataPlan, build_training_data
 from flowdet_plugin.training.loss import detection_loss
 from scenarios.seeds import TRAIN_SEED_MIN
+
+DATA_IMAGE_SIZE = (640, 384)  # (w, h) [px] the stored training images: the default camera
 
 
 class TrainConfig(BaseModel):
@@ -38,9 +42,15 @@ class TrainConfig(BaseModel):
 
     model: str = Field("tiny", description="registered design: tiny | complex")
     scenarios: tuple[str, ...] = Field(
-        ("cruise", "dense_traffic", "jam", "roundabout", "stop_and_go"), description="the whole catalogue"
+        ("cruise", "dense_traffic", "jam", "lead_brake", "roundabout", "stop_and_go"), description="the whole catalogue"
     )
     seeds: tuple[int, ...] = Field(tuple(range(10000, 10010)), description="training seeds, all >= 10000")
+    approach_seeds: tuple[int, ...] = Field(
+        tuple(range(10000, 10040)), description="one approach scene (training/approach.py) per seed, all >= 10000"
+    )
+    approach_frame_step: int = Field(3, ge=1, description="keep one approach frame in this many")
+    init: str | None = Field(None, description="weights of the same design to start from (path)")
+    init_sha256: str | None = Field(None, description="the init file's digest (set by train_detector)")
     clip_frames: int = Field(240, gt=0, description="simulation ticks per clip")
     frame_step: int = Field(4, ge=1, description="keep one frame in this many")
     epochs: int = Field(12, gt=0)
@@ -52,16 +62,22 @@ class TrainConfig(BaseModel):
     seed: int = 0
     max_images: int | None = Field(None, gt=0, description="use only the first N images (smoke runs)")
 
-    @field_validator("seeds")
+    @field_validator("seeds", "approach_seeds")
     @classmethod
     def _training_seeds(cls, seeds: tuple[int, ...]) -> tuple[int, ...]:
-        if not seeds or min(seeds) < TRAIN_SEED_MIN:
+        if seeds and min(seeds) < TRAIN_SEED_MIN:
             raise ValueError(f"detector training uses seeds >= {TRAIN_SEED_MIN} (DESIGN §3)")
         return seeds
 
     def data_plan(self) -> DataPlan:
         return DataPlan(
-            tuple(self.scenarios), tuple(self.seeds), self.clip_frames, self.frame_step, DESIGNS[self.model].input_size
+            tuple(self.scenarios),
+            tuple(self.seeds),
+            self.clip_frames,
+            self.frame_step,
+            DATA_IMAGE_SIZE,
+            approach_seeds=tuple(self.approach_seeds),
+            approach_frame_step=self.approach_frame_step,
         )
 
 
@@ -81,8 +97,10 @@ def fit_anchors(wh: np.ndarray, count: int, seed: int = 0, iterations: int = 30)
 
 
 def build_layout(model: str, labels: list[dict], seed: int) -> DenseLayout:
+    """The design's layout with anchors fitted to the training boxes as they appear at its input."""
     design = DESIGNS[model]
-    boxes = np.array([b[1:] for lab in labels for b in lab["boxes"]], np.float64).reshape(-1, 4)
+    to_input = design.input_size[0] / DATA_IMAGE_SIZE[0]
+    boxes = to_input * np.array([b[1:] for lab in labels for b in lab["boxes"]], np.float64).reshape(-1, 4)
     anchors = fit_anchors(boxes[:, 2:] - boxes[:, :2], len(design.strides) * ANCHORS_PER_CELL, seed)
     grids = [
         GridSpec(
@@ -95,7 +113,12 @@ def build_layout(model: str, labels: list[dict], seed: int) -> DenseLayout:
 
 
 def make_batch(
-    images: np.ndarray, labels: list[dict], indices: np.ndarray, rng: np.random.Generator
+    images: np.ndarray,
+    labels: list[dict],
+    indices: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    out_size: tuple[int, int],
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Augmented batch: images (B, 3, h, w) in [0, 1], targets (n, 6) [img, cls, cx, cy, w, h], ignore (m, 5)."""
     views, targets, ignores = [], [], []
@@ -106,6 +129,7 @@ def make_batch(
             np.asarray(lab["boxes"], np.float32).reshape(-1, 5),
             np.asarray(lab["ignore"], np.float32).reshape(-1, 4),
             rng,
+            out_size=out_size,
         )
         views.append(image)
         if len(boxes):
@@ -141,6 +165,14 @@ class WeightEMA:
                     v.copy_(src[k])
 
 
+def _load_init(net: GridDetector, path: Path) -> None:
+    """Copy ``path``'s tensors into ``net``; an error naming the file unless it is the same design."""
+    source, _ = load_network(path)
+    if source.arch != net.arch or source.layout.num_classes != net.layout.num_classes:
+        raise ValueError(f"init: {path} is another design ({source.arch}); it must be {net.arch}")
+    net.load_state_dict(source.state_dict())
+
+
 def _lr_at(step: int, total: int, cfg: TrainConfig) -> float:
     if step < cfg.warmup_steps:
         return cfg.lr * (step + 1) / cfg.warmup_steps
@@ -161,6 +193,10 @@ def train_detector(
     exported weights path."""
     if cfg.model not in DESIGNS:
         raise ValueError(f"model: unknown design {cfg.model!r}; choose from {', '.join(DESIGNS)}")
+    if cfg.init is not None and cfg.init_sha256 is None:
+        if not Path(cfg.init).is_file():
+            raise ValueError(f"init: {cfg.init} is not a file")
+        cfg = cfg.model_copy(update={"init_sha256": file_digest(Path(cfg.init))})
     with output_lock(Path(out)):
         folder = resumable_output_dir(out, "train-detector")
         return _train_into(cfg, folder, cache_dir, command=command, device=device, workers=workers)
@@ -176,7 +212,10 @@ def _train_into(
         images, labels = images[: cfg.max_images], labels[: cfg.max_images]
     torch.manual_seed(cfg.seed)
     layout = build_layout(cfg.model, labels, cfg.seed)
-    net = GridDetector(DESIGNS[cfg.model].arch, layout).to(device)
+    net = GridDetector(DESIGNS[cfg.model].arch, layout)
+    if cfg.init is not None:
+        _load_init(net, Path(cfg.init))
+    net = net.to(device)
     ema = WeightEMA(net, cfg.ema_decay)
     optimizer = torch.optim.AdamW(_param_groups(net, cfg.weight_decay), lr=cfg.lr)
     steps_per_epoch = max(1, len(labels) // cfg.batch_size)
@@ -206,7 +245,8 @@ def _train_into(
             step = epoch * steps_per_epoch + i
             for group in optimizer.param_groups:
                 group["lr"] = _lr_at(step, total_steps, cfg)
-            x, t, ig = make_batch(images, labels, order[i * cfg.batch_size : (i + 1) * cfg.batch_size], rng)
+            batch = order[i * cfg.batch_size : (i + 1) * cfg.batch_size]
+            x, t, ig = make_batch(images, labels, batch, rng, out_size=DESIGNS[cfg.model].input_size)
             loss, parts = detection_loss(net(x.to(device)), t, ig, layout)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
