@@ -3,7 +3,8 @@
 Every number in the card is read from files a rerun produces::
 
     python -m flowdet_plugin.training.model_card \\
-        --weights flowdet_plugin/detectors/weights --eval runs/eval_tiny runs/eval_complex
+        --weights flowdet_plugin/detectors/weights --eval runs/eval_tiny runs/eval_complex \\
+        --figure docs/figures/detection_range.png
 
 (``--eval`` directories hold ``metrics.json`` written by ``flowdet eval-detector``).
 """
@@ -92,9 +93,10 @@ def range_table(evals: dict[str, tuple[dict, dict | None]]) -> str:
             median = probe.median_first_detected_m()
             first = "not every seed" if median is None else f"{median:.1f}"
             reach = f"{probe.range_at_rate(0.9):.0f}"
+        recall = far[f"recall@{m['c_th']}"]
         lines.append(
-            f"| {name} | {fmt(m['overall']['mAP50'])} | {fmt(far['mAP50'])} | {fmt(far[f'recall@{m['c_th']}'])} | "
-            f"{at_p_text} | {first} | {reach} |"
+            f"| {name} | {fmt(m['overall']['mAP50'])} | {fmt(far['mAP50'])} | {fmt(recall)} | {at_p_text} | "
+            f"{first} | {reach} |"
         )
     return "\n".join(lines)
 
@@ -104,6 +106,40 @@ def _pixels(metrics: dict) -> int:
     name = str(metrics["model"])
     w, h = DESIGNS["tiny"].input_size if "@" not in name else (int(v) for v in name.split("@")[1].split("x"))
     return w * h
+
+
+def range_curve_table(curves: dict[str, dict]) -> str:
+    """Detection rate per distance bin (rows) and model (columns): the range probe's curve."""
+    probes = {name: RangeCurve.model_validate(c) for name, c in curves.items()}
+    bins = sorted({(lo, hi) for p in probes.values() for lo, hi, _, _ in p.bins if 40.0 <= lo < 160.0})
+    lines = ["| distance [m] | " + " | ".join(probes) + " |", "|---|" + "---|" * len(probes)]
+    for lo, hi in bins:
+        rates = []
+        for p in probes.values():
+            rate = next((r for a, b, r, _ in p.bins if (a, b) == (lo, hi)), None)
+            rates.append("–" if rate is None else f"{rate:.2f}")
+        lines.append(f"| {lo:g}-{hi:g} | " + " | ".join(rates) + " |")
+    return "\n".join(lines)
+
+
+def range_figure(curves: dict[str, dict], path: Path) -> None:
+    """The range probe's detection rate against distance, one line per model (PNG)."""
+    from flowdet_plugin.common.plotting import plt
+
+    fig, ax = plt.subplots(figsize=(7.0, 3.6), dpi=110)
+    for name, c in curves.items():
+        probe = RangeCurve.model_validate(c)
+        ax.plot([(lo + hi) / 2 for lo, hi, _, _ in probe.bins], [r for _, _, r, _ in probe.bins], marker="o", label=name)
+    ax.axvline(90.0, color="grey", linestyle=":", linewidth=1)
+    ax.set_xlabel("distance to the stationary car [m]")
+    ax.set_ylabel("frames detected (IoU >= 0.5)")
+    ax.set_title("Range probe: an empty road, closed on at 80 km/h (8 held-out seeds)")
+    ax.set_ylim(-0.03, 1.03)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def _approach_text(config: dict) -> str:
@@ -137,8 +173,8 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
     lines = [
         "# flowdet detectors: model card",
         "",
-        "YOLO-style single-stage detectors (``flowdet_plugin/detectors/network.py``), trained from scratch on",
-        "flowdet's own pybullet renders of highway-env traffic. Classes: "
+        "YOLO-style single-stage detectors (``flowdet_plugin/detectors/network.py``), trained only on flowdet's",
+        "own pybullet renders of highway-env traffic (no downloaded data or weights). Classes: "
         + ", ".join(next(iter(records.values()))["layout"]["class_names"])
         + ".",
         "Output: three grids (strides 8, 16, 32), three anchors per cell, raw per-cell confidence and box",
@@ -193,6 +229,10 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
         range_table({n: (metrics[n], curves[n]) for n in metrics}),
         "",
     ]
+    probed = {n: c for n, c in curves.items() if c is not None}
+    if probed:
+        lines += ["Detection rate of the range probe by distance (the curve: `docs/figures/detection_range.png`):", ""]
+        lines += [range_curve_table(probed), ""]
     sized = {n: m for n, m in metrics.items() if n.split("@")[0] == "tiny"}
     if len(sized) > 1:
         order = sorted(sized, key=lambda n: _pixels(sized[n]))
@@ -237,10 +277,19 @@ def main() -> None:
     parser.add_argument("--weights", type=Path, default=Path(__file__).parent / "weights")
     parser.add_argument("--eval", type=Path, nargs="+", required=True)
     parser.add_argument("--out", type=Path)
+    parser.add_argument("--figure", type=Path, help="also draw the range probe's curves into this PNG")
     args = parser.parse_args()
     out = args.out or args.weights / "MODEL_CARD.md"
     out.write_text(render_card(args.weights, args.eval))
     print(f"wrote {out}")
+    if args.figure:
+        curves = {}
+        for d in args.eval:
+            if (d / "range.json").exists():
+                curve = json.loads((d / "range.json").read_text())
+                curves[curve["detector"]] = curve
+        range_figure(curves, args.figure)
+        print(f"wrote {args.figure}")
 
 
 if __name__ == "__main__":

@@ -253,7 +253,7 @@ def _train_into(
             torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
             optimizer.step()
             ema.update(net)
-            losses.append(float(loss) / len(x))
+            losses.append(float(loss.detach()) / len(x))
             bar.set_postfix(loss=f"{np.mean(losses[-50:]):.3f}", **{k: f"{v:.3f}" for k, v in parts.items()})
         elapsed += time.perf_counter() - t0
         history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "elapsed_s": round(elapsed, 1)})
