@@ -17,8 +17,8 @@ from flowdet_plugin.selection.selectors import TimelyLyapunovSelector
 
 def test_the_named_sets_and_their_costs():
     assert [a.name for a in action_set("paper")] == ["odn", "hybrid"]
-    assert [a.name for a in action_set("sizes")] == ["odn_320", "odn_480", "odn", "odn_800"]
-    assert [a.input_size for a in action_set("sizes")] == [(320, 192), (480, 288), None, (800, 480)]
+    assert [a.name for a in action_set("sizes")] == ["odn_320", "odn", "odn_640", "odn_800"]
+    assert [a.input_size for a in action_set("sizes")] == [(320, 192), (480, 288), (640, 384), (800, 480)]
     assert [a.name for a in action_set("full")] == [*(a.name for a in action_set("sizes")), "hybrid", "complex"]
     with pytest.raises(ValueError, match=r"actions: unknown set 'big'; choose from paper, sizes, full"):
         action_set("big")
@@ -27,7 +27,7 @@ def test_the_named_sets_and_their_costs():
         _, _, point = operating_point(15.0, actions=name)
         assert set(point.loads) == {a.name for a in action_set(name)}
     loads = operating_point(15.0, actions="sizes")[2].loads
-    assert loads["odn_320"] < loads["odn_480"] < loads["odn"] < loads["odn_800"]
+    assert loads["odn_320"] < loads["odn"] < loads["odn_640"] < loads["odn_800"]
     assert loads["odn"] == pytest.approx(0.8963, abs=1e-4)  # the paper pair's operating point stays
     with pytest.raises(ValueError, match=r"platform paper-cpu has costs for odn, hybrid only, not for odn_320"):
         operating_point(15.0, platform="paper-cpu", actions="sizes")
@@ -199,7 +199,7 @@ def test_eval_detector_scores_several_input_sizes_on_one_pass_of_the_same_frames
 
     out = tmp_path / "sizes"
     argv = ["eval-detector", "--model", "tiny", "--seed", "4", "--frames", "2", "--out", str(out)]
-    assert main([*argv, "--input-size", "320x192", "480x288"]) == 0
+    assert main([*argv, "--input-size", "320x192", "640x384"]) == 0
     small = json.loads((out / "tiny_320x192" / "metrics.json").read_text())
     trained = json.loads((out / "tiny" / "metrics.json").read_text())
     assert small["model"] == "tiny@320x192" and trained["model"] == "tiny"

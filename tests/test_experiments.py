@@ -265,12 +265,12 @@ def test_switching_experiment_holds_every_set_rule_and_forecaster_and_bounds_the
     )
     data, markdown, figures = switching(cfg)
     entry = data["runs"][0]["by"]["latest"]
-    assert set(entry["fixed"]) == {"odn_320", "odn_480", "odn", "odn_800", "hybrid", "complex", CONTROL}
+    assert set(entry["fixed"]) == {"odn_320", "odn", "odn_640", "odn_800", "hybrid", "complex", CONTROL}
     for set_name in ("paper", "sizes"):
         s = entry["sets"][set_name]
         assert set(s["rules"]) == {"lyapunov", "lyapunov_timely"}
         for rule in s["rules"].values():
             assert rule["timely_found"] <= s["ceiling"]["upper"] and set(rule["forecast"]) == {"none", "flow"}
     pooled = data["pooled"]["latest"]["sets"]["sizes"]
-    assert pooled["best_fixed"]["none"] in {"odn_320", "odn_480", "odn", "odn_800"}
+    assert pooled["best_fixed"]["none"] in {"odn_320", "odn", "odn_640", "odn_800"}
     assert "### Against the best fixed action" in markdown and set(figures) == {"shares"}

@@ -16,8 +16,10 @@ from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.training.evaluate import run_detector, score
 from scenarios.catalogue import load_scenario
 
-# cruise seed 7, first 45 frames: mAP50 0.704 measured with the shipped weights (full clips: MODEL_CARD.md).
-TINY_MAP50_FLOOR = 0.60
+# cruise seed 7, first 45 frames: mAP50 0.806 measured with the shipped weights (full clips: MODEL_CARD.md).
+TINY_MAP50_FLOOR = 0.72
+# range probe seed 2 with the shipped tiny (640x384): every frame detected from 110 m in, the first at 149 m.
+RANGE_FLOOR_M = 90.0
 
 
 @pytest.fixture(scope="module")
@@ -176,3 +178,11 @@ def test_train_detector_cli_trains_checkpoints_and_resumes(tmp_path, capsys):
     wrong = [a if a != str(tmp_path / "run3") else str(tmp_path / "run4") for a in tuned]
     assert main([*wrong, "--init", str(WEIGHTS_DIR / "complex.safetensors")]) == 2  # not tiny's design
     assert "complex.safetensors is another design" in capsys.readouterr().err
+
+
+def test_shipped_tiny_sees_a_stopped_car_on_an_empty_road_beyond_90_m(tiny):
+    from flowdet_plugin.training.detection_range import detection_ranges
+
+    (curve,) = detection_ranges([tiny], seeds=(2,))  # held out; MODEL_CARD.md has seeds 1-8
+    assert curve.range_at_rate(1.0) >= RANGE_FLOOR_M  # every frame nearer than that is a detection
+    assert curve.first_detected_m[0] >= RANGE_FLOOR_M + 10.0

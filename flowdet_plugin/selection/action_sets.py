@@ -1,7 +1,6 @@
 """Action sets by name: what a run chooses among (``--actions NAME``).
 
-- ``paper``: the paper's pair, ODN (tiny at 640x384, the camera frame as it is) and Hybrid (ODN whose
-  cell thresholds flow lowers).
+- ``paper``: the paper's pair, ODN (tiny at 480x288) and Hybrid (ODN whose cell thresholds flow lowers).
 - ``sizes``: ODN at four input sizes, 320x192 to 800x480 (same weights: the network is fully
   convolutional). They differ in what they see (a far vehicle has 2.5x the pixels at 800x480 as at
   320x192) and in when (latency grows with the pixels).
@@ -17,13 +16,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Literal
 
-from flowdet_plugin.selection.config import ODN_SERVICE, YIELDS, Action, paper_actions
+from flowdet_plugin.selection.config import ODN_SERVICE, PAPER_INPUT_SIZE, YIELDS, Action, paper_actions
 
-SIZES = {"odn_320": (320, 192), "odn_480": (480, 288), "odn": None, "odn_800": (800, 480)}
+SIZES = {"odn_320": (320, 192), "odn": PAPER_INPUT_SIZE, "odn_640": (640, 384), "odn_800": (800, 480)}
 
 
 def size_actions() -> list[Action]:
-    """ODN (tiny) at 320x192, 480x288, 640x384 (as trained) and 800x480."""
+    """ODN (tiny) at 320x192, 480x288 (the paper pair's), 640x384 (as trained) and 800x480."""
     return [
         Action(name=name, detector="tiny", input_size=size, service=ODN_SERVICE, **YIELDS[name])
         for name, size in SIZES.items()
@@ -31,7 +30,7 @@ def size_actions() -> list[Action]:
 
 
 def full_actions() -> list[Action]:
-    """The sizes, Hybrid (tiny at 640x384 with DIS fast) and complex at 800x480."""
+    """The sizes, Hybrid (tiny at 480x288 with DIS fast) and complex at 800x480 (as trained)."""
     return [
         *size_actions(),
         paper_actions()[1],

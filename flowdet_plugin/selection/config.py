@@ -84,6 +84,11 @@ YIELDS = {
 
 
 HYBRID_SERVICE, ODN_SERVICE = 3.64, 2.41  # the paper's w1 and w2: b of Hybrid and ODN (Eq. 7) [frames per cycle]
+# The paper pair's network input (w, h) [px]: the real-time operating point, 0.75 of the 640x384 camera.
+# `tiny` is trained at 640x384 (`odn_640`), but there Hybrid's cycle is only 1.49-1.55x ODN's, the ratio
+# of the paper's b (3.64 / 2.41 = 1.51), so the two queue loads are equal and the pair has nothing to
+# trade (benchmarks/results/latency_profile.md); at 480x288 Hybrid's flow keeps it the slower action.
+PAPER_INPUT_SIZE = (480, 288)
 
 
 def paper_actions(
@@ -91,8 +96,16 @@ def paper_actions(
 ) -> list[Action]:
     """The paper's pair: Hybrid (H: b = w1, P = w_p * num) and the real-time ODN (T: b = w2, P = num)."""
     return [
-        Action(name="odn", detector="tiny", service=w2, **YIELDS["odn"]),
-        Action(name="hybrid", detector="tiny", ofen=ofen, service=w1, performance_weight=w_p, **YIELDS["hybrid"]),
+        Action(name="odn", detector="tiny", input_size=PAPER_INPUT_SIZE, service=w2, **YIELDS["odn"]),
+        Action(
+            name="hybrid",
+            detector="tiny",
+            input_size=PAPER_INPUT_SIZE,
+            ofen=ofen,
+            service=w1,
+            performance_weight=w_p,
+            **YIELDS["hybrid"],
+        ),
     ]
 
 
