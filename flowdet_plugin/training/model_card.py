@@ -16,6 +16,7 @@ import json
 from pathlib import Path
 
 from flowdet_plugin.detectors.architectures import DESIGNS
+from flowdet_plugin.detectors.model import WEIGHTS_DIR
 from flowdet_plugin.detectors.weights import read_metadata
 from flowdet_plugin.training.augment import AugmentConfig
 from flowdet_plugin.training.detection_range import RangeCurve
@@ -27,7 +28,9 @@ RESOLUTION_NOTE = """\
 up-sampled to 800x480. An AEB or ACC at 60-80 km/h must find a stopped car 60-90 m ahead, where a
 car is 9x8 px at 640x384: the stride-8 grid then has about one cell per car, and up-sampling gives
 ``complex`` 1.56 times the cells on it. Both are trained on the same images (stored at 640x384,
-each training view warped onto the network's input).
+each training view warped onto the network's input). The paper's pair (``odn``, ``hybrid``) runs
+``tiny`` at 480x288 (``selection/config.py``, ``PAPER_INPUT_SIZE``): at 640x384 Hybrid's cycle is
+about the paper's b ratio times ODN's, and the pair would have nothing to trade.
 
 **Other input sizes, same weights.** The network is fully convolutional and its anchors are in input
 pixels, so ``tiny`` also reads 320x192, 480x288 or 800x480 (``Detector.at_input_size``; the camera
@@ -129,7 +132,9 @@ def range_figure(curves: dict[str, dict], path: Path) -> None:
     fig, ax = plt.subplots(figsize=(7.0, 3.6), dpi=110)
     for name, c in curves.items():
         probe = RangeCurve.model_validate(c)
-        ax.plot([(lo + hi) / 2 for lo, hi, _, _ in probe.bins], [r for _, _, r, _ in probe.bins], marker="o", label=name)
+        ax.plot(
+            [(lo + hi) / 2 for lo, hi, _, _ in probe.bins], [r for _, _, r, _ in probe.bins], marker="o", label=name
+        )
     ax.axvline(90.0, color="grey", linestyle=":", linewidth=1)
     ax.set_xlabel("distance to the stationary car [m]")
     ax.set_ylabel("frames detected (IoU >= 0.5)")
@@ -140,6 +145,11 @@ def range_figure(curves: dict[str, dict], path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _machine_text(training: dict) -> str:
+    machine = training.get("machine")
+    return f"{machine['cpu']}, " if machine else ""
 
 
 def _approach_text(config: dict) -> str:
@@ -193,6 +203,7 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
         t = rec["training"]
         c = t["config"]
         epochs = t["history"]
+        aug = AugmentConfig(**t["augment"]) if "augment" in t else AUG  # a record without it: the current one
         lines += [
             f"### {name}",
             "",
@@ -203,14 +214,14 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
             + f"{t['images']} images, {t['boxes']} required boxes, all seeds >= 10000 (never evaluated on). "
             "Each clip has its own seeded sun direction, shading, exposure drift, sensor noise and motion blur.",
             *_init_text(c),
-            f"- Augmentation: random scale {AUG.scale[0]}-{AUG.scale[1]} with translation, horizontal flip (p "
-            f"{AUG.flip}), "
-            f"brightness / contrast / saturation jitter (+-{AUG.brightness} / {AUG.contrast} / {AUG.saturation}).",
+            f"- Augmentation: random scale {aug.scale[0]}-{aug.scale[1]} with translation, horizontal flip (p "
+            f"{aug.flip}), "
+            f"brightness / contrast / saturation jitter (+-{aug.brightness} / {aug.contrast} / {aug.saturation}).",
             f"- Optimiser: AdamW lr {c['lr']}, weight decay {c['weight_decay']}, batch {c['batch_size']}, "
             f"{c['epochs']} epochs, cosine schedule, "
             f"EMA {c['ema_decay']} (the EMA weights are shipped). Seed {c['seed']}.",
             f"- Trained in {t['train_seconds'] / 60:.1f} min (the epoch loop; rendering the data is separate and "
-            f"cached) on {t['device']} ({t['threads']} threads, torch {t['torch']}); "
+            f"cached) on {t['device']} ({_machine_text(t)}{t['threads']} threads, torch {t['torch']}); "
             "loss per epoch: " + ", ".join(f"{e['loss']:.3f}" for e in epochs) + ".",
             "",
         ]
@@ -274,7 +285,7 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--weights", type=Path, default=Path(__file__).parent / "weights")
+    parser.add_argument("--weights", type=Path, default=WEIGHTS_DIR)
     parser.add_argument("--eval", type=Path, nargs="+", required=True)
     parser.add_argument("--out", type=Path)
     parser.add_argument("--figure", type=Path, help="also draw the range probe's curves into this PNG")

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -21,13 +22,14 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from tqdm import tqdm
 
 from flowdet_plugin.common.file_digest import file_digest
+from flowdet_plugin.common.machine import machine_info
 from flowdet_plugin.detectors.architectures import ANCHORS_PER_CELL, DESIGNS
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
 from flowdet_plugin.detectors.network import GridDetector, count_macs
 from flowdet_plugin.detectors.weights import load_network, save_weights
 from flowdet_plugin.export.staging import output_lock, resumable_output_dir
 from flowdet_plugin.scoring.coco_format import CATEGORIES
-from flowdet_plugin.training.augment import augment
+from flowdet_plugin.training.augment import AugmentConfig, augment
 from flowdet_plugin.training.data import DataPlan, build_training_data
 from flowdet_plugin.training.loss import detection_loss
 from scenarios.seeds import TRAIN_SEED_MIN
@@ -277,6 +279,8 @@ def _train_into(
         "history": history,
         "train_seconds": round(elapsed, 1),
         "device": str(device),
+        "machine": machine_info(),
+        "augment": asdict(AugmentConfig()),
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
         "command": command,
