@@ -22,10 +22,12 @@ from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
 
 HYBRID = paper_actions()[1]
-ACTIONS = [  # every action of the named sets (``hybrid`` is DIS fast), and two cheaper flows for Hybrid
+ACTIONS = [  # every action of the named sets (``hybrid`` is DIS fast), two cheaper flows for Hybrid, and
+    # Hybrid at tiny's trained 640x384, against odn_640 (why the pair runs at 480x288: selection/config.py)
     *full_actions(),
     HYBRID.model_copy(update={"name": "hybrid_dis_ultrafast", "ofen": "dis_ultrafast"}),
     HYBRID.model_copy(update={"name": "hybrid_x0.5", "ofen": "dis_ultrafast_x0.5"}),
+    HYBRID.model_copy(update={"name": "hybrid_640", "input_size": (640, 384)}),
 ]
 
 

@@ -83,7 +83,7 @@ def test_onnx_adapter_rejects_a_declaration_that_does_not_fit(tiny, tmp_path):
     grids[0]["anchors"] = grids[0]["anchors"][:2]
     declare(grids=grids)
     with pytest.raises(
-        ValueError, match=r"grid_s8 has shape \(1, 24, 36, 60\), the declared layout needs \(1, 16, 36, 60\)"
+        ValueError, match=r"grid_s8 has shape \(1, 24, 48, 80\), the declared layout needs \(1, 16, 48, 80\)"
     ):
         OnnxDetector(path).detect(frame)
     declare(input_widht=480)

@@ -72,20 +72,20 @@ def default_V(policy: str) -> float:
 
 # Ground-truth matches per frame relative to odn's, and precision, on training seeds (stop_and_go 10003,
 # cruise 10002; `python benchmarks/bench_action_yields.py`, benchmarks/results/action_yields.md): what
-# `lyapunov_timely` expects of each action. Hybrid finds 1.20x ODN's vehicles at precision 0.63.
+# `lyapunov_timely` expects of each action. Hybrid finds 1.22x ODN's vehicles at precision 0.69.
 YIELDS = {
-    "odn_320": {"match_yield": 0.768, "expected_precision": 0.911},
-    "odn": {"match_yield": 1.0, "expected_precision": 0.924},
-    "odn_640": {"match_yield": 1.001, "expected_precision": 0.895},
-    "odn_800": {"match_yield": 1.213, "expected_precision": 0.910},
-    "hybrid": {"match_yield": 1.196, "expected_precision": 0.627},
-    "complex": {"match_yield": 0.979, "expected_precision": 0.926},
+    "odn_320": {"match_yield": 0.814, "expected_precision": 0.988},
+    "odn": {"match_yield": 1.0, "expected_precision": 0.954},
+    "odn_640": {"match_yield": 1.125, "expected_precision": 0.913},
+    "odn_800": {"match_yield": 1.299, "expected_precision": 0.932},
+    "hybrid": {"match_yield": 1.222, "expected_precision": 0.693},
+    "complex": {"match_yield": 1.273, "expected_precision": 0.941},
 }
 
 
 HYBRID_SERVICE, ODN_SERVICE = 3.64, 2.41  # the paper's w1 and w2: b of Hybrid and ODN (Eq. 7) [frames per cycle]
 # The paper pair's network input (w, h) [px]: the real-time operating point, 0.75 of the 640x384 camera.
-# `tiny` is trained at 640x384 (`odn_640`), but there Hybrid's cycle is only 1.49-1.55x ODN's, the ratio
+# `tiny` is trained at 640x384 (`odn_640`), but there Hybrid's cycle is only 1.53x ODN's (`hybrid_640`), the ratio
 # of the paper's b (3.64 / 2.41 = 1.51), so the two queue loads are equal and the pair has nothing to
 # trade (benchmarks/results/latency_profile.md); at 480x288 Hybrid's flow keeps it the slower action.
 PAPER_INPUT_SIZE = (480, 288)

@@ -44,13 +44,13 @@ class LatencyProfile(BaseModel):
 
 # `python benchmarks/bench_latency_profile.py` on this 2-core CPU (0% steal, 197 frames): tiny ODN
 # 6.0 ms, tiny + DIS fast (`paper`) 11.0 ms; candidates barely matter (R^2 ~ 0 at 20-300 of them).
-# The actions of the `sizes` and `full` sets came later (benchmarks/results/latency_profile.md): their
-# median cost relative to odn in that one run (0.61x at 320x192, 1.13x at 640x384, 1.56x at 800x480,
-# complex 1.95x) times odn's 6.0 ms, so the pair's profile, and every number measured with it, stays.
-# (That run's odn took 10.9 ms, 1.8x the first calibration: the host is slower now, not the code;
-# the ratios are what the selection compares.)
+# The pair keeps that calibration, so its operating point stays. Every other action costs its median
+# relative to odn in one later run (benchmarks/results/latency_profile.md, the shipped weights: 0.64x
+# at 320x192, 1.31x at 640x384, 1.95x at 800x480, complex at 800x480 5.83x) times odn's 6.0 ms.
+# (That run's odn took 9.3 ms: the host is slower than at the first calibration, not the code; the
+# ratios are what the selection compares.)
 ODN_MS = 6.0
-SIZE_RATIOS = {"odn_320": 0.607, "odn_640": 1.133, "odn_800": 1.564, "complex": 1.951}
+SIZE_RATIOS = {"odn_320": 0.636, "odn_640": 1.312, "odn_800": 1.951, "complex": 5.834}
 DEFAULT_PROFILE = LatencyProfile(
     base_ms={"odn": ODN_MS, "hybrid": 11.013, **{name: round(ODN_MS * r, 3) for name, r in SIZE_RATIOS.items()}},
     per_candidate_ms={"odn": 0.00245, "hybrid": 0.00129},

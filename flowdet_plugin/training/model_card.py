@@ -147,6 +147,10 @@ def range_figure(curves: dict[str, dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _trained_inputs(records: dict[str, dict]) -> str:
+    return ", ".join(f"{n} {r['layout']['input_width']}x{r['layout']['input_height']}" for n, r in records.items())
+
+
 def _machine_text(training: dict) -> str:
     machine = training.get("machine")
     return f"{machine['cpu']}, " if machine else ""
@@ -236,6 +240,8 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
         "precision >= 0.9 is the lowest of 0.05, 0.10, ... whose overall precision reaches 0.9. The range probe",
         "(`flowdet eval-detector --range-seeds 1:9`): a stationary car straight ahead on an empty road, closed on at",
         "80 km/h from 200 m, detected at c_th 0.5 when a box overlaps it with IoU >= 0.5 (8 held-out seeds).",
+        "A name without @WxH is a model at its trained input (" + _trained_inputs(records) + "; other weights",
+        "files at the input their own layout declares).",
         "",
         range_table({n: (metrics[n], curves[n]) for n in metrics}),
         "",
