@@ -26,7 +26,7 @@ def test_approach_scenes_are_seeded_far_and_end_before_the_target():
 
 def test_a_data_plan_refuses_held_out_approach_seeds():
     with pytest.raises(ValueError, match="seeds: detector training uses seeds >= 10000"):
-        DataPlan(("cruise",), (10000,), 8, 2, (640, 384), approach_seeds=(5,))
+        DataPlan(("cruise",), (10000,), 8, 2, (640, 384), approach_seeds=(5,), approach_frame_step=3)
 
 
 def test_a_view_is_warped_onto_the_network_input_with_its_boxes():

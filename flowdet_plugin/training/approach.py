@@ -3,8 +3,8 @@
 The catalogue's traffic keeps most vehicles within 50 m of the ego, yet an AEB or ACC at 60-80 km/h
 must find a stationary car by 60-90 m. Each approach scene is ``lead_brake``'s road and traffic with
 its lead replaced by a seeded target: 120-190 m ahead, stopped (60 %) or slow, in the ego's lane
-(70 %) or the next one, off its lane centre by up to 0.6 m, a car, truck or bus in the catalogue's
-mix; the ego drives at 14-26 m/s. The clip ends when the gap has closed to ``END_GAP_M``.
+(70 %) or the next one, off its lane centre by up to 0.6 m, a car, truck or bus in that scenario's
+class mix; the ego drives at 14-26 m/s. The clip ends when the gap has closed to ``END_GAP_M``.
 """
 
 from __future__ import annotations
@@ -18,8 +18,6 @@ from scenarios.spec import ScenarioSpec
 
 BASE_SCENARIO = "lead_brake"
 END_GAP_M = 12.0  # [m] the clip ends when the target is this close
-CATEGORIES = ("car", "truck", "bus")
-CATEGORY_MIX = (0.8, 0.15, 0.05)
 
 
 def approach_spec(seed: int) -> ScenarioSpec:
@@ -29,6 +27,7 @@ def approach_spec(seed: int) -> ScenarioSpec:
     target_speed = 0.0 if rng.random() < 0.6 else float(rng.uniform(2.0, 0.6 * ego_speed))
     lane = 0 if rng.random() < 0.7 else int(rng.choice([-1, 1]))
     spec = load_scenario(BASE_SCENARIO)
+    mix = spec.traffic.class_mix
     return spec.with_overrides(
         name=f"approach_{seed}",
         description="detector training: the ego closes on a stopped or slow vehicle from far away",
@@ -39,7 +38,7 @@ def approach_spec(seed: int) -> ScenarioSpec:
             "lateral_offset": float(rng.uniform(-0.6, 0.6)),
             "initial_speed": target_speed,
             "profile": ({"speed": target_speed, "duration": 60.0},),
-            "category": str(rng.choice(CATEGORIES, p=CATEGORY_MIX)),
+            "category": str(rng.choice(list(mix), p=list(mix.values()))),
         },
     )
 

@@ -17,6 +17,7 @@ import os
 import time
 import zlib
 from dataclasses import asdict, dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -44,8 +45,8 @@ class DataPlan:
     frames: int
     frame_step: int
     image_size: tuple[int, int]
-    approach_seeds: tuple[int, ...] = ()
-    approach_frame_step: int = 2
+    approach_seeds: tuple[int, ...]
+    approach_frame_step: int
 
     def __post_init__(self) -> None:
         seeds = (*self.seeds, *self.approach_seeds)
@@ -57,11 +58,13 @@ class DataPlan:
     @property
     def key(self) -> str:
         """A hash of the plan and of each clip's scene: editing a scenario renders its data again."""
-        content = {**asdict(self), "specs": [job[0].model_dump(mode="json") for job in self.jobs()]}
+        content = {**asdict(self), "specs": [job[0].model_dump(mode="json") for job in self.jobs]}
         return hashlib.sha1(json.dumps(content, sort_keys=True).encode()).hexdigest()[:12]
 
+    @cached_property
     def jobs(self) -> list[tuple[ScenarioSpec, int, int, int, tuple[int, int]]]:
-        """(varied scene, seed, ticks, frame step, image size) of every clip, catalogue clips first."""
+        """(varied scene, seed, ticks, frame step, image size) of every clip, catalogue clips first
+        (built once: ``key`` hashes them and rendering runs them)."""
         jobs = [
             (varied_spec(load_scenario(name), seed), seed, self.frames, self.frame_step, self.image_size)
             for name in self.scenarios
@@ -137,7 +140,7 @@ def build_training_data(plan: DataPlan, cache_dir: Path, workers: int = 0) -> tu
     images_path, labels_path = cache_dir / f"images_{plan.key}.npy", cache_dir / f"labels_{plan.key}.json"
     if images_path.exists() and labels_path.exists():
         return np.load(images_path, mmap_mode="r"), json.loads(labels_path.read_text())["labels"]
-    jobs = plan.jobs()
+    jobs = plan.jobs
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     chunks: list[np.ndarray] = []
     labels: list[dict] = []

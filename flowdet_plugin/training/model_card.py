@@ -77,7 +77,7 @@ MAP_THRESHOLD_NOTE = "0.01 (every candidate COCO needs)"
 FAR = "far >=50 m"
 
 
-def range_table(evals: dict[str, tuple[dict, dict | None]]) -> str:
+def range_table(evals: dict[str, tuple[dict, RangeCurve | None]]) -> str:
     """One row per evaluated model: accuracy on far vehicles and the range probe (``training/detection_range.py``)."""
     lines = [
         "| model | mAP50 | far mAP50 | far recall@0.5 | far recall at precision >= 0.9 (threshold) | stopped car first "
@@ -92,10 +92,9 @@ def range_table(evals: dict[str, tuple[dict, dict | None]]) -> str:
         if curve is None:
             first = reach = "–"
         else:
-            probe = RangeCurve.model_validate(curve)
-            median = probe.median_first_detected_m()
+            median = curve.median_first_detected_m()
             first = "not every seed" if median is None else f"{median:.1f}"
-            reach = f"{probe.range_at_rate(0.9):.0f}"
+            reach = f"{curve.range_at_rate(0.9):.0f}"
         recall = far[f"recall@{m['c_th']}"]
         lines.append(
             f"| {name} | {fmt(m['overall']['mAP50'])} | {fmt(far['mAP50'])} | {fmt(recall)} | {at_p_text} | "
@@ -111,9 +110,8 @@ def _pixels(metrics: dict) -> int:
     return w * h
 
 
-def range_curve_table(curves: dict[str, dict]) -> str:
+def range_curve_table(probes: dict[str, RangeCurve]) -> str:
     """Detection rate per distance bin (rows) and model (columns): the range probe's curve."""
-    probes = {name: RangeCurve.model_validate(c) for name, c in curves.items()}
     bins = sorted({(lo, hi) for p in probes.values() for lo, hi, _, _ in p.bins if 40.0 <= lo < 160.0})
     lines = ["| distance [m] | " + " | ".join(probes) + " |", "|---|" + "---|" * len(probes)]
     for lo, hi in bins:
@@ -125,26 +123,42 @@ def range_curve_table(curves: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def range_figure(curves: dict[str, dict], path: Path) -> None:
+def range_figure(probes: dict[str, RangeCurve], path: Path) -> None:
     """The range probe's detection rate against distance, one line per model (PNG)."""
     from flowdet_plugin.common.plotting import plt
 
     fig, ax = plt.subplots(figsize=(7.0, 3.6), dpi=110)
-    for name, c in curves.items():
-        probe = RangeCurve.model_validate(c)
+    for name, probe in probes.items():
         ax.plot(
             [(lo + hi) / 2 for lo, hi, _, _ in probe.bins], [r for _, _, r, _ in probe.bins], marker="o", label=name
         )
     ax.axvline(90.0, color="grey", linestyle=":", linewidth=1)
     ax.set_xlabel("distance to the stationary car [m]")
     ax.set_ylabel("frames detected (IoU >= 0.5)")
-    ax.set_title("Range probe: an empty road, closed on at 80 km/h (8 held-out seeds)")
+    ax.set_title(f"Range probe: an empty road, closed on at 80 km/h ({_seed_text(probes)})")
     ax.set_ylim(-0.03, 1.03)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def _seed_text(probes: dict[str, RangeCurve]) -> str:
+    counts = sorted({len(p.seeds) for p in probes.values()})
+    return "/".join(map(str, counts)) + " held-out seeds"
+
+
+def read_evaluations(eval_dirs: list[Path]) -> tuple[dict[str, dict], dict[str, RangeCurve | None]]:
+    """Each ``eval-detector`` folder's metrics and range probe (None without ``range.json``), by model name."""
+    metrics, curves = {}, {}
+    for d in eval_dirs:
+        m = json.loads((d / "metrics.json").read_text())
+        name = Path(str(m["model"])).stem
+        metrics[name] = m
+        probe = d / "range.json"
+        curves[name] = RangeCurve.model_validate_json(probe.read_text()) if probe.exists() else None
+    return metrics, curves
 
 
 def _trained_inputs(records: dict[str, dict]) -> str:
@@ -169,21 +183,12 @@ def _approach_text(config: dict) -> str:
 def _init_text(config: dict) -> list[str]:
     if not config.get("init"):
         return ["- Initialised at random (seeded)."]
-    return [
-        f"- Initialised from `{config['init']}` (sha256 {config['init_sha256'][:12]}), the previous release's "
-        "weights of the same design, themselves trained from scratch on this project's renders."
-    ]
+    return [f"- Initialised from `{config['init']}` (sha256 {config['init_sha256'][:12]}), weights of the same design."]
 
 
-def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
+def render_card(weights_dir: Path, metrics: dict[str, dict], curves: dict[str, RangeCurve | None]) -> str:
+    """The card from the weights' training records and ``read_evaluations``' metrics and range probes."""
     records = {p.stem: read_metadata(p) for p in sorted(weights_dir.glob("*.safetensors"))}
-    metrics, curves = {}, {}
-    for d in eval_dirs:
-        m = json.loads((d / "metrics.json").read_text())
-        metrics[Path(str(m["model"])).stem] = m
-        curves[Path(str(m["model"])).stem] = (
-            json.loads((d / "range.json").read_text()) if (d / "range.json").exists() else None
-        )
     lines = [
         "# flowdet detectors: model card",
         "",
@@ -233,20 +238,22 @@ def render_card(weights_dir: Path, eval_dirs: list[Path]) -> str:
     trained = {n: m for n, m in metrics.items() if "@" not in n}
     if len(trained) > 1:
         lines += ["Side by side on the same frames:", "", comparison_table(trained), ""]
+    probed = {n: c for n, c in curves.items() if c is not None}
+    thresholds = "/".join(f"{t:g}" for t in sorted({c.c_th for c in probed.values()})) or "c_th"
     lines += [
         "### Range",
         "",
         "Every evaluated model (earlier weights too) on the same frames; far = vehicles >= 50 m. The threshold for",
         "precision >= 0.9 is the lowest of 0.05, 0.10, ... whose overall precision reaches 0.9. The range probe",
         "(`flowdet eval-detector --range-seeds 1:9`): a stationary car straight ahead on an empty road, closed on at",
-        "80 km/h from 200 m, detected at c_th 0.5 when a box overlaps it with IoU >= 0.5 (8 held-out seeds).",
+        f"80 km/h from 200 m, detected at c_th {thresholds} when a box overlaps it with IoU >= 0.5"
+        + (f" ({_seed_text(probed)})." if probed else "."),
         "A name without @WxH is a model at its trained input (" + _trained_inputs(records) + "; other weights",
         "files at the input their own layout declares).",
         "",
         range_table({n: (metrics[n], curves[n]) for n in metrics}),
         "",
     ]
-    probed = {n: c for n, c in curves.items() if c is not None}
     if probed:
         lines += ["Detection rate of the range probe by distance (the curve: `docs/figures/detection_range.png`):", ""]
         lines += [range_curve_table(probed), ""]
@@ -297,15 +304,11 @@ def main() -> None:
     parser.add_argument("--figure", type=Path, help="also draw the range probe's curves into this PNG")
     args = parser.parse_args()
     out = args.out or args.weights / "MODEL_CARD.md"
-    out.write_text(render_card(args.weights, args.eval))
+    metrics, curves = read_evaluations(args.eval)
+    out.write_text(render_card(args.weights, metrics, curves))
     print(f"wrote {out}")
     if args.figure:
-        curves = {}
-        for d in args.eval:
-            if (d / "range.json").exists():
-                curve = json.loads((d / "range.json").read_text())
-                curves[curve["detector"]] = curve
-        range_figure(curves, args.figure)
+        range_figure({n: c for n, c in curves.items() if c is not None}, args.figure)
         print(f"wrote {args.figure}")
 
 
