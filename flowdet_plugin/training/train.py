@@ -25,8 +25,8 @@ from flowdet_plugin.common.file_digest import file_digest
 from flowdet_plugin.common.machine import machine_info
 from flowdet_plugin.detectors.architectures import ANCHORS_PER_CELL, DESIGNS
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
-from flowdet_plugin.detectors.network import GridDetector, count_macs
-from flowdet_plugin.detectors.weights import load_network, save_weights
+from flowdet_plugin.detectors.network import ArchSpec, GridDetector, count_macs
+from flowdet_plugin.detectors.weights import load_network, read_metadata, save_weights
 from flowdet_plugin.export.staging import output_lock, resumable_output_dir
 from flowdet_plugin.scoring.coco_format import CATEGORIES
 from flowdet_plugin.training.augment import AugmentConfig, augment
@@ -167,11 +167,19 @@ class WeightEMA:
                     v.copy_(src[k])
 
 
+def _check_init(model: str, path: Path) -> None:
+    """An error naming ``path`` unless it is a weights file of ``model``'s design and classes."""
+    if not path.is_file():
+        raise ValueError(f"init: {path} is not a file")
+    record = read_metadata(path)
+    arch, want = ArchSpec(**record["arch"]), DESIGNS[model].arch
+    if arch != want or tuple(record["layout"]["class_names"]) != CATEGORIES:
+        raise ValueError(f"init: {path} is another design ({arch}); it must be {want}")
+
+
 def _load_init(net: GridDetector, path: Path) -> None:
-    """Copy ``path``'s tensors into ``net``; an error naming the file unless it is the same design."""
+    """Copy the tensors of ``path`` (checked by ``_check_init``) into ``net``."""
     source, _ = load_network(path)
-    if source.arch != net.arch or source.layout.num_classes != net.layout.num_classes:
-        raise ValueError(f"init: {path} is another design ({source.arch}); it must be {net.arch}")
     net.load_state_dict(source.state_dict())
 
 
@@ -196,8 +204,7 @@ def train_detector(
     if cfg.model not in DESIGNS:
         raise ValueError(f"model: unknown design {cfg.model!r}; choose from {', '.join(DESIGNS)}")
     if cfg.init is not None and cfg.init_sha256 is None:
-        if not Path(cfg.init).is_file():
-            raise ValueError(f"init: {cfg.init} is not a file")
+        _check_init(cfg.model, Path(cfg.init))  # before any folder is made or any data rendered
         cfg = cfg.model_copy(update={"init_sha256": file_digest(Path(cfg.init))})
     with output_lock(Path(out)):
         folder = resumable_output_dir(out, "train-detector")
