@@ -34,6 +34,7 @@ from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SCHEDULERS
 from flowdet_plugin.sources.clip import SimulatedClip
 from renderers import RENDERERS, RendererUnavailable
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
+from scenarios.compute import COMPUTE_PROFILES
 from scenarios.seeds import TRAIN_SEED_MIN
 
 PLATFORM_CHOICES = get_args(Platform)
@@ -47,8 +48,12 @@ PLATFORM_HELP = (
     "paper-cpu (ODN 67 ms, Hybrid 133 ms) or paper-gpu (55 / 83 ms)"
 )
 SCHEDULER_HELP = (
-    "fifo (default; the paper's queue: every frame in order) or latest (a real-time stack: the newest frame when "
-    "the processor frees, the overtaken ones skipped)"
+    "fifo (default; the paper's queue: every frame in order on a pipelined processor) or latest (a real-time stack: "
+    "the newest frame when the processor frees, the overtaken ones skipped)"
+)
+COMPUTE_HELP = (
+    "the platform's compute over time: steady, bursty (every 6 s, 2 s at 1.8x slower) or throttled (a ramp to "
+    "1.5x); default: the scenario's compute section (steady unless it says otherwise)"
 )
 ACTION_SET_NAMES = tuple(ACTION_SETS)
 ACTIONS_HELP = (
@@ -443,6 +448,7 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         frames=args.frames,
         fps=args.fps,
         schedulers=args.scheduler or [DEFAULT_SCHEDULER],
+        compute=[args.compute],
         platform=args.platform,
         actions=args.actions,
     )
@@ -495,6 +501,7 @@ def _test_suite(args: argparse.Namespace) -> int:
         scheduler=(args.scheduler or [DEFAULT_SCHEDULER])[0],
         platform=args.platform,
         fps=args.fps,
+        compute=args.compute,
     )
     page = report_beside(out)
     c = data["counts"]
@@ -653,6 +660,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="a folder of images (png, jpg, bmp; name order): detect and switch, no ground truth",
     )
     run.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
+    run.add_argument("--compute", choices=COMPUTE_PROFILES, help=COMPUTE_HELP)
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
     _one_process_flag(run)
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY)")
@@ -674,6 +682,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--fps", type=float, help=FPS_HELP)
     compare.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     compare.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
+    compare.add_argument("--compute", choices=COMPUTE_PROFILES, help=COMPUTE_HELP)
     compare.add_argument("--clip", metavar="DIR", help=CLIP_HELP)
     compare.add_argument("--out", required=True)
     _one_process_flag(compare)
@@ -740,6 +749,7 @@ def build_parser() -> argparse.ArgumentParser:
     tests.add_argument("--frames", type=int)
     tests.add_argument("--fps", type=float, help=FPS_HELP)
     tests.add_argument("--scheduler", action="append", choices=SCHEDULERS, help=SCHEDULER_HELP + "; repeatable")
+    tests.add_argument("--compute", choices=COMPUTE_PROFILES, help=COMPUTE_HELP)
     tests.add_argument("--platform", choices=PLATFORM_CHOICES, default="measured-here", help=PLATFORM_HELP)
     tests.add_argument("--backend", choices=["local", "ray"], default="local")
     tests.add_argument("--workers", type=int, default=2)

@@ -36,6 +36,7 @@ from flowdet_plugin.selection.selectors import Selector
 from flowdet_plugin.selection.timely_ceiling import TimelyCeiling, timely_ceiling
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Detections
+from scenarios.compute import compute_of
 from scenarios.spec import ScenarioSpec
 
 
@@ -65,10 +66,15 @@ def replay_records(
     fps: float,
     measured_scale: float | None = None,
     scheduler: SchedulerName = "fifo",
+    *,
+    slowdown: Callable[[float], float] | None = None,
 ) -> tuple[SelectionLoop, list[dict], list[Detections]]:
     """``policy`` replayed on a recording: its loop, one ``frames.jsonl`` record per frame (timely scores
-    too) and each frame's detections (none on a frame the scheduler skipped)."""
-    loop, steps = replay(recorded, selection, policy, profile, capacity, measured_scale, scheduler, fps)
+    too) and each frame's detections (none on a frame the scheduler skipped). ``slowdown``: the platform's
+    compute over time (``SelectionLoop``)."""
+    loop, steps = replay(
+        recorded, selection, policy, profile, capacity, measured_scale, scheduler, fps, slowdown=slowdown
+    )
     records = [
         frame_record(f.t, f.index, f.regime, f.ego_speed, d.to_record(), dets, f.required, f.ignore)
         for f, (d, dets) in zip(recorded, steps)
@@ -101,11 +107,20 @@ def score_replay(
 
 
 def outcome_tables(
-    recorded: list[FrameOutcomes], profile: LatencyProfile, selection: SelectionConfig
+    recorded: list[FrameOutcomes],
+    profile: LatencyProfile,
+    selection: SelectionConfig,
+    slowdown: Callable[[float], float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame and action: the modelled cycle time [s] and the vehicles found (ground-truth matches)."""
+    """Per frame and action: the modelled cycle time [s] and the vehicles found (ground-truth matches).
+
+    With a ``slowdown`` (the platform's compute over time) each frame's cycles take its value at the
+    frame's capture (a run scales them where the processor starts the frame: at or after it)."""
     names = [a.name for a in selection.actions]
-    costs = [[profile.cycle_s(n, cand) for n, (_, cand, _) in zip(names, f.outcomes)] for f in recorded]
+    scale = [1.0 if slowdown is None else slowdown(f.t) for f in recorded]
+    costs = [
+        [k * profile.cycle_s(n, cand) for n, (_, cand, _) in zip(names, f.outcomes)] for f, k in zip(recorded, scale)
+    ]
     found = [
         [match_frame(d.boxes, d.scores, f.required, f.ignore).counts()["found"] for d, _, _ in f.outcomes]
         for f in recorded
@@ -183,21 +198,25 @@ def score_policies(
     ceiling: TimelyCeiling | None = None,
     V_of: Callable[[str], float] | None = None,
     forecast: ForecastSettings | None = None,
+    slowdown: Callable[[float], float] | None = None,
 ) -> tuple[dict, dict, TimelyCeiling]:
     """Each policy replayed on a recording under ``scheduler``: its summary (capture, timely, sAP, both bounds),
     its per-frame records, and the timely ceiling they are measured against (computed unless given: it
     depends on the recording, the actions' costs and services and the scheduler, not on the policy or V).
 
     ``V_of(policy)``: each policy's V (default: the selection's); ``forecast``: the consumer's forecaster
-    for the timely and streaming scores (the recording needs the boxes' motion for ``flow``)."""
-    costs, found = outcome_tables(recorded, profile, selection)
+    for the timely and streaming scores (the recording needs the boxes' motion for ``flow``); ``slowdown``: the
+    platform's compute over time (``SelectionLoop``; the ceiling takes each frame's at its capture)."""
+    costs, found = outcome_tables(recorded, profile, selection, slowdown)
     if ceiling is None:
         ceiling = ceiling_of(recorded, selection, costs, scheduler, fps, capacity)
     results, traces = {}, {}
     names = [a.name for a in selection.actions]
     for policy in policies:
         mine = selection if V_of is None else selection.with_V(V_of(policy))
-        loop, records, chosen = replay_records(recorded, mine, policy, profile, capacity, fps, scheduler=scheduler)
+        loop, records, chosen = replay_records(
+            recorded, mine, policy, profile, capacity, fps, scheduler=scheduler, slowdown=slowdown
+        )
         # the ceiling bounds results as computed; the consumer's forecast (below) rescores them
         as_computed = sum(r["timely_scores"]["found"] for r in records if "timely_scores" in r)
         _, streaming = score_replay(
@@ -224,6 +243,7 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
             "`flowdet run --policy NAME` runs one policy on it"
         )
     fps = info.fps
+    compute = info.compute if cfg.compute is None else compute_of(cfg.compute)
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
     policies = cfg.policy_names()
@@ -247,6 +267,7 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         fps,
         V_of=None if cfg.V is not None else default_V,
         forecast=ForecastSettings(kind=cfg.forecast),
+        slowdown=None if compute.steady else compute.slowdown,
     )
     data = {
         "config": cfg.model_dump(),
@@ -254,6 +275,7 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         "scenario_fps": fps,
         "operating_point": point.model_dump(),
         "profile": profile.model_dump(),
+        "compute": compute.model_dump(),
         "scheduler": cfg.scheduler,
         "timely_ceiling": ceiling.to_record(),
         "policies": results,

@@ -21,6 +21,7 @@ import json
 import sys
 import time
 from collections import defaultdict
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -58,6 +59,7 @@ from flowdet_plugin.sources.recorded import RecordedClip, SourceError
 from flowdet_plugin.sources.unlabelled import ImageFolder, VideoFile
 from flowdet_plugin.types import SKIPPED, Detections, Frame, Regime
 from scenarios.catalogue import load_scenario
+from scenarios.compute import ComputeName, ComputeSpec, compute_of
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
 
@@ -83,8 +85,13 @@ class RunConfig(BaseModel):
     latency: LatencySource = "model"
     scheduler: SchedulerName = Field(
         default=DEFAULT_SCHEDULER,
-        description="fifo: every frame in order behind the paper's queue; latest: the newest frame when the "
-        "processor frees, the overtaken ones skipped",
+        description="fifo: every frame, in order, on a pipelined processor (b frames in flight); latest: the newest "
+        "frame when the processor frees, the overtaken ones skipped",
+    )
+    compute: ComputeName | None = Field(
+        default=None,
+        description="the platform's compute over time: steady, bursty or throttled (scenarios/compute.py); default: "
+        "the scenario's compute section, steady for a video or images",
     )
     platform_scale: float | None = Field(
         default=None,
@@ -186,12 +193,13 @@ class FrameSourceInfo:
     height: int
     identity: dict
     scored: bool
+    compute: ComputeSpec = ComputeSpec()  # the scenario's compute profile (steady without a scenario)
 
     @classmethod
     def of_spec(cls, spec: ScenarioSpec, seed: int) -> FrameSourceInfo:
         """A scenario's frames (rendered or recorded): they carry ground truth."""
         c = spec.camera
-        return cls(spec.name, c.fps, c.width, c.height, spec.identity(seed), scored=True)
+        return cls(spec.name, c.fps, c.width, c.height, spec.identity(seed), scored=True, compute=spec.compute)
 
 
 def unscored_record(t: float, index: int, decision: dict, dets: Detections) -> dict:
@@ -351,15 +359,25 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     fps = info.fps
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
+    compute = info.compute if cfg.compute is None else compute_of(cfg.compute)
     step = PerceptionStep(
-        selection, cfg.policy, cfg.latency, profile, cfg.c_th, None, cfg.queue_capacity, cfg.scheduler, fps
+        selection,
+        cfg.policy,
+        cfg.latency,
+        profile,
+        cfg.c_th,
+        None,
+        cfg.queue_capacity,
+        cfg.scheduler,
+        fps,
+        slowdown=None if compute.steady else compute.slowdown,
     )
     clock = frames.clock  # the source's stages (world and camera, or reading) and this loop's
     records, boxes, motions, previous = [], [], [], None
     settings = ForecastSettings(kind=cfg.forecast)
     source = MotionSource((info.width, info.height)) if cfg.forecast == "flow" and info.scored else None
     coco = CocoBuilder(f"flowdet run {info.name} seed {info.identity['seed']}")
-    with staged_output_dir(out, overwrite=overwrite, command="run") as stage:
+    with staged_output_dir(out, overwrite=overwrite, command="run") as stage, closing(step):
         video = PreviewWriter(stage / "annotated.mp4", fps) if cfg.video else None
         frames_iter = iter(
             tqdm(
@@ -402,6 +420,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             "operating_point": point.model_dump(),
             "actions": [a.model_dump(mode="json") for a in step.actions],
             "profile": profile.model_dump(),
+            "compute": compute.model_dump(),
         }
         if info.scored:
             gt = coco.to_dict()

@@ -10,7 +10,7 @@
 - **reward**: progress, ego speed / 40 m/s per step; -1 and ``terminated`` on a collision;
 - **truncated** after the scenario's duration (``frames`` overrides it);
 - ``reset``'s ``info["operating_point"]``: the platform scale (by default following the camera fps)
-  and each action's queue load a/b;
+  and each action's queue load a/b; the scenario's ``compute`` profile slows the platform over time;
 - ``info["flowdet"]``: the frame's ground truth, detections, decision record and scores, as in
   ``FlowDetPerception``. Regimes are labelled causally (``CausalRegimes``): a running env cannot
   look one second ahead as recorded clips do.
@@ -27,6 +27,7 @@ import numpy as np
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET
 from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
+from flowdet_plugin.selection.function_value import FunctionContext
 from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
@@ -74,8 +75,16 @@ class ScenarioEnv(gym.Env):
         )  # default scale: follows the camera fps
         if self.operating_point.warning:
             warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)
+        compute = self.spec_.compute
         self.perception = PerceptionStep(
-            selection, policy, latency, profile, device=device, scheduler=scheduler, fps=self.fps
+            selection,
+            policy,
+            latency,
+            profile,
+            device=device,
+            scheduler=scheduler,
+            fps=self.fps,
+            slowdown=None if compute.steady else compute.slowdown,
         )
         self.maker = FrameMaker(self.spec_)
         cam = self.spec_.camera
@@ -115,9 +124,10 @@ class ScenarioEnv(gym.Env):
         self._index += 1
         return frame
 
-    def perceive(self, frame: Frame) -> tuple[Detections, Decision]:
-        """The perception step on ``frame`` (kept as ``last_*``)."""
-        dets, decision = self.perception(frame)
+    def perceive(self, frame: Frame, context: FunctionContext | None = None) -> tuple[Detections, Decision]:
+        """The perception step on ``frame`` (kept as ``last_*``); ``context``: what the driving function knows
+        (``PerceptionStep``)."""
+        dets, decision = self.perception(frame, context)
         self.last_frame, self.last_detections, self.last_decision = frame, dets, decision
         return dets, decision
 
@@ -153,4 +163,5 @@ class ScenarioEnv(gym.Env):
 
     def close(self) -> None:
         self._close_world()
+        self.perception.close()
         super().close()

@@ -272,6 +272,11 @@ class Detections:
     ``scores`` N float32 confidences in [0, 1]; ``class_ids`` N int64 indices into ``class_names``;
     ``grid`` N int64 index of the output grid each came from, ``cells`` Nx2 int64 its (row, col)
     in that grid and ``anchors`` N int64 its anchor slot (0 for anchor-free layouts).
+
+    These are the *operating* detections, cut at the operating threshold (scalar or Hybrid's per-cell
+    map): what a consumer sees. ``scored``, where the detector gives it, is the ranked list they were
+    cut from, COCO's convention for AP: every candidate above a low floor through NMS, at most 100
+    (``detectors/dense.py``). AP and sAP score ``ranked``: the list if given, else these.
     """
 
     boxes: np.ndarray
@@ -281,8 +286,11 @@ class Detections:
     cells: np.ndarray
     anchors: np.ndarray
     class_names: tuple[str, ...]
+    scored: Detections | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
+        if self.scored is not None and self.scored.scored is not None:
+            raise ValueError("Detections.scored: a ranked list has no list of its own")
         n = len(self.scores)
         shapes = {"boxes": (n, 4), "scores": (n,), "class_ids": (n,), "grid": (n,), "cells": (n, 2), "anchors": (n,)}
         for name, shape in shapes.items():
@@ -312,6 +320,17 @@ class Detections:
 
     def __len__(self) -> int:
         return len(self.scores)
+
+    @property
+    def ranked(self) -> Detections:
+        """What AP scores: the ranked list the detections were cut from, or the detections themselves."""
+        return self if self.scored is None else self.scored
+
+    def with_scored(self, scored: Detections | None) -> Detections:
+        """These detections with ``scored`` as their ranked list."""
+        return Detections(
+            self.boxes, self.scores, self.class_ids, self.grid, self.cells, self.anchors, self.class_names, scored
+        )
 
     def to_records(self) -> list[dict]:
         """JSON-ready list, one dict per detection."""

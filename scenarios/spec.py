@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from scenarios.compute import ComputeSpec, compute_of
 
 VehicleCategory = Literal["car", "truck", "bus"]
 
@@ -227,6 +229,16 @@ class ScenarioSpec(_Strict):
         (), description="More scripted vehicles (highway-v0): a car parked behind the lead, a cut-in from the next lane"
     )
     criteria: CriteriaSpec | None = Field(None, description="Closed-loop pass/fail criteria")
+    compute: ComputeSpec = Field(
+        default_factory=ComputeSpec,
+        description="The platform's compute over time: steady, bursty or throttled, by name or with parameters "
+        "(scenarios/compute.py)",
+    )
+
+    @field_validator("compute", mode="before")
+    @classmethod
+    def _compute_by_name(cls, value):
+        return compute_of(value) if isinstance(value, str) or value is None else value
 
     @model_validator(mode="after")
     def _check_recycling(self) -> ScenarioSpec:

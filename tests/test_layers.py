@@ -31,6 +31,7 @@ ALLOWED = {
     "flowdet_plugin.forecast": ("flowdet_plugin.types", "flowdet_plugin.scoring", "flowdet_plugin.flow"),
     "flowdet_plugin.perception": (
         "flowdet_plugin.types",
+        "flowdet_plugin.common",
         "flowdet_plugin.detectors",
         "flowdet_plugin.flow",
         "flowdet_plugin.hybrid",

@@ -89,8 +89,8 @@ def test_fixed_policies_and_bad_names():
     assert choice.index == 1 and choice.scores == (0.0, 1.0, 0.0) and fixed.decision_flops == 0 and fixed.name == "b"
     with pytest.raises(
         ValueError,
-        match=r"policy: unknown 'greedy'; choose from lyapunov, lyapunov_timely, literal, reinforce or an action "
-        r"name \(a, b, c\)",
+        match=r"policy: unknown 'greedy'; choose from lyapunov, lyapunov_timely, lyapunov_function, literal, reinforce "
+        r"or an action name \(a, b, c\)",
     ):
         make_selector("greedy", THREE, DppWeights())
     with pytest.raises(ValueError, match="actions: expected at least one action"):

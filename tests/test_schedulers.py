@@ -62,7 +62,30 @@ def test_fifo_processes_every_frame_behind_its_queue():
         assert scheduler.takes(i / FPS)
         served.append(scheduler.serve(i / FPS, 0.25, 2.0))  # a = 2.5 frames, b = 2: Q grows 0.5 per frame
     assert [s.backlog_after for s in served] == pytest.approx([0.5, 1.0, 1.5])
-    assert [s.available_t for s in served] == pytest.approx([0.25, 0.1 + 0.05 + 0.25, 0.2 + 0.1 + 0.25])
+    # b = 2 frames in flight: the processor accepts a frame every 0.25 / 2 s, so frame 1 (captured 0.1) starts at
+    # 0.125 and frame 2 (0.2) at 0.25; each result is out 0.25 s after its start
+    assert [s.available_t for s in served] == pytest.approx([0.25, 0.125 + 0.25, 0.25 + 0.25])
+
+
+def test_fifo_results_leave_when_the_processor_finishes_them_out_of_order_after_a_long_cycle():
+    scheduler = FifoScheduler(FPS, FPS, None)
+    long = scheduler.serve(0.0, 0.4, 2.0)  # starts 0, out at 0.4; the next frame is accepted at 0.2
+    short = scheduler.serve(0.1, 0.1, 2.0)  # waits until 0.2, out at 0.3: before the earlier frame's result
+    assert (long.available_t, short.available_t) == pytest.approx((0.4, 0.3))
+    assert scheduler.start_t(0.2) == pytest.approx(0.25)  # 0.2 + 0.1 / 2
+
+
+def test_a_slowdown_scales_the_modelled_cycle_at_the_moment_the_processor_starts_the_frame():
+    profile = LatencyProfile(base_ms={"odn": 100.0, "hybrid": 200.0})
+    slower_after_1s = lambda t: 2.0 if t >= 1.0 else 1.0  # noqa: E731
+    loop = SelectionLoop(SelectionConfig(), "odn", "model", profile, None, "fifo", FPS, slowdown=slower_after_1s)
+    latencies = []
+    for i in range(14):
+        choice = loop.decide(i / FPS)
+        latencies.append(loop.charge(choice, i / FPS, i, 0, 0, False, None).latency_ms)
+    # odn serves b = 2.41 per cycle: it keeps up, so each frame starts at its capture; from 1 s on it is 2x slower
+    assert latencies == pytest.approx([100.0] * 10 + [200.0] * 4)
+    assert loop.estimates[0].cycle_s == pytest.approx((10 * 0.1 + 4 * 0.2) / 14)  # the selector sees its own cycles
 
 
 def test_a_skipped_frame_has_a_record_without_cost_or_result():

@@ -9,6 +9,7 @@ from flowdet_plugin.scoring.coco_format import coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.streaming import (
     StreamedResult,
+    object_subsets,
     pair_stream,
     stream_records,
     stream_statistics,
@@ -242,3 +243,37 @@ def test_an_answer_replaces_each_paired_output_and_unanswered_frames_stay_misses
     assert asked == [(2, 0), (3, 1), (4, 2)]  # frames 0 and 1 have no output yet: nothing is asked for them
     assert fixed["miss"] == late["miss"] == 2 and fixed["sAP50"] > late["sAP50"]
     assert fixed["sAP50"] == pytest.approx(0.6, abs=0.01)  # 3 of 5 cars found, each with the only detection
+
+
+def test_sap_scores_the_ranked_list_and_the_operating_cut_beside_it():
+    n = 4
+    gt = _ground_truth(n)
+    for ann in list(gt["annotations"]):  # a second car per frame, which only a low score finds
+        gt["annotations"].append({**ann, "id": ann["id"] + 100, "bbox": [600.0, 10.0, 20.0, 20.0]})
+    ranked = [_dets([_car_at(i), [600.0, 10.0, 620.0, 30.0]], [0.9, 0.2]) for i in range(n)]
+    operating = [_dets([_car_at(i)], [0.9]).with_scored(r) for i, r in enumerate(ranked)]  # cut at 0.5
+    scores = streaming_ap(gt, _stream(gt, [StreamedResult(i, i / FPS, d) for i, d in enumerate(operating)]), FPS)
+    o = scores["overall"]
+    assert o["sAP50"] == pytest.approx(1.0)  # the ranked list finds both cars, each at its own rank
+    assert o["sAP50_at_threshold"] == pytest.approx(0.5, abs=0.01)  # the cut finds one car of two
+    written = _stream(gt, [StreamedResult(0, 0.0, operating[0])])[0]
+    assert len(written["detections"]) == 2 and len(written["operating"]) == 1
+
+
+def test_kitti_levels_ignore_detections_lower_than_their_minimum_height():
+    n = 3
+    gt = _ground_truth(n)
+    for im in gt["images"]:
+        im["height"] = 375  # KITTI's own image height: easy >= 40 px, moderate and hard >= 25 px
+    for ann in gt["annotations"]:
+        ann.update(bbox=[30.0 * (ann["id"] - 1), 10.0, 50.0, 50.0], distance=20.0, visible_fraction=1.0, truncation=0.0)
+    # each frame: its 50-px car (score 0.6) and, ranked above it, a 30-px false alarm (0.9)
+    dets = [_dets([[30.0 * i, 10.0, 30.0 * i + 50.0, 60.0], [400.0, 10.0, 420.0, 40.0]], [0.6, 0.9]) for i in range(n)]
+    scores = streaming_ap(
+        gt,
+        _stream(gt, [StreamedResult(i, i / FPS, d) for i, d in enumerate(dets)]),
+        FPS,
+        objects=object_subsets(gt),
+    )["per_difficulty"]
+    assert scores["easy"]["sAP50"] == pytest.approx(1.0)  # the 30-px box is below easy's 40 px: not counted
+    assert scores["moderate"]["sAP50"] < 0.8  # above moderate's 25 px: a false alarm ranked first

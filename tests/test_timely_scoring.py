@@ -31,28 +31,28 @@ def _detection_at(j: int) -> Detections:
     )
 
 
-# (backlog before [frames], latency [ms]) -> availability time and the frame position it meets, by hand:
+# (wait before the processor starts it [s], latency [ms]) -> availability time and the frame position it meets:
 CASES = [
     (0.0, 150.0, 0.15, 2),  # 0.0 + 0 + 0.15 -> the frame at 0.2
-    (2.0, 50.0, 0.35, 4),  # 0.1 + 2 / 10 + 0.05: queueing counts
-    (0.5, 123.456, 0.373456, 4),  # 0.2 + 0.05 + 0.123456 (rounded to 0.3735 in the record)
+    (0.2, 50.0, 0.35, 4),  # 0.1 + 0.2 + 0.05: waiting for the processor counts
+    (0.05, 123.456, 0.373456, 4),  # 0.2 + 0.05 + 0.123456 (rounded to 0.3735 in the record)
     (0.0, 100.0, 0.4, 4),  # 0.3 + 0.1 = 0.4 exactly: the frame captured at that instant
     (0.0, 30.0, 0.43, 5),
-    (7.0, 10.0, 1.21, None),  # after the clip's last frame (0.5 s): late, meets no frame
+    (0.7, 10.0, 1.21, None),  # after the clip's last frame (0.5 s): late, meets no frame
 ]
 
 
-def _fifo_decision(t: float, backlog: float, latency_ms: float, fps: float = FPS) -> dict:
-    """The decision record's timing fields of a frame captured at ``t`` behind ``backlog`` under fifo."""
+def _fifo_decision(t: float, wait_s: float, latency_ms: float, fps: float = FPS) -> dict:
+    """The decision record's timing fields of a frame captured at ``t`` that waits ``wait_s`` for the processor."""
     scheduler = FifoScheduler(fps, fps, None)
-    scheduler.queue.backlog = backlog
+    scheduler.accepts_at = t + wait_s
     return {"action": "odn", "available_t": scheduler.serve(t, latency_ms / 1e3, 2.41).available_t}
 
 
-@pytest.mark.parametrize("backlog, latency_ms, available, _", CASES)
-def test_fifo_makes_a_result_available_after_the_queue_and_its_own_cycle(backlog, latency_ms, available, _):
-    t = 0.1 * CASES.index((backlog, latency_ms, available, _))
-    assert _fifo_decision(t, backlog, latency_ms)["available_t"] == pytest.approx(available, abs=1e-12)
+@pytest.mark.parametrize("wait_s, latency_ms, available, _", CASES)
+def test_fifo_makes_a_result_available_after_the_processors_wait_and_its_own_cycle(wait_s, latency_ms, available, _):
+    t = 0.1 * CASES.index((wait_s, latency_ms, available, _))
+    assert _fifo_decision(t, wait_s, latency_ms)["available_t"] == pytest.approx(available, abs=1e-12)
 
 
 def test_each_result_is_scored_against_the_first_frame_at_or_after_its_availability():
@@ -98,9 +98,9 @@ def test_first_frame_at_on_hand_made_times():
 
 
 @pytest.mark.parametrize("fps", [5.0, 30.0])
-def test_queueing_delay_scales_with_the_frame_rate(fps):
+def test_a_wait_of_three_frame_intervals_meets_the_third_frame_at_any_rate(fps):
     records = [
-        {"t": i / fps, "frame": i, "decision": _fifo_decision(i / fps, 3.0 if i == 0 else 0.0, 0.0, fps)}
+        {"t": i / fps, "frame": i, "decision": _fifo_decision(i / fps, 3.0 / fps if i == 0 else 0.0, 0.0, fps)}
         for i in range(6)
     ]
     add_timely_scores(records, [(_box(j), np.zeros((0, 4)), _detection_at(j)) for j in range(6)])

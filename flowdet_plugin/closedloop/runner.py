@@ -36,9 +36,11 @@ from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName, action_set
 from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
 from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_action
+from flowdet_plugin.selection.function_value import FunctionContext
 from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from scenarios.catalogue import load_scenario
+from scenarios.compute import ComputeName
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
 
@@ -68,6 +70,9 @@ class ClosedLoopConfig(BaseModel):
     )
     scheduler: SchedulerName = DEFAULT_SCHEDULER
     platform: Platform = "measured-here"
+    compute: ComputeName | None = Field(
+        default=None, description="the platform's compute over time (scenarios/compute.py); default: the scenario's"
+    )
     function: FunctionConfig = Field(default_factory=FunctionConfig, description="ACC, AEB or both")
     perception: PerceptionCondition = Field(
         default="detections", description="what the function sees (module docstring)"
@@ -109,6 +114,8 @@ def run_closed_loop(
     spec = load_scenario(cfg.scenario) if spec is None else spec
     if cfg.fps is not None:
         spec = spec.with_overrides(camera={"fps": cfg.fps})  # the duration stays: frames = duration x fps
+    if cfg.compute is not None:
+        spec = spec.with_overrides(compute={"profile": cfg.compute})
     actions = action_set(cfg.actions)
     if cfg.policy == "odn_uniform":
         return _drive(cfg, spec, "odn", [odn_action(actions, UNIFORM_C_TH)], decided)
@@ -163,7 +170,12 @@ def _drive(
             if not last:
                 world.request(command)  # the world simulates and renders frame k+1 meanwhile
             if detector:
-                dets, decision = env.perceive(frame)
+                context = FunctionContext(  # the function's own state: its speed, the lead it tracks
+                    ego_speed_mps=ego_speed,
+                    lead_gap_m=None if lead is None else lead.gap_m,
+                    closing_mps=0.0 if lead is None else -lead.rate_mps,
+                )
+                dets, decision = env.perceive(frame, context)
                 if not decision.skipped:
                     if decision.available_t <= frame.t:
                         raise RuntimeError(f"frame {frame.index}: a result available at its own capture time")

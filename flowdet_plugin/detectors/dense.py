@@ -20,6 +20,10 @@ from flowdet_plugin.types import Detections
 NMS_IOU = 0.2  # paper default
 MAX_CANDIDATES = 2000  # highest-confidence candidates that enter NMS
 MAX_DETECTIONS = 300
+# The ranked list AP is computed on (COCO's convention, as its reference detectors report): every candidate
+# whose confidence reaches the floor, through the same NMS, the highest 100 per image.
+SCORE_FLOOR = 0.05
+MAX_RANKED = 100
 
 Thresholds = float | Sequence[np.ndarray]
 
@@ -184,6 +188,11 @@ class Candidates:
             anchors=ai[keep].astype(np.int64),
             class_names=tuple(class_names),
         )
+
+
+def ranked_list(grids: Sequence[DenseGrid], class_names: Sequence[str]) -> Detections:
+    """The ranked list of one image: candidates >= ``SCORE_FLOOR`` through NMS, at most ``MAX_RANKED``."""
+    return Candidates.gather(grids, SCORE_FLOOR).suppress(class_names, max_detections=MAX_RANKED)
 
 
 def decode(

@@ -3,11 +3,13 @@ when, and the utility knows time?
 
 Per held-out clip (at one frame rate): one recording of every action of the ``full`` set plus the
 threshold control (ODN alone at c_th / (1 + e)), each with its boxes' image motion. Then under each
-scheduler, for each action set (``paper``, ``sizes``, ``full``: views of the one recording), every
-action alone and ``lyapunov`` with the paper's utility (detections) and with the timely one
-(``lyapunov_timely``) are replayed, and each replay is scored as the consumer gives its results:
-no forecast, the flow forecast and the Kalman tracker (``forecast/consumer.py``). Beside them: the
-timely ceiling of each set and the threshold control.
+scheduler and compute profile (``scenarios/compute.py``: steady, bursty, throttled), for each action
+set (``paper``, ``sizes``, ``full``: views of the one recording), every action alone and ``lyapunov``
+with the paper's utility (detections), the timely one (``lyapunov_timely``) and the function-aware one
+(``lyapunov_function``: in a replay it knows the ego's speed, no tracked lead) are replayed, and each
+replay is scored as the consumer gives its results: no forecast, the flow forecast and the Kalman
+tracker (``forecast/consumer.py``). Beside them: the timely ceiling of each set and the threshold
+control.
 
 Writes switching.json (every number per clip), switching.md (means over the clips: sAP50 overall and
 per regime, the best fixed action, the margin, timely recall and precision while stopped, Q, the
@@ -35,10 +37,11 @@ from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.replay import with_actions
 from flowdet_plugin.selection.schedulers import SchedulerName
 from scenarios.catalogue import load_scenario
+from scenarios.compute import ComputeName, compute_of
 
 TASK = "flowdet_plugin.experiments.switching:clip_task"
 CONTROL = "odn_uniform"
-RULES = ("lyapunov", "lyapunov_timely")
+RULES = ("lyapunov", "lyapunov_timely", "lyapunov_function")
 DEFAULT_V = {rule: default_V(rule) for rule in RULES}  # each rule at its own tuned V
 
 
@@ -59,6 +62,9 @@ class SwitchingConfig(BaseModel):
     clips: list[ClipRef] = Field(default_factory=target_clips, min_length=1)
     fps: float = Field(default=15.0, gt=0.0, le=120.0)
     schedulers: list[SchedulerName] = Field(default_factory=lambda: ["fifo", "latest"], min_length=1)
+    computes: list[ComputeName] = Field(
+        default_factory=lambda: ["steady"], min_length=1, description="compute profiles (scenarios/compute.py)"
+    )
     sets: list[ActionSetName] = Field(default_factory=lambda: list(ACTION_SETS), min_length=1)
     forecasters: list[ForecasterName] = Field(default_factory=lambda: ["none", "flow", "kalman"], min_length=1)
     V: dict[str, float] = Field(default_factory=lambda: dict(DEFAULT_V), description="V per rule")
@@ -74,6 +80,11 @@ class SwitchingConfig(BaseModel):
         if set(v) != set(RULES) or min(v.values()) < 0:
             raise ValueError(f"V: expected a V >= 0 for each of {', '.join(RULES)}, got {v}")
         return v
+
+
+def conditions(cfg: SwitchingConfig) -> list[tuple[str, SchedulerName, ComputeName]]:
+    """(key, scheduler, compute profile) of every condition a clip is replayed under."""
+    return [(f"{sch}, {comp}", sch, comp) for sch in cfg.schedulers for comp in cfg.computes]
 
 
 def _policy_metrics(view, records, dets, gt, fps: float, forecasters, names: list[str]) -> dict:
@@ -123,13 +134,15 @@ def clip_task(params: dict, out: str) -> dict:
             "per_candidate_ms": {**profile.per_candidate_ms, CONTROL: profile.per_candidate_ms.get("odn", 0.0)},
         }
     )
-    for scheduler in cfg.schedulers:
+    for key, scheduler, compute in conditions(cfg):
+        profiled = compute_of(compute)
+        slowdown = None if profiled.steady else profiled.slowdown
         entry: dict = {"sets": {}, "fixed": {}}
         for position, name in enumerate([*names, CONTROL]):
             view = with_actions(recorded, [position])
             single = full.model_copy(update={"actions": [control if name == CONTROL else full.actions[position]]})
             _, records, dets = replay_records(
-                view, single, name, control_profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler
+                view, single, name, control_profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler, slowdown=slowdown
             )
             entry["fixed"][name] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, [name])
         for set_name in cfg.sets:
@@ -137,16 +150,23 @@ def clip_task(params: dict, out: str) -> dict:
             indices = [names.index(n) for n in members]
             view = with_actions(recorded, indices)
             selection = full.model_copy(update={"actions": [full.actions[i] for i in indices]})
-            costs, _ = outcome_tables(view, profile, selection)
+            costs, _ = outcome_tables(view, profile, selection, slowdown)
             ceiling = ceiling_of(view, selection, costs, scheduler, cfg.fps, cfg.queue_capacity)
             rules = {}
             for rule in RULES:
                 _, records, dets = replay_records(
-                    view, selection.with_V(cfg.V[rule]), rule, profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler
+                    view,
+                    selection.with_V(cfg.V[rule]),
+                    rule,
+                    profile,
+                    cfg.queue_capacity,
+                    cfg.fps,
+                    scheduler=scheduler,
+                    slowdown=slowdown,
                 )
                 rules[rule] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, members)
             entry["sets"][set_name] = {"ceiling": ceiling.to_record(), "rules": rules}
-        result["by"][scheduler] = entry
+        result["by"][key] = entry
     return result
 
 
@@ -195,11 +215,11 @@ def _mean_metrics(per: list[dict], forecasters) -> dict:
 
 
 def pooled(cfg: SwitchingConfig, runs: list[dict]) -> dict:
-    """Per scheduler: each fixed action's and each set's rules' means over the clips, the best fixed action
-    per forecaster, and each set's ceiling summed over the clips."""
+    """Per condition (scheduler, compute): each fixed action's and each set's rules' means over the clips, the best
+    fixed action per forecaster, and each set's ceiling summed over the clips."""
     out: dict = {}
-    for scheduler in cfg.schedulers:
-        mine = [r["by"][scheduler] for r in runs]
+    for key, _, _ in conditions(cfg):
+        mine = [r["by"][key] for r in runs]
         fixed = {name: _mean_metrics([m["fixed"][name] for m in mine], cfg.forecasters) for name in mine[0]["fixed"]}
         sets = {}
         for set_name in cfg.sets:
@@ -224,7 +244,7 @@ def pooled(cfg: SwitchingConfig, runs: list[dict]) -> dict:
                 "fixed_of_ceiling": {n: round(fixed[n]["timely_found"] / upper, 4) if upper else None for n in members},
                 "rules": rules,
             }
-        out[scheduler] = {"fixed": fixed, "sets": sets}
+        out[key] = {"fixed": fixed, "sets": sets}
     return out
 
 
@@ -245,8 +265,9 @@ def markdown(cfg: SwitchingConfig, data: dict) -> str:
         "kalman), charged after a result arrives, never to the detector's queue.",
     ]
     regimes_cols = [f"sAP50 {r}" for r in REGIMES]
-    for scheduler, entry in data.items():
-        lines += ["", f"## Scheduler `{scheduler}`"]
+    for key, entry in data.items():
+        scheduler, compute = key.split(", ")
+        lines += ["", f"## Scheduler `{scheduler}`, compute `{compute}`"]
         for kind in cfg.forecasters:
             rows = []
             for name, m in entry["fixed"].items():
@@ -323,18 +344,17 @@ def markdown(cfg: SwitchingConfig, data: dict) -> str:
 
 
 def shares_figure(cfg: SwitchingConfig, data: dict):
-    """Per scheduler, the share of processed frames each action gets from each set's rules, per regime."""
+    """Per condition, the share of processed frames each action gets from each set's rules, per regime."""
     bars = [(s, rule) for s in cfg.sets for rule in RULES]
-    fig, axes = plt.subplots(
-        len(cfg.schedulers), 1, figsize=(max(8, 1.9 * len(bars)), 3.6 * len(cfg.schedulers)), squeeze=False
-    )
+    keys = [key for key, _, _ in conditions(cfg)]
+    fig, axes = plt.subplots(len(keys), 1, figsize=(max(8, 1.9 * len(bars)), 3.6 * len(keys)), squeeze=False)
     names = [a.name for a in action_set("full")]
     colours = dict(zip(names, plt.cm.tab10.colors))
-    for row, scheduler in enumerate(cfg.schedulers):
+    for row, key in enumerate(keys):
         ax = axes[row][0]
         labels = []
         for x, (set_name, rule) in enumerate(bars):
-            shares = data[scheduler]["sets"][set_name]["rules"][rule]["shares"]
+            shares = data[key]["sets"][set_name]["rules"][rule]["shares"]
             for k, regime in enumerate(("overall", *REGIMES)):
                 bottom = 0.0
                 for name in names:
@@ -351,7 +371,7 @@ def shares_figure(cfg: SwitchingConfig, data: dict):
             labels.append(f"{rule}\n({set_name})")
         ax.set_xticks(np.arange(len(bars)) + 0.3, labels, fontsize=7)
         ax.set_ylabel("share of processed frames")
-        ax.set_title(f"{scheduler}: bars per rule = overall, " + ", ".join(REGIMES), fontsize=9)
+        ax.set_title(f"{key}: bars per rule = overall, " + ", ".join(REGIMES), fontsize=9)
     axes[0][0].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     return fig

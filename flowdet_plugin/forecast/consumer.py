@@ -11,7 +11,11 @@ is available, and the detector's cycle does not grow.
   only takes the box medians) or the consumer's half-size DIS ultrafast between the result's frame and
   the one before.
 - ``kalman``: a constant-velocity Kalman tracker over results (*Towards Streaming Perception*'s
-  baseline); no flow.
+  baseline); no flow. It tracks the operating detections, so what it answers (and sAP scores) is
+  its tracks, not a ranked list.
+
+A result's ranked list (``Detections.ranked``, what sAP scores) moves with it: ``flow`` moves every
+box of it by its own motion, measured from the same flow.
 
 Each frame (an sAP query) is answered by the newest usable result moved to the frame's time; a
 result's timely score is taken at the frame at which it becomes usable, moved to that time.
@@ -63,7 +67,7 @@ class ForecastSettings(BaseModel):
 @dataclass(frozen=True)
 class Output:
     """One result as the consumer holds it: the clip position of its frame, its detections, each box's motion
-    (N x 4, ``box_motion``; zeros without flow) and when it becomes usable [s]."""
+    (``motion_of``'s rows; zeros without flow) and when it becomes usable [s]."""
 
     capture: int
     detections: Detections
@@ -71,11 +75,30 @@ class Output:
     usable_t: float
 
 
+def motion_boxes(dets: Detections) -> np.ndarray:
+    """The boxes a result's motion has rows for: its detections', then its ranked list's (when it has one)."""
+    return dets.boxes if dets.scored is None else np.concatenate([dets.boxes, dets.scored.boxes])
+
+
 def motion_of(flow: np.ndarray | None, dets: Detections, image_wh: tuple[int, int]) -> np.ndarray:
-    """Each box's image motion per frame from ``flow`` (previous -> this frame), zeros without one."""
+    """Each box's image motion per frame from ``flow`` (previous -> this frame), zeros without one: (N, 4),
+    one row per box of ``motion_boxes``."""
+    boxes = motion_boxes(dets)
     if flow is None:
-        return np.zeros((len(dets), 4), np.float32)
-    return box_motion(flow, dets.boxes, image_wh)
+        return np.zeros((len(boxes), 4), np.float32)
+    return box_motion(flow, boxes, image_wh)
+
+
+def shift_result(
+    dets: Detections, motion: np.ndarray, horizon_frames: float, image_wh: tuple[int, int], settings: ForecastSettings
+) -> Detections:
+    """``dets`` and their ranked list moved ``horizon_frames`` ahead by their rows of ``motion`` (``motion_of``)."""
+    n = len(dets)
+    moved = shift_by_flow(dets, motion[:n], horizon_frames, image_wh, settings.gain, settings.deadband_px)
+    if dets.scored is None:
+        return moved
+    ranked = shift_by_flow(dets.scored, motion[n:], horizon_frames, image_wh, settings.gain, settings.deadband_px)
+    return moved.with_scored(ranked)
 
 
 Answer = Callable[[int, int], Detections]  # (frame position i, output index j) -> output j as frame i gets it
@@ -94,13 +117,8 @@ def answers(
     if settings.kind == "none":
         return lambda i, j: outputs[j].detections
     if settings.kind == "flow":
-        return lambda i, j: shift_by_flow(
-            outputs[j].detections,
-            outputs[j].motion,
-            (times[i] - times[outputs[j].capture]) * fps,
-            image_wh,
-            settings.gain,
-            settings.deadband_px,
+        return lambda i, j: shift_result(
+            outputs[j].detections, outputs[j].motion, (times[i] - times[outputs[j].capture]) * fps, image_wh, settings
         )
     tracker, fed = KalmanForecaster(class_names, image_wh, accel_px_s2=settings.accel_px_s2), [0]
 
@@ -148,7 +166,7 @@ def consumer_outputs(
             usable.append(None)
             continue
         t = available + settings.cost_s(own_flow=bool(rec["decision"]["used_flow"]))
-        motion = np.zeros((len(dets), 4), np.float32) if motion is None else motion
+        motion = np.zeros((len(motion_boxes(dets)), 4), np.float32) if motion is None else motion
         outputs.append(Output(i, dets, motion, t))
         usable.append(t)
     return outputs, usable

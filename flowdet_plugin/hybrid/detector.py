@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowdet_plugin.detectors.dense import Candidates
+from flowdet_plugin.detectors.dense import Candidates, DenseGrid
 from flowdet_plugin.detectors.model import GridModel
 from flowdet_plugin.flow.estimators import FlowEstimator
 from flowdet_plugin.hybrid.flow_map import Variant, threshold_maps
@@ -30,6 +30,7 @@ class HybridResult:
     timings_ms: dict[str, float]
     candidates: int = 0  # candidates that passed their cell's threshold (before NMS)
     flow: np.ndarray | None = None  # the flow previous -> this frame it used, at its working size (h, w, 2) [frame px]
+    grids: tuple[DenseGrid, ...] = ()  # the network's dense output, before any threshold (for the ranked list)
 
 
 class HybridDetector:
@@ -58,7 +59,7 @@ class HybridDetector:
             cands = Candidates.gather(grids, self.c_th)
             dets = cands.suppress(self.odn.layout.class_names)
             timings["decode_ms"] = (time.perf_counter() - t1) * 1e3
-            return HybridResult(dets, False, None, timings, int(cands.scores.size))
+            return HybridResult(dets, False, None, timings, int(cands.scores.size), grids=tuple(grids))
         flow = self.flow.working_flow(previous, frame)  # grids need no frame-size flow
         t2 = time.perf_counter()
         maps = threshold_maps(flow, [g.shape for g in grids], self.c_th, self.variant)
@@ -66,4 +67,4 @@ class HybridDetector:
         cands = Candidates.gather(grids, maps)
         dets = cands.suppress(self.odn.layout.class_names)
         timings.update(flow_ms=(t2 - t1) * 1e3, flow_map_ms=(t3 - t2) * 1e3, decode_ms=(time.perf_counter() - t3) * 1e3)
-        return HybridResult(dets, True, maps, timings, int(cands.scores.size), flow)
+        return HybridResult(dets, True, maps, timings, int(cands.scores.size), flow, tuple(grids))

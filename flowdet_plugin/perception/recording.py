@@ -38,8 +38,9 @@ def record_outcomes(
         outcomes, wall, flows = [], [], []
         for runner in runners:
             t0 = time.perf_counter()
-            outcomes.append(runner.run(frame))
+            dets, candidates, used_flow = runner.run(frame)
             wall.append(time.perf_counter() - t0)
+            outcomes.append((runner.ranked(dets), candidates, used_flow))
             flows.append(runner.last_flow)
         motions, motion_s = (), None
         if motion_flow is not None:

@@ -10,16 +10,18 @@ frame, whichever model ran on it.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from flowdet_plugin.detectors.dense import Candidates
+from flowdet_plugin.detectors.dense import Candidates, DenseGrid, ranked_list
 from flowdet_plugin.detectors.model import GridModel, Numerics
 from flowdet_plugin.detectors.registry import open_detector
 from flowdet_plugin.flow.estimators import make_estimator
 from flowdet_plugin.hybrid.detector import HybridDetector
+from flowdet_plugin.perception.competing_load import CompetingLoad
 from flowdet_plugin.selection.config import Action, SelectionConfig
+from flowdet_plugin.selection.function_value import FunctionContext
 from flowdet_plugin.selection.latency import DEFAULT_PROFILE, LatencyProfile, LatencySource
 from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.schedulers import FifoScheduler, LatestScheduler, SchedulerName
@@ -27,7 +29,12 @@ from flowdet_plugin.types import Decision, Detections, Frame
 
 
 class ActionRunner:
-    """Runs one action on a frame: plain ODN at its threshold, or Hybrid; keeps the mean threshold it applied."""
+    """Runs one action on a frame: plain ODN at its threshold, or Hybrid; keeps the mean threshold it applied.
+
+    ``run`` gives the operating detections (what the consumer sees, the cycle a deployment times);
+    ``ranked`` then attaches the ranked list they were cut from (``dense.ranked_list``: what AP scores),
+    from the same network pass, outside the timed cycle.
+    """
 
     def __init__(self, action: Action, odn: GridModel, c_th: float) -> None:
         self.odn, self.c_th = odn, action.c_th if action.c_th is not None else c_th
@@ -37,19 +44,25 @@ class ActionRunner:
         self.reset()
 
     def run(self, frame: Frame) -> tuple[Detections, int, bool]:
+        """The operating detections, the candidates that passed the thresholds, whether flow was used."""
         self.frames += 1
         self.last_flow = None  # the flow this run used (Hybrid's), for a consumer that forecasts by flow
         if self.hybrid is not None:
             result = self.hybrid(frame)
-            self.last_flow = result.flow
+            self.last_flow, self._grids = result.flow, result.grids
             maps = result.thresholds
             self.threshold_sum += (
                 sum(float(m.sum(dtype=np.float64)) for m in maps) / sum(m.size for m in maps) if maps else self.c_th
             )
             return result.detections, result.candidates, result.used_flow
         self.threshold_sum += self.c_th
-        cands = Candidates.gather(self.odn.dense(frame.rgb), self.c_th)
+        self._grids = self.odn.dense(frame.rgb)
+        cands = Candidates.gather(self._grids, self.c_th)
         return cands.suppress(self.odn.layout.class_names), int(cands.scores.size), False
+
+    def ranked(self, dets: Detections) -> Detections:
+        """``dets`` (this runner's last ``run``) with the ranked list of the same network pass attached."""
+        return dets.with_scored(ranked_list(self._grids, self.odn.layout.class_names))
 
     def observe(self, frame: Frame) -> None:
         if self.hybrid is not None:
@@ -59,6 +72,7 @@ class ActionRunner:
         """A new clip: no previous frame, no threshold sums."""
         self.frames, self.threshold_sum = 0, 0.0  # frames run, sum of each one's mean cell threshold
         self.last_flow: np.ndarray | None = None
+        self._grids: Sequence[DenseGrid] = ()  # the last run's dense output
         if self.hybrid is not None:
             self.hybrid.reset()
 
@@ -83,7 +97,13 @@ def action_runners(
 
 
 class PerceptionStep:
-    """Selector + queue + the actions' models; call it on each rendered frame in order."""
+    """Selector + queue + the actions' models; call it on each rendered frame in order.
+
+    ``slowdown``: the platform's compute over time (t [s] -> times slower, a scenario's ``compute``
+    profile). Under the ``model`` latency it scales each modelled cycle (``SelectionLoop``); under
+    ``measured`` latency a real competing load runs on this machine's cores while it is above 1
+    (``competing_load.py``), set for each frame at the moment the processor starts it. ``close`` ends it.
+    """
 
     def __init__(
         self,
@@ -96,10 +116,22 @@ class PerceptionStep:
         queue_capacity: float | None = None,
         scheduler: SchedulerName = "fifo",
         fps: float | None = None,
+        *,
+        slowdown: Callable[[float], float] | None = None,
     ) -> None:
+        modelled = slowdown if latency == "model" else None
         self.loop = SelectionLoop(
-            config or SelectionConfig(), policy, latency, profile or DEFAULT_PROFILE, queue_capacity, scheduler, fps
+            config or SelectionConfig(),
+            policy,
+            latency,
+            profile or DEFAULT_PROFILE,
+            queue_capacity,
+            scheduler,
+            fps,
+            slowdown=modelled,
         )
+        self.slowdown = slowdown
+        self.load = CompetingLoad() if latency == "measured" and slowdown is not None else None
         self.actions, self.selector = self.loop.actions, self.loop.selector
         # a measured latency times the network as deployed; a modelled one keeps the outputs exact
         numerics = "native" if latency == "measured" else "exact"
@@ -116,22 +148,37 @@ class PerceptionStep:
     def queue(self) -> FifoScheduler | LatestScheduler:
         return self.loop.queue
 
+    def close(self) -> None:
+        """End the competing load, if one runs."""
+        if self.load is not None:
+            self.load.close()
+            self.load = None
+
     def reset(self) -> None:
         """Start a new episode: empty queue, no estimates, no previous frame."""
         self.loop.reset()
         for runner in self.runners:
             runner.reset()
 
-    def __call__(self, frame: Frame) -> tuple[Detections, Decision]:
+    def __call__(self, frame: Frame, context: FunctionContext | None = None) -> tuple[Detections, Decision]:
+        """The frame's detections and decision record. ``context``: what the driving function knows now (its
+        ego speed and tracked lead); by default the ego's speed alone, where the frame has it."""
+        if context is None and frame.ego is not None:
+            context = FunctionContext(ego_speed_mps=frame.ego.speed)
+        if context is not None:
+            self.selector.observe_function(context)
         choice = self.loop.decide(frame.t)
         self.last_flow = None  # the flow the frame's action used (Hybrid's), None otherwise
         if choice is None:  # skipped by the scheduler: every Hybrid still sees the frame
             for runner in self.runners:
                 runner.observe(frame)
             return Detections.empty(self.runners[0].odn.layout.class_names), self.loop.skip(frame.t, frame.index)
+        if self.load is not None:
+            self.load.set(self.slowdown(self.loop.queue.start_t(frame.t)))
         t0 = time.perf_counter()
         dets, candidates, used_flow = self.runners[choice.index].run(frame)
         wall_s = time.perf_counter() - t0
+        dets = self.runners[choice.index].ranked(dets)
         self.last_flow = self.runners[choice.index].last_flow
         for i, runner in enumerate(self.runners):
             if i != choice.index:

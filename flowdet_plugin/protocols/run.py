@@ -35,6 +35,7 @@ def suite_tasks(
     scheduler: str = DEFAULT_SCHEDULER,
     platform: str = "measured-here",
     fps: float | None = None,
+    compute: str | None = None,
 ) -> list[dict]:
     """The parameters of every run: each selected case under each perception condition and seed."""
     chosen = select(expand(load_suite(suite_ref)), cases)
@@ -65,6 +66,7 @@ def suite_tasks(
             "scheduler": scheduler,
             "platform": platform,
             "fps": fps,
+            "compute": compute,
         }
         for case in chosen
         for p in perceptions

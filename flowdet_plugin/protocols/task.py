@@ -33,6 +33,7 @@ def run_case(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]
         scheduler=params["scheduler"],
         platform=params["platform"],
         fps=params["fps"],
+        compute=params["compute"],
         function=suite.function,
         perception=perception,
         render_process=render_process,

@@ -39,9 +39,11 @@ def coco_map(
     results: list[dict],
     image_ids: Iterable[int] | None = None,
     keep: Callable[[dict], bool] | None = None,
+    keep_results: Callable[[dict], bool] | None = None,
     class_agnostic: bool = False,
 ) -> dict:
-    """mAP50 and mAP50:95 of ``results`` on ``gt``; optional image subset and in-band predicate ``keep``."""
+    """mAP50 and mAP50:95 of ``results`` on ``gt``; optional image subset, in-band predicate ``keep`` on the
+    annotations (those outside are ignored) and ``keep_results`` on the results (those outside are left out)."""
     gt = _writable_copy(gt)
     ids = sorted(set(image_ids)) if image_ids is not None else [im["id"] for im in gt["images"]]
     if keep is not None:
@@ -50,7 +52,9 @@ def coco_map(
                 ann["iscrowd"] = ann["ignore"] = 1
     wanted = set(ids)
     results = [
-        {**r, "bbox": list(r["bbox"])} for r in results if r["image_id"] in wanted
+        {**r, "bbox": list(r["bbox"])}
+        for r in results
+        if r["image_id"] in wanted and (keep_results is None or keep_results(r))
     ]  # the evaluator writes into what it is given
     if class_agnostic:
         gt["categories"] = [{"id": 1, "name": "vehicle", "supercategory": "vehicle"}]

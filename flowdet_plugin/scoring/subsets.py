@@ -2,6 +2,11 @@
 
 A subset is a predicate on a COCO annotation (``coco_map``'s ``keep``): objects outside it become
 ignore regions, so detections on them count neither way while the objects inside must be found.
+A ``Subset`` may also say which detections count: KITTI's devkit ignores the detections lower than
+a level's minimum box height as it ignores the objects (neither a hit nor a false alarm). Where such
+a detection is the one that overlaps a required object, the devkit leaves the object unscored and
+here it is missed (COCO has no ignored detections): the difference is confined to boxes within a few
+pixels of the height floor.
 
 KITTI difficulty (Geiger et al., CVPR 2012), cumulative as in KITTI: easy = box height >= 40 px,
 fully visible, truncation <= 0.15; moderate = >= 25 px, at most partly occluded, truncation <=
@@ -15,8 +20,22 @@ own field (amodal box area outside the image).
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
-Keep = Callable[[dict], bool]
+Keep = Callable[[dict], bool]  # on a COCO annotation, or on a COCO result (bbox xywh [px])
+
+
+@dataclass(frozen=True)
+class Subset:
+    """The objects inside a subset and, optionally, the detections that count in it (None: every one)."""
+
+    objects: Keep
+    detections: Keep | None = None
+
+    def __call__(self, ann: dict) -> bool:
+        """Whether the annotation ``ann`` is inside."""
+        return self.objects(ann)
+
 
 DISTANCE_BANDS = {"near <25 m": (0.0, 25.0), "mid 25-50 m": (25.0, 50.0), "far >=50 m": (50.0, float("inf"))}
 VISIBILITY_BANDS = {"occluded <0.5": (0.0, 0.5), "partial 0.5-0.9": (0.5, 0.9), "clear >=0.9": (0.9, 1.01)}
@@ -39,16 +58,29 @@ def kitti_difficulty(name: str, image_height: int) -> Keep:
     """Annotations inside KITTI difficulty ``name`` for images ``image_height`` px high (mapping above)."""
     if name not in KITTI_DIFFICULTY:
         raise ValueError(f"KITTI difficulty: expected one of {', '.join(KITTI_DIFFICULTY)}, got {name!r}")
-    min_height, occlusion, max_truncation = KITTI_DIFFICULTY[name]
-    min_px, min_visible = min_height * image_height / KITTI_IMAGE_HEIGHT_PX, MIN_VISIBLE_AT_OCCLUSION[occlusion]
+    _, occlusion, max_truncation = KITTI_DIFFICULTY[name]
+    min_px, min_visible = min_height_px(name, image_height), MIN_VISIBLE_AT_OCCLUSION[occlusion]
     return lambda ann: (
         ann["bbox"][3] >= min_px and ann["visible_fraction"] >= min_visible and ann["truncation"] <= max_truncation
     )
 
 
-def distance_bands() -> dict[str, Keep]:
-    return {name: band("distance", lo, hi) for name, (lo, hi) in DISTANCE_BANDS.items()}
+def min_height_px(name: str, image_height: int) -> float:
+    """KITTI level ``name``'s minimum box height [px] in images ``image_height`` px high."""
+    return KITTI_DIFFICULTY[name][0] * image_height / KITTI_IMAGE_HEIGHT_PX
 
 
-def difficulties(image_height: int) -> dict[str, Keep]:
-    return {name: kitti_difficulty(name, image_height) for name in KITTI_DIFFICULTY}
+def distance_bands() -> dict[str, Subset]:
+    """The distance bands (every detection counts: a false alarm has no distance)."""
+    return {name: Subset(band("distance", lo, hi)) for name, (lo, hi) in DISTANCE_BANDS.items()}
+
+
+def difficulties(image_height: int) -> dict[str, Subset]:
+    """KITTI's levels: their objects, and the detections at least as high as the level's minimum."""
+    return {
+        name: Subset(
+            kitti_difficulty(name, image_height),
+            lambda result, px=min_height_px(name, image_height): result["bbox"][3] >= px,
+        )
+        for name in KITTI_DIFFICULTY
+    }

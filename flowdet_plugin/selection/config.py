@@ -31,6 +31,12 @@ class Action(BaseModel):
     expected_precision: float = Field(
         default=1.0, gt=0.0, le=1.0, description="share of its detections that match (training seeds)"
     )
+    range_m: float | None = Field(
+        default=None,
+        gt=0.0,
+        description="distance up to which it detects a stationary car ahead in >= 90 % of frames [m] (range probe, "
+        "training seeds); what lyapunov_function expects it to see",
+    )
 
     @model_validator(mode="after")
     def _positive_size(self) -> Action:

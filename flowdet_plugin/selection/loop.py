@@ -10,6 +10,8 @@ identical decisions.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from flowdet_plugin.selection.config import SelectionConfig
@@ -25,6 +27,10 @@ class SelectionLoop:
     """Selector + scheduler (its queue) + run-time estimates: ``decide``, then ``charge`` the chosen action's outcome.
 
     ``fps``: the camera rate [frames/s] the scheduler times frames by (default: the weights' w_fps).
+    ``slowdown``: the platform's compute over time, t [s] -> how many times slower than calibrated the
+    processor runs (a compute profile, ``scenarios/compute.py``); a ``model`` cycle is scaled by it at
+    the moment the processor starts the frame. The selector never reads it: it sees its own cycle
+    times and the queue. Under ``measured`` latency the wall clock carries any slowdown itself.
     """
 
     def __init__(
@@ -36,6 +42,8 @@ class SelectionLoop:
         queue_capacity: float | None,
         scheduler: SchedulerName = "fifo",
         fps: float | None = None,
+        *,
+        slowdown: Callable[[float], float] | None = None,
     ) -> None:
         if latency not in ("measured", "model"):
             raise ValueError(f"latency: expected 'measured' or 'model', got {latency!r}")
@@ -43,6 +51,7 @@ class SelectionLoop:
         self.selector = policy if isinstance(policy, Selector) else make_selector(policy, self.actions, config.weights)
         self.latency, self.profile, self.queue_capacity = latency, profile, queue_capacity
         self.scheduler, self.fps = scheduler, fps or config.weights.w_fps
+        self.slowdown = slowdown
         if latency == "model":
             for a in self.actions:
                 self.profile.cycle_s(a.name)  # every action needs a modelled cost: fail now, not mid-run
@@ -71,6 +80,12 @@ class SelectionLoop:
         none = {a.name: 0.0 for a in self.actions}
         return Decision(t, frame, before, after, 0.0, 0.0, none, dict(none), SKIPPED, 0.0, 0, 0, False, None)
 
+    def modelled_cycle_s(self, action: str, candidates: int, t: float) -> float:
+        """The ``model`` cycle [s] of ``action`` on the frame captured at ``t`` [s]: the profile's, times the
+        platform's slowdown when the processor starts it."""
+        cycle_s = self.profile.cycle_s(action, candidates)
+        return cycle_s if self.slowdown is None else cycle_s * self.slowdown(self.queue.start_t(t))
+
     def charge(
         self,
         choice: Choice,
@@ -88,7 +103,7 @@ class SelectionLoop:
         action = self.actions[choice.index]
         if self.latency == "measured" and wall_s is None:
             raise ValueError("latency 'measured' needs the wall time of the run")
-        cycle_s = wall_s if self.latency == "measured" else self.profile.cycle_s(action.name, candidates)
+        cycle_s = wall_s if self.latency == "measured" else self.modelled_cycle_s(action.name, candidates, t)
         before = self.queue.backlog
         served = self.queue.serve(t, cycle_s, action.service)
         self.estimates[choice.index].observe(cycle_s, detections)

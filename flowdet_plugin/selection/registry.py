@@ -8,6 +8,7 @@ from flowdet_plugin.selection.config import Action, DppWeights
 from flowdet_plugin.selection.reinforce import ReinforceSelector, load_policy
 from flowdet_plugin.selection.selectors import (
     FixedSelector,
+    FunctionLyapunovSelector,
     LiteralSelector,
     LyapunovSelector,
     Selector,
@@ -22,6 +23,7 @@ def _reinforce(actions: Sequence[Action], weights: DppWeights) -> Selector:
 SELECTORS: dict[str, Callable[[Sequence[Action], DppWeights], Selector]] = {
     "lyapunov": LyapunovSelector,
     "lyapunov_timely": TimelyLyapunovSelector,
+    "lyapunov_function": FunctionLyapunovSelector,
     "literal": LiteralSelector,
     "reinforce": _reinforce,
 }

@@ -10,11 +10,13 @@ one pass over the frames.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from flowdet_plugin.selection.config import SelectionConfig
+from flowdet_plugin.selection.function_value import FunctionContext
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.schedulers import SchedulerName
@@ -60,17 +62,22 @@ def replay(
     measured_scale: float | None = None,
     scheduler: SchedulerName = "fifo",
     fps: float | None = None,
+    *,
+    slowdown: Callable[[float], float] | None = None,
 ) -> tuple[SelectionLoop, list[tuple[Decision, Detections]]]:
     """The decisions and detections of ``policy`` on the recorded frames (a skipped frame: no detections).
 
     Latency: the ``model`` profile, or with ``measured_scale`` each action's recorded wall time on
     the frame times that scale (the measured costs of this machine, on an emulated slower platform).
-    ``scheduler`` and ``fps`` [frames/s] as in ``SelectionLoop``.
+    ``scheduler``, ``fps`` [frames/s] and ``slowdown`` (the platform's compute over time; ``model``
+    latency only) as in ``SelectionLoop``.
     """
     latency = "model" if measured_scale is None else "measured"
-    loop = SelectionLoop(config, policy, latency, profile, queue_capacity, scheduler, fps)
+    loop = SelectionLoop(config, policy, latency, profile, queue_capacity, scheduler, fps, slowdown=slowdown)
     out = []
     for f in recorded:
+        if f.ego_speed is not None:  # what a live step tells the selector by default
+            loop.selector.observe_function(FunctionContext(ego_speed_mps=f.ego_speed))
         choice = loop.decide(f.t)
         if choice is None:
             out.append((loop.skip(f.t, f.index), Detections.empty(f.outcomes[0][0].class_names)))

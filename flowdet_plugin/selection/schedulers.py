@@ -1,9 +1,14 @@
 """Which frames the processor takes and when each result is available: the two schedulers.
 
-``fifo`` (the paper's queue, Eq. 6-8): every frame is processed, in order. The backlog Q [frames]
-follows Eq. 6 (``queue.ComputeQueue``: arrivals a = w_fps x p, service b of the action); a frame
-captured at t [s] yields its result at t + Q[t] / fps + p (the wait behind the queue, then its own
-cycle of p [s]).
+``fifo`` (the paper's queue, Eq. 6-8): every frame is processed, in capture order, on a pipelined
+processor simulated event by event. b(a) of Eq. 7 is what the processor serves per cycle: it holds
+b frames in flight, so it accepts the next frame p / b [s] after the last one started, and each
+frame's result is out p [s] after its own start. A frame captured at t starts at s = max(t, when
+the processor accepts it) and its result is available at s + p; a short cycle after a long one can
+finish first (results leave out of order). The paper's backlog Q [frames] (Eq. 6,
+``queue.ComputeQueue``: a = w_fps x p arrivals, b served per processed frame) runs beside it: it is
+what the selector sees, and its ``capacity`` bounds it (``dropped``, ``overflows``); it does not
+time the results. The processor's wait s - t is Q / (w_fps x b) in steady state.
 
 ``latest`` (a real-time stack): one processor; when it frees it takes the newest captured frame,
 and the frames overtaken while it was busy are skipped and counted. So a frame captured at t is
@@ -36,11 +41,14 @@ class Served:
 
 
 class FifoScheduler:
-    """Every frame, in order, behind the paper's queue."""
+    """Every frame, in capture order, on a pipelined processor (b frames in flight); the paper's Q beside it."""
 
     def __init__(self, w_fps: float, fps: float, capacity: float | None) -> None:
+        if fps <= 0:
+            raise ValueError(f"fps: expected a positive frame rate, got {fps}")
         self.queue = ComputeQueue(w_fps, capacity)
         self.fps, self.capacity, self.skipped = fps, capacity, 0
+        self.accepts_at = float("-inf")  # when the processor accepts its next frame [s]
 
     @property
     def backlog(self) -> float:
@@ -61,11 +69,18 @@ class FifoScheduler:
         """Whether the frame captured at ``t`` [s] is processed: always."""
         return True
 
+    def start_t(self, t: float) -> float:
+        """When the processor starts the frame captured at ``t`` [s] [s]."""
+        return max(t, self.accepts_at)
+
     def serve(self, t: float, cycle_s: float, service: float) -> Served:
         """The frame captured at ``t`` [s] is processed in ``cycle_s`` [s], serving ``service`` frames (b)."""
-        waited = self.queue.backlog / self.fps
+        if service <= 0:
+            raise ValueError(f"service: expected b > 0 frames per cycle, got {service}")
+        start = self.start_t(t)
         arrivals, after = self.queue.update(cycle_s, service)
-        return Served(arrivals, after, t + waited + cycle_s)
+        self.accepts_at = start + cycle_s / service
+        return Served(arrivals, after, start + cycle_s)
 
     def skip(self, t: float) -> float:
         raise RuntimeError("fifo processes every frame")
@@ -90,11 +105,15 @@ class LatestScheduler:
         self.backlog = self._lag(t)
         return self.free_at < t + 1.0 / self.fps - TIME_TOLERANCE_S
 
+    def start_t(self, t: float) -> float:
+        """When the processor starts the frame captured at ``t`` [s] [s]: when it frees."""
+        return max(t, self.free_at)
+
     def serve(self, t: float, cycle_s: float, service: float) -> Served:
         """The frame captured at ``t`` [s] is processed in ``cycle_s`` [s] from when the processor frees."""
         if cycle_s < 0:
             raise ValueError(f"cycle time: expected >= 0 s, got {cycle_s}")
-        self.free_at = max(t, self.free_at) + cycle_s
+        self.free_at = self.start_t(t) + cycle_s
         return Served(self.w_fps * cycle_s, self._lag(t + 1.0 / self.fps), self.free_at)
 
     def skip(self, t: float) -> float:

@@ -6,6 +6,9 @@
 - ``lyapunov_timely``: the same rule with a utility that knows time: P_hat(a) times the share of
   results still matched when used, after the wait behind the queue and the action's own cycle
   (``scene_motion.py``: from the recent results' image motion; no ground truth).
+- ``lyapunov_function``: the timely utility plus the value of the lead's detection to the driving
+  function (``function_value.py``): range while nothing threatens at speed, freshness when a lead
+  closes in.
 - ``literal``: the paper's boxed rule as printed, argmax_a V * P(a) + Q * b(a).
 - an action's name (``odn`` = Comp1, ``hybrid`` = Comp2): always that action;
 - ``reinforce`` (Comp3): the trained policy network of ``reinforce.py``.
@@ -27,6 +30,7 @@ import numpy as np
 
 from flowdet_plugin.selection.config import Action, DppWeights
 from flowdet_plugin.selection.estimates import ActionEstimate
+from flowdet_plugin.selection.function_value import FunctionContext, FunctionValue
 from flowdet_plugin.selection.scene_motion import JITTER, SceneMotion
 
 
@@ -67,6 +71,9 @@ class Selector(ABC):
     def observe_result(self, t: float, index: int, boxes: np.ndarray) -> None:
         """A processed frame's result: its capture time ``t`` [s], the action ``index`` that ran, its boxes
         (n, 4) xyxy [px]."""
+
+    def observe_function(self, context: FunctionContext) -> None:
+        """What the driving function knows before the next decision (its ego speed, its tracked lead)."""
 
     def estimates_of(
         self, estimates: Sequence[ActionEstimate], backlog: float = 0.0
@@ -162,6 +169,58 @@ class TimelyLyapunovSelector(LyapunovSelector):
         # sorted rates: log2(window) comparisons, 1 division), yield * M * kept (2), the objective (3); once: the
         # scene mean and Q / w_fps (the rates are updated per result, not here)
         return (11 + math.ceil(math.log2(self.motion.window))) * len(self.actions) + 2
+
+
+class FunctionLyapunovSelector(TimelyLyapunovSelector):
+    """``lyapunov_timely`` whose utility adds the value of the lead's detection to the driving function.
+
+    P(a) = the timely P(a) + ``FunctionValue.value`` of a result of a, available after its horizon
+    h(a) = Q / w_fps + USE_CYCLES * p_hat(a): the share of the stopping distance it covers while
+    nothing threatens, the share of the time to collision it leaves when a lead closes in. The
+    context comes from the function (``observe_function``: its ego speed, its tracked lead), never
+    from ground truth; each action's range is calibrated on training seeds (``Action.range_m``).
+    """
+
+    name = "lyapunov_function"
+
+    def __init__(
+        self,
+        actions: Sequence[Action],
+        weights: DppWeights,
+        window: int = 30,
+        jitter: float = JITTER,
+        value: FunctionValue | None = None,
+    ) -> None:
+        super().__init__(actions, weights, window, jitter)
+        missing = [a.name for a in self.actions if a.range_m is None]
+        if missing:
+            raise ValueError(f"lyapunov_function: actions {missing} have no calibrated range_m")
+        self.value = value or FunctionValue()
+        self.context = FunctionContext()
+
+    def reset(self) -> None:
+        super().reset()
+        self.context = FunctionContext()
+
+    def observe_function(self, context: FunctionContext) -> None:
+        self.context = context
+
+    def estimates_of(
+        self, estimates: Sequence[ActionEstimate], backlog: float = 0.0
+    ) -> tuple[list[float], list[float]]:
+        perf, arrivals = super().estimates_of(estimates, backlog)
+        need = self.value.need(self.context)
+        wait_s = backlog / self.weights.w_fps
+        extra = [
+            self.value.value(need, a.range_m, wait_s + self.USE_CYCLES * e.cycle_s)
+            for a, e in zip(self.actions, estimates)
+        ]
+        return [p + x for p, x in zip(perf, extra)], arrivals
+
+    @property
+    def decision_flops(self) -> int:
+        # the timely rule's, plus once the need (FunctionValue.NEED_FLOPS) and per action its value
+        return super().decision_flops + FunctionValue.NEED_FLOPS + FunctionValue.VALUE_FLOPS * len(self.actions)
 
 
 class LiteralSelector(RuleSelector):

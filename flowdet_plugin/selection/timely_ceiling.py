@@ -3,9 +3,13 @@
 A result is scored against the frame at which it becomes available (DESIGN §4.3), and when that is
 depends on the backlog the earlier choices left: so unlike the capture-time optimum
 (``offline_optimum.py``, a knapsack) this is a dynamic program over frames and the scheduler's state
-(``fifo``: the backlog Q [frames]; ``latest``: the processor's lag [frames], a frame being taken
-only when it is below 1). Knowing the ground truth, per frame i and action a the caller gives
-``found(i, a, j)``: the vehicles of frame j that action a's result on frame i finds.
+(``fifo``: the pipelined processor's wait [frames], how long a frame captured now waits before it
+starts; ``latest``: the processor's lag [frames], a frame being taken only when it is below 1). The
+paper's Q does not time results (``schedulers.py``), so it is not part of the state. Knowing the
+ground truth, per frame i and action a the caller gives ``found(i, a, j)``: the vehicles of frame j
+that action a's result on frame i finds. Under a compute profile the caller's cycles take each
+frame's slowdown at its capture, where a run takes it at the frame's start: the bound is then one
+for that approximation of the platform.
 
 The state is continuous, so it is cut into bins of ``bin_frames``. Two numbers come out:
 
@@ -68,12 +72,17 @@ def _found_at(found: Found, i: int, a: int, j_lo: np.ndarray, j_hi: np.ndarray, 
     return np.maximum(values[np.searchsorted(js, j_lo)], values[np.searchsorted(js, j_hi)])
 
 
-def _state_limits(cycles: np.ndarray, services: np.ndarray, scheduler: str, w_fps: float, fps: float, cap: float):
+def _occupancy(cycles: np.ndarray, services: np.ndarray, scheduler: str) -> np.ndarray:
+    """[s] per frame and action: how long the processor is closed to the next frame after this one starts."""
+    return cycles / services[None, :] if scheduler == "fifo" else cycles
+
+
+def _state_limits(cycles: np.ndarray, services: np.ndarray, scheduler: str, fps: float) -> np.ndarray:
     """The largest state [frames] reachable at each frame (frame 0 starts at 0)."""
-    grow = cycles * w_fps - services[None, :] if scheduler == "fifo" else cycles * fps - 1.0
+    grow = _occupancy(cycles, services, scheduler) * fps - 1.0
     most = np.zeros(cycles.shape[0] + 1)
     for i in range(cycles.shape[0]):
-        most[i + 1] = min(max(most[i] + grow[i].max(), 0.0), cap)  # a skip (lag - 1) never exceeds a serve
+        most[i + 1] = max(most[i] + grow[i].max(), 0.0)  # a skip (lag - 1) never exceeds a serve
     return most
 
 
@@ -97,8 +106,8 @@ def timely_ceiling(
     make_scheduler(scheduler, w_fps, fps)  # a bad name fails before the work
     if scheduler == "latest" and not math.isclose(round(1.0 / bin_frames) * bin_frames, 1.0):
         raise ValueError(f"bin_frames: latest needs a bin width that divides one frame, got {bin_frames}")
-    cap = math.inf if capacity is None or scheduler == "latest" else capacity
-    most = _state_limits(cycles, services, scheduler, w_fps, fps, cap)
+    most = _state_limits(cycles, services, scheduler, fps)
+    occupied = _occupancy(cycles, services, scheduler)
     bins = int(math.floor(most.max() / bin_frames)) + 2
     value = np.zeros((n + 1, bins))  # value[i][k]: the most found from frame i on, starting in bin k
     per_frame = round(1.0 / bin_frames)
@@ -109,16 +118,9 @@ def timely_ceiling(
         taken = lo < 1.0 - 1e-12 if scheduler == "latest" else np.ones(reach, bool)
         k = np.flatnonzero(taken)
         for a in range(actions):
-            p = cycles[i, a]
+            p, grow = cycles[i, a], fps * occupied[i, a] - 1.0
             q_lo, q_hi = lo[k], lo[k] + bin_frames
-            if scheduler == "fifo":
-                n_lo, n_hi = (
-                    np.maximum(q_lo + w_fps * p - services[a], 0.0),
-                    np.maximum(q_hi + w_fps * p - services[a], 0.0),
-                )
-                n_lo, n_hi = np.minimum(n_lo, cap), np.minimum(n_hi, cap)
-            else:
-                n_lo, n_hi = np.maximum(q_lo + fps * p - 1.0, 0.0), np.maximum(q_hi + fps * p - 1.0, 0.0)
+            n_lo, n_hi = np.maximum(q_lo + grow, 0.0), np.maximum(q_hi + grow, 0.0)
             j_lo = _frames_at(times, times[i] + q_lo / fps + p)
             j_hi = _frames_at(times, times[i] + q_hi / fps + p)
             now = _found_at(found, i, a, j_lo, j_hi, n)
@@ -134,6 +136,11 @@ def timely_ceiling(
     upper = float(value[0, 0])
     schedule, achieved = _roll_out(times, cycles, services, found, scheduler, w_fps, fps, capacity, value, bin_frames)
     return TimelyCeiling(upper, achieved, schedule, bin_frames)
+
+
+def _state_of(state, t: float, fps: float) -> float:
+    """The DP's state [frames] of a scheduler at ``t`` [s]: how long a frame captured then waits to start."""
+    return max(state.start_t(t) - t, 0.0) * fps
 
 
 def _roll_out(times, cycles, services, found, scheduler, w_fps, fps, capacity, value, bin_frames):
@@ -152,7 +159,7 @@ def _roll_out(times, cycles, services, found, scheduler, w_fps, fps, capacity, v
             served = trial.serve(float(t), float(cycles[i, a]), float(services[a]))
             j = first_frame_at(times, served.available_t)
             now = 0 if j is None else found(i, a, j)
-            nxt = value[i + 1, min(int(served.backlog_after / bin_frames), bins - 1)]
+            nxt = value[i + 1, min(int(_state_of(trial, float(t) + 1.0 / fps, fps) / bin_frames), bins - 1)]
             options.append((now + nxt, now, a, trial))
         _, now, a, state = max(options, key=lambda o: (o[0], -o[2]))
         schedule.append(a)

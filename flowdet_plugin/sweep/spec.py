@@ -11,6 +11,7 @@ frames: 60           # optional, one value for every run
 size: 320x192        # optional camera size (kind run)
 fps: 30              # optional camera frame rate instead of the scenario's (both kinds; the duration stays)
 schedulers: [fifo, latest]  # optional; default [fifo]
+compute: [steady, bursty]  # optional platform compute over time (steady, bursty, throttled); default: each scenario's
 platform: paper-cpu  # optional latency profile (default measured-here)
 """
 
@@ -30,6 +31,7 @@ from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.registry import SELECTORS
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from scenarios.catalogue import load_scenario
+from scenarios.compute import ComputeName
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.yaml_model import parse_yaml_model, read_yaml_text
 
@@ -57,6 +59,9 @@ class SweepSpec(BaseModel):
         default=None, gt=0.0, le=120.0, description="camera frames per second instead of the scenario's"
     )
     schedulers: list[SchedulerName] = Field(default_factory=lambda: [DEFAULT_SCHEDULER], min_length=1)
+    compute: list[ComputeName | None] = Field(
+        default_factory=lambda: [None], min_length=1, description="null: each scenario's compute section"
+    )
     platform: Platform = "measured-here"
     actions: ActionSetName = Field(default=DEFAULT_ACTION_SET, description="action set: paper, sizes or full")
     _seeds: dict[str, list[int]] = PrivateAttr(default_factory=dict)  # scenario -> its seeds, once validated
@@ -86,7 +91,7 @@ class SweepSpec(BaseModel):
             return list(range(lo, hi))
         return value
 
-    @field_validator("scenarios", "seeds", "policies", "V", "platform_scale", "schedulers")
+    @field_validator("scenarios", "seeds", "policies", "V", "platform_scale", "schedulers", "compute")
     @classmethod
     def _no_duplicates(cls, value: list | None) -> list | None:
         """A grid axis that repeats an entry would run one configuration twice and count it twice."""
@@ -120,7 +125,9 @@ class SweepSpec(BaseModel):
 
     def tasks(self) -> list[dict]:
         """The parameters of every run, in a stable order."""
-        axes = itertools.product(self.scenarios, self.policies, self.schedulers, self.V, self.platform_scale)
+        axes = itertools.product(
+            self.scenarios, self.policies, self.schedulers, self.V, self.platform_scale, self.compute
+        )
         grid = ((*axis, seed) for axis in axes for seed in self._seeds[axis[0]])
         return [
             {
@@ -136,8 +143,9 @@ class SweepSpec(BaseModel):
                 "frames": self.frames,
                 "size": self.size,
                 "fps": self.fps,
+                "compute": compute,
             }
-            for sc, p, sch, v, ps, seed in grid
+            for sc, p, sch, v, ps, compute, seed in grid
         ]
 
 

@@ -15,7 +15,19 @@ from flowdet_plugin.export.staging import staged_output_dir
 from flowdet_plugin.report import report_beside
 
 TIMING_KEYS = ("wall_ms_per_frame", "frames_per_second")
-RUN_KEYS = ("scenario", "seed", "policy", "V", "platform_scale", "frames", "fps", "scheduler", "platform", "actions")
+RUN_KEYS = (
+    "scenario",
+    "seed",
+    "policy",
+    "V",
+    "platform_scale",
+    "frames",
+    "fps",
+    "scheduler",
+    "platform",
+    "actions",
+    "compute",
+)
 
 
 def _split_timing(summary: dict) -> tuple[dict, dict]:

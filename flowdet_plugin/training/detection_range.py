@@ -80,10 +80,16 @@ def probe_frames(spec: ScenarioSpec) -> int:
     return int((START_GAP - END_GAP) / APPROACH_SPEED * spec.camera.fps)
 
 
-def detection_ranges(detectors: list[GridModel], *, seeds: tuple[int, ...], c_th: float = 0.5) -> list[RangeCurve]:
-    """The range probe of each of ``detectors`` over held-out ``seeds``, every frame rendered once."""
-    if max(seeds) > EVAL_SEED_MAX:
-        raise ValueError(f"seeds: the range probe uses held-out seeds < {EVAL_SEED_MAX + 1}, got {max(seeds)}")
+def detection_ranges(
+    detectors: list[GridModel], *, seeds: tuple[int, ...], c_th: float = 0.5, held_out: bool = True
+) -> list[RangeCurve]:
+    """The range probe of each of ``detectors`` over ``seeds``, every frame rendered once: held-out seeds
+    (< 10000) to evaluate, or with ``held_out`` false training seeds (>= 10000) to calibrate what a
+    selector expects of an action (``benchmarks/bench_action_ranges.py``)."""
+    if held_out and max(seeds) > EVAL_SEED_MAX:
+        raise ValueError(f"seeds: the range probe evaluates on held-out seeds < {EVAL_SEED_MAX + 1}, got {max(seeds)}")
+    if not held_out and min(seeds) <= EVAL_SEED_MAX:
+        raise ValueError(f"seeds: a calibration uses training seeds > {EVAL_SEED_MAX}, got {min(seeds)}")
     runs: list[list[list[tuple[float, bool]]]] = [[] for _ in detectors]  # detector -> seed -> frames
     for seed in seeds:
         spec = probe_spec(seed)

@@ -25,7 +25,14 @@ from flowdet_plugin.detectors.model import GridModel
 from flowdet_plugin.scoring.coco_format import CocoBuilder, coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
 from flowdet_plugin.scoring.matching import match_frame, precision_recall
-from flowdet_plugin.scoring.subsets import DISTANCE_BANDS, VISIBILITY_BANDS, band, difficulties
+from flowdet_plugin.scoring.subsets import (
+    DISTANCE_BANDS,
+    VISIBILITY_BANDS,
+    Subset,
+    band,
+    difficulties,
+    distance_bands,
+)
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Detections, Frame, Regime
 from scenarios.seeds import EVAL_SEED_MAX
@@ -101,9 +108,10 @@ def score(record: EvalRecord, c_th: float = 0.5) -> dict:
     gt = record.coco.to_dict()
     all_ids = {im["id"] for im in gt["images"]}
 
-    def entry(image_ids: set[int], keep=None) -> dict:
-        m = coco_map(gt, record.results, image_ids, keep)
-        m["mAP50_class_agnostic"] = coco_map(gt, record.results, image_ids, keep, class_agnostic=True)["mAP50"]
+    def entry(image_ids: set[int], subset: Subset | None = None) -> dict:
+        keep, counted = (None, None) if subset is None else (subset.objects, subset.detections)
+        m = coco_map(gt, record.results, image_ids, keep, counted)
+        m["mAP50_class_agnostic"] = coco_map(gt, record.results, image_ids, keep, counted, class_agnostic=True)["mAP50"]
         pr = {f"{k}@{c_th}": v for k, v in _pr_at(record, c_th, image_ids, keep).items()}
         if keep is not None:  # a false detection belongs to no band: band precision is undefined
             pr[f"precision@{c_th}"] = None
@@ -115,9 +123,10 @@ def score(record: EvalRecord, c_th: float = 0.5) -> dict:
         "c_th": c_th,
         "overall": entry(all_ids),
         "per_regime": {name: entry(ids) for name, ids in regimes.items() if ids},
-        "per_distance": {name: entry(all_ids, band("distance", lo, hi)) for name, (lo, hi) in DISTANCE_BANDS.items()},
+        "per_distance": {name: entry(all_ids, subset) for name, subset in distance_bands().items()},
         "per_visibility": {
-            name: entry(all_ids, band("visible_fraction", lo, hi)) for name, (lo, hi) in VISIBILITY_BANDS.items()
+            name: entry(all_ids, Subset(band("visible_fraction", lo, hi)))
+            for name, (lo, hi) in VISIBILITY_BANDS.items()
         },
         "per_difficulty": {
             name: entry(all_ids, keep)

@@ -1,0 +1,79 @@
+"""What a detection of the lead is worth to the driving function, per action: range or freshness.
+
+The function (ACC, AEB) needs two things of perception, and which one depends on the road ahead:
+
+- **range**, while nothing threatens: it must see a stopped vehicle before it is too late to stop.
+  The need is the stopping distance at the current speed v [m/s], d = v * REACTION_S +
+  v^2 / (2 * BRAKE_MPS2) + MARGIN_M [m] (with a tracked lead, no more than the lead's gap + MARGIN_M:
+  nothing beyond it can be seen). An action that sees a stationary car to range(a) [m] covers
+  min(1, range(a) / d) of it.
+- **freshness**, when a lead closes in: a result that arrives h [s] after its capture leaves
+  1 - h / TTC of the time to collision TTC = gap / closing speed [s].
+
+The urgency u = min(1, URGENT_TTC_S / TTC) (0 without a closing lead) weighs them:
+value(a) = LEAD_VALUE * ((1 - u) * cover(a) + u * fresh(a)), in the utility's unit (matches, P(a)),
+so the rule buys range when the road is clear and latency when something closes in. Everything it
+reads is the function's own state (ego speed, its tracked lead) and calibrated constants; nothing of
+the ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+@dataclass(frozen=True)
+class FunctionContext:
+    """The driving function's state before a decision: ego speed [m/s], the tracked lead's gap [m] (None: no
+    lead) and closing speed [m/s] (> 0: closing in)."""
+
+    ego_speed_mps: float = 0.0
+    lead_gap_m: float | None = None
+    closing_mps: float = 0.0
+
+
+@dataclass(frozen=True)
+class Need:
+    """What the function needs now: urgency u in [0, 1], the distance to see [m], the time to collision [s]."""
+
+    urgency: float
+    distance_m: float
+    ttc_s: float
+
+
+class FunctionValue(BaseModel):
+    """The value of the lead's detection (module docstring); every constant a field, validated."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+    lead_value: float = Field(1.0, ge=0.0, description="what seeing the lead is worth [matches, P's unit]")
+    reaction_s: float = Field(1.0, ge=0.0, description="time from a detection to braking [s]")
+    brake_mps2: float = Field(6.0, gt=0.0, description="the deceleration the function counts on [m/s^2]")
+    margin_m: float = Field(10.0, ge=0.0, description="distance kept at standstill [m]")
+    urgent_ttc_s: float = Field(4.0, gt=0.0, description="time to collision at which latency is all that counts [s]")
+
+    NEED_FLOPS: ClassVar[int] = 12  # d (5), the gap cap (2), TTC (1), u (2), 1 - u (1), a comparison (1)
+    VALUE_FLOPS: ClassVar[int] = (
+        7  # per action: range / d, min, h / TTC, 1 - it, two products, a sum (then x lead_value)
+    )
+
+    def need(self, context: FunctionContext) -> Need:
+        """The urgency, the distance the function needs to see [m] and the time to collision [s] (inf: none)."""
+        v = max(context.ego_speed_mps, 0.0)
+        distance = v * self.reaction_s + v * v / (2.0 * self.brake_mps2) + self.margin_m
+        ttc = math.inf
+        if context.lead_gap_m is not None:
+            distance = min(distance, context.lead_gap_m + self.margin_m)
+            if context.closing_mps > 0.1:
+                ttc = max(context.lead_gap_m, 0.0) / context.closing_mps
+        urgency = 0.0 if math.isinf(ttc) else min(1.0, self.urgent_ttc_s / max(ttc, 1e-6))
+        return Need(urgency, distance, ttc)
+
+    def value(self, need: Need, range_m: float, horizon_s: float) -> float:
+        """The value of a result of an action that sees ``range_m`` [m], used ``horizon_s`` [s] after capture."""
+        cover = min(1.0, range_m / need.distance_m)
+        fresh = 1.0 if math.isinf(need.ttc_s) else max(0.0, 1.0 - horizon_s / need.ttc_s)
+        return self.lead_value * ((1.0 - need.urgency) * cover + need.urgency * fresh)

@@ -1,0 +1,57 @@
+"""The function-aware utility by hand: range while the road is clear at speed, freshness when a lead closes in."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from flowdet_plugin.selection.action_sets import size_actions
+from flowdet_plugin.selection.config import DppWeights
+from flowdet_plugin.selection.estimates import ActionEstimate
+from flowdet_plugin.selection.function_value import FunctionContext, FunctionValue
+from flowdet_plugin.selection.registry import make_selector
+
+VALUE = FunctionValue()  # reaction 1 s, braking 6 m/s^2, margin 10 m, urgent below a TTC of 4 s
+
+
+def test_the_need_is_the_stopping_distance_while_nothing_closes_in():
+    need = VALUE.need(FunctionContext(ego_speed_mps=30.0))
+    assert need.distance_m == pytest.approx(30.0 + 900.0 / 12.0 + 10.0) and need.urgency == 0.0
+    assert math.isinf(need.ttc_s)
+    assert VALUE.value(need, 115.0, 0.3) == pytest.approx(1.0)  # covers the 115 m it needs
+    assert VALUE.value(need, 90.0, 0.3) == pytest.approx(90.0 / 115.0)
+    standing = VALUE.need(FunctionContext(ego_speed_mps=0.0))
+    assert standing.distance_m == 10.0 and VALUE.value(standing, 50.0, 1.0) == 1.0  # every action covers it
+
+
+def test_a_closing_lead_caps_the_distance_and_makes_freshness_count():
+    need = VALUE.need(FunctionContext(ego_speed_mps=20.0, lead_gap_m=20.0, closing_mps=10.0))
+    assert need.ttc_s == pytest.approx(2.0) and need.urgency == 1.0 and need.distance_m == pytest.approx(30.0)
+    assert VALUE.value(need, 90.0, 0.2) == pytest.approx(0.9)  # 1 - 0.2 s / 2 s
+    assert VALUE.value(need, 150.0, 0.5) == pytest.approx(0.75)  # more range buys nothing now
+    far = VALUE.need(FunctionContext(ego_speed_mps=20.0, lead_gap_m=80.0, closing_mps=5.0))  # TTC 16 s
+    assert far.urgency == pytest.approx(0.25)
+    opening = VALUE.need(FunctionContext(ego_speed_mps=20.0, lead_gap_m=30.0, closing_mps=-2.0))
+    assert opening.urgency == 0.0 and opening.distance_m == pytest.approx(40.0)
+
+
+def _choose(context: FunctionContext, backlog: float = 0.0) -> str:
+    actions = [a.model_copy(update={"range_m": r}) for a, r in zip(size_actions(), (60.0, 90.0, 100.0, 150.0))]
+    selector = make_selector("lyapunov_function", actions, DppWeights(V=3.0, w_fps=15.0))
+    selector.observe_result(0.0, 1, np.zeros((0, 4)))  # an empty road: no matches to weigh
+    selector.observe_function(context)
+    estimates = [ActionEstimate(c) for c in (0.05, 0.08, 0.10, 0.16)]  # [s] every action keeps up at 15 fps
+    return actions[selector.choose(backlog, estimates).index].name
+
+
+def test_the_rule_buys_range_on_a_clear_road_at_speed_and_latency_when_a_lead_is_close():
+    assert _choose(FunctionContext(ego_speed_mps=30.0)) == "odn_800"  # 115 m needed: only 800x480 sees it
+    assert _choose(FunctionContext(ego_speed_mps=30.0, lead_gap_m=10.0, closing_mps=10.0)) == "odn_320"
+    assert _choose(FunctionContext(ego_speed_mps=30.0), backlog=20.0) == "odn_320"  # a backlog: drain first
+
+
+def test_the_rule_needs_a_calibrated_range_for_every_action():
+    with pytest.raises(ValueError, match=r"actions \['odn_320', 'odn', 'odn_640', 'odn_800'\] have no calibrated"):
+        make_selector("lyapunov_function", size_actions(), DppWeights())
