@@ -24,6 +24,10 @@ from flowdet_plugin.training.detection_range import detection_ranges
 SEEDS = tuple(range(10001, 10009))
 
 
+def _rounded(metres: float | None) -> float | None:
+    return None if metres is None else round(metres, 1)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="benchmarks/results")
@@ -36,7 +40,9 @@ def main() -> None:
     ranges = {
         a.name: {
             "range_m": c.range_at_rate(0.9),
-            "median_first_detected_m": c.median_first_detected_m(),
+            "median_first_detected_m": None
+            if c.median_first_detected_m() is None
+            else round(c.median_first_detected_m(), 1),
             "input": "as trained" if a.input_size is None else f"{a.input_size[0]}x{a.input_size[1]}",
         }
         for a, c in zip(actions, curves)

@@ -297,8 +297,12 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
     streaming_cfg = forecast_cfg = switching_cfg = None
     common = {"frames": args.frames, "workers": args.workers, "platform": args.platform}
     given = {k: v for k, v in common.items() if v is not None}
+    if args.seed and args.clip:
+        raise ValueError("--clip and --seed: give the clips one way (--clip SCENARIO:SEED names the scenario too)")
     if args.seed:
         given["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
+    if args.clip:
+        given["clips"] = [_clip_ref(text) for text in args.clip]
     if "streaming" in args.name:
         from flowdet_plugin.experiments.streaming import StreamingConfig
 
@@ -314,7 +318,12 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
 
         if args.fps and len(args.fps) > 1:
             raise ValueError(f"--fps: switching runs at one frame rate, got {args.fps}")
-        switching_cfg = SwitchingConfig(**given, **({"fps": args.fps[0]} if args.fps else {}))
+        extra = {
+            k: v
+            for k, v in {"computes": args.compute, "schedulers": args.scheduler, "sets": args.sets}.items()
+            if v is not None
+        }
+        switching_cfg = SwitchingConfig(**given, **extra, **({"fps": args.fps[0]} if args.fps else {}))
     out = Path(args.out)
     with staged_output_dir(out, args.overwrite, "experiment") as stage:
         paths = run_experiments(
@@ -338,6 +347,16 @@ def _cmd_experiment(args: argparse.Namespace) -> int:
 def _given_fields(args: argparse.Namespace, model) -> dict:
     """The command-line values a user gave for ``model``'s fields (the rest keep their defaults)."""
     return {k: v for k, v in vars(args).items() if k in model.model_fields and v is not None}
+
+
+def _clip_ref(text: str):
+    """``SCENARIO:SEED`` -> a ClipRef (a clear error naming the option otherwise)."""
+    from flowdet_plugin.experiments.config import ClipRef
+
+    scenario, sep, seed = text.rpartition(":")
+    if not sep or not scenario or not seed.isdigit():
+        raise ValueError(f"--clip: expected SCENARIO:SEED (e.g. stop_and_go:3), got {text!r}")
+    return ClipRef(scenario=scenario, seed=int(seed))
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -789,7 +808,27 @@ def build_parser() -> argparse.ArgumentParser:
         "--fps", type=float, nargs="+", help="streaming: camera frame rates (default 10 15 30); forecast: one (15)"
     )
     experiment.add_argument("--platform", choices=PLATFORM_CHOICES, help="streaming, forecast: " + PLATFORM_HELP)
-    experiment.add_argument("--workers", type=int, help="streaming, forecast: clips recorded in parallel (default 2)")
+    experiment.add_argument(
+        "--workers", type=int, help="streaming, forecast, switching: clips recorded in parallel (default 2)"
+    )
+    experiment.add_argument(
+        "--clip",
+        action="append",
+        metavar="SCENARIO:SEED",
+        help="streaming, forecast, switching: a held-out clip, repeatable (instead of --scenario / --seed)",
+    )
+    experiment.add_argument(
+        "--compute",
+        action="append",
+        choices=COMPUTE_PROFILES,
+        help="switching: a compute profile, repeatable (default: steady)",
+    )
+    experiment.add_argument(
+        "--scheduler", action="append", choices=SCHEDULERS, help="switching: repeatable (default: fifo and latest)"
+    )
+    experiment.add_argument(
+        "--sets", nargs="+", choices=list(ACTION_SETS), help="switching: action sets (default: paper sizes full)"
+    )
     experiment.set_defaults(func=_cmd_experiment)
 
     report = sub.add_parser(

@@ -260,17 +260,21 @@ def test_switching_experiment_holds_every_set_rule_and_forecaster_and_bounds_the
         frames=10,
         workers=1,
         schedulers=["latest"],
+        computes=["steady", "bursty"],
         sets=["paper", "sizes"],
         forecasters=["none", "flow"],
     )
     data, markdown, figures = switching(cfg)
-    entry = data["runs"][0]["by"]["latest"]
-    assert set(entry["fixed"]) == {"odn_320", "odn", "odn_640", "odn_800", "hybrid", "complex", CONTROL}
+    assert set(data["runs"][0]["by"]) == {"latest, steady", "latest, bursty"}
+    entry = data["runs"][0]["by"]["latest, steady"]
+    # the recording holds the actions of the chosen sets and the control only (complex is in neither)
+    assert set(entry["fixed"]) == {"odn_320", "odn", "odn_640", "odn_800", "hybrid", CONTROL}
     for set_name in ("paper", "sizes"):
         s = entry["sets"][set_name]
-        assert set(s["rules"]) == {"lyapunov", "lyapunov_timely"}
+        assert set(s["rules"]) == {"lyapunov", "lyapunov_timely", "lyapunov_function"}
         for rule in s["rules"].values():
             assert rule["timely_found"] <= s["ceiling"]["upper"] and set(rule["forecast"]) == {"none", "flow"}
-    pooled = data["pooled"]["latest"]["sets"]["sizes"]
+    pooled = data["pooled"]["latest, steady"]["sets"]["sizes"]
     assert pooled["best_fixed"]["none"] in {"odn_320", "odn", "odn_640", "odn_800"}
+    assert "## Scheduler `latest`, compute `bursty`" in markdown
     assert "### Against the best fixed action" in markdown and set(figures) == {"shares"}

@@ -13,7 +13,7 @@ from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.function_value import FunctionContext, FunctionValue
 from flowdet_plugin.selection.registry import make_selector
 
-VALUE = FunctionValue()  # reaction 1 s, braking 6 m/s^2, margin 10 m, urgent below a TTC of 4 s
+VALUE = FunctionValue(reaction_s=1.0)  # braking 6 m/s^2, margin 10 m, urgent below a TTC of 4 s
 
 
 def test_the_need_is_the_stopping_distance_while_nothing_closes_in():

@@ -112,12 +112,15 @@ def _policy_metrics(view, records, dets, gt, fps: float, forecasters, names: lis
 
 
 def clip_task(params: dict, out: str) -> dict:
-    """One clip: every set x scheduler x policy x forecaster, the ceilings and the control (a pool worker's task)."""
+    """One clip: every set x condition x policy x forecaster, the ceilings and the control (a pool worker's task).
+    The clip is recorded once, with the actions of the chosen sets (and the control) only."""
     cfg = SwitchingConfig(**params["config"])
     clip = ClipRef(**params["clip"])
     spec = load_scenario(clip.scenario).with_overrides(camera={"fps": cfg.fps})
-    full, profile, point = operating_point(cfg.fps, platform=cfg.platform, actions="full")
-    control = odn_action(full.actions, UNIFORM_C_TH).model_copy(update={"name": CONTROL})
+    every, profile, point = operating_point(cfg.fps, platform=cfg.platform, actions="full")
+    used = {a.name for set_name in cfg.sets for a in action_set(set_name)}
+    full = every.model_copy(update={"actions": [a for a in every.actions if a.name in used]})  # what the sets need
+    control = odn_action(every.actions, UNIFORM_C_TH).model_copy(update={"name": CONTROL})
     recorded, gt = record_clip(
         spec,
         clip.seed,

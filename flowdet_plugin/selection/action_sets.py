@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Literal
 
-from flowdet_plugin.selection.config import ODN_SERVICE, PAPER_INPUT_SIZE, YIELDS, Action, paper_actions
+from flowdet_plugin.selection.config import CALIBRATED, ODN_SERVICE, PAPER_INPUT_SIZE, Action, paper_actions
 
 SIZES = {"odn_320": (320, 192), "odn": PAPER_INPUT_SIZE, "odn_640": (640, 384), "odn_800": (800, 480)}
 
@@ -24,7 +24,7 @@ SIZES = {"odn_320": (320, 192), "odn": PAPER_INPUT_SIZE, "odn_640": (640, 384), 
 def size_actions() -> list[Action]:
     """ODN (tiny) at 320x192, 480x288 (the paper pair's), 640x384 (as trained) and 800x480."""
     return [
-        Action(name=name, detector="tiny", input_size=size, service=ODN_SERVICE, **YIELDS[name])
+        Action(name=name, detector="tiny", input_size=size, service=ODN_SERVICE, **CALIBRATED[name])
         for name, size in SIZES.items()
     ]
 
@@ -34,7 +34,7 @@ def full_actions() -> list[Action]:
     return [
         *size_actions(),
         paper_actions()[1],
-        Action(name="complex", detector="complex", service=ODN_SERVICE, **YIELDS["complex"]),
+        Action(name="complex", detector="complex", service=ODN_SERVICE, **CALIBRATED["complex"]),
     ]
 
 

@@ -71,9 +71,14 @@ TIMELY_V = 3.0
 DEFAULT_POLICY = "lyapunov"
 
 
+# V of `lyapunov_function` (its utility is the timely one plus the lead's value, in the same unit).
+FUNCTION_V = 3.0
+
+
 def default_V(policy: str) -> float:
-    """V when none is given: ``TIMELY_V`` for lyapunov_timely, ``DEFAULT_RUN_V`` for every other rule."""
-    return TIMELY_V if policy == "lyapunov_timely" else DEFAULT_RUN_V
+    """V when none is given: ``TIMELY_V`` for lyapunov_timely, ``FUNCTION_V`` for lyapunov_function,
+    ``DEFAULT_RUN_V`` for every other rule."""
+    return {"lyapunov_timely": TIMELY_V, "lyapunov_function": FUNCTION_V}.get(policy, DEFAULT_RUN_V)
 
 
 # Ground-truth matches per frame relative to odn's, and precision, on training seeds (stop_and_go 10003,
@@ -89,6 +94,14 @@ YIELDS = {
 }
 
 
+# How far ahead each action detects a stationary car on a clear road in >= 90 % of frames [m], on training seeds
+# 10001-10008 (`python benchmarks/bench_action_ranges.py`, benchmarks/results/action_ranges.md): what
+# `lyapunov_function` expects each to see. Hybrid's is its ODN's (the probe's car barely moves in the image, so
+# its flow lowers no threshold there).
+RANGES_M = {"odn_320": 50.0, "odn": 90.0, "odn_640": 110.0, "odn_800": 140.0, "hybrid": 90.0, "complex": 110.0}
+CALIBRATED = {name: {**YIELDS[name], "range_m": RANGES_M[name]} for name in YIELDS}  # every action's calibration
+
+
 HYBRID_SERVICE, ODN_SERVICE = 3.64, 2.41  # the paper's w1 and w2: b of Hybrid and ODN (Eq. 7) [frames per cycle]
 # The paper pair's network input (w, h) [px]: the real-time operating point, 0.75 of the 640x384 camera.
 # `tiny` is trained at 640x384 (`odn_640`), but there Hybrid's cycle is only 1.53x ODN's (`hybrid_640`), the ratio
@@ -102,7 +115,7 @@ def paper_actions(
 ) -> list[Action]:
     """The paper's pair: Hybrid (H: b = w1, P = w_p * num) and the real-time ODN (T: b = w2, P = num)."""
     return [
-        Action(name="odn", detector="tiny", input_size=PAPER_INPUT_SIZE, service=w2, **YIELDS["odn"]),
+        Action(name="odn", detector="tiny", input_size=PAPER_INPUT_SIZE, service=w2, **CALIBRATED["odn"]),
         Action(
             name="hybrid",
             detector="tiny",
@@ -110,7 +123,7 @@ def paper_actions(
             ofen=ofen,
             service=w1,
             performance_weight=w_p,
-            **YIELDS["hybrid"],
+            **CALIBRATED["hybrid"],
         ),
     ]
 

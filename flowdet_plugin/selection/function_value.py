@@ -50,7 +50,11 @@ class FunctionValue(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     lead_value: float = Field(1.0, ge=0.0, description="what seeing the lead is worth [matches, P's unit]")
-    reaction_s: float = Field(1.0, ge=0.0, description="time from a detection to braking [s]")
+    reaction_s: float = Field(
+        2.0,
+        ge=0.0,
+        description="time from the first detection to braking: the track settles, the function confirms [s]",
+    )
     brake_mps2: float = Field(6.0, gt=0.0, description="the deceleration the function counts on [m/s^2]")
     margin_m: float = Field(10.0, ge=0.0, description="distance kept at standstill [m]")
     urgent_ttc_s: float = Field(4.0, gt=0.0, description="time to collision at which latency is all that counts [s]")

@@ -71,6 +71,7 @@ class SelectionLoop:
         """The action for the frame captured at ``t`` [s], or None when the scheduler skips the frame."""
         if not self.queue.takes(t):
             return None
+        self.selector.observe_processor(max(self.queue.start_t(t) - t, 0.0))
         return self.selector.choose(self.queue.backlog, self.estimates)
 
     def skip(self, t: float, frame: int) -> Decision:

@@ -75,6 +75,10 @@ class Selector(ABC):
     def observe_function(self, context: FunctionContext) -> None:
         """What the driving function knows before the next decision (its ego speed, its tracked lead)."""
 
+    def observe_processor(self, wait_s: float) -> None:
+        """How long the next frame waits before the processor starts it [s]: the system knows when its processor
+        frees (``schedulers.py``: under ``fifo`` about Q / (w_fps b), under ``latest`` the lag Q / w_fps)."""
+
     def estimates_of(
         self, estimates: Sequence[ActionEstimate], backlog: float = 0.0
     ) -> tuple[list[float], list[float]]:
@@ -120,8 +124,8 @@ class TimelyLyapunovSelector(LyapunovSelector):
     its action's expected precision over its match yield (what odn would have matched on the frame).
     An action's matches on capture: match_yield(a) * M_hat (both calibrated on training seeds,
     ``benchmarks/bench_action_yields.py``), so an action not run lately is judged on the current
-    scene, not on a stale count of its own. Its horizon h(a) = Q / w_fps + USE_CYCLES * p_hat(a) [s]:
-    the wait behind the queue (under ``latest`` Q is the processor's lag), its cycle, then half a
+    scene, not on a stale count of its own. Its horizon h(a) = w + USE_CYCLES * p_hat(a) [s]:
+    the wait w for the processor (``observe_processor``; Q / w_fps if not told), its cycle, then half a
     cycle more, the mean age of a result while it is the newest one. P_hat(a) = match_yield(a) *
     M_hat * kept(h(a)) (``SceneMotion.kept_fraction``: the share still matched after the scene's
     image motion over h).
@@ -137,11 +141,20 @@ class TimelyLyapunovSelector(LyapunovSelector):
         self.motion = SceneMotion(jitter=jitter)
         self._matches: deque[float] = deque(maxlen=window)
         self._sum = 0.0  # of the window, kept as results come: the decision reads it in O(1)
+        self._wait_s: float | None = None
 
     def reset(self) -> None:
         self.motion.reset()
         self._matches.clear()
         self._sum = 0.0
+        self._wait_s = None
+
+    def observe_processor(self, wait_s: float) -> None:
+        self._wait_s = wait_s
+
+    def wait_s(self, backlog: float) -> float:
+        """The wait for the processor [s] the horizon starts with: as told, else Q / w_fps."""
+        return backlog / self.weights.w_fps if self._wait_s is None else self._wait_s
 
     def observe_result(self, t: float, index: int, boxes: np.ndarray) -> None:
         self.motion.observe(t, boxes)
@@ -156,7 +169,7 @@ class TimelyLyapunovSelector(LyapunovSelector):
     ) -> tuple[list[float], list[float]]:
         _, arrivals = super().estimates_of(estimates, backlog)
         scene = self._sum / len(self._matches) if self._matches else 0.0
-        wait_s = backlog / self.weights.w_fps
+        wait_s = self.wait_s(backlog)
         perf = [
             a.match_yield * scene * self.motion.kept_fraction(wait_s + self.USE_CYCLES * e.cycle_s)
             for a, e in zip(self.actions, estimates)
@@ -167,7 +180,7 @@ class TimelyLyapunovSelector(LyapunovSelector):
     def decision_flops(self) -> int:
         # per action: w_fps * p (1), the horizon (2), 1 / (3 h) (2), the kept share (a bisection of the window's
         # sorted rates: log2(window) comparisons, 1 division), yield * M * kept (2), the objective (3); once: the
-        # scene mean and Q / w_fps (the rates are updated per result, not here)
+        # scene mean and the wait (the rates are updated per result, not here)
         return (11 + math.ceil(math.log2(self.motion.window))) * len(self.actions) + 2
 
 
@@ -175,7 +188,7 @@ class FunctionLyapunovSelector(TimelyLyapunovSelector):
     """``lyapunov_timely`` whose utility adds the value of the lead's detection to the driving function.
 
     P(a) = the timely P(a) + ``FunctionValue.value`` of a result of a, available after its horizon
-    h(a) = Q / w_fps + USE_CYCLES * p_hat(a): the share of the stopping distance it covers while
+    h(a) = w + USE_CYCLES * p_hat(a): the share of the stopping distance it covers while
     nothing threatens, the share of the time to collision it leaves when a lead closes in. The
     context comes from the function (``observe_function``: its ego speed, its tracked lead), never
     from ground truth; each action's range is calibrated on training seeds (``Action.range_m``).
@@ -210,7 +223,7 @@ class FunctionLyapunovSelector(TimelyLyapunovSelector):
     ) -> tuple[list[float], list[float]]:
         perf, arrivals = super().estimates_of(estimates, backlog)
         need = self.value.need(self.context)
-        wait_s = backlog / self.weights.w_fps
+        wait_s = self.wait_s(backlog)
         extra = [
             self.value.value(need, a.range_m, wait_s + self.USE_CYCLES * e.cycle_s)
             for a, e in zip(self.actions, estimates)
