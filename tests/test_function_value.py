@@ -13,15 +13,15 @@ from flowdet_plugin.selection.estimates import ActionEstimate
 from flowdet_plugin.selection.function_value import FunctionContext, FunctionValue
 from flowdet_plugin.selection.registry import make_selector
 
-VALUE = FunctionValue(reaction_s=1.0)  # braking 6 m/s^2, margin 10 m, urgent below a TTC of 4 s
+VALUE = FunctionValue()  # look 4.5 s ahead, margin 10 m, urgent below a TTC of 4 s
 
 
-def test_the_need_is_the_stopping_distance_while_nothing_closes_in():
+def test_the_need_is_the_distance_travelled_in_the_lookahead_while_nothing_closes_in():
     need = VALUE.need(FunctionContext(ego_speed_mps=30.0))
-    assert need.distance_m == pytest.approx(30.0 + 900.0 / 12.0 + 10.0) and need.urgency == 0.0
+    assert need.distance_m == pytest.approx(30.0 * 4.5 + 10.0) and need.urgency == 0.0
     assert math.isinf(need.ttc_s)
-    assert VALUE.value(need, 115.0, 0.3) == pytest.approx(1.0)  # covers the 115 m it needs
-    assert VALUE.value(need, 90.0, 0.3) == pytest.approx(90.0 / 115.0)
+    assert VALUE.value(need, 145.0, 0.3) == pytest.approx(1.0)  # covers the 145 m it needs
+    assert VALUE.value(need, 90.0, 0.3) == pytest.approx(90.0 / 145.0)
     standing = VALUE.need(FunctionContext(ego_speed_mps=0.0))
     assert standing.distance_m == 10.0 and VALUE.value(standing, 50.0, 1.0) == 1.0  # every action covers it
 
@@ -47,11 +47,13 @@ def _choose(context: FunctionContext, backlog: float = 0.0) -> str:
 
 
 def test_the_rule_buys_range_on_a_clear_road_at_speed_and_latency_when_a_lead_is_close():
-    assert _choose(FunctionContext(ego_speed_mps=30.0)) == "odn_800"  # 115 m needed: only 800x480 sees it
+    assert _choose(FunctionContext(ego_speed_mps=30.0)) == "odn_800"  # 145 m needed: only 800x480 sees it
     assert _choose(FunctionContext(ego_speed_mps=30.0, lead_gap_m=10.0, closing_mps=10.0)) == "odn_320"
     assert _choose(FunctionContext(ego_speed_mps=30.0), backlog=20.0) == "odn_320"  # a backlog: drain first
 
 
 def test_the_rule_needs_a_calibrated_range_for_every_action():
-    with pytest.raises(ValueError, match=r"actions \['odn_320', 'odn', 'odn_640', 'odn_800'\] have no calibrated"):
-        make_selector("lyapunov_function", size_actions(), DppWeights())
+    assert all(a.range_m for a in size_actions())  # the shipped sets carry theirs
+    uncalibrated = [a.model_copy(update={"range_m": None}) if a.name == "odn" else a for a in size_actions()]
+    with pytest.raises(ValueError, match=r"actions \['odn'\] have no calibrated range_m"):
+        make_selector("lyapunov_function", uncalibrated, DppWeights())

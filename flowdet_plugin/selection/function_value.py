@@ -2,11 +2,12 @@
 
 The function (ACC, AEB) needs two things of perception, and which one depends on the road ahead:
 
-- **range**, while nothing threatens: it must see a stopped vehicle before it is too late to stop.
-  The need is the stopping distance at the current speed v [m/s], d = v * REACTION_S +
-  v^2 / (2 * BRAKE_MPS2) + MARGIN_M [m] (with a tracked lead, no more than the lead's gap + MARGIN_M:
-  nothing beyond it can be seen). An action that sees a stationary car to range(a) [m] covers
-  min(1, range(a) / d) of it.
+- **range**, while nothing threatens: it must see a stopped vehicle early enough to warn and brake.
+  The need is d = v * LOOKAHEAD_S + MARGIN_M [m] at the current speed v [m/s]: the function warns at
+  a time to collision of 2.6 s (``closedloop/aeb.py``) and a box-based track needs about 2 s of
+  results to settle (confirmation ticks, the rate's filter), so it must see the vehicle some 4.5 s
+  before it reaches it (with a tracked lead, no more than the lead's gap + MARGIN_M: nothing beyond
+  it can be seen). An action that sees a stationary car to range(a) [m] covers min(1, range(a) / d).
 - **freshness**, when a lead closes in: a result that arrives h [s] after its capture leaves
   1 - h / TTC of the time to collision TTC = gap / closing speed [s].
 
@@ -50,16 +51,13 @@ class FunctionValue(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     lead_value: float = Field(1.0, ge=0.0, description="what seeing the lead is worth [matches, P's unit]")
-    reaction_s: float = Field(
-        2.0,
-        ge=0.0,
-        description="time from the first detection to braking: the track settles, the function confirms [s]",
+    lookahead_s: float = Field(
+        4.5, gt=0.0, description="how long before reaching a stopped vehicle the function must see it [s]"
     )
-    brake_mps2: float = Field(6.0, gt=0.0, description="the deceleration the function counts on [m/s^2]")
-    margin_m: float = Field(10.0, ge=0.0, description="distance kept at standstill [m]")
+    margin_m: float = Field(10.0, ge=0.0, description="distance added to the need [m]")
     urgent_ttc_s: float = Field(4.0, gt=0.0, description="time to collision at which latency is all that counts [s]")
 
-    NEED_FLOPS: ClassVar[int] = 12  # d (5), the gap cap (2), TTC (1), u (2), 1 - u (1), a comparison (1)
+    NEED_FLOPS: ClassVar[int] = 9  # d (2), the gap cap (2), TTC (1), u (2), 1 - u (1), a comparison (1)
     VALUE_FLOPS: ClassVar[int] = (
         7  # per action: range / d, min, h / TTC, 1 - it, two products, a sum (then x lead_value)
     )
@@ -67,7 +65,7 @@ class FunctionValue(BaseModel):
     def need(self, context: FunctionContext) -> Need:
         """The urgency, the distance the function needs to see [m] and the time to collision [s] (inf: none)."""
         v = max(context.ego_speed_mps, 0.0)
-        distance = v * self.reaction_s + v * v / (2.0 * self.brake_mps2) + self.margin_m
+        distance = v * self.lookahead_s + self.margin_m
         ttc = math.inf
         if context.lead_gap_m is not None:
             distance = min(distance, context.lead_gap_m + self.margin_m)
