@@ -7,6 +7,7 @@ DIR/compare.md (a table per policy) and DIR/fig4.png (queue backlog and time-ave
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -246,6 +247,8 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     compute = info.compute if cfg.compute is None else compute_of(cfg.compute)
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
+    if not compute.steady:
+        print(f"flowdet: compute {compute.describe()}", file=sys.stderr)
     policies = cfg.policy_names()
     for policy in policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)

@@ -360,6 +360,8 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
     compute = info.compute if cfg.compute is None else compute_of(cfg.compute)
+    if not compute.steady:
+        print(f"flowdet: compute {compute.describe()}", file=sys.stderr)
     step = PerceptionStep(
         selection,
         cfg.policy,

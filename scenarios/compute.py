@@ -53,6 +53,17 @@ class ComputeSpec(BaseModel):
             return 1.0 + ramp * (self.throttle_slowdown - 1.0)
         return 1.0
 
+    def describe(self) -> str:
+        """One line: the profile and its parameters."""
+        if self.profile == "bursty":
+            return f"bursty: every {self.period_s:g} s, {self.burst_s:g} s at {self.burst_slowdown:g}x slower"
+        if self.profile == "throttled":
+            end = self.ramp_start_s + self.ramp_s
+            return (
+                f"throttled: 1x to {self.throttle_slowdown:g}x slower from {self.ramp_start_s:g} s to {end:g} s, held"
+            )
+        return "steady: the calibrated platform throughout"
+
     @property
     def steady(self) -> bool:
         """Whether the profile is 1 throughout."""
