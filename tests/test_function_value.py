@@ -28,13 +28,19 @@ def test_the_need_is_the_distance_travelled_in_the_lookahead_while_nothing_close
 
 def test_a_closing_lead_caps_the_distance_and_makes_freshness_count():
     need = VALUE.need(FunctionContext(ego_speed_mps=20.0, lead_gap_m=20.0, closing_mps=10.0))
-    assert need.ttc_s == pytest.approx(2.0) and need.urgency == 1.0 and need.distance_m == pytest.approx(30.0)
+    assert need.ttc_s == pytest.approx(2.0) and need.urgency == 1.0
+    assert need.distance_m == pytest.approx(1.5 * 30.0)  # the lead ranged well inside an action's range
     assert VALUE.value(need, 90.0, 0.2) == pytest.approx(0.9)  # 1 - 0.2 s / 2 s
     assert VALUE.value(need, 150.0, 0.5) == pytest.approx(0.75)  # more range buys nothing now
+    assert VALUE.value(need, 22.5, 0.2) == pytest.approx(0.45)  # one that sees half of the 45 m: half of it
+    noisy = VALUE.need(FunctionContext(ego_speed_mps=20.0, lead_gap_m=80.0, closing_mps=60.0))
+    assert noisy.ttc_s == pytest.approx(4.0)  # the closing speed is at most the ego's own
     far = VALUE.need(FunctionContext(ego_speed_mps=20.0, lead_gap_m=80.0, closing_mps=5.0))  # TTC 16 s
     assert far.urgency == pytest.approx(0.25)
+    touching = VALUE.need(FunctionContext(ego_speed_mps=5.0, lead_gap_m=0.0, closing_mps=5.0))
+    assert touching.ttc_s == 0.0 and VALUE.value(touching, 90.0, 0.2) == 0.0  # no time left for any result
     opening = VALUE.need(FunctionContext(ego_speed_mps=20.0, lead_gap_m=30.0, closing_mps=-2.0))
-    assert opening.urgency == 0.0 and opening.distance_m == pytest.approx(40.0)
+    assert opening.urgency == 0.0 and opening.distance_m == pytest.approx(60.0)
 
 
 def _choose(context: FunctionContext, backlog: float = 0.0) -> str:
