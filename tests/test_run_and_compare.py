@@ -143,3 +143,34 @@ def test_the_ceiling_bounds_the_results_as_computed_when_a_forecast_rescores_the
     # the tracker's forecast finds more than any schedule of the results as computed: not compared with the ceiling
     assert data["policies"]["odn"]["overall"]["timely"]["found"] > upper
     assert "not forecast" in (tmp_path / "compare.md").read_text()
+
+
+def test_a_scenarios_compute_profile_slows_the_cycles_that_start_in_a_burst_and_the_cli_overrides_it(tmp_path, capsys):
+    import yaml
+
+    from flowdet_plugin.cli import main
+    from scenarios.catalogue import load_scenario
+
+    spec = load_scenario("stop_and_go").model_dump(mode="json")
+    spec["compute"] = {"profile": "bursty", "period_s": 0.4, "burst_s": 0.2}  # 0.2-0.4 s, 0.6-0.8 s, ... slower
+    path = tmp_path / "bursty_road.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    base = ["run", str(path), "--frames", "12", "--size", "160x96", "--policy", "odn", "--no-video"]
+    assert main([*base, "--out", str(tmp_path / "bursty")]) == 0
+    assert "compute bursty: every 0.4 s, 0.2 s at 1.8x slower" in capsys.readouterr().err
+    summary = json.loads((tmp_path / "bursty" / "summary.json").read_text())
+    assert summary["compute"]["profile"] == "bursty"
+    records = [json.loads(line) for line in (tmp_path / "bursty" / "frames.jsonl").read_text().splitlines()]
+    for r in records:  # a cycle is slowed where the processor starts it: at its result's time less its cycle
+        d = r["decision"]
+        start = d["available_t"] - d["latency_ms"] / 1e3
+        in_burst = start % 0.4 >= 0.2 - 1e-9
+        profile = summary["profile"]  # odn's modelled cost at the camera's platform scale
+        base_ms = profile["platform_scale"] * (
+            profile["base_ms"]["odn"] + profile["per_candidate_ms"]["odn"] * d["candidates"]
+        )
+        assert d["latency_ms"] == pytest.approx(base_ms * (1.8 if in_burst else 1.0), rel=1e-6)
+    assert sum(r["decision"]["latency_ms"] > 200 for r in records) >= 3  # bursts were met
+    assert main([*base, "--compute", "steady", "--out", str(tmp_path / "steady")]) == 0
+    steady = [json.loads(line) for line in (tmp_path / "steady" / "frames.jsonl").read_text().splitlines()]
+    assert max(r["decision"]["latency_ms"] for r in steady) < 150.0  # --compute steady overrides the scenario
