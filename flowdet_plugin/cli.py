@@ -28,7 +28,7 @@ from flowdet_plugin.forecast.consumer import FORECASTERS
 from flowdet_plugin.protocols.cases import expand
 from flowdet_plugin.protocols.suite import is_suite, load_suite, suite_names
 from flowdet_plugin.selection.action_sets import ACTION_SETS, DEFAULT_ACTION_SET
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_POLICY, DEFAULT_RUN_V, TIMELY_V
+from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_POLICY, DEFAULT_RUN_V, FUNCTION_V, TIMELY_V
 from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SCHEDULERS
 from flowdet_plugin.sources.clip import SimulatedClip
@@ -646,8 +646,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
     run.add_argument(
         "--policy",
-        help="lyapunov (default; the paper's utility), lyapunov_timely (a utility that knows time), literal, "
-        "reinforce (paper set only) or an action of the set alone",
+        help="lyapunov (default; the paper's utility), lyapunov_timely (a utility that knows time), "
+        "lyapunov_function (and what the driving function needs: range or freshness), literal, reinforce (paper set "
+        "only) or an action of the set alone",
     )
     run.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
     run.add_argument("--forecast", choices=FORECASTERS, help=FORECAST_HELP)
@@ -660,8 +661,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--V",
         type=float,
-        help=f"Lyapunov trade-off V (default {TIMELY_V:g} for lyapunov_timely, {DEFAULT_RUN_V:g} for the others; "
-        "the paper's is 90)",
+        help=f"Lyapunov trade-off V (default {TIMELY_V:g} for lyapunov_timely, {FUNCTION_V:g} for lyapunov_function, "
+        f"{DEFAULT_RUN_V:g} for the others; the paper's is 90)",
     )
     run.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
     run.add_argument(
@@ -689,7 +690,9 @@ def build_parser() -> argparse.ArgumentParser:
     compare = sub.add_parser("compare", help="every policy on the same rendered frames (the paper's Fig. 4)")
     compare.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
     compare.add_argument(
-        "--policies", nargs="+", help="default: each action alone, lyapunov, lyapunov_timely, literal (reinforce)"
+        "--policies",
+        nargs="+",
+        help="default: each action alone, lyapunov, lyapunov_timely, lyapunov_function, literal (reinforce)",
     )
     compare.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
     compare.add_argument("--forecast", choices=FORECASTERS, help=FORECAST_HELP)

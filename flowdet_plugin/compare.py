@@ -47,14 +47,20 @@ class CompareConfig(RunConfig):
     policies: list[str] | None = Field(
         default=None,
         min_length=1,
-        description="default: each action alone, lyapunov, lyapunov_timely, literal, and reinforce for the "
-        "paper's pair (the shipped policy knows two actions)",
+        description="default: each action alone, lyapunov, lyapunov_timely, lyapunov_function, literal, and reinforce "
+        "for the paper's pair (the shipped policy knows two actions)",
     )
 
     def policy_names(self) -> list[str]:
         if self.policies is not None:
             return self.policies
-        rules = ["lyapunov", "lyapunov_timely", "literal", *(["reinforce"] if self.actions == "paper" else [])]
+        rules = [
+            "lyapunov",
+            "lyapunov_timely",
+            "lyapunov_function",
+            "literal",
+            *(["reinforce"] if self.actions == "paper" else []),
+        ]
         return [*(a.name for a in action_set(self.actions)), *rules]
 
 
