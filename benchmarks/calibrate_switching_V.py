@@ -12,42 +12,31 @@ among those whose backlog stays <= 20 frames. Writes DIR/switching_V.json and DI
 
 from __future__ import annotations
 
-import argparse
 import itertools
 
 import numpy as np
 from timing import write_results
+from training_clips import CLIPS, FPS, calibration_arguments, record_training_clips
 
-from flowdet_plugin.compare import record_clip, replay_records
+from flowdet_plugin.compare import replay_records
 from flowdet_plugin.experiments.forecasting import forecast_scores
-from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecastSettings
+from flowdet_plugin.forecast.consumer import ForecastSettings
 from flowdet_plugin.selection.action_sets import action_set
 from flowdet_plugin.selection.config import default_V
-from flowdet_plugin.selection.operating_point import operating_point
 from flowdet_plugin.selection.replay import with_actions
-from scenarios.catalogue import load_scenario
 from scenarios.compute import compute_of
 
-CLIPS = (("stop_and_go", 10003), ("cruise", 10002))
 RULES = ("lyapunov", "lyapunov_timely", "lyapunov_function")
 VS = (0.1, 0.3, 1.0, 3.0, 10.0)
 SETS = ("sizes", "full")
 COMPUTES = ("steady", "bursty")
-FPS = 15.0
 MAX_Q = 20.0
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="benchmarks/results")
-    parser.add_argument("--frames", type=int, help="frames per clip (default: the whole scenario)")
-    args = parser.parse_args()
-    full, profile, _ = operating_point(FPS, actions="full")
+    args = calibration_arguments(__doc__)
+    full, profile, clips = record_training_clips(args.frames)
     names = [a.name for a in full.actions]
-    clips = [
-        record_clip(load_scenario(n).with_overrides(camera={"fps": FPS}), s, args.frames, full, 0.5, CONSUMER_FLOW)
-        for n, s in CLIPS
-    ]
     flow = ForecastSettings(kind="flow")
     grid = {}
     for rule, V, set_name, compute in itertools.product(RULES, VS, SETS, COMPUTES):
