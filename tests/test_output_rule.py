@@ -475,13 +475,13 @@ def test_damaged_tensor_bytes_are_caught_on_load(tmp_path):
 
 def test_the_small_items(tmp_path, capsys):
     from flowdet_plugin.export.preview import PreviewWriter
-    from flowdet_plugin.selection.config import DEFAULT_RUN_V, TIMELY_V
+    from flowdet_plugin.selection.config import DEFAULT_RUN_V, FUNCTION_V, TIMELY_V
 
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     assert (
-        f"(default {TIMELY_V:g} for lyapunov_timely, {DEFAULT_RUN_V:g} for the others; the paper's is 90)"
-        in " ".join(capsys.readouterr().out.split())
+        f"(default {TIMELY_V:g} for lyapunov_timely, {FUNCTION_V:g} for lyapunov_function, {DEFAULT_RUN_V:g} for the "
+        "others; the paper's is 90)" in " ".join(capsys.readouterr().out.split())
     )
     assert main(["test-scenarios", "--seed", "20000"]) == 2
     assert capsys.readouterr().err.startswith("flowdet: error: seeds: sweeps evaluate")
