@@ -131,8 +131,8 @@ def streaming_ap(
     """sAP of ``stream`` (``stream_records``) on the COCO ground truth ``gt`` (every frame, in clip order, with ``t``).
 
     Overall and on each named subset of image ids (e.g. one regime): sAP50, sAP50:95, class-agnostic
-    sAP50 (of the ranked lists), sAP50 at the operating threshold (where the stream has its operating
-    detections) and the pairing statistics of the subset's frames. ``objects``: groups of object subsets
+    sAP50 (of the ranked lists), overall sAP50 at the operating threshold (where the stream has its
+    operating detections) and the pairing statistics of the subset's frames. ``objects``: groups of object subsets
     (e.g. ``{"per_distance": {...}, "per_difficulty": {...}}``, ``subsets.Subset``) scored on every
     frame, each under its group. ``answer``: what each frame gets from its paired output
     instead of the output's own detections (a forecast of them to the frame's time).
@@ -148,7 +148,11 @@ def streaming_ap(
         m = coco_map(gt, ranked, ids)
         agnostic = coco_map(gt, ranked, ids, class_agnostic=True)
         stats = stream_statistics([position[i] for i in ids], [pairs[position[i]] for i in ids], captured)
-        cut = {} if operating is None else {"sAP50_at_threshold": coco_map(gt, operating, ids)["mAP50"]}
+        cut = (  # the operating cut, overall only (one evaluation more per stream)
+            {"sAP50_at_threshold": coco_map(gt, operating, ids)["mAP50"]}
+            if operating is not None and name == "overall"
+            else {}
+        )
         out[name] = {
             "sAP50": m["mAP50"],
             "sAP50_95": m["mAP50_95"],
