@@ -1,6 +1,6 @@
 """What the competing load does to the detector: the slowdown a ``measured`` run under a compute profile sees.
 
-``perception/competing_load.py`` keeps one spinning process per core busy for a share of every
+``perception/competing_load.py`` keeps two spinning processes per core busy for a share of every
 10-ms slice while a profile asks for a slowdown above 1. This times ODN (the paper pair's, tiny at
 480x288, the deployed float32 network) on frames of stop_and_go seed 5 (held out) with the load set
 for each slowdown the named profiles use, in rotating order so that drift hits every level alike,
@@ -63,7 +63,7 @@ def main() -> None:
     results = {"machine": machine_info(), "load_workers": workers, "levels": rows}
     lines = [
         f"ODN (tiny, 480x288, float32) on stop_and_go seed 5, {args.frames} frames x {args.rounds} rounds per level, "
-        f"beside {workers} spinning processes (one per core).",
+        f"beside {workers} spinning processes (two per core).",
         "",
         "| slowdown asked | load busy share | median cycle [ms] | measured slowdown |",
         "|---|---|---|---|",

@@ -1,6 +1,6 @@
 """A real competing load on this machine's cores: other work sharing the processor, for ``measured`` latency.
 
-``CompetingLoad.set(slowdown)`` makes one spinning process per core busy for a share
+``CompetingLoad.set(slowdown)`` makes two spinning processes per core busy for a share
 ``min(slowdown - 1, 1)`` of every 10-ms slice (1.8 -> 80 %, 1.5 -> 50 %, 1 -> idle): the detector's
 wall time then grows by whatever the contention causes, which is what a ``measured`` run records.
 The slowdown it causes is not the profile's number; ``benchmarks/bench_compute_profiles.py`` measures
@@ -34,10 +34,10 @@ def _spin(level, stop, parent: int) -> None:
 
 
 class CompetingLoad:
-    """``workers`` spinning processes (default: one per core) whose busy share follows ``set``."""
+    """``workers`` spinning processes (default: two per core) whose busy share follows ``set``."""
 
     def __init__(self, workers: int | None = None) -> None:
-        self.workers = workers or os.cpu_count() or 1
+        self.workers = workers or 2 * (os.cpu_count() or 1)
         ctx = mp.get_context("spawn")
         self._level, self._stop = ctx.Value("d", 0.0, lock=False), ctx.Event()
         self._procs = [
