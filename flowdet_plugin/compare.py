@@ -7,7 +7,6 @@ DIR/compare.md (a table per policy) and DIR/fig4.png (queue backlog and time-ave
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,7 +18,7 @@ from flowdet_plugin.export.policy_table import POLICY_HEADER, policy_notes, poli
 from flowdet_plugin.export.report import markdown_table, write_outputs
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecastSettings, score_with_consumer
 from flowdet_plugin.perception.recording import record_outcomes
-from flowdet_plugin.run import RunConfig, summarise
+from flowdet_plugin.run import RunConfig, announce_compute, summarise
 from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.matching import match_frame
 from flowdet_plugin.scoring.records import frame_record
@@ -37,7 +36,6 @@ from flowdet_plugin.selection.selectors import Selector
 from flowdet_plugin.selection.timely_ceiling import TimelyCeiling, timely_ceiling
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.types import Detections
-from scenarios.compute import compute_of
 from scenarios.spec import ScenarioSpec
 
 
@@ -250,11 +248,10 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
             "`flowdet run --policy NAME` runs one policy on it"
         )
     fps = info.fps
-    compute = info.compute if cfg.compute is None else compute_of(cfg.compute)
+    compute = cfg.compute_for(info)
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
-    if not compute.steady:
-        print(f"flowdet: compute {compute.describe()}", file=sys.stderr)
+    announce_compute(compute)
     policies = cfg.policy_names()
     for policy in policies:  # bad names fail before the expensive pass
         replay([], selection, policy, profile, cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)

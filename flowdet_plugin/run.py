@@ -166,6 +166,10 @@ class RunConfig(BaseModel):
         info = FrameSourceInfo(frames.name, frames.fps, frames.width, frames.height, frames.identity(), scored=False)
         return frames, info
 
+    def compute_for(self, info: FrameSourceInfo) -> ComputeSpec:
+        """The compute profile in force: ``compute`` as given, else the frames' scenario's (steady without one)."""
+        return info.compute if self.compute is None else compute_of(self.compute)
+
     @property
     def V_used(self) -> float:
         """V as given, else the policy's default (``selection.config.default_V``)."""
@@ -200,6 +204,12 @@ class FrameSourceInfo:
         """A scenario's frames (rendered or recorded): they carry ground truth."""
         c = spec.camera
         return cls(spec.name, c.fps, c.width, c.height, spec.identity(seed), scored=True, compute=spec.compute)
+
+
+def announce_compute(compute: ComputeSpec) -> None:
+    """The compute profile on stderr before a long run starts, unless it is steady."""
+    if not compute.steady:
+        print(f"flowdet: compute {compute.describe()}", file=sys.stderr)
 
 
 def unscored_record(t: float, index: int, decision: dict, dets: Detections) -> dict:
@@ -359,9 +369,8 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     fps = info.fps
     selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
     announce(point)
-    compute = info.compute if cfg.compute is None else compute_of(cfg.compute)
-    if not compute.steady:
-        print(f"flowdet: compute {compute.describe()}", file=sys.stderr)
+    compute = cfg.compute_for(info)
+    announce_compute(compute)
     step = PerceptionStep(
         selection,
         cfg.policy,

@@ -15,7 +15,7 @@ Conventions
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from enum import Enum
 
 import numpy as np
@@ -328,9 +328,7 @@ class Detections:
 
     def with_scored(self, scored: Detections | None) -> Detections:
         """These detections with ``scored`` as their ranked list."""
-        return Detections(
-            self.boxes, self.scores, self.class_ids, self.grid, self.cells, self.anchors, self.class_names, scored
-        )
+        return replace(self, scored=scored)
 
     def to_records(self) -> list[dict]:
         """JSON-ready list, one dict per detection."""

@@ -70,7 +70,7 @@ class FifoScheduler:
         return True
 
     def start_t(self, t: float) -> float:
-        """When the processor starts the frame captured at ``t`` [s] [s]."""
+        """When the processor starts the frame captured at ``t`` [s]."""
         return max(t, self.accepts_at)
 
     def serve(self, t: float, cycle_s: float, service: float) -> Served:
@@ -106,7 +106,7 @@ class LatestScheduler:
         return self.free_at < t + 1.0 / self.fps - TIME_TOLERANCE_S
 
     def start_t(self, t: float) -> float:
-        """When the processor starts the frame captured at ``t`` [s] [s]: when it frees."""
+        """When the processor starts the frame captured at ``t`` [s]: when it frees."""
         return max(t, self.free_at)
 
     def serve(self, t: float, cycle_s: float, service: float) -> Served:
