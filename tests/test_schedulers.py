@@ -138,3 +138,23 @@ def test_fifo_exposes_its_queue_and_refuses_to_skip():
         scheduler.skip(0.1)
     with pytest.raises(dataclasses.FrozenInstanceError):
         served.available_t = 0.0
+
+
+def test_the_selector_is_told_the_processors_wait_and_the_timely_horizon_starts_from_it():
+    from flowdet_plugin.selection.config import DppWeights, paper_actions
+    from flowdet_plugin.selection.selectors import TimelyLyapunovSelector
+
+    profile = LatencyProfile(base_ms={"odn": 400.0, "hybrid": 600.0})
+    selector = TimelyLyapunovSelector(paper_actions(), DppWeights(V=3.0, w_fps=FPS))
+    loop = SelectionLoop(SelectionConfig(), selector, "model", profile, None, "fifo", FPS)
+    for i in range(3):  # odn: 0.4 s cycles, b = 2.41 in flight: accepted every 0.166 s against frames every 0.1 s
+        t = i / FPS
+        loop.charge(loop.decide(t), t, i, 0, 0, False, None)
+    t = 0.3
+    loop.decide(t)
+    wait = loop.queue.start_t(t) - t
+    assert wait == pytest.approx(3 * 0.4 / 2.41 - 0.3) and wait > 0
+    assert selector.wait_s(loop.queue.backlog) == pytest.approx(wait)  # the processor's wait, not Q / w_fps
+    assert loop.queue.backlog / FPS != pytest.approx(wait)
+    selector.reset()
+    assert selector.wait_s(2.0) == pytest.approx(2.0 / FPS)  # untold: the queue's wait
