@@ -15,6 +15,8 @@ $(STAMP): pyproject.toml constraints.txt
 
 run: $(STAMP)
 	$(BIN)/flowdet run stop_and_go --out runs/run_stop_and_go --overwrite
+	@echo "report: runs/run_stop_and_go/report.html (open it in a browser)"
+	@echo "flowdet on PATH in this shell: source $(VENV)/bin/activate"
 
 test: lint
 	$(BIN)/python -m pytest -q

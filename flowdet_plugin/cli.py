@@ -4,21 +4,23 @@ and the paper's experiments."""
 from __future__ import annotations
 
 import argparse
+import functools
 import json
+import os
 import sys
 from pathlib import Path
 from typing import get_args
 
 from pydantic import ValidationError
-from tqdm import tqdm
 
 from flowdet_plugin.common.camera_size import parse_camera_size
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.common.sigterm import Terminated, sigterm_as_interrupt
 from flowdet_plugin.export.clip_writer import ClipWriter
 from flowdet_plugin.export.staging import (
-    MANIFEST,
     OutputDirError,
     check_output_dir,
+    contents,
     folder_name,
     refuse_reading_from,
     staged_output_dir,
@@ -41,6 +43,7 @@ PLATFORM_CHOICES = get_args(Platform)
 FPS_HELP = "camera frames per second instead of the scenario's (the duration stays)"
 CLIP_HELP = "a folder `flowdet render` wrote: run on its frames and ground truth instead of rendering"
 OVERWRITE_HELP = "replace an earlier flowdet output in --out"
+BACKEND_HELP = "local: a process pool on this machine; ray: a Ray cluster (pip install '.[ray]'; --address)"
 FILE_OVERWRITE_HELP = "replace an earlier file of flowdet's at --out (one whose metadata says flowdet wrote it)"
 DEFAULT_POLICY_OUT = "runs/reinforce.safetensors"
 PLATFORM_HELP = (
@@ -88,7 +91,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 def _write_clip(clip: SimulatedClip, writer: ClipWriter, label: str) -> int:
     n = 0
-    for frame in tqdm(clip, total=clip.rendered_count, desc=label, unit="frame", file=sys.stderr):
+    for frame in progress(clip, total=clip.rendered_count, desc=label, unit="frame"):
         writer.add(frame)
         n += 1
     writer.close()
@@ -124,7 +127,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         (stage / "scenario.json").write_text(
             json.dumps({"seed": clip.seed, "renderer": args.renderer, "spec": spec.model_dump(mode="json")}, indent=2)
         )
-    print(f"wrote {n} frames to {out}/ (frames/, frames.jsonl, annotations.coco.json, preview.mp4)")
+    print(f"wrote {n} frames to {out}/ ({contents(out)})")
     return 0
 
 
@@ -182,7 +185,8 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
         (stage / "dataset.yaml").write_text(
             f"# YOLO layout: <clip>/frames/*.png with <clip>/labels/*.txt\npath: .\nnames: {names}\n"
         )
-    print(f"wrote {len(merged['images'])} images, {len(merged['annotations'])} boxes to {args.out}/")
+    counts = f"{len(merged['images'])} images, {len(merged['annotations'])} boxes"
+    print(f"wrote {counts} to {args.out}/ ({contents(args.out)})")
     return 0
 
 
@@ -368,8 +372,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/run_{folder_name(name)}_{folder_name(cfg.policy)}")
     summary = run_scenario(cfg, out, overwrite=args.overwrite)
     print("\n".join(summary_lines(summary)))
-    written = sorted(p.name for p in out.iterdir() if not p.name.startswith(".") and p.name != MANIFEST)
-    print(f"wrote {out}/ ({', '.join(written)})")
+    print(f"wrote {out}/ ({contents(out)})")
     return 0
 
 
@@ -539,9 +542,44 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+DESCRIPTION = """flowdet: real-time detection (ODN or ODN + optical flow) chosen per frame by Lyapunov
+drift-plus-penalty, on highway-env scenarios rendered by pybullet, scored against exact ground truth."""
+
+EXAMPLES = """examples:
+  flowdet run stop_and_go                      the main job -> runs/run_stop_and_go_lyapunov/report.html
+  flowdet test-scenarios lead_brake --seed 1   a closed-loop scenario test -> runs/scenario_tests/junit.xml
+  flowdet render my_scenario.yaml --flow       your own scenario's clip with ground truth -> runs/my_scenario/
+
+`flowdet COMMAND --help` describes a command's options; docs/usage.md the outputs."""
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Help with each option's default appended where the text does not state one already."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            "default" in text
+            or default in (None, False, argparse.SUPPRESS)
+            or not action.option_strings
+            or isinstance(action, argparse._HelpAction)
+        ):
+            return text
+        shown = " ".join(map(str, default)) if isinstance(default, (list, tuple)) else default
+        return f"{text} (default {shown})"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="flowdet", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(
+        prog="flowdet", description=DESCRIPTION, epilog=EXAMPLES, formatter_class=HelpFormatter
+    )
+    sub = parser.add_subparsers(
+        dest="command",
+        required=True,
+        metavar="COMMAND",
+        parser_class=functools.partial(argparse.ArgumentParser, formatter_class=HelpFormatter),
+    )
     sub.add_parser("scenarios", help="list the scenario catalogue").set_defaults(func=_cmd_scenarios)
 
     render = sub.add_parser("render", help="render a labelled clip of a scenario")
@@ -559,26 +597,31 @@ def build_parser() -> argparse.ArgumentParser:
     render.set_defaults(func=_cmd_render)
 
     dataset = sub.add_parser("dataset", help="export COCO + YOLO training/evaluation data across the catalogue")
-    dataset.add_argument("--out", required=True)
+    dataset.add_argument("--out", required=True, help="output directory (COCO json + YOLO labels + images)")
     dataset.add_argument("--scenarios", nargs="*", help="scenario names or YAML paths (default: whole catalogue)")
     dataset.add_argument(
         "--seeds", type=_parse_seeds, default=_parse_seeds("10000:10002"), help="'A:B' range or 'A,B' list"
     )
-    dataset.add_argument("--split", choices=["train", "eval"], default="train")
+    dataset.add_argument(
+        "--split",
+        choices=["train", "eval"],
+        default="train",
+        help="train: seeds >= 10000; eval: held-out seeds < 10000",
+    )
     dataset.add_argument("--frames", type=int, default=150, help="frames per clip")
-    dataset.add_argument("--renderer", default="tiny", choices=sorted(RENDERERS))
-    dataset.add_argument("--overwrite", action="store_true")
+    dataset.add_argument("--renderer", default="tiny", choices=sorted(RENDERERS), help="tiny (CPU) or egl (GPU)")
+    dataset.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     dataset.set_defaults(func=_cmd_dataset)
 
     train = sub.add_parser("train-detector", help="train a detector on simulator renders (seeds >= 10000)")
-    train.add_argument("--model", choices=["tiny", "complex"], required=True)
+    train.add_argument("--model", choices=["tiny", "complex"], required=True, help="the detector design to train")
     train.add_argument(
         "--out",
         required=True,
         help="run directory (checkpoint.pt, <model>.safetensors, training.json); rerun to resume",
     )
-    train.add_argument("--epochs", type=int)
-    train.add_argument("--batch-size", type=int)
+    train.add_argument("--epochs", type=int, help="passes over the training images (default 12)")
+    train.add_argument("--batch-size", type=int, help="images per step (default 16)")
     train.add_argument("--lr", type=float, help="peak learning rate of the cosine schedule (default 0.002)")
     train.add_argument("--seeds", type=_parse_seeds, help="training seeds, 'A:B' or 'A,B' (default 10000:10010)")
     train.add_argument("--scenarios", nargs="*", help="catalogue names (default: the whole catalogue)")
@@ -623,7 +666,7 @@ def build_parser() -> argparse.ArgumentParser:
         "these held-out seeds, 'A:B' or 'A,B'; writes range.json",
     )
     evaluate.add_argument("--device", help="cpu or cuda (default: cuda when present)")
-    evaluate.add_argument("--out", required=True)
+    evaluate.add_argument("--out", required=True, help="output directory (eval.json, eval.md; one folder per size)")
     evaluate.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     evaluate.set_defaults(func=_cmd_eval_detector)
 
@@ -696,17 +739,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     compare.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
     compare.add_argument("--forecast", choices=FORECASTERS, help=FORECAST_HELP)
-    compare.add_argument("--frames", type=int)
-    compare.add_argument("--seed", type=int)
+    compare.add_argument("--frames", type=int, help="frames (default: the scenario's duration)")
+    compare.add_argument("--seed", type=int, help="held-out seed (default: the scenario's)")
     compare.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
-    compare.add_argument("--V", type=float)
+    compare.add_argument(
+        "--V", type=float, help="Lyapunov trade-off V of every rule (default: each rule's own, as in run)"
+    )
     compare.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
     compare.add_argument("--fps", type=float, help=FPS_HELP)
     compare.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     compare.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
     compare.add_argument("--compute", choices=COMPUTE_PROFILES, help=COMPUTE_HELP)
     compare.add_argument("--clip", metavar="DIR", help=CLIP_HELP)
-    compare.add_argument("--out", required=True)
+    compare.add_argument("--out", required=True, help="output directory (compare.json, compare.md, report.html)")
     _one_process_flag(compare)
     compare.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     compare.set_defaults(func=_cmd_compare)
@@ -714,13 +759,13 @@ def build_parser() -> argparse.ArgumentParser:
     policy = sub.add_parser(
         "train-policy", help="train the REINFORCE baseline (Comp3) on recorded traces of training seeds"
     )
-    policy.add_argument("--scenario", default="stop_and_go")
+    policy.add_argument("--scenario", default="stop_and_go", help="catalogue name or YAML path of the recorded clips")
     policy.add_argument("--seed", type=int, action="append", required=True, help="training seed >= 10000, repeatable")
-    policy.add_argument("--frames", type=int)
-    policy.add_argument("--episodes", type=int, default=150)
+    policy.add_argument("--frames", type=int, help="frames per recorded clip (default: the scenario's duration)")
+    policy.add_argument("--episodes", type=int, default=150, help="REINFORCE episodes over the recordings")
     policy.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
-    policy.add_argument("--V", type=float, default=DEFAULT_RUN_V)
-    policy.add_argument("--train-seed", type=int, default=0)
+    policy.add_argument("--V", type=float, default=DEFAULT_RUN_V, help="V of the reward V P + Q b (Table 6)")
+    policy.add_argument("--train-seed", type=int, default=0, help="seed of initialisation and sampling")
     policy.add_argument(
         "--out",
         default=DEFAULT_POLICY_OUT,
@@ -739,7 +784,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("spec", help="sweep YAML (see examples/sweep_small.yaml)")
     sweep.add_argument("--out", required=True, help="results directory; rerun with the same to resume")
-    sweep.add_argument("--backend", choices=["local", "ray"], default="local")
+    sweep.add_argument("--backend", choices=["local", "ray"], default="local", help=BACKEND_HELP)
     sweep.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
     sweep.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     sweep.set_defaults(func=_cmd_sweep)
@@ -766,15 +811,19 @@ def build_parser() -> argparse.ArgumentParser:
     tests.add_argument(
         "--seed", type=int, action="append", help="held-out seed, repeatable (default: each scenario's own)"
     )
-    tests.add_argument("--policy", action="append", help="repeatable (default lyapunov)")
+    tests.add_argument(
+        "--policy",
+        action="append",
+        help="a policy as in run (lyapunov, an action alone...); repeatable (default lyapunov)",
+    )
     tests.add_argument("--actions", choices=ACTION_SET_NAMES, default=DEFAULT_ACTION_SET, help=ACTIONS_HELP)
-    tests.add_argument("--frames", type=int)
+    tests.add_argument("--frames", type=int, help="frames per run (default: each scenario's duration)")
     tests.add_argument("--fps", type=float, help=FPS_HELP)
     tests.add_argument("--scheduler", action="append", choices=SCHEDULERS, help=SCHEDULER_HELP + "; repeatable")
     tests.add_argument("--compute", choices=COMPUTE_PROFILES, help=COMPUTE_HELP)
     tests.add_argument("--platform", choices=PLATFORM_CHOICES, default="measured-here", help=PLATFORM_HELP)
-    tests.add_argument("--backend", choices=["local", "ray"], default="local")
-    tests.add_argument("--workers", type=int, default=2)
+    tests.add_argument("--backend", choices=["local", "ray"], default="local", help=BACKEND_HELP)
+    tests.add_argument("--workers", type=int, default=2, help="parallel runs")
     tests.add_argument("--out", default="runs/scenario_tests", help="junit.xml, aggregate.md and one folder per run")
     tests.set_defaults(func=_cmd_test_scenarios)
 
@@ -868,6 +917,9 @@ def _main(argv: list[str] | None) -> int:
     except (ScenarioError, OutputDirError, RendererUnavailable, ValueError, RuntimeError) as exc:
         print(f"flowdet: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader stopped reading (`flowdet scenarios | head`): nothing of ours failed
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python's exit flush then writes nowhere
+        return 0
     except OSError as exc:  # a path that cannot be read or written: name it, no traceback
         out = getattr(args, "out", None)  # an error naming no file (a full disk) arose writing the command's output
         where = exc.filename or (f"{out} (while writing it)" if out else "")

@@ -29,7 +29,8 @@ from flowdet_plugin.selection.config import SelectionConfig, default_V
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.offline_optimum import offline_optimum
-from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, operating_point
+from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, in_force, operating_point
+from flowdet_plugin.selection.registry import POLICIES
 from flowdet_plugin.selection.replay import FrameOutcomes, replay
 from flowdet_plugin.selection.schedulers import SchedulerName
 from flowdet_plugin.selection.selectors import Selector
@@ -282,6 +283,14 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         "operating_point": point.model_dump(),
         "profile": profile.model_dump(),
         "compute": compute.model_dump(),
+        "in_force": in_force(
+            point,
+            V=cfg.V if cfg.V is not None else ", ".join(f"{p} {default_V(p):g}" for p in policies if p in POLICIES),
+            width=info.width,
+            height=info.height,
+            frames=len(recorded),
+            compute=compute.profile,
+        ),
         "scheduler": cfg.scheduler,
         "timely_ceiling": ceiling.to_record(),
         "policies": results,

@@ -28,10 +28,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
-from tqdm import tqdm
 
 from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.export.preview import PreviewWriter
 from flowdet_plugin.export.staging import check_output_dir, refuse_reading_from, staged_output_dir
@@ -52,7 +52,7 @@ from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetNa
 from flowdet_plugin.selection.config import DEFAULT_POLICY, default_V
 from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.loop import SelectionLoop
-from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, operating_point
+from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, in_force, operating_point
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.sources.recorded import RecordedClip, SourceError
@@ -294,8 +294,15 @@ def regime_runs(regimes: list[str]) -> list[tuple[int, int, str]]:
     return runs
 
 
-def plot_run(records: list[dict], out: Path, fps: float) -> None:
-    """queue.png (backlog, frames run with flow, ego speed and regimes; recall where scored), latency_cdf.png."""
+QUEUE_LEGEND = {
+    "fifo": "Q [frames]: the paper's queue backlog",
+    "latest": "Q [frames]: the processor's lag (latest)",
+}
+
+
+def plot_run(records: list[dict], out: Path, fps: float, scheduler: str) -> None:
+    """queue.png (backlog, frames run with flow, ego speed and regimes; recall where scored), latency_cdf.png;
+    the backlog's legend says what Q is under ``scheduler``."""
     scored = "scores" in records[0]
     t = np.array([x["t"] for x in records])
     q = np.array([x["decision"]["backlog_after"] for x in records])
@@ -306,7 +313,7 @@ def plot_run(records: list[dict], out: Path, fps: float) -> None:
         for first, last, regime in regime_runs([x["regime"] for x in records]):  # one patch per run of frames
             if regime is not None:
                 ax.axvspan(t[first] - 0.5 / fps, t[last] + 0.5 / fps, color=REGIME_COLOURS[regime], lw=0)
-    ax_q.plot(t, q, color="k", label="Q [frames]: queue backlog (latest: the processor's lag)")
+    ax_q.plot(t, q, color="k", label=QUEUE_LEGEND[scheduler])
     flow = np.array([x["decision"]["used_flow"] for x in records])
     ax_q.scatter(t[flow], q[flow], s=4, color="tab:orange", label="frames run with flow")
     skipped = ~processed
@@ -391,12 +398,11 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     with staged_output_dir(out, overwrite=overwrite, command="run") as stage, closing(step):
         video = PreviewWriter(stage / "annotated.mp4", fps) if cfg.video else None
         frames_iter = iter(
-            tqdm(
+            progress(
                 frames,
                 total=frames.rendered_count,
                 desc=f"flowdet run {info.name} ({cfg.policy})",
                 unit="frame",
-                file=sys.stderr,
             )
         )
         start = time.perf_counter()
@@ -432,6 +438,9 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             "actions": [a.model_dump(mode="json") for a in step.actions],
             "profile": profile.model_dump(),
             "compute": compute.model_dump(),
+            "in_force": in_force(
+                point, V=cfg.V_used, width=info.width, height=info.height, frames=len(records), compute=compute.profile
+            ),
         }
         if info.scored:
             gt = coco.to_dict()
@@ -459,7 +468,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
-        plot_run(records, stage, fps)
+        plot_run(records, stage, fps, cfg.scheduler)
         report_beside(stage)
     return summary
 

@@ -15,12 +15,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pybullet
 
 from flowdet_plugin.types import CameraModel, EgoState, RoadGeometry, SimSnapshot, VehicleState
 from renderers.camera import CameraRig, depth_from_buffer, gl_projection_matrix, gl_view_matrix
 from renderers.ground_plane import GroundAndSky
 from renderers.obj_files import write_obj
+from renderers.quiet_pybullet import import_pybullet
 from renderers.road_scene import marking_meshes, road_meshes
 from renderers.textures import scene_textures, sky_image, write_texture
 from renderers.vehicle_geometry import part_colour, role_meshes
@@ -29,6 +29,8 @@ PARKED_Z = -1000.0  # [m] where unused pooled bodies wait
 MARKING_RGBA = (0.93, 0.93, 0.90, 1.0)
 BEHIND_MARGIN = 15.0  # [m] vehicles this far behind the camera plane still get a body
 MAX_IDLE_VEHICLES = 12  # parked vehicles kept for reuse; bodies = static + drawn + at most this
+
+pybullet = import_pybullet()
 
 
 class RendererUnavailable(RuntimeError):

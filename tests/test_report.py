@@ -431,7 +431,17 @@ def test_run_page_in_a_browser_shows_the_summary_the_plots_and_a_steppable_video
     assert page.inner_text('[data-field="scenario"]') == HOSTILE_NAME
     assert page.evaluate("window.__owned") is None  # the name's <script> never ran
     rows = {r["regime"]: r for r in _table(page, "scores")}
-    assert set(rows) == {"overall", *summary["per_regime"]}
+    assert set(rows) == {"overall", "stopped", "moving", "transition"}  # every regime, scored or said empty
+    for regime in {"stopped", "moving", "transition"} - set(summary["per_regime"]):
+        assert rows.pop(regime)["capture recall"] == "no frames in this regime"
+    headline = page.inner_text('[data-field="headline"]')
+    assert headline.startswith(f"{summary['frames']} frames, {summary['config']['policy']}: sAP50 ")
+    assert f"{summary['streaming']['overall']['sAP50']:.3f}" in headline
+    assert f"{summary['switches']} switches" in headline
+    settings = {r["setting"]: r["value"] for r in _table(page, "settings")}
+    assert summary["config"]["V"] is None and settings["V"] == f"{summary['in_force']['V']} (default)"
+    assert summary["config"]["size"] is None and settings["size"] == f"{summary['in_force']['size']} (default)"
+    assert settings["platform_scale"] == f"{summary['operating_point']['platform_scale']} (default)"  # not "-"
     for regime, row in rows.items():
         scores = summary["overall"] if regime == "overall" else summary["per_regime"][regime]
         stream = summary["streaming"][regime]
@@ -518,6 +528,14 @@ def test_compare_and_experiment_pages_hold_their_files_numbers(folders, page):
         assert _close(rows[policy]["timely recall"], s["overall"]["timely"]["recall"])
         assert _close(rows[policy]["sAP50"], s["streaming"]["overall"]["sAP50"])
     assert all(w > 0 for w in _images_loaded(page))
+    assert page.inner_text('[data-field="headline"]').startswith(f"{len(data['policies'])} policies on ")
+    page.set_viewport_size({"width": 1280, "height": 800})  # the table is wider than the page: it scrolls in its box
+    box = "document.querySelector('table[data-table=\"policies\"]').parentElement"
+    assert page.evaluate(f"{box}.scrollWidth > {box}.clientWidth")
+    first = "document.querySelector('table[data-table=\"policies\"] tbody td').getBoundingClientRect().left"
+    before = page.evaluate(first)
+    page.evaluate(f"{box}.scrollLeft = 10000")
+    assert page.evaluate(f"{box}.scrollLeft") > 0 and page.evaluate(first) == pytest.approx(before, abs=1)
     _open(page, folders["experiment"] / REPORT)
     assert page.eval_on_selector_all("section[data-experiment]", "s => s.map((x) => x.dataset.experiment)") == [
         "vsweep"

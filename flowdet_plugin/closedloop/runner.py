@@ -37,7 +37,7 @@ from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetNa
 from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
 from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_action
 from flowdet_plugin.selection.function_value import FunctionContext
-from flowdet_plugin.selection.operating_point import Platform
+from flowdet_plugin.selection.operating_point import Platform, in_force
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from scenarios.catalogue import load_scenario
 from scenarios.compute import ComputeName
@@ -212,6 +212,14 @@ def _drive(
             add_timely_scores(records, boxes)
             summary.update(
                 operating_point=env.operating_point.model_dump(),
+                in_force=in_force(
+                    env.operating_point,
+                    V=default_V(policy) if cfg.V is None else cfg.V,
+                    width=spec.camera.width,
+                    height=spec.camera.height,
+                    frames=len(records),
+                    compute=spec.compute.profile,
+                ),
                 **summarise(records, env.perception.loop),
                 mean_threshold=round(env.perception.mean_threshold, 6),
             )

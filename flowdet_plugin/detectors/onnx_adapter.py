@@ -9,8 +9,12 @@ Our own networks export to exactly this with ``export_onnx``.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
+import logging
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -135,6 +139,24 @@ def is_flowdet_export(path: Path) -> bool:
     return any(p.key == WRITER_KEY and p.value == "flowdet" for p in model.metadata_props)
 
 
+TORCH_EXPORT_DEPRECATION = r"`isinstance\(treespec, LeafSpec\)` is deprecated"  # raised inside torch.export
+
+
+@contextlib.contextmanager
+def _quiet_exporter() -> Iterator[None]:
+    """torch's exporter without its notes about torchvision (not a dependency) and its own deprecation
+    warning from inside ``torch.export``; every other warning still shows."""
+    registration = logging.getLogger("torch.onnx._internal.exporter._registration")
+    level = registration.level
+    registration.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=TORCH_EXPORT_DEPRECATION, category=FutureWarning)
+            yield
+    finally:
+        registration.setLevel(level)
+
+
 def export_onnx(detector: TorchDetector, path: Path, opset: int = 18) -> Path:
     """Export one of our detectors to ``path`` (+ its ``.layout.json``), marked as flowdet's by a
     ``WRITER_KEY`` metadata entry; returns the model path."""
@@ -144,17 +166,19 @@ def export_onnx(detector: TorchDetector, path: Path, opset: int = 18) -> Path:
     net = copy.deepcopy(detector.net).cpu().float().eval()  # the float32 network as deployed, whatever its numerics
     dummy = torch.zeros(1, 3, layout.input_height, layout.input_width)
     names = [f"grid_s{g.stride}" for g in layout.grids]
-    torch.onnx.export(
-        net,
-        (dummy,),
-        str(path),
-        input_names=["images"],
-        output_names=names,
-        opset_version=opset,
-        dynamic_shapes={"x": {0: torch.export.Dim("batch", min=1, max=64)}},
-        dynamo=True,
-        external_data=False,
-    )
+    with _quiet_exporter():
+        torch.onnx.export(
+            net,
+            (dummy,),
+            str(path),
+            input_names=["images"],
+            output_names=names,
+            opset_version=opset,
+            dynamic_shapes={"x": {0: torch.export.Dim("batch", min=1, max=64)}},
+            dynamo=True,
+            external_data=False,
+            verbose=False,
+        )
     _mark_as_flowdet(path)
     declaration = OnnxDeclaration(layout=layout, pixel_scale=1.0 / 255.0, output_names=tuple(names))
     declaration_path(path).write_text(declaration.model_dump_json(indent=2))

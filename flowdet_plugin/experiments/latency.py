@@ -8,16 +8,15 @@ for Hybrid also the flow (previous -> current frame) and the flow-map processing
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from tqdm import tqdm
 
 from flowdet_plugin.common.machine import StealMeter, machine_info
 from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.detectors.model import load_detector
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.export.report import markdown_table
@@ -80,12 +79,11 @@ def _pipelines(cfg: LatencyConfig, device: str) -> dict[str, Callable[[Frame], t
 def measure(cfg: LatencyConfig, device: str = "cpu") -> dict:
     """Per-frame total time [ms], stage times and detection counts of each pipeline on ``device``."""
     frames = list(
-        tqdm(
+        progress(
             SimulatedClip(load_scenario(cfg.clip.scenario), seed=cfg.clip.seed, frames=cfg.frames),
             total=cfg.frames,
             desc="render frames for timing",
             unit="frame",
-            file=sys.stderr,
         )
     )
     pipelines = _pipelines(cfg, device)
@@ -94,7 +92,7 @@ def measure(cfg: LatencyConfig, device: str = "cpu") -> dict:
     stages: dict[str, dict[str, list[float]]] = {n: {} for n in names}
     counts: dict[str, list[int]] = {n: [] for n in names}
     steal = StealMeter()
-    for i, frame in enumerate(tqdm(frames, desc=f"time pipelines on {device}", unit="frame", file=sys.stderr)):
+    for i, frame in enumerate(progress(frames, desc=f"time pipelines on {device}", unit="frame")):
         order = names[i % len(names) :] + names[: i % len(names)]
         for name in order:
             t0 = time.perf_counter()

@@ -8,10 +8,7 @@ ignored (on a vehicle below the ground-truth floor: neither right nor wrong), TP
 
 from __future__ import annotations
 
-import sys
-
-from tqdm import tqdm
-
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.experiments.shadow import ShadowRun
 from flowdet_plugin.scoring.coco_format import coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
@@ -63,7 +60,7 @@ def score_run(run: ShadowRun) -> dict:
     gt = lean_ground_truth(run.coco.to_dict())
     subsets = regime_subsets(run)
     out = {}
-    for label, system in tqdm(run.systems.items(), desc="score systems", unit="system", file=sys.stderr):
+    for label, system in progress(run.systems.items(), desc="score systems", unit="system"):
         hybrid = system.hybrid_label if system.ofen else None
         out[label] = {
             "model": system.model,

@@ -20,13 +20,12 @@ variant's thresholds separate object cells from the rest (``SeparationStats``).
 
 from __future__ import annotations
 
-import sys
 from collections import defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
-from tqdm import tqdm
 
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.detectors.dense import Candidates
 from flowdet_plugin.detectors.registry import open_detector
 from flowdet_plugin.experiments.config import HybridExperimentConfig
@@ -278,12 +277,11 @@ def collect(config: HybridExperimentConfig) -> ShadowRun:
     for clip_ref in config.clips:
         clip = SimulatedClip(load_scenario(clip_ref.scenario), seed=clip_ref.seed, frames=config.frames, with_flow=True)
         previous: Frame | None = None
-        for frame in tqdm(
+        for frame in progress(
             clip,
             total=clip.rendered_count,
             desc=f"shadow run {clip_ref.scenario} s{clip_ref.seed}",
             unit="frame",
-            file=sys.stderr,
         ):
             collector.frame(frame, previous)
             previous = frame

@@ -15,15 +15,14 @@ after ``warmup`` frames.
 
 from __future__ import annotations
 
-import sys
 import time
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
-from tqdm import tqdm
 
 from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.compare import replay_records
 from flowdet_plugin.export.report import markdown_table
 from flowdet_plugin.perception.recording import record_outcomes
@@ -234,7 +233,7 @@ def soak(cfg: SoakConfig) -> tuple[dict, str, dict]:
     selection, profile, _ = operating_point(spec.camera.fps)
     step = PerceptionStep(selection, "lyapunov", "model", profile)
     samples, start = [], time.perf_counter()
-    for i, frame in enumerate(tqdm(clip, total=cfg.frames, desc="soak", unit="frame", file=sys.stderr)):
+    for i, frame in enumerate(progress(clip, total=cfg.frames, desc="soak", unit="frame")):
         step(frame)
         if i % cfg.sample_every == 0 or i == cfg.frames - 1:
             samples.append(

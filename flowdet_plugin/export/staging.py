@@ -53,6 +53,17 @@ def package_version() -> str:
         return "unknown"
 
 
+def contents(folder: Path) -> str:
+    """What a command wrote into ``folder``, for its "wrote" line: the top-level names, folders with a
+    trailing ``/`` (flowdet's own manifest and lock files left out)."""
+    names = sorted(
+        p.name + ("/" if p.is_dir() else "")
+        for p in Path(folder).iterdir()
+        if not p.name.startswith(".") and p.name != MANIFEST
+    )
+    return ", ".join(names)
+
+
 def read_manifest(folder: Path) -> dict | None:
     """The manifest flowdet left in ``folder``, or None (none, or not ours)."""
     try:

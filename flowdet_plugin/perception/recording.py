@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Iterable
 
-from tqdm import tqdm
-
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.forecast.consumer import MotionSource, motion_of
 from flowdet_plugin.perception.step import action_runners
 from flowdet_plugin.scoring.matching import frame_boxes
@@ -33,7 +31,7 @@ def record_outcomes(
     """
     runners = action_runners(config.actions, c_th, device)
     recorded, previous, source = [], None, None
-    for frame in tqdm(frames, total=total, desc="run every action", unit="frame", file=sys.stderr):
+    for frame in progress(frames, total=total, desc="run every action", unit="frame"):
         required, ignore = frame_boxes(frame)
         outcomes, wall, flows = [], [], []
         for runner in runners:

@@ -15,6 +15,7 @@ from markupsafe import Markup
 
 from flowdet_plugin.closedloop.criteria import outcome, record_outcome
 from flowdet_plugin.export.policy_table import POLICY_HEADER, policy_notes, policy_rows
+from flowdet_plugin.report.headlines import compare_headline, run_headline
 from flowdet_plugin.report.render import image_uri
 from flowdet_plugin.report.tables import (
     Cell,
@@ -111,8 +112,12 @@ def files_of(folder: Path) -> list[dict]:
 SOURCES = {"clip": "recorded clip", "video_file": "video file", "images": "image folder"}
 
 
-def settings_table(config: dict, scenario: dict, not_shown: tuple[str, ...] = ()) -> Table:
-    """The scenario the run used (name, seed, camera) and its configuration; where the frames came from."""
+def settings_table(
+    config: dict, scenario: dict, not_shown: tuple[str, ...] = (), in_force: dict | None = None
+) -> Table:
+    """The scenario the run used (name, seed, camera) and its configuration; where the frames came from.
+    A field the config left to its default shows the value in force (``in_force``), marked "(default)"."""
+    in_force = in_force or {}
     source = next(((label, config[k]) for k, label in SOURCES.items() if config.get(k) is not None), None)
     shown = {
         "scenario": scenario.get("name", config.get("scenario")),
@@ -126,7 +131,13 @@ def settings_table(config: dict, scenario: dict, not_shown: tuple[str, ...] = ()
         "camera rate [frames/s]": scenario.get("fps", config.get("fps")),
     }
     hidden = ("scenario", "seed", "acc", *SOURCES, *not_shown)
-    shown.update({k: v for k, v in config.items() if k not in hidden})
+    shown.update(
+        {
+            k: f"{in_force[k]} (default)" if v is None and in_force.get(k) is not None else v
+            for k, v in config.items()
+            if k not in hidden
+        }
+    )
     return key_values("settings", shown)
 
 
@@ -186,8 +197,9 @@ def run_page(folder: Path) -> tuple[str, dict]:
     name = scenario.get("name", config["scenario"])
     return "run.html.j2", {
         "title": f"run · {name} · {config['policy']}",
+        "headline": run_headline(summary, config["policy"]),
         "scenario": name,
-        "settings": settings_table(config, scenario),
+        "settings": settings_table(config, scenario, in_force=summary.get("in_force")),
         "operating_point": _operating_point(summary.get("operating_point")),
         "actions": _actions(summary),
         "scores": score_table(summary) if "overall" in summary else None,
@@ -215,7 +227,7 @@ def case_page(folder: Path) -> tuple[str, dict]:
         "scenario": config["scenario"],
         "outcome": outcome(summary["criteria"]),
         "criteria": criteria_table(summary["criteria"]),
-        "settings": settings_table(config, summary.get("scenario", {})),
+        "settings": settings_table(config, summary.get("scenario", {}), in_force=summary.get("in_force")),
         "measured": key_values("measured", {k: v for k, v in summary["measured"].items() if k != "timely_recall"}),
         "scores": score_table(summary),
         "queue": queue_table(summary),
@@ -239,8 +251,9 @@ def compare_page(folder: Path) -> tuple[str, dict]:
     regime_header = ("policy", *(f"{g} {m}" for g in regimes for m in ("timely recall", "sAP50")))
     return "compare.html.j2", {
         "title": f"compare · {scenario.get('name', data['config']['scenario'])}",
+        "headline": compare_headline(policies, first.get("frames")),
         "scenario": scenario.get("name", data["config"]["scenario"]),
-        "settings": settings_table(data["config"], scenario, ("policy", "video")),
+        "settings": settings_table(data["config"], scenario, ("policy", "video"), in_force=data.get("in_force")),
         "operating_point": _operating_point(data.get("operating_point")),
         "policies": Table("policies", POLICY_HEADER, policy_rows(policies)),
         "per_regime": Table("per_regime", regime_header, per_regime),

@@ -75,7 +75,11 @@ def score_table(summary: dict) -> Table:
     """Overall and per regime: capture and timely recall / precision, sAP (where the run scored it), shares."""
     rows = []
     streaming = summary.get("streaming", {})
-    for regime in regimes_of(summary):
+    scored = regimes_of(summary)
+    for regime in REGIMES:
+        if regime not in scored:
+            rows.append([regime, 0, *([Cell("no frames in this regime", css="muted")] + ["–"] * 8)])
+            continue
         scores = summary["overall"] if regime == "overall" else summary["per_regime"][regime]
         stream = streaming.get(regime, {})
         shares = summary.get("action_share") if regime == "overall" else summary.get("action_share_per_regime", {})

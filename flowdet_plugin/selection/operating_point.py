@@ -55,6 +55,20 @@ class OperatingPoint(BaseModel):
     warning: str | None = None
 
 
+def in_force(point: OperatingPoint, *, V: float | str, width: int, height: int, frames: int, compute: str) -> dict:
+    """The settings a run used, defaults resolved (the report's settings table shows these where the
+    config left a field to its default): V (a number, or a line when each rule keeps its own), the
+    platform scale, the camera size [px] and rate [frames/s], the frames run and the compute profile."""
+    return {
+        "V": V,
+        "platform_scale": round(point.platform_scale, 4),
+        "size": f"{width}x{height}",
+        "fps": point.fps,
+        "frames": frames,
+        "compute": compute,
+    }
+
+
 def camera_platform_scale(fps: float) -> float:
     """The default platform scale at ``fps`` [frames/s]: ODN's load as at 15 fps with scale 24."""
     return DEFAULT_PLATFORM_SCALE * REFERENCE_FPS / fps

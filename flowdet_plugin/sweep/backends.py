@@ -29,6 +29,7 @@ from concurrent.futures.process import BrokenProcessPool
 from importlib.util import find_spec
 
 from flowdet_plugin.common.processes import exit_with_parent, spawn_env, thread_env, worker_threads
+from flowdet_plugin.common.progress import ENV as PROGRESS_ENV
 from flowdet_plugin.sweep.reaper import ProcessReaper
 
 Task = tuple[str, dict, str]  # key, parameters, artefact directory
@@ -51,6 +52,7 @@ def safe_execute(params: dict, out: str, threads: int) -> dict:
 
     torch.set_num_threads(threads)
     cv2.setNumThreads(threads)
+    os.environ[PROGRESS_ENV] = "off"  # this worker's own process: the sweep's one bar shows its runs
     try:
         return execute(params, out, threads)
     except Exception as exc:  # noqa: BLE001  (any failure of a run is that run's result)

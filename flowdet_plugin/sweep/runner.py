@@ -7,13 +7,11 @@ run in DIR that this spec asks for.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
-from tqdm import tqdm
-
 from flowdet_plugin.common.plotting import plt
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.export.report import markdown_table, write_outputs
 from flowdet_plugin.export.staging import output_lock, resumable_output_dir
 from flowdet_plugin.sweep.aggregate import INTERVALS, aggregate, format_interval
@@ -70,7 +68,7 @@ def run_tasks(
     keyed = keyed_tasks(tasks)
     todo = [(key, p, str(store.artefacts(key))) for key, p in keyed if not store.done(key)]
     counts = {"runs": len(keyed), "skipped": len(keyed) - len(todo), "ok": 0, "error": 0}
-    bar = tqdm(total=len(todo), desc=f"{label} ({backend}, {workers} workers)", unit="run", file=sys.stderr)
+    bar = progress(total=len(todo), desc=f"{label} ({backend}, {workers} workers)", unit="run")
 
     def on_record(key: str, record: dict) -> None:
         store.write(key, record)
@@ -186,7 +184,7 @@ def _figure(rows: list[dict]):
     width = 0.8 / max(1, len(rows))
     for i, r in enumerate(rows):
         metrics = [r["metrics"].get(f"timely_recall[{g}]", {}) for g in regimes]
-        means = [m.get("mean") or 0.0 for m in metrics]
+        means = [float("nan") if m.get("mean") is None else m["mean"] for m in metrics]  # nan: no bar, not 0
         below = [means[j] - m["low"] if m.get("low") is not None else 0.0 for j, m in enumerate(metrics)]
         above = [m["high"] - means[j] if m.get("high") is not None else 0.0 for j, m in enumerate(metrics)]
         xs = [j + i * width for j in range(len(regimes))]
@@ -198,7 +196,9 @@ def _figure(rows: list[dict]):
             capsize=3,
             label=f"{r['scenario']} {r['policy']} V={r['V']}",
         )
-    ax.set_xticks([j + 0.4 - width / 2 for j in range(len(regimes))], regimes)
+    empty = {g for g in regimes if all(r["metrics"].get(f"timely_recall[{g}]", {}).get("mean") is None for r in rows)}
+    labels = [f"{g}\n(no frames)" if g in empty else g for g in regimes]
+    ax.set_xticks([j + 0.4 - width / 2 for j in range(len(regimes))], labels)
     ax.set_ylabel("timely recall (mean, 95% CI)")
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3, axis="y")

@@ -21,8 +21,8 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.detectors.model import resize_to_input
 from flowdet_plugin.export.staging import resumable_output_dir
 from flowdet_plugin.scoring.coco_format import CATEGORIES
@@ -146,7 +146,7 @@ def build_training_data(plan: DataPlan, cache_dir: Path, workers: int = 0) -> tu
     labels: list[dict] = []
     started = time.perf_counter()
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        for images, clip_labels in tqdm(
+        for images, clip_labels in progress(
             pool.imap(_render_clip, jobs), total=len(jobs), desc="render training clips", unit="clip"
         ):
             chunks.append(images)

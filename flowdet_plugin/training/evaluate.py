@@ -12,15 +12,14 @@ tail); precision / recall keep those >= c_th, which NMS makes identical to decod
 from __future__ import annotations
 
 import json
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.detectors.model import GridModel
 from flowdet_plugin.scoring.coco_format import CocoBuilder, coco_results
 from flowdet_plugin.scoring.coco_map import coco_map
@@ -157,12 +156,11 @@ def run_detectors(
         if seed > EVAL_SEED_MAX:
             raise ValueError(f"--seed: evaluation uses held-out seeds < {EVAL_SEED_MAX + 1} (DESIGN §3), got {seed}")
         clip = SimulatedClip(spec, seed=seed, frames=frames)
-        for frame in tqdm(
+        for frame in progress(
             clip,
             total=clip.rendered_count,
             desc=f"eval {', '.join(d.name for d in detectors)} on {spec.name} s{seed}",
             unit="frame",
-            file=sys.stderr,
         ):
             for detector, record in zip(detectors, records):
                 t0 = time.perf_counter()

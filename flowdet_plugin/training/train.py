@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field, field_validator
-from tqdm import tqdm
 
 from flowdet_plugin.common.file_digest import file_digest
 from flowdet_plugin.common.machine import machine_info
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.detectors.architectures import ANCHORS_PER_CELL, DESIGNS
 from flowdet_plugin.detectors.layout import DenseLayout, GridSpec
 from flowdet_plugin.detectors.network import ArchSpec, GridDetector, count_macs
@@ -249,7 +249,7 @@ def _train_into(
         order = np.random.default_rng([cfg.seed, epoch]).permutation(len(labels))
         rng = np.random.default_rng([cfg.seed, epoch, 1])
         losses = []
-        bar = tqdm(range(steps_per_epoch), desc=f"train {cfg.model} epoch {epoch + 1}/{cfg.epochs}", unit="batch")
+        bar = progress(range(steps_per_epoch), desc=f"train {cfg.model} epoch {epoch + 1}/{cfg.epochs}", unit="batch")
         for i in bar:
             step = epoch * steps_per_epoch + i
             for group in optimizer.param_groups:
