@@ -1,7 +1,7 @@
 """Calibrate each action's detection range: how far ahead it finds a stationary car on a clear road.
 
 The range probe of ``training/detection_range.py`` (an empty road, the ego at 80 km/h towards a
-stationary car from 200 m) on training seeds (>= 10000, never evaluated on: DESIGN §3), every plain
+stationary car from 200 m) on training seeds (>= 10000, never evaluated on: docs/design.md §3), every plain
 detector action of the ``full`` set at its input size and the operating threshold. An action's range
 is the distance up to which the car is detected in >= 90 % of frames: what ``lyapunov_function``
 expects an action to see (``selection/config.py`` holds them). Hybrid's is its ODN's: the probe's car

@@ -1,7 +1,7 @@
 """Calibrate each action's match yield: ground-truth matches per frame relative to odn's on the same frames.
 
 Every action of the ``full`` set runs on every frame of training clips (seeds >= 10000, never
-evaluated on: DESIGN §3); ``perception/calibrate.py`` counts detections and matches. The yields are
+evaluated on: docs/design.md §3); ``perception/calibrate.py`` counts detections and matches. The yields are
 what ``lyapunov_timely`` expects of an action it has not run lately (``selection/action_sets.py``
 holds them); precision converts a result's detections into matches. Writes DIR/action_yields.json
 and DIR/action_yields.md.

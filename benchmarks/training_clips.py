@@ -9,7 +9,7 @@ from flowdet_plugin.forecast.consumer import CONSUMER_FLOW
 from flowdet_plugin.selection.operating_point import operating_point
 from scenarios.catalogue import load_scenario
 
-CLIPS = (("stop_and_go", 10003), ("cruise", 10002))  # never evaluated on (DESIGN §3)
+CLIPS = (("stop_and_go", 10003), ("cruise", 10002))  # never evaluated on (docs/design.md §3)
 FPS = 15.0
 
 

@@ -1,4 +1,4 @@
-"""The README's screenshots of each report page kind: real commands, then headless Chromium.
+"""The docs screenshots of each report page kind: real commands, then headless Chromium.
 
     python docs/report_screenshots.py                     # about 4 minutes on 2 cores
     python docs/report_screenshots.py --work runs/shots --figures /tmp/figures

@@ -27,7 +27,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=7, help="held-out seed (< 10000)")
     args = parser.parse_args()
 
-    # one camera frame per simulation tick (DESIGN §3); highway-env's own viewer stays off
+    # one camera frame per simulation tick (docs/design.md §3); highway-env's own viewer stays off
     env = gym.make(
         "highway-v0",
         render_mode=None,

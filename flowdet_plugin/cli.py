@@ -147,7 +147,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     if not seeds:
         raise ValueError("--seeds selects no seed")
     if args.split == "train" and min(seeds) < TRAIN_SEED_MIN:
-        raise ValueError(f"--seeds: training data uses seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {min(seeds)}")
+        raise ValueError(f"--seeds: training data uses seeds >= {TRAIN_SEED_MIN} (docs/design.md §3), got {min(seeds)}")
     if args.split == "eval" and max(seeds) >= TRAIN_SEED_MIN:
         raise ValueError(f"--seeds: evaluation data uses seeds < {TRAIN_SEED_MIN}, got {max(seeds)}")
     specs = [load_scenario(name) for name in (args.scenarios or catalogue_names())]
@@ -401,7 +401,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
 
     bad = [s for s in args.seed if s < TRAIN_SEED_MIN]
     if bad:
-        raise ValueError(f"--seed: policies train on training seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {bad}")
+        raise ValueError(f"--seed: policies train on training seeds >= {TRAIN_SEED_MIN} (docs/design.md §3), got {bad}")
     spec = load_scenario(args.scenario)
     config, profile, point = operating_point(spec.camera.fps, args.V, args.platform_scale)
     out = Path(args.out)

@@ -11,7 +11,7 @@ writes into DIR:
 - ``queue.png`` (backlog and recall over time, ego speed and regimes shaded), ``latency_cdf.png``;
 - ``annotated.mp4``: boxes, the chosen model, Q and the ego speed.
 
-Timely scoring (DESIGN §4.3): a result is available at capture time + queueing (Q[t] / fps) +
+Timely scoring (docs/design.md §4.3): a result is available at capture time + queueing (Q[t] / fps) +
 its latency, and is scored against the ground truth of the first frame at or after that time.
 """
 

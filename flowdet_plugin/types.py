@@ -6,7 +6,7 @@ exchange it without importing each other's machinery.
 Conventions
 -----------
 * World frame: pybullet's right-handed, z-up frame. highway-env's (x, y) maps to (x, -y) and its
-  heading to ``yaw = -heading`` (DESIGN §3).
+  heading to ``yaw = -heading`` (docs/design.md §3).
 * Camera frame: OpenCV convention, x right, y down, z forward; ``camera_to_world`` maps camera
   coordinates [m] to world coordinates [m].
 * Pixels: continuous coordinates, pixel (col i, row j) covers [i, i+1) x [j, j+1). Boxes are
@@ -26,7 +26,7 @@ SKIPPED = "skipped"  # the action of a frame the ``latest`` scheduler did not pr
 
 
 class Regime(str, Enum):
-    """Ego motion regime of a frame (DESIGN §4.3)."""
+    """Ego motion regime of a frame (docs/design.md §4.3)."""
 
     STOPPED = "stopped"
     MOVING = "moving"
@@ -155,7 +155,7 @@ class GroundTruthObject:
 
 @dataclass
 class Frame:
-    """One ego-camera frame with its ground truth, from whatever source (DESIGN §1).
+    """One ego-camera frame with its ground truth, from whatever source (docs/design.md §1).
 
     Perception needs only ``index``, ``t`` [s] and ``rgb`` (HxWx3 uint8, after sensor effects). The
     rest is ground truth, None where the source has none: ``depth`` HxW float32 z-depth [m] along the

@@ -79,7 +79,7 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
             warnings.warn(
                 f"env: policy_frequency {core.config.get('policy_frequency')} != simulation_frequency "
                 f"{core.config.get('simulation_frequency')}: "
-                "one camera frame per step spans several simulation ticks (set both equal, DESIGN §3)",
+                "one camera frame per step spans several simulation ticks (set both equal, docs/design.md §3)",
                 stacklevel=2,
             )
         # default: `flowdet run`'s operating point at the env's frame rate (the platform scale follows the fps)

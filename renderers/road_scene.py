@@ -16,7 +16,7 @@ MARKING_Z, ROAD_Z = 0.03, 0.0  # [m]
 class MeshBuilder:
     """Accumulates triangle strips at height ``z`` [m] into meshes of at most MAX_MESH_VERTICES.
 
-    UVs are planar world coordinates divided by ``uv_scale`` [m] so textures tile (DESIGN §3).
+    UVs are planar world coordinates divided by ``uv_scale`` [m] so textures tile (docs/design.md §3).
     """
 
     def __init__(self, z: float, uv_scale: float | None) -> None:

@@ -1,4 +1,4 @@
-"""highway-env vehicles -> the renderer's world state (DESIGN §3): the one place the axes flip.
+"""highway-env vehicles -> the renderer's world state (docs/design.md §3): the one place the axes flip.
 
 highway-env is 2-D with +y to the right of travel; pybullet's world is right-handed and z-up, so
 (x, y) -> (x, -y), velocities likewise, and yaw = -heading (wrapped to [-pi, pi)).

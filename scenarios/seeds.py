@@ -1,4 +1,4 @@
-"""The seed split (DESIGN §3): detector and policy training render seeds >= 10000; every evaluation,
+"""The seed split (docs/design.md §3): detector and policy training render seeds >= 10000; every evaluation,
 test and benchmark uses seeds < 10000. One place, imported wherever a seed is checked."""
 
 TRAIN_SEED_MIN = 10000

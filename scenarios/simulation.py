@@ -407,11 +407,11 @@ class ScenarioSimulation:
     # --- read-only state ----------------------------------------------------------------
     @property
     def t(self) -> float:
-        """Simulation time [s] = tick / fps (DESIGN §3)."""
+        """Simulation time [s] = tick / fps (docs/design.md §3)."""
         return self.tick * self.dt
 
     def snapshot(self) -> SimSnapshot:
-        """World-frame state of the ego and all identified traffic (pybullet axes, DESIGN §3)."""
+        """World-frame state of the ego and all identified traffic (pybullet axes, docs/design.md §3)."""
         vehicles = []
         for vehicle in self._traffic_vehicles():
             ident = self._identities[vehicle]

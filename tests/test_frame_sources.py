@@ -1,4 +1,4 @@
-"""Frames from any source (DESIGN §1): a recorded clip gives exactly what the live render gives, frames
+"""Frames from any source (docs/design.md §1): a recorded clip gives exactly what the live render gives, frames
 without ground truth run unscored, another camera's Frames go through the same perception step, and
 bad input is an error that names the file and leaves nothing half-written."""
 

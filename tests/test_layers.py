@@ -1,4 +1,4 @@
-"""The import graph (DESIGN §2): no cycles, and no module imports from a layer above its own.
+"""The import graph (docs/design.md §2): no cycles, and no module imports from a layer above its own.
 
 Layers, lowest first: ``scenarios`` and the shared records (``flowdet_plugin.types``, ``common/``);
 ``renderers``; scoring; the models (``detectors/``, ``flow/``, ``hybrid/``) and ``selection/``

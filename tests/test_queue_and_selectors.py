@@ -155,7 +155,7 @@ def test_literal_rule_is_the_printed_formula_and_picks_hybrid_under_backlog():
     sel = make_selector("literal", actions, DppWeights())
     choice = sel.choose(50.0, paper_estimates())
     assert choice.scores == pytest.approx((90 * 5 + 50 * 2.41, 90 * 1.005 * 8 + 50 * 3.64))
-    assert actions[sel.choose(1e6, paper_estimates()).index].name == "hybrid"  # against Case 1 (DESIGN §4.2)
+    assert actions[sel.choose(1e6, paper_estimates()).index].name == "hybrid"  # against Case 1 (docs/design.md §4.2)
 
 
 def test_any_action_list_works_and_fixed_policies_never_switch():

@@ -1,4 +1,4 @@
-"""Results that become available only after queueing and processing (DESIGN §4.3's timely model).
+"""Results that become available only after queueing and processing (docs/design.md §4.3's timely model).
 
 Each processed frame's result is available at its decision's ``available_t`` (the scheduler's compute
 model, ``selection/schedulers.py``). ``DelayedResults.ready(now)`` hands out, in order, every

@@ -1,4 +1,4 @@
-"""Validated settings of the Hybrid experiments (held-out seeds only, DESIGN §3)."""
+"""Validated settings of the Hybrid experiments (held-out seeds only, docs/design.md §3)."""
 
 from __future__ import annotations
 

@@ -66,7 +66,7 @@ class ForecastConfig(BaseModel):
     def _training_seed(cls, seed: int) -> int:
         if seed < TRAIN_SEED_MIN:
             raise ValueError(
-                f"the forecasters are tuned on a training seed >= {TRAIN_SEED_MIN} (DESIGN §3), got {seed}"
+                f"the forecasters are tuned on a training seed >= {TRAIN_SEED_MIN} (docs/design.md §3), got {seed}"
             )
         return seed
 

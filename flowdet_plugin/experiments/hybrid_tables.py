@@ -1,4 +1,4 @@
-"""Tables 3 and 5 of the paper from a scored shadow run, with DESIGN §4.1's controls beside them.
+"""Tables 3 and 5 of the paper from a scored shadow run, with docs/design.md §4.1's controls beside them.
 
 ``table3``: mAP50 per ODN x OFEN x variant, overall and per regime, plus each OFEN's end-point
 error and how well its thresholds separate object cells from the rest. ``table5``: the paper's

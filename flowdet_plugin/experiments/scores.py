@@ -1,7 +1,7 @@
 """Scores of every system of a shadow run, overall and per ego regime.
 
 mAP50 (category-averaged and class-agnostic) through faster-coco-eval, and the paper's Table 5
-counts from DESIGN §4.3's greedy matching: total detections, correct, overlapped, false,
+counts from docs/design.md §4.3's greedy matching: total detections, correct, overlapped, false,
 ignored (on a vehicle below the ground-truth floor: neither right nor wrong), TPR = correct /
 (total - overlapped - ignored), precision and recall.
 """

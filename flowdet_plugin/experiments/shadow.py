@@ -2,7 +2,7 @@
 
 Per frame it runs each ODN once, gathers its candidates at the lowest threshold any system uses
 (c_th / (1 + e^2)), and decodes them for each system (``Candidates.passing`` gives exactly what
-decoding at that threshold gives). Systems, DESIGN §4.1:
+decoding at that threshold gives). Systems, docs/design.md §4.1:
 
 - ``odn``: the detector at c_th;  ``hybrid``: per-cell thresholds from an OFEN and a variant
   (ODN at c_th on a clip's first frame, as ``HybridDetector`` does);
@@ -10,8 +10,8 @@ decoding at that threshold gives). Systems, DESIGN §4.1:
   ``odn_same_mean`` at the mean cell threshold of each Hybrid run;
 - ceilings (they use ground truth): ``oracle_cells``, the floor threshold exactly in the cells
   with a candidate that localises a required object (no per-cell threshold finds more at that
-  floor); ``oracle_centre_cells``, the floor only in cells holding an object's box centre (DESIGN
-  §4.1's wording, which is no ceiling for a YOLO-style head that also predicts an object from
+  floor); ``oracle_centre_cells``, the floor only in cells holding an object's box centre (a
+  literal reading of "cells that hold an object", which is no ceiling for a YOLO-style head that also predicts an object from
   the neighbouring cells); and ``odn_ranking`` (c = 0.01, the detector's whole ranking, for mAP).
 
 It also accumulates each OFEN's end-point error against the renderer's flow and how well each

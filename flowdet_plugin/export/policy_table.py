@@ -69,7 +69,7 @@ def policy_notes(results: dict, scheduler: str) -> str:
         "streaming AP (every frame answered by the newest result available at its time; miss = frames with none "
         "yet; lag = frames between a frame and the one its answer was computed on). Offline optimum: the most "
         "vehicles found by any choice of action per frame that spends the policy's own total compute, knowing the "
-        "ground truth (DESIGN §4.2; fifo only, where every frame is processed). Timely ceiling: no per-frame "
+        "ground truth (docs/design.md §4.2; fifo only, where every frame is processed). Timely ceiling: no per-frame "
         f"schedule of the actions finds more vehicles timely (summed over its results) than {ceiling['upper']:.0f} "
         f"(a bound over the {scheduler} scheduler's state in bins of {ceiling['bin_frames']} frames); a real "
         f"schedule found {ceiling['achieved']:.0f} (gap {ceiling['gap']:.0f}). The ceiling and each policy's found "

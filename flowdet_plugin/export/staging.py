@@ -1,4 +1,4 @@
-"""The output rule of every command that writes a folder or a file (README, "Where results go").
+"""The output rule of every command that writes a folder or a file (docs/usage.md, "Where results go").
 
 - **Staged**: the work goes into a hidden sibling ``.NAME.partial-PID-XXXXXXXX`` and is moved onto
   ``NAME`` only when complete; a failure, Ctrl-C or SIGTERM removes the stage, a ``kill -9`` leaves it

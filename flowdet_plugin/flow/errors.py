@@ -1,4 +1,4 @@
-"""End-point error of a flow estimate against the renderer's ground truth, split the way DESIGN §3 asks.
+"""End-point error of a flow estimate against the renderer's ground truth, split the way docs/design.md §3 asks.
 
 EPE = |estimate - truth| [px] per pixel where the truth is defined (finite). Accumulated as sums and
 counts, overall, per ego regime, per ground-truth magnitude band, and on vehicle versus background

@@ -1,6 +1,6 @@
 """The consumer of results: where forecasting runs, what it costs there, and what each frame is answered with.
 
-Compute model (DESIGN §4.3): the detector's processor runs the chosen action behind its queue (the
+Compute model (docs/design.md §4.3): the detector's processor runs the chosen action behind its queue (the
 scheduler says when its result is available). The consumer that receives the result forecasts it,
 on a processor of its own: its cost is charged there, so a result becomes *usable* ``cost`` after it
 is available, and the detector's cycle does not grow.

@@ -1,6 +1,6 @@
 """Flow-map processing (the paper's Algorithm 1): dense flow -> one confidence-threshold map per grid.
 
-Steps, vectorised and O(MN) (DESIGN §4.1):
+Steps, vectorised and O(MN) (docs/design.md §4.1):
 
 1. F = |flow| [px / frame]; non-finite vectors (occlusions, sky in ground-truth flow) take the
    median of the finite magnitudes, i.e. they count as "moves like the rest" and change nothing.

@@ -1,4 +1,4 @@
-"""Headless Chromium for looking at report pages: the browser test and the README screenshots.
+"""Headless Chromium for looking at report pages: the browser test and the docs screenshots.
 
 Needs the ``playwright`` package (the ``test`` extra) and a Chromium on the machine (Debian's
 ``chromium``: ``.ci/run`` installs it when missing); nothing is downloaded.

@@ -1,4 +1,4 @@
-"""Greedy detection-to-ground-truth matching of one frame (DESIGN §4.3), class-agnostic.
+"""Greedy detection-to-ground-truth matching of one frame (docs/design.md §4.3), class-agnostic.
 
 Detections, highest confidence first, take the unmatched visible ground-truth box of highest IoU
 >= ``iou_threshold``. A detection whose best box is already taken is ``overlapped``; one that only

@@ -211,7 +211,8 @@ def write_stream_files(folder: Path, gt: dict, stream: Sequence[dict]) -> None:
 
 
 def streaming_ap_of_folder(folder: Path, fps: float, eta: float = 0.0) -> dict:
-    """sAP recomputed from the two files a run wrote: what ``summary.json`` reports under ``streaming``."""
+    """sAP recomputed from the two files a run wrote: the results as delivered, what ``summary.json``
+    reports under ``streaming_as_delivered`` (under ``streaming`` when the run had ``--forecast none``)."""
     folder = Path(folder)
     gt = json.loads((folder / "ground_truth.coco.json").read_text())
     stream = json.loads((folder / "results.stream.json").read_text())

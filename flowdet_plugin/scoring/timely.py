@@ -1,4 +1,4 @@
-"""Timely scoring (DESIGN §4.3): a result meets the world as it is when the result becomes available.
+"""Timely scoring (docs/design.md §4.3): a result meets the world as it is when the result becomes available.
 
 Each processed frame's decision says when its result is available (``available_t`` [s]; the
 scheduler's compute model, ``selection/schedulers.py``: under ``fifo`` capture time + Q[t] / fps +
@@ -26,7 +26,7 @@ def add_timely_scores(
     answer: Callable[[int, int], Detections] | None = None,
     usable_t: Sequence[float | None] | None = None,
 ) -> None:
-    """Score each result against the frame at which it becomes available (DESIGN §4.3).
+    """Score each result against the frame at which it becomes available (docs/design.md §4.3).
 
     ``answer(i, j)``: what record i's result shows when it meets frame j (e.g. its boxes forecast
     to that frame's time; called in record order); by default its own detections. ``usable_t``

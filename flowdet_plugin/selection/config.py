@@ -53,7 +53,7 @@ class DppWeights(BaseModel):
     w_fps: float = Field(default=30.0, gt=0.0, description="arrivals per second of cycle time (camera fps)")
 
 
-# The operating point of `flowdet run`, `compare`, `vsweep` and `train-policy` (README, "Choosing the
+# The operating point of `flowdet run`, `compare`, `vsweep` and `train-policy` (docs/selection.md, "Choosing the
 # operating point"). With the paper's b (3.64 / 2.41), Hybrid overflows while ODN keeps up only if
 # Hybrid's cycle costs more than 1.51x ODN's. DIS fast gives 1.79x here (DIS ultrafast 1.59x: a 5%
 # window); x24 puts the queue loads a/b at 0.90 (ODN) and 1.09 (Hybrid), the paper's CPU had
@@ -67,7 +67,7 @@ DEFAULT_RUN_V = 0.1
 TIMELY_V = 3.0
 # The default rule of `flowdet run`, the closed loop and the wrappers: the paper's. `lyapunov_timely` over the
 # `full` set under `latest` wins sAP on the training clips but failed lead_brake on 3 of 10 held-out seeds
-# (README, "Actions that differ"), so it is not the default.
+# (docs/switching.md, "Actions that differ"), so it is not the default.
 DEFAULT_POLICY = "lyapunov"
 
 

@@ -1,4 +1,4 @@
-"""Same-threshold controls (DESIGN §4): ODN alone at a lowered uniform threshold, to test whether a policy's
+"""Same-threshold controls (docs/design.md §4): ODN alone at a lowered uniform threshold, to test whether a policy's
 gain comes from where flow lowers the threshold or only from lowering it.
 
 - ``odn_uniform``: ODN at c_th / (1 + e), what the paper's flow map gives a static cell.

@@ -1,4 +1,4 @@
-"""Run-time estimates per action (DESIGN §4.2: only what is known at run time, never ground truth).
+"""Run-time estimates per action (docs/design.md §4.2: only what is known at run time, never ground truth).
 
 p_hat(a): mean cycle time [s] of the last ``window`` frames that ran ``a``; P_hat(a): the
 performance weight times the mean number of objects it detected on them (Eq. 9). An action not yet

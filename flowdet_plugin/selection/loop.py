@@ -2,7 +2,7 @@
 
 Per frame: ``decide(t)`` asks the scheduler whether the frame is processed (``fifo``: always;
 ``latest``: only if the processor frees before the next frame) and returns the selector's choice, or
-None for a skipped frame (then ``skip`` gives its record). Numbers only (DESIGN §2): the perception
+None for a skipped frame (then ``skip`` gives its record). Numbers only (docs/design.md §2): the perception
 step (``flowdet_plugin/perception/step.py``) runs the chosen action on a frame between the two
 calls; a replay (``replay.py``) looks the outcome up in recorded runs of every action instead, with
 identical decisions.

@@ -1,4 +1,4 @@
-"""The offline optimum of selection (DESIGN §4.2): the most ground-truth score reachable with a compute budget.
+"""The offline optimum of selection (docs/design.md §4.2): the most ground-truth score reachable with a compute budget.
 
 Knowing every action's outcome on every frame (a recording, ``replay.record_outcomes``), choose one
 action per frame to maximise the summed score subject to the summed cycle time staying within a

@@ -1,4 +1,4 @@
-"""Selectors behind one interface, chosen by name (DESIGN §4.2).
+"""Selectors behind one interface, chosen by name (docs/design.md §4.2).
 
 - ``lyapunov`` (default): argmax_a V * P_hat(a) - Q * (a_hat(a) - b(a)), a_hat(a) = w_fps * p_hat(a).
   Keeps the arrivals that the chosen model causes: Q -> inf picks the action that drains the

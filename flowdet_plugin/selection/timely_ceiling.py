@@ -1,6 +1,6 @@
 """The timely ceiling: the most ground-truth vehicles any per-frame schedule of the actions finds *timely*.
 
-A result is scored against the frame at which it becomes available (DESIGN §4.3), and when that is
+A result is scored against the frame at which it becomes available (docs/design.md §4.3), and when that is
 depends on the backlog the earlier choices left: so unlike the capture-time optimum
 (``offline_optimum.py``, a knapsack) this is a dynamic program over frames and the scheduler's state
 (``fifo``: the pipelined processor's wait [frames], how long a frame captured now waits before it

@@ -1,6 +1,6 @@
 """The ego camera of any highway-env environment: stable vehicle ids, rendering and ground truth.
 
-highway-env vehicles have no ids and can be replaced at any time (DESIGN §3), so each vehicle
+highway-env vehicles have no ids and can be replaced at any time (docs/design.md §3), so each vehicle
 object gets a track id the first time it is seen, with a height and colour drawn from a seeded
 generator; length and width are read from the instance and the category follows the length. The
 env itself is not modified. Regimes are labelled causally (a running env has no look-ahead): a
@@ -72,7 +72,7 @@ class EnvCamera:
         return entry[:3]
 
     def snapshot(self, tick: int, t: float) -> SimSnapshot:
-        """World-frame state (pybullet axes, DESIGN §3) of the ego and every other vehicle."""
+        """World-frame state (pybullet axes, docs/design.md §3) of the ego and every other vehicle."""
         ego = self.core.vehicle
         vehicles = []
         for v in self.core.road.vehicles:

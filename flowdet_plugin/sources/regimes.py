@@ -1,4 +1,4 @@
-"""Ego regime labels (DESIGN §4.3): stopped (< 0.5 m/s), moving (> 2 m/s), transition otherwise,
+"""Ego regime labels (docs/design.md §4.3): stopped (< 0.5 m/s), moving (> 2 m/s), transition otherwise,
 or within 1 s of a change between stopped and moving."""
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """A scenario's world: the highway-env simulation and the renderer, ticked on demand.
 
-``ScenarioWorld`` is the world half of every rendered source (DESIGN §1): a recorded clip steps it
+``ScenarioWorld`` is the world half of every rendered source (docs/design.md §1): a recorded clip steps it
 with the scenario's speed profile (``SimulatedClip.ticks``), a closed loop with a controller's
 target speed (``ScenarioEnv``, ``closedloop/runner.py``). Each ``tick`` is the current state,
 rendered with its ground truth when asked, and the ground-truth facts a closed loop records beside

@@ -52,7 +52,7 @@ class DataPlan:
         seeds = (*self.seeds, *self.approach_seeds)
         if not self.seeds or min(seeds) < TRAIN_SEED_MIN:
             raise ValueError(
-                f"seeds: detector training uses seeds >= {TRAIN_SEED_MIN} (DESIGN §3), got {sorted(seeds)[:3]}"
+                f"seeds: detector training uses seeds >= {TRAIN_SEED_MIN} (docs/design.md §3), got {sorted(seeds)[:3]}"
             )
 
     @property

@@ -68,7 +68,7 @@ class TrainConfig(BaseModel):
     @classmethod
     def _training_seeds(cls, seeds: tuple[int, ...]) -> tuple[int, ...]:
         if seeds and min(seeds) < TRAIN_SEED_MIN:
-            raise ValueError(f"detector training uses seeds >= {TRAIN_SEED_MIN} (DESIGN §3)")
+            raise ValueError(f"detector training uses seeds >= {TRAIN_SEED_MIN} (docs/design.md §3)")
         return seeds
 
     def data_plan(self) -> DataPlan:
