@@ -113,7 +113,7 @@ def test_shadow_run_outputs_are_exactly_what_the_hybrid_detector_and_odn_output(
     for (e, v), (total, count) in threshold_sums.items():  # the same threshold maps, not just the same detections
         assert shadow_run.mean_thresholds[f"tiny+{e}:{v}"] == pytest.approx(total / count, rel=1e-9)
     mean = shadow_run.mean_thresholds["tiny+ground_truth:paper"]
-    assert 0.5 / (1 + np.e**2) < mean <= 0.5 / (1 + np.e)  # docs/design.md §4.1: every paper threshold lies in this range
+    assert 0.5 / (1 + np.e**2) < mean <= 0.5 / (1 + np.e)  # docs/design.md §4.1: every paper threshold is here
     last = frames[-1]
     assert (
         shadow_run.outputs["tiny @ mean of tiny+ground_truth:paper"][-1].to_records()

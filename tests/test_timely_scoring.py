@@ -1,4 +1,5 @@
-"""Timely scoring (docs/design.md §4.3), by hand: when each result becomes available, which frame it is scored against."""
+"""Timely scoring (docs/design.md §4.3), by hand: when each result becomes available, which frame it is
+scored against."""
 
 from __future__ import annotations
 

@@ -11,8 +11,9 @@ decoding at that threshold gives). Systems, docs/design.md §4.1:
 - ceilings (they use ground truth): ``oracle_cells``, the floor threshold exactly in the cells
   with a candidate that localises a required object (no per-cell threshold finds more at that
   floor); ``oracle_centre_cells``, the floor only in cells holding an object's box centre (a
-  literal reading of "cells that hold an object", which is no ceiling for a YOLO-style head that also predicts an object from
-  the neighbouring cells); and ``odn_ranking`` (c = 0.01, the detector's whole ranking, for mAP).
+  literal reading of "cells that hold an object", which is no ceiling for a YOLO-style head that
+  also predicts an object from the neighbouring cells); and ``odn_ranking`` (c = 0.01, the
+  detector's whole ranking, for mAP).
 
 It also accumulates each OFEN's end-point error against the renderer's flow and how well each
 variant's thresholds separate object cells from the rest (``SeparationStats``).

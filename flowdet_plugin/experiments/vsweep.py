@@ -31,7 +31,8 @@ class VSweepConfig(BaseModel):
     platform_scale: float | None = Field(
         default=None,
         gt=0.0,
-        description="default: follows the camera fps, so that Hybrid alone overflows and ODN alone does not (docs/selection.md)",
+        description="default: follows the camera fps, so that Hybrid alone overflows and ODN alone does not "
+        "(docs/selection.md)",
     )
     values: list[float] = Field(default_factory=lambda: [0.0, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 90.0], min_length=1)
     queue_capacity: float | None = Field(default=None, gt=0.0)

@@ -1,4 +1,5 @@
-"""Selectors by name (docs/design.md §2: a registry, not an if/elif chain): the rules, the trained policy, or one action."""
+"""Selectors by name (docs/design.md §2: a registry, not an if/elif chain): the rules, the trained policy,
+or one action."""
 
 from __future__ import annotations
 

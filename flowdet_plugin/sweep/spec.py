@@ -109,7 +109,9 @@ class SweepSpec(BaseModel):
             self._seeds[name] = [spec.seed] if self.seeds is None else self.seeds
         bad = sorted({s for seeds in self._seeds.values() for s in seeds if not 0 <= s <= EVAL_SEED_MAX})
         if bad:
-            raise ValueError(f"seeds: sweeps evaluate on held-out seeds 0..{EVAL_SEED_MAX} (docs/design.md §3), got {bad}")
+            raise ValueError(
+                f"seeds: sweeps evaluate on held-out seeds 0..{EVAL_SEED_MAX} (docs/design.md §3), got {bad}"
+            )
         known = (*SELECTORS, *(a.name for a in action_set(self.actions)), *CONTROLS)
         unknown = [p for p in self.policies if p not in known]
         if unknown:

@@ -154,7 +154,9 @@ def run_detectors(
     records = [EvalRecord() for _ in detectors]
     for spec, seed in clips:
         if seed > EVAL_SEED_MAX:
-            raise ValueError(f"--seed: evaluation uses held-out seeds < {EVAL_SEED_MAX + 1} (docs/design.md §3), got {seed}")
+            raise ValueError(
+                f"--seed: evaluation uses held-out seeds < {EVAL_SEED_MAX + 1} (docs/design.md §3), got {seed}"
+            )
         clip = SimulatedClip(spec, seed=seed, frames=frames)
         for frame in progress(
             clip,

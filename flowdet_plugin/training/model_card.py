@@ -280,7 +280,8 @@ def render_card(weights_dir: Path, metrics: dict[str, dict], curves: dict[str, R
         lines += [
             f"### {name}",
             "",
-            f"Clips: {clips} (every frame). Command: `flowdet eval-detector --model {m['model']} ...` (docs/detectors.md).",
+            f"Clips: {clips} (every frame). Command: `flowdet eval-detector --model {m['model']} ...` "
+            "(docs/detectors.md).",
             "",
         ]
         lines += [metrics_table(m), ""]
