@@ -43,9 +43,14 @@ def _user_yaml(tmp_path, **over):
     return path
 
 
-def test_render_writes_complete_clip(tmp_path):
+def test_render_writes_complete_clip(tmp_path, capsys):
     out = tmp_path / "out"
     assert cli.main(["render", str(_user_yaml(tmp_path)), "--frames", "5", "--out", str(out), "--flow", "--depth"]) == 0
+    wrote = capsys.readouterr().out.strip().splitlines()[-1]  # the line lists everything written, by name
+    assert wrote == (
+        f"wrote 5 frames to {out}/ (annotations.coco.json, depth/, flow/, frames.jsonl, frames/, preview.mp4, "
+        "scenario.json)"
+    )
     lines = (out / "frames.jsonl").read_text().splitlines()
     assert len(lines) == 5 and len(list((out / "frames").glob("*.png"))) == 5
     assert len(list((out / "flow").glob("*.npy"))) == 5 and (out / "preview.mp4").stat().st_size > 0
