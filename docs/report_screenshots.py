@@ -6,7 +6,7 @@
 Runs ``flowdet run``, ``compare``, ``test-scenarios`` (scenario tests, and the UN R152 suite), ``sweep`` and
 ``experiment`` into ``--work``
 (their own folders there, replaced on a rerun) and writes ``report_<kind>.png`` into ``--figures``:
-the top of each page at 1280 CSS px wide.
+the top of each page at 1280x800 CSS px.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ def commands(work: Path) -> dict[str, list[str]]:
     return {
         "run": "run stop_and_go --frames 150 --overwrite".split() + ["--out", str(work / "run")],
         "compare": "compare stop_and_go --frames 150 --overwrite".split() + ["--out", str(work / "compare")],
-        "test_scenarios": "test-scenarios --frames 150 --seed 1 --seed 2".split() + ["--out", str(work / "tests")],
+        "test_scenarios": "test-scenarios --frames 200 --seed 1 --seed 2".split() + ["--out", str(work / "tests")],
         "suite": "test-scenarios un_r152 --perception ground_truth odn none".split() + ["--out", str(work / "suite")],
         "sweep": ["sweep", str(ROOT / "examples" / "sweep_small.yaml"), "--out", str(work / "sweep")],
         "experiment": "experiment vsweep --frames 60 --seed 4 --overwrite".split()
@@ -39,7 +39,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=ROOT / "runs" / "report_screenshots")
     parser.add_argument("--figures", type=Path, default=ROOT / "docs" / "figures")
-    parser.add_argument("--height", type=int, default=1100, help="CSS px of each page shown")
+    parser.add_argument("--height", type=int, default=800, help="CSS px of each page shown (1280 wide)")
     parser.add_argument("--only", nargs="+", help="these page kinds only (default: all)")
     args = parser.parse_args()
     folders = {}
@@ -65,6 +65,7 @@ def main() -> int:
                 page.dispatch_event("#frame-input", "change")
                 page.wait_for_function(f"document.getElementById('frame-input').value === '{SHOWN_FRAME}'")
                 page.wait_for_function("!document.getElementById('video').seeking")
+                page.evaluate("window.scrollTo(0, 0)")  # stepping the video scrolled it into view
             shot = args.figures / f"report_{kind}.png"
             page.screenshot(path=str(shot))
             print(f"wrote {shot}")

@@ -439,7 +439,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     c = data["counts"]
     print(f"{c['runs']} runs: {c['skipped']} already done, {c['ok']} ok, {c['error']} failed ({c['wall_s']} s)")
     print((Path(args.out) / "aggregate.md").read_text())
-    print(f"wrote {page}" if page else "report.html not written (see the warning above)")
+    print(f"wrote {args.out}/ ({contents(Path(args.out))})")
+    if not page:
+        print("report.html not written (see the warning above)")
     return 1 if c["error"] else 0
 
 

@@ -178,6 +178,20 @@ def test_a_criterion_not_measured_is_shown_skipped_not_passed(folders, tmp_path)
     assert '<td class="skipped">skipped: no leader in the ego&#39;s lane (limit 2)</td>' in html
 
 
+def test_a_reason_every_criterion_shares_is_said_once_in_the_result_cell(folders, tmp_path):
+    copy = copy_tree(folders["tests"], tmp_path / "tests")
+    why = "the run ended at 1.3 s, before the scenario's last scripted event at 12 s"
+    for record_path in (copy / "runs").glob("*.json"):
+        record = json.loads(record_path.read_text())
+        for c in record["result"]["criteria"]:
+            c.update(passed=False, skipped=why)
+        record_path.write_text(json.dumps(record))
+    html = write_report(copy).read_text()
+    said = why.replace("'", "&#39;")
+    assert html.count(f'<td class="skipped">skipped: {said}</td>') == 2  # once per case, in its result cell
+    assert f"skipped: {said} (limit" not in html and '<td class="skipped">skipped (limit 1.5)</td>' in html
+
+
 def test_an_experiments_markdown_cannot_run_script_or_fetch_from_the_network(tmp_path):
     folder = tmp_path / "experiment"
     folder.mkdir()

@@ -279,8 +279,12 @@ def tests_page(folder: Path) -> tuple[str, dict]:
         rows = []
         for c in mine:
             results = {r["name"]: r for r in c["results"]}
-            cells = [_criterion_cell(results[n]) if n in results else "–" for n in criteria]
+            reasons = {r.get("skipped") for r in c["results"]}
+            shared = reasons.pop() if len(reasons) == 1 and c["results"] else None  # every criterion, one reason
+            cells = [_criterion_cell(results[n], said=shared) if n in results else "–" for n in criteria]
             status = verdict(case_outcome(c))
+            if shared:
+                status = Cell(f"{status.text}: {shared}", css=status.css)
             rows.append([Cell(c["name"], href=run_link(folder, c["key"])), status, c["time_s"], *cells])
         suites.append(Table(scenario, ("case", "result", "time [s]", *criteria), rows))
     outcomes = [case_outcome(c) for c in cases]
@@ -302,9 +306,11 @@ def _value(value) -> str:
     return "–" if value is None else (f"{value:.4g}" if isinstance(value, float) else str(value))
 
 
-def _criterion_cell(result: dict) -> Cell:
-    """'value (limit L)' coloured by its outcome; 'skipped: why (limit L)' for a criterion not measured."""
-    shown = f"skipped: {result['skipped']}" if result.get("skipped") else _value(result["value"])
+def _criterion_cell(result: dict, said: str | None = None) -> Cell:
+    """'value (limit L)' coloured by its outcome; 'skipped: why (limit L)' for a criterion not measured
+    ('skipped (limit L)' when the case's result cell already says why: ``said``)."""
+    why = result.get("skipped")
+    shown = ("skipped" if why == said else f"skipped: {why}") if why else _value(result["value"])
     return Cell(f"{shown} (limit {_value(result['limit'])})", css=verdict(record_outcome(result)).css)
 
 
