@@ -58,6 +58,10 @@ def repository_paths(tokens: list[str]) -> list[str]:
 COMMANDS = [(page, number, command) for page in PAGES for number, command in shell_lines(page)]
 
 
+def test_the_readme_is_one_screen_a_section():
+    assert len((ROOT / "README.md").read_text().splitlines()) < 200  # the rest lives in docs/
+
+
 def test_the_pages_have_commands_to_check():
     flowdet = [c for _, _, c in COMMANDS if words(c)[:1] == ["flowdet"]]
     assert len(flowdet) >= 40, "fewer flowdet commands than the docs hold: is the block reader broken?"

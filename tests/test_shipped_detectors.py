@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -45,8 +46,13 @@ def test_shipped_tiny_reaches_its_stated_map50_on_a_short_held_out_clip(tiny):
     assert m["overall"]["mAP50"] >= TINY_MAP50_FLOOR
 
 
-def test_onnx_round_trip_gives_the_same_detections(tiny, held_out_frames, tmp_path):
-    path = export_onnx(tiny, tmp_path / "tiny.onnx")
+def test_onnx_round_trip_gives_the_same_detections(tiny, held_out_frames, tmp_path, capfd):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        path = export_onnx(tiny, tmp_path / "tiny.onnx")
+    assert [str(w.message) for w in caught] == []  # the export warns of nothing and prints nothing
+    printed = capfd.readouterr()
+    assert "[torch.onnx]" not in printed.out + printed.err and "torchvision" not in printed.err
     onnx = OnnxDetector(path)
     total = 0
     for frame in held_out_frames:
