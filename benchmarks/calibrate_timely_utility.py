@@ -17,9 +17,9 @@ import numpy as np
 from timing import write_results
 from training_clips import CLIPS, FPS, calibration_arguments, record_training_clips
 
-from flowdet_plugin.compare import replay_records
 from flowdet_plugin.experiments.forecasting import forecast_scores
 from flowdet_plugin.forecast.consumer import ForecastSettings
+from flowdet_plugin.replays.scoring import replay_records
 from flowdet_plugin.selection import scene_motion
 from flowdet_plugin.selection.config import TIMELY_V
 from flowdet_plugin.selection.replay import with_actions

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from flowdet_plugin.compare import record_clip
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW
+from flowdet_plugin.replays.recording import record_clip
 from flowdet_plugin.selection.operating_point import operating_point
 from scenarios.catalogue import load_scenario
 

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 def __getattr__(name: str):
     if name == "FlowDetPerception":
-        from flowdet_plugin.wrapper import FlowDetPerception
+        from flowdet_plugin.envs.wrapper import FlowDetPerception
 
         return FlowDetPerception
     if name == "ScenarioEnv":
-        from flowdet_plugin.scenario_env import ScenarioEnv
+        from flowdet_plugin.envs.scenario_env import ScenarioEnv
 
         return ScenarioEnv
     if name == "register_envs":

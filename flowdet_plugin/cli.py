@@ -364,7 +364,7 @@ def _clip_ref(text: str):
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from flowdet_plugin.run import RunConfig, run_scenario, summary_lines
+    from flowdet_plugin.runs.run import RunConfig, run_scenario, summary_lines
 
     cfg = RunConfig(**_given_fields(args, RunConfig))
     inputs = cfg.inputs()
@@ -377,8 +377,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from flowdet_plugin.compare import CompareConfig, write_comparison
     from flowdet_plugin.report import report_beside
+    from flowdet_plugin.runs.compare import CompareConfig, write_comparison
 
     cfg = CompareConfig(**_given_fields(args, CompareConfig))
     out = Path(args.out)

@@ -112,7 +112,7 @@ def test_a_full_disk_while_a_run_writes_names_its_output(tmp_path, monkeypatch, 
     """An OSError naming no file (here from the plots, after frames.jsonl and summary.json) names --out."""
     import errno
 
-    import flowdet_plugin.run as run_module
+    import flowdet_plugin.runs.run as run_module
 
     def full(*_args, **_kwargs):
         raise OSError(errno.ENOSPC, "No space left on device")

@@ -224,8 +224,9 @@ def test_streaming_experiment_scores_both_schedulers_against_the_ceiling(tmp_pat
 
 
 def test_forecast_experiment_without_a_forecast_scores_what_compare_scores():
-    from flowdet_plugin.compare import record_clip, score_policies
     from flowdet_plugin.experiments.forecasting import ForecastConfig, _actions, forecast
+    from flowdet_plugin.replays.recording import record_clip
+    from flowdet_plugin.replays.scoring import score_policies
     from scenarios.catalogue import load_scenario
 
     cfg = ForecastConfig(

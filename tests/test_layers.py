@@ -2,9 +2,11 @@
 
 Layers, lowest first: ``scenarios`` and the shared records (``flowdet_plugin.types``, ``common/``);
 ``renderers``; scoring; the models (``detectors/``, ``flow/``, ``hybrid/``) and ``selection/``
-(numbers only); frame sources (``sources/``), ``perception/`` and ``export/``; then what assembles
-them (training, runs, closed loop, experiments, sweeps, the CLI). Every import counts, at module
-level or inside a function.
+(numbers only); frame sources (``sources/``), ``perception/`` and ``export/``; recordings replayed
+and scored (``replays/``); then what assembles them (training, runs, the gymnasium envs, closed loop,
+experiments, sweeps, the CLI). ``scenarios`` and ``renderers`` import nothing of ``flowdet_plugin``
+but its ground floor, ``types``; the package root holds only ``cli`` and ``types``. Every import
+counts, at module level or inside a function.
 """
 
 from __future__ import annotations
@@ -41,7 +43,18 @@ ALLOWED = {
     ),
     "flowdet_plugin.sources": ("flowdet_plugin.types", "flowdet_plugin.common", "renderers", "scenarios"),
     "flowdet_plugin.export": ("flowdet_plugin.types", "flowdet_plugin.common", "flowdet_plugin.scoring", "scenarios"),
+    "flowdet_plugin.replays": (
+        "flowdet_plugin.types",
+        "flowdet_plugin.common",
+        "flowdet_plugin.scoring",
+        "flowdet_plugin.selection",
+        "flowdet_plugin.forecast",
+        "flowdet_plugin.perception",
+        "flowdet_plugin.sources",
+        "scenarios",
+    ),
 }
+ROOT_MODULES = {"__init__", "cli", "types"}  # the rest of flowdet_plugin lives in packages
 EXPERIMENTS_USERS = ("flowdet_plugin.experiments", "flowdet_plugin.cli")
 
 
@@ -150,3 +163,19 @@ def test_importing_renderers_or_scenarios_loads_no_gymnasium_and_registers_nothi
         .splitlines()[-1]
     )
     assert out == "[]"
+
+
+def test_the_package_root_holds_only_the_cli_and_the_shared_records():
+    root = {p.stem for p in (ROOT / "flowdet_plugin").glob("*.py")}
+    assert root == ROOT_MODULES, (
+        f"modules at the package root besides {sorted(ROOT_MODULES)}: {sorted(root - ROOT_MODULES)}"
+    )
+
+
+def test_the_shared_records_load_no_other_flowdet_module():
+    code = (
+        "import sys, flowdet_plugin.types\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('flowdet_plugin', 'scenarios', 'renderers')))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert done.stdout.strip().splitlines()[-1] == "['flowdet_plugin', 'flowdet_plugin.types']"

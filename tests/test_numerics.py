@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from flowdet_plugin.detectors.model import INFERENCE_THREADS, load_detector
-from flowdet_plugin.run import RunConfig, run_scenario
+from flowdet_plugin.runs.run import RunConfig, run_scenario
 
 AVX2_CPU = {
     "ATEN_CPU_CAPABILITY": "avx2",

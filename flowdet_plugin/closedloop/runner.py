@@ -29,9 +29,9 @@ from flowdet_plugin.closedloop.criteria import last_event_s
 from flowdet_plugin.closedloop.delayed import DelayedResults
 from flowdet_plugin.closedloop.function import DrivingFunction, FunctionConfig
 from flowdet_plugin.closedloop.lead import LeadTracker, pick_lead
-from flowdet_plugin.run import summarise
-from flowdet_plugin.scenario_env import ScenarioEnv
+from flowdet_plugin.envs.scenario_env import ScenarioEnv
 from flowdet_plugin.scoring.records import scored_frame
+from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.scoring.timely import add_timely_scores
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName, action_set
 from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
@@ -220,7 +220,7 @@ def _drive(
                     frames=len(records),
                     compute=spec.compute.profile,
                 ),
-                **summarise(records, env.perception.loop),
+                **summarise(records, env.perception.loop.record()),
                 mean_threshold=round(env.perception.mean_threshold, 6),
             )
     finally:

@@ -19,12 +19,13 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from flowdet_plugin.compare import record_clip, replay_records, score_replay
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.experiments.parallel import run_tasks
 from flowdet_plugin.experiments.streaming import REGIMES, default_clips, mean_over, with_control
 from flowdet_plugin.export.report import fmt, markdown_table
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, COST_MS, ForecastSettings
+from flowdet_plugin.replays.recording import record_clip
+from flowdet_plugin.replays.scoring import replay_records, score_replay
 from flowdet_plugin.scoring.records import score_summary
 from flowdet_plugin.selection.operating_point import Platform, operating_point
 from flowdet_plugin.selection.replay import FrameOutcomes, with_actions

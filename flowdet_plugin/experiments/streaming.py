@@ -17,10 +17,11 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from flowdet_plugin.common.plotting import plt
-from flowdet_plugin.compare import record_clip, score_policies
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.experiments.parallel import run_tasks
 from flowdet_plugin.export.report import fmt, markdown_table
+from flowdet_plugin.replays.recording import record_clip
+from flowdet_plugin.replays.scoring import score_policies
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_at
 from flowdet_plugin.selection.operating_point import Platform, operating_point

@@ -23,11 +23,11 @@ from pydantic import BaseModel, ConfigDict, Field
 from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.common.progress import progress
-from flowdet_plugin.compare import replay_records
 from flowdet_plugin.export.report import markdown_table
 from flowdet_plugin.perception.recording import record_outcomes
 from flowdet_plugin.perception.step import PerceptionStep
-from flowdet_plugin.run import summarise
+from flowdet_plugin.replays.scoring import replay_records
+from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
 from flowdet_plugin.selection.operating_point import operating_point
 from flowdet_plugin.sources.clip import SimulatedClip
@@ -64,7 +64,7 @@ def queue_slope(backlog: list[float]) -> float:
 
 
 def _policy_row(loop, records: list[dict]) -> dict:
-    s = summarise(records, loop)
+    s = summarise(records, loop.record())
     q = [r["decision"]["backlog_after"] for r in records]
     slope = queue_slope(q)
     return {

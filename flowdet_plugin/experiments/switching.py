@@ -22,13 +22,14 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from flowdet_plugin.common.plotting import plt
-from flowdet_plugin.compare import ceiling_of, outcome_tables, record_clip, replay_records
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.experiments.forecasting import forecast_scores
 from flowdet_plugin.experiments.parallel import run_tasks
 from flowdet_plugin.experiments.streaming import REGIMES, mean_over
 from flowdet_plugin.export.report import fmt, markdown_table
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecasterName, ForecastSettings
+from flowdet_plugin.replays.recording import record_clip
+from flowdet_plugin.replays.scoring import ceiling_of, outcome_tables, replay_records
 from flowdet_plugin.scoring.records import score_summary
 from flowdet_plugin.selection.action_sets import ACTION_SETS, ActionSetName, action_set
 from flowdet_plugin.selection.config import default_V

@@ -11,11 +11,11 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from flowdet_plugin.common.plotting import plt
-from flowdet_plugin.compare import replay_records
 from flowdet_plugin.experiments.config import ClipRef
 from flowdet_plugin.export.report import markdown_table
 from flowdet_plugin.perception.recording import record_outcomes
-from flowdet_plugin.run import summarise
+from flowdet_plugin.replays.scoring import replay_records
+from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.selection.config import SelectionConfig, camera_selection
 from flowdet_plugin.selection.latency import LatencyProfile
 from flowdet_plugin.selection.operating_point import operating_point
@@ -51,7 +51,7 @@ def _point(
     utility = np.mean(
         [perf[r["decision"]["action"]] * r["decision"]["detections"] for r in records]
     )  # P(a[t]) of Eq. 9
-    s = summarise(records, loop)
+    s = summarise(records, loop.record())
     capture, timely = s["overall"]["capture"], s["overall"]["timely"]
     return {
         "utility": round(float(utility), 4),

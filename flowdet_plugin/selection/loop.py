@@ -57,6 +57,22 @@ class SelectionLoop:
                 self.profile.cycle_s(a.name)  # every action needs a modelled cost: fail now, not mid-run
         self.reset()
 
+    def record(self) -> dict:
+        """What a run's summary says of this loop: its action names, the queue's statistics (frames
+        whose cycle overflowed the buffer, the backlog that discarded [frames of work], the capacity,
+        the scheduler, the frames it skipped) and a decision's cost in FLOPs."""
+        return {
+            "actions": [a.name for a in self.actions],
+            "queue": {
+                "dropped_frames": self.queue.overflows,
+                "dropped_work": round(self.queue.dropped, 3),
+                "capacity": self.queue.capacity,
+                "scheduler": self.scheduler,
+                "skipped_frames": self.queue.skipped,
+            },
+            "decision_flops": self.selector.decision_flops,
+        }
+
     def reset(self) -> None:
         self.selector.reset()
         self.queue: FifoScheduler | LatestScheduler = make_scheduler(

@@ -20,20 +20,17 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections import defaultdict
 from contextlib import closing
-from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
-from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.common.progress import progress
 from flowdet_plugin.common.stage_clock import StageClock
+from flowdet_plugin.export.annotate import annotate
 from flowdet_plugin.export.preview import PreviewWriter
+from flowdet_plugin.export.run_plots import plot_run
 from flowdet_plugin.export.staging import check_output_dir, refuse_reading_from, staged_output_dir
 from flowdet_plugin.forecast.consumer import (
     DEFAULT_FORECAST,
@@ -45,26 +42,21 @@ from flowdet_plugin.forecast.consumer import (
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.report import report_beside
 from flowdet_plugin.scoring.coco_format import CocoBuilder
-from flowdet_plugin.scoring.matching import frame_boxes
-from flowdet_plugin.scoring.records import score_summary, scored_frame
+from flowdet_plugin.scoring.records import scored_frame
+from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.scoring.streaming import object_subsets, regime_subsets, streaming_ap, write_stream_files
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName
 from flowdet_plugin.selection.config import DEFAULT_POLICY, default_V
 from flowdet_plugin.selection.latency import LatencySource
-from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, in_force, operating_point
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
-from flowdet_plugin.sources.clip import SimulatedClip
-from flowdet_plugin.sources.recorded import RecordedClip, SourceError
-from flowdet_plugin.sources.unlabelled import ImageFolder, VideoFile
-from flowdet_plugin.types import SKIPPED, Detections, Frame, Regime
+from flowdet_plugin.sources.choice import FrameSourceInfo, open_frames
+from flowdet_plugin.sources.recorded import SourceError
+from flowdet_plugin.types import Detections
 from scenarios.catalogue import load_scenario
 from scenarios.compute import ComputeName, ComputeSpec, compute_of
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
-
-REGIME_COLOURS = {"stopped": "#f4cccc", "transition": "#fff2cc", "moving": "#d9ead3"}
-
 
 SOURCE_FIELDS = ("clip", "video_file", "images")  # RunConfig's frame sources other than a render
 
@@ -152,19 +144,16 @@ class RunConfig(BaseModel):
 
     def frame_source(self):
         """The frames to run on, and what the run records of them (``FrameSourceInfo``)."""
-        if self.clip is not None:
-            clip = RecordedClip(Path(self.clip), frames=self.frames)
-            return clip, FrameSourceInfo.of_spec(clip.spec, clip.seed)
-        if self.video_file is not None:
-            frames = VideoFile(Path(self.video_file), self.fps, self.frames)
-        elif self.images is not None:
-            frames = ImageFolder(Path(self.images), self.fps, self.frames)
-        else:
-            spec = self.scenario_spec()
-            clip = SimulatedClip(spec, seed=self.seed, frames=self.frames, pipelined=self.render_process)
-            return clip, FrameSourceInfo.of_spec(spec, clip.seed)
-        info = FrameSourceInfo(frames.name, frames.fps, frames.width, frames.height, frames.identity(), scored=False)
-        return frames, info
+        return open_frames(
+            clip=self.clip,
+            video_file=self.video_file,
+            images=self.images,
+            scenario=self.scenario_spec,
+            seed=self.seed,
+            frames=self.frames,
+            fps=self.fps,
+            render_process=self.render_process,
+        )
 
     def compute_for(self, info: FrameSourceInfo) -> ComputeSpec:
         """The compute profile in force: ``compute`` as given, else the frames' scenario's (steady without one)."""
@@ -186,26 +175,6 @@ class RunConfig(BaseModel):
         return spec.with_overrides(camera=camera) if camera else spec
 
 
-@dataclass(frozen=True)
-class FrameSourceInfo:
-    """What a run needs to know of its frames: a name, the rate [frames/s], the size [px], the summary's
-    ``scenario`` record, and whether they carry ground truth to score against."""
-
-    name: str
-    fps: float
-    width: int
-    height: int
-    identity: dict
-    scored: bool
-    compute: ComputeSpec = ComputeSpec()  # the scenario's compute profile (steady without a scenario)
-
-    @classmethod
-    def of_spec(cls, spec: ScenarioSpec, seed: int) -> FrameSourceInfo:
-        """A scenario's frames (rendered or recorded): they carry ground truth."""
-        c = spec.camera
-        return cls(spec.name, c.fps, c.width, c.height, spec.identity(seed), scored=True, compute=spec.compute)
-
-
 def announce_compute(compute: ComputeSpec) -> None:
     """The compute profile on stderr before a long run starts, unless it is steady."""
     if not compute.steady:
@@ -222,135 +191,6 @@ def unscored_record(t: float, index: int, decision: dict, dets: Detections) -> d
         "decision": decision,
         "detections": dets.to_records(),
     }
-
-
-def annotate(frame: Frame, dets: Detections, decision: dict) -> np.ndarray:
-    """RGB image with detections (magenta), ground truth where known (green) and a status line."""
-    image = frame.rgb.copy()
-    if frame.objects is not None:
-        required, _ = frame_boxes(frame)
-        for x0, y0, x1, y1 in required.astype(int):
-            cv2.rectangle(image, (x0, y0), (x1, y1), (60, 220, 60), 1)
-    for x0, y0, x1, y1 in dets.boxes.astype(int):
-        cv2.rectangle(image, (x0, y0), (x1, y1), (255, 0, 255), 1)
-    ego = "" if frame.ego is None else f"{frame.ego.speed:4.1f} m/s "
-    regime = "no ground truth" if frame.regime is None else frame.regime.value
-    status = f"t={frame.t:5.1f}s {ego}{regime:10s} {decision['action']:7s} Q={decision['backlog_after']:6.1f}"
-    cv2.rectangle(image, (0, 0), (image.shape[1], 16), (0, 0, 0), -1)
-    cv2.putText(image, status, (4, 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
-    return image
-
-
-def summarise(records: list[dict], loop: SelectionLoop, speed: dict | None = None) -> dict:
-    """Scores overall and per regime (capture time and timely), queue statistics, switches, shares, and
-    ``speed`` (wall-clock fields) as given.
-
-    Switches and action shares count the processed frames (all of them under ``fifo``; ``latest``
-    skips some, counted in ``queue.skipped_frames``).
-    """
-    frames = len(records)
-    regimes = [r.value for r in Regime if any(x["regime"] == r.value for x in records)]
-    processed = [x for x in records if x["decision"]["action"] != SKIPPED]
-
-    def shares(chosen: list[dict]) -> dict[str, float]:
-        return {
-            a.name: round(sum(1 for x in chosen if x["decision"]["action"] == a.name) / max(1, len(chosen)), 3)
-            for a in loop.actions
-        }
-
-    q = np.array([x["decision"]["backlog_after"] for x in records])
-    actions = [x["decision"]["action"] for x in processed]
-    scored = "scores" in records[0]  # frames without ground truth have none
-    return {
-        "frames": frames,
-        **({"overall": score_summary(records)} if scored else {}),
-        **({"per_regime": {r: score_summary(records, r) for r in regimes}} if scored else {}),
-        "queue": {
-            "time_average": round(float(q.mean()), 3),
-            "max": round(float(q.max()), 3),
-            "final": round(float(q[-1]), 3),
-            "dropped_frames": loop.queue.overflows,  # frames whose cycle overflowed the buffer
-            "dropped_work": round(loop.queue.dropped, 3),  # the backlog it discarded [frames of work]
-            "capacity": loop.queue.capacity,
-            "scheduler": loop.scheduler,
-            "skipped_frames": loop.queue.skipped,
-        },
-        "switches": sum(1 for a, b in zip(actions, actions[1:]) if a != b),
-        "action_share": shares(processed),
-        "action_share_per_regime": {r: shares([x for x in processed if x["regime"] == r]) for r in regimes},
-        "decision_flops": loop.selector.decision_flops,
-        **(speed or {}),
-    }
-
-
-def regime_runs(regimes: list[str]) -> list[tuple[int, int, str]]:
-    """(first, last, regime) of each run of consecutive frames in the same regime."""
-    runs = []
-    for i, regime in enumerate(regimes):
-        if runs and runs[-1][2] == regime:
-            runs[-1] = (runs[-1][0], i, regime)
-        else:
-            runs.append((i, i, regime))
-    return runs
-
-
-QUEUE_LEGEND = {
-    "fifo": "Q [frames]: the paper's queue backlog",
-    "latest": "Q [frames]: the processor's lag (latest)",
-}
-
-
-def plot_run(records: list[dict], out: Path, fps: float, scheduler: str) -> None:
-    """queue.png (backlog, frames run with flow, ego speed and regimes; recall where scored), latency_cdf.png;
-    the backlog's legend says what Q is under ``scheduler``."""
-    scored = "scores" in records[0]
-    t = np.array([x["t"] for x in records])
-    q = np.array([x["decision"]["backlog_after"] for x in records])
-    processed = np.array([x["decision"]["action"] != SKIPPED for x in records])
-    fig, axes = plt.subplots(2 if scored else 1, 1, figsize=(10, 6 if scored else 3.5), sharex=True, squeeze=False)
-    ax_q = axes[0, 0]
-    for ax in axes[:, 0]:
-        for first, last, regime in regime_runs([x["regime"] for x in records]):  # one patch per run of frames
-            if regime is not None:
-                ax.axvspan(t[first] - 0.5 / fps, t[last] + 0.5 / fps, color=REGIME_COLOURS[regime], lw=0)
-    ax_q.plot(t, q, color="k", label=QUEUE_LEGEND[scheduler])
-    flow = np.array([x["decision"]["used_flow"] for x in records])
-    ax_q.scatter(t[flow], q[flow], s=4, color="tab:orange", label="frames run with flow")
-    skipped = ~processed
-    if skipped.any():
-        ax_q.scatter(t[skipped], q[skipped], s=4, color="tab:grey", marker="x", label="frames skipped (latest)")
-    ax_q.set_ylabel("Q [frames]")
-    ax_q.legend(loc="upper left", fontsize=8)
-    if not scored:
-        ax_q.set_xlabel("time [s] (index / fps; no ground truth: no recall, ego speed or regimes)")
-    else:
-        speed_ax = ax_q.twinx()
-        speed_ax.plot(t, [x["ego_speed"] for x in records], color="tab:blue", alpha=0.6)
-        speed_ax.set_ylabel("ego speed [m/s]", color="tab:blue")
-        found = np.array([x["scores"]["found"] for x in records], float) * processed
-        objects = np.array([x["scores"]["objects"] for x in records], float) * processed
-        k = min(15, len(records))  # rolling window [frames]
-        recall = np.convolve(found, np.ones(k), "same") / np.maximum(np.convolve(objects, np.ones(k), "same"), 1)
-        ax_r = axes[1, 0]
-        ax_r.plot(t, recall, color="tab:green")
-        ax_r.set_ylabel(f"recall ({k}-frame window, processed frames)")
-        ax_r.set_xlabel("sim time [s]  (shading: red stopped, yellow transition, green moving)")
-    fig.savefig(out / "queue.png", dpi=100, bbox_inches="tight")
-    plt.close(fig)
-    fig, ax = plt.subplots(figsize=(6, 4))
-    by_action = defaultdict(list)
-    for x in records:
-        if x["decision"]["action"] != SKIPPED:
-            by_action[x["decision"]["action"]].append(x["decision"]["latency_ms"])
-    for name, values in by_action.items():
-        v = np.sort(values)
-        ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=f"{name} ({v.size} frames)")
-    ax.set_xlabel("latency charged to the queue [ms]")
-    ax.set_ylabel("CDF")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.savefig(out / "latency_cdf.png", dpi=100, bbox_inches="tight")
-    plt.close(fig)
 
 
 def run_speed(clock: StageClock, frames: int, loop_s: float) -> dict:
@@ -463,7 +303,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
                 "not_scored_because": f"{info.name} has no ground truth (a video or images): detections, decisions "
                 "and the queue only",
             }
-        summary |= {**summarise(records, step.loop, run_speed(clock, len(records), loop_s)), **scoring}
+        summary |= {**summarise(records, step.loop.record(), run_speed(clock, len(records), loop_s)), **scoring}
         with open(stage / "frames.jsonl", "w") as fh:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")

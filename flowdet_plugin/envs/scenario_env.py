@@ -24,6 +24,7 @@ from collections.abc import Sequence
 import gymnasium as gym
 import numpy as np
 
+from flowdet_plugin.envs.wrapper import perception_info
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET
 from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
@@ -35,7 +36,6 @@ from flowdet_plugin.sources.clip import FrameMaker
 from flowdet_plugin.sources.env_camera import CausalRegimes
 from flowdet_plugin.sources.render_process import LocalWorld, RemoteWorld
 from flowdet_plugin.types import Decision, Detections, Frame
-from flowdet_plugin.wrapper import perception_info
 from scenarios.catalogue import load_scenario
 from scenarios.spec import ScenarioSpec
 

@@ -22,7 +22,9 @@ def register_envs() -> list[str]:
     for name in catalogue_names():
         ids.append(env_id(name))
         if ids[-1] not in gym.registry:
-            gym.register(id=ids[-1], entry_point="flowdet_plugin.scenario_env:ScenarioEnv", kwargs={"scenario": name})
+            gym.register(
+                id=ids[-1], entry_point="flowdet_plugin.envs.scenario_env:ScenarioEnv", kwargs={"scenario": name}
+            )
     return ids
 
 
