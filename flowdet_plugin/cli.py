@@ -264,84 +264,16 @@ def _cmd_export_onnx(args: argparse.Namespace) -> int:
 
 
 def _cmd_experiment(args: argparse.Namespace) -> int:
-    from flowdet_plugin.experiments.config import ClipRef, HybridExperimentConfig
-    from flowdet_plugin.experiments.latency import LatencyConfig
-    from flowdet_plugin.experiments.runner import run_experiments, wanted_experiments
+    from flowdet_plugin.experiments.registry import ExperimentOptions, planned, run_planned
     from flowdet_plugin.report import report_beside
 
-    wanted_experiments(args.name)  # bad names fail before the output folder is looked at
-    shadow = {"frames": args.frames, "c_th": args.c_th}
-    if args.seed:
-        shadow["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
-    for key in ("models", "estimators", "variants"):
-        if getattr(args, key):
-            shadow[key] = getattr(args, key)
-    shadow_cfg = HybridExperimentConfig(**shadow)
-    timing = {"clip": shadow_cfg.clips[0], "c_th": args.c_th}
-    if args.timing_frames:
-        timing["frames"] = args.timing_frames
-    vsweep_cfg = None
-    if "vsweep" in args.name:
-        from flowdet_plugin.experiments.vsweep import VSweepConfig
-
-        vsweep_cfg = VSweepConfig(
-            **({"clip": ClipRef(scenario=args.scenario, seed=args.seed[0])} if args.seed else {}), frames=args.frames
-        )
-    stress_cfg = soak_cfg = None
-    if "stress" in args.name:
-        from flowdet_plugin.experiments.stress import StressConfig
-
-        stress_cfg = StressConfig(
-            **{k: v for k, v in {"levels": args.levels, "frames": args.frames}.items() if v is not None}
-        )
-    if "soak" in args.name:
-        from flowdet_plugin.experiments.stress import SoakConfig
-
-        soak_cfg = SoakConfig(**{k: v for k, v in {"frames": args.soak_frames}.items() if v is not None})
-    streaming_cfg = forecast_cfg = switching_cfg = None
-    common = {"frames": args.frames, "workers": args.workers, "platform": args.platform}
-    given = {k: v for k, v in common.items() if v is not None}
-    if args.seed and args.clip:
-        raise ValueError("--clip and --seed: give the clips one way (--clip SCENARIO:SEED names the scenario too)")
-    if args.seed:
-        given["clips"] = [ClipRef(scenario=args.scenario, seed=s) for s in args.seed]
+    given = _given_fields(args, ExperimentOptions)
     if args.clip:
-        given["clips"] = [_clip_ref(text) for text in args.clip]
-    if "streaming" in args.name:
-        from flowdet_plugin.experiments.streaming import StreamingConfig
-
-        streaming_cfg = StreamingConfig(**given, **({"fps": args.fps} if args.fps else {}))
-    if "forecast" in args.name:
-        from flowdet_plugin.experiments.forecasting import ForecastConfig
-
-        if args.fps and len(args.fps) > 1:
-            raise ValueError(f"--fps: forecast runs at one frame rate, got {args.fps}")
-        forecast_cfg = ForecastConfig(**given, **({"fps": args.fps[0]} if args.fps else {}))
-    if "switching" in args.name:
-        from flowdet_plugin.experiments.switching import SwitchingConfig
-
-        if args.fps and len(args.fps) > 1:
-            raise ValueError(f"--fps: switching runs at one frame rate, got {args.fps}")
-        extra = {
-            k: v
-            for k, v in {"computes": args.compute, "schedulers": args.scheduler, "sets": args.sets}.items()
-            if v is not None
-        }
-        switching_cfg = SwitchingConfig(**given, **extra, **({"fps": args.fps[0]} if args.fps else {}))
+        given["clip"] = [_clip_ref(text) for text in args.clip]
+    plan = planned(args.name, ExperimentOptions(**given))  # bad names and options fail before --out is looked at
     out = Path(args.out)
     with staged_output_dir(out, args.overwrite, "experiment") as stage:
-        paths = run_experiments(
-            args.name,
-            stage,
-            shadow_cfg,
-            LatencyConfig(**timing),
-            vsweep_cfg,
-            stress_cfg,
-            soak_cfg,
-            streaming_cfg,
-            forecast_cfg,
-            switching_cfg,
-        )
+        paths = run_planned(plan, stage)
         paths += filter(None, [report_beside(stage)])
     for path in paths:
         print(f"wrote {out / path.name}")

@@ -1,6 +1,12 @@
-"""The paper's evaluation from ground truth: ``flowdet experiment table3|table4|table5|fig3``.
+"""The paper's evaluation and the project's studies from ground truth, on held-out seeds:
+``flowdet experiment NAME...`` (``registry.py``: each experiment's config and run, by name).
 
-``shadow`` runs every system (ODN, Hybrid per OFEN and variant, and docs/design.md §4.1's controls) on
-the same held-out frames; ``hybrid_tables`` scores them (Tables 3 and 5, flow error, motion
-separation); ``latency`` times ODN, complex ODN and Hybrid (Table 4, Fig. 3).
+- ``shadow``: every system (ODN, Hybrid per OFEN and variant, and docs/design.md §4.1's controls) on
+  the same held-out frames; ``scores`` and ``hybrid_tables``: Tables 3 and 5, flow error, motion
+  separation; ``latency``: Table 4 and Fig. 3 (ODN, complex ODN and Hybrid timed);
+- ``vsweep``: the selection replayed over V; ``stress`` (traffic density) and its ``soak``;
+- ``streaming``: both schedulers at several frame rates against the timely ceiling; ``forecasting``:
+  each action's results forecast by flow or a tracker; ``switching``: action sets x rules x
+  forecasters against the best fixed action and the ceiling;
+- ``config``: the shared settings (``ClipRef``, ``HybridExperimentConfig``).
 """
