@@ -29,8 +29,10 @@ from flowdet_plugin.export.staging import (
 from flowdet_plugin.forecast.consumer import FORECASTERS
 from flowdet_plugin.protocols.cases import expand
 from flowdet_plugin.protocols.suite import is_suite, load_suite, suite_names
+from flowdet_plugin.runs.config import CompareConfig, RunConfig
 from flowdet_plugin.selection.action_sets import ACTION_SETS, DEFAULT_ACTION_SET
-from flowdet_plugin.selection.config import DEFAULT_PLATFORM_SCALE, DEFAULT_POLICY, DEFAULT_RUN_V, FUNCTION_V, TIMELY_V
+from flowdet_plugin.selection.config import DEFAULT_POLICY, DEFAULT_RUN_V, FUNCTION_V, TIMELY_V
+from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SCHEDULERS
 from flowdet_plugin.sources.clip import SimulatedClip
@@ -40,37 +42,11 @@ from scenarios.compute import COMPUTE_PROFILES
 from scenarios.seeds import TRAIN_SEED_MIN
 
 PLATFORM_CHOICES = get_args(Platform)
-FPS_HELP = "camera frames per second instead of the scenario's (the duration stays)"
-CLIP_HELP = "a folder `flowdet render` wrote: run on its frames and ground truth instead of rendering"
 OVERWRITE_HELP = "replace an earlier flowdet output in --out"
 BACKEND_HELP = "local: a process pool on this machine; ray: a Ray cluster (pip install '.[ray]'; --address)"
 FILE_OVERWRITE_HELP = "replace an earlier file of flowdet's at --out (one whose metadata says flowdet wrote it)"
 DEFAULT_POLICY_OUT = "runs/reinforce.safetensors"
-PLATFORM_HELP = (
-    "latency profile: measured-here (default; this machine, scaled to the camera), "
-    "paper-cpu (ODN 67 ms, Hybrid 133 ms) or paper-gpu (55 / 83 ms)"
-)
-SCHEDULER_HELP = (
-    "fifo (default; the paper's queue: every frame in order on a pipelined processor) or latest (a real-time stack: "
-    "the newest frame when the processor frees, the overtaken ones skipped)"
-)
-COMPUTE_HELP = (
-    "the platform's compute over time: steady, bursty (every 6 s, 2 s at 1.8x slower) or throttled (a ramp to "
-    "1.5x); default: the scenario's compute section (steady unless it says otherwise)"
-)
 ACTION_SET_NAMES = tuple(ACTION_SETS)
-ACTIONS_HELP = (
-    "action set: paper (default; odn, hybrid: the paper's pair), sizes (odn at 320x192, 480x288, 640x384 and "
-    "800x480) or full (the sizes, hybrid and complex)"
-)
-FORECAST_HELP = (
-    "forecast each result to the time it is used, on the consumer (not the detector's queue): flow (default; the "
-    "flow inside each box: Hybrid's own, else half-size DIS), kalman (a tracker over results) or none"
-)
-PLATFORM_SCALE_HELP = (
-    f"model latency multiplier (> 1 emulates slower hardware); default {DEFAULT_PLATFORM_SCALE:g} x 15 / camera fps, "
-    "which keeps ODN's queue load at 0.90 at any frame rate"
-)
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
@@ -296,7 +272,8 @@ def _clip_ref(text: str):
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from flowdet_plugin.runs.run import RunConfig, run_scenario, summary_lines
+    from flowdet_plugin.runs.config import RunConfig
+    from flowdet_plugin.runs.run import run_scenario, summary_lines
 
     cfg = RunConfig(**_given_fields(args, RunConfig))
     inputs = cfg.inputs()
@@ -310,7 +287,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_compare(args: argparse.Namespace) -> int:
     from flowdet_plugin.report import report_beside
-    from flowdet_plugin.runs.compare import CompareConfig, write_comparison
+    from flowdet_plugin.runs.compare import write_comparison
 
     cfg = CompareConfig(**_given_fields(args, CompareConfig))
     out = Path(args.out)
@@ -504,6 +481,32 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return f"{text} (default {shown})"
 
 
+def _described(field: str) -> str:
+    """The help text of a ``RunConfig`` field: its description (one source for the config and the CLI),
+    with the field's default where the description does not state one."""
+    info = RunConfig.model_fields[field]
+    shown = info.default not in (None, True, False) and "default" not in info.description
+    return info.description + (f" (default {info.default})" if shown else "")
+
+
+def _run_options() -> argparse.ArgumentParser:
+    """The options ``run`` and ``compare`` share (a parent parser), each described by its config field."""
+    shared = argparse.ArgumentParser(add_help=False, formatter_class=HelpFormatter)
+    shared.add_argument("scenario", nargs="?", help=_described("scenario"))
+    shared.add_argument("--seed", type=int, help=_described("seed"))
+    shared.add_argument("--frames", type=int, help=_described("frames"))
+    shared.add_argument("--size", help=_described("size"))
+    shared.add_argument("--actions", choices=ACTION_SET_NAMES, help=_described("actions"))
+    shared.add_argument("--scheduler", choices=SCHEDULERS, help=_described("scheduler"))
+    shared.add_argument("--compute", choices=COMPUTE_PROFILES, help=_described("compute"))
+    shared.add_argument("--forecast", choices=FORECASTERS, help=_described("forecast"))
+    shared.add_argument("--platform", choices=PLATFORM_CHOICES, help=_described("platform"))
+    shared.add_argument("--platform-scale", type=float, help=_described("platform_scale"))
+    _one_process_flag(shared)
+    shared.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
+    return shared
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="flowdet", description=DESCRIPTION, epilog=EXAMPLES, formatter_class=HelpFormatter
@@ -619,75 +622,44 @@ def build_parser() -> argparse.ArgumentParser:
     )
     export.set_defaults(func=_cmd_export_onnx)
 
-    run = sub.add_parser("run", help="the main job: ODN / Hybrid chosen per frame by drift-plus-penalty on a scenario")
-    run.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
+    shared = _run_options()
+    run = sub.add_parser(
+        "run",
+        parents=[shared],
+        help="the main job: ODN / Hybrid chosen per frame by drift-plus-penalty on a scenario",
+    )
     run.add_argument(
         "--policy",
         help="lyapunov (default; the paper's utility), lyapunov_timely (a utility that knows time), "
         "lyapunov_function (and what the driving function needs: range or freshness), literal, reinforce (paper set "
         "only) or an action of the set alone",
     )
-    run.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
-    run.add_argument("--forecast", choices=FORECASTERS, help=FORECAST_HELP)
-    run.add_argument("--frames", type=int, help="frames (default: the scenario's duration)")
-    run.add_argument("--seed", type=int, help="held-out seed (default: the scenario's)")
-    run.add_argument(
-        "--latency", choices=["measured", "model"], help="latency charged to the queue (default model: reproducible)"
-    )
-    run.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
+    run.add_argument("--latency", choices=get_args(LatencySource), help=_described("latency"))
     run.add_argument(
         "--V",
         type=float,
         help=f"Lyapunov trade-off V (default {TIMELY_V:g} for lyapunov_timely, {FUNCTION_V:g} for lyapunov_function, "
         f"{DEFAULT_RUN_V:g} for the others; the paper's is 90)",
     )
-    run.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
     run.add_argument(
-        "--fps", type=float, help=FPS_HELP + "; with --video / --images: their frame rate (needed where none is stored)"
+        "--fps", type=float, help=_described("fps") + "; with --video / --images: their frame rate where none is stored"
     )
-    run.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
     source = run.add_mutually_exclusive_group()
-    source.add_argument("--clip", metavar="DIR", help=CLIP_HELP)
-    source.add_argument(
-        "--video", dest="video_file", metavar="FILE", help="a video file: detect and switch on it, no ground truth"
-    )
-    source.add_argument(
-        "--images",
-        metavar="DIR",
-        help="a folder of images (png, jpg, bmp; name order): detect and switch, no ground truth",
-    )
-    run.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
-    run.add_argument("--compute", choices=COMPUTE_PROFILES, help=COMPUTE_HELP)
+    source.add_argument("--clip", metavar="DIR", help=_described("clip"))
+    source.add_argument("--video", dest="video_file", metavar="FILE", help=_described("video_file"))
+    source.add_argument("--images", metavar="DIR", help=_described("images"))
     run.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip annotated.mp4")
-    _one_process_flag(run)
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY)")
-    run.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     run.set_defaults(func=_cmd_run)
 
-    compare = sub.add_parser("compare", help="every policy on the same rendered frames (the paper's Fig. 4)")
-    compare.add_argument("scenario", nargs="?", help="catalogue name or YAML path (default stop_and_go)")
-    compare.add_argument(
-        "--policies",
-        nargs="+",
-        help="default: each action alone, lyapunov, lyapunov_timely, lyapunov_function, literal (reinforce)",
+    compare = sub.add_parser(
+        "compare", parents=[shared], help="every policy on the same rendered frames (the paper's Fig. 4)"
     )
-    compare.add_argument("--actions", choices=ACTION_SET_NAMES, help=ACTIONS_HELP)
-    compare.add_argument("--forecast", choices=FORECASTERS, help=FORECAST_HELP)
-    compare.add_argument("--frames", type=int, help="frames (default: the scenario's duration)")
-    compare.add_argument("--seed", type=int, help="held-out seed (default: the scenario's)")
-    compare.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
-    compare.add_argument(
-        "--V", type=float, help="Lyapunov trade-off V of every rule (default: each rule's own, as in run)"
-    )
-    compare.add_argument("--size", help="camera WxH instead of the scenario's, e.g. 320x192")
-    compare.add_argument("--fps", type=float, help=FPS_HELP)
-    compare.add_argument("--platform", choices=PLATFORM_CHOICES, help=PLATFORM_HELP)
-    compare.add_argument("--scheduler", choices=SCHEDULERS, help=SCHEDULER_HELP)
-    compare.add_argument("--compute", choices=COMPUTE_PROFILES, help=COMPUTE_HELP)
-    compare.add_argument("--clip", metavar="DIR", help=CLIP_HELP)
+    compare.add_argument("--policies", nargs="+", help=CompareConfig.model_fields["policies"].description)
+    compare.add_argument("--V", type=float, help="V of every rule (default: each rule's own, as in run)")
+    compare.add_argument("--fps", type=float, help=_described("fps"))
+    compare.add_argument("--clip", metavar="DIR", help=_described("clip"))
     compare.add_argument("--out", required=True, help="output directory (compare.json, compare.md, report.html)")
-    _one_process_flag(compare)
-    compare.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     compare.set_defaults(func=_cmd_compare)
 
     policy = sub.add_parser(
@@ -697,7 +669,7 @@ def build_parser() -> argparse.ArgumentParser:
     policy.add_argument("--seed", type=int, action="append", required=True, help="training seed >= 10000, repeatable")
     policy.add_argument("--frames", type=int, help="frames per recorded clip (default: the scenario's duration)")
     policy.add_argument("--episodes", type=int, default=150, help="REINFORCE episodes over the recordings")
-    policy.add_argument("--platform-scale", type=float, help=PLATFORM_SCALE_HELP)
+    policy.add_argument("--platform-scale", type=float, help=_described("platform_scale"))
     policy.add_argument("--V", type=float, default=DEFAULT_RUN_V, help="V of the reward V P + Q b (Table 6)")
     policy.add_argument("--train-seed", type=int, default=0, help="seed of initialisation and sampling")
     policy.add_argument(
@@ -750,12 +722,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         help="a policy as in run (lyapunov, an action alone...); repeatable (default lyapunov)",
     )
-    tests.add_argument("--actions", choices=ACTION_SET_NAMES, default=DEFAULT_ACTION_SET, help=ACTIONS_HELP)
+    tests.add_argument("--actions", choices=ACTION_SET_NAMES, default=DEFAULT_ACTION_SET, help=_described("actions"))
     tests.add_argument("--frames", type=int, help="frames per run (default: each scenario's duration)")
-    tests.add_argument("--fps", type=float, help=FPS_HELP)
-    tests.add_argument("--scheduler", action="append", choices=SCHEDULERS, help=SCHEDULER_HELP + "; repeatable")
-    tests.add_argument("--compute", choices=COMPUTE_PROFILES, help=COMPUTE_HELP)
-    tests.add_argument("--platform", choices=PLATFORM_CHOICES, default="measured-here", help=PLATFORM_HELP)
+    tests.add_argument("--fps", type=float, help=_described("fps"))
+    tests.add_argument(
+        "--scheduler", action="append", choices=SCHEDULERS, help=_described("scheduler") + "; repeatable"
+    )
+    tests.add_argument("--compute", choices=COMPUTE_PROFILES, help=_described("compute"))
+    tests.add_argument("--platform", choices=PLATFORM_CHOICES, default="measured-here", help=_described("platform"))
     tests.add_argument("--backend", choices=["local", "ray"], default="local", help=BACKEND_HELP)
     tests.add_argument("--workers", type=int, default=2, help="parallel runs")
     tests.add_argument("--out", default="runs/scenario_tests", help="junit.xml, aggregate.md and one folder per run")
@@ -793,7 +767,9 @@ def build_parser() -> argparse.ArgumentParser:
     experiment.add_argument(
         "--fps", type=float, nargs="+", help="streaming: camera frame rates (default 10 15 30); forecast: one (15)"
     )
-    experiment.add_argument("--platform", choices=PLATFORM_CHOICES, help="streaming, forecast: " + PLATFORM_HELP)
+    experiment.add_argument(
+        "--platform", choices=PLATFORM_CHOICES, help="streaming, forecast: " + _described("platform")
+    )
     experiment.add_argument(
         "--workers", type=int, help="streaming, forecast, switching: clips recorded in parallel (default 2)"
     )

@@ -15,7 +15,8 @@ import pytest
 import torch
 
 from flowdet_plugin.detectors.model import INFERENCE_THREADS, load_detector
-from flowdet_plugin.runs.run import RunConfig, run_scenario
+from flowdet_plugin.runs.config import RunConfig
+from flowdet_plugin.runs.run import run_scenario
 
 AVX2_CPU = {
     "ATEN_CPU_CAPABILITY": "avx2",

@@ -361,7 +361,8 @@ def test_the_default_operating_point_holds_odn_load_at_any_fps_and_warns_when_no
 
 
 def test_a_20fps_scenario_run_states_its_loads_and_stays_stable(tmp_path, capsys):
-    from flowdet_plugin.runs.run import RunConfig, run_scenario
+    from flowdet_plugin.runs.config import RunConfig
+    from flowdet_plugin.runs.run import run_scenario
 
     path = tmp_path / "fast_camera.yaml"
     data = load_scenario("stop_and_go").model_dump(mode="json")
@@ -513,7 +514,7 @@ def test_a_user_yaml_run_is_named_after_its_scenario(tmp_path, monkeypatch, caps
 
 
 def test_named_platforms_and_an_fps_override():
-    from flowdet_plugin.runs.run import RunConfig
+    from flowdet_plugin.runs.config import RunConfig
     from flowdet_plugin.selection.operating_point import operating_point
 
     cpu30 = operating_point(30.0, platform="paper-cpu")[2]

@@ -116,7 +116,8 @@ def test_flowdet_compare_writes_fig4_and_a_row_per_policy(tmp_path, capsys):
 
 def test_results_that_arrive_after_the_clip_are_missed_and_dropped_frames_count_frames(tmp_path):
     """At 2000x the calibrated cost every result comes seconds after the 0.6 s clip has ended."""
-    from flowdet_plugin.runs.run import RunConfig, run_scenario
+    from flowdet_plugin.runs.config import RunConfig
+    from flowdet_plugin.runs.run import run_scenario
 
     cfg = RunConfig(scenario="stop_and_go", frames=10, size="160x96", platform_scale=2000.0, video=False)
     summary = run_scenario(cfg, tmp_path / "late")

@@ -16,7 +16,8 @@ from conftest import car, snapshot
 from highway_env.road.road import Road
 
 from flowdet_plugin.common.processes import native_threads
-from flowdet_plugin.runs.run import RunConfig, run_scenario
+from flowdet_plugin.runs.config import RunConfig
+from flowdet_plugin.runs.run import run_scenario
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.sources.render_process import RenderProcessError
 from renderers.flow import rigid_flow
@@ -266,7 +267,8 @@ def test_a_pair_at_the_edge_of_the_distance_test_is_still_checked():
 
 def test_render_and_compare_with_the_render_process_write_what_one_process_writes(tmp_path):
     from flowdet_plugin.cli import main
-    from flowdet_plugin.runs.compare import CompareConfig, compare_policies
+    from flowdet_plugin.runs.compare import compare_policies
+    from flowdet_plugin.runs.config import CompareConfig
 
     scenario = tmp_path / "small.yaml"
     data = load_scenario("stop_and_go").model_dump(mode="json")

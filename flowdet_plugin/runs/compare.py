@@ -18,35 +18,13 @@ from flowdet_plugin.export.report import markdown_table, write_outputs
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecastSettings
 from flowdet_plugin.replays.recording import record_frames
 from flowdet_plugin.replays.scoring import score_policies
-from flowdet_plugin.runs.run import RunConfig, announce_compute
+from flowdet_plugin.runs.config import CompareConfig, RunConfig
+from flowdet_plugin.runs.run import announce_compute
 from flowdet_plugin.selection.action_sets import action_set
 from flowdet_plugin.selection.config import default_V
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, in_force, operating_point
 from flowdet_plugin.selection.registry import POLICIES
 from flowdet_plugin.selection.replay import replay
-
-
-class CompareConfig(RunConfig):
-    """A run's settings plus the policies to compare (the latency source is always ``model``)."""
-
-    policies: list[str] | None = Field(
-        default=None,
-        min_length=1,
-        description="default: each action alone, lyapunov, lyapunov_timely, lyapunov_function, literal, and reinforce "
-        "for the paper's pair (the shipped policy knows two actions)",
-    )
-
-    def policy_names(self) -> list[str]:
-        if self.policies is not None:
-            return self.policies
-        rules = [
-            "lyapunov",
-            "lyapunov_timely",
-            "lyapunov_function",
-            "literal",
-            *(["reinforce"] if self.actions == "paper" else []),
-        ]
-        return [*(a.name for a in action_set(self.actions)), *rules]
 
 
 def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:

@@ -50,130 +50,13 @@ from flowdet_plugin.selection.config import DEFAULT_POLICY, default_V
 from flowdet_plugin.selection.latency import LatencySource
 from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, in_force, operating_point
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
-from flowdet_plugin.sources.choice import FrameSourceInfo, open_frames
+from flowdet_plugin.runs.config import RunConfig
 from flowdet_plugin.sources.recorded import SourceError
 from flowdet_plugin.types import Detections
 from scenarios.catalogue import load_scenario
 from scenarios.compute import ComputeName, ComputeSpec, compute_of
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
-
-SOURCE_FIELDS = ("clip", "video_file", "images")  # RunConfig's frame sources other than a render
-
-
-class RunConfig(BaseModel):
-    """What ``flowdet run`` does; every field has an embedded default."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    scenario: str = "stop_and_go"
-    seed: int | None = Field(
-        default=None, ge=0, le=EVAL_SEED_MAX, description="held-out seed (default: the scenario's)"
-    )
-    frames: int | None = Field(default=None, gt=0, description="default: the scenario's duration")
-    policy: str = DEFAULT_POLICY
-    actions: ActionSetName = Field(
-        default=DEFAULT_ACTION_SET, description="action set by name: paper, sizes or full (selection/action_sets.py)"
-    )
-    latency: LatencySource = "model"
-    scheduler: SchedulerName = Field(
-        default=DEFAULT_SCHEDULER,
-        description="fifo: every frame, in order, on a pipelined processor (b frames in flight); latest: the newest "
-        "frame when the processor frees, the overtaken ones skipped",
-    )
-    compute: ComputeName | None = Field(
-        default=None,
-        description="the platform's compute over time: steady, bursty or throttled (scenarios/compute.py); default: "
-        "the scenario's compute section, steady for a video or images",
-    )
-    platform_scale: float | None = Field(
-        default=None,
-        gt=0.0,
-        description="model latency x this (> 1 emulates slower hardware); default: follows the camera fps "
-        "(selection/operating_point.py)",
-    )
-    V: float | None = Field(
-        default=None,
-        ge=0.0,
-        description="Lyapunov trade-off; default the policy's (lyapunov_timely 3, the others 0.1; the paper's 90 "
-        "never switches within a clip here)",
-    )
-    queue_capacity: float | None = Field(
-        default=300.0, gt=0.0, description="frames buffered before the oldest are dropped"
-    )
-    c_th: float = Field(default=0.5, gt=0.0, le=1.0)
-    size: CameraSize | None = Field(default=None, description="camera WxH [px] instead of the scenario's, e.g. 320x192")
-    fps: float | None = Field(
-        default=None, gt=0.0, le=120.0, description="camera frames per second instead of the scenario's"
-    )
-    platform: Platform = Field(
-        default="measured-here", description="latency profile: measured-here, paper-cpu or paper-gpu"
-    )
-    video: bool = True
-    render_process: bool = Field(
-        default=True,
-        description="simulate and render in a second process, a few frames ahead of perception (the same outputs, "
-        "byte for byte); false: everything in this process",
-    )
-    forecast: ForecasterName = Field(
-        default=DEFAULT_FORECAST,
-        description="the consumer's forecast of each result to the time it is used: none, flow (the flow inside "
-        "each box) or kalman (a tracker over results); charged to the consumer, not the detector's queue",
-    )
-    clip: str | None = Field(
-        default=None, description="a folder `flowdet render` wrote: its frames and ground truth instead of a render"
-    )
-    video_file: str | None = Field(default=None, description="a video file: frames without ground truth")
-    images: str | None = Field(default=None, description="a folder of images: frames without ground truth")
-
-    @model_validator(mode="after")
-    def _one_source(self) -> RunConfig:
-        given = [k for k in SOURCE_FIELDS if getattr(self, k) is not None]
-        if len(given) > 1:
-            raise ValueError(f"give one frame source, not {' and '.join(given)}")
-        fixed = {"clip": ("seed", "size", "fps"), "video_file": ("seed", "size"), "images": ("seed", "size")}
-        for name in fixed.get(given[0], ()) if given else ():
-            if getattr(self, name) is not None:
-                raise ValueError(f"{name}: the frames of {given[0]} are already made; it cannot change them")
-        if given and "scenario" in self.model_fields_set:
-            raise ValueError(f"scenario: give a scenario or {given[0]}, not both")
-        return self
-
-    def inputs(self) -> list[Path]:
-        """The files or folders the frames are read from (none for a render)."""
-        return [Path(getattr(self, k)) for k in SOURCE_FIELDS if getattr(self, k) is not None]
-
-    def frame_source(self):
-        """The frames to run on, and what the run records of them (``FrameSourceInfo``)."""
-        return open_frames(
-            clip=self.clip,
-            video_file=self.video_file,
-            images=self.images,
-            scenario=self.scenario_spec,
-            seed=self.seed,
-            frames=self.frames,
-            fps=self.fps,
-            render_process=self.render_process,
-        )
-
-    def compute_for(self, info: FrameSourceInfo) -> ComputeSpec:
-        """The compute profile in force: ``compute`` as given, else the frames' scenario's (steady without one)."""
-        return info.compute if self.compute is None else compute_of(self.compute)
-
-    @property
-    def V_used(self) -> float:
-        """V as given, else the policy's default (``selection.config.default_V``)."""
-        return default_V(self.policy) if self.V is None else self.V
-
-    def scenario_spec(self) -> ScenarioSpec:
-        """The scenario, with the camera size and frame rate replaced where ``size`` / ``fps`` are given."""
-        spec = load_scenario(self.scenario)
-        camera = {}
-        if self.size is not None:
-            camera["width"], camera["height"] = parse_camera_size(self.size)
-        if self.fps is not None:
-            camera["fps"] = self.fps  # the duration stays: frames = duration x fps
-        return spec.with_overrides(camera=camera) if camera else spec
-
 
 def announce_compute(compute: ComputeSpec) -> None:
     """The compute profile on stderr before a long run starts, unless it is steady."""

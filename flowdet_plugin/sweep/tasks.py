@@ -37,7 +37,8 @@ def _split_timing(summary: dict) -> tuple[dict, dict]:
 
 
 def _open_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]:
-    from flowdet_plugin.runs.run import RunConfig, run_scenario
+    from flowdet_plugin.runs.config import RunConfig
+    from flowdet_plugin.runs.run import run_scenario
 
     cfg = RunConfig(**{k: params[k] for k in (*RUN_KEYS, "size")}, video=False, render_process=render_process)
     result, timing = _split_timing(run_scenario(cfg, out, overwrite=True))
