@@ -6,7 +6,7 @@ import argparse
 
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW
 from flowdet_plugin.replays.recording import record_clip
-from flowdet_plugin.selection.operating_point import operating_point
+from flowdet_plugin.selection.operating_point import operating_setup
 from scenarios.catalogue import load_scenario
 
 CLIPS = (("stop_and_go", 10003), ("cruise", 10002))  # never evaluated on (docs/design.md §3)
@@ -24,7 +24,8 @@ def calibration_arguments(doc: str) -> argparse.Namespace:
 def record_training_clips(frames: int | None):
     """The ``full`` set at ``FPS`` (its selection and profile) and each training clip's recording and ground
     truth, with each box's image motion."""
-    full, profile, _ = operating_point(FPS, actions="full")
+    setup = operating_setup(FPS, actions="full")
+    full, profile = setup.selection, setup.profile
     clips = [
         record_clip(load_scenario(n).with_overrides(camera={"fps": FPS}), s, frames, full, 0.5, CONSUMER_FLOW)
         for n, s in CLIPS

@@ -25,7 +25,7 @@ import numpy as np
 
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
-from flowdet_plugin.selection.operating_point import operating_point
+from flowdet_plugin.selection.operating_point import operating_setup
 from flowdet_plugin.types import Box3D, CameraModel, Frame, GroundTruthObject
 
 
@@ -107,7 +107,8 @@ def main() -> None:
     parser.add_argument("--policy", default="lyapunov")
     args = parser.parse_args()
 
-    selection, profile, _ = operating_point(args.fps)
+    setup = operating_setup(args.fps)
+    selection, profile = setup.selection, setup.profile
     step = PerceptionStep(selection, args.policy, "model", profile, fps=args.fps)
     found = objects = 0
     for index, (rgb, intrinsics, pose, boxes) in enumerate(sensor_ticks(args.clip)):

@@ -303,7 +303,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_train_policy(args: argparse.Namespace) -> int:
     from flowdet_plugin.perception.recording import record_outcomes
-    from flowdet_plugin.selection.operating_point import announce, operating_point
+    from flowdet_plugin.selection.operating_point import announce, operating_setup
     from flowdet_plugin.selection.reinforce import is_policy_file, save_policy
     from flowdet_plugin.selection.reinforce_training import train_policy
     from flowdet_plugin.sources.clip import SimulatedClip
@@ -312,7 +312,8 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     if bad:
         raise ValueError(f"--seed: policies train on training seeds >= {TRAIN_SEED_MIN} (docs/design.md §3), got {bad}")
     spec = load_scenario(args.scenario)
-    config, profile, point = operating_point(spec.camera.fps, args.V, args.platform_scale)
+    setup = operating_setup(spec.camera.fps, V=args.V, platform_scale=args.platform_scale)
+    config, profile, point = setup.selection, setup.profile, setup.point
     out = Path(args.out)
     with staged_output_files([out], args.overwrite, written_by_flowdet=is_policy_file, command="train-policy") as stage:
         announce(point)

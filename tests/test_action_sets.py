@@ -9,7 +9,7 @@ from pydantic import ValidationError
 from flowdet_plugin.selection.action_sets import ACTION_SETS, action_set
 from flowdet_plugin.selection.config import Action, DppWeights
 from flowdet_plugin.selection.estimates import ActionEstimate
-from flowdet_plugin.selection.operating_point import operating_point
+from flowdet_plugin.selection.operating_point import operating_setup
 from flowdet_plugin.selection.registry import make_selector
 from flowdet_plugin.selection.scene_motion import SceneMotion, pair_rates
 from flowdet_plugin.selection.selectors import TimelyLyapunovSelector
@@ -24,13 +24,14 @@ def test_the_named_sets_and_their_costs():
         action_set("big")
     # every action of every set has a modelled cost; the load grows with the input's pixels
     for name in ACTION_SETS:
-        _, _, point = operating_point(15.0, actions=name)
+        setup = operating_setup(15.0, actions=name)
+        point = setup.point
         assert set(point.loads) == {a.name for a in action_set(name)}
-    loads = operating_point(15.0, actions="sizes")[2].loads
+    loads = operating_setup(15.0, actions="sizes").point.loads
     assert loads["odn_320"] < loads["odn"] < loads["odn_640"] < loads["odn_800"]
     assert loads["odn"] == pytest.approx(0.8963, abs=1e-4)  # the paper pair's operating point stays
     with pytest.raises(ValueError, match=r"platform paper-cpu has costs for odn, hybrid only, not for odn_320"):
-        operating_point(15.0, platform="paper-cpu", actions="sizes")
+        operating_setup(15.0, platform="paper-cpu", actions="sizes")
 
 
 def test_an_action_input_size_is_validated():

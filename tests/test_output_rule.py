@@ -344,19 +344,19 @@ def test_a_sweep_spec_takes_scenario_paths_from_its_own_folder(tmp_path, monkeyp
 
 
 def test_the_default_operating_point_holds_odn_load_at_any_fps_and_warns_when_nothing_trades():
-    from flowdet_plugin.selection.operating_point import operating_point
+    from flowdet_plugin.selection.operating_point import operating_setup
 
-    at15 = operating_point(15.0)[2]
+    at15 = operating_setup(15.0).point
     assert at15.platform_scale == 24.0 and at15.loads == {
         "odn": pytest.approx(0.8963, abs=1e-4),
         "hybrid": pytest.approx(1.0892, abs=1e-4),
     }
     for fps in (10.0, 20.0, 30.0):
-        point = operating_point(fps)[2]
+        point = operating_setup(fps).point
         assert point.loads == pytest.approx(at15.loads, abs=1e-4) and point.warning is None and point.source == "camera"
-    slow = operating_point(20.0, platform_scale=24.0)[2]
+    slow = operating_setup(20.0, platform_scale=24.0).point
     assert slow.source == "given" and slow.loads["odn"] > 1.0 and "no action keeps up" in slow.warning
-    fast = operating_point(15.0, platform_scale=4.0)[2]
+    fast = operating_setup(15.0, platform_scale=4.0).point
     assert max(fast.loads.values()) < 1.0 and "nothing to trade" in fast.warning
 
 
@@ -515,20 +515,20 @@ def test_a_user_yaml_run_is_named_after_its_scenario(tmp_path, monkeypatch, caps
 
 def test_named_platforms_and_an_fps_override():
     from flowdet_plugin.runs.config import RunConfig
-    from flowdet_plugin.selection.operating_point import operating_point
+    from flowdet_plugin.selection.operating_point import operating_setup
 
-    cpu30 = operating_point(30.0, platform="paper-cpu")[2]
+    cpu30 = operating_setup(30.0, platform="paper-cpu").point
     assert (
         cpu30.loads == {"odn": pytest.approx(0.834, abs=1e-3), "hybrid": pytest.approx(1.096, abs=1e-3)}
         and cpu30.warning is None
     )
     assert cpu30.platform == "paper-cpu" and cpu30.source == "platform" and cpu30.platform_scale == 1.0
     assert (
-        "nothing to trade" in operating_point(15.0, platform="paper-cpu")[2].warning
+        "nothing to trade" in operating_setup(15.0, platform="paper-cpu").point.warning
     )  # the paper's CPU at 15 fps keeps up
-    gpu = operating_point(30.0, platform="paper-gpu")[2]
+    gpu = operating_setup(30.0, platform="paper-gpu").point
     assert gpu.loads["odn"] == pytest.approx(gpu.loads["hybrid"], abs=1e-3)  # b was set to the GPU's own times
     with pytest.raises(ValueError, match="platform: expected one of"):
-        operating_point(15.0, platform="tpu")
+        operating_setup(15.0, platform="tpu")
     spec = RunConfig(scenario="cruise", fps=30.0).scenario_spec()
     assert spec.camera.fps == 30.0 and spec.frame_count == 2 * RunConfig(scenario="cruise").scenario_spec().frame_count

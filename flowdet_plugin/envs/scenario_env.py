@@ -30,7 +30,7 @@ from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET
 from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
 from flowdet_plugin.selection.function_value import FunctionContext
 from flowdet_plugin.selection.latency import LatencySource
-from flowdet_plugin.selection.operating_point import Platform, operating_point
+from flowdet_plugin.selection.operating_point import Platform, operating_setup
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.sources.clip import FrameMaker
 from flowdet_plugin.sources.env_camera import CausalRegimes
@@ -70,9 +70,14 @@ class ScenarioEnv(gym.Env):
         self.fps = float(self.spec_.camera.fps)
         self.frames = self.spec_.frame_count if frames is None else int(frames)
         self.render_mode, self.renderer_name = render_mode, renderer
-        selection, profile, self.operating_point = operating_point(
-            self.fps, default_V(policy) if V is None else V, platform_scale, platform, actions
+        setup = operating_setup(
+            self.fps,
+            V=default_V(policy) if V is None else V,
+            platform_scale=platform_scale,
+            platform=platform,
+            actions=actions,
         )  # default scale: follows the camera fps
+        selection, profile, self.operating_point = setup.selection, setup.profile, setup.point
         if self.operating_point.warning:
             warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)
         compute = self.spec_.compute

@@ -24,7 +24,7 @@ from flowdet_plugin.scoring.matching import frame_boxes, match_frame
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET
 from flowdet_plugin.selection.config import DEFAULT_POLICY, SelectionConfig, default_V
 from flowdet_plugin.selection.latency import LatencyProfile, LatencySource
-from flowdet_plugin.selection.operating_point import operating_point, point_of
+from flowdet_plugin.selection.operating_point import operating_setup, point_of
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.sources.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
 from flowdet_plugin.types import Decision, Detections, Frame
@@ -83,7 +83,8 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 stacklevel=2,
             )
         # default: `flowdet run`'s operating point at the env's frame rate (the platform scale follows the fps)
-        default_selection, default_profile, _ = operating_point(self.fps, default_V(policy), actions=DEFAULT_ACTION_SET)
+        setup = operating_setup(self.fps, V=default_V(policy), actions=DEFAULT_ACTION_SET)
+        default_selection, default_profile = setup.selection, setup.profile
         selection, profile = selection or default_selection, profile or default_profile
         self.operating_point = point_of(selection, profile, "camera" if profile is default_profile else "given")
         if self.operating_point.warning:

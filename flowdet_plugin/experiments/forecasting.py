@@ -27,7 +27,7 @@ from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, COST_MS, ForecastSet
 from flowdet_plugin.replays.recording import record_clip
 from flowdet_plugin.replays.scoring import replay_records, score_replay
 from flowdet_plugin.scoring.records import score_summary
-from flowdet_plugin.selection.operating_point import Platform, operating_point
+from flowdet_plugin.selection.operating_point import Platform, operating_setup
 from flowdet_plugin.selection.replay import FrameOutcomes, with_actions
 from flowdet_plugin.selection.schedulers import SchedulerName
 from flowdet_plugin.types import Detections
@@ -112,7 +112,8 @@ def forecast_scores(
 
 def _actions(fps: float, platform: Platform):
     """The paper's pair plus ODN at c_th / (1 + e), each as a one-action selection, and the recording's list."""
-    selection, profile, point = operating_point(fps, platform=platform)
+    setup = operating_setup(fps, platform=platform)
+    selection, profile, point = setup.selection, setup.profile, setup.point
     control, both = with_control(selection)
     single = {a.name: selection.model_copy(update={"actions": [a]}) for a in selection.actions}
     single["odn_uniform"] = control

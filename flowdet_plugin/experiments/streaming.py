@@ -24,7 +24,7 @@ from flowdet_plugin.replays.recording import record_clip
 from flowdet_plugin.replays.scoring import score_policies
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_at
-from flowdet_plugin.selection.operating_point import Platform, operating_point
+from flowdet_plugin.selection.operating_point import Platform, operating_setup
 from flowdet_plugin.selection.replay import with_actions
 from flowdet_plugin.selection.schedulers import SchedulerName
 from flowdet_plugin.types import Regime
@@ -104,7 +104,8 @@ def clip_task(params: dict, out: str) -> dict:
     cfg = StreamingConfig(**params["config"])
     clip, fps = ClipRef(**params["clip"]), params["fps"]
     spec = load_scenario(clip.scenario).with_overrides(camera={"fps": fps})
-    selection, profile, point = operating_point(fps, platform=cfg.platform)
+    setup = operating_setup(fps, platform=cfg.platform)
+    selection, profile, point = setup.selection, setup.profile, setup.point
     control, both = with_control(selection)
     recorded, gt = record_clip(spec, clip.seed, cfg.frames, both, cfg.c_th)
     paper, low = with_actions(recorded, list(range(len(selection.actions)))), with_actions(recorded, [-1])
@@ -119,7 +120,8 @@ def clip_task(params: dict, out: str) -> dict:
         entry = {"ceiling": ceiling.to_record(), "policies": metrics, "V": {}}
         if fps == cfg.V_fps:
             for V in cfg.V_values:
-                by_v, _, _ = operating_point(fps, V, platform=cfg.platform)
+                setup = operating_setup(fps, V=V, platform=cfg.platform)
+                by_v = setup.selection
                 s, t, _ = score_policies(
                     paper, gt, by_v, profile, ["lyapunov"], scheduler, cfg.queue_capacity, fps, ceiling
                 )

@@ -29,7 +29,7 @@ from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.replays.scoring import replay_records
 from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.selection.config import DEFAULT_RUN_V
-from flowdet_plugin.selection.operating_point import operating_point
+from flowdet_plugin.selection.operating_point import operating_setup
 from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
 
@@ -84,7 +84,8 @@ def _policy_row(loop, records: list[dict]) -> dict:
 def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
     base = load_scenario(cfg.scenario)
     fps = base.camera.fps
-    selection, profile, point = operating_point(fps, cfg.V, cfg.platform_scale)
+    setup = operating_setup(fps, V=cfg.V, platform_scale=cfg.platform_scale)
+    selection, profile, point = setup.selection, setup.profile, setup.point
     names = [a.name for a in selection.actions]
     levels = []
     for n in cfg.levels:
@@ -230,7 +231,8 @@ def soak(cfg: SoakConfig) -> tuple[dict, str, dict]:
     width, height = parse_camera_size(cfg.size)
     spec = load_scenario(cfg.scenario).with_overrides(camera={"width": width, "height": height})
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
-    selection, profile, _ = operating_point(spec.camera.fps)
+    setup = operating_setup(spec.camera.fps)
+    selection, profile = setup.selection, setup.profile
     step = PerceptionStep(selection, "lyapunov", "model", profile)
     samples, start = [], time.perf_counter()
     for i, frame in enumerate(progress(clip, total=cfg.frames, desc="soak", unit="frame")):

@@ -34,7 +34,7 @@ from flowdet_plugin.scoring.records import score_summary
 from flowdet_plugin.selection.action_sets import ACTION_SETS, ActionSetName, action_set
 from flowdet_plugin.selection.config import default_V
 from flowdet_plugin.selection.controls import UNIFORM_C_TH, odn_action
-from flowdet_plugin.selection.operating_point import Platform, operating_point
+from flowdet_plugin.selection.operating_point import Platform, operating_setup
 from flowdet_plugin.selection.replay import with_actions
 from flowdet_plugin.selection.schedulers import SchedulerName
 from scenarios.catalogue import load_scenario
@@ -118,7 +118,8 @@ def clip_task(params: dict, out: str) -> dict:
     cfg = SwitchingConfig(**params["config"])
     clip = ClipRef(**params["clip"])
     spec = load_scenario(clip.scenario).with_overrides(camera={"fps": cfg.fps})
-    every, profile, point = operating_point(cfg.fps, platform=cfg.platform, actions="full")
+    setup = operating_setup(cfg.fps, platform=cfg.platform, actions="full")
+    every, profile, point = setup.selection, setup.profile, setup.point
     used = {a.name for set_name in cfg.sets for a in action_set(set_name)}
     full = every.model_copy(update={"actions": [a for a in every.actions if a.name in used]})  # what the sets need
     control = odn_action(every.actions, UNIFORM_C_TH).model_copy(update={"name": CONTROL})

@@ -18,7 +18,7 @@ from flowdet_plugin.replays.scoring import replay_records
 from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.selection.config import SelectionConfig, camera_selection
 from flowdet_plugin.selection.latency import LatencyProfile
-from flowdet_plugin.selection.operating_point import operating_point
+from flowdet_plugin.selection.operating_point import operating_setup
 from flowdet_plugin.selection.replay import FrameOutcomes
 from flowdet_plugin.sources.clip import SimulatedClip
 from scenarios.catalogue import load_scenario
@@ -68,7 +68,8 @@ def _point(
 def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     spec = load_scenario(cfg.clip.scenario)
     clip = SimulatedClip(spec, seed=cfg.clip.seed, frames=cfg.frames)
-    selection, profile, point = operating_point(spec.camera.fps, platform_scale=cfg.platform_scale)
+    setup = operating_setup(spec.camera.fps, platform_scale=cfg.platform_scale)
+    selection, profile, point = setup.selection, setup.profile, setup.point
     recorded = record_outcomes(clip, selection, total=clip.rendered_count)
     points = []
     for v in cfg.values:

@@ -22,7 +22,7 @@ from flowdet_plugin.runs.config import CompareConfig, RunConfig
 from flowdet_plugin.runs.run import announce_compute
 from flowdet_plugin.selection.action_sets import action_set
 from flowdet_plugin.selection.config import default_V
-from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, in_force, operating_point
+from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, in_force, operating_setup
 from flowdet_plugin.selection.registry import POLICIES
 from flowdet_plugin.selection.replay import replay
 
@@ -37,7 +37,8 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         )
     fps = info.fps
     compute = cfg.compute_for(info)
-    selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
+    setup = operating_setup(fps, V=cfg.V_used, platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions)
+    selection, profile, point = setup.selection, setup.profile, setup.point
     announce(point)
     announce_compute(compute)
     policies = cfg.policy_names()

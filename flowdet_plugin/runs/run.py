@@ -48,7 +48,7 @@ from flowdet_plugin.scoring.streaming import object_subsets, regime_subsets, str
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName
 from flowdet_plugin.selection.config import DEFAULT_POLICY, default_V
 from flowdet_plugin.selection.latency import LatencySource
-from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, in_force, operating_point
+from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, in_force, operating_setup
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.runs.config import RunConfig
 from flowdet_plugin.sources.recorded import SourceError
@@ -97,7 +97,8 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     refuse_reading_from(out, cfg.inputs())
     check_output_dir(out, overwrite)  # before any work
     fps = info.fps
-    selection, profile, point = operating_point(fps, cfg.V_used, cfg.platform_scale, cfg.platform, cfg.actions)
+    setup = operating_setup(fps, V=cfg.V_used, platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions)
+    selection, profile, point = setup.selection, setup.profile, setup.point
     announce(point)
     compute = cfg.compute_for(info)
     announce_compute(compute)

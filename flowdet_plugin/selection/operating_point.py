@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -95,13 +96,24 @@ def load_warning(loads: dict[str, float]) -> str | None:
     return None
 
 
-def operating_point(
+@dataclass(frozen=True)
+class OperatingSetup:
+    """What a run is set up with: the action set and its weights (``selection``), the latency profile
+    (``profile``) and the operating point they give (``point``: the platform and each action's load)."""
+
+    selection: SelectionConfig
+    profile: LatencyProfile
+    point: OperatingPoint
+
+
+def operating_setup(
     fps: float,
+    *,
     V: float = DEFAULT_RUN_V,
     platform_scale: float | None = None,
     platform: Platform = "measured-here",
     actions: str | Sequence[Action] = "paper",
-) -> tuple[SelectionConfig, LatencyProfile, OperatingPoint]:
+) -> OperatingSetup:
     """An action set (its name in ``action_sets.py``, default the paper's pair, or the actions themselves) at
     camera rate ``fps``, its latency profile, and the loads they give.
 
@@ -122,7 +134,7 @@ def operating_point(
             f"{', '.join(missing)}; use --platform measured-here or --actions paper"
         )
     source = "camera" if follows_camera else "given" if platform_scale is not None else "platform"
-    return selection, profile, point_of(selection, profile, source, platform)
+    return OperatingSetup(selection, profile, point_of(selection, profile, source, platform))
 
 
 def point_of(
