@@ -93,7 +93,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         frames=args.frames,
         renderer=args.renderer,
         with_flow=args.flow,
-        pipelined=args.render_process is not False,
+        render_process=args.render_process is not False,
     )
     with staged_output_dir(out, overwrite=args.overwrite, command="render") as stage:
         writer = ClipWriter(

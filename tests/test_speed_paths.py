@@ -60,7 +60,7 @@ def test_frames_from_the_render_process_equal_one_process_frames(small_spec):
     spec = small_spec("stop_and_go")
     kwargs = dict(seed=5, frames=9, with_flow=True, frame_step=2)
     here = _arrays(SimulatedClip(spec, **kwargs))
-    remote_clip = SimulatedClip(spec, pipelined=True, **kwargs)
+    remote_clip = SimulatedClip(spec, render_process=True, **kwargs)
     remote = _arrays(remote_clip)
     assert len(here) == len(remote) == 5
     for a, b in zip(here, remote):
@@ -70,8 +70,8 @@ def test_frames_from_the_render_process_equal_one_process_frames(small_spec):
 
 def test_a_failing_render_process_is_raised_here_and_an_abandoned_one_ends(small_spec):
     with pytest.raises(RenderProcessError, match="unknown renderer 'nope'"):
-        list(SimulatedClip(small_spec(), seed=1, frames=3, renderer="nope", pipelined=True))
-    frames = iter(SimulatedClip(small_spec(), seed=1, frames=40, pipelined=True))
+        list(SimulatedClip(small_spec(), seed=1, frames=3, renderer="nope", render_process=True))
+    frames = iter(SimulatedClip(small_spec(), seed=1, frames=40, render_process=True))
     next(frames)
     frames.close()  # the caller stops reading: the process is terminated, not left behind
     assert not [p for p in multiprocessing.active_children() if p.name == "flowdet-render"]

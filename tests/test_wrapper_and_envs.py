@@ -28,6 +28,7 @@ def test_wrapper_around_a_plain_highway_env_passes_check_env_and_reports_percept
         check_env(wrapped, skip_render_check=True)
     obs, info = wrapped.reset(seed=5)
     assert obs["image"].shape == (192, 320, 3) and info["flowdet"]["decision"]["frame"] == 0
+    assert info["flowdet_operating_point"]["fps"] == 15.0  # one key for it, in both envs
     obs, _, _, _, info = wrapped.step(1)
     fd = info["flowdet"]
     assert fd["decision"]["frame"] == 1 and fd["frame"]["index"] == 1
@@ -55,6 +56,7 @@ def test_catalogue_scenarios_are_gymnasium_envs_with_perception_in_the_loop():
         check_env(env.unwrapped, skip_render_check=True)
     obs, info = env.reset(seed=4)
     assert obs.shape == (384, 640, 3) and info["flowdet"]["frame"]["index"] == 0
+    assert info["flowdet_operating_point"] == info["operating_point"]  # the old key, for one more release
     steps, truncated = 0, False
     while not truncated:
         obs, reward, terminated, truncated, info = env.step([info["profile_speed"]])

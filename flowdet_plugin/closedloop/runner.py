@@ -147,7 +147,7 @@ def _drive(
     detector = cfg.perception in ("detections", "ground_truth_delayed")
     tracker, function, pending = LeadTracker(), DrivingFunction(cfg.function), DelayedResults()
     records, boxes = [], []
-    world = env.open_world(cfg.seed, remote=cfg.render_process)
+    world = env.open_world(cfg.seed, render_process=cfg.render_process)
     try:
         tick = world.receive()
         while True:

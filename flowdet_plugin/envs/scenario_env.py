@@ -9,8 +9,10 @@
   drives the scripted profile (without the guard);
 - **reward**: progress, ego speed / 40 m/s per step; -1 and ``terminated`` on a collision;
 - **truncated** after the scenario's duration (``frames`` overrides it);
-- ``reset``'s ``info["operating_point"]``: the platform scale (by default following the camera fps)
-  and each action's queue load a/b; the scenario's ``compute`` profile slows the platform over time;
+- ``reset``'s ``info["flowdet_operating_point"]`` (the key ``FlowDetPerception`` uses too; the older
+  ``info["operating_point"]`` holds the same for one more release): the platform scale (by default
+  following the camera fps) and each action's queue load a/b; the scenario's ``compute`` profile
+  slows the platform over time;
 - ``info["flowdet"]``: the frame's ground truth, detections, decision record and scores, as in
   ``FlowDetPerception``. Regimes are labelled causally (``CausalRegimes``): a running env cannot
   look one second ahead as recorded clips do.
@@ -34,7 +36,7 @@ from flowdet_plugin.selection.operating_point import Platform, operating_setup
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.sources.clip import FrameMaker
 from flowdet_plugin.sources.env_camera import CausalRegimes
-from flowdet_plugin.sources.render_process import LocalWorld, RemoteWorld
+from flowdet_plugin.sources.render_process import InProcessWorld, RenderProcessWorld
 from flowdet_plugin.types import Decision, Detections, Frame
 from scenarios.catalogue import load_scenario
 from scenarios.spec import ScenarioSpec
@@ -95,7 +97,7 @@ class ScenarioEnv(gym.Env):
         cam = self.spec_.camera
         self.observation_space = gym.spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8)
         self.action_space = gym.spaces.Box(0.0, MAX_SPEED, (1,), np.float32)
-        self._world = None  # a LocalWorld or RemoteWorld (sources/render_process.py)
+        self._world = None  # a InProcessWorld or RenderProcessWorld (sources/render_process.py)
         self.last_frame: Frame | None = None  # the latest step's Frame, Detections and Decision objects
         self.last_detections: Detections | None = None
         self.last_decision: Decision | None = None
@@ -105,13 +107,13 @@ class ScenarioEnv(gym.Env):
             self._world.close()
         self._world = None
 
-    def open_world(self, seed: int | None = None, remote: bool = False):
+    def open_world(self, seed: int | None = None, render_process: bool = False):
         """Start a new episode's world (tick 0 waits in it) and return its handle: ``receive()`` a tick,
-        ``request(target speed)`` the next. ``remote``: in a second process, simulating and rendering
+        ``request(target speed)`` the next. ``render_process``: in a second process, simulating and rendering
         the next tick while this one perceives the current (the closed-loop runner's schedule)."""
         self._close_world()
         self._seed = self.spec_.seed if seed is None else int(seed)
-        world = RemoteWorld if remote else LocalWorld
+        world = RenderProcessWorld if render_process else InProcessWorld
         self._world = world(self.spec_, self._seed, self.maker, self.renderer_name)
         self._rng = np.random.default_rng([self._seed, 31])
         self._regimes = CausalRegimes(self.fps)
@@ -151,7 +153,8 @@ class ScenarioEnv(gym.Env):
         super().reset(seed=seed)
         self.open_world(seed)
         obs, info, _ = self._observe()
-        return obs, {**info, "operating_point": self.operating_point.model_dump()}
+        point = self.operating_point.model_dump()
+        return obs, {**info, "flowdet_operating_point": point, "operating_point": point}  # the second: deprecated
 
     def step(self, action):
         if self._world is None:

@@ -24,12 +24,12 @@ def record_clip(
     selection: SelectionConfig,
     c_th: float,
     motion_flow: str | None = None,
-    pipelined: bool = False,
+    render_process: bool = False,
 ) -> tuple[list[FrameOutcomes], dict]:
     """Every action of ``selection`` on every frame of the clip (with each box's image motion when
     ``motion_flow`` names a flow estimator), and the clip's COCO ground truth (with times).
-    ``pipelined``: the clip's world in a second process (``SimulatedClip``)."""
-    clip = SimulatedClip(spec, seed=seed, frames=frames, pipelined=pipelined)
+    ``render_process``: the clip's world in a second process (``SimulatedClip``)."""
+    clip = SimulatedClip(spec, seed=seed, frames=frames, render_process=render_process)
     return record_frames(clip, f"flowdet {spec.name} seed {clip.seed}", selection, c_th, motion_flow)
 
 

@@ -58,7 +58,7 @@ def open_frames(
         source = ImageFolder(Path(images), fps, frames)
     else:
         spec = scenario()
-        rendered = SimulatedClip(spec, seed=seed, frames=frames, pipelined=render_process)
+        rendered = SimulatedClip(spec, seed=seed, frames=frames, render_process=render_process)
         return rendered, FrameSourceInfo.of_spec(spec, rendered.seed)
     info = FrameSourceInfo(source.name, source.fps, source.width, source.height, source.identity(), scored=False)
     return source, info

@@ -107,7 +107,7 @@ class SimulatedClip:
     every ``frame_step``-th simulation tick (training data: consecutive frames are near-duplicates);
     the simulation still runs every tick, so frame indices and times stay those of the full clip.
 
-    ``pipelined``: the simulation and the renderer run in a second process, ahead of the caller
+    ``render_process``: the simulation and the renderer run in a second process, ahead of the caller
     (``sources/render_process.py``); the sensor effects stay here, and the ground truth goes to whichever
     side is not the slower (``GroundTruthBalance``). The frames are the same either way, byte for byte.
     """
@@ -120,7 +120,7 @@ class SimulatedClip:
         renderer: str = "tiny",
         with_flow: bool = False,
         frame_step: int = 1,
-        pipelined: bool = False,
+        render_process: bool = False,
     ) -> None:
         if frames is not None and frames <= 0:
             raise ValueError(f"frames must be positive, got {frames}")
@@ -136,7 +136,7 @@ class SimulatedClip:
         self.frames = spec.frame_count if frames is None else int(frames)
         self.renderer_name = renderer
         self.with_flow = with_flow
-        self.pipelined = pipelined
+        self.render_process = render_process
         self.maker = FrameMaker(spec)
         self.body_count = 0  # pybullet bodies after the latest rendered frame
         self.clock = StageClock()  # wall time per stage, in whichever process the stage ran
@@ -152,7 +152,7 @@ class SimulatedClip:
         return int(round(CHANGE_MARGIN * self.spec.camera.fps))
 
     def __iter__(self) -> Iterator[Frame]:
-        if self.pipelined:
+        if self.render_process:
             from flowdet_plugin.sources.render_process import remote_ticks
 
             yield from self._frames(remote_ticks(self))

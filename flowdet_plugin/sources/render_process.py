@@ -8,7 +8,7 @@ script; it uses only what the caller had imported) and spawned elsewhere, and it
 Frames are the same as in one process (the same code on the same inputs); tests pin it.
 
 Two ways to drive it: ``remote_ticks`` streams a recorded clip's ticks (the world runs ahead on the
-scenario's speed profile); ``RemoteWorld`` steps on request (a closed loop: the controller's target
+scenario's speed profile); ``RenderProcessWorld`` steps on request (a closed loop: the controller's target
 speed for tick k+1 is sent, and the world simulates and renders it while the caller perceives tick k).
 
 While it runs, the caller keeps one thread per native pool (torch, OpenCV: ``native_threads``), so
@@ -179,7 +179,7 @@ def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, balanc
     """Child: tick 0, then one more tick per ("step", target speed) request, until ("stop", None)."""
     _child_start(parent_pid)
     try:
-        world = LocalWorld(spec, seed, maker, renderer, balance.in_world)
+        world = InProcessWorld(spec, seed, maker, renderer, balance.in_world)
         try:
             _send(conn, ring, world.receive())
             while (request := conn.recv())[0] == "step":
@@ -191,9 +191,9 @@ def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, balanc
         conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
 
 
-class LocalWorld:
+class InProcessWorld:
     """A ``ScenarioWorld`` driven by requests, in this process: ``receive()`` gives tick 0, then after each
-    ``request(target)`` the next tick (``RemoteWorld``'s protocol, nothing run ahead). ``ground_truth()``:
+    ``request(target)`` the next tick (``RenderProcessWorld``'s protocol, nothing run ahead). ``ground_truth()``:
     whether to extract each tick's ground truth here (``GroundTruthBalance.in_world`` in the render process)."""
 
     def __init__(self, spec, seed: int, maker, renderer: str = "tiny", ground_truth=lambda: True) -> None:
@@ -213,8 +213,8 @@ class LocalWorld:
         self.world.close()
 
 
-class RemoteWorld:
-    """``LocalWorld``'s protocol with the world in a second process: after ``request(target)`` it simulates
+class RenderProcessWorld:
+    """``InProcessWorld``'s protocol with the world in a second process: after ``request(target)`` it simulates
     and renders the next tick while the caller works; ``receive()`` waits for it. Requests and ticks go
     through a pipe, sent by the calling thread (a Queue's feeder thread would wait for the GIL while the
     caller works)."""
