@@ -508,18 +508,8 @@ def _run_options() -> argparse.ArgumentParser:
     return shared
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="flowdet", description=DESCRIPTION, epilog=EXAMPLES, formatter_class=HelpFormatter
-    )
-    sub = parser.add_subparsers(
-        dest="command",
-        required=True,
-        metavar="COMMAND",
-        parser_class=functools.partial(argparse.ArgumentParser, formatter_class=HelpFormatter),
-    )
-    sub.add_parser("scenarios", help="list the scenario catalogue").set_defaults(func=_cmd_scenarios)
-
+def _add_render(sub) -> None:
+    """``flowdet render`` and its options."""
     render = sub.add_parser("render", help="render a labelled clip of a scenario")
     render.add_argument("scenario", help="catalogue name or path of a scenario YAML file")
     render.add_argument("--frames", type=int, help="number of frames (default: the scenario's duration)")
@@ -534,6 +524,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--overwrite", action="store_true", help="replace a non-empty output directory")
     render.set_defaults(func=_cmd_render)
 
+
+def _add_dataset(sub) -> None:
+    """``flowdet dataset`` and its options."""
     dataset = sub.add_parser("dataset", help="export COCO + YOLO training/evaluation data across the catalogue")
     dataset.add_argument("--out", required=True, help="output directory (COCO json + YOLO labels + images)")
     dataset.add_argument("--scenarios", nargs="*", help="scenario names or YAML paths (default: whole catalogue)")
@@ -551,6 +544,9 @@ def build_parser() -> argparse.ArgumentParser:
     dataset.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     dataset.set_defaults(func=_cmd_dataset)
 
+
+def _add_train_detector(sub) -> None:
+    """``flowdet train-detector`` and its options."""
     train = sub.add_parser("train-detector", help="train a detector on simulator renders (seeds >= 10000)")
     train.add_argument("--model", choices=["tiny", "complex"], required=True, help="the detector design to train")
     train.add_argument(
@@ -578,6 +574,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     train.set_defaults(func=_cmd_train_detector)
 
+
+def _add_eval_detector(sub) -> None:
+    """``flowdet eval-detector`` and its options."""
     evaluate = sub.add_parser("eval-detector", help="score a detector on held-out seeds (< 10000)")
     evaluate.add_argument(
         "--model", default="tiny", help="tiny, complex, a .safetensors file or a .onnx model (with .layout.json)"
@@ -608,6 +607,9 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     evaluate.set_defaults(func=_cmd_eval_detector)
 
+
+def _add_export_onnx(sub) -> None:
+    """``flowdet export-onnx`` and its options."""
     export = sub.add_parser("export-onnx", help="export a detector to ONNX with its layout declaration")
     export.add_argument("--model", default="tiny", help="tiny, complex or a .safetensors file")
     export.add_argument(
@@ -623,7 +625,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     export.set_defaults(func=_cmd_export_onnx)
 
-    shared = _run_options()
+
+def _add_run(sub, shared: argparse.ArgumentParser) -> None:
+    """``flowdet run`` and its options."""
     run = sub.add_parser(
         "run",
         parents=[shared],
@@ -653,6 +657,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output directory (default runs/run_SCENARIO_POLICY)")
     run.set_defaults(func=_cmd_run)
 
+
+def _add_compare(sub, shared: argparse.ArgumentParser) -> None:
+    """``flowdet compare`` and its options."""
     compare = sub.add_parser(
         "compare", parents=[shared], help="every policy on the same rendered frames (the paper's Fig. 4)"
     )
@@ -663,6 +670,9 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--out", required=True, help="output directory (compare.json, compare.md, report.html)")
     compare.set_defaults(func=_cmd_compare)
 
+
+def _add_train_policy(sub) -> None:
+    """``flowdet train-policy`` and its options."""
     policy = sub.add_parser(
         "train-policy", help="train the REINFORCE baseline (Comp3) on recorded traces of training seeds"
     )
@@ -686,6 +696,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     policy.set_defaults(func=_cmd_train_policy)
 
+
+def _add_sweep(sub) -> None:
+    """``flowdet sweep`` and its options."""
     sweep = sub.add_parser(
         "sweep", help="run a sweep YAML (scenarios x seeds x policies x V ...), resumable, locally or on Ray"
     )
@@ -696,6 +709,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     sweep.set_defaults(func=_cmd_sweep)
 
+
+def _add_test_scenarios(sub) -> None:
+    """``flowdet test-scenarios`` and its options."""
     tests = sub.add_parser("test-scenarios", help="closed-loop scenario tests against their criteria; JUnit XML")
     tests.add_argument(
         "scenarios",
@@ -736,6 +752,9 @@ def build_parser() -> argparse.ArgumentParser:
     tests.add_argument("--out", default="runs/scenario_tests", help="junit.xml, aggregate.md and one folder per run")
     tests.set_defaults(func=_cmd_test_scenarios)
 
+
+def _add_experiment(sub) -> None:
+    """``flowdet experiment`` and its options."""
     experiment = sub.add_parser("experiment", help="the paper's tables and figure from ground truth (held-out seeds)")
     experiment.add_argument(
         "name",
@@ -794,6 +813,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     experiment.set_defaults(func=_cmd_experiment)
 
+
+def _add_report(sub) -> None:
+    """``flowdet report`` and its options."""
     report = sub.add_parser(
         "report", help="(re)build report.html of a run, compare, test-scenarios, sweep or experiment folder"
     )
@@ -801,6 +823,33 @@ def build_parser() -> argparse.ArgumentParser:
         "folder", metavar="DIR", help="a folder that one of those commands wrote (a sweep's run pages are rebuilt too)"
     )
     report.set_defaults(func=_cmd_report)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The `flowdet` command line: one short function per command adds its parser."""
+    parser = argparse.ArgumentParser(
+        prog="flowdet", description=DESCRIPTION, epilog=EXAMPLES, formatter_class=HelpFormatter
+    )
+    sub = parser.add_subparsers(
+        dest="command",
+        required=True,
+        metavar="COMMAND",
+        parser_class=functools.partial(argparse.ArgumentParser, formatter_class=HelpFormatter),
+    )
+    sub.add_parser("scenarios", help="list the scenario catalogue").set_defaults(func=_cmd_scenarios)
+    _add_render(sub)
+    _add_dataset(sub)
+    _add_train_detector(sub)
+    _add_eval_detector(sub)
+    _add_export_onnx(sub)
+    shared = _run_options()
+    _add_run(sub, shared)
+    _add_compare(sub, shared)
+    _add_train_policy(sub)
+    _add_sweep(sub)
+    _add_test_scenarios(sub)
+    _add_experiment(sub)
+    _add_report(sub)
     return parser
 
 
