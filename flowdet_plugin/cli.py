@@ -17,6 +17,7 @@ from flowdet_plugin.common.camera_size import parse_camera_size
 from flowdet_plugin.common.progress import progress
 from flowdet_plugin.common.sigterm import Terminated, sigterm_as_interrupt
 from flowdet_plugin.export.clip_writer import ClipWriter
+from flowdet_plugin.export.coco_merge import CocoMerge
 from flowdet_plugin.export.staging import (
     OutputDirError,
     check_output_dir,
@@ -127,7 +128,7 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
     if args.split == "eval" and max(seeds) >= TRAIN_SEED_MIN:
         raise ValueError(f"--seeds: evaluation data uses seeds < {TRAIN_SEED_MIN}, got {max(seeds)}")
     specs = [load_scenario(name) for name in (args.scenarios or catalogue_names())]
-    merged = {"images": [], "annotations": [], "categories": None}
+    merge = CocoMerge()
     with staged_output_dir(Path(args.out), overwrite=args.overwrite, command="dataset") as stage:
         for spec in specs:
             for seed in seeds:
@@ -135,27 +136,9 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
                 clip = SimulatedClip(spec, seed=seed, frames=args.frames, renderer=args.renderer)
                 writer = ClipWriter(stage / name, spec.camera.fps, f"flowdet {name}", preview=False, yolo=True)
                 _write_clip(clip, writer, name)
-                coco = writer.coco.to_dict()
-                id_offset = len(merged["images"])
-                for image in coco["images"]:
-                    merged["images"].append(
-                        {
-                            **image,
-                            "id": image["id"] + id_offset,
-                            "file_name": f"{name}/{image['file_name']}",
-                            "clip": name,
-                        }
-                    )
-                for ann in coco["annotations"]:
-                    merged["annotations"].append(
-                        {**ann, "id": len(merged["annotations"]) + 1, "image_id": ann["image_id"] + id_offset}
-                    )
-                merged["categories"] = coco["categories"]
-        merged["info"] = {
-            "description": f"flowdet {args.split} dataset",
-            "seeds": seeds,
-            "scenarios": [s.name for s in specs],
-        }
+                merge.add(name, writer.coco.to_dict())
+        info = {"description": f"flowdet {args.split} dataset", "seeds": seeds, "scenarios": [s.name for s in specs]}
+        merged = merge.to_dict(info)
         (stage / "annotations.coco.json").write_text(json.dumps(merged))
         names = [c["name"] for c in merged["categories"]]
         (stage / "dataset.yaml").write_text(
