@@ -58,9 +58,11 @@ class CameraModel:
 
     @property
     def world_to_camera(self) -> np.ndarray:
+        """4x4 world-to-camera transform, the inverse of ``camera_to_world``."""
         return np.linalg.inv(self.camera_to_world)
 
     def to_record(self) -> dict:
+        """The camera as a record of plain numbers (the pose rounded to 6 decimals)."""
         return {
             "width": self.width,
             "height": self.height,
@@ -101,6 +103,7 @@ class Box3D:
     yaw: float
 
     def to_record(self) -> dict:
+        """The box as a record of plain floats (centre and size to 4 decimals, yaw to 6)."""
         return {
             "center": [round(float(c), 4) for c in self.center],
             "size": [round(float(s), 4) for s in self.size],
@@ -136,6 +139,7 @@ class GroundTruthObject:
     box3d: Box3D
 
     def to_record(self) -> dict:
+        """JSON-ready record of the object, rounded (boxes [px] to 3 decimals), with its 3-D box."""
         rnd = lambda box: None if box is None else [round(float(v), 3) for v in box]  # noqa: E731
         return {
             "track_id": self.track_id,
@@ -219,6 +223,7 @@ class VehicleState:
     height: float
 
     def box3d(self) -> Box3D:
+        """The vehicle's oriented 3-D box, centred at half its height above the ground."""
         return Box3D((self.x, self.y, self.height / 2), (self.length, self.width, self.height), self.yaw)
 
     def pose_matrix(self) -> np.ndarray:
@@ -307,6 +312,7 @@ class Detections:
 
     @classmethod
     def empty(cls, class_names: tuple[str, ...]) -> Detections:
+        """No detections, for these class names."""
         z = np.zeros(0, np.int64)
         return cls(
             np.zeros((0, 4), np.float32),
@@ -372,7 +378,9 @@ class Decision:
 
     @property
     def skipped(self) -> bool:
+        """Whether the scheduler skipped this frame (``action`` is SKIPPED)."""
         return self.action == SKIPPED
 
     def to_record(self) -> dict:
+        """The decision as a plain dict of its fields."""
         return asdict(self)

@@ -31,6 +31,7 @@ class CameraRig:
         return self.width / (2.0 * np.tan(np.radians(self.hfov_deg) / 2.0))
 
     def camera_to_ego(self) -> np.ndarray:
+        """4x4 camera-to-ego transform: OpenCV camera axes, pitched down by ``pitch_deg``, at the mount [m]."""
         p = np.radians(self.pitch_deg)
         z_axis = np.array([np.cos(p), 0.0, -np.sin(p)])  # forward, pitched down
         x_axis = np.array([0.0, -1.0, 0.0])  # right of the vehicle

@@ -48,6 +48,7 @@ class Lighting:
     specular: float = 0.05
 
     def direction(self) -> list[float]:
+        """Unit vector towards the sun in the world frame (z up), from its azimuth and elevation."""
         az, el = np.radians(self.sun_azimuth_deg), np.radians(self.sun_elevation_deg)
         return [float(np.cos(el) * np.cos(az)), float(np.cos(el) * np.sin(az)), float(np.sin(el))]
 
@@ -260,6 +261,7 @@ class PybulletRenderer:
         return pybullet.getNumBodies(physicsClientId=self._client)
 
     def close(self) -> None:
+        """Disconnects from pybullet and removes the scene's temporary mesh and texture files."""
         if self._client is not None and pybullet.isConnected(self._client):
             pybullet.disconnect(self._client)
         self._client = None

@@ -37,6 +37,7 @@ class MeshBuilder:
             self._count += 2 * len(pairs)
 
     def flush(self) -> None:
+        """Turns the strips gathered so far into one mesh (vertices, triangle indices, UVs) appended to ``meshes``."""
         if not self._strips:
             return
         indices, base = [], 0
@@ -78,6 +79,7 @@ def _line_pieces(line: LaneLine) -> list[np.ndarray]:
 
 
 def road_meshes(geometry: RoadGeometry) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Asphalt meshes of the lane strips, with tiling UVs."""
     builder = MeshBuilder(ROAD_Z, ASPHALT_TILE)
     for left, right in geometry.lane_strips:
         builder.add_strip(left, right)
@@ -86,6 +88,7 @@ def road_meshes(geometry: RoadGeometry) -> list[tuple[np.ndarray, np.ndarray, np
 
 
 def marking_meshes(geometry: RoadGeometry) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Meshes of the lane markings, ``LINE_WIDTH`` wide, solid or dashed, just above the road."""
     builder = MeshBuilder(MARKING_Z, None)
     for line in geometry.lines:
         for piece in _line_pieces(line):

@@ -26,9 +26,11 @@ class SensorEffects:
 
     @property
     def needs_motion(self) -> bool:
+        """Whether ``apply`` needs the backward flow (motion blur is on)."""
         return self.blur_shutter > 0.0
 
     def exposure_gain(self, t: float) -> float:
+        """The exposure gain at time ``t`` [s]."""
         return self.exposure_base * (1.0 + self.exposure_amplitude * np.sin(2 * np.pi * t / self.exposure_period))
 
     def apply(

@@ -114,4 +114,5 @@ def vehicle_parts(category: str, length: float, width: float, height: float) -> 
 
 
 def part_colour(role: str, paint: tuple[float, float, float]) -> tuple[float, float, float]:
+    """RGB colour of a vehicle part by its role: the vehicle's ``paint``, or the fixed glass, tyre or cargo colour."""
     return {"paint": paint, "glass": GLASS, "tyre": TYRE, "cargo": CARGO}[role]

@@ -33,6 +33,7 @@ class FastRoad(Road):
     _lane_coordinates: dict | None = None  # (id(lane), id(entity)) -> (longitudinal [m], on the lane)
 
     def act(self) -> None:
+        """highway-env's ``act``, with lane coordinates kept until it returns."""
         self._lane_coordinates = {}
         try:
             super().act()
@@ -51,6 +52,7 @@ class FastRoad(Road):
         return known
 
     def neighbour_vehicles(self, vehicle, lane_index=None):
+        """highway-env's leader and follower search on the lane, reading the lane coordinates kept during ``act``."""
         if self._lane_coordinates is None or self.neighbour_vehicles_connected_lanes:
             return super().neighbour_vehicles(vehicle, lane_index)
         lane_index = lane_index or vehicle.lane_index
@@ -72,6 +74,7 @@ class FastRoad(Road):
         return v_front, v_rear
 
     def step(self, dt: float) -> None:
+        """Steps every vehicle by ``dt`` [s], then runs highway-env's collision checks for the pairs that can touch."""
         vehicles = self.vehicles
         for vehicle in vehicles:
             vehicle.step(dt)

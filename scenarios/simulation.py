@@ -51,6 +51,8 @@ class EgoSpeedCommand:
         return piecewise_value(self._spec.profile, t, self._spec.loop, "speed")
 
     def update(self, t: float, dt: float) -> float:
+        """The commanded speed [m/s] after a step of ``dt`` [s] towards the profile's target at time ``t`` [s],
+        within the acceleration limits."""
         step = self.profile_target(t) - self.commanded
         step = float(np.clip(step, -self._spec.max_deceleration * dt, self._spec.max_acceleration * dt))
         self.commanded += step
@@ -421,4 +423,5 @@ class ScenarioSimulation:
         return SimSnapshot(tick=self.tick, t=self.t, ego=ego_state(self.ego), vehicles=tuple(vehicles))
 
     def close(self) -> None:
+        """Closes the highway-env environment."""
         self.env.close()

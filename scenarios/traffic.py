@@ -17,6 +17,8 @@ class ProfiledIDMVehicle(IDMVehicle):
     HOLD_GAIN = 2.0  # [1/s] exponential decay rate of the speed while holding
 
     def act(self, action=None) -> None:
+        """IDM/MOBIL's action; with a target speed of 0 it never accelerates, and below ``HOLD_SPEED`` it decays
+        the speed to 0 (holding the brake)."""
         super().act(action)
         if self.target_speed < 0.05:
             if self.speed > self.HOLD_SPEED:
@@ -49,6 +51,7 @@ class ScriptedLeadVehicle(IDMVehicle):
         self.hold_heading = False  # True: drive straight on (an offset from the lane centre is kept, straight lanes)
 
     def act(self, action=None) -> None:
+        """Lane keeping (or a fixed heading), bounded acceleration towards ``scripted_speed``; nothing once crashed."""
         super().act(action)  # steering: lane keeping (to its target lane: a scripted lane change)
         if self.crashed:
             return

@@ -51,6 +51,7 @@ BODY_COLOURS: tuple[tuple[float, float, float], ...] = (
 
 
 def models_of(category: str) -> tuple[VehicleModel, ...]:
+    """The vehicle models of ``category``, in catalogue order."""
     return tuple(m for m in VEHICLE_MODELS if m.category == category)
 
 
@@ -64,4 +65,5 @@ def sample_model(rng: np.random.Generator, class_mix: dict[str, float]) -> Vehic
 
 
 def sample_colour(rng: np.random.Generator) -> tuple[float, float, float]:
+    """A body colour (RGB in [0, 1]) drawn uniformly from ``BODY_COLOURS``."""
     return BODY_COLOURS[int(rng.integers(len(BODY_COLOURS)))]

@@ -18,6 +18,8 @@ TAU_S = 0.6  # [s] highway-env ControlledVehicle.TAU_ACC
 
 
 class AccConfig(BaseModel):
+    """The ACC's Intelligent Driver Model parameters."""
+
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     time_headway_s: float = Field(1.5, gt=0.0, description="T [s]")
     standstill_gap_m: float = Field(4.0, ge=0.0, description="s0 [m]")
@@ -33,6 +35,7 @@ class AccController:
         self.config = config or AccConfig()
 
     def acceleration(self, speed: float, set_speed: float, lead: LeadEstimate | None) -> float:
+        """The IDM acceleration [m/s^2] at ``speed`` towards ``set_speed`` [m/s] behind the lead, within the limits."""
         c = self.config
         v, v0 = max(speed, 0.0), max(set_speed, 0.1)
         accel = c.max_acceleration * (1.0 - (v / v0) ** 4)
@@ -46,4 +49,5 @@ class AccController:
         return min(max(accel, -c.max_deceleration), c.max_acceleration)
 
     def target_speed(self, speed: float, set_speed: float, lead: LeadEstimate | None) -> float:
+        """The target speed [m/s] that gives the IDM acceleration through highway-env's speed loop (at least 0)."""
         return max(0.0, speed + self.acceleration(speed, set_speed, lead) * TAU_S)

@@ -21,6 +21,9 @@ STANDSTILL = 0.1  # [m/s] below this the ego stands
 
 
 class AebConfig(BaseModel):
+    """The AEB's settings: warning and braking TTCs [s], deceleration bounds [m/s^2], demand margin, stop gap [m]
+    and confirmation ticks."""
+
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     fcw_ttc_s: float = Field(2.6, gt=0.0, description="warn when the TTC falls to this [s]")
     brake_ttc_s: float = Field(1.6, gt=0.0, description="brake when the TTC falls to this [s]")
@@ -49,6 +52,8 @@ class Aeb:
         self._demand = 0.0
 
     def deceleration(self, speed: float, lead: LeadEstimate | None) -> float:
+        """The braking demand [m/s^2] at ego ``speed`` [m/s] given the lead estimate (0: no braking); updates
+        ``warned`` and ``braking``."""
         c = self.config
         if speed < STANDSTILL:
             return self._demand if self.braking else 0.0  # at a standstill it holds the brake

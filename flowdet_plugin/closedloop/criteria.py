@@ -28,6 +28,8 @@ QUEUE_LIMITS = {"max_queue_mean": "queue_mean", "max_queue_max": "queue_max"}
 
 @dataclass(frozen=True)
 class CriterionResult:
+    """One criterion's verdict: the measured value, its limit, whether it passed, and why it was skipped if so."""
+
     name: str
     value: float | bool | None
     limit: float | bool
@@ -40,10 +42,12 @@ class CriterionResult:
         return "skipped" if self.skipped else "passed" if self.passed else "failed"
 
     def message(self) -> str:
+        """One line: name, value, limit and verdict."""
         verdict = f"skipped: {self.skipped}" if self.skipped else "passed" if self.passed else "FAILED"
         return f"{self.name}: {self.value} (limit {self.limit}) {verdict}"
 
     def to_record(self) -> dict:
+        """The result as a plain dict of its fields."""
         return asdict(self)
 
 

@@ -22,6 +22,7 @@ class DelayedResults:
         self._order = count()
 
     def push(self, available_t: float, result: Any) -> None:
+        """Adds ``result``, available from ``available_t`` [s]."""
         heapq.heappush(self._heap, (available_t, next(self._order), result))
 
     def ready(self, now: float) -> list[Any]:

@@ -16,6 +16,8 @@ from flowdet_plugin.closedloop.lead import LeadEstimate
 
 
 class FunctionConfig(BaseModel):
+    """Which controllers the driving function runs: an ACC, an AEB, or both."""
+
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
     acc: AccConfig | None = Field(default_factory=AccConfig, description="null: hold the set speed (no ACC)")
     aeb: AebConfig | None = Field(None, description="null: no AEB")
@@ -37,6 +39,7 @@ class DrivingFunction:
         self.demand = 0.0  # [m/s^2] the AEB's braking demand at the last tick
 
     def target_speed(self, speed: float, set_speed: float, lead: LeadEstimate | None) -> float:
+        """The target speed [m/s] for this tick: the ACC's (or the set speed), lowered for the AEB's demand."""
         command = set_speed if self.acc is None else self.acc.target_speed(speed, set_speed, lead)
         self.demand = 0.0 if self.aeb is None else self.aeb.deceleration(speed, lead)
         if self.demand > 0.0:

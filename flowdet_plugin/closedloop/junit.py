@@ -60,4 +60,5 @@ def _testcase(suite: ET.Element, c: dict, result: str) -> None:
 
 
 def write_junit(path: Path, cases: list[dict]) -> None:
+    """Writes the cases' JUnit XML to ``path`` atomically."""
     atomic_write_text(path, junit_xml(cases))

@@ -33,6 +33,8 @@ def pick_lead(
 
 @dataclass(frozen=True)
 class LeadEstimate:
+    """The tracked lead: bumper gap [m] and its rate [m/s] (negative: closing)."""
+
     gap_m: float  # bumper to bumper [m]
     rate_mps: float  # d gap / dt [m/s]; negative = closing
 
@@ -47,6 +49,7 @@ class LeadTracker:
         self.reset()
 
     def reset(self) -> None:
+        """Drops the track: no gap, zero rate."""
         self._gap: float | None = None
         self._rate = 0.0
         self._t = 0.0

@@ -11,6 +11,8 @@ from flowdet_plugin.common.plotting import plt
 
 
 def plot_closed_loop(trace: list[dict], path: Path) -> None:
+    """Draws a closed-loop trace into the PNG ``path``: speeds and command, true and estimated gap, and the queue
+    when a detector ran; a collision marked in red."""
     t = np.array([r["t"] for r in trace])
     cl = [r["closed_loop"] for r in trace]
     nan = float("nan")

@@ -40,8 +40,10 @@ def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
 
 
 def atomic_write_text(path: Path, text: str) -> None:
+    """Writes ``text`` to ``path`` atomically."""
     atomic_write(path, lambda p: p.write_text(text))
 
 
 def atomic_write_json(path: Path, data) -> None:
+    """Writes ``data`` to ``path`` atomically as indented JSON with a final newline."""
     atomic_write_text(path, json.dumps(data, indent=2) + "\n")

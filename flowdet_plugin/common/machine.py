@@ -28,9 +28,11 @@ class StealMeter:
         self.start()
 
     def start(self) -> None:
+        """Starts a new measurement interval from the current CPU counters."""
         self._steal, self._total = _cpu_ticks()
 
     def fraction(self) -> float | None:
+        """Share of CPU time stolen since ``start()`` (3 decimals); None where no CPU time was counted."""
         steal, total = _cpu_ticks()
         return round((steal - self._steal) / (total - self._total), 3) if total > self._total else None
 

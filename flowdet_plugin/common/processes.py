@@ -12,6 +12,7 @@ THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def worker_threads(workers: int) -> int:
+    """Native threads per worker: the CPU count shared among ``workers``, at least 1."""
     return max(1, (os.cpu_count() or 1) // max(1, workers))
 
 

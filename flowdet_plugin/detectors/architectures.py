@@ -16,6 +16,8 @@ ANCHORS_PER_CELL = 3
 
 @dataclass(frozen=True)
 class Design:
+    """A registered detector design: network shape, input size (w, h) [px] and output strides [px]."""
+
     arch: ArchSpec
     input_size: tuple[int, int]  # (w, h) [px]
     strides: tuple[int, ...] = STRIDES

@@ -42,6 +42,7 @@ class DenseGrid:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """(rows, cols) of the grid."""
         return self.confidence.shape[:2]
 
 

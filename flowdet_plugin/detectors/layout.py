@@ -41,6 +41,7 @@ class GridSpec(BaseModel):
 
     @property
     def num_anchors(self) -> int:
+        """Number of anchor slots per cell (K)."""
         return len(self.anchors)
 
 
@@ -66,6 +67,7 @@ class DenseLayout(BaseModel):
 
     @property
     def num_classes(self) -> int:
+        """Number of classes (C)."""
         return len(self.class_names)
 
     def grid_shape(self, index: int) -> tuple[int, int]:

@@ -52,6 +52,7 @@ class GridModel(ABC):
         """(B, h, w, 3) uint8 RGB at the layout's input size -> raw grids (B, K*(5+C), rows, cols)."""
 
     def prepare(self, rgb: np.ndarray) -> np.ndarray:
+        """An HxWx3 uint8 RGB image resized to the layout's input size (an error for any other array)."""
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f"image: expected an HxWx3 uint8 RGB array, got {rgb.dtype} {rgb.shape}")
         return resize_to_input(rgb, (self.layout.input_width, self.layout.input_height))
@@ -69,6 +70,7 @@ class GridModel(ABC):
         return self.dense_batch([rgb])[0]
 
     def decode(self, grids: Sequence[DenseGrid], thresholds: Thresholds = 0.5, nms_iou: float = NMS_IOU) -> Detections:
+        """Detections from dense grids at a scalar or per-cell confidence threshold, then NMS at ``nms_iou``."""
         return decode(grids, thresholds, self.layout.class_names, nms_iou)
 
     def detect(self, rgb: np.ndarray, thresholds: Thresholds = 0.5, nms_iou: float = NMS_IOU) -> Detections:
@@ -138,10 +140,12 @@ class TorchDetector(GridModel):
         self.net = fuse_batchnorm(net).to(self.device, self.dtype).to(memory_format=torch.channels_last)
 
     def to_tensor(self, batch: np.ndarray) -> torch.Tensor:
+        """A (B, h, w, 3) uint8 batch as a (B, 3, h, w) tensor in [0, 1] on the device, channels-last."""
         x = torch.from_numpy(np.ascontiguousarray(batch)).to(self.device).permute(0, 3, 1, 2).to(self.dtype).div_(255.0)
         return x.contiguous(memory_format=torch.channels_last)
 
     def raw_outputs(self, batch: np.ndarray) -> list[np.ndarray]:
+        """The network's raw grids as float32 arrays (``GridModel.raw_outputs``)."""
         with native_threads(INFERENCE_THREADS), torch.inference_mode():
             return [o.float().cpu().numpy() for o in self.net(self.to_tensor(batch))]
 
@@ -154,6 +158,7 @@ def weights_path(name_or_path: str | Path) -> Path:
 
 
 def default_device() -> str:
+    """``cuda`` where torch sees a GPU, else ``cpu``."""
     return "cuda" if torch.cuda.is_available() else "cpu"
 
 

@@ -35,6 +35,7 @@ class ArchSpec(BaseModel):
 
 
 def conv_bn(c_in: int, c_out: int, k: int = 3, stride: int = 1) -> nn.Sequential:
+    """Conv2d (``k`` x ``k``, same padding, no bias) + BatchNorm2d + LeakyReLU(0.1)."""
     return nn.Sequential(
         nn.Conv2d(c_in, c_out, k, stride, k // 2, bias=False), nn.BatchNorm2d(c_out), nn.LeakyReLU(0.1, inplace=True)
     )
@@ -48,6 +49,7 @@ class Residual(nn.Module):
         self.body = nn.Sequential(conv_bn(c, c // 2, 1), conv_bn(c // 2, c, 3))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``x`` plus the bottleneck's output."""
         return x + self.body(x)
 
 

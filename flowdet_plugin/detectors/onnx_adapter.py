@@ -36,10 +36,12 @@ class OnnxDeclaration(BaseModel):
 
 
 def declaration_path(model_path: Path) -> Path:
+    """The layout declaration beside an ONNX model: ``model.onnx`` -> ``model.layout.json``."""
     return Path(model_path).with_suffix(".layout.json")
 
 
 def read_declaration(path: Path) -> OnnxDeclaration:
+    """The declaration in the JSON file ``path``; a ``ValueError`` names the file and field."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: layout declaration not found (expected beside the .onnx model)")
@@ -102,6 +104,7 @@ class OnnxDetector(GridModel):
         )
 
     def raw_outputs(self, batch: np.ndarray) -> list[np.ndarray]:
+        """The graph's raw grids, each checked against the declared layout's shape (``GridModel.raw_outputs``)."""
         x = np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32) * np.float32(
             self.declaration.pixel_scale
         )

@@ -150,6 +150,7 @@ class ScenarioEnv(gym.Env):
         return frame.rgb, info, tick
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Opens a new episode's world and perceives tick 0 (``info`` also holds the operating point)."""
         super().reset(seed=seed)
         self.open_world(seed)
         obs, info, _ = self._observe()
@@ -157,6 +158,7 @@ class ScenarioEnv(gym.Env):
         return obs, {**info, "flowdet_operating_point": point, "operating_point": point}  # the second: deprecated
 
     def step(self, action):
+        """Drives the ego at the target speed [m/s] (clipped to [0, ``MAX_SPEED``]) for one frame and perceives it."""
         if self._world is None:
             raise RuntimeError("step() before reset()")
         target = float(np.clip(np.asarray(action, np.float64).reshape(-1)[0], 0.0, MAX_SPEED))
@@ -167,9 +169,11 @@ class ScenarioEnv(gym.Env):
         return obs, reward, crashed, self._index >= self.frames, info
 
     def render(self):
+        """The latest frame's camera image with ``render_mode='rgb_array'``, else None."""
         return None if self.render_mode is None or self.last_frame is None else self.last_frame.rgb
 
     def close(self) -> None:
+        """Closes the world and the perception step."""
         self._close_world()
         self.perception.close()
         super().close()

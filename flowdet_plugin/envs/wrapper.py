@@ -114,6 +114,8 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return ({"observation": obs, "image": frame.rgb} if self.image_observation else obs), info
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Resets the env and the perception, builds the episode's camera and perceives the first frame
+        (``info`` also holds ``flowdet_operating_point``)."""
         obs, info = self.env.reset(seed=seed, options=options)
         if self._camera is not None:
             self._camera.close()
@@ -128,11 +130,13 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, {**info, "flowdet_operating_point": self.operating_point.model_dump()}
 
     def step(self, action):
+        """Steps the env and perceives the new frame (``info["flowdet"]``)."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         obs, info = self._perceive(obs, info)
         return obs, reward, terminated, truncated, info
 
     def close(self) -> None:
+        """Closes the camera, then the wrapped env."""
         if self._camera is not None:
             self._camera.close()
             self._camera = None

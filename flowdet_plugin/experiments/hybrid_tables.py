@@ -114,6 +114,8 @@ def table3(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
 
 
 def flow_epe_table(epe: dict) -> str:
+    """Markdown table of each OFEN's EPE [px] overall, on vehicles, on background, per regime and per
+    ground-truth magnitude band, with each band's pixel share below."""
     if not epe:
         return "(no flow estimators)"
     any_entry = next(iter(epe.values()))
@@ -139,6 +141,8 @@ def flow_epe_table(epe: dict) -> str:
 
 
 def separation_table(separation: dict) -> str:
+    """Markdown table of threshold separation per OFEN:variant and regime: median thresholds of object /
+    other cells and the AUC (``SeparationStats``)."""
     regimes = [r for r in REGIMES if any(r in v for v in separation.values())]
     header = ["OFEN:variant"] + [f"{r} {k}" for r in regimes for k in ("obj / other", "AUC")]
     rows = []
@@ -284,6 +288,7 @@ def paper_claims(run: ShadowRun, scores: dict, subsets: list[str]) -> list[dict]
 
 
 def claims_table(claims: list[dict]) -> str:
+    """Markdown table of the paper's claims recomputed (``paper_claims``): changes in %, points and mAP50."""
     header = [
         "model",
         "variant",

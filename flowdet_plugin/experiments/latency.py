@@ -193,6 +193,7 @@ def table4(cfg: LatencyConfig, measurements: list[dict]) -> tuple[dict, str, dic
 
 
 def fmt_pct(fraction: float | None) -> str:
+    """A fraction as a whole percentage, ``unknown`` for None."""
     return "unknown" if fraction is None else f"{100 * fraction:.0f}%"
 
 

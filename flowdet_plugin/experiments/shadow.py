@@ -54,10 +54,12 @@ class System:
 
     @property
     def hybrid_label(self) -> str:
+        """The label of the Hybrid system of this model, OFEN and variant (``model+ofen:variant``)."""
         return f"{self.model}+{self.ofen}:{self.variant}"
 
     @property
     def label(self) -> str:
+        """The system's name in every table, by kind."""
         return {
             "odn": self.model,
             "hybrid": self.hybrid_label,
@@ -92,6 +94,7 @@ class SeparationStats:
         self.hist: dict[tuple[str, bool], np.ndarray] = defaultdict(lambda: np.zeros(SEPARATION_BINS, np.int64))
 
     def update(self, maps: list[np.ndarray], object_cells: list[np.ndarray], regime: str) -> None:
+        """Adds one frame's cell thresholds to the regime's histograms (per grid: a threshold map, its object cells)."""
         for m, obj in zip(maps, object_cells):
             for is_object in (True, False):
                 values = m[obj] if is_object else m[~obj]
@@ -111,6 +114,7 @@ class SeparationStats:
         return round(float((objects * (higher + 0.5 * others)).sum() / (objects.sum() * others.sum())), 4)
 
     def compute(self) -> dict:
+        """Per regime and overall: cell counts, median threshold of object and other cells, and the AUC."""
         out = {}
         for regime in sorted({r for r, _ in self.hist} | {"overall"}):
             if regime == "overall":
@@ -143,6 +147,7 @@ class ShadowRun:
     flow_frames: int = 0
 
     def record(self, system: System, dets: Detections) -> None:
+        """Appends ``system``'s detections of the current frame, registering the system under its label."""
         self.systems.setdefault(system.label, system)
         self.outputs[system.label].append(dets)
 

@@ -47,6 +47,9 @@ def rss_mb() -> float:
 
 
 class StressConfig(BaseModel):
+    """What ``flowdet experiment stress`` runs: the scenario, the vehicle counts, the frames per level and the
+    policies replayed."""
+
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     scenario: str = "dense_traffic"
     seed: int = Field(default=7, ge=0, lt=10000)
@@ -82,6 +85,8 @@ def _policy_row(loop, records: list[dict]) -> dict:
 
 
 def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
+    """Per vehicle count: stage times, candidates, memory and every policy replayed with model and measured
+    latency; JSON, Markdown and the figure."""
     base = load_scenario(cfg.scenario)
     fps = base.camera.fps
     setup = operating_setup(fps, V=cfg.V, platform_scale=cfg.platform_scale)
@@ -218,6 +223,8 @@ def _stress_fig(cfg: StressConfig, levels: list[dict]):
 
 
 class SoakConfig(BaseModel):
+    """What ``flowdet experiment soak`` runs: the scenario, the frames, the camera size and how often to sample."""
+
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     scenario: str = "dense_traffic"
     seed: int = Field(default=8, ge=0, lt=10000)
@@ -228,6 +235,8 @@ class SoakConfig(BaseModel):
 
 
 def soak(cfg: SoakConfig) -> tuple[dict, str, dict]:
+    """Run the live loop for ``frames`` frames, sampling RSS, pybullet bodies and backlog; JSON, Markdown and
+    the RSS figure."""
     width, height = parse_camera_size(cfg.size)
     spec = load_scenario(cfg.scenario).with_overrides(camera={"width": width, "height": height})
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)

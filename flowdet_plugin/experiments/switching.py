@@ -258,6 +258,8 @@ def _sap(metrics: dict, kind: str, regime: str = "overall") -> float | None:
 
 
 def markdown(cfg: SwitchingConfig, data: dict) -> str:
+    """switching.md: per condition, sAP50 tables per forecaster, each rule against its set's best fixed action,
+    and the timely ceilings."""
     clips = ", ".join(f"{c.scenario} seed {c.seed}" for c in cfg.clips)
     lines = [
         "# Switching over actions that differ in what they see and when",

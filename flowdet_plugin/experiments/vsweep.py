@@ -25,6 +25,8 @@ from scenarios.catalogue import load_scenario
 
 
 class VSweepConfig(BaseModel):
+    """What ``flowdet experiment vsweep`` records and replays: the clip, the V values and the platform scale."""
+
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     clip: ClipRef = Field(default_factory=lambda: ClipRef(scenario="stop_and_go", seed=3))
     frames: int | None = Field(default=None, gt=1)
@@ -66,6 +68,8 @@ def _point(
 
 
 def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
+    """Record the clip once, replay ``lyapunov`` at each V and ``odn`` / ``hybrid`` as the ends; JSON, Markdown
+    and the trade-off figure."""
     spec = load_scenario(cfg.clip.scenario)
     clip = SimulatedClip(spec, seed=cfg.clip.seed, frames=cfg.frames)
     setup = operating_setup(spec.camera.fps, platform_scale=cfg.platform_scale)

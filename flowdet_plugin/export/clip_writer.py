@@ -67,6 +67,7 @@ class ClipWriter:
         return name
 
     def close(self) -> None:
+        """Closes frames.jsonl and the preview and writes annotations.coco.json; an ``OSError`` names the file."""
         with naming(self.folder / "frames.jsonl"):
             self._jsonl.close()
         if self._preview is not None:

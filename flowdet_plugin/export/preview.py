@@ -64,9 +64,11 @@ class PreviewWriter:
         self._told = False
 
     def add(self, frame: Frame) -> None:
+        """Appends ``frame`` with its ground-truth boxes drawn."""
         self.add_image(draw_ground_truth(frame))
 
     def add_image(self, rgb: np.ndarray) -> None:
+        """Appends an RGB image, padded to even sides where needed (said once on stderr)."""
         padded = pad_to_even(rgb)
         if padded is not rgb and not self._told:
             print(
@@ -78,4 +80,5 @@ class PreviewWriter:
         self._writer.append_data(padded)
 
     def close(self) -> None:
+        """Finishes and closes the video file."""
         self._writer.close()

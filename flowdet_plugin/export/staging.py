@@ -47,6 +47,7 @@ class OutputDirError(ValueError):
 
 
 def package_version() -> str:
+    """The installed flowdet package's version, or ``unknown`` when it is not installed."""
     try:
         return metadata.version("flowdet")
     except metadata.PackageNotFoundError:
@@ -74,6 +75,7 @@ def read_manifest(folder: Path) -> dict | None:
 
 
 def write_manifest(folder: Path, command: str) -> None:
+    """Writes flowdet's manifest into ``folder``: the command, the version and the time (UTC)."""
     record = {
         "written_by": "flowdet",
         "command": command,

@@ -15,6 +15,7 @@ MAGNITUDE_BANDS = ((0.0, 1.0), (1.0, 3.0), (3.0, 10.0), (10.0, 30.0), (30.0, flo
 
 
 def band_name(lo: float, hi: float) -> str:
+    """Label of a flow-magnitude band, e.g. ``1-3 px`` or ``>=30 px``."""
     return f">={lo:g} px" if hi == float("inf") else f"{lo:g}-{hi:g} px"
 
 
@@ -25,6 +26,7 @@ class EndPointError:
         self.reset()
 
     def reset(self) -> None:
+        """Clears the accumulated sums and pixel counts."""
         self._sum: dict[str, float] = defaultdict(float)
         self._count: dict[str, int] = defaultdict(int)
 
@@ -33,6 +35,10 @@ class EndPointError:
         self._count[key] += int(mask.sum())
 
     def update(self, estimate: np.ndarray, truth: np.ndarray, instance_ids: np.ndarray, regime: str) -> None:
+        """Adds one frame's EPE, per subset, over the pixels where both flows are finite.
+
+        ``estimate`` and ``truth`` are HxWx2 [px], ``instance_ids`` HxW; ``regime`` names the frame's ego regime.
+        """
         if estimate.shape != truth.shape or truth.shape[:2] != instance_ids.shape:
             raise ValueError(
                 f"flow shapes differ: estimate {estimate.shape}, truth {truth.shape}, instance ids {instance_ids.shape}"
@@ -49,6 +55,8 @@ class EndPointError:
             self._add(f"band:{band_name(lo, hi)}", epe, valid & (magnitude >= lo) & (magnitude < hi))
 
     def compute(self) -> dict:
+        """Mean EPE [px] and pixel count overall, on vehicles, on background, per regime and per band."""
+
         def entry(key: str) -> dict:
             n = self._count.get(key, 0)
             return {"epe_px": round(self._sum[key] / n, 4) if n else None, "pixels": n}

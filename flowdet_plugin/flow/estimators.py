@@ -27,6 +27,9 @@ def to_frame_size(flow: np.ndarray, frame: Frame) -> np.ndarray:
 
 
 class FlowEstimator(ABC):
+    """A dense optical-flow estimator: ``estimator(previous, current)`` is the forward flow [px];
+    a subclass gives ``working_flow``."""
+
     name: str
 
     @abstractmethod
@@ -84,6 +87,7 @@ class DisFlow(FlowEstimator):
         self._dis = cv2.DISOpticalFlow_create(self.PRESETS[preset])
 
     def working_flow(self, previous: Frame, current: Frame) -> np.ndarray:
+        """DIS flow at the working scale, vectors rescaled to frame pixels (``FlowEstimator.working_flow``)."""
         flow = self._dis.calc(self._gray(previous), self._gray(current), None)
         h, w = current.rgb.shape[:2]
         if flow.shape[:2] != (h, w):
@@ -100,6 +104,7 @@ class FarnebackFlow(FlowEstimator):
         self._gray = GrayFrames(1.0)
 
     def working_flow(self, previous: Frame, current: Frame) -> np.ndarray:
+        """Farneback flow at the frame's size (``FlowEstimator.working_flow``)."""
         return cv2.calcOpticalFlowFarneback(self._gray(previous), self._gray(current), None, 0.5, 3, 15, 3, 5, 1.2, 0)
 
 
@@ -109,6 +114,7 @@ class GroundTruthFlow(FlowEstimator):
     name = "ground_truth"
 
     def working_flow(self, previous: Frame, current: Frame) -> np.ndarray:
+        """The previous frame's rendered flow; frames must be consecutive (``FlowEstimator.working_flow``)."""
         if previous.flow is None:
             raise ValueError(
                 "ground_truth flow: the previous frame carries no flow (render the clip with with_flow=True)"
@@ -129,6 +135,7 @@ ESTIMATORS: dict[str, Callable[[], FlowEstimator]] = {
 
 
 def make_estimator(name: str) -> FlowEstimator:
+    """A fresh flow estimator by name (a key of ``ESTIMATORS``)."""
     if name not in ESTIMATORS:
         raise ValueError(f"flow estimator: unknown {name!r}; choose from {', '.join(ESTIMATORS)}")
     return ESTIMATORS[name]()

@@ -140,6 +140,7 @@ class MotionSource:
         self.image_wh, self.flow = image_wh, make_estimator(flow_name)
 
     def consumer_flow(self, previous: Frame | None, frame: Frame) -> np.ndarray | None:
+        """The consumer's flow from ``previous`` to ``frame`` at its working size; None unless they are consecutive."""
         if previous is None or previous.index + 1 != frame.index:
             return None
         return self.flow.working_flow(previous, frame)

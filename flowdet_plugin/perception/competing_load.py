@@ -54,6 +54,7 @@ class CompetingLoad:
         self._level.value = self.level
 
     def close(self) -> None:
+        """Stops the spinning processes (killing any still alive after 2 s)."""
         self._stop.set()
         for proc in self._procs:
             proc.join(timeout=2.0)

@@ -65,6 +65,7 @@ class ActionRunner:
         return dets.with_scored(ranked_list(self._grids, self.odn.layout.class_names))
 
     def observe(self, frame: Frame) -> None:
+        """Shows a Hybrid action a frame it did not run on, so its flow has the previous frame (ODN: nothing)."""
         if self.hybrid is not None:
             self.hybrid.observe(frame)
 
@@ -146,6 +147,7 @@ class PerceptionStep:
 
     @property
     def queue(self) -> FifoScheduler | LatestScheduler:
+        """The selection loop's queue (the scheduler)."""
         return self.loop.queue
 
     def close(self) -> None:

@@ -120,6 +120,7 @@ def _failed_first(cases: list[dict]) -> None:
 
 
 def write_suite_json(out: Path, suite: dict, cases: list[dict], timing: dict) -> dict:
+    """Writes ``suite.json`` into ``out`` atomically: the suite, its cases, the totals and the timing; returns it."""
     data = {"suite": suite, "cases": cases, "totals": totals(cases), "timing": timing}
     atomic_write_json(Path(out) / SUITE_JSON, data)
     return data
@@ -168,4 +169,5 @@ def junit_xml(suite_name: str, cases: list[dict]) -> str:
 
 
 def write_junit(out: Path, suite_name: str, cases: list[dict]) -> None:
+    """Writes the suite's ``junit.xml`` into ``out`` atomically."""
     atomic_write_text(Path(out) / JUNIT, junit_xml(suite_name, cases))

@@ -28,6 +28,7 @@ def band(impact_speed_kmh: float | None) -> str:
 
 
 def band_points(name: str) -> float:
+    """The points of a Euro NCAP colour band (green 1 ... red 0)."""
     return dict(BANDS)[name]
 
 

@@ -58,6 +58,7 @@ class CocoBuilder:
         return image_id
 
     def to_dict(self) -> dict:
+        """The COCO instances file as a dict: info, images, annotations and the vehicle categories."""
         return {
             "info": {"description": self.description, "version": "1.0"},
             "images": self.images,

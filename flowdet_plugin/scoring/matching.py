@@ -36,6 +36,7 @@ class FrameMatch:
     gt_matched: np.ndarray  # bool per required ground-truth box
 
     def counts(self) -> dict[str, int]:
+        """Counts of detections by status, of required objects, and of those found."""
         c = {k: self.status.count(k) for k in ("correct", "overlapped", "false", "ignored")}
         return {
             "detections": len(self.status),

@@ -21,17 +21,21 @@ class ActionEstimate:
         self._counts: deque[int] = deque(maxlen=window)
 
     def observe(self, cycle_s: float, detections: int) -> None:
+        """Adds a frame that ran the action: its cycle time [s] and the objects it detected."""
         self._cycles.append(float(cycle_s))
         self._counts.append(int(detections))
 
     @property
     def cycle_s(self) -> float:
+        """p_hat(a): mean cycle time over the window [s], else the prior."""
         return sum(self._cycles) / len(self._cycles) if self._cycles else self.prior_cycle_s
 
     @property
     def observed(self) -> bool:
+        """Whether the action has run at least once."""
         return bool(self._cycles)
 
     @property
     def detections(self) -> float:
+        """Mean detected-object count over the window, else the prior."""
         return sum(self._counts) / len(self._counts) if self._counts else self.prior_detections

@@ -74,6 +74,7 @@ class SelectionLoop:
         }
 
     def reset(self) -> None:
+        """A new episode: the selector reset, an empty queue, fresh estimates (prior: the profile's cycle, else 0)."""
         self.selector.reset()
         self.queue: FifoScheduler | LatestScheduler = make_scheduler(
             self.scheduler, self.config.weights.w_fps, self.fps, self.queue_capacity

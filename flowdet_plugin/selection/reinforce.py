@@ -44,6 +44,7 @@ class PolicyNet(nn.Module):
         )
 
     def forward(self, state: torch.Tensor) -> torch.Tensor:
+        """The per-action outputs for ``state`` (after the last ReLU, before the softmax)."""
         return self.layers(state)
 
     def flops(self) -> int:
@@ -95,9 +96,12 @@ class ReinforceSelector(Selector):
         self.log_probs: list[torch.Tensor] = []
 
     def reset(self) -> None:
+        """Forgets the previous action (``Selector.reset``)."""
         self.last = None
 
     def choose(self, backlog: float, estimates: Sequence[ActionEstimate]) -> Choice:
+        """The policy's action for this backlog, greedy or drawn when ``sample``; the scores are its probabilities
+        (``Selector.choose``)."""
         perf, arrivals = self.estimates_of(estimates)
         state = torch.from_numpy(state_vector(backlog, self.last, self.actions, perf, self.weights))
         with torch.set_grad_enabled(self.sample):
@@ -112,6 +116,7 @@ class ReinforceSelector(Selector):
 
     @property
     def decision_flops(self) -> int:
+        """One forward pass of the policy net (``Selector.decision_flops``)."""
         return self.net.flops()
 
 
@@ -138,6 +143,7 @@ def is_policy_file(path: Path) -> bool:
 
 
 def load_policy(path: Path = POLICY_WEIGHTS, actions: int = 2) -> PolicyNet:
+    """The ``actions``-action policy net in the safetensors file ``path`` (digest checked), in eval mode."""
     if not Path(path).exists():
         raise ValueError(f"reinforce: no policy weights at {path} (train one with `flowdet train-policy`)")
     net = PolicyNet(actions)

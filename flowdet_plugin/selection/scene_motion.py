@@ -75,6 +75,7 @@ class SceneMotion:
         self.reset()
 
     def reset(self) -> None:
+        """Forgets the pair rates and the previous result."""
         self._rates: deque[float] = deque()
         self._sorted: list[float] = []
         self._last: tuple[float, np.ndarray] | None = None

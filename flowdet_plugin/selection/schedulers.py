@@ -83,6 +83,7 @@ class FifoScheduler:
         return Served(arrivals, after, start + cycle_s)
 
     def skip(self, t: float) -> float:
+        """Never called: ``fifo`` processes every frame (a ``RuntimeError``)."""
         raise RuntimeError("fifo processes every frame")
 
 

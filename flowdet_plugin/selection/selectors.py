@@ -95,6 +95,7 @@ class RuleSelector(Selector):
     """A closed-form rule: argmax over the actions of ``objective``."""
 
     def choose(self, backlog: float, estimates: Sequence[ActionEstimate]) -> Choice:
+        """The action of highest ``objective`` for this backlog (``Selector.choose``)."""
         perf, arrivals = self.estimates_of(estimates, backlog)
         scores = self.objective(backlog, perf, arrivals)
         return Choice(max(range(len(scores)), key=scores.__getitem__), tuple(perf), tuple(arrivals), tuple(scores))
@@ -105,15 +106,19 @@ class RuleSelector(Selector):
 
 
 class LyapunovSelector(RuleSelector):
+    """Drift-plus-penalty: argmax_a V * P_hat(a) - Q * (a_hat(a) - b(a)); see the module docstring."""
+
     name = "lyapunov"
 
     def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
+        """V * P_hat(a) - Q * (a_hat(a) - b(a)) per action (``RuleSelector.objective``)."""
         return [
             self.weights.V * p - backlog * (a_hat - act.service) for p, a_hat, act in zip(perf, arrivals, self.actions)
         ]
 
     @property
     def decision_flops(self) -> int:
+        """Six per action (``Selector.decision_flops``)."""
         return 6 * len(self.actions)  # per action: w_p * num, w_fps * p, a_hat - b, Q * (.), V * P, subtraction
 
 
@@ -144,12 +149,14 @@ class TimelyLyapunovSelector(LyapunovSelector):
         self._wait_s: float | None = None
 
     def reset(self) -> None:
+        """Forgets the scene motion, the match window and the processor wait (``Selector.reset``)."""
         self.motion.reset()
         self._matches.clear()
         self._sum = 0.0
         self._wait_s = None
 
     def observe_processor(self, wait_s: float) -> None:
+        """Keeps the next frame's wait [s] for the horizon (``Selector.observe_processor``)."""
         self._wait_s = wait_s
 
     def wait_s(self, backlog: float) -> float:
@@ -157,6 +164,7 @@ class TimelyLyapunovSelector(LyapunovSelector):
         return backlog / self.weights.w_fps if self._wait_s is None else self._wait_s
 
     def observe_result(self, t: float, index: int, boxes: np.ndarray) -> None:
+        """Feeds the boxes to the scene motion and their match estimate to the window (``Selector.observe_result``)."""
         self.motion.observe(t, boxes)
         action = self.actions[index]
         if len(self._matches) == self._matches.maxlen:
@@ -167,6 +175,7 @@ class TimelyLyapunovSelector(LyapunovSelector):
     def estimates_of(
         self, estimates: Sequence[ActionEstimate], backlog: float = 0.0
     ) -> tuple[list[float], list[float]]:
+        """P_hat(a) = match_yield(a) * M_hat * kept(h(a)) and a_hat(a) [frames] (``Selector.estimates_of``)."""
         _, arrivals = super().estimates_of(estimates, backlog)
         scene = self._sum / len(self._matches) if self._matches else 0.0
         wait_s = self.wait_s(backlog)
@@ -178,6 +187,7 @@ class TimelyLyapunovSelector(LyapunovSelector):
 
     @property
     def decision_flops(self) -> int:
+        """The timely rule's count, growing with log2 of the motion window (``Selector.decision_flops``)."""
         # per action: w_fps * p (1), the horizon (2), 1 / (3 h) (2), the kept share (a bisection of the window's
         # sorted rates: log2(window) comparisons, 1 division), yield * M * kept (2), the objective (3); once: the
         # scene mean and the wait (the rates are updated per result, not here)
@@ -212,15 +222,19 @@ class FunctionLyapunovSelector(TimelyLyapunovSelector):
         self.context = FunctionContext()
 
     def reset(self) -> None:
+        """The timely rule's reset, and an empty function context (``Selector.reset``)."""
         super().reset()
         self.context = FunctionContext()
 
     def observe_function(self, context: FunctionContext) -> None:
+        """Keeps the driving function's context for the next decision (``Selector.observe_function``)."""
         self.context = context
 
     def estimates_of(
         self, estimates: Sequence[ActionEstimate], backlog: float = 0.0
     ) -> tuple[list[float], list[float]]:
+        """The timely P_hat(a) plus the function value of a's result after its horizon, and a_hat(a)
+        (``Selector.estimates_of``)."""
         perf, arrivals = super().estimates_of(estimates, backlog)
         need = self.value.need(self.context)
         wait_s = self.wait_s(backlog)
@@ -232,18 +246,23 @@ class FunctionLyapunovSelector(TimelyLyapunovSelector):
 
     @property
     def decision_flops(self) -> int:
+        """The timely rule's count plus the need and each action's value (``Selector.decision_flops``)."""
         # the timely rule's, plus once the need (FunctionValue.NEED_FLOPS) and per action its value
         return super().decision_flops + FunctionValue.NEED_FLOPS + FunctionValue.VALUE_FLOPS * len(self.actions)
 
 
 class LiteralSelector(RuleSelector):
+    """The paper's boxed rule as printed: argmax_a V * P(a) + Q * b(a)."""
+
     name = "literal"
 
     def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
+        """V * P_hat(a) + Q * b(a) per action (``RuleSelector.objective``)."""
         return [self.weights.V * p + backlog * act.service for p, act in zip(perf, self.actions)]
 
     @property
     def decision_flops(self) -> int:
+        """Four per action (``Selector.decision_flops``)."""
         return 4 * len(self.actions)  # per action: w_p * num, V * P, Q * b, addition
 
 
@@ -259,10 +278,12 @@ class FixedSelector(RuleSelector):
         self.name = action_name
 
     def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
+        """1 for the fixed action, 0 for the others (``RuleSelector.objective``)."""
         return [1.0 if i == self.index else 0.0 for i in range(len(self.actions))]
 
     @property
     def decision_flops(self) -> int:
+        """Zero: the choice is fixed (``Selector.decision_flops``)."""
         return 0
 
 
@@ -279,9 +300,11 @@ class ScriptedSelector(RuleSelector):
         self.reset()
 
     def reset(self) -> None:
+        """Starts the script again from its first decision (``Selector.reset``)."""
         self.step = 0
 
     def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
+        """1 for the script's next action, 0 for the others; an error past its end (``RuleSelector.objective``)."""
         if self.step >= len(self.script):
             raise ValueError(f"script: {len(self.script)} decisions given, a decision {self.step + 1} asked")
         chosen, self.step = self.script[self.step], self.step + 1
@@ -289,4 +312,5 @@ class ScriptedSelector(RuleSelector):
 
     @property
     def decision_flops(self) -> int:
+        """Zero: the choice is scripted (``Selector.decision_flops``)."""
         return 0

@@ -48,9 +48,11 @@ class TimelyCeiling:
 
     @property
     def gap(self) -> float:
+        """How far the real schedule may lie below the bound: upper - achieved."""
         return self.upper - self.achieved
 
     def to_record(self) -> dict:
+        """The bound, the achieved count and the gap (3 decimals) and the bin width, as a record."""
         return {
             "upper": round(self.upper, 3),
             "achieved": round(self.achieved, 3),

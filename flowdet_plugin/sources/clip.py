@@ -22,11 +22,13 @@ from scenarios.spec import ScenarioSpec
 
 
 def camera_rig(spec: ScenarioSpec) -> CameraRig:
+    """The renderer's camera rig from the scenario's camera section."""
     c = spec.camera
     return CameraRig(c.width, c.height, c.hfov_deg, tuple(c.mount), c.pitch_deg, c.near, c.far)
 
 
 def sensor_effects(spec: ScenarioSpec) -> SensorEffects:
+    """The sensor effects from the scenario's sensor section."""
     s = spec.sensor
     return SensorEffects(
         noise_sigma=s.noise_sigma,
@@ -160,6 +162,7 @@ class SimulatedClip:
             yield from self._frames(self.ticks())
 
     def drawn(self, index: int) -> bool:
+        """Whether simulation tick ``index`` is rendered as a frame (inside the clip, on the ``frame_step``)."""
         return index < self.frames and index % self.frame_step == 0
 
     def ticks(self, ground_truth: Callable[[], bool] = lambda: True) -> Iterator[Tick]:

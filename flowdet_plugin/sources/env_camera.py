@@ -91,4 +91,5 @@ class EnvCamera:
         return assemble_frame(self.renderer.render(snap), snap, index, scenario, seed, regime=regime)
 
     def close(self) -> None:
+        """Closes the renderer."""
         self.renderer.close()

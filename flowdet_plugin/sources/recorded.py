@@ -44,10 +44,12 @@ def read_rgb(path: Path) -> np.ndarray:
 
 
 def camera_of(record: dict) -> CameraModel:
+    """The ``CameraModel`` of a frame record's ``camera`` entry."""
     return CameraModel(**{**record, "camera_to_world": np.array(record["camera_to_world"], float)})
 
 
 def object_of(record: dict) -> GroundTruthObject:
+    """The ``GroundTruthObject`` of one entry of a frame record's ``objects`` (boxes checked finite)."""
     visible = record["visible_box"]
     b3 = record["box3d"]
     return GroundTruthObject(
@@ -140,6 +142,7 @@ class RecordedClip:
 
     @property
     def rendered_count(self) -> int:
+        """Frames this clip yields."""
         return len(self.records)
 
     def _entry(self, rec: dict, number: int) -> tuple[dict, dict[str, Path]]:

@@ -13,6 +13,7 @@ CHANGE_MARGIN = 1.0  # [s]
 
 
 def raw_regime(speed: float) -> Regime:
+    """Regime of one ego speed [m/s] by the thresholds alone (no margin around changes)."""
     if speed < STOPPED_BELOW:
         return Regime.STOPPED
     if speed > MOVING_ABOVE:

@@ -55,6 +55,7 @@ class GroundTruthBalance:
         self._mean_wait = 0.0  # [s] exponential mean over the last few ticks
 
     def in_world(self) -> bool:
+        """Whether the world's process extracts the next drawn tick's ground truth."""
         return bool(self._world_does_it.value)
 
     def waited(self, seconds: float) -> None:
@@ -201,15 +202,18 @@ class InProcessWorld:
         self._index, self._target, self._ground_truth = -1, None, ground_truth
 
     def request(self, ego_target_speed: float | None) -> None:
+        """Sets the ego's target speed [m/s] for the next tick (None: the scenario's profile)."""
         self._target = ego_target_speed
 
     def receive(self):
+        """The next tick: tick 0 first, then the world stepped once at the requested speed."""
         if self._index >= 0:
             self.world.step(self._target)
         self._index += 1
         return self.world.tick(self._index, ground_truth=self._ground_truth())
 
     def close(self) -> None:
+        """Closes the world (simulation and renderer)."""
         self.world.close()
 
 
@@ -230,12 +234,15 @@ class RenderProcessWorld:
         self._threads.enter_context(native_threads(1))
 
     def request(self, ego_target_speed: float | None) -> None:
+        """Asks the render process for the next tick at this ego target speed [m/s] (None: the profile)."""
         self._conn.send(("step", ego_target_speed))
 
     def receive(self):
+        """The next tick from the render process, waiting for it; its error raised here."""
         return _received(self._ring, _next(self._conn, self._process, self._name, self._balance)[1])
 
     def close(self) -> None:
+        """Stops the render process (terminated if it does not end within 5 s) and restores the native thread pools."""
         if self._process.is_alive():
             try:
                 self._conn.send(("stop", None))

@@ -35,6 +35,7 @@ class Tick:
 
 
 def lighting(spec: ScenarioSpec) -> Lighting:
+    """The renderer's lighting from the scenario's sensor section."""
     return Lighting(**spec.sensor.lighting.model_dump())
 
 
@@ -78,5 +79,6 @@ class ScenarioWorld:
             self.sim.step(ego_target_speed)
 
     def close(self) -> None:
+        """Closes the renderer and the simulation."""
         self.renderer.close()
         self.sim.close()

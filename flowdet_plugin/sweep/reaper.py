@@ -85,6 +85,7 @@ class ProcessReaper:
         os.close(read_end)
 
     def close(self) -> None:
+        """Closes the pipe, so the reaper kills the guarded processes still running, and waits for it to end."""
         if self._proc is not None:
             os.close(self._write_end)
             self._proc.wait(timeout=30)

@@ -41,6 +41,8 @@ class SweepSpecError(ValueError):
 
 
 class SweepSpec(BaseModel):
+    """A validated sweep spec: the value lists whose product is the set of runs (see the module docstring)."""
+
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     name: str = Field(min_length=1)
     kind: Literal["run", "closed_loop"] = "run"
@@ -152,6 +154,7 @@ class SweepSpec(BaseModel):
 
 
 def load_sweep_spec(path: str | Path) -> SweepSpec:
+    """The sweep spec in the YAML file ``path``; relative scenario paths are taken from its folder."""
     path = Path(path)
     if not path.is_file():
         raise SweepSpecError(f"sweep spec {path}: no such file")

@@ -23,6 +23,9 @@ FILL = 114  # grey for areas the warp uncovers
 
 @dataclass(frozen=True)
 class AugmentConfig:
+    """Augmentation ranges: random ``scale`` factor (min, max), ``flip`` probability, and the relative jitter of
+    brightness, contrast and saturation (each drawn from 1 +/- the value)."""
+
     scale: tuple[float, float] = (0.5, 1.6)
     flip: float = 0.5
     brightness: float = 0.25

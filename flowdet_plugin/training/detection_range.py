@@ -42,6 +42,7 @@ class RangeCurve(BaseModel):
     held_from_m: tuple[float | None, ...]
 
     def median_first_detected_m(self) -> float | None:
+        """Median first-detection distance over the seeds [m]; None unless every seed detects the car."""
         found = [d for d in self.first_detected_m if d is not None]
         return float(np.median(found)) if len(found) == len(self.seeds) else None
 

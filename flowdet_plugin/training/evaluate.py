@@ -52,6 +52,7 @@ class EvalRecord:
     latency_ms: list[float] = field(default_factory=list)
 
     def add(self, frame: Frame, dets: Detections, latency_ms: float) -> None:
+        """Adds one frame: its COCO image and ground truth, the detections as results, and their latency [ms]."""
         image_id = self.coco.add(
             frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(self.coco.images) + 1
         )

@@ -24,6 +24,8 @@ GRID_BALANCE = (4.0, 1.0, 0.4, 0.1)  # objectness weight per grid, finest first
 
 @dataclass(frozen=True)
 class LossWeights:
+    """Weights of the box, objectness and class terms in the total loss."""
+
     box: float = 0.05
     objectness: float = 1.0
     classes: float = 0.25

@@ -298,6 +298,8 @@ def render_card(weights_dir: Path, metrics: dict[str, dict], curves: dict[str, R
 
 
 def main() -> None:
+    """The command line: writes the model card (default ``MODEL_CARD.md`` in ``--weights``) and, with ``--figure``,
+    the range probe's curves."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--weights", type=Path, default=WEIGHTS_DIR)
     parser.add_argument("--eval", type=Path, nargs="+", required=True)

@@ -72,6 +72,7 @@ class TrainConfig(BaseModel):
         return seeds
 
     def data_plan(self) -> DataPlan:
+        """Which clips and approach scenes to render for this run, stored at ``DATA_IMAGE_SIZE``."""
         return DataPlan(
             tuple(self.scenarios),
             tuple(self.seeds),
@@ -156,6 +157,7 @@ class WeightEMA:
         self.decay, self.ramp, self.updates = decay, ramp, 0
 
     def update(self, net: GridDetector) -> None:
+        """Moves the average towards ``net``'s current weights (integer buffers copied as they are)."""
         self.updates += 1
         d = self.decay * (1 - math.exp(-self.updates / self.ramp))
         with torch.no_grad():
