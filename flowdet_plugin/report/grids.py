@@ -65,6 +65,7 @@ class Grid:
 
     @property
     def label(self) -> str:
+        """The grid's caption: its perception condition (and seed)."""
         return self.perception + ("" if self.seed is None else f", seed {self.seed}")
 
     @property
@@ -79,6 +80,7 @@ def band_styles() -> list[tuple[str, str, str]]:
 
 
 def band_css(band: str | None) -> str:
+    """The CSS classes of a cell in ``band`` (``band-error`` for a case that did not run)."""
     return f"band band-{band}" if band else "band band-error"
 
 

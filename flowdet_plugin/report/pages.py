@@ -40,6 +40,8 @@ class ReportError(ValueError):
 
 @dataclass(frozen=True)
 class Figure:
+    """A figure of a result folder on its page: its title, its file and the image embedded as a data URI."""
+
     title: str
     file: str
     uri: str
@@ -263,6 +265,7 @@ def compare_page(folder: Path) -> tuple[str, dict]:
 
 
 def run_link(folder: Path, key: str) -> str | None:
+    """The relative link to run ``key``'s own page in a sweep's folder (None when it has none)."""
     return f"runs/{key}/{REPORT}" if (folder / "runs" / key / REPORT).is_file() else None
 
 

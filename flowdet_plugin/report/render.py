@@ -45,4 +45,5 @@ def environment() -> jinja2.Environment:
 
 
 def render_page(template: str, context: dict) -> str:
+    """The HTML of ``template`` filled with ``context`` (every value escaped)."""
     return environment().get_template(template).render(**context)

@@ -114,6 +114,7 @@ def band_table(name: str, bands: dict) -> Table:
 
 
 def queue_table(summary: dict) -> Table:
+    """A run's queue statistics and switching (time-average and maximum backlog, drops, skips, switches)."""
     q = summary["queue"]
     rows = [
         ["time-average backlog [frames]", q["time_average"]],
@@ -131,6 +132,7 @@ def queue_table(summary: dict) -> Table:
 
 
 def criteria_table(criteria: list[dict]) -> Table:
+    """One closed-loop case's criteria: measured value, limit, result and why a criterion was skipped."""
     rows = [[c["name"], c["value"], c["limit"], verdict(record_outcome(c)), c.get("skipped") or ""] for c in criteria]
     return Table("criteria", ("criterion", "measured", "limit", "result", "skipped because"), rows)
 
