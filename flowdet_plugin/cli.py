@@ -1,5 +1,11 @@
-"""`flowdet` command line: scenarios, labelled clips, datasets, the detectors (train, evaluate, export)
-and the paper's experiments."""
+"""`flowdet` command line: one short function per command over the library modules.
+
+Commands: ``scenarios`` (the catalogue and suites), ``render`` (a labelled clip), ``dataset`` (COCO +
+YOLO data), ``train-detector``, ``eval-detector``, ``export-onnx``, ``run`` (the main job), ``compare``
+(every policy on the same frames), ``train-policy`` (the REINFORCE baseline), ``sweep``,
+``test-scenarios`` (closed-loop criteria and protocol suites, JUnit), ``experiment`` (the paper's
+tables and the project's studies) and ``report`` (a result folder's page).
+"""
 
 from __future__ import annotations
 

@@ -8,5 +8,6 @@
 - ``streaming``: both schedulers at several frame rates against the timely ceiling; ``forecasting``:
   each action's results forecast by flow or a tracker; ``switching``: action sets x rules x
   forecasters against the best fixed action and the ceiling;
-- ``config``: the shared settings (``ClipRef``, ``HybridExperimentConfig``).
+- ``config``: the shared settings (``ClipRef``, ``HybridExperimentConfig``); ``parallel``: one task per
+  clip on a local process pool.
 """
