@@ -47,7 +47,7 @@ def main() -> None:
         flows = [est.working_flow(*p) for p in pairs]
         size = f"{flows[0].shape[1]}x{flows[0].shape[0]}"
         flow_map[size] = {
-            v: median_ms(lambda f, v=v: threshold_maps(f, grids, 0.5, v), flows, args.repeats) for v in VARIANTS
+            v: median_ms(lambda f, v=v: threshold_maps(f, grids, 0.5, variant=v), flows, args.repeats) for v in VARIANTS
         }
     results = {
         "machine": {**machine_info(), "cpu_stolen_fraction": steal.fraction()},

@@ -22,14 +22,24 @@ from flowdet_plugin.selection.loop import SelectionLoop
 
 
 def decision_us(policy: str, repeats: int) -> dict:
-    loop = SelectionLoop(SelectionConfig(), policy, "model", scaled_profile(DEFAULT_PLATFORM_SCALE), 300.0)
+    loop = SelectionLoop(
+        SelectionConfig(), policy, "model", profile=scaled_profile(DEFAULT_PLATFORM_SCALE), queue_capacity=300.0
+    )
     rng = np.random.default_rng(0)
     detections, candidates = rng.integers(2, 12, repeats), rng.integers(20, 200, repeats)
     times = []
     for i in range(repeats):
         t0 = time.perf_counter()
         choice = loop.decide(i / 15.0)
-        loop.charge(choice, i / 15.0, i, int(candidates[i]), int(detections[i]), choice.index == 1, None)
+        loop.charge(
+            choice,
+            i / 15.0,
+            i,
+            candidates=int(candidates[i]),
+            detections=int(detections[i]),
+            used_flow=choice.index == 1,
+            wall_s=None,
+        )
         times.append(time.perf_counter() - t0)
     return {
         "median_us": round(1e6 * float(np.median(times)), 2),

@@ -46,7 +46,7 @@ def bench_render(repeats: int) -> list[dict]:
             render_ms = median_ms(lambda: renderer.render(snaps[-1]), repeats=repeats, digits=6)
             out = renderer.render(snaps[-1])
             gt_ms = median_ms(
-                lambda: extract_ground_truth(out.camera, snaps[-1].ego, out.vehicles, out.instance_ids),
+                lambda: extract_ground_truth(out.camera, snaps[-1].ego, out.vehicles, instance_ids=out.instance_ids),
                 repeats=repeats,
                 digits=6,
             )
@@ -57,9 +57,9 @@ def bench_render(repeats: int) -> list[dict]:
                     prev_out.depth,
                     prev_out.instance_ids,
                     prev_out.camera,
-                    renderer.rig.camera_model(nxt.ego),
-                    vehicle_poses(prev.vehicles),
-                    vehicle_poses(nxt.vehicles),
+                    camera_b=renderer.rig.camera_model(nxt.ego),
+                    poses_a=vehicle_poses(prev.vehicles),
+                    poses_b=vehicle_poses(nxt.vehicles),
                 ),
                 repeats=repeats,
                 digits=6,

@@ -32,7 +32,7 @@ from flowdet_plugin.sweep.runner import run_sweep
 from flowdet_plugin.sweep.spec import SweepSpec
 spec = SweepSpec(name="bench", scenarios=["stop_and_go"], seeds=list(range(100, 120)), policies=["odn", "lyapunov"],
                  frames=int(sys.argv[3]), size="320x192")
-print(json.dumps(run_sweep(spec, sys.argv[4], sys.argv[1], int(sys.argv[2]))["counts"]["wall_s"]))
+print(json.dumps(run_sweep(spec, sys.argv[4], sys.argv[1], workers=int(sys.argv[2]))["counts"]["wall_s"]))
 """
 
 

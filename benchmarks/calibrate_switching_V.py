@@ -48,9 +48,11 @@ def main() -> None:
         for recorded, gt in clips:
             view = with_actions(recorded, indices)
             _, records, dets = replay_records(
-                view, selection, rule, profile, 300.0, FPS, scheduler="fifo", slowdown=slowdown
+                view, selection, rule, profile=profile, capacity=300.0, fps=FPS, scheduler="fifo", slowdown=slowdown
             )
-            saps.append(forecast_scores(view, records, dets, gt, FPS, flow, members)["overall"]["sAP50"])
+            saps.append(
+                forecast_scores(view, records, dets, gt=gt, fps=FPS, settings=flow, names=members)["overall"]["sAP50"]
+            )
             qs.append(max(r["decision"]["backlog_after"] for r in records))
         grid[f"{rule},{V:g},{set_name},{compute}"] = {
             "sAP50": round(float(np.mean(saps)), 4),

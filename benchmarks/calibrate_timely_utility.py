@@ -39,9 +39,13 @@ def main() -> None:
         scores = {"none": [], "flow": []}
         for recorded, gt in clips:
             rule = TimelyLyapunovSelector(selection.actions, selection.weights, jitter=jitter)
-            _, records, dets = replay_records(recorded, selection, rule, profile, 300.0, FPS, scheduler=scheduler)
+            _, records, dets = replay_records(
+                recorded, selection, rule, profile=profile, capacity=300.0, fps=FPS, scheduler=scheduler
+            )
             for kind in scores:
-                s = forecast_scores(recorded, records, dets, gt, FPS, ForecastSettings(kind=kind), names)
+                s = forecast_scores(
+                    recorded, records, dets, gt=gt, fps=FPS, settings=ForecastSettings(kind=kind), names=names
+                )
                 scores[kind].append(s["overall"]["sAP50"])
         grid[f"{jitter:g},{V:g},{scheduler}"] = {k: round(float(np.mean(v)), 4) for k, v in scores.items()}
     fixed = {}
@@ -51,9 +55,13 @@ def main() -> None:
             vals = {"none": [], "flow": []}
             for recorded, gt in clips:
                 view = with_actions(recorded, [i])
-                _, records, dets = replay_records(view, single, name, profile, 300.0, FPS, scheduler=scheduler)
+                _, records, dets = replay_records(
+                    view, single, name, profile=profile, capacity=300.0, fps=FPS, scheduler=scheduler
+                )
                 for kind in vals:
-                    s = forecast_scores(view, records, dets, gt, FPS, ForecastSettings(kind=kind), [name])
+                    s = forecast_scores(
+                        view, records, dets, gt=gt, fps=FPS, settings=ForecastSettings(kind=kind), names=[name]
+                    )
                     vals[kind].append(s["overall"]["sAP50"])
             fixed[f"{name},{scheduler}"] = {k: round(float(np.mean(v)), 4) for k, v in vals.items()}
     where = ", ".join(f"{n} seed {s}" for n, s in CLIPS)

@@ -27,7 +27,14 @@ def record_training_clips(frames: int | None):
     setup = operating_setup(FPS, actions="full")
     full, profile = setup.selection, setup.profile
     clips = [
-        record_clip(load_scenario(n).with_overrides(camera={"fps": FPS}), s, frames, full, 0.5, CONSUMER_FLOW)
+        record_clip(
+            load_scenario(n).with_overrides(camera={"fps": FPS}),
+            s,
+            frames,
+            selection=full,
+            c_th=0.5,
+            motion_flow=CONSUMER_FLOW,
+        )
         for n, s in CLIPS
     ]
     return full, profile, clips

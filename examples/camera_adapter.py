@@ -109,7 +109,7 @@ def main() -> None:
 
     setup = operating_setup(args.fps)
     selection, profile = setup.selection, setup.profile
-    step = PerceptionStep(selection, args.policy, "model", profile, fps=args.fps)
+    step = PerceptionStep(selection, args.policy, "model", profile=profile, fps=args.fps)
     found = objects = 0
     for index, (rgb, intrinsics, pose, boxes) in enumerate(sensor_ticks(args.clip)):
         frame = camera_frame(index, args.fps, rgb, intrinsics, pose, boxes)
@@ -117,7 +117,7 @@ def main() -> None:
         line = f"frame {index:4d}  t={frame.t:6.3f} s  {decision.action:7s}  Q={decision.backlog_after:6.2f}"
         if frame.objects is not None and not decision.skipped:
             required, ignore = frame_boxes(frame)
-            match = match_frame(dets.boxes, dets.scores, required, ignore)
+            match = match_frame(dets.boxes, dets.scores, required, ignore=ignore)
             found, objects = found + int(match.gt_matched.sum()), objects + len(required)
             line += f"  vehicles {len(required):2d}  found {int(match.gt_matched.sum()):2d}"
         print(line)

@@ -32,7 +32,7 @@ def main() -> None:
     for frame in SimulatedClip(load_scenario(args.scenario), seed=args.seed, frames=args.frames):
         dets = detector.detect(frame.rgb, 0.5)
         gt, ignore = frame_boxes(frame)
-        match = match_frame(dets.boxes, dets.scores, gt, ignore)
+        match = match_frame(dets.boxes, dets.scores, gt, ignore=ignore)
         found[frame.regime.value] += int(match.gt_matched.sum())
         required[frame.regime.value] += len(gt)
         print(

@@ -41,7 +41,7 @@ def main() -> None:
     args = parser.parse_args()
 
     odn = open_detector("tiny")
-    hybrid = HybridDetector(odn, make_estimator(args.ofen), 0.5, args.variant)
+    hybrid = HybridDetector(odn, make_estimator(args.ofen), 0.5, variant=args.variant)
     tally: Counter = Counter()
     for frame in SimulatedClip(load_scenario(args.scenario), seed=args.seed, frames=args.frames):
         plain = odn.detect(frame.rgb, 0.5)
@@ -50,7 +50,7 @@ def main() -> None:
         regime = frame.regime.value
         tally[(regime, "required")] += len(gt)
         for name, dets in (("odn", plain), ("hybrid", result.detections)):
-            counts = match_frame(dets.boxes, dets.scores, gt, ignore).counts()
+            counts = match_frame(dets.boxes, dets.scores, gt, ignore=ignore).counts()
             tally[(regime, name, "found")] += counts["found"]
             tally[(regime, name, "false")] += counts["false"]
     for regime in sorted({k[0] for k in tally}):

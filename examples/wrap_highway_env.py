@@ -33,7 +33,11 @@ def main() -> None:
         render_mode=None,
         config={"policy_frequency": 15, "simulation_frequency": 15, "vehicles_count": 30, "duration": 60},
     )
-    env = FlowDetPerception(env, policy=args.policy, rig=CameraRig(320, 192, 70.0, (1.0, 0.0, 1.4), 2.0, 0.3, 250.0))
+    env = FlowDetPerception(
+        env,
+        policy=args.policy,
+        rig=CameraRig(width=320, height=192, hfov_deg=70.0, mount=(1.0, 0.0, 1.4), pitch_deg=2.0, near=0.3, far=250.0),
+    )
     obs, info = env.reset(seed=args.seed)
     tally, chosen, backlog = Counter(), Counter(), []
     for _ in range(args.steps):

@@ -310,7 +310,7 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
         for seed in args.seed:
             clip = SimulatedClip(spec, seed=seed, frames=args.frames)
             recorded += record_outcomes(clip, config, total=clip.rendered_count)
-        net, returns = train_policy(recorded, config, profile, args.episodes, args.train_seed)
+        net, returns = train_policy(recorded, config, profile, episodes=args.episodes, seed=args.train_seed)
         record = {
             "scenario": spec.name,
             "seeds": args.seed,
@@ -332,7 +332,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from flowdet_plugin.sweep.spec import load_sweep_spec
 
     data = run_sweep(
-        load_sweep_spec(args.spec), Path(args.out), args.backend, args.workers, args.address, command="sweep"
+        load_sweep_spec(args.spec),
+        Path(args.out),
+        args.backend,
+        workers=args.workers,
+        address=args.address,
+        command="sweep",
     )
     page = report_beside(Path(args.out))
     c = data["counts"]
@@ -380,7 +385,13 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
             print(f"flowdet: warning: {warning}", file=sys.stderr)
     out = Path(args.out)
     data = run_sweep(
-        spec, out, args.backend, args.workers, args.address, command="test-scenarios", stale=(JUNIT, REPORT)
+        spec,
+        out,
+        args.backend,
+        workers=args.workers,
+        address=args.address,
+        command="test-scenarios",
+        stale=(JUNIT, REPORT),
     )
     cases = scenario_cases(out, data["keys"])
     write_junit(out / JUNIT, cases)

@@ -33,7 +33,7 @@ class Regime(str, Enum):
     TRANSITION = "transition"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class CameraModel:
     """Pinhole camera: intrinsics [px] and pose.
 
@@ -76,7 +76,7 @@ class CameraModel:
         }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class EgoState:
     """Ego vehicle state in world coordinates: position [m], speed [m/s], yaw [rad]."""
 
@@ -111,7 +111,7 @@ class Box3D:
         }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class GroundTruthObject:
     """One vehicle inside the camera frustum.
 
@@ -157,7 +157,7 @@ class GroundTruthObject:
         }
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Frame:
     """One ego-camera frame with its ground truth, from whatever source (docs/design.md §1).
 
@@ -201,7 +201,7 @@ class Frame:
 # --- simulator state handed from scenarios/ to renderers/ (read-only snapshots) -------------
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class VehicleState:
     """A traffic vehicle at one tick, in world coordinates.
 
@@ -256,7 +256,7 @@ class RoadGeometry:
     extent: tuple[float, float, float, float]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SimSnapshot:
     """Everything a renderer needs from one simulator tick: time [s], ego and traffic."""
 
@@ -269,7 +269,7 @@ class SimSnapshot:
 # --- perception outputs ---------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Detections:
     """Detector output for one image, after thresholding and NMS.
 
@@ -315,13 +315,13 @@ class Detections:
         """No detections, for these class names."""
         z = np.zeros(0, np.int64)
         return cls(
-            np.zeros((0, 4), np.float32),
-            np.zeros(0, np.float32),
-            z,
-            z.copy(),
-            np.zeros((0, 2), np.int64),
-            z.copy(),
-            tuple(class_names),
+            boxes=np.zeros((0, 4), np.float32),
+            scores=np.zeros(0, np.float32),
+            class_ids=z,
+            grid=z.copy(),
+            cells=np.zeros((0, 2), np.int64),
+            anchors=z.copy(),
+            class_names=tuple(class_names),
         )
 
     def __len__(self) -> int:
@@ -353,7 +353,7 @@ class Detections:
         ]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Decision:
     """One frame's selection: what was known, what was chosen, what it cost.
 

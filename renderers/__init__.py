@@ -16,7 +16,9 @@ RENDERERS: dict[str, RendererFactory] = {
 }
 
 
-def make_renderer(name: str, road: RoadGeometry, rig: CameraRig, lighting: Lighting = Lighting()) -> PybulletRenderer:
+def make_renderer(
+    name: str, road: RoadGeometry, rig: CameraRig, *, lighting: Lighting = Lighting()
+) -> PybulletRenderer:
     """Build the renderer registered as ``name`` ('tiny' = CPU TinyRenderer, 'egl' = GPU)."""
     if name not in RENDERERS:
         raise RendererUnavailable(f"unknown renderer {name!r}; choose one of: {', '.join(sorted(RENDERERS))}")

@@ -12,7 +12,7 @@ from flowdet_plugin.types import CameraModel, EgoState
 _CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class CameraRig:
     """Camera fixed to the ego: image size [px], horizontal FOV [deg], mount (x fwd, y left, z up)
     [m] relative to the ego centre on the ground, downward pitch [deg], clip range [m]."""

@@ -30,6 +30,7 @@ def rigid_flow(
     depth: np.ndarray,
     instance_ids: np.ndarray,
     camera_a: CameraModel,
+    *,
     camera_b: CameraModel,
     poses_a: dict[int, np.ndarray],
     poses_b: dict[int, np.ndarray],

@@ -19,7 +19,7 @@ GROUND_Z = -0.02  # [m] ground plane height (just below the asphalt)
 class GroundAndSky:
     """Fills background pixels with textured ground (with depth) or the sky gradient."""
 
-    def __init__(self, camera: CameraModel, grass: np.ndarray, sky: np.ndarray, shade: float) -> None:
+    def __init__(self, camera: CameraModel, grass: np.ndarray, sky: np.ndarray, *, shade: float) -> None:
         h, w = camera.height, camera.width
         # Each pixel's ray in the camera frame is (rx[col], ry[row], 1): two 1-D arrays broadcast over the image.
         self._rx = (np.arange(w) + 0.5 - camera.cx) / camera.fx
@@ -33,7 +33,7 @@ class GroundAndSky:
         rx, ry = (self._rx, self._ry) if rows is None else (self._rx[cols], self._ry[rows, 0])
         return rx * axis[0] + ry * axis[1] + axis[2]
 
-    def fill(self, rgb: np.ndarray, depth: np.ndarray, background: np.ndarray, camera: CameraModel) -> None:
+    def fill(self, rgb: np.ndarray, depth: np.ndarray, background: np.ndarray, *, camera: CameraModel) -> None:
         """Write ground/sky colour into ``rgb`` and z-depth [m] (inf for sky) into ``depth`` in place."""
         rot, origin = camera.camera_to_world[:3, :3], camera.camera_to_world[:3, 3]
         dir_z = self._ray_component(rot[2])

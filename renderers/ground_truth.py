@@ -52,7 +52,7 @@ def _stacked_vertices(
     category: str, length: float, width: float, height: float
 ) -> tuple[np.ndarray, list[tuple[int, int]]]:
     """All part vertices of a model stacked (Nx3, vehicle frame) and each part's (start, stop) rows."""
-    verts = [part.vertices() for part in vehicle_parts(category, length, width, height)]
+    verts = [part.vertices() for part in vehicle_parts(category, length, width, height=height)]
     return np.concatenate(verts), _bounds([len(v) for v in verts])
 
 
@@ -105,6 +105,7 @@ def extract_ground_truth(
     camera: CameraModel,
     ego: EgoState,
     vehicles: tuple[VehicleState, ...],
+    *,
     instance_ids: np.ndarray,
     floors: IgnoreFloors = IgnoreFloors(),
 ) -> list[GroundTruthObject]:

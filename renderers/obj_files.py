@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 
-def write_obj(path: Path, vertices: np.ndarray, triangles: np.ndarray, uvs: np.ndarray | None = None) -> Path:
+def write_obj(path: Path, vertices: np.ndarray, triangles: np.ndarray, *, uvs: np.ndarray | None = None) -> Path:
     """Write triangles (Mx3 indices, counter-clockwise seen from outside) with flat face normals
     and optional per-vertex UVs."""
     tris = np.asarray(triangles).reshape(-1, 3)

@@ -37,7 +37,7 @@ class RendererUnavailable(RuntimeError):
     """The requested rendering backend cannot run on this machine."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Lighting:
     """Sun direction [deg] and shading coefficients (TinyRenderer's Phong model)."""
 
@@ -53,7 +53,7 @@ class Lighting:
         return [float(np.cos(el) * np.cos(az)), float(np.cos(el) * np.sin(az)), float(np.sin(el))]
 
 
-@dataclass
+@dataclass(kw_only=True)
 class RenderOutput:
     """``rgb`` HxWx3 uint8, ``depth`` HxW float32 [m] (inf = sky), ``instance_ids`` HxW int32
     track id per pixel (-1 = not a vehicle), and the vehicles given bodies this frame."""
@@ -69,7 +69,7 @@ class PybulletRenderer:
     """Renders a SimSnapshot from the ego camera. ``backend`` is 'tiny' or 'egl'."""
 
     def __init__(
-        self, road: RoadGeometry, rig: CameraRig, lighting: Lighting = Lighting(), backend: str = "tiny"
+        self, road: RoadGeometry, rig: CameraRig, lighting: Lighting = Lighting(), *, backend: str = "tiny"
     ) -> None:
         self.rig = rig
         self.lighting = lighting
@@ -111,7 +111,7 @@ class PybulletRenderer:
 
     def _mesh_body(self, mesh, rgba, texture: int | None) -> int:
         vertices, indices, uvs = mesh
-        path = write_obj(self._asset_dir / f"road{len(self._static_bodies):04d}.obj", vertices, indices, uvs)
+        path = write_obj(self._asset_dir / f"road{len(self._static_bodies):04d}.obj", vertices, indices, uvs=uvs)
         shape = pybullet.createVisualShape(
             pybullet.GEOM_MESH, fileName=str(path), rgbaColor=list(rgba), physicsClientId=self._client
         )
@@ -127,11 +127,11 @@ class PybulletRenderer:
         textures = scene_textures()
         asphalt_path = write_texture(self._asset_dir, "asphalt", textures["asphalt"])
         asphalt = pybullet.loadTexture(str(asphalt_path), physicsClientId=self._client)
-        camera = self.rig.camera_model(EgoState(0.0, 0.0, 0.0, 0.0))
-        sky = sky_image(camera.width, camera.height, camera.fy, camera.cy, self.rig.pitch_deg)
+        camera = self.rig.camera_model(EgoState(x=0.0, y=0.0, speed=0.0, yaw=0.0))
+        sky = sky_image(camera.width, camera.height, camera.fy, cy=camera.cy, pitch_deg=self.rig.pitch_deg)
         sun = self.lighting.direction()[2]
         shade = min(1.0, self.lighting.ambient + self.lighting.diffuse * max(0.0, sun))
-        self._background = GroundAndSky(camera, textures["grass"], sky, shade)
+        self._background = GroundAndSky(camera, textures["grass"], sky, shade=shade)
         self._static_bodies = []
         for mesh in road_meshes(road):
             self._static_bodies.append(self._mesh_body(mesh, (1, 1, 1, 1), asphalt))
@@ -147,7 +147,8 @@ class PybulletRenderer:
         """(colour role, visual shape) per body of a vehicle model: one OBJ mesh per role."""
         if key not in self._shape_cache:
             shapes = []
-            for role, (vertices, triangles) in role_meshes(*key).items():
+            category, length, width, height = key
+            for role, (vertices, triangles) in role_meshes(category, length, width, height=height).items():
                 path = write_obj(
                     self._asset_dir / f"vehicle{len(self._shape_cache):02d}_{role}.obj", vertices, triangles
                 )
@@ -250,7 +251,7 @@ class PybulletRenderer:
         rgb = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(*shape, 4), cv2.COLOR_RGBA2RGB)
         seg = np.asarray(seg, dtype=np.int64).reshape(shape)
         depth = depth_from_buffer(np.asarray(depth_buffer).reshape(shape), camera.near, camera.far)
-        self._background.fill(rgb, depth, seg < 0, camera)
+        self._background.fill(rgb, depth, seg < 0, camera=camera)
         seg = np.clip(seg, -1, len(self._body_to_track) - 2)
         instance_ids = self._body_to_track[seg + 1]
         return RenderOutput(rgb=rgb, depth=depth, instance_ids=instance_ids, camera=camera, vehicles=vehicles)

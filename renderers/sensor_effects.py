@@ -11,7 +11,7 @@ import cv2
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SensorEffects:
     """``noise_sigma`` [8-bit levels]; motion blur over ``blur_shutter`` of the frame interval,
     sampled ``blur_samples`` times along each pixel's image motion; exposure gain
@@ -34,7 +34,7 @@ class SensorEffects:
         return self.exposure_base * (1.0 + self.exposure_amplitude * np.sin(2 * np.pi * t / self.exposure_period))
 
     def apply(
-        self, rgb: np.ndarray, t: float, rng: np.random.Generator, backward_flow: np.ndarray | None = None
+        self, rgb: np.ndarray, t: float, rng: np.random.Generator, *, backward_flow: np.ndarray | None = None
     ) -> np.ndarray:
         """Return the image as the sensor records it at time ``t`` [s].
 

@@ -45,7 +45,7 @@ def write_texture(folder: Path, name: str, image: np.ndarray) -> Path:
     return path
 
 
-def sky_image(width: int, height: int, fy: float, cy: float, pitch_deg: float) -> np.ndarray:
+def sky_image(width: int, height: int, fy: float, *, cy: float, pitch_deg: float) -> np.ndarray:
     """Sky gradient (haze at the horizon to blue overhead) for each image row, HxWx3 uint8."""
     rows = np.arange(height) + 0.5
     elevation = np.degrees(np.arctan((cy - rows) / fy)) + pitch_deg  # [deg] above the horizon

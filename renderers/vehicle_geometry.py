@@ -18,7 +18,7 @@ TYRE = (0.05, 0.05, 0.05)
 CARGO = (0.86, 0.86, 0.84)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Part:
     """A convex part: ``kind`` 'box' (half extents) or 'wheel' (radius, half width along y).
 
@@ -62,10 +62,12 @@ class Part:
         return tris
 
 
-def role_meshes(category: str, length: float, width: float, height: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def role_meshes(
+    category: str, length: float, width: float, *, height: float
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per colour role: (vertices Nx3, triangles Mx3) of all parts with that role, vehicle frame [m]."""
     meshes: dict[str, tuple[list, list]] = {}
-    for part in vehicle_parts(category, length, width, height):
+    for part in vehicle_parts(category, length, width, height=height):
         verts, tris = meshes.setdefault(part.role, ([], []))
         offset = sum(len(v) for v in verts)
         verts.append(part.vertices())
@@ -76,20 +78,32 @@ def role_meshes(category: str, length: float, width: float, height: float) -> di
 def _wheels(xs, width: float, radius: float) -> list[Part]:
     half_w = 0.13
     y = width / 2 - half_w - 0.02
-    return [Part("wheel", (x, side * y, radius), (radius, half_w, radius), "tyre") for x in xs for side in (-1, 1)]
+    return [
+        Part(kind="wheel", center=(x, side * y, radius), half=(radius, half_w, radius), role="tyre")
+        for x in xs
+        for side in (-1, 1)
+    ]
 
 
 @lru_cache(maxsize=None)
-def vehicle_parts(category: str, length: float, width: float, height: float) -> tuple[Part, ...]:
+def vehicle_parts(category: str, length: float, width: float, *, height: float) -> tuple[Part, ...]:
     """Parts for a vehicle of ``category`` with outer size ``length x width x height`` [m]."""
     L, W, H = length, width, height
     if category == "car":
         r = 0.33
         body_top = 0.55 * H
-        body = Part("box", (0.0, 0.0, (r * 0.6 + body_top) / 2), (L / 2, W / 2, (body_top - r * 0.6) / 2), "paint")
+        body = Part(
+            kind="box",
+            center=(0.0, 0.0, (r * 0.6 + body_top) / 2),
+            half=(L / 2, W / 2, (body_top - r * 0.6) / 2),
+            role="paint",
+        )
         cabin_len = 0.52 * L
         cabin = Part(
-            "box", (-0.06 * L, 0.0, (body_top + H) / 2), (cabin_len / 2, 0.42 * W, (H - body_top) / 2), "glass"
+            kind="box",
+            center=(-0.06 * L, 0.0, (body_top + H) / 2),
+            half=(cabin_len / 2, 0.42 * W, (H - body_top) / 2),
+            role="glass",
         )
         return (body, cabin, *_wheels((0.32 * L, -0.32 * L), W, r))
     if category == "truck":
@@ -97,18 +111,36 @@ def vehicle_parts(category: str, length: float, width: float, height: float) -> 
         cab_len = 2.3
         cab_x = L / 2 - cab_len / 2
         cab_top = 0.8 * H
-        cab = Part("box", (cab_x, 0.0, (r + cab_top) / 2), (cab_len / 2, W / 2 - 0.05, (cab_top - r) / 2), "paint")
-        screen = Part("box", (L / 2 - 0.35, 0.0, 0.75 * cab_top), (0.35, W / 2 - 0.1, 0.2 * cab_top), "glass")
+        cab = Part(
+            kind="box",
+            center=(cab_x, 0.0, (r + cab_top) / 2),
+            half=(cab_len / 2, W / 2 - 0.05, (cab_top - r) / 2),
+            role="paint",
+        )
+        screen = Part(
+            kind="box",
+            center=(L / 2 - 0.35, 0.0, 0.75 * cab_top),
+            half=(0.35, W / 2 - 0.1, 0.2 * cab_top),
+            role="glass",
+        )
         cargo_len = L - cab_len - 0.2
         cargo = Part(
-            "box", (-L / 2 + cargo_len / 2, 0.0, (1.2 * r + H) / 2), (cargo_len / 2, W / 2, (H - 1.2 * r) / 2), "cargo"
+            kind="box",
+            center=(-L / 2 + cargo_len / 2, 0.0, (1.2 * r + H) / 2),
+            half=(cargo_len / 2, W / 2, (H - 1.2 * r) / 2),
+            role="cargo",
         )
         axles = (L / 2 - 1.3, -L / 2 + 1.5, -L / 2 + 2.8) if L > 10 else (L / 2 - 1.3, -L / 2 + 1.6)
         return (cab, screen, cargo, *_wheels(axles, W, r))
     if category == "bus":
         r = 0.5
-        body = Part("box", (0.0, 0.0, (0.8 * r + H) / 2), (L / 2, W / 2 - 0.03, (H - 0.8 * r) / 2), "paint")
-        band = Part("box", (0.0, 0.0, 0.7 * H), (L / 2 - 0.3, W / 2, 0.14 * H), "glass")
+        body = Part(
+            kind="box",
+            center=(0.0, 0.0, (0.8 * r + H) / 2),
+            half=(L / 2, W / 2 - 0.03, (H - 0.8 * r) / 2),
+            role="paint",
+        )
+        band = Part(kind="box", center=(0.0, 0.0, 0.7 * H), half=(L / 2 - 0.3, W / 2, 0.14 * H), role="glass")
         return (body, band, *_wheels((L / 2 - 2.6, -L / 2 + 3.0), W, r))
     raise ValueError(f"unknown vehicle category {category!r} (expected car, truck or bus)")
 

@@ -21,7 +21,7 @@ def catalogue_names() -> list[str]:
 
 def parse_scenario(text: str, source: str) -> ScenarioSpec:
     """Validate YAML ``text``; ``source`` names it in error messages."""
-    return parse_yaml_model(text, source, ScenarioSpec, "scenario", ScenarioError)
+    return parse_yaml_model(text, source, ScenarioSpec, kind="scenario", error=ScenarioError)
 
 
 def load_scenario(name_or_path: str | Path) -> ScenarioSpec:

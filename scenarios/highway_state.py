@@ -22,7 +22,7 @@ def ego_state(vehicle) -> EgoState:
 
 
 def vehicle_state(
-    vehicle, track_id: int, model, colour: tuple[float, float, float], length: float, width: float
+    vehicle, track_id: int, model, *, colour: tuple[float, float, float], length: float, width: float
 ) -> VehicleState:
     """A traffic vehicle in world axes, with its stable id, body ``model`` (category, name, height [m]) and size [m]."""
     vx, vy = vehicle.velocity

@@ -27,7 +27,7 @@ from scenarios.vehicle_models import VehicleModel, sample_colour, sample_model
 _TRAFFIC_CLASS = f"{ProfiledIDMVehicle.__module__}.{ProfiledIDMVehicle.__qualname__}"
 
 
-def piecewise_value(segments, t: float, loop: bool, attr: str) -> float:
+def piecewise_value(segments, t: float, loop: bool, *, attr: str) -> float:
     """Value of ``attr`` of the segment active at time ``t`` [s] (profile repeats if ``loop``)."""
     total = sum(s.duration for s in segments)
     if loop:
@@ -48,7 +48,7 @@ class EgoSpeedCommand:
 
     def profile_target(self, t: float) -> float:
         """Profile target speed [m/s] at time ``t`` [s]."""
-        return piecewise_value(self._spec.profile, t, self._spec.loop, "speed")
+        return piecewise_value(self._spec.profile, t, self._spec.loop, attr="speed")
 
     def update(self, t: float, dt: float) -> float:
         """The commanded speed [m/s] after a step of ``dt`` [s] towards the profile's target at time ``t`` [s],
@@ -59,7 +59,7 @@ class EgoSpeedCommand:
         return self.commanded
 
 
-@dataclass
+@dataclass(kw_only=True)
 class ScriptedVehicle:
     """A scripted vehicle on the road: its spec, the highway-env vehicle, its speed command and when
     its lane change began [s] (None: not yet)."""
@@ -146,7 +146,7 @@ class ScenarioSimulation:
 
     def _speed_scale(self, t: float) -> float:
         profile = self.spec.traffic.speed_profile
-        return piecewise_value(profile, t, True, "scale") if profile else 1.0
+        return piecewise_value(profile, t, True, attr="scale") if profile else 1.0
 
     def _adopt(self, vehicle, speed: float | None = None) -> None:
         """Give a traffic vehicle a stable id, a model (its LENGTH/WIDTH) and a nominal speed."""
@@ -178,8 +178,8 @@ class ScenarioSimulation:
             lane.position(s, lateral),
             lane.heading_at(s),
             spec.initial_speed,
-            spec.max_acceleration,
-            spec.max_deceleration,
+            max_acceleration=spec.max_acceleration,
+            max_deceleration=spec.max_deceleration,
         )
         self._identify(vehicle, model, spec.initial_speed)
         vehicle.lane_index, vehicle.lane, vehicle.target_lane_index = lane_index, lane, lane_index
@@ -194,7 +194,7 @@ class ScenarioSimulation:
                 loop=spec.loop,
             )
         )
-        return ScriptedVehicle(spec, vehicle, command, name=name)
+        return ScriptedVehicle(spec=spec, vehicle=vehicle, command=command, name=name)
 
     def _lane_beside(self, offset: int) -> tuple:
         """The lane index ``offset`` lanes from the ego's (highway-env's lane order) on its road."""
@@ -418,7 +418,14 @@ class ScenarioSimulation:
         for vehicle in self._traffic_vehicles():
             ident = self._identities[vehicle]
             vehicles.append(
-                vehicle_state(vehicle, ident.track_id, ident.model, ident.colour, ident.model.length, ident.model.width)
+                vehicle_state(
+                    vehicle,
+                    ident.track_id,
+                    ident.model,
+                    colour=ident.colour,
+                    length=ident.model.length,
+                    width=ident.model.width,
+                )
             )
         return SimSnapshot(tick=self.tick, t=self.t, ego=ego_state(self.ego), vehicles=tuple(vehicles))
 

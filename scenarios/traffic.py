@@ -42,6 +42,7 @@ class ScriptedLeadVehicle(IDMVehicle):
         position,
         heading: float = 0.0,
         speed: float = 0.0,
+        *,
         max_acceleration: float = 2.0,
         max_deceleration: float = 6.0,
     ) -> None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class VehicleModel:
     """A vehicle model: ``category`` (car/truck/bus) and outer size [m]."""
 
@@ -23,13 +23,13 @@ class VehicleModel:
 
 
 VEHICLE_MODELS: tuple[VehicleModel, ...] = (
-    VehicleModel("compact", "car", 4.2, 1.80, 1.45),
-    VehicleModel("sedan", "car", 4.8, 1.85, 1.45),
-    VehicleModel("suv", "car", 4.9, 1.95, 1.75),
-    VehicleModel("van", "car", 5.2, 2.00, 2.00),
-    VehicleModel("box_truck", "truck", 8.5, 2.45, 3.30),
-    VehicleModel("semi_truck", "truck", 12.0, 2.50, 3.80),
-    VehicleModel("city_bus", "bus", 12.0, 2.55, 3.20),
+    VehicleModel(name="compact", category="car", length=4.2, width=1.80, height=1.45),
+    VehicleModel(name="sedan", category="car", length=4.8, width=1.85, height=1.45),
+    VehicleModel(name="suv", category="car", length=4.9, width=1.95, height=1.75),
+    VehicleModel(name="van", category="car", length=5.2, width=2.00, height=2.00),
+    VehicleModel(name="box_truck", category="truck", length=8.5, width=2.45, height=3.30),
+    VehicleModel(name="semi_truck", category="truck", length=12.0, width=2.50, height=3.80),
+    VehicleModel(name="city_bus", category="bus", length=12.0, width=2.55, height=3.20),
 )
 
 CATEGORIES: tuple[str, ...] = ("car", "truck", "bus")

@@ -20,7 +20,7 @@ def read_yaml_text(path: Path, kind: str, error: type[Exception]) -> str:
 
 
 def parse_yaml_model(
-    text: str, source: str, model: type[Model], kind: str, error: type[Exception], context: dict | None = None
+    text: str, source: str, model: type[Model], *, kind: str, error: type[Exception], context: dict | None = None
 ) -> Model:
     """``model`` validated from YAML ``text`` (``yaml.safe_load``); ``error`` names ``kind`` and ``source``.
 

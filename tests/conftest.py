@@ -30,23 +30,25 @@ def car(
 ) -> VehicleState:
     category, name, length, width, height = model
     return VehicleState(
-        track_id,
-        category,
-        name,
-        (0.8, 0.1, 0.1),
-        x,
-        y,
-        yaw,
-        speed,
-        (speed * np.cos(yaw), speed * np.sin(yaw)),
-        length,
-        width,
-        height,
+        track_id=track_id,
+        category=category,
+        model=name,
+        colour=(0.8, 0.1, 0.1),
+        x=x,
+        y=y,
+        yaw=yaw,
+        speed=speed,
+        velocity=(speed * np.cos(yaw), speed * np.sin(yaw)),
+        length=length,
+        width=width,
+        height=height,
     )
 
 
 def snapshot(vehicles, ego_x: float = 0.0, ego_speed: float = 0.0, tick: int = 0) -> SimSnapshot:
-    return SimSnapshot(tick=tick, t=tick / 15.0, ego=EgoState(ego_x, 0.0, ego_speed, 0.0), vehicles=tuple(vehicles))
+    return SimSnapshot(
+        tick=tick, t=tick / 15.0, ego=EgoState(x=ego_x, y=0.0, speed=ego_speed, yaw=0.0), vehicles=tuple(vehicles)
+    )
 
 
 RIG = CameraRig(width=320, height=192, hfov_deg=70.0, mount=(1.0, 0.0, 1.4), pitch_deg=2.0, near=0.3, far=250.0)

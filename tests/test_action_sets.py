@@ -125,7 +125,9 @@ def test_the_timely_horizon_counts_the_wait_behind_the_queue():
     scene = 1 * 0.9 / 1.5  # one detection of "large": precision over yield
     assert now.performance[1] == pytest.approx(1.5 * scene)  # h = 0.15 s: shift 0.165 of a box, kept
     assert later.performance[1] == 0.0  # h = 0.65 s: shift 0.715, lost
-    assert sel.motion.jitter == 0.09 and pair_rates(box, box + [8.0, 0, 8.0, 0], 0.1, 0.09) == pytest.approx([1.1])
+    assert sel.motion.jitter == 0.09 and pair_rates(box, box + [8.0, 0, 8.0, 0], 0.1, jitter=0.09) == pytest.approx(
+        [1.1]
+    )
 
 
 def test_pair_rates_pair_only_plausible_boxes():
@@ -219,17 +221,25 @@ def test_match_yields_by_hand():
     def dets(boxes):
         b = np.asarray(boxes, np.float32).reshape(-1, 4)
         z = np.zeros(len(b), np.int64)
-        return Detections(b, np.full(len(b), 0.9, np.float32), z, z, np.zeros((len(b), 2), np.int64), z, ("car",))
+        return Detections(
+            boxes=b,
+            scores=np.full(len(b), 0.9, np.float32),
+            class_ids=z,
+            grid=z,
+            cells=np.zeros((len(b), 2), np.int64),
+            anchors=z,
+            class_names=("car",),
+        )
 
     truth = np.array([[0.0, 0.0, 10.0, 10.0], [20.0, 0.0, 30.0, 10.0]])
     frame = FrameOutcomes(
-        0.0,
-        0,
-        "moving",
-        10.0,
-        truth,
-        np.array([[70.0, 70.0, 80.0, 80.0]]),  # an ignored region: a detection there counts for nothing
-        (
+        t=0.0,
+        index=0,
+        regime="moving",
+        ego_speed=10.0,
+        required=truth,
+        ignore=np.array([[70.0, 70.0, 80.0, 80.0]]),  # an ignored region: a detection there counts for nothing
+        outcomes=(
             (dets(truth[:1]), 1, False),  # odn: one of two
             (dets([*truth, [50.0, 50.0, 60.0, 60.0], [70.0, 70.0, 80.0, 80.0]]), 4, False),  # big: both, a false one
         ),

@@ -17,7 +17,7 @@ from scenarios.spec import CriteriaSpec
 
 
 def test_range_from_a_box_bottom_inverts_the_camera_projection():
-    rig = CameraRig(640, 384, 70.0, (1.0, 0.0, 1.4), 2.0, 0.3, 250.0)
+    rig = CameraRig(width=640, height=384, hfov_deg=70.0, mount=(1.0, 0.0, 1.4), pitch_deg=2.0, near=0.3, far=250.0)
     ego = EgoState(x=100.0, y=-3.0, speed=20.0, yaw=0.3)
     camera = rig.camera_model(ego)
     heading, left = np.array([np.cos(0.3), np.sin(0.3)]), np.array([-np.sin(0.3), np.cos(0.3)])
@@ -203,9 +203,11 @@ def test_junit_marks_an_unmeasured_case_skipped_with_its_reasons():
     from flowdet_plugin.closedloop.criteria import CriterionResult
     from flowdet_plugin.closedloop.junit import junit_xml
 
-    ok = CriterionResult("min_gap_m", 40.0, 2.0, True).to_record()
-    unmeasured = CriterionResult("min_ttc_s", None, 1.5, False, skipped="no leader closed in").to_record()
-    broken = CriterionResult("max_queue_max", 30.0, 20.0, False).to_record()
+    ok = CriterionResult(name="min_gap_m", value=40.0, limit=2.0, passed=True).to_record()
+    unmeasured = CriterionResult(
+        name="min_ttc_s", value=None, limit=1.5, passed=False, skipped="no leader closed in"
+    ).to_record()
+    broken = CriterionResult(name="max_queue_max", value=30.0, limit=20.0, passed=False).to_record()
     root = ET.fromstring(junit_xml([_case([ok, unmeasured]), {**_case([unmeasured, broken]), "name": "odn[seed=1]"}]))
     suite = root.find("testsuite")
     assert (suite.get("tests"), suite.get("skipped"), suite.get("failures")) == ("2", "1", "1")

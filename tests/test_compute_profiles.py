@@ -43,11 +43,22 @@ def test_a_scenario_names_its_compute_or_gives_its_parameters_and_bad_ones_are_n
 def test_a_selection_loop_under_a_burst_is_charged_the_slower_cycles_it_then_sees():
     profile = LatencyProfile(base_ms={"odn": 100.0, "hybrid": 200.0})
     bursty = compute_of("bursty")
-    loop = SelectionLoop(SelectionConfig(), "odn", "model", profile, None, "fifo", 10.0, slowdown=bursty.slowdown)
+    loop = SelectionLoop(
+        SelectionConfig(),
+        "odn",
+        "model",
+        profile=profile,
+        queue_capacity=None,
+        scheduler="fifo",
+        fps=10.0,
+        slowdown=bursty.slowdown,
+    )
     latencies = {}
     for i in range(70):  # 7 s at 10 fps; odn keeps up (b = 2.41), so each frame starts at its capture
         t = i / 10.0
-        latencies[round(t, 1)] = loop.charge(loop.decide(t), t, i, 0, 0, False, None).latency_ms
+        latencies[round(t, 1)] = loop.charge(
+            loop.decide(t), t, i, candidates=0, detections=0, used_flow=False, wall_s=None
+        ).latency_ms
     assert latencies[3.9] == pytest.approx(100.0) and latencies[4.0] == pytest.approx(180.0)
     assert latencies[5.9] == pytest.approx(180.0) and latencies[6.0] == pytest.approx(100.0)
 

@@ -66,7 +66,7 @@ def _pair(offset: float) -> np.ndarray:
 @pytest.mark.parametrize("offset,iou_threshold,kept", [(6.0, 0.2, 1), (7.0, 0.2, 2), (5.0, 0.3, 1), (5.0, 0.34, 2)])
 def test_nms_suppresses_when_iou_exceeds_the_threshold(offset, iou_threshold, kept):
     # IoU of two 10x10 boxes shifted by d is (10 - d) / (10 + d): 0.25 at 6, 0.176 at 7, 0.333 at 5.
-    assert len(nms(_pair(offset), np.array([0.9, 0.8]), np.zeros(2, np.int64), iou_threshold)) == kept
+    assert len(nms(_pair(offset), np.array([0.9, 0.8]), np.zeros(2, np.int64), iou_threshold=iou_threshold)) == kept
 
 
 def test_nms_default_is_the_papers_0_2():
@@ -82,7 +82,7 @@ def test_nms_is_class_aware_and_keeps_the_higher_score():
 def test_nms_greedy_order_a_suppressed_box_does_not_suppress():
     # A > B > C in score; A suppresses B; B would suppress C, but B is gone, and A-C do not overlap.
     boxes = np.array([[0, 0, 10, 10], [5, 0, 15, 10], [10, 0, 20, 10]], np.float64)
-    assert nms(boxes, np.array([0.9, 0.8, 0.7]), np.zeros(3, np.int64), 0.2).tolist() == [0, 2]
+    assert nms(boxes, np.array([0.9, 0.8, 0.7]), np.zeros(3, np.int64), iou_threshold=0.2).tolist() == [0, 2]
 
 
 def test_decode_raw_follows_the_declared_box_encoding():
@@ -105,23 +105,23 @@ def test_decode_raw_follows_the_declared_box_encoding():
 def test_detections_validate_their_fields():
     with pytest.raises(ValueError, match=r"Detections.boxes: expected an array of shape \(1, 4\)"):
         Detections(
-            np.zeros((1, 3)),
-            np.ones(1, np.float32),
-            np.zeros(1, np.int64),
-            np.zeros(1, np.int64),
-            np.zeros((1, 2), np.int64),
-            np.zeros(1, np.int64),
-            CLASSES,
+            boxes=np.zeros((1, 3)),
+            scores=np.ones(1, np.float32),
+            class_ids=np.zeros(1, np.int64),
+            grid=np.zeros(1, np.int64),
+            cells=np.zeros((1, 2), np.int64),
+            anchors=np.zeros(1, np.int64),
+            class_names=CLASSES,
         )
     with pytest.raises(ValueError, match="scores"):
         Detections(
-            np.zeros((1, 4)),
-            np.full(1, 1.5, np.float32),
-            np.zeros(1, np.int64),
-            np.zeros(1, np.int64),
-            np.zeros((1, 2), np.int64),
-            np.zeros(1, np.int64),
-            CLASSES,
+            boxes=np.zeros((1, 4)),
+            scores=np.full(1, 1.5, np.float32),
+            class_ids=np.zeros(1, np.int64),
+            grid=np.zeros(1, np.int64),
+            cells=np.zeros((1, 2), np.int64),
+            anchors=np.zeros(1, np.int64),
+            class_names=CLASSES,
         )
     assert len(Detections.empty(CLASSES)) == 0
 

@@ -26,7 +26,15 @@ def test_approach_scenes_are_seeded_far_and_end_before_the_target():
 
 def test_a_data_plan_refuses_held_out_approach_seeds():
     with pytest.raises(ValueError, match="seeds: detector training uses seeds >= 10000"):
-        DataPlan(("cruise",), (10000,), 8, 2, (640, 384), approach_seeds=(5,), approach_frame_step=3)
+        DataPlan(
+            scenarios=("cruise",),
+            seeds=(10000,),
+            frames=8,
+            frame_step=2,
+            image_size=(640, 384),
+            approach_seeds=(5,),
+            approach_frame_step=3,
+        )
 
 
 def test_a_view_is_warped_onto_the_network_input_with_its_boxes():
@@ -34,12 +42,12 @@ def test_a_view_is_warped_onto_the_network_input_with_its_boxes():
     image[8:16, 16:32] = 255
     boxes = np.array([[0, 16.0, 8.0, 32.0, 16.0]], np.float32)
     fixed = AugmentConfig(scale=(1.0, 1.0), flip=0.0, brightness=0.0, contrast=0.0, saturation=0.0)
-    view, kept, _ = augment(image, boxes, np.zeros((0, 4)), np.random.default_rng(0), out_size=(80, 40), cfg=fixed)
+    view, kept, _ = augment(image, boxes, np.zeros((0, 4)), rng=np.random.default_rng(0), out_size=(80, 40), cfg=fixed)
     assert view.shape == (40, 80, 3)
     np.testing.assert_allclose(kept[0, 1:], [20.0, 10.0, 40.0, 20.0])  # 1.25 x the stored image
     assert view[12:18, 22:38].min() == 255 and view[:6, :70].max() == 0
     with pytest.raises(ValueError, match="does not keep the image's aspect"):
-        augment(image, boxes, np.zeros((0, 4)), np.random.default_rng(0), out_size=(80, 80))
+        augment(image, boxes, np.zeros((0, 4)), rng=np.random.default_rng(0), out_size=(80, 80))
 
 
 def test_the_range_probe_bins_rates_and_the_distance_held_from():

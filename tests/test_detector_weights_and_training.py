@@ -105,10 +105,10 @@ def test_a_few_training_steps_on_a_rendered_batch_lower_the_loss(small_spec):
     net = GridDetector(ARCH, SMALL)
     optimizer = torch.optim.Adam(net.parameters(), lr=3e-3)
     rng = np.random.default_rng(0)
-    x, t, ig = make_batch(images, labels, np.arange(len(labels)), rng, out_size=(160, 96))  # one fixed batch
+    x, t, ig = make_batch(images, labels, np.arange(len(labels)), rng=rng, out_size=(160, 96))  # one fixed batch
     losses = []
     for _ in range(25):
-        loss, _ = detection_loss(net(x), t, ig, SMALL)
+        loss, _ = detection_loss(net(x), t, ig, layout=SMALL)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()

@@ -16,7 +16,7 @@ def test_matching_statuses_follow_design_4_3():
     required = np.array([[0, 0, 10, 10], [20, 0, 30, 10]], float)
     ignore = np.array([[50, 0, 54, 4]], float)
     boxes = np.array([[0, 0, 10, 10], [0, 0, 10, 9.5], [50, 0, 54, 4], [80, 80, 90, 90]], float)
-    m = match_frame(boxes, np.array([0.9, 0.8, 0.7, 0.6]), required, ignore)
+    m = match_frame(boxes, np.array([0.9, 0.8, 0.7, 0.6]), required, ignore=ignore)
     assert m.status == ["correct", "overlapped", "ignored", "false"]
     assert m.gt_matched.tolist() == [True, False]
     pr = precision_recall(m.counts())
@@ -26,7 +26,10 @@ def test_matching_statuses_follow_design_4_3():
 def test_matching_gives_each_box_to_the_most_confident_detection():
     required = np.array([[0, 0, 10, 10]], float)
     boxes = np.array([[0, 0, 10, 8], [0, 0, 10, 10]], float)  # the better-fitting box has the lower score
-    assert match_frame(boxes, np.array([0.9, 0.5]), required, np.zeros((0, 4))).status == ["correct", "overlapped"]
+    assert match_frame(boxes, np.array([0.9, 0.5]), required, ignore=np.zeros((0, 4))).status == [
+        "correct",
+        "overlapped",
+    ]
 
 
 def _detections_from(objects, drop=lambda o: False) -> Detections:
@@ -109,7 +112,7 @@ def _frame_of(objects):
         depth=np.ones((48, 64), np.float32),
         instance_ids=np.zeros((48, 64), np.int32),
         camera=camera,
-        ego=EgoState(0.0, 0.0, 0.0, 0.0),
+        ego=EgoState(x=0.0, y=0.0, speed=0.0, yaw=0.0),
         objects=objects,
     )
 
@@ -143,14 +146,14 @@ def test_iou_is_exact_on_hand_computed_pairs_and_the_match_threshold_is_inclusiv
     assert IOU_MATCH == 0.5
     required = np.array([[0, 0, 10, 10]], float)
     half = np.array([[0, 0, 10, 5]], float)  # IoU exactly 0.5: a match
-    assert match_frame(half, np.array([0.9]), required, np.zeros((0, 4))).status == ["correct"]
+    assert match_frame(half, np.array([0.9]), required, ignore=np.zeros((0, 4))).status == ["correct"]
     under = np.array([[0, 0, 10, 4.9]], float)
-    assert match_frame(under, np.array([0.9]), required, np.zeros((0, 4))).status == ["false"]
-    assert match_frame(half, np.array([0.9]), np.zeros((0, 4)), required).status == [
+    assert match_frame(under, np.array([0.9]), required, ignore=np.zeros((0, 4))).status == ["false"]
+    assert match_frame(half, np.array([0.9]), np.zeros((0, 4)), ignore=required).status == [
         "ignored"
     ]  # an ignore region at exactly 0.5
-    assert match_frame(under, np.array([0.9]), np.zeros((0, 4)), required).status == ["false"]
-    m = match_frame(np.zeros((0, 4)), np.zeros(0), required, np.zeros((0, 4)))
+    assert match_frame(under, np.array([0.9]), np.zeros((0, 4)), ignore=required).status == ["false"]
+    m = match_frame(np.zeros((0, 4)), np.zeros(0), required, ignore=np.zeros((0, 4)))
     assert m.status == [] and m.counts() == {
         "detections": 0,
         "correct": 0,
@@ -165,7 +168,7 @@ def test_iou_is_exact_on_hand_computed_pairs_and_the_match_threshold_is_inclusiv
 def test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up():
     required = np.array([[0, 0, 10, 10], [4, 0, 14, 10]], float)  # two overlapping cars
     boxes = np.array([[3, 0, 13, 10], [0, 0, 10, 10], [0, 0, 10, 10], [100, 100, 110, 110]], float)
-    m = match_frame(boxes, np.array([0.9, 0.8, 0.7, 0.6]), required, np.zeros((0, 4)))
+    m = match_frame(boxes, np.array([0.9, 0.8, 0.7, 0.6]), required, ignore=np.zeros((0, 4)))
     # the first takes box 1 (IoU 0.82 > 0.54), the second box 0, the third finds both taken
     assert m.status == ["correct", "correct", "overlapped", "false"] and m.gt_matched.tolist() == [True, True]
     assert m.counts() == {
@@ -192,7 +195,7 @@ def test_match_records_are_frozen_and_no_ground_truth_means_no_match_at_any_thre
     import dataclasses
 
     box = np.array([[0, 0, 10, 10]], float)
-    m = match_frame(box, np.array([0.9]), np.zeros((0, 4)), np.zeros((0, 4)), iou_threshold=0.0)
+    m = match_frame(box, np.array([0.9]), np.zeros((0, 4)), ignore=np.zeros((0, 4)), iou_threshold=0.0)
     assert m.status == ["false"] and m.gt_matched.shape == (0,)
     with pytest.raises(dataclasses.FrozenInstanceError):
         m.status = []
@@ -206,7 +209,10 @@ def test_iou_uses_both_extents_and_a_half_overlap_on_a_taken_box_is_overlapped()
     np.testing.assert_allclose(iou_matrix(a, b), [[16 / 32, 16 / 48]])
     required = np.array([[0, 0, 10, 10]], float)
     boxes = np.array([[0, 0, 10, 10], [0, 0, 10, 5]], float)  # the second: IoU exactly 0.5 with the taken box
-    assert match_frame(boxes, np.array([0.9, 0.8]), required, np.zeros((0, 4))).status == ["correct", "overlapped"]
+    assert match_frame(boxes, np.array([0.9, 0.8]), required, ignore=np.zeros((0, 4))).status == [
+        "correct",
+        "overlapped",
+    ]
 
 
 def test_far_recall_at_precision_picks_the_lowest_threshold_that_reaches_it(frames):

@@ -93,7 +93,7 @@ def test_shadow_run_outputs_are_exactly_what_the_hybrid_detector_and_odn_output(
 
     odn = load_detector("tiny", "cpu")
     hybrids = {
-        (e, v): HybridDetector(odn, make_estimator(e), 0.5, v)
+        (e, v): HybridDetector(odn, make_estimator(e), 0.5, variant=v)
         for e in ("dis_ultrafast_x0.5", "ground_truth")
         for v in ("paper", "calibrated")
     }
@@ -142,9 +142,10 @@ def test_tables_from_a_shadow_run_carry_the_controls_and_the_claims(shadow_run, 
         "tiny+ground_truth:calibrated",
         "tiny @ mean of tiny+ground_truth:paper",
     } <= set(scores)
-    paths = write_outputs(tmp_path, "table3", *table3(shadow_run, scores)) + write_outputs(
-        tmp_path, "table5", *table5(shadow_run, scores)
-    )
+    data, markdown, figures = table3(shadow_run, scores)
+    paths = write_outputs(tmp_path, "table3", data, markdown=markdown, figures=figures)
+    data, markdown, figures = table5(shadow_run, scores)
+    paths += write_outputs(tmp_path, "table5", data, markdown=markdown, figures=figures)
     assert sorted(p.name for p in paths) == [
         "table3.json",
         "table3.md",
@@ -245,8 +246,10 @@ def test_forecast_experiment_without_a_forecast_scores_what_compare_scores():
     scores = data["runs"][0]["by"]["latest"]["odn"]
     assert set(scores) == {"none", flow, "kalman@30"} and "## Scheduler `latest`" in markdown
     single, _, _, profile, _ = _actions(15.0, "measured-here")
-    recorded, gt = record_clip(load_scenario("stop_and_go"), 4, 10, single["odn"], 0.5)
-    summary, _, _ = score_policies(recorded, gt, single["odn"], profile, ["odn"], "latest", 300.0, 15.0)
+    recorded, gt = record_clip(load_scenario("stop_and_go"), 4, 10, selection=single["odn"], c_th=0.5)
+    summary, _, _ = score_policies(
+        recorded, gt, single["odn"], profile=profile, policies=["odn"], scheduler="latest", capacity=300.0, fps=15.0
+    )
     assert scores["none"]["overall"]["sAP50"] == summary["odn"]["streaming"]["overall"]["sAP50"]
     assert scores["none"]["overall"]["timely_recall"] == summary["odn"]["overall"]["timely"]["recall"]
     with pytest.raises(ValueError, match="training seed"):

@@ -11,9 +11,9 @@ def _flow(renderer, a, b):
         out.depth,
         out.instance_ids,
         out.camera,
-        renderer.rig.camera_model(b.ego),
-        vehicle_poses(a.vehicles),
-        vehicle_poses(b.vehicles),
+        camera_b=renderer.rig.camera_model(b.ego),
+        poses_a=vehicle_poses(a.vehicles),
+        poses_b=vehicle_poses(b.vehicles),
     )
     return out, flow
 

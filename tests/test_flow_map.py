@@ -32,22 +32,22 @@ def test_paper_thresholds_lie_in_the_designs_interval():
     flow = rng.normal(0, 5, (48, 80, 2)).astype(np.float32)
     flow[10:20, 30:40] += 40.0
     for variant in ("paper", "minmax"):
-        for m in threshold_maps(flow, GRIDS, C_TH, variant):
+        for m in threshold_maps(flow, GRIDS, C_TH, variant=variant):
             assert (m > C_TH / (1 + math.e**2)).all() and (m <= C_TH / (1 + math.e) + 1e-7).all()
 
 
 def test_flat_field_gives_the_static_threshold_and_calibrated_keeps_c_th():
     flat = field()
-    for m in threshold_maps(flat, GRIDS, C_TH, "paper"):
+    for m in threshold_maps(flat, GRIDS, C_TH, variant="paper"):
         np.testing.assert_allclose(m, C_TH / (1 + math.e), rtol=1e-6)  # sigmoid(0) = 0.5 -> c_th / (1 + e)
-    for m in threshold_maps(flat, GRIDS, C_TH, "calibrated"):
+    for m in threshold_maps(flat, GRIDS, C_TH, variant="calibrated"):
         np.testing.assert_allclose(m, C_TH)
 
 
 def test_calibrated_lowers_the_threshold_exactly_on_a_moving_blob():
     flow = field(h=72, w=120)
     flow[24:48, 40:80] = (12.0, 0.0)  # a blob moving 12 px against a 1 px background
-    (m,) = threshold_maps(flow, [(9, 15)], C_TH, "calibrated")  # 8 px cells: blob = rows 3-5, cols 5-9
+    (m,) = threshold_maps(flow, [(9, 15)], C_TH, variant="calibrated")  # 8 px cells: blob = rows 3-5, cols 5-9
     inside = np.zeros_like(m, bool)
     inside[3:6, 5:10] = True
     assert (m[inside] < 0.5 * C_TH).all()
@@ -70,7 +70,7 @@ def test_non_finite_flow_is_handled_not_propagated():
     flow[0, 0] = np.inf
     assert np.isfinite(flow_magnitude(flow)).all()
     for variant in ("paper", "minmax", "calibrated"):
-        maps = threshold_maps(flow, GRIDS, C_TH, variant)
+        maps = threshold_maps(flow, GRIDS, C_TH, variant=variant)
         assert all(np.isfinite(m).all() for m in maps)
     assert np.isfinite(flow_magnitude(np.full((4, 4, 2), np.nan, np.float32))).all()
 
@@ -79,7 +79,7 @@ def test_bad_inputs_are_clear_errors():
     with pytest.raises(ValueError, match="HxWx2"):
         threshold_maps(np.zeros((4, 4)), GRIDS)
     with pytest.raises(ValueError, match="variant"):
-        threshold_maps(field(), GRIDS, C_TH, "nope")
+        threshold_maps(field(), GRIDS, C_TH, variant="nope")
     with pytest.raises(ValueError, match="unknown 'nope'"):
         make_estimator("nope")
 
@@ -118,7 +118,7 @@ def test_hybrid_falls_back_on_the_first_frame_and_gt_flow_finds_at_least_as_many
     from scenarios.catalogue import load_scenario
 
     odn = load_detector("tiny", "cpu")
-    hybrid = HybridDetector(odn, make_estimator("ground_truth"), C_TH, "paper")
+    hybrid = HybridDetector(odn, make_estimator("ground_truth"), C_TH, variant="paper")
     found = {"odn": 0, "hybrid": 0}
     for frame in SimulatedClip(load_scenario("cruise"), seed=6, frames=6, with_flow=True):
         result = hybrid(frame)
@@ -128,9 +128,9 @@ def test_hybrid_falls_back_on_the_first_frame_and_gt_flow_finds_at_least_as_many
         if frame.index == 0:
             assert result.detections.to_records() == plain.to_records()
             continue
-        found["odn"] += int(match_frame(plain.boxes, plain.scores, required, ignore).gt_matched.sum())
+        found["odn"] += int(match_frame(plain.boxes, plain.scores, required, ignore=ignore).gt_matched.sum())
         found["hybrid"] += int(
-            match_frame(result.detections.boxes, result.detections.scores, required, ignore).gt_matched.sum()
+            match_frame(result.detections.boxes, result.detections.scores, required, ignore=ignore).gt_matched.sum()
         )
     assert found["odn"] > 0 and found["hybrid"] >= found["odn"]
 
@@ -144,10 +144,10 @@ def test_end_point_error_splits_by_band_regime_and_vehicle_pixels():
     ids = -np.ones((4, 4), np.int32)
     ids[:2, :2] = 7  # a vehicle in the moving half
     epe = EndPointError()
-    epe.update(truth.copy(), truth, ids, "moving")
+    epe.update(truth.copy(), truth, ids, regime="moving")
     assert epe.compute()["overall"] == {"epe_px": 0.0, "pixels": 15}
     epe.reset()
-    epe.update(np.zeros_like(truth), truth, ids, "stopped")  # a zero estimate errs by the true motion
+    epe.update(np.zeros_like(truth), truth, ids, regime="stopped")  # a zero estimate errs by the true motion
     m = epe.compute()
     assert m["overall"]["epe_px"] == pytest.approx(20.0 * 8 / 15, abs=1e-4)  # reported to 4 decimals
     assert m["per_magnitude"]["10-30 px"] == {"epe_px": 20.0, "pixels": 8}
@@ -189,16 +189,16 @@ def test_threshold_maps_value_by_value_against_the_docstring_formulas(scale):
     }
     for variant in ("paper", "minmax", "calibrated"):
         np.testing.assert_allclose(motion_map(flow, variant), expected_motion[variant], rtol=1e-4, atol=1e-5)
-        (m,) = threshold_maps(flow, [(36, 60)], C_TH, variant)  # the input's own shape: resize is the identity
+        (m,) = threshold_maps(flow, [(36, 60)], C_TH, variant=variant)  # the input's own shape: resize is the identity
         np.testing.assert_allclose(m, expected_threshold[variant], rtol=1e-4, atol=1e-6)
-    (m,) = threshold_maps(flow, [(36, 60)], C_TH, "calibrated")
+    (m,) = threshold_maps(flow, [(36, 60)], C_TH, variant="calibrated")
     assert m.min() == pytest.approx(C_TH / (1 + math.e**2), rel=1e-6)  # the blob reaches the floor
     assert (m > C_TH - 1e-6).mean() > 0.5  # ordinary flow keeps c_th
 
 
 def test_c_th_bounds_and_unknown_variants_are_errors():
     flow = field()
-    assert threshold_maps(flow, GRIDS, 1.0, "paper")[0].max() == pytest.approx(1.0 / (1 + math.e))
+    assert threshold_maps(flow, GRIDS, 1.0, variant="paper")[0].max() == pytest.approx(1.0 / (1 + math.e))
     for bad in (0.0, -0.1, 1.01):
         with pytest.raises(ValueError, match=r"c_th: expected a confidence in \(0, 1\]"):
             threshold_maps(flow, GRIDS, bad)

@@ -21,7 +21,15 @@ def _dets(boxes, scores=None) -> Detections:
     n = len(boxes)
     z = np.zeros(n, np.int64)
     scores = np.full(n, 0.9, np.float32) if scores is None else np.asarray(scores, np.float32)
-    return Detections(boxes, scores, z, z.copy(), np.zeros((n, 2), np.int64), z.copy(), CLASSES)
+    return Detections(
+        boxes=boxes,
+        scores=scores,
+        class_ids=z,
+        grid=z.copy(),
+        cells=np.zeros((n, 2), np.int64),
+        anchors=z.copy(),
+        class_names=CLASSES,
+    )
 
 
 def test_box_motion_reads_translation_and_growth_inside_each_box():
@@ -42,18 +50,20 @@ def test_box_motion_reads_translation_and_growth_inside_each_box():
 def test_shift_by_flow_moves_and_grows_boxes_and_keeps_border_edges():
     dets = _dets([[100, 100, 120, 110], [0, 50, 20, 60], [150, 50, 170, 70]])
     motion = np.array([[2.0, 1.0, 0.0, 0.0], [2.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.1, 0.0]], np.float32)
-    moved = shift_by_flow(dets, motion, 3.0, (W, H), gain=1.0).boxes
+    moved = shift_by_flow(dets, motion, 3.0, image_wh=(W, H), gain=1.0).boxes
     assert moved[0] == pytest.approx([106, 103, 126, 113])
     assert moved[1] == pytest.approx([0, 53, 26, 63])  # the left edge lies on the border: it stays
     assert moved[2] == pytest.approx([147, 50, 173, 70])  # 30% wider after 3 frames of 10% growth
-    assert shift_by_flow(dets, motion, 3.0, (W, H), gain=0.5).boxes[0] == pytest.approx([103, 101.5, 123, 111.5])
-    assert shift_by_flow(dets, motion, 0.0, (W, H), gain=1.0) is dets  # nothing to forecast
-    far = shift_by_flow(dets, motion, 200.0, (W, H), gain=1.0).boxes
+    assert shift_by_flow(dets, motion, 3.0, image_wh=(W, H), gain=0.5).boxes[0] == pytest.approx(
+        [103, 101.5, 123, 111.5]
+    )
+    assert shift_by_flow(dets, motion, 0.0, image_wh=(W, H), gain=1.0) is dets  # nothing to forecast
+    far = shift_by_flow(dets, motion, 200.0, image_wh=(W, H), gain=1.0).boxes
     assert far.min() >= 0 and far[:, 2].max() <= W and far[:, 3].max() <= H  # clipped to the image
 
 
 def test_kalman_forecaster_learns_a_constant_velocity_and_forecasts_it():
-    kf = KalmanForecaster(CLASSES, (W, H))
+    kf = KalmanForecaster(class_names=CLASSES, image_wh=(W, H))
     for k in range(8):
         t = 0.1 * k
         kf.update(t, _dets([[50 + 40 * t, 80, 70 + 40 * t, 95]]))  # 40 px/s to the right
@@ -63,7 +73,7 @@ def test_kalman_forecaster_learns_a_constant_velocity_and_forecasts_it():
 
 
 def test_kalman_forecasts_are_clipped_to_the_image():
-    kf = KalmanForecaster(CLASSES, (W, H))
+    kf = KalmanForecaster(class_names=CLASSES, image_wh=(W, H))
     for k in range(6):
         t = 0.1 * k
         kf.update(t, _dets([[20 - 100 * t, 80, 40 - 100 * t, 95]]))  # 100 px/s to the left, towards the border
@@ -72,7 +82,7 @@ def test_kalman_forecasts_are_clipped_to_the_image():
 
 
 def test_kalman_forecaster_starts_and_drops_tracks():
-    kf = KalmanForecaster(CLASSES, (W, H), max_misses=1)
+    kf = KalmanForecaster(class_names=CLASSES, image_wh=(W, H), max_misses=1)
     kf.update(0.0, _dets([[10, 10, 30, 30]]))
     kf.update(0.1, _dets([[10, 10, 30, 30], [200, 100, 240, 130]]))  # a second vehicle appears
     assert len(kf.forecast(0.1)) == 2
@@ -87,7 +97,7 @@ def test_kalman_forecaster_starts_and_drops_tracks():
 def test_a_deadband_keeps_flow_noise_from_moving_slow_boxes():
     dets = _dets([[100, 100, 120, 110], [150, 50, 170, 70]])
     motion = np.array([[0.3, -0.4, 0.0, 0.0], [2.0, 0.0, 0.0, 0.0]], np.float32)
-    moved = shift_by_flow(dets, motion, 4.0, (W, H), gain=1.0, deadband_px=0.5).boxes
+    moved = shift_by_flow(dets, motion, 4.0, image_wh=(W, H), gain=1.0, deadband_px=0.5).boxes
     assert moved[0] == pytest.approx([100, 100, 120, 110])  # under the deadband: stays
     assert moved[1] == pytest.approx([156, 50, 176, 70])  # 2 - 0.5 = 1.5 px per frame for 4 frames
 
@@ -115,27 +125,27 @@ def test_box_motion_reads_exactly_the_pixels_under_the_box_at_half_resolution():
 def test_shift_by_flow_grows_shrinks_and_clips_on_every_side():
     dets = _dets([[100, 100, 120, 110], [100, 5, 120, 15], [1.5, 50, 20, 60]])
     grow_y = np.array([[0.0, 0.0, 0.0, 0.1], [0.0, -3.0, 0.0, 0.0], [-1.0, 0.0, -0.1, 0.0]], np.float32)
-    moved = shift_by_flow(dets, grow_y, 3.0, (W, H), gain=1.0).boxes
+    moved = shift_by_flow(dets, grow_y, 3.0, image_wh=(W, H), gain=1.0).boxes
     assert moved[0] == pytest.approx([100, 98.5, 120, 111.5])  # 30% taller
     assert moved[1] == pytest.approx([100, 0, 120, 6])  # moved up past the top: clipped at 0
     # 1.5 px from the border is not on it: the centre moves 3 px left, the width shrinks by 30%
     assert moved[2] == pytest.approx([7.75 - 6.475, 50, 7.75 + 6.475, 60], abs=1e-5)
     on_borders = _dets([[0, 0, 20, 10], [300, 190, W, H]])
     still = np.array([[5.0, 5.0, 0.0, 0.0], [-5.0, -5.0, 0.0, 0.0]], np.float32)
-    moved = shift_by_flow(on_borders, still, 2.0, (W, H), gain=1.0).boxes
+    moved = shift_by_flow(on_borders, still, 2.0, image_wh=(W, H), gain=1.0).boxes
     assert moved[0] == pytest.approx([0, 0, 30, 20]) and moved[1] == pytest.approx([290, 180, W, H])
 
 
 def test_the_deadband_on_growth_is_relative_to_each_half_size():
     dets = _dets([[60, 100, 80, 110]])  # half sizes 10 x 5 px
     motion = np.array([[0.0, 0.0, 0.06, 0.12]], np.float32)
-    moved = shift_by_flow(dets, motion, 4.0, (W, H), gain=1.0, deadband_px=0.5).boxes[0]
+    moved = shift_by_flow(dets, motion, 4.0, image_wh=(W, H), gain=1.0, deadband_px=0.5).boxes[0]
     # growth shrunk by 0.5 / 10 = 0.05 in x and 0.5 / 5 = 0.1 in y: 1% and 2% per frame for 4 frames
     assert moved == pytest.approx([60 - 0.4, 100 - 0.4, 80 + 0.4, 110 + 0.4], abs=1e-5)
 
 
 def test_kalman_forecaster_numbers_on_a_noisy_track_are_pinned():
-    kf = KalmanForecaster(CLASSES, (W, H))
+    kf = KalmanForecaster(class_names=CLASSES, image_wh=(W, H))
     jitter = [0.0, 1.0, -1.0, 0.5, -0.5, 1.0]
     for k, dx in enumerate(jitter):
         t = 0.1 * k
@@ -197,16 +207,18 @@ def test_the_consumer_without_a_forecast_scores_as_the_plain_path_and_charges_it
     plain_stream = stream_records(stream_of(plain, dets), [im["id"] for im in gt["images"]])
     plain_sap = streaming_ap(gt, plain_stream, 10.0, subsets=regime_subsets(gt))
     none = [dict(r) for r in frames]
-    none_stream, none_sap = score_with_consumer(none, boxes, [None] * 6, gt, 10.0, ForecastSettings())
+    none_stream, none_sap = score_with_consumer(none, boxes, [None] * 6, gt=gt, fps=10.0, settings=ForecastSettings())
     assert none == plain and none_stream == plain_stream and none_sap == plain_sap
     settings = ForecastSettings(kind="flow", consumer_scale=2.0)
-    _, usable = consumer_outputs(frames, dets, [None] * 6, settings)
+    _, usable = consumer_outputs(frames, dets, [None] * 6, settings=settings)
     for rec, t in zip(frames, usable):  # 2 x 3.7 ms, or 2 x 2.1 ms where the result brought its own flow
         cost = 2 * (2.1 if rec["decision"]["used_flow"] else 3.7) / 1e3
         assert t == pytest.approx(rec["decision"]["available_t"] + cost)
     motion = [np.array([[4.0, 0.0, 0.0, 0.0]], np.float32)] * 6  # 4 px per frame, as the boxes move
     moved = [dict(r) for r in frames]
-    _, moved_sap = score_with_consumer(moved, boxes, motion, gt, 10.0, ForecastSettings(kind="flow", gain=1.0))
+    _, moved_sap = score_with_consumer(
+        moved, boxes, motion, gt=gt, fps=10.0, settings=ForecastSettings(kind="flow", gain=1.0)
+    )
     assert sum(r["timely_scores"]["found"] for r in moved) > sum(r["timely_scores"]["found"] for r in plain)
     assert moved_sap["overall"]["sAP50"] >= plain_sap["overall"]["sAP50"]
 
@@ -257,13 +269,13 @@ def test_the_consumer_settings_and_the_tracker_path():
     dets = [_dets([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]) for i in range(8)]
     boxes = [(np.array([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]), np.zeros((0, 4)), d) for i, d in enumerate(dets)]
     kalman = ForecastSettings(kind="kalman")
-    outputs, _ = consumer_outputs(frames, dets, [None] * 8, kalman)
-    answer = answers(kalman, outputs, [r["t"] for r in frames], 10.0, (W, H), CLASSES)
+    outputs, _ = consumer_outputs(frames, dets, [None] * 8, settings=kalman)
+    answer = answers(kalman, outputs, [r["t"] for r in frames], fps=10.0, image_wh=(W, H), class_names=CLASSES)
     late = answer(7, 5)  # output 5 (frame 5) asked at frame 7: the track, moved 2 frames on
     assert late.boxes[0, 0] == pytest.approx(10.0 + 4 * 7, abs=1.5)
     plain, tracked = [dict(r) for r in frames], [dict(r) for r in frames]
-    score_with_consumer(plain, boxes, [None] * 8, _gt(8), 10.0, ForecastSettings())
-    score_with_consumer(tracked, boxes, [None] * 8, _gt(8), 10.0, kalman)
+    score_with_consumer(plain, boxes, [None] * 8, gt=_gt(8), fps=10.0, settings=ForecastSettings())
+    score_with_consumer(tracked, boxes, [None] * 8, gt=_gt(8), fps=10.0, settings=kalman)
     assert sum(r["timely_scores"]["found"] for r in tracked) > sum(r["timely_scores"]["found"] for r in plain)
 
 
@@ -280,13 +292,18 @@ def test_the_consumer_guards_and_edges():
     dets = [_dets([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]) for i in range(8)]
     boxes = [(np.array([[10.0 + 4 * i, 10.0, 30.0 + 4 * i, 30.0]]), np.zeros((0, 4)), d) for i, d in enumerate(dets)]
     kalman = ForecastSettings(kind="kalman")
-    outputs, _ = consumer_outputs(frames, dets, [None] * 8, kalman)
-    assert len(answers(kalman, outputs, [r["t"] for r in frames], 10.0, (W, H), CLASSES)(0, 0)) == 1  # fed first
+    outputs, _ = consumer_outputs(frames, dets, [None] * 8, settings=kalman)
+    assert (
+        len(answers(kalman, outputs, [r["t"] for r in frames], fps=10.0, image_wh=(W, H), class_names=CLASSES)(0, 0))
+        == 1
+    )  # fed first
     plain, tracked, still = ([dict(r) for r in frames] for _ in range(3))
-    _, plain_sap = score_with_consumer(plain, boxes, [None] * 8, _gt(8), 10.0, ForecastSettings())
-    _, tracked_sap = score_with_consumer(tracked, boxes, [None] * 8, _gt(8), 10.0, kalman)
+    _, plain_sap = score_with_consumer(plain, boxes, [None] * 8, gt=_gt(8), fps=10.0, settings=ForecastSettings())
+    _, tracked_sap = score_with_consumer(tracked, boxes, [None] * 8, gt=_gt(8), fps=10.0, settings=kalman)
     assert tracked_sap["overall"]["sAP50"] > plain_sap["overall"]["sAP50"]  # the sAP queries are forecast too
     # flow without measured motion: every box stays where it was, as with no forecast
-    _, still_sap = score_with_consumer(still, boxes, [None] * 8, _gt(8), 10.0, ForecastSettings(kind="flow"))
+    _, still_sap = score_with_consumer(
+        still, boxes, [None] * 8, gt=_gt(8), fps=10.0, settings=ForecastSettings(kind="flow")
+    )
     assert [r["timely_scores"] for r in still] == [r["timely_scores"] for r in plain]
     assert still_sap["overall"]["sAP50"] == plain_sap["overall"]["sAP50"]

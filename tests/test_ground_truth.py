@@ -6,7 +6,7 @@ from renderers.ground_truth import extract_ground_truth, project_parts
 
 def _gt(renderer, snap):
     out = renderer.render(snap)
-    return out, extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids)
+    return out, extract_ground_truth(out.camera, snap.ego, out.vehicles, instance_ids=out.instance_ids)
 
 
 def test_unoccluded_mask_box_matches_projected_geometry(renderer):
@@ -86,7 +86,7 @@ def test_egl_backend_draws_the_same_geometry():
         boxes = {}
         for name, r in (("egl", egl), ("tiny", tiny)):
             out = r.render(snap)
-            objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids)
+            objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, instance_ids=out.instance_ids)
             boxes[name] = np.array([o.visible_box for o in sorted(objects, key=lambda o: o.track_id)])
             r_mean, g_mean, _ = out.rgb[out.instance_ids == 1].mean(axis=0)
             assert r_mean > 1.5 * g_mean  # the red paint is drawn red, not black

@@ -61,9 +61,9 @@ def test_replay_on_recorded_outcomes_equals_a_live_run(short_clip, scheduler):
     config, fps = SelectionConfig(), 15.0  # the clip's camera rate
     recorded = record_outcomes(short_clip, config)
     for policy in ("lyapunov", "odn", "hybrid"):
-        live = PerceptionStep(config, policy, "model", profile, scheduler=scheduler, fps=fps)
+        live = PerceptionStep(config, policy, "model", profile=profile, scheduler=scheduler, fps=fps)
         expected = [(dec.to_record(), dets.to_records()) for dets, dec in (live(f) for f in short_clip)]
-        _, steps = replay(recorded, config, policy, profile, scheduler=scheduler, fps=fps)
+        _, steps = replay(recorded, config, policy, profile=profile, scheduler=scheduler, fps=fps)
         assert [(d.to_record(), dets.to_records()) for d, dets in steps] == expected, policy
         skipped = [d.frame for d, _ in steps if d.skipped]
         # 150-240 ms cycles at 66.7 ms per frame: latest skips the frames overtaken while busy, fifo none

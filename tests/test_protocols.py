@@ -52,12 +52,19 @@ def test_scoring_follows_the_protocols_tables():
         "red",
         "red",
     ]  # fmt: skip  (an impact at 0 km/h relative is an impact)
-    assert score("ncap_band", 40.0, 12.0, 28.0) == {"band": "orange", "points": 0.5, "passed": False}
-    assert score("acc", 50.0, None, 48.5)["points"] == 1.0  # reduction > 50 - 2
-    assert score("acc", 50.0, 30.0, 20.0)["points"] == 0.5  # > 15 km/h
-    assert score("acc", 50.0, 40.0, 10.0)["points"] == 0.0
+    assert score("ncap_band", 40.0, 12.0, speed_reduction_kmh=28.0) == {
+        "band": "orange",
+        "points": 0.5,
+        "passed": False,
+    }
+    assert score("acc", 50.0, None, speed_reduction_kmh=48.5)["points"] == 1.0  # reduction > 50 - 2
+    assert score("acc", 50.0, 30.0, speed_reduction_kmh=20.0)["points"] == 0.5  # > 15 km/h
+    assert score("acc", 50.0, 40.0, speed_reduction_kmh=10.0)["points"] == 0.0
     assert [r152_limit(v) for v in (20, 40, 42, 45, 50, 55, 60)] == [0, 0, 10, 15, 25, 30, 35]
-    assert score("r152", 42.0, 9.5, 32.5)["passed"] and not score("r152", 40.0, 1.0, 39.0)["passed"]
+    assert (
+        score("r152", 42.0, 9.5, speed_reduction_kmh=32.5)["passed"]
+        and not score("r152", 40.0, 1.0, speed_reduction_kmh=39.0)["passed"]
+    )
     with pytest.raises(ValueError, match="above 60"):
         r152_limit(70.0)
 

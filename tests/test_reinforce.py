@@ -18,7 +18,7 @@ def test_reinforce_network_shapes_flops_and_shipped_weights(tmp_path):
     shapes = [tuple(p.shape) for name, p in net.named_parameters() if name.endswith("weight")]
     assert shapes == [(128, 10), (128, 128), (2, 128)]  # Table 6: 10x128, 128x128, 128x2
     assert net.flops() == 2 * (10 * 128 + 128 * 128 + 128 * 2) + 128 + 128 + 2  # paper: 35,582
-    state = state_vector(12.0, 1, paper_actions(), [5.0, 8.0], DppWeights())
+    state = state_vector(12.0, 1, paper_actions(), perf=[5.0, 8.0], weights=DppWeights())
     assert state.shape == (10,) and net(torch.from_numpy(state)).shape == (2,)
     sel = make_selector("reinforce", paper_actions(), DppWeights())  # the shipped policy
     assert (

@@ -78,11 +78,22 @@ def test_fifo_results_leave_when_the_processor_finishes_them_out_of_order_after_
 def test_a_slowdown_scales_the_modelled_cycle_at_the_moment_the_processor_starts_the_frame():
     profile = LatencyProfile(base_ms={"odn": 100.0, "hybrid": 200.0})
     slower_after_1s = lambda t: 2.0 if t >= 1.0 else 1.0  # noqa: E731
-    loop = SelectionLoop(SelectionConfig(), "odn", "model", profile, None, "fifo", FPS, slowdown=slower_after_1s)
+    loop = SelectionLoop(
+        SelectionConfig(),
+        "odn",
+        "model",
+        profile=profile,
+        queue_capacity=None,
+        scheduler="fifo",
+        fps=FPS,
+        slowdown=slower_after_1s,
+    )
     latencies = []
     for i in range(14):
         choice = loop.decide(i / FPS)
-        latencies.append(loop.charge(choice, i / FPS, i, 0, 0, False, None).latency_ms)
+        latencies.append(
+            loop.charge(choice, i / FPS, i, candidates=0, detections=0, used_flow=False, wall_s=None).latency_ms
+        )
     # odn serves b = 2.41 per cycle: it keeps up, so each frame starts at its capture; from 1 s on it is 2x slower
     assert latencies == pytest.approx([100.0] * 10 + [200.0] * 4)
     assert loop.estimates[0].cycle_s == pytest.approx((10 * 0.1 + 4 * 0.2) / 14)  # the selector sees its own cycles
@@ -90,12 +101,16 @@ def test_a_slowdown_scales_the_modelled_cycle_at_the_moment_the_processor_starts
 
 def test_a_skipped_frame_has_a_record_without_cost_or_result():
     profile = LatencyProfile(base_ms={"odn": 250.0, "hybrid": 400.0})
-    loop = SelectionLoop(SelectionConfig(), "odn", "model", profile, None, "latest", FPS)
+    loop = SelectionLoop(
+        SelectionConfig(), "odn", "model", profile=profile, queue_capacity=None, scheduler="latest", fps=FPS
+    )
     decisions = []
     for i in range(4):
         choice = loop.decide(i / FPS)
         decisions.append(
-            loop.skip(i / FPS, i) if choice is None else loop.charge(choice, i / FPS, i, 0, 0, False, None)
+            loop.skip(i / FPS, i)
+            if choice is None
+            else loop.charge(choice, i / FPS, i, candidates=0, detections=0, used_flow=False, wall_s=None)
         )
     assert [d.action for d in decisions] == ["odn", "skipped", "odn", "skipped"]
     skipped = decisions[1]
@@ -109,7 +124,14 @@ def test_bad_scheduler_names_and_rates_are_named():
     with pytest.raises(ValueError, match="fps"):
         LatestScheduler(FPS, 0.0)
     with pytest.raises(ValueError, match="scheduler"):
-        SelectionLoop(SelectionConfig(), "odn", "model", LatencyProfile(base_ms={"odn": 1, "hybrid": 2}), None, "x")
+        SelectionLoop(
+            SelectionConfig(),
+            "odn",
+            "model",
+            profile=LatencyProfile(base_ms={"odn": 1, "hybrid": 2}),
+            queue_capacity=None,
+            scheduler="x",
+        )
 
 
 def test_latest_reports_arrivals_and_the_lag_at_the_next_frame():
@@ -146,10 +168,12 @@ def test_the_selector_is_told_the_processors_wait_and_the_timely_horizon_starts_
 
     profile = LatencyProfile(base_ms={"odn": 400.0, "hybrid": 600.0})
     selector = TimelyLyapunovSelector(paper_actions(), DppWeights(V=3.0, w_fps=FPS))
-    loop = SelectionLoop(SelectionConfig(), selector, "model", profile, None, "fifo", FPS)
+    loop = SelectionLoop(
+        SelectionConfig(), selector, "model", profile=profile, queue_capacity=None, scheduler="fifo", fps=FPS
+    )
     for i in range(3):  # odn: 0.4 s cycles, b = 2.41 in flight: accepted every 0.166 s against frames every 0.1 s
         t = i / FPS
-        loop.charge(loop.decide(t), t, i, 0, 0, False, None)
+        loop.charge(loop.decide(t), t, i, candidates=0, detections=0, used_flow=False, wall_s=None)
     t = 0.3
     loop.decide(t)
     wait = loop.queue.start_t(t) - t

@@ -128,10 +128,10 @@ def test_sensor_effects_equal_their_direct_formula_pixel_for_pixel():
     flow = rng.normal(0.0, 3.0, (48, 64, 2)).astype(np.float32)
     flow[5:9, 10:20] = np.nan
     effects = SensorEffects(noise_sigma=2.5, blur_shutter=0.4, blur_samples=5, exposure_amplitude=0.1)
-    fast = effects.apply(rgb, 1.7, np.random.default_rng(9), flow)
+    fast = effects.apply(rgb, 1.7, np.random.default_rng(9), backward_flow=flow)
     assert np.array_equal(fast, _direct_effects(effects, rgb, 1.7, np.random.default_rng(9), flow))
     no_blur = dataclasses.replace(effects, blur_shutter=0.0)
-    assert not np.array_equal(no_blur.apply(rgb, 1.7, np.random.default_rng(9), flow), fast)
+    assert not np.array_equal(no_blur.apply(rgb, 1.7, np.random.default_rng(9), backward_flow=flow), fast)
 
 
 def _direct_flow(depth, ids, cam_a, cam_b, poses_a, poses_b, rows: slice, cols: slice):
@@ -162,7 +162,7 @@ def test_rigid_flow_equals_the_point_by_point_formula(renderer):
     out = renderer.render(a)
     cam_b = renderer.rig.camera_model(b.ego)
     poses = [{v.track_id: v.pose_matrix() for v in s.vehicles} for s in (a, b)]
-    fast = rigid_flow(out.depth, out.instance_ids, out.camera, cam_b, *poses)
+    fast = rigid_flow(out.depth, out.instance_ids, out.camera, camera_b=cam_b, poses_a=poses[0], poses_b=poses[1])
     rows, cols = slice(80, 140), slice(100, 220)  # the cars, road and sky around them
     direct = _direct_flow(out.depth, out.instance_ids, out.camera, cam_b, *poses, rows, cols)
     sub, ids = fast[rows, cols], out.instance_ids[rows, cols]
@@ -186,7 +186,16 @@ def test_ground_truth_left_to_the_camera_half_gives_the_same_frame(small_spec):
         tick = world.tick(3, ground_truth=in_world)
         assert (tick.objects is None) is not in_world
         frames.append(
-            maker.finish(tick.out, tick.snap, None, 3, 2, np.random.default_rng(0), tick.extras, tick.objects)
+            maker.finish(
+                tick.out,
+                tick.snap,
+                None,
+                index=3,
+                seed=2,
+                rng=np.random.default_rng(0),
+                extras=tick.extras,
+                objects=tick.objects,
+            )
         )
         world.close()
     assert frames[0].to_record() == frames[1].to_record() and len(frames[0].objects) > 3

@@ -158,7 +158,7 @@ def test_a_runs_records_become_a_stream_that_files_reproduce(tmp_path):
     assert regime_subsets(gt) == {"stopped": [4, 5], "moving": [1, 2, 3]}
     for ann in gt["annotations"]:
         ann.update(distance=10.0 * ann["id"], visible_fraction=1.0, truncation=0.0)  # 10-50 m, fully visible
-    written, scores = run_streaming_ap(gt, records, dets, FPS)
+    written, scores = run_streaming_ap(gt, records, dets, fps=FPS)
     assert written[1]["capture_image_id"] == 2 and written[1]["available_t"] == pytest.approx(0.27)
     assert scores["overall"]["miss"] == 2 and scores["moving"]["frames"] == 3 and scores["stopped"]["frames"] == 2
     assert {k: v["objects"] for k, v in scores["per_distance"].items()} == {
@@ -194,7 +194,7 @@ def test_a_skipped_frame_gives_no_result_and_its_frame_takes_the_newest_earlier_
     ]
     dets = [_dets([_car_at(i)]) for i in range(n)]
     assert [r.capture_frame for r in stream_of(records, dets)] == [0, 2]
-    written, scores = run_streaming_ap(gt, records, dets, FPS)
+    written, scores = run_streaming_ap(gt, records, dets, fps=FPS)
     assert [r["capture_image_id"] for r in written] == [1, 3]
     o = scores["overall"]
     assert (o["miss"], o["in_time"], o["mismatch"]) == (0, 2, 2)  # frames 1 and 3 take the result of the frame before

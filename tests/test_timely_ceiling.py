@@ -29,7 +29,7 @@ def _instance(seed: int, n: int = 8):
 
 def _score(schedule, times, cycles, found, scheduler) -> tuple[float, tuple]:
     """What a per-frame schedule finds timely, with the exact scheduler; the choices actually made."""
-    state, total, made = make_scheduler(scheduler, FPS, FPS, None), 0.0, []
+    state, total, made = make_scheduler(scheduler, FPS, FPS, capacity=None), 0.0, []
     for i, t in enumerate(times):
         if not state.takes(t):
             state.skip(t)
@@ -47,7 +47,9 @@ def _score(schedule, times, cycles, found, scheduler) -> tuple[float, tuple]:
 def test_the_optimum_lies_between_the_schedule_found_and_the_bound(scheduler, seed):
     times, cycles, found = _instance(seed)
     best = max(_score(s, times, cycles, found, scheduler)[0] for s in itertools.product((0, 1), repeat=len(times)))
-    ceiling = timely_ceiling(times, cycles, SERVICES, found, scheduler, FPS, FPS, bin_frames=0.05)
+    ceiling = timely_ceiling(
+        times, cycles, SERVICES, found=found, scheduler=scheduler, w_fps=FPS, fps=FPS, bin_frames=0.05
+    )
     assert ceiling.achieved <= best <= ceiling.upper + 1e-9
     assert ceiling.gap >= 0
     # the schedule is real: the exact scheduler, following it, finds what the ceiling says it found
@@ -61,7 +63,9 @@ def test_with_fine_bins_the_ceiling_is_the_brute_force_optimum(scheduler):
     for seed in range(12):
         times, cycles, found = _instance(seed, 9)
         best = max(_score(s, times, cycles, found, scheduler)[0] for s in itertools.product((0, 1), repeat=9))
-        ceiling = timely_ceiling(times, cycles, SERVICES, found, scheduler, FPS, FPS, bin_frames=0.01)
+        ceiling = timely_ceiling(
+            times, cycles, SERVICES, found=found, scheduler=scheduler, w_fps=FPS, fps=FPS, bin_frames=0.01
+        )
         assert ceiling.achieved == best, seed  # the rollout finds an optimal schedule on every clip
         assert ceiling.upper >= best and ceiling.gap == ceiling.upper - ceiling.achieved
         slack += ceiling.upper - best
@@ -73,7 +77,9 @@ def test_a_result_available_after_the_clip_ended_finds_nothing_in_the_ceiling():
     times = np.arange(3) / FPS
     cycles = np.array([[0.05, 0.5], [0.05, 0.5], [0.05, 0.5]])  # hybrid (index 1) always lands after 0.2 s
     found = lambda i, a, j: 5 if a == 1 else 1  # noqa: E731 - hybrid would find more, had it arrived
-    ceiling = timely_ceiling(times, cycles, SERVICES, found, "fifo", FPS, FPS, bin_frames=0.01)
+    ceiling = timely_ceiling(
+        times, cycles, SERVICES, found=found, scheduler="fifo", w_fps=FPS, fps=FPS, bin_frames=0.01
+    )
     # odn on every frame; the last one's result (0.25 s) comes after the clip's end (0.2 s) and finds nothing
     assert ceiling.upper == ceiling.achieved == 2 and ceiling.schedule == (0, 0, 0)
 
@@ -83,8 +89,12 @@ def test_finer_bins_tighten_the_bound_and_the_bound_is_not_slack_on_these_clips(
     for seed in range(6):
         times, cycles, found = _instance(seed)
         best = max(_score(s, times, cycles, found, "fifo")[0] for s in itertools.product((0, 1), repeat=len(times)))
-        coarse = timely_ceiling(times, cycles, SERVICES, found, "fifo", FPS, FPS, bin_frames=0.5)
-        fine = timely_ceiling(times, cycles, SERVICES, found, "fifo", FPS, FPS, bin_frames=0.01)
+        coarse = timely_ceiling(
+            times, cycles, SERVICES, found=found, scheduler="fifo", w_fps=FPS, fps=FPS, bin_frames=0.5
+        )
+        fine = timely_ceiling(
+            times, cycles, SERVICES, found=found, scheduler="fifo", w_fps=FPS, fps=FPS, bin_frames=0.01
+        )
         assert fine.upper <= coarse.upper + 1e-9
         gaps.append(fine.upper - best)
     assert max(gaps) <= 1.0  # within one vehicle of brute force on every clip
@@ -96,23 +106,23 @@ def test_instant_results_make_the_ceiling_the_capture_optimum():
     table = {(i, a): v for i, row in enumerate([(1, 2), (3, 0), (0, 0), (2, 2), (1, 4)]) for a, v in enumerate(row)}
     found = lambda i, a, j: table[i, a] if j == i else 0  # noqa: E731 - found only on its own frame
     for scheduler in ("fifo", "latest"):
-        ceiling = timely_ceiling(times, cycles, SERVICES, found, scheduler, FPS, FPS)
+        ceiling = timely_ceiling(times, cycles, SERVICES, found=found, scheduler=scheduler, w_fps=FPS, fps=FPS)
         assert ceiling.upper == ceiling.achieved == 2 + 3 + 0 + 2 + 4
 
 
 def test_the_ceiling_schedule_replays_through_the_selection_loop():
     times, cycles, found = _instance(3)
-    ceiling = timely_ceiling(times, cycles, SERVICES, found, "latest", FPS, FPS)
+    ceiling = timely_ceiling(times, cycles, SERVICES, found=found, scheduler="latest", w_fps=FPS, fps=FPS)
     config = SelectionConfig()
     script = [a for a in ceiling.schedule if a is not None]
     loop = SelectionLoop(
         config,
         ScriptedSelector(config.actions, config.weights, script),
         "measured",
-        LatencyProfile(base_ms={"odn": 1.0, "hybrid": 1.0}),
-        None,
-        "latest",
-        FPS,
+        profile=LatencyProfile(base_ms={"odn": 1.0, "hybrid": 1.0}),
+        queue_capacity=None,
+        scheduler="latest",
+        fps=FPS,
     )
     made = []
     for i, t in enumerate(times):
@@ -120,16 +130,20 @@ def test_the_ceiling_schedule_replays_through_the_selection_loop():
         if choice is None:
             made.append(loop.skip(t, i).action)
             continue
-        made.append(loop.charge(choice, t, i, 0, 0, False, cycles[i, choice.index]).action)
+        made.append(
+            loop.charge(
+                choice, t, i, candidates=0, detections=0, used_flow=False, wall_s=cycles[i, choice.index]
+            ).action
+        )
     assert made == [config.actions[a].name if a is not None else "skipped" for a in ceiling.schedule]
 
 
 def test_bad_ceiling_input_is_named():
     times, cycles, found = _instance(0)
     with pytest.raises(ValueError, match="bin_frames"):
-        timely_ceiling(times, cycles, SERVICES, found, "latest", FPS, FPS, bin_frames=0.3)
+        timely_ceiling(times, cycles, SERVICES, found=found, scheduler="latest", w_fps=FPS, fps=FPS, bin_frames=0.3)
     with pytest.raises(ValueError, match="scheduler"):
-        timely_ceiling(times, cycles, SERVICES, found, "newest", FPS, FPS)
+        timely_ceiling(times, cycles, SERVICES, found=found, scheduler="newest", w_fps=FPS, fps=FPS)
     with pytest.raises(ValueError, match="script"):
         ScriptedSelector(SelectionConfig().actions, SelectionConfig().weights, [0, 2])
 
@@ -139,7 +153,7 @@ def test_the_ceiling_record_rounds_to_a_thousandth_and_is_frozen():
 
     from flowdet_plugin.selection.timely_ceiling import TimelyCeiling
 
-    ceiling = TimelyCeiling(1000 / 3, 1000 / 7, (0, None, 1), 0.05)
+    ceiling = TimelyCeiling(upper=1000 / 3, achieved=1000 / 7, schedule=(0, None, 1), bin_frames=0.05)
     assert ceiling.to_record() == {"upper": 333.333, "achieved": 142.857, "gap": 190.476, "bin_frames": 0.05}
     with pytest.raises(dataclasses.FrozenInstanceError):
         ceiling.upper = 0.0

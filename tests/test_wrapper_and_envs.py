@@ -21,7 +21,9 @@ def test_wrapper_around_a_plain_highway_env_passes_check_env_and_reports_percept
         config={"policy_frequency": 15, "simulation_frequency": 15, "vehicles_count": 10},
     )
     wrapped = FlowDetPerception(
-        env, rig=CameraRig(320, 192, 70.0, (1.0, 0.0, 1.4), 2.0, 0.3, 250.0), image_observation=True
+        env,
+        rig=CameraRig(width=320, height=192, hfov_deg=70.0, mount=(1.0, 0.0, 1.4), pitch_deg=2.0, near=0.3, far=250.0),
+        image_observation=True,
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # highway-env's own observation-bound warnings

@@ -26,7 +26,7 @@ LEADER_LIMITS = {  # criterion -> why it is unmeasured when its quantity was nev
 QUEUE_LIMITS = {"max_queue_mean": "queue_mean", "max_queue_max": "queue_max"}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class CriterionResult:
     """One criterion's verdict: the measured value, its limit, whether it passed, and why it was skipped if so."""
 
@@ -165,10 +165,10 @@ def _judge(
     """The verdict on one criterion: skipped when its ``value`` was never defined (``absent``) or the
     run ended early (``short``), unless it is a ``worst_case`` limit the run already broke."""
     if value is None:
-        return CriterionResult(name, value, limit, False, skipped=absent)
+        return CriterionResult(name=name, value=value, limit=limit, passed=False, skipped=absent)
     if short is not None and (ok or not worst_case):
-        return CriterionResult(name, value, limit, False, skipped=short)
-    return CriterionResult(name, value, limit, ok)
+        return CriterionResult(name=name, value=value, limit=limit, passed=False, skipped=short)
+    return CriterionResult(name=name, value=value, limit=limit, passed=ok)
 
 
 def record_outcome(record: dict) -> str:

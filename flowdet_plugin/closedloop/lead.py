@@ -20,7 +20,7 @@ EGO_LENGTH = 5.0  # [m] highway-env's vehicle length: the ego's centre is 2.5 m 
 
 
 def pick_lead(
-    camera: CameraModel, ego: EgoState, boxes: np.ndarray, half_lane_m: float = 1.6, ego_length: float = EGO_LENGTH
+    camera: CameraModel, ego: EgoState, boxes: np.ndarray, *, half_lane_m: float = 1.6, ego_length: float = EGO_LENGTH
 ) -> float | None:
     """Bumper gap [m] to the nearest detected vehicle in the ego's lane, or None."""
     gaps = [
@@ -42,7 +42,7 @@ class LeadEstimate:
 class LeadTracker:
     """Alpha-beta filter on the lead gap [m]; see the module docstring."""
 
-    def __init__(self, alpha: float = 0.5, beta: float = 0.2, gate_m: float = 8.0, timeout_s: float = 1.0) -> None:
+    def __init__(self, alpha: float = 0.5, beta: float = 0.2, gate_m: float = 8.0, *, timeout_s: float = 1.0) -> None:
         if not (0 < alpha <= 1 and 0 <= beta <= 1):
             raise ValueError(f"lead tracker: alpha in (0, 1] and beta in [0, 1], got {alpha}, {beta}")
         self.alpha, self.beta, self.gate_m, self.timeout_s = alpha, beta, gate_m, timeout_s

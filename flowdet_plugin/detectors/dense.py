@@ -97,7 +97,7 @@ def _threshold_maps(grids: Sequence[DenseGrid], thresholds: Thresholds) -> list[
     return [np.asarray(m, np.float32) for m in maps]
 
 
-def nms(boxes: np.ndarray, scores: np.ndarray, class_ids: np.ndarray, iou_threshold: float = NMS_IOU) -> np.ndarray:
+def nms(boxes: np.ndarray, scores: np.ndarray, class_ids: np.ndarray, *, iou_threshold: float = NMS_IOU) -> np.ndarray:
     """Greedy class-aware NMS: indices kept, highest score first.
 
     A box is suppressed by a higher-scoring box *of the same class* with IoU > ``iou_threshold``.
@@ -118,7 +118,7 @@ def nms(boxes: np.ndarray, scores: np.ndarray, class_ids: np.ndarray, iou_thresh
     return np.asarray(keep, np.int64)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Candidates:
     """Candidates of one image that passed a threshold, flattened over grids, cells and anchors.
 
@@ -152,7 +152,8 @@ class Candidates:
                     grid.boxes[rows, cols, anchors].reshape(-1, 4),
                 )
             )
-        return cls(*(np.concatenate(p) for p in zip(*parts)))
+        grid, rows, cols, anchors, scores, class_ids, boxes = (np.concatenate(p) for p in zip(*parts))
+        return cls(grid=grid, rows=rows, cols=cols, anchors=anchors, scores=scores, class_ids=class_ids, boxes=boxes)
 
     def passing(self, thresholds: float | Sequence[np.ndarray]) -> Candidates:
         """The subset that reaches a scalar threshold or its cell's value in one map per grid."""
@@ -165,7 +166,13 @@ class Candidates:
                 cell_threshold[sel] = np.asarray(m)[self.rows[sel], self.cols[sel]]
             keep = self.scores >= cell_threshold
         return Candidates(
-            *(x[keep] for x in (self.grid, self.rows, self.cols, self.anchors, self.scores, self.class_ids, self.boxes))
+            grid=self.grid[keep],
+            rows=self.rows[keep],
+            cols=self.cols[keep],
+            anchors=self.anchors[keep],
+            scores=self.scores[keep],
+            class_ids=self.class_ids[keep],
+            boxes=self.boxes[keep],
         )
 
     def suppress(
@@ -179,7 +186,7 @@ class Candidates:
             top = np.argpartition(-self.scores, MAX_CANDIDATES)[:MAX_CANDIDATES]
             fields = tuple(x[top] for x in fields)
         gi, ri, ci, ai, scores, cls, boxes = fields
-        keep = nms(boxes, scores, cls, nms_iou)[:max_detections]
+        keep = nms(boxes, scores, cls, iou_threshold=nms_iou)[:max_detections]
         return Detections(
             boxes=boxes[keep].astype(np.float32),
             scores=scores[keep].astype(np.float32),
@@ -200,6 +207,7 @@ def decode(
     grids: Sequence[DenseGrid],
     thresholds: Thresholds,
     class_names: Sequence[str],
+    *,
     nms_iou: float = NMS_IOU,
     max_detections: int = MAX_DETECTIONS,
 ) -> Detections:

@@ -71,7 +71,7 @@ class GridModel(ABC):
 
     def decode(self, grids: Sequence[DenseGrid], thresholds: Thresholds = 0.5, nms_iou: float = NMS_IOU) -> Detections:
         """Detections from dense grids at a scalar or per-cell confidence threshold, then NMS at ``nms_iou``."""
-        return decode(grids, thresholds, self.layout.class_names, nms_iou)
+        return decode(grids, thresholds, self.layout.class_names, nms_iou=nms_iou)
 
     def detect(self, rgb: np.ndarray, thresholds: Thresholds = 0.5, nms_iou: float = NMS_IOU) -> Detections:
         """Detections of one image at a scalar or per-cell confidence threshold."""
@@ -125,8 +125,8 @@ class TorchDetector(GridModel):
         net: GridDetector,
         name: str,
         record: dict | None = None,
-        device: str | torch.device = "cpu",
         *,
+        device: str | torch.device = "cpu",
         numerics: Numerics = "exact",
     ) -> None:
         if numerics not in NUMERICS:
@@ -172,4 +172,4 @@ def load_detector(
         raise WeightsError(f"{name_or_path}: not a shipped detector ({', '.join(SHIPPED)}) nor a weights file")
     net, record = load_network(path)
     name = str(name_or_path) if str(name_or_path) in SHIPPED else path.stem
-    return TorchDetector(net, name, record, device or default_device(), numerics=numerics)
+    return TorchDetector(net, name, record, device=device or default_device(), numerics=numerics)

@@ -34,7 +34,7 @@ class ArchSpec(BaseModel):
         return self
 
 
-def conv_bn(c_in: int, c_out: int, k: int = 3, stride: int = 1) -> nn.Sequential:
+def conv_bn(c_in: int, c_out: int, k: int = 3, *, stride: int = 1) -> nn.Sequential:
     """Conv2d (``k`` x ``k``, same padding, no bias) + BatchNorm2d + LeakyReLU(0.1)."""
     return nn.Sequential(
         nn.Conv2d(c_in, c_out, k, stride, k // 2, bias=False), nn.BatchNorm2d(c_out), nn.LeakyReLU(0.1, inplace=True)
@@ -66,7 +66,7 @@ class GridDetector(nn.Module):
         self.levels = levels
         stages, c_in = [], 3
         for width, depth in zip(arch.widths, arch.depths):
-            stages.append(nn.Sequential(conv_bn(c_in, width, 3, 2), *(Residual(width) for _ in range(depth))))
+            stages.append(nn.Sequential(conv_bn(c_in, width, 3, stride=2), *(Residual(width) for _ in range(depth))))
             c_in = width
         self.stages = nn.ModuleList(stages)
         self.lateral = nn.ModuleList(conv_bn(arch.widths[lv], arch.neck, 1) for lv in levels)

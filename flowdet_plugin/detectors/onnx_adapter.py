@@ -62,6 +62,7 @@ class OnnxDetector(GridModel):
         model_path: Path,
         declaration: OnnxDeclaration | None = None,
         providers: list[str] | None = None,
+        *,
         threads: int | None = None,
     ) -> None:
         import onnxruntime as ort

@@ -54,6 +54,7 @@ class ScenarioEnv(gym.Env):
         scenario: str | ScenarioSpec = "stop_and_go",
         policy: str = DEFAULT_POLICY,
         latency: LatencySource = "model",
+        *,
         platform_scale: float | None = None,
         V: float | None = None,
         frames: int | None = None,
@@ -87,7 +88,7 @@ class ScenarioEnv(gym.Env):
             selection,
             policy,
             latency,
-            profile,
+            profile=profile,
             device=device,
             scheduler=scheduler,
             fps=self.fps,
@@ -114,7 +115,7 @@ class ScenarioEnv(gym.Env):
         self._close_world()
         self._seed = self.spec_.seed if seed is None else int(seed)
         world = RenderProcessWorld if render_process else InProcessWorld
-        self._world = world(self.spec_, self._seed, self.maker, self.renderer_name)
+        self._world = world(self.spec_, self._seed, self.maker, renderer=self.renderer_name)
         self._rng = np.random.default_rng([self._seed, 31])
         self._regimes = CausalRegimes(self.fps)
         self._previous, self._index = None, 0
@@ -124,7 +125,14 @@ class ScenarioEnv(gym.Env):
     def frame_of(self, tick) -> Frame:
         """The Frame of the world's next tick: sensor effects (the noise drawn in frame order) and the causal regime."""
         frame = self.maker.finish(
-            tick.out, tick.snap, self._previous, tick.index, self._seed, self._rng, tick.extras, tick.objects
+            tick.out,
+            tick.snap,
+            self._previous,
+            index=tick.index,
+            seed=self._seed,
+            rng=self._rng,
+            extras=tick.extras,
+            objects=tick.objects,
         )
         frame.regime = self._regimes(tick.snap.ego.speed)
         self._previous = tick.snap

@@ -38,7 +38,7 @@ def perception_info(frame: Frame, dets: Detections, decision: Decision) -> dict:
         "frame": frame.to_record(),
         "detections": dets.to_records(),
         "decision": decision.to_record(),
-        "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts(),
+        "scores": match_frame(dets.boxes, dets.scores, required, ignore=ignore).counts(),
     }
 
 
@@ -50,6 +50,7 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         env: gym.Env,
         policy: str = DEFAULT_POLICY,
         latency: LatencySource = "model",
+        *,
         selection: SelectionConfig | None = None,
         profile: LatencyProfile | None = None,
         rig: CameraRig = DEFAULT_RIG,
@@ -90,7 +91,7 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self.operating_point.warning:
             warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)
         self.perception = PerceptionStep(
-            selection, policy, latency, profile, device=device, scheduler=scheduler, fps=self.fps
+            selection, policy, latency, profile=profile, device=device, scheduler=scheduler, fps=self.fps
         )
         self.rig, self.renderer_name, self.image_observation = rig, renderer, image_observation
         if image_observation:
@@ -121,7 +122,7 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self._camera.close()
         self._episode_seed = 0 if seed is None else int(seed)
         self._camera = EnvCamera(
-            self.env.unwrapped, self.rig, self._episode_seed, self.renderer_name
+            self.env.unwrapped, self.rig, self._episode_seed, renderer=self.renderer_name
         )  # a reset builds a new road
         self._regimes = CausalRegimes(self.fps)
         self._index = 0

@@ -87,6 +87,7 @@ def forecast_scores(
     recorded: list[FrameOutcomes],
     records: list[dict],
     dets: list[Detections],
+    *,
     gt: dict,
     fps: float,
     settings: ForecastSettings,
@@ -96,7 +97,7 @@ def forecast_scores(
     them (``forecast/consumer.py``); ``names``: the recording's actions (each result moves by its own action's
     box motion)."""
     records = [dict(r) for r in records]  # the timely scores of this forecaster only
-    _, sap = score_replay(recorded, records, dets, gt, fps, settings, names)
+    _, sap = score_replay(recorded, records, dets, gt=gt, fps=fps, settings=settings, names=names)
     out = {}
     for key in ("overall", *REGIMES):
         if key not in sap:
@@ -129,9 +130,9 @@ def _clip_results(cfg: ForecastConfig, clip: ClipRef, params: dict) -> dict:
         spec,
         clip.seed,
         cfg.frames,
-        selection.model_copy(update={"actions": [every[i] for i in indices]}),
-        cfg.c_th,
-        CONSUMER_FLOW,
+        selection=selection.model_copy(update={"actions": [every[i] for i in indices]}),
+        c_th=cfg.c_th,
+        motion_flow=CONSUMER_FLOW,
     )
     scale = profile.platform_scale if cfg.consumer_scale is None else cfg.consumer_scale
     variants = {
@@ -145,10 +146,16 @@ def _clip_results(cfg: ForecastConfig, clip: ClipRef, params: dict) -> dict:
             view = with_actions(recorded, [position])
             policy = single[name].actions[0].name
             _, records, dets = replay_records(
-                view, single[name], policy, profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler
+                view,
+                single[name],
+                policy,
+                profile=profile,
+                capacity=cfg.queue_capacity,
+                fps=cfg.fps,
+                scheduler=scheduler,
             )
             out["by"][scheduler][name] = {
-                label: forecast_scores(view, records, dets, gt, cfg.fps, settings, [policy])
+                label: forecast_scores(view, records, dets, gt=gt, fps=cfg.fps, settings=settings, names=[policy])
                 for label, settings in variants.items()
             }
     out["consumer_ms"] = (

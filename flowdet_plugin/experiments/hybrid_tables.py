@@ -48,9 +48,11 @@ def _ordered(run: ShadowRun, model: str, kinds: tuple[str, ...]) -> list[str]:
     labels = []
     for kind in kinds:
         if kind in ("hybrid", "odn_same_mean"):
-            labels += [System(model, kind, e, v).label for e in cfg.estimators for v in cfg.variants]
+            labels += [
+                System(model=model, kind=kind, ofen=e, variant=v).label for e in cfg.estimators for v in cfg.variants
+            ]
         else:
-            labels.append(System(model, kind).label)
+            labels.append(System(model=model, kind=kind).label)
     return [label for label in labels if label in run.systems]
 
 
@@ -160,9 +162,13 @@ def separation_table(separation: dict) -> str:
 
 def _map_bars(run: ShadowRun, scores: dict, subsets: list[str]):
     model = run.config.models[0]
-    wanted = [System(model, "odn"), System(model, "odn_uniform")]
-    wanted += [System(model, "hybrid", e, v) for e in (realtime_ofen(run), "ground_truth") for v in run.config.variants]
-    wanted += [System(model, "oracle_cells"), System(model, "odn_ranking")]
+    wanted = [System(model=model, kind="odn"), System(model=model, kind="odn_uniform")]
+    wanted += [
+        System(model=model, kind="hybrid", ofen=e, variant=v)
+        for e in (realtime_ofen(run), "ground_truth")
+        for v in run.config.variants
+    ]
+    wanted += [System(model=model, kind="oracle_cells"), System(model=model, kind="odn_ranking")]
     labels = [s.label for s in wanted if s.label in scores]
     fig, ax = plt.subplots(figsize=(10, 4))
     width = 0.8 / max(len(labels), 1)
@@ -260,9 +266,9 @@ def paper_claims(run: ShadowRun, scores: dict, subsets: list[str]) -> list[dict]
     """Per model, variant and regime: Hybrid (real-time OFEN) against ODN, in the paper's terms."""
     claims = []
     for model in run.config.models:
-        odn = scores[System(model, "odn").label]
+        odn = scores[System(model=model, kind="odn").label]
         for variant in run.config.variants:
-            label = System(model, "hybrid", realtime_ofen(run), variant).label
+            label = System(model=model, kind="hybrid", ofen=realtime_ofen(run), variant=variant).label
             if label not in scores:
                 continue
             h = scores[label]
@@ -321,9 +327,19 @@ def claims_table(claims: list[dict]) -> str:
 
 def _pr_scatter(run: ShadowRun, scores: dict, subsets: list[str]):
     model = run.config.models[0]
-    shown = [System(model, "odn"), System(model, "odn_uniform"), System(model, "oracle_cells")]
-    shown += [System(model, "hybrid", e, v) for e in (realtime_ofen(run), "ground_truth") for v in run.config.variants]
-    shown += [System(model, "odn_same_mean", realtime_ofen(run), v) for v in run.config.variants]
+    shown = [
+        System(model=model, kind="odn"),
+        System(model=model, kind="odn_uniform"),
+        System(model=model, kind="oracle_cells"),
+    ]
+    shown += [
+        System(model=model, kind="hybrid", ofen=e, variant=v)
+        for e in (realtime_ofen(run), "ground_truth")
+        for v in run.config.variants
+    ]
+    shown += [
+        System(model=model, kind="odn_same_mean", ofen=realtime_ofen(run), variant=v) for v in run.config.variants
+    ]
     regimes = [r for r in subsets if r != "overall"] or subsets
     fig, axes = plt.subplots(1, len(regimes), figsize=(5 * len(regimes), 4.2), squeeze=False)
     markers = {"odn": "s", "odn_uniform": "D", "oracle_cells": "*", "hybrid": "o", "odn_same_mean": "x"}

@@ -61,7 +61,7 @@ def _pipelines(cfg: LatencyConfig, device: str) -> dict[str, Callable[[Frame], t
         return run
 
     def hybrid(ofen: str):
-        detector = HybridDetector(tiny, make_estimator(ofen), cfg.c_th, cfg.variant)
+        detector = HybridDetector(tiny, make_estimator(ofen), cfg.c_th, variant=cfg.variant)
 
         def run(frame: Frame) -> tuple[Detections, dict]:
             result = detector(frame)

@@ -200,6 +200,6 @@ def run_planned(plan: list[tuple[ExperimentGroup, BaseModel, list[str]]], out: P
     """Run a ``planned`` list, writing each experiment's JSON / Markdown / PNGs into ``out``; the paths."""
     written: list[Path] = []
     for group, cfg, names in plan:
-        for name, *outputs in group.run(cfg, names):
-            written += write_outputs(out, name, *outputs)
+        for name, data, markdown, figures in group.run(cfg, names):
+            written += write_outputs(out, name, data, markdown=markdown, figures=figures)
     return written

@@ -38,11 +38,13 @@ def regime_subsets(run: ShadowRun) -> dict[str, list[int]]:
     return subsets
 
 
-def score_system(run: ShadowRun, label: str, gt: dict, subsets: dict[str, list[int]]) -> dict:
+def score_system(run: ShadowRun, label: str, gt: dict, *, subsets: dict[str, list[int]]) -> dict:
     """mAP50 and Table 5 counts of one system on each subset."""
     outputs = run.outputs[label]
     results = [r for info, dets in zip(run.frames, outputs) for r in coco_results(info.image_id, dets)]
-    per_frame = [match_frame(d.boxes, d.scores, f.required, f.ignore).counts() for f, d in zip(run.frames, outputs)]
+    per_frame = [
+        match_frame(d.boxes, d.scores, f.required, ignore=f.ignore).counts() for f, d in zip(run.frames, outputs)
+    ]
     scored = {}
     for name, idx in subsets.items():
         ids = [run.frames[i].image_id for i in idx]
@@ -68,6 +70,6 @@ def score_run(run: ShadowRun) -> dict:
             "ofen": system.ofen,
             "variant": system.variant,
             "mean_threshold": round(run.mean_thresholds[hybrid], 4) if hybrid in run.mean_thresholds else None,
-            **score_system(run, label, gt, subsets),
+            **score_system(run, label, gt, subsets=subsets),
         }
     return out

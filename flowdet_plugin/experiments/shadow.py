@@ -43,7 +43,7 @@ from scenarios.catalogue import load_scenario
 SEPARATION_BINS = 500
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class System:
     """One way of turning dense outputs into detections; ``label`` names it in every table."""
 
@@ -71,7 +71,7 @@ class System:
         }[self.kind]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class FrameInfo:
     """What scoring needs of one frame: its COCO image id, regime and boxes [px]."""
 
@@ -132,7 +132,7 @@ class SeparationStats:
         return out
 
 
-@dataclass
+@dataclass(kw_only=True)
 class ShadowRun:
     """Detections of every system on every frame, plus flow error and separation per OFEN."""
 
@@ -166,7 +166,7 @@ def object_centre_cells(frame: Frame, required: np.ndarray, grid_shapes: list[tu
 
 
 def matching_cell_thresholds(
-    cands: Candidates, required: np.ndarray, grid_shapes: list[tuple[int, int]], floor: float, c_th: float
+    cands: Candidates, required: np.ndarray, grid_shapes: list[tuple[int, int]], *, floor: float, c_th: float
 ) -> list[np.ndarray]:
     """Ceiling of any per-cell threshold: ``floor`` exactly in the cells with a candidate that
     localises a required object (IoU >= 0.5), c_th elsewhere (uses ground truth; diagnostic only)."""
@@ -189,7 +189,7 @@ class _Collector:
         self.shapes = {
             name: [tuple(m.layout.grid_shape(g)) for g in range(len(m.layout.grids))] for name, m in self.models.items()
         }
-        self.run = ShadowRun(config)
+        self.run = ShadowRun(config=config)
         self.epe = {name: EndPointError() for name in self.estimators}
         self.separation = {(e, v): SeparationStats(self.c_th) for e in self.estimators for v in config.variants}
         self.threshold_sums: dict[str, list[float]] = defaultdict(lambda: [0.0, 0])
@@ -201,7 +201,9 @@ class _Collector:
             frame, f"{frame.scenario}_s{frame.seed}/{frame.index:06d}.png", image_id=len(self.run.coco.images) + 1
         )
         required, ignore = frame_boxes(frame)
-        self.run.frames.append(FrameInfo(image_id, frame.regime.value, required, ignore))
+        self.run.frames.append(
+            FrameInfo(image_id=image_id, regime=frame.regime.value, required=required, ignore=ignore)
+        )
         consecutive = previous is not None and previous.index + 1 == frame.index
         flows = (
             {name: est.working_flow(previous, frame) for name, est in self.estimators.items()} if consecutive else {}
@@ -209,7 +211,9 @@ class _Collector:
         if flows:
             self.run.flow_frames += 1
         for name, flow in flows.items():
-            self.epe[name].update(to_frame_size(flow, frame), previous.flow, previous.instance_ids, frame.regime.value)
+            self.epe[name].update(
+                to_frame_size(flow, frame), previous.flow, previous.instance_ids, regime=frame.regime.value
+            )
         shared_maps: dict[tuple, list[np.ndarray]] = {}  # models with the same grids share the maps
         for model_name, model in self.models.items():
             grids = model.dense(frame.rgb)
@@ -223,13 +227,17 @@ class _Collector:
         self, model_name: str, model, grids, cands: Candidates, cells: list[np.ndarray], required: np.ndarray
     ) -> None:
         names, c_th, floor = model.layout.class_names, self.c_th, self.floor
-        self.run.record(System(model_name, "odn"), cands.passing(c_th).suppress(names))
-        self.run.record(System(model_name, "odn_uniform"), cands.passing(c_th / (1.0 + np.e)).suppress(names))
+        self.run.record(System(model=model_name, kind="odn"), cands.passing(c_th).suppress(names))
+        self.run.record(
+            System(model=model_name, kind="odn_uniform"), cands.passing(c_th / (1.0 + np.e)).suppress(names)
+        )
         centre_oracle = [np.where(c, floor, c_th).astype(np.float32) for c in cells]
-        self.run.record(System(model_name, "oracle_centre_cells"), cands.passing(centre_oracle).suppress(names))
-        oracle = matching_cell_thresholds(cands, required, self.shapes[model_name], floor, c_th)
-        self.run.record(System(model_name, "oracle_cells"), cands.passing(oracle).suppress(names))
-        self.run.record(System(model_name, "odn_ranking"), model.decode(grids, MAP_THRESHOLD))
+        self.run.record(
+            System(model=model_name, kind="oracle_centre_cells"), cands.passing(centre_oracle).suppress(names)
+        )
+        oracle = matching_cell_thresholds(cands, required, self.shapes[model_name], floor=floor, c_th=c_th)
+        self.run.record(System(model=model_name, kind="oracle_cells"), cands.passing(oracle).suppress(names))
+        self.run.record(System(model=model_name, kind="odn_ranking"), model.decode(grids, MAP_THRESHOLD))
 
     def _hybrid_systems(
         self,
@@ -244,13 +252,15 @@ class _Collector:
         names = model.layout.class_names
         for est_name in self.estimators:
             for variant in self.config.variants:
-                system = System(model_name, "hybrid", est_name, variant)
+                system = System(model=model_name, kind="hybrid", ofen=est_name, variant=variant)
                 if est_name not in flows:
                     self.run.record(system, cands.passing(self.c_th).suppress(names))  # first frame: ODN fallback
                     continue
                 key = (est_name, variant, tuple(self.shapes[model_name]))
                 if key not in shared_maps:
-                    shared_maps[key] = threshold_maps(flows[est_name], self.shapes[model_name], self.c_th, variant)
+                    shared_maps[key] = threshold_maps(
+                        flows[est_name], self.shapes[model_name], self.c_th, variant=variant
+                    )
                 maps = shared_maps[key]
                 self.run.record(system, cands.passing(maps).suppress(names))
                 acc = self.threshold_sums[system.label]
@@ -266,10 +276,12 @@ class _Collector:
         for model_name, model in self.models.items():
             for est_name in self.estimators:
                 for variant in self.config.variants:
-                    mean = run.mean_thresholds.get(System(model_name, "hybrid", est_name, variant).label)
+                    mean = run.mean_thresholds.get(
+                        System(model=model_name, kind="hybrid", ofen=est_name, variant=variant).label
+                    )
                     if mean is None:
                         continue
-                    control = System(model_name, "odn_same_mean", est_name, variant)
+                    control = System(model=model_name, kind="odn_same_mean", ofen=est_name, variant=variant)
                     for cands in self.stash[model_name]:
                         run.record(control, cands.passing(mean).suppress(model.layout.class_names))
         run.separation = {f"{e}:{v}": s.compute() for (e, v), s in self.separation.items()}

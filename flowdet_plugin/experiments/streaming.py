@@ -107,15 +107,32 @@ def clip_task(params: dict, out: str) -> dict:
     setup = operating_setup(fps, platform=cfg.platform)
     selection, profile, point = setup.selection, setup.profile, setup.point
     control, both = with_control(selection)
-    recorded, gt = record_clip(spec, clip.seed, cfg.frames, both, cfg.c_th)
+    recorded, gt = record_clip(spec, clip.seed, cfg.frames, selection=both, c_th=cfg.c_th)
     paper, low = with_actions(recorded, list(range(len(selection.actions)))), with_actions(recorded, [-1])
     result = {"clip": params["clip"], "fps": fps, "operating_point": point.model_dump(), "by": {}}
     for scheduler in cfg.schedulers:
         results, traces, ceiling = score_policies(
-            paper, gt, selection, profile, cfg.policies, scheduler, cfg.queue_capacity, fps
+            paper,
+            gt,
+            selection,
+            profile=profile,
+            policies=cfg.policies,
+            scheduler=scheduler,
+            capacity=cfg.queue_capacity,
+            fps=fps,
         )
         metrics = {p: _metrics(results[p], traces[p]) for p in cfg.policies}
-        s, t, _ = score_policies(low, gt, control, profile, ["odn"], scheduler, cfg.queue_capacity, fps, ceiling)
+        s, t, _ = score_policies(
+            low,
+            gt,
+            control,
+            profile=profile,
+            policies=["odn"],
+            scheduler=scheduler,
+            capacity=cfg.queue_capacity,
+            fps=fps,
+            ceiling=ceiling,
+        )
         metrics[CONTROL] = _metrics(s["odn"], t["odn"])
         entry = {"ceiling": ceiling.to_record(), "policies": metrics, "V": {}}
         if fps == cfg.V_fps:
@@ -123,7 +140,15 @@ def clip_task(params: dict, out: str) -> dict:
                 setup = operating_setup(fps, V=V, platform=cfg.platform)
                 by_v = setup.selection
                 s, t, _ = score_policies(
-                    paper, gt, by_v, profile, ["lyapunov"], scheduler, cfg.queue_capacity, fps, ceiling
+                    paper,
+                    gt,
+                    by_v,
+                    profile=profile,
+                    policies=["lyapunov"],
+                    scheduler=scheduler,
+                    capacity=cfg.queue_capacity,
+                    fps=fps,
+                    ceiling=ceiling,
                 )
                 entry["V"][str(V)] = _metrics(s["lyapunov"], t["lyapunov"])
         result["by"][scheduler] = entry

@@ -126,7 +126,9 @@ def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
         for policy in cfg.policies:
             rows = {}
             for latency, scale in (("model", None), ("measured", point.platform_scale)):
-                loop, records, _ = replay_records(recorded, selection, policy, profile, None, fps, scale)
+                loop, records, _ = replay_records(
+                    recorded, selection, policy, profile=profile, capacity=None, fps=fps, measured_scale=scale
+                )
                 rows[latency] = _policy_row(loop, records)
             level["policies"][policy] = rows
         levels.append(level)
@@ -242,7 +244,7 @@ def soak(cfg: SoakConfig) -> tuple[dict, str, dict]:
     clip = SimulatedClip(spec, seed=cfg.seed, frames=cfg.frames)
     setup = operating_setup(spec.camera.fps)
     selection, profile = setup.selection, setup.profile
-    step = PerceptionStep(selection, "lyapunov", "model", profile)
+    step = PerceptionStep(selection, "lyapunov", "model", profile=profile)
     samples, start = [], time.perf_counter()
     for i, frame in enumerate(progress(clip, total=cfg.frames, desc="soak", unit="frame")):
         step(frame)

@@ -101,7 +101,9 @@ def _policy_metrics(view, records, dets, gt, fps: float, forecasters, names: lis
     as_computed = score_summary(records)["timely"]["found"]  # what the ceiling bounds; each forecast rescores records
     return {
         "forecast": {
-            kind: forecast_scores(view, records, dets, gt, fps, ForecastSettings(kind=kind), names)
+            kind: forecast_scores(
+                view, records, dets, gt=gt, fps=fps, settings=ForecastSettings(kind=kind), names=names
+            )
             for kind in forecasters
         },
         "timely_found": as_computed,
@@ -127,9 +129,9 @@ def clip_task(params: dict, out: str) -> dict:
         spec,
         clip.seed,
         cfg.frames,
-        full.model_copy(update={"actions": [*full.actions, control]}),
-        cfg.c_th,
-        CONSUMER_FLOW,
+        selection=full.model_copy(update={"actions": [*full.actions, control]}),
+        c_th=cfg.c_th,
+        motion_flow=CONSUMER_FLOW,
     )
     names = [a.name for a in full.actions]
     result = {"clip": params["clip"], "operating_point": point.model_dump(), "by": {}}
@@ -147,7 +149,14 @@ def clip_task(params: dict, out: str) -> dict:
             view = with_actions(recorded, [position])
             single = full.model_copy(update={"actions": [control if name == CONTROL else full.actions[position]]})
             _, records, dets = replay_records(
-                view, single, name, control_profile, cfg.queue_capacity, cfg.fps, scheduler=scheduler, slowdown=slowdown
+                view,
+                single,
+                name,
+                profile=control_profile,
+                capacity=cfg.queue_capacity,
+                fps=cfg.fps,
+                scheduler=scheduler,
+                slowdown=slowdown,
             )
             entry["fixed"][name] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, [name])
         for set_name in cfg.sets:
@@ -155,17 +164,17 @@ def clip_task(params: dict, out: str) -> dict:
             indices = [names.index(n) for n in members]
             view = with_actions(recorded, indices)
             selection = full.model_copy(update={"actions": [full.actions[i] for i in indices]})
-            costs, _ = outcome_tables(view, profile, selection, slowdown)
-            ceiling = ceiling_of(view, selection, costs, scheduler, cfg.fps, cfg.queue_capacity)
+            costs, _ = outcome_tables(view, profile, selection, slowdown=slowdown)
+            ceiling = ceiling_of(view, selection, costs, scheduler=scheduler, fps=cfg.fps, capacity=cfg.queue_capacity)
             rules = {}
             for rule in RULES:
                 _, records, dets = replay_records(
                     view,
                     selection.with_V(cfg.V[rule]),
                     rule,
-                    profile,
-                    cfg.queue_capacity,
-                    cfg.fps,
+                    profile=profile,
+                    capacity=cfg.queue_capacity,
+                    fps=cfg.fps,
                     scheduler=scheduler,
                     slowdown=slowdown,
                 )

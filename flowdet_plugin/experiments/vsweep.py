@@ -48,7 +48,7 @@ def _point(
     capacity: float | None,
     fps: float,
 ) -> dict:
-    loop, records, _ = replay_records(recorded, selection, policy, profile, capacity, fps)
+    loop, records, _ = replay_records(recorded, selection, policy, profile=profile, capacity=capacity, fps=fps)
     perf = {a.name: a.performance_weight for a in selection.actions}
     utility = np.mean(
         [perf[r["decision"]["action"]] * r["decision"]["detections"] for r in records]

@@ -23,6 +23,7 @@ class ClipWriter:
         folder: Path,
         fps: float,
         description: str,
+        *,
         flow: bool = False,
         depth: bool = False,
         preview: bool = True,

@@ -12,7 +12,7 @@ from flowdet_plugin.common.atomic import atomic_write
 from flowdet_plugin.common.plotting import plt
 
 
-def write_outputs(out: Path, name: str, data: dict, markdown: str, figures: dict[str, Figure]) -> list[Path]:
+def write_outputs(out: Path, name: str, data: dict, *, markdown: str, figures: dict[str, Figure]) -> list[Path]:
     """DIR/NAME.json, DIR/NAME.md and DIR/NAME_<fig>.png; returns the paths written."""
     out.mkdir(parents=True, exist_ok=True)
     paths = [out / f"{name}.json", out / f"{name}.md"]

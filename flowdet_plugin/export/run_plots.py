@@ -31,7 +31,7 @@ QUEUE_LEGEND = {
 }
 
 
-def plot_run(records: list[dict], out: Path, fps: float, scheduler: str) -> None:
+def plot_run(records: list[dict], out: Path, fps: float, *, scheduler: str) -> None:
     """queue.png (backlog, frames run with flow, ego speed and regimes; recall where scored), latency_cdf.png;
     the backlog's legend says what Q is under ``scheduler``."""
     scored = "scores" in records[0]

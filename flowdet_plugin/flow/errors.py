@@ -34,7 +34,7 @@ class EndPointError:
         self._sum[key] += float(epe[mask].sum(dtype=np.float64))
         self._count[key] += int(mask.sum())
 
-    def update(self, estimate: np.ndarray, truth: np.ndarray, instance_ids: np.ndarray, regime: str) -> None:
+    def update(self, estimate: np.ndarray, truth: np.ndarray, instance_ids: np.ndarray, *, regime: str) -> None:
         """Adds one frame's EPE, per subset, over the pixels where both flows are finite.
 
         ``estimate`` and ``truth`` are HxWx2 [px], ``instance_ids`` HxW; ``regime`` names the frame's ego regime.

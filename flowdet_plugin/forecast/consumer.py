@@ -64,7 +64,7 @@ class ForecastSettings(BaseModel):
         return self.consumer_scale * COST_MS[key] / 1e3
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Output:
     """One result as the consumer holds it: the clip position of its frame, its detections, each box's motion
     (``motion_of``'s rows; zeros without flow) and when it becomes usable [s]."""
@@ -90,14 +90,23 @@ def motion_of(flow: np.ndarray | None, dets: Detections, image_wh: tuple[int, in
 
 
 def shift_result(
-    dets: Detections, motion: np.ndarray, horizon_frames: float, image_wh: tuple[int, int], settings: ForecastSettings
+    dets: Detections,
+    motion: np.ndarray,
+    horizon_frames: float,
+    *,
+    image_wh: tuple[int, int],
+    settings: ForecastSettings,
 ) -> Detections:
     """``dets`` and their ranked list moved ``horizon_frames`` ahead by their rows of ``motion`` (``motion_of``)."""
     n = len(dets)
-    moved = shift_by_flow(dets, motion[:n], horizon_frames, image_wh, settings.gain, settings.deadband_px)
+    moved = shift_by_flow(
+        dets, motion[:n], horizon_frames, image_wh=image_wh, gain=settings.gain, deadband_px=settings.deadband_px
+    )
     if dets.scored is None:
         return moved
-    ranked = shift_by_flow(dets.scored, motion[n:], horizon_frames, image_wh, settings.gain, settings.deadband_px)
+    ranked = shift_by_flow(
+        dets.scored, motion[n:], horizon_frames, image_wh=image_wh, gain=settings.gain, deadband_px=settings.deadband_px
+    )
     return moved.with_scored(ranked)
 
 
@@ -108,6 +117,7 @@ def answers(
     settings: ForecastSettings,
     outputs: Sequence[Output],
     times: Sequence[float],
+    *,
     fps: float,
     image_wh: tuple[int, int],
     class_names: tuple[str, ...],
@@ -118,9 +128,13 @@ def answers(
         return lambda i, j: outputs[j].detections
     if settings.kind == "flow":
         return lambda i, j: shift_result(
-            outputs[j].detections, outputs[j].motion, (times[i] - times[outputs[j].capture]) * fps, image_wh, settings
+            outputs[j].detections,
+            outputs[j].motion,
+            (times[i] - times[outputs[j].capture]) * fps,
+            image_wh=image_wh,
+            settings=settings,
         )
-    tracker, fed = KalmanForecaster(class_names, image_wh, accel_px_s2=settings.accel_px_s2), [0]
+    tracker, fed = KalmanForecaster(class_names=class_names, image_wh=image_wh, accel_px_s2=settings.accel_px_s2), [0]
 
     def tracked(i: int, j: int) -> Detections:
         while fed[0] <= j:
@@ -157,6 +171,7 @@ def consumer_outputs(
     records: Sequence[dict],
     detections: Sequence[Detections],
     motions: Sequence[np.ndarray | None],
+    *,
     settings: ForecastSettings,
 ) -> tuple[list[Output], list[float | None]]:
     """The outputs of a run's processed frames and, per record, when its result is usable [s] (None: skipped)."""
@@ -168,7 +183,7 @@ def consumer_outputs(
             continue
         t = available + settings.cost_s(own_flow=bool(rec["decision"]["used_flow"]))
         motion = np.zeros((len(motion_boxes(dets)), 4), np.float32) if motion is None else motion
-        outputs.append(Output(i, dets, motion, t))
+        outputs.append(Output(capture=i, detections=dets, motion=motion, usable_t=t))
         usable.append(t)
     return outputs, usable
 
@@ -177,6 +192,7 @@ def score_with_consumer(
     records: list[dict],
     boxes: Sequence[tuple[np.ndarray, np.ndarray, Detections]],
     motions: Sequence[np.ndarray | None],
+    *,
     gt: dict,
     fps: float,
     settings: ForecastSettings,
@@ -188,19 +204,23 @@ def score_with_consumer(
     motion (``MotionSource``; None when not measured). With ``none`` this is the plain scoring.
     """
     dets = [d for _, _, d in boxes]
-    outputs, usable = consumer_outputs(records, dets, motions, settings)
+    outputs, usable = consumer_outputs(records, dets, motions, settings=settings)
     times = [r["t"] for r in records]
     image_wh = (gt["images"][0]["width"], gt["images"][0]["height"]) if gt["images"] else (0, 0)
     names = dets[0].class_names if dets else ()
     output_of = {o.capture: j for j, o in enumerate(outputs)}
-    timely = answers(settings, outputs, times, fps, image_wh, names)
+    timely = answers(settings, outputs, times, fps=fps, image_wh=image_wh, class_names=names)
     add_timely_scores(
         records,
         list(boxes),
         None if settings.kind == "none" else (lambda i, m: timely(m, output_of[i])),
-        usable,
+        usable_t=usable,
     )
     image_ids = [im["id"] for im in gt["images"]]
     stream = stream_records([StreamedResult(o.capture, o.usable_t, o.detections) for o in outputs], image_ids)
-    query = None if settings.kind == "none" else answers(settings, outputs, times, fps, image_wh, names)
+    query = (
+        None
+        if settings.kind == "none"
+        else answers(settings, outputs, times, fps=fps, image_wh=image_wh, class_names=names)
+    )
     return stream, streaming_ap(gt, stream, fps, subsets=regime_subsets(gt), objects=objects, answer=query)

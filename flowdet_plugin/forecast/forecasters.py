@@ -24,13 +24,13 @@ BORDER_PX = 1.0  # an edge within this of the image border [px] is taken to lie 
 
 def _with_boxes(dets: Detections, boxes: np.ndarray) -> Detections:
     return Detections(
-        boxes.astype(np.float32),
-        dets.scores,
-        dets.class_ids,
-        dets.grid,
-        dets.cells,
-        dets.anchors,
-        dets.class_names,
+        boxes=boxes.astype(np.float32),
+        scores=dets.scores,
+        class_ids=dets.class_ids,
+        grid=dets.grid,
+        cells=dets.cells,
+        anchors=dets.anchors,
+        class_names=dets.class_names,
     )
 
 
@@ -43,6 +43,7 @@ def shift_by_flow(
     dets: Detections,
     motion: np.ndarray,
     horizon_frames: float,
+    *,
     image_wh: tuple[int, int],
     gain: float,
     deadband_px: float = 0.0,
@@ -104,7 +105,7 @@ class _Track:
     misses: int = 0
 
 
-@dataclass
+@dataclass(kw_only=True)
 class KalmanForecaster:
     """Constant-velocity box tracks over a stream of results; see the module docstring.
 
@@ -184,11 +185,11 @@ class KalmanForecaster:
         n = len(live)
         z = np.zeros(n, np.int64)
         return Detections(
-            boxes.astype(np.float32),
-            np.array([tr.score for tr in live], np.float32),
-            np.array([tr.class_id for tr in live], np.int64),
-            z,
-            np.zeros((n, 2), np.int64),
-            z.copy(),
-            self.class_names,
+            boxes=boxes.astype(np.float32),
+            scores=np.array([tr.score for tr in live], np.float32),
+            class_ids=np.array([tr.class_id for tr in live], np.int64),
+            grid=z,
+            cells=np.zeros((n, 2), np.int64),
+            anchors=z.copy(),
+            class_names=self.class_names,
         )

@@ -20,7 +20,7 @@ from flowdet_plugin.hybrid.flow_map import Variant, threshold_maps
 from flowdet_plugin.types import Detections, Frame
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class HybridResult:
     """Detections of one frame, whether flow was used, the threshold maps, and stage times [ms]."""
 
@@ -36,7 +36,7 @@ class HybridResult:
 class HybridDetector:
     """ODN whose per-cell confidence threshold is lowered where the flow says something moves."""
 
-    def __init__(self, odn: GridModel, flow: FlowEstimator, c_th: float = 0.5, variant: Variant = "paper") -> None:
+    def __init__(self, odn: GridModel, flow: FlowEstimator, c_th: float = 0.5, *, variant: Variant = "paper") -> None:
         self.odn, self.flow, self.c_th, self.variant = odn, flow, c_th, variant
         self.name = f"{odn.name}+{flow.name}:{variant}"
         self._previous: Frame | None = None
@@ -59,12 +59,27 @@ class HybridDetector:
             cands = Candidates.gather(grids, self.c_th)
             dets = cands.suppress(self.odn.layout.class_names)
             timings["decode_ms"] = (time.perf_counter() - t1) * 1e3
-            return HybridResult(dets, False, None, timings, int(cands.scores.size), grids=tuple(grids))
+            return HybridResult(
+                detections=dets,
+                used_flow=False,
+                thresholds=None,
+                timings_ms=timings,
+                candidates=int(cands.scores.size),
+                grids=tuple(grids),
+            )
         flow = self.flow.working_flow(previous, frame)  # grids need no frame-size flow
         t2 = time.perf_counter()
-        maps = threshold_maps(flow, [g.shape for g in grids], self.c_th, self.variant)
+        maps = threshold_maps(flow, [g.shape for g in grids], self.c_th, variant=self.variant)
         t3 = time.perf_counter()
         cands = Candidates.gather(grids, maps)
         dets = cands.suppress(self.odn.layout.class_names)
         timings.update(flow_ms=(t2 - t1) * 1e3, flow_map_ms=(t3 - t2) * 1e3, decode_ms=(time.perf_counter() - t3) * 1e3)
-        return HybridResult(dets, True, maps, timings, int(cands.scores.size), flow, tuple(grids))
+        return HybridResult(
+            detections=dets,
+            used_flow=True,
+            thresholds=maps,
+            timings_ms=timings,
+            candidates=int(cands.scores.size),
+            flow=flow,
+            grids=tuple(grids),
+        )

@@ -109,7 +109,7 @@ def motion_map(flow: np.ndarray, variant: Variant) -> np.ndarray:
 
 
 def threshold_maps(
-    flow: np.ndarray, grid_shapes: Sequence[tuple[int, int]], c_th: float = 0.5, variant: Variant = "paper"
+    flow: np.ndarray, grid_shapes: Sequence[tuple[int, int]], c_th: float = 0.5, *, variant: Variant = "paper"
 ) -> list[np.ndarray]:
     """One (rows, cols) confidence-threshold map per detector grid from a dense forward flow."""
     if not 0.0 < c_th <= 1.0:

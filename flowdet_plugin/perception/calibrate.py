@@ -53,7 +53,7 @@ def fit_line(candidates: np.ndarray, ms: np.ndarray) -> dict:
 
 
 def time_actions(
-    actions: Sequence[Action], frames: Sequence[Frame], c_th: float = 0.5, warmup: int = 3, device: str | None = None
+    actions: Sequence[Action], frames: Sequence[Frame], c_th: float = 0.5, *, warmup: int = 3, device: str | None = None
 ) -> dict[str, dict[str, list]]:
     """Wall time [ms] and candidates of every action on every frame (the first ``warmup`` frames untimed)."""
     runners = action_runners(actions, c_th, device, numerics="native")  # the network as deployed is what is timed
@@ -71,7 +71,7 @@ def time_actions(
 
 
 def calibrate(
-    actions: Sequence[Action], frames: Sequence[Frame], c_th: float = 0.5, device: str | None = None
+    actions: Sequence[Action], frames: Sequence[Frame], c_th: float = 0.5, *, device: str | None = None
 ) -> tuple[LatencyProfile, dict[str, dict]]:
     """The fitted profile (platform_scale 1) and each action's fit statistics."""
     timed = time_actions(actions, frames, c_th, device=device)
@@ -92,7 +92,7 @@ def match_yields(recorded: Sequence[FrameOutcomes], names: Sequence[str], refere
     totals = {n: {"detections": 0, "correct": 0} for n in names}
     for f in recorded:
         for name, (dets, _, _) in zip(names, f.outcomes):
-            counts = match_frame(dets.boxes, dets.scores, f.required, f.ignore).counts()
+            counts = match_frame(dets.boxes, dets.scores, f.required, ignore=f.ignore).counts()
             totals[name]["detections"] += counts["detections"] - counts["ignored"]
             totals[name]["correct"] += counts["correct"]
     ref = max(totals[reference]["correct"], 1)

@@ -18,6 +18,7 @@ def record_outcomes(
     frames: Iterable[Frame],
     config: SelectionConfig,
     c_th: float = 0.5,
+    *,
     device: str | None = None,
     total: int | None = None,
     motion_flow: str | None = None,
@@ -54,16 +55,16 @@ def record_outcomes(
             previous = frame
         recorded.append(
             FrameOutcomes(
-                frame.t,
-                frame.index,
-                frame.regime.value,
-                frame.ego.speed,
-                required,
-                ignore,
-                tuple(outcomes),
-                tuple(wall),
-                motions,
-                motion_s,
+                t=frame.t,
+                index=frame.index,
+                regime=frame.regime.value,
+                ego_speed=frame.ego.speed,
+                required=required,
+                ignore=ignore,
+                outcomes=tuple(outcomes),
+                wall_s=tuple(wall),
+                motions=motions,
+                motion_s=motion_s,
             )
         )
     return recorded

@@ -39,7 +39,7 @@ class ActionRunner:
     def __init__(self, action: Action, odn: GridModel, c_th: float) -> None:
         self.odn, self.c_th = odn, action.c_th if action.c_th is not None else c_th
         self.hybrid = (
-            HybridDetector(odn, make_estimator(action.ofen), self.c_th, action.variant) if action.ofen else None
+            HybridDetector(odn, make_estimator(action.ofen), self.c_th, variant=action.variant) if action.ofen else None
         )
         self.reset()
 
@@ -111,13 +111,13 @@ class PerceptionStep:
         config: SelectionConfig | None = None,
         policy: str = "lyapunov",
         latency: LatencySource = "model",
+        *,
         profile: LatencyProfile | None = None,
         c_th: float = 0.5,
         device: str | None = None,
         queue_capacity: float | None = None,
         scheduler: SchedulerName = "fifo",
         fps: float | None = None,
-        *,
         slowdown: Callable[[float], float] | None = None,
     ) -> None:
         modelled = slowdown if latency == "model" else None
@@ -125,10 +125,10 @@ class PerceptionStep:
             config or SelectionConfig(),
             policy,
             latency,
-            profile or DEFAULT_PROFILE,
-            queue_capacity,
-            scheduler,
-            fps,
+            profile=profile or DEFAULT_PROFILE,
+            queue_capacity=queue_capacity,
+            scheduler=scheduler,
+            fps=fps,
             slowdown=modelled,
         )
         self.slowdown = slowdown
@@ -186,5 +186,12 @@ class PerceptionStep:
             if i != choice.index:
                 runner.observe(frame)
         return dets, self.loop.charge(
-            choice, frame.t, frame.index, candidates, len(dets), used_flow, wall_s, dets.boxes
+            choice,
+            frame.t,
+            frame.index,
+            candidates=candidates,
+            detections=len(dets),
+            used_flow=used_flow,
+            wall_s=wall_s,
+            boxes=dets.boxes,
         )

@@ -119,7 +119,7 @@ def _failed_first(cases: list[dict]) -> None:
             c["failed_first"] = "delay" if not delayed["passed"] else "detection"
 
 
-def write_suite_json(out: Path, suite: dict, cases: list[dict], timing: dict) -> dict:
+def write_suite_json(out: Path, suite: dict, cases: list[dict], *, timing: dict) -> dict:
     """Writes ``suite.json`` into ``out`` atomically: the suite, its cases, the totals and the timing; returns it."""
     data = {"suite": suite, "cases": cases, "totals": totals(cases), "timing": timing}
     atomic_write_json(Path(out) / SUITE_JSON, data)

@@ -104,7 +104,7 @@ def run_suite(
         cases = case_records(Path(out), keyed)
         header = {"name": suite.name, "protocol": suite.protocol, "function": suite.function.model_dump()}
         timing = {"wall_s": counts["wall_s"], "case_s": sum(c["time_s"] for c in cases)}
-        data = write_suite_json(out, header, cases, timing)
+        data = write_suite_json(out, header, cases, timing=timing)
         atomic_write_text(Path(out) / SUITE_MD, suite_markdown(data) + "\n")
         write_junit(out, suite.name, cases)
     return {**data, "counts": counts}

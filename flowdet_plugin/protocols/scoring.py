@@ -40,7 +40,7 @@ def r152_limit(relative_kmh: float) -> float:
     return float(np.interp(relative_kmh, speeds, limits, left=0.0))
 
 
-def score(scoring: str, relative_kmh: float, impact_speed_kmh: float | None, speed_reduction_kmh: float) -> dict:
+def score(scoring: str, relative_kmh: float, impact_speed_kmh: float | None, *, speed_reduction_kmh: float) -> dict:
     """``band``, ``points`` and ``passed`` of one case under its family's ``scoring`` rule."""
     colour = band(impact_speed_kmh)
     if scoring == "ncap_band":

@@ -171,11 +171,11 @@ def load_suite(name_or_path: str) -> SuiteSpec:
     if name_or_path.endswith((".yaml", ".yml")) or path.is_file():
         if not path.is_file():
             raise SuiteError(f"suite file not found: {path}")
-        return parse_yaml_model(_text(path), str(path), SuiteSpec, "suite", SuiteError)
+        return parse_yaml_model(_text(path), str(path), SuiteSpec, kind="suite", error=SuiteError)
     names = suite_names()
     if name_or_path not in names:
         raise SuiteError(f"unknown suite {name_or_path!r}; shipped suites: {', '.join(names)} (or pass a .yaml path)")
     resource = resources.files("scenarios") / "suites" / f"{name_or_path}.yaml"
     return parse_yaml_model(
-        resource.read_text(encoding="utf-8"), f"{name_or_path} (suite)", SuiteSpec, "suite", SuiteError
+        resource.read_text(encoding="utf-8"), f"{name_or_path} (suite)", SuiteSpec, kind="suite", error=SuiteError
     )

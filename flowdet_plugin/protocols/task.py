@@ -42,7 +42,10 @@ def run_case(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]
     summary["config"].pop("render_process")  # how it ran, not what: the trace is the same either way
     measured = measure(case, trace)
     verdict = score(
-        case.scoring, case.params["relative_kmh"], measured["impact_speed_kmh"], measured["speed_reduction_kmh"]
+        case.scoring,
+        case.params["relative_kmh"],
+        measured["impact_speed_kmh"],
+        speed_reduction_kmh=measured["speed_reduction_kmh"],
     )
     result = {
         "name": case.name,

@@ -21,6 +21,7 @@ def record_clip(
     spec: ScenarioSpec,
     seed: int | None,
     frames: int | None,
+    *,
     selection: SelectionConfig,
     c_th: float,
     motion_flow: str | None = None,
@@ -30,11 +31,11 @@ def record_clip(
     ``motion_flow`` names a flow estimator), and the clip's COCO ground truth (with times).
     ``render_process``: the clip's world in a second process (``SimulatedClip``)."""
     clip = SimulatedClip(spec, seed=seed, frames=frames, render_process=render_process)
-    return record_frames(clip, f"flowdet {spec.name} seed {clip.seed}", selection, c_th, motion_flow)
+    return record_frames(clip, f"flowdet {spec.name} seed {clip.seed}", selection, c_th=c_th, motion_flow=motion_flow)
 
 
 def record_frames(
-    frames, description: str, selection: SelectionConfig, c_th: float, motion_flow: str | None = None
+    frames, description: str, selection: SelectionConfig, *, c_th: float, motion_flow: str | None = None
 ) -> tuple[list[FrameOutcomes], dict]:
     """``record_clip`` on any source of labelled frames (``rendered_count`` of them): a render or a recorded clip."""
     coco = CocoBuilder(description)

@@ -28,22 +28,39 @@ def replay_records(
     recorded: list[FrameOutcomes],
     selection: SelectionConfig,
     policy: str | Selector,
+    *,
     profile: LatencyProfile,
     capacity: float | None,
     fps: float,
     measured_scale: float | None = None,
     scheduler: SchedulerName = "fifo",
-    *,
     slowdown: Callable[[float], float] | None = None,
 ) -> tuple[SelectionLoop, list[dict], list[Detections]]:
     """``policy`` replayed on a recording: its loop, one ``frames.jsonl`` record per frame (timely scores
     too) and each frame's detections (none on a frame the scheduler skipped). ``slowdown``: the platform's
     compute over time (``SelectionLoop``)."""
     loop, steps = replay(
-        recorded, selection, policy, profile, capacity, measured_scale, scheduler, fps, slowdown=slowdown
+        recorded,
+        selection,
+        policy,
+        profile=profile,
+        queue_capacity=capacity,
+        measured_scale=measured_scale,
+        scheduler=scheduler,
+        fps=fps,
+        slowdown=slowdown,
     )
     records = [
-        frame_record(f.t, f.index, f.regime, f.ego_speed, d.to_record(), dets, f.required, f.ignore)
+        frame_record(
+            f.t,
+            f.index,
+            f.regime,
+            ego_speed=f.ego_speed,
+            decision=d.to_record(),
+            dets=dets,
+            required=f.required,
+            ignore=f.ignore,
+        )
         for f, (d, dets) in zip(recorded, steps)
     ]
     add_timely_scores(records, [(f.required, f.ignore, dets) for f, (_, dets) in zip(recorded, steps)])
@@ -54,6 +71,7 @@ def score_replay(
     recorded: list[FrameOutcomes],
     records: list[dict],
     dets: list[Detections],
+    *,
     gt: dict,
     fps: float,
     settings: ForecastSettings,
@@ -70,13 +88,14 @@ def score_replay(
         for f, r in zip(recorded, records)
     ]
     boxes = [(f.required, f.ignore, d) for f, d in zip(recorded, dets)]
-    return score_with_consumer(records, boxes, motions, gt, fps, settings, objects)
+    return score_with_consumer(records, boxes, motions, gt=gt, fps=fps, settings=settings, objects=objects)
 
 
 def outcome_tables(
     recorded: list[FrameOutcomes],
     profile: LatencyProfile,
     selection: SelectionConfig,
+    *,
     slowdown: Callable[[float], float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per frame and action: the modelled cycle time [s] and the vehicles found (ground-truth matches).
@@ -89,7 +108,7 @@ def outcome_tables(
         [k * profile.cycle_s(n, cand) for n, (_, cand, _) in zip(names, f.outcomes)] for f, k in zip(recorded, scale)
     ]
     found = [
-        [match_frame(d.boxes, d.scores, f.required, f.ignore).counts()["found"] for d, _, _ in f.outcomes]
+        [match_frame(d.boxes, d.scores, f.required, ignore=f.ignore).counts()["found"] for d, _, _ in f.outcomes]
         for f in recorded
     ]
     return np.array(costs), np.array(found, float)
@@ -99,6 +118,7 @@ def ceiling_of(
     recorded: list[FrameOutcomes],
     selection: SelectionConfig,
     costs: np.ndarray,
+    *,
     scheduler: SchedulerName,
     fps: float,
     capacity: float | None,
@@ -109,20 +129,30 @@ def ceiling_of(
     def found(i: int, a: int, j: int) -> int:
         if (i, a, j) not in memo:
             dets = recorded[i].outcomes[a][0]
-            memo[i, a, j] = match_frame(dets.boxes, dets.scores, recorded[j].required, recorded[j].ignore).counts()[
-                "found"
-            ]
+            memo[i, a, j] = match_frame(
+                dets.boxes, dets.scores, recorded[j].required, ignore=recorded[j].ignore
+            ).counts()["found"]
         return memo[i, a, j]
 
     services = [a.service for a in selection.actions]
     times = [f.t for f in recorded]
-    return timely_ceiling(times, costs, services, found, scheduler, selection.weights.w_fps, fps, capacity)
+    return timely_ceiling(
+        times,
+        costs,
+        services,
+        found=found,
+        scheduler=scheduler,
+        w_fps=selection.weights.w_fps,
+        fps=fps,
+        capacity=capacity,
+    )
 
 
 def score_policies(
     recorded: list[FrameOutcomes],
     gt: dict,
     selection: SelectionConfig,
+    *,
     profile: LatencyProfile,
     policies: list[str],
     scheduler: SchedulerName,
@@ -140,20 +170,27 @@ def score_policies(
     ``V_of(policy)``: each policy's V (default: the selection's); ``forecast``: the consumer's forecaster
     for the timely and streaming scores (the recording needs the boxes' motion for ``flow``); ``slowdown``: the
     platform's compute over time (``SelectionLoop``; the ceiling takes each frame's at its capture)."""
-    costs, found = outcome_tables(recorded, profile, selection, slowdown)
+    costs, found = outcome_tables(recorded, profile, selection, slowdown=slowdown)
     if ceiling is None:
-        ceiling = ceiling_of(recorded, selection, costs, scheduler, fps, capacity)
+        ceiling = ceiling_of(recorded, selection, costs, scheduler=scheduler, fps=fps, capacity=capacity)
     results, traces = {}, {}
     names = [a.name for a in selection.actions]
     for policy in policies:
         mine = selection if V_of is None else selection.with_V(V_of(policy))
         loop, records, chosen = replay_records(
-            recorded, mine, policy, profile, capacity, fps, scheduler=scheduler, slowdown=slowdown
+            recorded, mine, policy, profile=profile, capacity=capacity, fps=fps, scheduler=scheduler, slowdown=slowdown
         )
         # the ceiling bounds results as computed; the consumer's forecast (below) rescores them
         as_computed = sum(r["timely_scores"]["found"] for r in records if "timely_scores" in r)
         _, streaming = score_replay(
-            recorded, records, chosen, gt, fps, forecast or ForecastSettings(), names, object_subsets(gt)
+            recorded,
+            records,
+            chosen,
+            gt=gt,
+            fps=fps,
+            settings=forecast or ForecastSettings(),
+            names=names,
+            objects=object_subsets(gt),
         )
         summary = summarise(records, loop.record())
         summary["streaming"] = streaming

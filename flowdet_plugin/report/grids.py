@@ -36,7 +36,7 @@ AXES = ("ego_kmh", "overlap_pct")
 GRID_PARAMS = (*AXES, "start_gap_m", "relative_kmh", "target_kmh")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class GridCell:
     """One case in a grid: its ``text`` (the impact speed [km/h], '!' for an error, '' otherwise), CSS class
     by band, a link (``href``, relative to the suite page; None when the case has no page) and a ``title``
@@ -51,7 +51,7 @@ class GridCell:
     title: str
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Grid:
     """One family under one perception condition (and seed). As a grid: ``columns`` (overlap headers) and
     ``rows`` (test-speed label, one cell or None per column); else ``cells``, one a case."""
@@ -94,14 +94,30 @@ def cell_of(case: dict, href: str | None) -> GridCell:
     where = f"{case['name']} under {case['perception']}"
     if case.get("error"):
         first = case["error"].strip().splitlines()[0] if case["error"].strip() else "error"
-        return GridCell(case["name"], case["key"], None, "!", band_css(None), href, f"{where}: error: {first}")
+        return GridCell(
+            name=case["name"],
+            key=case["key"],
+            band=None,
+            text="!",
+            css=band_css(None),
+            href=href,
+            title=f"{where}: error: {first}",
+        )
     impact = case.get("impact") and case.get("impact_speed_kmh") is not None
     text = _g(case["impact_speed_kmh"]) if impact else ""
     words = [f"{where}: {case['band']}", f"impact at {text} km/h" if impact else "no impact"]
     words.append(f"{_g(case['points'])} points, {'passed' if case['passed'] else 'not passed'}")
     if case.get("failed_first"):
         words.append(f"failed first: {case['failed_first']}")
-    return GridCell(case["name"], case["key"], case["band"], text, band_css(case["band"]), href, "; ".join(words))
+    return GridCell(
+        name=case["name"],
+        key=case["key"],
+        band=case["band"],
+        text=text,
+        css=band_css(case["band"]),
+        href=href,
+        title="; ".join(words),
+    )
 
 
 def _params_by_name(cases: list[dict]) -> dict[str, dict]:
@@ -138,10 +154,12 @@ def family_grids(cases: list[dict], href: Callable[[dict], str | None]) -> dict[
         for perception, seed in dict.fromkeys((c["perception"], c["seed"]) for c in mine):
             these = [c for c in mine if (c["perception"], c["seed"]) == (perception, seed)]
             if as_grid:
-                grids.append(_grid(Grid(family, perception, seed), these, params, speeds, overlaps, href))
+                grids.append(
+                    _grid(Grid(family=family, perception=perception, seed=seed), these, params, speeds, overlaps, href)
+                )
             else:
                 cells = tuple(cell_of(c, href(c)) for c in these)
-                grids.append(Grid(family, perception, seed, cells=cells))
+                grids.append(Grid(family=family, perception=perception, seed=seed, cells=cells))
         out[family] = grids
     return out
 
@@ -158,4 +176,4 @@ def _grid(empty: Grid, cases: list[dict], params: dict, speeds: list, overlaps: 
         label = _g(v) + (f" ({kind})" if kind and len(kinds) > 1 else "")
         rows.append((label, tuple(cell_of(at[v, o], href(at[v, o])) if (v, o) in at else None for o in overlaps)))
     columns = tuple(f"{_g(o)} %" for o in overlaps)
-    return Grid(empty.family, empty.perception, empty.seed, columns=columns, rows=tuple(rows))
+    return Grid(family=empty.family, perception=empty.perception, seed=empty.seed, columns=columns, rows=tuple(rows))

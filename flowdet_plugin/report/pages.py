@@ -47,7 +47,7 @@ class Figure:
     uri: str
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Video:
     """The annotated video: ``src`` relative to the page, ``fps`` its frame rate, ``timeline`` one entry a frame."""
 
@@ -115,7 +115,7 @@ SOURCES = {"clip": "recorded clip", "video_file": "video file", "images": "image
 
 
 def settings_table(
-    config: dict, scenario: dict, not_shown: tuple[str, ...] = (), in_force: dict | None = None
+    config: dict, scenario: dict, not_shown: tuple[str, ...] = (), *, in_force: dict | None = None
 ) -> Table:
     """The scenario the run used (name, seed, camera) and its configuration; where the frames came from.
     A field the config left to its default shows the value in force (``in_force``), marked "(default)"."""
@@ -160,7 +160,7 @@ def _actions(summary: dict) -> Table | None:
         [a["name"], a["detector"], a["input_size"], a["ofen"], a["service"], a.get("expected_precision")]
         for a in actions
     ]
-    return Table("actions", header, rows)
+    return Table(name="actions", header=header, rows=rows)
 
 
 def _speed(summary: dict) -> Table | None:
@@ -170,7 +170,7 @@ def _speed(summary: dict) -> Table | None:
     rows = [[stage, ms] for stage, ms in stages.items()]
     rows.append(["frame loop [frames/s]", summary.get("frames_per_second")])
     caption = "Wall clock on the machine that ran it (the two processes overlap); not part of any score."
-    return Table("speed", ("stage", "wall ms per frame"), rows, caption)
+    return Table(name="speed", header=("stage", "wall ms per frame"), rows=rows, caption=caption)
 
 
 def _timeline(records: list[dict]) -> list[dict]:
@@ -195,7 +195,12 @@ def run_page(folder: Path) -> tuple[str, dict]:
     streaming = summary.get("streaming", {})
     video = None
     if (folder / "annotated.mp4").is_file():
-        video = Video("annotated.mp4", summary["scenario_fps"], _timeline(records), "overall" in summary)
+        video = Video(
+            src="annotated.mp4",
+            fps=summary["scenario_fps"],
+            timeline=_timeline(records),
+            ground_truth="overall" in summary,
+        )
     name = scenario.get("name", config["scenario"])
     return "run.html.j2", {
         "title": f"run · {name} · {config['policy']}",
@@ -257,8 +262,8 @@ def compare_page(folder: Path) -> tuple[str, dict]:
         "scenario": scenario.get("name", data["config"]["scenario"]),
         "settings": settings_table(data["config"], scenario, ("policy", "video"), in_force=data.get("in_force")),
         "operating_point": _operating_point(data.get("operating_point")),
-        "policies": Table("policies", POLICY_HEADER, policy_rows(policies)),
-        "per_regime": Table("per_regime", regime_header, per_regime),
+        "policies": Table(name="policies", header=POLICY_HEADER, rows=policy_rows(policies)),
+        "per_regime": Table(name="per_regime", header=regime_header, rows=per_regime),
         "notes": policy_notes(policies, data["scheduler"]),
         "figures": figures(folder, {"compare_fig4.png": "Fig. 4: queue backlog and time-average recall"}),
     }
@@ -289,7 +294,7 @@ def tests_page(folder: Path) -> tuple[str, dict]:
             if shared:
                 status = Cell(f"{status.text}: {shared}", css=status.css)
             rows.append([Cell(c["name"], href=run_link(folder, c["key"])), status, c["time_s"], *cells])
-        suites.append(Table(scenario, ("case", "result", "time [s]", *criteria), rows))
+        suites.append(Table(name=scenario, header=("case", "result", "time [s]", *criteria), rows=rows))
     outcomes = [case_outcome(c) for c in cases]
     errors = [{"name": f"{c['scenario']} {c['name']}", "text": c["error"]} for c in cases if c["error"]]
     return "tests.html.j2", {
@@ -357,7 +362,7 @@ def _aggregate_table(rows: list[dict]) -> Table:
     ]
     caption = INTERVALS
     header = ("scenario", "policy", "V", "platform scale", "seeds", *map(_metric_title, columns))
-    return Table("aggregate", header, body, caption)
+    return Table(name="aggregate", header=header, rows=body, caption=caption)
 
 
 def sweep_page(folder: Path) -> tuple[str, dict]:
@@ -400,7 +405,7 @@ def sweep_page(folder: Path) -> tuple[str, dict]:
         "counts": data["counts"],
         "spec": key_values("spec", {k: v for k, v in spec.items() if v is not None}, ("field", "value")),
         "aggregate": _aggregate_table(data["rows"]),
-        "runs": Table("runs", header, runs),
+        "runs": Table(name="runs", header=header, rows=runs),
         "errors": errors,
         "figures": figures(folder, {"aggregate_timely_recall.png": "Timely recall per regime (mean, 95% CI)"}),
     }

@@ -45,7 +45,7 @@ def function_table(function: dict | None) -> Table:
             rows += [[f"{part} {k}", _g(v)] for k, v in config.items()]
         else:
             rows.append([part, "off" if config is None else _g(config)])
-    return Table("function", ("driving function", "value"), rows)
+    return Table(name="function", header=("driving function", "value"), rows=rows)
 
 
 # --- the suite page -------------------------------------------------------------------------------------
@@ -73,7 +73,7 @@ def totals_table(totals: list[dict]) -> Table:
         rows.append([t["perception"], *cells, f"{_g(s['points'])} / {s['cases']}", share, passed, s["errors"]])
     header = ("perception", *(f"{f} points / cases" for f in families), "suite points / cases", "share", "passed")
     caption = "Points: 1 a case at full score (the band's points, or the protocol's rule for ACC and UN R152)."
-    return Table("totals", (*header, "errors"), rows, caption)
+    return Table(name="totals", header=(*header, "errors"), rows=rows, caption=caption)
 
 
 def summary_line(cases: list[dict], timing: dict | None) -> str:
@@ -145,7 +145,12 @@ def cases_table(cases: list[dict], href) -> Table:
         "ground truth too), delay (it passes with ground truth, fails with the true boxes delayed) or detection."
     )
     keep = [i for i, h in enumerate(CASE_HEADER) if shown.get(h, True)]
-    return Table("cases", tuple(CASE_HEADER[i] for i in keep), [[row[i] for i in keep] for row in rows], caption)
+    return Table(
+        name="cases",
+        header=tuple(CASE_HEADER[i] for i in keep),
+        rows=[[row[i] for i in keep] for row in rows],
+        caption=caption,
+    )
 
 
 def suite_page(folder: Path) -> tuple[str, dict]:
@@ -234,7 +239,9 @@ def tolerances_table(tolerances: dict) -> Table:
         for k, t in tolerances.items()
     ]
     caption = "Over the frames before the function first acted (and, for a braking target, before it braked)."
-    return Table("tolerances", ("tolerance", "measured (min – max)", "limits", "held"), rows, caption)
+    return Table(
+        name="tolerances", header=("tolerance", "measured (min – max)", "limits", "held"), rows=rows, caption=caption
+    )
 
 
 def _suite_link(folder: Path) -> str | None:
@@ -288,7 +295,7 @@ def protocol_case_page(folder: Path) -> tuple[str, dict]:
             },
             ("field", "value"),
         ),
-        "measured": Table("measured", ("measured", "value"), measured),
+        "measured": Table(name="measured", header=("measured", "value"), rows=measured),
         "tolerances": tolerances_table(summary.get("tolerances") or {}),
         "figures": [*figures(folder, {TIMELINE_PNG: timeline}), *plot],
         "settings": settings_table({k: v for k, v in config.items() if k != "function"}, scenario),

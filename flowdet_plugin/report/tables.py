@@ -22,7 +22,7 @@ class Cell:
     css: str | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Table:
     """``header`` and ``rows`` of equal length; ``name`` is the table's ``data-table`` in the page."""
 
@@ -104,13 +104,13 @@ def score_table(summary: dict) -> Table:
     )
     if not streaming:
         caption += " This run has no streaming scores (–)."
-    return Table("scores", SCORE_HEADER, rows, caption)
+    return Table(name="scores", header=SCORE_HEADER, rows=rows, caption=caption)
 
 
 def band_table(name: str, bands: dict) -> Table:
     """sAP per distance band or difficulty (``streaming.per_distance`` / ``per_difficulty``)."""
     rows = [[band, b["objects"], b["sAP50"], b["sAP50_95"]] for band, b in bands.items()]
-    return Table(name, (name.replace("_", " "), "objects", "sAP50", "sAP50:95"), rows)
+    return Table(name=name, header=(name.replace("_", " "), "objects", "sAP50", "sAP50:95"), rows=rows)
 
 
 def queue_table(summary: dict) -> Table:
@@ -128,15 +128,15 @@ def queue_table(summary: dict) -> Table:
         ["switches", summary["switches"]],
         ["decision cost [FLOPs]", summary.get("decision_flops")],
     ]
-    return Table("queue", ("queue", "value"), rows)
+    return Table(name="queue", header=("queue", "value"), rows=rows)
 
 
 def criteria_table(criteria: list[dict]) -> Table:
     """One closed-loop case's criteria: measured value, limit, result and why a criterion was skipped."""
     rows = [[c["name"], c["value"], c["limit"], verdict(record_outcome(c)), c.get("skipped") or ""] for c in criteria]
-    return Table("criteria", ("criterion", "measured", "limit", "result", "skipped because"), rows)
+    return Table(name="criteria", header=("criterion", "measured", "limit", "result", "skipped because"), rows=rows)
 
 
 def key_values(name: str, items: dict, header: tuple[str, str] = ("setting", "value")) -> Table:
     """Settings as given: floats as Python writes them (20.0, 0.5, 29.97002997002997), not to table digits."""
-    return Table(name, header, [[k, repr(v) if isinstance(v, float) else v] for k, v in items.items()])
+    return Table(name=name, header=header, rows=[[k, repr(v) if isinstance(v, float) else v] for k, v in items.items()])

@@ -23,7 +23,7 @@ def target_of(params: dict) -> str:
     return "scripted[0]" if "lead_kmh" in params else "lead"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Frame:
     """One frame: time t [s], the target's true gap [m] (None: not on the road), whether it is in the ego's
     lane, the estimated gap [m] (None: no estimate), results that arrived ``[(t_c [s], gap [m] | None)]``,

@@ -43,23 +43,23 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     announce_compute(compute)
     policies = cfg.policy_names()
     for policy in policies:  # bad names fail before the expensive pass
-        replay([], selection, policy, profile, cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)
+        replay([], selection, policy, profile=profile, queue_capacity=cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)
     recorded, gt = record_frames(
         frames,
         f"flowdet {info.name} seed {info.identity['seed']}",
         selection,
-        cfg.c_th,
-        CONSUMER_FLOW if cfg.forecast == "flow" else None,
+        c_th=cfg.c_th,
+        motion_flow=CONSUMER_FLOW if cfg.forecast == "flow" else None,
     )
     results, traces, ceiling = score_policies(
         recorded,
         gt,
         selection,
-        profile,
-        policies,
-        cfg.scheduler,
-        cfg.queue_capacity,
-        fps,
+        profile=profile,
+        policies=policies,
+        scheduler=cfg.scheduler,
+        capacity=cfg.queue_capacity,
+        fps=fps,
         V_of=None if cfg.V is not None else default_V,
         forecast=ForecastSettings(kind=cfg.forecast),
         slowdown=None if compute.steady else compute.slowdown,
@@ -129,4 +129,5 @@ def _fig4(traces: dict, cfg: CompareConfig, point: OperatingPoint, scenario: dic
 
 def write_comparison(cfg: CompareConfig, out: Path) -> list[Path]:
     """Run the comparison and write DIR/compare.json, compare.md and compare_fig4.png."""
-    return write_outputs(out, "compare", *compare_policies(cfg))
+    data, markdown, figures = compare_policies(cfg)
+    return write_outputs(out, "compare", data, markdown=markdown, figures=figures)

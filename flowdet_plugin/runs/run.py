@@ -64,7 +64,7 @@ def announce_compute(compute: ComputeSpec) -> None:
         print(f"flowdet: compute {compute.describe()}", file=sys.stderr)
 
 
-def unscored_record(t: float, index: int, decision: dict, dets: Detections) -> dict:
+def unscored_record(t: float, index: int, decision: dict, *, dets: Detections) -> dict:
     """One line of frames.jsonl for a frame without ground truth: its time [s], decision and detections."""
     return {
         "t": t,
@@ -87,7 +87,7 @@ def run_speed(clock: StageClock, frames: int, loop_s: float) -> dict:
 
 def _as_delivered(gt: dict, stream: list[dict], fps: float) -> dict:
     """sAP of the results as delivered, without the consumer's forecast: what ``results.stream.json`` rescores to."""
-    return streaming_ap(gt, stream, fps, 0.0, regime_subsets(gt), object_subsets(gt))
+    return streaming_ap(gt, stream, fps, eta=0.0, subsets=regime_subsets(gt), objects=object_subsets(gt))
 
 
 def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
@@ -106,12 +106,12 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
         selection,
         cfg.policy,
         cfg.latency,
-        profile,
-        cfg.c_th,
-        None,
-        cfg.queue_capacity,
-        cfg.scheduler,
-        fps,
+        profile=profile,
+        c_th=cfg.c_th,
+        device=None,
+        queue_capacity=cfg.queue_capacity,
+        scheduler=cfg.scheduler,
+        fps=fps,
         slowdown=None if compute.steady else compute.slowdown,
     )
     clock = frames.clock  # the source's stages (world and camera, or reading) and this loop's
@@ -143,7 +143,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
                     boxes.append(scored)
                     coco.add(frame, f"{frame.index:06d}")
                 else:
-                    rec = unscored_record(frame.t, frame.index, decision.to_record(), dets)
+                    rec = unscored_record(frame.t, frame.index, decision.to_record(), dets=dets)
                 records.append(rec)
             with clock("video"):
                 if video is not None:
@@ -170,7 +170,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             gt = coco.to_dict()
             with clock("streaming_scores"):  # before the summary reads the clock and the records' timely scores
                 stream, streaming = score_with_consumer(
-                    records, boxes, motions or [None] * len(records), gt, fps, settings, object_subsets(gt)
+                    records, boxes, motions or [None] * len(records), gt=gt, fps=fps, settings=settings, objects=object_subsets(gt)
                 )
             write_stream_files(stage, gt, stream)
             scoring = {
@@ -192,7 +192,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             for rec in records:
                 fh.write(json.dumps(rec) + "\n")
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
-        plot_run(records, stage, fps, cfg.scheduler)
+        plot_run(records, stage, fps, scheduler=cfg.scheduler)
         report_beside(stage)
     return summary
 

@@ -38,6 +38,7 @@ def coco_map(
     gt: dict,
     results: list[dict],
     image_ids: Iterable[int] | None = None,
+    *,
     keep: Callable[[dict], bool] | None = None,
     keep_results: Callable[[dict], bool] | None = None,
     class_agnostic: bool = False,

@@ -47,7 +47,7 @@ class FrameMatch:
 
 
 def match_frame(
-    boxes: np.ndarray, scores: np.ndarray, required: np.ndarray, ignore: np.ndarray, iou_threshold: float = IOU_MATCH
+    boxes: np.ndarray, scores: np.ndarray, required: np.ndarray, *, ignore: np.ndarray, iou_threshold: float = IOU_MATCH
 ) -> FrameMatch:
     """Match detections (``boxes`` Nx4, ``scores`` N) to ``required`` Mx4 boxes and ``ignore`` Kx4 regions [px]."""
     order = np.argsort(-np.asarray(scores), kind="stable")

@@ -43,6 +43,7 @@ def frame_record(
     t: float,
     index: int,
     regime: str,
+    *,
     ego_speed: float,
     decision: dict,
     dets: Detections,
@@ -57,7 +58,7 @@ def frame_record(
         "ego_speed": ego_speed,
         "decision": decision,
         "detections": dets.to_records(),
-        "scores": match_frame(dets.boxes, dets.scores, required, ignore).counts(),
+        "scores": match_frame(dets.boxes, dets.scores, required, ignore=ignore).counts(),
     }
 
 
@@ -67,7 +68,16 @@ def scored_frame(
     """A rendered frame's record against its own ground truth, and the (required, ignore, detections) that
     its timely scores need once every frame is known (``scoring/timely.add_timely_scores``)."""
     required, ignore = frame_boxes(frame)
-    rec = frame_record(frame.t, frame.index, frame.regime.value, frame.ego.speed, decision, dets, required, ignore)
+    rec = frame_record(
+        frame.t,
+        frame.index,
+        frame.regime.value,
+        ego_speed=frame.ego.speed,
+        decision=decision,
+        dets=dets,
+        required=required,
+        ignore=ignore,
+    )
     return rec, (required, ignore, dets)
 
 

@@ -48,7 +48,7 @@ class StreamedResult:
 
 
 def pair_stream(
-    frame_times: Sequence[float], available_times: Sequence[float], fps: float, eta: float = 0.0
+    frame_times: Sequence[float], available_times: Sequence[float], fps: float, *, eta: float = 0.0
 ) -> list[int | None]:
     """Per ground-truth frame, the index of the newest result (in output order) available by t_i - eta / fps.
 
@@ -98,7 +98,7 @@ STREAM_KEYS = ("detections", "operating")  # a stream record's ranked list, then
 
 
 def streamed_coco_results(
-    image_ids: Sequence[int], pairs: Sequence[int | None], stream: Sequence[dict], answer: Answer | None = None
+    image_ids: Sequence[int], pairs: Sequence[int | None], stream: Sequence[dict], *, answer: Answer | None = None
 ) -> dict[str, list[dict]]:
     """COCO results per ``STREAM_KEYS`` entry found in the stream: ground-truth frame i (``image_ids[i]``)
     answered by its paired output, or by ``answer(i, j)`` (e.g. the output forecast to frame i's time,
@@ -123,6 +123,7 @@ def streaming_ap(
     gt: dict,
     stream: Sequence[dict],
     fps: float,
+    *,
     eta: float = 0.0,
     subsets: dict[str, list[int]] | None = None,
     objects: dict[str, dict[str, Subset]] | None = None,
@@ -139,9 +140,9 @@ def streaming_ap(
     """
     images = gt["images"]
     position = {im["id"]: i for i, im in enumerate(images)}
-    pairs = pair_stream([im["t"] for im in images], [r["available_t"] for r in stream], fps, eta)
+    pairs = pair_stream([im["t"] for im in images], [r["available_t"] for r in stream], fps, eta=eta)
     captured = [position[r["capture_image_id"]] for r in stream]
-    streamed = streamed_coco_results([im["id"] for im in images], pairs, stream, answer)
+    streamed = streamed_coco_results([im["id"] for im in images], pairs, stream, answer=answer)
     ranked, operating = streamed["detections"], streamed.get("operating")
     out = {}
     for name, ids in {"overall": [im["id"] for im in images], **(subsets or {})}.items():
@@ -164,7 +165,7 @@ def streaming_ap(
     for group, keeps in (objects or {}).items():
         out[group] = {}
         for name, keep in keeps.items():
-            m = coco_map(gt, ranked, every, keep.objects, keep.detections)
+            m = coco_map(gt, ranked, every, keep=keep.objects, keep_results=keep.detections)
             out[group][name] = {"objects": m["objects"], "sAP50": m["mAP50"], "sAP50_95": m["mAP50_95"]}
     return out
 
@@ -197,7 +198,7 @@ def regime_subsets(gt: dict) -> dict[str, list[int]]:
 
 
 def run_streaming_ap(
-    gt: dict, records: Sequence[dict], detections: Sequence[Detections], fps: float
+    gt: dict, records: Sequence[dict], detections: Sequence[Detections], *, fps: float
 ) -> tuple[list[dict], dict]:
     """A run's stream (``stream_records``) and its sAP overall and per regime."""
     stream = stream_records(stream_of(records, detections), [im["id"] for im in gt["images"]])
@@ -216,4 +217,4 @@ def streaming_ap_of_folder(folder: Path, fps: float, eta: float = 0.0) -> dict:
     folder = Path(folder)
     gt = json.loads((folder / "ground_truth.coco.json").read_text())
     stream = json.loads((folder / "results.stream.json").read_text())
-    return streaming_ap(gt, stream, fps, eta, regime_subsets(gt), object_subsets(gt))
+    return streaming_ap(gt, stream, fps, eta=eta, subsets=regime_subsets(gt), objects=object_subsets(gt))

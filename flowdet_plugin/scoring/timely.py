@@ -24,6 +24,7 @@ def add_timely_scores(
     records: list[FrameRecord],
     boxes: list[tuple[np.ndarray, np.ndarray, Detections]],
     answer: Callable[[int, int], Detections] | None = None,
+    *,
     usable_t: Sequence[float | None] | None = None,
 ) -> None:
     """Score each result against the frame at which it becomes available (docs/design.md §4.3).
@@ -47,4 +48,4 @@ def add_timely_scores(
             shown = dets if answer is None else answer(i, j)
         rec["available_t"] = round(available, 4)
         rec["scored_against_frame"] = None if j is None else records[j]["frame"]
-        rec["timely_scores"] = match_frame(shown.boxes, shown.scores, required, ignore).counts()
+        rec["timely_scores"] = match_frame(shown.boxes, shown.scores, required, ignore=ignore).counts()

@@ -111,7 +111,7 @@ PAPER_INPUT_SIZE = (480, 288)
 
 
 def paper_actions(
-    w1: float = HYBRID_SERVICE, w2: float = ODN_SERVICE, w_p: float = 1.005, ofen: str = DEFAULT_HYBRID_OFEN
+    w1: float = HYBRID_SERVICE, w2: float = ODN_SERVICE, w_p: float = 1.005, *, ofen: str = DEFAULT_HYBRID_OFEN
 ) -> list[Action]:
     """The paper's pair: Hybrid (H: b = w1, P = w_p * num) and the real-time ODN (T: b = w2, P = num)."""
     return [

@@ -38,11 +38,11 @@ class SelectionLoop:
         config: SelectionConfig,
         policy: str | Selector,
         latency: LatencySource,
+        *,
         profile: LatencyProfile,
         queue_capacity: float | None,
         scheduler: SchedulerName = "fifo",
         fps: float | None = None,
-        *,
         slowdown: Callable[[float], float] | None = None,
     ) -> None:
         if latency not in ("measured", "model"):
@@ -77,7 +77,7 @@ class SelectionLoop:
         """A new episode: the selector reset, an empty queue, fresh estimates (prior: the profile's cycle, else 0)."""
         self.selector.reset()
         self.queue: FifoScheduler | LatestScheduler = make_scheduler(
-            self.scheduler, self.config.weights.w_fps, self.fps, self.queue_capacity
+            self.scheduler, self.config.weights.w_fps, self.fps, capacity=self.queue_capacity
         )
         self.estimates = [
             ActionEstimate(self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0)
@@ -96,7 +96,22 @@ class SelectionLoop:
         before = self.queue.backlog
         after = self.queue.skip(t)
         none = {a.name: 0.0 for a in self.actions}
-        return Decision(t, frame, before, after, 0.0, 0.0, none, dict(none), SKIPPED, 0.0, 0, 0, False, None)
+        return Decision(
+            t=t,
+            frame=frame,
+            backlog_before=before,
+            backlog_after=after,
+            arrivals=0.0,
+            service=0.0,
+            performance_estimates=none,
+            arrival_estimates=dict(none),
+            action=SKIPPED,
+            latency_ms=0.0,
+            candidates=0,
+            detections=0,
+            used_flow=False,
+            available_t=None,
+        )
 
     def modelled_cycle_s(self, action: str, candidates: int, t: float) -> float:
         """The ``model`` cycle [s] of ``action`` on the frame captured at ``t`` [s]: the profile's, times the
@@ -109,6 +124,7 @@ class SelectionLoop:
         choice: Choice,
         t: float,
         frame: int,
+        *,
         candidates: int,
         detections: int,
         used_flow: bool,

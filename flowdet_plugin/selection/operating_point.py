@@ -134,11 +134,11 @@ def operating_setup(
             f"{', '.join(missing)}; use --platform measured-here or --actions paper"
         )
     source = "camera" if follows_camera else "given" if platform_scale is not None else "platform"
-    return OperatingSetup(selection, profile, point_of(selection, profile, source, platform))
+    return OperatingSetup(selection, profile, point_of(selection, profile, source, platform=platform))
 
 
 def point_of(
-    selection: SelectionConfig, profile: LatencyProfile, source: str = "given", platform: Platform = "measured-here"
+    selection: SelectionConfig, profile: LatencyProfile, source: str = "given", *, platform: Platform = "measured-here"
 ) -> OperatingPoint:
     """The operating point of a selection (its w_fps is the camera rate) on ``profile``."""
     loads = queue_loads(selection, profile)

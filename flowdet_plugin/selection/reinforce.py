@@ -53,7 +53,7 @@ class PolicyNet(nn.Module):
 
 
 def state_vector(
-    backlog: float, last: int | None, actions: Sequence[Action], perf: Sequence[float], weights: DppWeights
+    backlog: float, last: int | None, actions: Sequence[Action], *, perf: Sequence[float], weights: DppWeights
 ) -> np.ndarray:
     """Table 6's 10-d state (see the module docstring for a_hat[t] and the log scaling)."""
     best = int(np.argmax(perf))
@@ -83,7 +83,7 @@ class ReinforceSelector(Selector):
     name = "reinforce"
 
     def __init__(
-        self, actions: Sequence[Action], weights: DppWeights, net: PolicyNet, sample: bool = False, seed: int = 0
+        self, actions: Sequence[Action], weights: DppWeights, net: PolicyNet, *, sample: bool = False, seed: int = 0
     ) -> None:
         super().__init__(actions, weights)
         if net.layers[-2].out_features != len(self.actions):
@@ -103,7 +103,7 @@ class ReinforceSelector(Selector):
         """The policy's action for this backlog, greedy or drawn when ``sample``; the scores are its probabilities
         (``Selector.choose``)."""
         perf, arrivals = self.estimates_of(estimates)
-        state = torch.from_numpy(state_vector(backlog, self.last, self.actions, perf, self.weights))
+        state = torch.from_numpy(state_vector(backlog, self.last, self.actions, perf=perf, weights=self.weights))
         with torch.set_grad_enabled(self.sample):
             probs = torch.softmax(self.net(state), dim=-1)
         if self.sample:
@@ -112,7 +112,12 @@ class ReinforceSelector(Selector):
         else:
             index = int(torch.argmax(probs))
         self.last = index
-        return Choice(index, tuple(perf), tuple(arrivals), tuple(float(p) for p in probs.detach()))
+        return Choice(
+            index=index,
+            performance=tuple(perf),
+            arrivals=tuple(arrivals),
+            scores=tuple(float(p) for p in probs.detach()),
+        )
 
     @property
     def decision_flops(self) -> int:

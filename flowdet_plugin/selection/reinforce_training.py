@@ -20,6 +20,7 @@ def train_policy(
     recorded: list[FrameOutcomes],
     config: SelectionConfig,
     profile: LatencyProfile,
+    *,
     episodes: int = 150,
     seed: int = 0,
     queue_capacity: float | None = 300.0,
@@ -31,13 +32,22 @@ def train_policy(
     returns = []
     for episode in range(episodes):
         selector = ReinforceSelector(config.actions, config.weights, net, sample=True, seed=seed * 100003 + episode)
-        loop = SelectionLoop(config, selector, "model", profile, queue_capacity)
+        loop = SelectionLoop(config, selector, "model", profile=profile, queue_capacity=queue_capacity)
         rewards = []
         for f in recorded:
             backlog = loop.queue.backlog
             choice = loop.decide(f.t)
             dets, candidates, used_flow = f.outcomes[choice.index]
-            loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, None, dets.boxes)
+            loop.charge(
+                choice,
+                f.t,
+                f.index,
+                candidates=candidates,
+                detections=len(dets),
+                used_flow=used_flow,
+                wall_s=None,
+                boxes=dets.boxes,
+            )
             action = config.actions[choice.index]
             rewards.append(
                 config.weights.V * action.performance_weight * len(dets) + backlog * action.service

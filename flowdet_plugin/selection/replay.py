@@ -24,7 +24,7 @@ from flowdet_plugin.selection.selectors import Selector
 from flowdet_plugin.types import Decision, Detections
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class FrameOutcomes:
     """One frame's ground truth boxes and each action's (detections, candidates, used_flow)."""
 
@@ -57,12 +57,12 @@ def replay(
     recorded: list[FrameOutcomes],
     config: SelectionConfig,
     policy: str | Selector,
+    *,
     profile: LatencyProfile,
     queue_capacity: float | None = None,
     measured_scale: float | None = None,
     scheduler: SchedulerName = "fifo",
     fps: float | None = None,
-    *,
     slowdown: Callable[[float], float] | None = None,
 ) -> tuple[SelectionLoop, list[tuple[Decision, Detections]]]:
     """The decisions and detections of ``policy`` on the recorded frames (a skipped frame: no detections).
@@ -73,7 +73,16 @@ def replay(
     latency only) as in ``SelectionLoop``.
     """
     latency = "model" if measured_scale is None else "measured"
-    loop = SelectionLoop(config, policy, latency, profile, queue_capacity, scheduler, fps, slowdown=slowdown)
+    loop = SelectionLoop(
+        config,
+        policy,
+        latency,
+        profile=profile,
+        queue_capacity=queue_capacity,
+        scheduler=scheduler,
+        fps=fps,
+        slowdown=slowdown,
+    )
     out = []
     for f in recorded:
         if f.ego_speed is not None:  # what a live step tells the selector by default
@@ -84,5 +93,19 @@ def replay(
             continue
         dets, candidates, used_flow = f.outcomes[choice.index]
         wall = None if measured_scale is None else f.wall_s[choice.index] * measured_scale
-        out.append((loop.charge(choice, f.t, f.index, candidates, len(dets), used_flow, wall, dets.boxes), dets))
+        out.append(
+            (
+                loop.charge(
+                    choice,
+                    f.t,
+                    f.index,
+                    candidates=candidates,
+                    detections=len(dets),
+                    used_flow=used_flow,
+                    wall_s=wall,
+                    boxes=dets.boxes,
+                ),
+                dets,
+            )
+        )
     return loop, out

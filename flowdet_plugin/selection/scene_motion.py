@@ -33,7 +33,7 @@ IOU_KEEP_SHIFT = 1.0 / 3.0  # relative shift at which a box's IoU with where it 
 JITTER = 0.09
 
 
-def pair_rates(prev: np.ndarray, new: np.ndarray, dt: float, jitter: float = 0.0) -> np.ndarray:
+def pair_rates(prev: np.ndarray, new: np.ndarray, dt: float, *, jitter: float = 0.0) -> np.ndarray:
     """Relative displacement rates [1/s] of the new boxes paired with previous ones (xyxy [px]); ``jitter``
     (a relative shift) is taken off each pair's shift first, as the detector's noise."""
     if dt <= 0 or not len(prev) or not len(new):
@@ -86,7 +86,7 @@ class SceneMotion:
         boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
         if self._last is not None:
             t0, prev = self._last
-            for rate in pair_rates(prev, boxes, t - t0, self.jitter).tolist():
+            for rate in pair_rates(prev, boxes, t - t0, jitter=self.jitter).tolist():
                 if len(self._rates) == self.window:
                     old = self._rates.popleft()
                     del self._sorted[bisect.bisect_left(self._sorted, old)]

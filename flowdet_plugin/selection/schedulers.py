@@ -124,7 +124,7 @@ class LatestScheduler:
 
 
 def make_scheduler(
-    name: str, w_fps: float, fps: float, capacity: float | None = None
+    name: str, w_fps: float, fps: float, *, capacity: float | None = None
 ) -> FifoScheduler | LatestScheduler:
     """``fifo`` or ``latest`` for a camera at ``fps`` [frames/s] (``capacity`` [frames]: fifo only)."""
     if name == "fifo":

@@ -34,7 +34,7 @@ from flowdet_plugin.selection.function_value import FunctionContext, FunctionVal
 from flowdet_plugin.selection.scene_motion import JITTER, SceneMotion
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Choice:
     """The chosen action's index and the per-action quantities the rule compared."""
 
@@ -98,7 +98,12 @@ class RuleSelector(Selector):
         """The action of highest ``objective`` for this backlog (``Selector.choose``)."""
         perf, arrivals = self.estimates_of(estimates, backlog)
         scores = self.objective(backlog, perf, arrivals)
-        return Choice(max(range(len(scores)), key=scores.__getitem__), tuple(perf), tuple(arrivals), tuple(scores))
+        return Choice(
+            index=max(range(len(scores)), key=scores.__getitem__),
+            performance=tuple(perf),
+            arrivals=tuple(arrivals),
+            scores=tuple(scores),
+        )
 
     @abstractmethod
     def objective(self, backlog: float, perf: list[float], arrivals: list[float]) -> list[float]:
@@ -140,7 +145,7 @@ class TimelyLyapunovSelector(LyapunovSelector):
     USE_CYCLES = 1.5
 
     def __init__(
-        self, actions: Sequence[Action], weights: DppWeights, window: int = 30, jitter: float = JITTER
+        self, actions: Sequence[Action], weights: DppWeights, window: int = 30, *, jitter: float = JITTER
     ) -> None:
         super().__init__(actions, weights)
         self.motion = SceneMotion(jitter=jitter)
@@ -211,10 +216,11 @@ class FunctionLyapunovSelector(TimelyLyapunovSelector):
         actions: Sequence[Action],
         weights: DppWeights,
         window: int = 30,
+        *,
         jitter: float = JITTER,
         value: FunctionValue | None = None,
     ) -> None:
-        super().__init__(actions, weights, window, jitter)
+        super().__init__(actions, weights, window, jitter=jitter)
         missing = [a.name for a in self.actions if a.range_m is None]
         if missing:
             raise ValueError(f"lyapunov_function: actions {missing} have no calibrated range_m")

@@ -37,7 +37,7 @@ Found = Callable[[int, int, int], int]  # (frame i, action a, frame j) -> vehicl
 # A result available after the clip's last frame meets no frame and finds nothing (as in timely scoring).
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class TimelyCeiling:
     """The bound, a schedule that reaches ``achieved``, and the bin width [frames] of the state."""
 
@@ -92,6 +92,7 @@ def timely_ceiling(
     times: Sequence[float],
     cycles: np.ndarray,
     services: Sequence[float],
+    *,
     found: Found,
     scheduler: str,
     w_fps: float,
@@ -137,7 +138,7 @@ def timely_ceiling(
         value[i, :reach] = best
     upper = float(value[0, 0])
     schedule, achieved = _roll_out(times, cycles, services, found, scheduler, w_fps, fps, capacity, value, bin_frames)
-    return TimelyCeiling(upper, achieved, schedule, bin_frames)
+    return TimelyCeiling(upper=upper, achieved=achieved, schedule=schedule, bin_frames=bin_frames)
 
 
 def _state_of(state, t: float, fps: float) -> float:
@@ -147,7 +148,7 @@ def _state_of(state, t: float, fps: float) -> float:
 
 def _roll_out(times, cycles, services, found, scheduler, w_fps, fps, capacity, value, bin_frames):
     """A real schedule guided by the bound's values, and what it finds (exact scheduler arithmetic)."""
-    state = make_scheduler(scheduler, w_fps, fps, capacity)
+    state = make_scheduler(scheduler, w_fps, fps, capacity=capacity)
     bins = value.shape[1]
     schedule, achieved = [], 0.0
     for i, t in enumerate(times):

@@ -14,7 +14,7 @@ from scenarios.compute import ComputeSpec
 from scenarios.spec import ScenarioSpec
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class FrameSourceInfo:
     """What a run needs to know of its frames: a name, the rate [frames/s], the size [px], the summary's
     ``scenario`` record, and whether they carry ground truth to score against."""
@@ -31,7 +31,15 @@ class FrameSourceInfo:
     def of_spec(cls, spec: ScenarioSpec, seed: int) -> FrameSourceInfo:
         """A scenario's frames (rendered or recorded): they carry ground truth."""
         c = spec.camera
-        return cls(spec.name, c.fps, c.width, c.height, spec.identity(seed), scored=True, compute=spec.compute)
+        return cls(
+            name=spec.name,
+            fps=c.fps,
+            width=c.width,
+            height=c.height,
+            identity=spec.identity(seed),
+            scored=True,
+            compute=spec.compute,
+        )
 
 
 def open_frames(
@@ -60,5 +68,12 @@ def open_frames(
         spec = scenario()
         rendered = SimulatedClip(spec, seed=seed, frames=frames, render_process=render_process)
         return rendered, FrameSourceInfo.of_spec(spec, rendered.seed)
-    info = FrameSourceInfo(source.name, source.fps, source.width, source.height, source.identity(), scored=False)
+    info = FrameSourceInfo(
+        name=source.name,
+        fps=source.fps,
+        width=source.width,
+        height=source.height,
+        identity=source.identity(),
+        scored=False,
+    )
     return source, info

@@ -24,7 +24,15 @@ from scenarios.spec import ScenarioSpec
 def camera_rig(spec: ScenarioSpec) -> CameraRig:
     """The renderer's camera rig from the scenario's camera section."""
     c = spec.camera
-    return CameraRig(c.width, c.height, c.hfov_deg, tuple(c.mount), c.pitch_deg, c.near, c.far)
+    return CameraRig(
+        width=c.width,
+        height=c.height,
+        hfov_deg=c.hfov_deg,
+        mount=tuple(c.mount),
+        pitch_deg=c.pitch_deg,
+        near=c.near,
+        far=c.far,
+    )
 
 
 def sensor_effects(spec: ScenarioSpec) -> SensorEffects:
@@ -58,9 +66,9 @@ class FrameMaker:
             out.depth,
             out.instance_ids,
             out.camera,
-            self.rig.camera_model(other.ego),
-            vehicle_poses(snap.vehicles),
-            vehicle_poses(other.vehicles),
+            camera_b=self.rig.camera_model(other.ego),
+            poses_a=vehicle_poses(snap.vehicles),
+            poses_b=vehicle_poses(other.vehicles),
         )
 
     @staticmethod
@@ -74,13 +82,16 @@ class FrameMaker:
 
     def ground_truth(self, out: RenderOutput, snap: SimSnapshot) -> list[GroundTruthObject]:
         """The objects of the render ``out`` of ``snap``: boxes, visibility, distance, motion."""
-        return extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, self.floors)
+        return extract_ground_truth(
+            out.camera, snap.ego, out.vehicles, instance_ids=out.instance_ids, floors=self.floors
+        )
 
     def finish(
         self,
         out: RenderOutput,
         snap: SimSnapshot,
         previous: SimSnapshot | None,
+        *,
         index: int,
         seed: int,
         rng: np.random.Generator,
@@ -97,8 +108,10 @@ class FrameMaker:
         with clock("ground_truth_flow"):
             backward = self.flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
         with clock("sensor_effects"):
-            rgb = self.effects.apply(out.rgb, snap.t, rng, backward)
-        return assemble_frame(out, snap, index, self.spec.name, seed, rgb, extras=extras, objects=objects)
+            rgb = self.effects.apply(out.rgb, snap.t, rng, backward_flow=backward)
+        return assemble_frame(
+            out, snap, index, scenario=self.spec.name, seed=seed, rgb=rgb, extras=extras, objects=objects
+        )
 
 
 class SimulatedClip:
@@ -119,6 +132,7 @@ class SimulatedClip:
         spec: ScenarioSpec,
         seed: int | None = None,
         frames: int | None = None,
+        *,
         renderer: str = "tiny",
         with_flow: bool = False,
         frame_step: int = 1,
@@ -168,7 +182,7 @@ class SimulatedClip:
     def ticks(self, ground_truth: Callable[[], bool] = lambda: True) -> Iterator[Tick]:
         """The world's half: each tick's state to the end of the look-ahead; drawn ones rendered, with their
         ground truth while ``ground_truth()`` says so (else the camera's half extracts it)."""
-        world = ScenarioWorld(self.spec, self.seed, self.maker, self.renderer_name)
+        world = ScenarioWorld(self.spec, self.seed, self.maker, renderer=self.renderer_name)
         try:
             for index in range(self.frames + self.horizon + 1):
                 yield world.tick(index, self.drawn(index), ground_truth())
@@ -198,7 +212,15 @@ class SimulatedClip:
                 break  # the final state: only the forward flow of the frame before needed it
             if tick.out is not None:
                 frame = self.maker.finish(
-                    tick.out, tick.snap, previous, tick.index, self.seed, rng, tick.extras, tick.objects, self.clock
+                    tick.out,
+                    tick.snap,
+                    previous,
+                    index=tick.index,
+                    seed=self.seed,
+                    rng=rng,
+                    extras=tick.extras,
+                    objects=tick.objects,
+                    clock=self.clock,
                 )
                 self.body_count = tick.body_count
                 waiting = (frame, tick)

@@ -57,7 +57,7 @@ def png_size(path: Path) -> tuple[int, int]:
     return int(width), int(height)
 
 
-def order_problem(index: int, t: float, number: int, fps: float) -> str | None:
+def order_problem(index: int, t: float, number: int, *, fps: float) -> str | None:
     """What is wrong with the frame ``index`` at ``t`` [s] on line ``number`` of a clip at ``fps``
     [frames/s] (line n holds frame n - 1, at (n - 1) / fps), or None."""
     expected = number - 1

@@ -47,7 +47,7 @@ def category_of(vehicle) -> str:
 class EnvCamera:
     """Renders Frames of a highway-env env's current state (``core`` = ``env.unwrapped``)."""
 
-    def __init__(self, core, rig: CameraRig = DEFAULT_RIG, seed: int = 0, renderer: str = "tiny") -> None:
+    def __init__(self, core, rig: CameraRig = DEFAULT_RIG, seed: int = 0, *, renderer: str = "tiny") -> None:
         self.core, self.rig = core, rig
         self._rng = np.random.default_rng([seed, 6021])
         self._identities: dict[
@@ -79,16 +79,18 @@ class EnvCamera:
             if v is ego:
                 continue
             track_id, model, colour = self._identity(v)
-            vehicles.append(vehicle_state(v, track_id, model, colour, float(v.LENGTH), float(v.WIDTH)))
+            vehicles.append(
+                vehicle_state(v, track_id, model, colour=colour, length=float(v.LENGTH), width=float(v.WIDTH))
+            )
         alive = {id(v) for v in self.core.road.vehicles}
         for key in [k for k in self._identities if k not in alive]:  # vehicles the env removed
             del self._identities[key]
         return SimSnapshot(tick=tick, t=t, ego=ego_state(ego), vehicles=tuple(vehicles))
 
-    def frame(self, index: int, t: float, regime: Regime, scenario: str = "env", seed: int = 0) -> Frame:
+    def frame(self, index: int, t: float, regime: Regime, *, scenario: str = "env", seed: int = 0) -> Frame:
         """Render the current state as frame ``index`` at sim time ``t`` [s] with its ground truth."""
         snap = self.snapshot(index, t)
-        return assemble_frame(self.renderer.render(snap), snap, index, scenario, seed, regime=regime)
+        return assemble_frame(self.renderer.render(snap), snap, index, scenario=scenario, seed=seed, regime=regime)
 
     def close(self) -> None:
         """Closes the renderer."""

@@ -13,6 +13,7 @@ def assemble_frame(
     out,
     snap: SimSnapshot,
     index: int,
+    *,
     scenario: str,
     seed: int,
     rgb: np.ndarray | None = None,
@@ -24,7 +25,9 @@ def assemble_frame(
     """The Frame of state ``snap`` rendered as ``out``; ``rgb`` replaces the rendered image (sensor effects),
     ``objects`` the ground truth extracted from ``out`` (already done elsewhere)."""
     if objects is None:
-        objects = extract_ground_truth(out.camera, snap.ego, out.vehicles, out.instance_ids, floors or IgnoreFloors())
+        objects = extract_ground_truth(
+            out.camera, snap.ego, out.vehicles, instance_ids=out.instance_ids, floors=floors or IgnoreFloors()
+        )
     return Frame(
         index=index,
         t=snap.t,

@@ -91,7 +91,7 @@ class RecordedClip:
     read as frames are asked for. Anything wrong is a ``SourceError`` naming the file (and line).
     """
 
-    def __init__(self, folder: Path, frames: int | None = None, with_flow: bool = False, with_depth: bool = False):
+    def __init__(self, folder: Path, frames: int | None = None, with_flow: bool = False, *, with_depth: bool = False):
         self.folder = Path(folder)
         if not self.folder.is_dir():
             raise SourceError(f"--clip {self.folder}: no such folder")
@@ -152,7 +152,7 @@ class RecordedClip:
             files = {key: inside(self.folder, rec[key], key) for key in FILE_KEYS if key in rec}
         except (KeyError, TypeError, ValueError) as exc:
             raise self._line_error(number, f"{type(exc).__name__}: {exc}") from None
-        problem = order_problem(fields["index"], fields["t"], number, self.spec.camera.fps)
+        problem = order_problem(fields["index"], fields["t"], number, fps=self.spec.camera.fps)
         problem = problem or self._camera_problem(fields["camera"])
         if problem is not None:
             raise self._line_error(number, problem)

@@ -180,7 +180,7 @@ def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, balanc
     """Child: tick 0, then one more tick per ("step", target speed) request, until ("stop", None)."""
     _child_start(parent_pid)
     try:
-        world = InProcessWorld(spec, seed, maker, renderer, balance.in_world)
+        world = InProcessWorld(spec, seed, maker, renderer=renderer, ground_truth=balance.in_world)
         try:
             _send(conn, ring, world.receive())
             while (request := conn.recv())[0] == "step":
@@ -197,8 +197,8 @@ class InProcessWorld:
     ``request(target)`` the next tick (``RenderProcessWorld``'s protocol, nothing run ahead). ``ground_truth()``:
     whether to extract each tick's ground truth here (``GroundTruthBalance.in_world`` in the render process)."""
 
-    def __init__(self, spec, seed: int, maker, renderer: str = "tiny", ground_truth=lambda: True) -> None:
-        self.world = ScenarioWorld(spec, seed, maker, renderer)
+    def __init__(self, spec, seed: int, maker, *, renderer: str = "tiny", ground_truth=lambda: True) -> None:
+        self.world = ScenarioWorld(spec, seed, maker, renderer=renderer)
         self._index, self._target, self._ground_truth = -1, None, ground_truth
 
     def request(self, ego_target_speed: float | None) -> None:
@@ -223,7 +223,7 @@ class RenderProcessWorld:
     through a pipe, sent by the calling thread (a Queue's feeder thread would wait for the GIL while the
     caller works)."""
 
-    def __init__(self, spec, seed: int, maker, renderer: str = "tiny") -> None:
+    def __init__(self, spec, seed: int, maker, *, renderer: str = "tiny") -> None:
         context = _context()
         self._name = spec.name
         self._conn, child = context.Pipe()

@@ -22,7 +22,7 @@ from flowdet_plugin.types import Frame
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 
 
-def unlabelled_frame(index: int, fps: float, rgb: np.ndarray, source: str) -> Frame:
+def unlabelled_frame(index: int, fps: float, rgb: np.ndarray, *, source: str) -> Frame:
     """A Frame with an image and its time only: no camera model, ego state, objects or regime."""
     return Frame(
         index=index,
@@ -100,7 +100,7 @@ class ImageFolder(_Unlabelled):
         for index, path in enumerate(self.paths):
             with self.clock("read_images"):
                 rgb = self._checked(read_rgb(path), str(path))
-            yield unlabelled_frame(index, self.fps, rgb, self.name)
+            yield unlabelled_frame(index, self.fps, rgb, source=self.name)
 
 
 class VideoFile(_Unlabelled):
@@ -146,7 +146,7 @@ class VideoFile(_Unlabelled):
                     self._check_ended(index)
                     break
                 rgb = self._checked(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), f"{self.path} frame {index}")
-                yield unlabelled_frame(index, self.fps, rgb, self.name)
+                yield unlabelled_frame(index, self.fps, rgb, source=self.name)
                 index += 1
         finally:
             capture.release()

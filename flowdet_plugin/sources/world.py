@@ -19,7 +19,7 @@ from scenarios.simulation import ScenarioSimulation
 from scenarios.spec import ScenarioSpec
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Tick:
     """One simulation tick as the world produces it: its state and, when the tick is drawn, the render,
     the scenario's extras, the ground truth and the renderer's body count. Sent between processes as is."""
@@ -42,13 +42,13 @@ def lighting(spec: ScenarioSpec) -> Lighting:
 class ScenarioWorld:
     """``spec`` simulated with ``seed`` and drawn by the renderer ``renderer`` through ``maker`` (a FrameMaker)."""
 
-    def __init__(self, spec: ScenarioSpec, seed: int, maker, renderer: str = "tiny") -> None:
+    def __init__(self, spec: ScenarioSpec, seed: int, maker, *, renderer: str = "tiny") -> None:
         self.maker = maker
         self.clock = StageClock()
         with self.clock("setup"):
             self.sim = ScenarioSimulation(spec, seed)
             try:
-                self.renderer = make_renderer(renderer, self.sim.road_geometry, maker.rig, lighting(spec))
+                self.renderer = make_renderer(renderer, self.sim.road_geometry, maker.rig, lighting=lighting(spec))
             except Exception:
                 self.sim.close()
                 raise
@@ -62,7 +62,7 @@ class ScenarioWorld:
             "crashed": bool(self.sim.ego.crashed),
             "scripted": self.sim.scripted_states(),
         }
-        tick = Tick(index, snap, truth=truth)
+        tick = Tick(index=index, snap=snap, truth=truth)
         if draw:
             with self.clock("render"):
                 tick.out, tick.extras = self.maker.render(self.renderer, self.sim, snap)

@@ -38,7 +38,7 @@ PACKAGES = ("flowdet_plugin", "scenarios", "renderers")  # the project's top-lev
 UPLOAD_EXCLUDES = ["__pycache__/", "*.pyc"]  # gitignore patterns, relative to each package's folder
 
 
-def error_record(params: dict, message: str, attempts: int, details: str = "") -> dict:
+def error_record(params: dict, message: str, attempts: int, *, details: str = "") -> dict:
     """``message``: what went wrong, in a line or a few; ``details``: the traceback."""
     return {"params": params, "status": "error", "error": message, "traceback": details, "attempts": attempts}
 
@@ -56,13 +56,14 @@ def safe_execute(params: dict, out: str, threads: int) -> dict:
     try:
         return execute(params, out, threads)
     except Exception as exc:  # noqa: BLE001  (any failure of a run is that run's result)
-        return error_record(params, f"{type(exc).__name__}: {exc}", 1, traceback.format_exc())
+        return error_record(params, f"{type(exc).__name__}: {exc}", 1, details=traceback.format_exc())
 
 
 def run_local(
     tasks: list[Task],
     workers: int,
     on_record: OnRecord,
+    *,
     attempts: int = 3,
     execute: Callable[[dict, str, int], dict] = safe_execute,
 ) -> None:
@@ -144,7 +145,7 @@ def ray_execute(params: dict, out: str, threads: int) -> dict:
 
 
 def run_ray(
-    tasks: list[Task], workers: int, on_record: OnRecord, address: str | None = None, attempts: int = 3
+    tasks: list[Task], workers: int, on_record: OnRecord, *, address: str | None = None, attempts: int = 3
 ) -> None:
     """Run ``tasks`` on Ray: the cluster at ``address``, or a local one with ``workers`` CPUs.
 

@@ -35,7 +35,7 @@ def check_backend(backend: str, workers: int, address: str | None) -> None:
 
 
 def run_sweep(
-    spec: SweepSpec, out: Path, backend: str = "local", workers: int = 2, address: str | None = None, **kwargs
+    spec: SweepSpec, out: Path, backend: str = "local", *, workers: int = 2, address: str | None = None, **kwargs
 ) -> dict:
     """``_sweep_into`` while holding ``out``'s lock: another flowdet process writing there is refused, and
     none can replace the folder while its runs are written. The backend is checked first, so a refused
@@ -81,7 +81,7 @@ def run_tasks(
             if backend == "local":
                 run_local(todo, workers, on_record)
             else:
-                run_ray(todo, workers, on_record, address)
+                run_ray(todo, workers, on_record, address=address)
     finally:
         bar.close()
     counts["wall_s"] = round(time.perf_counter() - start, 2)
@@ -122,7 +122,13 @@ def _sweep_into(
         "keys": [key for key, _ in keyed],
         "rows": rows,
     }
-    write_outputs(Path(out), "aggregate", data, _markdown(spec, counts, errors, rows), {"timely_recall": _figure(rows)})
+    write_outputs(
+        Path(out),
+        "aggregate",
+        data,
+        markdown=_markdown(spec, counts, errors, rows),
+        figures={"timely_recall": _figure(rows)},
+    )
     return data
 
 

@@ -162,7 +162,7 @@ def load_sweep_spec(path: str | Path) -> SweepSpec:
         read_yaml_text(path, "sweep spec", SweepSpecError),
         str(path),
         SweepSpec,
-        "sweep spec",
-        SweepSpecError,
+        kind="sweep spec",
+        error=SweepSpecError,
         context={"base": path.parent},
     )

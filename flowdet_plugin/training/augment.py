@@ -21,7 +21,7 @@ MIN_KEPT_AREA = 0.4  # fraction of a box that must stay inside the image
 FILL = 114  # grey for areas the warp uncovers
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class AugmentConfig:
     """Augmentation ranges: random ``scale`` factor (min, max), ``flip`` probability, and the relative jitter of
     brightness, contrast and saturation (each drawn from 1 +/- the value)."""
@@ -44,8 +44,8 @@ def augment(
     image: np.ndarray,
     boxes: np.ndarray,
     ignore: np.ndarray,
-    rng: np.random.Generator,
     *,
+    rng: np.random.Generator,
     out_size: tuple[int, int] | None = None,
     cfg: AugmentConfig = AugmentConfig(),
 ):

@@ -34,7 +34,7 @@ from scenarios.seeds import TRAIN_SEED_MIN
 from scenarios.spec import ScenarioSpec
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class DataPlan:
     """Which clips to render: catalogue ``scenarios`` x ``seeds``, ``frames`` ticks each, one kept per
     ``frame_step``; plus one approach scene per ``approach_seeds`` entry, one frame kept per

@@ -42,7 +42,7 @@ TARGET_PRECISION = 0.9  # the far-range operating point: the lowest threshold wi
 THRESHOLD_GRID = tuple(round(0.05 * i, 2) for i in range(1, 20))  # thresholds searched for it
 
 
-@dataclass
+@dataclass(kw_only=True)
 class EvalRecord:
     """Everything needed to score: COCO ground truth, results, and per-frame boxes for matching."""
 
@@ -82,7 +82,10 @@ def _pr_at(record: EvalRecord, c_th: float, image_ids: set[int], keep: Callable[
         ignore = [xyxy(a) for a in anns if a["iscrowd"] or (keep is not None and not keep(a))]
         sel = fr["scores"] >= c_th
         counts = match_frame(
-            fr["boxes"][sel], fr["scores"][sel], np.array(required).reshape(-1, 4), np.array(ignore).reshape(-1, 4)
+            fr["boxes"][sel],
+            fr["scores"][sel],
+            np.array(required).reshape(-1, 4),
+            ignore=np.array(ignore).reshape(-1, 4),
         ).counts()
         for k in totals:
             totals[k] += counts[k]
@@ -110,8 +113,10 @@ def score(record: EvalRecord, c_th: float = 0.5) -> dict:
 
     def entry(image_ids: set[int], subset: Subset | None = None) -> dict:
         keep, counted = (None, None) if subset is None else (subset.objects, subset.detections)
-        m = coco_map(gt, record.results, image_ids, keep, counted)
-        m["mAP50_class_agnostic"] = coco_map(gt, record.results, image_ids, keep, counted, class_agnostic=True)["mAP50"]
+        m = coco_map(gt, record.results, image_ids, keep=keep, keep_results=counted)
+        m["mAP50_class_agnostic"] = coco_map(
+            gt, record.results, image_ids, keep=keep, keep_results=counted, class_agnostic=True
+        )["mAP50"]
         pr = {f"{k}@{c_th}": v for k, v in _pr_at(record, c_th, image_ids, keep).items()}
         if keep is not None:  # a false detection belongs to no band: band precision is undefined
             pr[f"precision@{c_th}"] = None

@@ -63,6 +63,7 @@ def detection_loss(
     outputs: list[torch.Tensor],
     targets: torch.Tensor,
     ignore: torch.Tensor,
+    *,
     layout: DenseLayout,
     weights: LossWeights = LossWeights(),
 ) -> tuple[torch.Tensor, dict[str, float]]:

@@ -74,17 +74,17 @@ class TrainConfig(BaseModel):
     def data_plan(self) -> DataPlan:
         """Which clips and approach scenes to render for this run, stored at ``DATA_IMAGE_SIZE``."""
         return DataPlan(
-            tuple(self.scenarios),
-            tuple(self.seeds),
-            self.clip_frames,
-            self.frame_step,
-            DATA_IMAGE_SIZE,
+            scenarios=tuple(self.scenarios),
+            seeds=tuple(self.seeds),
+            frames=self.clip_frames,
+            frame_step=self.frame_step,
+            image_size=DATA_IMAGE_SIZE,
             approach_seeds=tuple(self.approach_seeds),
             approach_frame_step=self.approach_frame_step,
         )
 
 
-def fit_anchors(wh: np.ndarray, count: int, seed: int = 0, iterations: int = 30) -> np.ndarray:
+def fit_anchors(wh: np.ndarray, count: int, seed: int = 0, *, iterations: int = 30) -> np.ndarray:
     """k-means on box sizes with 1 - IoU distance (YOLOv2); ``count`` anchors (w, h) [px] sorted by area."""
     rng = np.random.default_rng(seed)
     wh = wh[(wh > 0).all(1)]
@@ -119,8 +119,8 @@ def make_batch(
     images: np.ndarray,
     labels: list[dict],
     indices: np.ndarray,
-    rng: np.random.Generator,
     *,
+    rng: np.random.Generator,
     out_size: tuple[int, int],
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Augmented batch: images (B, 3, h, w) in [0, 1], targets (n, 6) [img, cls, cx, cy, w, h], ignore (m, 5)."""
@@ -131,7 +131,7 @@ def make_batch(
             np.asarray(images[i]),
             np.asarray(lab["boxes"], np.float32).reshape(-1, 5),
             np.asarray(lab["ignore"], np.float32).reshape(-1, 4),
-            rng,
+            rng=rng,
             out_size=out_size,
         )
         views.append(image)
@@ -199,7 +199,7 @@ def _param_groups(net: GridDetector, weight_decay: float) -> list[dict]:
 
 
 def train_detector(
-    cfg: TrainConfig, out: Path, cache_dir: Path, command: str = "", device: str | None = None, workers: int = 0
+    cfg: TrainConfig, out: Path, cache_dir: Path, *, command: str = "", device: str | None = None, workers: int = 0
 ) -> Path:
     """Train (or resume) into ``out``, holding its lock (a second run into it is refused); returns the
     exported weights path."""
@@ -257,8 +257,8 @@ def _train_into(
             for group in optimizer.param_groups:
                 group["lr"] = _lr_at(step, total_steps, cfg)
             batch = order[i * cfg.batch_size : (i + 1) * cfg.batch_size]
-            x, t, ig = make_batch(images, labels, batch, rng, out_size=DESIGNS[cfg.model].input_size)
-            loss, parts = detection_loss(net(x.to(device)), t, ig, layout)
+            x, t, ig = make_batch(images, labels, batch, rng=rng, out_size=DESIGNS[cfg.model].input_size)
+            loss, parts = detection_loss(net(x.to(device)), t, ig, layout=layout)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
