@@ -7,7 +7,7 @@ vehicles that is ~2,300 projections a tick, a quarter of the simulation's time. 
 decides its actions (``act``) nobody moves, so a vehicle's longitudinal coordinate on a lane (and
 whether it is on that lane) is the same in every call: here it is computed once and kept until
 ``act`` returns. The search itself is highway-env's (same order, same comparisons), so the same
-leader and follower come back and the world is the same, bit for bit (tests/test_speed_paths.py).
+leader and follower come back and the world is the same, bit for bit (tests/scenarios/test_fast_road.py).
 Roads that search connected lanes too (``neighbour_vehicles_connected_lanes``) use highway-env's own.
 
 **Collisions.** ``Road.step`` checks every pair of vehicles (``handle_collisions``), and each check

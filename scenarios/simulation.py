@@ -122,7 +122,7 @@ class ScenarioSimulation:
         self._idle_action = self.core.action_type.actions_indexes["IDLE"]
         # highway-env's step() also builds an observation, a reward and an info dict that nothing here
         # reads (a third of a tick at 40 vehicles); where the env keeps AbstractEnv's step, only its
-        # dynamics are run: the same world, bit for bit (tests/test_simulation_speed.py).
+        # dynamics are run: the same world, bit for bit (tests/scenarios/test_fast_road.py).
         self.dynamics_only = type(self.core).step is AbstractEnv.step
         use_fast_road(self.core.road)
         self.ego = self.core.vehicle

@@ -38,52 +38,45 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @dataclass(frozen=True)
 class Target:
+    """A module to mutate; its tests are the quick ones (not ``slow``) of its package's test folder
+    (``flowdet_plugin.selection.queue`` -> ``tests/selection/``, ``scenarios.spec`` -> ``tests/scenarios/``)
+    and of any folder in ``also``."""
+
     module: str  # dotted name
-    tests: tuple[str, ...]  # pytest arguments: the fast tests that cover it (files, file::test, -k ...)
+    also: tuple[str, ...] = ()  # further test folders (relative to tests/) whose tests cover it
     functions: tuple[str, ...] = ()  # only these (qualified) functions; empty = the whole module
 
+    @property
+    def folders(self) -> tuple[str, ...]:
+        """The test folders, relative to the repository."""
+        parts = self.module.split(".")
+        package = parts[1] if parts[0] == "flowdet_plugin" else parts[0]
+        return tuple(f"tests/{name}" for name in dict.fromkeys((package, *self.also)))
 
-MATCHING_UNITS = tuple(
-    f"tests/test_evaluation.py::{name}"
-    for name in (
-        "test_matching_statuses_follow_design_4_3",
-        "test_matching_gives_each_box_to_the_most_confident_detection",
-        "test_frame_boxes_splits_required_from_ignored_and_drops_the_invisible",
-        "test_iou_is_exact_on_hand_computed_pairs_and_the_match_threshold_is_inclusive",
-        "test_a_detection_takes_the_free_box_it_overlaps_most_and_counts_add_up",
-        "test_match_records_are_frozen_and_no_ground_truth_means_no_match_at_any_threshold",
-        "test_iou_uses_both_extents_and_a_half_overlap_on_a_taken_box_is_overlapped",
-    )
-)
+    @property
+    def tests(self) -> tuple[str, ...]:
+        """The pytest arguments: the folders' quick tests."""
+        return (*self.folders, "-m", "not slow")
+
 
 TARGETS = (
-    Target(
-        "flowdet_plugin.hybrid.flow_map",
-        ("tests/test_flow_map.py", "-k", "not estimators and not end_point_error and not hybrid_falls_back"),
-    ),
-    Target("flowdet_plugin.selection.selectors", ("tests/test_queue_and_selectors.py", "tests/test_action_sets.py")),
-    Target("flowdet_plugin.selection.scene_motion", ("tests/test_action_sets.py",)),
-    Target("flowdet_plugin.selection.queue", ("tests/test_queue_and_selectors.py",)),
-    Target("flowdet_plugin.scoring.matching", (*MATCHING_UNITS, "tests/test_decode.py")),
-    Target("flowdet_plugin.detectors.dense", ("tests/test_decode.py",)),
-    Target("flowdet_plugin.scoring.timely", ("tests/test_timely_scoring.py",)),
-    Target("flowdet_plugin.common.frame_time", ("tests/test_timely_scoring.py", "tests/test_streaming.py")),
-    Target("flowdet_plugin.selection.schedulers", ("tests/test_schedulers.py", "tests/test_timely_scoring.py")),
-    Target("flowdet_plugin.selection.timely_ceiling", ("tests/test_timely_ceiling.py",)),
-    Target("flowdet_plugin.forecast.box_motion", ("tests/test_forecast.py",)),
-    Target("flowdet_plugin.forecast.forecasters", ("tests/test_forecast.py",)),
-    Target("flowdet_plugin.forecast.consumer", ("tests/test_forecast.py",)),
-    Target("flowdet_plugin.scoring.streaming", ("tests/test_streaming.py", "tests/test_subsets.py")),
-    Target("flowdet_plugin.scoring.subsets", ("tests/test_subsets.py", "tests/test_streaming.py")),
-    Target("scenarios.fast_road", ("tests/test_speed_paths.py", "-k", "fast_road or ties or collision or edge")),
-    Target(
-        "scenarios.spec",
-        (
-            "tests/test_scenario_validation.py",
-            "tests/test_scenarios.py::test_bad_fields_are_named",
-            "tests/test_scenarios.py::test_recycling_off_highway_is_rejected",
-        ),
-    ),
+    Target("flowdet_plugin.hybrid.flow_map"),
+    Target("flowdet_plugin.selection.selectors"),
+    Target("flowdet_plugin.selection.scene_motion"),
+    Target("flowdet_plugin.selection.queue"),
+    Target("flowdet_plugin.scoring.matching", also=("detectors",)),
+    Target("flowdet_plugin.detectors.dense"),
+    Target("flowdet_plugin.scoring.timely"),
+    Target("flowdet_plugin.common.frame_time", also=("scoring",)),
+    Target("flowdet_plugin.selection.schedulers", also=("scoring",)),
+    Target("flowdet_plugin.selection.timely_ceiling"),
+    Target("flowdet_plugin.forecast.box_motion"),
+    Target("flowdet_plugin.forecast.forecasters"),
+    Target("flowdet_plugin.forecast.consumer"),
+    Target("flowdet_plugin.scoring.streaming"),
+    Target("flowdet_plugin.scoring.subsets"),
+    Target("scenarios.fast_road"),
+    Target("scenarios.spec"),
 )
 
 # Mutants that cannot change what the code does, by name (see ``Mutant.name``), each with why.
@@ -143,7 +136,7 @@ EQUIVALENT: dict[str, str] = {
         "so the bound and the schedule stay the same"
         for name in (
             "_state_limits:constant:1->2#1",
-            "_state_limits:binop:Sub->Add#2",
+            "_state_limits:binop:Sub->Add#1",
             "_state_limits:constant:0.0->1.0#1",
             "_roll_out:binop:Sub->Add#1",
             "_roll_out:constant:1->2#4",

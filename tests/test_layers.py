@@ -12,9 +12,12 @@ counts, at module level or inside a function.
 from __future__ import annotations
 
 import ast
+import shutil
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("flowdet_plugin", "scenarios", "renderers")
@@ -179,3 +182,18 @@ def test_the_shared_records_load_no_other_flowdet_module():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert done.stdout.strip().splitlines()[-1] == "['flowdet_plugin', 'flowdet_plugin.types']"
+
+
+def test_no_source_file_of_the_packages_is_ignored_by_git():
+    """A package file that .gitignore matches would be missing from every clone (a pattern such as
+    `runs/` also matches `flowdet_plugin/runs/`)."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    files = [
+        str(p.relative_to(ROOT))
+        for pkg in PACKAGES
+        for p in (ROOT / pkg).rglob("*")
+        if p.suffix in {".py", ".yaml", ".j2"}
+    ]
+    done = subprocess.run(["git", "check-ignore", "--no-index", *files], cwd=ROOT, capture_output=True, text=True)
+    assert done.stdout.split() == [], f"ignored by .gitignore: {done.stdout.split()}"
