@@ -10,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pydantic import Field
 
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.export.policy_table import POLICY_HEADER, policy_notes, policy_rows
@@ -18,9 +17,8 @@ from flowdet_plugin.export.report import markdown_table, write_outputs
 from flowdet_plugin.forecast.consumer import CONSUMER_FLOW, ForecastSettings
 from flowdet_plugin.replays.recording import record_frames
 from flowdet_plugin.replays.scoring import score_policies
-from flowdet_plugin.runs.config import CompareConfig, RunConfig
+from flowdet_plugin.runs.config import CompareConfig
 from flowdet_plugin.runs.run import announce_compute
-from flowdet_plugin.selection.action_sets import action_set
 from flowdet_plugin.selection.config import default_V
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, in_force, operating_setup
 from flowdet_plugin.selection.registry import POLICIES
@@ -37,13 +35,17 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         )
     fps = info.fps
     compute = cfg.compute_for(info)
-    setup = operating_setup(fps, V=cfg.V_used, platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions)
+    setup = operating_setup(
+        fps, V=cfg.V_used, platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions
+    )
     selection, profile, point = setup.selection, setup.profile, setup.point
     announce(point)
     announce_compute(compute)
     policies = cfg.policy_names()
     for policy in policies:  # bad names fail before the expensive pass
-        replay([], selection, policy, profile=profile, queue_capacity=cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps)
+        replay(
+            [], selection, policy, profile=profile, queue_capacity=cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps
+        )
     recorded, gt = record_frames(
         frames,
         f"flowdet {info.name} seed {info.identity['seed']}",

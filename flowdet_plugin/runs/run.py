@@ -23,9 +23,6 @@ import time
 from contextlib import closing
 from pathlib import Path
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
-
-from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.common.progress import progress
 from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.export.annotate import annotate
@@ -33,30 +30,22 @@ from flowdet_plugin.export.preview import PreviewWriter
 from flowdet_plugin.export.run_plots import plot_run
 from flowdet_plugin.export.staging import check_output_dir, refuse_reading_from, staged_output_dir
 from flowdet_plugin.forecast.consumer import (
-    DEFAULT_FORECAST,
-    ForecasterName,
     ForecastSettings,
     MotionSource,
     score_with_consumer,
 )
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.report import report_beside
+from flowdet_plugin.runs.config import RunConfig
 from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.records import scored_frame
 from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.scoring.streaming import object_subsets, regime_subsets, streaming_ap, write_stream_files
-from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetName
-from flowdet_plugin.selection.config import DEFAULT_POLICY, default_V
-from flowdet_plugin.selection.latency import LatencySource
-from flowdet_plugin.selection.operating_point import OperatingPoint, Platform, announce, in_force, operating_setup
-from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
-from flowdet_plugin.runs.config import RunConfig
+from flowdet_plugin.selection.operating_point import OperatingPoint, announce, in_force, operating_setup
 from flowdet_plugin.sources.recorded import SourceError
 from flowdet_plugin.types import Detections
-from scenarios.catalogue import load_scenario
-from scenarios.compute import ComputeName, ComputeSpec, compute_of
-from scenarios.seeds import EVAL_SEED_MAX
-from scenarios.spec import ScenarioSpec
+from scenarios.compute import ComputeSpec
+
 
 def announce_compute(compute: ComputeSpec) -> None:
     """The compute profile on stderr before a long run starts, unless it is steady."""
@@ -97,7 +86,9 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     refuse_reading_from(out, cfg.inputs())
     check_output_dir(out, overwrite)  # before any work
     fps = info.fps
-    setup = operating_setup(fps, V=cfg.V_used, platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions)
+    setup = operating_setup(
+        fps, V=cfg.V_used, platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions
+    )
     selection, profile, point = setup.selection, setup.profile, setup.point
     announce(point)
     compute = cfg.compute_for(info)
@@ -170,7 +161,13 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
             gt = coco.to_dict()
             with clock("streaming_scores"):  # before the summary reads the clock and the records' timely scores
                 stream, streaming = score_with_consumer(
-                    records, boxes, motions or [None] * len(records), gt=gt, fps=fps, settings=settings, objects=object_subsets(gt)
+                    records,
+                    boxes,
+                    motions or [None] * len(records),
+                    gt=gt,
+                    fps=fps,
+                    settings=settings,
+                    objects=object_subsets(gt),
                 )
             write_stream_files(stage, gt, stream)
             scoring = {
