@@ -110,6 +110,8 @@ def extract_ground_truth(
     floors: IgnoreFloors = IgnoreFloors(),
 ) -> list[GroundTruthObject]:
     """Ground-truth objects for every vehicle inside the camera frustum, nearest first."""
+    # Longer than 60 lines: one pass over the frame's vehicles, each field of an object computed from the one before
+    # (mask box, projection, visibility, truncation).
     w, h = camera.width, camera.height
     ids = instance_ids.ravel()
     counts = np.bincount(ids[ids >= 0]) if np.any(ids >= 0) else np.zeros(0, dtype=np.int64)

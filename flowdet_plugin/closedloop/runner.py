@@ -133,6 +133,8 @@ def _seen_boxes(frame) -> np.ndarray:
 def _drive(
     cfg: ClosedLoopConfig, spec: ScenarioSpec, policy: str, actions: list[Action], decided: Decided | None
 ) -> tuple[list[dict], dict]:
+    # Longer than 60 lines: one closed-loop tick after another: perceive, deliver what has arrived, track, command,
+    # record; the state it carries between ticks is local to this loop.
     env = ScenarioEnv(
         spec,
         policy,

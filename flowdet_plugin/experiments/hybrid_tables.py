@@ -185,6 +185,7 @@ def _map_bars(run: ShadowRun, scores: dict, subsets: list[str]):
 
 def table5(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
     """Table 5 (counts, TPR, recall) per regime, the paper's claims recomputed, and a P-R scatter."""
+    # Longer than 60 lines: one Markdown table per regime, written top to bottom.
     subsets = _subsets(scores)
     kinds = ("odn", "hybrid", "odn_uniform", "odn_same_mean", "oracle_cells", "oracle_centre_cells")
     header = [

@@ -219,6 +219,7 @@ def _pooled(cfg: StreamingConfig, runs: list[dict]) -> dict:
 
 
 def _markdown(cfg: StreamingConfig, pooled: dict) -> str:
+    # Longer than 60 lines: one Markdown page written top to bottom, a table per scheduler.
     clips = ", ".join(f"{c.scenario} seed {c.seed}" for c in cfg.clips)
     lines = [
         "# Streaming scores per scheduler",

@@ -141,6 +141,7 @@ def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
 
 
 def _stress_md(cfg: StressConfig, platform_scale: float, levels: list[dict], names: list[str]) -> str:
+    # Longer than 60 lines: one Markdown page written top to bottom.
     stage = markdown_table(
         [
             "vehicles",

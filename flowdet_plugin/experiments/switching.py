@@ -117,6 +117,8 @@ def _policy_metrics(view, records, dets, gt, fps: float, forecasters, names: lis
 def clip_task(params: dict, out: str) -> dict:
     """One clip: every set x condition x policy x forecaster, the ceilings and the control (a pool worker's task).
     The clip is recorded once, with the actions of the chosen sets (and the control) only."""
+    # Longer than 60 lines: one clip's recording and every condition's replays, in a worker; its locals are the
+    # recording.
     cfg = SwitchingConfig(**params["config"])
     clip = ClipRef(**params["clip"])
     spec = load_scenario(clip.scenario).with_overrides(camera={"fps": cfg.fps})
@@ -269,6 +271,7 @@ def _sap(metrics: dict, kind: str, regime: str = "overall") -> float | None:
 def markdown(cfg: SwitchingConfig, data: dict) -> str:
     """switching.md: per condition, sAP50 tables per forecaster, each rule against its set's best fixed action,
     and the timely ceilings."""
+    # Longer than 60 lines: one Markdown page written top to bottom, a section per condition.
     clips = ", ".join(f"{c.scenario} seed {c.seed}" for c in cfg.clips)
     lines = [
         "# Switching over actions that differ in what they see and when",

@@ -70,6 +70,7 @@ def _point(
 def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     """Record the clip once, replay ``lyapunov`` at each V and ``odn`` / ``hybrid`` as the ends; JSON, Markdown
     and the trade-off figure."""
+    # Longer than 60 lines: one replay per V and the page of their trade-off, in the order the page shows them.
     spec = load_scenario(cfg.clip.scenario)
     clip = SimulatedClip(spec, seed=cfg.clip.seed, frames=cfg.frames)
     setup = operating_setup(spec.camera.fps, platform_scale=cfg.platform_scale)

@@ -73,6 +73,7 @@ def _onset(frames: list[Frame], flag: str) -> float | None:
 
 def plot_timeline(frames: list[Frame], path: Path) -> None:
     """The timeline as a PNG at ``path`` (written atomically): gaps [m] over sim time [s]."""
+    # Longer than 60 lines: one figure drawn panel by panel.
     nan = float("nan")
     t = [f.t for f in frames]
     fig, ax = plt.subplots(figsize=(10, 3.6))

@@ -21,6 +21,7 @@ import json
 import sys
 import time
 from contextlib import closing
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from flowdet_plugin.common.progress import progress
@@ -79,6 +80,76 @@ def _as_delivered(gt: dict, stream: list[dict], fps: float) -> dict:
     return streaming_ap(gt, stream, fps, eta=0.0, subsets=regime_subsets(gt), objects=object_subsets(gt))
 
 
+@dataclass
+class FrameLoop:
+    """What the frame loop of a run collects: each frame's record, its scored boxes (frames with ground
+    truth), the consumer's box motions (the flow forecast) and the clip's COCO ground truth."""
+
+    records: list[dict] = field(default_factory=list)
+    boxes: list = field(default_factory=list)
+    motions: list = field(default_factory=list)
+    loop_s: float = 0.0  # [s] wall time of the whole loop
+
+
+def _perceive(frames, step: PerceptionStep, *, info, cfg: RunConfig, coco: CocoBuilder, video) -> FrameLoop:
+    """Every frame through the perception step, the consumer's motion, scoring and the video, each stage
+    timed on the source's clock."""
+    clock, loop, previous = frames.clock, FrameLoop(), None
+    source = MotionSource((info.width, info.height)) if cfg.forecast == "flow" and info.scored else None
+    start = time.perf_counter()
+    shown = progress(frames, total=frames.rendered_count, desc=f"flowdet run {info.name} ({cfg.policy})", unit="frame")
+    for frame in iter(shown):
+        with clock("perception"):
+            dets, decision = step(frame)
+        with clock("consumer_motion"):  # the consumer's measurement, on its own processor: not charged to the queue
+            if source is not None:
+                loop.motions.append(None if decision.skipped else source(previous, frame, dets, step.last_flow))
+        previous = frame
+        with clock("scoring_and_writing"):
+            if info.scored:
+                rec, scored = scored_frame(frame, decision.to_record(), dets)
+                loop.boxes.append(scored)
+                coco.add(frame, f"{frame.index:06d}")
+            else:
+                rec = unscored_record(frame.t, frame.index, decision.to_record(), dets=dets)
+            loop.records.append(rec)
+        with clock("video"):
+            if video is not None:
+                video.add_image(annotate(frame, dets, rec["decision"]))
+    with clock("video"):
+        if video is not None:
+            video.close()
+    if not loop.records:
+        raise SourceError(f"{info.name}: no frames to run on")
+    loop.loop_s = time.perf_counter() - start
+    return loop
+
+
+def _streaming_part(loop: FrameLoop, *, gt: dict, fps: float, cfg: RunConfig, stage: Path, clock) -> dict:
+    """sAP of the answers the consumer gives (forecast or not), the stream files, and the forecast's
+    settings and costs: the summary's scoring fields."""
+    settings = ForecastSettings(kind=cfg.forecast)
+    with clock("streaming_scores"):  # before the summary reads the clock and the records' timely scores
+        stream, streaming = score_with_consumer(
+            loop.records,
+            loop.boxes,
+            loop.motions or [None] * len(loop.records),
+            gt=gt,
+            fps=fps,
+            settings=settings,
+            objects=object_subsets(gt),
+        )
+    write_stream_files(stage, gt, stream)
+    return {
+        "streaming": streaming,
+        **({} if cfg.forecast == "none" else {"streaming_as_delivered": _as_delivered(gt, stream, fps)}),
+        "forecast": {
+            **settings.model_dump(),
+            "consumer_ms": {"own_flow": 1e3 * settings.cost_s(True), "other": 1e3 * settings.cost_s(False)},
+        },
+    }
+
+
 def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     """Run the perception loop on the config's frames (a render, a recorded clip, a video or images) and
     write every output into ``out``; the summary. Frames without ground truth are not scored."""
@@ -89,15 +160,14 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     setup = operating_setup(
         fps, V=cfg.V_used, platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions
     )
-    selection, profile, point = setup.selection, setup.profile, setup.point
-    announce(point)
+    announce(setup.point)
     compute = cfg.compute_for(info)
     announce_compute(compute)
     step = PerceptionStep(
-        selection,
+        setup.selection,
         cfg.policy,
         cfg.latency,
-        profile=profile,
+        profile=setup.profile,
         c_th=cfg.c_th,
         device=None,
         queue_capacity=cfg.queue_capacity,
@@ -105,91 +175,42 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
         fps=fps,
         slowdown=None if compute.steady else compute.slowdown,
     )
-    clock = frames.clock  # the source's stages (world and camera, or reading) and this loop's
-    records, boxes, motions, previous = [], [], [], None
-    settings = ForecastSettings(kind=cfg.forecast)
-    source = MotionSource((info.width, info.height)) if cfg.forecast == "flow" and info.scored else None
     coco = CocoBuilder(f"flowdet run {info.name} seed {info.identity['seed']}")
     with staged_output_dir(out, overwrite=overwrite, command="run") as stage, closing(step):
         video = PreviewWriter(stage / "annotated.mp4", fps) if cfg.video else None
-        frames_iter = iter(
-            progress(
-                frames,
-                total=frames.rendered_count,
-                desc=f"flowdet run {info.name} ({cfg.policy})",
-                unit="frame",
-            )
-        )
-        start = time.perf_counter()
-        for frame in frames_iter:
-            with clock("perception"):
-                dets, decision = step(frame)
-            with clock("consumer_motion"):  # the consumer's measurement, on its own processor: not charged to the queue
-                if source is not None:
-                    motions.append(None if decision.skipped else source(previous, frame, dets, step.last_flow))
-            previous = frame
-            with clock("scoring_and_writing"):
-                if info.scored:
-                    rec, scored = scored_frame(frame, decision.to_record(), dets)
-                    boxes.append(scored)
-                    coco.add(frame, f"{frame.index:06d}")
-                else:
-                    rec = unscored_record(frame.t, frame.index, decision.to_record(), dets=dets)
-                records.append(rec)
-            with clock("video"):
-                if video is not None:
-                    video.add_image(annotate(frame, dets, rec["decision"]))
-        with clock("video"):
-            if video is not None:
-                video.close()
-        if not records:
-            raise SourceError(f"{info.name}: no frames to run on")
-        loop_s = time.perf_counter() - start
+        loop = _perceive(frames, step, info=info, cfg=cfg, coco=coco, video=video)
         summary = {
             "config": cfg.model_dump(),
             "scenario": info.identity,
             "scenario_fps": fps,
-            "operating_point": point.model_dump(),
+            "operating_point": setup.point.model_dump(),
             "actions": [a.model_dump(mode="json") for a in step.actions],
-            "profile": profile.model_dump(),
+            "profile": setup.profile.model_dump(),
             "compute": compute.model_dump(),
             "in_force": in_force(
-                point, V=cfg.V_used, width=info.width, height=info.height, frames=len(records), compute=compute.profile
+                setup.point,
+                V=cfg.V_used,
+                width=info.width,
+                height=info.height,
+                frames=len(loop.records),
+                compute=compute.profile,
             ),
         }
         if info.scored:
-            gt = coco.to_dict()
-            with clock("streaming_scores"):  # before the summary reads the clock and the records' timely scores
-                stream, streaming = score_with_consumer(
-                    records,
-                    boxes,
-                    motions or [None] * len(records),
-                    gt=gt,
-                    fps=fps,
-                    settings=settings,
-                    objects=object_subsets(gt),
-                )
-            write_stream_files(stage, gt, stream)
-            scoring = {
-                "streaming": streaming,
-                **({} if cfg.forecast == "none" else {"streaming_as_delivered": _as_delivered(gt, stream, fps)}),
-                "forecast": {
-                    **settings.model_dump(),
-                    "consumer_ms": {"own_flow": 1e3 * settings.cost_s(True), "other": 1e3 * settings.cost_s(False)},
-                },
-            }
+            scoring = _streaming_part(loop, gt=coco.to_dict(), fps=fps, cfg=cfg, stage=stage, clock=frames.clock)
         else:
             scoring = {
                 "scored": False,
                 "not_scored_because": f"{info.name} has no ground truth (a video or images): detections, decisions "
                 "and the queue only",
             }
-        summary |= {**summarise(records, step.loop.record(), run_speed(clock, len(records), loop_s)), **scoring}
+        speed = run_speed(frames.clock, len(loop.records), loop.loop_s)
+        summary |= {**summarise(loop.records, step.loop.record(), speed), **scoring}
         with open(stage / "frames.jsonl", "w") as fh:
-            for rec in records:
+            for rec in loop.records:
                 fh.write(json.dumps(rec) + "\n")
         (stage / "summary.json").write_text(json.dumps(summary, indent=2))
-        plot_run(records, stage, fps, scheduler=cfg.scheduler)
+        plot_run(loop.records, stage, fps, scheduler=cfg.scheduler)
         report_beside(stage)
     return summary
 

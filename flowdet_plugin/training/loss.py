@@ -73,6 +73,8 @@ def detection_loss(
     ``[image index, class, cx, cy, w, h]`` [px of network input]. ``ignore``: (n_i, 5)
     ``[image index, x0, y0, x1, y1]`` [px]. Returns (scalar loss, components).
     """
+    # Longer than 60 lines: one pass over the grids; the target assignment, box, objectness and class terms share the
+    # matched indices.
     device = outputs[0].device
     c = layout.num_classes
     box_loss = torch.zeros((), device=device)

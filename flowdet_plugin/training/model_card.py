@@ -188,6 +188,8 @@ def _init_text(config: dict) -> list[str]:
 
 def render_card(weights_dir: Path, metrics: dict[str, dict], curves: dict[str, RangeCurve | None]) -> str:
     """The card from the weights' training records and ``read_evaluations``' metrics and range probes."""
+    # Longer than 60 lines: one Markdown page written top to bottom, section after section; split, its order would be
+    # spread over helpers.
     records = {p.stem: read_metadata(p) for p in sorted(weights_dir.glob("*.safetensors"))}
     lines = [
         "# flowdet detectors: model card",

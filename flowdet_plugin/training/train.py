@@ -216,6 +216,8 @@ def train_detector(
 def _train_into(
     cfg: TrainConfig, out: Path, cache_dir: Path, *, command: str, device: str | None, workers: int
 ) -> Path:
+    # Longer than 60 lines: the training loop with its checkpoint and resume; the optimiser, EMA and history it carries
+    # are local to it.
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     torch.set_num_threads(os.cpu_count() or 1)
     images, labels = build_training_data(cfg.data_plan(), cache_dir, workers)
