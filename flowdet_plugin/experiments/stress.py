@@ -255,7 +255,7 @@ def soak(cfg: SoakConfig) -> tuple[dict, str, dict]:
                     "frame": i,
                     "rss_mb": round(rss_mb(), 1),
                     "pybullet_bodies": clip.body_count,
-                    "backlog": round(step.queue.backlog, 3),
+                    "backlog": round(step.scheduler.backlog, 3),
                 }
             )
     after = [s for s in samples if s["frame"] >= cfg.warmup] or samples

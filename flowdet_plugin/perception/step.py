@@ -146,9 +146,9 @@ class PerceptionStep:
         return sum(r.threshold_sum for r in self.runners) / frames if frames else None
 
     @property
-    def queue(self) -> FifoScheduler | LatestScheduler:
-        """The selection loop's queue (the scheduler)."""
-        return self.loop.queue
+    def scheduler(self) -> FifoScheduler | LatestScheduler:
+        """The selection loop's scheduler (which frames run, when each result is out; the paper's Q inside)."""
+        return self.loop.scheduler
 
     def close(self) -> None:
         """End the competing load, if one runs."""
@@ -176,7 +176,7 @@ class PerceptionStep:
                 runner.observe(frame)
             return Detections.empty(self.runners[0].odn.layout.class_names), self.loop.skip(frame.t, frame.index)
         if self.load is not None:
-            self.load.set(self.slowdown(self.loop.queue.start_t(frame.t)))
+            self.load.set(self.slowdown(self.loop.scheduler.start_t(frame.t)))
         t0 = time.perf_counter()
         dets, candidates, used_flow = self.runners[choice.index].run(frame)
         wall_s = time.perf_counter() - t0

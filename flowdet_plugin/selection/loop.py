@@ -50,7 +50,7 @@ class SelectionLoop:
         self.config, self.actions = config, config.actions
         self.selector = policy if isinstance(policy, Selector) else make_selector(policy, self.actions, config.weights)
         self.latency, self.profile, self.queue_capacity = latency, profile, queue_capacity
-        self.scheduler, self.fps = scheduler, fps or config.weights.w_fps
+        self.scheduler_name, self.fps = scheduler, fps or config.weights.w_fps
         self.slowdown = slowdown
         if latency == "model":
             for a in self.actions:
@@ -64,11 +64,11 @@ class SelectionLoop:
         return {
             "actions": [a.name for a in self.actions],
             "queue": {
-                "dropped_frames": self.queue.overflows,
-                "dropped_work": round(self.queue.dropped, 3),
-                "capacity": self.queue.capacity,
-                "scheduler": self.scheduler,
-                "skipped_frames": self.queue.skipped,
+                "dropped_frames": self.scheduler.overflows,
+                "dropped_work": round(self.scheduler.dropped, 3),
+                "capacity": self.scheduler.capacity,
+                "scheduler": self.scheduler_name,
+                "skipped_frames": self.scheduler.skipped,
             },
             "decision_flops": self.selector.decision_flops,
         }
@@ -76,8 +76,8 @@ class SelectionLoop:
     def reset(self) -> None:
         """A new episode: the selector reset, an empty queue, fresh estimates (prior: the profile's cycle, else 0)."""
         self.selector.reset()
-        self.queue: FifoScheduler | LatestScheduler = make_scheduler(
-            self.scheduler, self.config.weights.w_fps, self.fps, capacity=self.queue_capacity
+        self.scheduler: FifoScheduler | LatestScheduler = make_scheduler(
+            self.scheduler_name, self.config.weights.w_fps, self.fps, capacity=self.queue_capacity
         )
         self.estimates = [
             ActionEstimate(self.profile.cycle_s(a.name) if a.name in self.profile.base_ms else 0.0)
@@ -86,15 +86,15 @@ class SelectionLoop:
 
     def decide(self, t: float) -> Choice | None:
         """The action for the frame captured at ``t`` [s], or None when the scheduler skips the frame."""
-        if not self.queue.takes(t):
+        if not self.scheduler.takes(t):
             return None
-        self.selector.observe_processor(max(self.queue.start_t(t) - t, 0.0))
-        return self.selector.choose(self.queue.backlog, self.estimates)
+        self.selector.observe_processor(max(self.scheduler.start_t(t) - t, 0.0))
+        return self.selector.choose(self.scheduler.backlog, self.estimates)
 
     def skip(self, t: float, frame: int) -> Decision:
         """The record of a frame the scheduler skipped: no action, no cost, no result."""
-        before = self.queue.backlog
-        after = self.queue.skip(t)
+        before = self.scheduler.backlog
+        after = self.scheduler.skip(t)
         none = {a.name: 0.0 for a in self.actions}
         return Decision(
             t=t,
@@ -117,7 +117,7 @@ class SelectionLoop:
         """The ``model`` cycle [s] of ``action`` on the frame captured at ``t`` [s]: the profile's, times the
         platform's slowdown when the processor starts it."""
         cycle_s = self.profile.cycle_s(action, candidates)
-        return cycle_s if self.slowdown is None else cycle_s * self.slowdown(self.queue.start_t(t))
+        return cycle_s if self.slowdown is None else cycle_s * self.slowdown(self.scheduler.start_t(t))
 
     def charge(
         self,
@@ -138,8 +138,8 @@ class SelectionLoop:
         if self.latency == "measured" and wall_s is None:
             raise ValueError("latency 'measured' needs the wall time of the run")
         cycle_s = wall_s if self.latency == "measured" else self.modelled_cycle_s(action.name, candidates, t)
-        before = self.queue.backlog
-        served = self.queue.serve(t, cycle_s, action.service)
+        before = self.scheduler.backlog
+        served = self.scheduler.serve(t, cycle_s, action.service)
         self.estimates[choice.index].observe(cycle_s, detections)
         if boxes is not None:
             self.selector.observe_result(t, choice.index, boxes)

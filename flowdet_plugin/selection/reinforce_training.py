@@ -35,7 +35,7 @@ def train_policy(
         loop = SelectionLoop(config, selector, "model", profile=profile, queue_capacity=queue_capacity)
         rewards = []
         for f in recorded:
-            backlog = loop.queue.backlog
+            backlog = loop.scheduler.backlog
             choice = loop.decide(f.t)
             dets, candidates, used_flow = f.outcomes[choice.index]
             loop.charge(

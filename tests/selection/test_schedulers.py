@@ -115,7 +115,7 @@ def test_a_skipped_frame_has_a_record_without_cost_or_result():
     assert [d.action for d in decisions] == ["odn", "skipped", "odn", "skipped"]
     skipped = decisions[1]
     assert skipped.skipped and skipped.available_t is None and skipped.latency_ms == 0.0
-    assert skipped.backlog_before == pytest.approx(1.5) and loop.queue.skipped == 2
+    assert skipped.backlog_before == pytest.approx(1.5) and loop.scheduler.skipped == 2
 
 
 def test_bad_scheduler_names_and_rates_are_named():
@@ -176,9 +176,9 @@ def test_the_selector_is_told_the_processors_wait_and_the_timely_horizon_starts_
         loop.charge(loop.decide(t), t, i, candidates=0, detections=0, used_flow=False, wall_s=None)
     t = 0.3
     loop.decide(t)
-    wait = loop.queue.start_t(t) - t
+    wait = loop.scheduler.start_t(t) - t
     assert wait == pytest.approx(3 * 0.4 / 2.41 - 0.3) and wait > 0
-    assert selector.wait_s(loop.queue.backlog) == pytest.approx(wait)  # the processor's wait, not Q / w_fps
-    assert loop.queue.backlog / FPS != pytest.approx(wait)
+    assert selector.wait_s(loop.scheduler.backlog) == pytest.approx(wait)  # the processor's wait, not Q / w_fps
+    assert loop.scheduler.backlog / FPS != pytest.approx(wait)
     selector.reset()
     assert selector.wait_s(2.0) == pytest.approx(2.0 / FPS)  # untold: the queue's wait
