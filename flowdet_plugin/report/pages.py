@@ -111,7 +111,7 @@ def files_of(folder: Path) -> list[dict]:
     ]
 
 
-SOURCES = {"clip": "recorded clip", "video_file": "video file", "images": "image folder"}
+SOURCES = {"clip": "clip folder", "video_file": "video file", "images": "image folder"}
 
 
 def settings_table(

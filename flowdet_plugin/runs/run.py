@@ -43,7 +43,7 @@ from flowdet_plugin.scoring.records import scored_frame
 from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.scoring.streaming import object_subsets, regime_subsets, streaming_ap, write_stream_files
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, in_force, operating_setup
-from flowdet_plugin.sources.recorded import SourceError
+from flowdet_plugin.sources.clip_folder import SourceError
 from flowdet_plugin.types import Detections
 from scenarios.compute import ComputeSpec
 

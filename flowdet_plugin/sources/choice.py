@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from flowdet_plugin.sources.clip import SimulatedClip
-from flowdet_plugin.sources.recorded import RecordedClip
+from flowdet_plugin.sources.clip_folder import ClipFolder
 from flowdet_plugin.sources.unlabelled import ImageFolder, VideoFile
 from scenarios.compute import ComputeSpec
 from scenarios.spec import ScenarioSpec
@@ -58,7 +58,7 @@ def open_frames(
     ``fps`` [frames/s]: a video's or an image folder's rate where it stores none; ``render_process``:
     a render simulates in a second process."""
     if clip is not None:
-        recorded = RecordedClip(Path(clip), frames=frames)
+        recorded = ClipFolder(Path(clip), frames=frames)
         return recorded, FrameSourceInfo.of_spec(recorded.spec, recorded.seed)
     if video_file is not None:
         source = VideoFile(Path(video_file), fps, frames)

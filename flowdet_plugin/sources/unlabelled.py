@@ -16,7 +16,7 @@ import numpy as np
 
 from flowdet_plugin.common.camera_size import check_frame_size
 from flowdet_plugin.common.stage_clock import StageClock
-from flowdet_plugin.sources.recorded import SourceError, read_rgb
+from flowdet_plugin.sources.clip_folder import SourceError, read_rgb
 from flowdet_plugin.types import Frame
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")

@@ -264,27 +264,27 @@ CLIP_FAULTS = {
 
 @pytest.mark.parametrize("fault", CLIP_FAULTS)
 def test_a_clip_is_checked_against_itself_when_opened(clip_and_live, tmp_path, fault):
-    from flowdet_plugin.sources.recorded import RecordedClip, SourceError
+    from flowdet_plugin.sources.clip_folder import ClipFolder, SourceError
 
     _, clip, _ = clip_and_live
     edits, message = CLIP_FAULTS[fault]
     edited = _edited_clip(clip, tmp_path / "clip", **edits)
     with pytest.raises(SourceError) as raised:
-        RecordedClip(edited)
+        ClipFolder(edited)
     assert message in str(raised.value) and "\n" not in str(raised.value)
 
 
 def test_opening_a_clip_reads_each_png_header_not_its_image(clip_and_live, tmp_path, monkeypatch, capsys):
-    from flowdet_plugin.sources import recorded
+    from flowdet_plugin.sources import clip_folder
 
     _, clip, _ = clip_and_live
     resized = copy_tree(clip, tmp_path / "resized")
     cv2.imwrite(str(resized / "frames" / "000010.png"), np.zeros((48, 80, 3), np.uint8))
     decoded = []
-    monkeypatch.setattr(recorded, "read_rgb", lambda path: decoded.append(path))
-    with pytest.raises(recorded.SourceError, match=r"000010.png: 80x48 px, but the clip's camera \(scenario.json\)"):
-        recorded.RecordedClip(resized)
-    assert len(recorded.RecordedClip(clip).entries) == FRAMES and decoded == []
+    monkeypatch.setattr(clip_folder, "read_rgb", lambda path: decoded.append(path))
+    with pytest.raises(clip_folder.SourceError, match=r"000010.png: 80x48 px, but the clip's camera \(scenario.json\)"):
+        clip_folder.ClipFolder(resized)
+    assert len(clip_folder.ClipFolder(clip).entries) == FRAMES and decoded == []
     monkeypatch.undo()
     nan = _edited_clip(clip, tmp_path / "nan", lines=_with_record(3, _set_object("visible_box", [float("nan")] * 4)))
     _fails(["run", "--clip", str(nan)], tmp_path / "out", capsys, "frames.jsonl: line 3 is not JSON (NaN")

@@ -82,7 +82,7 @@ def frame_fields(record: dict) -> dict:
     }
 
 
-class RecordedClip:
+class ClipFolder:
     """The frames of a rendered clip folder, in order (``frames``: only the first so many).
 
     ``spec`` and ``seed`` are the clip's own (from ``scenario.json``); ``with_flow`` / ``with_depth``
