@@ -766,51 +766,28 @@ def _add_experiment(sub) -> None:
     )
     experiment.add_argument("--out", required=True, help="directory for NAME.json, NAME.md and NAME_*.png")
     experiment.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
-    experiment.add_argument("--scenario", default="stop_and_go", help="scenario of the --seed clips")
-    experiment.add_argument(
-        "--seed", type=int, action="append", help="held-out seed, repeatable (default: stop_and_go seeds 1 and 2)"
-    )
-    experiment.add_argument(
-        "--frames", type=int, help="frames per clip for table3 / table5 (default: the whole scenario)"
-    )
-    experiment.add_argument("--timing-frames", type=int, help="frames timed for table4 / fig3 (default 200)")
-    experiment.add_argument("--models", nargs="+", help="detectors (default: tiny complex)")
-    experiment.add_argument(
-        "--estimators",
-        nargs="+",
-        help="flow estimators (default: dis_ultrafast dis_ultrafast_x0.5 dis_medium farneback ground_truth)",
-    )
-    experiment.add_argument("--variants", nargs="+", help="flow-map variants (default: paper minmax calibrated)")
-    experiment.add_argument("--c-th", type=float, default=0.5, help="ODN confidence threshold c_th")
-    experiment.add_argument("--levels", type=int, nargs="+", help="stress: vehicle counts (default 20 50 100 200)")
-    experiment.add_argument("--soak-frames", type=int, help="soak: frames (default 20000)")
-    experiment.add_argument(
-        "--fps", type=float, nargs="+", help="streaming: camera frame rates (default 10 15 30); forecast: one (15)"
-    )
-    experiment.add_argument(
-        "--platform", choices=PLATFORM_CHOICES, help="streaming, forecast: " + _described("platform")
-    )
-    experiment.add_argument(
-        "--workers", type=int, help="streaming, forecast, switching: clips recorded in parallel (default 2)"
-    )
-    experiment.add_argument(
-        "--clip",
-        action="append",
-        metavar="SCENARIO:SEED",
-        help="streaming, forecast, switching: a held-out clip, repeatable (instead of --scenario / --seed)",
-    )
-    experiment.add_argument(
-        "--compute",
-        action="append",
-        choices=COMPUTE_PROFILES,
-        help="switching: a compute profile, repeatable (default: steady)",
-    )
-    experiment.add_argument(
-        "--scheduler", action="append", choices=SCHEDULERS, help="switching: repeatable (default: fifo and latest)"
-    )
-    experiment.add_argument(
-        "--sets", nargs="+", choices=list(ACTION_SETS), help="switching: action sets (default: paper sizes full)"
-    )
+    from flowdet_plugin.experiments.registry import ExperimentOptions
+
+    def described(field: str) -> str:
+        return ExperimentOptions.model_fields[field].description
+
+    experiment.add_argument("--scenario", default="stop_and_go", help=described("scenario"))
+    experiment.add_argument("--seed", type=int, action="append", help=described("seed"))
+    experiment.add_argument("--frames", type=int, help=described("frames"))
+    experiment.add_argument("--timing-frames", type=int, help=described("timing_frames"))
+    experiment.add_argument("--models", nargs="+", help=described("models"))
+    experiment.add_argument("--estimators", nargs="+", help=described("estimators"))
+    experiment.add_argument("--variants", nargs="+", help=described("variants"))
+    experiment.add_argument("--c-th", type=float, default=0.5, help=described("c_th"))
+    experiment.add_argument("--levels", type=int, nargs="+", help=described("levels"))
+    experiment.add_argument("--soak-frames", type=int, help=described("soak_frames"))
+    experiment.add_argument("--fps", type=float, nargs="+", help=described("fps"))
+    experiment.add_argument("--platform", choices=PLATFORM_CHOICES, help=described("platform"))
+    experiment.add_argument("--workers", type=int, help=described("workers"))
+    experiment.add_argument("--clip", action="append", metavar="SCENARIO:SEED", help=described("clip"))
+    experiment.add_argument("--compute", action="append", choices=COMPUTE_PROFILES, help=described("compute"))
+    experiment.add_argument("--scheduler", action="append", choices=SCHEDULERS, help=described("scheduler"))
+    experiment.add_argument("--sets", nargs="+", choices=list(ACTION_SETS), help=described("sets"))
     experiment.set_defaults(func=_cmd_experiment)
 
 

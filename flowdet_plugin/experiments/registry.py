@@ -26,22 +26,43 @@ class ExperimentOptions(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
     scenario: str = Field(default="stop_and_go", description="scenario of the --seed clips")
-    seed: list[int] | None = Field(default=None, description="held-out seeds (default: stop_and_go seeds 1 and 2)")
-    clip: list[ClipRef] | None = Field(default=None, description="held-out clips, instead of scenario and seed")
-    frames: int | None = Field(default=None, gt=0, description="frames per clip (default: the whole scenario)")
-    timing_frames: int | None = Field(default=None, gt=0, description="frames timed for table4 / fig3")
-    models: list[str] | None = None
-    estimators: list[str] | None = None
-    variants: list[str] | None = None
-    c_th: float = Field(default=0.5, gt=0.0, le=1.0)
-    levels: list[int] | None = None
-    soak_frames: int | None = Field(default=None, gt=0)
-    fps: list[float] | None = None
-    platform: Platform | None = None
-    workers: int | None = Field(default=None, ge=1)
-    compute: list[str] | None = None
-    scheduler: list[str] | None = None
-    sets: list[str] | None = None
+    seed: list[int] | None = Field(
+        default=None, description="held-out seed, repeatable (default: stop_and_go seeds 1 and 2)"
+    )
+    clip: list[ClipRef] | None = Field(
+        default=None,
+        description="streaming, forecast, switching: a held-out clip SCENARIO:SEED, repeatable (instead of "
+        "--scenario / --seed)",
+    )
+    frames: int | None = Field(
+        default=None, gt=0, description="frames per clip for table3 / table5 (default: the whole scenario)"
+    )
+    timing_frames: int | None = Field(default=None, gt=0, description="frames timed for table4 / fig3 (default 200)")
+    models: list[str] | None = Field(default=None, description="detectors (default: tiny complex)")
+    estimators: list[str] | None = Field(
+        default=None,
+        description="flow estimators (default: dis_ultrafast dis_ultrafast_x0.5 dis_medium farneback ground_truth)",
+    )
+    variants: list[str] | None = Field(default=None, description="flow-map variants (default: paper minmax calibrated)")
+    c_th: float = Field(default=0.5, gt=0.0, le=1.0, description="ODN confidence threshold c_th")
+    levels: list[int] | None = Field(default=None, description="stress: vehicle counts (default 20 50 100 200)")
+    soak_frames: int | None = Field(default=None, gt=0, description="soak: frames (default 20000)")
+    fps: list[float] | None = Field(
+        default=None, description="streaming: camera frame rates (default 10 15 30); forecast, switching: one (15)"
+    )
+    platform: Platform | None = Field(
+        default=None, description="streaming, forecast, switching: the latency profile (default measured-here)"
+    )
+    workers: int | None = Field(
+        default=None, ge=1, description="streaming, forecast, switching: clips recorded in parallel (default 2)"
+    )
+    compute: list[str] | None = Field(
+        default=None, description="switching: a compute profile, repeatable (default: steady)"
+    )
+    scheduler: list[str] | None = Field(
+        default=None, description="switching: a scheduler, repeatable (default: fifo and latest)"
+    )
+    sets: list[str] | None = Field(default=None, description="switching: action sets (default: paper sizes full)")
 
     def clips(self) -> list[ClipRef] | None:
         """The clips named by ``clip`` or by ``scenario`` + ``seed`` (a ``ValueError`` when both are given)."""
