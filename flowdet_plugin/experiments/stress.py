@@ -4,7 +4,7 @@
 for every policy at a level): per level the wall time of simulation + rendering + ground truth and
 of each action, candidates per frame, then every policy replayed twice, with the ``model`` latency
 (the calibrated profile x platform scale) and with each action's *measured* time on that frame x
-the same scale. Per policy: queue time-average / max and its growth rate over the second half
+the same scale (timed on the deployed float32 network, ``measured_as_deployed``). Per policy: queue time-average / max and its growth rate over the second half
 (> 0.02 frames per frame = unstable), switch rate, Hybrid share, timely recall per regime.
 Memory: RSS and pybullet bodies after each level.
 
@@ -16,6 +16,7 @@ after ``warmup`` frames.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -24,6 +25,7 @@ from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.common.progress import progress
 from flowdet_plugin.export.report import markdown_table
+from flowdet_plugin.perception.calibrate import time_actions
 from flowdet_plugin.perception.recording import record_outcomes
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.replays.scoring import replay_records
@@ -58,6 +60,15 @@ class StressConfig(BaseModel):
     policies: list[str] = Field(default_factory=lambda: ["odn", "hybrid", "lyapunov", "reinforce"], min_length=1)
     platform_scale: float | None = Field(default=None, gt=0.0, description="default: follows the camera fps")
     V: float = Field(default=DEFAULT_RUN_V, ge=0.0)
+
+
+def measured_as_deployed(recorded: list, frames: list, selection) -> list:
+    """``recorded`` with each action's measured time on each frame taken from the deployed float32
+    network (``time_actions``, as ``--latency measured`` runs it), not from the recording's exact
+    (float64) pass, which keeps the outcomes the same on every CPU but runs several times slower."""
+    timed = time_actions(selection.actions, frames, warmup=0)
+    names = [a.name for a in selection.actions]
+    return [replace(f, wall_s=tuple(timed[name]["ms"][k] / 1e3 for name in names)) for k, f in enumerate(recorded)]
 
 
 def queue_slope(backlog: list[float]) -> float:
@@ -105,7 +116,7 @@ def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
                 break
             sim_ms.append((time.perf_counter() - t0) * 1e3)
             frames.append(frame)
-        recorded = record_outcomes(frames, selection, total=len(frames))[
+        recorded = measured_as_deployed(record_outcomes(frames, selection, total=len(frames)), frames, selection)[
             WARMUP_FRAMES:
         ]  # cold first calls would swamp a measured queue
         visible = [sum(1 for o in f.objects if o.visible_box is not None) for f in frames]

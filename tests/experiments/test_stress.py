@@ -28,6 +28,23 @@ def test_stress_reports_every_level_and_policy_with_both_latency_sources():
     assert "| 30 | odn | model |" in md and "levels" in figures
 
 
+def test_the_measured_latency_is_the_deployed_networks_time_not_the_recordings(monkeypatch):
+    from flowdet_plugin.experiments import stress as module
+
+    calls = []
+
+    def timed(actions, frames, c_th=0.5, *, warmup=3, device=None):
+        calls.append(warmup)
+        return {a.name: {"ms": [5.0 + 0.01 * i for i in range(len(frames))], "candidates": []} for a in actions}
+
+    monkeypatch.setattr(module, "time_actions", timed)
+    data, _, _ = stress(StressConfig(levels=[6], frames=12, policies=["odn"]))
+    (level,) = data["levels"]
+    assert calls == [0]  # every frame timed, the warm-up left out afterwards as for the replays
+    assert level["stage_ms"]["odn"] == level["stage_ms"]["hybrid"] == pytest.approx(5.08)  # frames 5-11's median
+    assert level["policies"]["odn"]["measured"]["queue_max"] == 0.0  # 5 ms x 24 keeps up with 15 fps
+
+
 @pytest.mark.slow
 def test_soak_samples_memory_and_bodies():
     data, md, _ = soak(SoakConfig(frames=25, size="160x96", sample_every=10, warmup=10))
