@@ -4,8 +4,9 @@
 for every policy at a level): per level the wall time of simulation + rendering + ground truth and
 of each action, candidates per frame, then every policy replayed twice, with the ``model`` latency
 (the calibrated profile x platform scale) and with each action's *measured* time on that frame x
-the same scale (timed on the deployed float32 network, ``measured_as_deployed``). Per policy: queue time-average / max and its growth rate over the second half
-(> 0.02 frames per frame = unstable), switch rate, Hybrid share, timely recall per regime.
+the same scale (timed on the deployed float32 network, ``measured_as_deployed``). Per policy: queue
+time-average / max and its growth rate over the second half (> 0.02 frames per frame = unstable),
+switch rate, Hybrid share, timely recall per regime.
 Memory: RSS and pybullet bodies after each level.
 
 **soak** runs the live loop (render -> perception step) for ``frames`` frames and samples RSS and
