@@ -30,10 +30,12 @@ def test_queue_arithmetic_and_capacity_by_hand():
     assert q.backlog == 0.0 and q.dropped == 0.0 and q.w_fps == 10.0
     assert q.update(0.5, 2.0) == (5.0, 3.0)  # 0 + 5 - 2
     assert q.update(0.3, 2.0) == (3.0, 4.0)  # exactly at capacity: nothing dropped
-    assert q.dropped == 0.0
+    assert q.dropped == 0.0 and q.overflows == 0
     assert q.update(0.4, 1.5) == (4.0, 4.0)  # 4 + 4 - 1.5 = 6.5 -> 2.5 dropped
-    assert q.dropped == 2.5
+    assert q.dropped == 2.5 and q.overflows == 1  # one cycle overflowed
+    assert q.update(0.3, 2.0) == (3.0, 4.0) and q.overflows == 2 and q.dropped == 3.5  # 4 + 3 - 2 = 5 -> 1 more
     assert q.update(0.1, 6.0) == (1.0, 0.0)  # 4 + 1 - 6 < 0 -> 0
+    assert q.overflows == 2
     unbounded = ComputeQueue(w_fps=10.0)
     for _ in range(3):
         unbounded.update(1.0, 2.0)
