@@ -11,9 +11,8 @@ import torch
 
 from flowdet_plugin.selection.config import SelectionConfig
 from flowdet_plugin.selection.latency import LatencyProfile
-from flowdet_plugin.selection.loop import SelectionLoop
 from flowdet_plugin.selection.reinforce import PolicyNet, ReinforceSelector
-from flowdet_plugin.selection.replay import FrameOutcomes
+from flowdet_plugin.selection.replay import FrameOutcomes, replay
 
 
 def train_policy(
@@ -30,28 +29,15 @@ def train_policy(
     net = PolicyNet(len(config.actions))
     optimiser = torch.optim.Adam(net.parameters(), lr=2e-4)
     returns = []
+    actions = {a.name: a for a in config.actions}
     for episode in range(episodes):
         selector = ReinforceSelector(config.actions, config.weights, net, sample=True, seed=seed * 100003 + episode)
-        loop = SelectionLoop(config, selector, "model", profile=profile, queue_capacity=queue_capacity)
-        rewards = []
-        for f in recorded:
-            backlog = loop.scheduler.backlog
-            choice = loop.decide(f.t)
-            dets, candidates, used_flow = f.outcomes[choice.index]
-            loop.charge(
-                choice,
-                f.t,
-                f.index,
-                candidates=candidates,
-                detections=len(dets),
-                used_flow=used_flow,
-                wall_s=None,
-                boxes=dets.boxes,
-            )
-            action = config.actions[choice.index]
-            rewards.append(
-                config.weights.V * action.performance_weight * len(dets) + backlog * action.service
-            )  # Table 6's reward
+        _, steps = replay(recorded, config, selector, profile=profile, queue_capacity=queue_capacity)
+        rewards = [
+            config.weights.V * actions[d.action].performance_weight * len(dets)
+            + d.backlog_before * actions[d.action].service
+            for d, dets in steps
+        ]  # Table 6's reward
         g = np.cumsum(np.asarray(rewards, np.float64)[::-1])[::-1].copy()  # return-to-go
         g = (g - g.mean()) / (g.std() + 1e-8)
         loss = -(torch.stack(selector.log_probs) * torch.from_numpy(g).float()).sum()
