@@ -156,23 +156,14 @@ def _cmd_dataset(args: argparse.Namespace) -> int:
 
 
 def _cmd_train_detector(args: argparse.Namespace) -> int:
-    from flowdet_plugin.training.train import TrainConfig, train_detector
+    from flowdet_plugin.training.config import TrainConfig
+    from flowdet_plugin.training.train import train_detector
 
-    fields = {"model": args.model, "seed": args.train_seed}
-    for name in ("epochs", "batch_size", "lr", "max_images", "clip_frames", "frame_step"):
-        if getattr(args, name) is not None:
-            fields[name] = getattr(args, name)
-    if args.seeds is not None:
-        fields["seeds"] = tuple(args.seeds)
-    if args.approach_seeds is not None:
-        fields["approach_seeds"] = tuple(args.approach_seeds)
-    if args.init is not None:
-        fields["init"] = args.init
-    if args.scenarios:
-        fields["scenarios"] = tuple(args.scenarios)
-    cfg = TrainConfig(**fields)
+    given = _given_fields(args, TrainConfig)
+    if given.get("scenarios") == []:  # `--scenarios` with no names: the default, the whole catalogue
+        del given["scenarios"]
     weights = train_detector(
-        cfg,
+        TrainConfig(**given),
         Path(args.out),
         Path(args.cache),
         command="flowdet " + " ".join(sys.argv[1:]),
@@ -294,29 +285,28 @@ def _cmd_train_policy(args: argparse.Namespace) -> int:
     from flowdet_plugin.perception.recording import record_outcomes
     from flowdet_plugin.selection.operating_point import announce, operating_setup
     from flowdet_plugin.selection.reinforce import is_policy_file, save_policy
-    from flowdet_plugin.selection.reinforce_training import train_policy
     from flowdet_plugin.sources.clip import SimulatedClip
+    from flowdet_plugin.training.reinforce import train_policy
+    from flowdet_plugin.training.reinforce_config import PolicyTrainingConfig
 
-    bad = [s for s in args.seed if s < TRAIN_SEED_MIN]
-    if bad:
-        raise ValueError(f"--seed: policies train on training seeds >= {TRAIN_SEED_MIN} (docs/design.md §3), got {bad}")
-    spec = load_scenario(args.scenario)
-    setup = operating_setup(spec.camera.fps, V=args.V, platform_scale=args.platform_scale)
+    cfg = PolicyTrainingConfig(**_given_fields(args, PolicyTrainingConfig))
+    spec = load_scenario(cfg.scenario)
+    setup = operating_setup(spec.camera.fps, V=cfg.V, platform_scale=cfg.platform_scale)
     config, profile, point = setup.selection, setup.profile, setup.point
     out = Path(args.out)
     with staged_output_files([out], args.overwrite, written_by_flowdet=is_policy_file, command="train-policy") as stage:
         announce(point)
         recorded = []
-        for seed in args.seed:
-            clip = SimulatedClip(spec, seed=seed, frames=args.frames)
+        for seed in cfg.seeds:
+            clip = SimulatedClip(spec, seed=seed, frames=cfg.frames)
             recorded += record_outcomes(clip, config, total=clip.rendered_count)
-        net, returns = train_policy(recorded, config, profile, episodes=args.episodes, seed=args.train_seed)
+        net, returns = train_policy(recorded, config, profile, episodes=cfg.episodes, seed=cfg.seed)
         record = {
             "scenario": spec.name,
-            "seeds": args.seed,
+            "seeds": cfg.seeds,
             "frames": len(recorded),
-            "episodes": args.episodes,
-            "V": args.V,
+            "episodes": cfg.episodes,
+            "V": cfg.V,
             "platform_scale": point.platform_scale,
             "first_return": returns[0],
             "last_return": returns[-1],
@@ -482,12 +472,31 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return f"{text} (default {shown})"
 
 
-def _described(field: str) -> str:
-    """The help text of a ``RunConfig`` field: its description (one source for the config and the CLI),
-    with the field's default where the description does not state one."""
-    info = RunConfig.model_fields[field]
-    shown = info.default not in (None, True, False) and "default" not in info.description
-    return info.description + (f" (default {info.default})" if shown else "")
+def _described(field: str, model=RunConfig) -> str:
+    """The help text of a config field (``RunConfig``'s unless ``model`` names another pydantic model): its
+    description (one source for the config and the CLI), with the field's default where the description does
+    not state one."""
+    info = model.model_fields[field]
+    if info.is_required():
+        return info.description
+    default = info.get_default(call_default_factory=True)
+    shown = (
+        default is not None and not isinstance(default, bool) and default != () and "default" not in info.description
+    )
+    return info.description + (f" (default {_shown(default)})" if shown else "")
+
+
+def _shown(value) -> str:
+    """A default as the command line takes it: a run of consecutive integers as 'A:B', a list space-separated."""
+    if isinstance(value, (list, tuple)):
+        if (
+            len(value) > 2
+            and all(isinstance(v, int) for v in value)
+            and list(value) == list(range(value[0], value[0] + len(value)))
+        ):
+            return f"{value[0]}:{value[-1] + 1}"
+        return " ".join(map(str, value))
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _run_options() -> argparse.ArgumentParser:
@@ -546,29 +555,32 @@ def _add_dataset(sub) -> None:
 
 
 def _add_train_detector(sub) -> None:
-    """``flowdet train-detector`` and its options."""
+    """``flowdet train-detector`` and its options (help texts: ``TrainConfig``'s field descriptions)."""
+    from flowdet_plugin.training.config import TrainConfig
+
+    def described(field: str) -> str:
+        return _described(field, TrainConfig)
+
     train = sub.add_parser("train-detector", help="train a detector on simulator renders (seeds >= 10000)")
-    train.add_argument("--model", choices=["tiny", "complex"], required=True, help="the detector design to train")
+    train.add_argument(
+        "--model", choices=["tiny", "complex"], required=True, help=TrainConfig.model_fields["model"].description
+    )
     train.add_argument(
         "--out",
         required=True,
         help="run directory (checkpoint.pt, <model>.safetensors, training.json); rerun to resume",
     )
-    train.add_argument("--epochs", type=int, help="passes over the training images (default 12)")
-    train.add_argument("--batch-size", type=int, help="images per step (default 16)")
-    train.add_argument("--lr", type=float, help="peak learning rate of the cosine schedule (default 0.002)")
-    train.add_argument("--seeds", type=_parse_seeds, help="training seeds, 'A:B' or 'A,B' (default 10000:10010)")
-    train.add_argument("--scenarios", nargs="*", help="catalogue names (default: the whole catalogue)")
-    train.add_argument(
-        "--approach-seeds",
-        type=_parse_seeds,
-        help="one approach scene (a stopped or slow vehicle closed on from 120-190 m) per seed (default 10000:10040)",
-    )
-    train.add_argument("--init", help="start from these weights of the same design (a .safetensors path)")
-    train.add_argument("--clip-frames", type=int, help="simulation ticks per clip (default 240)")
-    train.add_argument("--frame-step", type=int, help="keep one rendered frame in this many (default 4)")
-    train.add_argument("--max-images", type=int, help="train on the first N images only (smoke runs)")
-    train.add_argument("--train-seed", type=int, default=0, help="seed of initialisation, order and augmentation")
+    train.add_argument("--epochs", type=int, help=described("epochs"))
+    train.add_argument("--batch-size", type=int, help=described("batch_size"))
+    train.add_argument("--lr", type=float, help=described("lr"))
+    train.add_argument("--seeds", type=_parse_seeds, help=described("seeds") + "; 'A:B' or 'A,B'")
+    train.add_argument("--scenarios", nargs="*", help=described("scenarios"))
+    train.add_argument("--approach-seeds", type=_parse_seeds, help=described("approach_seeds"))
+    train.add_argument("--init", help=described("init"))
+    train.add_argument("--clip-frames", type=int, help=described("clip_frames"))
+    train.add_argument("--frame-step", type=int, help=described("frame_step"))
+    train.add_argument("--max-images", type=int, help=described("max_images"))
+    train.add_argument("--train-seed", dest="seed", type=int, help=described("seed"))
     train.add_argument("--cache", default="runs/cache/detector_data", help="rendered-data cache directory")
     train.add_argument("--workers", type=int, default=0, help="render processes (default: one per core)")
     train.add_argument("--device", help="cpu or cuda (default: cuda when present)")
@@ -672,17 +684,30 @@ def _add_compare(sub, shared: argparse.ArgumentParser) -> None:
 
 
 def _add_train_policy(sub) -> None:
-    """``flowdet train-policy`` and its options."""
+    """``flowdet train-policy`` and its options (help texts: ``PolicyTrainingConfig``'s field descriptions)."""
+    from flowdet_plugin.training.reinforce_config import PolicyTrainingConfig
+
+    def described(field: str) -> str:
+        return _described(field, PolicyTrainingConfig)
+
     policy = sub.add_parser(
         "train-policy", help="train the REINFORCE baseline (Comp3) on recorded traces of training seeds"
     )
-    policy.add_argument("--scenario", default="stop_and_go", help="catalogue name or YAML path of the recorded clips")
-    policy.add_argument("--seed", type=int, action="append", required=True, help="training seed >= 10000, repeatable")
-    policy.add_argument("--frames", type=int, help="frames per recorded clip (default: the scenario's duration)")
-    policy.add_argument("--episodes", type=int, default=150, help="REINFORCE episodes over the recordings")
-    policy.add_argument("--platform-scale", type=float, help=_described("platform_scale"))
-    policy.add_argument("--V", type=float, default=DEFAULT_RUN_V, help="V of the reward V P + Q b (Table 6)")
-    policy.add_argument("--train-seed", type=int, default=0, help="seed of initialisation and sampling")
+    policy.add_argument("--scenario", help=described("scenario"))
+    policy.add_argument(
+        "--seed",
+        dest="seeds",
+        metavar="SEED",
+        type=int,
+        action="append",
+        required=True,
+        help=described("seeds") + "; repeatable",
+    )
+    policy.add_argument("--frames", type=int, help=described("frames"))
+    policy.add_argument("--episodes", type=int, help=described("episodes"))
+    policy.add_argument("--platform-scale", type=float, help=described("platform_scale"))
+    policy.add_argument("--V", type=float, help=described("V"))
+    policy.add_argument("--train-seed", dest="seed", metavar="SEED", type=int, help=described("seed"))
     policy.add_argument(
         "--out",
         default=DEFAULT_POLICY_OUT,
@@ -697,22 +722,37 @@ def _add_train_policy(sub) -> None:
     policy.set_defaults(func=_cmd_train_policy)
 
 
-def _add_sweep(sub) -> None:
+def _sweep_options() -> argparse.ArgumentParser:
+    """The options ``sweep`` and ``test-scenarios`` share (a parent parser): where the runs go."""
+    shared = argparse.ArgumentParser(add_help=False, formatter_class=HelpFormatter)
+    shared.add_argument("--backend", choices=["local", "ray"], default="local", help=BACKEND_HELP)
+    shared.add_argument("--workers", type=int, default=2, help="parallel runs")
+    shared.add_argument("--address", help="Ray cluster address (with --backend ray; default: start a local Ray)")
+    return shared
+
+
+def _add_sweep(sub, shared: argparse.ArgumentParser) -> None:
     """``flowdet sweep`` and its options."""
     sweep = sub.add_parser(
-        "sweep", help="run a sweep YAML (scenarios x seeds x policies x V ...), resumable, locally or on Ray"
+        "sweep",
+        parents=[shared],
+        help="run a sweep YAML (scenarios x seeds x policies x V ...), resumable, locally or on Ray",
     )
     sweep.add_argument("spec", help="sweep YAML (see examples/sweep_small.yaml)")
     sweep.add_argument("--out", required=True, help="results directory; rerun with the same to resume")
-    sweep.add_argument("--backend", choices=["local", "ray"], default="local", help=BACKEND_HELP)
-    sweep.add_argument("--workers", type=int, default=2, help="parallel runs (default 2)")
-    sweep.add_argument("--address", help="Ray cluster address (default: start a local Ray)")
     sweep.set_defaults(func=_cmd_sweep)
 
 
-def _add_test_scenarios(sub) -> None:
-    """``flowdet test-scenarios`` and its options."""
-    tests = sub.add_parser("test-scenarios", help="closed-loop scenario tests against their criteria; JUnit XML")
+def _add_test_scenarios(sub, shared: argparse.ArgumentParser) -> None:
+    """``flowdet test-scenarios`` and its options (help texts: ``SweepSpec``'s and ``RunConfig``'s fields)."""
+    from flowdet_plugin.sweep.spec import SweepSpec
+
+    def described(field: str) -> str:
+        return _described(field, SweepSpec)
+
+    tests = sub.add_parser(
+        "test-scenarios", parents=[shared], help="closed-loop scenario tests against their criteria; JUnit XML"
+    )
     tests.add_argument(
         "scenarios",
         nargs="*",
@@ -730,25 +770,16 @@ def _add_test_scenarios(sub) -> None:
         help="a suite's perception conditions: ground_truth, ground_truth_delayed[:POLICY], none or a policy "
         "(default: the default policy)",
     )
-    tests.add_argument("--address", help="Ray cluster address (with --backend ray; default: start a local Ray)")
-    tests.add_argument(
-        "--seed", type=int, action="append", help="held-out seed, repeatable (default: each scenario's own)"
-    )
-    tests.add_argument(
-        "--policy",
-        action="append",
-        help="a policy as in run (lyapunov, an action alone...); repeatable (default lyapunov)",
-    )
+    tests.add_argument("--seed", type=int, action="append", help=described("seeds") + "; repeatable")
+    tests.add_argument("--policy", action="append", help=described("policies") + "; repeatable")
     tests.add_argument("--actions", choices=ACTION_SET_NAMES, default=DEFAULT_ACTION_SET, help=_described("actions"))
-    tests.add_argument("--frames", type=int, help="frames per run (default: each scenario's duration)")
+    tests.add_argument("--frames", type=int, help=described("frames"))
     tests.add_argument("--fps", type=float, help=_described("fps"))
     tests.add_argument(
         "--scheduler", action="append", choices=SCHEDULERS, help=_described("scheduler") + "; repeatable"
     )
     tests.add_argument("--compute", choices=COMPUTE_PROFILES, help=_described("compute"))
     tests.add_argument("--platform", choices=PLATFORM_CHOICES, default="measured-here", help=_described("platform"))
-    tests.add_argument("--backend", choices=["local", "ray"], default="local", help=BACKEND_HELP)
-    tests.add_argument("--workers", type=int, default=2, help="parallel runs")
     tests.add_argument("--out", default="runs/scenario_tests", help="junit.xml, aggregate.md and one folder per run")
     tests.set_defaults(func=_cmd_test_scenarios)
 
@@ -823,8 +854,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(sub, shared)
     _add_compare(sub, shared)
     _add_train_policy(sub)
-    _add_sweep(sub)
-    _add_test_scenarios(sub)
+    runs = _sweep_options()
+    _add_sweep(sub, runs)
+    _add_test_scenarios(sub, runs)
     _add_experiment(sub)
     _add_report(sub)
     return parser

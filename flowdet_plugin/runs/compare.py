@@ -19,7 +19,7 @@ from flowdet_plugin.replays.recording import record_frames
 from flowdet_plugin.replays.scoring import score_policies
 from flowdet_plugin.runs.config import CompareConfig
 from flowdet_plugin.runs.run import announce_compute
-from flowdet_plugin.selection.config import default_V
+from flowdet_plugin.selection.config import DEFAULT_POLICY, default_V
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, in_force, operating_setup
 from flowdet_plugin.selection.registry import POLICIES
 from flowdet_plugin.selection.replay import replay
@@ -36,7 +36,7 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     fps = info.fps
     compute = cfg.compute_for(info)
     setup = operating_setup(
-        fps, V=cfg.V_used, platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions
+        fps, V=cfg.V_for(DEFAULT_POLICY), platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions
     )
     selection, profile, point = setup.selection, setup.profile, setup.point
     announce(point)

@@ -1,10 +1,12 @@
-"""What ``flowdet run`` and ``flowdet compare`` do (``RunConfig``, ``CompareConfig``), validated; their
-field descriptions are the command line's help texts. Importing it loads no simulator, renderer or
-detector."""
+"""What ``flowdet run`` and ``flowdet compare`` do, validated: ``PerceptionSettings`` (what both read: the
+frames, the action set, the queue, the forecaster), ``RunConfig`` (one policy, on any frame source) and
+``CompareConfig`` (many policies on frames with ground truth). Their field descriptions are the command
+line's help texts. Importing it loads no simulator, renderer or detector."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import ClassVar
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -20,28 +22,22 @@ from scenarios.compute import ComputeName, ComputeSpec, compute_of
 from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
 
-SOURCE_FIELDS = ("clip", "video_file", "images")  # RunConfig's frame sources other than a render
 
-
-class RunConfig(BaseModel):
-    """What ``flowdet run`` does; every field has an embedded default."""
+class PerceptionSettings(BaseModel):
+    """What ``run`` and ``compare`` both read: the frames, the action set, the queue and the forecaster; every
+    field has an embedded default."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    sources: ClassVar[tuple[str, ...]] = ("clip",)  # the fields naming frames other than a render
     scenario: str = Field(default="stop_and_go", description="catalogue name or YAML path")
     seed: int | None = Field(
         default=None, ge=0, le=EVAL_SEED_MAX, description="held-out seed (default: the scenario's)"
     )
     frames: int | None = Field(default=None, gt=0, description="frames to run (default: the scenario's duration)")
-    policy: str = DEFAULT_POLICY
     actions: ActionSetName = Field(
         default=DEFAULT_ACTION_SET,
         description="action set: paper (odn, hybrid: the paper's pair), sizes (odn at 320x192, 480x288, 640x384 and "
         "800x480) or full (the sizes, hybrid and complex); selection/action_sets.py",
-    )
-    latency: LatencySource = Field(
-        default="model",
-        description="latency charged to the queue: model (the calibrated profile: reproducible) or measured (this "
-        "machine's wall clock)",
     )
     scheduler: SchedulerName = Field(
         default=DEFAULT_SCHEDULER,
@@ -82,7 +78,6 @@ class RunConfig(BaseModel):
         description="latency profile: measured-here (this machine, scaled to the camera), paper-cpu (ODN 67 ms, "
         "Hybrid 133 ms) or paper-gpu (55 / 83 ms)",
     )
-    video: bool = True
     render_process: bool = Field(
         default=True,
         description="simulate and render in a second process, a few frames ahead of perception (the same outputs, "
@@ -97,12 +92,10 @@ class RunConfig(BaseModel):
         default=None,
         description="a folder `flowdet render` wrote: run on its frames and ground truth instead of rendering",
     )
-    video_file: str | None = Field(default=None, description="a video file: frames without ground truth")
-    images: str | None = Field(default=None, description="a folder of images: frames without ground truth")
 
     @model_validator(mode="after")
-    def _one_source(self) -> RunConfig:
-        given = [k for k in SOURCE_FIELDS if getattr(self, k) is not None]
+    def _one_source(self) -> PerceptionSettings:
+        given = [k for k in self.sources if getattr(self, k) is not None]
         if len(given) > 1:
             raise ValueError(f"give one frame source, not {' and '.join(given)}")
         fixed = {"clip": ("seed", "size", "fps"), "video_file": ("seed", "size"), "images": ("seed", "size")}
@@ -115,16 +108,14 @@ class RunConfig(BaseModel):
 
     def inputs(self) -> list[Path]:
         """The files or folders the frames are read from (none for a render)."""
-        return [Path(getattr(self, k)) for k in SOURCE_FIELDS if getattr(self, k) is not None]
+        return [Path(getattr(self, k)) for k in self.sources if getattr(self, k) is not None]
 
     def frame_source(self):
         """The frames to run on, and what the run records of them (``FrameSourceInfo``)."""
         from flowdet_plugin.sources.choice import open_frames  # the simulator's imports, only when run
 
         return open_frames(
-            clip=self.clip,
-            video_file=self.video_file,
-            images=self.images,
+            **{k: getattr(self, k) for k in self.sources},
             scenario=self.scenario_spec,
             seed=self.seed,
             frames=self.frames,
@@ -137,10 +128,9 @@ class RunConfig(BaseModel):
         ``info``: the frames' ``FrameSourceInfo``)."""
         return info.compute if self.compute is None else compute_of(self.compute)
 
-    @property
-    def V_used(self) -> float:
-        """V as given, else the policy's default (``selection.config.default_V``)."""
-        return default_V(self.policy) if self.V is None else self.V
+    def V_for(self, policy: str) -> float:
+        """V as given, else ``policy``'s default (``selection.config.default_V``)."""
+        return default_V(policy) if self.V is None else self.V
 
     def scenario_spec(self) -> ScenarioSpec:
         """The scenario, with the camera size and frame rate replaced where ``size`` / ``fps`` are given."""
@@ -153,8 +143,30 @@ class RunConfig(BaseModel):
         return spec.with_overrides(camera=camera) if camera else spec
 
 
-class CompareConfig(RunConfig):
-    """A run's settings plus the policies to compare (the latency source is always ``model``)."""
+class RunConfig(PerceptionSettings):
+    """What ``flowdet run`` does: one policy, on a render, a clip, a video or images."""
+
+    sources: ClassVar[tuple[str, ...]] = ("clip", "video_file", "images")
+
+    policy: str = Field(default=DEFAULT_POLICY, description="the policy choosing each frame's action")
+    latency: LatencySource = Field(
+        default="model",
+        description="latency charged to the queue: model (the calibrated profile: reproducible) or measured (this "
+        "machine's wall clock)",
+    )
+    video: bool = Field(default=True, description="write annotated.mp4")
+    video_file: str | None = Field(default=None, description="a video file: frames without ground truth")
+    images: str | None = Field(default=None, description="a folder of images: frames without ground truth")
+
+    @property
+    def V_used(self) -> float:
+        """V as given, else the policy's default."""
+        return self.V_for(self.policy)
+
+
+class CompareConfig(PerceptionSettings):
+    """The policies to compare on one recording of frames with ground truth (a render or a clip), charged
+    the model latency."""
 
     policies: list[str] | None = Field(
         default=None,

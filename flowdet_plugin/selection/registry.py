@@ -6,7 +6,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 from flowdet_plugin.selection.config import Action, DppWeights
-from flowdet_plugin.selection.reinforce import ReinforceSelector, load_policy
 from flowdet_plugin.selection.selectors import (
     FixedSelector,
     FunctionLyapunovSelector,
@@ -18,6 +17,8 @@ from flowdet_plugin.selection.selectors import (
 
 
 def _reinforce(actions: Sequence[Action], weights: DppWeights) -> Selector:
+    from flowdet_plugin.selection.reinforce import ReinforceSelector, load_policy  # torch, only when chosen
+
     return ReinforceSelector(actions, weights, load_policy(actions=len(actions)))
 
 

@@ -5,7 +5,7 @@ where a_hat[t] is the action with the highest run-time P_hat (the paper leaves a
 state that must be known before alpha[t] is chosen). Q and V enter as log(1 + x) so that the net
 sees them on a unit scale. Network: 10x128 + ReLU, 128x128 + ReLU, 128x2 (+ ReLU, as printed),
 softmax; Adam, lr 2e-4; reward r_t = V * P(a[t]) + Q[t] * b(a[t]). Training replays recorded
-outcomes (``reinforce_training.py``), so every episode sees the same frames; evaluation is greedy.
+outcomes (``training/reinforce.py``), so every episode sees the same frames; evaluation is greedy.
 """
 
 from __future__ import annotations

@@ -45,8 +45,8 @@ class FrameSourceInfo:
 def open_frames(
     *,
     clip: str | None,
-    video_file: str | None,
-    images: str | None,
+    video_file: str | None = None,
+    images: str | None = None,
     scenario: Callable[[], ScenarioSpec],
     seed: int | None,
     frames: int | None,

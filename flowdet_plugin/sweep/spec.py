@@ -47,15 +47,21 @@ class SweepSpec(BaseModel):
     name: str = Field(min_length=1)
     kind: Literal["run", "closed_loop"] = "run"
     scenarios: list[str] = Field(min_length=1)
-    seeds: list[int] | None = Field(default=None, min_length=1, description="null: each scenario's own seed")
-    policies: list[str] = Field(default_factory=lambda: [DEFAULT_POLICY], min_length=1)
+    seeds: list[int] | None = Field(
+        default=None, min_length=1, description="held-out seeds < 10000 (default: each scenario's own)"
+    )
+    policies: list[str] = Field(
+        default_factory=lambda: [DEFAULT_POLICY],
+        min_length=1,
+        description="policies as in run: a rule (lyapunov, lyapunov_timely, ...) or an action of the set alone",
+    )
     V: list[float | None] = Field(
         default_factory=lambda: [None], min_length=1, description="null: each policy's default V"
     )
     platform_scale: list[float | None] = Field(
         default_factory=lambda: [None], min_length=1, description="null: follows the camera fps"
     )
-    frames: int | None = Field(default=None, gt=0)
+    frames: int | None = Field(default=None, gt=0, description="frames per run (default: each scenario's duration)")
     size: CameraSize | None = None
     fps: float | None = Field(
         default=None, gt=0.0, le=120.0, description="camera frames per second instead of the scenario's"

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from flowdet_plugin.common.file_digest import file_digest
 from flowdet_plugin.common.machine import machine_info
@@ -30,58 +29,9 @@ from flowdet_plugin.detectors.weights import load_network, read_metadata, save_w
 from flowdet_plugin.export.staging import output_lock, resumable_output_dir
 from flowdet_plugin.scoring.coco_format import CATEGORIES
 from flowdet_plugin.training.augment import AugmentConfig, augment
-from flowdet_plugin.training.data import DataPlan, build_training_data
+from flowdet_plugin.training.config import DATA_IMAGE_SIZE, TrainConfig
+from flowdet_plugin.training.data import build_training_data
 from flowdet_plugin.training.loss import detection_loss
-from scenarios.seeds import TRAIN_SEED_MIN
-
-DATA_IMAGE_SIZE = (640, 384)  # (w, h) [px] the stored training images: the default camera
-
-
-class TrainConfig(BaseModel):
-    """Training run settings (validated; unknown fields are errors)."""
-
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-
-    model: str = Field("tiny", description="registered design: tiny | complex")
-    scenarios: tuple[str, ...] = Field(
-        ("cruise", "dense_traffic", "jam", "lead_brake", "roundabout", "stop_and_go"), description="the whole catalogue"
-    )
-    seeds: tuple[int, ...] = Field(tuple(range(10000, 10010)), description="training seeds, all >= 10000")
-    approach_seeds: tuple[int, ...] = Field(
-        tuple(range(10000, 10040)), description="one approach scene (training/approach.py) per seed, all >= 10000"
-    )
-    approach_frame_step: int = Field(3, ge=1, description="keep one approach frame in this many")
-    init: str | None = Field(None, description="weights of the same design to start from (path)")
-    init_sha256: str | None = Field(None, description="the init file's digest (set by train_detector)")
-    clip_frames: int = Field(240, gt=0, description="simulation ticks per clip")
-    frame_step: int = Field(4, ge=1, description="keep one frame in this many")
-    epochs: int = Field(12, gt=0)
-    batch_size: int = Field(16, gt=0)
-    lr: float = Field(2e-3, gt=0)
-    weight_decay: float = Field(5e-4, ge=0)
-    warmup_steps: int = Field(200, ge=0)
-    ema_decay: float = Field(0.998, gt=0, lt=1)
-    seed: int = 0
-    max_images: int | None = Field(None, gt=0, description="use only the first N images (smoke runs)")
-
-    @field_validator("seeds", "approach_seeds")
-    @classmethod
-    def _training_seeds(cls, seeds: tuple[int, ...]) -> tuple[int, ...]:
-        if seeds and min(seeds) < TRAIN_SEED_MIN:
-            raise ValueError(f"detector training uses seeds >= {TRAIN_SEED_MIN} (docs/design.md §3)")
-        return seeds
-
-    def data_plan(self) -> DataPlan:
-        """Which clips and approach scenes to render for this run, stored at ``DATA_IMAGE_SIZE``."""
-        return DataPlan(
-            scenarios=tuple(self.scenarios),
-            seeds=tuple(self.seeds),
-            frames=self.clip_frames,
-            frame_step=self.frame_step,
-            image_size=DATA_IMAGE_SIZE,
-            approach_seeds=tuple(self.approach_seeds),
-            approach_frame_step=self.approach_frame_step,
-        )
 
 
 def fit_anchors(wh: np.ndarray, count: int, seed: int = 0, *, iterations: int = 30) -> np.ndarray:

@@ -47,3 +47,31 @@ def test_a_closed_pipe_ends_the_command_quietly():
         text=True,
     )
     assert len(done.stdout) == 10 and "Traceback" not in done.stderr and "BrokenPipe" not in done.stderr
+
+
+def test_the_help_loads_no_torch():
+    """`flowdet --help` and the parser of every command read the configs' descriptions without torch (1.5 s)."""
+    code = "import sys\nfrom flowdet_plugin.cli import build_parser\nbuild_parser()\nprint('torch' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout.strip().splitlines()[-1] == "False"
+
+
+def test_config_backed_options_take_their_help_from_the_field_description():
+    from flowdet_plugin.runs.config import RunConfig
+    from flowdet_plugin.sweep.spec import SweepSpec
+    from flowdet_plugin.training.config import TrainConfig
+    from flowdet_plugin.training.reinforce_config import PolicyTrainingConfig
+
+    commands = _subparsers(build_parser())
+    cases = [  # the option, the config field it fills, and the default the help must state
+        ("run", "--scheduler", RunConfig, "scheduler", "(default fifo)"),
+        ("train-detector", "--lr", TrainConfig, "lr", "(default 0.002)"),
+        ("train-detector", "--seeds", TrainConfig, "seeds", "(default 10000:10010)"),
+        ("train-detector", "--train-seed", TrainConfig, "seed", "(default 0)"),
+        ("train-policy", "--episodes", PolicyTrainingConfig, "episodes", "(default 150)"),
+        ("test-scenarios", "--seed", SweepSpec, "seeds", "(default: each scenario's own)"),
+    ]
+    for command, option, model, field, default in cases:
+        action = next(a for a in commands[command]._actions if option in a.option_strings)
+        assert action.help.startswith(model.model_fields[field].description), (command, option)
+        assert default in action.help, (command, option, action.help)
