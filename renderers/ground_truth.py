@@ -101,6 +101,31 @@ def _relative_motion(
     return distance, range_rate, rel_ego
 
 
+def _clipped_projection(polygons: list[np.ndarray], w: int, h: int):
+    """The projected parts' box clipped to the image [px] and the share of it cut off (truncation); None
+    when nothing of it is inside."""
+    allpts = np.concatenate(polygons)
+    ux0, uy0 = allpts.min(axis=0)
+    ux1, uy1 = allpts.max(axis=0)
+    ax0, ay0, ax1, ay1 = max(ux0, 0.0), max(uy0, 0.0), min(ux1, float(w)), min(uy1, float(h))
+    if ax1 <= ax0 or ay1 <= ay0:
+        return None
+    unclipped_area = (ux1 - ux0) * (uy1 - uy0)
+    return (ax0, ay0, ax1, ay1), 1.0 - (ax1 - ax0) * (ay1 - ay0) / max(unclipped_area, 1e-9)
+
+
+def _visible_box(instance_ids: np.ndarray, track_id: int, ibox: tuple[int, int, int, int], *, visible: int, size):
+    """The box [px] of a vehicle's ``visible`` mask pixels, searched near its projected box ``ibox`` first
+    (``size``: the image's (w, h) [px])."""
+    w, h = size
+    x0, y0, x1, y1 = max(ibox[0] - 2, 0), max(ibox[1] - 2, 0), min(ibox[2] + 2, w), min(ibox[3] + 2, h)
+    rows, cols = np.nonzero(instance_ids[y0:y1, x0:x1] == track_id)
+    if len(rows) == visible:
+        return (float(x0 + cols.min()), float(y0 + rows.min()), float(x0 + cols.max() + 1), float(y0 + rows.max() + 1))
+    rows, cols = np.nonzero(instance_ids == track_id)  # mask pixels outside the projected box: trust the mask
+    return (float(cols.min()), float(rows.min()), float(cols.max() + 1), float(rows.max() + 1))
+
+
 def extract_ground_truth(
     camera: CameraModel,
     ego: EgoState,
@@ -110,8 +135,6 @@ def extract_ground_truth(
     floors: IgnoreFloors = IgnoreFloors(),
 ) -> list[GroundTruthObject]:
     """Ground-truth objects for every vehicle inside the camera frustum, nearest first."""
-    # Longer than 60 lines: one pass over the frame's vehicles, each field of an object computed from the one before
-    # (mask box, projection, visibility, truncation).
     w, h = camera.width, camera.height
     ids = instance_ids.ravel()
     counts = np.bincount(ids[ids >= 0]) if np.any(ids >= 0) else np.zeros(0, dtype=np.int64)
@@ -124,33 +147,18 @@ def extract_ground_truth(
         polygons = project_parts(camera, vehicle, world_to_camera)
         if not polygons:
             continue
-        allpts = np.concatenate(polygons)
-        ux0, uy0 = allpts.min(axis=0)
-        ux1, uy1 = allpts.max(axis=0)
-        ax0, ay0, ax1, ay1 = max(ux0, 0.0), max(uy0, 0.0), min(ux1, float(w)), min(uy1, float(h))
-        if ax1 <= ax0 or ay1 <= ay0:
+        clipped = _clipped_projection(polygons, w, h)
+        if clipped is None:
             continue  # outside the frustum
-        unclipped_area = (ux1 - ux0) * (uy1 - uy0)
-        truncation = 1.0 - (ax1 - ax0) * (ay1 - ay0) / max(unclipped_area, 1e-9)
+        (ax0, ay0, ax1, ay1), truncation = clipped
         ibox = (int(np.floor(ax0)), int(np.floor(ay0)), int(np.ceil(ax1)), int(np.ceil(ay1)))
         ids_in_box = instance_ids[ibox[1] : ibox[3], ibox[0] : ibox[2]]
         others = (ids_in_box >= 0) & (ids_in_box != vehicle.track_id)
         occluded = int(np.count_nonzero(_silhouette_mask(polygons, ibox) & others)) if others.any() else 0
         visible = int(counts[vehicle.track_id]) if vehicle.track_id < len(counts) else 0
-        visible_box = None
-        if visible:
-            x0, y0, x1, y1 = max(ibox[0] - 2, 0), max(ibox[1] - 2, 0), min(ibox[2] + 2, w), min(ibox[3] + 2, h)
-            rows, cols = np.nonzero(instance_ids[y0:y1, x0:x1] == vehicle.track_id)
-            if len(rows) == visible:
-                visible_box = (
-                    float(x0 + cols.min()),
-                    float(y0 + rows.min()),
-                    float(x0 + cols.max() + 1),
-                    float(y0 + rows.max() + 1),
-                )
-            else:  # mask pixels outside the projected box: trust the mask
-                rows, cols = np.nonzero(instance_ids == vehicle.track_id)
-                visible_box = (float(cols.min()), float(rows.min()), float(cols.max() + 1), float(rows.max() + 1))
+        visible_box = (
+            _visible_box(instance_ids, vehicle.track_id, ibox, visible=visible, size=(w, h)) if visible else None
+        )
         # Silhouette pixels covered by another vehicle are occluded; comparing against the
         # silhouette's own area would mistake TinyRenderer's ~0.5 px edge imprecision for occlusion.
         visible_fraction = visible / (visible + occluded) if visible + occluded else 0.0

@@ -185,22 +185,7 @@ def _map_bars(run: ShadowRun, scores: dict, subsets: list[str]):
 
 def table5(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
     """Table 5 (counts, TPR, recall) per regime, the paper's claims recomputed, and a P-R scatter."""
-    # Longer than 60 lines: one Markdown table per regime, written top to bottom.
     subsets = _subsets(scores)
-    kinds = ("odn", "hybrid", "odn_uniform", "odn_same_mean", "oracle_cells", "oracle_centre_cells")
-    header = [
-        "system",
-        "frames",
-        "total",
-        "correct",
-        "false",
-        "overlapped",
-        "ignored",
-        "TPR",
-        "precision",
-        "recall",
-        "detections / frame",
-    ]
     md = [
         "# Table 5: detection counts of ODN and Hybrid, from ground truth",
         "",
@@ -214,32 +199,7 @@ def table5(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
         "",
     ]
     for regime in subsets:
-        md += [f"## {regime}", ""]
-        rows = []
-        for model in run.config.models:
-            for label in _ordered(run, model, kinds):
-                if scores[label]["kind"] in ("hybrid", "odn_same_mean") and scores[label]["ofen"] not in (
-                    realtime_ofen(run),
-                    "ground_truth",
-                ):
-                    continue  # the Markdown keeps the real-time and the oracle OFEN; the JSON has all
-                e = scores[label][regime]
-                rows.append(
-                    [
-                        label,
-                        e["frames"],
-                        e["detections"],
-                        e["correct"],
-                        e["false"],
-                        e["overlapped"],
-                        e["ignored"],
-                        e["tpr"],
-                        e["precision"],
-                        e["recall"],
-                        e["detections_per_frame"],
-                    ]
-                )
-        md += [markdown_table(header, rows), ""]
+        md += [f"## {regime}", "", markdown_table(TABLE5_HEADER, _count_rows(run, scores, regime)), ""]
     claims = paper_claims(run, scores, subsets)
     md += [
         f"## The paper's claims, recomputed (Hybrid with {realtime_ofen(run)} vs ODN at the same c_th)",
@@ -253,6 +213,39 @@ def table5(run: ShadowRun, scores: dict) -> tuple[dict, str, dict]:
         "claims": claims,
     }
     return data, "\n".join(md), {"precision_recall": _pr_scatter(run, scores, subsets)}
+
+
+TABLE5_SYSTEMS = ("odn", "hybrid", "odn_uniform", "odn_same_mean", "oracle_cells", "oracle_centre_cells")
+TABLE5_HEADER = [
+    "system",
+    "frames",
+    "total",
+    "correct",
+    "false",
+    "overlapped",
+    "ignored",
+    "TPR",
+    "precision",
+    "recall",
+    "detections / frame",
+]
+
+
+def _count_rows(run: ShadowRun, scores: dict, regime: str) -> list[list]:
+    """Table 5's rows of one regime: each model's systems, Hybrid and its same-mean control only with the
+    real-time and the oracle OFEN (the JSON has all)."""
+    rows = []
+    for model in run.config.models:
+        for label in _ordered(run, model, TABLE5_SYSTEMS):
+            if scores[label]["kind"] in ("hybrid", "odn_same_mean") and scores[label]["ofen"] not in (
+                realtime_ofen(run),
+                "ground_truth",
+            ):
+                continue
+            e = scores[label][regime]
+            keys = ("frames", "detections", "correct", "false", "overlapped", "ignored", "tpr", "precision", "recall")
+            rows.append([label, *(e[k] for k in keys), e["detections_per_frame"]])
+    return rows
 
 
 def _change(new, old, relative: bool):

@@ -218,8 +218,27 @@ def _pooled(cfg: StreamingConfig, runs: list[dict]) -> dict:
     return pooled
 
 
+HEADER = [
+    "fps",
+    "policy",
+    "recall",
+    "precision",
+    "timely recall",
+    "timely precision",
+    "sAP50",
+    *(f"sAP50 {r}" for r in REGIMES),
+    "miss",
+    "mean lag [frames]",
+    "Q mean",
+    "Q max",
+    "Hybrid share",
+    "skipped",
+    "timely found / ceiling",
+]  # streaming.md's columns: one row per frame rate and policy
+
+
 def _markdown(cfg: StreamingConfig, pooled: dict) -> str:
-    # Longer than 60 lines: one Markdown page written top to bottom, a table per scheduler.
+    """streaming.md: the clips and what the columns count, then a table and the timely ceilings per scheduler."""
     clips = ", ".join(f"{c.scenario} seed {c.seed}" for c in cfg.clips)
     lines = [
         "# Streaming scores per scheduler",
@@ -230,44 +249,12 @@ def _markdown(cfg: StreamingConfig, pooled: dict) -> str:
         "every frame (a frame with no result yet is a miss). `odn_uniform`: ODN alone at c_th / (1 + e) = "
         f"{UNIFORM_C_TH:.3f}, the control for Hybrid's lower thresholds (its timely ceiling is not the pair's).",
     ]
-    header = [
-        "fps",
-        "policy",
-        "recall",
-        "precision",
-        "timely recall",
-        "timely precision",
-        "sAP50",
-        *(f"sAP50 {r}" for r in REGIMES),
-        "miss",
-        "mean lag [frames]",
-        "Q mean",
-        "Q max",
-        "Hybrid share",
-        "skipped",
-        "timely found / ceiling",
-    ]
     for scheduler, by_fps in pooled.items():
-        rows = []
-        for fps, entry in by_fps.items():
-            c = entry["ceiling"]
-            for policy, row in entry["policies"].items():
-                o = row["overall"]
-                rows.append(
-                    [
-                        f"{float(fps):g}",
-                        policy,
-                        *(fmt(o[k]) for k in ("recall", "precision", "timely_recall", "timely_precision", "sAP50")),
-                        *(fmt(row[r]["sAP50"]) if r in row else "–" for r in REGIMES),
-                        fmt(o["miss"], 1),
-                        fmt(o["mean_lag_frames"], 2),
-                        fmt(o["Q_mean"], 2),
-                        fmt(o["Q_max"], 2),
-                        fmt(row["hybrid_share"], 2),
-                        str(row["skipped_frames"]),
-                        f"{row['timely_found']} / {c['upper']:.0f} = {fmt(row['of_ceiling'])}",
-                    ]
-                )
+        rows = [
+            _row(fps, policy, row, entry["ceiling"])
+            for fps, entry in by_fps.items()
+            for policy, row in entry["policies"].items()
+        ]
         ceilings = "; ".join(
             f"{float(fps):g} fps: bound {e['ceiling']['upper']:.0f}, a real schedule {e['ceiling']['achieved']:.0f}"
             for fps, e in by_fps.items()
@@ -276,11 +263,29 @@ def _markdown(cfg: StreamingConfig, pooled: dict) -> str:
             "",
             f"## Scheduler `{scheduler}`",
             "",
-            markdown_table(header, rows),
+            markdown_table(HEADER, rows),
             "",
             f"Timely ceiling: {ceilings}.",
         ]
     return "\n".join(lines) + "\n"
+
+
+def _row(fps: str, policy: str, row: dict, ceiling: dict) -> list[str]:
+    """One policy's cells at one frame rate (``HEADER``'s columns)."""
+    o = row["overall"]
+    return [
+        f"{float(fps):g}",
+        policy,
+        *(fmt(o[k]) for k in ("recall", "precision", "timely_recall", "timely_precision", "sAP50")),
+        *(fmt(row[r]["sAP50"]) if r in row else "–" for r in REGIMES),
+        fmt(o["miss"], 1),
+        fmt(o["mean_lag_frames"], 2),
+        fmt(o["Q_mean"], 2),
+        fmt(o["Q_max"], 2),
+        fmt(row["hybrid_share"], 2),
+        str(row["skipped_frames"]),
+        f"{row['timely_found']} / {ceiling['upper']:.0f} = {fmt(row['of_ceiling'])}",
+    ]
 
 
 def _regime_figure(cfg: StreamingConfig, pooled: dict):

@@ -153,7 +153,7 @@ def stress(cfg: StressConfig) -> tuple[dict, str, dict]:
 
 
 def _stress_md(cfg: StressConfig, platform_scale: float, levels: list[dict], names: list[str]) -> str:
-    # Longer than 60 lines: one Markdown page written top to bottom.
+    """stress.md: the stages' median costs per traffic density, then each policy's queue at each density."""
     stage = markdown_table(
         [
             "vehicles",
@@ -177,45 +177,35 @@ def _stress_md(cfg: StressConfig, platform_scale: float, levels: list[dict], nam
             for lv in levels
         ],
     )
-    rows = []
-    for lv in levels:
-        for policy, by in lv["policies"].items():
-            for source, r in by.items():
-                rows.append(
-                    [
-                        lv["vehicles"],
-                        policy,
-                        source,
-                        r["queue_mean"],
-                        r["queue_max"],
-                        r["queue_slope"],
-                        "yes" if r["stable"] else "**no**",
-                        r["switch_rate"],
-                        r["hybrid_share"],
-                        r["timely_recall"]["overall"],
-                    ]
-                )
-    policies = markdown_table(
-        [
-            "vehicles",
-            "policy",
-            "latency",
-            "Q mean",
-            "Q max",
-            "Q growth / frame",
-            "stable",
-            "switch rate",
-            "Hybrid share",
-            "timely recall",
-        ],
-        rows,
-    )
     return (
         f"# Stress: {cfg.scenario} seed {cfg.seed}, {cfg.frames} frames per level, platform scale {platform_scale:g}, "
         f"V = {cfg.V}\n\n## Stages (medians)\n\n{stage}\n\n"
         "## Policies (latency: model = calibrated profile; measured = this run's time per action x the "
-        f"scale)\n\n{policies}\n"
+        f"scale)\n\n{_policy_table(levels)}\n"
     )
+
+
+def _policy_table(levels: list[dict]) -> str:
+    """Each policy's queue, switching and timely recall per density and latency source."""
+    header = ["vehicles", "policy", "latency", "Q mean", "Q max", "Q growth / frame", "stable", "switch rate"]
+    rows = [
+        [
+            lv["vehicles"],
+            policy,
+            source,
+            r["queue_mean"],
+            r["queue_max"],
+            r["queue_slope"],
+            "yes" if r["stable"] else "**no**",
+            r["switch_rate"],
+            r["hybrid_share"],
+            r["timely_recall"]["overall"],
+        ]
+        for lv in levels
+        for policy, by in lv["policies"].items()
+        for source, r in by.items()
+    ]
+    return markdown_table([*header, "Hybrid share", "timely recall"], rows)
 
 
 def _stress_fig(cfg: StressConfig, levels: list[dict]):

@@ -271,7 +271,6 @@ def _sap(metrics: dict, kind: str, regime: str = "overall") -> float | None:
 def markdown(cfg: SwitchingConfig, data: dict) -> str:
     """switching.md: per condition, sAP50 tables per forecaster, each rule against its set's best fixed action,
     and the timely ceilings."""
-    # Longer than 60 lines: one Markdown page written top to bottom, a section per condition.
     clips = ", ".join(f"{c.scenario} seed {c.seed}" for c in cfg.clips)
     lines = [
         "# Switching over actions that differ in what they see and when",
@@ -283,75 +282,16 @@ def markdown(cfg: SwitchingConfig, data: dict) -> str:
         f"{UNIFORM_C_TH:.3f} (the control for Hybrid's lower thresholds). Forecast: the consumer's (none, flow, "
         "kalman), charged after a result arrives, never to the detector's queue.",
     ]
-    regimes_cols = [f"sAP50 {r}" for r in REGIMES]
     for key, entry in data.items():
         scheduler, compute = key.split(", ")
         lines += ["", f"## Scheduler `{scheduler}`, compute `{compute}`"]
         for kind in cfg.forecasters:
-            rows = []
-            for name, m in entry["fixed"].items():
-                rows.append(
-                    [name, "fixed", fmt(_sap(m, kind)), *(fmt(_sap(m, kind, r)) for r in REGIMES), fmt(m["Q_max"], 1)]
-                )
-            for set_name, s in entry["sets"].items():
-                for rule, m in s["rules"].items():
-                    rows.append(
-                        [
-                            f"{rule} ({set_name})",
-                            f"best fixed {s['best_fixed'][kind]}",
-                            fmt(_sap(m, kind)),
-                            *(fmt(_sap(m, kind, r)) for r in REGIMES),
-                            fmt(m["Q_max"], 1),
-                        ]
-                    )
-            lines += [
-                "",
-                f"### sAP50, forecast `{kind}`",
-                "",
-                markdown_table(["policy", "kind", "sAP50", *regimes_cols, "Q max"], rows),
-            ]
-        rows = []
-        for set_name, s in entry["sets"].items():
-            for rule, m in s["rules"].items():
-                for kind in cfg.forecasters:
-                    best = entry["fixed"][s["best_fixed"][kind]]
-                    margin = [
-                        None
-                        if _sap(m, kind, r) is None or _sap(best, kind, r) is None
-                        else round(_sap(m, kind, r) - _sap(best, kind, r), 4)
-                        for r in ("overall", *REGIMES)
-                    ]
-                    stopped = m["forecast"][kind].get("stopped", {})
-                    rows.append(
-                        [
-                            set_name,
-                            rule,
-                            kind,
-                            s["best_fixed"][kind],
-                            *(fmt(v) for v in margin),
-                            fmt(stopped.get("timely_recall")),
-                            fmt(stopped.get("timely_precision")),
-                            fmt(m["of_ceiling"]),
-                        ]
-                    )
+            lines += ["", f"### sAP50, forecast `{kind}`", "", _sap_table(entry, kind)]
         lines += [
             "",
             "### Against the best fixed action of the set (sAP50 points: rule - best fixed)",
             "",
-            markdown_table(
-                [
-                    "set",
-                    "rule",
-                    "forecast",
-                    "best fixed",
-                    "overall",
-                    *REGIMES,
-                    "timely R stopped",
-                    "timely P stopped",
-                    "timely found / ceiling",
-                ],
-                rows,
-            ),
+            _margin_table(entry, cfg.forecasters),
         ]
         ceilings = "; ".join(
             f"{n}: bound {s['ceiling']['upper']:.0f}, a real schedule {s['ceiling']['achieved']:.0f}, fixed actions "
@@ -360,6 +300,51 @@ def markdown(cfg: SwitchingConfig, data: dict) -> str:
         )
         lines += ["", f"Timely ceiling (vehicles found timely, summed over the clips): {ceilings}."]
     return "\n".join(lines) + "\n"
+
+
+def _sap_table(entry: dict, kind: str) -> str:
+    """One condition's sAP50 (overall and per regime) and Q max of every fixed action and rule, forecast ``kind``."""
+
+    def row(name: str, label: str, m: dict) -> list:
+        return [name, label, fmt(_sap(m, kind)), *(fmt(_sap(m, kind, r)) for r in REGIMES), fmt(m["Q_max"], 1)]
+
+    rows = [row(name, "fixed", m) for name, m in entry["fixed"].items()]
+    for set_name, s in entry["sets"].items():
+        rows += [
+            row(f"{rule} ({set_name})", f"best fixed {s['best_fixed'][kind]}", m) for rule, m in s["rules"].items()
+        ]
+    return markdown_table(["policy", "kind", "sAP50", *(f"sAP50 {r}" for r in REGIMES), "Q max"], rows)
+
+
+def _margin_table(entry: dict, forecasters) -> str:
+    """Each rule minus its set's best fixed action (sAP50 points, overall and per regime), with its stopped-ego
+    timely recall and precision and its share of the timely ceiling."""
+    rows = []
+    for set_name, s in entry["sets"].items():
+        for rule, m in s["rules"].items():
+            for kind in forecasters:
+                best = entry["fixed"][s["best_fixed"][kind]]
+                margin = [
+                    None
+                    if _sap(m, kind, r) is None or _sap(best, kind, r) is None
+                    else round(_sap(m, kind, r) - _sap(best, kind, r), 4)
+                    for r in ("overall", *REGIMES)
+                ]
+                stopped = m["forecast"][kind].get("stopped", {})
+                rows.append(
+                    [
+                        set_name,
+                        rule,
+                        kind,
+                        s["best_fixed"][kind],
+                        *(fmt(v) for v in margin),
+                        fmt(stopped.get("timely_recall")),
+                        fmt(stopped.get("timely_precision")),
+                        fmt(m["of_ceiling"]),
+                    ]
+                )
+    header = ["set", "rule", "forecast", "best fixed", "overall", *REGIMES, "timely R stopped", "timely P stopped"]
+    return markdown_table([*header, "timely found / ceiling"], rows)
 
 
 def shares_figure(cfg: SwitchingConfig, data: dict):

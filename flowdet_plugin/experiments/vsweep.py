@@ -70,7 +70,6 @@ def _point(
 def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     """Record the clip once, replay ``lyapunov`` at each V and ``odn`` / ``hybrid`` as the ends; JSON, Markdown
     and the trade-off figure."""
-    # Longer than 60 lines: one replay per V and the page of their trade-off, in the order the page shows them.
     spec = load_scenario(cfg.clip.scenario)
     clip = SimulatedClip(spec, seed=cfg.clip.seed, frames=cfg.frames)
     setup = operating_setup(spec.camera.fps, platform_scale=cfg.platform_scale)
@@ -92,6 +91,15 @@ def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
             }
         )
     ends = {p: _point(recorded, selection, p, profile, cfg.queue_capacity, spec.camera.fps) for p in ("odn", "hybrid")}
+    return (
+        {"config": cfg.model_dump(), "operating_point": point.model_dump(), "points": points, "ends": ends},
+        _vsweep_md(points, ends),
+        {"tradeoff": _tradeoff_figure(cfg, points, ends, point.platform_scale)},
+    )
+
+
+def _tradeoff_figure(cfg: VSweepConfig, points: list[dict], ends: dict[str, dict], platform_scale: float):
+    """Utility against backlog over V (the fixed actions as the ends) and the share of frames run with flow."""
     fig, (ax_u, ax_v) = plt.subplots(1, 2, figsize=(11, 4))
     ax_u.plot([p["backlog_mean"] for p in points], [p["utility"] for p in points], "o-", label="lyapunov, V swept")
     for v, p in zip(cfg.values, points):
@@ -109,8 +117,13 @@ def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
     ax_v.set_ylabel("share of frames run with flow")
     ax_v.grid(alpha=0.3)
     fig.suptitle(
-        f"V sweep: {cfg.clip.scenario} seed {cfg.clip.seed}, platform scale {point.platform_scale:g} (model latency)"
+        f"V sweep: {cfg.clip.scenario} seed {cfg.clip.seed}, platform scale {platform_scale:g} (model latency)"
     )
+    return fig
+
+
+def _vsweep_md(points: list[dict], ends: dict[str, dict]) -> str:
+    """vsweep.md: a row per V, then the fixed actions."""
     keys = [
         "utility",
         "recall",
@@ -138,8 +151,4 @@ def vsweep(cfg: VSweepConfig) -> tuple[dict, str, dict]:
         ],
         rows,
     )
-    return (
-        {"config": cfg.model_dump(), "operating_point": point.model_dump(), "points": points, "ends": ends},
-        md,
-        {"tradeoff": fig},
-    )
+    return md

@@ -42,10 +42,8 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
     announce(point)
     announce_compute(compute)
     policies = cfg.policy_names()
-    for policy in policies:  # bad names fail before the expensive pass
-        replay(
-            [], selection, policy, profile=profile, queue_capacity=cfg.queue_capacity, scheduler=cfg.scheduler, fps=fps
-        )
+    for policy in policies:  # bad names fail before the expensive pass: each replays no frame
+        replay([], selection, policy, profile=profile, scheduler=cfg.scheduler, fps=fps)
     recorded, gt = record_frames(
         frames,
         f"flowdet {info.name} seed {info.identity['seed']}",

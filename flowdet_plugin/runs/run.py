@@ -179,23 +179,9 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     with staged_output_dir(out, overwrite=overwrite, command="run") as stage, closing(step):
         video = PreviewWriter(stage / "annotated.mp4", fps) if cfg.video else None
         loop = _perceive(frames, step, info=info, cfg=cfg, coco=coco, video=video)
-        summary = {
-            "config": cfg.model_dump(),
-            "scenario": info.identity,
-            "scenario_fps": fps,
-            "operating_point": setup.point.model_dump(),
-            "actions": [a.model_dump(mode="json") for a in step.actions],
-            "profile": setup.profile.model_dump(),
-            "compute": compute.model_dump(),
-            "in_force": in_force(
-                setup.point,
-                V=cfg.V_used,
-                width=info.width,
-                height=info.height,
-                frames=len(loop.records),
-                compute=compute.profile,
-            ),
-        }
+        summary = _settings_record(
+            cfg, info, setup=setup, actions=step.actions, compute=compute, frames=len(loop.records)
+        )
         if info.scored:
             scoring = _streaming_part(loop, gt=coco.to_dict(), fps=fps, cfg=cfg, stage=stage, clock=frames.clock)
         else:
@@ -213,6 +199,23 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
         plot_run(loop.records, stage, fps, scheduler=cfg.scheduler)
         report_beside(stage)
     return summary
+
+
+def _settings_record(cfg: RunConfig, info, *, setup, actions, compute, frames: int) -> dict:
+    """summary.json's opening: the config, the frames' identity, and the operating point, actions, latency
+    profile and compute in force (``frames``: how many the run processed)."""
+    return {
+        "config": cfg.model_dump(),
+        "scenario": info.identity,
+        "scenario_fps": info.fps,
+        "operating_point": setup.point.model_dump(),
+        "actions": [a.model_dump(mode="json") for a in actions],
+        "profile": setup.profile.model_dump(),
+        "compute": compute.model_dump(),
+        "in_force": in_force(
+            setup.point, V=cfg.V_used, width=info.width, height=info.height, frames=frames, compute=compute.profile
+        ),
+    }
 
 
 def summary_lines(summary: dict) -> list[str]:

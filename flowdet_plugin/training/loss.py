@@ -59,6 +59,35 @@ def _ignore_mask(ignore: torch.Tensor, batch: int, rows: int, cols: int, stride:
     return mask
 
 
+def _assigned_cells(t: torch.Tensor, anchors: torch.Tensor, *, stride: int, rows: int, cols: int):
+    """Which (image, anchor, row, col) of one grid answers for which target ``t`` (n, 6): every anchor within
+    ``ANCHOR_RATIO`` of the box's size, at the centre's cell and the neighbours on the centre's side; returns the
+    index tensors, the matched targets and their centres [grid units]."""
+    ratio = t[None, :, 4:6] / anchors[:, None, :]  # (K, n, 2)
+    match = torch.maximum(ratio, 1 / ratio).amax(2) < ANCHOR_RATIO  # (K, n)
+    a_idx, t_idx = match.nonzero(as_tuple=True)
+    tm = t[t_idx]
+    gxy = tm[:, 2:4] / stride  # centre in grid units
+    frac = gxy % 1.0
+    near = torch.stack(
+        [
+            torch.ones_like(frac[:, 0], dtype=torch.bool),
+            (frac[:, 0] < 0.5) & (gxy[:, 0] > 1),
+            (frac[:, 1] < 0.5) & (gxy[:, 1] > 1),
+            (frac[:, 0] > 0.5) & (gxy[:, 0] < cols - 1),
+            (frac[:, 1] > 0.5) & (gxy[:, 1] < rows - 1),
+        ]
+    )  # (5, m)
+    # candidate cells: the centre's, then left / up if the centre is in that half, right / down likewise
+    shift = torch.tensor([[0.0, 0.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0], [0.0, 1.0]], device=t.device)
+    sel_o, sel_m = near.nonzero(as_tuple=True)
+    cell = (gxy[sel_m].floor() + shift[sel_o]).long()
+    ci = cell[:, 0].clamp(0, cols - 1)
+    ri = cell[:, 1].clamp(0, rows - 1)
+    ai, tm = a_idx[sel_m], tm[sel_m]
+    return tm[:, 0].long(), ai, ri, ci, tm, gxy[sel_m]
+
+
 def detection_loss(
     outputs: list[torch.Tensor],
     targets: torch.Tensor,
@@ -73,8 +102,6 @@ def detection_loss(
     ``[image index, class, cx, cy, w, h]`` [px of network input]. ``ignore``: (n_i, 5)
     ``[image index, x0, y0, x1, y1]`` [px]. Returns (scalar loss, components).
     """
-    # Longer than 60 lines: one pass over the grids; the target assignment, box, objectness and class terms share the
-    # matched indices.
     device = outputs[0].device
     c = layout.num_classes
     box_loss = torch.zeros((), device=device)
@@ -87,34 +114,13 @@ def detection_loss(
         obj_target = torch.zeros(pred.shape[:4], device=device)
         if len(targets):
             anchors = torch.tensor(spec.anchors, device=device, dtype=torch.float32)  # (K, 2) px
-            t = targets.to(device)
-            ratio = t[None, :, 4:6] / anchors[:, None, :]  # (K, n, 2)
-            match = torch.maximum(ratio, 1 / ratio).amax(2) < ANCHOR_RATIO  # (K, n)
-            a_idx, t_idx = match.nonzero(as_tuple=True)
-            tm = t[t_idx]
-            gxy = tm[:, 2:4] / spec.stride  # centre in grid units
-            frac = gxy % 1.0
-            near = torch.stack(
-                [
-                    torch.ones_like(frac[:, 0], dtype=torch.bool),
-                    (frac[:, 0] < 0.5) & (gxy[:, 0] > 1),
-                    (frac[:, 1] < 0.5) & (gxy[:, 1] > 1),
-                    (frac[:, 0] > 0.5) & (gxy[:, 0] < cols - 1),
-                    (frac[:, 1] > 0.5) & (gxy[:, 1] < rows - 1),
-                ]
-            )  # (5, m)
-            # candidate cells: the centre's, then left / up if the centre is in that half, right / down likewise
-            shift = torch.tensor([[0.0, 0.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0], [0.0, 1.0]], device=device)
-            sel_o, sel_m = near.nonzero(as_tuple=True)
-            cell = (gxy[sel_m].floor() + shift[sel_o]).long()
-            ci = cell[:, 0].clamp(0, cols - 1)
-            ri = cell[:, 1].clamp(0, rows - 1)
-            ai, tm = a_idx[sel_m], tm[sel_m]
-            bi = tm[:, 0].long()
+            bi, ai, ri, ci, tm, gxy = _assigned_cells(
+                targets.to(device), anchors, stride=spec.stride, rows=rows, cols=cols
+            )
             p = pred[bi, ai, ri, ci]  # (m, 5+C)
             pxy = p[:, :2].sigmoid() * 2 - 0.5
             pwh = (p[:, 2:4].sigmoid() * 2) ** 2 * anchors[ai] / spec.stride
-            target_box = torch.cat([gxy[sel_m] - torch.stack([ci, ri], 1).float(), tm[:, 4:6] / spec.stride], 1)
+            target_box = torch.cat([gxy - torch.stack([ci, ri], 1).float(), tm[:, 4:6] / spec.stride], 1)
             iou = ciou(torch.cat([pxy, pwh], 1), target_box)
             box_loss = box_loss + (1.0 - iou).mean()
             obj_target[bi, ai, ri, ci] = iou.detach().clamp(0).to(obj_target.dtype)

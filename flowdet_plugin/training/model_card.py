@@ -187,11 +187,27 @@ def _init_text(config: dict) -> list[str]:
 
 
 def render_card(weights_dir: Path, metrics: dict[str, dict], curves: dict[str, RangeCurve | None]) -> str:
-    """The card from the weights' training records and ``read_evaluations``' metrics and range probes."""
-    # Longer than 60 lines: one Markdown page written top to bottom, section after section; split, its order would be
-    # spread over helpers.
+    """The card from the weights' training records and ``read_evaluations``' metrics and range probes: the
+    designs, each training run, the held-out evaluation (side by side, range, input sizes, per model), limits."""
     records = {p.stem: read_metadata(p) for p in sorted(weights_dir.glob("*.safetensors"))}
-    lines = [
+    trained = {n: m for n, m in metrics.items() if "@" not in n}
+    lines = [*_designs_section(records), "## Training data and runs", ""]
+    for name, rec in records.items():
+        lines += _training_section(name, rec["training"])
+    lines += ["## Evaluation on held-out seeds", ""]
+    if len(trained) > 1:
+        lines += ["Side by side on the same frames:", "", comparison_table(trained), ""]
+    lines += _range_section(metrics, curves, records)
+    lines += _input_size_section({n: m for n, m in metrics.items() if n.split("@")[0] == "tiny"})
+    for name, m in ((n, m) for n, m in trained.items() if n in records):
+        lines += _model_section(name, m)
+    lines += LIMITS
+    return "\n".join(lines) + "\n"
+
+
+def _designs_section(records: dict[str, dict]) -> list[str]:
+    """The card's opening: what the detectors are, and a row per design."""
+    return [
         "# flowdet detectors: model card",
         "",
         "YOLO-style single-stage detectors (``flowdet_plugin/detectors/network.py``), trained only on flowdet's",
@@ -207,42 +223,41 @@ def render_card(weights_dir: Path, metrics: dict[str, dict], curves: dict[str, R
         "|---|---|---|---|---|",
         *(_design_row(name, rec) for name, rec in records.items()),
         "",
-        "## Training data and runs",
+    ]
+
+
+def _training_section(name: str, t: dict) -> list[str]:
+    """One weights file's training run, from its training record ``t``."""
+    c = t["config"]
+    aug = AugmentConfig(**t["augment"]) if "augment" in t else AUG  # a record without it: the current one
+    return [
+        f"### {name}",
+        "",
+        f"- Command: `{t['command']}`",
+        f"- Data: scenarios {', '.join(c['scenarios'])}; seeds {min(c['seeds'])}-{max(c['seeds'])}, "
+        f"{c['clip_frames']} ticks per clip, one frame in {c['frame_step']} kept; "
+        + _approach_text(c)
+        + f"{t['images']} images, {t['boxes']} required boxes, all seeds >= 10000 (never evaluated on). "
+        "Each clip has its own seeded sun direction, shading, exposure drift, sensor noise and motion blur.",
+        *_init_text(c),
+        f"- Augmentation: random scale {aug.scale[0]}-{aug.scale[1]} with translation, horizontal flip (p "
+        f"{aug.flip}), "
+        f"brightness / contrast / saturation jitter (+-{aug.brightness} / {aug.contrast} / {aug.saturation}).",
+        f"- Optimiser: AdamW lr {c['lr']}, weight decay {c['weight_decay']}, batch {c['batch_size']}, "
+        f"{c['epochs']} epochs, cosine schedule, "
+        f"EMA {c['ema_decay']} (the EMA weights are shipped). Seed {c['seed']}.",
+        f"- Trained in {t['train_seconds'] / 60:.1f} min (the epoch loop; rendering the data is separate and "
+        f"cached) on {t['device']} ({_machine_text(t)}{t['threads']} threads, torch {t['torch']}); "
+        "loss per epoch: " + ", ".join(f"{e['loss']:.3f}" for e in t["history"]) + ".",
         "",
     ]
-    for name, rec in records.items():
-        t = rec["training"]
-        c = t["config"]
-        epochs = t["history"]
-        aug = AugmentConfig(**t["augment"]) if "augment" in t else AUG  # a record without it: the current one
-        lines += [
-            f"### {name}",
-            "",
-            f"- Command: `{t['command']}`",
-            f"- Data: scenarios {', '.join(c['scenarios'])}; seeds {min(c['seeds'])}-{max(c['seeds'])}, "
-            f"{c['clip_frames']} ticks per clip, one frame in {c['frame_step']} kept; "
-            + _approach_text(c)
-            + f"{t['images']} images, {t['boxes']} required boxes, all seeds >= 10000 (never evaluated on). "
-            "Each clip has its own seeded sun direction, shading, exposure drift, sensor noise and motion blur.",
-            *_init_text(c),
-            f"- Augmentation: random scale {aug.scale[0]}-{aug.scale[1]} with translation, horizontal flip (p "
-            f"{aug.flip}), "
-            f"brightness / contrast / saturation jitter (+-{aug.brightness} / {aug.contrast} / {aug.saturation}).",
-            f"- Optimiser: AdamW lr {c['lr']}, weight decay {c['weight_decay']}, batch {c['batch_size']}, "
-            f"{c['epochs']} epochs, cosine schedule, "
-            f"EMA {c['ema_decay']} (the EMA weights are shipped). Seed {c['seed']}.",
-            f"- Trained in {t['train_seconds'] / 60:.1f} min (the epoch loop; rendering the data is separate and "
-            f"cached) on {t['device']} ({_machine_text(t)}{t['threads']} threads, torch {t['torch']}); "
-            "loss per epoch: " + ", ".join(f"{e['loss']:.3f}" for e in epochs) + ".",
-            "",
-        ]
-    lines += ["## Evaluation on held-out seeds", ""]
-    trained = {n: m for n, m in metrics.items() if "@" not in n}
-    if len(trained) > 1:
-        lines += ["Side by side on the same frames:", "", comparison_table(trained), ""]
+
+
+def _range_section(metrics: dict[str, dict], curves: dict[str, RangeCurve | None], records: dict) -> list[str]:
+    """Every evaluated model's range table and, where probed, the range probe's detection rate by distance."""
     probed = {n: c for n, c in curves.items() if c is not None}
     thresholds = "/".join(f"{t:g}" for t in sorted({c.c_th for c in probed.values()})) or "c_th"
-    lines += [
+    lines = [
         "### Range",
         "",
         "Every evaluated model (earlier weights too) on the same frames; far = vehicles >= 50 m. The threshold for",
@@ -259,44 +274,53 @@ def render_card(weights_dir: Path, metrics: dict[str, dict], curves: dict[str, R
     if probed:
         lines += ["Detection rate of the range probe by distance (the curve: `docs/figures/detection_range.png`):", ""]
         lines += [range_curve_table(probed), ""]
-    sized = {n: m for n, m in metrics.items() if n.split("@")[0] == "tiny"}
-    if len(sized) > 1:
-        order = sorted(sized, key=lambda n: _pixels(sized[n]))
-        lines += [
-            "### Input sizes",
-            "",
-            "`tiny` with the same weights at each network input, on the same frames (`flowdet eval-detector "
-            "--model tiny --input-size WxH`); latency: the median of the evaluation's forward + decode at "
-            f"c_th {MAP_THRESHOLD_NOTE} on this CPU, other work beside it (the calibrated costs are in "
-            "`benchmarks/results/latency_profile.md`).",
-            "",
-            comparison_table({n: sized[n] for n in order}),
-            "",
-            "| input | median latency [ms] |",
-            "|---|---|",
-            *(f"| {n} | {sized[n]['latency_ms']['median']} |" for n in order),
-            "",
-        ]
-    for name, m in ((n, m) for n, m in trained.items() if n in records):
-        clips = ", ".join(f"{c['scenario']} seed {c['seed']}" for c in m["clips"])
-        lines += [
-            f"### {name}",
-            "",
-            f"Clips: {clips} (every frame). Command: `flowdet eval-detector --model {m['model']} ...` "
-            "(docs/detectors.md).",
-            "",
-        ]
-        lines += [metrics_table(m), ""]
-    lines += [
-        "## Limits",
+    return lines
+
+
+def _input_size_section(sized: dict[str, dict]) -> list[str]:
+    """``tiny`` at each network input on the same frames (nothing when it was evaluated at one size)."""
+    if len(sized) < 2:
+        return []
+    order = sorted(sized, key=lambda n: _pixels(sized[n]))
+    return [
+        "### Input sizes",
         "",
-        "- The world is flowdet's renderer: flat-shaded boxes with wheels, one road texture, no weather. These",
-        "  weights know nothing of real images, and a new vehicle model or a new scenario family needs retraining.",
-        "- mAP bands: annotations outside a band are treated as COCO crowd regions, so a detection on them is",
-        "  neither a hit nor a false positive. Precision is not reported per band (a false detection has no band).",
-        "- Latency is measured in ``benchmarks/bench_detectors.py``, not here.",
+        "`tiny` with the same weights at each network input, on the same frames (`flowdet eval-detector "
+        "--model tiny --input-size WxH`); latency: the median of the evaluation's forward + decode at "
+        f"c_th {MAP_THRESHOLD_NOTE} on this CPU, other work beside it (the calibrated costs are in "
+        "`benchmarks/results/latency_profile.md`).",
+        "",
+        comparison_table({n: sized[n] for n in order}),
+        "",
+        "| input | median latency [ms] |",
+        "|---|---|",
+        *(f"| {n} | {sized[n]['latency_ms']['median']} |" for n in order),
+        "",
     ]
-    return "\n".join(lines) + "\n"
+
+
+def _model_section(name: str, m: dict) -> list[str]:
+    """One shipped model's clips and metrics table."""
+    clips = ", ".join(f"{c['scenario']} seed {c['seed']}" for c in m["clips"])
+    return [
+        f"### {name}",
+        "",
+        f"Clips: {clips} (every frame). Command: `flowdet eval-detector --model {m['model']} ...` (docs/detectors.md).",
+        "",
+        metrics_table(m),
+        "",
+    ]
+
+
+LIMITS = [
+    "## Limits",
+    "",
+    "- The world is flowdet's renderer: flat-shaded boxes with wheels, one road texture, no weather. These",
+    "  weights know nothing of real images, and a new vehicle model or a new scenario family needs retraining.",
+    "- mAP bands: annotations outside a band are treated as COCO crowd regions, so a detection on them is",
+    "  neither a hit nor a false positive. Precision is not reported per band (a false detection has no band).",
+    "- Latency is measured in ``benchmarks/bench_detectors.py``, not here.",
+]
 
 
 def main() -> None:
