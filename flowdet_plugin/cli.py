@@ -20,10 +20,8 @@ from typing import get_args
 from pydantic import ValidationError
 
 from flowdet_plugin.common.camera_size import parse_camera_size
-from flowdet_plugin.common.progress import progress
 from flowdet_plugin.common.sigterm import Terminated, sigterm_as_interrupt
-from flowdet_plugin.export.clip_writer import ClipWriter
-from flowdet_plugin.export.coco_merge import CocoMerge
+from flowdet_plugin.export.clip_writer import ClipWriter, write_frames
 from flowdet_plugin.export.staging import (
     OutputDirError,
     check_output_dir,
@@ -46,7 +44,6 @@ from flowdet_plugin.sources.clip import SimulatedClip
 from renderers import RENDERERS, RendererUnavailable
 from scenarios.catalogue import ScenarioError, catalogue_names, load_scenario
 from scenarios.compute import COMPUTE_PROFILES
-from scenarios.seeds import TRAIN_SEED_MIN
 
 PLATFORM_CHOICES = get_args(Platform)
 OVERWRITE_HELP = "replace an earlier flowdet output in --out"
@@ -70,15 +67,6 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
         families = ", ".join(f.name for f in suite.families)
         print(f"{name:16s} {len(expand(suite)):3d} cases  {families}  ({suite.protocol})")
     return 0
-
-
-def _write_clip(clip: SimulatedClip, writer: ClipWriter, label: str) -> int:
-    n = 0
-    for frame in progress(clip, total=clip.rendered_count, desc=label, unit="frame"):
-        writer.add(frame)
-        n += 1
-    writer.close()
-    return n
 
 
 def _one_process_flag(parser: argparse.ArgumentParser) -> None:
@@ -106,7 +94,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         writer = ClipWriter(
             stage, spec.camera.fps, f"flowdet {spec.name} seed {clip.seed}", flow=args.flow, depth=args.depth
         )
-        n = _write_clip(clip, writer, f"render {spec.name}")
+        n = write_frames(writer, clip, total=clip.rendered_count, label=f"render {spec.name}")
         (stage / "scenario.json").write_text(
             json.dumps({"seed": clip.seed, "renderer": args.renderer, "spec": spec.model_dump(mode="json")}, indent=2)
         )
@@ -126,30 +114,13 @@ def _parse_seeds(text: str) -> list[int]:
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    seeds = args.seeds
-    if not seeds:
-        raise ValueError("--seeds selects no seed")
-    if args.split == "train" and min(seeds) < TRAIN_SEED_MIN:
-        raise ValueError(f"--seeds: training data uses seeds >= {TRAIN_SEED_MIN} (docs/design.md §3), got {min(seeds)}")
-    if args.split == "eval" and max(seeds) >= TRAIN_SEED_MIN:
-        raise ValueError(f"--seeds: evaluation data uses seeds < {TRAIN_SEED_MIN}, got {max(seeds)}")
-    specs = [load_scenario(name) for name in (args.scenarios or catalogue_names())]
-    merge = CocoMerge()
+    from flowdet_plugin.training.config import DatasetConfig
+    from flowdet_plugin.training.dataset import write_dataset
+
+    cfg = DatasetConfig(**_given_fields(args, DatasetConfig))
+    specs = [load_scenario(name) for name in (cfg.scenarios or catalogue_names())]
     with staged_output_dir(Path(args.out), overwrite=args.overwrite, command="dataset") as stage:
-        for spec in specs:
-            for seed in seeds:
-                name = f"{spec.name}_s{seed}"
-                clip = SimulatedClip(spec, seed=seed, frames=args.frames, renderer=args.renderer)
-                writer = ClipWriter(stage / name, spec.camera.fps, f"flowdet {name}", preview=False, yolo=True)
-                _write_clip(clip, writer, name)
-                merge.add(name, writer.coco.to_dict())
-        info = {"description": f"flowdet {args.split} dataset", "seeds": seeds, "scenarios": [s.name for s in specs]}
-        merged = merge.to_dict(info)
-        (stage / "annotations.coco.json").write_text(json.dumps(merged))
-        names = [c["name"] for c in merged["categories"]]
-        (stage / "dataset.yaml").write_text(
-            f"# YOLO layout: <clip>/frames/*.png with <clip>/labels/*.txt\npath: .\nnames: {names}\n"
-        )
+        merged = write_dataset(cfg, stage, specs=specs)
     counts = f"{len(merged['images'])} images, {len(merged['annotations'])} boxes"
     print(f"wrote {counts} to {args.out}/ ({contents(args.out)})")
     return 0
@@ -176,20 +147,23 @@ def _cmd_train_detector(args: argparse.Namespace) -> int:
 
 def _cmd_eval_detector(args: argparse.Namespace) -> int:
     from flowdet_plugin.detectors.registry import open_detector
+    from flowdet_plugin.training.config import EvalConfig
     from flowdet_plugin.training.detection_range import detection_ranges, range_summary
     from flowdet_plugin.training.evaluate import metrics_table, run_detectors, score, write_evaluation
 
+    cfg = EvalConfig(**_given_fields(args, EvalConfig))
     out = Path(args.out)
     check_output_dir(out, args.overwrite)
-    model = open_detector(args.model, args.device)
-    detectors = [model.at_input_size(size) for size in (args.input_size or [None])]
-    specs = [load_scenario(name) for name in args.scenario]
-    clips = [(spec, seed) for spec in specs for seed in (args.seed or [spec.seed])]
-    records = run_detectors(detectors, clips, args.frames)
-    curves = detection_ranges(detectors, seeds=tuple(args.range_seeds), c_th=args.c_th) if args.range_seeds else []
+    model = open_detector(cfg.model, cfg.device)
+    sizes = [parse_camera_size(size) for size in cfg.input_sizes] if cfg.input_sizes else [None]
+    detectors = [model.at_input_size(size) for size in sizes]
+    specs = [load_scenario(name) for name in cfg.scenarios]
+    clips = [(spec, seed) for spec in specs for seed in (cfg.seeds or [spec.seed])]
+    records = run_detectors(detectors, clips, cfg.frames)
+    curves = detection_ranges(detectors, seeds=tuple(cfg.range_seeds), c_th=cfg.c_th) if cfg.range_seeds else []
     with staged_output_dir(out, args.overwrite, "eval-detector") as stage:
         for i, (detector, record) in enumerate(zip(detectors, records)):
-            metrics = score(record, args.c_th)
+            metrics = score(record, cfg.c_th)
             metrics["model"] = detector.name
             metrics["clips"] = [{"scenario": spec.name, "seed": seed} for spec, seed in clips]
             folder = stage if len(detectors) == 1 else stage / folder_name(detector.name)
@@ -472,10 +446,10 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return f"{text} (default {shown})"
 
 
-def _described(field: str, model=RunConfig) -> str:
+def _described(field: str, model=RunConfig, *, as_range: bool = False) -> str:
     """The help text of a config field (``RunConfig``'s unless ``model`` names another pydantic model): its
     description (one source for the config and the CLI), with the field's default where the description does
-    not state one."""
+    not state one; ``as_range``: a default of consecutive integers shown as the option takes it, 'A:B'."""
     info = model.model_fields[field]
     if info.is_required():
         return info.description
@@ -483,17 +457,13 @@ def _described(field: str, model=RunConfig) -> str:
     shown = (
         default is not None and not isinstance(default, bool) and default != () and "default" not in info.description
     )
-    return info.description + (f" (default {_shown(default)})" if shown else "")
+    return info.description + (f" (default {_shown(default, as_range=as_range)})" if shown else "")
 
 
-def _shown(value) -> str:
-    """A default as the command line takes it: a run of consecutive integers as 'A:B', a list space-separated."""
+def _shown(value, *, as_range: bool) -> str:
+    """A default as the command line takes it: a list space-separated (``as_range``: consecutive integers 'A:B')."""
     if isinstance(value, (list, tuple)):
-        if (
-            len(value) > 2
-            and all(isinstance(v, int) for v in value)
-            and list(value) == list(range(value[0], value[0] + len(value)))
-        ):
+        if as_range and len(value) > 1 and list(value) == list(range(value[0], value[0] + len(value))):
             return f"{value[0]}:{value[-1] + 1}"
         return " ".join(map(str, value))
     return f"{value:g}" if isinstance(value, float) else str(value)
@@ -535,21 +505,21 @@ def _add_render(sub) -> None:
 
 
 def _add_dataset(sub) -> None:
-    """``flowdet dataset`` and its options."""
+    """``flowdet dataset`` and its options (help texts: ``DatasetConfig``'s field descriptions)."""
+    from flowdet_plugin.training.config import DatasetConfig
+
+    def described(field: str) -> str:
+        return _described(field, DatasetConfig)
+
     dataset = sub.add_parser("dataset", help="export COCO + YOLO training/evaluation data across the catalogue")
     dataset.add_argument("--out", required=True, help="output directory (COCO json + YOLO labels + images)")
-    dataset.add_argument("--scenarios", nargs="*", help="scenario names or YAML paths (default: whole catalogue)")
+    dataset.add_argument("--scenarios", nargs="*", help=described("scenarios"))
     dataset.add_argument(
-        "--seeds", type=_parse_seeds, default=_parse_seeds("10000:10002"), help="'A:B' range or 'A,B' list"
+        "--seeds", type=_parse_seeds, help=_described("seeds", DatasetConfig, as_range=True) + "; 'A:B' or 'A,B'"
     )
-    dataset.add_argument(
-        "--split",
-        choices=["train", "eval"],
-        default="train",
-        help="train: seeds >= 10000; eval: held-out seeds < 10000",
-    )
-    dataset.add_argument("--frames", type=int, default=150, help="frames per clip")
-    dataset.add_argument("--renderer", default="tiny", choices=sorted(RENDERERS), help="tiny (CPU) or egl (GPU)")
+    dataset.add_argument("--split", choices=["train", "eval"], help=described("split"))
+    dataset.add_argument("--frames", type=int, help=described("frames"))
+    dataset.add_argument("--renderer", choices=sorted(RENDERERS), help=described("renderer"))
     dataset.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     dataset.set_defaults(func=_cmd_dataset)
 
@@ -573,9 +543,13 @@ def _add_train_detector(sub) -> None:
     train.add_argument("--epochs", type=int, help=described("epochs"))
     train.add_argument("--batch-size", type=int, help=described("batch_size"))
     train.add_argument("--lr", type=float, help=described("lr"))
-    train.add_argument("--seeds", type=_parse_seeds, help=described("seeds") + "; 'A:B' or 'A,B'")
+    train.add_argument(
+        "--seeds", type=_parse_seeds, help=_described("seeds", TrainConfig, as_range=True) + "; 'A:B' or 'A,B'"
+    )
     train.add_argument("--scenarios", nargs="*", help=described("scenarios"))
-    train.add_argument("--approach-seeds", type=_parse_seeds, help=described("approach_seeds"))
+    train.add_argument(
+        "--approach-seeds", type=_parse_seeds, help=_described("approach_seeds", TrainConfig, as_range=True)
+    )
     train.add_argument("--init", help=described("init"))
     train.add_argument("--clip-frames", type=int, help=described("clip_frames"))
     train.add_argument("--frame-step", type=int, help=described("frame_step"))
@@ -588,33 +562,25 @@ def _add_train_detector(sub) -> None:
 
 
 def _add_eval_detector(sub) -> None:
-    """``flowdet eval-detector`` and its options."""
+    """``flowdet eval-detector`` and its options (help texts: ``EvalConfig``'s field descriptions)."""
+    from flowdet_plugin.training.config import EvalConfig
+
+    def described(field: str) -> str:
+        return _described(field, EvalConfig)
+
     evaluate = sub.add_parser("eval-detector", help="score a detector on held-out seeds (< 10000)")
+    evaluate.add_argument("--model", help=described("model"))
+    evaluate.add_argument("--scenario", dest="scenarios", metavar="SCENARIO", nargs="+", help=described("scenarios"))
     evaluate.add_argument(
-        "--model", default="tiny", help="tiny, complex, a .safetensors file or a .onnx model (with .layout.json)"
+        "--seed", dest="seeds", metavar="SEED", type=int, action="append", help=described("seeds") + "; repeatable"
     )
+    evaluate.add_argument("--frames", type=int, help=described("frames"))
+    evaluate.add_argument("--c-th", type=float, help=described("c_th"))
+    evaluate.add_argument("--input-size", dest="input_sizes", metavar="WxH", nargs="+", help=described("input_sizes"))
     evaluate.add_argument(
-        "--scenario", nargs="+", default=["stop_and_go", "cruise"], help="scenario names or YAML paths"
+        "--range-seeds", type=_parse_seeds, help=_described("range_seeds", EvalConfig) + "; 'A:B' or 'A,B'"
     )
-    evaluate.add_argument(
-        "--seed", type=int, action="append", help="held-out seed, repeatable (default: each scenario's own)"
-    )
-    evaluate.add_argument("--frames", type=int, help="frames per clip (default: the scenario's duration)")
-    evaluate.add_argument("--c-th", type=float, default=0.5, help="confidence threshold for precision / recall")
-    evaluate.add_argument(
-        "--input-size",
-        type=parse_camera_size,
-        nargs="+",
-        help="network input WxH instead of the trained one, e.g. 800x480; several: one pass over the frames, one "
-        "folder per size",
-    )
-    evaluate.add_argument(
-        "--range-seeds",
-        type=_parse_seeds,
-        help="also run the range probe (a stationary car closed on from 200 m at 80 km/h on an empty road) on "
-        "these held-out seeds, 'A:B' or 'A,B'; writes range.json",
-    )
-    evaluate.add_argument("--device", help="cpu or cuda (default: cuda when present)")
+    evaluate.add_argument("--device", help=described("device"))
     evaluate.add_argument("--out", required=True, help="output directory (eval.json, eval.md; one folder per size)")
     evaluate.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     evaluate.set_defaults(func=_cmd_eval_detector)

@@ -4,11 +4,13 @@ and optionally flow/ and depth/ (float32 .npy) and YOLO labels."""
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from flowdet_plugin.common.progress import progress
 from flowdet_plugin.common.writing import naming, write_image
 from flowdet_plugin.export.preview import PreviewWriter
 from flowdet_plugin.scoring.coco_format import CocoBuilder, yolo_lines
@@ -76,3 +78,13 @@ class ClipWriter:
                 self._preview.close()
         with naming(coco := self.folder / "annotations.coco.json"):
             coco.write_text(json.dumps(self.coco.to_dict()), encoding="utf-8")
+
+
+def write_frames(writer: ClipWriter, frames: Iterable[Frame], *, total: int, label: str) -> int:
+    """Every frame into ``writer``, with progress under ``label`` (``total`` expected), then close it; how many."""
+    n = 0
+    for frame in progress(frames, total=total, desc=label, unit="frame"):
+        writer.add(frame)
+        n += 1
+    writer.close()
+    return n

@@ -1,13 +1,15 @@
-"""What ``flowdet train-detector`` does (``TrainConfig``), validated; its field descriptions are the
-command line's help texts. Importing it loads no torch, simulator or renderer."""
+"""What ``flowdet train-detector``, ``eval-detector`` and ``dataset`` do (``TrainConfig``, ``EvalConfig``,
+``DatasetConfig``), validated; their field descriptions are the command line's help texts. Importing it
+loads no torch, simulator or renderer."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from scenarios.seeds import TRAIN_SEED_MIN
+from flowdet_plugin.common.camera_size import CameraSize
+from scenarios.seeds import EVAL_SEED_MAX, TRAIN_SEED_MIN
 
 if TYPE_CHECKING:
     from flowdet_plugin.training.data import DataPlan
@@ -65,3 +67,58 @@ class TrainConfig(BaseModel):
             approach_seeds=tuple(self.approach_seeds),
             approach_frame_step=self.approach_frame_step,
         )
+
+
+def _held_out(seeds: list[int] | None) -> list[int] | None:
+    if seeds and max(seeds) > EVAL_SEED_MAX:
+        raise ValueError(f"evaluation uses held-out seeds < {EVAL_SEED_MAX + 1} (docs/design.md §3), got {max(seeds)}")
+    return seeds
+
+
+class EvalConfig(BaseModel):
+    """A detector scored on held-out clips (and, with ``range_seeds``, the range probe)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model: str = Field("tiny", description="tiny, complex, a .safetensors file or a .onnx model (with .layout.json)")
+    scenarios: list[str] = Field(["stop_and_go", "cruise"], min_length=1, description="scenario names or YAML paths")
+    seeds: list[int] | None = Field(
+        None, min_length=1, description="held-out seeds < 10000 (default: each scenario's own)"
+    )
+    frames: int | None = Field(None, gt=0, description="frames per clip (default: the scenario's duration)")
+    c_th: float = Field(0.5, gt=0.0, le=1.0, description="confidence threshold for precision / recall")
+    input_sizes: list[CameraSize] | None = Field(
+        None,
+        min_length=1,
+        description="network input WxH instead of the trained one, e.g. 800x480; several: one pass over the frames, "
+        "one folder per size",
+    )
+    range_seeds: list[int] | None = Field(
+        None,
+        min_length=1,
+        description="also run the range probe (a stationary car closed on from 200 m at 80 km/h on an empty road) "
+        "on these held-out seeds; writes range.json",
+    )
+    device: str | None = Field(None, description="cpu or cuda (default: cuda when present)")
+
+    _seeds_held_out = field_validator("seeds", "range_seeds")(_held_out)
+
+
+class DatasetConfig(BaseModel):
+    """COCO + YOLO data of rendered clips: every scenario at every seed."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    scenarios: list[str] | None = Field(None, description="scenario names or YAML paths (default: the whole catalogue)")
+    seeds: list[int] = Field(list(range(10000, 10002)), min_length=1, description="one clip of each scenario per seed")
+    split: Literal["train", "eval"] = Field("train", description="train: seeds >= 10000; eval: held-out seeds < 10000")
+    frames: int = Field(150, gt=0, description="frames per clip")
+    renderer: str = Field("tiny", description="tiny (CPU) or egl (GPU)")
+
+    @model_validator(mode="after")
+    def _seeds_of_the_split(self) -> DatasetConfig:
+        if self.split == "train" and min(self.seeds) < TRAIN_SEED_MIN:
+            raise ValueError(
+                f"seeds: training data uses seeds >= {TRAIN_SEED_MIN} (docs/design.md §3), got {min(self.seeds)}"
+            )
+        if self.split == "eval" and max(self.seeds) > EVAL_SEED_MAX:
+            raise ValueError(f"seeds: evaluation data uses seeds < {EVAL_SEED_MAX + 1}, got {max(self.seeds)}")
+        return self

@@ -59,7 +59,7 @@ def test_the_help_loads_no_torch():
 def test_config_backed_options_take_their_help_from_the_field_description():
     from flowdet_plugin.runs.config import RunConfig
     from flowdet_plugin.sweep.spec import SweepSpec
-    from flowdet_plugin.training.config import TrainConfig
+    from flowdet_plugin.training.config import DatasetConfig, EvalConfig, TrainConfig
     from flowdet_plugin.training.reinforce_config import PolicyTrainingConfig
 
     commands = _subparsers(build_parser())
@@ -70,6 +70,9 @@ def test_config_backed_options_take_their_help_from_the_field_description():
         ("train-detector", "--train-seed", TrainConfig, "seed", "(default 0)"),
         ("train-policy", "--episodes", PolicyTrainingConfig, "episodes", "(default 150)"),
         ("test-scenarios", "--seed", SweepSpec, "seeds", "(default: each scenario's own)"),
+        ("dataset", "--seeds", DatasetConfig, "seeds", "(default 10000:10002)"),
+        ("eval-detector", "--c-th", EvalConfig, "c_th", "(default 0.5)"),
+        ("eval-detector", "--scenario", EvalConfig, "scenarios", "(default stop_and_go cruise)"),
     ]
     for command, option, model, field, default in cases:
         action = next(a for a in commands[command]._actions if option in a.option_strings)

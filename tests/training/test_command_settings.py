@@ -1,10 +1,11 @@
-"""The REINFORCE baseline's training run: its validated settings and the command's refusals."""
+"""The training, evaluation and dataset commands' validated settings, and the policy training's refusals."""
 
 from __future__ import annotations
 
 import pytest
 from pydantic import ValidationError
 
+from flowdet_plugin.training.config import DatasetConfig, EvalConfig
 from flowdet_plugin.training.reinforce_config import PolicyTrainingConfig
 
 
@@ -20,6 +21,21 @@ def test_policy_training_settings_are_validated():
         with pytest.raises(ValidationError) as raised:
             PolicyTrainingConfig(**bad)
         assert raised.value.errors()[0]["loc"][0] == field
+
+
+def test_evaluation_and_dataset_settings_keep_training_and_held_out_seeds_apart():
+    assert EvalConfig(seeds=[3], range_seeds=[1, 2], input_sizes=["800X480"]).input_sizes == ["800x480"]
+    assert DatasetConfig(split="eval", seeds=[1, 2]).frames == 150
+    for model, bad in (
+        (EvalConfig, {"seeds": [10000]}),
+        (EvalConfig, {"range_seeds": [9999, 10000]}),
+        (EvalConfig, {"c_th": 0.0}),
+        (DatasetConfig, {"seeds": [9999]}),
+        (DatasetConfig, {"split": "eval"}),  # the default seeds are training seeds
+        (DatasetConfig, {"seeds": []}),
+    ):
+        with pytest.raises(ValidationError):
+            model(**bad)
 
 
 def test_train_policy_refuses_evaluation_seeds(capsys):
