@@ -133,14 +133,14 @@ def _seen_boxes(frame) -> np.ndarray:
 def _drive(
     cfg: ClosedLoopConfig, spec: ScenarioSpec, policy: str, actions: list[Action], decided: Decided | None
 ) -> tuple[list[dict], dict]:
-    # Longer than 60 lines: one closed-loop tick after another: perceive, deliver what has arrived, track, command,
-    # record; the state it carries between ticks is local to this loop.
+    """One closed-loop run: tick after tick, perceive, deliver what has arrived, track, command, record."""
+    V = default_V(policy) if cfg.V is None else cfg.V
     env = ScenarioEnv(
         spec,
         policy,
         "model",
         platform_scale=cfg.platform_scale,
-        V=default_V(policy) if cfg.V is None else cfg.V,
+        V=V,
         frames=cfg.frames,
         scheduler=cfg.scheduler,
         platform=cfg.platform,
@@ -172,59 +172,83 @@ def _drive(
             if not last:
                 world.request(command)  # the world simulates and renders frame k+1 meanwhile
             if detector:
-                context = FunctionContext(  # the function's own state: its speed, the lead it tracks
-                    ego_speed_mps=ego_speed,
-                    lead_gap_m=None if lead is None else lead.gap_m,
-                    closing_mps=0.0 if lead is None else -lead.rate_mps,
+                rec, scored = _perceive(
+                    env, frame, lead=lead, ego_speed=ego_speed, shown=cfg.perception, pending=pending
                 )
-                dets, decision = env.perceive(frame, context)
-                if not decision.skipped:
-                    if decision.available_t <= frame.t:
-                        raise RuntimeError(f"frame {frame.index}: a result available at its own capture time")
-                    shown = dets.boxes if cfg.perception == "detections" else _seen_boxes(frame)
-                    pending.push(decision.available_t, (frame.t, pick_lead(frame.camera, frame.ego, shown)))
-                rec, scored = scored_frame(frame, decision.to_record(), dets)
                 boxes.append(scored)
             else:
                 rec = {"t": frame.t, "frame": frame.index, "regime": frame.regime.value, "ego_speed": frame.ego.speed}
-            rec["closed_loop"] = {
-                "truth": true_lead_metrics(tick.truth["leader"], frame.ego.speed),
-                "scripted": tick.truth.get("scripted", []),
-                "crashed": tick.truth["crashed"],
-                "set_speed": set_speed,
-                "arrived": [[round(tc, 4), None if g is None else round(g, 3)] for tc, g in arrived],
-                "estimate": None
-                if lead is None
-                else {"gap_m": round(lead.gap_m, 3), "rate_mps": round(lead.rate_mps, 3)},
-                "command": round(command, 4),
-                **function.state(),
-            }
+            rec["closed_loop"] = _loop_record(
+                tick, ego_speed=frame.ego.speed, arrived=arrived, lead=lead, command=command, function=function
+            )
             records.append(rec)
             if last:
                 break
             tick = world.receive()
-        summary = {
-            "config": cfg.model_dump(),
-            "scenario": spec.identity(cfg.seed),
-            "frames": len(records),
-            "collision": any(r["closed_loop"]["crashed"] for r in records),
-            "last_event_s": last_event_s(spec),
-        }
-        if detector:
-            add_timely_scores(records, boxes)
-            summary.update(
-                operating_point=env.operating_point.model_dump(),
-                in_force=in_force(
-                    env.operating_point,
-                    V=default_V(policy) if cfg.V is None else cfg.V,
-                    width=spec.camera.width,
-                    height=spec.camera.height,
-                    frames=len(records),
-                    compute=spec.compute.profile,
-                ),
-                **summarise(records, env.perception.loop.record()),
-                mean_threshold=round(env.perception.mean_threshold, 6),
-            )
+        summary = _summary(cfg, spec, records, env=env if detector else None, V=V, boxes=boxes)
     finally:
         env.close()
     return records, summary
+
+
+def _perceive(env: ScenarioEnv, frame, *, lead, ego_speed: float, shown: str, pending: DelayedResults):
+    """Run perception on ``frame`` with the function's own state, and queue what the function will see when the
+    result arrives: the detections, or (``shown`` ``ground_truth_delayed``) the true boxes at the result's time.
+    The frame's record and its scored boxes."""
+    context = FunctionContext(  # the function's own state: its speed, the lead it tracks
+        ego_speed_mps=ego_speed,
+        lead_gap_m=None if lead is None else lead.gap_m,
+        closing_mps=0.0 if lead is None else -lead.rate_mps,
+    )
+    dets, decision = env.perceive(frame, context)
+    if not decision.skipped:
+        if decision.available_t <= frame.t:
+            raise RuntimeError(f"frame {frame.index}: a result available at its own capture time")
+        boxes = dets.boxes if shown == "detections" else _seen_boxes(frame)
+        pending.push(decision.available_t, (frame.t, pick_lead(frame.camera, frame.ego, boxes)))
+    return scored_frame(frame, decision.to_record(), dets)
+
+
+def _loop_record(tick, *, ego_speed: float, arrived: list, lead, command: float, function: DrivingFunction) -> dict:
+    """A frame's ``closed_loop`` entry: the true lead (``ego_speed`` [m/s]: the frame's), the results that
+    arrived, the estimate, the command and the function's state."""
+    return {
+        "truth": true_lead_metrics(tick.truth["leader"], ego_speed),
+        "scripted": tick.truth.get("scripted", []),
+        "crashed": tick.truth["crashed"],
+        "set_speed": tick.extras["ego_target_speed"],
+        "arrived": [[round(tc, 4), None if g is None else round(g, 3)] for tc, g in arrived],
+        "estimate": None if lead is None else {"gap_m": round(lead.gap_m, 3), "rate_mps": round(lead.rate_mps, 3)},
+        "command": round(command, 4),
+        **function.state(),
+    }
+
+
+def _summary(
+    cfg: ClosedLoopConfig, spec: ScenarioSpec, records: list[dict], *, env: ScenarioEnv | None, V: float, boxes: list
+) -> dict:
+    """The run's summary: its settings and collision, and with a detector in the loop (``env``) the perception's
+    operating point, scores and mean threshold (the records gain their timely scores)."""
+    summary = {
+        "config": cfg.model_dump(),
+        "scenario": spec.identity(cfg.seed),
+        "frames": len(records),
+        "collision": any(r["closed_loop"]["crashed"] for r in records),
+        "last_event_s": last_event_s(spec),
+    }
+    if env is not None:
+        add_timely_scores(records, boxes)
+        summary.update(
+            operating_point=env.operating_point.model_dump(),
+            in_force=in_force(
+                env.operating_point,
+                V=V,
+                width=spec.camera.width,
+                height=spec.camera.height,
+                frames=len(records),
+                compute=spec.compute.profile,
+            ),
+            **summarise(records, env.perception.loop.record()),
+            mean_threshold=round(env.perception.mean_threshold, 6),
+        )
+    return summary

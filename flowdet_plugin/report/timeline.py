@@ -73,7 +73,6 @@ def _onset(frames: list[Frame], flag: str) -> float | None:
 
 def plot_timeline(frames: list[Frame], path: Path) -> None:
     """The timeline as a PNG at ``path`` (written atomically): gaps [m] over sim time [s]."""
-    # Longer than 60 lines: one figure drawn panel by panel.
     nan = float("nan")
     t = [f.t for f in frames]
     fig, ax = plt.subplots(figsize=(10, 3.6))
@@ -85,6 +84,24 @@ def plot_timeline(frames: list[Frame], path: Path) -> None:
     estimates = [nan if f.estimate_m is None else f.estimate_m for f in frames]
     if any(g == g for g in estimates):
         ax.plot(t, estimates, color="tab:blue", label="estimated gap")
+    seen = _plot_results(ax, frames)
+    _mark_onsets(ax, frames)
+    true_max = max((g for g in (*in_lane, *other) if g == g), default=0.0)
+    shown = [g for g in (*(f.estimate_m for f in frames), *(g for _, _, g in seen)) if g is not None]
+    top = max([true_max, *(g for g in shown if g <= 1.5 * true_max + 10.0)])  # a wild estimate may run off
+    ax.set_ylim(-1.0, max(10.0, top * 1.08))
+    ax.set_xlabel("sim time [s]")
+    ax.set_ylabel("gap [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # beside the plot, never over it
+    atomic_write(path, lambda p: fig.savefig(p, dpi=100, bbox_inches="tight", format="png"))
+    plt.close(fig)
+
+
+def _plot_results(ax, frames: list[Frame]) -> list[tuple[float, float, float]]:
+    """Each arrived result: the gap it gave from its capture to its arrival, or a cross where it saw no target;
+    the (arrival, capture, gap) of those that saw one."""
+    nan = float("nan")
     seen = [(f.t, tc, g) for f in frames for tc, g in f.arrived if g is not None]
     blind = [(f.t, tc) for f in frames for tc, g in f.arrived if g is None]
     if seen:  # each result from its capture to its arrival (its delay): one line, broken between results
@@ -111,6 +128,11 @@ def plot_timeline(frames: list[Frame], path: Path) -> None:
         )
     if not any(f.arrived for f in frames):
         ax.text(0.01, 0.04, "no detection result arrived", transform=ax.transAxes, color="tab:purple")
+    return seen
+
+
+def _mark_onsets(ax, frames: list[Frame]) -> None:
+    """A vertical line at the FCW and AEB onsets and at an impact."""
     for flag, colour, label in (
         ("fcw", "goldenrod", "FCW onset"),
         ("aeb", "tab:red", "AEB onset"),
@@ -125,13 +147,3 @@ def plot_timeline(frames: list[Frame], path: Path) -> None:
                 ls="-" if flag == "crashed" else "--",
                 label=f"{label} ({onset:.2f} s)",
             )
-    true_max = max((g for g in (*in_lane, *other) if g == g), default=0.0)
-    shown = [g for g in (*(f.estimate_m for f in frames), *(g for _, _, g in seen)) if g is not None]
-    top = max([true_max, *(g for g in shown if g <= 1.5 * true_max + 10.0)])  # a wild estimate may run off
-    ax.set_ylim(-1.0, max(10.0, top * 1.08))
-    ax.set_xlabel("sim time [s]")
-    ax.set_ylabel("gap [m]")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)  # beside the plot, never over it
-    atomic_write(path, lambda p: fig.savefig(p, dpi=100, bbox_inches="tight", format="png"))
-    plt.close(fig)

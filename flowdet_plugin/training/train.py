@@ -166,8 +166,7 @@ def train_detector(
 def _train_into(
     cfg: TrainConfig, out: Path, cache_dir: Path, *, command: str, device: str | None, workers: int
 ) -> Path:
-    # Longer than 60 lines: the training loop with its checkpoint and resume; the optimiser, EMA and history it carries
-    # are local to it.
+    """The epoch loop into ``out`` (resumed from its checkpoint), then the EMA weights and training.json."""
     device = device or ("cuda" if torch.cuda.is_available() else "cpu")
     torch.set_num_threads(os.cpu_count() or 1)
     images, labels = build_training_data(cfg.data_plan(), cache_dir, workers)
@@ -181,43 +180,16 @@ def _train_into(
     net = net.to(device)
     ema = WeightEMA(net, cfg.ema_decay)
     optimizer = torch.optim.AdamW(_param_groups(net, cfg.weight_decay), lr=cfg.lr)
-    steps_per_epoch = max(1, len(labels) // cfg.batch_size)
-    total_steps = steps_per_epoch * cfg.epochs
     checkpoint, start_epoch, history, elapsed = out / "checkpoint.pt", 0, [], 0.0
     if checkpoint.exists():
-        state = torch.load(checkpoint, map_location=device, weights_only=True)
-        if state["config"] != cfg.model_dump(mode="json"):
-            raise ValueError(
-                f"{checkpoint}: was written by a run with different settings; use another --out or delete it"
-            )
-        net.load_state_dict(state["net"])
-        ema.net.load_state_dict(state["ema"])
-        ema.updates = int(state["ema_updates"])
-        optimizer.load_state_dict(state["optimizer"])
-        start_epoch, history, elapsed = int(state["epoch"]), list(state["history"]), float(state["elapsed_s"])
-        print(f"resuming {cfg.model} from epoch {start_epoch} of {cfg.epochs}")
+        start_epoch, history, elapsed = _resume(checkpoint, cfg, net=net, ema=ema, optimizer=optimizer, device=device)
     ema.net.to(device)
     for epoch in range(start_epoch, cfg.epochs):
         t0 = time.perf_counter()
         net.train()
-        order = np.random.default_rng([cfg.seed, epoch]).permutation(len(labels))
-        rng = np.random.default_rng([cfg.seed, epoch, 1])
-        losses = []
-        bar = progress(range(steps_per_epoch), desc=f"train {cfg.model} epoch {epoch + 1}/{cfg.epochs}", unit="batch")
-        for i in bar:
-            step = epoch * steps_per_epoch + i
-            for group in optimizer.param_groups:
-                group["lr"] = _lr_at(step, total_steps, cfg)
-            batch = order[i * cfg.batch_size : (i + 1) * cfg.batch_size]
-            x, t, ig = make_batch(images, labels, batch, rng=rng, out_size=DESIGNS[cfg.model].input_size)
-            loss, parts = detection_loss(net(x.to(device)), t, ig, layout=layout)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
-            optimizer.step()
-            ema.update(net)
-            losses.append(float(loss.detach()) / len(x))
-            bar.set_postfix(loss=f"{np.mean(losses[-50:]):.3f}", **{k: f"{v:.3f}" for k, v in parts.items()})
+        losses = _epoch(
+            cfg, epoch, (images, labels), net=net, ema=ema, optimizer=optimizer, layout=layout, device=device
+        )
         elapsed += time.perf_counter() - t0
         history.append({"epoch": epoch + 1, "loss": float(np.mean(losses)), "elapsed_s": round(elapsed, 1)})
         state = {
@@ -232,7 +204,61 @@ def _train_into(
         }
         torch.save(state, checkpoint.with_suffix(".tmp"))
         checkpoint.with_suffix(".tmp").replace(checkpoint)
-    training = {
+    training = _training_record(
+        cfg, labels, net=net, ema=ema, history=history, elapsed=elapsed, device=device, command=command
+    )
+    weights = out / f"{cfg.model}.safetensors"
+    save_weights(weights, ema.net, training)
+    (out / "training.json").write_text(json.dumps(training, indent=2))
+    return weights
+
+
+def _epoch(cfg: TrainConfig, epoch: int, data: tuple[list, list], *, net, ema, optimizer, layout, device: str) -> list:
+    """One pass over the training images (``data``: images and labels) in this epoch's seeded order, with its
+    seeded augmentation; the loss per image of each batch."""
+    images, labels = data
+    steps_per_epoch = max(1, len(labels) // cfg.batch_size)
+    total_steps = steps_per_epoch * cfg.epochs
+    order = np.random.default_rng([cfg.seed, epoch]).permutation(len(labels))
+    rng = np.random.default_rng([cfg.seed, epoch, 1])
+    losses = []
+    bar = progress(range(steps_per_epoch), desc=f"train {cfg.model} epoch {epoch + 1}/{cfg.epochs}", unit="batch")
+    for i in bar:
+        step = epoch * steps_per_epoch + i
+        for group in optimizer.param_groups:
+            group["lr"] = _lr_at(step, total_steps, cfg)
+        batch = order[i * cfg.batch_size : (i + 1) * cfg.batch_size]
+        x, t, ig = make_batch(images, labels, batch, rng=rng, out_size=DESIGNS[cfg.model].input_size)
+        loss, parts = detection_loss(net(x.to(device)), t, ig, layout=layout)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)
+        optimizer.step()
+        ema.update(net)
+        losses.append(float(loss.detach()) / len(x))
+        bar.set_postfix(loss=f"{np.mean(losses[-50:]):.3f}", **{k: f"{v:.3f}" for k, v in parts.items()})
+    return losses
+
+
+def _resume(checkpoint: Path, cfg: TrainConfig, *, net, ema, optimizer, device: str) -> tuple[int, list, float]:
+    """Load a checkpoint of the same settings into the net, its EMA and the optimiser; the epoch to start at,
+    the loss history and the seconds trained so far."""
+    state = torch.load(checkpoint, map_location=device, weights_only=True)
+    if state["config"] != cfg.model_dump(mode="json"):
+        raise ValueError(f"{checkpoint}: was written by a run with different settings; use another --out or delete it")
+    net.load_state_dict(state["net"])
+    ema.net.load_state_dict(state["ema"])
+    ema.updates = int(state["ema_updates"])
+    optimizer.load_state_dict(state["optimizer"])
+    print(f"resuming {cfg.model} from epoch {int(state['epoch'])} of {cfg.epochs}")
+    return int(state["epoch"]), list(state["history"]), float(state["elapsed_s"])
+
+
+def _training_record(
+    cfg: TrainConfig, labels: list, *, net, ema, history: list, elapsed: float, device: str, command: str
+) -> dict:
+    """training.json (and the weights' metadata): the settings, data, loss history, machine and network size."""
+    return {
         "config": cfg.model_dump(mode="json"),
         "images": len(labels),
         "boxes": int(sum(len(lab["boxes"]) for lab in labels)),
@@ -248,7 +274,3 @@ def _train_into(
         "parameters": int(sum(p.numel() for p in net.parameters())),
         "macs": count_macs(ema.net.cpu()),
     }
-    weights = out / f"{cfg.model}.safetensors"
-    save_weights(weights, ema.net, training)
-    (out / "training.json").write_text(json.dumps(training, indent=2))
-    return weights
