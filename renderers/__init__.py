@@ -1,4 +1,11 @@
-"""Renderer backends, chosen by name from a small registry."""
+"""Renderer backends, chosen by name from a small registry (``RENDERERS``).
+
+- ``pybullet_renderer``: offscreen pybullet (TinyRenderer on CPU, EGL on GPU); ``quiet_pybullet``:
+  pybullet imported without its banner; ``camera``: the ego camera rig;
+- ``vehicle_geometry``, ``road_scene``, ``ground_plane``, ``textures``, ``obj_files``: the scene;
+  ``sensor_effects``: blur, exposure, noise;
+- ``ground_truth``: boxes, visibility, truncation, distance, motion; ``flow``: exact optical flow.
+"""
 
 from __future__ import annotations
 

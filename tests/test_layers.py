@@ -11,7 +11,9 @@ counts, at module level or inside a function.
 
 from __future__ import annotations
 
+import argparse
 import ast
+import re
 import shutil
 import subprocess
 import sys
@@ -197,3 +199,30 @@ def test_no_source_file_of_the_packages_is_ignored_by_git():
     ]
     done = subprocess.run(["git", "check-ignore", "--no-index", *files], cwd=ROOT, capture_output=True, text=True)
     assert done.stdout.split() == [], f"ignored by .gitignore: {done.stdout.split()}"
+
+
+def test_every_package_docstring_names_each_of_its_modules():
+    """A package's docstring is its table of contents: each module of the package is named in it."""
+    unnamed = []
+    for init in sorted(
+        [
+            *(ROOT / "flowdet_plugin").glob("*/__init__.py"),
+            ROOT / "scenarios/__init__.py",
+            ROOT / "renderers/__init__.py",
+        ]
+    ):
+        doc = ast.get_docstring(ast.parse(init.read_text())) or ""
+        named = set(re.findall(r"\w+", doc))
+        unnamed += [
+            f"{init.parent.name}.{p.stem}"
+            for p in sorted(init.parent.glob("*.py"))
+            if p.stem != "__init__" and p.stem not in named
+        ]
+    assert unnamed == []
+
+
+def test_the_command_line_docstring_names_every_command():
+    from flowdet_plugin import cli
+
+    commands = next(a for a in cli.build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
+    assert [c for c in commands if f"``{c}``" not in cli.__doc__] == []

@@ -5,6 +5,12 @@
     det = open_detector("tiny")            # shipped weights; or a .safetensors / .onnx path
     grids = det.dense(frame.rgb)           # every cell's candidates, before any threshold
     dets = det.decode(grids, 0.5)          # or one (rows, cols) threshold map per grid
+
+- ``registry``: ``open_detector`` by name or file; ``model``: image in, grids or Detections out;
+- ``architectures``: the two registered designs; ``network``: their torch networks; ``weights``:
+  safetensors with architecture, layout and training record;
+- ``layout``: the declared output layout; ``dense``: decoding (threshold, then NMS);
+- ``onnx_adapter``: any ONNX model with a declared dense-grid layout.
 """
 
 from flowdet_plugin.detectors.registry import open_detector

@@ -2,6 +2,9 @@
 
 Registered on ``import flowdet_plugin.envs`` (only gymnasium and the catalogue's file names are
 loaded then); ``gym.make("flowdet_plugin.envs:flowdet/stop_and_go-v0")`` imports it on the fly.
+
+- ``scenario_env``: ``ScenarioEnv``, a catalogue scenario with flowdet's perception on every step;
+- ``wrapper``: ``FlowDetPerception(env)``, the same perception on any highway-env environment.
 """
 
 from __future__ import annotations

@@ -3,6 +3,11 @@
 ``write_report(DIR)`` reads the manifest to learn which command wrote DIR, builds that kind's page
 (``pages.py``) from its files and writes DIR/report.html atomically. Plots are embedded; the
 annotated video and the linked run pages are relative paths inside the folder.
+
+- ``registry``: which page a folder gets; ``pages``: a page per kind; ``suite``: a suite's pages;
+- ``headlines``: a page's first line; ``tables``: its tables as data; ``grids``: a suite's families
+  as speed x overlap grids; ``timeline``: a protocol case's detection timeline;
+- ``render``: the Jinja2 templates; ``browser``: headless Chromium for tests and screenshots.
 """
 
 from __future__ import annotations
