@@ -18,6 +18,8 @@ fraction of the ceiling) and switching_shares.png (which action each policy runs
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -117,8 +119,6 @@ def _policy_metrics(view, records, dets, gt, fps: float, forecasters, names: lis
 def clip_task(params: dict, out: str) -> dict:
     """One clip: every set x condition x policy x forecaster, the ceilings and the control (a pool worker's task).
     The clip is recorded once, with the actions of the chosen sets (and the control) only."""
-    # Longer than 60 lines: one clip's recording and every condition's replays, in a worker; its locals are the
-    # recording.
     cfg = SwitchingConfig(**params["config"])
     clip = ClipRef(**params["clip"])
     spec = load_scenario(clip.scenario).with_overrides(camera={"fps": cfg.fps})
@@ -135,55 +135,61 @@ def clip_task(params: dict, out: str) -> dict:
         c_th=cfg.c_th,
         motion_flow=CONSUMER_FLOW,
     )
-    names = [a.name for a in full.actions]
     result = {"clip": params["clip"], "operating_point": point.model_dump(), "by": {}}
+    for key, scheduler, compute in conditions(cfg):
+        profiled = compute_of(compute)
+        slowdown = None if profiled.steady else profiled.slowdown
+        replayed = functools.partial(
+            replay_records, capacity=cfg.queue_capacity, fps=cfg.fps, scheduler=scheduler, slowdown=slowdown
+        )
+        fixed = _fixed_actions(cfg, (recorded, gt), full=full, control=control, profile=profile, replayed=replayed)
+        sets = _action_sets(
+            cfg, (recorded, gt), full=full, profile=profile, replayed=replayed, condition=(scheduler, slowdown)
+        )
+        result["by"][key] = {"sets": sets, "fixed": fixed}
+    return result
+
+
+def _fixed_actions(cfg: SwitchingConfig, recording: tuple, *, full, control, profile, replayed) -> dict:
+    """Every recorded action alone and the threshold control (costed as ODN), under one condition (``replayed``:
+    ``replay_records`` with the condition's scheduler and compute)."""
+    recorded, gt = recording
+    names = [a.name for a in full.actions]
     control_profile = profile.model_copy(
         update={
             "base_ms": {**profile.base_ms, CONTROL: profile.base_ms["odn"]},
             "per_candidate_ms": {**profile.per_candidate_ms, CONTROL: profile.per_candidate_ms.get("odn", 0.0)},
         }
     )
-    for key, scheduler, compute in conditions(cfg):
-        profiled = compute_of(compute)
-        slowdown = None if profiled.steady else profiled.slowdown
-        entry: dict = {"sets": {}, "fixed": {}}
-        for position, name in enumerate([*names, CONTROL]):
-            view = with_actions(recorded, [position])
-            single = full.model_copy(update={"actions": [control if name == CONTROL else full.actions[position]]})
-            _, records, dets = replay_records(
-                view,
-                single,
-                name,
-                profile=control_profile,
-                capacity=cfg.queue_capacity,
-                fps=cfg.fps,
-                scheduler=scheduler,
-                slowdown=slowdown,
-            )
-            entry["fixed"][name] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, [name])
-        for set_name in cfg.sets:
-            members = [a.name for a in action_set(set_name)]
-            indices = [names.index(n) for n in members]
-            view = with_actions(recorded, indices)
-            selection = full.model_copy(update={"actions": [full.actions[i] for i in indices]})
-            costs, _ = outcome_tables(view, profile, selection, slowdown=slowdown)
-            ceiling = ceiling_of(view, selection, costs, scheduler=scheduler, fps=cfg.fps, capacity=cfg.queue_capacity)
-            rules = {}
-            for rule in RULES:
-                _, records, dets = replay_records(
-                    view,
-                    selection.with_V(cfg.V[rule]),
-                    rule,
-                    profile=profile,
-                    capacity=cfg.queue_capacity,
-                    fps=cfg.fps,
-                    scheduler=scheduler,
-                    slowdown=slowdown,
-                )
-                rules[rule] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, members)
-            entry["sets"][set_name] = {"ceiling": ceiling.to_record(), "rules": rules}
-        result["by"][key] = entry
-    return result
+    fixed = {}
+    for position, name in enumerate([*names, CONTROL]):
+        view = with_actions(recorded, [position])
+        single = full.model_copy(update={"actions": [control if name == CONTROL else full.actions[position]]})
+        _, records, dets = replayed(view, single, name, profile=control_profile)
+        fixed[name] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, [name])
+    return fixed
+
+
+def _action_sets(cfg: SwitchingConfig, recording: tuple, *, full, profile, replayed, condition: tuple) -> dict:
+    """Each set's timely ceiling and every rule over it, under one condition (``condition``: its scheduler and
+    slowdown; ``replayed``: ``replay_records`` with them)."""
+    recorded, gt = recording
+    scheduler, slowdown = condition
+    names = [a.name for a in full.actions]
+    sets = {}
+    for set_name in cfg.sets:
+        members = [a.name for a in action_set(set_name)]
+        indices = [names.index(n) for n in members]
+        view = with_actions(recorded, indices)
+        selection = full.model_copy(update={"actions": [full.actions[i] for i in indices]})
+        costs, _ = outcome_tables(view, profile, selection, slowdown=slowdown)
+        ceiling = ceiling_of(view, selection, costs, scheduler=scheduler, fps=cfg.fps, capacity=cfg.queue_capacity)
+        rules = {}
+        for rule in RULES:
+            _, records, dets = replayed(view, selection.with_V(cfg.V[rule]), rule, profile=profile)
+            rules[rule] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, members)
+        sets[set_name] = {"ceiling": ceiling.to_record(), "rules": rules}
+    return sets
 
 
 def switching(cfg: SwitchingConfig) -> tuple[dict, str, dict]:

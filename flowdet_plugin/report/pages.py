@@ -133,10 +133,11 @@ def settings_table(
         "camera rate [frames/s]": scenario.get("fps", config.get("fps")),
     }
     hidden = ("scenario", "seed", "acc", *SOURCES, *not_shown)
+    ordered = sorted(config.items(), key=lambda kv: kv[0] != "policy")  # what ran first, then the config's order
     shown.update(
         {
             k: f"{in_force[k]} (default)" if v is None and in_force.get(k) is not None else v
-            for k, v in config.items()
+            for k, v in ordered
             if k not in hidden
         }
     )
