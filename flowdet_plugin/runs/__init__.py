@@ -1,6 +1,6 @@
 """What assembles a run of the perception loop on frames, and a comparison of policies on one recording.
 
-- ``config``: ``PerceptionSettings`` (what both read), ``RunConfig`` and ``CompareConfig``;
+- ``config``: ``PerceptionConfig`` (what both read), ``RunConfig`` and ``CompareConfig``;
 - ``run``: ``run_scenario`` (``flowdet run``), ``summary_lines`` for the terminal;
 - ``compare``: ``compare_policies`` and ``write_comparison`` (``flowdet compare``).
 """

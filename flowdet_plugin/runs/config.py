@@ -1,4 +1,4 @@
-"""What ``flowdet run`` and ``flowdet compare`` do, validated: ``PerceptionSettings`` (what both read: the
+"""What ``flowdet run`` and ``flowdet compare`` do, validated: ``PerceptionConfig`` (what both read: the
 frames, the action set, the queue, the forecaster), ``RunConfig`` (one policy, on any frame source) and
 ``CompareConfig`` (many policies on frames with ground truth). Their field descriptions are the command
 line's help texts. Importing it loads no simulator, renderer or detector."""
@@ -23,7 +23,7 @@ from scenarios.seeds import EVAL_SEED_MAX
 from scenarios.spec import ScenarioSpec
 
 
-class PerceptionSettings(BaseModel):
+class PerceptionConfig(BaseModel):
     """What ``run`` and ``compare`` both read: the frames, the action set, the queue and the forecaster; every
     field has an embedded default."""
 
@@ -94,7 +94,7 @@ class PerceptionSettings(BaseModel):
     )
 
     @model_validator(mode="after")
-    def _one_source(self) -> PerceptionSettings:
+    def _one_source(self) -> PerceptionConfig:
         given = [k for k in self.sources if getattr(self, k) is not None]
         if len(given) > 1:
             raise ValueError(f"give one frame source, not {' and '.join(given)}")
@@ -143,7 +143,7 @@ class PerceptionSettings(BaseModel):
         return spec.with_overrides(camera=camera) if camera else spec
 
 
-class RunConfig(PerceptionSettings):
+class RunConfig(PerceptionConfig):
     """What ``flowdet run`` does: one policy, on a render, a clip, a video or images."""
 
     sources: ClassVar[tuple[str, ...]] = ("clip", "video_file", "images")
@@ -164,7 +164,7 @@ class RunConfig(PerceptionSettings):
         return self.V_for(self.policy)
 
 
-class CompareConfig(PerceptionSettings):
+class CompareConfig(PerceptionConfig):
     """The policies to compare on one recording of frames with ground truth (a render or a clip), charged
     the model latency."""
 
