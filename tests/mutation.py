@@ -104,7 +104,9 @@ EQUIVALENT: dict[str, str] = {
         "(0, 0) size of a clip with no images is never read: no image, no output to move"
         for n in (1, 2, 3, 4, 5)
     },
-    "flowdet_plugin.forecast.forecasters:KalmanForecaster.update:constant:1->2#2": _RESHAPE,
+    **{f"flowdet_plugin.forecast.forecasters:KalmanForecaster.update:constant:1->2#{n}": _RESHAPE for n in (1, 2)},
+    "flowdet_plugin.selection.selectors:Selector.estimates_of:constant:0.0->1.0#1": "the base estimates read no "
+    "backlog (only the timely rules' horizon does, and they override it)",
     "flowdet_plugin.forecast.forecasters:KalmanForecaster.forecast:constant:1->2#1": _RESHAPE,
     "flowdet_plugin.scoring.matching:iou_matrix:constant:1e-09->2e-09#1": "a guard against a zero union; it is 0 "
     "only when the intersection is, and 0 / eps = 0 for any eps",

@@ -209,6 +209,27 @@ def test_candidate_and_detection_caps_are_exact():
     np.testing.assert_allclose(cands.suppress(CLASSES).scores, np.sort(g.confidence.ravel())[::-1][:300])
 
 
+def test_the_ranked_list_holds_the_best_hundred_above_the_floor():
+    from flowdet_plugin.detectors.dense import MAX_RANKED, SCORE_FLOOR, ranked_list
+
+    g = grid(rows=3, cols=50, k=1)  # 150 separate boxes, distinct confidences, 10 below the floor
+    g.confidence[:, :, 0] = np.linspace(0.01, 0.95, 150, dtype=np.float32).reshape(3, 50)
+    ranked = ranked_list([g], CLASSES)
+    assert len(ranked) == MAX_RANKED == 100
+    np.testing.assert_allclose(ranked.scores, np.sort(g.confidence.ravel())[::-1][:100])
+    few = grid(k=1)
+    few.confidence[0, :3, 0] = [SCORE_FLOOR, 0.5, SCORE_FLOOR - 0.01]
+    assert sorted(ranked_list([few], CLASSES).scores.tolist()) == pytest.approx([SCORE_FLOOR, 0.5])
+
+
+def test_candidates_are_built_by_keyword_only():
+    from flowdet_plugin.detectors.dense import Candidates
+
+    fields = Candidates.gather([grid()], 0.5)
+    with pytest.raises(TypeError):
+        Candidates(*(getattr(fields, f) for f in ("grid", "rows", "cols", "anchors", "scores", "class_ids", "boxes")))
+
+
 def test_nms_of_nothing_is_an_empty_index_array_and_grids_are_frozen():
     import dataclasses
 

@@ -307,3 +307,37 @@ def test_the_consumer_guards_and_edges():
     )
     assert [r["timely_scores"] for r in still] == [r["timely_scores"] for r in plain]
     assert still_sap["overall"]["sAP50"] == plain_sap["overall"]["sAP50"]
+
+
+def test_a_box_just_inside_the_top_border_moves_and_a_tracked_size_is_never_negative():
+    from flowdet_plugin.forecast.forecasters import _to_box
+
+    near_top = _dets([[50, 1.5, 70, 20]])  # 1.5 px below the top: not on the border, so it moves
+    moved = shift_by_flow(near_top, np.array([[0.0, 2.0, 0.0, 0.0]], np.float32), 1.0, image_wh=(W, H), gain=1.0)
+    assert moved.boxes[0] == pytest.approx([50, 3.5, 70, 22])
+    assert _to_box(np.array([10.0, 10.0, 4.0, 0.5])) == pytest.approx([8.0, 9.75, 12.0, 10.25])  # thin is kept
+    assert _to_box(np.array([10.0, 10.0, -4.0, -1.0])) == pytest.approx([10.0, 10.0, 10.0, 10.0])
+
+
+def test_a_flow_answer_moves_a_result_by_the_frames_since_its_own_capture():
+    from flowdet_plugin.forecast.consumer import ForecastSettings, Output, answers, shift_result
+
+    settings = ForecastSettings(kind="flow", gain=1.0, deadband_px=0.0)
+    motion = np.array([[2.0, 0.0, 0.0, 0.0]])  # 2 px per frame to the right
+    output = Output(capture=3, detections=_dets([[100, 50, 120, 70]]), motion=motion, usable_t=0.35)
+    times = [0.1 * i for i in range(8)]
+    answer = answers(settings, [output], times, fps=10.0, image_wh=(W, H), class_names=CLASSES)
+    expected = shift_result(output.detections, motion, 4.0, image_wh=(W, H), settings=settings)  # frame 7 - frame 3
+    assert answer(7, 0).boxes[0] == pytest.approx(expected.boxes[0]) and answer(7, 0).boxes[0][0] == pytest.approx(108)
+
+
+def test_a_consumer_output_is_built_by_keyword_and_cannot_change():
+    import dataclasses
+
+    from flowdet_plugin.forecast.consumer import Output
+
+    with pytest.raises(TypeError):
+        Output(0, _dets([]), np.zeros((0, 4)), 0.0)
+    output = Output(capture=0, detections=_dets([]), motion=np.zeros((0, 4)), usable_t=0.0)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        output.usable_t = 1.0

@@ -106,3 +106,37 @@ def test_a_pair_at_the_edge_of_the_distance_test_is_still_checked():
         r.step(dt)
     assert plain.vehicles[0].impact is not None and np.abs(plain.vehicles[0].impact).sum() > 0
     assert np.array_equal(road.vehicles[0].impact, plain.vehicles[0].impact)
+
+
+def test_the_distance_test_counts_the_checking_vehicles_own_travel():
+    """A car driving at a stopped one, listed first: the pair is beyond the two half diagonals but within them
+    plus its travel in the step, so highway-env checks it (and sets the coming impact); so must the fast road."""
+    import copy
+
+    from highway_env.vehicle.behavior import IDMVehicle
+
+    dt = 1 / 15
+    road = _road_with([])
+    lane = road.network.get_lane(("0", "1", 0))
+    road.vehicles.append(IDMVehicle(road, lane.position(500.0, 0.0), 0.0, 30.0))
+    mover = road.vehicles[0]
+    gap = mover.diagonal + 0.5 * 30.0 * dt  # after the step: half a step's travel beyond the half diagonals
+    road.vehicles.append(IDMVehicle(road, lane.position(500.0 + 30.0 * dt + gap, 0.0), 0.0, 0.0))
+    plain = copy.deepcopy(road)
+    plain.__class__ = Road
+    for r in (road, plain):
+        r.step(dt)
+    assert plain.vehicles[0].impact is not None and np.abs(plain.vehicles[0].impact).sum() > 0
+    assert np.array_equal(road.vehicles[0].impact, plain.vehicles[0].impact)
+
+
+def test_only_a_plain_road_is_made_fast():
+    from highway_env.road.regulation import RegulatedRoad
+    from highway_env.road.road import RoadNetwork
+
+    from scenarios.fast_road import use_fast_road
+
+    plain, regulated = Road(network=RoadNetwork.straight_road_network()), RegulatedRoad(network=RoadNetwork())
+    use_fast_road(plain)
+    use_fast_road(regulated)
+    assert type(plain) is FastRoad and type(regulated) is RegulatedRoad

@@ -13,6 +13,7 @@ REQUIRED = {
     S.ScaleSegment: {"scale": 1.0, "duration": 1.0},
     S.EgoSpec: {"profile": [SEG]},
     S.LeadSpec: {"profile": [SEG]},
+    S.LaneChangeSpec: {"to_lane": 1, "at_s": 0.0},
 }
 
 # (model, field, accepted values, rejected values): each bound exactly at its limit and just past it
@@ -62,6 +63,11 @@ BOUNDS = [
     (S.LeadSpec, "initial_speed", [0.0, 40.0], [-0.01, 40.01]),
     (S.LeadSpec, "max_acceleration", [1e-6, 10.0], [0.0, 10.01]),
     (S.LeadSpec, "max_deceleration", [1e-6, 10.0], [0.0, 10.01]),
+    (S.LeadSpec, "lane", [-7, 7], [-8, 8]),
+    (S.LaneChangeSpec, "to_lane", [-7, 7], [-8, 8]),
+    (S.LaneChangeSpec, "at_s", [0.0], [-0.01]),
+    (S.LaneChangeSpec, "ego_ttc_s", [0.0], [-0.01]),
+    (S.LaneChangeSpec, "ahead_ttc_s", [1e-6], [0.0]),
     (S.CriteriaSpec, "min_ttc_s", [1e-6, None], [0.0]),
     (S.CriteriaSpec, "min_headway_s", [1e-6, None], [0.0]),
     (S.CriteriaSpec, "min_gap_m", [1e-6, None], [0.0]),
@@ -239,3 +245,40 @@ def test_a_spec_file_that_is_not_utf8_is_named(tmp_path):
         load_scenario(latin1)
     with pytest.raises(SweepSpecError, match=rf"^sweep spec {latin1}: not UTF-8 text \(byte 9"):
         load_sweep_spec(latin1)
+
+
+def test_a_lane_change_needs_one_trigger_and_the_criteria_must_check_something():
+    for trigger in ({"at_s": 0.0}, {"ego_ttc_s": 2.0}, {"ahead_ttc_s": 1.5}):
+        assert S.LaneChangeSpec.model_validate({"to_lane": -1, **trigger}).to_lane == -1
+    with pytest.raises(ValidationError, match="lane_change needs a trigger: at_s, ego_ttc_s or ahead_ttc_s"):
+        S.LaneChangeSpec.model_validate({"to_lane": 1})
+    with pytest.raises(ValidationError, match="criteria check nothing"):
+        S.CriteriaSpec.model_validate({"no_collision": False, "min_ttc_s": None})  # min_ttc_s 1.5 by default
+    assert S.CriteriaSpec.model_validate({"no_collision": False, "min_ttc_s": None, "min_gap_m": 2.0}).min_gap_m == 2.0
+
+
+def test_a_scripted_vehicle_beside_the_ego_needs_the_egos_lane():
+    beside = {"gap": 40.0, "lane": 1, "profile": [SEG]}
+    clear = {"ego_lane_clear_ahead": 60.0}
+    with pytest.raises(ValidationError, match=r"lead: a vehicle outside the ego's lane needs ego.lane_id"):
+        S.ScenarioSpec.model_validate(_scenario(traffic=clear, lead=beside))
+    changing = {"gap": 40.0, "profile": [SEG], "lane_change": {"to_lane": 1, "at_s": 1.0}}
+    with pytest.raises(ValidationError, match="needs ego.lane_id"):
+        S.ScenarioSpec.model_validate(_scenario(traffic=clear, lead=changing))
+    ego = {"profile": [SEG], "lane_id": 0}
+    spec = S.ScenarioSpec.model_validate(_scenario(traffic=clear, lead=beside, ego=ego, road={"lanes_count": 3}))
+    assert spec.lead.lane == 1 and spec.ego.lane_id == 0
+    with pytest.raises(ValidationError, match=r"lane offset -1 from ego.lane_id 0 is off the road \(lanes 0..2\)"):
+        S.ScenarioSpec.model_validate(
+            _scenario(traffic=clear, lead={**beside, "lane": -1}, ego=ego, road={"lanes_count": 3})
+        )
+
+
+def test_a_specs_identity_and_an_override_of_a_section_it_lacks():
+    spec = S.ScenarioSpec.model_validate(_scenario(seed=7, camera={"width": 320, "height": 192, "fps": 20.0}))
+    assert spec.identity(None) == {"name": "x", "seed": 7, "camera": "320x192", "fps": 20.0}
+    assert spec.identity(3)["seed"] == 3
+    assert spec.lead is None
+    led = spec.with_overrides(lead={"gap": 40.0, "profile": [SEG]}, traffic={"ego_lane_clear_ahead": 60.0})
+    assert led.lead.gap == 40.0 and led.traffic.ego_lane_clear_ahead == 60.0 and led.traffic.recycle is True
+    assert led.with_overrides(lead=None).lead is None  # a section replaced by None, not merged

@@ -258,6 +258,13 @@ def test_sap_scores_the_ranked_list_and_the_operating_cut_beside_it():
     assert o["sAP50_at_threshold"] == pytest.approx(0.5, abs=0.01)  # the cut finds one car of two
     written = _stream(gt, [StreamedResult(0, 0.0, operating[0])])[0]
     assert len(written["detections"]) == 2 and len(written["operating"]) == 1
+    halves = {"first": [1, 2], "second": [3, 4]}
+    split = streaming_ap(
+        gt, _stream(gt, [StreamedResult(i, i / FPS, d) for i, d in enumerate(operating)]), FPS, subsets=halves
+    )
+    assert "sAP50_at_threshold" in split["overall"] and all("sAP50_at_threshold" not in split[h] for h in halves)
+    bare = [{k: v for k, v in r.items() if k != "operating"} for r in _stream(gt, [StreamedResult(0, 0.0, ranked[0])])]
+    assert "sAP50_at_threshold" not in streaming_ap(gt, bare, FPS)["overall"]  # a stream of ranked lists alone
 
 
 def test_kitti_levels_ignore_detections_lower_than_their_minimum_height():

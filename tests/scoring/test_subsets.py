@@ -64,3 +64,12 @@ def test_the_bands_as_documented_and_difficulty_follows_the_images_height():
     assert object_subsets({"images": []})["per_difficulty"]["easy"](
         _ann(40.0, 1.0, 0.0)
     )  # no image: KITTI's own 375 px
+
+
+def test_a_kitti_level_counts_a_detection_exactly_at_its_minimum_height():
+    from flowdet_plugin.scoring.subsets import min_height_px
+
+    easy = difficulties(375)["easy"]
+    px = min_height_px("easy", 375)
+    assert px == 40.0
+    assert easy.detections({"bbox": [0.0, 0.0, 10.0, px]}) and not easy.detections({"bbox": [0.0, 0.0, 10.0, px - 0.1]})

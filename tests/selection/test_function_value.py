@@ -63,3 +63,39 @@ def test_the_rule_needs_a_calibrated_range_for_every_action():
     uncalibrated = [a.model_copy(update={"range_m": None}) if a.name == "odn" else a for a in size_actions()]
     with pytest.raises(ValueError, match=r"actions \['odn'\] have no calibrated range_m"):
         make_selector("lyapunov_function", uncalibrated, DppWeights())
+
+
+def test_the_function_value_is_taken_after_the_horizon_and_counted_in_the_decision_cost():
+    actions = [a.model_copy(update={"range_m": r}) for a, r in zip(size_actions(), (60.0, 90.0, 100.0, 150.0))]
+    selector = make_selector("lyapunov_function", actions, DppWeights(V=3.0, w_fps=15.0))
+    timely = make_selector("lyapunov_timely", actions, DppWeights(V=3.0, w_fps=15.0))
+    context = FunctionContext(ego_speed_mps=20.0, lead_gap_m=20.0, closing_mps=10.0)  # TTC 2 s: freshness counts
+    selector.observe_function(context)
+    estimates = [ActionEstimate(c) for c in (0.05, 0.08, 0.10, 0.16)]  # [s]
+    perf, _ = selector.estimates_of(estimates, 3.0)  # Q = 3 frames at 15 fps: 0.2 s to wait
+    need = VALUE.need(context)
+    for p, a, e in zip(perf, actions, estimates):  # an empty match window: the timely part is 0
+        assert p == pytest.approx(VALUE.value(need, a.range_m, 0.2 + 1.5 * e.cycle_s))
+    per_action = FunctionValue.VALUE_FLOPS * len(actions)
+    assert selector.decision_flops == timely.decision_flops + FunctionValue.NEED_FLOPS + per_action
+    assert selector.decision_flops == 113  # (11 + 7) x 4 + 2 for the timely rule, 11 for the need, 4 x 7 values
+
+
+def test_the_function_rule_weighs_the_last_thirty_results_as_the_timely_rule_does():
+    actions = [a.model_copy(update={"range_m": 100.0}) for a in size_actions()]
+    box = np.array([[100.0, 100.0, 140.0, 120.0]])
+    rules = [
+        make_selector(name, actions, DppWeights(V=1.0, w_fps=15.0)) for name in ("lyapunov_function", "lyapunov_timely")
+    ]
+    closing = FunctionContext(ego_speed_mps=20.0, lead_gap_m=20.0, closing_mps=10.0)  # TTC 2 s: freshness counts
+    rules[0].observe_function(closing)
+    for rule in rules:
+        rule.observe_result(0.0, 0, np.repeat(box, 31, 0))  # a crowded first result, then 30 of one box each
+        for k in range(1, 31):
+            rule.observe_result(0.1 * k, 0, box)
+    estimates = [ActionEstimate(0.05) for _ in actions]
+    function, timely = (rule.estimates_of(estimates)[0] for rule in rules)  # no backlog given: Q = 0
+    a = actions[0]
+    scene = 1 * a.expected_precision / a.match_yield  # M_hat of one box per result: the crowd is forgotten
+    assert timely[0] == pytest.approx(a.match_yield * scene * rules[1].motion.kept_fraction(1.5 * 0.05))
+    assert function[0] - timely[0] == pytest.approx(VALUE.value(VALUE.need(closing), 100.0, 0.075))  # h = 1.5 p

@@ -224,3 +224,15 @@ def test_a_scripted_selector_replays_its_script_and_refuses_more():
     for bad in ([2], [-1]):
         with pytest.raises(ValueError, match=r"script: action indices must lie in 0\.\.1"):
             ScriptedSelector(config.actions, config.weights, bad)
+
+
+def test_a_choice_is_built_by_keyword_and_cannot_change():
+    import dataclasses
+
+    from flowdet_plugin.selection.selectors import Choice
+
+    with pytest.raises(TypeError):
+        Choice(0, (1.0,), (1.0,), (1.0,))
+    choice = Choice(index=0, performance=(1.0,), arrivals=(1.0,), scores=(1.0,))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        choice.index = 1

@@ -121,8 +121,16 @@ def test_a_skipped_frame_has_a_record_without_cost_or_result():
 def test_bad_scheduler_names_and_rates_are_named():
     with pytest.raises(ValueError, match="scheduler: expected one of fifo, latest, got 'newest'"):
         make_scheduler("newest", FPS, FPS)
-    with pytest.raises(ValueError, match="fps"):
-        LatestScheduler(FPS, 0.0)
+    for rate in (0.0, -1.0):
+        with pytest.raises(ValueError, match="fps"):
+            LatestScheduler(FPS, rate)
+        with pytest.raises(ValueError, match="fps"):
+            FifoScheduler(FPS, rate, None)
+    slow = FifoScheduler(FPS, 0.5, None)  # any positive rate, however slow, is a rate
+    assert LatestScheduler(FPS, 0.5).overflows == 0 and slow.overflows == 0
+    assert slow.serve(0.0, 0.1, 0.5).available_t == pytest.approx(0.1)  # b = 0.5 frames per cycle is a service
+    with pytest.raises(ValueError, match="service"):
+        slow.serve(2.0, 0.1, 0.0)
     with pytest.raises(ValueError, match="scheduler"):
         SelectionLoop(
             SelectionConfig(),
@@ -153,9 +161,10 @@ def test_fifo_exposes_its_queue_and_refuses_to_skip():
 
     scheduler = make_scheduler("fifo", FPS, FPS, capacity=1.0)
     assert isinstance(scheduler, FifoScheduler) and isinstance(make_scheduler("latest", FPS, FPS), LatestScheduler)
-    assert (scheduler.backlog, scheduler.dropped, scheduler.skipped) == (0.0, 0.0, 0)
+    assert (scheduler.backlog, scheduler.dropped, scheduler.skipped, scheduler.overflows) == (0.0, 0.0, 0, 0)
     served = scheduler.serve(0.0, 0.5, 2.0)  # 5 frames arrive, 2 served: 3 waiting, 2 beyond the capacity
     assert scheduler.backlog == served.backlog_after == 1.0 and scheduler.dropped == pytest.approx(2.0)
+    assert scheduler.overflows == 1  # the cycle that overflowed
     with pytest.raises(RuntimeError, match="every frame"):
         scheduler.skip(0.1)
     with pytest.raises(dataclasses.FrozenInstanceError):

@@ -157,3 +157,26 @@ def test_the_ceiling_record_rounds_to_a_thousandth_and_is_frozen():
     assert ceiling.to_record() == {"upper": 333.333, "achieved": 142.857, "gap": 190.476, "bin_frames": 0.05}
     with pytest.raises(dataclasses.FrozenInstanceError):
         ceiling.upper = 0.0
+
+
+@pytest.mark.parametrize("scheduler", ["fifo", "latest"])
+def test_cycles_of_whole_and_half_frames_land_lags_on_bin_edges_and_the_ceiling_still_holds(scheduler):
+    """Cycles of 1, 1.5, 2, 2.5 and 3 frames put lags exactly on bin edges (under latest one of exactly 1 frame,
+    skipped): the bound still bounds, and the schedule it guides is what the exact scheduler does."""
+    for seed in range(8):
+        rng = np.random.default_rng(100 + seed)
+        n = 9
+        times = np.arange(n) / FPS
+        cycles = rng.choice([0.1, 0.15, 0.2, 0.25, 0.3], (n, 2))  # [s] at 10 fps
+        table = rng.integers(0, 4, (n, 2, n))
+
+        def found(i, a, j, table=table):
+            return int(table[i, a, j])
+
+        best = max(_score(s, times, cycles, found, scheduler)[0] for s in itertools.product((0, 1), repeat=n))
+        ceiling = timely_ceiling(
+            times, cycles, SERVICES, found=found, scheduler=scheduler, w_fps=FPS, fps=FPS, bin_frames=0.01
+        )
+        assert ceiling.achieved <= best <= ceiling.upper, seed  # a bound, and a real schedule below the optimum
+        script = [a if a is not None else 0 for a in ceiling.schedule]
+        assert _score(script, times, cycles, found, scheduler) == (ceiling.achieved, ceiling.schedule)
