@@ -828,6 +828,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _flags(parser: argparse.ArgumentParser, command: str) -> dict[str, str]:
+    """A command's option destinations -> the option a user types (``seeds`` -> ``--seed``)."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[command]
+    return {a.dest: a.option_strings[0] for a in sub._actions if a.option_strings}
+
+
+def _where(loc: tuple, flags: dict[str, str]) -> str:
+    """Where a config error lies, as the command line names it: the option for a field it sets (a list's
+    index left out), else the field path."""
+    if loc and loc[0] in flags and all(isinstance(p, int) for p in loc[1:]):
+        return flags[loc[0]]
+    return ".".join(str(p) for p in loc)
+
+
 def main(argv: list[str] | None = None) -> int:
     """The command line; SIGTERM ends a command as Ctrl-C does (status 143)."""
     with sigterm_as_interrupt():
@@ -835,15 +849,17 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     if getattr(args, "frames", None) is not None and args.frames <= 0:
         print(f"flowdet: error: --frames must be positive, got {args.frames}", file=sys.stderr)
         return 2
     try:
         return args.func(args)
     except ValidationError as exc:
+        flags = _flags(parser, args.command)
         for err in exc.errors():
-            where = ".".join(str(p) for p in err["loc"])
+            where = _where(err["loc"], flags)
             print(
                 f"flowdet: error: {where + ': ' if where else ''}{err['msg'].removeprefix('Value error, ')}",
                 file=sys.stderr,

@@ -132,6 +132,10 @@ def test_a_full_disk_while_a_run_writes_names_its_output(tmp_path, monkeypatch, 
         (["render", "no_such_scenario"], "unknown scenario 'no_such_scenario'"),
         (["render", "cruise", "--frames", "0"], "--frames must be positive"),
         (["dataset", "--out", "X", "--seeds", "5:7"], "seeds >= 10000"),
+        # a config field's error names the option that set it, a list's position left out
+        (["eval-detector", "--out", "X", "--input-size", "80x"], "flowdet: error: --input-size: expected WIDTHxHEIGHT"),
+        (["train-policy", "--seed", "10000", "--V", "-1"], "flowdet: error: --V: Input should be greater than"),
+        (["train-detector", "--model", "tiny", "--out", "X", "--train-seed", "1", "--epochs", "0"], "error: --epochs:"),
     ],
 )
 def test_cli_errors_are_clear(args, message, capsys):

@@ -232,7 +232,7 @@ def test_frames_too_small_for_the_flow_are_refused_where_sizes_are_given(capsys)
         with pytest.raises(ValueError, match=message):
             SimulatedClip(small, frames=1)
     assert main(["run", "stop_and_go", "--size", "16x16", "--frames", "2"]) == 2
-    assert "flowdet: error: size: 16x16 px is too small: frames need 15 px a side" in capsys.readouterr().err
+    assert "flowdet: error: --size: 16x16 px is too small: frames need 15 px a side" in capsys.readouterr().err
 
 
 def test_a_spec_file_that_is_not_utf8_is_named(tmp_path):
