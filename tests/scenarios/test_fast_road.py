@@ -86,11 +86,21 @@ def test_the_fast_collision_checks_crash_and_push_the_pairs_highway_env_does():
         assert np.array_equal(a.position, b.position)
 
 
+def _impact_as_highway_env_sets_it(road: FastRoad, dt: float) -> None:
+    """Step ``road`` and a plain highway-env copy of it: the first vehicle gets the same coming impact in both."""
+    import copy
+
+    plain = copy.deepcopy(road)
+    plain.__class__ = Road
+    for r in (road, plain):
+        r.step(dt)
+    assert plain.vehicles[0].impact is not None and np.abs(plain.vehicles[0].impact).sum() > 0
+    assert np.array_equal(road.vehicles[0].impact, plain.vehicles[0].impact)
+
+
 def test_a_pair_at_the_edge_of_the_distance_test_is_still_checked():
     """A stopped car and one driving at it, 0.5 um inside highway-env's distance test after the step: kept, so
     the coming impact is set as highway-env sets it."""
-    import copy
-
     from highway_env.vehicle.behavior import IDMVehicle
 
     road = _road_with([(0, 500.0, 0.0)])
@@ -100,18 +110,12 @@ def test_a_pair_at_the_edge_of_the_distance_test_is_still_checked():
     edge = stopped.diagonal  # both 5 m x 2 m: half a diagonal each, no travel for the stopped one
     lane = road.network.get_lane(("0", "1", 0))
     road.vehicles.append(IDMVehicle(road, lane.position(500.0 + edge - 5e-7 + 30.0 * dt, 0.0), np.pi, 30.0))
-    plain = copy.deepcopy(road)
-    plain.__class__ = Road
-    for r in (road, plain):
-        r.step(dt)
-    assert plain.vehicles[0].impact is not None and np.abs(plain.vehicles[0].impact).sum() > 0
-    assert np.array_equal(road.vehicles[0].impact, plain.vehicles[0].impact)
+    _impact_as_highway_env_sets_it(road, dt)
 
 
 def test_the_distance_test_counts_the_checking_vehicles_own_travel():
     """A car driving at a stopped one, listed first: the pair is beyond the two half diagonals but within them
     plus its travel in the step, so highway-env checks it (and sets the coming impact); so must the fast road."""
-    import copy
 
     from highway_env.vehicle.behavior import IDMVehicle
 
@@ -122,12 +126,7 @@ def test_the_distance_test_counts_the_checking_vehicles_own_travel():
     mover = road.vehicles[0]
     gap = mover.diagonal + 0.5 * 30.0 * dt  # after the step: half a step's travel beyond the half diagonals
     road.vehicles.append(IDMVehicle(road, lane.position(500.0 + 30.0 * dt + gap, 0.0), 0.0, 0.0))
-    plain = copy.deepcopy(road)
-    plain.__class__ = Road
-    for r in (road, plain):
-        r.step(dt)
-    assert plain.vehicles[0].impact is not None and np.abs(plain.vehicles[0].impact).sum() > 0
-    assert np.array_equal(road.vehicles[0].impact, plain.vehicles[0].impact)
+    _impact_as_highway_env_sets_it(road, dt)
 
 
 def test_only_a_plain_road_is_made_fast():
