@@ -65,6 +65,9 @@ def main() -> int:
                 page.dispatch_event("#frame-input", "change")
                 page.wait_for_function(f"document.getElementById('frame-input').value === '{SHOWN_FRAME}'")
                 page.wait_for_function("!document.getElementById('video').seeking")
+                # the player's loading spinner stays until the frame can be shown and a moment past it
+                page.wait_for_function("document.getElementById('video').readyState >= 3")
+                page.wait_for_timeout(1000)
                 page.evaluate("window.scrollTo(0, 0)")  # stepping the video scrolled it into view
             shot = args.figures / f"report_{kind}.png"
             page.screenshot(path=str(shot))

@@ -29,7 +29,7 @@ from flowdet_plugin.report.tables import (
     verdict,
 )
 from flowdet_plugin.selection.operating_point import OperatingPoint, describe
-from flowdet_plugin.sweep.aggregate import INTERVALS, format_interval
+from flowdet_plugin.sweep.aggregate import INTERVALS, V_shown, format_interval
 
 REPORT = "report.html"
 
@@ -354,7 +354,7 @@ def _aggregate_table(rows: list[dict]) -> Table:
         [
             r["scenario"],
             r["policy"],
-            r["V"],
+            V_shown(r["policy"], r["V"]),
             "camera" if r["platform_scale"] is None else r["platform_scale"],
             ", ".join(str(s) for s in r["seeds"]),
             *(_interval(r["metrics"].get(c), len(r["seeds"])) for c in columns),
@@ -391,7 +391,7 @@ def sweep_page(folder: Path) -> tuple[str, dict]:
                 p["scenario"],
                 p["policy"],
                 p["seed"],
-                p["V"],
+                V_shown(p["policy"], p["V"]),
                 Cell("ok", css="pass") if ok else Cell("error", css="error"),
                 result.get("overall", {}).get("timely", {}).get("recall"),
                 result.get("streaming", {}).get("overall", {}).get("sAP50"),

@@ -15,6 +15,7 @@ from flowdet_plugin.selection.config import Action, SelectionConfig
 
 DEFAULT_C_TH = 0.5  # the confidence threshold of `flowdet run` and the closed loop
 CONTROLS = ("odn_uniform", "odn_same_mean")
+V_CONTROLS = ("odn_same_mean",)  # the controls whose threshold a ``lyapunov`` run at V sets
 UNIFORM_C_TH = DEFAULT_C_TH / (1.0 + math.e)
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 from flowdet_plugin.selection.config import Action, DppWeights
+from flowdet_plugin.selection.controls import V_CONTROLS
 from flowdet_plugin.selection.selectors import (
     FixedSelector,
     FunctionLyapunovSelector,
@@ -30,6 +31,12 @@ SELECTORS: dict[str, Callable[[Sequence[Action], DppWeights], Selector]] = {
     "reinforce": _reinforce,
 }
 POLICIES = tuple(SELECTORS)
+
+
+def reads_V(policy: str) -> bool:
+    """Whether V changes what ``policy`` does: the rules, the REINFORCE policy (its state holds log(1 + V)) and
+    ``odn_same_mean`` do; an action alone and ``odn_uniform`` do not."""
+    return policy in SELECTORS or policy in V_CONTROLS
 
 
 def make_selector(policy: str, actions: Sequence[Action], weights: DppWeights) -> Selector:

@@ -15,6 +15,8 @@ from collections import defaultdict
 import numpy as np
 
 from flowdet_plugin.closedloop.criteria import outcome
+from flowdet_plugin.selection.config import default_V
+from flowdet_plugin.selection.registry import reads_V
 
 # two-sided 95% Student-t quantiles for 1..30 degrees of freedom (above: the normal 1.96)
 _T95 = [
@@ -68,6 +70,14 @@ UNIT_METRICS = ("capture_recall", "capture_precision", "timely_recall", "timely_
 RATES = ("passed", "collision")  # one 0/1 outcome per seed
 COUNTS = ("queue_mean", "queue_max", "switches")
 Z95 = 1.96
+
+
+def V_shown(policy: str, V: float | None) -> str:
+    """A run's V as the tables show it: as given, the policy's default where none was, '–' where V changes
+    nothing of the policy (an action alone)."""
+    if V is not None:
+        return f"{V:g}"
+    return f"{default_V(policy):g} (default)" if reads_V(policy) else "–"
 
 
 def metric_range(name: str) -> tuple[float, float]:

@@ -14,7 +14,7 @@ from flowdet_plugin.common.plotting import plt
 from flowdet_plugin.common.progress import progress
 from flowdet_plugin.export.report import markdown_table, write_outputs
 from flowdet_plugin.export.staging import output_lock, resumable_output_dir
-from flowdet_plugin.sweep.aggregate import INTERVALS, aggregate, format_interval
+from flowdet_plugin.sweep.aggregate import INTERVALS, V_shown, aggregate, format_interval
 from flowdet_plugin.sweep.backends import check_reachable, run_local, run_ray
 from flowdet_plugin.sweep.keys import keyed_tasks
 from flowdet_plugin.sweep.spec import SweepSpec
@@ -147,7 +147,7 @@ def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> 
         [
             r["scenario"],
             r["policy"],
-            r["V"],
+            V_shown(r["policy"], r["V"]),
             "camera" if r["platform_scale"] is None else r["platform_scale"],
             len(r["seeds"]),
             *(format_interval(r["metrics"].get(c, {})) for c in columns),
@@ -161,7 +161,7 @@ def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> 
         [
             r["scenario"],
             r["policy"],
-            r["V"],
+            V_shown(r["policy"], r["V"]),
             *(format_interval(r["metrics"].get(f"timely_recall[{g}]", {})) for g in regimes),
         ]
         for r in rows
@@ -184,6 +184,12 @@ def _markdown(spec: SweepSpec, counts: dict, errors: dict, rows: list[dict]) -> 
     return "\n".join(lines)
 
 
+def _bar_label(row: dict) -> str:
+    """A bar's legend: scenario, policy and, where it applies, V."""
+    v = V_shown(row["policy"], row["V"])
+    return f"{row['scenario']} {row['policy']}" + ("" if v == "–" else f" V={v}")
+
+
 def _figure(rows: list[dict]):
     fig, ax = plt.subplots(figsize=(9, 4))
     regimes = ["overall", "stopped", "moving", "transition"]
@@ -200,7 +206,7 @@ def _figure(rows: list[dict]):
             width,
             yerr=[below, above],
             capsize=3,
-            label=f"{r['scenario']} {r['policy']} V={r['V']}",
+            label=_bar_label(r),
         )
     empty = {g for g in regimes if all(r["metrics"].get(f"timely_recall[{g}]", {}).get("mean") is None for r in rows)}
     labels = [f"{g}\n(no frames)" if g in empty else g for g in regimes]

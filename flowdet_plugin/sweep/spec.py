@@ -28,7 +28,7 @@ from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, ActionSetNa
 from flowdet_plugin.selection.config import DEFAULT_POLICY
 from flowdet_plugin.selection.controls import CONTROLS
 from flowdet_plugin.selection.operating_point import Platform
-from flowdet_plugin.selection.registry import SELECTORS
+from flowdet_plugin.selection.registry import SELECTORS, reads_V
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from scenarios.catalogue import load_scenario
 from scenarios.compute import ComputeName
@@ -56,7 +56,10 @@ class SweepSpec(BaseModel):
         description="policies as in run: a rule (lyapunov, lyapunov_timely, ...) or an action of the set alone",
     )
     V: list[float | None] = Field(
-        default_factory=lambda: [None], min_length=1, description="null: each policy's default V"
+        default_factory=lambda: [None],
+        min_length=1,
+        description="null: each policy's default V; a policy V does not change (an action alone, odn_uniform) runs "
+        "once, with V null",
     )
     platform_scale: list[float | None] = Field(
         default_factory=lambda: [None], min_length=1, description="null: follows the camera fps"
@@ -135,8 +138,11 @@ class SweepSpec(BaseModel):
 
     def tasks(self) -> list[dict]:
         """The parameters of every run, in a stable order."""
-        axes = itertools.product(
-            self.scenarios, self.policies, self.schedulers, self.V, self.platform_scale, self.compute
+        axes = (
+            (sc, p, sch, v, ps, compute)
+            for sc, p, sch in itertools.product(self.scenarios, self.policies, self.schedulers)
+            for v in (self.V if reads_V(p) else [None])  # V changes nothing of a fixed action: one run, not one per V
+            for ps, compute in itertools.product(self.platform_scale, self.compute)
         )
         grid = ((*axis, seed) for axis in axes for seed in self._seeds[axis[0]])
         return [

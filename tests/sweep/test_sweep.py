@@ -268,3 +268,22 @@ def test_a_case_that_was_not_measured_is_left_out_of_the_pass_rate():
     skipped = [{"name": "min_ttc_s", "passed": False, "skipped": "no leader closed in"}]
     (row,) = aggregate([record(1, passed), record(2, failed), record(3, skipped)])
     assert row["metrics"]["passed"]["mean"] == 0.5 and row["metrics"]["passed"]["n"] == 2  # 1 of the 2 measured
+
+
+def test_a_policy_that_v_does_not_change_runs_once_however_many_v_are_listed():
+    from flowdet_plugin.selection.registry import reads_V
+
+    spec = SweepSpec.model_validate({**TINY, "policies": ["odn", "lyapunov", "hybrid"], "V": [0.1, 1.0, 3.0]})
+    runs = [(t["policy"], t["V"]) for t in spec.tasks() if t["seed"] == spec.tasks()[0]["seed"]]
+    assert runs == [("odn", None), ("lyapunov", 0.1), ("lyapunov", 1.0), ("lyapunov", 3.0), ("hybrid", None)]
+    assert len(spec.tasks()) == 5 * len(spec._seeds["stop_and_go"])
+    assert [reads_V(p) for p in ("lyapunov_timely", "literal", "reinforce", "odn_same_mean")] == [True] * 4
+    assert [reads_V(p) for p in ("odn", "hybrid", "odn_800", "odn_uniform")] == [False] * 4
+
+
+def test_the_tables_show_v_as_given_as_the_default_or_not_at_all():
+    from flowdet_plugin.sweep.aggregate import V_shown
+
+    assert V_shown("lyapunov", 0.5) == "0.5" and V_shown("odn", 0.1) == "0.1"  # a stored run that recorded one
+    assert V_shown("lyapunov", None) == "0.1 (default)" and V_shown("lyapunov_timely", None) == "3 (default)"
+    assert V_shown("odn", None) == "–" and V_shown("odn_uniform", None) == "–"
