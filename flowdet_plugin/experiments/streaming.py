@@ -13,6 +13,8 @@ streaming_v.png (sAP against V).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -111,45 +113,18 @@ def clip_task(params: dict, out: str) -> dict:
     paper, low = with_actions(recorded, list(range(len(selection.actions)))), with_actions(recorded, [-1])
     result = {"clip": params["clip"], "fps": fps, "operating_point": point.model_dump(), "by": {}}
     for scheduler in cfg.schedulers:
-        results, traces, ceiling = score_policies(
-            paper,
-            gt,
-            selection,
-            profile=profile,
-            policies=cfg.policies,
-            scheduler=scheduler,
-            capacity=cfg.queue_capacity,
-            fps=fps,
+        scored = functools.partial(
+            score_policies, gt=gt, profile=profile, scheduler=scheduler, capacity=cfg.queue_capacity, fps=fps
         )
+        results, traces, ceiling = scored(paper, selection=selection, policies=cfg.policies)
         metrics = {p: _metrics(results[p], traces[p]) for p in cfg.policies}
-        s, t, _ = score_policies(
-            low,
-            gt,
-            control,
-            profile=profile,
-            policies=["odn"],
-            scheduler=scheduler,
-            capacity=cfg.queue_capacity,
-            fps=fps,
-            ceiling=ceiling,
-        )
+        s, t, _ = scored(low, selection=control, policies=["odn"], ceiling=ceiling)
         metrics[CONTROL] = _metrics(s["odn"], t["odn"])
         entry = {"ceiling": ceiling.to_record(), "policies": metrics, "V": {}}
         if fps == cfg.V_fps:
             for V in cfg.V_values:
-                setup = operating_setup(fps, V=V, platform=cfg.platform)
-                by_v = setup.selection
-                s, t, _ = score_policies(
-                    paper,
-                    gt,
-                    by_v,
-                    profile=profile,
-                    policies=["lyapunov"],
-                    scheduler=scheduler,
-                    capacity=cfg.queue_capacity,
-                    fps=fps,
-                    ceiling=ceiling,
-                )
+                by_v = operating_setup(fps, V=V, platform=cfg.platform).selection
+                s, t, _ = scored(paper, selection=by_v, policies=["lyapunov"], ceiling=ceiling)
                 entry["V"][str(V)] = _metrics(s["lyapunov"], t["lyapunov"])
         result["by"][scheduler] = entry
     return result
