@@ -59,7 +59,7 @@ ALLOWED = {
         "scenarios",
     ),
 }
-ROOT_MODULES = {"__init__", "cli", "types"}  # the rest of flowdet_plugin lives in packages
+ROOT_MODULES = {"__init__", "types"}  # the rest of flowdet_plugin, the CLI (cli/) included, lives in packages
 EXPERIMENTS_USERS = ("flowdet_plugin.experiments", "flowdet_plugin.cli")
 
 

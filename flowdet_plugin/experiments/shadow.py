@@ -221,7 +221,9 @@ class _Collector:
             self.stash[model_name].append(cands)
             cells = object_centre_cells(frame, required, self.shapes[model_name])
             self._odn_systems(model_name, model, grids, cands, cells, required)
-            self._hybrid_systems(model_name, model, cands, cells, flows, shared_maps, frame.regime.value)
+            self._hybrid_systems(
+                model_name, model, cands, cells=cells, flows=flows, shared_maps=shared_maps, regime=frame.regime.value
+            )
 
     def _odn_systems(
         self, model_name: str, model, grids, cands: Candidates, cells: list[np.ndarray], required: np.ndarray
@@ -244,6 +246,7 @@ class _Collector:
         model_name: str,
         model,
         cands: Candidates,
+        *,
         cells: list[np.ndarray],
         flows: dict,
         shared_maps: dict,

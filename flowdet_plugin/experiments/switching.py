@@ -90,7 +90,7 @@ def conditions(cfg: SwitchingConfig) -> list[tuple[str, SchedulerName, ComputeNa
     return [(f"{sch}, {comp}", sch, comp) for sch in cfg.schedulers for comp in cfg.computes]
 
 
-def _policy_metrics(view, records, dets, gt, fps: float, forecasters, names: list[str]) -> dict:
+def _policy_metrics(view, records, dets, *, gt, fps: float, forecasters, names: list[str]) -> dict:
     """One replay's numbers: per forecaster sAP50 and timely scores per regime; the queue; action shares."""
     processed = [r for r in records if r["decision"]["available_t"] is not None]
     shares = {}
@@ -166,7 +166,9 @@ def _fixed_actions(cfg: SwitchingConfig, recording: tuple, *, full, control, pro
         view = with_actions(recorded, [position])
         single = full.model_copy(update={"actions": [control if name == CONTROL else full.actions[position]]})
         _, records, dets = replayed(view, single, name, profile=control_profile)
-        fixed[name] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, [name])
+        fixed[name] = _policy_metrics(
+            view, records, dets, gt=gt, fps=cfg.fps, forecasters=cfg.forecasters, names=[name]
+        )
     return fixed
 
 
@@ -187,7 +189,9 @@ def _action_sets(cfg: SwitchingConfig, recording: tuple, *, full, profile, repla
         rules = {}
         for rule in RULES:
             _, records, dets = replayed(view, selection.with_V(cfg.V[rule]), rule, profile=profile)
-            rules[rule] = _policy_metrics(view, records, dets, gt, cfg.fps, cfg.forecasters, members)
+            rules[rule] = _policy_metrics(
+                view, records, dets, gt=gt, fps=cfg.fps, forecasters=cfg.forecasters, names=members
+            )
         sets[set_name] = {"ceiling": ceiling.to_record(), "rules": rules}
     return sets
 

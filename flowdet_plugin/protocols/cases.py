@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pydantic import ValidationError
 
-from flowdet_plugin.protocols.suite import EGO_WIDTH, KMH, FamilySpec, ProtocolCase, SuiteError, SuiteSpec, load_suite
+from flowdet_plugin.protocols.suite import EGO_WIDTH, KMH, FamilySpec, ProtocolCase, SuiteError, SuiteSpec
 from scenarios.spec import ScenarioSpec
 
 STOP_DECELERATION = 4.0  # [m/s^2] a case lasts long enough to stop from its test speed at this
@@ -31,14 +31,6 @@ def expand(suite: SuiteSpec) -> list[ProtocolCase]:
     if repeated:
         raise SuiteError(f"suite {suite.name}: case names repeat ({', '.join(repeated)}); list each grid value once")
     return cases
-
-
-def find_case(suite_ref: str, name: str) -> ProtocolCase:
-    """The case ``name`` of the suite ``suite_ref`` (a name or a YAML path)."""
-    cases = {c.name: c for c in expand(load_suite(suite_ref))}
-    if name not in cases:
-        raise ValueError(f"suite {suite_ref}: no case {name!r}")
-    return cases[name]
 
 
 def family_cases(suite: SuiteSpec, fam: FamilySpec) -> list[ProtocolCase]:
@@ -121,8 +113,18 @@ def _cell(fam: FamilySpec, ego_kmh: float) -> str:
     return "FCW" if fam.fcw_from_kmh is not None and ego_kmh >= fam.fcw_from_kmh else "AEB"
 
 
-def _case(fam: FamilySpec, ego: float, name: str, params: dict, target: str, spec: dict, **more) -> ProtocolCase:
+def _case(
+    fam: FamilySpec, ego: float, name: str, params: dict, target: str, spec: dict, *, event_s: float, **more
+) -> ProtocolCase:
+    """The case, refused when its scenario is invalid or its ``duration`` ends before ``event_s`` [s], the
+    first moment its outcome can be reached (the impact with the ego holding its speed): such a case
+    could only ever be cut by its time limit."""
     relative = more.pop("relative_kmh", ego - params["target_kmh"])
+    if spec["duration"] < event_s:
+        raise SuiteError(
+            f"family {fam.name}, case {name}: it lasts {spec['duration']:g} s (max_duration_s) but its outcome can "
+            f"come first at {event_s:.3g} s (an impact with the ego holding its speed); raise max_duration_s"
+        )
     try:
         scenario = ScenarioSpec.model_validate(spec)
     except ValidationError as err:
@@ -149,7 +151,16 @@ def _closing(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: flo
         "lead": _vehicle(gap, fam.target_kmh, offset=_offset(overlap)),
     }
     params = {"ego_kmh": ego, "overlap_pct": overlap, "target_kmh": fam.target_kmh, "start_gap_m": gap}
-    return [_case(fam, ego, name, params, "lead", spec)]
+    return [_case(fam, ego, name, params, "lead", spec, event_s=fam.start_ttc_s)]
+
+
+def _braking_impact_s(steady_s: float, speed: float, gap: float, decel: float) -> float:
+    """[s] when an ego holding ``speed`` [m/s] hits a target ``gap`` [m] ahead at the same speed that brakes at
+    ``decel`` [m/s^2] to a stop after ``steady_s``."""
+    stopping = speed**2 / (2 * decel)  # [m] the target's braking distance
+    if gap <= stopping:
+        return steady_s + (2 * gap / decel) ** 0.5
+    return steady_s + speed / decel + (gap - stopping) / speed
 
 
 def _braking(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: float) -> list[ProtocolCase]:
@@ -179,7 +190,10 @@ def _braking(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: flo
                 "headway_m": gap,
                 "deceleration": decel,
             }
-            out.append(_case(fam, ego, name, params, "lead", spec, brake_at_s=fam.steady_s, relative_kmh=ego))
+            event = _braking_impact_s(fam.steady_s, ego * KMH, gap, decel)
+            out.append(
+                _case(fam, ego, name, params, "lead", spec, event_s=event, brake_at_s=fam.steady_s, relative_kmh=ego)
+            )
     return out
 
 
@@ -199,7 +213,7 @@ def _cut_in(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: floa
         "lane_change_ttc_s": ttc,
         "start_gap_m": gap,
     }
-    return [_case(fam, ego, name, params, "lead", spec)]
+    return [_case(fam, ego, name, params, "lead", spec, event_s=start_ttc)]
 
 
 def _cut_out(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: float) -> list[ProtocolCase]:
@@ -219,4 +233,5 @@ def _cut_out(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: flo
         "scripted": [_vehicle(parked_gap, 0.0, offset=_offset(overlap))],
     }
     params = {"ego_kmh": ego, "overlap_pct": overlap, "lead_kmh": lead_kmh, "target_kmh": 0.0, "lane_change_ttc_s": ttc}
-    return [_case(fam, ego, name, params, "scripted[0]", spec, relative_kmh=lead_kmh)]
+    event = parked_gap / (lead_kmh * KMH)  # the ego still at the lead's speed when it reaches the parked car
+    return [_case(fam, ego, name, params, "scripted[0]", spec, event_s=event, relative_kmh=lead_kmh)]

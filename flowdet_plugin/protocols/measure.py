@@ -3,7 +3,8 @@
 All from ground truth recorded beside the closed loop (``closedloop/runner.py``): speeds are the
 ego's and the target's along the road, the gap is bumper to bumper [m], times are the trace's [s].
 A case ends as the protocols end a test: at impact, or once the ego drives no faster than the
-target (within ``SPEED_TOLERANCE``) and the target has reached its final speed.
+target (within ``SPEED_TOLERANCE``) and the target has reached its final speed (``decided``); a case
+whose time runs out before either ends at ``time limit``, its outcome open.
 """
 
 from __future__ import annotations
@@ -51,7 +52,8 @@ def _first(trace: list[dict], key: str) -> dict | None:
 
 
 def measure(case: ProtocolCase, trace: list[dict]) -> dict:
-    """impact, impact / start / end speeds [km/h], speed reduction [km/h], min TTC [s], FCW and AEB onset
+    """how it ended (``end``: impact, decided or time limit), impact, impact / start / end speeds [km/h],
+    speed reduction [km/h], min TTC [s], FCW and AEB onset
     (time [s], TTC [s]), the target's first timely detection (time [s], true distance [m]) and the
     protocol tolerances (each: measured range, limits, held)."""
     start, targets = trace[0], [_state(r["closed_loop"]["scripted"], case.target) for r in trace]
@@ -63,16 +65,20 @@ def measure(case: ProtocolCase, trace: list[dict]) -> dict:
         impact_speed = max(0.0, ego_end - (partner["speed"] if partner else 0.0)) / KMH
     else:
         ego_end, impact_speed = trace[-1]["ego_speed"], None
+    last = trace[-1]
+    decided = decided_rule(case)({"scripted": last["closed_loop"]["scripted"]}, last["ego_speed"])
+    end = "impact" if crash is not None else "decided" if decided else "time limit"
     ttcs = [_ttc(t, r["ego_speed"]) for t, r in zip(targets, trace) if t is not None]
     ttcs = [x for x in ttcs if x is not None]
     fcw, aeb = _first(trace, "fcw"), _first(trace, "aeb_braking")
     detection = _first_detection(trace, targets)
     return {
+        "end": end,
         "impact": crash is not None,
         "impact_speed_kmh": None if impact_speed is None else round(impact_speed, 2),
         "start_speed_kmh": round(ego_start / KMH, 2),
         "end_speed_kmh": round(ego_end / KMH, 2),
-        "speed_reduction_kmh": round((ego_start - ego_end) / KMH, 2),
+        "speed_reduction_kmh": round((ego_start - ego_end) / KMH, 2) + 0.0,  # + 0.0: no -0.0
         "min_ttc_s": round(min(ttcs), 3) + 0.0 if ttcs else None,  # + 0.0: no -0.0
         "fcw_s": None if fcw is None else fcw["t"],
         "fcw_ttc_s": _ttc_at(fcw, trace, targets),

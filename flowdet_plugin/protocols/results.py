@@ -3,7 +3,8 @@
 ``suite.json``: ``suite`` (name, protocol, function), ``cases`` (one record per case x perception x
 seed: ``name``, ``family``, ``cell``, ``params``, ``perception``, ``seed``, ``impact``,
 ``impact_speed_kmh``, ``speed_reduction_kmh``, ``min_ttc_s``, ``first_detection_m`` and the other
-measured values, ``end`` (impact, decided or time limit), ``band``, ``points``, ``passed``,
+measured values, ``end`` (impact, decided or time limit), ``outcome`` (avoided, mitigated, impact,
+undecided or error), ``band``, ``points``, ``passed``,
 ``failed_first``, ``key``, ``time_s``, ``error``)
 and ``totals`` per perception condition (``protocols/scoring.totals``).
 
@@ -20,13 +21,10 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from flowdet_plugin.common.atomic import atomic_write_json, atomic_write_text
-from flowdet_plugin.protocols.cases import expand
 from flowdet_plugin.protocols.conditions import DELAYED
-from flowdet_plugin.protocols.scoring import totals
-from flowdet_plugin.protocols.suite import load_suite
+from flowdet_plugin.protocols.scoring import UNDECIDED, totals
 from flowdet_plugin.selection.config import DEFAULT_POLICY
 from flowdet_plugin.sweep.store import RunStore
-from scenarios.spec import ScenarioSpec
 
 SUITE_JSON = "suite.json"
 SUITE_MD = "suite.md"
@@ -43,6 +41,7 @@ VALUES = (  # what each case reports, in order (the JUnit properties)
     "aeb_ttc_s",
     "first_detection_s",
     "first_detection_m",
+    "outcome",
     "band",
     "points",
     "passed",
@@ -51,47 +50,37 @@ VALUES = (  # what each case reports, in order (the JUnit properties)
 
 
 def case_records(out: Path, keyed: list[tuple[str, dict]]) -> list[dict]:
-    """One record per task that has run (ok or error), in task order."""
-    store, cases, scenarios = RunStore(out), [], {}
+    """One record per task that has run (ok or error), in task order; an error record holds its case's
+    grid values (``params``, ``cell``) too, so every grid shows it."""
+    store, cases = RunStore(out), []
     for key, params in keyed:
         rec = store.record(key)
         if rec is None:
             continue
         base = {"name": params["case"], "perception": params["perception"], "seed": params["seed"], "key": key}
         if rec["status"] != "ok":
+            case = params["spec"]["case"]
             error = rec["error"] + "\n" + rec.get("traceback", "")
             cases.append(
                 {
                     **base,
                     "family": params["family"],
+                    "cell": case["cell"],
+                    "params": case["params"],
                     "error": error,
                     "band": None,
                     "points": 0.0,
                     "passed": False,
+                    "outcome": "error",
                     "time_s": 0.0,
                 }
             )
             continue
         result = {k: v for k, v in rec["result"].items() if k != "summary"}
         held = all(t["held"] for t in result["tolerances"].values())
-        suite_ref = params["scenario"]
-        if suite_ref not in scenarios:  # each suite expanded once, not once a record
-            scenarios[suite_ref] = {c.name: c.scenario for c in expand(load_suite(suite_ref))}
-        end = _end(scenarios[suite_ref][params["case"]], result, rec["result"]["summary"])
-        cases.append(
-            {**result, **base, "end": end, "tolerances_held": held, "time_s": rec["timing"]["task_s"], "error": None}
-        )
+        cases.append({**result, **base, "tolerances_held": held, "time_s": rec["timing"]["task_s"], "error": None})
     _failed_first(cases)
     return cases
-
-
-def _end(scenario: ScenarioSpec, result: dict, summary: dict) -> str:
-    """How the case ended: ``impact``, ``decided`` (the ego no faster than the target at its final speed) or
-    ``time limit`` (the scenario's duration ran out first: the outcome was still open)."""
-    if result["impact"]:
-        return "impact"
-    fps = summary["config"]["fps"] or scenario.camera.fps
-    return "time limit" if summary["frames"] >= round(scenario.duration * fps) else "decided"
 
 
 def _failed_first(cases: list[dict]) -> None:
@@ -126,9 +115,22 @@ def write_suite_json(out: Path, suite: dict, cases: list[dict], *, timing: dict)
     return data
 
 
-def junit_xml(suite_name: str, cases: list[dict]) -> str:
+def _settings(suite: dict) -> dict[str, str]:
+    """The options and the selection every testsuite names (``suite.json``'s ``suite``), as text."""
+    options, selection = suite.get("options") or {}, suite.get("selection") or {}
+    return {
+        **{k: "default" if v is None else str(v) for k, v in options.items()},
+        "cases": " ".join(selection.get("cases") or []) or "every case",
+        "filtered": str(bool(suite.get("filtered"))).lower(),
+        "suite_sha256": str(suite.get("sha256")),
+    }
+
+
+def junit_xml(suite: dict, cases: list[dict]) -> str:
     """One testsuite per family x perception condition, one testcase per case (and seed): failed when
-    not passed, an error when the run raised; every measured value a property."""
+    not passed (undecided included), an error when the run raised; every measured value a property, and the
+    run's options and case filter the properties of each testsuite."""
+    suite_name = suite["name"]
     root = ET.Element("testsuites", name=f"flowdet {suite_name}")
     groups = dict.fromkeys((c["family"], c["perception"]) for c in cases)
     for family, perception in groups:
@@ -143,6 +145,9 @@ def junit_xml(suite_name: str, cases: list[dict]) -> str:
             skipped="0",
             time=f"{sum(c['time_s'] for c in mine):.2f}",
         )
+        settings = ET.SubElement(node, "properties")
+        for key, value in _settings(suite).items():
+            ET.SubElement(settings, "property", name=key, value=value)
         for c in mine:
             seed = "" if c["seed"] is None else f",seed={c['seed']}"
             case = ET.SubElement(
@@ -160,7 +165,11 @@ def junit_xml(suite_name: str, cases: list[dict]) -> str:
                 ET.SubElement(case, "error", message=c["error"].splitlines()[0][:200]).text = c["error"]
             elif not c["passed"]:
                 why = (
-                    f"band {c['band']}, impact at {c['impact_speed_kmh']} km/h" if c["impact"] else f"band {c['band']}"
+                    f"band {c['band']}, impact at {c['impact_speed_kmh']} km/h"
+                    if c["impact"]
+                    else f"undecided: the time limit came at {c['end_s']:g} s before the outcome"
+                    if c["outcome"] == UNDECIDED
+                    else f"band {c['band']}"
                 )
                 first = f"; failed first: {c['failed_first']}" if c.get("failed_first") else ""
                 ET.SubElement(case, "failure", message=f"{why}{first}").text = f"points {c['points']}{first}"
@@ -168,6 +177,6 @@ def junit_xml(suite_name: str, cases: list[dict]) -> str:
     return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
 
 
-def write_junit(out: Path, suite_name: str, cases: list[dict]) -> None:
-    """Writes the suite's ``junit.xml`` into ``out`` atomically."""
-    atomic_write_text(Path(out) / JUNIT, junit_xml(suite_name, cases))
+def write_junit(out: Path, suite: dict, cases: list[dict]) -> None:
+    """Writes the suite's ``junit.xml`` into ``out`` atomically (``suite``: suite.json's ``suite``)."""
+    atomic_write_text(Path(out) / JUNIT, junit_xml(suite, cases))

@@ -1,6 +1,10 @@
 """``flowdet test-scenarios SUITE``: every case x perception condition x seed of a suite, resumable, locally
 or on Ray, into DIR/runs/ (one record and folder per run, as a sweep's), then suite.json, junit.xml and
 report.html (and suite.md: the same in text).
+
+The suite file is read once, at the start: every task carries its expanded case, and a file that
+changed by the end is refused (``suite.check_unchanged``). Every option is checked against the suite and
+the perception conditions before anything is created.
 """
 
 from __future__ import annotations
@@ -12,21 +16,51 @@ from flowdet_plugin.export.staging import output_lock
 from flowdet_plugin.protocols.cases import expand
 from flowdet_plugin.protocols.conditions import DELAYED, condition
 from flowdet_plugin.protocols.results import JUNIT, SUITE_JSON, SUITE_MD, case_records, write_junit, write_suite_json
-from flowdet_plugin.protocols.suite import load_suite, select
+from flowdet_plugin.protocols.suite import SuiteSource, check_unchanged, read_suite, select
 from flowdet_plugin.protocols.summary import suite_markdown
+from flowdet_plugin.protocols.task import closed_loop_config, task_spec
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, action_set
-from flowdet_plugin.selection.config import DEFAULT_POLICY
+from flowdet_plugin.selection.config import DEFAULT_POLICY, DppWeights
 from flowdet_plugin.selection.controls import CONTROLS
-from flowdet_plugin.selection.registry import SELECTORS
+from flowdet_plugin.selection.registry import SELECTORS, make_selector
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER
 from flowdet_plugin.sweep.runner import check_backend, run_tasks
 from scenarios.seeds import EVAL_SEED_MAX
 
-COMMAND = "test-scenarios"
+COMMAND = "test-scenarios suite"  # a suite's folder is not a scenario test's (``flowdet test-scenarios NAME``)
+OPTION_KEYS = ("actions", "scheduler", "platform", "fps", "compute")  # what every run of a suite shares
+
+
+def check_perceptions(perceptions: list[str], actions: str) -> None:
+    """A ``ValueError`` naming the first perception condition that is not one, or names one listed before."""
+    known = (*SELECTORS, *(a.name for a in action_set(actions)), *CONTROLS)
+    seen: dict[tuple[str, str], str] = {}
+    for p in perceptions:
+        if p.endswith(":") or p.startswith(":"):
+            raise ValueError(f"--perception {p}: a name on both sides of ':' ({DELAYED}:POLICY), or none")
+        if condition(p)[1] not in known:
+            raise ValueError(
+                f"--perception {p}: not a policy; choose ground_truth, {DELAYED}[:POLICY], none or a policy "
+                f"({', '.join(known)})"
+            )
+        same = seen.setdefault(condition(p), p)
+        if same != p or perceptions.count(p) > 1:
+            raise ValueError(f"--perception {p} runs the same condition as {same}: list it once")
+
+
+def _check_policies(perceptions: list[str], actions: str) -> None:
+    """Each policy that runs can choose over ``actions`` (the trained REINFORCE policy only over the set it
+    was trained on): a ``ValueError`` naming the pair, before any run."""
+    for policy in dict.fromkeys(condition(p)[1] for p in perceptions):
+        if policy not in CONTROLS:
+            try:
+                make_selector(policy, action_set(actions), DppWeights())
+            except ValueError as err:
+                raise ValueError(f"--perception {policy} with --actions {actions}: {err}") from None
 
 
 def suite_tasks(
-    suite_ref: str,
+    suite: SuiteSource | str,
     *,
     cases: list[str] | None = None,
     perceptions: list[str] | None = None,
@@ -37,41 +71,37 @@ def suite_tasks(
     fps: float | None = None,
     compute: str | None = None,
 ) -> list[dict]:
-    """The parameters of every run: each selected case under each perception condition and seed."""
-    chosen = select(expand(load_suite(suite_ref)), cases)
+    """The parameters of every run: each selected case under each perception condition and seed, checked
+    (every option as the runs will read it) before any runs."""
+    source = read_suite(suite) if isinstance(suite, str) else suite
+    chosen = select(expand(source.spec), cases)
     perceptions = perceptions or [DEFAULT_POLICY]
-    repeated = [p for i, p in enumerate(perceptions) if p in perceptions[:i]]
-    if repeated:
-        raise ValueError(f"--perception {repeated[0]} is listed more than once")
-    known = (*SELECTORS, *(a.name for a in action_set(actions)), *CONTROLS)
-    unknown = [p for p in perceptions if condition(p)[1] not in known]
-    if unknown:
-        raise ValueError(
-            f"--perception {unknown[0]}: not a policy; choose ground_truth, {DELAYED}[:POLICY], none or a policy "
-            f"({', '.join(known)})"
-        )
+    check_perceptions(perceptions, actions)
     bad = [s for s in seeds or [] if not 0 <= s <= EVAL_SEED_MAX]
     if bad:
         raise ValueError(f"--seed: suites evaluate on held-out seeds 0..{EVAL_SEED_MAX}, got {bad}")
-    return [
+    options = {"actions": actions, "scheduler": scheduler, "platform": platform, "fps": fps, "compute": compute}
+    function = source.spec.function
+    tasks = [
         {
             "kind": "protocol",
-            "scenario": suite_ref,
+            "suite": source.spec.name,
             "case": case.name,
             "family": case.family,
             "perception": p,
             "policy": condition(p)[1],
             "seed": seed,
-            "actions": actions,
-            "scheduler": scheduler,
-            "platform": platform,
-            "fps": fps,
-            "compute": compute,
+            **options,
+            "spec": task_spec(case, function),
         }
         for case in chosen
         for p in perceptions
         for seed in (seeds or [None])
     ]
+    for task in {t["perception"]: t for t in tasks}.values():
+        closed_loop_config(task)  # a ValidationError naming the option (--fps 0, --fps 200)
+    _check_policies(perceptions, actions)
+    return tasks
 
 
 def run_suite(
@@ -87,8 +117,8 @@ def run_suite(
     plus the run counts."""
     from flowdet_plugin.report import REPORT
 
-    suite = load_suite(suite_ref)
-    tasks = suite_tasks(suite_ref, **selection)
+    source = read_suite(suite_ref)
+    tasks = suite_tasks(source, **selection)
     check_backend(backend, workers, address)
     with output_lock(Path(out)):
         keyed, counts, _ = run_tasks(
@@ -98,13 +128,38 @@ def run_suite(
             workers=workers,
             address=address,
             command=COMMAND,
-            label=f"suite {suite.name}",
-            stale=(JUNIT, SUITE_JSON, SUITE_MD, REPORT),
+            label=f"suite {source.spec.name}",
+            kept=(SUITE_JSON, JUNIT, REPORT),
         )
+        check_unchanged(source)
         cases = case_records(Path(out), keyed)
-        header = {"name": suite.name, "protocol": suite.protocol, "function": suite.function.model_dump()}
-        timing = {"wall_s": counts["wall_s"], "case_s": sum(c["time_s"] for c in cases)}
-        data = write_suite_json(out, header, cases, timing=timing)
+        data = write_suite_json(
+            out,
+            _header(source, tasks, selection),
+            cases,
+            timing={"wall_s": counts["wall_s"], "case_s": sum(c["time_s"] for c in cases)},
+        )
         atomic_write_text(Path(out) / SUITE_MD, suite_markdown(data) + "\n")
-        write_junit(out, suite.name, cases)
+        write_junit(out, data["suite"], cases)
     return {**data, "counts": counts}
+
+
+def _header(source: SuiteSource, tasks: list[dict], selection: dict) -> dict:
+    """suite.json's ``suite``: the suite, its file, the options every run shared and the selection (the case
+    filter, perception conditions and seeds as given; ``filtered``: not every case of the suite ran)."""
+    spec = source.spec
+    return {
+        "name": spec.name,
+        "protocol": spec.protocol,
+        "description": spec.description,
+        "file": None if source.path is None else str(source.path),
+        "sha256": source.digest,
+        "function": spec.function.model_dump(),
+        "options": {k: tasks[0][k] for k in OPTION_KEYS},
+        "selection": {
+            "cases": selection.get("cases"),
+            "perceptions": list(dict.fromkeys(t["perception"] for t in tasks)),
+            "seeds": selection.get("seeds"),
+        },
+        "filtered": len({t["case"] for t in tasks}) < len(expand(spec)),
+    }

@@ -2,13 +2,20 @@
 
 - ``ncap_band`` (Euro NCAP AEB Car-to-Car): the relative impact speed [km/h] gives the colour band,
   green (no impact), yellow (under 10), orange (10 to under 20), brown (20 to under 30) or red (30
-  and over), and its points 1, 0.75, 0.5, 0.25 or 0.
+  and over), and its points 1, 0.75, 0.5, 0.25 or 0; only green passes.
 - ``acc`` (Euro NCAP Vehicle Assistance, ACC): full points (1) when the speed reduction exceeds the
-  relative test speed less 2 km/h, half (0.5) when it exceeds 15 km/h, else 0; the band as above.
-  A cut-out is judged against the lead's speed (the relative speed is the lead's, the target stands).
+  relative test speed less 2 km/h without an impact, half (0.5) when it exceeds 15 km/h, else 0; the
+  band as above; only full points without an impact pass. A cut-out is judged against the lead's speed
+  (the relative speed is the lead's, the target stands).
 - ``r152`` (UN R152, M1): pass (1) when the impact speed stays within the regulation's maximum for
-  the relative test speed (0 up to 40 km/h; 10 at 42; 15 at 45; 25 at 50; 30 at 55; 35 at 60,
-  linear in between), else fail (0).
+  the relative test speed (0 up to 40 km/h: no impact; 10 at 42; 15 at 45; 25 at 50; 30 at 55; 35 at
+  60, linear in between), else fail (0). Above 40 km/h the regulation itself accepts an impact under
+  that maximum: such a case passes ``mitigated`` (``outcome``), never ``avoided``.
+
+A verdict is earned: a case whose outcome was not reached (``end`` ``time limit``: no impact, and the ego
+still faster than the target when the case's time ran out) is ``undecided``, no band, 0 points, failed.
+Every verdict carries its ``outcome``: ``avoided``, ``mitigated`` (an impact the rule accepts),
+``impact`` or ``undecided``.
 """
 
 from __future__ import annotations
@@ -40,20 +47,48 @@ def r152_limit(relative_kmh: float) -> float:
     return float(np.interp(relative_kmh, speeds, limits, left=0.0))
 
 
-def score(scoring: str, relative_kmh: float, impact_speed_kmh: float | None, *, speed_reduction_kmh: float) -> dict:
-    """``band``, ``points`` and ``passed`` of one case under its family's ``scoring`` rule."""
+ENDS = ("impact", "decided", "time limit")  # how a case ended (protocols/measure.py)
+UNDECIDED = "undecided"
+
+
+def score(
+    scoring: str,
+    relative_kmh: float,
+    impact_speed_kmh: float | None,
+    *,
+    speed_reduction_kmh: float,
+    end: str,
+) -> dict:
+    """``band``, ``points``, ``passed`` and ``outcome`` of one case under its family's ``scoring`` rule;
+    ``end``: how the case ended (``ENDS``; an impact speed given means ``impact``)."""
+    if scoring not in ("ncap_band", "acc", "r152"):
+        raise ValueError(f"scoring: unknown rule {scoring!r}")
+    if end not in ENDS or (end == "impact") != (impact_speed_kmh is not None):
+        raise ValueError(f"end: {end!r} does not fit an impact speed of {impact_speed_kmh}")
+    if end == "time limit":
+        return {"band": None, "points": 0.0, "passed": False, "outcome": UNDECIDED}
+    impact = impact_speed_kmh is not None
     colour = band(impact_speed_kmh)
     if scoring == "ncap_band":
         points = band_points(colour)
-        return {"band": colour, "points": points, "passed": colour == "green"}
+        return {"band": colour, "points": points, "passed": not impact, "outcome": _outcome(impact, False)}
     if scoring == "acc":
-        points = 1.0 if speed_reduction_kmh > relative_kmh - 2.0 else 0.5 if speed_reduction_kmh > 15.0 else 0.0
-        return {"band": colour, "points": points, "passed": points == 1.0}
-    if scoring == "r152":
-        limit = r152_limit(relative_kmh)
-        passed = impact_speed_kmh is None or (limit > 0 and impact_speed_kmh <= limit + 1e-9)
-        return {"band": colour, "points": 1.0 if passed else 0.0, "passed": passed, "limit_kmh": limit}
-    raise ValueError(f"scoring: unknown rule {scoring!r}")
+        reduced = 1.0 if speed_reduction_kmh > relative_kmh - 2.0 else 0.5 if speed_reduction_kmh > 15.0 else 0.0
+        points = min(reduced, 0.5) if impact else reduced
+        return {
+            "band": colour,
+            "points": points,
+            "passed": not impact and points == 1.0,
+            "outcome": _outcome(impact, False),
+        }
+    limit = r152_limit(relative_kmh)
+    passed = not impact or (limit > 0 and impact_speed_kmh <= limit + 1e-9)
+    verdict = {"band": colour, "points": 1.0 if passed else 0.0, "passed": passed, "limit_kmh": limit}
+    return {**verdict, "outcome": _outcome(impact, passed)}
+
+
+def _outcome(impact: bool, accepted: bool) -> str:
+    return "mitigated" if impact and accepted else "impact" if impact else "avoided"
 
 
 def totals(cases: list[dict]) -> list[dict]:
@@ -77,5 +112,6 @@ def _sum(cases: list[dict]) -> dict:
         "share": round(points / len(cases), 4) if cases else None,
         "passed": sum(1 for c in cases if c["passed"]),
         "errors": sum(1 for c in cases if c.get("error")),
+        "undecided": sum(1 for c in cases if c.get("outcome") == UNDECIDED),
         "bands": {name: sum(1 for c in cases if c["band"] == name) for name, _ in BANDS},
     }

@@ -22,15 +22,17 @@ like ``CCRs_40kmh_o75``, with the scoring rule of its family (``protocols/scorin
 from __future__ import annotations
 
 import fnmatch
+import hashlib
 from importlib import resources
 from pathlib import Path
-from typing import Literal
+from typing import Literal, NamedTuple
 
+import yaml
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
 from flowdet_plugin.closedloop.function import FunctionConfig
 from scenarios.spec import CameraSpec, ScenarioSpec, SensorSpec
-from scenarios.yaml_model import parse_yaml_model, read_yaml_text
+from scenarios.yaml_model import parse_yaml_model
 
 KMH = 1 / 3.6  # [m/s] per km/h
 R152_MAX_KMH = 60.0  # the highest relative speed UN R152 gives an impact-speed limit for [km/h]
@@ -45,6 +47,17 @@ class SuiteError(ValueError):
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_booleans(cls, data):
+        """``true`` / ``false`` where a number or name belongs is a mistake, not 1 / 0."""
+        if isinstance(data, dict):
+            for name, value in data.items():
+                values = value if isinstance(value, (list, tuple)) else [value]
+                if name in cls.model_fields and any(isinstance(v, bool) for v in values):
+                    raise ValueError(f"{name}: expected a number, got {value!r} (true / false is not one)")
+        return data
 
 
 class FamilySpec(_Strict):
@@ -153,29 +166,76 @@ def suite_names() -> list[str]:
     return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
 
 
+SUITE_SUFFIXES = (".yaml", ".yml", ".json")  # JSON is YAML: a suite may be written in either
+
+
+class SuiteSource(NamedTuple):
+    """A suite as read once: its spec, its file (None: shipped with the package) and the SHA-256 of the bytes read."""
+
+    spec: SuiteSpec
+    path: Path | None
+    digest: str
+
+
+def _is_file_ref(name_or_path: str) -> bool:
+    return name_or_path.endswith(SUITE_SUFFIXES) or Path(name_or_path).is_file()
+
+
 def is_suite(name_or_path: str) -> bool:
-    """Whether ``name_or_path`` names a shipped suite or a YAML file with a ``families`` section."""
+    """Whether ``name_or_path`` names a shipped suite or a YAML / JSON file holding a mapping with a suite's
+    ``families`` or ``protocol`` (in any YAML style; a suite missing one of them is still a suite, whose
+    error then names the missing field)."""
     if name_or_path in suite_names():
         return True
     path = Path(name_or_path)
-    return path.suffix in (".yaml", ".yml") and path.is_file() and "\nfamilies:" in "\n" + _text(path)
+    if not (_is_file_ref(name_or_path) and path.is_file()):
+        return False
+    try:
+        data = yaml.safe_load(path.read_bytes())
+    except (yaml.YAMLError, OSError, UnicodeDecodeError):
+        return False  # not readable as YAML: it is read as a scenario, whose error names the file
+    return isinstance(data, dict) and bool({"families", "protocol"} & set(data))
 
 
-def _text(path: Path) -> str:
-    return read_yaml_text(path, "suite", SuiteError)
-
-
-def load_suite(name_or_path: str) -> SuiteSpec:
-    """A shipped suite by name, or a user's suite YAML by path."""
-    path = Path(name_or_path)
-    if name_or_path.endswith((".yaml", ".yml")) or path.is_file():
+def read_suite(name_or_path: str) -> SuiteSource:
+    """A shipped suite by name, or a user's suite file (YAML or JSON) by path, its bytes read once."""
+    if _is_file_ref(name_or_path):
+        path = Path(name_or_path)
         if not path.is_file():
             raise SuiteError(f"suite file not found: {path}")
-        return parse_yaml_model(_text(path), str(path), SuiteSpec, kind="suite", error=SuiteError)
+        data = path.read_bytes()
+        spec = _parse(data, str(path))
+        return SuiteSource(spec, path, hashlib.sha256(data).hexdigest())
     names = suite_names()
     if name_or_path not in names:
         raise SuiteError(f"unknown suite {name_or_path!r}; shipped suites: {', '.join(names)} (or pass a .yaml path)")
-    resource = resources.files("scenarios") / "suites" / f"{name_or_path}.yaml"
-    return parse_yaml_model(
-        resource.read_text(encoding="utf-8"), f"{name_or_path} (suite)", SuiteSpec, kind="suite", error=SuiteError
-    )
+    data = (resources.files("scenarios") / "suites" / f"{name_or_path}.yaml").read_bytes()
+    return SuiteSource(_parse(data, f"{name_or_path} (suite)"), None, hashlib.sha256(data).hexdigest())
+
+
+def _parse(data: bytes, source: str) -> SuiteSpec:
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SuiteError(f"suite {source}: not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+    return parse_yaml_model(text, source, SuiteSpec, kind="suite", error=SuiteError)
+
+
+def load_suite(name_or_path: str) -> SuiteSpec:
+    """A shipped suite by name, or a user's suite file by path (``read_suite``'s spec)."""
+    return read_suite(name_or_path).spec
+
+
+def check_unchanged(source: SuiteSource) -> None:
+    """A ``SuiteError`` when the suite's file no longer holds the bytes ``source`` was read from."""
+    if source.path is None:
+        return
+    try:
+        now = hashlib.sha256(source.path.read_bytes()).hexdigest()
+    except OSError:
+        now = None
+    if now != source.digest:
+        raise SuiteError(
+            f"suite file {source.path} changed during the run: the runs that finished are kept under the content read "
+            "at the start; no suite.json, junit.xml or report was written; run again for the new content"
+        )

@@ -4,12 +4,14 @@ each family's grid (from suite.json's data)."""
 from __future__ import annotations
 
 from flowdet_plugin.export.report import markdown_table
+from flowdet_plugin.protocols.scoring import UNDECIDED
 
-BAND_MARK = {"green": "G", "yellow": "Y", "orange": "O", "brown": "B", "red": "R", None: "!"}
+BAND_MARK = {"green": "G", "yellow": "Y", "orange": "O", "brown": "B", "red": "R", UNDECIDED: "U", None: "!"}
 
 
 def totals_table(data: dict) -> str:
-    """Per perception condition: each family's points / cases and the suite's, with passes."""
+    """Per perception condition: each family's points / cases and the suite's, with passes (the suite's column
+    says "filtered" when not every case of the suite ran)."""
     families = list(dict.fromkeys(f for t in data["totals"] for f in t["families"]))
     rows = []
     for t in data["totals"]:
@@ -21,7 +23,20 @@ def totals_table(data: dict) -> str:
         rows.append(
             [t["perception"], *cells, f"{s['points']:g} / {s['cases']} ({100 * s['share']:.0f} %)", s["passed"]]
         )
-    return markdown_table(["perception", *families, "suite points", "passed"], rows)
+    suite = "suite points (filtered)" if data["suite"].get("filtered") else "suite points"
+    return markdown_table(["perception", *families, suite, "passed"], rows)
+
+
+def settings_line(suite: dict) -> str:
+    """The options every run shared and the selection, in one line (``suite.json``'s ``suite``)."""
+    options, selection = suite.get("options") or {}, suite.get("selection") or {}
+    parts = [f"--{k} {v}" for k, v in options.items() if v is not None]
+    parts.append("--cases " + " ".join(selection["cases"]) if selection.get("cases") else "every case")
+    parts.append("--perception " + " ".join(selection.get("perceptions") or []))
+    if selection.get("seeds"):
+        parts.append("--seed " + " ".join(map(str, selection["seeds"])))
+    where = suite.get("file") or "shipped"
+    return f"Settings: {', '.join(parts)}; suite file {where} (sha256 {str(suite.get('sha256'))[:12]})."
 
 
 def family_grid(data: dict, family: str, seed=None) -> str:
@@ -54,7 +69,7 @@ def _row_key(case: dict, by_speed: bool):
 
 
 def _mark(case: dict) -> str:
-    mark = BAND_MARK[case["band"]]
+    mark = BAND_MARK[UNDECIDED if case.get("outcome") == UNDECIDED else case["band"]]
     impact = case.get("impact_speed_kmh") if case.get("impact") else None
     return f"{mark}{round(impact, 1):g}" if impact else mark
 
@@ -67,7 +82,7 @@ def not_passed_table(data: dict) -> str:
         [
             c["name"],
             c["perception"],
-            c["band"] or "error",
+            c["band"] or c.get("outcome") or "error",
             _blank(c.get("impact_speed_kmh")),
             _blank(c.get("min_ttc_s")),
             _blank(c.get("first_detection_m")),
@@ -89,7 +104,8 @@ def _blank(value) -> str:
 def suite_markdown(data: dict) -> str:
     """suite.md: the totals, what did not pass, and each family's grid per perception condition."""
     suite = data["suite"]
-    lines = [f"# {suite['name']}", "", suite["protocol"], "", totals_table(data), "", "## Not passed", ""]
+    lines = [f"# {suite['name']}", "", suite["protocol"], "", settings_line(suite), "", totals_table(data)]
+    lines += ["", "## Not passed", ""]
     lines += [not_passed_table(data), "", "## Grids", "", GRID_LEGEND, ""]
     for seed in dict.fromkeys(c["seed"] for c in data["cases"]):
         for family in dict.fromkeys(c["family"] for c in data["cases"]):
@@ -100,5 +116,6 @@ def suite_markdown(data: dict) -> str:
 
 GRID_LEGEND = (
     "Cells: G green (no impact), Y yellow (impact under 10 km/h), O orange (10-20), B brown (20-30), R red (30 "
-    "and over), ! an error; the number after a letter is the relative impact speed [km/h]."
+    "and over), U undecided (its time ran out before the outcome), ! an error; the number after a letter is the "
+    "relative impact speed [km/h]."
 )

@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from flowdet_plugin.protocols.scoring import UNDECIDED
+
 BANDS = ("green", "yellow", "orange", "brown", "red")
 BAND_COLOURS = {  # Euro NCAP's grid colours; an error (no band) grey
     "green": "#00a651",
@@ -19,6 +21,7 @@ BAND_COLOURS = {  # Euro NCAP's grid colours; an error (no band) grey
     "orange": "#f7941d",
     "brown": "#8c5b2e",
     "red": "#e2231a",
+    "undecided": "#5b6b8c",
     "error": "#9e9e9e",
 }
 BAND_TEXT = {"yellow": "#1d232a", "orange": "#1d232a"}  # dark text on the light bands, white on the rest
@@ -28,6 +31,7 @@ BAND_MEANING = {
     "orange": "impact 10 to under 20 km/h",
     "brown": "impact 20 to under 30 km/h",
     "red": "impact 30 km/h and over",
+    "undecided": "the case's time ran out before its outcome (failed, 0 points)",
     None: "the run raised an error (no result)",
 }
 AXES = ("ego_kmh", "overlap_pct")
@@ -90,7 +94,7 @@ def _g(value) -> str:
 
 
 def cell_of(case: dict, href: str | None) -> GridCell:
-    """A case's grid cell: the impact speed where it hit, '!' where it raised."""
+    """A case's grid cell: the impact speed where it hit, '?' where it was undecided, '!' where it raised."""
     where = f"{case['name']} under {case['perception']}"
     if case.get("error"):
         first = case["error"].strip().splitlines()[0] if case["error"].strip() else "error"
@@ -102,6 +106,16 @@ def cell_of(case: dict, href: str | None) -> GridCell:
             css=band_css(None),
             href=href,
             title=f"{where}: error: {first}",
+        )
+    if case.get("outcome") == UNDECIDED:
+        return GridCell(
+            name=case["name"],
+            key=case["key"],
+            band=UNDECIDED,
+            text="?",
+            css=band_css(UNDECIDED),
+            href=href,
+            title=f"{where}: undecided: its time ran out at {_g(case.get('end_s'))} s before the outcome; not passed",
         )
     impact = case.get("impact") and case.get("impact_speed_kmh") is not None
     text = _g(case["impact_speed_kmh"]) if impact else ""

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from flowdet_plugin.export.staging import read_manifest
 from flowdet_plugin.protocols.results import JUNIT, SUITE_JSON
+from flowdet_plugin.protocols.scoring import UNDECIDED
 from flowdet_plugin.report.grids import BAND_MEANING, BANDS, band_css, band_styles, family_grids
 from flowdet_plugin.report.pages import (
     REPORT,
@@ -76,6 +77,22 @@ def totals_table(totals: list[dict]) -> Table:
     return Table(name="totals", header=(*header, "errors"), rows=rows, caption=caption)
 
 
+def suite_settings_table(suite: dict) -> Table:
+    """What every run shared (the options) and what was selected (cases, perception conditions, seeds), with
+    the suite's file and digest: a filtered or non-default run says so."""
+    options, selection = suite.get("options") or {}, suite.get("selection") or {}
+    rows = {
+        "suite file": suite.get("file") or "(shipped with flowdet)",
+        "suite sha256": suite.get("sha256"),
+        **{f"--{k}": "default" if v is None else v for k, v in options.items()},
+        "--cases": " ".join(selection.get("cases") or []) or "every case",
+        "--perception": " ".join(selection.get("perceptions") or []),
+        "--seed": " ".join(map(str, selection.get("seeds") or [])) or "the suite's",
+        "filtered": "yes: totals cover the selected cases only" if suite.get("filtered") else "no",
+    }
+    return key_values("settings", rows)
+
+
 def summary_line(cases: list[dict], timing: dict | None) -> str:
     """What happened, in one line: cases x conditions (x seeds), then per condition its bands and passes."""
     names = list(dict.fromkeys(c["name"] for c in cases))
@@ -90,6 +107,8 @@ def summary_line(cases: list[dict], timing: dict | None) -> str:
         counts = [f"{sum(1 for c in mine if c['band'] == b)} {b}" for b in BANDS if any(c["band"] == b for c in mine)]
         errors = sum(1 for c in mine if c.get("error"))
         counts += [f"{errors} error{'s' if errors != 1 else ''}"] if errors else []
+        undecided = sum(1 for c in mine if c.get("outcome") == UNDECIDED)
+        counts += [f"{undecided} undecided"] if undecided else []
         passed = sum(1 for c in mine if c["passed"])
         parts.append(f"{', '.join(counts)} under {p} ({passed} of {len(mine)} passed)")
     wall = f" Ran in {_g(timing['wall_s'])} s." if timing and timing.get("wall_s") is not None else ""
@@ -125,12 +144,13 @@ def cases_table(cases: list[dict], href) -> Table:
     rows = []
     for c in cases:
         outcome = "error" if c.get("error") else "passed" if c["passed"] else "failed"
+        band = c["band"] or (UNDECIDED if c.get("outcome") == UNDECIDED else None)
         rows.append(
             [
                 Cell(c["name"], href=href(c)),
                 c["perception"],
                 c["seed"],
-                Cell(c["band"] or "error", css=band_css(c["band"])),
+                Cell(band or "error", css=band_css(band)),
                 *(_g(c.get(k)) for k in ("impact_speed_kmh", "speed_reduction_kmh", "min_ttc_s", "fcw_s", "aeb_s")),
                 *(_g(c.get(k)) for k in ("first_detection_s", "first_detection_m")),
                 _g(c["points"]),
@@ -176,7 +196,9 @@ def suite_page(folder: Path) -> tuple[str, dict]:
         "summary": summary_line(cases, data.get("timing")),
         "totals": totals_table(data["totals"]),
         "families": family_grids(cases, href),
-        "legend": [(b, BAND_MEANING[b]) for b in (*BANDS, None)],
+        "legend": [(b, BAND_MEANING[b]) for b in (*BANDS, UNDECIDED, None)],
+        "settings": suite_settings_table(suite),
+        "filtered": bool(suite.get("filtered")),
         "band_styles": band_styles(),
         "cases": cases_table(cases, href),
         "errors": errors,

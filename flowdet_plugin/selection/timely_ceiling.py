@@ -137,7 +137,18 @@ def timely_ceiling(
             best[per_frame - 1] = max(best[per_frame - 1], value[i + 1, 0])
         value[i, :reach] = best
     upper = float(value[0, 0])
-    schedule, achieved = _roll_out(times, cycles, services, found, scheduler, w_fps, fps, capacity, value, bin_frames)
+    schedule, achieved = _roll_out(
+        times,
+        cycles,
+        services,
+        found=found,
+        scheduler=scheduler,
+        w_fps=w_fps,
+        fps=fps,
+        capacity=capacity,
+        value=value,
+        bin_frames=bin_frames,
+    )
     return TimelyCeiling(upper=upper, achieved=achieved, schedule=schedule, bin_frames=bin_frames)
 
 
@@ -146,7 +157,7 @@ def _state_of(state, t: float, fps: float) -> float:
     return max(state.start_t(t) - t, 0.0) * fps
 
 
-def _roll_out(times, cycles, services, found, scheduler, w_fps, fps, capacity, value, bin_frames):
+def _roll_out(times, cycles, services, *, found, scheduler, w_fps, fps, capacity, value, bin_frames):
     """A real schedule guided by the bound's values, and what it finds (exact scheduler arithmetic)."""
     state = make_scheduler(scheduler, w_fps, fps, capacity=capacity)
     bins = value.shape[1]

@@ -2,10 +2,11 @@
 
 Both call ``on_record(key, record)`` in the parent as each run finishes. A run that raises comes
 back as an ``error`` record (its traceback kept) and the sweep goes on. A worker that dies (killed,
-out of memory) takes its runs with it: those are retried up to ``attempts`` times in all, then
-recorded as errors. Each worker gets cpu_count / workers threads for every native pool (torch,
-OpenMP, OpenBLAS, OpenCV): with the default pools two workers on two cores spin against each other
-and a render loop runs 2-10x slower.
+out of memory) costs only the run it held: that run is retried up to ``attempts`` times in all, then
+recorded as an error. An interrupt (Ctrl-C, SIGTERM) stops dispatching at once; the runs that finish
+within a few seconds are recorded, the rest cancelled. Each worker gets cpu_count / workers threads for
+every native pool (torch, OpenMP, OpenBLAS, OpenCV): with the default pools two workers on two cores
+spin against each other and a render loop runs 2-10x slower.
 
 Workers never outlive their driver: local workers watch their parent and exit when it is gone
 (``exit_with_parent``); a local Ray started here is guarded by a ``ProcessReaper`` (its agents
@@ -18,21 +19,17 @@ highway-env, pybullet, OpenCV...) are not shipped: every node's Python must have
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import socket
 import traceback
-from collections import Counter
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
 from importlib.util import find_spec
 
-from flowdet_plugin.common.processes import exit_with_parent, spawn_env, thread_env, worker_threads
+from flowdet_plugin.common.processes import thread_env, worker_threads
 from flowdet_plugin.common.progress import ENV as PROGRESS_ENV
+from flowdet_plugin.sweep.pool import GRACE_S, Task, run_pool
 from flowdet_plugin.sweep.reaper import ProcessReaper
 
-Task = tuple[str, dict, str]  # key, parameters, artefact directory
 OnRecord = Callable[[str, dict], None]
 PACKAGES = ("flowdet_plugin", "scenarios", "renderers")  # the project's top-level packages, as pyproject lists them
 UPLOAD_EXCLUDES = ["__pycache__/", "*.pyc"]  # gitignore patterns, relative to each package's folder
@@ -67,39 +64,19 @@ def run_local(
     attempts: int = 3,
     execute: Callable[[dict, str, int], dict] = safe_execute,
 ) -> None:
-    """Run ``tasks`` on a pool of ``workers`` processes (spawned: no state shared with the parent).
-
-    ``execute(params, out, threads)`` runs one task in a worker (a module-level function).
-    """
-    tried: Counter[str] = Counter()
-    pending = list(tasks)
-    workers = max(1, min(workers, len(pending)))  # one task needs one worker, with every core
-    threads = worker_threads(workers)
-    while pending:
-        lost = []
-        with (
-            spawn_env(thread_env(threads)),
-            ProcessPoolExecutor(
-                max_workers=workers,
-                mp_context=multiprocessing.get_context("spawn"),
-                initializer=exit_with_parent,
-                initargs=(os.getpid(),),
-            ) as pool,
-        ):
-            futures = {pool.submit(execute, params, out, threads): (key, params, out) for key, params, out in pending}
-            for future in as_completed(futures):
-                key, params, out = futures[future]
-                tried[key] += 1
-                try:
-                    on_record(key, {**future.result(), "attempts": tried[key]})
-                except BrokenProcessPool:
-                    lost.append((key, params, out))
-        pending = []
-        for key, params, out in lost:
-            if tried[key] < attempts:
-                pending.append((key, params, out))
-            else:
-                on_record(key, error_record(params, f"worker died {tried[key]} times running it", tried[key]))
+    """Run ``tasks`` on ``workers`` processes of their own (``sweep/pool.py``: a dying worker costs only its
+    task, an interrupt stops at once). ``execute(params, out, threads)`` runs one task in a worker (a
+    module-level function)."""
+    workers = max(1, min(workers, len(tasks)))  # one task needs one worker, with every core
+    run_pool(
+        tasks,
+        workers=workers,
+        threads=worker_threads(workers),
+        execute=execute,
+        on_record=on_record,
+        on_lost=lambda task, tries: error_record(task[1], f"its worker died {tries} times running it", tries),
+        attempts=attempts,
+    )
 
 
 def check_reachable(address: str, timeout_s: float = 5.0) -> None:
@@ -173,14 +150,23 @@ def run_ray(
     try:
         remote = ray.remote(num_cpus=1, max_retries=attempts - 1)(ray_execute)
         refs = {remote.remote(params, out, threads): (key, params) for key, params, out in tasks}
-        while refs:
-            done, _ = ray.wait(list(refs), num_returns=1)
+
+        def record(done) -> None:
             for ref in done:
                 key, params = refs.pop(ref)
                 try:
                     on_record(key, {**ray.get(ref), "attempts": 1})
                 except ray.exceptions.RayError as err:  # the worker died on every attempt
                     on_record(key, error_record(params, f"ray: {type(err).__name__}: {err}", attempts))
+
+        try:
+            while refs:
+                record(ray.wait(list(refs), num_returns=1)[0])
+        except KeyboardInterrupt:  # stop: the runs that finish within the grace period are kept, the rest cancelled
+            record(ray.wait(list(refs), num_returns=len(refs), timeout=GRACE_S)[0])
+            for ref in refs:
+                ray.cancel(ref, force=True)
+            raise
     finally:
         if started:
             ray.shutdown()

@@ -1,9 +1,11 @@
 """Content keys of sweep and scenario-test runs: a stored run is reused only when nothing it depends on changed.
 
-A run's key hashes its parameters, the resolved scenario spec (every field, criteria included; for a
-protocol case the expanded case and the suite's driving function), the
-flowdet version and the SHA-256 of each weights file the run loads (the actions' detectors, and the
-REINFORCE policy when that is the policy). Editing any of them gives a new key: the run is done
+A run's key hashes its parameters, the content it runs (a scenario's resolved spec, every field, criteria
+included; a protocol case's task carries its expanded case and the suite's driving function itself), the
+digest of flowdet's own code (every file of its packages: source, package data, shipped weights) and the
+SHA-256 of each weights file the run loads (the actions' detectors, and the REINFORCE policy when that
+is the policy). Never a version string, and for a protocol case never a path: the same suite under
+another path or file name gives the same keys. Editing any of them gives a new key: the run is done
 again and the earlier record stays beside it in ``runs/``, no longer read.
 """
 
@@ -14,9 +16,27 @@ import json
 from pathlib import Path
 
 from flowdet_plugin.common.file_digest import file_digest
-from flowdet_plugin.export.staging import package_version
 from flowdet_plugin.selection.action_sets import action_set
+from flowdet_plugin.sweep.backends import package_dirs
 from scenarios.catalogue import ScenarioError, load_scenario
+
+SKIPPED_SUFFIXES = (".pyc", ".pyo")  # bytecode follows from the source
+
+
+def code_digest() -> str:
+    """SHA-256 over every file of flowdet's packages (relative path and bytes, in path order), bytecode
+    caches left out: any edit to the code, its data or its shipped weights changes it."""
+    digest = hashlib.sha256()
+    for folder in map(Path, package_dirs()):
+        files = sorted(
+            p
+            for p in folder.rglob("*")
+            if p.is_file() and "__pycache__" not in p.parts and p.suffix not in SKIPPED_SUFFIXES
+        )
+        for path in files:
+            digest.update(f"{folder.name}/{path.relative_to(folder).as_posix()}\0".encode())
+            digest.update(file_digest(path).encode())
+    return digest.hexdigest()
 
 
 def weights_used(policy: str, actions: str) -> dict[str, str]:
@@ -39,38 +59,22 @@ def scenario_content(name_or_path: str) -> dict:
         return {"unreadable": file_digest(path) if path.is_file() else None}
 
 
-def case_content(suite_ref: str, case: str) -> dict:
-    """A protocol case as run: its expanded scenario, parameters and scoring, and the suite's function."""
-    from flowdet_plugin.protocols.cases import expand
-    from flowdet_plugin.protocols.suite import SuiteError, load_suite
-
-    try:
-        suite = load_suite(suite_ref)
-    except SuiteError:
-        path = Path(suite_ref)
-        return {"unreadable": file_digest(path) if path.is_file() else None}
-    found = [c.model_dump(mode="json") for c in expand(suite) if c.name == case]
-    return {"case": found[0] if found else None, "function": suite.function.model_dump(mode="json")}
-
-
 def keyed_tasks(tasks: list[dict]) -> list[tuple[str, dict]]:
     """(content key, parameters) of each task, in order."""
     scenarios: dict[str, dict] = {}
-    weights: dict[str, dict] = {}
-    version = package_version()
+    weights: dict[tuple[str, str], dict] = {}
+    code = code_digest()
     keyed = []
     for params in tasks:
-        where = (params["scenario"], params.get("case"))
-        if where not in scenarios:
-            scenarios[where] = case_content(*where) if params["kind"] == "protocol" else scenario_content(where[0])
+        content = {"params": params, "code": code}
+        if params["kind"] != "protocol":  # a protocol task carries its case: its params are its content
+            where = params["scenario"]
+            if where not in scenarios:
+                scenarios[where] = scenario_content(where)
+            content["scenario"] = scenarios[where]
         used = (params["policy"], params["actions"])
         if used not in weights:
             weights[used] = weights_used(*used)
-        content = {
-            "params": params,
-            "scenario": scenarios[where],
-            "flowdet": version,
-            "weights": weights[used],
-        }
+        content["weights"] = weights[used]
         keyed.append((hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:16], params))
     return keyed

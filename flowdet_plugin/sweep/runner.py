@@ -7,6 +7,7 @@ run in DIR that this spec asks for.
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
@@ -21,6 +22,7 @@ from flowdet_plugin.sweep.spec import SweepSpec
 from flowdet_plugin.sweep.store import RunStore
 
 BACKENDS = ("local", "ray")
+AGGREGATE_FILES = ("aggregate.json", "aggregate.md", "aggregate_timely_recall.png")
 
 
 def check_backend(backend: str, workers: int, address: str | None) -> None:
@@ -30,6 +32,8 @@ def check_backend(backend: str, workers: int, address: str | None) -> None:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     if workers < 1:
         raise ValueError(f"workers: expected >= 1, got {workers}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"--address {address}: a Ray cluster's address, read only with --backend ray")
     if backend == "ray" and address not in (None, "auto"):
         check_reachable(address)
 
@@ -54,17 +58,16 @@ def run_tasks(
     address: str | None,
     command: str,
     label: str,
-    stale: tuple[str, ...] = (),
+    kept: tuple[str, ...] = (),
 ) -> tuple[list[tuple[str, dict]], dict, list[dict | None]]:
     """Execute the ``tasks`` not yet done into ``out`` (a folder of flowdet ``command``'s own; the caller
     holds its lock); returns the keyed tasks, the counts and every task's record (None: none yet).
 
-    ``stale``: files of an earlier run in ``out`` removed before any run starts (an interrupted
-    rerun then leaves none of them describing runs it did not finish).
+    The files a finished run writes from the records (``kept``: suite.json, junit.xml, the report...) stay
+    as they were until the caller rewrites them. An interrupt (Ctrl-C, SIGTERM) stops the runs at once
+    (``sweep/backends.py``), says on stderr what was kept, and is raised again.
     """
     store = RunStore(resumable_output_dir(out, command))
-    for name in stale:
-        (Path(out) / name).unlink(missing_ok=True)
     keyed = keyed_tasks(tasks)
     todo = [(key, p, str(store.artefacts(key))) for key, p in keyed if not store.done(key)]
     counts = {"runs": len(keyed), "skipped": len(keyed) - len(todo), "ok": 0, "error": 0}
@@ -82,10 +85,27 @@ def run_tasks(
                 run_local(todo, workers, on_record)
             else:
                 run_ray(todo, workers, on_record, address=address)
+    except KeyboardInterrupt:
+        bar.close()
+        _say_stopped(out, counts, len(todo), kept)
+        raise
     finally:
         bar.close()
     counts["wall_s"] = round(time.perf_counter() - start, 2)
     return keyed, counts, [store.record(key) for key, _ in keyed]
+
+
+def _say_stopped(out: Path, counts: dict, todo: int, kept: tuple[str, ...]) -> None:
+    """What an interrupted run kept, on stderr."""
+    done = counts["ok"] + counts["error"]
+    earlier = [name for name in kept if (Path(out) / name).exists()]
+    left = f"the earlier {', '.join(earlier)} left as they were" if earlier else f"no {', '.join(kept)} written"
+    print(
+        f"flowdet: stopped: {done} of {todo} runs finished this time and are kept in {out}/runs/ "
+        f"({counts['skipped']} were done before), {todo - done} not run; {left}; "
+        "the same command resumes",
+        file=sys.stderr,
+    )
 
 
 def _sweep_into(
@@ -95,7 +115,7 @@ def _sweep_into(
     workers: int,
     address: str | None,
     command: str = "sweep",
-    stale: tuple[str, ...] = (),
+    kept: tuple[str, ...] = (),
 ) -> dict:
     """Every run of ``spec`` into ``out`` (``run_tasks``), then the aggregate. Returns the counts, the
     run keys and the aggregate rows."""
@@ -107,7 +127,7 @@ def _sweep_into(
         address=address,
         command=command,
         label=f"sweep {spec.name}",
-        stale=stale,
+        kept=(*AGGREGATE_FILES, *kept),
     )
     rows = aggregate([r for r in records if r is not None])
     errors = {

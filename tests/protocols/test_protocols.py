@@ -52,18 +52,19 @@ def test_scoring_follows_the_protocols_tables():
         "red",
         "red",
     ]  # fmt: skip  (an impact at 0 km/h relative is an impact)
-    assert score("ncap_band", 40.0, 12.0, speed_reduction_kmh=28.0) == {
+    assert score("ncap_band", 40.0, 12.0, speed_reduction_kmh=28.0, end="impact") == {
         "band": "orange",
         "points": 0.5,
         "passed": False,
+        "outcome": "impact",
     }
-    assert score("acc", 50.0, None, speed_reduction_kmh=48.5)["points"] == 1.0  # reduction > 50 - 2
-    assert score("acc", 50.0, 30.0, speed_reduction_kmh=20.0)["points"] == 0.5  # > 15 km/h
-    assert score("acc", 50.0, 40.0, speed_reduction_kmh=10.0)["points"] == 0.0
+    assert score("acc", 50.0, None, speed_reduction_kmh=48.5, end="decided")["points"] == 1.0  # reduction > 50 - 2
+    assert score("acc", 50.0, None, speed_reduction_kmh=20.0, end="decided")["points"] == 0.5  # > 15 km/h
+    assert score("acc", 50.0, 40.0, speed_reduction_kmh=10.0, end="impact")["points"] == 0.0
     assert [r152_limit(v) for v in (20, 40, 42, 45, 50, 55, 60)] == [0, 0, 10, 15, 25, 30, 35]
     assert (
-        score("r152", 42.0, 9.5, speed_reduction_kmh=32.5)["passed"]
-        and not score("r152", 40.0, 1.0, speed_reduction_kmh=39.0)["passed"]
+        score("r152", 42.0, 9.5, speed_reduction_kmh=32.5, end="impact")["passed"]
+        and not score("r152", 40.0, 1.0, speed_reduction_kmh=39.0, end="impact")["passed"]
     )
     with pytest.raises(ValueError, match="above 60"):
         r152_limit(70.0)
