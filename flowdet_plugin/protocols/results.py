@@ -26,6 +26,7 @@ from flowdet_plugin.protocols.scoring import UNDECIDED, totals
 from flowdet_plugin.selection.config import DEFAULT_POLICY
 from flowdet_plugin.sweep.store import RunStore
 
+SUITE_COMMAND = "test-scenarios suite"  # a suite's folder, never a scenario test's (``flowdet test-scenarios NAME``)
 SUITE_JSON = "suite.json"
 SUITE_MD = "suite.md"
 JUNIT = "junit.xml"

@@ -15,7 +15,15 @@ from flowdet_plugin.common.atomic import atomic_write_text
 from flowdet_plugin.export.staging import output_lock
 from flowdet_plugin.protocols.cases import expand
 from flowdet_plugin.protocols.conditions import DELAYED, condition
-from flowdet_plugin.protocols.results import JUNIT, SUITE_JSON, SUITE_MD, case_records, write_junit, write_suite_json
+from flowdet_plugin.protocols.results import (
+    JUNIT,
+    SUITE_COMMAND,
+    SUITE_JSON,
+    SUITE_MD,
+    case_records,
+    write_junit,
+    write_suite_json,
+)
 from flowdet_plugin.protocols.suite import SuiteSource, check_unchanged, read_suite, select
 from flowdet_plugin.protocols.summary import suite_markdown
 from flowdet_plugin.protocols.task import closed_loop_config, task_spec
@@ -27,7 +35,6 @@ from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER
 from flowdet_plugin.sweep.runner import check_backend, run_tasks
 from scenarios.seeds import EVAL_SEED_MAX
 
-COMMAND = "test-scenarios suite"  # a suite's folder is not a scenario test's (``flowdet test-scenarios NAME``)
 OPTION_KEYS = ("actions", "scheduler", "platform", "fps", "compute")  # what every run of a suite shares
 
 
@@ -127,7 +134,7 @@ def run_suite(
             backend=backend,
             workers=workers,
             address=address,
-            command=COMMAND,
+            command=SUITE_COMMAND,
             label=f"suite {source.spec.name}",
             kept=(SUITE_JSON, JUNIT, REPORT),
         )

@@ -92,7 +92,10 @@ def not_passed_table(data: dict) -> str:
         if not c["passed"] and c["perception"] not in fixed
     ]
     if not rows:
-        return "Every case passed under every policy and delayed condition."
+        ran = any(c["perception"] not in fixed for c in data["cases"])
+        if not ran:
+            return "No policy or delayed condition ran (ground_truth and none: see the grids)."
+        return "Every case passed under every policy and delayed condition that ran."
     headers = ["case", "perception", "band", "impact [km/h]", "min TTC [s]", "first detection [m]", "failed first"]
     return markdown_table(headers, rows)
 

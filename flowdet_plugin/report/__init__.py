@@ -17,12 +17,13 @@ from pathlib import Path
 
 from flowdet_plugin.common.atomic import atomic_write_text
 from flowdet_plugin.export.staging import MANIFEST, read_manifest
+from flowdet_plugin.protocols.results import SUITE_COMMAND
 from flowdet_plugin.report.pages import REPORT, ReportError, files_of
 from flowdet_plugin.report.registry import PAGES, is_suite_folder
 from flowdet_plugin.report.render import render_page
 
 __all__ = ["REPORT", "ReportError", "rebuild_reports", "report_beside", "write_report"]
-FOLDERS_WITH_RUNS = ("sweep", "test-scenarios")
+FOLDERS_WITH_RUNS = ("sweep", "test-scenarios", SUITE_COMMAND)
 
 
 def _command(folder: Path) -> str:
@@ -59,7 +60,7 @@ def write_report(folder: Path) -> Path:
     if not folder.is_dir():
         raise ReportError(f"{folder}: no such folder")
     command = _command(folder)
-    if command == "test-scenarios":
+    if command in ("test-scenarios", SUITE_COMMAND):
         _case_pages_missing(folder)
     template, context = PAGES[command](folder)
     html = render_page(template, {**context, "manifest": read_manifest(folder), "files": files_of(folder)})

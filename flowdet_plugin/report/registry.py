@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from flowdet_plugin.protocols.results import SUITE_JSON
+from flowdet_plugin.protocols.results import SUITE_COMMAND, SUITE_JSON
 from flowdet_plugin.report.pages import (
     case_page,
     compare_page,
@@ -46,6 +46,7 @@ PAGES = {
     "closed-loop": closed_loop_page,
     "compare": compare_page,
     "test-scenarios": scenario_tests_page,
+    SUITE_COMMAND: suite_page,
     "sweep": sweep_page,
     "experiment": experiment_page,
 }

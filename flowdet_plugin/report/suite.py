@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from flowdet_plugin.export.staging import read_manifest
-from flowdet_plugin.protocols.results import JUNIT, SUITE_JSON
+from flowdet_plugin.protocols.results import JUNIT, SUITE_COMMAND, SUITE_JSON
 from flowdet_plugin.protocols.scoring import UNDECIDED
 from flowdet_plugin.report.grids import BAND_MEANING, BANDS, band_css, band_styles, family_grids
 from flowdet_plugin.report.pages import (
@@ -270,7 +270,7 @@ def _suite_link(folder: Path) -> str | None:
     """'../../report.html' for a case folder DIR/runs/KEY/ of a suite run (its page is the suite's)."""
     parent = folder.resolve().parent
     manifest = read_manifest(parent.parent) if parent.name == "runs" else None
-    return f"../../{REPORT}" if manifest is not None and manifest.get("command") == "test-scenarios" else None
+    return f"../../{REPORT}" if manifest is not None and manifest.get("command") == SUITE_COMMAND else None
 
 
 def protocol_case_page(folder: Path) -> tuple[str, dict]:
@@ -293,8 +293,11 @@ def protocol_case_page(folder: Path) -> tuple[str, dict]:
     run = summary.get("summary") or {}
     config, scenario = run.get("config") or {}, run.get("scenario") or {}
     seed = config.get("seed")
-    band = summary["band"]
+    undecided = summary.get("outcome") == UNDECIDED
+    band = UNDECIDED if undecided else summary["band"]
     impact = f"impact at {_g(summary.get('impact_speed_kmh'))} km/h" if summary.get("impact") else "no impact"
+    if undecided:
+        impact = f"its time ran out at {_g(summary.get('end_s'))} s before the outcome"
     result = "passed" if summary["passed"] else "not passed"
     return "suite_case.html.j2", {
         "title": f"suite case · {summary['name']} · {summary['perception']}"

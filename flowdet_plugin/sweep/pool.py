@@ -44,7 +44,9 @@ class _Worker:
     def __init__(self, execute: Execute, threads: int) -> None:
         context = multiprocessing.get_context("spawn")
         self.conn, child = context.Pipe()
-        self.process = context.Process(target=_serve, args=(child, os.getpid(), execute, threads), daemon=True)
+        # not a daemon: a task may start processes of its own (the render process); the worker ends with its
+        # parent all the same (``exit_with_parent``), and ``run_pool`` stops every worker before it returns
+        self.process = context.Process(target=_serve, args=(child, os.getpid(), execute, threads))
         with spawn_env(thread_env(threads)):  # its native pools capped from its first import
             self.process.start()
         child.close()
