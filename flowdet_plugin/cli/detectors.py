@@ -120,7 +120,12 @@ def _add_eval_detector(sub) -> None:
         "--range-seeds", type=_parse_seeds, help=_described("range_seeds", EvalConfig) + "; 'A:B' or 'A,B'"
     )
     evaluate.add_argument("--device", help=described("device"))
-    evaluate.add_argument("--out", required=True, help="output directory (eval.json, eval.md; one folder per size)")
+    evaluate.add_argument(
+        "--out",
+        required=True,
+        help="output directory (metrics.json, detections.coco.json, annotations.coco.json, and range.json with "
+        "--range-seeds; one folder per size)",
+    )
     evaluate.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     evaluate.set_defaults(func=_cmd_eval_detector)
 

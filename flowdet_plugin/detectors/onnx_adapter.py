@@ -72,7 +72,7 @@ class OnnxDetector(GridModel):
             raise ValueError(f"{model_path}: ONNX model not found")
         self.declaration = declaration or read_declaration(declaration_path(model_path))
         self.layout = self.declaration.layout
-        self.name = model_path.stem
+        self.name = f"{model_path.name} (ONNX)"  # never mistaken for the shipped network of that name
         options = ort.SessionOptions()
         if threads:
             options.intra_op_num_threads = threads

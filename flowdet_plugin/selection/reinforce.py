@@ -160,5 +160,6 @@ def load_policy(path: Path = POLICY_WEIGHTS, actions: int = 2) -> PolicyNet:
             raise ValueError(f"reinforce: {damaged}")
         net.load_state_dict(state)
     except (RuntimeError, OSError, SafetensorError) as exc:
-        raise ValueError(f"reinforce: {path} does not hold a {actions}-action policy: {exc}") from None
+        first = str(exc).strip().splitlines()[0].rstrip(":")  # torch lists every tensor that does not fit
+        raise ValueError(f"reinforce: {path} does not hold a {actions}-action policy ({first})") from None
     return net.eval()

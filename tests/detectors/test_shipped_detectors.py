@@ -56,6 +56,7 @@ def test_onnx_round_trip_gives_the_same_detections(tiny, held_out_frames, tmp_pa
     printed = capfd.readouterr()
     assert "[torch.onnx]" not in printed.out + printed.err and "torchvision" not in printed.err
     onnx = OnnxDetector(path)
+    assert onnx.name == "tiny.onnx (ONNX)"  # its results are labelled as the exported file's, not as tiny's
     total = 0
     for frame in held_out_frames:
         ours, theirs = tiny.detect(frame.rgb, 0.3), onnx.detect(frame.rgb, 0.3)
