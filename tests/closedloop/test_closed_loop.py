@@ -220,7 +220,9 @@ def test_junit_marks_an_unmeasured_case_skipped_with_its_reasons():
 
 
 @pytest.mark.slow
-def test_a_short_scenario_test_warns_is_skipped_and_a_rerun_first_removes_the_old_junit(tmp_path, capsys, monkeypatch):
+def test_a_short_scenario_test_warns_is_skipped_and_an_interrupted_rerun_keeps_the_old_junit(
+    tmp_path, capsys, monkeypatch
+):
     from flowdet_plugin.cli import main
     from flowdet_plugin.sweep import runner
 
@@ -240,8 +242,10 @@ def test_a_short_scenario_test_warns_is_skipped_and_a_rerun_first_removes_the_ol
         raise KeyboardInterrupt
 
     monkeypatch.setattr(runner, "run_local", killed)
+    earlier = {name: (out / name).read_bytes() for name in ("junit.xml", "report.html")}
     assert main([*argv, "--seed", "2"]) == 130  # a rerun with a new run to do, interrupted
-    assert not (out / "junit.xml").exists() and not (out / "report.html").exists()
+    assert {name: (out / name).read_bytes() for name in earlier} == earlier  # they describe the runs they name
+    assert "junit.xml, report.html left as they were" in capsys.readouterr().err
 
 
 @pytest.mark.slow
