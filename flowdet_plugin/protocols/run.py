@@ -50,8 +50,10 @@ def check_perceptions(perceptions: list[str], actions: str) -> None:
                 f"--perception {p}: not a policy; choose ground_truth, {DELAYED}[:POLICY], none or a policy "
                 f"({', '.join(known)})"
             )
+        if perceptions.count(p) > 1:
+            raise ValueError(f"--perception {p} is listed more than once")
         same = seen.setdefault(condition(p), p)
-        if same != p or perceptions.count(p) > 1:
+        if same != p:
             raise ValueError(f"--perception {p} runs the same condition as {same}: list it once")
 
 
