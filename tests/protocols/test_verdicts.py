@@ -172,3 +172,31 @@ def test_a_failed_run_shows_in_every_grid_and_the_settings_in_every_output(tmp_p
     assert "--fps 20.0" in text and "--cases Stationary_*" in text
     junit = junit_xml(header, cases)
     assert '<property name="fps" value="20.0"' in junit and '<property name="filtered" value="true"' in junit
+
+
+def _trace(ego_speeds: list[float], target_speed: float) -> list[dict]:
+    """A protocol case's trace reduced to what ``measure`` reads: the ego's speed and the target ahead."""
+    return [
+        {
+            "t": i / 15,
+            "ego_speed": v,
+            "closed_loop": {
+                "scripted": [{"name": "lead", "speed": target_speed, "lane": 0, "gap_m": 10.0, "crashed": False}],
+                "crashed": False,
+                "command": v,
+                "set_speed": v,
+                "arrived": [],
+            },
+        }
+        for i, v in enumerate(ego_speeds)
+    ]
+
+
+def test_a_trace_ends_decided_only_once_the_ego_is_no_faster_than_the_target():
+    from flowdet_plugin.protocols.measure import measure
+
+    case = next(c for c in expand(load_suite("un_r152")) if c.name == "Moving_30kmh_o100")  # 30 v 20 km/h
+    still_closing = measure(case, _trace([30 / 3.6, 30 / 3.6 + 1e-4], 20 / 3.6))
+    assert still_closing["end"] == "time limit" and str(still_closing["speed_reduction_kmh"]) == "0.0"  # not -0.0
+    slowed = measure(case, _trace([30 / 3.6, 20.5 / 3.6], 20 / 3.6))
+    assert slowed["end"] == "decided" and slowed["speed_reduction_kmh"] == 9.5
