@@ -98,7 +98,9 @@ def summary_line(cases: list[dict], timing: dict | None) -> str:
     names = list(dict.fromkeys(c["name"] for c in cases))
     perceptions = list(dict.fromkeys(c["perception"] for c in cases))
     seeds = list(dict.fromkeys(c["seed"] for c in cases))
-    head = f"{len(names)} cases x {len(perceptions)} perception condition{'s' if len(perceptions) != 1 else ''}"
+    head = f"{len(names)} case{'s' if len(names) != 1 else ''} x {len(perceptions)} perception condition" + (
+        "s" if len(perceptions) != 1 else ""
+    )
     if seeds != [None]:
         head += f" x {len(seeds)} seed{'s' if len(seeds) != 1 else ''}"
     parts = []
