@@ -116,14 +116,15 @@ def write_suite_json(out: Path, suite: dict, cases: list[dict], *, timing: dict)
     return data
 
 
-def _settings(suite: dict) -> dict[str, str]:
-    """The options and the selection every testsuite names (``suite.json``'s ``suite``), as text."""
+def settings(suite: dict) -> dict[str, str]:
+    """The options every run shared and the selection, as the command line names them (``--fps``: ``20.0``, or
+    ``default``), from ``suite.json``'s ``suite``: what suite.md, JUnit and the page all state."""
     options, selection = suite.get("options") or {}, suite.get("selection") or {}
     return {
-        **{k: "default" if v is None else str(v) for k, v in options.items()},
-        "cases": " ".join(selection.get("cases") or []) or "every case",
-        "filtered": str(bool(suite.get("filtered"))).lower(),
-        "suite_sha256": str(suite.get("sha256")),
+        **{f"--{k}": "default" if v is None else str(v) for k, v in options.items()},
+        "--cases": " ".join(selection.get("cases") or []) or "every case",
+        "--perception": " ".join(selection.get("perceptions") or []),
+        "--seed": " ".join(map(str, selection.get("seeds") or [])) or "the suite's",
     }
 
 
@@ -146,9 +147,14 @@ def junit_xml(suite: dict, cases: list[dict]) -> str:
             skipped="0",
             time=f"{sum(c['time_s'] for c in mine):.2f}",
         )
-        settings = ET.SubElement(node, "properties")
-        for key, value in _settings(suite).items():
-            ET.SubElement(settings, "property", name=key, value=value)
+        properties = ET.SubElement(node, "properties")
+        shared = {
+            **{flag.removeprefix("--"): value for flag, value in settings(suite).items()},
+            "filtered": str(bool(suite.get("filtered"))).lower(),
+            "suite_sha256": str(suite.get("sha256")),
+        }
+        for key, value in shared.items():
+            ET.SubElement(properties, "property", name=key, value=value)
         for c in mine:
             seed = "" if c["seed"] is None else f",seed={c['seed']}"
             case = ET.SubElement(

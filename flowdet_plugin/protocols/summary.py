@@ -4,6 +4,7 @@ each family's grid (from suite.json's data)."""
 from __future__ import annotations
 
 from flowdet_plugin.export.report import markdown_table
+from flowdet_plugin.protocols.results import settings
 from flowdet_plugin.protocols.scoring import UNDECIDED
 
 BAND_MARK = {"green": "G", "yellow": "Y", "orange": "O", "brown": "B", "red": "R", UNDECIDED: "U", None: "!"}
@@ -28,15 +29,10 @@ def totals_table(data: dict) -> str:
 
 
 def settings_line(suite: dict) -> str:
-    """The options every run shared and the selection, in one line (``suite.json``'s ``suite``)."""
-    options, selection = suite.get("options") or {}, suite.get("selection") or {}
-    parts = [f"--{k} {v}" for k, v in options.items() if v is not None]
-    parts.append("--cases " + " ".join(selection["cases"]) if selection.get("cases") else "every case")
-    parts.append("--perception " + " ".join(selection.get("perceptions") or []))
-    if selection.get("seeds"):
-        parts.append("--seed " + " ".join(map(str, selection["seeds"])))
+    """The options every run shared and the selection, in one line (``results.settings``), and the suite file."""
     where = suite.get("file") or "shipped"
-    return f"Settings: {', '.join(parts)}; suite file {where} (sha256 {str(suite.get('sha256'))[:12]})."
+    shared = ", ".join(f"{flag} {value}" for flag, value in settings(suite).items())
+    return f"Settings: {shared}; suite file {where} (sha256 {str(suite.get('sha256'))[:12]})."
 
 
 def family_grid(data: dict, family: str, seed=None) -> str:

@@ -95,27 +95,22 @@ def _g(value) -> str:
 
 def cell_of(case: dict, href: str | None) -> GridCell:
     """A case's grid cell: the impact speed where it hit, '?' where it was undecided, '!' where it raised."""
-    where = f"{case['name']} under {case['perception']}"
+    band, text, title = _look(case, f"{case['name']} under {case['perception']}")
+    return GridCell(
+        name=case["name"], key=case["key"], band=band, text=text, css=band_css(band), href=href, title=title
+    )
+
+
+def _look(case: dict, where: str) -> tuple[str | None, str, str]:
+    """(band, text, title) of a case's cell."""
     if case.get("error"):
         first = case["error"].strip().splitlines()[0] if case["error"].strip() else "error"
-        return GridCell(
-            name=case["name"],
-            key=case["key"],
-            band=None,
-            text="!",
-            css=band_css(None),
-            href=href,
-            title=f"{where}: error: {first}",
-        )
+        return None, "!", f"{where}: error: {first}"
     if case.get("outcome") == UNDECIDED:
-        return GridCell(
-            name=case["name"],
-            key=case["key"],
-            band=UNDECIDED,
-            text="?",
-            css=band_css(UNDECIDED),
-            href=href,
-            title=f"{where}: undecided: its time ran out at {_g(case.get('end_s'))} s before the outcome; not passed",
+        return (
+            UNDECIDED,
+            "?",
+            f"{where}: undecided: its time ran out at {_g(case.get('end_s'))} s before the outcome; not passed",
         )
     impact = case.get("impact") and case.get("impact_speed_kmh") is not None
     text = _g(case["impact_speed_kmh"]) if impact else ""
@@ -123,15 +118,7 @@ def cell_of(case: dict, href: str | None) -> GridCell:
     words.append(f"{_g(case['points'])} points, {'passed' if case['passed'] else 'not passed'}")
     if case.get("failed_first"):
         words.append(f"failed first: {case['failed_first']}")
-    return GridCell(
-        name=case["name"],
-        key=case["key"],
-        band=case["band"],
-        text=text,
-        css=band_css(case["band"]),
-        href=href,
-        title="; ".join(words),
-    )
+    return case["band"], text, "; ".join(words)
 
 
 def _params_by_name(cases: list[dict]) -> dict[str, dict]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from flowdet_plugin.export.staging import read_manifest
-from flowdet_plugin.protocols.results import JUNIT, SUITE_COMMAND, SUITE_JSON
+from flowdet_plugin.protocols.results import JUNIT, SUITE_COMMAND, SUITE_JSON, settings
 from flowdet_plugin.protocols.scoring import UNDECIDED
 from flowdet_plugin.report.grids import BAND_MEANING, BANDS, band_css, band_styles, family_grids
 from flowdet_plugin.report.pages import (
@@ -80,14 +80,10 @@ def totals_table(totals: list[dict]) -> Table:
 def suite_settings_table(suite: dict) -> Table:
     """What every run shared (the options) and what was selected (cases, perception conditions, seeds), with
     the suite's file and digest: a filtered or non-default run says so."""
-    options, selection = suite.get("options") or {}, suite.get("selection") or {}
     rows = {
         "suite file": suite.get("file") or "(shipped with flowdet)",
         "suite sha256": suite.get("sha256"),
-        **{f"--{k}": "default" if v is None else v for k, v in options.items()},
-        "--cases": " ".join(selection.get("cases") or []) or "every case",
-        "--perception": " ".join(selection.get("perceptions") or []),
-        "--seed": " ".join(map(str, selection.get("seeds") or [])) or "the suite's",
+        **settings(suite),
         "filtered": "yes: totals cover the selected cases only" if suite.get("filtered") else "no",
     }
     return key_values("settings", rows)
