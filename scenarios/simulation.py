@@ -59,6 +59,22 @@ class EgoSpeedCommand:
         return self.commanded
 
 
+@dataclass(frozen=True)
+class EgoControl:
+    """A controller's input to the ego for one tick: a ``target_speed`` [m/s] for highway-env's own speed loop
+    (a first-order lag), or an ``acceleration`` [m/s^2] applied as it is (a brake / drive actuator's output)."""
+
+    target_speed: float | None = None
+    acceleration: float | None = None
+
+    def __post_init__(self) -> None:
+        if (self.target_speed is None) == (self.acceleration is None):
+            raise ValueError("ego control: give a target_speed or an acceleration, one of them")
+        value = self.target_speed if self.acceleration is None else self.acceleration
+        if not np.isfinite(value) or (self.target_speed is not None and value < 0):
+            raise ValueError(f"ego control: expected a finite value (a target speed >= 0 m/s), got {value}")
+
+
 @dataclass(kw_only=True)
 class ScriptedVehicle:
     """A scripted vehicle on the road: its spec, the highway-env vehicle, its speed command and when
@@ -286,12 +302,12 @@ class ScenarioSimulation:
         return 0.0 < ds < clear
 
     # --- per tick -----------------------------------------------------------------------
-    def step(self, ego_target_speed: float | None = None) -> None:
+    def step(self, control: EgoControl | None = None) -> None:
         """Advance the simulation by one tick (1/fps seconds).
 
         By default the ego follows the scenario's speed profile, guarded by the ground-truth gap to
-        its leader. An ``ego_target_speed`` [m/s] (a closed-loop controller's command) replaces
-        both: nothing then keeps the ego from hitting what it did not see.
+        its leader. A ``control`` (a closed-loop controller's) replaces both: nothing then keeps the ego
+        from hitting what it did not see.
         """
         t = self.tick * self.dt
         scale = self._speed_scale(t)
@@ -308,16 +324,21 @@ class ScenarioSimulation:
                 identity = self._identities[vehicle]
             vehicle.target_speed = identity.nominal_speed * scale
         commanded = self.ego_command.update(t, self.dt)
-        if ego_target_speed is None:
+        self.limited_by_leader = False
+        if control is None:
             guard = self._leader_safe_speed()
             self.limited_by_leader = guard < commanded
             self.ego.target_speed = min(commanded, guard)
+        elif control.acceleration is not None:
+            # highway-env's speed loop gives KP_A (target - v): this target makes it exactly the acceleration,
+            # no faster than what stops the ego within the tick (it never reverses)
+            a = max(control.acceleration, -self.ego.speed / self.dt)
+            self.ego.target_speed = float(self.ego.speed + a / self.ego.KP_A)
         else:
-            if not np.isfinite(ego_target_speed) or ego_target_speed < 0:
-                raise ValueError(f"ego_target_speed: expected a finite speed >= 0 m/s, got {ego_target_speed}")
-            self.limited_by_leader = False
-            self.ego.target_speed = float(ego_target_speed)
+            self.ego.target_speed = control.target_speed
         self._advance_env()
+        if control is not None and control.acceleration is not None:
+            self.ego.speed = max(float(self.ego.speed), 0.0)  # a rounding step below 0 at the stop
         self.tick += 1
         if self.spec.traffic.recycle:
             self._recycle()

@@ -135,7 +135,11 @@ def _cmd_export_onnx(args: argparse.Namespace) -> int:
     from flowdet_plugin.detectors.onnx_adapter import declaration_path, export_onnx, is_flowdet_export
 
     out = Path(args.out)
-    detector = load_detector(args.model, "cpu")
+    try:
+        size = parse_camera_size(args.input_size) if args.input_size else None
+    except ValueError as exc:
+        raise ValueError(f"--input-size: {exc}") from None
+    detector = load_detector(args.model, "cpu").at_input_size(size)
     files = [out, declaration_path(out)]
     with staged_output_files(
         files, args.overwrite, written_by_flowdet=is_flowdet_export, command="export-onnx"
@@ -149,6 +153,12 @@ def _add_export_onnx(sub) -> None:
     """``flowdet export-onnx`` and its options."""
     export = sub.add_parser("export-onnx", help="export a detector to ONNX with its layout declaration")
     export.add_argument("--model", default="tiny", help="tiny, complex or a .safetensors file")
+    export.add_argument(
+        "--input-size",
+        metavar="WxH",
+        help="the graph's input size [px], multiples of the largest stride (default: as trained; the paper pair's "
+        "actions read 480x288)",
+    )
     export.add_argument(
         "--out",
         required=True,

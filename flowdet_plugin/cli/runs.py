@@ -37,6 +37,7 @@ def _run_options() -> argparse.ArgumentParser:
     shared.add_argument("--forecast", choices=FORECASTERS, help=_described("forecast"))
     shared.add_argument("--platform", choices=PLATFORM_CHOICES, help=_described("platform"))
     shared.add_argument("--platform-scale", type=float, help=_described("platform_scale"))
+    shared.add_argument("--detector", metavar="REF", help=_described("detector"))
     _one_process_flag(shared)
     shared.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)
     return shared

@@ -78,8 +78,8 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
                 f"test-scenarios: run one suite at a time, without scenarios beside it (got {args.scenarios})"
             )
         return _test_suite(args)
-    if args.cases or args.perception:
-        raise ValueError("--cases and --perception apply to a suite (flowdet scenarios lists them)")
+    if args.cases or args.perception or args.function:
+        raise ValueError("--cases, --perception and --function apply to a suite (flowdet scenarios lists them)")
     names = args.scenarios or [n for n in catalogue_names() if load_scenario(n).criteria is not None]
     spec = SweepSpec(
         name="test-scenarios",
@@ -144,6 +144,7 @@ def _test_suite(args: argparse.Namespace) -> int:
         address=args.address,
         cases=args.cases,
         perceptions=args.perception,
+        functions=args.function,
         seeds=args.seed,
         actions=args.actions,
         scheduler=(args.scheduler or [DEFAULT_SCHEDULER])[0],
@@ -186,6 +187,15 @@ def _add_test_scenarios(sub, shared: argparse.ArgumentParser) -> None:
         metavar="NAME",
         help="a suite's perception conditions: ground_truth, ground_truth_delayed[:POLICY], none or a policy "
         "(default: the default policy)",
+    )
+    tests.add_argument(
+        "--function",
+        nargs="+",
+        action="extend",
+        metavar="REF",
+        help="a suite's driving functions, side by side: suite (its own; the default), FILE.py:Class, "
+        "package.module:Class, or FILE.yaml with a function mapping (a class and its params, or an FMU: "
+        "docs/functions.md)",
     )
     tests.add_argument("--seed", type=int, action="append", help=described("seeds") + "; repeatable")
     tests.add_argument("--policy", action="append", help=described("policies") + "; repeatable")

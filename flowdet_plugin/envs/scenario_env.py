@@ -15,7 +15,10 @@
   slows the platform over time;
 - ``info["flowdet"]``: the frame's ground truth, detections, decision record and scores, as in
   ``FlowDetPerception``. Regimes are labelled causally (``CausalRegimes``): a running env cannot
-  look one second ahead as recorded clips do.
+  look one second ahead as recorded clips do;
+- ``detector``: a user's detector in place of ODN's network (a ``.onnx`` model or ``FILE.py:Class``,
+  ``detectors/user.py``), its latency timed against ours at first use and cached (``runs/user_detector.py``);
+  ``env.detector`` then records its reference, digest and cost ratios.
 """
 
 from __future__ import annotations
@@ -28,17 +31,19 @@ import numpy as np
 
 from flowdet_plugin.envs.wrapper import perception_info
 from flowdet_plugin.perception.step import PerceptionStep
+from flowdet_plugin.runs.user_detector import detector_setup
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET
 from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
 from flowdet_plugin.selection.function_value import FunctionContext
 from flowdet_plugin.selection.latency import LatencySource
-from flowdet_plugin.selection.operating_point import Platform, operating_setup
+from flowdet_plugin.selection.operating_point import Platform
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.sources.clip import FrameMaker
 from flowdet_plugin.sources.env_camera import CausalRegimes
 from flowdet_plugin.sources.render_process import InProcessWorld, RenderProcessWorld
 from flowdet_plugin.types import Decision, Detections, Frame
 from scenarios.catalogue import load_scenario
+from scenarios.simulation import EgoControl
 from scenarios.spec import ScenarioSpec
 
 MAX_SPEED = 40.0  # [m/s] top of the action space (highway-env's Vehicle.MAX_SPEED)
@@ -64,6 +69,7 @@ class ScenarioEnv(gym.Env):
         scheduler: SchedulerName = DEFAULT_SCHEDULER,
         platform: Platform = "measured-here",
         actions: str | Sequence[Action] = DEFAULT_ACTION_SET,
+        detector: str | None = None,
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
@@ -73,12 +79,14 @@ class ScenarioEnv(gym.Env):
         self.fps = float(self.spec_.camera.fps)
         self.frames = self.spec_.frame_count if frames is None else int(frames)
         self.render_mode, self.renderer_name = render_mode, renderer
-        setup = operating_setup(
+        setup, self.detector = detector_setup(
             self.fps,
+            detector=detector,
             V=default_V(policy) if V is None else V,
             platform_scale=platform_scale,
             platform=platform,
-            actions=actions,
+            actions=actions if isinstance(actions, str) else list(actions),
+            device=device,
         )  # default scale: follows the camera fps
         selection, profile, self.operating_point = setup.selection, setup.profile, setup.point
         if self.operating_point.warning:
@@ -110,7 +118,7 @@ class ScenarioEnv(gym.Env):
 
     def open_world(self, seed: int | None = None, render_process: bool = False):
         """Start a new episode's world (tick 0 waits in it) and return its handle: ``receive()`` a tick,
-        ``request(target speed)`` the next. ``render_process``: in a second process, simulating and rendering
+        ``request(EgoControl)`` the next. ``render_process``: in a second process, simulating and rendering
         the next tick while this one perceives the current (the closed-loop runner's schedule)."""
         self._close_world()
         self._seed = self.spec_.seed if seed is None else int(seed)
@@ -170,7 +178,7 @@ class ScenarioEnv(gym.Env):
         if self._world is None:
             raise RuntimeError("step() before reset()")
         target = float(np.clip(np.asarray(action, np.float64).reshape(-1)[0], 0.0, MAX_SPEED))
-        self._world.request(target)
+        self._world.request(EgoControl(target_speed=target))
         obs, info, tick = self._observe()
         crashed = info["crashed"]
         reward = -1.0 if crashed else tick.snap.ego.speed / MAX_SPEED

@@ -8,6 +8,10 @@ observation and the camera image. ``reset``'s info also holds ``flowdet_operatin
 platform scale and each action's queue load a/b at the env's frame rate (a warning is raised when no
 action keeps up, or every action does).
 
+``detector``: a user's detector in place of ODN's network (``.onnx`` or ``FILE.py:Class``,
+``detectors/user.py``), in the given ``selection``'s actions or the default ones; without a given ``profile``
+its latency is timed against ours at first use and cached (``runs/user_detector.py``).
+
 One frame per env step: set the env's ``policy_frequency`` equal to its ``simulation_frequency``
 (and to the camera rate you want), or the flow between frames spans several ticks.
 """
@@ -19,12 +23,14 @@ import warnings
 import gymnasium as gym
 import numpy as np
 
+from flowdet_plugin.detectors.user import detector_digest, parse_detector_ref
 from flowdet_plugin.perception.step import PerceptionStep
+from flowdet_plugin.runs.user_detector import detector_setup
 from flowdet_plugin.scoring.matching import frame_boxes, match_frame
-from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET
+from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, with_detector
 from flowdet_plugin.selection.config import DEFAULT_POLICY, SelectionConfig, default_V
 from flowdet_plugin.selection.latency import LatencyProfile, LatencySource
-from flowdet_plugin.selection.operating_point import operating_setup, point_of
+from flowdet_plugin.selection.operating_point import point_of
 from flowdet_plugin.selection.schedulers import DEFAULT_SCHEDULER, SchedulerName
 from flowdet_plugin.sources.env_camera import DEFAULT_RIG, CausalRegimes, EnvCamera
 from flowdet_plugin.types import Decision, Detections, Frame
@@ -58,9 +64,11 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         renderer: str = "tiny",
         device: str | None = None,
         scheduler: SchedulerName = DEFAULT_SCHEDULER,
+        detector: str | None = None,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
             self,
+            detector=detector,
             policy=policy,
             latency=latency,
             selection=selection,
@@ -84,8 +92,19 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 stacklevel=2,
             )
         # default: `flowdet run`'s operating point at the env's frame rate (the platform scale follows the fps)
-        setup = operating_setup(self.fps, V=default_V(policy), actions=DEFAULT_ACTION_SET)
+        calibrate = detector is not None and profile is None  # a given profile's costs stand as given
+        setup, self.detector = detector_setup(
+            self.fps,
+            detector=detector if calibrate else None,
+            V=default_V(policy),
+            actions=list(selection.actions) if calibrate and selection is not None else DEFAULT_ACTION_SET,
+        )
         default_selection, default_profile = setup.selection, setup.profile
+        if detector is not None:
+            ref = parse_detector_ref(detector)
+            self.detector = self.detector or {"detector": ref.spelled, "digest": detector_digest(ref), "cost_ratios": None}
+            if selection is not None:
+                selection = selection.model_copy(update={"actions": with_detector(selection.actions, ref.spelled)})
         selection, profile = selection or default_selection, profile or default_profile
         self.operating_point = point_of(selection, profile, "camera" if profile is default_profile else "given")
         if self.operating_point.warning:

@@ -217,11 +217,10 @@ def _cut_in(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: floa
 
 
 def _cut_out(suite: SuiteSpec, fam: FamilySpec, i: int, ego: float, overlap: float) -> list[ProtocolCase]:
-    """The ego follows a lead (at the ACC's time headway), which changes lane (to the right) when its own TTC
+    """The ego follows a lead (at the family's ``follow_headway_s``), which changes lane (to the right) when its own TTC
     with a parked car ahead falls to ``lane_change_ttc_s``: the parked car is the target."""
     ttc, lead_kmh = fam.lane_change_ttc_s[i], fam.other_kmh[i]
-    headway = suite.function.acc.time_headway_s if suite.function.acc is not None else 1.5
-    follow_gap = round(headway * lead_kmh * KMH + 4.0, 3)
+    follow_gap = round(fam.follow_headway_s * lead_kmh * KMH + 4.0, 3)
     ahead = round(lead_kmh * KMH * (ttc + CUT_OUT_RUN_IN_S), 3)  # the lead's gap to the parked car
     parked_gap = round(follow_gap + LEAD_LENGTH + ahead, 3)
     duration = _duration(suite, fam, CUT_OUT_RUN_IN_S + ttc + 1.0, lead_kmh)

@@ -12,7 +12,6 @@ from __future__ import annotations
 from flowdet_plugin.protocols.suite import KMH, ProtocolCase
 
 SPEED_TOLERANCE = 1.0 * KMH  # [m/s] the ego "no faster than the target" within 1 km/h
-COMMAND_TOLERANCE = 0.01  # [m/s] a command this far below the set speed is the function acting
 TOLERANCES = {"ego_kmh": (0.0, 1.0), "target_kmh": (-1.0, 1.0), "headway_m": (-0.5, 0.5)}  # (low, high)
 DETECTION_MATCH = (2.0, 0.1)  # a result sees the target when its gap is within 2 m or 10 % of the true one
 
@@ -115,16 +114,14 @@ def _first_detection(trace: list[dict], targets: list[dict | None]) -> tuple[flo
 
 def tolerances(case: ProtocolCase, trace: list[dict], targets: list[dict | None]) -> dict:
     """The protocol's test tolerances over the frames before the function first acts (a warning,
-    braking, or any command below the set speed: an ACC acts as soon as it sees a lead) and, for a
+    braking, or any request below the driver's: an ACC acts as soon as it sees a lead) and, for a
     braking target, before it brakes (the first frame always counts):
     each ``{value: [min, max], limits: [low, high], held}`` (speeds [km/h], gap [m])."""
     until = next(
         (
             i
             for i, r in enumerate(trace)
-            if r["closed_loop"].get("fcw")
-            or r["closed_loop"].get("aeb_braking")
-            or r["closed_loop"]["command"] < r["closed_loop"]["set_speed"] - COMMAND_TOLERANCE
+            if r["closed_loop"].get("fcw") or r["closed_loop"].get("aeb_braking") or r["closed_loop"]["acting"]
         ),
         len(trace),
     )

@@ -9,8 +9,18 @@ the perception conditions before anything is created.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
+import yaml
+from pydantic import ValidationError
+
+from flowdet_plugin.closedloop.functions import (
+    CLASS_PATTERN,
+    ClassFunctionConfig,
+    function_label,
+    resolve_function,
+)
 from flowdet_plugin.common.atomic import atomic_write_text
 from flowdet_plugin.export.staging import output_lock
 from flowdet_plugin.protocols.cases import expand
@@ -26,7 +36,7 @@ from flowdet_plugin.protocols.results import (
 )
 from flowdet_plugin.protocols.suite import SuiteSource, check_unchanged, read_suite, select
 from flowdet_plugin.protocols.summary import suite_markdown
-from flowdet_plugin.protocols.task import closed_loop_config, task_spec
+from flowdet_plugin.protocols.task import FUNCTION, closed_loop_config, task_spec
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, action_set
 from flowdet_plugin.selection.config import DEFAULT_POLICY, DppWeights
 from flowdet_plugin.selection.controls import CONTROLS
@@ -36,6 +46,52 @@ from flowdet_plugin.sweep.runner import check_backend, run_tasks
 from scenarios.seeds import EVAL_SEED_MAX
 
 OPTION_KEYS = ("actions", "scheduler", "platform", "fps", "compute")  # what every run of a suite shares
+SUITE_FUNCTION = "suite"  # --function's name for the suite's own function
+
+
+def _function(value: str, source: SuiteSource) -> tuple:
+    """One ``--function``: ``suite`` (the suite's own), ``FILE.py:Class`` / ``package.module:Class``, or a YAML file
+    holding a ``function:`` mapping (a class with its params, an FMU with its variables, the reference's
+    settings); resolved: (configuration, file location)."""
+    if value == SUITE_FUNCTION:
+        base = Path.cwd() if source.path is None else source.path.parent
+        where = f"suite {source.spec.name}: function" if source.path is None else f"{source.path}: function"
+        return resolve_function(source.spec.function, base=base, where=where)
+    if value.endswith((".yaml", ".yml")):
+        path = Path(value)
+        if not path.is_file():
+            raise ValueError(f"--function {value}: no such file")
+        try:
+            data = yaml.safe_load(path.read_text(encoding="utf-8"))
+            config = FUNCTION.validate_python(data.get("function", data) if isinstance(data, dict) else data)
+        except (yaml.YAMLError, UnicodeDecodeError) as err:
+            raise ValueError(f"--function {value}: not YAML ({' '.join(str(err).split())})") from None
+        except ValidationError as err:
+            first = err.errors()[0]
+            at = ".".join(str(p) for p in first["loc"])
+            raise ValueError(f"--function {value}: {at}: {first['msg']}") from None
+        return resolve_function(config, base=path.resolve().parent, where=f"--function {value}")
+    if re.match(CLASS_PATTERN, value):
+        return resolve_function(ClassFunctionConfig(class_=value), base=Path.cwd(), where=f"--function {value}")
+    raise ValueError(
+        f"--function {value}: choose {SUITE_FUNCTION} (the suite's own), FILE.py:Class, package.module:Class "
+        "or a FILE.yaml with a function mapping"
+    )
+
+
+def resolve_functions(values: list[str] | None, source: SuiteSource) -> list[tuple[str, object, str | None]]:
+    """(label, configuration, location) of each function a suite run puts in the loop (default: the suite's)."""
+    values = values or [SUITE_FUNCTION]
+    out = []
+    for value in values:
+        if values.count(value) > 1:
+            raise ValueError(f"--function {value} is listed more than once")
+        config, location = _function(value, source)
+        label = function_label(config)
+        if any(label == seen for seen, _, _ in out):
+            raise ValueError(f"--function {value}: another function is named {label!r} too; rename one class or file")
+        out.append((label, config, location))
+    return out
 
 
 def check_perceptions(perceptions: list[str], actions: str) -> None:
@@ -74,14 +130,15 @@ def suite_tasks(
     cases: list[str] | None = None,
     perceptions: list[str] | None = None,
     seeds: list[int] | None = None,
+    functions: list[str] | None = None,
     actions: str = DEFAULT_ACTION_SET,
     scheduler: str = DEFAULT_SCHEDULER,
     platform: str = "measured-here",
     fps: float | None = None,
     compute: str | None = None,
 ) -> list[dict]:
-    """The parameters of every run: each selected case under each perception condition and seed, checked
-    (every option as the runs will read it) before any runs."""
+    """The parameters of every run: each selected case under each function, perception condition and seed,
+    checked (every option as the runs will read it) before any runs."""
     source = read_suite(suite) if isinstance(suite, str) else suite
     chosen = select(expand(source.spec), cases)
     perceptions = perceptions or [DEFAULT_POLICY]
@@ -90,20 +147,22 @@ def suite_tasks(
     if bad:
         raise ValueError(f"--seed: suites evaluate on held-out seeds 0..{EVAL_SEED_MAX}, got {bad}")
     options = {"actions": actions, "scheduler": scheduler, "platform": platform, "fps": fps, "compute": compute}
-    function = source.spec.function
     tasks = [
         {
             "kind": "protocol",
             "suite": source.spec.name,
             "case": case.name,
             "family": case.family,
+            "function": label,
             "perception": p,
             "policy": condition(p)[1],
             "seed": seed,
             **options,
-            "spec": task_spec(case, function),
+            "spec": task_spec(case, function, source.spec.actuator),
+            "locations": {"function": location},
         }
         for case in chosen
+        for label, function, location in resolve_functions(functions, source)
         for p in perceptions
         for seed in (seeds or [None])
     ]
@@ -163,11 +222,13 @@ def _header(source: SuiteSource, tasks: list[dict], selection: dict) -> dict:
         "description": spec.description,
         "file": None if source.path is None else str(source.path),
         "sha256": source.digest,
-        "function": spec.function.model_dump(),
+        "function": FUNCTION.dump_python(spec.function, mode="json"),
+        "functions": {t["function"]: t["spec"]["function"] for t in tasks},
         "options": {k: tasks[0][k] for k in OPTION_KEYS},
         "selection": {
             "cases": selection.get("cases"),
             "perceptions": list(dict.fromkeys(t["perception"] for t in tasks)),
+            "functions": list(dict.fromkeys(t["function"] for t in tasks)),
             "seeds": selection.get("seeds"),
         },
         "filtered": len({t["case"] for t in tasks}) < len(expand(spec)),

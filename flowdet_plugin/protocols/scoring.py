@@ -49,6 +49,7 @@ def r152_limit(relative_kmh: float) -> float:
 
 ENDS = ("impact", "decided", "time limit")  # how a case ended (protocols/measure.py)
 UNDECIDED = "undecided"
+FUNCTION_ERROR = "function error"  # the function under test raised or answered out of contract: failed, 0 points
 
 
 def score(

@@ -30,7 +30,8 @@ from typing import Literal, NamedTuple
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, model_validator
 
-from flowdet_plugin.closedloop.function import FunctionConfig
+from flowdet_plugin.closedloop.actuator import ActuatorConfig
+from flowdet_plugin.closedloop.functions import FunctionConfig
 from scenarios.spec import CameraSpec, ScenarioSpec, SensorSpec
 from scenarios.yaml_model import parse_yaml_model
 
@@ -77,6 +78,9 @@ class FamilySpec(_Strict):
     deceleration: tuple[PositiveFloat, ...] = Field((), description="braking: the target's deceleration [m/s^2]")
     steady_s: float = Field(2.0, gt=0.0, description="braking: steady driving before the target brakes [s]")
     lane_change_ttc_s: tuple[float, ...] = Field((), description="cut_in / cut_out: one per test speed [s]")
+    follow_headway_s: float = Field(
+        1.0, gt=0.0, description="cut_out: the ego starts this time gap behind the lead, plus 4 m [s]"
+    )
     start_ttc_s: float = Field(4.5, gt=0.0, description="stationary / moving / cut_in: time-to-collision at t = 0 [s]")
     fcw_from_kmh: float | None = Field(
         None, description="test speeds from this up are the protocol's FCW cells (the rest AEB cells)"
@@ -115,6 +119,7 @@ class SuiteSpec(_Strict):
     protocol: str = Field(..., min_length=1, description="the protocol and version it follows")
     description: str = ""
     function: FunctionConfig
+    actuator: ActuatorConfig = Field(default_factory=ActuatorConfig, description="the ego's brake / drive actuator")
     camera: CameraSpec = Field(default_factory=CameraSpec)
     sensor: SensorSpec = Field(default_factory=SensorSpec)
     lanes_count: int = Field(3, ge=2, le=8)

@@ -2,5 +2,7 @@
 
 - ``config``: ``PerceptionConfig`` (what both read), ``RunConfig`` and ``CompareConfig``;
 - ``run``: ``run_scenario`` (``flowdet run``), ``summary_lines`` for the terminal;
-- ``compare``: ``compare_policies`` and ``write_comparison`` (``flowdet compare``).
+- ``compare``: ``compare_policies`` and ``write_comparison`` (``flowdet compare``);
+- ``user_detector``: ``detector_setup``, a user's detector in place of ODN's network, its latency calibrated
+  at first use and cached.
 """

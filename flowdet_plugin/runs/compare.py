@@ -19,8 +19,9 @@ from flowdet_plugin.replays.recording import record_frames
 from flowdet_plugin.replays.scoring import score_policies
 from flowdet_plugin.runs.config import CompareConfig
 from flowdet_plugin.runs.run import announce_compute
+from flowdet_plugin.runs.user_detector import detector_setup
 from flowdet_plugin.selection.config import DEFAULT_POLICY, default_V
-from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, in_force, operating_setup
+from flowdet_plugin.selection.operating_point import OperatingPoint, announce, describe, in_force
 from flowdet_plugin.selection.registry import POLICIES
 from flowdet_plugin.selection.replay import replay
 
@@ -35,8 +36,13 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         )
     fps = info.fps
     compute = cfg.compute_for(info)
-    setup = operating_setup(
-        fps, V=cfg.V_for(DEFAULT_POLICY), platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions
+    setup, detector = detector_setup(
+        fps,
+        detector=cfg.detector,
+        V=cfg.V_for(DEFAULT_POLICY),
+        platform_scale=cfg.platform_scale,
+        platform=cfg.platform,
+        actions=cfg.actions,
     )
     selection, profile, point = setup.selection, setup.profile, setup.point
     announce(point)
@@ -69,6 +75,7 @@ def compare_policies(cfg: CompareConfig) -> tuple[dict, str, dict]:
         "scenario": info.identity,
         "scenario_fps": fps,
         "operating_point": point.model_dump(),
+        **({"detector": detector} if detector else {}),
         "profile": profile.model_dump(),
         "compute": compute.model_dump(),
         "in_force": in_force(

@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import ClassVar
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from flowdet_plugin.common.camera_size import CameraSize, parse_camera_size
 from flowdet_plugin.forecast.consumer import DEFAULT_FORECAST, ForecasterName
@@ -92,6 +92,22 @@ class PerceptionConfig(BaseModel):
         default=None,
         description="a folder `flowdet render` wrote: run on its frames and ground truth instead of rendering",
     )
+    detector: str | None = Field(
+        default=None,
+        description="your own detector in place of ODN's network (what the odn, hybrid and odn_* actions run): a "
+        ".onnx model with its .layout.json beside it, FILE.py:Class or package.module:Class; its latency is timed "
+        "against ours at first use and cached (docs/detectors.md, \"Your own detector\")",
+    )
+
+    @field_validator("detector")
+    @classmethod
+    def _detector_ref(cls, value: str | None) -> str | None:
+        """A user's detector as its reference spells it (files as absolute paths: a sweep's worker finds them)."""
+        if value is None:
+            return None
+        from flowdet_plugin.detectors.user import parse_detector_ref  # loads torch: only when a detector is given
+
+        return parse_detector_ref(value, argument=None).spelled
 
     @model_validator(mode="after")
     def _one_source(self) -> PerceptionConfig:

@@ -42,7 +42,8 @@ from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.records import scored_frame
 from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.scoring.streaming import object_subsets, regime_subsets, streaming_ap, write_stream_files
-from flowdet_plugin.selection.operating_point import OperatingPoint, announce, in_force, operating_setup
+from flowdet_plugin.runs.user_detector import detector_setup
+from flowdet_plugin.selection.operating_point import OperatingPoint, announce, in_force
 from flowdet_plugin.sources.clip_folder import SourceError
 from flowdet_plugin.types import Detections
 from scenarios.compute import ComputeSpec
@@ -157,8 +158,13 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
     refuse_reading_from(out, cfg.inputs())
     check_output_dir(out, overwrite)  # before any work
     fps = info.fps
-    setup = operating_setup(
-        fps, V=cfg.V_used, platform_scale=cfg.platform_scale, platform=cfg.platform, actions=cfg.actions
+    setup, detector = detector_setup(
+        fps,
+        detector=cfg.detector,
+        V=cfg.V_used,
+        platform_scale=cfg.platform_scale,
+        platform=cfg.platform,
+        actions=cfg.actions,
     )
     announce(setup.point)
     compute = cfg.compute_for(info)
@@ -181,7 +187,7 @@ def run_scenario(cfg: RunConfig, out: Path, overwrite: bool = False) -> dict:
         loop = _perceive(frames, step, info=info, cfg=cfg, coco=coco, video=video)
         summary = _settings_record(
             cfg, info, setup=setup, actions=step.actions, compute=compute, frames=len(loop.records)
-        )
+        ) | ({"detector": detector} if detector else {})
         if info.scored:
             scoring = _streaming_part(loop, gt=coco.to_dict(), fps=fps, cfg=cfg, stage=stage, clock=frames.clock)
         else:

@@ -6,6 +6,10 @@
   320x192) and in when (latency grows with the pixels).
 - ``full``: ``sizes`` plus Hybrid and the ``complex`` detector.
 
+``with_detector`` puts a user's detector in place of ODN's network (``tiny``) in every action that runs it (the
+sizes, ``odn``, ``hybrid``); each keeps its name, size, threshold, service and calibrated yields; ``complex``
+stays ours.
+
 Every plain detector serves ODN's b = w2 frames per cycle and a flow action Hybrid's w1 (Eq. 7), so an
 action's queue load a/b grows with its cycle time alone. Each action needs a cost in the latency
 profile (``selection/latency.py``, calibrated by ``benchmarks/bench_latency_profile.py``).
@@ -13,7 +17,7 @@ profile (``selection/latency.py``, calibrated by ``benchmarks/bench_latency_prof
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Literal
 
 from flowdet_plugin.selection.config import CALIBRATED, ODN_SERVICE, PAPER_INPUT_SIZE, Action, paper_actions
@@ -45,6 +49,7 @@ ACTION_SETS: dict[str, Callable[[], list[Action]]] = {
     "full": full_actions,
 }
 DEFAULT_ACTION_SET: ActionSetName = "paper"  # of `flowdet run`, the closed loop and the wrappers
+ODN_NETWORK = "tiny"  # the network the ODN and Hybrid actions run: what a user's detector replaces
 
 
 def action_set(name: str) -> list[Action]:
@@ -52,3 +57,9 @@ def action_set(name: str) -> list[Action]:
     if name not in ACTION_SETS:
         raise ValueError(f"actions: unknown set {name!r}; choose from {', '.join(ACTION_SETS)}")
     return ACTION_SETS[name]()
+
+
+def with_detector(actions: Sequence[Action], detector: str) -> list[Action]:
+    """``actions`` with ``detector`` (a user's detector reference) in place of ODN's network wherever it runs; the
+    other fields as they were (an action of another network, ``complex``, unchanged)."""
+    return [a.model_copy(update={"detector": detector}) if a.detector == ODN_NETWORK else a for a in actions]

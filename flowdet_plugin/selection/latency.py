@@ -57,6 +57,16 @@ DEFAULT_PROFILE = LatencyProfile(
 )
 
 
+def with_cost_ratios(profile: LatencyProfile, ratios: dict[str, float]) -> LatencyProfile:
+    """``profile`` with each named action's base cost times its ratio (a user's detector's cycle over ours, timed
+    on the same frames); the per-candidate costs stay (decoding and NMS are ours either way)."""
+    unknown = sorted(set(ratios) - set(profile.base_ms))
+    if unknown:
+        raise ValueError(f"latency profile: cost ratios for {unknown}, which it has no cost for")
+    base = {name: round(ms * ratios.get(name, 1.0), 4) for name, ms in profile.base_ms.items()}
+    return LatencyProfile(**{**profile.model_dump(), "base_ms": base})
+
+
 def scaled_profile(platform_scale: float, base: LatencyProfile = DEFAULT_PROFILE) -> LatencyProfile:
     """``base`` (default: the calibrated profile of this machine), ``platform_scale`` times slower (validated)."""
     return LatencyProfile(**{**base.model_dump(), "platform_scale": platform_scale})

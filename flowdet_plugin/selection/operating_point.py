@@ -28,7 +28,7 @@ from flowdet_plugin.selection.config import (
     SelectionConfig,
     camera_selection,
 )
-from flowdet_plugin.selection.latency import DEFAULT_PROFILE, LatencyProfile, scaled_profile
+from flowdet_plugin.selection.latency import DEFAULT_PROFILE, LatencyProfile, scaled_profile, with_cost_ratios
 
 REFERENCE_FPS = 15.0  # [frames/s] the camera rate at which DEFAULT_PLATFORM_SCALE was chosen
 
@@ -113,6 +113,7 @@ def operating_setup(
     platform_scale: float | None = None,
     platform: Platform = "measured-here",
     actions: str | Sequence[Action] = "paper",
+    cost_ratios: dict[str, float] | None = None,
 ) -> OperatingSetup:
     """An action set (its name in ``action_sets.py``, default the paper's pair, or the actions themselves) at
     camera rate ``fps``, its latency profile, and the loads they give.
@@ -120,13 +121,17 @@ def operating_setup(
     ``platform``: ``measured-here`` (the calibrated profile of this machine, scaled to follow the
     camera unless ``platform_scale`` is given) or one of the paper's platforms (``paper-cpu``: ODN
     67 ms, Hybrid 133 ms; ``paper-gpu``: 55 / 83 ms), taken as they are (scale 1 unless given).
+    ``cost_ratios``: per action, its cycle with a user's detector over its cycle with ours (timed on this
+    machine); the platform's cost of that action is multiplied by it.
     """
     if platform not in PLATFORMS:
         raise ValueError(f"platform: expected one of {', '.join(PLATFORMS)}, got {platform!r}")
     follows_camera = platform == "measured-here" and platform_scale is None
     scale = camera_platform_scale(fps) if follows_camera else 1.0 if platform_scale is None else platform_scale
     selection = camera_selection(fps, V, action_set(actions) if isinstance(actions, str) else list(actions))
-    profile = scaled_profile(scale, PLATFORMS[platform])
+    base = PLATFORMS[platform]
+    ratios = {name: r for name, r in (cost_ratios or {}).items() if name in base.base_ms}  # the rest: missing below
+    profile = scaled_profile(scale, with_cost_ratios(base, ratios))
     missing = [a.name for a in selection.actions if a.name not in profile.base_ms]
     if missing:
         raise ValueError(

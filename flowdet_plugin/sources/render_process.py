@@ -35,6 +35,7 @@ from multiprocessing.connection import Connection
 from flowdet_plugin.common.processes import exit_with_parent, native_threads, spawn_env, thread_env
 from flowdet_plugin.common.shared_ring import SharedRing
 from flowdet_plugin.sources.world import ScenarioWorld
+from scenarios.simulation import EgoControl
 
 AHEAD = 4  # [ticks] the world may run ahead of the caller (a drawn tick holds ~2.7 MB at 640x384)
 POLL_S = 1.0  # [s] how often a waiting caller checks that the process is still alive
@@ -177,7 +178,7 @@ def remote_ticks(clip) -> Iterator:
 
 
 def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, balance, parent_pid: int) -> None:
-    """Child: tick 0, then one more tick per ("step", target speed) request, until ("stop", None)."""
+    """Child: tick 0, then one more tick per ("step", ego control) request, until ("stop", None)."""
     _child_start(parent_pid)
     try:
         world = InProcessWorld(spec, seed, maker, renderer=renderer, ground_truth=balance.in_world)
@@ -194,19 +195,19 @@ def _serve(spec, seed: int, maker, renderer: str, conn: Connection, ring, balanc
 
 class InProcessWorld:
     """A ``ScenarioWorld`` driven by requests, in this process: ``receive()`` gives tick 0, then after each
-    ``request(target)`` the next tick (``RenderProcessWorld``'s protocol, nothing run ahead). ``ground_truth()``:
+    ``request(control)`` the next tick (``RenderProcessWorld``'s protocol, nothing run ahead). ``ground_truth()``:
     whether to extract each tick's ground truth here (``GroundTruthBalance.in_world`` in the render process)."""
 
     def __init__(self, spec, seed: int, maker, *, renderer: str = "tiny", ground_truth=lambda: True) -> None:
         self.world = ScenarioWorld(spec, seed, maker, renderer=renderer)
         self._index, self._target, self._ground_truth = -1, None, ground_truth
 
-    def request(self, ego_target_speed: float | None) -> None:
-        """Sets the ego's target speed [m/s] for the next tick (None: the scenario's profile)."""
-        self._target = ego_target_speed
+    def request(self, control: EgoControl | None) -> None:
+        """Sets the ego's control for the next tick (None: the scenario's profile)."""
+        self._target = control
 
     def receive(self):
-        """The next tick: tick 0 first, then the world stepped once at the requested speed."""
+        """The next tick: tick 0 first, then the world stepped once under the requested control."""
         if self._index >= 0:
             self.world.step(self._target)
         self._index += 1
@@ -218,7 +219,7 @@ class InProcessWorld:
 
 
 class RenderProcessWorld:
-    """``InProcessWorld``'s protocol with the world in a second process: after ``request(target)`` it simulates
+    """``InProcessWorld``'s protocol with the world in a second process: after ``request(control)`` it simulates
     and renders the next tick while the caller works; ``receive()`` waits for it. Requests and ticks go
     through a pipe, sent by the calling thread (a Queue's feeder thread would wait for the GIL while the
     caller works)."""
@@ -233,9 +234,9 @@ class RenderProcessWorld:
         self._threads = ExitStack()
         self._threads.enter_context(native_threads(1))
 
-    def request(self, ego_target_speed: float | None) -> None:
-        """Asks the render process for the next tick at this ego target speed [m/s] (None: the profile)."""
-        self._conn.send(("step", ego_target_speed))
+    def request(self, control: EgoControl | None) -> None:
+        """Asks the render process for the next tick under this ego control (None: the profile)."""
+        self._conn.send(("step", control))
 
     def receive(self):
         """The next tick from the render process, waiting for it; its error raised here."""

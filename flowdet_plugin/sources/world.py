@@ -1,8 +1,8 @@
 """A scenario's world: the highway-env simulation and the renderer, ticked on demand.
 
 ``ScenarioWorld`` is the world half of every rendered source (docs/design.md §1): a recorded clip steps it
-with the scenario's speed profile (``SimulatedClip.ticks``), a closed loop with a controller's
-target speed (``ScenarioEnv``, ``closedloop/runner.py``). Each ``tick`` is the current state,
+with the scenario's speed profile (``SimulatedClip.ticks``), a closed loop with a controller's control
+(``ScenarioEnv``: a target speed; ``closedloop/runner.py``: an acceleration). Each ``tick`` is the current state,
 rendered with its ground truth when asked, and the ground-truth facts a closed loop records beside
 it (``Tick.truth``: the ego's true leader, the scripted vehicles and whether it crashed); nothing in it depends on the
 process it runs in, so a second process can run it (``sources/render_process.py``).
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from flowdet_plugin.common.stage_clock import StageClock
 from flowdet_plugin.types import GroundTruthObject, SimSnapshot
 from renderers import Lighting, RenderOutput, make_renderer
-from scenarios.simulation import ScenarioSimulation
+from scenarios.simulation import EgoControl, ScenarioSimulation
 from scenarios.spec import ScenarioSpec
 
 
@@ -60,6 +60,7 @@ class ScenarioWorld:
         truth = {
             "leader": self.sim.leader(),
             "crashed": bool(self.sim.ego.crashed),
+            "ego_lane": int(self.sim.ego.lane_index[2]),
             "scripted": self.sim.scripted_states(),
         }
         tick = Tick(index=index, snap=snap, truth=truth)
@@ -73,10 +74,10 @@ class ScenarioWorld:
         tick.seconds, self.clock = dict(self.clock.seconds), StageClock()
         return tick
 
-    def step(self, ego_target_speed: float | None = None) -> None:
-        """One tick of 1/fps s: the scenario's speed profile, or a controller's target speed [m/s]."""
+    def step(self, control: EgoControl | None = None) -> None:
+        """One tick of 1/fps s: the scenario's speed profile, or a controller's ``EgoControl``."""
         with self.clock("simulation"):
-            self.sim.step(ego_target_speed)
+            self.sim.step(control)
 
     def close(self) -> None:
         """Closes the renderer and the simulation."""

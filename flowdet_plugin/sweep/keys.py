@@ -66,7 +66,8 @@ def keyed_tasks(tasks: list[dict]) -> list[tuple[str, dict]]:
     code = code_digest()
     keyed = []
     for params in tasks:
-        content = {"params": params, "code": code}
+        # where a user's file lies is not what it is: its digest is in the params (locations stay out)
+        content = {"params": {k: v for k, v in params.items() if k != "locations"}, "code": code}
         if params["kind"] != "protocol":  # a protocol task carries its case: its params are its content
             where = params["scenario"]
             if where not in scenarios:

@@ -8,7 +8,7 @@ description: >
   setting, as the protocol's CCRb asks).
 function:
   acc: {time_headway_s: 1.0, standstill_gap_m: 4.0, max_acceleration: 1.5, comfortable_deceleration: 3.0, max_deceleration: 8.0}
-  aeb: {fcw_ttc_s: 2.6, brake_ttc_s: 1.6, min_deceleration: 5.0, max_deceleration: 9.0}
+  aeb: {fcw_ttc_s: 2.6, brake_deceleration: 3.5, full_deceleration: 6.0, max_deceleration: 9.5}
 camera: {fps: 15, width: 640, height: 384, hfov_deg: 70.0, mount: [1.0, 0.0, 1.4], pitch_deg: 2.0}
 sensor:
   noise_sigma: 2.0
