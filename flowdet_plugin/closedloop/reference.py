@@ -9,7 +9,7 @@ plus ``path_margin_m``): an object that leaves the path is not braked for.
   keeping their accelerations (each stopping at standstill) and the required deceleration: the least
   constant deceleration that, begun after ``reaction_s`` (the actuator's dead time and build-up), stops
   ``stop_gap_m`` short of the object (``closedloop/kinematics.py``). A forward-collision warning when the TTC
-  falls to ``fcw_ttc_s``; partial braking (``partial_deceleration``) when the required deceleration reaches
+  falls to ``fcw_ttc_s`` or the required deceleration reaches ``fcw_deceleration``; partial braking (``partial_deceleration``) when the required deceleration reaches
   ``brake_deceleration``, full braking (``max_deceleration``) when it reaches ``full_deceleration`` or the TTC
   falls to ``full_ttc_s``, each after ``confirm_ticks`` consecutive ticks; the request is at least the
   required deceleration times ``demand_margin``, and never lowered while braking. Once braking it brakes the
@@ -50,6 +50,7 @@ class AebConfig(_Config):
     """The AEB's thresholds: TTCs [s], decelerations [m/s^2], reaction time [s], stop gap [m], confirmation ticks."""
 
     fcw_ttc_s: float = Field(2.6, gt=0.0, description="warn when the TTC falls to this [s]")
+    fcw_deceleration: float = Field(3.0, gt=0.0, description="or once this deceleration is required [m/s^2]")
     brake_deceleration: float = Field(3.5, gt=0.0, description="brake (partially) once this is required [m/s^2]")
     partial_deceleration: float = Field(4.0, gt=0.0, description="the first stage's request [m/s^2]")
     full_deceleration: float = Field(6.0, gt=0.0, description="brake fully once this is required [m/s^2]")
@@ -161,7 +162,8 @@ class ReferenceFunction:
             stop_gap=c.stop_gap_m,
         )
         close = ttc is not None
-        self._warn_ticks = self._warn_ticks + 1 if close and ttc <= c.fcw_ttc_s else 0
+        warn = (close and ttc <= c.fcw_ttc_s) or required >= c.fcw_deceleration
+        self._warn_ticks = self._warn_ticks + 1 if warn else 0
         self._brake_ticks = self._brake_ticks + 1 if required >= c.brake_deceleration else 0
         full = required >= c.full_deceleration or (close and ttc <= c.full_ttc_s)
         self._full_ticks = self._full_ticks + 1 if full else 0

@@ -13,6 +13,7 @@ fps: 30              # optional camera frame rate instead of the scenario's (bot
 schedulers: [fifo, latest]  # optional; default [fifo]
 compute: [steady, bursty]  # optional platform compute over time (steady, bursty, throttled); default: each scenario's
 platform: paper-cpu  # optional latency profile (default measured-here)
+detector: my_model.onnx  # optional, kind run: your detector in place of ODN's network (or FILE.py:Class)
 """
 
 from __future__ import annotations
@@ -75,6 +76,11 @@ class SweepSpec(BaseModel):
     )
     platform: Platform = "measured-here"
     actions: ActionSetName = Field(default=DEFAULT_ACTION_SET, description="action set: paper, sizes or full")
+    detector: str | None = Field(
+        default=None,
+        description="kind run: a user's detector in place of ODN's network in every run (a .onnx model, FILE.py:Class "
+        "or package.module:Class; a relative file is taken from the spec's folder); its digest is in each run's key",
+    )
     _seeds: dict[str, list[int]] = PrivateAttr(default_factory=dict)  # scenario -> its seeds, once validated
 
     @field_validator("scenarios", mode="before")
@@ -90,6 +96,20 @@ class SweepSpec(BaseModel):
             else v
             for v in value
         ]
+
+    @field_validator("detector")
+    @classmethod
+    def _detector_ref(cls, value: str | None, info: ValidationInfo) -> str | None:
+        """A user's detector as its reference spells it, a relative file taken from the spec's folder."""
+        if value is None:
+            return None
+        from flowdet_plugin.detectors.user import is_detector_ref, parse_detector_ref  # loads torch: only when given
+
+        base = (info.context or {}).get("base")
+        where = value.rpartition(":")[0] if ":" in value and not value.endswith(".onnx") else value
+        if base is not None and is_detector_ref(value) and where.endswith((".onnx", ".py")) and not Path(where).is_absolute():
+            value = str(Path(base) / value)
+        return parse_detector_ref(value, argument=None).spelled
 
     @field_validator("seeds", mode="before")
     @classmethod
@@ -134,6 +154,8 @@ class SweepSpec(BaseModel):
             raise ValueError("V must be >= 0 and platform_scale > 0")
         if self.kind == "closed_loop" and self.size is not None:
             raise ValueError("size: closed-loop runs use the scenario's own camera")
+        if self.kind == "closed_loop" and self.detector is not None:
+            raise ValueError("detector: a sweep takes a user's detector in kind run only")
         return self
 
     def tasks(self) -> list[dict]:
@@ -160,6 +182,7 @@ class SweepSpec(BaseModel):
                 "size": self.size,
                 "fps": self.fps,
                 "compute": compute,
+                "detector": self.detector,
             }
             for sc, p, sch, v, ps, compute, seed in grid
         ]

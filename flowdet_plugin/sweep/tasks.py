@@ -40,7 +40,12 @@ def _open_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, dic
     from flowdet_plugin.runs.config import RunConfig
     from flowdet_plugin.runs.run import run_scenario
 
-    cfg = RunConfig(**{k: params[k] for k in (*RUN_KEYS, "size")}, video=False, render_process=render_process)
+    cfg = RunConfig(
+        **{k: params[k] for k in (*RUN_KEYS, "size")},
+        detector=params.get("detector"),
+        video=False,
+        render_process=render_process,
+    )
     result, timing = _split_timing(run_scenario(cfg, out, overwrite=True))
     result["config"].pop("render_process")  # how it ran, not what: the result is the same either way
     return result, timing
