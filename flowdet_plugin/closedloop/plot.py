@@ -1,4 +1,4 @@
-"""closed_loop.png: speeds, true vs estimated gap, and the queue (when a detector ran), over sim time."""
+"""closed_loop.png: speeds, accelerations, true vs estimated gap, and the queue (when a detector ran), over sim time."""
 
 from __future__ import annotations
 
@@ -11,22 +11,25 @@ from flowdet_plugin.common.plotting import plt
 
 
 def plot_closed_loop(trace: list[dict], path: Path) -> None:
-    """Draws a closed-loop trace into the PNG ``path``: speeds and command, true and estimated gap, and the queue
-    when a detector ran; a collision marked in red."""
+    """Draws a closed-loop trace into the PNG ``path``: speeds, the function's request and the applied
+    acceleration, true and estimated gap, and the queue when a detector ran; a collision marked in red."""
     t = np.array([r["t"] for r in trace])
     cl = [r["closed_loop"] for r in trace]
     nan = float("nan")
     queued = "decision" in trace[0]  # a run that fed ground truth or nothing has no queue
-    fig, axes = plt.subplots(3 if queued else 2, 1, figsize=(10, 8 if queued else 5.5), sharex=True)
-    ax_v, ax_g = axes[:2]
+    fig, axes = plt.subplots(4 if queued else 3, 1, figsize=(10, 10 if queued else 7.5), sharex=True)
+    ax_v, ax_a, ax_g = axes[:3]
     ax_v.plot(t, [r["ego_speed"] for r in trace], label="ego speed")
     ax_v.plot(
         t,
         [c["truth"]["lead_speed"] if c["truth"]["lead_speed"] is not None else nan for c in cl],
         label="true lead speed",
     )
-    ax_v.plot(t, [c["command"] for c in cl], lw=0.8, alpha=0.7, label="command (target speed)")
+    ax_v.plot(t, [c["set_speed"] for c in cl], lw=0.8, alpha=0.7, ls="--", label="set speed")
     ax_v.set_ylabel("[m/s]")
+    ax_a.plot(t, [nan if c["command"] is None else c["command"] for c in cl], lw=0.8, label="function's request")
+    ax_a.plot(t, [c["applied"] for c in cl], label="applied (actuator)")
+    ax_a.set_ylabel("[m/s^2]")
     ax_g.plot(t, [c["truth"]["gap_m"] if c["truth"]["gap_m"] is not None else nan for c in cl], label="true gap")
     ax_g.plot(
         t,
@@ -37,7 +40,7 @@ def plot_closed_loop(trace: list[dict], path: Path) -> None:
     gaps = [c["truth"]["gap_m"] for c in cl if c["truth"]["gap_m"] is not None]
     ax_g.set_ylim(0, max(80.0, min(250.0, max(gaps, default=0.0) * 1.05)))
     if queued:
-        ax_q = axes[2]
+        ax_q = axes[3]
         q = np.array([r["decision"]["backlog_after"] for r in trace])
         hybrid = np.array([r["decision"]["action"] != "odn" for r in trace])
         ax_q.plot(t, q, color="k", label="queue backlog Q [frames]")

@@ -37,9 +37,7 @@ def _layout_of(instance, name: str) -> DenseLayout:
             return DenseLayout.model_validate(layout)
         except ValidationError as exc:
             err = exc.errors()[0]
-            raise ValueError(
-                f"detector: {name}: layout.{'.'.join(str(p) for p in err['loc'])}: {err['msg']}"
-            ) from None
+            raise ValueError(f"detector: {name}: layout.{'.'.join(str(p) for p in err['loc'])}: {err['msg']}") from None
     raise ValueError(
         f"detector: {name}: layout must be a DenseLayout or its fields as a dict, got {type(layout).__name__}"
     )
@@ -80,8 +78,6 @@ class PythonDetector(GridModel):
             array = np.asarray(out, dtype=np.float32)
             expected = (len(batch), self.layout.channels(g), *self.layout.grid_shape(g))
             if array.shape != expected:
-                raise ValueError(
-                    f"{self.name}: grid {g} has shape {array.shape}, the declared layout needs {expected}"
-                )
+                raise ValueError(f"{self.name}: grid {g} has shape {array.shape}, the declared layout needs {expected}")
             arrays.append(array)
         return arrays

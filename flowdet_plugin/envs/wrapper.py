@@ -102,7 +102,11 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
         default_selection, default_profile = setup.selection, setup.profile
         if detector is not None:
             ref = parse_detector_ref(detector)
-            self.detector = self.detector or {"detector": ref.spelled, "digest": detector_digest(ref), "cost_ratios": None}
+            self.detector = self.detector or {
+                "detector": ref.spelled,
+                "digest": detector_digest(ref),
+                "cost_ratios": None,
+            }
             if selection is not None:
                 selection = selection.model_copy(update={"actions": with_detector(selection.actions, ref.spelled)})
         selection, profile = selection or default_selection, profile or default_profile

@@ -96,7 +96,7 @@ class PerceptionConfig(BaseModel):
         default=None,
         description="your own detector in place of ODN's network (what the odn, hybrid and odn_* actions run): a "
         ".onnx model with its .layout.json beside it, FILE.py:Class or package.module:Class; its latency is timed "
-        "against ours at first use and cached (docs/detectors.md, \"Your own detector\")",
+        'against ours at first use and cached (docs/detectors.md, "Your own detector")',
     )
 
     @field_validator("detector")

@@ -38,11 +38,11 @@ from flowdet_plugin.forecast.consumer import (
 from flowdet_plugin.perception.step import PerceptionStep
 from flowdet_plugin.report import report_beside
 from flowdet_plugin.runs.config import RunConfig
+from flowdet_plugin.runs.user_detector import detector_setup
 from flowdet_plugin.scoring.coco_format import CocoBuilder
 from flowdet_plugin.scoring.records import scored_frame
 from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.scoring.streaming import object_subsets, regime_subsets, streaming_ap, write_stream_files
-from flowdet_plugin.runs.user_detector import detector_setup
 from flowdet_plugin.selection.operating_point import OperatingPoint, announce, in_force
 from flowdet_plugin.sources.clip_folder import SourceError
 from flowdet_plugin.types import Detections

@@ -130,7 +130,7 @@ def _calibrate(
     from scenarios.catalogue import load_scenario
 
     theirs = with_detector(ours, ref.spelled)
-    action_runners(theirs, 0.5, device)  # a detector that cannot load, or not at an action's size, fails before the clip
+    action_runners(theirs, 0.5, device)  # one that cannot load, or not at an action's size, fails before the clip
     print(
         f"flowdet: timing {ref.shown} against our detector on {clip.frames} frames of {clip.scenario} seed "
         f"{clip.seed} (first use on this machine; kept in {where})",

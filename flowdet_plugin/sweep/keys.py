@@ -4,7 +4,9 @@ A run's key hashes its parameters, the content it runs (a scenario's resolved sp
 included; a protocol case's task carries its expanded case and the suite's driving function itself), the
 digest of flowdet's own code (every file of its packages: source, package data, shipped weights) and the
 SHA-256 of each weights file the run loads (the actions' detectors, and the REINFORCE policy when that
-is the policy). Never a version string, and for a protocol case never a path: the same suite under
+is the policy); a user's detector by its digest (``params["detector"]``: the ONNX model and its layout file, or
+the Python file and the class; ``detectors/user.py``), where it lies left out with the other ``locations``.
+Never a version string, and for a protocol case never a path: the same suite under
 another path or file name gives the same keys. Editing any of them gives a new key: the run is done
 again and the earlier record stays beside it in ``runs/``, no longer read.
 """

@@ -81,6 +81,7 @@ def run_tasks(
     start = time.perf_counter()
     try:
         if todo:
+            calibrate_detectors([p for _, p, _ in todo])
             if backend == "local":
                 run_local(todo, workers, on_record)
             else:
@@ -93,6 +94,21 @@ def run_tasks(
         bar.close()
     counts["wall_s"] = round(time.perf_counter() - start, 2)
     return keyed, counts, [store.record(key) for key, _ in keyed]
+
+
+def calibrate_detectors(tasks: list[dict]) -> None:
+    """Time each user's detector the tasks run (``params["locations"]["detector"]``) against ours here, once, before
+    any worker starts (``runs/user_detector.py``): the workers of this machine then read the cached ratios instead of
+    each timing it while the others load the cores."""
+    used = {(p["locations"]["detector"], p["actions"]) for p in tasks if p.get("detector") is not None}
+    if not used:
+        return
+    from flowdet_plugin.detectors.user import parse_detector_ref
+    from flowdet_plugin.runs.user_detector import calibrated_ratios
+    from flowdet_plugin.selection.action_sets import action_set
+
+    for location, actions in sorted(used):
+        calibrated_ratios(parse_detector_ref(location), action_set(actions))
 
 
 def _say_stopped(out: Path, counts: dict, todo: int, kept: tuple[str, ...]) -> None:

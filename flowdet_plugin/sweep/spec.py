@@ -103,12 +103,12 @@ class SweepSpec(BaseModel):
         """A user's detector as its reference spells it, a relative file taken from the spec's folder."""
         if value is None:
             return None
-        from flowdet_plugin.detectors.user import is_detector_ref, parse_detector_ref  # loads torch: only when given
+        from flowdet_plugin.detectors.user import parse_detector_ref  # loads torch: only when a detector is given
 
         base = (info.context or {}).get("base")
-        where = value.rpartition(":")[0] if ":" in value and not value.endswith(".onnx") else value
-        if base is not None and is_detector_ref(value) and where.endswith((".onnx", ".py")) and not Path(where).is_absolute():
-            value = str(Path(base) / value)
+        file, sep, name = (value, "", "") if value.endswith(".onnx") or ":" not in value else value.rpartition(":")
+        if base is not None and file.endswith((".onnx", ".py")) and not Path(file).expanduser().is_absolute():
+            value = f"{Path(base) / file}{sep}{name}"
         return parse_detector_ref(value, argument=None).spelled
 
     @field_validator("seeds", mode="before")
@@ -158,8 +158,21 @@ class SweepSpec(BaseModel):
             raise ValueError("detector: a sweep takes a user's detector in kind run only")
         return self
 
+    def detector_fields(self) -> dict:
+        """What each task carries of the user's detector: its digest (``detector``, in the run key) and, outside the
+        key, where it lies (``locations``); ``{"detector": None}`` without one."""
+        if self.detector is None:
+            return {"detector": None}
+        from flowdet_plugin.detectors.user import detector_digest, parse_detector_ref
+
+        return {
+            "detector": detector_digest(parse_detector_ref(self.detector)),
+            "locations": {"detector": self.detector},
+        }
+
     def tasks(self) -> list[dict]:
         """The parameters of every run, in a stable order."""
+        detector = self.detector_fields()
         axes = (
             (sc, p, sch, v, ps, compute)
             for sc, p, sch in itertools.product(self.scenarios, self.policies, self.schedulers)
@@ -182,7 +195,7 @@ class SweepSpec(BaseModel):
                 "size": self.size,
                 "fps": self.fps,
                 "compute": compute,
-                "detector": self.detector,
+                **detector,
             }
             for sc, p, sch, v, ps, compute, seed in grid
         ]

@@ -1,4 +1,4 @@
-"""Perception in the loop: range from boxes, delayed results, the lead tracker, the ACC, criteria."""
+"""Perception in the loop: range from boxes, delayed results, criteria (the function: test_reference_function.py)."""
 
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from helpers import small_scenario
 
-from flowdet_plugin.closedloop.acc import AccController
 from flowdet_plugin.closedloop.criteria import evaluate, failures, measure
 from flowdet_plugin.closedloop.delayed import DelayedResults
 from flowdet_plugin.closedloop.geometry import box_ranges
-from flowdet_plugin.closedloop.lead import LeadEstimate, LeadTracker, pick_lead
+from flowdet_plugin.closedloop.measurements import MeasurementNoise, box_objects
+from flowdet_plugin.closedloop.tracking import nearest_in_path
 from flowdet_plugin.types import EgoState
 from renderers import CameraRig
 from scenarios.spec import CriteriaSpec
@@ -32,6 +32,12 @@ def test_range_from_a_box_bottom_inverts_the_camera_projection():
     assert above is None
 
 
+def _lead_gap(frame, boxes):
+    objects = box_objects(frame.camera, frame.ego, boxes, t_capture=frame.t, ego_length=5.0, noise=MeasurementNoise())
+    lead = nearest_in_path(objects, half_width=1.6)
+    return None if lead is None else lead.position.x
+
+
 def test_lead_gap_from_the_rendered_ground_truth_box_matches_the_simulator():
     from flowdet_plugin.sources.clip import SimulatedClip
     from scenarios.catalogue import load_scenario
@@ -39,14 +45,10 @@ def test_lead_gap_from_the_rendered_ground_truth_box_matches_the_simulator():
     spec = load_scenario("lead_brake")
     frame = next(iter(SimulatedClip(spec, seed=3, frames=1)))
     boxes = np.array([o.visible_box for o in frame.objects if o.visible_box is not None])
-    assert pick_lead(frame.camera, frame.ego, boxes) == pytest.approx(
-        spec.lead.gap, rel=0.05
-    )  # 40 m scripted, flat road
+    assert _lead_gap(frame, boxes) == pytest.approx(spec.lead.gap, rel=0.05)  # 40 m scripted, flat road
     ranges = box_ranges(frame.camera, frame.ego, boxes)
     beside = np.array([b for b, r in zip(boxes, ranges) if r is not None and abs(r.lateral) > 3.0])
-    assert (
-        len(beside) >= 2 and pick_lead(frame.camera, frame.ego, beside) is None
-    )  # vehicles in the next lanes are not leads
+    assert len(beside) >= 2 and _lead_gap(frame, beside) is None  # vehicles in the next lanes are not leads
 
 
 def test_delayed_results_arrive_after_queueing_and_processing():
@@ -57,26 +59,6 @@ def test_delayed_results_arrive_after_queueing_and_processing():
     assert buf.ready(0.1) == [] and buf.ready(0.145) == ["frame0"]
     assert buf.ready(0.3) == ["frame2"]  # frame 2 overtakes frame 1, which waits in the queue
     assert buf.ready(0.431) == ["frame1"] and len(buf) == 0
-
-
-def test_lead_tracker_follows_a_closing_gap_and_drops_a_lost_track():
-    tracker = LeadTracker()
-    for k in range(40):
-        t = k / 15
-        tracker.update(t, 50.0 - 10.0 * t)  # closing at 10 m/s
-    est = tracker.estimate(40 / 15 + 0.3)  # extrapolated to a later time
-    assert est.rate_mps == pytest.approx(-10.0, abs=0.5) and est.gap_m == pytest.approx(
-        50.0 - 10.0 * (40 / 15 + 0.3), abs=1.0
-    )
-    tracker.update(10.0, None)  # nothing seen for seconds
-    assert tracker.estimate(10.0) is None
-
-
-def test_acc_brakes_for_a_close_closing_lead_and_cruises_on_a_free_road():
-    acc = AccController()
-    assert acc.acceleration(20.0, 25.0, None) > 0 and acc.acceleration(25.0, 25.0, None) == pytest.approx(0.0, abs=1e-9)
-    assert acc.acceleration(25.0, 25.0, LeadEstimate(15.0, -10.0)) == -acc.config.max_deceleration
-    assert acc.target_speed(1.0, 25.0, LeadEstimate(1.0, -1.0)) == 0.0  # never a negative command
 
 
 def _trace(gaps, lead_speeds, ego_speeds, crashed_at=None):

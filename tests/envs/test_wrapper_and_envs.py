@@ -66,6 +66,8 @@ def test_catalogue_scenarios_are_gymnasium_envs_with_perception_in_the_loop():
         steps += 1
         assert not terminated and 0.0 <= reward <= 1.0
     assert steps == 3 and info["flowdet"]["decision"]["frame"] == 3
-    with pytest.raises(ValueError, match="ego_target_speed"):
-        env.unwrapped._world.world.sim.step(ego_target_speed=float("nan"))
+    from scenarios.simulation import EgoControl
+
+    with pytest.raises(ValueError, match="ego control: expected a finite value"):
+        env.unwrapped._world.world.sim.step(EgoControl(acceleration=float("nan")))
     env.close()

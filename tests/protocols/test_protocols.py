@@ -8,8 +8,6 @@ import json
 import pytest
 import yaml
 
-from flowdet_plugin.closedloop.aeb import Aeb, AebConfig
-from flowdet_plugin.closedloop.lead import LeadEstimate
 from flowdet_plugin.protocols.cases import expand
 from flowdet_plugin.protocols.run import run_suite, suite_tasks
 from flowdet_plugin.protocols.scoring import band, r152_limit, score
@@ -123,20 +121,6 @@ def test_scripted_vehicles_keep_their_offset_and_change_lane_on_their_trigger():
         sim.step()
         lateral.append(lane.local_coordinates(sim.scripted[0].vehicle.position)[1])
     assert lateral == pytest.approx([-1.0] * 11, abs=1e-6)  # highway-env's lateral axis points right
-
-
-def test_the_aeb_warns_then_brakes_once_the_threat_is_confirmed_and_holds_to_a_stop():
-    aeb = Aeb(AebConfig(fcw_ttc_s=2.6, brake_ttc_s=1.6, confirm_ticks=2))
-    assert aeb.deceleration(20.0, LeadEstimate(60.0, -20.0)) == 0.0 and not aeb.warned  # TTC 3 s
-    aeb.deceleration(20.0, LeadEstimate(50.0, -20.0))  # 2.5 s: one tick
-    assert not aeb.warned
-    aeb.deceleration(20.0, LeadEstimate(48.0, -20.0))
-    assert aeb.warned and not aeb.braking
-    assert aeb.deceleration(20.0, LeadEstimate(31.0, -20.0)) == 0.0  # 1.55 s, first tick
-    demand = aeb.deceleration(20.0, LeadEstimate(30.0, -20.0))
-    assert aeb.braking and demand == pytest.approx(min(9.0, 1.2 * 400 / (2 * 28.5)))
-    assert aeb.deceleration(15.0, None) == demand  # a lost track: braking holds
-    assert aeb.deceleration(0.05, LeadEstimate(3.0, 0.0)) == demand and aeb.braking  # stopped: it holds the brake
 
 
 @pytest.fixture(scope="module")

@@ -18,7 +18,7 @@ from flowdet_plugin.protocols.suite import SuiteError
 
 ACC = {
     "acc": {"time_headway_s": 1.0, "comfortable_deceleration": 3.0, "max_deceleration": 8.0},
-    "aeb": {"fcw_ttc_s": 2.6, "brake_ttc_s": 1.6},
+    "aeb": {"fcw_ttc_s": 2.6, "brake_deceleration": 3.5},
 }
 SMALL = {"protocol": "a test", "camera": {"fps": 15, "width": 160, "height": 96}, "sensor": {}}
 

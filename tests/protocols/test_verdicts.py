@@ -24,7 +24,7 @@ from flowdet_plugin.sweep.store import RunStore
 BASE = {
     "name": "mine",
     "protocol": "a test",
-    "function": {"acc": None, "aeb": {"fcw_ttc_s": 2.6, "brake_ttc_s": 1.6}},
+    "function": {"acc": None, "aeb": {"fcw_ttc_s": 2.6, "brake_deceleration": 3.5}},
     "camera": {"fps": 15, "width": 160, "height": 96},
     "sensor": {},
 }
@@ -183,7 +183,8 @@ def _trace(ego_speeds: list[float], target_speed: float) -> list[dict]:
             "closed_loop": {
                 "scripted": [{"name": "lead", "speed": target_speed, "lane": 0, "gap_m": 10.0, "crashed": False}],
                 "crashed": False,
-                "command": v,
+                "command": None,
+                "acting": False,
                 "set_speed": v,
                 "arrived": [],
             },
