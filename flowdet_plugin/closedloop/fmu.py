@@ -403,7 +403,9 @@ class FmuFunction:
                 call = "initialising it"
                 if self._version.startswith("2."):
                     slave.setupExperiment(startTime=start)
-                slave.enterInitializationMode()
+                    slave.enterInitializationMode()
+                else:
+                    slave.enterInitializationMode(startTime=start)
                 self._set_inputs(slave, t, ego, ordered)
                 slave.exitInitializationMode()
                 res.initialized = True

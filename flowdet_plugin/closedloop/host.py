@@ -57,6 +57,12 @@ class FunctionHost:
             if method == "step":
                 self.step_ms.append((time.perf_counter() - started) * 1e3)
 
+    def close(self) -> None:
+        """Lets the function free what it holds (an FMU its instance and folder), if it has a ``close``."""
+        close = getattr(self.function, "close", None)
+        if callable(close):
+            close()
+
     def step(self, t: float, ego: EgoMotion, arrived: list[tuple[float, list[DetectedObject]]]) -> Command:
         """The function's command at tick ``t`` [s], given the ego and the results that arrived by then."""
         self.tracker.ego_tick(t, ego.speed)

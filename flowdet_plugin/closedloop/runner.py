@@ -202,6 +202,7 @@ def _drive(
     actuator = Actuator(cfg.actuator, tick_s=1.0 / spec.camera.fps)
     records, boxes, error = [], [], None
     world = env.open_world(cfg.seed, render_process=cfg.render_process)
+    host = None
     try:
         host = _host(cfg, spec, location)
         tick, yaw = world.receive(), None
@@ -263,6 +264,8 @@ def _drive(
             summary["function_error"] = error
     finally:
         env.close()
+        if host is not None:
+            host.close()
     if timing is not None and host.step_ms:
         ms = np.asarray(host.step_ms)
         timing["function_step_ms"] = {"median": round(float(np.median(ms)), 4), "max": round(float(ms.max()), 4)}

@@ -94,7 +94,7 @@ def _parse(text: str) -> DetectorRef:
     if path.suffix == PYTHON_SUFFIX:
         _need_file(path, "Python file")
         return DetectorRef(kind="python", path=path.resolve(), class_name=class_name)
-    if path.suffix or "/" in where or not all(part.isidentifier() for part in where.split(".")):
+    if "/" in where or not all(part.isidentifier() for part in where.split(".")):
         raise ValueError(f"{where}: expected {FORMS}; a class is named in a .py file or a dotted module")
     return DetectorRef(kind="python", path=_module_source(where), module=where, class_name=class_name)
 
@@ -108,6 +108,8 @@ def _module_source(module: str) -> Path:
     """The source file of an importable module (its parent packages are imported to find it)."""
     try:
         spec = importlib.util.find_spec(module)
+    except ModuleNotFoundError:
+        spec = None  # a parent package that is not there
     except (ImportError, ValueError) as exc:
         raise ValueError(f"{module}: cannot be found ({type(exc).__name__}: {exc})") from None
     if spec is None:

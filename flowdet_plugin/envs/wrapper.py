@@ -100,16 +100,15 @@ class FlowDetPerception(gym.Wrapper, gym.utils.RecordConstructorArgs):
             actions=list(selection.actions) if calibrate and selection is not None else DEFAULT_ACTION_SET,
         )
         default_selection, default_profile = setup.selection, setup.profile
+        selection, profile = selection or default_selection, profile or default_profile
         if detector is not None:
             ref = parse_detector_ref(detector)
+            selection = selection.model_copy(update={"actions": with_detector(selection.actions, ref.spelled)})
             self.detector = self.detector or {
                 "detector": ref.spelled,
                 "digest": detector_digest(ref),
                 "cost_ratios": None,
             }
-            if selection is not None:
-                selection = selection.model_copy(update={"actions": with_detector(selection.actions, ref.spelled)})
-        selection, profile = selection or default_selection, profile or default_profile
         self.operating_point = point_of(selection, profile, "camera" if profile is default_profile else "given")
         if self.operating_point.warning:
             warnings.warn(f"flowdet: {self.operating_point.warning}", stacklevel=2)

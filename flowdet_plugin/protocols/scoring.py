@@ -93,15 +93,17 @@ def _outcome(impact: bool, accepted: bool) -> str:
 
 
 def totals(cases: list[dict]) -> list[dict]:
-    """Per perception condition: each family's and the suite's points, maximum, share and passes
-    (cases that raised count 0 points and are listed as errors)."""
+    """Per function x perception condition (in order of appearance; a case without ``function``, from a
+    suite.json of before ``--function``, is the reference's): each family's and the suite's points, maximum,
+    share and passes (cases that raised count 0 points and are listed as errors, cases whose function failed
+    as function errors)."""
     out = []
-    for perception in dict.fromkeys(c["perception"] for c in cases):
-        mine = [c for c in cases if c["perception"] == perception]
+    for function, perception in dict.fromkeys((c.get("function") or "reference", c["perception"]) for c in cases):
+        mine = [c for c in cases if (c.get("function") or "reference", c["perception"]) == (function, perception)]
         families = {}
         for family in dict.fromkeys(c["family"] for c in mine):
             families[family] = _sum([c for c in mine if c["family"] == family])
-        out.append({"perception": perception, "families": families, "suite": _sum(mine)})
+        out.append({"function": function, "perception": perception, "families": families, "suite": _sum(mine)})
     return out
 
 
@@ -113,6 +115,7 @@ def _sum(cases: list[dict]) -> dict:
         "share": round(points / len(cases), 4) if cases else None,
         "passed": sum(1 for c in cases if c["passed"]),
         "errors": sum(1 for c in cases if c.get("error")),
+        "function_errors": sum(1 for c in cases if c.get("outcome") == FUNCTION_ERROR),
         "undecided": sum(1 for c in cases if c.get("outcome") == UNDECIDED),
         "bands": {name: sum(1 for c in cases if c["band"] == name) for name, _ in BANDS},
     }

@@ -1,5 +1,6 @@
 """A suite's families as the protocols draw them: test speed [km/h] (rows) x overlap [%] (columns), a cell per
-case coloured by its Euro NCAP band; one grid per perception condition (and seed).
+case coloured by its Euro NCAP band; one grid per function x perception condition (and seed), a row of grids
+per function (``by_function``).
 
 A family whose cases differ by more than the grid's two parameters (CCRb's headway and deceleration,
 cut-in and cut-out cases, whose other car's speed and lane-change TTC go with each test speed) is
@@ -10,8 +11,9 @@ template only lays it out.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+from flowdet_plugin.protocols.results import function_of, function_reason, functions_of
 from flowdet_plugin.protocols.scoring import UNDECIDED
 
 BANDS = ("green", "yellow", "orange", "brown", "red")
@@ -22,8 +24,10 @@ BAND_COLOURS = {  # Euro NCAP's grid colours; an error (no band) grey
     "brown": "#8c5b2e",
     "red": "#e2231a",
     "undecided": "#5b6b8c",
+    "function_error": "#7b2d8e",
     "error": "#9e9e9e",
 }
+FUNCTION_ERROR_BAND = "function_error"  # a function error's cell: its own look, 'F', its reason in the title
 BAND_TEXT = {"yellow": "#1d232a", "orange": "#1d232a"}  # dark text on the light bands, white on the rest
 BAND_MEANING = {
     "green": "no impact",
@@ -32,8 +36,10 @@ BAND_MEANING = {
     "brown": "impact 20 to under 30 km/h",
     "red": "impact 30 km/h and over",
     "undecided": "the case's time ran out before its outcome (failed, 0 points)",
+    FUNCTION_ERROR_BAND: "the function under test raised or answered out of contract (failed, 0 points)",
     None: "the run raised an error (no result)",
 }
+BAND_MARKS = {UNDECIDED: "?", FUNCTION_ERROR_BAND: "F", None: "!"}  # a cell's text where it has no impact speed
 AXES = ("ego_kmh", "overlap_pct")
 # besides the axes, all that a grid's case may have: what follows from its test speed, and the target's speed
 # (one for the family); a braking target's headway and deceleration, a lane change, a lead that cuts out, do not
@@ -57,25 +63,29 @@ class GridCell:
 
 @dataclass(frozen=True, kw_only=True)
 class Grid:
-    """One family under one perception condition (and seed). As a grid: ``columns`` (overlap headers) and
-    ``rows`` (test-speed label, one cell or None per column); else ``cells``, one a case."""
+    """One family under one function and perception condition (and seed). As a grid: ``columns`` (overlap
+    headers) and ``rows`` (test-speed label, one cell or None per column); else ``cells``, one a case.
+    ``function``: the function's label, None where it was the only one that ran (then nothing names it)."""
 
     family: str
     perception: str
     seed: int | None
+    function: str | None = None
     columns: tuple[str, ...] = ()
     rows: tuple[tuple[str, tuple[GridCell | None, ...]], ...] = ()
     cells: tuple[GridCell, ...] = ()
 
     @property
     def label(self) -> str:
-        """The grid's caption: its perception condition (and seed)."""
+        """The grid's caption: its perception condition (and seed); the row of grids names the function."""
         return self.perception + ("" if self.seed is None else f", seed {self.seed}")
 
     @property
     def name(self) -> str:
-        """The grid's ``data-grid`` in the page: FAMILY[PERCEPTION] (with ',seed=S')."""
-        return f"{self.family}[{self.perception}" + ("" if self.seed is None else f",seed={self.seed}") + "]"
+        """The grid's ``data-grid`` in the page: FAMILY[PERCEPTION] (with ',function=F' where more than one
+        function ran, and ',seed=S')."""
+        function = "" if self.function is None else f",function={self.function}"
+        return f"{self.family}[{self.perception}{function}" + ("" if self.seed is None else f",seed={self.seed}") + "]"
 
 
 def band_styles() -> list[tuple[str, str, str]]:
@@ -93,9 +103,11 @@ def _g(value) -> str:
     return f"{value:g}" if isinstance(value, int | float) and not isinstance(value, bool) else str(value)
 
 
-def cell_of(case: dict, href: str | None) -> GridCell:
-    """A case's grid cell: the impact speed where it hit, '?' where it was undecided, '!' where it raised."""
-    band, text, title = _look(case, f"{case['name']} under {case['perception']}")
+def cell_of(case: dict, href: str | None, *, named: bool = False) -> GridCell:
+    """A case's grid cell: the impact speed where it hit, '?' where it was undecided, 'F' where its function
+    failed, '!' where it raised (``named``: its title names the function)."""
+    where = f"{case['name']} under {case['perception']}" + (f" with {function_of(case)}" if named else "")
+    band, text, title = _look(case, where)
     return GridCell(
         name=case["name"], key=case["key"], band=band, text=text, css=band_css(band), href=href, title=title
     )
@@ -105,11 +117,14 @@ def _look(case: dict, where: str) -> tuple[str | None, str, str]:
     """(band, text, title) of a case's cell."""
     if case.get("error"):
         first = case["error"].strip().splitlines()[0] if case["error"].strip() else "error"
-        return None, "!", f"{where}: error: {first}"
+        return None, BAND_MARKS[None], f"{where}: error: {first}"
+    reason = function_reason(case)
+    if reason is not None:
+        return FUNCTION_ERROR_BAND, BAND_MARKS[FUNCTION_ERROR_BAND], f"{where}: function error: {reason}; not passed"
     if case.get("outcome") == UNDECIDED:
         return (
             UNDECIDED,
-            "?",
+            BAND_MARKS[UNDECIDED],
             f"{where}: undecided: its time ran out at {_g(case.get('end_s'))} s before the outcome; not passed",
         )
     impact = case.get("impact") and case.get("impact_speed_kmh") is not None
@@ -143,8 +158,10 @@ def drawn_as_grid(cases: list[dict], params: dict[str, dict]) -> bool:
 
 
 def family_grids(cases: list[dict], href: Callable[[dict], str | None]) -> dict[str, list[Grid]]:
-    """Per family (in suite order), one ``Grid`` per perception condition and seed."""
+    """Per family (in suite order), one ``Grid`` per function, perception condition and seed (in that order:
+    each function's grids together)."""
     params = _params_by_name(cases)
+    named = len(functions_of(cases)) > 1
     out: dict[str, list[Grid]] = {}
     for family in dict.fromkeys(c["family"] for c in cases):
         mine = [c for c in cases if c["family"] == family]
@@ -152,20 +169,29 @@ def family_grids(cases: list[dict], href: Callable[[dict], str | None]) -> dict[
         speeds = sorted({params[c["name"]]["ego_kmh"] for c in mine}) if as_grid else []
         overlaps = sorted({params[c["name"]]["overlap_pct"] for c in mine}) if as_grid else []
         grids = []
-        for perception, seed in dict.fromkeys((c["perception"], c["seed"]) for c in mine):
-            these = [c for c in mine if (c["perception"], c["seed"]) == (perception, seed)]
-            if as_grid:
-                grids.append(
-                    _grid(Grid(family=family, perception=perception, seed=seed), these, params, speeds, overlaps, href)
-                )
-            else:
-                cells = tuple(cell_of(c, href(c)) for c in these)
-                grids.append(Grid(family=family, perception=perception, seed=seed, cells=cells))
+        for function in functions_of(mine):
+            ours = [c for c in mine if function_of(c) == function]
+            for perception, seed in dict.fromkeys((c["perception"], c["seed"]) for c in ours):
+                these = [c for c in ours if (c["perception"], c["seed"]) == (perception, seed)]
+                empty = Grid(family=family, perception=perception, seed=seed, function=function if named else None)
+                if as_grid:
+                    grids.append(_grid(empty, these, params, speeds, overlaps, href, named=named))
+                else:
+                    cells = tuple(cell_of(c, href(c), named=named) for c in these)
+                    grids.append(replace(empty, cells=cells))
         out[family] = grids
     return out
 
 
-def _grid(empty: Grid, cases: list[dict], params: dict, speeds: list, overlaps: list, href) -> Grid:
+def by_function(grids: list[Grid]) -> list[tuple[str | None, list[Grid]]]:
+    """A family's grids as rows, one per function (in order; the function None where only one ran)."""
+    rows: dict[str | None, list[Grid]] = {}
+    for g in grids:
+        rows.setdefault(g.function, []).append(g)
+    return list(rows.items())
+
+
+def _grid(empty: Grid, cases: list[dict], params: dict, speeds: list, overlaps: list, href, *, named: bool) -> Grid:
     """``empty``'s rows by test speed [km/h], columns by overlap [%], over the family's whole grid (a case
     not run under this condition is an empty cell); a row label names its protocol cell (AEB / FCW)
     where the family has both."""
@@ -175,6 +201,6 @@ def _grid(empty: Grid, cases: list[dict], params: dict, speeds: list, overlaps: 
     for v in speeds:
         kind = next((c["cell"] for (s, _), c in at.items() if s == v and c.get("cell")), None)
         label = _g(v) + (f" ({kind})" if kind and len(kinds) > 1 else "")
-        rows.append((label, tuple(cell_of(at[v, o], href(at[v, o])) if (v, o) in at else None for o in overlaps)))
-    columns = tuple(f"{_g(o)} %" for o in overlaps)
-    return Grid(family=empty.family, perception=empty.perception, seed=empty.seed, columns=columns, rows=tuple(rows))
+        cells = tuple(cell_of(at[v, o], href(at[v, o]), named=named) if (v, o) in at else None for o in overlaps)
+        rows.append((label, cells))
+    return replace(empty, columns=tuple(f"{_g(o)} %" for o in overlaps), rows=tuple(rows))

@@ -9,9 +9,27 @@ from __future__ import annotations
 from pathlib import Path
 
 from flowdet_plugin.export.staging import read_manifest
-from flowdet_plugin.protocols.results import JUNIT, SUITE_COMMAND, SUITE_JSON, settings
+from flowdet_plugin.protocols.results import (
+    DEFAULT_FUNCTION,
+    JUNIT,
+    SUITE_COMMAND,
+    SUITE_JSON,
+    function_of,
+    function_reason,
+    functions_of,
+    settings,
+)
 from flowdet_plugin.protocols.scoring import UNDECIDED
-from flowdet_plugin.report.grids import BAND_MEANING, BANDS, band_css, band_styles, family_grids
+from flowdet_plugin.report.grids import (
+    BAND_MARKS,
+    BAND_MEANING,
+    BANDS,
+    FUNCTION_ERROR_BAND,
+    band_css,
+    band_styles,
+    by_function,
+    family_grids,
+)
 from flowdet_plugin.report.pages import (
     REPORT,
     ReportError,
@@ -59,9 +77,17 @@ def _cases(data: dict, where: Path) -> list[dict]:
     return [require(c, f"{where} cases[{i}]", *CASE_KEYS) for i, c in enumerate(data["cases"])]
 
 
+def _label(band: str | None) -> str:
+    """A band's (or look's) name in words: 'function error', 'grey' (an error)."""
+    return "grey" if band is None else band.replace("_", " ")
+
+
 def totals_table(totals: list[dict]) -> Table:
-    """Per perception condition: each family's points / cases, the suite's points and share, passes, errors."""
+    """Per function x perception condition: each family's points / cases, the suite's points and share, passes,
+    errors (the function column where more than one function ran; function errors where a function failed)."""
     families = list(dict.fromkeys(f for t in totals for f in t["families"]))
+    many = len({t.get("function") or DEFAULT_FUNCTION for t in totals}) > 1
+    failed = any(t["suite"].get("function_errors") for t in totals)
     rows = []
     for t in totals:
         s = t["suite"]
@@ -71,10 +97,18 @@ def totals_table(totals: list[dict]) -> Table:
         ]
         share = "–" if s["share"] is None else f"{100 * s['share']:.0f} %"
         passed = Cell(f"{s['passed']} / {s['cases']}", css="pass" if s["passed"] == s["cases"] else "fail")
-        rows.append([t["perception"], *cells, f"{_g(s['points'])} / {s['cases']}", share, passed, s["errors"]])
+        first = [t.get("function") or DEFAULT_FUNCTION] if many else []
+        row = [*first, t["perception"], *cells, f"{_g(s['points'])} / {s['cases']}", share, passed, s["errors"]]
+        if failed:
+            n = s.get("function_errors", 0)
+            row.append(Cell(n, css=band_css(FUNCTION_ERROR_BAND)) if n else n)
+        rows.append(row)
     header = ("perception", *(f"{f} points / cases" for f in families), "suite points / cases", "share", "passed")
+    header = (*(("function",) if many else ()), *header, "errors", *(("function errors",) if failed else ()))
     caption = "Points: 1 a case at full score (the band's points, or the protocol's rule for ACC and UN R152)."
-    return Table(name="totals", header=(*header, "errors"), rows=rows, caption=caption)
+    if failed:
+        caption += " A function error (the function raised or answered out of contract) fails its case, 0 points."
+    return Table(name="totals", header=header, rows=rows, caption=caption)
 
 
 def suite_settings_table(suite: dict) -> Table:
@@ -90,31 +124,38 @@ def suite_settings_table(suite: dict) -> Table:
 
 
 def summary_line(cases: list[dict], timing: dict | None) -> str:
-    """What happened, in one line: cases x conditions (x seeds), then per condition its bands and passes."""
+    """What happened, in one line: cases (x functions) x conditions (x seeds), then per function and condition
+    its bands and passes."""
     names = list(dict.fromkeys(c["name"] for c in cases))
+    functions = functions_of(cases)
     perceptions = list(dict.fromkeys(c["perception"] for c in cases))
     seeds = list(dict.fromkeys(c["seed"] for c in cases))
-    head = f"{len(names)} case{'s' if len(names) != 1 else ''} x {len(perceptions)} perception condition" + (
-        "s" if len(perceptions) != 1 else ""
-    )
+    head = f"{len(names)} case{'s' if len(names) != 1 else ''}"
+    if len(functions) > 1:
+        head += f" x {len(functions)} functions"
+    head += f" x {len(perceptions)} perception condition" + ("s" if len(perceptions) != 1 else "")
     if seeds != [None]:
         head += f" x {len(seeds)} seed{'s' if len(seeds) != 1 else ''}"
     parts = []
-    for p in perceptions:
-        mine = [c for c in cases if c["perception"] == p]
+    for f, p in dict.fromkeys((function_of(c), c["perception"]) for c in cases):
+        mine = [c for c in cases if (function_of(c), c["perception"]) == (f, p)]
         counts = [f"{sum(1 for c in mine if c['band'] == b)} {b}" for b in BANDS if any(c["band"] == b for c in mine)]
         errors = sum(1 for c in mine if c.get("error"))
         counts += [f"{errors} error{'s' if errors != 1 else ''}"] if errors else []
+        failed = sum(1 for c in mine if function_reason(c) is not None)
+        counts += [f"{failed} function error{'s' if failed != 1 else ''}"] if failed else []
         undecided = sum(1 for c in mine if c.get("outcome") == UNDECIDED)
         counts += [f"{undecided} undecided"] if undecided else []
         passed = sum(1 for c in mine if c["passed"])
-        parts.append(f"{', '.join(counts)} under {p} ({passed} of {len(mine)} passed)")
+        under = f"{p} with {f}" if len(functions) > 1 else p
+        parts.append(f"{', '.join(counts)} under {under} ({passed} of {len(mine)} passed)")
     wall = f" Ran in {_g(timing['wall_s'])} s." if timing and timing.get("wall_s") is not None else ""
     return f"{head}; " + "; ".join(parts) + "." + wall
 
 
 CASE_HEADER = (
     "case",
+    "function",
     "perception",
     "seed",
     "band",
@@ -133,22 +174,27 @@ CASE_HEADER = (
 
 
 def cases_table(cases: list[dict], href) -> Table:
-    """Every case record, one row each, linked to its page (or, for an error, to its traceback); the seed
-    column only where a seed was given, what failed first only where a case has it."""
+    """Every case record, one row each, linked to its page (or, for an error, to its traceback); the function
+    column only where more than one function ran, the seed column only where a seed was given, what failed
+    first only where a case has it (a function error has none: its reason is in the page's list of them)."""
     shown = {
+        "function": len(functions_of(cases)) > 1,
         "seed": any(c["seed"] is not None for c in cases),
         "failed first": any(c.get("failed_first") for c in cases),
     }
     rows = []
     for c in cases:
         outcome = "error" if c.get("error") else "passed" if c["passed"] else "failed"
+        reason = function_reason(c)
         band = c["band"] or (UNDECIDED if c.get("outcome") == UNDECIDED else None)
+        band = FUNCTION_ERROR_BAND if reason is not None else band
         rows.append(
             [
                 Cell(c["name"], href=href(c)),
+                function_of(c),
                 c["perception"],
                 c["seed"],
-                Cell(band or "error", css=band_css(band)),
+                Cell(_label(band) if band else "error", css=band_css(band)),
                 *(_g(c.get(k)) for k in ("impact_speed_kmh", "speed_reduction_kmh", "min_ttc_s", "fcw_s", "aeb_s")),
                 *(_g(c.get(k)) for k in ("first_detection_s", "first_detection_m")),
                 _g(c["points"]),
@@ -160,7 +206,8 @@ def cases_table(cases: list[dict], href) -> Table:
     caption = (
         "Times from the case's start; first detection: when a result that saw the target first arrived, and the "
         "true distance to it then. Failed first (a policy's case that did not pass): controller (it fails with "
-        "ground truth too), delay (it passes with ground truth, fails with the true boxes delayed) or detection."
+        "ground truth too), delay (it passes with ground truth, fails with the true boxes delayed) or detection, "
+        "each against the same function's runs."
     )
     keep = [i for i, h in enumerate(CASE_HEADER) if shown.get(h, True)]
     return Table(
@@ -171,8 +218,22 @@ def cases_table(cases: list[dict], href) -> Table:
     )
 
 
+def functions_tables(suite: dict, cases: list[dict]) -> list[tuple[str, Table]]:
+    """Each function's configuration (suite.json's ``suite.functions``, in the selection's order), one table
+    each; a suite.json of before ``--function`` has only the suite's, the reference."""
+    configs = suite.get("functions") or {}
+    order = [*((suite.get("selection") or {}).get("functions") or []), *configs, *functions_of(cases)]
+    tables = []
+    for label in dict.fromkeys(order):
+        config = configs.get(label) if configs else suite.get("function")
+        table = function_table(config)
+        tables.append((label, Table(name=f"function-{label}", header=table.header, rows=table.rows)))
+    return tables
+
+
 def suite_page(folder: Path) -> tuple[str, dict]:
-    """``flowdet test-scenarios SUITE``: the totals, each family's grid per perception condition, every case."""
+    """``flowdet test-scenarios SUITE``: the totals, each family's grid per function x perception condition,
+    every case, each function's settings."""
     path = folder / SUITE_JSON
     data = read_json(path, "suite", "cases", "totals")
     suite = require(data["suite"], f"{path} suite", "name", "protocol")
@@ -181,10 +242,16 @@ def suite_page(folder: Path) -> tuple[str, dict]:
     def href(case: dict) -> str | None:
         return run_link(folder, case["key"]) or (f"#error-{case['key']}" if case.get("error") else None)
 
-    errors = [
-        {"id": f"error-{c['key']}", "name": f"{c['name']} [{c['perception']}]", "text": c["error"]}
+    many = len(functions_of(cases)) > 1
+
+    def named(c: dict) -> str:
+        return f"{c['name']} [{function_of(c) + ', ' if many else ''}{c['perception']}]"
+
+    errors = [{"id": f"error-{c['key']}", "name": named(c), "text": c["error"]} for c in cases if c.get("error")]
+    function_errors = [
+        {"name": named(c), "href": href(c), "reason": function_reason(c)}
         for c in cases
-        if c.get("error")
+        if function_reason(c) is not None and not c.get("error")
     ]
     return "suite.html.j2", {
         "title": f"suite · {suite['name']}",
@@ -193,14 +260,19 @@ def suite_page(folder: Path) -> tuple[str, dict]:
         "description": suite.get("description"),
         "summary": summary_line(cases, data.get("timing")),
         "totals": totals_table(data["totals"]),
-        "families": family_grids(cases, href),
-        "legend": [(b, BAND_MEANING[b]) for b in (*BANDS, UNDECIDED, None)],
+        "many_functions": many,
+        "families": {f: by_function(grids) for f, grids in family_grids(cases, href).items()},
+        "legend": [
+            (b or "error", BAND_MARKS.get(b, ""), _label(b), BAND_MEANING[b])
+            for b in (*BANDS, UNDECIDED, FUNCTION_ERROR_BAND, None)
+        ],
         "settings": suite_settings_table(suite),
         "filtered": bool(suite.get("filtered")),
         "band_styles": band_styles(),
         "cases": cases_table(cases, href),
         "errors": errors,
-        "function": function_table(suite.get("function")),
+        "function_errors": function_errors,
+        "functions": functions_tables(suite, cases),
         "junit": JUNIT,
     }
 
@@ -292,19 +364,24 @@ def protocol_case_page(folder: Path) -> tuple[str, dict]:
     config, scenario = run.get("config") or {}, run.get("scenario") or {}
     seed = config.get("seed")
     undecided = summary.get("outcome") == UNDECIDED
-    band = UNDECIDED if undecided else summary["band"]
+    reason = function_reason(summary)
+    band = FUNCTION_ERROR_BAND if reason is not None else UNDECIDED if undecided else summary["band"]
     impact = f"impact at {_g(summary.get('impact_speed_kmh'))} km/h" if summary.get("impact") else "no impact"
     if undecided:
         impact = f"its time ran out at {_g(summary.get('end_s'))} s before the outcome"
+    if reason is not None:
+        impact = reason
     result = "passed" if summary["passed"] else "not passed"
     return "suite_case.html.j2", {
-        "title": f"suite case · {summary['name']} · {summary['perception']}"
+        "title": f"suite case · {summary['name']} · "
+        + ("" if summary.get("function") in (None, DEFAULT_FUNCTION) else f"{summary['function']} · ")
+        + summary["perception"]
         + ("" if seed is None else f" seed {seed}"),
         "scenario": summary["name"],
         "suite_link": _suite_link(folder),
         "banner": {
             "css": band_css(band),
-            "text": f"{band}: {impact} · points {_g(summary['points'])} · {result}",
+            "text": f"{_label(band)}: {impact} · points {_g(summary['points'])} · {result}",
         },
         "band_styles": band_styles(),
         "case": key_values(
@@ -312,6 +389,7 @@ def protocol_case_page(folder: Path) -> tuple[str, dict]:
             {
                 "family": summary["family"],
                 "protocol cell": summary.get("cell"),
+                "function": function_of(summary),
                 "perception": summary["perception"],
                 "target (scored against)": target,
                 **{PARAM_LABELS.get(k, k): _g(v) for k, v in params.items()},

@@ -330,7 +330,7 @@ def test_fmu_drives_a_euro_ncap_case_end_to_end(aeb_fmu, tmp_path):
         perceptions=["ground_truth"],
         functions=[str(tmp_path / "aeb.yaml")],
     )
-    assert data["counts"]["failed"] == 0, data["counts"]
+    assert data["counts"]["error"] == 0 and data["counts"]["ok"] == 1, data["counts"]
     assert data["suite"]["functions"]["aeb"]["fmu"] == "aeb.fmu"
     (case,) = data["cases"]
     assert case["name"] == "CCRs_20kmh_o100" and case["function"] == "aeb" and case["function_error"] is None

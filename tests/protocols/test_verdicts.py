@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import shutil
+import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 import yaml
@@ -14,7 +16,7 @@ from flowdet_plugin.export.staging import OutputDirError, write_manifest
 from flowdet_plugin.protocols.cases import expand
 from flowdet_plugin.protocols.results import case_records, junit_xml
 from flowdet_plugin.protocols.run import run_suite, suite_tasks
-from flowdet_plugin.protocols.scoring import score
+from flowdet_plugin.protocols.scoring import FUNCTION_ERROR, score, totals
 from flowdet_plugin.protocols.suite import SuiteError, is_suite, load_suite, suite_names
 from flowdet_plugin.protocols.summary import suite_markdown
 from flowdet_plugin.sweep import keys
@@ -165,13 +167,126 @@ def test_a_failed_run_shows_in_every_grid_and_the_settings_in_every_output(tmp_p
         "filtered": True,
         "sha256": "abc",
     }
-    from flowdet_plugin.protocols.scoring import totals
-
     text = suite_markdown({"suite": header, "cases": cases, "totals": totals(cases)})
     assert "| 20 | ! |" in text and "suite points (filtered)" in text
     assert "--fps 20.0" in text and "--cases Stationary_*" in text
     junit = junit_xml(header, cases)
     assert '<property name="fps" value="20.0"' in junit and '<property name="filtered" value="true"' in junit
+    # one function: the names of before --function (a CI's test ids stay), the function a property
+    (testcase,) = ET.fromstring(junit).iter("testcase")
+    assert (testcase.get("classname"), testcase.get("name")) == (
+        "flowdet.un_r152.Stationary",
+        "Stationary_20kmh_o100[none]",
+    )
+    assert _props(testcase)["function"] == "reference" and cases[0]["function"] == "reference"
+    assert "| function |" not in text and "--function the suite's" in text  # no function column for one function
+
+
+def _props(node) -> dict[str, str]:
+    return {p.get("name"): p.get("value") for p in node.iter("property")}
+
+
+def _ok_record(task: dict, *, impact_kmh: float | None = None, function_error: str | None = None) -> dict:
+    """A run record as a worker writes a protocol case's (``protocols/task.run_case``): hit at ``impact_kmh``
+    (None: stopped short), or its function failed with ``function_error``."""
+    case = task["spec"]["case"]
+    end = "impact" if impact_kmh is not None else "decided"
+    verdict = score(case["scoring"], case["params"]["relative_kmh"], impact_kmh, speed_reduction_kmh=5.0, end=end)
+    if function_error is not None:
+        verdict = {"band": None, "points": 0.0, "passed": False, "outcome": FUNCTION_ERROR}
+    result = {
+        **{k: case[k] for k in ("name", "family", "cell", "params")},
+        **{k: task[k] for k in ("function", "perception")},
+        "function_error": function_error,
+        **{"end": end, "impact": impact_kmh is not None, "impact_speed_kmh": impact_kmh, "min_ttc_s": 0.8},
+        **{"first_detection_m": 30.0, "end_s": 4.0, "tolerances": {"ego_kmh": {"held": True}}},
+        **verdict,
+        "summary": {},
+    }
+    return {"params": task, "status": "ok", "result": result, "timing": {"task_s": 1.5}}
+
+
+def test_two_functions_are_told_apart_in_totals_failed_first_suite_md_and_junit(tmp_path):
+    """Two functions x two perception conditions: four totals rows, what failed first from the same
+    function's ground-truth run only, and a function error an F in suite.md and a failure with its reason."""
+    my_aeb = Path(__file__).resolve().parents[2] / "examples" / "my_aeb.py"
+    tasks = suite_tasks(
+        "un_r152",
+        cases=["Stationary_20kmh_o100", "Stationary_40kmh_o100"],
+        perceptions=["ground_truth", "lyapunov"],
+        functions=["suite", f"{my_aeb}:MyAeb"],
+    )
+    keyed = keys.keyed_tasks(tasks)
+    outcomes = {  # (case, function, perception): impact speed, or a function error
+        ("Stationary_20kmh_o100", "reference", "ground_truth"): {},
+        ("Stationary_20kmh_o100", "reference", "lyapunov"): {"impact_kmh": 5.0},
+        ("Stationary_20kmh_o100", "MyAeb", "ground_truth"): {"impact_kmh": 15.0},
+        ("Stationary_20kmh_o100", "MyAeb", "lyapunov"): {"impact_kmh": 18.0},
+        ("Stationary_40kmh_o100", "reference", "ground_truth"): {},
+        ("Stationary_40kmh_o100", "reference", "lyapunov"): {},
+        ("Stationary_40kmh_o100", "MyAeb", "ground_truth"): {},
+        ("Stationary_40kmh_o100", "MyAeb", "lyapunov"): {"function_error": "step: acceleration nan is not a number"},
+    }
+    store = RunStore(tmp_path)
+    for key, task in keyed:
+        store.write(key, _ok_record(task, **outcomes[task["case"], task["function"], task["perception"]]))
+    cases = case_records(tmp_path, keyed)
+    at = {(c["name"], c["function"], c["perception"]): c for c in cases}
+    assert [c["function"] for c in cases[:4]] == ["reference", "reference", "MyAeb", "MyAeb"]
+    # the reference passes with ground truth (its own run, not MyAeb's, which hits): its perception failed
+    assert at["Stationary_20kmh_o100", "reference", "lyapunov"]["failed_first"] == "perception"
+    assert at["Stationary_20kmh_o100", "MyAeb", "lyapunov"]["failed_first"] == "controller"
+    failed = at["Stationary_40kmh_o100", "MyAeb", "lyapunov"]
+    assert (failed["outcome"], failed["band"], failed["points"], failed["passed"]) == (
+        "function error",
+        None,
+        0.0,
+        False,
+    )
+    assert failed["failed_first"] is None and failed["error"] is None
+
+    rows = totals(cases)
+    assert [(t["function"], t["perception"]) for t in rows] == [
+        ("reference", "ground_truth"),
+        ("reference", "lyapunov"),
+        ("MyAeb", "ground_truth"),
+        ("MyAeb", "lyapunov"),
+    ]
+    assert [t["suite"]["passed"] for t in rows] == [2, 1, 1, 0]
+    assert [t["suite"]["function_errors"] for t in rows] == [0, 0, 0, 1] and rows[3]["suite"]["errors"] == 0
+
+    header = {
+        "name": "un_r152",
+        "protocol": "p",
+        "sha256": "abc",
+        "selection": {"cases": None, "perceptions": ["ground_truth", "lyapunov"], "functions": ["reference", "MyAeb"]},
+    }
+    text = suite_markdown({"suite": header, "cases": cases, "totals": rows})
+    assert "| function | perception | Stationary | suite points | passed | function errors |" in text
+    assert "| MyAeb | lyapunov | 0 / 2 | 0 / 2 (0 %) | 0 | 1 |" in text
+    assert (
+        "| ego km/h | reference / ground_truth | reference / lyapunov | MyAeb / ground_truth | MyAeb / lyapunov |"
+        in text
+    )
+    assert "| 40 | G | G | G | F |" in text and "F: a function error" in text
+    assert "| Stationary_20kmh_o100 | reference | lyapunov | yellow | 5 | 0.8 | 30 | perception |" in text
+    assert "| Stationary_40kmh_o100 | MyAeb | lyapunov | function error |" in text
+    assert "- Stationary_40kmh_o100 (MyAeb, lyapunov): step: acceleration nan is not a number" in text
+    assert "--function reference MyAeb" in text
+
+    root = ET.fromstring(junit_xml(header, cases))
+    names = [s.get("name") for s in root.iter("testsuite")]
+    assert names == [
+        f"un_r152.{f}.Stationary[{p}]" for f in ("reference", "MyAeb") for p in ("ground_truth", "lyapunov")
+    ]
+    testcases = {(t.get("classname"), t.get("name")): t for t in root.iter("testcase")}
+    assert len(testcases) == 8  # each id once: the function in the classname
+    error = testcases["flowdet.un_r152.MyAeb.Stationary", "Stationary_40kmh_o100[lyapunov]"]
+    (failure,) = error.iter("failure")
+    assert failure.get("message") == "step: acceleration nan is not a number" and not list(error.iter("error"))
+    assert _props(error)["function"] == "MyAeb" and _props(error)["outcome"] == "function error"
+    mine = next(s for s in root.iter("testsuite") if s.get("name") == "un_r152.MyAeb.Stationary[lyapunov]")
+    assert (mine.get("failures"), mine.get("errors")) == ("2", "0")
 
 
 def _trace(ego_speeds: list[float], target_speed: float) -> list[dict]:

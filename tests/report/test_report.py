@@ -372,6 +372,27 @@ def test_a_suite_case_that_raised_is_a_grey_cell_linked_to_its_error_and_file_te
     assert "1 error under" in html
 
 
+@pytest.mark.slow  # real runs of every command, shared by the module
+def test_a_case_whose_function_failed_says_why_on_its_page_and_in_its_cell(suite_run, tmp_path):
+    copy = copy_tree(suite_run, tmp_path / "suite")
+    data = json.loads((copy / "suite.json").read_text())
+    assert {c["function"] for c in data["cases"]} == {"reference"} and data["suite"]["functions"].keys() == {
+        "reference"
+    }
+    i, case = next((i, c) for i, c in enumerate(data["cases"]) if c["name"] == "CCRs_20kmh_o100")
+    failed = {"band": None, "points": 0.0, "passed": False, "outcome": "function error", "failed_first": None}
+    data["cases"][i] = {**case, **failed, "function_error": FUNCTION_REASON}  # as the worker writes one
+    (copy / "suite.json").write_text(json.dumps(data))
+    summary = copy / "runs" / case["key"] / "summary.json"
+    summary.write_text(json.dumps({**json.loads(summary.read_text()), **failed, "function_error": FUNCTION_REASON}))
+    case_page = write_report(copy / "runs" / case["key"]).read_text()
+    assert f'data-field="verdict">function error: {FUNCTION_REASON} · points 0 · not passed' in case_page
+    cells, _ = _grid_cells(write_report(copy).read_text())
+    cell = cells[f"CCRs[{case['perception']}]", "CCRs_20kmh_o100"]  # one function: the grid's name of before
+    assert (cell["band"], cell["text"], cell["href"]) == ("function_error", "F", f"runs/{case['key']}/{REPORT}")
+    assert f"function error: {FUNCTION_REASON}" in cell["title"]
+
+
 def test_families_beyond_speed_and_overlap_are_drawn_case_by_case():
     def case(name, family, **params):
         base = {"perception": "ground_truth", "seed": None, "key": name, "band": "green", "points": 1.0}
@@ -391,6 +412,161 @@ def test_families_beyond_speed_and_overlap_are_drawn_case_by_case():
         ["CCRb_50kmh_d6_h12"],
         ["CutIn_50v10kmh", "CutIn_120v70kmh"],
     ]
+
+
+REFERENCE = {"acc": None, "aeb": {"fcw_ttc_s": 2.6, "brake_deceleration": 3.5}, "path_margin_m": 0.8}
+MY_AEB = {"class": "examples/my_aeb.py:MyAeb", "params": {"brake_ttc_s": 1.4}, "sha256": "0123456789abcdef"}
+FUNCTION_REASON = "step at 1.2 s: acceleration nan is not a number"
+
+
+def _hand_case(name: str, family: str, function: str | None, perception: str, params: dict, **verdict) -> dict:
+    """A case record as ``protocols/results.case_records`` writes one; ``function`` None: one of a suite.json of
+    before --function (no ``function``, no ``function_error``); ``impact``: the impact speed [km/h];
+    ``failed``: a function error with that reason."""
+    impact, failed = verdict.get("impact"), verdict.get("failed")
+    band = (
+        None
+        if failed
+        else "green"
+        if impact is None
+        else ("yellow", "orange", "brown", "red")[min(3, int(impact // 10))]
+    )
+    points = 0.0 if failed else {"green": 1.0, "yellow": 0.75, "orange": 0.5, "brown": 0.25, "red": 0.0}[band]
+    outcome = "function error" if failed else "avoided" if impact is None else "impact"
+    key = f"{name}-{function or 'old'}-{perception}"
+    record = {
+        **{"name": name, "family": family, "cell": "AEB", "params": params, "perception": perception, "seed": None},
+        **{"key": key, "end": "decided" if impact is None else "impact", "impact": impact is not None},
+        **{"impact_speed_kmh": impact, "min_ttc_s": 0.9, "first_detection_m": 35.0, "end_s": 5.0},
+        **{"outcome": outcome, "band": band, "points": points, "passed": band == "green", "time_s": 2.0},
+        **{"error": None, "failed_first": verdict.get("failed_first")},
+    }
+    if function is not None:
+        record.update(function=function, function_error=failed)
+    return record
+
+
+def _hand_made_suite(folder: Path, *, functions=("reference", "MyAeb"), old: bool = False) -> Path:
+    """A suite folder made by hand, no runs: CCRs (10 and 20 km/h x 50 and 100 % overlap) and one CCRb case under
+    each function x ground_truth and odn; MyAeb's CCRs_20kmh_o50 under odn a function error, its
+    CCRb case a hit. ``old``: suite.json as written before --function (no function per case, no header's
+    functions)."""
+    from flowdet_plugin.protocols.results import SUITE_COMMAND
+    from flowdet_plugin.protocols.scoring import totals
+
+    grid = {
+        (v, o): {"ego_kmh": v, "overlap_pct": o, "target_kmh": 0.0, "start_gap_m": v / 3.6 * 4, "relative_kmh": v}
+        for v in (10.0, 20.0)
+        for o in (50.0, 100.0)
+    }
+    ccrb = {"ego_kmh": 50.0, "overlap_pct": 100.0, "target_kmh": 50.0, "headway_m": 12.0, "deceleration": 6.0}
+    outcomes = {  # (function, perception, case): impact speed / function error, what failed first
+        ("reference", "odn", "CCRs_20kmh_o100"): {"impact": 8.0, "failed_first": "detection"},
+        ("MyAeb", "ground_truth", "CCRb_50kmh_d6_h12"): {"impact": 12.0},
+        ("MyAeb", "odn", "CCRs_20kmh_o50"): {"failed": FUNCTION_REASON},
+        ("MyAeb", "odn", "CCRb_50kmh_d6_h12"): {"impact": 21.5, "failed_first": "controller"},
+    }
+    cases = []
+    for function in functions:
+        for perception in ("ground_truth", "odn"):
+            named = [(f"CCRs_{v:g}kmh_o{o:g}", "CCRs", grid[v, o]) for v, o in grid]
+            for name, family, params in [*named, ("CCRb_50kmh_d6_h12", "CCRb", ccrb)]:
+                verdict = outcomes.get((function, perception, name), {})
+                cases.append(_hand_case(name, family, None if old else function, perception, params, **verdict))
+    header = {
+        "name": "euro_ncap_aeb",
+        "protocol": "Euro NCAP AEB Car-to-Car (by hand)",
+        "file": None,
+        "sha256": "feedbeef" * 8,
+        "function": REFERENCE,
+        "options": {"actions": "paper", "scheduler": "fifo", "platform": "measured-here", "fps": None, "compute": None},
+        "selection": {"cases": None, "perceptions": ["ground_truth", "odn"], "seeds": None},
+        "filtered": False,
+    }
+    if not old:
+        configs = {"reference": REFERENCE, "MyAeb": MY_AEB}
+        header["functions"] = {f: configs[f] for f in functions}
+        header["selection"]["functions"] = list(functions)
+    data = {"suite": header, "cases": cases, "totals": totals(cases), "timing": {"wall_s": 12.0, "case_s": 40.0}}
+    if old:
+        for t in data["totals"]:
+            del t["function"]
+    folder.mkdir(parents=True, exist_ok=True)
+    write_manifest(folder, SUITE_COMMAND)
+    (folder / "suite.json").write_text(json.dumps(data))
+    return folder
+
+
+def _rows(html: str, table: str) -> list[str]:
+    """The body rows of a page's table ``table``, as HTML."""
+    body = html.split(f'<table data-table="{table}"', 1)[1].split("</table>", 1)[0].split("<tbody>", 1)[1]
+    return [row.split("</tr>", 1)[0] for row in body.split("<tr>")[1:]]
+
+
+def test_two_functions_x_two_conditions_give_four_totals_rows_and_four_grids_a_family(tmp_path):
+    html = write_report(_hand_made_suite(tmp_path / "suite")).read_text()
+    totals = _rows(html, "totals")
+    assert len(totals) == 4
+    assert [row.split("</td>")[:2] for row in totals] == [
+        ["<td>reference", "<td>ground_truth"],
+        ["<td>reference", "<td>odn"],
+        ["<td>MyAeb", "<td>ground_truth"],
+        ["<td>MyAeb", "<td>odn"],
+    ]
+    assert "<th>function</th><th>perception</th>" in html and "<th>function errors</th>" in html
+    cells, _ = _grid_cells(html)
+    grids = list(dict.fromkeys(grid for grid, _ in cells))
+    assert grids == [
+        f"{family}[{p},function={f}]"
+        for family in ("CCRs", "CCRb")
+        for f in ("reference", "MyAeb")
+        for p in ("ground_truth", "odn")
+    ]
+    assert len(cells) == 20 and html.count('class="function-row" data-function="MyAeb"') == 2  # a row a family
+    hit = cells["CCRs[odn,function=reference]", "CCRs_20kmh_o100"]
+    assert (hit["band"], hit["text"]) == ("yellow", "8") and "failed first: detection" in hit["title"]
+    assert "with reference" in hit["title"]
+    assert cells["CCRs[odn,function=MyAeb]", "CCRs_20kmh_o100"]["band"] == "green"  # the other function's
+    assert "5 cases x 2 functions x 2 perception conditions; " in html
+    assert "1 function error under odn with MyAeb (3 of 5 passed)" in html
+    # each function's settings, from the header's functions
+    assert _rows(html, "function-MyAeb")[0] == "<td>class</td><td>examples/my_aeb.py:MyAeb</td>"
+    assert "<td>params brake_ttc_s</td><td>1.4</td>" in "".join(_rows(html, "function-MyAeb"))
+    assert "<td>aeb fcw_ttc_s</td><td>2.6</td>" in "".join(_rows(html, "function-reference"))
+    assert "<td>--function</td><td>reference MyAeb</td>" in html
+
+
+def test_a_function_error_is_its_own_cell_with_its_reason_on_the_suite_page(tmp_path):
+    html = write_report(_hand_made_suite(tmp_path / "suite")).read_text()
+    cells, _ = _grid_cells(html)
+    failed = cells["CCRs[odn,function=MyAeb]", "CCRs_20kmh_o50"]
+    assert (failed["band"], failed["css"], failed["text"]) == ("function_error", "band band-function_error", "F")
+    assert failed["title"] == f"CCRs_20kmh_o50 under odn with MyAeb: function error: {FUNCTION_REASON}; not passed"
+    assert "F&nbsp;</span>function error: the function under test raised" in html  # in the legend
+    assert f"CCRs_20kmh_o50 [MyAeb, odn]: {FUNCTION_REASON}" in html  # the list of function errors
+    row = next(r for r in _rows(html, "cases") if "CCRs_20kmh_o50" in r and "function error" in r)
+    assert '<td class="band band-function_error">function error</td>' in row
+    assert '<td class="fail">FAIL</td>' in row
+    assert ".band-function_error { background: #7b2d8e;" in html
+
+
+def test_a_suite_json_of_before_functions_still_renders_as_the_references(tmp_path):
+    old = write_report(_hand_made_suite(tmp_path / "old", functions=("reference",), old=True)).read_text()
+    one = write_report(_hand_made_suite(tmp_path / "one", functions=("reference",))).read_text()
+    cells, _ = _grid_cells(old)
+    assert list(dict.fromkeys(grid for grid, _ in cells)) == [
+        "CCRs[ground_truth]",
+        "CCRs[odn]",
+        "CCRb[ground_truth]",
+        "CCRb[odn]",
+    ]
+    assert "<th>function</th>" not in old and 'class="function-row"' not in old
+    assert "5 cases x 2 perception conditions; " in old and "under reference" not in old
+    assert "<td>aeb fcw_ttc_s</td><td>2.6</td>" in "".join(_rows(old, "function-reference"))
+    assert len(_rows(old, "totals")) == 2
+    # one function, new or old suite.json: the same grids, totals and cases
+    assert _grid_cells(one)[0] == cells and _rows(one, "totals") == _rows(old, "totals")
+    assert _rows(one, "cases") == _rows(old, "cases")
 
 
 # --- in a real browser -------------------------------------------------------------------------------
@@ -601,3 +777,40 @@ def test_suite_grids_render_in_their_band_colours_uncut_and_each_cell_opens_its_
     page.click('[data-field="suite-link"]')
     page.wait_for_load_state("load")
     assert page.title() == "flowdet suite · euro_ncap_aeb"
+
+
+@needs_browser
+@pytest.mark.slow  # a browser
+def test_two_functions_render_a_row_of_grids_each_and_a_function_error_its_own_colour(tmp_path, page):
+    folder = _hand_made_suite(tmp_path / "suite")
+    write_report(folder)
+    _open(page, folder / REPORT)
+    totals = _table(page, "totals")
+    assert [(r["function"], r["perception"]) for r in totals] == [
+        ("reference", "ground_truth"),
+        ("reference", "odn"),
+        ("MyAeb", "ground_truth"),
+        ("MyAeb", "odn"),
+    ]
+    assert [r["function errors"] for r in totals] == ["0", "0", "0", "1"]
+    cells = page.eval_on_selector_all(
+        "[data-grid] [data-case]",
+        "cs => cs.map((c) => ({band: c.dataset.band, bg: getComputedStyle(c).backgroundColor, text: c.innerText}))",
+    )
+    assert len(cells) == 20
+    for c in cells:
+        hex_colour = BAND_COLOURS[c["band"]].lstrip("#")
+        assert c["bg"] == "rgb({}, {}, {})".format(*(int(hex_colour[i : i + 2], 16) for i in (0, 2, 4))), c
+    assert [c["text"].strip() for c in cells if c["band"] == "function_error"] == ["F"]
+    failed = page.get_attribute('[data-grid="CCRs[odn,function=MyAeb]"] [data-case="CCRs_20kmh_o50"]', "title")
+    assert f"function error: {FUNCTION_REASON}" in failed
+    # the two grids of a function side by side, the functions one above the other
+    boxes = {
+        g: page.locator(f'[data-grid="CCRs[{g}]"]').bounding_box()
+        for g in ("ground_truth,function=reference", "odn,function=reference", "ground_truth,function=MyAeb")
+    }
+    assert boxes["odn,function=reference"]["x"] > boxes["ground_truth,function=reference"]["x"]
+    assert boxes["ground_truth,function=MyAeb"]["y"] > boxes["ground_truth,function=reference"]["y"]
+    assert page.evaluate("document.documentElement.scrollWidth <= window.innerWidth")
+    settings = {r["driving function"]: r["value"] for r in _table(page, "function-MyAeb")}
+    assert settings["class"] == "examples/my_aeb.py:MyAeb" and settings["params brake_ttc_s"] == "1.4"
