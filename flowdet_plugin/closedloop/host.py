@@ -67,7 +67,7 @@ class FunctionHost:
         """The function's command at tick ``t`` [s], given the ego and the results that arrived by then."""
         self.tracker.ego_tick(t, ego.speed)
         self._speed_at[round(t, 6)] = ego.speed
-        for t_capture, detections in arrived:
+        for t_capture, detections in sorted(arrived, key=lambda result: result[0]):
             self.tracker.update(t_capture, detections, ego_speed=self._speed_at[round(t_capture, 6)])
         tracks = self.tracker.tracks(t, ego_speed=ego.speed, ego_acceleration=ego.acceleration)
         self.lead = nearest_in_path(tracks, half_width=LANE_HALF_WIDTH)

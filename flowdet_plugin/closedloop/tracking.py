@@ -8,15 +8,14 @@ speed each tick, integrated as the simulator does), so X, V and A are the object
 a braking ego does not look like an accelerating target.
 
 Each result (the detections of one frame, at its capture time) is associated with the tracks predicted
-to that time: Mahalanobis distance in the measurement space, gated at the chi-square 99 % point for two
+to that time (the results of one tick are taken in capture order; one older than a result already taken,
+overtaken by a faster action's, is dropped and counted in ``stale``): Mahalanobis distance in the measurement space, gated at the chi-square 99 % point for two
 degrees of freedom, assigned by the Hungarian method (scipy). A matched track is updated with the
 detection's own position standard deviation (``measurements.py``: it grows with the range squared);
 an unmatched detection starts a track (speed prior: anywhere from standstill to the ego's speed); an
 unmatched track loses existence. Existence probability p: a hit sets p <- p + ``hit_gain`` (1 - p), a
 miss p <- ``miss_factor`` p. A track is reported once p reaches ``confirm``, until it falls below
-``release``; it is dropped below ``drop`` or ``timeout_s`` after its last hit. Results older than a
-track's last update do not update it (they arrive in capture order under every scheduler but one that
-skips, which only leaves gaps).
+``release``; it is dropped below ``drop`` or ``timeout_s`` after its last hit.
 """
 
 from __future__ import annotations
@@ -87,6 +86,8 @@ class Tracker:
         self._next_id = 0
         self._odometer: dict[float, float] = {}  # tick time [s] (rounded) -> the bumper's travel [m]
         self._last: tuple[float, float, float] | None = None  # (t, travel, speed) at the last tick
+        self._latest: float | None = None  # [s] the latest capture time taken
+        self.stale = 0  # results dropped: older than one already taken
 
     # --- the ego's own motion -----------------------------------------------------------------
     def ego_tick(self, t: float, speed: float) -> None:
@@ -105,8 +106,12 @@ class Tracker:
     def update(self, t_capture: float, detections: list[DetectedObject], *, ego_speed: float) -> None:
         """The detections of the frame captured at ``t_capture`` [s]; ``ego_speed`` [m/s] then (a new track's
         speed prior)."""
+        if self._latest is not None and t_capture < self._latest - 1e-9:
+            self.stale += 1  # overtaken by a later frame's result: its information is older than the tracks'
+            return
+        self._latest = t_capture
         travel = self._travel(t_capture)
-        live = [tr for tr in self._tracks if tr.t <= t_capture + 1e-9]
+        live = self._tracks
         for track in live:
             self._predict(track, t_capture)
         z = [np.array([travel + d.position.x, d.position.y]) for d in detections]

@@ -79,7 +79,9 @@ class EvalConfig(BaseModel):
     """A detector scored on held-out clips (and, with ``range_seeds``, the range probe)."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
-    model: str = Field("tiny", description="tiny, complex, a .safetensors file or a .onnx model (with .layout.json)")
+    model: str = Field(
+        "tiny", description="tiny, complex, a .safetensors file, a .onnx model (with .layout.json) or FILE.py:Class"
+    )
     scenarios: list[str] = Field(["stop_and_go", "cruise"], min_length=1, description="scenario names or YAML paths")
     seeds: list[int] | None = Field(
         None, min_length=1, description="held-out seeds < 10000 (default: each scenario's own)"

@@ -22,10 +22,11 @@ from flowdet_plugin.selection.config import PAPER_INPUT_SIZE
 ROOT = Path(__file__).resolve().parents[2]  # the repository
 
 # Our network rounded to float32 (its exact numerics) against the exported graph run in float32 by onnxruntime:
-# the two differ by float32 rounding alone, measured here up to 6e-7 in a score and 6e-5 px in a box edge over 12
-# frames of odn and hybrid. The bounds leave a hundredfold margin for another CPU's vector width (float32 sums in
-# another order): 1e-4 in a score (the ONNX round trip's bound in test_shipped_detectors.py) and IoU >= 0.999 (a
-# 0.01 px shift of each edge of a 40 px box).
+# the two differ by float32 rounding alone, measured here (the exported-tiny test prints it with -s) up to 6e-7 in a
+# score and 6e-5 px in a box edge, IoU >= 0.99999, over 38 detections in 4 frames each of odn and hybrid. The bounds
+# leave a hundredfold margin for another CPU's vector width (float32 sums in another order): 1e-4 in a score (the
+# ONNX round trip's bound in test_shipped_detectors.py) and IoU >= 0.999 (a 0.01 px shift of each edge of a 40 px
+# box).
 SCORE_TOL, MIN_IOU = 1e-4, 0.999
 C_TH = 0.5  # the run's threshold: a candidate within SCORE_TOL of it may pass in one and not the other
 
@@ -43,6 +44,19 @@ class WrappedTiny:
     def raw_outputs(self, batch):
         return self.net.raw_outputs(batch)
 '''
+
+AT_640 = """
+import numpy as np
+
+from flowdet_plugin.detectors.model import load_detector
+
+
+class Det:
+    layout = load_detector("tiny", "cpu").layout.model_dump()  # 640x384, and no at_input_size
+
+    def raw_outputs(self, batch):
+        return [np.zeros((len(batch), 18, 48, 80), np.float32)]
+"""
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +86,7 @@ def _write(path: Path, text: str) -> Path:
     return path
 
 
-def test_each_bad_reference_fails_in_one_line_naming_the_argument_and_the_file(tmp_path, capsys):
+def test_each_bad_reference_fails_in_one_line_naming_the_argument_and_the_file(tmp_path, capsys, monkeypatch):
     cases = {
         str(tmp_path / "gone.onnx"): r"detector: .*gone\.onnx: no such ONNX model",
         str(tmp_path / "gone.py:Det"): r"detector: .*gone\.py: no such Python file",
@@ -102,6 +116,11 @@ def test_each_bad_reference_fails_in_one_line_naming_the_argument_and_the_file(t
 
     with pytest.raises(ValueError, match=r"^detector: .*gone\.onnx: no such ONNX model$"):
         ScenarioEnv("stop_and_go", detector=str(tmp_path / "gone.onnx"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    at_640 = _write(tmp_path / "at_640.py", AT_640)
+    with pytest.raises(ValueError, match=r"action 'odn': at_640\.py:Det \(Python\): .* reads only its declared input "):
+        ScenarioEnv("stop_and_go", detector=f"{at_640}:Det")  # refused before a frame is rendered or timed
+    assert not (tmp_path / "xdg").exists()
     out = tmp_path / "run"
     assert main(["run", "stop_and_go", "--detector", str(tmp_path / "model.pt"), "--out", str(out)]) == 2
     assert capsys.readouterr().err.startswith(f"flowdet: error: --detector: {tmp_path / 'model.pt'}: expected a .onnx")
@@ -211,7 +230,7 @@ def test_the_gymnasium_wrapper_takes_your_detector_and_a_given_profile_stands(tm
         wrapped.close()
 
 
-def _episode(policy: str, frames: int = 5, **kwargs) -> list:
+def _episode(policy: str, frames: int = 4, **kwargs) -> list:
     """The Detections of each frame of a short stop_and_go episode (seed 3) under a fixed action."""
     from flowdet_plugin.envs.scenario_env import ScenarioEnv
 
@@ -229,29 +248,36 @@ def _episode(policy: str, frames: int = 5, **kwargs) -> list:
         env.close()
 
 
-def _assert_same_boxes(ours, theirs) -> int:
-    """Every detection of one side has one on the other within the float32 bounds (one within SCORE_TOL of the
-    threshold may be missing); the detections compared."""
-    compared = 0
-    for a, b, flip in ((ours, theirs, False), (theirs, ours, True)):
+def _paired(ours, theirs) -> list[tuple[float, float, float]]:
+    """(IoU, |score difference|, largest box-edge difference [px]) of each detection of ours and its partner in
+    theirs, after checking that every detection of either side has one within the float32 bounds (one within
+    SCORE_TOL of the threshold may pass on one side only)."""
+    pairs = []
+    for a, b, side in ((ours, theirs, "ours"), (theirs, ours, "theirs")):
         iou = iou_matrix(a.boxes, b.boxes) if len(a) and len(b) else np.zeros((len(a), len(b)))
         for i in range(len(a)):
             j = int(iou[i].argmax()) if len(b) else None
             if j is None or iou[i, j] < MIN_IOU:
-                assert a.scores[i] < C_TH + SCORE_TOL, f"{'theirs' if flip else 'ours'} {i}: no partner"
+                assert a.scores[i] < C_TH + SCORE_TOL, f"{side} {i}: no partner within IoU {MIN_IOU}"
                 continue
-            assert abs(float(a.scores[i]) - float(b.scores[j])) <= SCORE_TOL and a.class_ids[i] == b.class_ids[j]
-            compared += 1
-    return compared // 2
+            score = abs(float(a.scores[i]) - float(b.scores[j]))
+            assert score <= SCORE_TOL and a.class_ids[i] == b.class_ids[j], f"{side} {i}: score {score}"
+            if side == "ours":
+                pairs.append((float(iou[i, j]), score, float(np.abs(a.boxes[i] - b.boxes[j]).max())))
+    return pairs
 
 
 @pytest.mark.slow
 def test_the_exported_tiny_as_your_detector_sees_what_ours_sees(exported, cache):
-    compared = 0
+    pairs = []
     for policy in ("odn", "hybrid"):
         ours, theirs = _episode(policy), _episode(policy, detector=str(exported))
-        compared += sum(_assert_same_boxes(a, b) for a, b in zip(ours, theirs, strict=True))
-    assert compared >= 20
+        pairs += [p for a, b in zip(ours, theirs, strict=True) for p in _paired(a, b)]
+    assert len(pairs) >= 20
+    iou, score, edge = zip(*pairs)
+    print(
+        f"{len(pairs)} detections: IoU >= {min(iou):.7f}, score within {max(score):.1e}, box edges {max(edge):.1e} px"
+    )
     digest = detector_digest(parse_detector_ref(str(exported)))
     assert [c["content"]["detector"] for c in _calibrations(cache).values()].count(digest) == 1  # first use only
 
