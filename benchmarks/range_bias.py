@@ -1,8 +1,8 @@
 """Calibration of the monocular range (``closedloop/measurements.py``): how far a ground-truth box's bottom edge,
 cast onto the road, lies behind the vehicle's rear face, by range.
 
-Renders the approach of the shipped AEB suite's CCRs cases (the suite's camera, another seed than its own) and, for every
-frame, compares the raw ground-plane position of the target's visible box (no correction) with its true rear
+Renders the approach of the shipped AEB suite's CCRs cases (the suite's camera, other seeds than its own) and,
+for every frame, compares the raw ground-plane position of the target's visible box (no correction) with its true rear
 face. Fits bias = rear_offset_m + bottom_bias_px r^2 / (f_y h) by least squares: the first term is the
 contact line behind the rear face, the second a constant bottom-edge offset in pixels. Prints the table per
 10 m and the two values (the defaults of ``MeasurementNoise``).

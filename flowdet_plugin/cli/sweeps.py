@@ -78,8 +78,10 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
                 f"test-scenarios: run one suite at a time, without scenarios beside it (got {args.scenarios})"
             )
         return _test_suite(args)
-    if args.cases or args.perception or args.function:
-        raise ValueError("--cases, --perception and --function apply to a suite (flowdet scenarios lists them)")
+    if args.cases or args.perception or args.function or args.detector:
+        raise ValueError(
+            "--cases, --perception, --function and --detector apply to a suite (flowdet scenarios lists them)"
+        )
     names = args.scenarios or [n for n in catalogue_names() if load_scenario(n).criteria is not None]
     spec = SweepSpec(
         name="test-scenarios",
@@ -145,6 +147,7 @@ def _test_suite(args: argparse.Namespace) -> int:
         cases=args.cases,
         perceptions=args.perception,
         functions=args.function,
+        detector=args.detector,
         seeds=args.seed,
         actions=args.actions,
         scheduler=(args.scheduler or [DEFAULT_SCHEDULER])[0],
@@ -196,6 +199,12 @@ def _add_test_scenarios(sub, shared: argparse.ArgumentParser) -> None:
         help="a suite's driving functions, side by side: suite (its own; the default), FILE.py:Class, "
         "package.module:Class, or FILE.yaml with a function mapping (a class and its params, or an FMU: "
         "docs/functions.md)",
+    )
+    tests.add_argument(
+        "--detector",
+        metavar="REF",
+        help="a suite's detector in place of ODN's network: a .onnx model (with its .layout.json) or FILE.py:Class "
+        "(docs/detectors.md); its digest is in every run key",
     )
     tests.add_argument("--seed", type=int, action="append", help=described("seeds") + "; repeatable")
     tests.add_argument("--policy", action="append", help=described("policies") + "; repeatable")

@@ -183,7 +183,8 @@ class _Output:
 
 
 class _Resources:
-    """The extracted folder and the live FMU instance: released by ``FmuFunction.close`` or its finalizer."""
+    """The extracted folder and the live FMU instance: released by ``FmuFunction.close``; a finalizer removes
+    only the folder (an instance never closed is left to the process's end)."""
 
     def __init__(self) -> None:
         self.folder: Path | None = None
@@ -206,6 +207,11 @@ class _Resources:
 
     def release(self) -> None:
         self.free_slave()
+        self.remove_folder()
+
+    def remove_folder(self) -> None:
+        """The folder only: what a finalizer may do. Freeing an instance calls into its library, and a library
+        that runs Python (pythonfmu) crashes the interpreter when that happens during garbage collection."""
         folder, self.folder = self.folder, None
         if folder is not None:
             _forget_python(folder)
@@ -243,7 +249,7 @@ class FmuFunction:
         self._outputs = self._mapped_outputs(config.outputs)
         self._params = self._start_values(config.params)
         self._resources = _Resources()
-        self._finalizer = weakref.finalize(self, self._resources.release)
+        self._finalizer = weakref.finalize(self, self._resources.remove_folder)  # close() frees the instance
         self._tick = 0.0
         self._time: float | None = None  # the FMU's time: the last communication point
 

@@ -18,11 +18,13 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import re
 import sys
 from pathlib import Path
 from typing import Annotated, Any, Union
 
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag
+import yaml
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, TypeAdapter, ValidationError
 
 from flowdet_plugin.closedloop.contract import LEVELS, Level
 from flowdet_plugin.closedloop.reference import ReferenceConfig, ReferenceFunction
@@ -74,6 +76,36 @@ FunctionConfig = Annotated[
     ],
     Discriminator(_kind),
 ]
+
+
+FUNCTION = TypeAdapter(FunctionConfig)
+
+
+def function_from_ref(value: str, *, where: str, own: str | None = None) -> tuple[Any, str | None]:
+    """A function named on the command line or in a sweep spec, resolved (``resolve_function``): ``FILE.py:Class``,
+    ``package.module:Class`` (no parameters; a file from the working directory) or a ``FILE.yaml`` holding one
+    ``function:`` mapping (a class with its params, an FMU with its variables, the reference's settings; a file
+    in it is taken from the YAML's folder). ``own``: the name of the caller's own function, for the error."""
+    if value.endswith((".yaml", ".yml")):
+        path = Path(value)
+        if not path.is_file():
+            raise ValueError(f"{where}: no such file")
+        try:
+            data = yaml.safe_load(path.read_text(encoding="utf-8"))
+            config = FUNCTION.validate_python(data.get("function", data) if isinstance(data, dict) else data)
+        except (yaml.YAMLError, UnicodeDecodeError) as err:
+            raise ValueError(f"{where}: not YAML ({' '.join(str(err).split())})") from None
+        except ValidationError as err:
+            first = err.errors()[0]
+            at = ".".join(str(p) for p in first["loc"])
+            raise ValueError(f"{where}: {at}: {first['msg']}") from None
+        return resolve_function(config, base=path.resolve().parent, where=where)
+    if re.match(CLASS_PATTERN, value):
+        return resolve_function(ClassFunctionConfig(class_=value), base=Path.cwd(), where=where)
+    first = f"{own} (its own), " if own else ""
+    raise ValueError(
+        f"{where}: choose {first}FILE.py:Class, package.module:Class or a FILE.yaml with a function mapping"
+    )
 
 
 def function_label(config: ReferenceConfig | ClassFunctionConfig | FmuFunctionConfig) -> str:

@@ -9,8 +9,9 @@ plus ``path_margin_m``): an object that leaves the path is not braked for.
   keeping their accelerations (each stopping at standstill) and the required deceleration: the least
   constant deceleration that, begun after ``reaction_s`` (the actuator's dead time and build-up), stops
   ``stop_gap_m`` short of the object (``closedloop/kinematics.py``). A forward-collision warning when the TTC
-  falls to ``fcw_ttc_s`` or the required deceleration reaches ``fcw_deceleration``; partial braking (``partial_deceleration``) when the required deceleration reaches
-  ``brake_deceleration``, full braking (``max_deceleration``) when it reaches ``full_deceleration`` or the TTC
+  falls to ``fcw_ttc_s`` or the required deceleration reaches ``fcw_deceleration``; partial braking
+  (``partial_deceleration``) when the required deceleration reaches ``brake_deceleration``, full braking
+  (``max_deceleration``) when it reaches ``full_deceleration`` or the TTC
   falls to ``full_ttc_s``, each after ``confirm_ticks`` consecutive ticks; the request is at least the
   required deceleration times ``demand_margin``, and never lowered while braking. Once braking it brakes the
   ego to a standstill and holds it there, as AEB systems do in these tests.

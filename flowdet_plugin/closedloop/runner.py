@@ -86,6 +86,10 @@ class ClosedLoopConfig(BaseModel):
         description="the reference's settings, a class or an FMU (closedloop/functions.py)",
     )
     actuator: ActuatorConfig = Field(default_factory=ActuatorConfig, description="the ego's brake / drive actuator")
+    detector: str | None = Field(
+        default=None,
+        description="a user's detector in place of ODN's network (a .onnx model or FILE.py:Class, detectors/user.py)",
+    )
     noise: MeasurementNoise = Field(
         default_factory=MeasurementNoise, description="the pixel errors a box's position is assumed to carry"
     )
@@ -196,6 +200,7 @@ def _drive(
         scheduler=cfg.scheduler,
         platform=cfg.platform,
         actions=actions,
+        detector=cfg.detector,
     )
     detector = cfg.perception in ("detections", "ground_truth_delayed")
     pending = DelayedResults()

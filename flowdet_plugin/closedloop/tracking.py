@@ -9,8 +9,9 @@ a braking ego does not look like an accelerating target.
 
 Each result (the detections of one frame, at its capture time) is associated with the tracks predicted
 to that time (the results of one tick are taken in capture order; one older than a result already taken,
-overtaken by a faster action's, is dropped and counted in ``stale``): Mahalanobis distance in the measurement space, gated at the chi-square 99 % point for two
-degrees of freedom, assigned by the Hungarian method (scipy). A matched track is updated with the
+overtaken by a faster action's, is dropped and counted in ``stale``): Mahalanobis distance in the
+measurement space, gated at the chi-square 99 % point for two degrees of freedom, assigned by the Hungarian
+method (scipy). A matched track is updated with the
 detection's own position standard deviation (``measurements.py``: it grows with the range squared);
 an unmatched detection starts a track (speed prior: anywhere from standstill to the ego's speed); an
 unmatched track loses existence. Existence probability p: a hit sets p <- p + ``hit_gain`` (1 - p), a
@@ -39,7 +40,7 @@ class TrackerConfig(BaseModel):
     """The reference tracker's noise model and track management."""
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-    jerk_psd: float = Field(6.0, gt=0.0, description="longitudinal white-jerk spectral density [m^2/s^5]")
+    jerk_psd: float = Field(20.0, gt=0.0, description="longitudinal white-jerk spectral density [m^2/s^5]")
     lateral_psd: float = Field(0.3, gt=0.0, description="lateral white-acceleration spectral density [m^2/s^3]")
     acceleration_std: float = Field(3.0, gt=0.0, description="a new track's acceleration prior [m/s^2]")
     hit_gain: float = Field(0.4, gt=0.0, le=1.0, description="a hit: p <- p + hit_gain (1 - p)")

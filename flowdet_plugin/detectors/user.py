@@ -200,3 +200,14 @@ def open_user_detector(ref: DetectorRef, device: str | None = None):
     except Exception as exc:  # noqa: BLE001
         raise ValueError(f"detector: {ref.shown}: its constructor failed ({type(exc).__name__}: {exc})") from None
     return PythonDetector(instance, f"{ref.path.name if ref.module is None else ref.module}:{ref.class_name}")
+
+
+def task_detector(params: dict) -> str | None:
+    """Where a sweep or suite task's user detector lies (None without one), refused when its bytes are no longer
+    those its key was made with (``params["detector"]``, their digest; ``params["locations"]["detector"]``)."""
+    if params.get("detector") is None:
+        return None
+    location = params["locations"]["detector"]
+    if detector_digest(parse_detector_ref(location)) != params["detector"]:
+        raise ValueError(f"detector: {location} changed since the sweep started; run the sweep again to key it anew")
+    return location

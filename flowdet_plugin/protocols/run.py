@@ -9,18 +9,9 @@ the perception conditions before anything is created.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
-import yaml
-from pydantic import ValidationError
-
-from flowdet_plugin.closedloop.functions import (
-    CLASS_PATTERN,
-    ClassFunctionConfig,
-    function_label,
-    resolve_function,
-)
+from flowdet_plugin.closedloop.functions import FUNCTION, function_from_ref, function_label, resolve_function
 from flowdet_plugin.common.atomic import atomic_write_text
 from flowdet_plugin.export.staging import output_lock
 from flowdet_plugin.protocols.cases import expand
@@ -36,7 +27,7 @@ from flowdet_plugin.protocols.results import (
 )
 from flowdet_plugin.protocols.suite import SuiteSource, check_unchanged, read_suite, select
 from flowdet_plugin.protocols.summary import suite_markdown
-from flowdet_plugin.protocols.task import FUNCTION, closed_loop_config, task_spec
+from flowdet_plugin.protocols.task import closed_loop_config, task_spec
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET, action_set
 from flowdet_plugin.selection.config import DEFAULT_POLICY, DppWeights
 from flowdet_plugin.selection.controls import CONTROLS
@@ -50,33 +41,23 @@ SUITE_FUNCTION = "suite"  # --function's name for the suite's own function
 
 
 def _function(value: str, source: SuiteSource) -> tuple:
-    """One ``--function``: ``suite`` (the suite's own), ``FILE.py:Class`` / ``package.module:Class``, or a YAML file
-    holding a ``function:`` mapping (a class with its params, an FMU with its variables, the reference's
-    settings); resolved: (configuration, file location)."""
+    """One ``--function``: ``suite`` (the suite's own) or a reference (``functions.function_from_ref``); resolved:
+    (configuration, file location)."""
     if value == SUITE_FUNCTION:
         base = Path.cwd() if source.path is None else source.path.parent
         where = f"suite {source.spec.name}: function" if source.path is None else f"{source.path}: function"
         return resolve_function(source.spec.function, base=base, where=where)
-    if value.endswith((".yaml", ".yml")):
-        path = Path(value)
-        if not path.is_file():
-            raise ValueError(f"--function {value}: no such file")
-        try:
-            data = yaml.safe_load(path.read_text(encoding="utf-8"))
-            config = FUNCTION.validate_python(data.get("function", data) if isinstance(data, dict) else data)
-        except (yaml.YAMLError, UnicodeDecodeError) as err:
-            raise ValueError(f"--function {value}: not YAML ({' '.join(str(err).split())})") from None
-        except ValidationError as err:
-            first = err.errors()[0]
-            at = ".".join(str(p) for p in first["loc"])
-            raise ValueError(f"--function {value}: {at}: {first['msg']}") from None
-        return resolve_function(config, base=path.resolve().parent, where=f"--function {value}")
-    if re.match(CLASS_PATTERN, value):
-        return resolve_function(ClassFunctionConfig(class_=value), base=Path.cwd(), where=f"--function {value}")
-    raise ValueError(
-        f"--function {value}: choose {SUITE_FUNCTION} (the suite's own), FILE.py:Class, package.module:Class "
-        "or a FILE.yaml with a function mapping"
-    )
+    return function_from_ref(value, where=f"--function {value}", own=SUITE_FUNCTION)
+
+
+def _detector(ref: str | None) -> tuple[str | None, str | None]:
+    """``--detector``: a user's detector's digest (in every run key) and its file (beside, out of the key)."""
+    if ref is None:
+        return None, None
+    from flowdet_plugin.detectors.user import detector_digest, parse_detector_ref
+
+    parsed = parse_detector_ref(ref, argument="--detector")
+    return detector_digest(parsed), parsed.spelled
 
 
 def resolve_functions(values: list[str] | None, source: SuiteSource) -> list[tuple[str, object, str | None]]:
@@ -131,6 +112,7 @@ def suite_tasks(
     perceptions: list[str] | None = None,
     seeds: list[int] | None = None,
     functions: list[str] | None = None,
+    detector: str | None = None,
     actions: str = DEFAULT_ACTION_SET,
     scheduler: str = DEFAULT_SCHEDULER,
     platform: str = "measured-here",
@@ -147,6 +129,7 @@ def suite_tasks(
     if bad:
         raise ValueError(f"--seed: suites evaluate on held-out seeds 0..{EVAL_SEED_MAX}, got {bad}")
     options = {"actions": actions, "scheduler": scheduler, "platform": platform, "fps": fps, "compute": compute}
+    detector_digest, detector_location = _detector(detector)
     tasks = [
         {
             "kind": "protocol",
@@ -158,8 +141,9 @@ def suite_tasks(
             "policy": condition(p)[1],
             "seed": seed,
             **options,
+            "detector": detector_digest,
             "spec": task_spec(case, function, source.spec.actuator),
-            "locations": {"function": location},
+            "locations": {"function": location, "detector": detector_location},
         }
         for case in chosen
         for label, function, location in resolve_functions(functions, source)
@@ -225,6 +209,7 @@ def _header(source: SuiteSource, tasks: list[dict], selection: dict) -> dict:
         "function": FUNCTION.dump_python(spec.function, mode="json"),
         "functions": {t["function"]: t["spec"]["function"] for t in tasks},
         "options": {k: tasks[0][k] for k in OPTION_KEYS},
+        "detector": tasks[0]["locations"]["detector"],
         "selection": {
             "cases": selection.get("cases"),
             "perceptions": list(dict.fromkeys(t["perception"] for t in tasks)),

@@ -14,19 +14,16 @@ import json
 import time
 from pathlib import Path
 
-from pydantic import TypeAdapter
-
 from flowdet_plugin.closedloop.actuator import ActuatorConfig
-from flowdet_plugin.closedloop.functions import FunctionConfig
+from flowdet_plugin.closedloop.functions import FUNCTION
 from flowdet_plugin.closedloop.plot import plot_closed_loop
 from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
+from flowdet_plugin.detectors.user import task_detector
 from flowdet_plugin.export.staging import staged_output_dir
 from flowdet_plugin.protocols.conditions import condition
 from flowdet_plugin.protocols.measure import decided_rule, measure
 from flowdet_plugin.protocols.scoring import FUNCTION_ERROR, score
 from flowdet_plugin.protocols.suite import ProtocolCase
-
-FUNCTION = TypeAdapter(FunctionConfig)
 
 
 def task_spec(case: ProtocolCase, function, actuator: ActuatorConfig) -> dict:
@@ -54,6 +51,7 @@ def closed_loop_config(params: dict, *, render_process: bool = True) -> ClosedLo
         function=FUNCTION.validate_python(params["spec"]["function"]),
         actuator=ActuatorConfig.model_validate(params["spec"]["actuator"]),
         perception=perception,
+        detector=task_detector(params),
         render_process=render_process,
     )
 

@@ -36,26 +36,14 @@ def _split_timing(summary: dict) -> tuple[dict, dict]:
     }
 
 
-def user_detector(params: dict) -> str | None:
-    """Where the task's user detector lies (None without one), refused when its bytes are no longer those its key
-    was made with (``params["detector"]``, their digest)."""
-    if params.get("detector") is None:
-        return None
-    from flowdet_plugin.detectors.user import detector_digest, parse_detector_ref
-
-    location = params["locations"]["detector"]
-    if detector_digest(parse_detector_ref(location)) != params["detector"]:
-        raise ValueError(f"detector: {location} changed since the sweep started; run the sweep again to key it anew")
-    return location
-
-
 def _open_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]:
+    from flowdet_plugin.detectors.user import task_detector
     from flowdet_plugin.runs.config import RunConfig
     from flowdet_plugin.runs.run import run_scenario
 
     cfg = RunConfig(
         **{k: params[k] for k in (*RUN_KEYS, "size")},
-        detector=user_detector(params),
+        detector=task_detector(params),
         video=False,
         render_process=render_process,
     )

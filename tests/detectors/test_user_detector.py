@@ -128,9 +128,9 @@ def test_each_bad_reference_fails_in_one_line_naming_the_argument_and_the_file(t
 
 
 def test_the_digest_and_the_run_key_follow_the_bytes_not_the_path(tmp_path):
+    from flowdet_plugin.detectors.user import task_detector
     from flowdet_plugin.sweep import keys
     from flowdet_plugin.sweep.spec import SweepSpec
-    from flowdet_plugin.sweep.tasks import user_detector as task_detector
 
     model, elsewhere = tmp_path / "a" / "mine.onnx", tmp_path / "b" / "copy.onnx"
     for path in (model, elsewhere):  # the digest reads bytes only: any will do here
