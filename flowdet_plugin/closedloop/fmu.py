@@ -183,8 +183,7 @@ class _Output:
 
 
 class _Resources:
-    """The extracted folder and the live FMU instance: released by ``FmuFunction.close``; a finalizer removes
-    only the folder (an instance never closed is left to the process's end)."""
+    """The extracted folder and the live FMU instance: released by ``FmuFunction.close`` or its finalizer."""
 
     def __init__(self) -> None:
         self.folder: Path | None = None
@@ -201,17 +200,15 @@ class _Resources:
         except Exception as err:  # noqa: BLE001  (a failing FMU must not keep the rest from being freed)
             log.warning("fmu %s: terminate failed: %s", slave.modelIdentifier, err)
         try:
-            slave.freeInstance()
+            # the instance only, the library stays loaded: fmpy's freeInstance also unloads it, and objects a
+            # library that runs Python (pythonfmu) made would then crash the interpreter when collected later
+            free = getattr(slave, "fmi2FreeInstance", None) or slave.fmi3FreeInstance
+            free(slave.component)
         except Exception as err:  # noqa: BLE001
             log.warning("fmu %s: freeInstance failed: %s", slave.modelIdentifier, err)
 
     def release(self) -> None:
         self.free_slave()
-        self.remove_folder()
-
-    def remove_folder(self) -> None:
-        """The folder only: what a finalizer may do. Freeing an instance calls into its library, and a library
-        that runs Python (pythonfmu) crashes the interpreter when that happens during garbage collection."""
         folder, self.folder = self.folder, None
         if folder is not None:
             _forget_python(folder)
@@ -249,7 +246,7 @@ class FmuFunction:
         self._outputs = self._mapped_outputs(config.outputs)
         self._params = self._start_values(config.params)
         self._resources = _Resources()
-        self._finalizer = weakref.finalize(self, self._resources.remove_folder)  # close() frees the instance
+        self._finalizer = weakref.finalize(self, self._resources.release)
         self._tick = 0.0
         self._time: float | None = None  # the FMU's time: the last communication point
 
