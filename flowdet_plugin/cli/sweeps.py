@@ -78,10 +78,10 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
                 f"test-scenarios: run one suite at a time, without scenarios beside it (got {args.scenarios})"
             )
         return _test_suite(args)
-    if args.cases or args.perception or args.function or args.detector:
-        raise ValueError(
-            "--cases, --perception, --function and --detector apply to a suite (flowdet scenarios lists them)"
-        )
+    if args.cases or args.perception:
+        raise ValueError("--cases and --perception apply to a suite (flowdet scenarios lists them)")
+    if args.function and len(args.function) > 1:
+        raise ValueError("--function: scenario tests run one function; a suite runs several side by side")
     names = args.scenarios or [n for n in catalogue_names() if load_scenario(n).criteria is not None]
     spec = SweepSpec(
         name="test-scenarios",
@@ -95,6 +95,8 @@ def _cmd_test_scenarios(args: argparse.Namespace) -> int:
         compute=[args.compute],
         platform=args.platform,
         actions=args.actions,
+        detector=args.detector,
+        function=args.function[0] if args.function else None,
     )
     for name in names:
         if warning := short_run_warning(load_scenario(name), frames=args.frames, fps=args.fps):

@@ -9,9 +9,9 @@ A suite YAML's ``function:`` (and ``--function``) is one of
 
 ``resolve_function`` fixes what runs: it finds the file (relative to the file that names it, or the working
 directory on the command line) and records the SHA-256 of the code (the .py file, the module's source file,
-or the FMU's bytes) in the configuration, so the code is part of every run key; the location travels beside,
-out of the key (``task['locations']``). ``make_function`` builds it where the run happens and refuses a file
-whose bytes changed since.
+or the FMU's bytes) in the configuration, a file by its name only, so the code is part of every run key and
+its folder is not: the location travels beside, out of the key (``task['locations']``). ``make_function``
+builds it where the run happens and refuses a file whose bytes changed since.
 """
 
 from __future__ import annotations
@@ -134,13 +134,15 @@ def resolve_function(config, *, base: Path, where: str) -> tuple[Any, str | None
         else:
             path = _module_file(source, where)
         located = str(path) if source.endswith(".py") else None
-        config = config.model_copy(update={"sha256": file_digest(path)})
+        # in the key: the file's name and bytes, not its folder (the location travels beside)
+        spelled = f"{path.name}:{name}" if located else config.class_
+        config = config.model_copy(update={"sha256": file_digest(path), "class_": spelled})
         _load_class(config, located, where=where)  # the class exists and keeps the contract, checked now
         return config, located
     path = (base / config.fmu).resolve()
     if not path.is_file() or path.suffix != ".fmu":
         raise ValueError(f"{where}: fmu {config.fmu}: no .fmu file at {path}")
-    return config.model_copy(update={"sha256": file_digest(path)}), str(path)
+    return config.model_copy(update={"sha256": file_digest(path), "fmu": path.name}), str(path)
 
 
 def _load_class(config: ClassFunctionConfig, location: str | None, *, where: str):

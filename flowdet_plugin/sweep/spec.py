@@ -13,7 +13,8 @@ fps: 30              # optional camera frame rate instead of the scenario's (bot
 schedulers: [fifo, latest]  # optional; default [fifo]
 compute: [steady, bursty]  # optional platform compute over time (steady, bursty, throttled); default: each scenario's
 platform: paper-cpu  # optional latency profile (default measured-here)
-detector: my_model.onnx  # optional, kind run: your detector in place of ODN's network (or FILE.py:Class)
+detector: my_model.onnx  # optional: your detector in place of ODN's network (or FILE.py:Class)
+function: my_aeb.py:MyAeb  # optional, kind closed_loop: your driving function (or FILE.yaml: docs/functions.md)
 """
 
 from __future__ import annotations
@@ -78,8 +79,14 @@ class SweepSpec(BaseModel):
     actions: ActionSetName = Field(default=DEFAULT_ACTION_SET, description="action set: paper, sizes or full")
     detector: str | None = Field(
         default=None,
-        description="kind run: a user's detector in place of ODN's network in every run (a .onnx model, FILE.py:Class "
+        description="a user's detector in place of ODN's network in every run (a .onnx model, FILE.py:Class "
         "or package.module:Class; a relative file is taken from the spec's folder); its digest is in each run's key",
+    )
+    function: str | None = Field(
+        default=None,
+        description="kind closed_loop: the driving function in every run (FILE.py:Class, package.module:Class or a "
+        "FILE.yaml with a function mapping: docs/functions.md; a relative file is taken from the spec's folder); "
+        "its code's digest is in each run's key. Default: the reference ACC",
     )
     _seeds: dict[str, list[int]] = PrivateAttr(default_factory=dict)  # scenario -> its seeds, once validated
 
@@ -110,6 +117,18 @@ class SweepSpec(BaseModel):
         if base is not None and file.endswith((".onnx", ".py")) and not Path(file).expanduser().is_absolute():
             value = f"{Path(base) / file}{sep}{name}"
         return parse_detector_ref(value, argument=None).spelled
+
+    @field_validator("function")
+    @classmethod
+    def _function_ref(cls, value: str | None, info: ValidationInfo) -> str | None:
+        """A function's file, taken from the spec's folder when relative."""
+        base = (info.context or {}).get("base")
+        if value is None or base is None:
+            return value
+        file, sep, name = value.rpartition(":") if not value.endswith((".yaml", ".yml")) else (value, "", "")
+        if file.endswith((".py", ".yaml", ".yml")) and not Path(file).is_absolute():
+            return f"{Path(base) / file}{sep}{name}"
+        return value
 
     @field_validator("seeds", mode="before")
     @classmethod
@@ -154,8 +173,8 @@ class SweepSpec(BaseModel):
             raise ValueError("V must be >= 0 and platform_scale > 0")
         if self.kind == "closed_loop" and self.size is not None:
             raise ValueError("size: closed-loop runs use the scenario's own camera")
-        if self.kind == "closed_loop" and self.detector is not None:
-            raise ValueError("detector: a sweep takes a user's detector in kind run only")
+        if self.kind != "closed_loop" and self.function is not None:
+            raise ValueError("function: a driving function runs in closed-loop sweeps (kind closed_loop) only")
         return self
 
     def detector_fields(self) -> dict:
@@ -170,9 +189,21 @@ class SweepSpec(BaseModel):
             "locations": {"detector": self.detector},
         }
 
+    def function_fields(self) -> dict:
+        """What each closed-loop task carries of the driving function: its configuration with its code's digest
+        (``function``, in the run key) and, outside the key, where its file lies; ``{}`` for the reference."""
+        if self.function is None:
+            return {}
+        from flowdet_plugin.closedloop.functions import FUNCTION, function_from_ref
+
+        config, location = function_from_ref(self.function, where=f"function {self.function}")
+        return {"function": FUNCTION.dump_python(config, mode="json"), "locations": {"function": location}}
+
     def tasks(self) -> list[dict]:
         """The parameters of every run, in a stable order."""
-        detector = self.detector_fields()
+        detector, function = self.detector_fields(), self.function_fields()
+        locations = {**detector.pop("locations", {}), **function.pop("locations", {})}
+        extra = {**detector, **function, **({"locations": locations} if locations else {})}
         axes = (
             (sc, p, sch, v, ps, compute)
             for sc, p, sch in itertools.product(self.scenarios, self.policies, self.schedulers)
@@ -195,7 +226,7 @@ class SweepSpec(BaseModel):
                 "size": self.size,
                 "fps": self.fps,
                 "compute": compute,
-                **detector,
+                **extra,
             }
             for sc, p, sch, v, ps, compute, seed in grid
         ]

@@ -54,13 +54,20 @@ def _open_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, dic
 
 def _closed_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]:
     from flowdet_plugin.closedloop.criteria import evaluate, measure
+    from flowdet_plugin.closedloop.functions import FUNCTION
     from flowdet_plugin.closedloop.plot import plot_closed_loop
     from flowdet_plugin.closedloop.runner import ClosedLoopConfig, run_closed_loop
+    from flowdet_plugin.detectors.user import task_detector
     from scenarios.catalogue import load_scenario
 
     t0 = time.perf_counter()
-    cfg = ClosedLoopConfig(**{k: params[k] for k in RUN_KEYS}, render_process=render_process)
-    trace, summary = run_closed_loop(cfg)
+    function = {} if params.get("function") is None else {"function": FUNCTION.validate_python(params["function"])}
+    cfg = ClosedLoopConfig(
+        **{k: params[k] for k in RUN_KEYS}, **function, detector=task_detector(params), render_process=render_process
+    )
+    timing: dict = {}
+    location = params.get("locations", {}).get("function")
+    trace, summary = run_closed_loop(cfg, function_location=location, timing=timing)
     summary["config"].pop("render_process")  # how it ran, not what: the trace is the same either way
     measured = measure(trace, summary)
     criteria = load_scenario(params["scenario"]).criteria
@@ -71,7 +78,7 @@ def _closed_loop(params: dict, out: Path, render_process: bool) -> tuple[dict, d
         plot_closed_loop(trace, stage / "closed_loop.png")
         (stage / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
         report_beside(stage)
-    return result, {"wall_s": round(time.perf_counter() - t0, 2)}
+    return result, {"wall_s": round(time.perf_counter() - t0, 2), **timing}
 
 
 def _protocol_case(params: dict, out: Path, render_process: bool) -> tuple[dict, dict]:
