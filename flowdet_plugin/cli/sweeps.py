@@ -150,6 +150,7 @@ def _test_suite(args: argparse.Namespace) -> int:
         perceptions=args.perception,
         functions=args.function,
         detector=args.detector,
+        detector_cost=args.detector_cost,
         seeds=args.seed,
         actions=args.actions,
         scheduler=(args.scheduler or [DEFAULT_SCHEDULER])[0],
@@ -207,6 +208,13 @@ def _add_test_scenarios(sub, shared: argparse.ArgumentParser) -> None:
         metavar="REF",
         help="a suite's detector in place of ODN's network: a .onnx model (with its .layout.json) or FILE.py:Class "
         "(docs/detectors.md); its digest is in every run key",
+    )
+    tests.add_argument(
+        "--detector-cost",
+        choices=["measured", "ours"],
+        default="measured",
+        help="a suite's --detector's latencies: timed against ours at first use (measured), or ours (the same "
+        "delays, so the verdicts differ only by the boxes)",
     )
     tests.add_argument("--seed", type=int, action="append", help=described("seeds") + "; repeatable")
     tests.add_argument("--policy", action="append", help=described("policies") + "; repeatable")

@@ -23,7 +23,9 @@ rounded, a Boolean input whether it is > 0.5. Outputs (``outputs: {contract outp
 > 0.5). ``contract.as_command`` judges the request (finite, within bounds), not this module.
 
 The FMU is extracted once per instance into its own temporary folder, nowhere else; ``close()`` (or leaving a
-``with`` block, or the instance being collected) frees the FMU and removes the folder.
+``with`` block, or the instance being collected) frees the FMU and removes the folder. An instance a call
+of which returned Fatal is not freed (FMI forbids any further call; with pythonfmu one crashes the interpreter):
+it stays in memory until the process ends, with a warning.
 """
 
 from __future__ import annotations
@@ -182,23 +184,61 @@ class _Output:
     kind: str
 
 
+# FMI status codes (the same in FMI 2.0 and 3.0): after a call returned Error, the FMU may only be freed (or
+# reset); after Fatal, no function of it may be called at all, not even freeInstance.
+FMI_ERROR = 3
+FMI_FATAL = 4
+
+# Instances given up after a Fatal status: never freed, kept here with their fmpy objects (the ctypes callbacks
+# an FMI 3.0 instance was given live on them), so that nothing the library still holds is ever collected.
+_ABANDONED: list[Any] = []
+
+
+def _status(err: BaseException) -> int | None:
+    """The FMI status of a failed call (fmpy's FMICallException), None when it was no FMI status."""
+    status = getattr(err, "status", None)
+    return status if isinstance(status, int) else None
+
+
 class _Resources:
-    """The extracted folder and the live FMU instance: released by ``FmuFunction.close`` or its finalizer."""
+    """The extracted folder and the live FMU instance: released by ``FmuFunction.close`` or its finalizer.
+
+    ``status`` is the worst FMI status a call on the live instance returned (0 while none failed): freeing
+    obeys it. Calling into an FMU after a Fatal status is undefined behaviour, and a real crash with
+    pythonfmu: when the Python code raises, its C++ wrapper drops its references to the slave object, its class
+    and its log queue (without forgetting them) and returns Fatal; a later fmi2Terminate then calls a method
+    of the freed slave and fmi2FreeInstance drops the references a second time, and the interpreter dies at a
+    later garbage collection."""
 
     def __init__(self) -> None:
         self.folder: Path | None = None
         self.slave: Any = None
         self.initialized = False
+        self.status = 0
+
+    def failed(self, err: BaseException) -> None:
+        """Note the FMI status of a failed call on the live instance (for ``free_slave``)."""
+        status = _status(err)
+        if status is not None:
+            self.status = max(self.status, status)
 
     def free_slave(self) -> None:
-        slave, initialized, self.slave, self.initialized = self.slave, self.initialized, None, False
+        slave, initialized, status = self.slave, self.initialized, self.status
+        self.slave, self.initialized, self.status = None, False, 0
         if slave is None:
             return
+        if status >= FMI_FATAL:  # nothing may be called: give the instance up, keep what it may reference
+            log.warning("fmu %s: a call returned Fatal; the instance is left unfreed", slave.modelIdentifier)
+            _ABANDONED.append(slave)
+            return
         try:
-            if initialized:
+            if initialized and status < FMI_ERROR:  # after Error only freeInstance (or reset) is allowed
                 slave.terminate()
         except Exception as err:  # noqa: BLE001  (a failing FMU must not keep the rest from being freed)
             log.warning("fmu %s: terminate failed: %s", slave.modelIdentifier, err)
+            if (_status(err) or 0) >= FMI_FATAL:
+                _ABANDONED.append(slave)
+                return
         try:
             # the instance only, the library stays loaded: fmpy's freeInstance also unloads it, and objects a
             # library that runs Python (pythonfmu) made would then crash the interpreter when collected later
@@ -376,6 +416,7 @@ class FmuFunction:
             for accessor, reference, value in params:
                 getattr(slave, f"set{accessor}")([reference], [value])
         except Exception as err:  # noqa: BLE001
+            res.failed(err)
             raise FunctionError(f"{self._where}: setting its parameters failed: {err}") from None
         self._tick = float(spec.tick_s)
         self._time = None
@@ -432,6 +473,7 @@ class FmuFunction:
         except FunctionError:
             raise
         except Exception as err:  # noqa: BLE001  (fmpy's FMICallException and the like)
+            res.failed(err)
             raise FunctionError(f"{self._where}: {call} at t={t:.3f} s failed: {err}") from None
         return Command(float(values["acceleration"]), self._flag(values, "fcw"), self._flag(values, "braking"))
 

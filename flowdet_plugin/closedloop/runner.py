@@ -36,6 +36,7 @@ from flowdet_plugin.closedloop.measurements import MeasurementNoise, box_objects
 from flowdet_plugin.closedloop.reference import ReferenceConfig
 from flowdet_plugin.closedloop.tracking import nearest_in_path
 from flowdet_plugin.envs.scenario_env import ScenarioEnv
+from flowdet_plugin.runs.user_detector import DetectorCost
 from flowdet_plugin.scoring.records import scored_frame
 from flowdet_plugin.scoring.run_summary import summarise
 from flowdet_plugin.scoring.timely import add_timely_scores
@@ -89,6 +90,10 @@ class ClosedLoopConfig(BaseModel):
     detector: str | None = Field(
         default=None,
         description="a user's detector in place of ODN's network (a .onnx model or FILE.py:Class, detectors/user.py)",
+    )
+    detector_cost: DetectorCost = Field(
+        default="measured",
+        description="a user's detector's latencies: measured against ours at first use, or ours (to compare boxes)",
     )
     noise: MeasurementNoise = Field(
         default_factory=MeasurementNoise, description="the pixel errors a box's position is assumed to carry"
@@ -201,6 +206,7 @@ def _drive(
         platform=cfg.platform,
         actions=actions,
         detector=cfg.detector,
+        detector_cost=cfg.detector_cost,
     )
     detector = cfg.perception in ("detections", "ground_truth_delayed")
     pending = DelayedResults()

@@ -18,7 +18,8 @@
   look one second ahead as recorded clips do;
 - ``detector``: a user's detector in place of ODN's network (a ``.onnx`` model or ``FILE.py:Class``,
   ``detectors/user.py``), its latency timed against ours at first use and cached (``runs/user_detector.py``);
-  ``env.detector`` then records its reference, digest and cost ratios.
+  ``env.detector`` then records its reference, digest and cost ratios; ``detector_cost="ours"`` keeps our
+  latencies instead (a comparison that isolates the boxes).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numpy as np
 
 from flowdet_plugin.envs.wrapper import perception_info
 from flowdet_plugin.perception.step import PerceptionStep
-from flowdet_plugin.runs.user_detector import detector_setup
+from flowdet_plugin.runs.user_detector import DetectorCost, detector_setup
 from flowdet_plugin.selection.action_sets import DEFAULT_ACTION_SET
 from flowdet_plugin.selection.config import DEFAULT_POLICY, Action, default_V
 from flowdet_plugin.selection.function_value import FunctionContext
@@ -70,6 +71,7 @@ class ScenarioEnv(gym.Env):
         platform: Platform = "measured-here",
         actions: str | Sequence[Action] = DEFAULT_ACTION_SET,
         detector: str | None = None,
+        detector_cost: DetectorCost = "measured",
     ) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
@@ -87,6 +89,7 @@ class ScenarioEnv(gym.Env):
             platform=platform,
             actions=actions if isinstance(actions, str) else list(actions),
             device=device,
+            detector_cost=detector_cost,
         )  # default scale: follows the camera fps
         selection, profile, self.operating_point = setup.selection, setup.profile, setup.point
         if self.operating_point.warning:

@@ -113,6 +113,7 @@ def suite_tasks(
     seeds: list[int] | None = None,
     functions: list[str] | None = None,
     detector: str | None = None,
+    detector_cost: str = "measured",
     actions: str = DEFAULT_ACTION_SET,
     scheduler: str = DEFAULT_SCHEDULER,
     platform: str = "measured-here",
@@ -142,6 +143,7 @@ def suite_tasks(
             "seed": seed,
             **options,
             "detector": detector_digest,
+            **({"detector_cost": detector_cost} if detector_digest is not None else {}),
             "spec": task_spec(case, function, source.spec.actuator),
             "locations": {"function": location, "detector": detector_location},
         }

@@ -52,6 +52,7 @@ def closed_loop_config(params: dict, *, render_process: bool = True) -> ClosedLo
         actuator=ActuatorConfig.model_validate(params["spec"]["actuator"]),
         perception=perception,
         detector=task_detector(params),
+        detector_cost=params.get("detector_cost", "measured"),
         render_process=render_process,
     )
 

@@ -23,6 +23,7 @@ import sys
 import time
 from importlib import metadata
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -150,6 +151,9 @@ def _calibrate(
     }
 
 
+DetectorCost = Literal["measured", "ours"]
+
+
 def detector_setup(
     fps: float,
     *,
@@ -159,16 +163,18 @@ def detector_setup(
     platform: Platform = "measured-here",
     actions: str | list[Action] = "paper",
     device: str | None = None,
+    detector_cost: DetectorCost = "measured",
 ) -> tuple[OperatingSetup, dict | None]:
     """``operating_setup`` (the same arguments) with ``detector`` (a user's detector reference; None: ours) in place
-    of ODN's network, each action's cost calibrated for it; and what a run records of it (None without one): the
-    reference, its digest and the cost ratios."""
+    of ODN's network, each action's cost calibrated for it (``detector_cost`` ``measured``), or ours kept
+    (``ours``: the same latencies, so a comparison with ours isolates what the boxes change); and what a run
+    records of it (None without one): the reference, its digest and the cost ratios."""
     if detector is None:
         setup = operating_setup(fps, V=V, platform_scale=platform_scale, platform=platform, actions=actions)
         return setup, None
     ref = parse_detector_ref(detector)
     ours = action_set(actions) if isinstance(actions, str) else list(actions)
-    ratios = calibrated_ratios(ref, ours, device=device)
+    ratios = calibrated_ratios(ref, ours, device=device) if detector_cost == "measured" else {}
     setup = operating_setup(
         fps,
         V=V,

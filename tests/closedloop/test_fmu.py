@@ -183,14 +183,59 @@ def test_fmu_integer_output_is_a_flag_over_one_half(aeb_fmu):
         assert function.step(TICK, _ego(), []) == Command(0.0, False, False)
 
 
-def test_fmu_failing_step_is_a_function_error(aeb_fmu):
+def test_fmu_failing_step_is_a_function_error(aeb_fmu, caplog):
     with _open(aeb_fmu, params={"fail_after": 0.0}) as function:
         function.reset(_spec())
         function.step(0.0, _ego(), [])  # the first step spans [-tick, 0]: before fail_after
         with pytest.raises(FunctionError, match=r"^fmu AebFmu.fmu: doStep at t=0.050 s failed"):
             function.step(TICK, _ego(), [])
+        folder = function.folder
+        with caplog.at_level(logging.WARNING, logger="flowdet_plugin.closedloop.fmu"):
+            function.reset(_spec(fail_after=-1.0))  # the next run: the Fatal instance is given up, not freed
+        assert "a call returned Fatal; the instance is left unfreed" in caplog.text
+        assert function.step(0.0, _ego(), [_object(10.0, -10.0)]).braking  # a fresh instance runs
+    assert not folder.exists()
     with pytest.raises(FunctionError, match="step before reset"):
         _open(aeb_fmu).step(0.0, _ego(), [])
+
+
+FAIL_AND_COLLECT = """
+import gc, sys
+from pathlib import Path
+from flowdet_plugin.closedloop.contract import EgoMotion, FunctionError, FunctionSpec
+from flowdet_plugin.closedloop.fmu import FmuFunction
+from flowdet_plugin.closedloop.functions import FmuFunctionConfig
+
+fmu = Path(sys.argv[1])
+inputs = {"ego_speed": "ego.speed"}
+config = FmuFunctionConfig(fmu=fmu.name, inputs=inputs, outputs={"acceleration": "a_req"}, params={"fail_after": 0.0})
+ego = EgoMotion(speed=20.0, acceleration=0.0, yaw_rate=0.0, lane=1, set_speed=20.0, length=5.0, width=2.0)
+for _ in range(2):
+    with FmuFunction(config, fmu) as function:
+        function.reset(FunctionSpec(name="unit", tick_s=0.05, params={}))
+        function.step(0.0, ego, [])
+        try:
+            function.step(0.05, ego, [])
+        except FunctionError:
+            pass
+        else:
+            sys.exit("the step did not fail")
+    gc.collect()
+print("ok")
+"""
+
+
+def test_fmu_failing_step_leaves_the_interpreter_sound(aeb_fmu):
+    """A step whose Python raises, then close and a collection, under the debug allocator (``-X dev``: freed
+    memory is overwritten), in a child process. Freeing pythonfmu's instance after its Fatal status (or
+    terminating it) uses and drops objects it has already dropped: the child then dies of a segfault."""
+    done = subprocess.run(
+        [sys.executable, "-X", "dev", "-X", "faulthandler", "-c", FAIL_AND_COLLECT, str(aeb_fmu)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0 and done.stdout.strip() == "ok", (done.returncode, done.stdout, done.stderr[-3000:])
 
 
 BAD_ENTRIES = [  # (id, what the configuration changes, what the error says)
