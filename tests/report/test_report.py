@@ -322,7 +322,8 @@ def test_a_case_page_holds_its_measured_values_and_the_detection_timeline_of_its
     trace = [json.loads(line) for line in (folder / "trace.jsonl").read_text().splitlines()]
     frames = frames_of(trace, "lead")
     assert [f.true_gap_m for f in frames] == [r["closed_loop"]["scripted"][0]["gap_m"] for r in trace]
-    assert sum(len(f.arrived) for f in frames) > 0 and frames[0].estimate_m is not None  # ground truth arrives
+    assert sum(len(f.arrived) for f in frames) > 0 and frames[0].estimate_m is None  # a track needs two hits
+    assert frames[1].estimate_m is not None  # ground truth arrives at once: confirmed on the second frame
     assert target_of({"ego_kmh": 70.0, "lead_kmh": 50.0}) == "scripted[0]" and target_of(case["params"]) == "lead"
     vehicles = [{"name": "lead", "gap_m": 9.0, "lane": 0}, {"name": "scripted[0]", "gap_m": 40.0, "lane": 0}]
     cut_out = [{"t": 0.0, "closed_loop": {"scripted": vehicles, "arrived": [[0.0, None]], "estimate": None}}]
