@@ -129,4 +129,4 @@ def test_a_failing_function_fails_its_own_cases_beside_the_suites_and_a_users(tm
     trace = [json.loads(line) for line in (runs["MyAeb"] / "trace.jsonl").read_text().splitlines()]
     applied = [r["closed_loop"]["applied"] for r in trace]
     steps = [b - a for a, b in zip(applied, applied[1:])]
-    assert min(applied) >= -9.5 and min(steps) >= -9.5 / 0.4 / 15 - 1e-9  # the actuator's limit and rate
+    assert min(applied) >= -9.5 and min(steps) >= -9.5 / 0.4 / 15 - 2e-4  # the actuator's limit and rate (4 decimals)
