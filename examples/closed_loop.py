@@ -4,8 +4,8 @@
 
 Each frame is rendered, ODN or Hybrid runs on it (chosen by the policy on the compute queue), and
 the result reaches the ACC only after its queueing + processing delay.
-The ACC ranges the lead from its box (ground-plane geometry), tracks gap and closing speed and
-commands the ego's speed.
+The reference ACC ranges the lead from its box (ground-plane geometry), tracks it with a Kalman filter and
+requests an acceleration, which the ego's brake / drive actuator applies.
 Prints the scenario's criteria (no collision, time-to-collision, gap, queue, timely recall) and
 writes closed_loop.png.
 """
