@@ -98,9 +98,13 @@ def run_tasks(
 
 def calibrate_detectors(tasks: list[dict]) -> None:
     """Time each user's detector the tasks run (``params["locations"]["detector"]``) against ours here, once, before
-    any worker starts (``runs/user_detector.py``): the workers of this machine then read the cached ratios instead of
-    each timing it while the others load the cores."""
-    used = {(p["locations"]["detector"], p["actions"]) for p in tasks if p.get("detector") is not None}
+    any worker starts (``runs/user_detector.py``; not one run at our latencies, ``detector_cost`` ``ours``): the
+    workers of this machine then read the cached ratios instead of each timing it while the others load the cores."""
+    used = {
+        (p["locations"]["detector"], p["actions"])
+        for p in tasks
+        if p.get("detector") is not None and p.get("detector_cost", "measured") == "measured"
+    }
     if not used:
         return
     from flowdet_plugin.detectors.user import parse_detector_ref
