@@ -8,7 +8,7 @@ label), ``perception``, ``seed``, ``impact``, ``impact_speed_kmh``, ``speed_redu
 ``failed_first``, ``key``, ``time_s``, ``error`` (the run raised: its traceback), ``function_error`` (the
 function under test raised or answered out of contract: its one-line reason))
 and ``totals`` per function x perception condition (``protocols/scoring.totals``). A case without
-``function`` (a suite.json of before ``--function``) is the reference's (``function_of``).
+``function`` (in a suite.json whose cases name none) is the reference's (``function_of``).
 
 What failed first, for a case that is not green (or not passed) under a policy, from the same case under
 the same function and the other conditions: ``controller`` when it fails with ground truth too, ``delay``
@@ -29,7 +29,7 @@ from flowdet_plugin.protocols.scoring import FUNCTION_ERROR, UNDECIDED, totals
 from flowdet_plugin.selection.config import DEFAULT_POLICY
 from flowdet_plugin.sweep.store import RunStore
 
-DEFAULT_FUNCTION = "reference"  # the function of a case record without one (a suite.json of before --function)
+DEFAULT_FUNCTION = "reference"  # the function of a case record that names none
 SUITE_COMMAND = "test-scenarios suite"  # a suite's folder, never a scenario test's (``flowdet test-scenarios NAME``)
 SUITE_JSON = "suite.json"
 SUITE_MD = "suite.md"
@@ -157,6 +157,8 @@ def settings(suite: dict) -> dict[str, str]:
         **{f"--{k}": "default" if v is None else str(v) for k, v in options.items()},
         "--cases": " ".join(selection.get("cases") or []) or "every case",
         "--function": " ".join(selection.get("functions") or []) or "the suite's",
+        "--detector": suite.get("detector") or "ours",
+        **({"--detector-cost": suite["detector_cost"]} if suite.get("detector") else {}),
         "--perception": " ".join(selection.get("perceptions") or []),
         "--seed": " ".join(map(str, selection.get("seeds") or [])) or "the suite's",
     }
@@ -167,8 +169,8 @@ def junit_xml(suite: dict, cases: list[dict]) -> str:
     when not passed (undecided and function errors included: a function error's message is its reason), an
     error when the run raised; the function and every measured value a property, and the run's options and
     case filter the properties of each testsuite. Where more than one function ran, the testsuite's name and
-    each testcase's classname hold the function's label (``flowdet.SUITE.FUNCTION.FAMILY``); with one, the
-    names are those of before ``--function``, so a CI's test ids stay."""
+    each testcase's classname hold the function's label (``flowdet.SUITE.FUNCTION.FAMILY``); with one, they hold
+    none (``flowdet.SUITE.FAMILY``), so a CI's test ids stay the same whichever function runs."""
     suite_name = suite["name"]
     root = ET.Element("testsuites", name=f"flowdet {suite_name}")
     named = len(functions_of(cases)) > 1

@@ -212,6 +212,7 @@ def _header(source: SuiteSource, tasks: list[dict], selection: dict) -> dict:
         "functions": {t["function"]: t["spec"]["function"] for t in tasks},
         "options": {k: tasks[0][k] for k in OPTION_KEYS},
         "detector": tasks[0]["locations"]["detector"],
+        "detector_cost": tasks[0].get("detector_cost"),
         "selection": {
             "cases": selection.get("cases"),
             "perceptions": list(dict.fromkeys(t["perception"] for t in tasks)),

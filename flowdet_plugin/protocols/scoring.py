@@ -94,7 +94,7 @@ def _outcome(impact: bool, accepted: bool) -> str:
 
 def totals(cases: list[dict]) -> list[dict]:
     """Per function x perception condition (in order of appearance; a case without ``function``, from a
-    suite.json of before ``--function``, is the reference's): each family's and the suite's points, maximum,
+    suite.json whose cases name none, is the reference's): each family's and the suite's points, maximum,
     share and passes (cases that raised count 0 points and are listed as errors, cases whose function failed
     as function errors)."""
     out = []

@@ -2,7 +2,7 @@
 not pass, and each family's grid (from suite.json's data).
 
 Where more than one function ran, a ``function`` column comes first (totals, what did not pass) and each grid's
-columns are FUNCTION / PERCEPTION; with one, the text is as before ``--function`` (the settings line names it).
+columns are FUNCTION / PERCEPTION; with one, no function column (the settings line names it).
 """
 
 from __future__ import annotations
@@ -155,7 +155,7 @@ def suite_markdown(data: dict) -> str:
     if errors:
         said = "The function under test raised or answered out of contract:"
         lines += ["## Function errors", "", said, "", errors, ""]
-    lines += ["## Grids", "", GRID_LEGEND, "", FUNCTION_ERROR_LEGEND, ""]
+    lines += ["## Grids", "", GRID_LEGEND, "", *([FUNCTION_ERROR_LEGEND, ""] if errors else [])]
     for seed in dict.fromkeys(c["seed"] for c in data["cases"]):
         for family in dict.fromkeys(c["family"] for c in data["cases"]):
             where = "" if seed is None else f", seed {seed}"

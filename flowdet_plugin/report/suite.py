@@ -220,7 +220,7 @@ def cases_table(cases: list[dict], href) -> Table:
 
 def functions_tables(suite: dict, cases: list[dict]) -> list[tuple[str, Table]]:
     """Each function's configuration (suite.json's ``suite.functions``, in the selection's order), one table
-    each; a suite.json of before ``--function`` has only the suite's, the reference."""
+    each; a suite.json whose cases name no function has only the reference."""
     configs = suite.get("functions") or {}
     order = [*((suite.get("selection") or {}).get("functions") or []), *configs, *functions_of(cases)]
     tables = []
