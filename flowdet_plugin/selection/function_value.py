@@ -4,8 +4,8 @@ The function (ACC, AEB) needs two things of perception, and which one counts dep
 
 - **range**: it must see a stopped vehicle early enough to warn and brake. The need is
   d = v * LOOKAHEAD_S + MARGIN_M [m] at the current speed v [m/s]: the function warns at a time to
-  collision of 2.6 s (``closedloop/aeb.py``) and a box-based track needs about 2 s of results to
-  settle (confirmation ticks, the rate's filter), so it must see the vehicle some 4.5 s before it
+  collision of 2.6 s (``closedloop/reference.py``) and a box-based track needs about 2 s of results to
+  settle (confirmation ticks, the Kalman filter's rate), so it must see the vehicle some 4.5 s before it
   reaches it. With a tracked lead the need is to range the lead well, d = GAP_FACTOR * (gap +
   MARGIN_M), no farther than the first need (nothing beyond the lead can be seen): the box-based
   range's error grows with the square of the distance over the box's size in pixels, so a lead is
