@@ -9,7 +9,7 @@ from highway_env.road.road import Road
 
 from scenarios.catalogue import load_scenario
 from scenarios.fast_road import FastRoad
-from scenarios.simulation import ScenarioSimulation
+from scenarios.simulation import EgoControl, ScenarioSimulation
 
 
 def _road_with(placed: list[tuple[int, float, float]]):
@@ -36,7 +36,7 @@ def test_the_fast_road_and_dynamics_only_ticks_leave_the_world_as_highway_env_do
     plain.core.road.__class__ = Road  # highway-env's neighbour search and collision checks
     for _ in range(ticks):
         for sim in (fast, plain):
-            sim.step(30.0 if ram else None)
+            sim.step(EgoControl(target_speed=30.0) if ram else None)
         assert fast.snapshot() == plain.snapshot()
         assert [v.crashed for v in fast.core.road.vehicles] == [v.crashed for v in plain.core.road.vehicles]
         assert all(
