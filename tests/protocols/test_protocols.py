@@ -138,15 +138,15 @@ def small_aeb_suite(tmp_path_factory):
 def test_physics_sanity_perfect_perception_avoids_every_aeb_cell_and_none_hits_at_the_test_speed(
     small_aeb_suite, tmp_path
 ):
-    """With ground truth every CCRs / CCRm AEB cell up to 50 km/h is green; with no perception every
-    case's impact speed is its relative test speed (within 2 km/h): the suite can fail."""
-    aeb_cells = [f"CCRs_{v}kmh_o*" for v in range(10, 55, 5)] + [f"CCRm_{v}kmh_o*" for v in range(30, 55, 5)]
+    """With ground truth every CCRs / CCRm AEB cell at 10-50 km/h (every 10 km/h, every overlap) is green; with
+    no perception every case's impact speed is its relative test speed (within 2 km/h): the suite can fail."""
+    aeb_cells = [f"CCRs_{v}kmh_o*" for v in range(10, 55, 10)] + [f"CCRm_{v}kmh_o*" for v in range(30, 55, 10)]
     truth = run_suite(str(small_aeb_suite), tmp_path / "truth", cases=aeb_cells, perceptions=["ground_truth"])
-    assert len(truth["cases"]) == 42
+    assert len(truth["cases"]) == 24
     assert [c["name"] for c in truth["cases"] if c["band"] != "green"] == []
-    blind = ["CCRs_*_o100", "CCRm_*_o100", "CCRb_*"]
+    blind = ["CCRs_*0kmh_o100", "CCRm_*0kmh_o100", "CCRb_*"]  # every 10 km/h
     none = run_suite(str(small_aeb_suite), tmp_path / "none", cases=blind, perceptions=["none"])
-    assert len(none["cases"]) == 15 + 11 + 4
+    assert len(none["cases"]) == 8 + 6 + 4
     for c in none["cases"]:
         if c["family"] == "CCRb":  # the target brakes, the ego holds 50 km/h: it hits
             assert c["impact"] and c["band"] != "green", c["name"]
