@@ -43,7 +43,6 @@ class FunctionHost:
         self.tracker = Tracker(tracker)
         self.step_ms: list[float] = []  # [ms] each step's wall time
         self.lead: DetectedObject | None = None  # the nearest track in the ego's lane at the last tick
-        self._speed_at: dict[float, float] = {}  # tick time [s] -> the ego's speed [m/s]
         self._call("reset", 0.0, spec)
 
     def _call(self, method: str, t: float, *args):
@@ -66,10 +65,9 @@ class FunctionHost:
     def step(self, t: float, ego: EgoMotion, arrived: list[tuple[float, list[DetectedObject]]]) -> Command:
         """The function's command at tick ``t`` [s], given the ego and the results that arrived by then."""
         self.tracker.ego_tick(t, ego.speed)
-        self._speed_at[round(t, 6)] = ego.speed
         for t_capture, detections in sorted(arrived, key=lambda result: result[0]):
-            self.tracker.update(t_capture, detections, ego_speed=self._speed_at[round(t_capture, 6)])
-        tracks = self.tracker.tracks(t, ego_speed=ego.speed, ego_acceleration=ego.acceleration)
+            self.tracker.update(t_capture, detections)
+        tracks = self.tracker.tracks(t, ego_acceleration=ego.acceleration)
         self.lead = nearest_in_path(tracks, half_width=LANE_HALF_WIDTH)
         if self.level == "tracks":
             objects = tracks

@@ -85,7 +85,7 @@ class Tracker:
         self.config = config or TrackerConfig()
         self._tracks: list[Track] = []
         self._next_id = 0
-        self._odometer: dict[float, float] = {}  # tick time [s] (rounded) -> the bumper's travel [m]
+        self._ticks: dict[float, tuple[float, float]] = {}  # tick time [s] (rounded) -> (travel [m], speed [m/s])
         self._last: tuple[float, float, float] | None = None  # (t, travel, speed) at the last tick
         self._latest: float | None = None  # [s] the latest capture time taken
         self.stale = 0  # results dropped: older than one already taken
@@ -95,23 +95,24 @@ class Tracker:
         """The ego's speed [m/s] at tick ``t`` [s]: its travel integrates the speed of each tick over the next."""
         travel = 0.0 if self._last is None else self._last[1] + self._last[2] * (t - self._last[0])
         self._last = (t, travel, speed)
-        self._odometer[round(t, 6)] = travel
+        self._ticks[round(t, 6)] = (travel, speed)
 
-    def _travel(self, t: float) -> float:
-        found = self._odometer.get(round(t, 6))
+    def _tick(self, t: float) -> tuple[float, float]:
+        """The bumper's travel [m] and the ego's speed [m/s] at tick ``t`` [s]."""
+        found = self._ticks.get(round(t, 6))
         if found is None:
             raise ValueError(f"tracker: no ego tick at t={t} s (a measurement's capture time must be a tick's)")
         return found
 
     # --- measurements -------------------------------------------------------------------------
-    def update(self, t_capture: float, detections: list[DetectedObject], *, ego_speed: float) -> None:
-        """The detections of the frame captured at ``t_capture`` [s]; ``ego_speed`` [m/s] then (a new track's
-        speed prior)."""
+    def update(self, t_capture: float, detections: list[DetectedObject]) -> None:
+        """The detections of the frame captured at ``t_capture`` [s] (a tick's: the ego's speed then is a new
+        track's speed prior)."""
         if self._latest is not None and t_capture < self._latest - 1e-9:
             self.stale += 1  # overtaken by a later frame's result: its information is older than the tracks'
             return
         self._latest = t_capture
-        travel = self._travel(t_capture)
+        travel, ego_speed = self._tick(t_capture)
         live = self._tracks
         for track in live:
             self._predict(track, t_capture)
@@ -170,11 +171,11 @@ class Tracker:
         self._tracks = [tr for tr in self._tracks if tr.existence >= c.drop and t - tr.last_hit <= c.timeout_s]
 
     # --- output -------------------------------------------------------------------------------
-    def tracks(self, t: float, *, ego_speed: float, ego_acceleration: float) -> list[DetectedObject]:
-        """The reported tracks predicted to ``t`` [s] (no later than the ego's last tick), in the ego frame at
-        ``t``: position of the rear face, velocity and acceleration relative to the ego (its ``ego_speed``
-        [m/s] and ``ego_acceleration`` [m/s^2] now); a track older than ``timeout_s`` is not reported."""
-        travel = self._travel(t)
+    def tracks(self, t: float, *, ego_acceleration: float) -> list[DetectedObject]:
+        """The reported tracks predicted to tick ``t`` [s], in the ego frame then: position of the rear face,
+        velocity and acceleration relative to the ego (its speed at that tick and ``ego_acceleration``
+        [m/s^2]); a track older than ``timeout_s`` is not reported."""
+        travel, ego_speed = self._tick(t)
         out = []
         for track in self._tracks:
             if not track.reported or t - track.last_hit > self.config.timeout_s:

@@ -202,6 +202,13 @@ def open_user_detector(ref: DetectorRef, device: str | None = None):
     return PythonDetector(instance, f"{ref.path.name if ref.module is None else ref.module}:{ref.class_name}")
 
 
+def keyed_detector(text: str, *, argument: str | None = "detector") -> tuple[str, str]:
+    """A user's detector as a task carries it: its digest (in the run key) and its reference as it parses back
+    (the file, out of the key: ``params["locations"]["detector"]``)."""
+    ref = parse_detector_ref(text, argument=argument)
+    return detector_digest(ref), ref.spelled
+
+
 def task_detector(params: dict) -> str | None:
     """Where a sweep or suite task's user detector lies (None without one), refused when its bytes are no longer
     those its key was made with (``params["detector"]``, their digest; ``params["locations"]["detector"]``)."""

@@ -54,10 +54,9 @@ def _detector(ref: str | None) -> tuple[str | None, str | None]:
     """``--detector``: a user's detector's digest (in every run key) and its file (beside, out of the key)."""
     if ref is None:
         return None, None
-    from flowdet_plugin.detectors.user import detector_digest, parse_detector_ref
+    from flowdet_plugin.detectors.user import keyed_detector
 
-    parsed = parse_detector_ref(ref, argument="--detector")
-    return detector_digest(parsed), parsed.spelled
+    return keyed_detector(ref, argument="--detector")
 
 
 def resolve_functions(values: list[str] | None, source: SuiteSource) -> list[tuple[str, object, str | None]]:

@@ -182,12 +182,10 @@ class SweepSpec(BaseModel):
         key, where it lies (``locations``); ``{"detector": None}`` without one."""
         if self.detector is None:
             return {"detector": None}
-        from flowdet_plugin.detectors.user import detector_digest, parse_detector_ref
+        from flowdet_plugin.detectors.user import keyed_detector
 
-        return {
-            "detector": detector_digest(parse_detector_ref(self.detector)),
-            "locations": {"detector": self.detector},
-        }
+        digest, location = keyed_detector(self.detector)
+        return {"detector": digest, "locations": {"detector": location}}
 
     def function_fields(self) -> dict:
         """What each closed-loop task carries of the driving function: its configuration with its code's digest

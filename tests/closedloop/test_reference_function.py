@@ -105,7 +105,7 @@ def _track_a_braking_target(seed: int, *, frames: int = 60) -> Tracker:
             position=Vector3(position + rng.normal(0, 0.5), 0.2 + rng.normal(0, 0.1)),
             position_std=Vector3(0.5, 0.1),
         )
-        tracker.update(t, [seen], ego_speed=ego_speed)
+        tracker.update(t, [seen])
     return tracker
 
 
@@ -113,7 +113,7 @@ def test_the_tracker_estimates_speed_and_deceleration_from_noisy_ranges():
     t_end = 59 / 15
     errors = []
     for seed in range(5):
-        (track,) = _track_a_braking_target(seed).tracks(t_end, ego_speed=20.0, ego_acceleration=0.0)
+        (track,) = _track_a_braking_target(seed).tracks(t_end, ego_acceleration=0.0)
         assert track.existence_probability > 0.9
         errors.append((track.velocity.x - (15.0 - 3.0 * (t_end - 1.0) - 20.0), track.acceleration.x + 3.0))
     bias = np.abs(np.mean(errors, axis=0))
@@ -124,8 +124,8 @@ def test_the_tracker_drops_a_track_seen_no_more():
     tracker, dt = _track_a_braking_target(0), 1 / 15
     for k in range(60, 80):  # nothing seen for 1.3 s
         tracker.ego_tick(k * dt, 20.0)
-        tracker.update(k * dt, [], ego_speed=20.0)
-    assert tracker.tracks(79 * dt, ego_speed=20.0, ego_acceleration=0.0) == []
+        tracker.update(k * dt, [])
+    assert tracker.tracks(79 * dt, ego_acceleration=0.0) == []
 
 
 def _ego(speed: float, set_speed: float | None = None) -> EgoMotion:
