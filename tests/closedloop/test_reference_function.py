@@ -182,3 +182,35 @@ def test_the_reference_acc_follows_the_idm():
     function = ReferenceFunction(ReferenceConfig())
     function.reset(FunctionSpec(name="test", tick_s=1 / 15))
     assert function.step(0.0, _ego(25.0), [_track(15.0, 10.0)]).acceleration == -acc.max_deceleration
+
+
+def test_a_result_overtaken_by_a_later_frames_is_dropped_not_a_new_track():
+    tracker = _track_a_braking_target(0, frames=30)
+    t_late = 29 / 15
+    seen = tracker.tracks(t_late, ego_acceleration=0.0)
+    old = DetectedObject(
+        id=0,
+        existence_probability=1.0,
+        measurement_time=28 / 15,
+        position=Vector3(seen[0].position.x + 1.0, 0.2),
+        position_std=Vector3(0.5, 0.1),
+    )
+    tracker.update(28 / 15, [old])  # captured before the last result taken: a slower action's, arriving late
+    assert tracker.stale == 1 and [o.id for o in tracker.tracks(t_late, ego_acceleration=0.0)] == [seen[0].id]
+
+
+def test_the_host_takes_the_results_of_a_tick_in_capture_order():
+    from flowdet_plugin.closedloop.host import FunctionHost
+
+    host = FunctionHost(ReferenceFunction(ReferenceConfig()), level="tracks", spec=FunctionSpec(name="t", tick_s=0.1))
+    for k in range(3):
+        host.step(k * 0.1, _ego(20.0), [])
+    at = lambda t, x: (t, [_detection(t, x)])  # noqa: E731
+    host.step(0.3, _ego(20.0), [at(0.2, 40.0), at(0.1, 42.0)])  # Hybrid's frame 1 after ODN's frame 2
+    assert host.tracker.stale == 0 and len(host.tracker._tracks) == 1
+
+
+def _detection(t: float, x: float) -> DetectedObject:
+    return DetectedObject(
+        id=0, existence_probability=1.0, measurement_time=t, position=Vector3(x, 0.0), position_std=Vector3(0.5, 0.1)
+    )
