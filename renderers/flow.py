@@ -34,16 +34,20 @@ def rigid_flow(
     camera_b: CameraModel,
     poses_a: dict[int, np.ndarray],
     poses_b: dict[int, np.ndarray],
+    step: int = 1,
 ) -> np.ndarray:
     """Flow A -> B [px], HxWx2 float32 (u, v). NaN where undefined: the point's vehicle no longer
-    exists in B, or the point ends behind camera B.
+    exists in B, or the point ends behind camera B. ``step`` > 1: the flow of every ``step``-th pixel in each
+    direction only (pixels (step i, step j)), ceil(H / step) x ceil(W / step).
 
     Each pixel's point goes from camera A to camera B in one 4x4 transform: the static world's
     (B's world-to-camera after A's camera-to-world), or that composed with its vehicle's motion.
     """
+    full_h, full_w = depth.shape
+    depth, instance_ids = depth[::step, ::step], instance_ids[::step, ::step]
     h, w = depth.shape
-    u = np.arange(w, dtype=np.float64) + 0.5
-    v = (np.arange(h, dtype=np.float64) + 0.5)[:, None]
+    u = np.arange(0, full_w, step, dtype=np.float64) + 0.5
+    v = (np.arange(0, full_h, step, dtype=np.float64) + 0.5)[:, None]
     rx, ry = (u - camera_a.cx) / camera_a.fx, (v - camera_a.cy) / camera_a.fy
     finite = np.isfinite(depth)
     z = np.where(finite, depth, 1.0).astype(np.float64)

@@ -1,14 +1,21 @@
 """Camera sensor effects applied to a rendered image: motion blur, exposure, noise.
 
-Ground truth (boxes, depth, flow) is computed on the clean geometry and is not affected.
+Ground truth (boxes, depth, flow) is computed on the clean geometry and is not affected. The noise is
+independent per pixel, channel and frame: each value is one of ``NOISE_LEVELS`` equally likely Gaussian
+quantiles (the inverse CDF at (i + 0.5) / NOISE_LEVELS, so |z| <= 4.3), picked by a uniform 16-bit draw, a
+third of the cost of a Gaussian draw per value.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import cv2
 import numpy as np
+from scipy.special import ndtri
+
+NOISE_LEVELS = 65536  # Gaussian quantiles a noise value is drawn from (one uniform uint16 each)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,33 +48,37 @@ class SensorEffects:
         ``backward_flow`` (HxWx2 [px], this frame -> previous frame) drives motion blur: each pixel
         averages the image along the path its scene point travelled during the exposure.
         """
-        image = rgb.astype(np.float32)
         if self.blur_shutter > 0.0 and backward_flow is not None:
-            image = self._blur(image, backward_flow)
+            image = self._blur(rgb, backward_flow)
+        else:
+            image = rgb.astype(np.float32)
         gain = self.exposure_gain(t)
         if gain != 1.0:
             image *= gain
         if self.noise_sigma > 0.0:
-            # the draws of rng.normal(0, sigma) (0 + sigma z), rounded to float32 as before, without a float64 copy
-            noise = np.empty(image.shape, dtype=np.float32)
-            np.multiply(rng.standard_normal(image.shape), self.noise_sigma, out=noise, casting="same_kind")
-            image += noise
+            image += self._noise_levels[rng.integers(0, NOISE_LEVELS, image.shape, dtype=np.uint16)]
         image += 0.5
         np.clip(image, 0, 255, out=image)
         return image.astype(np.uint8)
 
-    def _blur(self, image: np.ndarray, backward_flow: np.ndarray) -> np.ndarray:
-        """Mean of ``blur_samples`` samples along each pixel's motion; the sample at offset 0 is the image itself
-        (a remap at integer coordinates returns each pixel unchanged, so it is not redone)."""
+    @cached_property
+    def _noise_levels(self) -> np.ndarray:
+        """The ``NOISE_LEVELS`` Gaussian quantiles times ``noise_sigma`` [8-bit levels], float32."""
+        quantiles = ndtri((np.arange(NOISE_LEVELS, dtype=np.float64) + 0.5) / NOISE_LEVELS)
+        return (quantiles * self.noise_sigma).astype(np.float32)
+
+    def _blur(self, rgb: np.ndarray, backward_flow: np.ndarray) -> np.ndarray:
+        """Mean of ``blur_samples`` samples of the uint8 ``rgb`` along each pixel's motion, float32; the sample at
+        offset 0 is the image itself. Each sample is OpenCV's fixed-point bilinear remap of 8-bit pixels at
+        positions rounded to 1/32 px (``convertMaps``: an exact scaling, then one rounding to even): integer
+        arithmetic, the same bytes with any vector unit (a remap of float pixels, or from float maps, is not)."""
         flow = np.nan_to_num(backward_flow, nan=0.0)
-        h, w = image.shape[:2]
+        h, w = rgb.shape[:2]
         gx = np.arange(w, dtype=np.float32)[None, :]
         gy = np.arange(h, dtype=np.float32)[:, None]
-        acc = np.zeros_like(image)
-        for s in np.linspace(0.0, self.blur_shutter, self.blur_samples, dtype=np.float32):
-            if s == 0.0:
-                acc += image
-                continue
-            mx, my = gx + s * flow[..., 0], gy + s * flow[..., 1]
-            acc += cv2.remap(image, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return acc / self.blur_samples
+        fx, fy = np.ascontiguousarray(flow[..., 0]), np.ascontiguousarray(flow[..., 1])
+        acc = rgb.astype(np.uint16)
+        for s in np.linspace(0.0, self.blur_shutter, self.blur_samples, dtype=np.float32)[1:]:
+            positions, fractions = cv2.convertMaps(gx + s * fx, gy + s * fy, cv2.CV_16SC2)  # rounded to 1/32 px
+            acc += cv2.remap(rgb, positions, fractions, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return acc.astype(np.float32) / np.float32(self.blur_samples)

@@ -6,7 +6,7 @@ function that adds its parser; this module assembles the parser (``build_parser`
   seed ranges, the values a user gave;
 - ``scenarios``: ``scenarios`` (the catalogue and suites);
 - ``data``: ``render`` (a labelled clip) and ``dataset`` (COCO + YOLO data);
-- ``detectors``: ``train-detector``, ``eval-detector`` and ``export-onnx``;
+- ``detectors``: ``train-detector``, ``calibrate-detector``, ``eval-detector`` and ``export-onnx``;
 - ``runs``: ``run`` (the main job) and ``compare`` (every policy on the same frames);
 - ``policy``: ``train-policy`` (the REINFORCE baseline);
 - ``sweeps``: ``sweep`` and ``test-scenarios`` (closed-loop criteria and protocol suites, JUnit);
@@ -26,7 +26,12 @@ from pydantic import ValidationError
 
 from flowdet_plugin.cli.common import HelpFormatter
 from flowdet_plugin.cli.data import _add_dataset, _add_render
-from flowdet_plugin.cli.detectors import _add_eval_detector, _add_export_onnx, _add_train_detector
+from flowdet_plugin.cli.detectors import (
+    _add_calibrate_detector,
+    _add_eval_detector,
+    _add_export_onnx,
+    _add_train_detector,
+)
 from flowdet_plugin.cli.experiments import _add_experiment
 from flowdet_plugin.cli.policy import _add_train_policy
 from flowdet_plugin.cli.report import _add_report
@@ -64,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_render(sub)
     _add_dataset(sub)
     _add_train_detector(sub)
+    _add_calibrate_detector(sub)
     _add_eval_detector(sub)
     _add_export_onnx(sub)
     shared = _run_options()

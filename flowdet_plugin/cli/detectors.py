@@ -1,4 +1,4 @@
-"""``flowdet train-detector``, ``eval-detector`` and ``export-onnx``."""
+"""``flowdet train-detector``, ``calibrate-detector``, ``eval-detector`` and ``export-onnx``."""
 
 from __future__ import annotations
 
@@ -77,7 +77,7 @@ def _cmd_eval_detector(args: argparse.Namespace) -> int:
     cfg = EvalConfig(**_given_fields(args, EvalConfig))
     out = Path(args.out)
     check_output_dir(out, args.overwrite)
-    model = open_detector(cfg.model, cfg.device)
+    model = open_detector(cfg.model, cfg.device, numerics=cfg.numerics)
     sizes = [parse_camera_size(size) for size in cfg.input_sizes] if cfg.input_sizes else [None]
     detectors = [model.at_input_size(size) for size in sizes]
     specs = [load_scenario(name) for name in cfg.scenarios]
@@ -120,6 +120,7 @@ def _add_eval_detector(sub) -> None:
         "--range-seeds", type=_parse_seeds, help=_described("range_seeds", EvalConfig) + "; 'A:B' or 'A,B'"
     )
     evaluate.add_argument("--device", help=described("device"))
+    evaluate.add_argument("--numerics", choices=("exact", "native"), help=described("numerics"))
     evaluate.add_argument(
         "--out",
         required=True,
@@ -171,3 +172,26 @@ def _add_export_onnx(sub) -> None:
         help="replace a model flowdet exported (its ONNX metadata holds written_by=flowdet) and its layout file",
     )
     export.set_defaults(func=_cmd_export_onnx)
+
+
+def _cmd_calibrate_detector(args: argparse.Namespace) -> int:
+    from flowdet_plugin.detectors.model import weights_path
+    from flowdet_plugin.training.integer_calibration import calibrate_weights
+
+    integer = calibrate_weights(weights_path(args.model), Path(args.out), Path(args.cache), workers=args.workers)
+    levels = ", ".join(f"{k} {v:.3g}" for k, v in list(integer["ranges"].items())[:3])
+    print(f"wrote {args.out}: integer ranges of {len(integer['ranges'])} convolutions ({levels}, ...)")
+    return 0
+
+
+def _add_calibrate_detector(sub) -> None:
+    """``flowdet calibrate-detector`` and its options."""
+    calibrate = sub.add_parser(
+        "calibrate-detector",
+        help="copy a weights file with the integer ranges its exact numerics need, calibrated on training images",
+    )
+    calibrate.add_argument("--model", default="tiny", help="tiny, complex or a .safetensors file")
+    calibrate.add_argument("--out", required=True, help="the new .safetensors file (must not exist)")
+    calibrate.add_argument("--cache", default="runs/cache/detector_data", help="rendered-data cache directory")
+    calibrate.add_argument("--workers", type=int, default=0, help="render processes (default: one per core)")
+    calibrate.set_defaults(func=_cmd_calibrate_detector)

@@ -7,6 +7,7 @@
     dets = det.decode(grids, 0.5)          # or one (rows, cols) threshold map per grid
 
 - ``registry``: ``open_detector`` by name or file; ``model``: image in, grids or Detections out;
+- ``integer``: the integer network of exact numerics (every sum exact in float32: the same bytes on any CPU);
 - ``architectures``: the two registered designs; ``network``: their torch networks; ``weights``:
   safetensors with architecture, layout and training record;
 - ``layout``: the declared output layout; ``dense``: decoding (threshold, then NMS);

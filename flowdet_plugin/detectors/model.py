@@ -22,6 +22,7 @@ from torch import nn
 
 from flowdet_plugin.common.processes import native_threads
 from flowdet_plugin.detectors.dense import NMS_IOU, DenseGrid, Thresholds, decode, decode_raw
+from flowdet_plugin.detectors.integer import integer_network
 from flowdet_plugin.detectors.layout import DenseLayout
 from flowdet_plugin.detectors.network import GridDetector
 from flowdet_plugin.detectors.weights import WeightsError, load_network
@@ -110,14 +111,14 @@ def fuse_batchnorm(net: nn.Module) -> nn.Module:
 class TorchDetector(GridModel):
     """One of our trained networks (``GridDetector``), on CPU or CUDA.
 
-    ``numerics``: ``exact`` (the default on the CPU) computes in float64 and returns the outputs rounded
-    to float32. float32 convolutions sum in an order set by the thread count and the CPU's vector
-    width (outputs differ by up to ~4e-6 between 1 and 2 threads on an AVX-512 CPU); float64 sums
-    differ by ~1e-15, far below float32's last digit, so the rounded outputs are the same bytes on
-    any x86 CPU at any thread count, ~2.7x slower than float32 on the CPU. ``native`` is the float32 network as
-    deployed: what a latency measurement should time; its outputs belong to the CPU and thread count
-    that made them. On CUDA the network runs in float32 either way. Every forward pass runs with
-    ``INFERENCE_THREADS`` torch and OpenCV threads, restored after.
+    ``numerics``: ``exact`` (the default on the CPU) runs the integer network of ``integer.py``: 8-bit
+    weights, inputs quantized to the levels of each layer's calibrated range (``record["integer_ranges"]``),
+    every convolution's sum an integer below 2^24 and so exact in float32, the same bytes on any CPU at any
+    thread count. ``native`` is the float32 network as deployed: what a latency measurement should time; its
+    outputs belong to the CPU and thread count that made them (float32 sums in an order set by both). On CUDA
+    the network runs in float32 either way. Every forward pass runs with ``INFERENCE_THREADS`` torch and OpenCV
+    threads, restored after. ``net`` is the float32 network (BatchNorm folded) whatever the numerics;
+    ``computed`` the module a forward pass runs (the integer network under exact numerics, else ``net``).
     """
 
     def __init__(
@@ -135,19 +136,26 @@ class TorchDetector(GridModel):
         self.layout = net.layout
         self.record = record or {}
         self.device = torch.device(device)
-        self.dtype = torch.float64 if numerics == "exact" and self.device.type == "cpu" else torch.float32
-        self.numerics: Numerics = "exact" if self.dtype == torch.float64 else "native"
-        self.net = fuse_batchnorm(net).to(self.device, self.dtype).to(memory_format=torch.channels_last)
+        self.numerics: Numerics = "exact" if numerics == "exact" and self.device.type == "cpu" else "native"
+        self.net = fuse_batchnorm(net).to(self.device, torch.float32).to(memory_format=torch.channels_last)
+        self.computed = self.net
+        if self.numerics == "exact":
+            if "integer_ranges" not in self.record:
+                raise WeightsError(
+                    f"{name}: its weights carry no integer ranges, which exact numerics need; add them with "
+                    "`flowdet calibrate-detector --model FILE --out FILE2`, or run it with native numerics"
+                )
+            self.computed = integer_network(self.net, self.record["integer_ranges"], source=name)
 
     def to_tensor(self, batch: np.ndarray) -> torch.Tensor:
         """A (B, h, w, 3) uint8 batch as a (B, 3, h, w) tensor in [0, 1] on the device, channels-last."""
-        x = torch.from_numpy(np.ascontiguousarray(batch)).to(self.device).permute(0, 3, 1, 2).to(self.dtype).div_(255.0)
+        x = torch.from_numpy(np.ascontiguousarray(batch)).to(self.device).permute(0, 3, 1, 2).float().div_(255.0)
         return x.contiguous(memory_format=torch.channels_last)
 
     def raw_outputs(self, batch: np.ndarray) -> list[np.ndarray]:
         """The network's raw grids as float32 arrays (``GridModel.raw_outputs``)."""
         with native_threads(INFERENCE_THREADS), torch.inference_mode():
-            return [o.float().cpu().numpy() for o in self.net(self.to_tensor(batch))]
+            return [o.float().cpu().numpy() for o in self.computed(self.to_tensor(batch))]
 
 
 def weights_path(name_or_path: str | Path) -> Path:

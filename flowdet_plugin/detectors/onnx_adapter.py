@@ -163,11 +163,13 @@ def _quiet_exporter() -> Iterator[None]:
 
 def export_onnx(detector: TorchDetector, path: Path, opset: int = 18) -> Path:
     """Export one of our detectors to ``path`` (+ its ``.layout.json``), marked as flowdet's by a
-    ``WRITER_KEY`` metadata entry; returns the model path."""
+    ``WRITER_KEY`` metadata entry; returns the model path. The graph is the float32 network as deployed, whatever
+    the detector's numerics (a runtime's graph optimisations fold constants into convolutions, so an exported
+    integer network would not stay exact)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     layout = detector.layout
-    net = copy.deepcopy(detector.net).cpu().float().eval()  # the float32 network as deployed, whatever its numerics
+    net = copy.deepcopy(detector.net).cpu().float().eval()
     dummy = torch.zeros(1, 3, layout.input_height, layout.input_width)
     names = [f"grid_s{g.stride}" for g in layout.grids]
     with _quiet_exporter():

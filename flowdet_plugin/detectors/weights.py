@@ -30,8 +30,9 @@ class WeightsError(ValueError):
     """A weights file that cannot be used; the message names the file."""
 
 
-def save_weights(path: Path, net: GridDetector, training: dict) -> None:
-    """Write ``net``'s tensors and its arch/layout/training record to ``path`` (atomically)."""
+def save_weights(path: Path, net: GridDetector, training: dict, *, integer: dict | None = None) -> None:
+    """Write ``net``'s tensors and its arch/layout/training record to ``path`` (atomically); ``integer``: the
+    calibration of its exact numerics (``ranges`` per convolution and how they were found, ``detectors/integer.py``)."""
     state = {
         k: (v.half() if v.is_floating_point() else v).detach().cpu().contiguous() for k, v in net.state_dict().items()
     }
@@ -40,6 +41,7 @@ def save_weights(path: Path, net: GridDetector, training: dict) -> None:
         "arch": net.arch.model_dump(mode="json"),
         "layout": net.layout.model_dump(mode="json"),
         "training": training,
+        **({"integer_ranges": integer["ranges"], "integer_calibration": integer["calibration"]} if integer else {}),
         DIGEST_KEY: tensor_digest(state),
     }  # one metadata entry: safetensors writes several in no fixed order
     path = Path(path)

@@ -20,6 +20,11 @@ from renderers.sensor_effects import SensorEffects
 from scenarios.simulation import ScenarioSimulation
 from scenarios.spec import ScenarioSpec
 
+# Motion blur follows the ground-truth flow of every 2nd pixel each way (a quarter of the points), each held over
+# its 2x2 block: blur smears a pixel over its motion, and a half-pixel shift of where a vehicle's motion starts
+# moves nothing a detector sees. The forward flow a Frame carries is every pixel's.
+BLUR_FLOW_STEP = 2
+
 
 def camera_rig(spec: ScenarioSpec) -> CameraRig:
     """The renderer's camera rig from the scenario's camera section."""
@@ -60,16 +65,23 @@ class FrameMaker:
         self.spec, self.rig, self.effects = spec, camera_rig(spec), sensor_effects(spec)
         self.floors = IgnoreFloors(spec.ground_truth.min_box_height_px, spec.ground_truth.min_visible_fraction)
 
-    def flow_between(self, out, snap: SimSnapshot, other: SimSnapshot) -> np.ndarray:
-        """Ground-truth flow [px] of the rendered ``out`` (state ``snap``) towards state ``other``."""
-        return rigid_flow(
+    def flow_between(self, out, snap: SimSnapshot, other: SimSnapshot, *, step: int = 1) -> np.ndarray:
+        """Ground-truth flow [px] of the rendered ``out`` (state ``snap``) towards state ``other``; ``step`` > 1: of
+        every ``step``-th pixel each way, each value held over its ``step`` x ``step`` block (the flow that drives
+        motion blur)."""
+        flow = rigid_flow(
             out.depth,
             out.instance_ids,
             out.camera,
             camera_b=self.rig.camera_model(other.ego),
             poses_a=vehicle_poses(snap.vehicles),
             poses_b=vehicle_poses(other.vehicles),
+            step=step,
         )
+        if step == 1:
+            return flow
+        h, w = out.depth.shape
+        return np.repeat(np.repeat(flow, step, axis=0), step, axis=1)[:h, :w]
 
     @staticmethod
     def render(renderer, sim: ScenarioSimulation, snap: SimSnapshot) -> tuple[RenderOutput, dict]:
@@ -106,7 +118,8 @@ class FrameMaker:
             with clock("ground_truth"):
                 objects = self.ground_truth(out, snap)
         with clock("ground_truth_flow"):
-            backward = self.flow_between(out, snap, previous) if self.effects.needs_motion and previous else None
+            motion = self.effects.needs_motion and previous
+            backward = self.flow_between(out, snap, previous, step=BLUR_FLOW_STEP) if motion else None
         with clock("sensor_effects"):
             rgb = self.effects.apply(out.rgb, snap.t, rng, backward_flow=backward)
         return assemble_frame(

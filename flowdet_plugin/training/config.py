@@ -101,6 +101,11 @@ class EvalConfig(BaseModel):
         "on these held-out seeds; writes range.json",
     )
     device: str | None = Field(None, description="cpu or cuda (default: cuda when present)")
+    numerics: Literal["exact", "native"] = Field(
+        "exact",
+        description="exact: the integer network, the same on every CPU (what runs and suites use); native: the "
+        "float32 network as deployed",
+    )
 
     _seeds_held_out = field_validator("seeds", "range_seeds")(_held_out)
 

@@ -31,6 +31,7 @@ from flowdet_plugin.scoring.coco_format import CATEGORIES
 from flowdet_plugin.training.augment import AugmentConfig, augment
 from flowdet_plugin.training.config import DATA_IMAGE_SIZE, TrainConfig
 from flowdet_plugin.training.data import build_training_data
+from flowdet_plugin.training.integer_calibration import calibrate
 from flowdet_plugin.training.loss import detection_loss
 
 
@@ -208,7 +209,8 @@ def _train_into(
         cfg, labels, net=net, ema=ema, history=history, elapsed=elapsed, device=device, command=command
     )
     weights = out / f"{cfg.model}.safetensors"
-    save_weights(weights, ema.net, training)
+    integer = calibrate(ema.net.cpu(), images, source="its own training images")
+    save_weights(weights, ema.net, training, integer=integer)
     (out / "training.json").write_text(json.dumps(training, indent=2))
     return weights
 

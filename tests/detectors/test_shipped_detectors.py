@@ -57,9 +57,10 @@ def test_onnx_round_trip_gives_the_same_detections(tiny, held_out_frames, tmp_pa
     assert "[torch.onnx]" not in printed.out + printed.err and "torchvision" not in printed.err
     onnx = OnnxDetector(path)
     assert onnx.name == "tiny.onnx (ONNX)"  # its results are labelled as the exported file's, not as tiny's
+    native = load_detector("tiny", "cpu", numerics="native")  # the float32 network the graph holds
     total = 0
     for frame in held_out_frames:
-        ours, theirs = tiny.detect(frame.rgb, 0.3), onnx.detect(frame.rgb, 0.3)
+        ours, theirs = native.detect(frame.rgb, 0.3), onnx.detect(frame.rgb, 0.3)
         assert len(ours) == len(theirs)
         np.testing.assert_allclose(ours.boxes, theirs.boxes, atol=1e-2)
         np.testing.assert_allclose(ours.scores, theirs.scores, atol=1e-4)

@@ -21,13 +21,12 @@ from flowdet_plugin.selection.config import PAPER_INPUT_SIZE
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository
 
-# Our network rounded to float32 (its exact numerics) against the exported graph run in float32 by onnxruntime:
-# the two differ by float32 rounding alone, measured here (the exported-tiny test prints it with -s) up to 6e-7 in a
-# score and 6e-5 px in a box edge, IoU >= 0.99999, over 38 detections in 4 frames each of odn and hybrid. The bounds
-# leave a hundredfold margin for another CPU's vector width (float32 sums in another order): 1e-4 in a score (the
-# ONNX round trip's bound in test_shipped_detectors.py) and IoU >= 0.999 (a 0.01 px shift of each edge of a 40 px
-# box).
-SCORE_TOL, MIN_IOU = 1e-4, 0.999
+# Our integer network (its exact numerics) against the exported float32 graph run by onnxruntime: the two differ by
+# the integer network's quantization, measured here (the exported-tiny test prints it with -s) up to 6.5e-3 in a
+# score over 38 detections in 4 frames each of odn and hybrid, 35 of them at IoU >= 0.97; in 3 NMS kept the other of
+# two overlapping candidates (IoU 0.58) whose scores the quantization reorders. The bounds: 0.02 in a score, a
+# partner at IoU >= 0.5, and nine in ten partners at IoU >= 0.95.
+SCORE_TOL, MIN_IOU, CLOSE_IOU = 0.02, 0.5, 0.95
 C_TH = 0.5  # the run's threshold: a candidate within SCORE_TOL of it may pass in one and not the other
 
 WRAPPED_TINY = '''
@@ -275,6 +274,7 @@ def test_the_exported_tiny_as_your_detector_sees_what_ours_sees(exported, cache)
         pairs += [p for a, b in zip(ours, theirs, strict=True) for p in _paired(a, b)]
     assert len(pairs) >= 20
     iou, score, edge = zip(*pairs)
+    assert np.mean(np.array(iou) >= CLOSE_IOU) >= 0.9
     print(
         f"{len(pairs)} detections: IoU >= {min(iou):.7f}, score within {max(score):.1e}, box edges {max(edge):.1e} px"
     )
@@ -311,9 +311,9 @@ def test_flowdet_run_and_compare_take_your_detector(tmp_path, exported, cache):
     assert {a["name"]: a["detector"] for a in summary["actions"]} == {"odn": str(exported), "hybrid": str(exported)}
     assert summary["profile"]["base_ms"]["odn"] == pytest.approx(6.0 * record["cost_ratios"]["odn"], abs=1e-3)
     for a, b in zip(*((json.loads(line) for line in (d / "frames.jsonl").open()) for d in (ours, theirs))):
-        assert len(a["detections"]) == len(b["detections"])  # records round boxes to 0.01 px, scores to 1e-5
+        assert len(a["detections"]) == len(b["detections"])  # integer network vs float32 graph: SCORE_TOL's note
         for x, y in zip(a["detections"], b["detections"]):
-            assert np.allclose(x["box"], y["box"], atol=0.011) and abs(x["score"] - y["score"]) <= SCORE_TOL
+            assert np.allclose(x["box"], y["box"], atol=1.0) and abs(x["score"] - y["score"]) <= SCORE_TOL
     out = tmp_path / "compare"
     assert (
         main(["compare", *common, "--policies", "odn", "lyapunov", "--detector", str(exported), "--out", str(out)]) == 0

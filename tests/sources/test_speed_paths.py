@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 from helpers import car, snapshot
+from scipy.special import ndtri
 
 from flowdet_plugin.common.processes import native_threads
 from flowdet_plugin.runs.config import RunConfig
@@ -81,32 +82,67 @@ def test_native_threads_are_restored_and_detections_do_not_depend_on_them():
     assert all(np.array_equal(a, b) for a, b in zip(one, many))
 
 
+def _bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``image`` (float64) at the positions ``x``, ``y`` [px], bilinear, the border replicated."""
+    h, w = image.shape[:2]
+    x0, y0 = np.floor(x), np.floor(y)
+    wx, wy = (x - x0)[..., None], (y - y0)[..., None]
+    xs = [np.clip(x0 + d, 0, w - 1).astype(int) for d in (0, 1)]
+    ys = [np.clip(y0 + d, 0, h - 1).astype(int) for d in (0, 1)]
+    top = image[ys[0], xs[0]] * (1 - wx) + image[ys[0], xs[1]] * wx
+    bottom = image[ys[1], xs[0]] * (1 - wx) + image[ys[1], xs[1]] * wx
+    return top * (1 - wy) + bottom * wy
+
+
 def _direct_effects(effects: SensorEffects, rgb, t, rng, flow):
-    """The sensor model written out plainly: every blur sample remapped, noise drawn by rng.normal."""
-    image = rgb.astype(np.float32)
+    """The sensor model written out plainly in float64: every blur sample interpolated at its exact position, each
+    noise value the Gaussian quantile of its uniform draw."""
+    image = rgb.astype(np.float64)
     h, w = rgb.shape[:2]
-    gx, gy = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    gx, gy = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     flow = np.nan_to_num(flow, nan=0.0)
-    acc = np.zeros_like(image)
-    for s in np.linspace(0.0, effects.blur_shutter, effects.blur_samples, dtype=np.float32):
-        acc += cv2.remap(
-            image, gx + s * flow[..., 0], gy + s * flow[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-        )
-    image = acc / effects.blur_samples * effects.exposure_gain(t)
-    image += rng.normal(0.0, effects.noise_sigma, image.shape).astype(np.float32)
+    shutter = np.linspace(0.0, effects.blur_shutter, effects.blur_samples, dtype=np.float32)
+    image = np.mean([_bilinear(image, gx + s * flow[..., 0], gy + s * flow[..., 1]) for s in shutter], axis=0)
+    image *= effects.exposure_gain(t)
+    uniform = (rng.integers(0, 65536, image.shape, dtype=np.uint16) + 0.5) / 65536
+    image += effects.noise_sigma * ndtri(uniform)
     return np.clip(image + 0.5, 0, 255).astype(np.uint8)
 
 
-def test_sensor_effects_equal_their_direct_formula_pixel_for_pixel():
+def test_sensor_effects_follow_their_direct_formula():
+    """To within what the fast path rounds: each blur sample to 8 bits and its position to 1/32 px."""
     rng = np.random.default_rng(4)
-    rgb = rng.integers(0, 255, (48, 64, 3), dtype=np.uint8)
+    rgb = cv2.GaussianBlur(rng.integers(0, 255, (48, 64, 3), dtype=np.uint8), (0, 0), 2.0)
     flow = rng.normal(0.0, 3.0, (48, 64, 2)).astype(np.float32)
     flow[5:9, 10:20] = np.nan
     effects = SensorEffects(noise_sigma=2.5, blur_shutter=0.4, blur_samples=5, exposure_amplitude=0.1)
-    fast = effects.apply(rgb, 1.7, np.random.default_rng(9), backward_flow=flow)
-    assert np.array_equal(fast, _direct_effects(effects, rgb, 1.7, np.random.default_rng(9), flow))
+    fast = effects.apply(rgb, 1.7, np.random.default_rng(9), backward_flow=flow).astype(int)
+    direct = _direct_effects(effects, rgb, 1.7, np.random.default_rng(9), flow).astype(int)
+    assert np.abs(fast - direct).max() <= 1 and np.mean(fast != direct) < 0.2
     no_blur = dataclasses.replace(effects, blur_shutter=0.0)
-    assert not np.array_equal(no_blur.apply(rgb, 1.7, np.random.default_rng(9), backward_flow=flow), fast)
+    assert np.abs(no_blur.apply(rgb, 1.7, np.random.default_rng(9), backward_flow=flow).astype(int) - fast).max() > 3
+
+
+def test_blur_positions_are_rounded_alike_on_every_cpu():
+    """The fixed-point maps the blur remaps with are the positions times 32 rounded half to even (what numpy's rint
+    does on any CPU), ties and negative positions included."""
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-40.0, 700.0, (64, 96)).astype(np.float32)
+    y = rng.uniform(-40.0, 400.0, (64, 96)).astype(np.float32)
+    x[:8] = (np.arange(96, dtype=np.float32) - 20.0) / 64.0  # exact ties between two 1/32 steps
+    positions, fractions = cv2.convertMaps(x, y, cv2.CV_16SC2)
+    qx, qy = (np.rint(c * np.float32(32)).astype(np.int32) for c in (x, y))
+    assert np.array_equal(positions[..., 0], qx >> 5) and np.array_equal(positions[..., 1], qy >> 5)
+    assert np.array_equal(fractions, ((qy & 31) << 5 | (qx & 31)).astype(np.uint16))
+
+
+def test_sensor_noise_is_gaussian_at_its_sigma_and_new_in_every_frame():
+    effects = SensorEffects(noise_sigma=3.0)
+    grey, rng = np.full((96, 160, 3), 128, dtype=np.uint8), np.random.default_rng(2)
+    a, b = (effects.apply(grey, 0.0, rng).astype(np.float64) - 128.0 for _ in range(2))
+    assert abs(a.mean()) < 0.05 and abs(a.std() - 3.0) < 0.05  # rounding to 8 bits adds 1/12 to the variance
+    assert abs(np.corrcoef(a.ravel(), b.ravel())[0, 1]) < 0.02
+    assert abs(np.mean(np.abs(a) >= 7.0) - 0.0303) < 0.004  # the tails beyond 6.5 levels (2.17 sigma), rounded
 
 
 def _direct_flow(depth, ids, cam_a, cam_b, poses_a, poses_b, rows: slice, cols: slice):
@@ -144,6 +180,11 @@ def test_rigid_flow_equals_the_point_by_point_formula(renderer):
     assert {1, 2, 3} <= set(np.unique(ids)) and np.isinf(out.depth[rows, cols]).any()  # cars, road and sky
     assert np.isnan(sub[ids == 3]).all()  # car 3 is gone in B
     np.testing.assert_allclose(sub, direct, atol=1e-5, equal_nan=True)
+    # the blur's flow (every 2nd pixel each way) is the full flow at those pixels
+    coarse = rigid_flow(
+        out.depth, out.instance_ids, out.camera, camera_b=cam_b, poses_a=poses[0], poses_b=poses[1], step=2
+    )
+    np.testing.assert_array_equal(coarse, fast[::2, ::2])
 
 
 def test_ground_truth_left_to_the_camera_half_gives_the_same_frame(small_spec):

@@ -13,6 +13,7 @@ from flowdet_plugin.detectors.network import ArchSpec, GridDetector
 from flowdet_plugin.detectors.weights import WeightsError, save_weights
 from flowdet_plugin.sources.clip import SimulatedClip
 from flowdet_plugin.training.data import frame_labels, resize_to_input
+from flowdet_plugin.training.integer_calibration import calibrate
 from flowdet_plugin.training.loss import detection_loss
 from flowdet_plugin.training.train import fit_anchors, make_batch
 
@@ -39,14 +40,22 @@ def test_weights_round_trip_gives_identical_outputs(tmp_path):
         for v in net.state_dict().values():
             if v.is_floating_point():
                 v.copy_(v.half().float())
-    path = tmp_path / "w.safetensors"
-    save_weights(path, net, {"note": "test"})
-    loaded = load_detector(path, "cpu")
     image = (np.random.default_rng(0).random((96, 160, 3)) * 255).astype(np.uint8)
-    ours = TorchDetector(net, "orig").raw_outputs(image[None])
-    for a, b in zip(ours, loaded.raw_outputs(image[None])):
-        np.testing.assert_array_equal(a, b)
+    integer = calibrate(net, np.stack([image, image[::-1]]), source="two test images")
+    path = tmp_path / "w.safetensors"
+    save_weights(path, net, {"note": "test"}, integer=integer)
+    record = {"integer_ranges": integer["ranges"]}
+    for numerics in ("exact", "native"):
+        loaded = load_detector(path, "cpu", numerics=numerics)
+        ours = TorchDetector(net, "orig", record, numerics=numerics).raw_outputs(image[None])
+        for a, b in zip(ours, loaded.raw_outputs(image[None])):
+            np.testing.assert_array_equal(a, b)
     assert loaded.layout == SMALL and loaded.record["training"] == {"note": "test"}
+    assert loaded.record["integer_calibration"]["source"] == "two test images"
+    save_weights(tmp_path / "plain.safetensors", net, {})  # no ranges: native only, exact refused by name
+    load_detector(tmp_path / "plain.safetensors", "cpu", numerics="native")
+    with pytest.raises(WeightsError, match=r"plain: its weights carry no integer ranges.*calibrate-detector"):
+        load_detector(tmp_path / "plain.safetensors", "cpu")
 
 
 def test_missing_truncated_and_foreign_weights_are_clear_errors(tmp_path):
