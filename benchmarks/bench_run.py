@@ -1,25 +1,30 @@
-"""Speed of ``flowdet run`` and of one closed-loop scenario test, against a baseline commit in the same run.
+"""Speed of ``flowdet run`` and of one closed-loop scenario test, exact against float32-native numerics and against a
+baseline commit in the same run, and the range probe of each detector at its per-frame cost.
 
 Each configuration is run as a user runs it (a fresh ``flowdet`` process), ``--repeats`` times in
-turn; the table gives medians:
+turn; the tables give medians:
 
 - ``flowdet run stop_and_go`` (all 570 frames, every sensor effect, the video on) at 640x384 and
-  320x192: in one process (``--one-process``) and with the render process (the default); frames/s of
-  the frame loop (``summary.json``) and the command's wall time end to end;
+  320x192: exact numerics in one process (``--one-process``) and with the render process (the default), and
+  float32-native numerics (``--latency measured``: the float32 network as deployed, the time it takes charged to
+  the queue); frames/s of the frame loop (``summary.json``) and the command's wall time end to end;
+- the same runs at ``--baseline`` (the release before this work, unpacked by ``git archive`` into a temporary
+  folder, with this venv), exact and native, so the ratios compare runs on the same machine at the same time;
 - ``flowdet test-scenarios lead_brake --seed 1 --policy lyapunov`` (one closed-loop run, 22 s of
-  scenario): the run's own wall time (its sweep record) and the real-time factor;
-- the same commands at ``--baseline`` (a commit before this work, unpacked by ``git archive`` into a
-  temporary folder, with this venv), so the ratios compare runs on the same machine at the same time;
+  scenario): the run's own wall time (its sweep record) and the real-time factor, now and at the baseline;
 - the wall time per stage (ms per frame, in whichever process the stage ran: with the render process
   they overlap, so they add up to more than the wall time of a frame), and whether the render process
-  wrote the same ``frames.jsonl`` as one process, and both the same as the baseline.
+  wrote the same ``frames.jsonl`` as one process;
+- the range probe (``training/detection_range.py``, held-out seeds ``--range-seeds``) of each detector with its
+  median forward pass [ms] (one thread, a 640x384 camera frame), exact and native.
 
-    python benchmarks/bench_run.py --out benchmarks/results [--repeats 3] [--baseline b4eedfe]
+    python benchmarks/bench_run.py --out benchmarks/results [--repeats 3] [--baseline 5dddd60]
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import statistics
@@ -29,14 +34,17 @@ import tempfile
 import time
 from pathlib import Path
 
-from timing import unpack_commit, write_results
+import numpy as np
+from timing import median_ms, unpack_commit, write_results
 
 from flowdet_plugin.common.machine import StealMeter, machine_info
 
 ROOT = Path(__file__).resolve().parent.parent
 SIZES = ("640x384", "320x192")
+MODES = ("baseline exact", "baseline native", "exact, one process", "exact", "native")
 SCENARIO_S = 22.0  # lead_brake's duration [s]
 LAUNCH = "import sys; from flowdet_plugin.cli import main; sys.exit(main(sys.argv[1:]))"
+RANGE_DETECTORS = (("tiny", (480, 288)), ("tiny", (640, 384)), ("tiny", (800, 480)), ("complex", None))
 
 
 def flowdet(tree: Path, args: list[str]) -> float:
@@ -47,9 +55,11 @@ def flowdet(tree: Path, args: list[str]) -> float:
     return time.perf_counter() - start
 
 
-def run_once(tree: Path, size: str, one_process: bool, out: Path) -> dict:
+def run_once(tree: Path, size: str, mode: str, out: Path) -> dict:
     args = ["run", "stop_and_go", "--size", size, "--out", str(out), "--overwrite"]
-    wall = flowdet(tree, args + (["--one-process"] if one_process else []))
+    args += ["--one-process"] if mode.endswith("one process") else []
+    args += ["--latency", "measured"] if mode.endswith("native") else []
+    wall = flowdet(tree, args)
     summary = json.loads((out / "summary.json").read_text())
     return {"wall_s": wall, "fps": summary["frames_per_second"], "stages": summary["wall_ms_per_frame"]}
 
@@ -64,33 +74,66 @@ def median(rows: list[dict], key: str) -> float:
     return round(statistics.median(r[key] for r in rows), 2)
 
 
+def range_probes(seeds: tuple[int, ...]) -> list[dict]:
+    """Each of ``RANGE_DETECTORS``: its range probe (exact numerics) and its forward pass, exact and native [ms]."""
+    import torch
+
+    from flowdet_plugin.common.processes import native_threads
+    from flowdet_plugin.detectors.model import load_detector
+    from flowdet_plugin.training.detection_range import detection_ranges
+
+    frame = np.random.default_rng(0).integers(0, 255, (384, 640, 3), dtype=np.uint8)
+    detectors, costs = [], []
+    for name, size in RANGE_DETECTORS:
+        exact, native = (load_detector(name, "cpu", numerics=n).at_input_size(size) for n in ("exact", "native"))
+        detectors.append(exact)
+        cost = {
+            n: median_ms(lambda d=d: d.raw_outputs(d.prepare(frame)[None]), repeats=30)
+            for n, d in (("exact", exact), ("native", native))
+        }
+        net64, x64 = copy.deepcopy(native.net).double(), native.to_tensor(native.prepare(frame)[None]).double()
+        with native_threads(1), torch.inference_mode():
+            cost["float64"] = median_ms(lambda: net64(x64), repeats=30)  # the baseline's exact numerics
+        costs.append(cost)
+    curves = detection_ranges(detectors, seeds=seeds)
+    return [
+        {
+            "detector": d.name,
+            "forward_ms": cost,
+            "first_detected_median_m": curve.median_first_detected_m(),
+            "range_90_m": curve.range_at_rate(0.9),
+        }
+        for d, cost, curve in zip(detectors, costs, curves)
+    ]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="benchmarks/results")
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--baseline", default="b4eedfe", help="commit to compare with (default: before issue 17)")
+    parser.add_argument("--baseline", default="5dddd60", help="commit to compare with (default: before issue 40)")
+    parser.add_argument("--range-seeds", default="1:9", help="held-out seeds of the range probe, A:B (B excluded)")
     args = parser.parse_args()
+    lo, hi = (int(x) for x in args.range_seeds.split(":"))
     steal = StealMeter()
-    configs = [(size, mode) for size in SIZES for mode in ("baseline", "one process", "render process")]
-    runs: dict = {f"{size}, {mode}": [] for size, mode in configs}
+    runs: dict = {f"{size}, {mode}": [] for size in SIZES for mode in MODES}
     loops: dict = {"baseline": [], "now": []}
-    identical = baseline_identical = True
+    identical = True
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         base = unpack_commit(args.baseline, ROOT, tmp)
         for r in range(args.repeats):
-            for size, mode in configs:
-                tree = base if mode == "baseline" else ROOT
-                out = tmp / f"{size}-{mode.replace(' ', '_')}-{r}"
-                runs[f"{size}, {mode}"].append(run_once(tree, size, mode == "one process", out))
-                print(f"repeat {r}: {size}, {mode}: {runs[f'{size}, {mode}'][-1]['fps']} frames/s", flush=True)
             for size in SIZES:
-                old, one, two = (
-                    (tmp / f"{size}-{m}-{r}" / "frames.jsonl").read_bytes()
-                    for m in ("baseline", "one_process", "render_process")
+                for mode in MODES:
+                    out = tmp / f"{size}-{mode.replace(' ', '_').replace(',', '')}-{r}"
+                    runs[f"{size}, {mode}"].append(
+                        run_once(base if mode.startswith("baseline") else ROOT, size, mode, out)
+                    )
+                    print(f"repeat {r}: {size}, {mode}: {runs[f'{size}, {mode}'][-1]['fps']} frames/s", flush=True)
+                one, two = (
+                    (tmp / f"{size}-{m}-{r}" / "frames.jsonl").read_bytes() for m in ("exact_one_process", "exact")
                 )
                 identical &= one == two
-                baseline_identical &= old == one
             for name, tree in (("baseline", base), ("now", ROOT)):
                 loops[name].append(closed_loop_once(tree, tmp / f"closed-{name}-{r}"))
                 print(f"repeat {r}: closed loop, {name}: {loops[name][-1]}", flush=True)
@@ -103,7 +146,8 @@ def main() -> None:
             k: {"run_s": median(v, "run_s"), "wall_s": median(v, "wall_s"), "all": v} for k, v in loops.items()
         },
         "render_process_frames_identical": identical,
-        "frames_identical_to_baseline": baseline_identical,
+        "range_seeds": [lo, hi],
+        "range_probe": range_probes(tuple(range(lo, hi))),
     }
     write_results(args.out, "run", data, report(data))
 
@@ -111,19 +155,22 @@ def main() -> None:
 def report(data: dict) -> list[str]:
     run, loop = data["run"], data["closed_loop"]
     lines = [
-        f"`flowdet run stop_and_go` (570 frames, video on) and one closed-loop `lead_brake` run; medians of "
-        f"{data['repeats']} runs each, baseline = commit `{data['baseline']}` in the same run; CPU stolen by the "
-        f"hypervisor: {data['machine']['cpu_stolen_fraction']}.",
+        f"`flowdet run stop_and_go` (570 frames, every sensor effect, video on) and one closed-loop `lead_brake` run; "
+        f"medians of {data['repeats']} runs each, baseline = commit `{data['baseline']}` in the same run; native = "
+        f"`--latency measured` (the float32 network); CPU stolen by the hypervisor: "
+        f"{data['machine']['cpu_stolen_fraction']}.",
         "",
-        "| camera | baseline frames/s | one process | render process | ratio to baseline "
-        "| command wall s (baseline / now) |",
-        "|---|---|---|---|---|---|",
+        "| camera | baseline exact | baseline native | exact, one process | **exact** | native "
+        "| exact / baseline exact | exact / baseline native | command wall s (baseline exact / exact) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for size in SIZES:
-        b, o, p = (run[f"{size}, {m}"] for m in ("baseline", "one process", "render process"))
+        f = {m: run[f"{size}, {m}"]["fps"] for m in MODES}
         lines.append(
-            f"| {size} | {b['fps']} | {o['fps']} | **{p['fps']}** | {round(p['fps'] / b['fps'], 2)}x "
-            f"| {b['wall_s']} / {p['wall_s']} |"
+            f"| {size} | {f['baseline exact']} | {f['baseline native']} | {f['exact, one process']} | **{f['exact']}** "
+            f"| {f['native']} | {round(f['exact'] / f['baseline exact'], 2)}x "
+            f"| {round(f['exact'] / f['baseline native'], 2)}x "
+            f"| {run[f'{size}, baseline exact']['wall_s']} / {run[f'{size}, exact']['wall_s']} |"
         )
     b, n = loop["baseline"], loop["now"]
     lines += [
@@ -132,19 +179,34 @@ def report(data: dict) -> list[str]:
         f"the run {b['run_s']} s -> **{n['run_s']} s** ({round(SCENARIO_S / n['run_s'], 2)}x real time; baseline "
         f"{round(SCENARIO_S / b['run_s'], 2)}x), the command {b['wall_s']} s -> {n['wall_s']} s.",
         "",
-        f"`frames.jsonl` with the render process identical to one process's: {data['render_process_frames_identical']};"
-        f" identical to the baseline's (the same frames, detections, decisions and scores): "
-        f"{data['frames_identical_to_baseline']}.",
+        "`frames.jsonl` with the render process identical to one process's: "
+        f"{data['render_process_frames_identical']}.",
         "",
         "Wall time per stage [ms per frame] (render process: the world's stages and this process's overlap):",
         "",
     ]
-    keys = [f"{size}, {m}" for size in SIZES for m in ("one process", "render process")]
+    keys = [f"{size}, {m}" for size in SIZES for m in MODES]
     stages = sorted({s for k in keys for r in run[k]["all"] for s in r["stages"]}, key=_stage_order)
     lines += ["| stage | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
     for stage in stages:
         cells = [str(round(statistics.median(r["stages"].get(stage, 0.0) for r in run[k]["all"]), 2)) for k in keys]
         lines.append(f"| {stage} | " + " | ".join(cells) + " |")
+    lo, hi = data["range_seeds"]
+    lines += [
+        "",
+        f"Range probe (a stationary car closed on at 80 km/h from 200 m, held-out seeds {lo}-{hi - 1}, exact numerics, "
+        "c_th 0.5) and the forward pass on one thread [ms]:",
+        "",
+        "| detector | first detected, median [m] | detected in >= 90 % of frames up to [m] | forward exact [ms] "
+        "| float32 native [ms] | float64 (the baseline's exact) [ms] | exact / float64 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in data["range_probe"]:
+        lines.append(
+            f"| {row['detector']} | {row['first_detected_median_m']} | {row['range_90_m']:g} "
+            f"| {row['forward_ms']['exact']} | {row['forward_ms']['native']} | {row['forward_ms']['float64']} "
+            f"| {round(row['forward_ms']['exact'] / row['forward_ms']['float64'], 2)}x |"
+        )
     return lines
 
 

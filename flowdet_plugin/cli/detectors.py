@@ -88,6 +88,7 @@ def _cmd_eval_detector(args: argparse.Namespace) -> int:
         for i, (detector, record) in enumerate(zip(detectors, records)):
             metrics = score(record, cfg.c_th)
             metrics["model"] = detector.name
+            metrics["numerics"] = cfg.numerics
             metrics["clips"] = [{"scenario": spec.name, "seed": seed} for spec, seed in clips]
             folder = stage if len(detectors) == 1 else stage / folder_name(detector.name)
             write_evaluation(record, metrics, folder)

@@ -53,18 +53,20 @@ class IntegerConv2d(nn.Module):
         w_q = torch.round(w / weight_scale[:, None, None, None])
         bound = float(w_q.abs().sum(dim=(1, 2, 3)).max())
         self.levels = float(min(MAX_LEVELS, EXACT_INTEGER // max(bound, 1.0)))
+        if self.levels < 1:
+            raise IntegerRangeError(f"integer convolution: {w[0].numel()} products per output, too many for 2^24")
         scale = input_range / self.levels
         self.inverse_scale = float(torch.tensor(1.0 / scale, dtype=torch.float32))
         bias = conv.bias.detach() if conv.bias is not None else torch.zeros(w.shape[0], dtype=torch.float64)
         self.register_buffer("weight", w_q.float().contiguous(memory_format=torch.channels_last))
         self.register_buffer("output_scale", (weight_scale * scale).float().view(1, -1, 1, 1))
         self.register_buffer("bias", bias.float().cpu().view(1, -1, 1, 1))
-        self.stride, self.padding = conv.stride, conv.padding
+        self.stride, self.padding, self.dilation = conv.stride, conv.padding, conv.dilation
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """The convolution's float32 output of ``x`` (B, C, H, W) float32."""
         q = torch.mul(x, self.inverse_scale).clamp_(-self.levels, self.levels).round_()
-        out = F.conv2d(q, self.weight, None, self.stride, self.padding)
+        out = F.conv2d(q, self.weight, None, self.stride, self.padding, self.dilation)
         return out.mul_(self.output_scale).add_(self.bias)
 
 

@@ -154,7 +154,7 @@ def read_evaluations(eval_dirs: list[Path]) -> tuple[dict[str, dict], dict[str, 
     metrics, curves = {}, {}
     for d in eval_dirs:
         m = json.loads((d / "metrics.json").read_text())
-        name = Path(str(m["model"])).stem
+        name = Path(str(m["model"])).stem + (" (float32)" if m.get("numerics") == "native" else "")
         metrics[name] = m
         probe = d / "range.json"
         curves[name] = RangeCurve.model_validate_json(probe.read_text()) if probe.exists() else None
@@ -197,6 +197,7 @@ def render_card(weights_dir: Path, metrics: dict[str, dict], curves: dict[str, R
     lines += ["## Evaluation on held-out seeds", ""]
     if len(trained) > 1:
         lines += ["Side by side on the same frames:", "", comparison_table(trained), ""]
+    lines += _numerics_section(weights_dir, records)
     lines += _range_section(metrics, curves, records)
     lines += _input_size_section({n: m for n, m in metrics.items() if n.split("@")[0] == "tiny"})
     for name, m in ((n, m) for n, m in trained.items() if n in records):
@@ -251,6 +252,40 @@ def _training_section(name: str, t: dict) -> list[str]:
         "loss per epoch: " + ", ".join(f"{e['loss']:.3f}" for e in t["history"]) + ".",
         "",
     ]
+
+
+def _numerics_section(weights_dir: Path, records: dict[str, dict]) -> list[str]:
+    """How each shipped network computes under exact numerics: its integer calibration and levels."""
+    from flowdet_plugin.detectors.integer import IntegerConv2d
+    from flowdet_plugin.detectors.model import load_detector
+
+    lines = [
+        "### Exact numerics",
+        "",
+        "Runs, suites and this evaluation (unless a name says float32) run each network as an integer network",
+        "(``detectors/integer.py``): weights per output channel and each convolution's input quantized to as many",
+        "levels as keep every sum of integer products below 2^24, where float32 is exact, so the same bytes come out",
+        "on any CPU at any thread count, at float32's speed. A row ``(float32)`` is the float32 network on the same",
+        "frames (``eval-detector --numerics native``): the accuracy the integer network costs.",
+        "",
+        "| model | calibration | weight levels | input levels |",
+        "|---|---|---|---|",
+    ]
+    for name, rec in records.items():
+        cal = rec.get("integer_calibration")
+        if cal is None:
+            lines.append(f"| {name} | none (native numerics only) | | |")
+            continue
+        convs = [m for m in load_detector(weights_dir / f"{name}.safetensors", "cpu").computed.modules()]
+        convs = [m for m in convs if isinstance(m, IntegerConv2d)]
+        w = [int(m.weight_levels) for m in convs]
+        a = [int(m.levels) for m in convs]
+        scales = ", ".join(f"{x:g}" for x in cal["input_scales"])
+        lines.append(
+            f"| {name} | {cal['images']} images of {cal['source']}, at {scales} x its input "
+            f"| +-{min(w)} to +-{max(w)} | +-{min(a)} to +-{max(a)} |"
+        )
+    return [*lines, ""]
 
 
 def _range_section(metrics: dict[str, dict], curves: dict[str, RangeCurve | None], records: dict) -> list[str]:
