@@ -199,7 +199,9 @@ def render_card(weights_dir: Path, metrics: dict[str, dict], curves: dict[str, R
         lines += ["Side by side on the same frames:", "", comparison_table(trained), ""]
     lines += _numerics_section(weights_dir, records)
     lines += _range_section(metrics, curves, records)
-    lines += _input_size_section({n: m for n, m in metrics.items() if n.split("@")[0] == "tiny"})
+    lines += _input_size_section(
+        {n: m for n, m in metrics.items() if n.split("@")[0] == "tiny" and m.get("numerics") != "native"}
+    )
     for name, m in ((n, m) for n, m in trained.items() if n in records):
         lines += _model_section(name, m)
     lines += LIMITS
