@@ -35,7 +35,7 @@ LOW_THRESHOLD = 0.5 / (1 + math.e**2)
 
 def bench_model(name: str, frames: list[np.ndarray], repeats: int) -> dict:
     det = load_detector(name, "cpu", numerics="native")  # the float32 network as deployed
-    exact = load_detector(name, "cpu")  # float64, the same outputs on every CPU (what runs score)
+    exact = load_detector(name, "cpu")  # the integer network, the same outputs on every CPU (what runs score)
     batches = [det.prepare(f)[None] for f in frames]
     raws = [det.raw_outputs(b) for b in batches]
     size = (frames[0].shape[1], frames[0].shape[0])
@@ -138,8 +138,8 @@ def main() -> None:
         f"Detector latency, medians over {args.repeats} calls, {results['frames']}; the torch network runs "
         f"with {INFERENCE_THREADS} thread (flowdet's fixed count), onnxruntime with {THREADS}; "
         f"CPU stolen by the hypervisor during the run: {100 * results['machine']['cpu_stolen_fraction']:.0f}%. "
-        "forward ms (torch): float32 as deployed (`native`); exact: float64 rounded to float32, what scored runs use "
-        "(the same outputs on every CPU).",
+        "forward ms (torch): float32 as deployed (`native`); exact: the integer network (`detectors/integer.py`), "
+        "what scored runs use (the same outputs on every CPU).",
         "",
         "| model | input | params | GMACs | resize ms | forward ms (torch) | forward ms (exact) | exact / native "
         f"| max abs output difference | forward ms (onnxruntime) | dense decode ms | NMS ms @0.5 | "
