@@ -133,3 +133,17 @@ def test_registered_designs_meet_the_compute_ratio():
     labels = [{"boxes": [[0, 0, 0, w, w * 0.7] for w in np.linspace(4, 200, 20)]}]
     macs = {name: count_macs(GridDetector(DESIGNS[name].arch, build_layout(name, labels, 0))) for name in DESIGNS}
     assert macs["complex"] >= 3 * macs["tiny"]
+
+
+def test_calibrate_detector_refuses_an_existing_or_misnamed_out_before_rendering_anything(tmp_path):
+    from flowdet_plugin.detectors.model import weights_path
+    from flowdet_plugin.training.integer_calibration import calibrate_weights
+
+    taken = tmp_path / "taken.safetensors"
+    taken.write_bytes(b"someone's file")
+    cache = tmp_path / "cache"
+    with pytest.raises(WeightsError, match=r"--out .*taken\.safetensors: exists; choose a new file"):
+        calibrate_weights(weights_path("tiny"), taken, cache)
+    with pytest.raises(WeightsError, match=r"--out .*tiny\.pt: expected a \.safetensors file name"):
+        calibrate_weights(weights_path("tiny"), tmp_path / "tiny.pt", cache)
+    assert taken.read_bytes() == b"someone's file" and not cache.exists()
