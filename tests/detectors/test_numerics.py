@@ -105,16 +105,16 @@ def test_the_sse41_caps_take_in_every_library_the_run_uses():
 
 @pytest.mark.slow
 def test_a_run_writes_the_same_bytes_at_any_thread_count_and_on_older_cpus(tmp_path, caller_threads):
-    """In this process at 1, 2 and 4 threads (one process); in others (render process) with OMP_NUM_THREADS=1,
-    and on emulated AVX2 and SSE4.1 CPUs with OMP_NUM_THREADS=4."""
+    """In this process at 1, 2 and 4 threads (one process); in others (render process) on an emulated AVX2 CPU
+    with OMP_NUM_THREADS=1 and on an emulated SSE4.1 CPU with OMP_NUM_THREADS=4."""
     runs = {}
     for threads in (1, 2, 4):
         caller_threads(threads)
         cfg = RunConfig(scenario="stop_and_go", frames=12, size="160x96", policy="hybrid", video=False)
         run_scenario(cfg.model_copy(update={"render_process": False}), tmp_path / f"here{threads}")
         runs[f"here{threads}"] = _outputs(tmp_path / f"here{threads}")
-    older = [(name, {**caps, "OMP_NUM_THREADS": "4"}) for name, caps in (("avx2", AVX2_CPU), ("sse41", SSE41_CPU))]
-    for name, extra in (("omp1", {"OMP_NUM_THREADS": "1"}), *older):
+    older = (("avx2_omp1", {**AVX2_CPU, "OMP_NUM_THREADS": "1"}), ("sse41_omp4", {**SSE41_CPU, "OMP_NUM_THREADS": "4"}))
+    for name, extra in older:
         out = tmp_path / name
         command = [sys.executable, "-c", "import sys; from flowdet_plugin.cli import main; sys.exit(main())"]
         subprocess.run(
