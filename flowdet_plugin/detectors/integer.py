@@ -2,9 +2,10 @@
 
 Each convolution reads its input quantized to integers, ``q = round(clamp(x / s, -L, L))`` with the
 input scale ``s`` of its calibrated range, and holds its weights as integers, per output channel
-``w_q = round(w / s_w)`` with ``|w_q| <= 127``. The convolution of ``q`` with ``w_q`` is then a sum of
+``w_q = round(w / s_w)`` with ``|w_q| <= L_w``. The convolution of ``q`` with ``w_q`` is then a sum of
 integer products, and every partial sum is bounded by ``L * max_c sum_k |w_q[c, k]|``. ``L`` is the
-largest count of levels that keeps this bound below 2^24, where float32 holds every integer exactly:
+largest count of levels that keeps this bound below 2^24, where float32 holds every integer exactly;
+``L_w`` (at least 127) shares the 24 bits evenly with it, ``L_w^2 * max_c (sum |w| / max |w|) <= 2^24``:
 the sum is then the same integer whatever the order of its terms, the vector width, fused multiply-add
 or the thread count, so the convolution runs in float32 with any backend (oneDNN, MKL, OpenBLAS) at
 float32's speed and gives the same bits on every CPU. Everything else is elementwise (the output
@@ -13,7 +14,7 @@ and each of those IEEE operations is rounded once and alike on every CPU.
 
 The ranges (per convolution, the largest input magnitude over a calibration set of training images)
 are stored in the weights file (``integer_ranges``, written by ``flowdet calibrate-detector`` and at the end
-of ``train-detector``). Inputs beyond a range saturate at ``L`` (the sum stays exact); weights keep 8 bits.
+of ``train-detector``). Inputs beyond a range saturate at ``L`` (the sum stays exact).
 """
 
 from __future__ import annotations

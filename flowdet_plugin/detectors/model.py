@@ -111,8 +111,8 @@ def fuse_batchnorm(net: nn.Module) -> nn.Module:
 class TorchDetector(GridModel):
     """One of our trained networks (``GridDetector``), on CPU or CUDA.
 
-    ``numerics``: ``exact`` (the default on the CPU) runs the integer network of ``integer.py``: 8-bit
-    weights, inputs quantized to the levels of each layer's calibrated range (``record["integer_ranges"]``),
+    ``numerics``: ``exact`` (the default on the CPU) runs the integer network of ``integer.py``: weights of
+    at least 8 bits, inputs quantized to the levels of each layer's calibrated range (``record["integer_ranges"]``),
     every convolution's sum an integer below 2^24 and so exact in float32, the same bytes on any CPU at any
     thread count. ``native`` is the float32 network as deployed: what a latency measurement should time; its
     outputs belong to the CPU and thread count that made them (float32 sums in an order set by both). On CUDA
