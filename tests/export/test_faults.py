@@ -176,9 +176,12 @@ def _default_sigint() -> None:
 
 @pytest.mark.parametrize("command", ["render", "run"])  # run: with its render process
 def test_ctrl_c_while_starting_or_running_never_prints_a_traceback(tmp_path, command):
-    for delay_s in (0.3, 6.0):  # while the modules import, and while rendering
+    # while the modules import, and while rendering: at the camera's 640x384 a run lasts ~40 s, far past 6 s (at
+    # 160x96 a whole run can end within 6 s)
+    for delay_s, camera in ((0.3, {}), (6.0, {"width": 640, "height": 384})):
+        scenario = str(small_scenario(tmp_path, camera=camera))
         proc = subprocess.Popen(
-            [sys.executable, "-c", LAUNCH, command, str(small_scenario(tmp_path)), "--out", str(tmp_path / "clip")],
+            [sys.executable, "-c", LAUNCH, command, scenario, "--out", str(tmp_path / "clip")],
             cwd=tmp_path,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
